@@ -1,0 +1,21 @@
+# Two commands set everything up on a fresh Debian 12 machine with the Rust toolchain:
+#   make demo   installs what is missing, builds, and plays the benchmark phrase in the twin
+#   make test   installs what is missing, builds, and runs the whole test suite
+SHELL := /bin/bash
+CARGO_TARGET_DIR ?= $(HOME)/.cache/guqin-target
+export CARGO_TARGET_DIR
+BIN := $(CARGO_TARGET_DIR)/debug
+
+.PHONY: demo test build deps check-scores
+
+deps:
+	@scripts/install-deps.sh
+
+build: deps
+	cargo build --workspace --bins
+
+demo: build
+	@scripts/demo.sh "$(BIN)"
+
+test: build
+	cargo test --workspace --no-fail-fast

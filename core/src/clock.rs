@@ -1,0 +1,197 @@
+//! The performance clock: one time base for the whole rig, owned by the orchestrator, and the
+//! offset estimator every other node uses to follow it (min-RTT sampling, Cristian style).
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicI64, Ordering};
+
+/// A monotonic time source in nanoseconds. Everything that reads time takes one of these, so
+/// tests can drive time by hand.
+pub trait Clock: Send + Sync {
+    fn now_ns(&self) -> i64;
+}
+
+/// The host's monotonic clock (CLOCK_MONOTONIC: shared by every process on one machine, which
+/// lets tests measure offset errors against the truth).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MonotonicClock;
+
+impl Clock for MonotonicClock {
+    fn now_ns(&self) -> i64 {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: clock_gettime writes into the timespec we own; CLOCK_MONOTONIC always exists on Linux.
+        unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+        ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+    }
+}
+
+/// A clock that moves only when told to.
+#[derive(Debug, Clone, Default)]
+pub struct ManualClock(Arc<AtomicI64>);
+
+impl ManualClock {
+    pub fn new(start_ns: i64) -> Self {
+        ManualClock(Arc::new(AtomicI64::new(start_ns)))
+    }
+    pub fn advance(&self, ns: i64) {
+        self.0.fetch_add(ns, Ordering::SeqCst);
+    }
+    pub fn set(&self, ns: i64) {
+        self.0.store(ns, Ordering::SeqCst);
+    }
+}
+
+impl Clock for ManualClock {
+    fn now_ns(&self) -> i64 {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// One exchange with the clock server: sent at `t0`, answered with server time `ts`, received at
+/// `t1` (t0 and t1 on the local clock).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SyncSample {
+    pub t0: i64,
+    pub ts: i64,
+    pub t1: i64,
+}
+
+impl SyncSample {
+    pub fn rtt(&self) -> i64 {
+        self.t1 - self.t0
+    }
+    /// Server minus local, assuming the reply came half-way through the round trip.
+    pub fn offset(&self) -> i64 {
+        self.ts - (self.t0 + (self.t1 - self.t0) / 2)
+    }
+}
+
+/// Offset estimate: the sample with the smallest round trip among the last `window` samples, whose
+/// error is bounded by half that round trip.
+#[derive(Debug, Clone)]
+pub struct OffsetEstimator {
+    window: usize,
+    samples: VecDeque<SyncSample>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffsetEstimate {
+    pub offset_ns: i64,
+    pub rtt_ns: i64,
+    /// Half the best round trip: the worst-case error of the offset.
+    pub bound_ns: i64,
+    pub samples: usize,
+}
+
+impl OffsetEstimator {
+    pub fn new(window: usize) -> Self {
+        OffsetEstimator { window: window.max(1), samples: VecDeque::new() }
+    }
+
+    /// Adds a sample; samples with a negative round trip (a broken clock) are ignored.
+    pub fn add(&mut self, s: SyncSample) {
+        if s.rtt() < 0 {
+            return;
+        }
+        if self.samples.len() == self.window {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(s);
+    }
+
+    pub fn estimate(&self) -> Option<OffsetEstimate> {
+        let best = self.samples.iter().min_by_key(|s| s.rtt())?;
+        Some(OffsetEstimate {
+            offset_ns: best.offset(),
+            rtt_ns: best.rtt(),
+            bound_ns: best.rtt() / 2,
+            samples: self.samples.len(),
+        })
+    }
+}
+
+/// The performance clock as a node sees it: its local clock plus an offset that a sync client
+/// keeps up to date.
+#[derive(Clone)]
+pub struct PerformanceClock {
+    local: Arc<dyn Clock>,
+    offset_ns: Arc<AtomicI64>,
+}
+
+impl PerformanceClock {
+    pub fn new(local: Arc<dyn Clock>) -> Self {
+        PerformanceClock { local, offset_ns: Arc::new(AtomicI64::new(0)) }
+    }
+    pub fn local(&self) -> &Arc<dyn Clock> {
+        &self.local
+    }
+    pub fn set_offset(&self, offset_ns: i64) {
+        self.offset_ns.store(offset_ns, Ordering::SeqCst);
+    }
+    pub fn offset_ns(&self) -> i64 {
+        self.offset_ns.load(Ordering::SeqCst)
+    }
+    pub fn local_ns(&self) -> i64 {
+        self.local.now_ns()
+    }
+}
+
+impl Clock for PerformanceClock {
+    fn now_ns(&self) -> i64 {
+        self.local.now_ns() + self.offset_ns()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A server whose clock is `offset` ahead, reached through asymmetric delays.
+    fn exchange(local: &ManualClock, offset: i64, up: i64, down: i64) -> SyncSample {
+        let t0 = local.now_ns();
+        local.advance(up);
+        let ts = local.now_ns() + offset;
+        local.advance(down);
+        SyncSample { t0, ts, t1: local.now_ns() }
+    }
+
+    #[test]
+    fn min_rtt_sample_wins_and_error_stays_within_half_rtt() {
+        let local = ManualClock::new(1_000);
+        let mut est = OffsetEstimator::new(16);
+        let offset = 5_000_000_123;
+        for (up, down) in [(900_000, 100_000), (40_000, 60_000), (300_000, 300_000), (2_000_000, 10)] {
+            est.add(exchange(&local, offset, up, down));
+        }
+        let e = est.estimate().unwrap();
+        assert_eq!(e.rtt_ns, 100_000);
+        assert!((e.offset_ns - offset).abs() <= e.bound_ns);
+        assert_eq!(e.offset_ns - offset, -10_000, "asymmetry of the best sample shows as its error");
+    }
+
+    #[test]
+    fn window_forgets_old_samples_and_rejects_broken_ones() {
+        let local = ManualClock::new(0);
+        let mut est = OffsetEstimator::new(2);
+        assert!(est.estimate().is_none());
+        est.add(exchange(&local, 10, 1, 1));
+        est.add(exchange(&local, 10, 50, 50));
+        est.add(exchange(&local, 10, 60, 60));
+        assert_eq!(est.estimate().unwrap().rtt_ns, 100);
+        est.add(SyncSample { t0: 10, ts: 0, t1: 5 });
+        assert_eq!(est.estimate().unwrap().samples, 2);
+    }
+
+    #[test]
+    fn performance_clock_applies_the_offset() {
+        let local = ManualClock::new(100);
+        let pc = PerformanceClock::new(Arc::new(local.clone()));
+        pc.set_offset(-40);
+        assert_eq!(pc.now_ns(), 60);
+        local.advance(10);
+        assert_eq!(pc.now_ns(), 70);
+        let m = MonotonicClock;
+        let a = m.now_ns();
+        assert!(m.now_ns() >= a && a > 0);
+    }
+}

@@ -1,0 +1,14 @@
+//! The shared vocabulary of the guqin performance system: the instrument, the score, the rig and
+//! its robots, the bus protocol and the performance clock. Pure logic, no transport.
+
+pub mod clock;
+pub mod geometry;
+pub mod instrument;
+pub mod protocol;
+pub mod rig;
+pub mod rng;
+pub mod robot;
+pub mod score;
+
+pub use instrument::{Articulation, HuiPosition, StringId, Tuning};
+pub use score::{Event, Finger, Score};

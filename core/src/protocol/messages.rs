@@ -1,0 +1,461 @@
+//! Every message that crosses the bus. Control messages are JSON (see `codec`); PCM and RGB-D
+//! frames are binary with a JSON header.
+
+use serde::{Deserialize, Serialize};
+
+use super::codec::{BinaryMessage, DecodeError, Message, decode_binary, encode_binary};
+use super::keys::{Node, Side};
+use crate::geometry::GuqinGeometry;
+use crate::instrument::{Articulation, StringId, Tuning};
+use crate::rig::{CameraConfig, Rig};
+use crate::robot::JointVector;
+use crate::score::{Finger, Score};
+
+macro_rules! message {
+    ($($t:ty => $name:literal),* $(,)?) => {
+        $(impl Message for $t { const TYPE: &'static str = $name; })*
+        /// The `type` tag of every JSON message, for tools that decode whatever arrives.
+        pub const MESSAGE_TYPES: &[&str] = &[$($name),*];
+    };
+}
+
+message! {
+    CompileRequest => "compile_request",
+    PlanFailure => "plan_failure",
+    Schedule => "schedule",
+    ScheduleAck => "schedule_ack",
+    ClockSyncRequest => "clock_sync_request",
+    ClockSyncReply => "clock_sync_reply",
+    ClockTick => "clock_tick",
+    PerformStart => "perform_start",
+    PerformAbort => "perform_abort",
+    ArmState => "arm_state",
+    ArmEvent => "arm_event",
+    TactileSample => "tactile_sample",
+    GateRequest => "gate_request",
+    GateReply => "gate_reply",
+    AcousticEvent => "acoustic_event",
+    FrameRequest => "frame_request",
+    GuqinGeometry => "guqin_geometry",
+    ArmCommand => "arm_command",
+    ArmMeasurement => "arm_measurement",
+    TruthExcitation => "truth_excitation",
+    LogLine => "log_line",
+    PcmHeader => "pcm_frame",
+    RgbdHeader => "rgbd_frame",
+}
+
+/// Orchestrator -> planner: everything the pure planner needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompileRequest {
+    pub score: Score,
+    pub rig: Rig,
+    pub geometry: GuqinGeometry,
+}
+
+/// Planner -> orchestrator when a score cannot be planned.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanFailure {
+    /// The event the failure is about, 1-based, if any.
+    pub event: Option<usize>,
+    pub message: String,
+}
+
+/// A phase of a hand's state machine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Idle,
+    // Right hand.
+    Hover,
+    PrePluck,
+    Pluck,
+    Retract,
+    // Left hand.
+    Approach,
+    Touch,
+    Hold,
+    Release,
+    Press,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Idle => "idle",
+            Phase::Hover => "hover",
+            Phase::PrePluck => "pre-pluck",
+            Phase::Pluck => "pluck",
+            Phase::Retract => "retract",
+            Phase::Approach => "approach",
+            Phase::Touch => "touch",
+            Phase::Hold => "hold",
+            Phase::Release => "release",
+            Phase::Press => "press",
+        }
+    }
+}
+
+/// One phase of one event on one arm, in seconds after the epoch T0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PhaseSpan {
+    pub event: usize,
+    pub phase: Phase,
+    pub start_s: f64,
+    pub end_s: f64,
+    /// The finger the hand extends during this phase.
+    pub finger: Option<Finger>,
+}
+
+/// A joint trajectory sampled at the arm's servo rate, with the phases laid over it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmTrajectory {
+    pub side: Side,
+    pub rate_hz: f64,
+    /// Time of sample 0, seconds after T0 (negative during the pre-roll).
+    pub start_s: f64,
+    pub q: Vec<JointVector>,
+    pub phases: Vec<PhaseSpan>,
+}
+
+impl ArmTrajectory {
+    pub fn end_s(&self) -> f64 {
+        self.start_s + self.q.len().saturating_sub(1) as f64 / self.rate_hz
+    }
+
+    /// Joint positions at `t` seconds after T0, linearly interpolated, held at the ends.
+    pub fn sample(&self, t: f64) -> Option<JointVector> {
+        let last = self.q.len().checked_sub(1)?;
+        let x = ((t - self.start_s) * self.rate_hz).clamp(0.0, last as f64);
+        let i = (x.floor() as usize).min(last);
+        let j = (i + 1).min(last);
+        let w = x - i as f64;
+        Some(std::array::from_fn(|k| self.q[i][k] * (1.0 - w) + self.q[j][k] * w))
+    }
+
+    /// The phase span active at `t`, if any.
+    pub fn phase_at(&self, t: f64) -> Option<&PhaseSpan> {
+        self.phases.iter().find(|p| t >= p.start_s && t < p.end_s)
+    }
+}
+
+/// Which bound of the feasibility constraint (DESIGN.md section 4) set an onset gap.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Bound {
+    /// kappa * tau_i: the score's own timing.
+    Score,
+    RightArm,
+    LeftArm,
+    Hand,
+    /// The last event: nothing follows.
+    Last,
+}
+
+/// The left hand's contact around one pluck, seconds after T0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactWindow {
+    pub on_s: f64,
+    pub off_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScheduledEvent {
+    pub index: usize,
+    pub string: StringId,
+    #[serde(flatten)]
+    pub articulation: Articulation,
+    pub score_finger: Finger,
+    /// The working finger the planner assigned (paper eq. 6).
+    pub finger: Finger,
+    /// Pluck onset t_K, seconds after T0: the moment the fingertip crosses the string.
+    pub t_k: f64,
+    /// Fundamental the event should sound, Hz, from the score's tuning.
+    pub expected_f0: f64,
+    pub contact: Option<ContactWindow>,
+    pub binding: Bound,
+}
+
+/// The compiled, executable plan of one performance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    pub id: u64,
+    pub version: u32,
+    pub title: String,
+    pub rig: String,
+    pub tuning: Tuning,
+    pub kappa: f64,
+    pub events: Vec<ScheduledEvent>,
+    pub right: ArmTrajectory,
+    pub left: ArmTrajectory,
+    /// End of the last motion, seconds after T0.
+    pub duration_s: f64,
+    /// Smallest distance between bodies over the plan, metres, when collisions were checked.
+    pub min_clearance_m: Option<f64>,
+}
+
+impl Schedule {
+    pub fn trajectory(&self, side: Side) -> &ArmTrajectory {
+        match side {
+            Side::Left => &self.left,
+            Side::Right => &self.right,
+        }
+    }
+}
+
+/// A node holds schedule `schedule_id` and is ready to perform it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScheduleAck {
+    pub node: Node,
+    pub schedule_id: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClockSyncRequest {
+    /// The client's local clock when it sent the request, ns.
+    pub client_ns: i64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClockSyncReply {
+    pub client_ns: i64,
+    /// The performance clock when the orchestrator answered, ns.
+    pub server_ns: i64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClockTick {
+    pub seq: u64,
+    /// Performance clock, ns.
+    pub t_ns: i64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerformStart {
+    pub run_id: String,
+    pub schedule_id: u64,
+    /// T0 on the performance clock, ns.
+    pub epoch_ns: i64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerformAbort {
+    pub run_id: String,
+    pub reason: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmState {
+    pub side: Side,
+    pub t_ns: i64,
+    pub q_cmd: JointVector,
+    pub q_meas: JointVector,
+    pub phase: Phase,
+    pub event: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ArmEventKind {
+    /// A phase began.
+    Phase { phase: Phase },
+    /// The left hand's tactile reading validated contact (t_T_on).
+    Contact { force: f64 },
+    /// The left hand left the string (t_T_off).
+    ContactEnd,
+    /// The right hand's gate opened: pluck released.
+    GateOpen { waited_ns: i64 },
+    /// No validated contact by the deadline: the pluck was skipped.
+    GatedOut { reason: String },
+    /// The proprioceptive gate held an active phase back.
+    TrackingHold { error_rad: f64 },
+    /// The executor stopped streaming and retracted.
+    SafetyStop { reason: String },
+    /// The last event of the schedule is done.
+    Finished,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmEvent {
+    pub side: Side,
+    pub t_ns: i64,
+    pub event: Option<usize>,
+    #[serde(flatten)]
+    pub kind: ArmEventKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TactileSample {
+    pub t_ns: i64,
+    /// Raw sensor units.
+    pub raw: f64,
+    pub contact: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GateRequest {
+    pub event: usize,
+    /// The pluck onset the right arm is about to release, performance clock, ns.
+    pub t_k_ns: i64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GateReply {
+    pub event: usize,
+    /// Validated contact onset t_T_on, performance clock, ns.
+    pub contact_ns: i64,
+    pub force: f64,
+}
+
+/// z^A = (t_on, string, f0, L, SNR) (paper eq. 12).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AcousticEvent {
+    /// Onset on the performance clock, ns.
+    pub t_on_ns: i64,
+    /// Identified string, `None` when no string's expected pitch is within tolerance.
+    pub string: Option<StringId>,
+    pub f0_hz: f64,
+    pub confidence: f64,
+    pub loudness_dbfs: f64,
+    pub snr_db: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct FrameRequest {}
+
+/// Joint setpoint for a controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmCommand {
+    pub side: Side,
+    pub seq: u64,
+    pub t_ns: i64,
+    pub q: JointVector,
+    /// The finger the hand extends (the others are curled).
+    pub finger: Option<Finger>,
+}
+
+/// Measured joints from a controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmMeasurement {
+    pub side: Side,
+    pub t_ns: i64,
+    pub q: JointVector,
+    pub finger: Option<Finger>,
+    /// Raw reading of the hand's tactile sensor, if it has one.
+    pub tactile_raw: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExcitationKind {
+    Pluck,
+    Touch,
+    Press,
+    Release,
+}
+
+/// Ground truth from the twin: something changed what a string sounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthExcitation {
+    pub t_ns: i64,
+    pub string: StringId,
+    pub kind: ExcitationKind,
+    /// The fundamental the string sounds afterwards, Hz.
+    pub f0_hz: f64,
+    /// Penetration below the string, metres (pluck, touch, press).
+    pub depth_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LogLevel {
+    Info,
+    Warn,
+    Error,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogLine {
+    pub node: Node,
+    pub t_ns: i64,
+    pub level: LogLevel,
+    pub message: String,
+}
+
+/// Header of a binary PCM frame; the payload is s16le mono.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PcmHeader {
+    pub sample_rate: u32,
+    /// Index of the first sample since the source started.
+    pub start_sample: u64,
+    /// Performance-clock time of the first sample, ns, as the source estimates it.
+    pub t_ns: i64,
+    pub count: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PcmFrame {
+    pub header: PcmHeader,
+    pub samples: Vec<i16>,
+}
+
+impl BinaryMessage for PcmFrame {
+    fn to_bytes(&self) -> Vec<u8> {
+        let payload: Vec<u8> = self.samples.iter().flat_map(|s| s.to_le_bytes()).collect();
+        encode_binary(&self.header, &[&payload])
+    }
+    fn from_bytes(bytes: &[u8]) -> Result<Self, DecodeError> {
+        let (header, payload): (PcmHeader, _) = decode_binary(bytes)?;
+        if payload.len() != header.count * 2 {
+            return Err(DecodeError::Payload(format!(
+                "pcm frame announces {} samples but carries {} bytes",
+                header.count,
+                payload.len()
+            )));
+        }
+        let samples = payload.chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])).collect();
+        Ok(PcmFrame { header, samples })
+    }
+}
+
+/// Header of a binary RGB-D frame; the payload is the color PNG then the 16-bit depth PNG (mm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RgbdHeader {
+    pub t_ns: i64,
+    pub camera: CameraConfig,
+    pub color_len: usize,
+    pub depth_len: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbdFrame {
+    pub t_ns: i64,
+    pub camera: CameraConfig,
+    pub color_png: Vec<u8>,
+    pub depth_png: Vec<u8>,
+}
+
+impl BinaryMessage for RgbdFrame {
+    fn to_bytes(&self) -> Vec<u8> {
+        let header = RgbdHeader {
+            t_ns: self.t_ns,
+            camera: self.camera,
+            color_len: self.color_png.len(),
+            depth_len: self.depth_png.len(),
+        };
+        encode_binary(&header, &[&self.color_png, &self.depth_png])
+    }
+    fn from_bytes(bytes: &[u8]) -> Result<Self, DecodeError> {
+        let (h, payload): (RgbdHeader, _) = decode_binary(bytes)?;
+        if payload.len() != h.color_len + h.depth_len {
+            return Err(DecodeError::Payload(format!(
+                "rgbd frame announces {} + {} bytes but carries {}",
+                h.color_len,
+                h.depth_len,
+                payload.len()
+            )));
+        }
+        let (color, depth) = payload.split_at(h.color_len);
+        Ok(RgbdFrame { t_ns: h.t_ns, camera: h.camera, color_png: color.to_vec(), depth_png: depth.to_vec() })
+    }
+}

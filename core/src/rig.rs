@@ -1,0 +1,301 @@
+//! Rig configuration (`rigs/*.toml`): where the instrument, the arms and the camera stand, which
+//! hand is on which arm, finger geometry, limits, timing and gating parameters.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use nalgebra::{Isometry3, Point3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::geometry::{GuqinModel, Pose};
+use crate::protocol::Side;
+use crate::robot::{ArmModel, JointVector, RobotError, shipped_urdf};
+use crate::score::Finger;
+
+#[derive(Debug, Error)]
+pub enum RigError {
+    #[error("cannot read rig {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("rig {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("rig {rig}: {side} arm names hand {hand:?}, which the rig does not define")]
+    UnknownHand { rig: String, side: Side, hand: String },
+    #[error("rig {rig}: no URDF for robot {robot:?} (shipped: ur5, elfin3)")]
+    UnknownRobot { rig: String, robot: String },
+    #[error("rig {rig}: {side} arm: {source}")]
+    Robot { rig: String, side: Side, source: RobotError },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuqinPlacement {
+    /// The guqin frame in the world frame, as the rig was set up (the twin perturbs it).
+    pub pose: Pose,
+    #[serde(flatten)]
+    pub model: GuqinModel,
+}
+
+/// A pinhole RGB-D camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Camera frame (x right, y down, z forward) in the world frame.
+    pub pose: Pose,
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+/// One arm and the hand on it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// Robot model name; its URDF ships under `robots/`.
+    pub robot: String,
+    pub base_link: String,
+    pub tip_link: String,
+    /// Arm base in the world frame.
+    pub base: Pose,
+    /// Name of a `[hands.*]` entry.
+    pub hand: String,
+    /// A comfortable configuration the planner and the executors return to.
+    pub home: JointVector,
+    /// Per-joint acceleration limit, rad/s^2 (URDF carries position and velocity limits).
+    pub accel_limit: f64,
+    /// Servo rate of the controller, Hz.
+    pub rate_hz: f64,
+}
+
+/// A finger of a hand model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FingerModel {
+    /// Fingertip in the flange frame, metres, with the hand in its working posture.
+    pub tip: [f64; 3],
+    /// Strings this finger can play (the paper's F(s) read the other way round).
+    pub strings: Vec<u8>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandModel {
+    pub model: String,
+    pub fingers: BTreeMap<Finger, FingerModel>,
+    /// The finger carrying the tactile sensor, for a hand that touches strings.
+    pub working_finger: Option<Finger>,
+    /// Fingertip capsule radius for contact and collision, metres.
+    pub tip_radius: f64,
+    /// How far a finger other than the extended one is curled back towards the flange, metres.
+    pub curl_lift: f64,
+}
+
+impl HandModel {
+    /// Fingertip of `finger` in the flange frame, with `extended` the finger the hand plays with.
+    pub fn tip_in_flange(&self, finger: Finger, extended: Option<Finger>) -> Option<Point3<f64>> {
+        let f = self.fingers.get(&finger)?;
+        let lift = if extended == Some(finger) { 0.0 } else { self.curl_lift };
+        Some(Point3::new(f.tip[0], f.tip[1], f.tip[2] - lift))
+    }
+
+    /// Fingertip of `finger` in the world, given the flange pose in the world.
+    pub fn tip_in_world(
+        &self,
+        world_from_flange: &Isometry3<f64>,
+        finger: Finger,
+        extended: Option<Finger>,
+    ) -> Option<Point3<f64>> {
+        Some(world_from_flange * self.tip_in_flange(finger, extended)?)
+    }
+}
+
+/// Finger assignment and trajectory weights (paper eq. 6-8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerWeights {
+    pub w_r: f64,
+    pub w_s: f64,
+    pub w_d: f64,
+    pub lambda: f64,
+}
+
+/// Phase durations and offsets of the right hand's pluck, seconds and metres (string frame).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PluckPrimitive {
+    /// Hover above the string, (dx, dy, dz) in the string frame.
+    pub hover: [f64; 3],
+    /// Just before the string, on the far side of the stroke.
+    pub pre_pluck: [f64; 3],
+    /// Through the string: the end of the stroke, below and past the centerline.
+    pub pluck: [f64; 3],
+    pub retract: [f64; 3],
+    /// Hover to pre-pluck, s.
+    pub descend_s: f64,
+    /// Pre-pluck to the end of the stroke, s; the tip crosses the string half-way, at t_K.
+    pub stroke_s: f64,
+    pub retract_s: f64,
+    /// Where along the string the right hand plucks, fraction u from the yueshan.
+    pub u: f64,
+}
+
+/// The left hand's touch (harmonic) and press (stopped) primitives.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactPrimitive {
+    /// Approach point above the hui, string frame.
+    pub approach: [f64; 3],
+    /// Touch: resting on the string (harmonic), string frame.
+    pub touch: [f64; 3],
+    /// Press: the string pushed onto the board (stopped), string frame.
+    pub press: [f64; 3],
+    /// Contact established this long before t_K, s.
+    pub contact_lead_s: f64,
+    /// Harmonic contact window after the pluck: d_min <= t_T_off - t_K <= d_max (eq. 10).
+    pub hold_min_s: f64,
+    pub hold_max_s: f64,
+    /// Hold after the pluck the planner commands for a harmonic, s.
+    pub hold_s: f64,
+    /// Time to approach and to release, s.
+    pub approach_s: f64,
+    pub release_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingConfig {
+    /// Time from `perform/start` to the epoch T0, s.
+    pub lead_time_s: f64,
+    /// Pre-roll before the first onset so arms reach their first hover, s.
+    pub preroll_s: f64,
+    /// Actuator latency the schedule compensates (command ahead of the wanted contact), s.
+    pub actuator_latency_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatingConfig {
+    /// Proprioceptive gate |q_cmd - q_meas|_inf, rad, arm and hand.
+    pub eps_arm: f64,
+    pub eps_hand: f64,
+    /// Tactile force window, raw sensor units.
+    pub force_min: f64,
+    pub force_max: f64,
+    /// Raw reading above which the tactile finger is in contact.
+    pub contact_threshold: f64,
+}
+
+/// A whole rig.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rig {
+    pub name: String,
+    pub guqin: GuqinPlacement,
+    pub camera: CameraConfig,
+    pub right: ArmConfig,
+    pub left: ArmConfig,
+    pub hands: BTreeMap<String, HandModel>,
+    pub planner: PlannerWeights,
+    pub pluck: PluckPrimitive,
+    pub contact: ContactPrimitive,
+    pub timing: TimingConfig,
+    pub gating: GatingConfig,
+}
+
+/// Text of the shipped default rig.
+pub const DEFAULT_RIG_TOML: &str = include_str!("../../rigs/default.toml");
+
+impl Rig {
+    pub fn default_rig() -> Result<Self, RigError> {
+        Self::parse(DEFAULT_RIG_TOML, "rigs/default.toml")
+    }
+
+    pub fn load(path: &Path) -> Result<Self, RigError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: shown.clone(), source })?;
+        Self::parse(&text, &shown)
+    }
+
+    pub fn parse(text: &str, path: &str) -> Result<Self, RigError> {
+        let rig: Rig = toml::from_str(text)
+            .map_err(|e| RigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+        for side in [Side::Left, Side::Right] {
+            rig.hand(side)?;
+            rig.arm_model(side)?;
+        }
+        Ok(rig)
+    }
+
+    pub fn arm(&self, side: Side) -> &ArmConfig {
+        match side {
+            Side::Left => &self.left,
+            Side::Right => &self.right,
+        }
+    }
+
+    pub fn hand(&self, side: Side) -> Result<&HandModel, RigError> {
+        let arm = self.arm(side);
+        self.hands.get(&arm.hand).ok_or_else(|| RigError::UnknownHand {
+            rig: self.name.clone(),
+            side,
+            hand: arm.hand.clone(),
+        })
+    }
+
+    /// The kinematic model of one arm, from its shipped URDF.
+    pub fn arm_model(&self, side: Side) -> Result<ArmModel, RigError> {
+        let arm = self.arm(side);
+        let xml = shipped_urdf(&arm.robot)
+            .ok_or_else(|| RigError::UnknownRobot { rig: self.name.clone(), robot: arm.robot.clone() })?;
+        ArmModel::from_urdf(xml, &arm.base_link, &arm.tip_link)
+            .map_err(|source| RigError::Robot { rig: self.name.clone(), side, source })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::GuqinGeometry;
+    use crate::instrument::StringId;
+
+    #[test]
+    fn default_rig_puts_hands_on_the_right_arms() {
+        let rig = Rig::default_rig().unwrap();
+        assert_eq!(rig.right.robot, "elfin3");
+        assert_eq!(rig.left.robot, "ur5");
+        assert_eq!(rig.hand(Side::Right).unwrap().model, "wuji");
+        assert_eq!(rig.hand(Side::Left).unwrap().model, "linker-l20");
+        assert_eq!(rig.hand(Side::Left).unwrap().working_finger, Some(Finger::Index));
+        let r = rig.hand(Side::Right).unwrap();
+        assert!(r.fingers.contains_key(&Finger::Index) && r.fingers.contains_key(&Finger::Middle));
+        assert!(rig.arm_model(Side::Right).unwrap().within_limits(&rig.right.home));
+        assert!(rig.arm_model(Side::Left).unwrap().within_limits(&rig.left.home));
+    }
+
+    #[test]
+    fn arm_bases_sit_where_their_hands_work() {
+        // The Elfin 3 reaches ~0.59 m shoulder to wrist: its base must be near the plucking zone;
+        // the UR5 stands beside hui 8-9.
+        let rig = Rig::default_rig().unwrap();
+        let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let world = rig.guqin.pose.iso();
+        let pluck = world * g.string(StringId::new(4).unwrap()).at(rig.pluck.u);
+        let right = rig.right.base.iso().translation.vector;
+        assert!((pluck.coords - right).norm() < 0.45);
+        let hui8 = world * g.hui[7];
+        let left = rig.left.base.iso().translation.vector;
+        assert!((hui8.x - left.x).abs() < 0.15);
+    }
+
+    #[test]
+    fn rig_errors_are_specific() {
+        let broken = DEFAULT_RIG_TOML.replacen("hand = \"wuji\"", "hand = \"nope\"", 1);
+        assert!(matches!(Rig::parse(&broken, "x"), Err(RigError::UnknownHand { .. })));
+        let broken = DEFAULT_RIG_TOML.replacen("robot = \"ur5\"", "robot = \"kuka\"", 1);
+        assert!(matches!(Rig::parse(&broken, "x"), Err(RigError::UnknownRobot { .. })));
+        assert!(matches!(Rig::parse("name = 3", "x"), Err(RigError::Parse { .. })));
+    }
+}

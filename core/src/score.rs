@@ -1,0 +1,416 @@
+//! The score format (DESIGN.md section 9): TOML in, an ordered list of events out, and every
+//! refusal located as `FILE:LINE:COL: message`.
+
+use std::ops::Range;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+use toml::Spanned;
+
+use crate::instrument::{Articulation, HuiPosition, InstrumentError, StringId, Tuning};
+
+/// A right- or left-hand finger, as the score names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Finger {
+    Thumb,
+    Index,
+    Middle,
+    Ring,
+}
+
+impl Finger {
+    pub const ALL: [Finger; 4] = [Finger::Thumb, Finger::Index, Finger::Middle, Finger::Ring];
+    pub fn name(self) -> &'static str {
+        match self {
+            Finger::Thumb => "thumb",
+            Finger::Index => "index",
+            Finger::Middle => "middle",
+            Finger::Ring => "ring",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == s)
+    }
+}
+
+impl std::fmt::Display for Finger {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One musical event e_i = (s_i, xi_i, tau_i, f_i_ref, m_i) (paper eq. 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// 1-based position in the phrase.
+    pub index: usize,
+    pub string: StringId,
+    /// Inter-onset interval to the next event, seconds (last event: its sounding duration).
+    pub ioi: f64,
+    pub finger: Finger,
+    #[serde(flatten)]
+    pub articulation: Articulation,
+}
+
+/// A validated score.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Score {
+    pub title: String,
+    pub tuning: Tuning,
+    pub kappa: f64,
+    pub events: Vec<Event>,
+}
+
+impl Score {
+    /// Total duration, the sum of the inter-onset intervals (unscaled).
+    pub fn duration(&self) -> f64 {
+        self.events.iter().map(|e| e.ioi).sum()
+    }
+    /// "open", "harmonic", "stopped", or "mixed" (the `mode` field of metrics.json).
+    pub fn mode_summary(&self) -> &'static str {
+        let mut modes = self.events.iter().map(|e| e.articulation.mode_name());
+        match modes.next() {
+            Some(first) if modes.all(|m| m == first) => first,
+            Some(_) => "mixed",
+            None => "open",
+        }
+    }
+    /// Ideal pluck onsets from the score alone: t_0 = 0, t_{i+1} = t_i + kappa * ioi_i.
+    pub fn ideal_onsets(&self) -> Vec<f64> {
+        let mut t = 0.0;
+        self.events
+            .iter()
+            .map(|e| {
+                let now = t;
+                t += self.kappa * e.ioi;
+                now
+            })
+            .collect()
+    }
+}
+
+/// What is wrong with a score.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ScoreErrorKind {
+    #[error("{0}")]
+    Syntax(String),
+    #[error("cannot read the file: {0}")]
+    Io(String),
+    #[error("missing field `{0}`")]
+    MissingField(&'static str),
+    #[error("{0}")]
+    Instrument(#[from] InstrumentError),
+    #[error("string must be a whole number 1..7, got {0}")]
+    StringNotWhole(f64),
+    #[error("ioi must be a positive number of seconds, got {0}")]
+    NonPositiveIoi(f64),
+    #[error("kappa must be positive, got {0}")]
+    NonPositiveKappa(f64),
+    #[error("unknown finger {0:?} (thumb, index, middle or ring)")]
+    UnknownFinger(String),
+    #[error("unknown mode {0:?} (open, harmonic or stopped)")]
+    UnknownMode(String),
+    #[error("a {0} note needs `hui` (1..13)")]
+    HuiRequired(&'static str),
+    #[error("the score has no [[event]]")]
+    NoEvents,
+}
+
+/// A refusal, located in the file it came from.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[error("{file}:{line}:{col}: {kind}")]
+pub struct ScoreError {
+    pub file: String,
+    pub line: usize,
+    pub col: usize,
+    pub kind: ScoreErrorKind,
+}
+
+/// A number that may be written as integer or float in TOML.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(untagged)]
+enum Number {
+    Int(i64),
+    Float(f64),
+}
+
+impl Number {
+    fn value(self) -> f64 {
+        match self {
+            Number::Int(i) => i as f64,
+            Number::Float(f) => f,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawTuning {
+    Name(String),
+    Hz(Vec<Number>),
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawDefaults {
+    finger: Option<Spanned<String>>,
+    mode: Option<Spanned<String>>,
+    hui: Option<Spanned<Number>>,
+    ioi: Option<Spanned<Number>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEvent {
+    string: Option<Spanned<Number>>,
+    ioi: Option<Spanned<Number>>,
+    finger: Option<Spanned<String>>,
+    mode: Option<Spanned<String>>,
+    hui: Option<Spanned<Number>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScore {
+    title: Option<String>,
+    tuning: Option<Spanned<RawTuning>>,
+    kappa: Option<Spanned<Number>>,
+    #[serde(default)]
+    defaults: RawDefaults,
+    #[serde(default)]
+    event: Vec<Spanned<RawEvent>>,
+}
+
+/// Reads and validates a score file.
+pub fn load_score(path: &Path) -> Result<Score, ScoreError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ScoreError {
+        file: file.clone(),
+        line: 1,
+        col: 1,
+        kind: ScoreErrorKind::Io(e.to_string()),
+    })?;
+    parse_score(&text, &file)
+}
+
+/// Validates score text; `file` names it in errors.
+pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
+    let at = |span: Range<usize>, kind: ScoreErrorKind| {
+        let (line, col) = line_col(text, span.start);
+        ScoreError { file: file.to_owned(), line, col, kind }
+    };
+    let raw: RawScore = toml::from_str(text).map_err(|e| {
+        at(e.span().unwrap_or(0..0), ScoreErrorKind::Syntax(e.message().trim().to_owned()))
+    })?;
+
+    let tuning = match raw.tuning {
+        None => Tuning::zheng_diao(),
+        Some(t) => {
+            let span = t.span();
+            match t.into_inner() {
+                RawTuning::Name(n) => Tuning::from_name(&n),
+                RawTuning::Hz(hz) => Tuning::from_hz(&hz.into_iter().map(Number::value).collect::<Vec<_>>()),
+            }
+            .map_err(|e| at(span, e.into()))?
+        }
+    };
+    let kappa = match raw.kappa {
+        None => 1.0,
+        Some(k) => {
+            let v = k.get_ref().value();
+            if !(v.is_finite() && v > 0.0) {
+                return Err(at(k.span(), ScoreErrorKind::NonPositiveKappa(v)));
+            }
+            v
+        }
+    };
+    if raw.event.is_empty() {
+        return Err(at(0..0, ScoreErrorKind::NoEvents));
+    }
+
+    let d = &raw.defaults;
+    let mut events = Vec::with_capacity(raw.event.len());
+    for (i, spanned) in raw.event.into_iter().enumerate() {
+        let table_span = spanned.span();
+        let ev = spanned.into_inner();
+        let missing = |name| at(table_span.clone(), ScoreErrorKind::MissingField(name));
+
+        let string = ev.string.ok_or_else(|| missing("string"))?;
+        let s_val = string.get_ref().value();
+        if s_val.fract() != 0.0 {
+            return Err(at(string.span(), ScoreErrorKind::StringNotWhole(s_val)));
+        }
+        let string_id = u8::try_from(s_val as i64)
+            .map_err(|_| InstrumentError::StringOutOfRange(s_val as i64))
+            .and_then(StringId::new)
+            .map_err(|e| at(string.span(), e.into()))?;
+
+        let ioi = ev.ioi.as_ref().or(d.ioi.as_ref()).ok_or_else(|| missing("ioi"))?;
+        let ioi_val = ioi.get_ref().value();
+        if !(ioi_val.is_finite() && ioi_val > 0.0) {
+            return Err(at(ioi.span(), ScoreErrorKind::NonPositiveIoi(ioi_val)));
+        }
+
+        let finger = ev.finger.as_ref().or(d.finger.as_ref()).ok_or_else(|| missing("finger"))?;
+        let finger_val = Finger::from_name(finger.get_ref())
+            .ok_or_else(|| at(finger.span(), ScoreErrorKind::UnknownFinger(finger.get_ref().clone())))?;
+
+        let mode = ev.mode.as_ref().or(d.mode.as_ref());
+        let hui = ev.hui.as_ref().or(d.hui.as_ref());
+        let hui_at = |name: &'static str| {
+            let h = hui.ok_or_else(|| at(table_span.clone(), ScoreErrorKind::HuiRequired(name)))?;
+            let pos = HuiPosition::new(h.get_ref().value()).map_err(|e| at(h.span(), e.into()))?;
+            Ok::<_, ScoreError>((pos, h.span()))
+        };
+        let articulation = match mode.map(|m| m.get_ref().as_str()).unwrap_or("open") {
+            "open" => Articulation::Open,
+            "harmonic" => {
+                let (pos, span) = hui_at("harmonic")?;
+                let whole = pos
+                    .whole()
+                    .ok_or_else(|| at(span, InstrumentError::FractionalHarmonic(pos.value()).into()))?;
+                Articulation::Harmonic { hui: whole }
+            }
+            "stopped" => Articulation::Stopped { hui: hui_at("stopped")?.0 },
+            other => {
+                let m = mode.expect("a named mode came from the file");
+                return Err(at(m.span(), ScoreErrorKind::UnknownMode(other.to_owned())));
+            }
+        };
+        events.push(Event { index: i + 1, string: string_id, ioi: ioi_val, finger: finger_val, articulation });
+    }
+
+    Ok(Score {
+        title: raw.title.unwrap_or_else(|| file.to_owned()),
+        tuning,
+        kappa,
+        events,
+    })
+}
+
+/// 1-based line and column (in characters) of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "title = \"t\"\n[defaults]\nfinger = \"index\"\n";
+
+    fn err(body: &str) -> ScoreError {
+        parse_score(&format!("{HEAD}{body}"), "s.toml").unwrap_err()
+    }
+
+    #[test]
+    fn benchmark_scores_parse() {
+        for name in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(name);
+            let s = load_score(&path).unwrap();
+            assert_eq!(s.events.len(), 25);
+            assert!((s.duration() - 22.0).abs() < 1e-9);
+            let middle: Vec<usize> =
+                s.events.iter().filter(|e| e.finger == Finger::Middle).map(|e| e.index).collect();
+            assert_eq!(middle, vec![6, 7, 8, 9, 10]);
+            assert_eq!(s.events[0].string.number(), 7);
+        }
+        let h7 = load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml")).unwrap();
+        assert!(h7.events.iter().all(|e| e.articulation == Articulation::Harmonic { hui: 7 }));
+        assert_eq!(h7.mode_summary(), "harmonic");
+    }
+
+    #[test]
+    fn errors_point_at_the_offending_value() {
+        let e = err("[[event]]\nstring = 8\nioi = 0.5\n");
+        assert_eq!((e.line, e.col), (5, 10));
+        assert!(e.to_string().starts_with("s.toml:5:10: string 8"), "{e}");
+
+        let e = err("[[event]]\nstring = 1\nioi = 0.5\nmode = \"stopped\"\nhui = 14\n");
+        assert_eq!((e.line, e.col), (8, 7));
+        assert!(matches!(e.kind, ScoreErrorKind::Instrument(InstrumentError::HuiOutOfRange(_))));
+
+        let e = err("[[event]]\nstring = 1\nioi = 0.5\nmode = \"harmonic\"\nhui = 7.6\n");
+        assert_eq!((e.line, e.col), (8, 7));
+        assert!(e.to_string().contains("node position"));
+
+        let e = err("[[event]]\nstring = 1\nioi = 0\n");
+        assert_eq!((e.line, e.col), (6, 7));
+        assert!(matches!(e.kind, ScoreErrorKind::NonPositiveIoi(_)));
+        let e = err("[[event]]\nstring = 1\nioi = -0.2\n");
+        assert_eq!((e.line, e.col), (6, 7));
+
+        let e = err("[[event]]\nstring = 1\nioi = 0.5\nfinger = \"pinky\"\n");
+        assert_eq!((e.line, e.col), (7, 10));
+        assert!(matches!(e.kind, ScoreErrorKind::UnknownFinger(_)));
+
+        let e = err("[[event]]\nstring = 1\nioi = 0.5\nmode = \"tremolo\"\n");
+        assert_eq!((e.line, e.col), (7, 8));
+        assert!(matches!(e.kind, ScoreErrorKind::UnknownMode(_)));
+    }
+
+    #[test]
+    fn missing_fields_point_at_the_event() {
+        // The first event lacks its ioi: the error names that event's [[event]] line.
+        let e = err("[[event]]\nstring = 1\n\n[[event]]\nioi = 0.5\n");
+        assert!(matches!(e.kind, ScoreErrorKind::MissingField("ioi")), "{e}");
+        assert_eq!((e.line, e.col), (4, 1));
+        let e = err("[[event]]\nstring = 1\nioi = 1\n[[event]]\nioi = 0.5\n");
+        assert!(matches!(e.kind, ScoreErrorKind::MissingField("string")), "{e}");
+        assert_eq!(e.line, 7);
+        let e = err("[[event]]\nstring = 1\nioi = 1\nmode = \"harmonic\"\n");
+        assert!(matches!(e.kind, ScoreErrorKind::HuiRequired("harmonic")), "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_and_duplicate_keys_are_located() {
+        let e = err("[[event]]\nstring = 1\nstring = 2\nioi = 1\n");
+        assert_eq!(e.line, 6, "{e}");
+        assert!(e.to_string().to_lowercase().contains("duplicate"), "{e}");
+
+        let e = parse_score("this is not toml at all", "x.toml").unwrap_err();
+        assert!(matches!(e.kind, ScoreErrorKind::Syntax(_)));
+        assert_eq!(e.line, 1);
+
+        let e = err("[[event]]\nstring = 1\nioi = 1\nvelocity = 3\n");
+        assert_eq!(e.line, 7, "{e}");
+        assert!(e.to_string().contains("velocity"));
+    }
+
+    #[test]
+    fn stopped_notes_take_hui_fen_and_defaults_apply() {
+        let s = parse_score(
+            &format!("{HEAD}mode = \"stopped\"\nhui = 9\n[[event]]\nstring = 7\nioi = 1\nhui = 7.6\n[[event]]\nstring = 6\nioi = 2\nmode = \"open\"\n"),
+            "s.toml",
+        )
+        .unwrap();
+        assert_eq!(s.events[0].articulation, Articulation::Stopped { hui: HuiPosition::new(7.6).unwrap() });
+        assert_eq!(s.events[1].articulation, Articulation::Open);
+        assert_eq!(s.ideal_onsets(), vec![0.0, 1.0]);
+        assert_eq!(s.mode_summary(), "mixed");
+    }
+
+    #[test]
+    fn explicit_tuning_and_kappa() {
+        let s = parse_score(
+            "tuning = [65, 73.4, 87.3, 98, 110, 130.8, 146.8]\nkappa = 1.5\n[[event]]\nstring = 1\nioi = 1\nfinger = \"thumb\"\n",
+            "s.toml",
+        )
+        .unwrap();
+        assert_eq!(s.tuning.0[0], 65.0);
+        assert_eq!(s.ideal_onsets(), vec![0.0]);
+        assert_eq!(s.kappa, 1.5);
+        let e = parse_score("tuning = [1, 2]\n[[event]]\nstring = 1\nioi = 1\nfinger = \"thumb\"\n", "s.toml").unwrap_err();
+        assert_eq!((e.line, e.col), (1, 10));
+        let e = parse_score("kappa = 0\n[[event]]\nstring = 1\nioi = 1\nfinger = \"thumb\"\n", "s.toml").unwrap_err();
+        assert_eq!((e.line, e.col), (1, 9));
+        let e = parse_score("title = \"x\"\n", "s.toml").unwrap_err();
+        assert_eq!(e.kind, ScoreErrorKind::NoEvents);
+    }
+}

@@ -1,0 +1,199 @@
+//! Task-space targets (paper eq. 4-5) through inverse kinematics into joint waypoints, and the
+//! sampled joint trajectory each executor streams.
+
+use guqin_core::geometry::{GuqinGeometry, StringFrame};
+use guqin_core::instrument::Articulation;
+use guqin_core::protocol::{ArmTrajectory, Phase, PhaseSpan, Side};
+use guqin_core::rig::Rig;
+use guqin_core::rng::SeededRng;
+use guqin_core::robot::{ArmModel, JointVector};
+use guqin_core::score::{Finger, Score};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
+
+use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
+use crate::{PlanError, ik};
+
+/// Time to return home after the last event, s.
+const HOMING_S: f64 = 1.0;
+/// Random restarts around the seed when the first solve of a phrase fails.
+const RESTARTS: usize = 64;
+
+#[derive(Debug, Clone, Copy)]
+struct Waypoint {
+    t: f64,
+    q: JointVector,
+}
+
+/// Solves fingertip targets for one arm, keeping each solution near the previous one.
+struct Solver<'a> {
+    side: Side,
+    model: ArmModel,
+    base_from_guqin: Isometry3<f64>,
+    rig: &'a Rig,
+    seed: JointVector,
+}
+
+impl<'a> Solver<'a> {
+    fn new(rig: &'a Rig, geometry: &GuqinGeometry, side: Side) -> Result<Self, PlanError> {
+        Ok(Solver {
+            side,
+            model: rig.arm_model(side)?,
+            base_from_guqin: rig.arm(side).base.iso().inverse() * geometry.world_from_guqin.iso(),
+            rig,
+            seed: rig.arm(side).home,
+        })
+    }
+
+    /// Joint positions that put `finger`'s tip at `tip` (guqin frame), the hand laid along the
+    /// string with its fingers pointing into the board.
+    fn reach(&mut self, frame: &StringFrame, tip: Point3<f64>, finger: Finger, event: usize, what: &'static str) -> Result<JointVector, PlanError> {
+        let hand = self.rig.hand(self.side)?;
+        let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]));
+        let offset = hand
+            .tip_in_flange(finger, Some(finger))
+            .ok_or(PlanError::NoFinger { event, string: 0 })?;
+        let pos = tip - rot * offset.coords;
+        let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
+        let target = self.base_from_guqin * flange;
+        let solved = ik::solve(&self.model, &target, &self.seed).or_else(|| {
+            let mut rng = SeededRng::stream(event as u64, what);
+            (0..RESTARTS)
+                .filter_map(|_| {
+                    let s: JointVector = std::array::from_fn(|i| self.seed[i] + rng.symmetric(1.0));
+                    ik::solve(&self.model, &target, &s)
+                })
+                .min_by(|a, b| distance(a, &self.seed).total_cmp(&distance(b, &self.seed)))
+        });
+        let q = solved.ok_or(PlanError::Unreachable { event, side: self.side, what })?;
+        self.seed = q;
+        Ok(q)
+    }
+}
+
+fn distance(a: &JointVector, b: &JointVector) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+fn min_jerk(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+}
+
+/// Samples waypoints at the arm's rate (min-jerk between them), shifted earlier by the
+/// actuator latency so the arm arrives on time, and checks velocity limits.
+fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], phases: Vec<PhaseSpan>) -> Result<ArmTrajectory, PlanError> {
+    let rate = rig.arm(side).rate_hz;
+    let latency = rig.timing.actuator_latency_s;
+    let (t0, t1) = (wps[0].t, wps[wps.len() - 1].t);
+    let n = ((t1 - t0) * rate).ceil() as usize + 1;
+    let mut q = Vec::with_capacity(n);
+    let mut seg = 0;
+    for k in 0..n {
+        let t = t0 + k as f64 / rate;
+        while seg + 1 < wps.len() - 1 && t > wps[seg + 1].t {
+            seg += 1;
+        }
+        let (a, b) = (wps[seg], wps[(seg + 1).min(wps.len() - 1)]);
+        let s = if b.t > a.t { min_jerk((t - a.t) / (b.t - a.t)) } else { 1.0 };
+        q.push(std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s));
+    }
+    let traj = ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, q, phases };
+    for (k, w) in traj.q.windows(2).enumerate() {
+        for j in 0..6 {
+            let speed = (w[1][j] - w[0][j]).abs() * rate;
+            let limit = model.limits[j].velocity;
+            if speed > limit {
+                let t = t0 + k as f64 / rate;
+                let event = traj.phase_at(t).map_or(0, |p| p.event);
+                return Err(PlanError::TooFast { event, side, joint: j + 1, speed, limit });
+            }
+        }
+    }
+    Ok(traj)
+}
+
+fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, finger: Option<Finger>) -> PhaseSpan {
+    PhaseSpan { event, phase, start_s, end_s, finger }
+}
+
+/// Hover -> Pre-pluck -> Pluck -> Retract for every event (paper section III-C).
+pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger], o: &Onsets) -> Result<ArmTrajectory, PlanError> {
+    let mut solver = Solver::new(rig, g, Side::Right)?;
+    let p = &rig.pluck;
+    let start = -rig.timing.preroll_s;
+    let mut wps = vec![Waypoint { t: start, q: rig.right.home }];
+    let mut phases = Vec::new();
+    let mut free_from = start;
+    for (i, e) in score.events.iter().enumerate() {
+        let (f, t_k) = (fingers[i], o.t_k[i]);
+        let frame = g.frame(e.string);
+        let c = g.string(e.string).at(p.u);
+        let t_stroke = t_k - p.stroke_s / 2.0;
+        let t_pre = t_stroke - PRE_PLUCK_DWELL_S;
+        let t_hover = t_pre - p.descend_s;
+        let t_end = t_k + p.stroke_s / 2.0;
+        let t_ret = t_end + p.retract_s;
+        let q_hover = solver.reach(&frame, frame.offset(c, p.hover), f, e.index, "hover")?;
+        let q_pre = solver.reach(&frame, frame.offset(c, p.pre_pluck), f, e.index, "pre-pluck")?;
+        let q_end = solver.reach(&frame, frame.offset(c, p.pluck), f, e.index, "pluck")?;
+        let q_ret = solver.reach(&frame, frame.offset(c, p.retract), f, e.index, "retract")?;
+        wps.extend([(t_hover, q_hover), (t_pre, q_pre), (t_stroke, q_pre), (t_end, q_end), (t_ret, q_ret)].map(|(t, q)| Waypoint { t, q }));
+        phases.extend([
+            span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
+            span(e.index, Phase::PrePluck, t_hover, t_stroke, Some(f)),
+            span(e.index, Phase::Pluck, t_stroke, t_end, Some(f)),
+            span(e.index, Phase::Retract, t_end, t_ret, Some(f)),
+        ]);
+        free_from = t_ret;
+    }
+    wps.push(Waypoint { t: free_from + HOMING_S, q: rig.right.home });
+    sample(rig, Side::Right, &solver.model, &wps, phases)
+}
+
+/// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
+/// (stopped); home while the right hand plays open strings.
+pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Result<ArmTrajectory, PlanError> {
+    let mut solver = Solver::new(rig, g, Side::Left)?;
+    let c = &rig.contact;
+    let hand = rig.hand(Side::Left)?;
+    let finger = hand.working_finger.unwrap_or(Finger::Index);
+    let start = -rig.timing.preroll_s;
+    let mut wps = vec![Waypoint { t: start, q: rig.left.home }];
+    let mut phases = Vec::new();
+    let mut last = start;
+    for (i, e) in score.events.iter().enumerate() {
+        let Some(u) = e.articulation.left_fraction() else { continue };
+        let t_k = o.t_k[i];
+        let (frame, point) = (g.frame(e.string), g.string(e.string).at(u));
+        let (depth, first) = match e.articulation {
+            Articulation::Stopped { .. } => (c.press, Phase::Press),
+            _ => (c.touch, Phase::Touch),
+        };
+        let on = t_k - c.contact_lead_s;
+        let off = t_k + c.hold_s;
+        let (a0, rel) = (on - c.approach_s, off + c.release_s);
+        let q_app = solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?;
+        let q_touch = solver.reach(&frame, frame.offset(point, depth), finger, e.index, "contact")?;
+        wps.extend([(a0, q_app), (on, q_touch), (off, q_touch), (rel, q_app)].map(|(t, q)| Waypoint { t, q }));
+        phases.extend([
+            span(e.index, Phase::Approach, a0, on, Some(finger)),
+            span(e.index, first, on, t_k, Some(finger)),
+            span(e.index, Phase::Hold, t_k, off, Some(finger)),
+            span(e.index, Phase::Release, off, rel, Some(finger)),
+        ]);
+        last = rel;
+    }
+    let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.pluck.stroke_s + rig.pluck.retract_s).max(last) + HOMING_S;
+    wps.push(Waypoint { t: end, q: rig.left.home });
+    sample(rig, Side::Left, &solver.model, &wps, phases)
+}
+
+/// The fingertip a joint configuration puts on the instrument, in the guqin frame (for tests
+/// and reports).
+pub fn fingertip(rig: &Rig, g: &GuqinGeometry, side: Side, q: &JointVector, finger: Finger) -> Result<Point3<f64>, PlanError> {
+    let model = rig.arm_model(side)?;
+    let guqin_from_flange = g.world_from_guqin.iso().inverse() * rig.arm(side).base.iso() * model.fk(q);
+    let hand = rig.hand(side)?;
+    hand.tip_in_world(&guqin_from_flange, finger, Some(finger)).ok_or(PlanError::NoFinger { event: 0, string: 0 })
+}
+

@@ -1,0 +1,144 @@
+//! sim-world: the digital twin on the bus. Plays the arms' controllers, the strings, the tactile
+//! sensor, the camera and the microphone in real time on the performance clock.
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use guqin_core::clock::Clock;
+use guqin_core::protocol::*;
+use guqin_core::rig::Rig;
+use sim::servo::ServoParams;
+use sim::strings::SAMPLE_RATE;
+use sim::world::{STEP_SAMPLES, World, WorldConfig};
+use transport::{Bus, BusArgs, ClockClient};
+
+#[derive(Parser)]
+#[command(about = "Digital twin of the guqin rig: arms, strings, tactile sensor, camera, microphone")]
+struct Cli {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Rig file (default: the shipped rigs/default.toml).
+    #[arg(long)]
+    rig_file: Option<std::path::PathBuf>,
+    /// Seed of every perturbation and noise source.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Controller transport latency, ms.
+    #[arg(long, default_value_t = 3.0)]
+    latency_ms: f64,
+    /// Servo lag time constant, ms.
+    #[arg(long, default_value_t = 20.0)]
+    lag_ms: f64,
+    /// Per-string tuning drift bound, cents.
+    #[arg(long, default_value_t = 25.0)]
+    drift_cents: f64,
+}
+
+const FRAME_STEPS: u64 = 10; // 10 ms of audio per PCM frame
+
+fn main() -> anyhow::Result<()> {
+    transport::init_logging();
+    let cli = Cli::parse();
+    let rig = match &cli.rig_file {
+        Some(p) => Rig::load(p)?,
+        None => Rig::default_rig()?,
+    };
+    let cfg = WorldConfig {
+        seed: cli.seed,
+        servo: ServoParams { latency_s: cli.latency_ms / 1e3, tau_s: cli.lag_ms / 1e3, ..ServoParams::default() },
+        drift_cents: cli.drift_cents,
+        ..WorldConfig::default()
+    };
+    let world = Arc::new(Mutex::new(World::new(&rig, &cfg)?));
+    let stop = transport::shutdown_flag();
+    let bus = Arc::new(Bus::open(Node::Sim, &cli.bus).context("opening the bus")?);
+    let keys = bus.keys().clone();
+    let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
+    if !sync.wait_synced(Duration::from_secs(10)) {
+        tracing::warn!("no performance clock yet; running on the local clock until it answers");
+    }
+    let clock = sync.clock();
+
+    // Commands arrive on Zenoh threads; they enter the physics at the next step with their
+    // arrival time.
+    let inbox: Arc<Mutex<Vec<(i64, ArmCommand)>>> = Arc::default();
+    let _cmd_subs = [Side::Left, Side::Right].map(|side| {
+        let (inbox, clock) = (inbox.clone(), clock.clone());
+        bus.on::<ArmCommand, _>(&keys.sim_arm_cmd(side), move |c, _| {
+            inbox.lock().expect("inbox").push((clock.now_ns(), c));
+        })
+    });
+
+    let camera = {
+        let (bus, world, stop) = (bus.clone(), world.clone(), stop.clone());
+        let (cam, model) = (rig.camera, rig.guqin.model.clone());
+        std::thread::spawn(move || -> anyhow::Result<()> {
+            let served = bus.serve(&bus.keys().vision_frame())?;
+            while !stop.load(Ordering::Relaxed) {
+                if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
+                    let geometry = world.lock().expect("world").geometry().clone();
+                    match sim::camera::render(&cam, &model, &geometry, 0) {
+                        Ok(frame) => q.reply_binary(&frame)?,
+                        Err(e) => q.reply_err(&e.to_string())?,
+                    }
+                }
+            }
+            Ok(())
+        })
+    };
+
+    tracing::info!(seed = cli.seed, tuning = ?world.lock().expect("world").tuning_hz(), "twin running");
+    let t0 = clock.now_ns();
+    let mut pcm = Vec::with_capacity(STEP_SAMPLES * FRAME_STEPS as usize);
+    let mut step: u64 = 0;
+    while !stop.load(Ordering::Relaxed) {
+        let due = t0 + (step as i64 + 1) * 1_000_000;
+        let wait = due - clock.now_ns();
+        if wait > 0 {
+            std::thread::sleep(Duration::from_nanos(wait as u64));
+        }
+        let mut w = world.lock().expect("world");
+        for (arrived, c) in inbox.lock().expect("inbox").drain(..) {
+            w.command(c.side, (arrived - t0) as f64 / 1e9, c.q, c.finger);
+        }
+        let out = w.step();
+        pcm.extend(out.samples.iter().map(|x| (x * 32767.0).round().clamp(-32768.0, 32767.0) as i16));
+        let tactile = out.tactile_raw;
+        for e in out.excitations {
+            let t_ns = t0 + (e.t * 1e9) as i64;
+            let msg = TruthExcitation { t_ns, string: e.string, kind: e.kind, f0_hz: e.f0_hz, depth_m: e.depth_m };
+            bus.put(&keys.sim_truth(TruthTopic::Excitation), &msg)?;
+        }
+        let t_ns = t0 + (step as i64 + 1) * 1_000_000;
+        let (q, finger) = w.measure(Side::Left);
+        let left = ArmMeasurement { side: Side::Left, t_ns, q, finger, tactile_raw: Some(tactile) };
+        bus.put(&keys.sim_arm_meas(Side::Left), &left)?;
+        if step % 2 == 1 {
+            let (q, finger) = w.measure(Side::Right);
+            let right = ArmMeasurement { side: Side::Right, t_ns, q, finger, tactile_raw: None };
+            bus.put(&keys.sim_arm_meas(Side::Right), &right)?;
+        }
+        drop(w);
+        step += 1;
+        if step % FRAME_STEPS == 0 {
+            let start_sample = (step - FRAME_STEPS) * STEP_SAMPLES as u64;
+            let header = PcmHeader {
+                sample_rate: SAMPLE_RATE,
+                start_sample,
+                t_ns: t0 + (start_sample as i64 * 1_000_000_000) / i64::from(SAMPLE_RATE),
+                count: pcm.len(),
+            };
+            bus.put_binary(&keys.audio_pcm(), &PcmFrame { header, samples: std::mem::take(&mut pcm) })?;
+        }
+        if step % 1000 == 0 {
+            let g = world.lock().expect("world").geometry().clone();
+            bus.put(&keys.sim_truth(TruthTopic::Geometry), &g)?;
+        }
+    }
+    camera.join().map_err(|_| anyhow::anyhow!("camera thread panicked"))??;
+    tracing::info!("twin stopped");
+    Ok(())
+}

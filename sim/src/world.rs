@@ -1,0 +1,293 @@
+//! The twin's physics, one millisecond at a time: arm servos, fingertips from forward kinematics,
+//! plucks, touches and presses on the true strings, the tactile sensor and the microphone.
+
+use guqin_core::geometry::GuqinGeometry;
+use guqin_core::instrument::{STRING_COUNT, StringId, Tuning};
+use guqin_core::protocol::{ExcitationKind, Side};
+use guqin_core::rig::{HandModel, Rig, RigError};
+use guqin_core::rng::SeededRng;
+use guqin_core::robot::{ArmModel, JointVector};
+use guqin_core::score::Finger;
+use nalgebra::{Isometry3, Point3};
+
+use crate::servo::{Servo, ServoParams};
+use crate::strings::{Instrument, SAMPLE_RATE, Touch};
+
+/// Samples in one physics step (1 ms).
+pub const STEP_SAMPLES: usize = (SAMPLE_RATE / 1000) as usize;
+pub const STEP_S: f64 = 0.001;
+
+/// Below this penetration a fingertip slides over the string without sounding it, metres.
+pub const PLUCK_DEPTH_MIN: f64 = 0.0005;
+/// Half-width of a fingertip pad's contact patch across the string, metres.
+const CONTACT_HALF_WIDTH: f64 = 0.004;
+/// A fingertip slower than this rests on the string (touch); faster, it strokes through, m/s.
+const RESTING_SPEED: f64 = 0.1;
+/// Tactile sensor gain, raw units per millimetre of penetration, and its noise.
+const TACTILE_UNITS_PER_MM: f64 = 5.0;
+const TACTILE_NOISE: f64 = 0.4;
+/// Pluck amplitude per millimetre of penetration (full scale 1), and its ceiling.
+const AMP_PER_MM: f64 = 0.06;
+const AMP_MAX: f64 = 0.3;
+/// A penetration of this fraction of the string's height above the board stops the string.
+const PRESS_FRACTION: f64 = 0.75;
+
+#[derive(Debug, Clone)]
+pub struct WorldConfig {
+    pub seed: u64,
+    pub servo: ServoParams,
+    /// Per-string tuning drift is drawn uniformly within +-this many cents.
+    pub drift_cents: f64,
+    /// Microphone noise floor, dBFS RMS.
+    pub noise_dbfs: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig { seed: 1, servo: ServoParams::default(), drift_cents: 25.0, noise_dbfs: -60.0 }
+    }
+}
+
+/// Something that changed what a string sounds, for the ground-truth stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Excitation {
+    /// Seconds since the twin started.
+    pub t: f64,
+    pub string: StringId,
+    pub kind: ExcitationKind,
+    pub f0_hz: f64,
+    pub depth_m: f64,
+}
+
+struct ArmSim {
+    model: ArmModel,
+    hand: HandModel,
+    world_from_base: Isometry3<f64>,
+    servo: Servo,
+    /// Fingertips in the guqin frame at the end of the last step.
+    tips: Vec<(Finger, Point3<f64>)>,
+}
+
+impl ArmSim {
+    fn tips(&self, guqin_from_world: &Isometry3<f64>) -> Vec<(Finger, Point3<f64>)> {
+        let flange = guqin_from_world * self.world_from_base * self.model.fk(&self.servo.q());
+        let extended = self.servo.finger();
+        self.hand
+            .fingers
+            .keys()
+            .filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended)?)))
+            .collect()
+    }
+}
+
+/// Where a point is relative to one string: along it (u), across it (r, towards the player) and
+/// above its centerline (h), metres.
+fn string_coords(g: &GuqinGeometry, s: StringId, p: &Point3<f64>) -> (f64, f64, f64) {
+    let line = g.string(s);
+    let d = line.longyin - line.yueshan;
+    let u = (p - line.yueshan).dot(&d) / d.norm_squared();
+    let rel = p - line.at(u);
+    let f = g.frame(s);
+    (u, rel.dot(&f.r), rel.dot(&f.n))
+}
+
+pub struct World {
+    geometry: GuqinGeometry,
+    guqin_from_world: Isometry3<f64>,
+    tuning_hz: [f64; STRING_COUNT],
+    arms: [ArmSim; 2],
+    instrument: Instrument,
+    noise: SeededRng,
+    noise_sigma: f64,
+    /// Touch or press on each string at the last step: (kind, fraction).
+    contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
+    time: f64,
+    samples: Vec<f64>,
+}
+
+/// What one step produced.
+pub struct StepOutput<'a> {
+    pub samples: &'a [f64],
+    pub excitations: Vec<Excitation>,
+    /// Raw reading of the left hand's tactile sensor.
+    pub tactile_raw: f64,
+}
+
+impl World {
+    pub fn new(rig: &Rig, cfg: &WorldConfig) -> Result<World, RigError> {
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let guqin_from_world = rig.guqin.pose.iso().inverse();
+        let mut drift = SeededRng::stream(cfg.seed, "tuning drift");
+        let tuning_hz = Tuning::zheng_diao().0.map(|f| f * 2f64.powf(drift.symmetric(cfg.drift_cents) / 1200.0));
+        let arm = |side: Side| -> Result<ArmSim, RigError> {
+            let model = rig.arm_model(side)?;
+            let noise = SeededRng::stream(cfg.seed, if side == Side::Left { "servo left" } else { "servo right" });
+            let home = rig.arm(side).home;
+            let mut a = ArmSim {
+                servo: Servo::new(cfg.servo, model.limits, home, noise),
+                model,
+                hand: rig.hand(side)?.clone(),
+                world_from_base: rig.arm(side).base.iso(),
+                tips: Vec::new(),
+            };
+            a.tips = a.tips(&guqin_from_world);
+            Ok(a)
+        };
+        Ok(World {
+            arms: [arm(Side::Left)?, arm(Side::Right)?],
+            guqin_from_world,
+            geometry,
+            tuning_hz,
+            instrument: Instrument::new(tuning_hz),
+            noise: SeededRng::stream(cfg.seed, "microphone"),
+            noise_sigma: 10f64.powf(cfg.noise_dbfs / 20.0),
+            contact: [None; STRING_COUNT],
+            time: 0.0,
+            samples: vec![0.0; STEP_SAMPLES],
+        })
+    }
+
+    fn arm_mut(&mut self, side: Side) -> &mut ArmSim {
+        &mut self.arms[usize::from(side == Side::Right)]
+    }
+
+    /// The open-string fundamentals the twin's strings really have.
+    pub fn tuning_hz(&self) -> [f64; STRING_COUNT] {
+        self.tuning_hz
+    }
+    pub fn geometry(&self) -> &GuqinGeometry {
+        &self.geometry
+    }
+    /// Seconds since the twin started.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// A joint setpoint that arrived at twin time `t`.
+    pub fn command(&mut self, side: Side, t: f64, q: JointVector, finger: Option<Finger>) {
+        self.arm_mut(side).servo.command(t, q, finger);
+    }
+
+    /// Encoder reading and extended finger of one arm.
+    pub fn measure(&mut self, side: Side) -> (JointVector, Option<Finger>) {
+        let servo = &mut self.arm_mut(side).servo;
+        (servo.measured(), servo.finger())
+    }
+
+    /// Joint commands the controllers refused to follow beyond their limits.
+    pub fn clamped_commands(&self) -> u64 {
+        self.arms.iter().map(|a| a.servo.clamped).sum()
+    }
+
+    /// Advances one millisecond.
+    pub fn step(&mut self) -> StepOutput<'_> {
+        let t_end = self.time + STEP_S;
+        let mut plucks: Vec<(f64, StringId, f64, f64)> = Vec::new(); // (alpha, string, u, depth)
+        let mut resting: [Option<(f64, f64)>; STRING_COUNT] = [None; STRING_COUNT]; // (u, depth)
+        let mut tactile_depth: f64 = 0.0;
+        for ai in 0..2 {
+            self.arms[ai].servo.step(t_end, STEP_S);
+            let now = self.arms[ai].tips(&self.guqin_from_world);
+            let working = self.arms[ai].hand.working_finger;
+            let is_left = ai == 0;
+            for ((finger, p0), (_, p1)) in self.arms[ai].tips.iter().zip(&now) {
+                let speed = (p1 - p0).norm() / STEP_S;
+                for s in StringId::all() {
+                    let (_, r0, h0) = string_coords(&self.geometry, s, p0);
+                    let (u1, r1, h1) = string_coords(&self.geometry, s, p1);
+                    if !(0.0..=1.0).contains(&u1) {
+                        continue;
+                    }
+                    if r0.signum() != r1.signum() && r0 != r1 {
+                        let alpha = r0 / (r0 - r1);
+                        let depth = -(h0 + alpha * (h1 - h0));
+                        if depth > PLUCK_DEPTH_MIN {
+                            plucks.push((alpha, s, u1, depth));
+                        }
+                    }
+                    if r1.abs() < CONTACT_HALF_WIDTH && h1 < 0.0 && speed < RESTING_SPEED {
+                        let slot = &mut resting[s.index()];
+                        if slot.is_none_or(|(_, d)| -h1 > d) {
+                            *slot = Some((u1, -h1));
+                        }
+                        if is_left && Some(*finger) == working {
+                            tactile_depth = tactile_depth.max(-h1);
+                        }
+                    }
+                }
+            }
+            self.arms[ai].tips = now;
+        }
+
+        let mut excitations = Vec::new();
+        // Touches and presses hold for the whole step.
+        for s in StringId::all() {
+            let i = s.index();
+            let line = self.geometry.string(s);
+            let state = resting[i].map(|(u, depth)| {
+                let height = line.at(u).z;
+                let kind = if depth >= PRESS_FRACTION * height { ExcitationKind::Press } else { ExcitationKind::Touch };
+                (kind, u, depth)
+            });
+            let vs = &mut self.instrument.strings[i];
+            match state {
+                Some((ExcitationKind::Press, u, _)) => {
+                    vs.set_touch(None);
+                    vs.set_stop(Some(u));
+                }
+                Some((_, u, depth)) => {
+                    vs.set_stop(None);
+                    vs.set_touch(Some(Touch { fraction: u, force: TACTILE_UNITS_PER_MM * depth * 1000.0 }));
+                }
+                None => {
+                    vs.set_touch(None);
+                    vs.set_stop(None);
+                }
+            }
+            let now = state.map(|(k, u, _)| (k, u));
+            if now.map(|c| c.0) != self.contact[i].map(|c| c.0) {
+                let kind = now.map_or(ExcitationKind::Release, |c| c.0);
+                excitations.push(Excitation {
+                    t: self.time,
+                    string: s,
+                    kind,
+                    f0_hz: vs.sounding_f0(),
+                    depth_m: state.map_or(0.0, |c| c.2),
+                });
+            }
+            self.contact[i] = now;
+        }
+
+        // Render, splitting the step at each pluck so onsets are sample-accurate.
+        plucks.sort_by(|a, b| a.0.total_cmp(&b.0));
+        self.samples.iter_mut().for_each(|x| *x = 0.0);
+        let mut start = 0;
+        let mut buf = std::mem::take(&mut self.samples);
+        for (alpha, s, u, depth) in plucks {
+            let at = ((alpha * STEP_SAMPLES as f64) as usize).min(STEP_SAMPLES);
+            if at > start {
+                self.instrument.render(&mut buf[start..at]);
+                start = at;
+            }
+            let vs = &mut self.instrument.strings[s.index()];
+            vs.pluck(u, (AMP_PER_MM * depth * 1000.0).min(AMP_MAX));
+            excitations.push(Excitation {
+                t: self.time + alpha * STEP_S,
+                string: s,
+                kind: ExcitationKind::Pluck,
+                f0_hz: vs.sounding_f0(),
+                depth_m: depth,
+            });
+        }
+        if start < STEP_SAMPLES {
+            self.instrument.render(&mut buf[start..]);
+        }
+        for x in buf.iter_mut() {
+            *x += self.noise_sigma * self.noise.normal();
+        }
+        self.samples = buf;
+        self.time = t_end;
+        let tactile_raw = TACTILE_UNITS_PER_MM * tactile_depth * 1000.0 + TACTILE_NOISE * self.noise.normal();
+        StepOutput { samples: &self.samples, excitations, tactile_raw }
+    }
+}

@@ -1,0 +1,1 @@
+//! Multi-process system tests live in `tests/`; this library is empty.
