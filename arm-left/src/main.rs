@@ -1,1 +1,151 @@
-fn main() {}
+//! arm-left: the left-hand executor (UR5 + Linker L20). Approach -> Touch -> Hold -> Release for
+//! harmonics, Press -> Hold -> Release for stopped notes; publishes its tactile stream and
+//! answers the right arm's gate once contact is validated.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use executor::{Executor, Role, SimBackend};
+use guqin_core::clock::{Clock, PerformanceClock};
+use guqin_core::protocol::*;
+use guqin_core::rig::{GatingConfig, Rig};
+use guqin_core::robot::JointVector;
+use transport::{Bus, BusArgs, ClockClient, Incoming};
+
+#[derive(Parser)]
+#[command(about = "Left-arm executor: touches and presses, answers the tactile gate")]
+struct Cli {
+    #[command(flatten)]
+    bus: BusArgs,
+    #[arg(long)]
+    rig_file: Option<std::path::PathBuf>,
+}
+
+/// Force is judged on the mean of the last few samples.
+const FORCE_WINDOW_NS: i64 = 5_000_000;
+
+/// What the tactile stream says about contact now.
+#[derive(Default)]
+struct Tactile {
+    /// Onset of the current contact, ns on the performance clock.
+    since: Option<i64>,
+    recent: VecDeque<(i64, f64)>,
+}
+
+impl Tactile {
+    fn update(&mut self, t_ns: i64, raw: f64, threshold: f64) -> Option<bool> {
+        self.recent.push_back((t_ns, raw));
+        while self.recent.front().is_some_and(|(t, _)| *t < t_ns - FORCE_WINDOW_NS) {
+            self.recent.pop_front();
+        }
+        let contact = raw > threshold;
+        match (contact, self.since) {
+            (true, None) => {
+                self.since = Some(t_ns);
+                Some(true)
+            }
+            (false, Some(_)) => {
+                self.since = None;
+                Some(false)
+            }
+            _ => None,
+        }
+    }
+    fn force(&self) -> f64 {
+        self.recent.iter().map(|(_, r)| r).sum::<f64>() / self.recent.len().max(1) as f64
+    }
+    /// Validated contact (paper section III-D): onset before t_K, force within bounds.
+    fn validated(&self, t_k_ns: i64, g: &GatingConfig) -> Option<(i64, f64)> {
+        let since = self.since.filter(|s| *s < t_k_ns)?;
+        let f = self.force();
+        (f >= g.force_min && f <= g.force_max).then_some((since, f))
+    }
+}
+
+fn answer(q: Incoming, tactile: Arc<Mutex<Tactile>>, gating: GatingConfig, clock: PerformanceClock) {
+    let req = match q.request::<GateRequest>() {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = q.reply_err(&format!("undecodable gate request: {e}"));
+            return;
+        }
+    };
+    loop {
+        if let Some((contact_ns, force)) = tactile.lock().expect("tactile").validated(req.t_k_ns, &gating) {
+            let _ = q.reply(&GateReply { event: req.event, contact_ns, force });
+            return;
+        }
+        if clock.now_ns() >= req.t_k_ns {
+            let _ = q.reply_err("no validated contact before the pluck onset");
+            return;
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+struct Toucher;
+
+impl Role for Toucher {
+    fn start(&mut self, _: &Schedule, _: i64) {}
+    fn command(&mut self, _: f64, planned: JointVector, _: &ArmTrajectory) -> JointVector {
+        planned
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    transport::init_logging();
+    let cli = Cli::parse();
+    let rig = match &cli.rig_file {
+        Some(p) => Rig::load(p)?,
+        None => Rig::default_rig()?,
+    };
+    let stop = transport::shutdown_flag();
+    let bus = Arc::new(Bus::open(Node::ArmLeft, &cli.bus).context("opening the bus")?);
+    let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
+    let clock = sync.clock();
+    let tactile: Arc<Mutex<Tactile>> = Arc::default();
+    let gating = rig.gating;
+
+    let mut backend = {
+        let (bus, tactile, clock) = (bus.clone(), tactile.clone(), clock.clone());
+        SimBackend::new(bus.clone(), Side::Left, move |m| {
+            let Some(raw) = m.tactile_raw else { return };
+            let t_ns = clock.now_ns();
+            let change = tactile.lock().expect("tactile").update(t_ns, raw, gating.contact_threshold);
+            let sample = TactileSample { t_ns, raw, contact: raw > gating.contact_threshold };
+            let _ = bus.put(&bus.keys().tactile(), &sample);
+            if let Some(on) = change {
+                let kind = if on { ArmEventKind::Contact { force: raw } } else { ArmEventKind::ContactEnd };
+                let _ = bus.put(&bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns, event: None, kind });
+            }
+        })?
+    };
+
+    let gate = {
+        let (bus, tactile, clock, stop) = (bus.clone(), tactile.clone(), clock.clone(), stop.clone());
+        std::thread::spawn(move || -> anyhow::Result<()> {
+            let served = bus.serve(&bus.keys().gate_harmonic_all())?;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
+                    let (tactile, clock) = (tactile.clone(), clock.clone());
+                    std::thread::spawn(move || answer(q, tactile, gating, clock));
+                }
+            }
+            Ok(())
+        })
+    };
+
+    let mut exec = Executor {
+        side: Side::Left,
+        bus: bus.clone(),
+        clock,
+        model: rig.arm_model(Side::Left)?,
+        backend: &mut backend,
+        stop,
+    };
+    exec.run(&mut Toucher)?;
+    gate.join().map_err(|_| anyhow::anyhow!("gate thread panicked"))?
+}

@@ -1,1 +1,7 @@
-//! placeholder
+//! The system's ear: acoustic event detection (onset, string, f0, loudness, SNR) and the
+//! paper's evaluation, used alike by the streaming audio node and by `guqin eval`.
+
+pub mod analysis;
+pub mod eval;
+pub mod spectrum;
+pub mod wav;

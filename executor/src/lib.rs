@@ -1,1 +1,162 @@
-//! placeholder
+//! What both arm executors share: schedule intake and acknowledgement, streaming the joint
+//! trajectory to a hardware backend on the performance clock, phase events, the tick watchdog
+//! and the joint-limit guard. Each arm crate adds only its role (`Role`) and its `main`.
+
+pub mod backend;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::time::Duration;
+
+use guqin_core::clock::{Clock, PerformanceClock};
+use guqin_core::protocol::*;
+use guqin_core::robot::{ArmModel, JointVector};
+use transport::Bus;
+
+pub use backend::{Backend, SimBackend};
+
+/// Ticks missing for this long stop the arm.
+pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
+
+/// What one arm adds to the shared loop.
+pub trait Role {
+    /// Called once a performance starts, with its schedule and epoch.
+    fn start(&mut self, schedule: &Schedule, epoch_ns: i64);
+    /// May replace the trajectory's command at command time `t` (s after T0), e.g. to skip a
+    /// gated pluck.
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory) -> JointVector;
+}
+
+/// The phase, event and command an executor is at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Progress {
+    phase: Phase,
+    event: Option<usize>,
+}
+
+pub struct Executor<'a> {
+    pub side: Side,
+    pub bus: Arc<Bus>,
+    pub clock: PerformanceClock,
+    pub model: ArmModel,
+    pub backend: &'a mut dyn Backend,
+    pub stop: Arc<AtomicBool>,
+}
+
+impl Executor<'_> {
+    fn node(&self) -> Node {
+        Node::arm(self.side)
+    }
+
+    fn event(&self, event: Option<usize>, kind: ArmEventKind) {
+        let msg = ArmEvent { side: self.side, t_ns: self.clock.now_ns(), event, kind };
+        if let Err(e) = self.bus.put(&self.bus.keys().arm_event(self.side), &msg) {
+            tracing::warn!(error = %e, "arm event not sent");
+        }
+    }
+
+    /// Serves performances until stopped: take each schedule, acknowledge it, play it on start.
+    pub fn run(&mut self, role: &mut dyn Role) -> anyhow::Result<()> {
+        let keys = self.bus.keys().clone();
+        let schedules = self.bus.subscribe::<Schedule>(&keys.schedule())?;
+        let starts = self.bus.subscribe::<PerformStart>(&keys.perform_start())?;
+        let aborts = self.bus.subscribe::<PerformAbort>(&keys.perform_abort())?;
+        let last_tick = Arc::new(AtomicI64::new(0));
+        let _ticks = {
+            let (last_tick, clock) = (last_tick.clone(), self.clock.clone());
+            self.bus.on::<ClockTick, _>(&keys.clock_tick(), move |_, _| last_tick.store(clock.now_ns(), Ordering::Relaxed))?
+        };
+        // A late joiner asks for the current schedule.
+        let mut schedule: Option<Schedule> =
+            self.bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)).ok();
+        if let Some(s) = &schedule {
+            self.ack(s)?;
+        }
+        while !self.stop.load(Ordering::Relaxed) {
+            for s in schedules.drain() {
+                self.ack(&s)?;
+                schedule = Some(s);
+            }
+            if let Some(start) = starts.recv_timeout(Duration::from_millis(20)) {
+                match &schedule {
+                    Some(s) if s.id == start.schedule_id => {
+                        let s = s.clone();
+                        aborts.drain();
+                        self.perform(&s, &start, role, &aborts, &last_tick)?;
+                    }
+                    _ => tracing::warn!(schedule = start.schedule_id, "start for a schedule this arm does not hold"),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn ack(&self, s: &Schedule) -> anyhow::Result<()> {
+        let ack = ScheduleAck { node: self.node(), schedule_id: s.id };
+        self.bus.put(&self.bus.keys().ack(self.node()), &ack)?;
+        Ok(())
+    }
+
+    fn perform(
+        &mut self,
+        schedule: &Schedule,
+        start: &PerformStart,
+        role: &mut dyn Role,
+        aborts: &transport::Inbox<PerformAbort>,
+        last_tick: &AtomicI64,
+    ) -> anyhow::Result<()> {
+        let traj = schedule.trajectory(self.side);
+        let epoch = start.epoch_ns;
+        role.start(schedule, epoch);
+        let period_ns = (1e9 / traj.rate_hz) as i64;
+        let state_key = self.bus.keys().arm_state(self.side);
+        let mut progress = Progress { phase: Phase::Idle, event: None };
+        let first_ns = epoch + (traj.start_s * 1e9) as i64;
+        let end_ns = epoch + (traj.end_s() * 1e9) as i64;
+        let mut next = first_ns.max(self.clock.now_ns());
+        last_tick.store(self.clock.now_ns(), Ordering::Relaxed);
+        let mut k: u64 = 0;
+        tracing::info!(run = %start.run_id, "performing");
+        while next <= end_ns {
+            if self.stop.load(Ordering::Relaxed) {
+                self.event(progress.event, ArmEventKind::SafetyStop { reason: "executor stopped".into() });
+                return Ok(());
+            }
+            if let Some(a) = aborts.drain().into_iter().next() {
+                self.event(progress.event, ArmEventKind::SafetyStop { reason: format!("abort: {}", a.reason) });
+                return Ok(());
+            }
+            let wait = next - self.clock.now_ns();
+            if wait > 0 {
+                std::thread::sleep(Duration::from_nanos(wait as u64));
+            }
+            if self.clock.now_ns() - last_tick.load(Ordering::Relaxed) > TICK_TIMEOUT_NS {
+                self.event(progress.event, ArmEventKind::SafetyStop { reason: "clock ticks stopped".into() });
+                return Ok(());
+            }
+            let t = (next - epoch) as f64 / 1e9;
+            let planned = traj.sample(t).expect("a trajectory has samples");
+            let q = role.command(t, planned, traj);
+            let span = traj.phase_at(t + traj.latency_s);
+            let now = Progress { phase: span.map_or(Phase::Idle, |s| s.phase), event: span.map(|s| s.event) };
+            if now != progress {
+                self.event(now.event, ArmEventKind::Phase { phase: now.phase });
+                progress = now;
+            }
+            if self.model.within_limits(&q) {
+                self.backend.send(next, &q, span.and_then(|s| s.finger))?;
+            } else {
+                self.event(progress.event, ArmEventKind::SafetyStop { reason: "command outside joint limits withheld".into() });
+            }
+            if k % 2 == 0 {
+                let q_meas = self.backend.measured().unwrap_or(q);
+                let state = ArmState { side: self.side, t_ns: next, q_cmd: q, q_meas, phase: progress.phase, event: progress.event };
+                self.bus.put(&state_key, &state)?;
+            }
+            k += 1;
+            next += period_ns;
+        }
+        self.event(progress.event, ArmEventKind::Finished);
+        Ok(())
+    }
+}

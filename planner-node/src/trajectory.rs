@@ -97,14 +97,13 @@ fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], phases: Vec
         let s = if b.t > a.t { min_jerk((t - a.t) / (b.t - a.t)) } else { 1.0 };
         q.push(std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s));
     }
-    let traj = ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, q, phases };
+    let traj = ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases };
     for (k, w) in traj.q.windows(2).enumerate() {
         for j in 0..6 {
             let speed = (w[1][j] - w[0][j]).abs() * rate;
             let limit = model.limits[j].velocity;
             if speed > limit {
-                let t = t0 + k as f64 / rate;
-                let event = traj.phase_at(t).map_or(0, |p| p.event);
+                let event = traj.phase_at(t0 + k as f64 / rate).map_or(0, |p| p.event);
                 return Err(PlanError::TooFast { event, side, joint: j + 1, speed, limit });
             }
         }

@@ -8,6 +8,9 @@ mod clock_client;
 pub use bus::{AliveEvent, AliveWatch, Bus, BusArgs, BusError, Inbox, Incoming, Served};
 pub use clock_client::ClockClient;
 
+/// A callback subscription; dropping it undeclares it.
+pub type Subscription = zenoh::pubsub::Subscriber<()>;
+
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 

@@ -108,12 +108,17 @@ pub struct PhaseSpan {
 }
 
 /// A joint trajectory sampled at the arm's servo rate, with the phases laid over it.
+///
+/// Samples are commands: sample k is sent at `start_s + k / rate_hz` and the arm reaches it
+/// about `latency_s` later. Phases are in arm time (when the arm is there).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmTrajectory {
     pub side: Side,
     pub rate_hz: f64,
-    /// Time of sample 0, seconds after T0 (negative during the pre-roll).
+    /// Command time of sample 0, seconds after T0 (negative during the pre-roll).
     pub start_s: f64,
+    /// How far commands lead the arm (actuator latency the plan compensates), s.
+    pub latency_s: f64,
     pub q: Vec<JointVector>,
     pub phases: Vec<PhaseSpan>,
 }
@@ -133,7 +138,12 @@ impl ArmTrajectory {
         Some(std::array::from_fn(|k| self.q[i][k] * (1.0 - w) + self.q[j][k] * w))
     }
 
-    /// The phase span active at `t`, if any.
+    /// The command that makes the arm be at its planned pose at arm time `t`.
+    pub fn command_for(&self, t: f64) -> Option<JointVector> {
+        self.sample(t - self.latency_s)
+    }
+
+    /// The phase span active at arm time `t`, if any.
     pub fn phase_at(&self, t: f64) -> Option<&PhaseSpan> {
         self.phases.iter().find(|p| t >= p.start_s && t < p.end_s)
     }

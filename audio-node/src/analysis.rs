@@ -1,0 +1,324 @@
+//! Acoustic event detection, streaming and offline from the same code: spectral-flux onsets on
+//! a log-magnitude spectrogram with adaptive peak picking, then per onset the string whose
+//! expected pitch best explains the new spectral energy, its f0 from the harmonic peaks,
+//! loudness and SNR (the paper's z^A, eq. 12).
+
+use std::collections::VecDeque;
+
+use guqin_core::instrument::{Articulation, StringId, Tuning, cents};
+
+use crate::spectrum::Spectrum;
+
+pub const SAMPLE_RATE: u32 = 48_000;
+const ONSET_FFT: usize = 1024;
+const HOP: usize = 240; // 5 ms
+const PITCH_FFT: usize = 4096;
+const PITCH_PAD: usize = 4;
+/// The pitch window starts this long after the onset, when the attack and a harmonic touch's
+/// damping have settled, s.
+const PITCH_DELAY_S: f64 = 0.025;
+const FLUX_MIN_HZ: f32 = 40.0;
+const FLUX_MAX_HZ: f32 = 6000.0;
+/// Peak picking: local maximum over [-PRE, +POST] hops, above the local mean by DELTA.
+const PEAK_PRE: usize = 6;
+const PEAK_POST: usize = 3;
+const MEAN_PRE: usize = 20;
+const FLUX_DELTA: f32 = 0.08;
+const MIN_GAP_HOPS: usize = 10; // 50 ms
+const HARMONICS: usize = 6;
+/// A detection whose f0 is further than this from its candidate's expected pitch is unknown.
+pub const TOLERANCE_CENTS: f64 = 60.0;
+/// A second string at one onset must reach this fraction of the first one's evidence.
+const SECOND_STRING_RATIO: f32 = 0.3;
+/// Samples kept behind the analysis point.
+const HISTORY: usize = 3 * SAMPLE_RATE as usize;
+
+/// A pitch the analysis may attribute to a string.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    pub string: StringId,
+    pub f0: f64,
+}
+
+/// The pitches a performance can produce: each string with the articulations the score uses on
+/// it (paper: the string whose expected pitch for the event's articulation is nearest).
+pub fn candidates(tuning: &Tuning, played: impl IntoIterator<Item = (StringId, Articulation)>) -> Vec<Candidate> {
+    let mut out: Vec<Candidate> = Vec::new();
+    for (s, a) in played {
+        let f0 = tuning.pitch(s, a);
+        if !out.iter().any(|c| c.string == s && cents(c.f0, f0).abs() < 1.0) {
+            out.push(Candidate { string: s, f0 });
+        }
+    }
+    out
+}
+
+/// One detected acoustic event.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// Onset, in samples from the start of the stream.
+    pub onset_sample: u64,
+    pub string: Option<StringId>,
+    pub f0: f64,
+    pub confidence: f64,
+    pub loudness_dbfs: f64,
+    pub snr_db: f64,
+}
+
+impl Detection {
+    pub fn onset_s(&self) -> f64 {
+        self.onset_sample as f64 / f64::from(SAMPLE_RATE)
+    }
+}
+
+/// Streaming analyser: push samples as they come, take detections as they are ready.
+pub struct Analyzer {
+    candidates: Vec<Candidate>,
+    /// Samples from `base` on.
+    buf: VecDeque<f32>,
+    base: u64,
+    onset_fft: Spectrum,
+    pitch_fft: Spectrum,
+    prev_log: Vec<f32>,
+    /// Spectral flux of every hop so far.
+    flux: Vec<f32>,
+    /// Hops whose onset decision is made.
+    checked: usize,
+    last_onset_hop: Option<usize>,
+    pending: VecDeque<u64>,
+    noise_floor_dbfs: f64,
+    mags: Vec<f32>,
+}
+
+impl Analyzer {
+    pub fn new(candidates: Vec<Candidate>) -> Self {
+        Analyzer {
+            candidates,
+            buf: VecDeque::new(),
+            base: 0,
+            onset_fft: Spectrum::new(ONSET_FFT, 1),
+            pitch_fft: Spectrum::new(PITCH_FFT, PITCH_PAD),
+            prev_log: Vec::new(),
+            flux: Vec::new(),
+            checked: 0,
+            last_onset_hop: None,
+            pending: VecDeque::new(),
+            noise_floor_dbfs: 0.0,
+            mags: Vec::new(),
+        }
+    }
+
+    /// Analyses a whole recording.
+    pub fn analyse(candidates: Vec<Candidate>, samples: &[f32]) -> Vec<Detection> {
+        let mut a = Analyzer::new(candidates);
+        let mut out = a.push(samples);
+        out.extend(a.finish());
+        out
+    }
+
+    fn end(&self) -> u64 {
+        self.base + self.buf.len() as u64
+    }
+
+    /// `len` samples from `start`; zeros outside what is held.
+    fn window(&self, start: i64, len: usize) -> Vec<f32> {
+        (start..start + len as i64)
+            .map(|i| {
+                if i < self.base as i64 {
+                    0.0
+                } else {
+                    self.buf.get((i - self.base as i64) as usize).copied().unwrap_or(0.0)
+                }
+            })
+            .collect()
+    }
+
+    /// Adds samples (full scale 1) and returns the detections that became ready.
+    pub fn push(&mut self, samples: &[f32]) -> Vec<Detection> {
+        self.buf.extend(samples);
+        self.run(false)
+    }
+
+    /// The stream has ended: analyse what is left.
+    pub fn finish(&mut self) -> Vec<Detection> {
+        self.run(true)
+    }
+
+    fn run(&mut self, flush: bool) -> Vec<Detection> {
+        while ((self.flux.len() * HOP + ONSET_FFT) as u64) <= self.end() {
+            self.onset_frame();
+        }
+        self.pick_peaks(flush);
+        let ready_after = (PITCH_DELAY_S * f64::from(SAMPLE_RATE)) as u64 + PITCH_FFT as u64;
+        let mut out = Vec::new();
+        while let Some(&onset) = self.pending.front() {
+            if !flush && onset + ready_after > self.end() {
+                break;
+            }
+            self.pending.pop_front();
+            out.extend(self.describe(onset));
+        }
+        // Keep enough history for the pitch windows still to come.
+        let needed = self.pending.front().copied().unwrap_or(u64::MAX).min((self.checked * HOP) as u64);
+        let keep_from = needed.saturating_sub(PITCH_FFT as u64 * 2).min(self.end().saturating_sub(HISTORY as u64));
+        let drop = keep_from.saturating_sub(self.base).min(self.buf.len() as u64);
+        self.buf.drain(..drop as usize);
+        self.base += drop;
+        out
+    }
+
+    fn onset_frame(&mut self) {
+        let start = (self.flux.len() * HOP) as i64;
+        let frame = self.window(start, ONSET_FFT);
+        let mut mags = std::mem::take(&mut self.mags);
+        self.onset_fft.magnitudes(&frame, &mut mags);
+        let bin_hz = SAMPLE_RATE as f32 / ONSET_FFT as f32;
+        let (lo, hi) = ((FLUX_MIN_HZ / bin_hz) as usize, (FLUX_MAX_HZ / bin_hz) as usize);
+        let log: Vec<f32> = mags[lo..hi].iter().map(|m| (1.0 + 1000.0 * m).ln()).collect();
+        let flux = if self.prev_log.is_empty() {
+            0.0
+        } else {
+            log.iter().zip(&self.prev_log).map(|(a, b)| (a - b).max(0.0)).sum::<f32>() / log.len() as f32
+        };
+        self.prev_log = log;
+        self.mags = mags;
+        self.flux.push(flux);
+        // The noise floor: the quietest frame RMS seen, allowed to rise slowly.
+        let rms = (frame.iter().map(|x| x * x).sum::<f32>() / frame.len() as f32).sqrt().max(1e-9);
+        let db = 20.0 * f64::from(rms).log10();
+        self.noise_floor_dbfs = if self.flux.len() == 1 { db } else { db.min(self.noise_floor_dbfs + 0.002) };
+    }
+
+    fn pick_peaks(&mut self, flush: bool) {
+        let decided_until = if flush { self.flux.len() } else { self.flux.len().saturating_sub(PEAK_POST + 1) };
+        while self.checked < decided_until {
+            let n = self.checked;
+            self.checked += 1;
+            let f = self.flux[n];
+            let lo = n.saturating_sub(PEAK_PRE);
+            let hi = (n + PEAK_POST).min(self.flux.len() - 1);
+            if self.flux[lo..=hi].iter().any(|x| *x > f) {
+                continue;
+            }
+            let m_lo = n.saturating_sub(MEAN_PRE);
+            let mean = self.flux[m_lo..=hi].iter().sum::<f32>() / (hi - m_lo + 1) as f32;
+            if f < mean + FLUX_DELTA {
+                continue;
+            }
+            if self.last_onset_hop.is_some_and(|l| n - l < MIN_GAP_HOPS) {
+                continue;
+            }
+            self.last_onset_hop = Some(n);
+            self.pending.push_back(self.refine(n));
+        }
+    }
+
+    /// Sample of the attack: the flux frame `n` saw new energy in its newest part; find where
+    /// the short-time energy rises, to the millisecond.
+    fn refine(&self, n: usize) -> u64 {
+        const BLOCK: usize = 48; // 1 ms
+        let frame_end = (n * HOP + ONSET_FFT) as i64;
+        let start = frame_end - (ONSET_FFT + 2 * HOP) as i64;
+        let x = self.window(start, ONSET_FFT + 3 * HOP);
+        // First difference removes the low-frequency ringing of earlier notes.
+        let e: Vec<f32> = x
+            .windows(2)
+            .collect::<Vec<_>>()
+            .chunks(BLOCK)
+            .map(|c| c.iter().map(|w| (w[1] - w[0]).powi(2)).sum::<f32>())
+            .collect();
+        let before = e.iter().take(4).sum::<f32>() / 4.0;
+        let peak = e.iter().copied().fold(0.0f32, f32::max);
+        let level = before + 0.25 * (peak - before);
+        let b = e.iter().position(|v| *v >= level).unwrap_or(0);
+        (start + (b * BLOCK) as i64).max(0) as u64
+    }
+
+    /// The acoustic event starting at `onset`, with each string that the new energy shows.
+    fn describe(&mut self, onset: u64) -> Vec<Detection> {
+        let delay = (PITCH_DELAY_S * f64::from(SAMPLE_RATE)) as i64;
+        let after = self.window(onset as i64 + delay, PITCH_FFT);
+        let before = self.window(onset as i64 - PITCH_FFT as i64 - 96, PITCH_FFT);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        self.pitch_fft.magnitudes(&after, &mut a);
+        self.pitch_fft.magnitudes(&before, &mut b);
+        let rise: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
+        let bin_hz = f64::from(SAMPLE_RATE) / self.pitch_fft.fft_len() as f64;
+
+        let loud = self.window(onset as i64, (0.05 * f64::from(SAMPLE_RATE)) as usize);
+        let rms = (loud.iter().map(|x| x * x).sum::<f32>() / loud.len() as f32).sqrt().max(1e-9);
+        let loudness_dbfs = 20.0 * f64::from(rms).log10();
+        let snr_db = loudness_dbfs - self.noise_floor_dbfs;
+
+        let mut scored: Vec<(f32, Candidate)> =
+            self.candidates.iter().map(|c| (harmonic_evidence(&rise, bin_hz, c.f0, &[]), *c)).collect();
+        scored.sort_by(|x, y| y.0.total_cmp(&x.0));
+        let Some(&(best_score, best)) = scored.first() else {
+            return Vec::new();
+        };
+        let second = scored.get(1).map_or(0.0, |s| s.0);
+        let mut out = vec![self.detection(onset, &a, bin_hz, best, 1.0 - f64::from(second / best_score.max(1e-12)), loudness_dbfs, snr_db)];
+        // A second string excited at the same onset (the paper's E): evidence of its own, on
+        // harmonics the first string does not share.
+        for &(score, c) in scored.iter().skip(1) {
+            let own = harmonic_evidence(&rise, bin_hz, c.f0, &[best.f0]);
+            if score >= SECOND_STRING_RATIO * best_score && own >= SECOND_STRING_RATIO * best_score && c.string != best.string {
+                out.push(self.detection(onset, &a, bin_hz, c, f64::from(own / best_score), loudness_dbfs, snr_db));
+                break;
+            }
+        }
+        out
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn detection(&self, onset: u64, spectrum: &[f32], bin_hz: f64, c: Candidate, confidence: f64, loudness_dbfs: f64, snr_db: f64) -> Detection {
+        let f0 = harmonic_f0(spectrum, bin_hz, c.f0);
+        let string = (cents(f0, c.f0).abs() <= TOLERANCE_CENTS).then_some(c.string);
+        Detection { onset_sample: onset, string, f0, confidence: confidence.clamp(0.0, 1.0), loudness_dbfs, snr_db }
+    }
+}
+
+/// Strongest bin within +-`tol_cents` of `f`.
+fn peak_near(spec: &[f32], bin_hz: f64, f: f64, tol_cents: f64) -> Option<(usize, f32)> {
+    let r = 2f64.powf(tol_cents / 1200.0);
+    let (lo, hi) = (((f / r) / bin_hz).floor() as usize, ((f * r) / bin_hz).ceil() as usize);
+    (lo.max(1)..=hi.min(spec.len().saturating_sub(2))).map(|k| (k, spec[k])).max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// How much of `spec` the first harmonics of `f0` explain, leaving out harmonics that fall on
+/// a harmonic of any fundamental in `exclude`.
+fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32 {
+    (1..=HARMONICS)
+        .filter(|h| {
+            let f = f0 * *h as f64;
+            !exclude.iter().any(|e| {
+                let k = (f / e).round().max(1.0);
+                cents(f, k * e).abs() < 30.0
+            })
+        })
+        .filter_map(|h| peak_near(spec, bin_hz, f0 * h as f64, 30.0).map(|p| p.1))
+        .sum()
+}
+
+/// f0 from the harmonic peaks near `expected`, each located by parabolic interpolation of the
+/// log magnitude and weighted by its strength.
+fn harmonic_f0(spec: &[f32], bin_hz: f64, expected: f64) -> f64 {
+    let mut num = 0.0;
+    let mut den = 0.0;
+    let mut first = None;
+    for h in 1..=HARMONICS {
+        let guide = first.map_or(expected, |f: f64| f) * h as f64;
+        let Some((k, m)) = peak_near(spec, bin_hz, guide, if h == 1 { 100.0 } else { 25.0 }) else { continue };
+        let (l, c, r) = (spec[k - 1].max(1e-12).ln(), m.max(1e-12).ln(), spec[k + 1].max(1e-12).ln());
+        let d = l - 2.0 * c + r;
+        let offset = if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 };
+        let f = (k as f64 + f64::from(offset)) * bin_hz / h as f64;
+        if h == 1 {
+            first = Some(f);
+        }
+        let w = f64::from(m) * h as f64;
+        num += w * f;
+        den += w;
+    }
+    if den > 0.0 { num / den } else { expected }
+}

@@ -1,0 +1,253 @@
+//! The paper's evaluation protocol (DESIGN.md section 6): align the first detection to the
+//! reference start, match monotonically one-to-one within 0.25 s, count C / M / W / E, and
+//! compute RMSE_t, MAE_IOI, pitch MAE and S_evt.
+
+use guqin_core::instrument::{StringId, cents};
+use serde::{Deserialize, Serialize};
+
+pub const MATCH_WINDOW_S: f64 = 0.25;
+
+/// What should have sounded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference {
+    pub t: f64,
+    pub string: StringId,
+    pub f0: f64,
+}
+
+/// What was heard.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Heard {
+    pub t: f64,
+    pub string: Option<StringId>,
+    pub f0: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Correct,
+    Unmatched,
+    Wrong,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventOutcome {
+    pub index: usize,
+    pub string: StringId,
+    pub outcome: Outcome,
+    pub onset_error_ms: Option<f64>,
+    pub pitch_error_cents: Option<f64>,
+}
+
+/// One row of the paper's Table I, plus the per-event outcomes (metrics.json `trials[]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialMetrics {
+    pub trial: usize,
+    pub events: usize,
+    pub correct: usize,
+    pub unmatched: usize,
+    pub wrong: usize,
+    pub extra: usize,
+    pub rmse_t_ms: Option<f64>,
+    pub mae_ioi_ms: Option<f64>,
+    pub pitch_mae_cents: Option<f64>,
+    pub s_evt: f64,
+    pub full_phrase_success: bool,
+    pub gated_out: usize,
+    pub safety_violations: usize,
+    pub per_event: Vec<EventOutcome>,
+}
+
+/// S_evt = 10 * 2C / (N + A), the event-level F1 on a 10-point scale.
+pub fn s_evt(correct: usize, events: usize, accepted: usize) -> f64 {
+    if events + accepted == 0 { 0.0 } else { 10.0 * 2.0 * correct as f64 / (events + accepted) as f64 }
+}
+
+/// Monotonic one-to-one matching that maximises the number of matched pairs, then the number
+/// of correct ones, then closeness in time. Returns (reference index, heard index) pairs.
+pub fn match_events(refs: &[Reference], heard: &[Heard], window: f64) -> Vec<(usize, usize)> {
+    #[derive(Clone, Copy, PartialEq, PartialOrd)]
+    struct Score(usize, usize, f64);
+    let (n, m) = (refs.len(), heard.len());
+    let mut dp = vec![vec![Score(0, 0, 0.0); m + 1]; n + 1];
+    let mut step = vec![vec![0u8; m + 1]; n + 1]; // 1 skip ref, 2 skip heard, 3 match
+    for i in 0..=n {
+        for j in 0..=m {
+            if i == 0 && j == 0 {
+                continue;
+            }
+            let mut best = Score(0, 0, f64::NEG_INFINITY);
+            let mut how = 0;
+            if i > 0 && dp[i - 1][j] > best {
+                best = dp[i - 1][j];
+                how = 1;
+            }
+            if j > 0 && dp[i][j - 1] > best {
+                best = dp[i][j - 1];
+                how = 2;
+            }
+            if i > 0 && j > 0 {
+                let dt = (heard[j - 1].t - refs[i - 1].t).abs();
+                if dt <= window {
+                    let p = dp[i - 1][j - 1];
+                    let ok = usize::from(heard[j - 1].string == Some(refs[i - 1].string));
+                    let cand = Score(p.0 + 1, p.1 + ok, p.2 - dt);
+                    if cand > best {
+                        best = cand;
+                        how = 3;
+                    }
+                }
+            }
+            dp[i][j] = best;
+            step[i][j] = how;
+        }
+    }
+    let (mut i, mut j) = (n, m);
+    let mut pairs = Vec::new();
+    while i > 0 || j > 0 {
+        match step[i][j] {
+            3 => {
+                pairs.push((i - 1, j - 1));
+                i -= 1;
+                j -= 1;
+            }
+            1 => i -= 1,
+            _ => j -= 1,
+        }
+    }
+    pairs.reverse();
+    pairs
+}
+
+/// Scores one trial against the reference.
+pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetrics {
+    let shift = match (refs.first(), heard.first()) {
+        (Some(r), Some(h)) => r.t - h.t,
+        _ => 0.0,
+    };
+    let aligned: Vec<Heard> = heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect();
+    let pairs = match_events(refs, &aligned, MATCH_WINDOW_S);
+    let mut per_event: Vec<EventOutcome> = refs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| EventOutcome { index: i + 1, string: r.string, outcome: Outcome::Unmatched, onset_error_ms: None, pitch_error_cents: None })
+        .collect();
+    let (mut correct, mut wrong) = (0, 0);
+    let mut sq = 0.0;
+    let mut pitch = Vec::new();
+    for &(i, j) in &pairs {
+        let (r, h) = (refs[i], aligned[j]);
+        let e = &mut per_event[i];
+        e.onset_error_ms = Some((h.t - r.t) * 1e3);
+        sq += (h.t - r.t).powi(2);
+        if h.string == Some(r.string) {
+            correct += 1;
+            e.outcome = Outcome::Correct;
+            let pc = cents(h.f0, r.f0).abs();
+            e.pitch_error_cents = Some(pc);
+            pitch.push(pc);
+        } else {
+            wrong += 1;
+            e.outcome = Outcome::Wrong;
+        }
+    }
+    let ioi: Vec<f64> = pairs
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            ((aligned[b.1].t - aligned[a.1].t) - (refs[b.0].t - refs[a.0].t)).abs()
+        })
+        .collect();
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let extra = heard.len() - pairs.len();
+    let n = refs.len();
+    TrialMetrics {
+        trial,
+        events: n,
+        correct,
+        unmatched: n - pairs.len(),
+        wrong,
+        extra,
+        rmse_t_ms: (!pairs.is_empty()).then(|| (sq / pairs.len() as f64).sqrt() * 1e3),
+        mae_ioi_ms: mean(&ioi).map(|x| x * 1e3),
+        pitch_mae_cents: mean(&pitch),
+        s_evt: s_evt(correct, n, heard.len()),
+        full_phrase_success: correct == n && extra == 0,
+        gated_out: 0,
+        safety_violations: 0,
+        per_event,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(n: u8) -> StringId {
+        StringId::new(n).unwrap()
+    }
+
+    #[test]
+    fn table_one_check_vector() {
+        // (C, M, W, E) -> S_evt, N = 25 (DESIGN.md section 6).
+        let rows = [
+            ((25, 0, 0, 0), 10.000),
+            ((24, 1, 0, 0), 9.796),
+            ((23, 0, 2, 1), 9.020),
+            ((24, 0, 1, 0), 9.600),
+            ((21, 2, 2, 0), 8.750),
+            ((24, 1, 0, 1), 9.600),
+            ((25, 0, 0, 1), 9.804),
+        ];
+        for ((c, m, w, e), want) in rows {
+            // Build a trial with exactly these outcomes and score it through the matcher.
+            let refs: Vec<Reference> = (0..25).map(|i| Reference { t: i as f64, string: s(1 + (i % 7) as u8), f0: 100.0 }).collect();
+            let mut heard = Vec::new();
+            for (i, r) in refs.iter().enumerate() {
+                if i < c {
+                    heard.push(Heard { t: r.t, string: Some(r.string), f0: 100.0 });
+                } else if i < c + w {
+                    let other = s(1 + ((r.string.number() as usize) % 7) as u8);
+                    heard.push(Heard { t: r.t, string: Some(other), f0: 100.0 });
+                }
+            }
+            assert_eq!(heard.len(), c + w);
+            for k in 0..e {
+                heard.push(Heard { t: 24.0 + 0.6 + 0.1 * k as f64, string: Some(s(1)), f0: 100.0 });
+            }
+            let t = evaluate(1, &refs, &heard);
+            assert_eq!((t.correct, t.unmatched, t.wrong, t.extra), (c, m, w, e));
+            assert!((t.s_evt - want).abs() < 5e-4, "{:?}: {} vs {want}", (c, m, w, e), t.s_evt);
+            assert_eq!(t.full_phrase_success, c == 25 && e == 0);
+        }
+    }
+
+    #[test]
+    fn alignment_timing_and_pitch_errors() {
+        let refs: Vec<Reference> = (0..4).map(|i| Reference { t: i as f64 * 0.5, string: s(3), f0: 100.0 }).collect();
+        // Heard 2 s late overall, with +10 ms on the third onset and 10 cents sharp.
+        let sharp = 100.0 * 2f64.powf(10.0 / 1200.0);
+        let heard: Vec<Heard> = (0..4)
+            .map(|i| Heard { t: 2.0 + i as f64 * 0.5 + if i == 2 { 0.01 } else { 0.0 }, string: Some(s(3)), f0: sharp })
+            .collect();
+        let t = evaluate(1, &refs, &heard);
+        assert_eq!(t.correct, 4);
+        assert!((t.rmse_t_ms.unwrap() - 5.0).abs() < 1e-6, "sqrt(100/4) = 5 ms");
+        assert!((t.mae_ioi_ms.unwrap() - 20.0 / 3.0).abs() < 1e-6);
+        assert!((t.pitch_mae_cents.unwrap() - 10.0).abs() < 1e-9);
+        assert_eq!(t.per_event[2].onset_error_ms.map(|x| x.round()), Some(10.0));
+    }
+
+    #[test]
+    fn matching_is_monotonic_and_windowed() {
+        let refs = [0.0, 1.0, 2.0].map(|t| Reference { t, string: s(1), f0: 1.0 });
+        let heard = [0.0, 2.1, 1.9, 5.0].map(|t| Heard { t, string: Some(s(1)), f0: 1.0 });
+        let pairs = match_events(&refs, &heard, 0.25);
+        assert!(pairs.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1));
+        assert_eq!(pairs.len(), 2, "one of 2.1/1.9 can match 2.0, nothing near 1.0: {pairs:?}");
+        let t = evaluate(1, &refs, &[]);
+        assert_eq!((t.correct, t.unmatched, t.extra), (0, 3, 0));
+        assert_eq!(t.s_evt, 0.0);
+    }
+}

@@ -1,0 +1,51 @@
+//! The hardware an executor drives. `SimBackend` talks to the twin's controller over the bus; a
+//! real driver implements the same trait.
+
+use std::sync::{Arc, Mutex};
+
+use guqin_core::protocol::{ArmCommand, ArmMeasurement, Side};
+use guqin_core::robot::JointVector;
+use guqin_core::score::Finger;
+use transport::Bus;
+
+pub trait Backend {
+    /// Sends one joint setpoint (for performance time `t_ns`) with the finger the hand extends.
+    fn send(&mut self, t_ns: i64, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()>;
+    /// The latest measured joints.
+    fn measured(&self) -> Option<JointVector>;
+}
+
+/// The twin's joint controller, on `sim/arm/{side}/cmd` and `sim/arm/{side}/meas`.
+pub struct SimBackend {
+    bus: Arc<Bus>,
+    side: Side,
+    seq: u64,
+    latest: Arc<Mutex<Option<ArmMeasurement>>>,
+    _meas: transport::Subscription,
+}
+
+impl SimBackend {
+    /// `on_measurement` runs for every measurement (the left hand republishes its tactile
+    /// reading from it); keep it quick.
+    pub fn new(bus: Arc<Bus>, side: Side, on_measurement: impl Fn(&ArmMeasurement) + Send + Sync + 'static) -> anyhow::Result<Self> {
+        let latest: Arc<Mutex<Option<ArmMeasurement>>> = Arc::default();
+        let l = latest.clone();
+        let sub = bus.on::<ArmMeasurement, _>(&bus.keys().sim_arm_meas(side), move |m, _| {
+            on_measurement(&m);
+            *l.lock().expect("measurement lock") = Some(m);
+        })?;
+        Ok(SimBackend { bus, side, seq: 0, latest, _meas: sub })
+    }
+}
+
+impl Backend for SimBackend {
+    fn send(&mut self, t_ns: i64, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()> {
+        self.seq += 1;
+        let cmd = ArmCommand { side: self.side, seq: self.seq, t_ns, q: *q, finger };
+        self.bus.put(&self.bus.keys().sim_arm_cmd(self.side), &cmd)?;
+        Ok(())
+    }
+    fn measured(&self) -> Option<JointVector> {
+        self.latest.lock().expect("measurement lock").as_ref().map(|m| m.q)
+    }
+}
