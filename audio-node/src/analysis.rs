@@ -12,11 +12,11 @@ use crate::spectrum::Spectrum;
 pub const SAMPLE_RATE: u32 = 48_000;
 const ONSET_FFT: usize = 1024;
 const HOP: usize = 240; // 5 ms
-const PITCH_FFT: usize = 4096;
+const PITCH_FFT: usize = 5760; // 120 ms
 const PITCH_PAD: usize = 4;
 /// The pitch window starts this long after the onset, when the attack and a harmonic touch's
 /// damping have settled, s.
-const PITCH_DELAY_S: f64 = 0.025;
+const PITCH_DELAY_S: f64 = 0.015;
 const FLUX_MIN_HZ: f32 = 40.0;
 const FLUX_MAX_HZ: f32 = 6000.0;
 /// Peak picking: local maximum over [-PRE, +POST] hops, above the local mean by DELTA.
@@ -257,13 +257,13 @@ impl Analyzer {
             return Vec::new();
         };
         let second = scored.get(1).map_or(0.0, |s| s.0);
-        let mut out = vec![self.detection(onset, &a, bin_hz, best, 1.0 - f64::from(second / best_score.max(1e-12)), loudness_dbfs, snr_db)];
+        let mut out = vec![self.detection(onset, &a, &rise, bin_hz, best, 1.0 - f64::from(second / best_score.max(1e-12)), loudness_dbfs, snr_db)];
         // A second string excited at the same onset (the paper's E): evidence of its own, on
         // harmonics the first string does not share.
         for &(score, c) in scored.iter().skip(1) {
             let own = harmonic_evidence(&rise, bin_hz, c.f0, &[best.f0]);
             if score >= SECOND_STRING_RATIO * best_score && own >= SECOND_STRING_RATIO * best_score && c.string != best.string {
-                out.push(self.detection(onset, &a, bin_hz, c, f64::from(own / best_score), loudness_dbfs, snr_db));
+                out.push(self.detection(onset, &a, &rise, bin_hz, c, f64::from(own / best_score), loudness_dbfs, snr_db));
                 break;
             }
         }
@@ -271,18 +271,21 @@ impl Analyzer {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn detection(&self, onset: u64, spectrum: &[f32], bin_hz: f64, c: Candidate, confidence: f64, loudness_dbfs: f64, snr_db: f64) -> Detection {
-        let f0 = harmonic_f0(spectrum, bin_hz, c.f0);
+    fn detection(&self, onset: u64, spectrum: &[f32], rise: &[f32], bin_hz: f64, c: Candidate, confidence: f64, loudness_dbfs: f64, snr_db: f64) -> Detection {
+        let f0 = harmonic_f0(spectrum, rise, bin_hz, c.f0);
         let string = (cents(f0, c.f0).abs() <= TOLERANCE_CENTS).then_some(c.string);
         Detection { onset_sample: onset, string, f0, confidence: confidence.clamp(0.0, 1.0), loudness_dbfs, snr_db }
     }
 }
 
-/// Strongest bin within +-`tol_cents` of `f`.
+/// The strongest bin within +-`tol_cents` of `f`, if it is a true peak: a maximum on the edge
+/// of the range is the skirt of a neighbouring partial, not a partial of its own.
 fn peak_near(spec: &[f32], bin_hz: f64, f: f64, tol_cents: f64) -> Option<(usize, f32)> {
     let r = 2f64.powf(tol_cents / 1200.0);
-    let (lo, hi) = (((f / r) / bin_hz).floor() as usize, ((f * r) / bin_hz).ceil() as usize);
-    (lo.max(1)..=hi.min(spec.len().saturating_sub(2))).map(|k| (k, spec[k])).max_by(|a, b| a.1.total_cmp(&b.1))
+    let lo = (((f / r) / bin_hz).floor() as usize).max(1);
+    let hi = (((f * r) / bin_hz).ceil() as usize).min(spec.len().saturating_sub(2));
+    let (k, m) = (lo..=hi).map(|k| (k, spec[k])).max_by(|a, b| a.1.total_cmp(&b.1))?;
+    (spec[k - 1] < m && spec[k + 1] < m).then_some((k, m))
 }
 
 /// How much of `spec` the first harmonics of `f0` explain, leaving out harmonics that fall on
@@ -300,25 +303,32 @@ fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32
         .sum()
 }
 
-/// f0 from the harmonic peaks near `expected`, each located by parabolic interpolation of the
-/// log magnitude and weighted by its strength.
-fn harmonic_f0(spec: &[f32], bin_hz: f64, expected: f64) -> f64 {
-    let mut num = 0.0;
-    let mut den = 0.0;
-    let mut first = None;
-    for h in 1..=HARMONICS {
-        let guide = first.map_or(expected, |f: f64| f) * h as f64;
-        let Some((k, m)) = peak_near(spec, bin_hz, guide, if h == 1 { 100.0 } else { 25.0 }) else { continue };
-        let (l, c, r) = (spec[k - 1].max(1e-12).ln(), m.max(1e-12).ln(), spec[k + 1].max(1e-12).ln());
-        let d = l - 2.0 * c + r;
-        let offset = if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 };
-        let f = (k as f64 + f64::from(offset)) * bin_hz / h as f64;
-        if h == 1 {
-            first = Some(f);
-        }
-        let w = f64::from(m) * h as f64;
-        num += w * f;
-        den += w;
+/// f0 from the harmonic peaks near `expected` in `spec`, each located by parabolic
+/// interpolation of the log magnitude: the weighted median of peak / h, weighted by how much new
+/// energy (`rise`) the harmonic carries, so a partial still ringing from an earlier note counts
+/// little.
+fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
+    let mut est: Vec<(f64, f64)> = (1..=HARMONICS)
+        .filter_map(|h| {
+            let (k, m) = peak_near(spec, bin_hz, expected * h as f64, 45.0)?;
+            let (l, c, r) = (spec[k - 1].max(1e-12).ln(), m.max(1e-12).ln(), spec[k + 1].max(1e-12).ln());
+            let d = l - 2.0 * c + r;
+            let offset = if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 };
+            let w = f64::from(rise[k]);
+            (w > 0.0).then(|| ((k as f64 + f64::from(offset)) * bin_hz / h as f64, w))
+        })
+        .collect();
+    if est.is_empty() {
+        return expected;
     }
-    if den > 0.0 { num / den } else { expected }
+    est.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let half = est.iter().map(|e| e.1).sum::<f64>() / 2.0;
+    let mut acc = 0.0;
+    for (f, w) in &est {
+        acc += w;
+        if acc >= half {
+            return *f;
+        }
+    }
+    est[est.len() - 1].0
 }

@@ -93,7 +93,7 @@ impl Executor<'_> {
 
     fn ack(&self, s: &Schedule) -> anyhow::Result<()> {
         let ack = ScheduleAck { node: self.node(), schedule_id: s.id };
-        self.bus.put(&self.bus.keys().ack(self.node()), &ack)?;
+        self.bus.put_reliable(&self.bus.keys().ack(self.node()), &ack)?;
         Ok(())
     }
 
@@ -143,10 +143,9 @@ impl Executor<'_> {
                 self.event(now.event, ArmEventKind::Phase { phase: now.phase });
                 progress = now;
             }
-            if self.model.within_limits(&q) {
-                self.backend.send(next, &q, span.and_then(|s| s.finger))?;
-            } else {
-                self.event(progress.event, ArmEventKind::SafetyStop { reason: "command outside joint limits withheld".into() });
+            match self.model.limits.iter().zip(&q).position(|(l, v)| *v < l.lower || *v > l.upper) {
+                None => self.backend.send(next, &q, span.and_then(|s| s.finger))?,
+                Some(j) => self.event(progress.event, ArmEventKind::LimitViolation { joint: j + 1, value: q[j] }),
             }
             if k % 2 == 0 {
                 let q_meas = self.backend.measured().unwrap_or(q);

@@ -1,1 +1,47 @@
-fn main() {}
+//! planner-node: serves the planner on `plan/compile`.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use guqin_core::protocol::{CompileRequest, Node, PlanFailure, encode};
+use transport::{Bus, BusArgs};
+
+#[derive(Parser)]
+#[command(about = "Planner node: compiles scores into bimanual schedules on plan/compile")]
+struct Cli {
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    transport::init_logging();
+    let cli = Cli::parse();
+    let stop = transport::shutdown_flag();
+    let bus = Arc::new(Bus::open(Node::Planner, &cli.bus).context("opening the bus")?);
+    let served = bus.serve(&bus.keys().plan_compile())?;
+    tracing::info!("planner ready");
+    while !stop.load(Ordering::Relaxed) {
+        let Some(q) = served.recv_timeout(Duration::from_millis(100)) else { continue };
+        let failure = |event, message: String| String::from_utf8(encode(&PlanFailure { event, message })).expect("JSON is UTF-8");
+        match q.request::<CompileRequest>() {
+            Err(e) => {
+                served.count_bad(q.key(), &e);
+                q.reply_err(&failure(None, format!("undecodable compile request: {e}")))?;
+            }
+            Ok(req) => match planner::compile(&req) {
+                Ok(schedule) => {
+                    tracing::info!(id = schedule.id, events = schedule.events.len(), "compiled");
+                    q.reply(&schedule)?;
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, "refused");
+                    q.reply_err(&failure(e.event(), e.to_string()))?;
+                }
+            },
+        }
+    }
+    Ok(())
+}

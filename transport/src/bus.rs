@@ -101,6 +101,17 @@ impl Bus {
         self.session.put(key, encode(msg)).encoding(Encoding::APPLICATION_JSON).wait().map_err(z)
     }
 
+    /// A put that must not be dropped under congestion (control messages: schedule, start,
+    /// abort, acknowledgements).
+    pub fn put_reliable<M: Message>(&self, key: &str, msg: &M) -> Result<(), BusError> {
+        self.session
+            .put(key, encode(msg))
+            .encoding(Encoding::APPLICATION_JSON)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(z)
+    }
+
     pub fn put_binary<B: BinaryMessage>(&self, key: &str, msg: &B) -> Result<(), BusError> {
         self.session.put(key, msg.to_bytes()).encoding(Encoding::APPLICATION_OCTET_STREAM).wait().map_err(z)
     }

@@ -281,6 +281,8 @@ pub enum ArmEventKind {
     TrackingHold { error_rad: f64 },
     /// The executor stopped streaming and retracted.
     SafetyStop { reason: String },
+    /// A command outside the joint limits was withheld (a safety violation).
+    LimitViolation { joint: usize, value: f64 },
     /// The last event of the schedule is done.
     Finished,
 }

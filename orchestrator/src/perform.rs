@@ -1,0 +1,288 @@
+//! `guqin perform`: bring up (or join) the stack, plan, distribute the schedule, run each trial
+//! on the performance clock, and score what the audio node heard.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use audio::eval::{Heard, Reference, TrialMetrics, evaluate};
+use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::protocol::*;
+use guqin_core::rig::Rig;
+use guqin_core::score::Score;
+use transport::{AliveEvent, Bus, BusArgs, BusError};
+
+use crate::stack::{self, Stack};
+
+pub struct PerformOptions {
+    pub score_path: PathBuf,
+    pub score: Score,
+    pub rig: Rig,
+    pub trials: usize,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub connect: Option<String>,
+    pub bin_dir: Option<PathBuf>,
+    pub node_timeout: Duration,
+}
+
+/// Acknowledgements needed before a start.
+const ACKERS: [Node; 3] = [Node::ArmLeft, Node::ArmRight, Node::Audio];
+/// Listening goes on this long after the last motion, s.
+const TAIL_S: f64 = 1.5;
+
+/// Background services of the orchestrator: the clock server, the ticks and the schedule
+/// queryable, all stopped with the flag.
+struct Services {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Services {
+    fn start(bus: &Arc<Bus>, schedule: Arc<Mutex<Option<Schedule>>>) -> anyhow::Result<Services> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let clock_q = bus.serve(&bus.keys().clock_sync())?;
+        let schedule_q = bus.serve(&bus.keys().schedule())?;
+        let mut threads = Vec::new();
+        let s = stop.clone();
+        threads.push(std::thread::spawn(move || {
+            while !s.load(Ordering::Relaxed) {
+                if let Some(q) = clock_q.recv_timeout(Duration::from_millis(50)) {
+                    match q.request::<ClockSyncRequest>() {
+                        Ok(r) => {
+                            let _ = q.reply(&ClockSyncReply { client_ns: r.client_ns, server_ns: MonotonicClock.now_ns() });
+                        }
+                        Err(e) => {
+                            let _ = q.reply_err(&e.to_string());
+                        }
+                    }
+                }
+            }
+        }));
+        let (s, b) = (stop.clone(), bus.clone());
+        threads.push(std::thread::spawn(move || {
+            let mut seq = 0;
+            while !s.load(Ordering::Relaxed) {
+                let _ = b.put(&b.keys().clock_tick(), &ClockTick { seq, t_ns: MonotonicClock.now_ns() });
+                seq += 1;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }));
+        let s = stop.clone();
+        threads.push(std::thread::spawn(move || {
+            while !s.load(Ordering::Relaxed) {
+                if let Some(q) = schedule_q.recv_timeout(Duration::from_millis(50)) {
+                    let current = schedule.lock().expect("schedule").clone();
+                    let _ = match current {
+                        Some(sch) => q.reply(&sch),
+                        None => q.reply_err("no schedule yet"),
+                    };
+                }
+            }
+        }));
+        Ok(Services { stop, threads })
+    }
+}
+
+impl Drop for Services {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// What the orchestrator hears during a run.
+struct Listeners {
+    audio: transport::Inbox<AcousticEvent>,
+    arm_events: transport::Inbox<ArmEvent>,
+    pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>>,
+    right: Arc<Mutex<Option<ArmState>>>,
+    _subs: Vec<transport::Subscription>,
+}
+
+impl Listeners {
+    fn new(bus: &Bus) -> anyhow::Result<Listeners> {
+        let k = bus.keys();
+        let pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>> = Arc::default();
+        let right: Arc<Mutex<Option<ArmState>>> = Arc::default();
+        let p = pcm.clone();
+        let r = right.clone();
+        let subs = vec![
+            bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| {
+                p.lock().expect("pcm").insert(f.header.t_ns, f.samples);
+            })?,
+            bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| *r.lock().expect("state") = Some(s))?,
+        ];
+        Ok(Listeners { audio: bus.subscribe(&k.audio_event())?, arm_events: bus.subscribe(&k.arm_event_all())?, pcm, right, _subs: subs })
+    }
+
+    /// Audio between two performance times, as one buffer.
+    fn recording(&self, from_ns: i64, to_ns: i64) -> Vec<i16> {
+        let pcm = self.pcm.lock().expect("pcm");
+        pcm.range(from_ns..to_ns).flat_map(|(_, s)| s.iter().copied()).collect()
+    }
+}
+
+fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Result<Schedule> {
+    let keys = bus.keys();
+    let geometry = loop {
+        match bus.query::<FrameRequest, guqin_core::geometry::GuqinGeometry>(&keys.vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
+            Ok(g) => break g,
+            Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(200)),
+        }
+    };
+    let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry };
+    match bus.query::<_, Schedule>(&keys.plan_compile(), &req, Duration::from_secs(30)) {
+        Ok(s) => Ok(s),
+        Err(BusError::Refused { message, .. }) => {
+            let f: PlanFailure = decode(message.as_bytes()).unwrap_or(PlanFailure { event: None, message });
+            bail!(PlanRefused(f))
+        }
+        Err(e) => Err(e).context("planner-node"),
+    }
+}
+
+/// The planner refused the score (exit status 2).
+#[derive(Debug)]
+pub struct PlanRefused(pub PlanFailure);
+
+impl std::fmt::Display for PlanRefused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0.event {
+            Some(e) => write!(f, "the planner refused the score at event {e}: {}", self.0.message),
+            None => write!(f, "the planner refused the score: {}", self.0.message),
+        }
+    }
+}
+
+impl std::error::Error for PlanRefused {}
+
+fn distribute(bus: &Bus, schedule: &Schedule, acks: &transport::Inbox<ScheduleAck>, cancelled: &dyn Fn() -> bool) -> anyhow::Result<()> {
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut have: Vec<Node> = Vec::new();
+    while ACKERS.iter().any(|n| !have.contains(n)) {
+        if cancelled() {
+            bail!("interrupted");
+        }
+        if Instant::now() > deadline {
+            let missing: Vec<&str> = ACKERS.iter().filter(|n| !have.contains(n)).map(|n| n.name()).collect();
+            bail!("no acknowledgement of schedule {} from {}", schedule.id, missing.join(", "));
+        }
+        bus.put_reliable(&bus.keys().schedule(), schedule)?;
+        let until = Instant::now() + Duration::from_millis(300);
+        while let Some(a) = acks.recv_timeout(until.saturating_duration_since(Instant::now())) {
+            if a.schedule_id == schedule.id && !have.contains(&a.node) {
+                have.push(a.node);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&ArmState>, t: f64) {
+    let n = schedule.events.len();
+    let (event, phase) = state.map_or((0, "idle"), |s| (s.event.unwrap_or(0), s.phase.name()));
+    eprint!("\r[trial {trial}/{trials}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s ");
+}
+
+/// Runs the performance; returns the metrics of every trial.
+pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<TrialMetrics>> {
+    let cancelled = || cancel.load(Ordering::Relaxed);
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let rig_name = opts.rig.name.clone();
+    let (bus_args, hub) = match &opts.connect {
+        Some(ep) => (BusArgs { rig: rig_name.clone(), connect: vec![ep.clone()], listen: vec![], config: None }, None),
+        None => {
+            let hub = stack::endpoint(stack::free_ports(1)?[0]);
+            (BusArgs { rig: rig_name.clone(), connect: vec![], listen: vec![hub.clone()], config: None }, Some(hub))
+        }
+    };
+    let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);
+    let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
+    let _services = Services::start(&bus, current.clone())?;
+    let watch = bus.watch_alive()?;
+    let mut stack = match &hub {
+        Some(hub) => {
+            let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
+            let seed = opts.seed.to_string();
+            let extra = |n: Node| if n == Node::Sim { vec!["--seed".to_owned(), seed.clone()] } else { vec![] };
+            eprintln!("starting the local stack ({})", Node::STACK.map(|n| n.name()).join(", "));
+            Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
+        }
+        None => None,
+    };
+    stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
+    eprintln!("all nodes up");
+
+    let schedule = compile(&bus, &opts.score, &opts.rig, Instant::now() + opts.node_timeout)?;
+    std::fs::write(opts.out.join("schedule.json"), encode(&schedule))?;
+    *current.lock().expect("schedule") = Some(schedule.clone());
+    let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
+    let listeners = Listeners::new(&bus)?;
+    distribute(&bus, &schedule, &acks, &cancelled)?;
+    eprintln!("schedule {} acknowledged by {}", schedule.id, ACKERS.map(|n| n.name()).join(", "));
+
+    let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+    let mut results = Vec::new();
+    for trial in 1..=opts.trials {
+        let lead = opts.rig.timing.lead_time_s + opts.rig.timing.preroll_s;
+        let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
+        let run_id = format!("{}-{trial}", schedule.id);
+        listeners.audio.drain();
+        listeners.arm_events.drain();
+        bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
+        let end = epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64;
+        let mut heard: Vec<AcousticEvent> = Vec::new();
+        let mut arm_events: Vec<ArmEvent> = Vec::new();
+        while MonotonicClock.now_ns() < end {
+            if cancelled() {
+                let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id, reason: "operator interrupt".into() });
+                eprintln!();
+                bail!("interrupted: the run was aborted");
+            }
+            if let Some(AliveEvent::Gone(node)) = watch.recv_timeout(Duration::from_millis(1)) {
+                let reason = format!("{node} went away mid-phrase");
+                let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id, reason: reason.clone() });
+                eprintln!();
+                bail!(reason);
+            }
+            heard.extend(listeners.audio.drain());
+            arm_events.extend(listeners.arm_events.drain());
+            let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
+            progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), t);
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        eprintln!();
+        heard.extend(listeners.audio.drain());
+        arm_events.extend(listeners.arm_events.drain());
+        let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
+        let heard_in_run: Vec<Heard> = heard
+            .iter()
+            .filter(|a| a.t_on_ns >= from && a.t_on_ns <= end)
+            .map(|a| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz })
+            .collect();
+        let mut m = evaluate(trial, &refs, &heard_in_run);
+        m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
+        m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
+        let wav = opts.out.join(format!("trial-{trial}.wav"));
+        audio::wav::write_mono_i16(&wav, &listeners.recording(from, end))?;
+        results.push(m);
+    }
+    if let Some(s) = stack.take() {
+        drop(s);
+    }
+    Ok(results)
+}
+
+/// Default run folder: runs/<score stem>-<unix seconds>.
+pub fn default_out(score: &Path) -> PathBuf {
+    let stem = score.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    PathBuf::from("runs").join(format!("{stem}-{secs}"))
+}

@@ -1,0 +1,70 @@
+//! The pipeline without transport: plan a benchmark score, drive the twin's controllers with the
+//! schedule's commands in simulated time, listen to what the twin sounds, and score it.
+
+use std::path::Path;
+
+use audio::analysis::{Analyzer, candidates};
+use audio::eval::{Heard, Reference, evaluate};
+use guqin_core::geometry::GuqinGeometry;
+use guqin_core::protocol::{CompileRequest, Side};
+use guqin_core::rig::Rig;
+use guqin_core::score::load_score;
+use sim::world::{World, WorldConfig};
+
+fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
+    let score = load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
+    let rig = Rig::default_rig().unwrap();
+    let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+    let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
+    let mut world = World::new(&rig, &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
+    // Twin time 0 is T0 - 2 s.
+    let lead = 2.0;
+    let mut audio = Vec::new();
+    let mut next_cmd = [f64::NEG_INFINITY; 2];
+    let end = schedule.duration_s + lead + 1.0;
+
+    while world.time() < end {
+        let t = world.time() - lead;
+        for (k, side) in [Side::Left, Side::Right].into_iter().enumerate() {
+            let traj = schedule.trajectory(side);
+            if t >= next_cmd[k] {
+                let q = traj.sample(t).unwrap();
+                let finger = traj.phase_at(t + traj.latency_s).and_then(|p| p.finger);
+                world.command(side, world.time(), q, finger);
+                next_cmd[k] = t + 1.0 / traj.rate_hz;
+            }
+        }
+        let out = world.step();
+        for e in &out.excitations {
+            if std::env::var("TWIN_DEBUG").is_ok() { eprintln!("truth {:.4} s{} {:?} f0 {:.2} depth {:.4}", e.t - lead, e.string, e.kind, e.f0_hz, e.depth_m); }
+        }
+        audio.extend(out.samples.iter().map(|x| *x as f32));
+    }
+    let played = schedule.events.iter().map(|e| (e.string, e.articulation));
+    let detections = Analyzer::analyse(candidates(&schedule.tuning, played), &audio);
+    if std::env::var("TWIN_DEBUG").is_ok() {
+        for d in &detections { eprintln!("heard {:.4} {:?} f0 {:.2} conf {:.2} L {:.1} snr {:.1}", d.onset_s() - lead, d.string, d.f0, d.confidence, d.loudness_dbfs, d.snr_db); }
+    }
+    let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+    let heard: Vec<Heard> = detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
+    let m = evaluate(1, &refs, &heard);
+    eprintln!("{score_file} seed {seed}: C {} M {} W {} E {} rmse {:?} ms pitch {:?} cents", m.correct, m.unmatched, m.wrong, m.extra, m.rmse_t_ms, m.pitch_mae_cents);
+    for e in &m.per_event {
+        if e.outcome != audio::eval::Outcome::Correct {
+            eprintln!("  event {} string {}: {:?}", e.index, e.string, e.outcome);
+        }
+    }
+    m
+}
+
+#[test]
+fn open_phrase_plays_correctly_in_the_twin() {
+    let m = play("cang-hai-xiao-open.toml", 1);
+    assert_eq!((m.correct, m.extra), (25, 0));
+}
+
+#[test]
+fn harmonic_phrase_plays_correctly_in_the_twin() {
+    let m = play("cang-hai-xiao-h7.toml", 1);
+    assert_eq!((m.correct, m.extra), (25, 0));
+}
