@@ -32,10 +32,9 @@ fn main() -> anyhow::Result<()> {
     let schedules = bus.subscribe::<Schedule>(&keys.schedule())?;
     let ack = |s: &Schedule| bus.put_reliable(&keys.ack(Node::Audio), &ScheduleAck { node: Node::Audio, schedule_id: s.id });
     let mut analyzer: Option<Analyzer> = None;
-    // Sample index 0 of the analyser, and the frame clock anchor (sample index, ns).
+    // The stream's sample index that is the analyser's sample 0, and the next one expected.
     let mut first_sample: Option<u64> = None;
     let mut next_sample = 0u64;
-    let mut anchor = (0u64, 0i64);
     if let Ok(s) = bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)) {
         analyzer = Some(Analyzer::new(candidates(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation)))));
         ack(&s)?;
@@ -55,11 +54,12 @@ fn main() -> anyhow::Result<()> {
             continue;
         }
         // A lost frame becomes silence, so sample indices stay true to the stream.
-        let gap = h.start_sample.saturating_sub(first + next_sample.max(0));
+        let gap = h.start_sample.saturating_sub(first + next_sample);
         let mut samples: Vec<f32> = vec![0.0; gap.min(u64::from(SAMPLE_RATE)) as usize];
         samples.extend(frame.samples.iter().map(|s| f32::from(*s) / 32768.0));
         next_sample = h.start_sample - first + frame.samples.len() as u64;
-        anchor = (h.start_sample - first, h.t_ns);
+        // This frame's first sample anchors analyser samples to the performance clock.
+        let anchor = (h.start_sample - first, h.t_ns);
         for d in a.push(&samples) {
             let dt_ns = (d.onset_sample as i64 - anchor.0 as i64) * 1_000_000_000 / i64::from(SAMPLE_RATE);
             let ev = AcousticEvent {

@@ -1,1 +1,7 @@
-//! placeholder
+//! The operator's side: the local stack launcher, the performance run, the offline commands
+//! and the run report. `main.rs` maps the command line onto these.
+
+pub mod commands;
+pub mod perform;
+pub mod report;
+pub mod stack;

@@ -1,1 +1,207 @@
-fn main() {}
+//! guqin: the operator's command line. check, plan, perform, eval, monitor.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use guqin_core::rig::Rig;
+use guqin_core::score::{Score, load_score};
+use orchestrator::perform::{PerformOptions, PlanRefused, default_out, perform};
+use orchestrator::{commands, report};
+use transport::BusArgs;
+
+#[derive(Parser)]
+#[command(name = "guqin", about = "Phrase-level robotic guqin performance", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a score: exit 0, or 2 with FILE:LINE:COL: message.
+    Check { score: PathBuf },
+    /// Compile a score offline against the rig's nominal geometry.
+    Plan {
+        score: PathBuf,
+        #[arg(long)]
+        json: bool,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+    },
+    /// Play a score: the local stack on loopback, or the nodes at --connect.
+    Perform {
+        score: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        trials: usize,
+        /// Seed of the twin's perturbations and noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run folder (default runs/<score>-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Join nodes already running at this Zenoh endpoint instead of launching them.
+        #[arg(long)]
+        connect: Option<String>,
+        /// Where the node binaries are (default: beside guqin).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+        /// How long each node may take to come up, s.
+        #[arg(long, default_value_t = 20)]
+        node_timeout: u64,
+    },
+    /// Table-I metrics of recordings against a reference recording (or the score's timing).
+    Eval {
+        #[arg(long)]
+        score: PathBuf,
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        #[arg(required = true)]
+        trials: Vec<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print every message under guqin/{rig}/** as readable JSON.
+    Monitor {
+        #[command(flatten)]
+        bus: BusArgs,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Leave out keys starting with these (relative to guqin/{rig}/), e.g. audio/pcm.
+        #[arg(long)]
+        skip: Vec<String>,
+    },
+    /// Acoustic and tactile calibration (not yet available).
+    Calibrate,
+    /// The paper's experiments (not yet available).
+    Experiment,
+    /// Republish a recorded run (not yet available).
+    Replay { file: PathBuf },
+}
+
+/// Exit status for a refused input (score, plan).
+const REFUSED: u8 = 2;
+
+fn score_or_exit(path: &Path) -> Result<Score, ExitCode> {
+    load_score(path).map_err(|e| {
+        eprintln!("{e}");
+        ExitCode::from(REFUSED)
+    })
+}
+
+fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
+    Ok(match path {
+        Some(p) => Rig::load(p)?,
+        None => Rig::default_rig()?,
+    })
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Check { score } => Ok(match score_or_exit(&score) {
+            Ok(s) => {
+                println!("{}: ok, {} events, {:.1} s, {}", score.display(), s.events.len(), s.duration() * s.kappa, s.mode_summary());
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        }),
+        Command::Plan { score, json, out, rig_file } => {
+            let s = match score_or_exit(&score) {
+                Ok(s) => s,
+                Err(code) => return Ok(code),
+            };
+            match commands::plan(&s, &rig(rig_file.as_deref())?) {
+                Ok(schedule) => {
+                    if let Some(dir) = out {
+                        std::fs::create_dir_all(&dir)?;
+                        std::fs::write(dir.join("schedule.json"), guqin_core::protocol::encode(&schedule))?;
+                    }
+                    if json {
+                        println!("{}", String::from_utf8(guqin_core::protocol::encode(&schedule))?);
+                    } else {
+                        print!("{}", commands::plan_table(&schedule));
+                    }
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(e) => {
+                    eprintln!("{}: {e}", score.display());
+                    Ok(ExitCode::from(REFUSED))
+                }
+            }
+        }
+        Command::Perform { score, trials, seed, out, connect, bin_dir, rig_file, node_timeout } => {
+            let parsed = match score_or_exit(&score) {
+                Ok(s) => s,
+                Err(code) => return Ok(code),
+            };
+            let out = out.unwrap_or_else(|| default_out(&score));
+            let opts = PerformOptions {
+                score_path: score.clone(),
+                score: parsed,
+                rig: rig(rig_file.as_deref())?,
+                trials,
+                seed,
+                out: out.clone(),
+                connect,
+                bin_dir,
+                node_timeout: Duration::from_secs(node_timeout),
+            };
+            let cancel = Arc::new(AtomicBool::new(false));
+            let c = cancel.clone();
+            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            match perform(&opts, cancel) {
+                Ok(results) => {
+                    report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &results)?;
+                    print!("{}", report::table(&results));
+                    println!("report: {}", out.join("metrics.json").display());
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(e) if e.downcast_ref::<PlanRefused>().is_some() => {
+                    eprintln!("{}: {e}", score.display());
+                    Ok(ExitCode::from(REFUSED))
+                }
+                Err(e) => Err(e),
+            }
+        }
+        Command::Eval { score, reference, trials, json } => {
+            let s = match score_or_exit(&score) {
+                Ok(s) => s,
+                Err(code) => return Ok(code),
+            };
+            let results = commands::eval(&s, reference.as_deref(), &trials)?;
+            if json {
+                println!("{}", serde_json::to_string(&results)?);
+            } else {
+                print!("{}", report::table(&results));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Monitor { bus, duration, skip } => {
+            commands::monitor(&bus, duration.map(Duration::from_secs_f64), &skip)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate | Command::Experiment | Command::Replay { .. } => {
+            eprintln!("not yet: this subcommand is not implemented in this version");
+            Ok(ExitCode::from(REFUSED))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    transport::init_logging();
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

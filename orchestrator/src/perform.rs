@@ -100,6 +100,7 @@ impl Drop for Services {
 struct Listeners {
     audio: transport::Inbox<AcousticEvent>,
     arm_events: transport::Inbox<ArmEvent>,
+    truth: transport::Inbox<TruthExcitation>,
     pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>>,
     right: Arc<Mutex<Option<ArmState>>>,
     _subs: Vec<transport::Subscription>,
@@ -118,7 +119,14 @@ impl Listeners {
             })?,
             bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| *r.lock().expect("state") = Some(s))?,
         ];
-        Ok(Listeners { audio: bus.subscribe(&k.audio_event())?, arm_events: bus.subscribe(&k.arm_event_all())?, pcm, right, _subs: subs })
+        Ok(Listeners {
+            audio: bus.subscribe(&k.audio_event())?,
+            arm_events: bus.subscribe(&k.arm_event_all())?,
+            truth: bus.subscribe(&k.sim_truth(TruthTopic::Excitation))?,
+            pcm,
+            right,
+            _subs: subs,
+        })
     }
 
     /// Audio between two performance times, as one buffer.
@@ -185,10 +193,18 @@ fn distribute(bus: &Bus, schedule: &Schedule, acks: &transport::Inbox<ScheduleAc
     Ok(())
 }
 
-fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&ArmState>, t: f64) {
+/// The live progress line: rewritten in place on a terminal, one line per event elsewhere.
+fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&ArmState>, t: f64, last_event: &mut usize) {
+    use std::io::IsTerminal;
     let n = schedule.events.len();
     let (event, phase) = state.map_or((0, "idle"), |s| (s.event.unwrap_or(0), s.phase.name()));
-    eprint!("\r[trial {trial}/{trials}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s ");
+    let line = format!("[trial {trial}/{trials}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s");
+    if std::io::stderr().is_terminal() {
+        eprint!("\r{line} ");
+    } else if event != *last_event && event != 0 {
+        eprintln!("{line}");
+    }
+    *last_event = event;
 }
 
 /// Runs the performance; returns the metrics of every trial.
@@ -236,10 +252,13 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         let run_id = format!("{}-{trial}", schedule.id);
         listeners.audio.drain();
         listeners.arm_events.drain();
+        listeners.truth.drain();
         bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
         let end = epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64;
         let mut heard: Vec<AcousticEvent> = Vec::new();
         let mut arm_events: Vec<ArmEvent> = Vec::new();
+        let mut truth: Vec<TruthExcitation> = Vec::new();
+        let mut last_event = 0;
         while MonotonicClock.now_ns() < end {
             if cancelled() {
                 let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id, reason: "operator interrupt".into() });
@@ -254,13 +273,16 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             }
             heard.extend(listeners.audio.drain());
             arm_events.extend(listeners.arm_events.drain());
+            truth.extend(listeners.truth.drain());
             let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
-            progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), t);
+            progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), t, &mut last_event);
             std::thread::sleep(Duration::from_millis(100));
         }
         eprintln!();
         heard.extend(listeners.audio.drain());
         arm_events.extend(listeners.arm_events.drain());
+        truth.extend(listeners.truth.drain());
+        write_events(&opts.out.join(format!("trial-{trial}-events.json")), epoch, &heard, &arm_events, &truth)?;
         let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
         let heard_in_run: Vec<Heard> = heard
             .iter()
@@ -278,6 +300,20 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         drop(s);
     }
     Ok(results)
+}
+
+/// Everything that happened in a trial, times in seconds after T0: what the audio node heard,
+/// what the arms did, and (on the twin) what the strings really did.
+fn write_events(path: &Path, epoch: i64, heard: &[AcousticEvent], arms: &[ArmEvent], truth: &[TruthExcitation]) -> anyhow::Result<()> {
+    let s = |ns: i64| (ns - epoch) as f64 / 1e9;
+    let doc = serde_json::json!({
+        "heard": heard.iter().map(|a| serde_json::json!({"t": s(a.t_on_ns), "string": a.string, "f0_hz": a.f0_hz,
+            "confidence": a.confidence, "loudness_dbfs": a.loudness_dbfs, "snr_db": a.snr_db})).collect::<Vec<_>>(),
+        "arms": arms.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "side": e.side, "event": e.event, "kind": e.kind})).collect::<Vec<_>>(),
+        "truth": truth.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "string": e.string, "kind": e.kind, "f0_hz": e.f0_hz, "depth_m": e.depth_m})).collect::<Vec<_>>(),
+    });
+    std::fs::write(path, serde_json::to_vec_pretty(&doc)?)?;
+    Ok(())
 }
 
 /// Default run folder: runs/<score stem>-<unix seconds>.

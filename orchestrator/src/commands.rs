@@ -1,0 +1,99 @@
+//! The offline subcommands: check, plan, eval, monitor.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use audio::analysis::{Analyzer, candidates};
+use audio::eval::{Heard, Reference, TrialMetrics, evaluate};
+use guqin_core::geometry::GuqinGeometry;
+use guqin_core::protocol::codec::{peek, split_binary};
+use guqin_core::protocol::{CompileRequest, Node, Schedule};
+use guqin_core::rig::Rig;
+use guqin_core::score::Score;
+use transport::{Bus, BusArgs};
+
+/// Compiles against the rig's nominal geometry.
+pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
+    let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+    planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })
+}
+
+/// The per-event summary table of `guqin plan`.
+pub fn plan_table(s: &Schedule) -> String {
+    let mut out = String::from("event string mode      hui   finger (score)   t_K s  binding\n");
+    for e in &s.events {
+        let hui = match e.articulation {
+            guqin_core::Articulation::Open => "-".to_owned(),
+            guqin_core::Articulation::Harmonic { hui } => hui.to_string(),
+            guqin_core::Articulation::Stopped { hui } => format!("{}", hui.value()),
+        };
+        out += &format!(
+            "{:>5} {:>6} {:<9} {:>4}   {:<6} ({:<6}) {:>7.3}  {:?}\n",
+            e.index,
+            e.string,
+            e.articulation.mode_name(),
+            hui,
+            e.finger.name(),
+            e.score_finger.name(),
+            e.t_k,
+            e.binding
+        );
+    }
+    out += &format!("duration {:.2} s (motion, from T0), schedule id {}\n", s.duration_s, s.id);
+    out
+}
+
+/// Table-I metrics of each trial recording against a reference recording, or against the
+/// score's ideal timing when there is none.
+pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyhow::Result<Vec<TrialMetrics>> {
+    let cands = candidates(&score.tuning, score.events.iter().map(|e| (e.string, e.articulation)));
+    let listen = |p: &Path| -> anyhow::Result<Vec<Heard>> {
+        let samples = audio::wav::read_mono(p)?;
+        Ok(Analyzer::analyse(cands.clone(), &samples)
+            .iter()
+            .map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0 })
+            .collect())
+    };
+    let refs: Vec<Reference> = match reference {
+        Some(r) => listen(r)?
+            .into_iter()
+            .filter_map(|h| Some(Reference { t: h.t, string: h.string?, f0: h.f0 }))
+            .collect(),
+        None => score
+            .ideal_onsets()
+            .into_iter()
+            .zip(&score.events)
+            .map(|(t, e)| Reference { t, string: e.string, f0: score.tuning.pitch(e.string, e.articulation) })
+            .collect(),
+    };
+    trials.iter().enumerate().map(|(i, p)| Ok(evaluate(i + 1, &refs, &listen(p)?))).collect()
+}
+
+/// Prints every sample under `guqin/{rig}/**`: key, size and the decoded JSON (the header of a
+/// binary frame).
+pub fn monitor(args: &BusArgs, duration: Option<Duration>, skip: &[String]) -> anyhow::Result<()> {
+    let bus = Bus::open(Node::Orchestrator, args).context("opening the bus")?;
+    let keys = bus.keys().clone();
+    let sub = bus.subscribe_raw(&keys.all(), 65_536)?;
+    let stop = transport::shutdown_flag();
+    let end = duration.map(|d| Instant::now() + d);
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
+        let Ok(Some(s)) = sub.recv_timeout(Duration::from_millis(100)) else { continue };
+        let key = keys.relative(s.key_expr().as_str()).to_owned();
+        if skip.iter().any(|k| key.starts_with(k.as_str())) {
+            continue;
+        }
+        let bytes = s.payload().to_bytes();
+        let text = match split_binary(&bytes) {
+            Ok((header, payload)) => format!("{} + {} bytes", String::from_utf8_lossy(header), payload.len()),
+            Err(_) => match peek(&bytes) {
+                Ok(_) => String::from_utf8_lossy(&bytes).into_owned(),
+                Err(e) => format!("(undecodable: {e})"),
+            },
+        };
+        let text = if text.len() > 400 { format!("{}...", &text[..text.char_indices().nth(400).map_or(text.len(), |c| c.0)]) } else { text };
+        println!("{key} [{} B] {text}", bytes.len());
+    }
+    Ok(())
+}
