@@ -14,6 +14,11 @@ const ONSET_FFT: usize = 1024;
 const HOP: usize = 240; // 5 ms
 const PITCH_FFT: usize = 5760; // 120 ms
 const PITCH_PAD: usize = 4;
+/// What sounded just before an onset: a short window, so a note that began shortly before
+/// counts fully (a long Hann window would all but ignore its newest part).
+const BEFORE_LEN: usize = 2048;
+/// A pluck's new energy is at least this share of the loudest string sounding after it.
+const MIN_NEW_SHARE: f32 = 0.25;
 /// The pitch window starts this long after the onset, when the attack and a harmonic touch's
 /// damping have settled, s.
 const PITCH_DELAY_S: f64 = 0.015;
@@ -79,6 +84,7 @@ pub struct Analyzer {
     base: u64,
     onset_fft: Spectrum,
     pitch_fft: Spectrum,
+    before_fft: Spectrum,
     prev_log: Vec<f32>,
     /// Spectral flux of every hop so far.
     flux: Vec<f32>,
@@ -96,8 +102,9 @@ impl Analyzer {
             candidates,
             buf: VecDeque::new(),
             base: 0,
-            onset_fft: Spectrum::new(ONSET_FFT, 1),
-            pitch_fft: Spectrum::new(PITCH_FFT, PITCH_PAD),
+            onset_fft: Spectrum::new(ONSET_FFT, ONSET_FFT),
+            pitch_fft: Spectrum::new(PITCH_FFT, PITCH_FFT * PITCH_PAD),
+            before_fft: Spectrum::new(BEFORE_LEN, PITCH_FFT * PITCH_PAD),
             prev_log: Vec::new(),
             flux: Vec::new(),
             checked: 0,
@@ -238,10 +245,10 @@ impl Analyzer {
     fn describe(&mut self, onset: u64) -> Vec<Detection> {
         let delay = (PITCH_DELAY_S * f64::from(SAMPLE_RATE)) as i64;
         let after = self.window(onset as i64 + delay, PITCH_FFT);
-        let before = self.window(onset as i64 - PITCH_FFT as i64 - 96, PITCH_FFT);
+        let before = self.window(onset as i64 - BEFORE_LEN as i64 - 48, BEFORE_LEN);
         let (mut a, mut b) = (Vec::new(), Vec::new());
         self.pitch_fft.magnitudes(&after, &mut a);
-        self.pitch_fft.magnitudes(&before, &mut b);
+        self.before_fft.magnitudes(&before, &mut b);
         let rise: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
         let bin_hz = f64::from(SAMPLE_RATE) / self.pitch_fft.fft_len() as f64;
 
@@ -256,6 +263,12 @@ impl Analyzer {
         let Some(&(best_score, best)) = scored.first() else {
             return Vec::new();
         };
+        // An onset whose new energy is small beside what already sounds is the flux of notes
+        // still ringing (beats, decay), not a pluck.
+        let loudest = self.candidates.iter().map(|c| harmonic_evidence(&a, bin_hz, c.f0, &[])).fold(0.0, f32::max);
+        if best_score <= MIN_NEW_SHARE * loudest {
+            return Vec::new();
+        }
         let second = scored.get(1).map_or(0.0, |s| s.0);
         let mut out = vec![self.detection(onset, &a, &rise, bin_hz, best, 1.0 - f64::from(second / best_score.max(1e-12)), loudness_dbfs, snr_db)];
         // A second string excited at the same onset (the paper's E): evidence of its own, on

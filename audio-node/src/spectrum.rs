@@ -5,7 +5,7 @@ use std::sync::Arc;
 use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 
-/// A Hann-windowed FFT of a fixed size, zero-padded by `pad`.
+/// A Hann-windowed FFT: `len` samples, zero-padded to `fft_len`.
 pub struct Spectrum {
     window: Vec<f32>,
     fft: Arc<dyn Fft<f32>>,
@@ -14,12 +14,12 @@ pub struct Spectrum {
 }
 
 impl Spectrum {
-    pub fn new(len: usize, pad: usize) -> Self {
+    pub fn new(len: usize, fft_len: usize) -> Self {
         let window: Vec<f32> = (0..len)
             .map(|i| 0.5 - 0.5 * (2.0 * std::f32::consts::PI * i as f32 / len as f32).cos())
             .collect();
         let norm = 2.0 / window.iter().sum::<f32>();
-        let n = len * pad;
+        let n = fft_len.max(len);
         Spectrum { window, fft: FftPlanner::new().plan_fft_forward(n), buf: vec![Complex::default(); n], norm }
     }
 

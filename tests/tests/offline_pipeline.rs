@@ -17,8 +17,9 @@ fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
     let mut world = World::new(&rig, &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
-    // Twin time 0 is T0 - 2 s.
-    let lead = 2.0;
+    // Twin time 0 is T0 - lead; the seed also moves the onsets against the analysis hop grid,
+    // as real-time jitter does in a live run.
+    let lead = 2.0 + 0.00137 * seed as f64;
     let mut audio = Vec::new();
     let mut next_cmd = [f64::NEG_INFINITY; 2];
     let end = schedule.duration_s + lead + 1.0;
@@ -34,20 +35,14 @@ fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
                 next_cmd[k] = t + 1.0 / traj.rate_hz;
             }
         }
-        let out = world.step();
-        for e in &out.excitations {
-            if std::env::var("TWIN_DEBUG").is_ok() { eprintln!("truth {:.4} s{} {:?} f0 {:.2} depth {:.4}", e.t - lead, e.string, e.kind, e.f0_hz, e.depth_m); }
-        }
-        audio.extend(out.samples.iter().map(|x| *x as f32));
+        audio.extend(world.step().samples.iter().map(|x| *x as f32));
     }
     let played = schedule.events.iter().map(|e| (e.string, e.articulation));
     let detections = Analyzer::analyse(candidates(&schedule.tuning, played), &audio);
-    if std::env::var("TWIN_DEBUG").is_ok() {
-        for d in &detections { eprintln!("heard {:.4} {:?} f0 {:.2} conf {:.2} L {:.1} snr {:.1}", d.onset_s() - lead, d.string, d.f0, d.confidence, d.loudness_dbfs, d.snr_db); }
-    }
     let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let heard: Vec<Heard> = detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
     let m = evaluate(1, &refs, &heard);
+
     eprintln!("{score_file} seed {seed}: C {} M {} W {} E {} rmse {:?} ms pitch {:?} cents", m.correct, m.unmatched, m.wrong, m.extra, m.rmse_t_ms, m.pitch_mae_cents);
     for e in &m.per_event {
         if e.outcome != audio::eval::Outcome::Correct {
@@ -59,12 +54,16 @@ fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
 
 #[test]
 fn open_phrase_plays_correctly_in_the_twin() {
-    let m = play("cang-hai-xiao-open.toml", 1);
-    assert_eq!((m.correct, m.extra), (25, 0));
+    for seed in 1..=8 {
+        let m = play("cang-hai-xiao-open.toml", seed);
+        assert_eq!((m.correct, m.extra), (25, 0), "seed {seed}");
+    }
 }
 
 #[test]
 fn harmonic_phrase_plays_correctly_in_the_twin() {
-    let m = play("cang-hai-xiao-h7.toml", 1);
-    assert_eq!((m.correct, m.extra), (25, 0));
+    for seed in 1..=8 {
+        let m = play("cang-hai-xiao-h7.toml", seed);
+        assert_eq!((m.correct, m.extra), (25, 0), "seed {seed}");
+    }
 }

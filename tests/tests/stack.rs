@@ -1,0 +1,168 @@
+//! The whole system as separate processes on loopback: `guqin perform` launches the six nodes,
+//! plays each benchmark phrase in the twin over Zenoh, and leaves metrics.json behind. Every
+//! process a test starts is stopped by it, also on failure.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One stack at a time: the twin runs in real time and these machines have two cores.
+static STACK: Mutex<()> = Mutex::new(());
+
+/// The directory with the workspace binaries (`target/<profile>`), beside this test's own.
+fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(Path::parent).unwrap().to_owned();
+    assert!(dir.join("guqin").exists(), "no guqin binary in {}: run `cargo build --workspace --bins` first (make test does)", dir.display());
+    dir
+}
+
+fn scores() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores")
+}
+
+/// Kills the child if the test ends before it does.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            // SIGTERM first so the orchestrator stops its own children.
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let end = Instant::now() + Duration::from_secs(5);
+            while self.0.try_wait().ok().flatten().is_none() && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Runs guqin with `args`, killing it after `limit`.
+fn guqin(args: &[&str], limit: Duration) -> (Output, Duration) {
+    let started = Instant::now();
+    let child = Command::new(bin_dir().join("guqin"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut g = Guard(child);
+    while g.0.try_wait().unwrap().is_none() {
+        assert!(started.elapsed() < limit, "guqin {args:?} still running after {limit:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let out = std::mem::replace(&mut g.0, Command::new("true").spawn().unwrap()).wait_with_output().unwrap();
+    (out, started.elapsed())
+}
+
+fn perform_benchmark(file: &str) {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempdir(file);
+    let score = scores().join(file);
+    let (o, took) = guqin(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(120));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "perform failed: {stderr}");
+    eprintln!("{file}: {:.1} s wall\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
+    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    let t = &metrics["trials"][0];
+    assert_eq!(t["events"], 25);
+    assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "{t}");
+    assert_eq!(t["gated_out"], 0);
+    assert_eq!(t["safety_violations"], 0);
+    let per_event = t["per_event"].as_array().unwrap();
+    for (i, e) in per_event.iter().enumerate() {
+        assert_eq!(e["index"].as_u64(), Some(i as u64 + 1), "events in order");
+        assert_eq!(e["outcome"], "correct", "event {}", i + 1);
+    }
+    assert!(out.join("trial-1.wav").exists());
+    std::fs::remove_dir_all(&out).ok();
+}
+
+fn tempdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("guqin-test-{}-{}-{tag}", std::process::id(), Instant::now().elapsed().as_nanos()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn open_phrase_over_zenoh() {
+    perform_benchmark("cang-hai-xiao-open.toml");
+}
+
+#[test]
+fn harmonic_phrase_over_zenoh() {
+    perform_benchmark("cang-hai-xiao-h7.toml");
+}
+
+/// A bin folder with every node but `missing`, and `broken` replaced by a program that fails.
+fn partial_bins(tag: &str, missing: Option<&str>, broken: Option<&str>) -> PathBuf {
+    let dir = tempdir(tag);
+    for node in ["sim-world", "vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
+        if Some(node) == missing {
+            continue;
+        }
+        if Some(node) == broken {
+            std::fs::write(dir.join(node), "#!/bin/sh\necho 'cannot open the controller' >&2\nexit 3\n").unwrap();
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(dir.join(node), std::fs::Permissions::from_mode(0o755)).unwrap();
+        } else {
+            std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap();
+        }
+    }
+    dir
+}
+
+fn perform_with_bins(bins: &Path) -> (Output, Duration) {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let out = bins.join("run");
+    let score = scores().join("cang-hai-xiao-open.toml");
+    guqin(
+        &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()],
+        Duration::from_secs(60),
+    )
+}
+
+#[test]
+fn a_missing_node_binary_is_named() {
+    let bins = partial_bins("missing", Some("arm-left"), None);
+    let (o, took) = perform_with_bins(&bins);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(stderr.contains("arm-left"), "{stderr}");
+    assert!(took < Duration::from_secs(30), "{took:?}");
+    std::fs::remove_dir_all(&bins).ok();
+}
+
+#[test]
+fn a_node_crashing_at_start_is_named() {
+    let bins = partial_bins("broken", None, Some("arm-right"));
+    let (o, took) = perform_with_bins(&bins);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(stderr.contains("arm-right exited"), "{stderr}");
+    assert!(stderr.contains("cannot open the controller"), "the node's own last words are shown: {stderr}");
+    assert!(took < Duration::from_secs(30), "{took:?}");
+    std::fs::remove_dir_all(&bins).ok();
+}
+
+#[test]
+fn check_accepts_the_benchmarks_and_refuses_a_bad_score() {
+    for f in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
+        let (o, _) = guqin(&["check", scores().join(f).to_str().unwrap()], Duration::from_secs(10));
+        assert!(o.status.success(), "{f}");
+    }
+    let dir = tempdir("bad");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[[event]]\nstring = 8\nioi = 1\nfinger = \"index\"\n").unwrap();
+    let (o, _) = guqin(&["check", bad.to_str().unwrap()], Duration::from_secs(10));
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.starts_with(&format!("{}:2:10: string 8", bad.display())), "{stderr}");
+    let (o, _) = guqin(&["perform", bad.to_str().unwrap()], Duration::from_secs(10));
+    assert_eq!(o.status.code(), Some(2), "nothing is performed");
+    std::fs::remove_dir_all(&dir).ok();
+}
