@@ -8,7 +8,7 @@ use audio::analysis::{Analyzer, candidates};
 use audio::eval::{Heard, Reference, TrialMetrics, evaluate};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::codec::{peek, split_binary};
-use guqin_core::protocol::{CompileRequest, Node, Schedule};
+use guqin_core::protocol::{CompileRequest, Schedule};
 use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use transport::{Bus, BusArgs};
@@ -70,12 +70,24 @@ pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyh
     trials.iter().enumerate().map(|(i, p)| Ok(evaluate(i + 1, &refs, &listen(p)?))).collect()
 }
 
+/// At most 400 characters of `text`.
+fn shorten(text: &str) -> String {
+    match text.char_indices().nth(400) {
+        Some((cut, _)) => format!("{}...", &text[..cut]),
+        None => text.to_owned(),
+    }
+}
+
 /// Prints every sample under `guqin/{rig}/**`: key, size and the decoded JSON (the header of a
 /// binary frame).
 pub fn monitor(args: &BusArgs, duration: Option<Duration>, skip: &[String]) -> anyhow::Result<()> {
-    let bus = Bus::open(Node::Orchestrator, args).context("opening the bus")?;
+    let bus = Bus::observer(args).context("opening the bus")?;
     let keys = bus.keys().clone();
     let sub = bus.subscribe_raw(&keys.all(), 65_536)?;
+    // A late joiner: the current schedule, if a performance holds one.
+    if let Ok(bytes) = bus.query_bytes(&keys.schedule(), Vec::new(), Duration::from_millis(500)) {
+        println!("schedule (current) [{} B] {}", bytes.len(), shorten(&String::from_utf8_lossy(&bytes)));
+    }
     let stop = transport::shutdown_flag();
     let end = duration.map(|d| Instant::now() + d);
     while !stop.load(std::sync::atomic::Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
@@ -92,8 +104,7 @@ pub fn monitor(args: &BusArgs, duration: Option<Duration>, skip: &[String]) -> a
                 Err(e) => format!("(undecodable: {e})"),
             },
         };
-        let text = if text.len() > 400 { format!("{}...", &text[..text.char_indices().nth(400).map_or(text.len(), |c| c.0)]) } else { text };
-        println!("{key} [{} B] {text}", bytes.len());
+        println!("{key} [{} B] {}", bytes.len(), shorten(&text));
     }
     Ok(())
 }

@@ -48,6 +48,9 @@ enum Command {
         /// Join nodes already running at this Zenoh endpoint instead of launching them.
         #[arg(long)]
         connect: Option<String>,
+        /// Loopback port the local stack meets on (default: a free one), for monitors to join.
+        #[arg(long)]
+        port: Option<u16>,
         /// Where the node binaries are (default: beside guqin).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
@@ -137,20 +140,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, bin_dir, rig_file, node_timeout } => {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout } => {
             let parsed = match score_or_exit(&score) {
                 Ok(s) => s,
                 Err(code) => return Ok(code),
             };
             let out = out.unwrap_or_else(|| default_out(&score));
             let opts = PerformOptions {
-                score_path: score.clone(),
                 score: parsed,
                 rig: rig(rig_file.as_deref())?,
                 trials,
                 seed,
                 out: out.clone(),
                 connect,
+                port,
                 bin_dir,
                 node_timeout: Duration::from_secs(node_timeout),
             };

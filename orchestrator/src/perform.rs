@@ -18,13 +18,14 @@ use transport::{AliveEvent, Bus, BusArgs, BusError};
 use crate::stack::{self, Stack};
 
 pub struct PerformOptions {
-    pub score_path: PathBuf,
     pub score: Score,
     pub rig: Rig,
     pub trials: usize,
     pub seed: u64,
     pub out: PathBuf,
     pub connect: Option<String>,
+    /// Loopback port of the local stack's hub (default: a free one).
+    pub port: Option<u16>,
     pub bin_dir: Option<PathBuf>,
     pub node_timeout: Duration,
 }
@@ -215,7 +216,11 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
     let (bus_args, hub) = match &opts.connect {
         Some(ep) => (BusArgs { rig: rig_name.clone(), connect: vec![ep.clone()], listen: vec![], config: None }, None),
         None => {
-            let hub = stack::endpoint(stack::free_ports(1)?[0]);
+            let port = match opts.port {
+                Some(p) => p,
+                None => stack::free_ports(1)?[0],
+            };
+            let hub = stack::endpoint(port);
             (BusArgs { rig: rig_name.clone(), connect: vec![], listen: vec![hub.clone()], config: None }, Some(hub))
         }
     };
@@ -228,7 +233,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
             let seed = opts.seed.to_string();
             let extra = |n: Node| if n == Node::Sim { vec!["--seed".to_owned(), seed.clone()] } else { vec![] };
-            eprintln!("starting the local stack ({})", Node::STACK.map(|n| n.name()).join(", "));
+            eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
             Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
         }
         None => None,
@@ -265,7 +270,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
                 eprintln!();
                 bail!("interrupted: the run was aborted");
             }
-            if let Some(AliveEvent::Gone(node)) = watch.recv_timeout(Duration::from_millis(1)) {
+            if let Some(AliveEvent::Gone(node)) = watch.recv_timeout(Duration::from_millis(1)).filter(|e| matches!(e, AliveEvent::Gone(n) if Node::STACK.contains(n))) {
                 let reason = format!("{node} went away mid-phrase");
                 let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id, reason: reason.clone() });
                 eprintln!();

@@ -51,17 +51,26 @@ fn z<E: std::fmt::Display>(e: E) -> BusError {
     BusError::Zenoh(e.to_string())
 }
 
-/// One node's session on the bus, with its liveliness token held for as long as it lives.
+/// A session on the bus: a node's, with its liveliness token held for as long as it lives, or
+/// an observer's (a monitor), which announces nothing.
 pub struct Bus {
     session: zenoh::Session,
     keys: Keys,
-    node: Node,
     decode_errors: Arc<AtomicU64>,
-    _token: LivelinessToken,
+    _token: Option<LivelinessToken>,
 }
 
 impl Bus {
+    /// Joins the rig as `node`.
     pub fn open(node: Node, args: &BusArgs) -> Result<Bus, BusError> {
+        let mut bus = Self::observer(args)?;
+        let token = bus.session.liveliness().declare_token(bus.keys.alive(node)).wait().map_err(z)?;
+        bus._token = Some(token);
+        Ok(bus)
+    }
+
+    /// Joins the rig without being one of its nodes (no liveliness token).
+    pub fn observer(args: &BusArgs) -> Result<Bus, BusError> {
         let keys = Keys::new(&args.rig)?;
         let mut c = match &args.config {
             Some(path) => zenoh::Config::from_file(path).map_err(z)?,
@@ -79,15 +88,11 @@ impl Bus {
             c.insert_json5("connect/endpoints", &json_list(&args.connect)).map_err(z)?;
         }
         let session = zenoh::open(c).wait().map_err(z)?;
-        let token = session.liveliness().declare_token(keys.alive(node)).wait().map_err(z)?;
-        Ok(Bus { session, keys, node, decode_errors: Arc::new(AtomicU64::new(0)), _token: token })
+        Ok(Bus { session, keys, decode_errors: Arc::new(AtomicU64::new(0)), _token: None })
     }
 
     pub fn keys(&self) -> &Keys {
         &self.keys
-    }
-    pub fn node(&self) -> Node {
-        self.node
     }
     pub fn session(&self) -> &zenoh::Session {
         &self.session
