@@ -4,7 +4,7 @@
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{Bound, ContactWindow, ScheduledEvent};
 use guqin_core::rig::Rig;
-use guqin_core::score::{Finger, Score};
+use guqin_core::score::{Event, Finger, Score};
 
 /// Onsets t_K_i, seconds after T0 (t_K_1 = 0), and the bound that set each gap.
 pub struct Onsets {
@@ -18,19 +18,48 @@ pub fn right_cycle(rig: &Rig, string_jump: u8) -> f64 {
     p.descend_s + PRE_PLUCK_DWELL_S + p.stroke_s + p.retract_s + TRAVEL_BASE_S + TRAVEL_PER_STRING_S * f64::from(string_jump)
 }
 
-/// Left hand: the contact window of a harmonic or stopped event, release, approach and travel.
-pub fn left_cycle(rig: &Rig, a: &Articulation) -> f64 {
+/// Left hand: the contact window of a harmonic or stopped event, release, then travel to the
+/// next contact (if the next event has one) and its approach.
+pub fn left_cycle(rig: &Rig, e: &Event, next: &Event) -> f64 {
     let c = &rig.contact;
-    match a {
-        Articulation::Open => 0.0,
-        _ => c.contact_lead_s + c.hold_s + c.release_s + c.approach_s + TRAVEL_BASE_S,
-    }
+    // A stopped note's press lasts what the gap leaves (contact_hold), at least the hold.
+    left_travel(rig, e, next).map_or(0.0, |travel| c.hold_s + c.release_s + travel + c.approach_s + c.contact_lead_s)
+}
+
+/// The left hand's travel from one contact to the next, s; `None` unless both events have one.
+fn left_travel(rig: &Rig, e: &Event, next: &Event) -> Option<f64> {
+    let (u0, u1) = (e.articulation.left_fraction()?, next.articulation.left_fraction()?);
+    let m = &rig.guqin.model;
+    let along = (u1 - u0).abs() * m.sounding_length;
+    let across = f64::from(e.string.number().abs_diff(next.string.number())) * m.spacing_yueshan;
+    Some(TRAVEL_BASE_S + along.hypot(across) / LEFT_TRAVEL_SPEED)
 }
 
 /// The right hand waits at pre-pluck this long before its stroke, so the servo settles.
 pub const PRE_PLUCK_DWELL_S: f64 = 0.03;
 const TRAVEL_BASE_S: f64 = 0.10;
 const TRAVEL_PER_STRING_S: f64 = 0.02;
+/// Average fingertip speed of the left hand between contacts, m/s: slow enough for the UR5's
+/// joint velocity limits over the hui range.
+const LEFT_TRAVEL_SPEED: f64 = 0.25;
+
+/// How long after t_K the left hand stays on the string: a harmonic's commanded hold (eq. 10);
+/// a stopped note is held through its sounding duration D_i (eq. 11), until the hand must leave
+/// for the next event.
+pub fn contact_hold(rig: &Rig, score: &Score, i: usize) -> f64 {
+    let c = &rig.contact;
+    let e = &score.events[i];
+    match e.articulation {
+        Articulation::Stopped { .. } => {
+            let leave = match score.events.get(i + 1).and_then(|n| left_travel(rig, e, n)) {
+                Some(travel) => c.release_s + travel + c.approach_s + c.contact_lead_s,
+                None => c.release_s,
+            };
+            (score.kappa * e.ioi - leave).max(c.hold_s)
+        }
+        _ => c.hold_s,
+    }
+}
 
 pub fn onsets(score: &Score, rig: &Rig) -> Onsets {
     let mut t_k = Vec::with_capacity(score.events.len());
@@ -45,7 +74,7 @@ pub fn onsets(score: &Score, rig: &Rig) -> Onsets {
         let candidates = [
             (score.kappa * e.ioi, Bound::Score),
             (right_cycle(rig, e.string.number().abs_diff(next.string.number())), Bound::RightArm),
-            (left_cycle(rig, &e.articulation), Bound::LeftArm),
+            (left_cycle(rig, e, next), Bound::LeftArm),
         ];
         let (gap, bound) = candidates.into_iter().fold((0.0, Bound::Score), |a, b| if b.0 > a.0 { b } else { a });
         binding.push(bound);
@@ -63,7 +92,7 @@ pub fn scheduled_events(score: &Score, rig: &Rig, fingers: &[Finger], o: &Onsets
             let t_k = o.t_k[i];
             let contact = match e.articulation {
                 Articulation::Open => None,
-                _ => Some(ContactWindow { on_s: t_k - rig.contact.contact_lead_s, off_s: t_k + rig.contact.hold_s }),
+                _ => Some(ContactWindow { on_s: t_k - rig.contact.contact_lead_s, off_s: t_k + contact_hold(rig, score, i) }),
             };
             ScheduledEvent {
                 index: e.index,

@@ -15,7 +15,9 @@ use crate::{PlanError, ik};
 
 /// Time to return home after the last event, s.
 const HOMING_S: f64 = 1.0;
-/// Random restarts around the seed when the first solve of a phrase fails.
+/// Steps of the continuation from the last pose when a direct solve fails.
+const CONTINUATION_STEPS: usize = 16;
+/// Random restarts around the seed when the continuation fails too.
 const RESTARTS: usize = 64;
 
 #[derive(Debug, Clone, Copy)]
@@ -31,16 +33,21 @@ struct Solver<'a> {
     base_from_guqin: Isometry3<f64>,
     rig: &'a Rig,
     seed: JointVector,
+    /// The flange pose of `seed`, in the base frame.
+    last: Isometry3<f64>,
 }
 
 impl<'a> Solver<'a> {
     fn new(rig: &'a Rig, geometry: &GuqinGeometry, side: Side) -> Result<Self, PlanError> {
+        let model = rig.arm_model(side)?;
+        let seed = rig.arm(side).home;
         Ok(Solver {
             side,
-            model: rig.arm_model(side)?,
+            last: model.fk(&seed),
+            model,
             base_from_guqin: rig.arm(side).base.iso().inverse() * geometry.world_from_guqin.iso(),
             rig,
-            seed: rig.arm(side).home,
+            seed,
         })
     }
 
@@ -55,7 +62,7 @@ impl<'a> Solver<'a> {
         let pos = tip - rot * offset.coords;
         let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
         let target = self.base_from_guqin * flange;
-        let solved = ik::solve(&self.model, &target, &self.seed).or_else(|| {
+        let solved = ik::solve(&self.model, &target, &self.seed).or_else(|| self.continuation(&target)).or_else(|| {
             let mut rng = SeededRng::stream(event as u64, what);
             (0..RESTARTS)
                 .filter_map(|_| {
@@ -66,7 +73,19 @@ impl<'a> Solver<'a> {
         });
         let q = solved.ok_or(PlanError::Unreachable { event, side: self.side, what })?;
         self.seed = q;
+        self.last = target;
         Ok(q)
+    }
+
+    /// Walks from the last solved pose to `target` in small steps, each seeded by the one
+    /// before, so that a long move stays on the branch it started on.
+    fn continuation(&self, target: &Isometry3<f64>) -> Option<JointVector> {
+        let mut q = self.seed;
+        for k in 1..=CONTINUATION_STEPS {
+            let pose = self.last.lerp_slerp(target, k as f64 / CONTINUATION_STEPS as f64);
+            q = ik::solve(&self.model, &pose, &q)?;
+        }
+        Some(q)
     }
 }
 
@@ -103,7 +122,9 @@ fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], phases: Vec
             let speed = (w[1][j] - w[0][j]).abs() * rate;
             let limit = model.limits[j].velocity;
             if speed > limit {
-                let event = traj.phase_at(t0 + k as f64 / rate).map_or(0, |p| p.event);
+                // Between phases the arm is travelling to the next event's.
+                let t = t0 + k as f64 / rate;
+                let event = traj.phase_at(t).or_else(|| traj.phases.iter().find(|p| p.start_s > t)).map_or(0, |p| p.event);
                 return Err(PlanError::TooFast { event, side, joint: j + 1, speed, limit });
             }
         }
@@ -169,7 +190,7 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
             _ => (c.touch, Phase::Touch),
         };
         let on = t_k - c.contact_lead_s;
-        let off = t_k + c.hold_s;
+        let off = t_k + crate::timing::contact_hold(rig, score, i);
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
         let q_app = solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?;
         let q_touch = solver.reach(&frame, frame.offset(point, depth), finger, e.index, "contact")?;

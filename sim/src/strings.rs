@@ -14,6 +14,9 @@ const INHARMONICITY: f64 = 4e-5;
 const DECAY: [f64; 3] = [0.6, 0.002, 1.2e-6];
 /// Extra decay per raw tactile unit of contact force, at a full-displacement point (1/s).
 const TOUCH_DAMPING_PER_UNIT: f64 = 5.0;
+/// A fingertip pressing a string down, or lifting off a pressed string, absorbs most of its
+/// vibration: amplitudes are scaled by this at that moment.
+const PRESS_ABSORPTION: f64 = 0.05;
 /// Modes quieter than this are dropped.
 const SILENT: f64 = 1e-7;
 
@@ -91,6 +94,12 @@ impl VibratingString {
     pub fn set_stop(&mut self, fraction: Option<f64>) {
         let stop = fraction.unwrap_or(1.0).clamp(0.05, 1.0);
         if stop != self.stop {
+            if (stop == 1.0) != (self.stop == 1.0) {
+                for m in &mut self.modes {
+                    m.re *= PRESS_ABSORPTION;
+                    m.im *= PRESS_ABSORPTION;
+                }
+            }
             self.stop = stop;
             self.dirty = true;
         }

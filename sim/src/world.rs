@@ -21,6 +21,10 @@ pub const STEP_S: f64 = 0.001;
 pub const PLUCK_DEPTH_MIN: f64 = 0.0005;
 /// Half-width of a fingertip pad's contact patch across the string, metres.
 const CONTACT_HALF_WIDTH: f64 = 0.004;
+/// A fingertip below the string within this distance across it has caught the string; the
+/// string sounds when the tip leaves on the other side (a pluck), not when it lets go on the
+/// side it came from or lifts off, metres.
+const CATCH_HALF_WIDTH: f64 = 0.001;
 /// A fingertip slower than this rests on the string (touch); faster, it strokes through, m/s.
 const RESTING_SPEED: f64 = 0.1;
 /// Tactile sensor gain, raw units per millimetre of penetration, and its noise.
@@ -101,6 +105,8 @@ pub struct World {
     noise_sigma: f64,
     /// Touch or press on each string at the last step: (kind, fraction).
     contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
+    /// Strings caught by a fingertip: (arm, finger, string) -> the side it came from (sign of r).
+    caught: std::collections::BTreeMap<(usize, Finger, usize), f64>,
     time: f64,
     samples: Vec<f64>,
 }
@@ -142,6 +148,7 @@ impl World {
             noise: SeededRng::stream(cfg.seed, "microphone"),
             noise_sigma: 10f64.powf(cfg.noise_dbfs / 20.0),
             contact: [None; STRING_COUNT],
+            caught: Default::default(),
             time: 0.0,
             samples: vec![0.0; STEP_SAMPLES],
         })
@@ -179,6 +186,44 @@ impl World {
         self.arms.iter().map(|a| a.servo.clamped).sum()
     }
 
+    /// Follows one fingertip against one string over a step from (r0, h0) to (r1, h1); a pluck
+    /// is the tip leaving a caught string on the far side: its moment within the step (0..1)
+    /// and the penetration it had.
+    fn catch_and_release(&mut self, arm: usize, finger: Finger, s: StringId, (r0, h0): (f64, f64), (r1, h1): (f64, f64)) -> Option<(f64, f64)> {
+        let key = (arm, finger, s.index());
+        let w = CATCH_HALF_WIDTH;
+        let caught = self.caught.get(&key).copied();
+        let side = match caught {
+            Some(side) => side,
+            None => {
+                // A tip that passes below the string's centreline into the catch zone (or right
+                // across it within one step) takes the string along.
+                let below = -h1 > PLUCK_DEPTH_MIN || -h0 > PLUCK_DEPTH_MIN;
+                let enters = r1.abs() < w || (r0.signum() != r1.signum() && r0.abs() >= w);
+                if !(below && enters && r0.abs() >= w * 0.999) {
+                    return None;
+                }
+                r0.signum()
+            }
+        };
+        if h1 > 0.0 {
+            self.caught.remove(&key); // lifted off the string: let go without a pluck
+            return None;
+        }
+        if r1.abs() < w {
+            self.caught.insert(key, side);
+            return None;
+        }
+        self.caught.remove(&key);
+        if r1.signum() == side {
+            return None; // let go on the side it came from
+        }
+        let edge = -side * w;
+        let alpha = if (r1 - r0).abs() > 1e-12 { ((edge - r0) / (r1 - r0)).clamp(0.0, 1.0) } else { 1.0 };
+        let depth = -(h0 + alpha * (h1 - h0));
+        (depth > PLUCK_DEPTH_MIN).then_some((alpha, depth))
+    }
+
     /// Advances one millisecond.
     pub fn step(&mut self) -> StepOutput<'_> {
         let t_end = self.time + STEP_S;
@@ -190,7 +235,8 @@ impl World {
             let now = self.arms[ai].tips(&self.guqin_from_world);
             let working = self.arms[ai].hand.working_finger;
             let is_left = ai == 0;
-            for ((finger, p0), (_, p1)) in self.arms[ai].tips.iter().zip(&now) {
+            let before = std::mem::take(&mut self.arms[ai].tips);
+            for ((finger, p0), (_, p1)) in before.iter().zip(&now) {
                 let speed = (p1 - p0).norm() / STEP_S;
                 for s in StringId::all() {
                     let (_, r0, h0) = string_coords(&self.geometry, s, p0);
@@ -198,12 +244,8 @@ impl World {
                     if !(0.0..=1.0).contains(&u1) {
                         continue;
                     }
-                    if r0.signum() != r1.signum() && r0 != r1 {
-                        let alpha = r0 / (r0 - r1);
-                        let depth = -(h0 + alpha * (h1 - h0));
-                        if depth > PLUCK_DEPTH_MIN {
-                            plucks.push((alpha, s, u1, depth));
-                        }
+                    if let Some((alpha, depth)) = self.catch_and_release(ai, *finger, s, (r0, h0), (r1, h1)) {
+                        plucks.push((alpha, s, u1, depth));
                     }
                     if r1.abs() < CONTACT_HALF_WIDTH && h1 < 0.0 && speed < RESTING_SPEED {
                         let slot = &mut resting[s.index()];

@@ -150,10 +150,17 @@ fn a_node_crashing_at_start_is_named() {
 }
 
 #[test]
-fn check_accepts_the_benchmarks_and_refuses_a_bad_score() {
-    for f in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
-        let (o, _) = guqin(&["check", scores().join(f).to_str().unwrap()], Duration::from_secs(10));
-        assert!(o.status.success(), "{f}");
+fn check_accepts_every_shipped_score_and_refuses_a_bad_one() {
+    let mut files: Vec<PathBuf> = Vec::new();
+    for dir in [scores(), scores().join("examples")] {
+        files.extend(std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "toml")));
+    }
+    assert!(files.len() >= 5, "{files:?}");
+    for f in &files {
+        let (o, _) = guqin(&["check", f.to_str().unwrap()], Duration::from_secs(10));
+        assert!(o.status.success(), "{}: {}", f.display(), String::from_utf8_lossy(&o.stderr));
+        let (o, _) = guqin(&["plan", f.to_str().unwrap()], Duration::from_secs(20));
+        assert!(o.status.success(), "plan {}: {}", f.display(), String::from_utf8_lossy(&o.stderr));
     }
     let dir = tempdir("bad");
     let bad = dir.join("bad.toml");
