@@ -82,6 +82,14 @@ enum Command {
         #[arg(long)]
         skip: Vec<String>,
     },
+    /// Print the rig's key-expressions (for z_sub, the Python client, ACL files).
+    Keys {
+        #[arg(long, default_value = "default")]
+        rig: String,
+        /// Only the expression that covers the whole rig.
+        #[arg(long)]
+        all: bool,
+    },
     /// Acoustic and tactile calibration (not yet available).
     Calibrate,
     /// The paper's experiments (not yet available).
@@ -189,6 +197,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Monitor { bus, duration, skip } => {
             commands::monitor(&bus, duration.map(Duration::from_secs_f64), &skip)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Keys { rig, all } => {
+            let keys = guqin_core::protocol::Keys::new(&rig)?;
+            if all {
+                println!("{}", keys.all());
+            } else {
+                for (name, key) in keys.table() {
+                    println!("{name:<22} {key}");
+                }
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate | Command::Experiment | Command::Replay { .. } => {

@@ -193,10 +193,6 @@ impl Keys {
     pub fn sim_arm_meas(&self, side: Side) -> String {
         self.key(&format!("sim/arm/{side}/meas"))
     }
-    /// Raw tactile reading from the twin's sensor, read by the left executor's backend.
-    pub fn sim_tactile(&self) -> String {
-        self.key("sim/tactile")
-    }
     /// Ground truth for accuracy measurements only: `sim/truth/{topic}`.
     pub fn sim_truth(&self, topic: TruthTopic) -> String {
         self.key(&format!("sim/truth/{}", topic.name()))
@@ -215,10 +211,35 @@ impl Keys {
     pub fn node_of_alive(&self, key: &str) -> Option<Node> {
         key.strip_prefix(&self.key("alive/")).and_then(Node::from_name)
     }
-    /// Log lines of a node: LogLine.
-    pub fn log(&self, node: Node) -> String {
-        self.key(&format!("log/{}", node.name()))
+    /// Every key-expression with a name, for tools outside Rust.
+    pub fn table(&self) -> Vec<(&'static str, String)> {
+        vec![
+            ("all", self.all()),
+            ("plan/compile", self.plan_compile()),
+            ("schedule", self.schedule()),
+            ("ack", self.ack_all()),
+            ("clock/sync", self.clock_sync()),
+            ("clock/tick", self.clock_tick()),
+            ("perform/start", self.perform_start()),
+            ("perform/abort", self.perform_abort()),
+            ("arm/left/state", self.arm_state(Side::Left)),
+            ("arm/right/state", self.arm_state(Side::Right)),
+            ("arm/*/event", self.arm_event_all()),
+            ("arm/left/tactile", self.tactile()),
+            ("gate/harmonic/*", self.gate_harmonic_all()),
+            ("audio/pcm", self.audio_pcm()),
+            ("audio/event", self.audio_event()),
+            ("vision/frame", self.vision_frame()),
+            ("vision/geometry", self.vision_geometry()),
+            ("sim/arm/left/cmd", self.sim_arm_cmd(Side::Left)),
+            ("sim/arm/right/cmd", self.sim_arm_cmd(Side::Right)),
+            ("sim/arm/left/meas", self.sim_arm_meas(Side::Left)),
+            ("sim/arm/right/meas", self.sim_arm_meas(Side::Right)),
+            ("sim/truth/**", self.sim_truth_all()),
+            ("alive/*", self.alive_all()),
+        ]
     }
+
     /// The part of a key after `guqin/{rig}/`, for display.
     pub fn relative<'a>(&self, key: &'a str) -> &'a str {
         key.strip_prefix(&self.prefix).and_then(|k| k.strip_prefix('/')).unwrap_or(key)

@@ -40,7 +40,6 @@ message! {
     ArmCommand => "arm_command",
     ArmMeasurement => "arm_measurement",
     TruthExcitation => "truth_excitation",
-    LogLine => "log_line",
     PcmHeader => "pcm_frame",
     RgbdHeader => "rgbd_frame",
 }
@@ -376,22 +375,6 @@ pub struct TruthExcitation {
     pub f0_hz: f64,
     /// Penetration below the string, metres (pluck, touch, press).
     pub depth_m: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LogLevel {
-    Info,
-    Warn,
-    Error,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LogLine {
-    pub node: Node,
-    pub t_ns: i64,
-    pub level: LogLevel,
-    pub message: String,
 }
 
 /// Header of a binary PCM frame; the payload is s16le mono.
