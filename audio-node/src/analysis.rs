@@ -9,7 +9,7 @@ use guqin_core::instrument::{Articulation, StringId, Tuning, cents};
 
 use crate::spectrum::Spectrum;
 
-pub const SAMPLE_RATE: u32 = 48_000;
+pub use guqin_core::wav::SAMPLE_RATE;
 const ONSET_FFT: usize = 1024;
 const HOP: usize = 240; // 5 ms
 const PITCH_FFT: usize = 5760; // 120 ms
@@ -31,6 +31,8 @@ const MEAN_PRE: usize = 20;
 const FLUX_DELTA: f32 = 0.08;
 const MIN_GAP_HOPS: usize = 10; // 50 ms
 const HARMONICS: usize = 6;
+/// Harmonics that locate f0.
+const PITCH_HARMONICS: usize = 8;
 /// A detection whose f0 is further than this from its candidate's expected pitch is unknown.
 pub const TOLERANCE_CENTS: f64 = 60.0;
 /// A second string at one onset must reach this fraction of the first one's evidence.
@@ -317,17 +319,18 @@ fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32
 }
 
 /// f0 from the harmonic peaks near `expected` in `spec`, each located by parabolic
-/// interpolation of the log magnitude: the weighted median of peak / h, weighted by how much new
-/// energy (`rise`) the harmonic carries, so a partial still ringing from an earlier note counts
-/// little.
+/// interpolation of the log magnitude. Each harmonic's peak / h is weighted by the new energy it
+/// carries (`rise`, so a partial still ringing from an earlier note counts little) times h (a
+/// higher harmonic pins f0 more finely and sits further from other strings' partials); the
+/// result is the weighted mean of the estimates within 15 cents of their weighted median.
 fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
-    let mut est: Vec<(f64, f64)> = (1..=HARMONICS)
+    let mut est: Vec<(f64, f64)> = (1..=PITCH_HARMONICS)
         .filter_map(|h| {
             let (k, m) = peak_near(spec, bin_hz, expected * h as f64, 45.0)?;
             let (l, c, r) = (spec[k - 1].max(1e-12).ln(), m.max(1e-12).ln(), spec[k + 1].max(1e-12).ln());
             let d = l - 2.0 * c + r;
             let offset = if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 };
-            let w = f64::from(rise[k]);
+            let w = f64::from(rise[k]) * h as f64;
             (w > 0.0).then(|| ((k as f64 + f64::from(offset)) * bin_hz / h as f64, w))
         })
         .collect();
@@ -337,11 +340,11 @@ fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
     est.sort_by(|a, b| a.0.total_cmp(&b.0));
     let half = est.iter().map(|e| e.1).sum::<f64>() / 2.0;
     let mut acc = 0.0;
-    for (f, w) in &est {
+    let median = est.iter().find(|(_, w)| {
         acc += w;
-        if acc >= half {
-            return *f;
-        }
-    }
-    est[est.len() - 1].0
+        acc >= half
+    });
+    let median = median.map_or(est[est.len() - 1].0, |m| m.0);
+    let near: Vec<&(f64, f64)> = est.iter().filter(|(f, _)| cents(*f, median).abs() <= 15.0).collect();
+    near.iter().map(|(f, w)| f * w).sum::<f64>() / near.iter().map(|(_, w)| w).sum::<f64>()
 }

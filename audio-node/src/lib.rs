@@ -4,4 +4,3 @@
 pub mod analysis;
 pub mod eval;
 pub mod spectrum;
-pub mod wav;

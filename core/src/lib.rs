@@ -9,6 +9,7 @@ pub mod rig;
 pub mod rng;
 pub mod robot;
 pub mod score;
+pub mod wav;
 
 pub use instrument::{Articulation, HuiPosition, StringId, Tuning};
 pub use score::{Event, Finger, Score};

@@ -232,7 +232,10 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         Some(hub) => {
             let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
             let seed = opts.seed.to_string();
-            let extra = |n: Node| if n == Node::Sim { vec!["--seed".to_owned(), seed.clone()] } else { vec![] };
+            // The instrument stays where the rig file puts it until vision measures its pose.
+            let extra = |n: Node| {
+                if n == Node::Sim { ["--seed", &seed, "--pose-mm", "0", "--pose-deg", "0"].map(String::from).to_vec() } else { vec![] }
+            };
             eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
             Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
         }
@@ -298,7 +301,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
         m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
         let wav = opts.out.join(format!("trial-{trial}.wav"));
-        audio::wav::write_mono_i16(&wav, &listeners.recording(from, end))?;
+        guqin_core::wav::write_mono_i16(&wav, &listeners.recording(from, end))?;
         results.push(m);
     }
     if let Some(s) = stack.take() {

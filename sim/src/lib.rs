@@ -3,6 +3,7 @@
 //! the bus in real time.
 
 pub mod camera;
+pub mod render;
 pub mod servo;
 pub mod strings;
 pub mod world;

@@ -18,6 +18,8 @@ use transport::{Bus, BusArgs, ClockClient};
 #[derive(Parser)]
 #[command(about = "Digital twin of the guqin rig: arms, strings, tactile sensor, camera, microphone")]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Offline>,
     #[command(flatten)]
     bus: BusArgs,
     /// Rig file (default: the shipped rigs/default.toml).
@@ -35,24 +37,78 @@ struct Cli {
     /// Per-string tuning drift bound, cents.
     #[arg(long, default_value_t = 25.0)]
     drift_cents: f64,
+    /// Instrument placement error bound in the table plane, mm.
+    #[arg(long, default_value_t = 20.0)]
+    pose_mm: f64,
+    /// Instrument yaw error bound, degrees.
+    #[arg(long, default_value_t = 3.0)]
+    pose_deg: f64,
+    /// String height error bound, mm.
+    #[arg(long, default_value_t = 1.5)]
+    height_mm: f64,
+}
+
+#[derive(clap::Subcommand)]
+enum Offline {
+    /// Render an ideal performance of a score (no robots) to a WAV file: a reference template.
+    Render {
+        score: std::path::PathBuf,
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Detune the strings as the twin of this seed is (default: the score's tuning).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
 }
 
 const FRAME_STEPS: u64 = 10; // 10 ms of audio per PCM frame
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
     transport::init_logging();
-    let cli = Cli::parse();
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
     let rig = match &cli.rig_file {
         Some(p) => Rig::load(p)?,
         None => Rig::default_rig()?,
     };
+    if let Some(Offline::Render { score, out, seed }) = &cli.command {
+        let score = match guqin_core::score::load_score(score) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("{e}");
+                return Ok(std::process::ExitCode::from(2));
+            }
+        };
+        let tuning = sim::render::tuning_for(&score, *seed, cli.drift_cents);
+        let samples = sim::render::ideal(&score, &rig, tuning, WorldConfig::default().noise_dbfs, seed.unwrap_or(0));
+        let pcm: Vec<i16> = samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)).collect();
+        guqin_core::wav::write_mono_i16(out, &pcm)?;
+        println!("{}: {:.1} s of ideal performance", out.display(), pcm.len() as f64 / f64::from(SAMPLE_RATE));
+        return Ok(std::process::ExitCode::SUCCESS);
+    }
+    serve(&cli, &rig)?;
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+fn serve(cli: &Cli, rig: &Rig) -> anyhow::Result<()> {
     let cfg = WorldConfig {
         seed: cli.seed,
         servo: ServoParams { latency_s: cli.latency_ms / 1e3, tau_s: cli.lag_ms / 1e3, ..ServoParams::default() },
         drift_cents: cli.drift_cents,
+        pose_mm: cli.pose_mm,
+        pose_deg: cli.pose_deg,
+        height_mm: cli.height_mm,
         ..WorldConfig::default()
     };
-    let world = Arc::new(Mutex::new(World::new(&rig, &cfg)?));
+    let world = Arc::new(Mutex::new(World::new(rig, &cfg)?));
     let stop = transport::shutdown_flag();
     let bus = Arc::new(Bus::open(Node::Sim, &cli.bus).context("opening the bus")?);
     let keys = bus.keys().clone();
@@ -105,7 +161,7 @@ fn main() -> anyhow::Result<()> {
             w.command(c.side, (arrived - t0) as f64 / 1e9, c.q, c.finger);
         }
         let out = w.step();
-        pcm.extend(out.samples.iter().map(|x| (x * 32767.0).round().clamp(-32768.0, 32767.0) as i16));
+        pcm.extend(out.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)));
         let tactile = out.tactile_raw;
         for e in out.excitations {
             let t_ns = t0 + (e.t * 1e9) as i64;

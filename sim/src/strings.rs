@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 
 use guqin_core::instrument::STRING_COUNT;
 
-pub const SAMPLE_RATE: u32 = 48_000;
+pub use guqin_core::wav::SAMPLE_RATE;
 const MAX_PARTIAL_HZ: f64 = 8_000.0;
 /// Inharmonicity coefficient B in f_k = k f0 sqrt(1 + B k^2).
 const INHARMONICITY: f64 = 4e-5;
@@ -67,13 +67,13 @@ impl VibratingString {
 
     /// Plucked at `fraction` of the full length with amplitude `amp` (full scale 1).
     pub fn pluck(&mut self, fraction: f64, amp: f64) {
-        // Modal amplitudes of a triangular displacement, weighted by k for the force at the
-        // bridge: sin(k pi xp) / k, the comb of the pluck position.
+        // Modal amplitudes of a triangular displacement (sin(k pi xp) / k^2: the comb of the
+        // pluck position), weighted by sqrt(k) for what the bridge passes to the board.
         let xp = (fraction / self.stop).clamp(1e-3, 0.999);
         self.modes.clear();
         let mut k = 1;
         while self.partial_hz(k) < MAX_PARTIAL_HZ {
-            let a = amp * (f64::from(k) * PI * xp).sin() / f64::from(k) / (PI * xp).sin().max(0.05);
+            let a = amp * (f64::from(k) * PI * xp).sin() / f64::from(k).powf(1.5) / (PI * xp).sin().max(0.05);
             if a.abs() > SILENT {
                 // A displacement released from rest starts at full amplitude in cosine phase.
                 self.modes.push(Mode { k, re: a, im: 0.0, wr: 1.0, wi: 0.0 });

@@ -18,7 +18,7 @@ pub const STEP_SAMPLES: usize = (SAMPLE_RATE / 1000) as usize;
 pub const STEP_S: f64 = 0.001;
 
 /// Below this penetration a fingertip slides over the string without sounding it, metres.
-pub const PLUCK_DEPTH_MIN: f64 = 0.0005;
+pub const PLUCK_DEPTH_MIN: f64 = 0.001;
 /// Half-width of a fingertip pad's contact patch across the string, metres.
 const CONTACT_HALF_WIDTH: f64 = 0.004;
 /// A fingertip below the string within this distance across it has caught the string; the
@@ -36,20 +36,56 @@ const AMP_MAX: f64 = 0.3;
 /// A penetration of this fraction of the string's height above the board stops the string.
 const PRESS_FRACTION: f64 = 0.75;
 
+/// The twin's departures from the rig file, each drawn uniformly within its bound from the seed.
 #[derive(Debug, Clone)]
 pub struct WorldConfig {
     pub seed: u64,
+    /// Nominal controller behaviour; latency and lag are each scaled by 1 +- `servo_spread`.
     pub servo: ServoParams,
-    /// Per-string tuning drift is drawn uniformly within +-this many cents.
+    pub servo_spread: f64,
+    /// Per-string tuning drift bound, cents.
     pub drift_cents: f64,
+    /// Instrument placement against the rig's nominal pose: translation in the table plane (mm),
+    /// yaw (degrees; roll and pitch a sixth of it).
+    pub pose_mm: f64,
+    pub pose_deg: f64,
+    /// String height bound at each end, mm.
+    pub height_mm: f64,
     /// Microphone noise floor, dBFS RMS.
     pub noise_dbfs: f64,
 }
 
 impl Default for WorldConfig {
     fn default() -> Self {
-        WorldConfig { seed: 1, servo: ServoParams::default(), drift_cents: 25.0, noise_dbfs: -60.0 }
+        WorldConfig {
+            seed: 1,
+            servo: ServoParams::default(),
+            servo_spread: 0.2,
+            drift_cents: 25.0,
+            pose_mm: 20.0,
+            pose_deg: 3.0,
+            height_mm: 1.5,
+            noise_dbfs: -60.0,
+        }
     }
+}
+
+/// The true instrument: the rig's nominal one, displaced and with its strings' heights varied.
+pub fn true_geometry(rig: &Rig, cfg: &WorldConfig) -> GuqinGeometry {
+    let mut rng = SeededRng::stream(cfg.seed, "instrument pose");
+    let (mm, deg) = (cfg.pose_mm / 1e3, cfg.pose_deg.to_radians());
+    let offset = Isometry3::from_parts(
+        nalgebra::Translation3::new(rng.symmetric(mm), rng.symmetric(mm), rng.symmetric(mm / 10.0)),
+        nalgebra::UnitQuaternion::from_euler_angles(rng.symmetric(deg / 6.0), rng.symmetric(deg / 6.0), rng.symmetric(deg)),
+    );
+    let world_from_guqin = guqin_core::geometry::Pose::from_iso(&(rig.guqin.pose.iso() * offset));
+    let mut g = GuqinGeometry::nominal(&rig.guqin.model, world_from_guqin);
+    let mut heights = SeededRng::stream(cfg.seed, "string heights");
+    for line in &mut g.strings {
+        line.yueshan.z += heights.symmetric(cfg.height_mm / 1e3);
+        line.longyin.z += heights.symmetric(cfg.height_mm / 1e3);
+    }
+    g
 }
 
 /// Something that changed what a string sounds, for the ground-truth stream.
@@ -121,16 +157,22 @@ pub struct StepOutput<'a> {
 
 impl World {
     pub fn new(rig: &Rig, cfg: &WorldConfig) -> Result<World, RigError> {
-        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        let guqin_from_world = rig.guqin.pose.iso().inverse();
+        let geometry = true_geometry(rig, cfg);
+        let guqin_from_world = geometry.world_from_guqin.iso().inverse();
         let mut drift = SeededRng::stream(cfg.seed, "tuning drift");
         let tuning_hz = Tuning::zheng_diao().0.map(|f| f * 2f64.powf(drift.symmetric(cfg.drift_cents) / 1200.0));
         let arm = |side: Side| -> Result<ArmSim, RigError> {
             let model = rig.arm_model(side)?;
-            let noise = SeededRng::stream(cfg.seed, if side == Side::Left { "servo left" } else { "servo right" });
+            let mut noise = SeededRng::stream(cfg.seed, if side == Side::Left { "servo left" } else { "servo right" });
+            let spread = |n: &mut SeededRng| 1.0 + n.symmetric(cfg.servo_spread);
+            let params = ServoParams {
+                latency_s: cfg.servo.latency_s * spread(&mut noise),
+                tau_s: cfg.servo.tau_s * spread(&mut noise),
+                noise_rad: cfg.servo.noise_rad,
+            };
             let home = rig.arm(side).home;
             let mut a = ArmSim {
-                servo: Servo::new(cfg.servo, model.limits, home, noise),
+                servo: Servo::new(params, model.limits, home, noise),
                 model,
                 hand: rig.hand(side)?.clone(),
                 world_from_base: rig.arm(side).base.iso(),

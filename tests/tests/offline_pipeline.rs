@@ -16,7 +16,10 @@ fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
     let rig = Rig::default_rig().unwrap();
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
-    let mut world = World::new(&rig, &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
+    // The instrument stands where the rig says (vision does not measure its pose yet); strings,
+    // tuning and servos are perturbed from the seed.
+    let cfg = WorldConfig { seed, pose_mm: 0.0, pose_deg: 0.0, ..WorldConfig::default() };
+    let mut world = World::new(&rig, &cfg).unwrap();
     // Twin time 0 is T0 - lead; the seed also moves the onsets against the analysis hop grid,
     // as real-time jitter does in a live run.
     let lead = 2.0 + 0.00137 * seed as f64;
@@ -42,6 +45,18 @@ fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
     let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let heard: Vec<Heard> = detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
     let m = evaluate(1, &refs, &heard);
+    // Pitch against what the twin's strings really sound (its drifted tuning), not the score.
+    let truth = guqin_core::Tuning(world.tuning_hz());
+    let mut errors: Vec<f64> = schedule
+        .events
+        .iter()
+        .zip(&heard)
+        .map(|(e, h)| guqin_core::instrument::cents(h.f0, truth.pitch(e.string, e.articulation)).abs())
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    eprintln!("  pitch error against the true strings: median {median:.2} cents, max {:.2}", errors[errors.len() - 1]);
+    assert!(median <= 3.0, "median pitch error {median} cents");
 
     eprintln!("{score_file} seed {seed}: C {} M {} W {} E {} rmse {:?} ms pitch {:?} cents", m.correct, m.unmatched, m.wrong, m.extra, m.rmse_t_ms, m.pitch_mae_cents);
     for e in &m.per_event {

@@ -5,7 +5,8 @@ use std::path::Path;
 
 use thiserror::Error;
 
-use crate::analysis::SAMPLE_RATE;
+/// The system's audio rate.
+pub const SAMPLE_RATE: u32 = 48_000;
 
 #[derive(Debug, Error)]
 pub enum WavError {
@@ -40,6 +41,11 @@ pub fn read_mono(path: &Path) -> Result<Vec<f32>, WavError> {
     };
     let ch = usize::from(spec.channels);
     Ok(interleaved.chunks(ch).map(|c| c.iter().sum::<f32>() / ch as f32).collect())
+}
+
+/// A sample (full scale 1) as 16-bit PCM, clipped.
+pub fn to_pcm16(x: f64) -> i16 {
+    (x * 32767.0).round().clamp(-32768.0, 32767.0) as i16
 }
 
 /// Writes 16-bit mono PCM at 48 kHz.
