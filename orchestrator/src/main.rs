@@ -59,6 +59,10 @@ enum Command {
         /// How long each node may take to come up, s.
         #[arg(long, default_value_t = 20)]
         node_timeout: u64,
+        /// Let the twin also displace the instrument and vary the string heights (by default
+        /// only tuning, servos and noise vary: vision and calibration cannot measure those yet).
+        #[arg(long)]
+        perturb_all: bool,
     },
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval {
@@ -148,7 +152,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout } => {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all } => {
             let parsed = match score_or_exit(&score) {
                 Ok(s) => s,
                 Err(code) => return Ok(code),
@@ -164,6 +168,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 port,
                 bin_dir,
                 node_timeout: Duration::from_secs(node_timeout),
+                perturb_all,
             };
             let cancel = Arc::new(AtomicBool::new(false));
             let c = cancel.clone();

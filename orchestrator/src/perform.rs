@@ -28,6 +28,9 @@ pub struct PerformOptions {
     pub port: Option<u16>,
     pub bin_dir: Option<PathBuf>,
     pub node_timeout: Duration,
+    /// Let the twin draw every perturbation, including the instrument pose and string heights,
+    /// which the pipeline cannot yet measure (vision reports the nominal pose; no calibration).
+    pub perturb_all: bool,
 }
 
 /// Acknowledgements needed before a start.
@@ -232,9 +235,12 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         Some(hub) => {
             let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
             let seed = opts.seed.to_string();
-            // The instrument stays where the rig file puts it until vision measures its pose.
-            let extra = |n: Node| {
-                if n == Node::Sim { ["--seed", &seed, "--pose-mm", "0", "--pose-deg", "0"].map(String::from).to_vec() } else { vec![] }
+            // Unless asked, the instrument stays where the rig file puts it and its strings at their
+            // nominal heights: vision does not measure the pose yet, nor calibration the heights.
+            let extra = |n: Node| match n {
+                Node::Sim if opts.perturb_all => vec!["--seed".to_owned(), seed.clone()],
+                Node::Sim => ["--seed", &seed, "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0"].map(String::from).to_vec(),
+                _ => vec![],
             };
             eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
             Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)

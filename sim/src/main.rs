@@ -130,13 +130,14 @@ fn serve(cli: &Cli, rig: &Rig) -> anyhow::Result<()> {
 
     let camera = {
         let (bus, world, stop) = (bus.clone(), world.clone(), stop.clone());
-        let (cam, model) = (rig.camera, rig.guqin.model.clone());
+        let (cam, model, clock) = (rig.camera, rig.guqin.model.clone(), clock.clone());
+        let mut imaging = sim::camera::Imaging::new(cli.seed);
         std::thread::spawn(move || -> anyhow::Result<()> {
             let served = bus.serve(&bus.keys().vision_frame())?;
             while !stop.load(Ordering::Relaxed) {
                 if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
                     let geometry = world.lock().expect("world").geometry().clone();
-                    match sim::camera::render(&cam, &model, &geometry, 0) {
+                    match sim::camera::render(&cam, &model, &geometry, &mut imaging, clock.now_ns()) {
                         Ok(frame) => q.reply_binary(&frame)?,
                         Err(e) => q.reply_err(&e.to_string())?,
                     }

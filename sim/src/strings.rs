@@ -135,7 +135,30 @@ impl VibratingString {
         if self.dirty {
             self.update_rotators();
         }
-        for m in &mut self.modes {
+        // LANES modes at a time: independent recurrences the CPU can overlap and vectorise.
+        const LANES: usize = 4;
+        let mut chunks = self.modes.chunks_exact_mut(LANES);
+        for c in &mut chunks {
+            let wr: [f64; LANES] = std::array::from_fn(|j| c[j].wr);
+            let wi: [f64; LANES] = std::array::from_fn(|j| c[j].wi);
+            let mut re: [f64; LANES] = std::array::from_fn(|j| c[j].re);
+            let mut im: [f64; LANES] = std::array::from_fn(|j| c[j].im);
+            for o in out.iter_mut() {
+                let mut sum = 0.0;
+                for j in 0..LANES {
+                    let nr = re[j] * wr[j] - im[j] * wi[j];
+                    im[j] = re[j] * wi[j] + im[j] * wr[j];
+                    re[j] = nr;
+                    sum += nr;
+                }
+                *o += sum;
+            }
+            for (j, m) in c.iter_mut().enumerate() {
+                m.re = re[j];
+                m.im = im[j];
+            }
+        }
+        for m in chunks.into_remainder() {
             let (wr, wi) = (m.wr, m.wi);
             let (mut re, mut im) = (m.re, m.im);
             for o in out.iter_mut() {
@@ -269,5 +292,70 @@ mod tests {
         assert!((s.sounding_f0() - 146.83 / 0.56).abs() < 1e-9);
         s.set_stop(None);
         assert_eq!(s.sounding_f0(), 146.83);
+    }
+}
+
+#[cfg(test)]
+mod spectral_tests {
+    use super::*;
+    use guqin_core::instrument::{HuiPosition, Tuning, cents, hui_fraction};
+
+    /// Amplitude of the component at `f` in `x` (Hann-windowed Goertzel).
+    fn amplitude(x: &[f64], f: f64) -> f64 {
+        let n = x.len() as f64;
+        let w = 2.0 * PI * f / f64::from(SAMPLE_RATE);
+        let (mut re, mut im) = (0.0, 0.0);
+        for (i, v) in x.iter().enumerate() {
+            let h = 0.5 - 0.5 * (2.0 * PI * i as f64 / n).cos();
+            re += v * h * (w * i as f64).cos();
+            im -= v * h * (w * i as f64).sin();
+        }
+        2.0 * re.hypot(im) / (n / 2.0)
+    }
+
+    /// Touch at hui 7, pluck, hold for `hold_s` after the pluck, release; then listen.
+    fn hold_at_hui_7(f0: f64, hold_s: f64) -> (f64, f64) {
+        let mut inst = Instrument::new([f0; 7]);
+        let s = &mut inst.strings[0];
+        s.set_touch(Some(Touch { fraction: hui_fraction(7).unwrap(), force: 12.5 }));
+        s.pluck(0.08, 0.2);
+        let mut held = vec![0.0; (hold_s * f64::from(SAMPLE_RATE)) as usize];
+        inst.render(&mut held);
+        inst.strings[0].set_touch(None);
+        let mut after = vec![0.0; SAMPLE_RATE as usize / 2];
+        inst.render(&mut after);
+        let tail = &after[after.len() / 4..];
+        (amplitude(tail, f0), amplitude(tail, 2.0 * f0))
+    }
+
+    #[test]
+    fn hold_sweep_at_hui_7_on_every_string() {
+        for f0 in Tuning::zheng_diao().0 {
+            let (f1, f2) = hold_at_hui_7(f0, 0.001);
+            assert!(f1 > f2, "{f0} Hz, 1 ms touch: the open fundamental dominates ({f1} vs octave {f2})");
+            for hold in [0.100, 0.150] {
+                let (f1, f2) = hold_at_hui_7(f0, hold);
+                let db = 20.0 * (f2 / f1).log10();
+                assert!(db >= 20.0, "{f0} Hz, {hold} s: octave only {db:.1} dB above the fundamental");
+            }
+        }
+    }
+
+    #[test]
+    fn stopped_at_hui_7_6_sounds_f0_over_0_56() {
+        let f0 = Tuning::zheng_diao().0[6];
+        let x = HuiPosition::new(7.6).unwrap().fraction();
+        let mut inst = Instrument::new([f0; 7]);
+        inst.strings[0].set_stop(Some(x));
+        inst.strings[0].pluck(0.08, 0.2);
+        let mut out = vec![0.0; SAMPLE_RATE as usize];
+        inst.render(&mut out);
+        let want = f0 / 0.56;
+        // The loudest frequency within +-30 cents, in 0.1-cent steps.
+        let heard = (-300..=300)
+            .map(|c| want * 2f64.powf(f64::from(c) / 12_000.0))
+            .max_by(|a, b| amplitude(&out, *a).total_cmp(&amplitude(&out, *b)))
+            .unwrap();
+        assert!(cents(heard, want).abs() < 2.0, "{heard} Hz vs {want} Hz");
     }
 }

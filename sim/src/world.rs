@@ -21,10 +21,18 @@ pub const STEP_S: f64 = 0.001;
 pub const PLUCK_DEPTH_MIN: f64 = 0.001;
 /// Half-width of a fingertip pad's contact patch across the string, metres.
 const CONTACT_HALF_WIDTH: f64 = 0.004;
-/// A fingertip below the string within this distance across it has caught the string; the
-/// string sounds when the tip leaves on the other side (a pluck), not when it lets go on the
-/// side it came from or lifts off, metres.
+/// A fingertip below the string within this distance across it has caught the string, metres.
 const CATCH_HALF_WIDTH: f64 = 0.001;
+/// A caught string released after being dragged at least this far across sounds, metres; a
+/// resting finger that lifts off does not pluck.
+const PLUCK_DRAG_MIN: f64 = 0.001;
+
+/// A string held by a fingertip: where across it the tip took it, and how deep it has pressed.
+#[derive(Debug, Clone, Copy)]
+struct Catch {
+    entry: f64,
+    depth: f64,
+}
 /// A fingertip slower than this rests on the string (touch); faster, it strokes through, m/s.
 const RESTING_SPEED: f64 = 0.1;
 /// Tactile sensor gain, raw units per millimetre of penetration, and its noise.
@@ -141,8 +149,8 @@ pub struct World {
     noise_sigma: f64,
     /// Touch or press on each string at the last step: (kind, fraction).
     contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
-    /// Strings caught by a fingertip: (arm, finger, string) -> the side it came from (sign of r).
-    caught: std::collections::BTreeMap<(usize, Finger, usize), f64>,
+    /// Strings caught by a fingertip: (arm, finger, string).
+    caught: std::collections::BTreeMap<(usize, Finger, usize), Catch>,
     time: f64,
     samples: Vec<f64>,
 }
@@ -228,42 +236,36 @@ impl World {
         self.arms.iter().map(|a| a.servo.clamped).sum()
     }
 
-    /// Follows one fingertip against one string over a step from (r0, h0) to (r1, h1); a pluck
-    /// is the tip leaving a caught string on the far side: its moment within the step (0..1)
-    /// and the penetration it had.
+    /// Follows one fingertip against one string over a step from (r0, h0) to (r1, h1). A tip
+    /// below the centreline within the catch zone drags the string along; when it leaves the
+    /// zone (either side) or lifts off, the string is released, and sounds if it was dragged at
+    /// least `PLUCK_DRAG_MIN` across: a pluck. Returns its moment within the step (0..1) and the
+    /// deepest penetration of the catch.
     fn catch_and_release(&mut self, arm: usize, finger: Finger, s: StringId, (r0, h0): (f64, f64), (r1, h1): (f64, f64)) -> Option<(f64, f64)> {
         let key = (arm, finger, s.index());
         let w = CATCH_HALF_WIDTH;
-        let caught = self.caught.get(&key).copied();
-        let side = match caught {
-            Some(side) => side,
+        let caught = match self.caught.get(&key).copied() {
+            Some(c) => c,
             None => {
-                // A tip that passes below the string's centreline into the catch zone (or right
-                // across it within one step) takes the string along.
-                let below = -h1 > PLUCK_DEPTH_MIN || -h0 > PLUCK_DEPTH_MIN;
-                let enters = r1.abs() < w || (r0.signum() != r1.signum() && r0.abs() >= w);
-                if !(below && enters && r0.abs() >= w * 0.999) {
+                // Entering the zone, or passing right across it within one step, below the string.
+                let crosses = r0.signum() != r1.signum() && r0.abs() >= w && r1.abs() >= w;
+                let below = -h1.min(h0) > PLUCK_DEPTH_MIN;
+                if !(below && (r1.abs() < w || crosses)) {
                     return None;
                 }
-                r0.signum()
+                Catch { entry: r0.clamp(-w, w), depth: -h0.min(h1) }
             }
         };
-        if h1 > 0.0 {
-            self.caught.remove(&key); // lifted off the string: let go without a pluck
-            return None;
-        }
-        if r1.abs() < w {
-            self.caught.insert(key, side);
+        let depth = caught.depth.max(-h1);
+        if r1.abs() < w && h1 < 0.0 {
+            self.caught.insert(key, Catch { depth, ..caught });
             return None;
         }
         self.caught.remove(&key);
-        if r1.signum() == side {
-            return None; // let go on the side it came from
-        }
-        let edge = -side * w;
-        let alpha = if (r1 - r0).abs() > 1e-12 { ((edge - r0) / (r1 - r0)).clamp(0.0, 1.0) } else { 1.0 };
-        let depth = -(h0 + alpha * (h1 - h0));
-        (depth > PLUCK_DEPTH_MIN).then_some((alpha, depth))
+        let exit = r1.clamp(-w, w);
+        let drag = (exit - caught.entry).abs();
+        let alpha = if r1.abs() >= w && (r1 - r0).abs() > 1e-12 { ((exit - r0) / (r1 - r0)).clamp(0.0, 1.0) } else { 1.0 };
+        (drag >= PLUCK_DRAG_MIN && depth > PLUCK_DEPTH_MIN).then_some((alpha, depth))
     }
 
     /// Advances one millisecond.
@@ -373,5 +375,61 @@ impl World {
         self.time = t_end;
         let tactile_raw = TACTILE_UNITS_PER_MM * tactile_depth * 1000.0 + TACTILE_NOISE * self.noise.normal();
         StepOutput { samples: &self.samples, excitations, tactile_raw }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(seed: u64) -> (Vec<f64>, [f64; STRING_COUNT], GuqinGeometry) {
+        let rig = Rig::default_rig().unwrap();
+        let mut w = World::new(&rig, &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
+        let mut home = rig.left.home;
+        let mut audio = Vec::new();
+        for k in 0..300 {
+            home[0] += 1e-4;
+            w.command(Side::Left, k as f64 * STEP_S, home, Some(Finger::Index));
+            let out = w.step();
+            audio.extend_from_slice(out.samples);
+            audio.push(out.tactile_raw);
+            let (q, _) = w.measure(Side::Left);
+            audio.extend_from_slice(&q);
+        }
+        (audio, w.tuning_hz(), w.geometry().clone())
+    }
+
+    #[test]
+    fn same_seed_same_world_bit_for_bit_other_seed_other_perturbations() {
+        let (a, ta, ga) = run(7);
+        let (b, tb, gb) = run(7);
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert_eq!((ta, &ga), (tb, &gb));
+        let (c, tc, gc) = run(8);
+        assert_ne!(ta, tc);
+        assert_ne!(ga.world_from_guqin, gc.world_from_guqin);
+        assert_ne!(ga.strings, gc.strings);
+        assert!(a.iter().zip(&c).any(|(x, y)| x != y));
+    }
+
+    #[test]
+    fn perturbations_stay_within_their_bounds() {
+        let rig = Rig::default_rig().unwrap();
+        let nominal = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        for seed in 0..50 {
+            let cfg = WorldConfig { seed, ..WorldConfig::default() };
+            let g = true_geometry(&rig, &cfg);
+            let d = rig.guqin.pose.iso().inverse() * g.world_from_guqin.iso();
+            let t = d.translation.vector;
+            assert!(t.x.abs() <= 0.020 && t.y.abs() <= 0.020 && t.z.abs() <= 0.002);
+            assert!(d.rotation.angle().to_degrees() <= 3.0 * (1.0 + 2.0 / 6.0));
+            for (a, b) in g.strings.iter().zip(&nominal.strings) {
+                assert!((a.yueshan.z - b.yueshan.z).abs() <= 0.0015 && (a.longyin.z - b.longyin.z).abs() <= 0.0015);
+            }
+            let w = World::new(&rig, &cfg).unwrap();
+            for (f, n) in w.tuning_hz().iter().zip(Tuning::zheng_diao().0) {
+                assert!(guqin_core::instrument::cents(*f, n).abs() <= 25.0);
+            }
+        }
     }
 }
