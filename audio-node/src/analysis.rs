@@ -94,7 +94,9 @@ pub struct Analyzer {
     checked: usize,
     last_onset_hop: Option<usize>,
     pending: VecDeque<u64>,
-    noise_floor_dbfs: f64,
+    /// The noise floor as known at each hop, dBFS, so an onset's SNR does not depend on how
+    /// much of the stream came after it.
+    floor_dbfs: Vec<f64>,
     mags: Vec<f32>,
 }
 
@@ -112,7 +114,7 @@ impl Analyzer {
             checked: 0,
             last_onset_hop: None,
             pending: VecDeque::new(),
-            noise_floor_dbfs: 0.0,
+            floor_dbfs: Vec::new(),
             mags: Vec::new(),
         }
     }
@@ -195,7 +197,8 @@ impl Analyzer {
         // The noise floor: the quietest frame RMS seen, allowed to rise slowly.
         let rms = (frame.iter().map(|x| x * x).sum::<f32>() / frame.len() as f32).sqrt().max(1e-9);
         let db = 20.0 * f64::from(rms).log10();
-        self.noise_floor_dbfs = if self.flux.len() == 1 { db } else { db.min(self.noise_floor_dbfs + 0.002) };
+        let floor = self.floor_dbfs.last().map_or(db, |f| db.min(f + 0.002));
+        self.floor_dbfs.push(floor);
     }
 
     fn pick_peaks(&mut self, flush: bool) {
@@ -257,7 +260,8 @@ impl Analyzer {
         let loud = self.window(onset as i64, (0.05 * f64::from(SAMPLE_RATE)) as usize);
         let rms = (loud.iter().map(|x| x * x).sum::<f32>() / loud.len() as f32).sqrt().max(1e-9);
         let loudness_dbfs = 20.0 * f64::from(rms).log10();
-        let snr_db = loudness_dbfs - self.noise_floor_dbfs;
+        let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
+        let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
 
         let mut scored: Vec<(f32, Candidate)> =
             self.candidates.iter().map(|c| (harmonic_evidence(&rise, bin_hz, c.f0, &[]), *c)).collect();
@@ -347,4 +351,46 @@ fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
     let median = median.map_or(est[est.len() - 1].0, |m| m.0);
     let near: Vec<&(f64, f64)> = est.iter().filter(|(f, _)| cents(*f, median).abs() <= 15.0).collect();
     near.iter().map(|(f, w)| f * w).sum::<f64>() / near.iter().map(|(_, w)| w).sum::<f64>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::rng::SeededRng;
+
+    fn open_candidates() -> Vec<Candidate> {
+        candidates(&Tuning::zheng_diao(), StringId::all().map(|s| (s, Articulation::Open)))
+    }
+
+    #[test]
+    fn silence_and_noise_hold_no_event() {
+        assert!(Analyzer::analyse(open_candidates(), &vec![0.0; 48_000]).is_empty());
+        let mut r = SeededRng::new(3);
+        let noise: Vec<f32> = (0..96_000).map(|_| (0.001 * r.normal()) as f32).collect();
+        assert!(Analyzer::analyse(open_candidates(), &noise).is_empty());
+        assert!(Analyzer::analyse(open_candidates(), &[]).is_empty());
+        assert!(Analyzer::analyse(Vec::new(), &noise).is_empty(), "no candidates, no labels");
+    }
+
+    #[test]
+    fn streaming_in_frames_gives_what_offline_gives() {
+        // Two synthetic plucked tones (decaying harmonic series) on strings 4 and 6.
+        let t = Tuning::zheng_diao();
+        let mut x = vec![0.0f32; 96_000];
+        for (start, f0) in [(10_000usize, t.0[3]), (50_000, t.0[5])] {
+            for (i, v) in x[start..].iter_mut().enumerate() {
+                let tt = i as f64 / 48_000.0;
+                *v += (1..=8).map(|k| (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin() * (-3.0 * tt).exp() * 0.1 / k as f64).sum::<f64>() as f32;
+            }
+        }
+        let offline = Analyzer::analyse(open_candidates(), &x);
+        let mut a = Analyzer::new(open_candidates());
+        let mut streamed: Vec<Detection> = x.chunks(480).flat_map(|c| a.push(c)).collect();
+        streamed.extend(a.finish());
+        assert_eq!(offline, streamed);
+        let strings: Vec<u8> = offline.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
+        assert_eq!(strings, vec![4, 6]);
+        assert!((offline[0].onset_sample as i64 - 10_000).abs() < 96, "onset within 2 ms");
+        assert!(cents(offline[0].f0, t.0[3]).abs() < 3.0, "{}", offline[0].f0);
+    }
 }

@@ -173,3 +173,35 @@ fn check_accepts_every_shipped_score_and_refuses_a_bad_one() {
     assert_eq!(o.status.code(), Some(2), "nothing is performed");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
+    let dir = tempdir("eval");
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    let reference = dir.join("ref.wav");
+    let o = Command::new(bin_dir().join("sim-world"))
+        .args(["render", score.to_str().unwrap(), "--out", reference.to_str().unwrap(), "--seed", "4"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Against the score's own timing, and against itself as the reference.
+    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), reference.to_str().unwrap(), "--json"], Duration::from_secs(30));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let trials: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints one JSON document");
+    assert_eq!((trials[0]["correct"].as_u64(), trials[0]["extra"].as_u64()), (Some(25), Some(0)), "{trials}");
+    let (o, _) = guqin(
+        &["eval", "--score", score.to_str().unwrap(), "--reference", reference.to_str().unwrap(), reference.to_str().unwrap(), "--json"],
+        Duration::from_secs(30),
+    );
+    let trials: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(trials[0]["s_evt"].as_f64(), Some(10.0));
+    assert_eq!(trials[0]["rmse_t_ms"].as_f64(), Some(0.0));
+
+    let corrupt = dir.join("corrupt.wav");
+    std::fs::write(&corrupt, b"RIFF....WAVEfmt nothing here").unwrap();
+    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), corrupt.to_str().unwrap()], Duration::from_secs(10));
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("corrupt.wav"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
