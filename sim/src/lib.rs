@@ -4,6 +4,7 @@
 
 pub mod camera;
 pub mod render;
+pub mod reverb;
 pub mod servo;
 pub mod strings;
 pub mod world;

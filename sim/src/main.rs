@@ -46,6 +46,12 @@ struct Cli {
     /// String height error bound, mm.
     #[arg(long, default_value_t = 1.5)]
     height_mm: f64,
+    /// Put the instrument in a room with this reverberation time, s (default: none).
+    #[arg(long)]
+    room_t60: Option<f64>,
+    /// Share of reverberant sound at the microphone, with --room-t60.
+    #[arg(long, default_value_t = 0.3)]
+    room_wet: f64,
 }
 
 #[derive(clap::Subcommand)]
@@ -106,6 +112,7 @@ fn serve(cli: &Cli, rig: &Rig) -> anyhow::Result<()> {
         pose_mm: cli.pose_mm,
         pose_deg: cli.pose_deg,
         height_mm: cli.height_mm,
+        room: cli.room_t60.map(|t| (t, cli.room_wet)),
         ..WorldConfig::default()
     };
     let world = Arc::new(Mutex::new(World::new(rig, &cfg)?));

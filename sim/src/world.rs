@@ -61,6 +61,8 @@ pub struct WorldConfig {
     pub height_mm: f64,
     /// Microphone noise floor, dBFS RMS.
     pub noise_dbfs: f64,
+    /// A room between the instrument and the microphone: (T60 s, wet share), or none.
+    pub room: Option<(f64, f64)>,
 }
 
 impl Default for WorldConfig {
@@ -74,6 +76,7 @@ impl Default for WorldConfig {
             pose_deg: 3.0,
             height_mm: 1.5,
             noise_dbfs: -60.0,
+            room: None,
         }
     }
 }
@@ -147,6 +150,7 @@ pub struct World {
     instrument: Instrument,
     noise: SeededRng,
     noise_sigma: f64,
+    room: Option<crate::reverb::Reverb>,
     /// Touch or press on each string at the last step: (kind, fraction).
     contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
     /// Strings caught by a fingertip: (arm, finger, string).
@@ -197,6 +201,7 @@ impl World {
             instrument: Instrument::new(tuning_hz),
             noise: SeededRng::stream(cfg.seed, "microphone"),
             noise_sigma: 10f64.powf(cfg.noise_dbfs / 20.0),
+            room: cfg.room.map(|(t60, wet)| crate::reverb::Reverb::new(t60, wet)),
             contact: [None; STRING_COUNT],
             caught: Default::default(),
             time: 0.0,
@@ -367,6 +372,9 @@ impl World {
         }
         if start < STEP_SAMPLES {
             self.instrument.render(&mut buf[start..]);
+        }
+        if let Some(room) = &mut self.room {
+            room.process(&mut buf);
         }
         for x in buf.iter_mut() {
             *x += self.noise_sigma * self.noise.normal();

@@ -12,13 +12,17 @@ use guqin_core::score::load_score;
 use sim::world::{World, WorldConfig};
 
 fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
+    play_in(score_file, seed, None)
+}
+
+fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> audio::eval::TrialMetrics {
     let score = load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
     let rig = Rig::default_rig().unwrap();
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
     // The instrument stands where the rig says (vision does not measure its pose yet); strings,
     // tuning and servos are perturbed from the seed.
-    let cfg = WorldConfig { seed, pose_mm: 0.0, pose_deg: 0.0, ..WorldConfig::default() };
+    let cfg = WorldConfig { seed, pose_mm: 0.0, pose_deg: 0.0, room, ..WorldConfig::default() };
     let mut world = World::new(&rig, &cfg).unwrap();
     // Twin time 0 is T0 - lead; the seed also moves the onsets against the analysis hop grid,
     // as real-time jitter does in a live run.
@@ -81,4 +85,10 @@ fn harmonic_phrase_plays_correctly_in_the_twin() {
         let m = play("cang-hai-xiao-h7.toml", seed);
         assert_eq!((m.correct, m.extra), (25, 0), "seed {seed}");
     }
+}
+
+#[test]
+fn open_phrase_in_a_reverberant_room() {
+    let m = play_in("cang-hai-xiao-open.toml", 1, Some((0.8, 0.3)));
+    assert_eq!((m.correct, m.extra), (25, 0));
 }
