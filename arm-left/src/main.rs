@@ -6,22 +6,19 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
 use executor::{Executor, Role, SimBackend};
 use guqin_core::clock::{Clock, PerformanceClock};
 use guqin_core::protocol::*;
-use guqin_core::rig::{GatingConfig, Rig};
+use guqin_core::rig::GatingConfig;
 use guqin_core::robot::JointVector;
-use transport::{Bus, BusArgs, ClockClient, Incoming};
+use transport::{ClockClient, Incoming, NodeArgs, NodeStart};
 
 #[derive(Parser)]
 #[command(about = "Left-arm executor: touches and presses, answers the tactile gate")]
 struct Cli {
     #[command(flatten)]
-    bus: BusArgs,
-    #[arg(long)]
-    rig_file: Option<std::path::PathBuf>,
+    node: NodeArgs,
 }
 
 /// Force is judged on the mean of the last few samples.
@@ -96,14 +93,8 @@ impl Role for Toucher {
 }
 
 fn main() -> anyhow::Result<()> {
-    transport::init_logging();
     let cli = Cli::parse();
-    let rig = match &cli.rig_file {
-        Some(p) => Rig::load(p)?,
-        None => Rig::default_rig()?,
-    };
-    let stop = transport::shutdown_flag();
-    let bus = Arc::new(Bus::open(Node::ArmLeft, &cli.bus).context("opening the bus")?);
+    let NodeStart { bus, rig, stop } = transport::start(Node::ArmLeft, &cli.node)?;
     let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
     let clock = sync.clock();
     let tactile: Arc<Mutex<Tactile>> = Arc::default();

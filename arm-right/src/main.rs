@@ -5,23 +5,19 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
 use executor::{Executor, Role, SimBackend};
 use guqin_core::clock::Clock;
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::*;
-use guqin_core::rig::Rig;
 use guqin_core::robot::JointVector;
-use transport::{Bus, BusArgs, ClockClient};
+use transport::{Bus, ClockClient, NodeArgs, NodeStart};
 
 #[derive(Parser)]
 #[command(about = "Right-arm executor: plucks, gated by the left hand's contact for harmonics")]
 struct Cli {
     #[command(flatten)]
-    bus: BusArgs,
-    #[arg(long)]
-    rig_file: Option<std::path::PathBuf>,
+    node: NodeArgs,
 }
 
 /// The gate is asked this long before the stroke is due.
@@ -108,14 +104,8 @@ impl Role for Plucker {
 }
 
 fn main() -> anyhow::Result<()> {
-    transport::init_logging();
     let cli = Cli::parse();
-    let rig = match &cli.rig_file {
-        Some(p) => Rig::load(p)?,
-        None => Rig::default_rig()?,
-    };
-    let stop = transport::shutdown_flag();
-    let bus = Arc::new(Bus::open(Node::ArmRight, &cli.bus).context("opening the bus")?);
+    let NodeStart { bus, rig, stop } = transport::start(Node::ArmRight, &cli.node)?;
     let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
     let mut backend = SimBackend::new(bus.clone(), Side::Right, |_| {})?;
     let mut role = Plucker { bus: bus.clone(), clock: sync.clock(), epoch_ns: 0, harmonics: Vec::new(), gates: Arc::default() };

@@ -1,29 +1,25 @@
 //! audio-node: listens to the twin's `audio/pcm` stream and publishes every acoustic event on
 //! `audio/event`, with the string candidates of the current schedule.
 
-use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use anyhow::Context;
 use audio::analysis::{Analyzer, SAMPLE_RATE, candidates};
 use clap::Parser;
 use guqin_core::protocol::*;
-use transport::{Bus, BusArgs};
+use transport::{NodeArgs, NodeStart};
 
 #[derive(Parser)]
 #[command(about = "Audio node: PCM in, acoustic events (onset, string, f0, loudness, SNR) out")]
 struct Cli {
     #[command(flatten)]
-    bus: BusArgs,
+    node: NodeArgs,
 }
 
 fn main() -> anyhow::Result<()> {
-    transport::init_logging();
     let cli = Cli::parse();
-    let stop = transport::shutdown_flag();
-    let bus = Arc::new(Bus::open(Node::Audio, &cli.bus).context("opening the bus")?);
+    let NodeStart { bus, rig: _, stop } = transport::start(Node::Audio, &cli.node)?;
     let keys = bus.keys().clone();
     let (tx, rx) = mpsc::channel::<PcmFrame>();
     let _pcm = bus.on_binary::<PcmFrame, _>(&keys.audio_pcm(), move |f| {

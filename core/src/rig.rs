@@ -213,6 +213,11 @@ impl Rig {
         Self::parse(DEFAULT_RIG_TOML, "rigs/default.toml")
     }
 
+    /// The rig at `path`, or the shipped default rig.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, RigError> {
+        path.map_or_else(Self::default_rig, Self::load)
+    }
+
     pub fn load(path: &Path) -> Result<Self, RigError> {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: shown.clone(), source })?;

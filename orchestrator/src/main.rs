@@ -113,10 +113,7 @@ fn score_or_exit(path: &Path) -> Result<Score, ExitCode> {
 }
 
 fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
-    Ok(match path {
-        Some(p) => Rig::load(p)?,
-        None => Rig::default_rig()?,
-    })
+    Ok(Rig::load_or_default(path)?)
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {

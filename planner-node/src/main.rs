@@ -1,26 +1,22 @@
 //! planner-node: serves the planner on `plan/compile`.
 
-use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
 use guqin_core::protocol::{CompileRequest, Node, PlanFailure, encode};
-use transport::{Bus, BusArgs};
+use transport::{NodeArgs, NodeStart};
 
 #[derive(Parser)]
 #[command(about = "Planner node: compiles scores into bimanual schedules on plan/compile")]
 struct Cli {
     #[command(flatten)]
-    bus: BusArgs,
+    node: NodeArgs,
 }
 
 fn main() -> anyhow::Result<()> {
-    transport::init_logging();
     let cli = Cli::parse();
-    let stop = transport::shutdown_flag();
-    let bus = Arc::new(Bus::open(Node::Planner, &cli.bus).context("opening the bus")?);
+    let NodeStart { bus, rig: _, stop } = transport::start(Node::Planner, &cli.node)?;
     let served = bus.serve(&bus.keys().plan_compile())?;
     tracing::info!("planner ready");
     while !stop.load(Ordering::Relaxed) {

@@ -5,7 +5,6 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
 use guqin_core::clock::Clock;
 use guqin_core::protocol::*;
@@ -13,7 +12,7 @@ use guqin_core::rig::Rig;
 use sim::servo::ServoParams;
 use sim::strings::SAMPLE_RATE;
 use sim::world::{STEP_SAMPLES, World, WorldConfig};
-use transport::{Bus, BusArgs, ClockClient};
+use transport::{ClockClient, NodeArgs, NodeStart};
 
 #[derive(Parser)]
 #[command(about = "Digital twin of the guqin rig: arms, strings, tactile sensor, camera, microphone")]
@@ -21,10 +20,7 @@ struct Cli {
     #[command(subcommand)]
     command: Option<Offline>,
     #[command(flatten)]
-    bus: BusArgs,
-    /// Rig file (default: the shipped rigs/default.toml).
-    #[arg(long)]
-    rig_file: Option<std::path::PathBuf>,
+    node: NodeArgs,
     /// Seed of every perturbation and noise source.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -70,7 +66,6 @@ enum Offline {
 const FRAME_STEPS: u64 = 10; // 10 ms of audio per PCM frame
 
 fn main() -> std::process::ExitCode {
-    transport::init_logging();
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {
@@ -81,11 +76,8 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
-    let rig = match &cli.rig_file {
-        Some(p) => Rig::load(p)?,
-        None => Rig::default_rig()?,
-    };
     if let Some(Offline::Render { score, out, seed }) = &cli.command {
+        let rig = Rig::load_or_default(cli.node.rig_file.as_deref())?;
         let score = match guqin_core::score::load_score(score) {
             Ok(s) => s,
             Err(e) => {
@@ -100,11 +92,12 @@ fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         println!("{}: {:.1} s of ideal performance", out.display(), pcm.len() as f64 / f64::from(SAMPLE_RATE));
         return Ok(std::process::ExitCode::SUCCESS);
     }
-    serve(&cli, &rig)?;
+    serve(&cli)?;
     Ok(std::process::ExitCode::SUCCESS)
 }
 
-fn serve(cli: &Cli, rig: &Rig) -> anyhow::Result<()> {
+fn serve(cli: &Cli) -> anyhow::Result<()> {
+    let NodeStart { bus, rig, stop } = transport::start(Node::Sim, &cli.node)?;
     let cfg = WorldConfig {
         seed: cli.seed,
         servo: ServoParams { latency_s: cli.latency_ms / 1e3, tau_s: cli.lag_ms / 1e3, ..ServoParams::default() },
@@ -115,9 +108,7 @@ fn serve(cli: &Cli, rig: &Rig) -> anyhow::Result<()> {
         room: cli.room_t60.map(|t| (t, cli.room_wet)),
         ..WorldConfig::default()
     };
-    let world = Arc::new(Mutex::new(World::new(rig, &cfg)?));
-    let stop = transport::shutdown_flag();
-    let bus = Arc::new(Bus::open(Node::Sim, &cli.bus).context("opening the bus")?);
+    let world = Arc::new(Mutex::new(World::new(&rig, &cfg)?));
     let keys = bus.keys().clone();
     let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
     if !sync.wait_synced(Duration::from_secs(10)) {

@@ -29,3 +29,36 @@ pub fn init_logging() {
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
+
+/// What every node binary takes on its command line: where the rig's bus is, and the rig file.
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Rig file (default: the shipped rigs/default.toml).
+    #[arg(long)]
+    pub rig_file: Option<std::path::PathBuf>,
+}
+
+/// A node's start-up: logging, the stop flag (SIGINT / SIGTERM), its rig, its session.
+pub struct NodeStart {
+    pub bus: Arc<Bus>,
+    pub rig: guqin_core::rig::Rig,
+    pub stop: Arc<AtomicBool>,
+}
+
+pub fn start(node: guqin_core::protocol::Node, args: &NodeArgs) -> Result<NodeStart, StartError> {
+    init_logging();
+    let stop = shutdown_flag();
+    let rig = guqin_core::rig::Rig::load_or_default(args.rig_file.as_deref())?;
+    let bus = Arc::new(Bus::open(node, &args.bus).map_err(|source| StartError::Bus { node, source })?);
+    Ok(NodeStart { bus, rig, stop })
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Rig(#[from] guqin_core::rig::RigError),
+    #[error("{node}: opening the bus: {source}")]
+    Bus { node: guqin_core::protocol::Node, source: BusError },
+}

@@ -1,34 +1,23 @@
 //! vision-node: asks the camera source for a frame, locates the instrument, and publishes and
 //! serves `vision/geometry`.
 
-use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
 use guqin_core::protocol::{BinaryMessage, FrameRequest, Node, RgbdFrame, encode};
-use guqin_core::rig::Rig;
-use transport::{Bus, BusArgs};
+use transport::{NodeArgs, NodeStart};
 
 #[derive(Parser)]
 #[command(about = "Vision node: RGB-D frames to guqin pose, strings and hui")]
 struct Cli {
     #[command(flatten)]
-    bus: BusArgs,
-    #[arg(long)]
-    rig_file: Option<std::path::PathBuf>,
+    node: NodeArgs,
 }
 
 fn main() -> anyhow::Result<()> {
-    transport::init_logging();
     let cli = Cli::parse();
-    let rig = match &cli.rig_file {
-        Some(p) => Rig::load(p)?,
-        None => Rig::default_rig()?,
-    };
-    let stop = transport::shutdown_flag();
-    let bus = Arc::new(Bus::open(Node::Vision, &cli.bus).context("opening the bus")?);
+    let NodeStart { bus, rig, stop } = transport::start(Node::Vision, &cli.node)?;
     let keys = bus.keys().clone();
     let served = bus.serve(&keys.vision_geometry())?;
     let mut geometry = None;
