@@ -43,29 +43,15 @@ const TAIL_S: f64 = 1.5;
 struct Services {
     stop: Arc<AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,
+    _clock: transport::Answering,
 }
 
 impl Services {
     fn start(bus: &Arc<Bus>, schedule: Arc<Mutex<Option<Schedule>>>) -> anyhow::Result<Services> {
         let stop = Arc::new(AtomicBool::new(false));
-        let clock_q = bus.serve(&bus.keys().clock_sync())?;
+        let clock = transport::serve_clock(bus, MonotonicClock)?;
         let schedule_q = bus.serve(&bus.keys().schedule())?;
         let mut threads = Vec::new();
-        let s = stop.clone();
-        threads.push(std::thread::spawn(move || {
-            while !s.load(Ordering::Relaxed) {
-                if let Some(q) = clock_q.recv_timeout(Duration::from_millis(50)) {
-                    match q.request::<ClockSyncRequest>() {
-                        Ok(r) => {
-                            let _ = q.reply(&ClockSyncReply { client_ns: r.client_ns, server_ns: MonotonicClock.now_ns() });
-                        }
-                        Err(e) => {
-                            let _ = q.reply_err(&e.to_string());
-                        }
-                    }
-                }
-            }
-        }));
         let (s, b) = (stop.clone(), bus.clone());
         threads.push(std::thread::spawn(move || {
             let mut seq = 0;
@@ -87,7 +73,7 @@ impl Services {
                 }
             }
         }));
-        Ok(Services { stop, threads })
+        Ok(Services { stop, threads, _clock: clock })
     }
 }
 

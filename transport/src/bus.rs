@@ -210,6 +210,32 @@ impl Bus {
         Ok(Served { q, errors: self.decode_errors.clone() })
     }
 
+    /// A queryable answered on the session's own thread by `answer`, for replies that must not
+    /// wait for a worker to wake (the clock server). `answer` must be quick.
+    pub fn answer<Q, R, F>(&self, key: &str, answer: F) -> Result<Queryable<()>, BusError>
+    where
+        Q: Message + Send + 'static,
+        R: Message,
+        F: Fn(Q) -> R + Send + Sync + 'static,
+    {
+        let errors = self.decode_errors.clone();
+        self.session
+            .declare_queryable(key)
+            .complete(true)
+            .callback(move |query: Query| {
+                let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let _ = match decode::<Q>(&payload) {
+                    Ok(q) => query.reply(query.key_expr().clone(), encode(&answer(q))).encoding(Encoding::APPLICATION_JSON).wait(),
+                    Err(e) => {
+                        count(&errors, query.key_expr().as_str(), &e);
+                        query.reply_err(e.to_string()).wait()
+                    }
+                };
+            })
+            .wait()
+            .map_err(z)
+    }
+
     /// Watches the liveliness tokens of every node of the rig.
     pub fn watch_alive(&self) -> Result<AliveWatch, BusError> {
         let sub = self

@@ -10,6 +10,14 @@ pub use clock_client::ClockClient;
 
 /// A callback subscription; dropping it undeclares it.
 pub type Subscription = zenoh::pubsub::Subscriber<()>;
+/// A callback queryable; dropping it undeclares it.
+pub type Answering = zenoh::query::Queryable<()>;
+
+/// Serves the performance clock on `clock/sync` from `clock`.
+pub fn serve_clock(bus: &Bus, clock: impl guqin_core::clock::Clock + 'static) -> Result<Answering, BusError> {
+    use guqin_core::protocol::{ClockSyncReply, ClockSyncRequest};
+    bus.answer(&bus.keys().clock_sync(), move |r: ClockSyncRequest| ClockSyncReply { client_ns: r.client_ns, server_ns: clock.now_ns() })
+}
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;

@@ -1,0 +1,39 @@
+//! The performance clock over Zenoh: a node's offset estimate against the orchestrator's clock,
+//! measured against the truth. On one machine both use CLOCK_MONOTONIC, so the true offset is 0
+//! and the estimate is its own error.
+
+use std::net::TcpListener;
+use std::sync::Arc;
+use std::time::Duration;
+
+use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::protocol::Node;
+use transport::{Bus, BusArgs, ClockClient};
+
+#[test]
+fn offset_estimate_on_loopback_stays_within_its_bound() {
+    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let args = |listen: bool| BusArgs {
+        rig: format!("clocktest{}", std::process::id()),
+        connect: if listen { vec![] } else { vec![ep.clone()] },
+        listen: if listen { vec![ep.clone()] } else { vec![] },
+        config: None,
+    };
+    let server = Bus::open(Node::Orchestrator, &args(true)).unwrap();
+    let _clock = transport::serve_clock(&server, MonotonicClock).unwrap();
+    let client = Arc::new(Bus::open(Node::ArmLeft, &args(false)).unwrap());
+    let sync = ClockClient::spawn(client, Duration::from_millis(20));
+    assert!(sync.wait_synced(Duration::from_secs(10)), "no clock sync within 10 s");
+    // Let it re-estimate for a while, sampling the error as it goes.
+    let mut worst = 0i64;
+    for _ in 0..20 {
+        std::thread::sleep(Duration::from_millis(50));
+        let e = sync.estimate().unwrap();
+        worst = worst.max(e.offset_ns.abs());
+    }
+    let e = sync.estimate().unwrap();
+    eprintln!("clock offset error: now {} us, worst {} us, best RTT {} us over {} samples", e.offset_ns / 1000, worst / 1000, e.rtt_ns / 1000, e.samples);
+    // The min-RTT estimate can be wrong by at most half its round trip.
+    assert!(e.offset_ns.abs() <= e.bound_ns, "offset error {} ns beyond its bound {} ns", e.offset_ns, e.bound_ns);
+}
