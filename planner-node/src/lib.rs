@@ -74,3 +74,63 @@ fn schedule_id(req: &CompileRequest) -> u64 {
         .iter()
         .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::geometry::GuqinGeometry;
+    use guqin_core::rig::Rig;
+    use guqin_core::score::{load_score, parse_score};
+
+    fn request(score_file: &str) -> CompileRequest {
+        let score = load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
+        let rig = Rig::default_rig().unwrap();
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        CompileRequest { score, rig, geometry }
+    }
+
+    #[test]
+    fn benchmarks_plan_within_limits_without_jumps_on_the_score_timing() {
+        for f in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
+            let req = request(f);
+            let s = compile(&req).unwrap();
+            let ideal = req.score.ideal_onsets();
+            for (e, t) in s.events.iter().zip(&ideal) {
+                assert!((e.t_k - t).abs() < 1e-9, "{f}: event {} moved off the score's timing", e.index);
+            }
+            for side in [Side::Left, Side::Right] {
+                let model = req.rig.arm_model(side).unwrap();
+                let traj = s.trajectory(side);
+                assert!(traj.q.iter().all(|q| model.within_limits(q)), "{f} {side}: within limits");
+                // Continuity: no sample-to-sample step beyond what the velocity limit allows.
+                let worst = traj
+                    .q
+                    .windows(2)
+                    .map(|w| w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))
+                    .fold(0.0, f64::max);
+                assert!(worst * traj.rate_hz <= std::f64::consts::PI, "{f} {side}: largest step {worst} rad");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        let mut req = request("cang-hai-xiao-open.toml");
+        req.geometry.strings[3].yueshan.x = f64::NAN;
+        assert!(matches!(compile(&req), Err(PlanError::NotFinite(_))));
+
+        let mut req = request("cang-hai-xiao-open.toml");
+        req.geometry.world_from_guqin.xyz[0] += 2.0;
+        assert!(matches!(compile(&req), Err(PlanError::Unreachable { event: 1, .. })), "an instrument 2 m away");
+
+        let mut req = request("cang-hai-xiao-open.toml");
+        let hand = req.rig.right.hand.clone();
+        req.rig.hands.get_mut(&hand).unwrap().fingers.retain(|_, f| !f.strings.contains(&7));
+        assert!(matches!(compile(&req), Err(PlanError::NoFinger { event: 1, string: 7 })));
+
+        let mut req = request("cang-hai-xiao-open.toml");
+        req.score = parse_score("[[event]]\nstring = 1\nioi = 1\nfinger = \"index\"\n", "s.toml").unwrap();
+        req.score.events[0].ioi = f64::INFINITY;
+        assert!(matches!(compile(&req), Err(PlanError::NotFinite(_))));
+    }
+}
