@@ -26,21 +26,23 @@ fn main() -> anyhow::Result<()> {
         let _ = tx.send(f);
     })?;
     let schedules = bus.subscribe::<Schedule>(&keys.schedule())?;
-    let ack = |s: &Schedule| bus.put_reliable(&keys.ack(Node::Audio), &ScheduleAck { node: Node::Audio, schedule_id: s.id });
+    // A schedule names the pitches to listen for; taking one is acknowledged.
+    let take = |s: &Schedule| -> anyhow::Result<Analyzer> {
+        bus.put_reliable(&keys.ack(Node::Audio), &ScheduleAck { node: Node::Audio, schedule_id: s.id })?;
+        Ok(Analyzer::new(candidates(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation)))))
+    };
     let mut analyzer: Option<Analyzer> = None;
     // The stream's sample index that is the analyser's sample 0, and the next one expected.
     let mut first_sample: Option<u64> = None;
     let mut next_sample = 0u64;
     if let Ok(s) = bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)) {
-        analyzer = Some(Analyzer::new(candidates(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation)))));
-        ack(&s)?;
+        analyzer = Some(take(&s)?);
     }
     tracing::info!("audio node listening on the twin's stream");
     while !stop.load(Ordering::Relaxed) {
         for s in schedules.drain() {
-            analyzer = Some(Analyzer::new(candidates(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation)))));
+            analyzer = Some(take(&s)?);
             first_sample = None;
-            ack(&s)?;
         }
         let Ok(frame) = rx.recv_timeout(Duration::from_millis(50)) else { continue };
         let Some(a) = analyzer.as_mut() else { continue };

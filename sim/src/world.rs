@@ -236,10 +236,6 @@ impl World {
         (servo.measured(), servo.finger())
     }
 
-    /// Joint commands the controllers refused to follow beyond their limits.
-    pub fn clamped_commands(&self) -> u64 {
-        self.arms.iter().map(|a| a.servo.clamped).sum()
-    }
 
     /// Follows one fingertip against one string over a step from (r0, h0) to (r1, h1). A tip
     /// below the centreline within the catch zone drags the string along; when it leaves the

@@ -94,13 +94,6 @@ impl Bus {
     pub fn keys(&self) -> &Keys {
         &self.keys
     }
-    pub fn session(&self) -> &zenoh::Session {
-        &self.session
-    }
-    /// Messages that arrived on this node and did not decode (counted, logged, dropped).
-    pub fn decode_errors(&self) -> u64 {
-        self.decode_errors.load(Ordering::Relaxed)
-    }
 
     pub fn put<M: Message>(&self, key: &str, msg: &M) -> Result<(), BusError> {
         self.session.put(key, encode(msg)).encoding(Encoding::APPLICATION_JSON).wait().map_err(z)

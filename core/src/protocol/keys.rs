@@ -19,12 +19,6 @@ impl Side {
             Side::Right => "right",
         }
     }
-    pub fn other(self) -> Side {
-        match self {
-            Side::Left => Side::Right,
-            Side::Right => Side::Left,
-        }
-    }
 }
 
 impl std::fmt::Display for Side {

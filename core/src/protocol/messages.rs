@@ -156,7 +156,6 @@ pub enum Bound {
     Score,
     RightArm,
     LeftArm,
-    Hand,
     /// The last event: nothing follows.
     Last,
 }
@@ -276,8 +275,6 @@ pub enum ArmEventKind {
     GateOpen { waited_ns: i64 },
     /// No validated contact by the deadline: the pluck was skipped.
     GatedOut { reason: String },
-    /// The proprioceptive gate held an active phase back.
-    TrackingHold { error_rad: f64 },
     /// The executor stopped streaming and retracted.
     SafetyStop { reason: String },
     /// A command outside the joint limits was withheld (a safety violation).
