@@ -1,6 +1,9 @@
-//! The system's ear: acoustic event detection (onset, string, f0, loudness, SNR) and the
-//! paper's evaluation, used alike by the streaming audio node and by `guqin eval`.
+//! The system's ear: where PCM comes from (microphone, twin, WAV), acoustic event detection
+//! (onset, string, f0, loudness, SNR) and the paper's evaluation, used alike by the streaming
+//! audio node and by `guqin eval`.
 
 pub mod analysis;
 pub mod eval;
+pub mod resample;
+pub mod source;
 pub mod spectrum;

@@ -1,30 +1,70 @@
-//! audio-node: listens to the twin's `audio/pcm` stream and publishes every acoustic event on
-//! `audio/event`, with the string candidates of the current schedule.
+//! audio-node: hears the twin's `audio/pcm` stream, a microphone or a WAV file, and publishes
+//! every acoustic event on `audio/event`, with the string candidates of the current schedule.
 
+use std::path::PathBuf;
 use std::sync::atomic::Ordering;
-use std::sync::mpsc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use anyhow::Context;
 use audio::analysis::{Analyzer, SAMPLE_RATE, candidates};
-use clap::Parser;
+use audio::source::{MicSource, Next, Source, TwinSource, WavSource};
+use clap::{Parser, ValueEnum};
 use guqin_core::protocol::*;
-use transport::{NodeArgs, NodeStart};
+use transport::{ClockClient, NodeArgs, NodeStart};
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum From {
+    /// The twin's `audio/pcm` stream.
+    Twin,
+    /// An audio input device through cpal (`--device`, or the default input).
+    Mic,
+    /// A WAV file (`--wav`), played out in real time.
+    Wav,
+}
 
 #[derive(Parser)]
 #[command(about = "Audio node: PCM in, acoustic events (onset, string, f0, loudness, SNR) out")]
 struct Cli {
     #[command(flatten)]
     node: NodeArgs,
+    #[arg(long, value_enum, default_value = "twin")]
+    source: From,
+    /// Input device by name (with --source mic); default: the system's default input.
+    #[arg(long)]
+    device: Option<String>,
+    /// The recording to play (with --source wav).
+    #[arg(long, required_if_eq("source", "wav"))]
+    wav: Option<PathBuf>,
+    /// Also write everything heard, at 48 kHz, to this WAV file when the node stops.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Stop after this many seconds (default: run until stopped, or to the end of --wav).
+    #[arg(long)]
+    seconds: Option<f64>,
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("audio-node: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     let NodeStart { bus, rig: _, stop } = transport::start(Node::Audio, &cli.node)?;
     let keys = bus.keys().clone();
-    let (tx, rx) = mpsc::channel::<PcmFrame>();
-    let _pcm = bus.on_binary::<PcmFrame, _>(&keys.audio_pcm(), move |f| {
-        let _ = tx.send(f);
-    })?;
+    let mut source: Box<dyn Source> = match cli.source {
+        From::Twin => Box::new(TwinSource::subscribe(&bus)?),
+        // A real input is stamped on the performance clock, so its events line up with the arms'.
+        From::Mic => Box::new(MicSource::open(cli.device.as_deref(), ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock())?),
+        From::Wav => {
+            let path = cli.wav.as_deref().context("--source wav needs --wav FILE")?;
+            Box::new(WavSource::open(path, ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock())?)
+        }
+    };
     let schedules = bus.subscribe::<Schedule>(&keys.schedule())?;
     // A schedule names the pitches to listen for; taking one is acknowledged.
     let take = |s: &Schedule| -> anyhow::Result<Analyzer> {
@@ -32,33 +72,31 @@ fn main() -> anyhow::Result<()> {
         Ok(Analyzer::new(candidates(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation)))))
     };
     let mut analyzer: Option<Analyzer> = None;
-    // The stream's sample index that is the analyser's sample 0, and the next one expected.
-    let mut first_sample: Option<u64> = None;
-    let mut next_sample = 0u64;
     if let Ok(s) = bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)) {
         analyzer = Some(take(&s)?);
     }
-    tracing::info!("audio node listening on the twin's stream");
-    while !stop.load(Ordering::Relaxed) {
+    // The analyser's sample count, and the performance time of the newest block's first sample.
+    let mut analysed = 0u64;
+    let mut heard: Vec<f32> = Vec::new();
+    let end = cli.seconds.map(|s| Instant::now() + Duration::from_secs_f64(s));
+    tracing::info!("audio node listening to {}", source.describe());
+    while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
         for s in schedules.drain() {
             analyzer = Some(take(&s)?);
-            first_sample = None;
+            analysed = 0;
         }
-        let Ok(frame) = rx.recv_timeout(Duration::from_millis(50)) else { continue };
+        let block = match source.next(Duration::from_millis(50))? {
+            Next::Block(b) => b,
+            Next::Idle => continue,
+            Next::End => break,
+        };
+        if cli.record.is_some() {
+            heard.extend_from_slice(&block.samples);
+        }
         let Some(a) = analyzer.as_mut() else { continue };
-        let h = frame.header;
-        let first = *first_sample.get_or_insert(h.start_sample);
-        if h.start_sample < first {
-            continue;
-        }
-        // A lost frame becomes silence, so sample indices stay true to the stream.
-        let gap = h.start_sample.saturating_sub(first + next_sample);
-        let mut samples: Vec<f32> = vec![0.0; gap.min(u64::from(SAMPLE_RATE)) as usize];
-        samples.extend(frame.samples.iter().map(|s| f32::from(*s) / 32768.0));
-        next_sample = h.start_sample - first + frame.samples.len() as u64;
-        // This frame's first sample anchors analyser samples to the performance clock.
-        let anchor = (h.start_sample - first, h.t_ns);
-        for d in a.push(&samples) {
+        let anchor = (analysed, block.t_ns);
+        analysed += block.samples.len() as u64;
+        for d in a.push(&block.samples) {
             let dt_ns = (d.onset_sample as i64 - anchor.0 as i64) * 1_000_000_000 / i64::from(SAMPLE_RATE);
             let ev = AcousticEvent {
                 t_on_ns: anchor.1 + dt_ns,
@@ -70,6 +108,11 @@ fn main() -> anyhow::Result<()> {
             };
             bus.put(&keys.audio_event(), &ev)?;
         }
+    }
+    if let Some(path) = &cli.record {
+        let pcm: Vec<i16> = heard.iter().map(|x| guqin_core::wav::to_pcm16(f64::from(*x))).collect();
+        guqin_core::wav::write_mono_i16(path, &pcm)?;
+        tracing::info!("wrote {} ({:.1} s heard)", path.display(), pcm.len() as f64 / f64::from(SAMPLE_RATE));
     }
     Ok(())
 }

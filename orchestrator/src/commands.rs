@@ -49,7 +49,7 @@ pub fn plan_table(s: &Schedule) -> String {
 pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyhow::Result<Vec<TrialMetrics>> {
     let cands = candidates(&score.tuning, score.events.iter().map(|e| (e.string, e.articulation)));
     let listen = |p: &Path| -> anyhow::Result<Vec<Heard>> {
-        let samples = guqin_core::wav::read_mono(p)?;
+        let samples = audio::source::load_wav(p)?;
         Ok(Analyzer::analyse(cands.clone(), &samples)
             .iter()
             .map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0 })

@@ -1,1 +1,79 @@
-//! Multi-process system tests live in `tests/`; this library is empty.
+//! Helpers for the multi-process system tests in `tests/`: where the workspace binaries are,
+//! children that are stopped when a test ends (also on failure), scratch folders and ports.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The directory with the workspace binaries (`target/<profile>`), beside the test's own.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(Path::parent).unwrap().to_owned();
+    assert!(dir.join("guqin").exists(), "no guqin binary in {}: run `cargo build --workspace --bins` first (make test does)", dir.display());
+    dir
+}
+
+pub fn scores() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores")
+}
+
+/// A fresh scratch folder, unique to this process and call.
+pub fn tempdir(tag: &str) -> PathBuf {
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let d = std::env::temp_dir().join(format!("guqin-test-{}-{n}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A TCP port free on loopback now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// Stops the child (SIGTERM, then SIGKILL after 5 s) if the test ends before it does.
+pub struct Guard(pub Child);
+
+impl Guard {
+    /// Waits for the child to end within `limit` and returns what it printed.
+    pub fn output(mut self, limit: Duration) -> Output {
+        let started = Instant::now();
+        while self.0.try_wait().unwrap().is_none() {
+            assert!(started.elapsed() < limit, "child still running after {limit:?}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::mem::replace(&mut self.0, Command::new("true").spawn().unwrap()).wait_with_output().unwrap()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            // SIGTERM first so a parent stops its own children.
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let end = Instant::now() + Duration::from_secs(5);
+            while self.0.try_wait().ok().flatten().is_none() && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Starts a workspace binary with piped output.
+pub fn spawn(bin: &str, args: &[&str], env: &[(&str, &Path)]) -> Guard {
+    let mut c = Command::new(bin_dir().join(bin));
+    c.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    Guard(c.spawn().unwrap())
+}
+
+/// Runs a workspace binary to its end, killing it after `limit`.
+pub fn run(bin: &str, args: &[&str], limit: Duration) -> (Output, Duration) {
+    let started = Instant::now();
+    let out = spawn(bin, args, &[]).output(limit);
+    (out, started.elapsed())
+}

@@ -3,60 +3,18 @@
 //! process a test starts is stopped by it, also on failure.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use system_tests::{bin_dir, run, scores, tempdir};
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
 static STACK: Mutex<()> = Mutex::new(());
 
-/// The directory with the workspace binaries (`target/<profile>`), beside this test's own.
-fn bin_dir() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(Path::parent).unwrap().to_owned();
-    assert!(dir.join("guqin").exists(), "no guqin binary in {}: run `cargo build --workspace --bins` first (make test does)", dir.display());
-    dir
-}
-
-fn scores() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores")
-}
-
-/// Kills the child if the test ends before it does.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if self.0.try_wait().ok().flatten().is_none() {
-            // SIGTERM first so the orchestrator stops its own children.
-            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-            let end = Instant::now() + Duration::from_secs(5);
-            while self.0.try_wait().ok().flatten().is_none() && Instant::now() < end {
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
 /// Runs guqin with `args`, killing it after `limit`.
 fn guqin(args: &[&str], limit: Duration) -> (Output, Duration) {
-    let started = Instant::now();
-    let child = Command::new(bin_dir().join("guqin"))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut g = Guard(child);
-    while g.0.try_wait().unwrap().is_none() {
-        assert!(started.elapsed() < limit, "guqin {args:?} still running after {limit:?}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let out = std::mem::replace(&mut g.0, Command::new("true").spawn().unwrap()).wait_with_output().unwrap();
-    (out, started.elapsed())
+    run("guqin", args, limit)
 }
 
 fn perform_benchmark(file: &str) {
@@ -80,12 +38,6 @@ fn perform_benchmark(file: &str) {
     }
     assert!(out.join("trial-1.wav").exists());
     std::fs::remove_dir_all(&out).ok();
-}
-
-fn tempdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("guqin-test-{}-{}-{tag}", std::process::id(), Instant::now().elapsed().as_nanos()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 #[test]

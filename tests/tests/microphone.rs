@@ -1,0 +1,144 @@
+//! The microphone path for real: a PulseAudio server of the test's own with a null sink, a twin
+//! recording played into the sink, the audio node capturing the sink's monitor through cpal as
+//! the default input (ALSA's default device goes through PulseAudio), and the capture scored
+//! as the file is.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use system_tests::{free_port, run, scores, spawn, tempdir};
+
+/// A PulseAudio server in a runtime folder of its own, killed when dropped.
+struct Pulse {
+    runtime: PathBuf,
+}
+
+impl Pulse {
+    /// Starts the server, or says why it cannot.
+    fn start() -> Result<Pulse, String> {
+        for tool in ["pulseaudio", "pactl", "paplay"] {
+            if Command::new("sh").args(["-c", &format!("command -v {tool}")]).output().map(|o| !o.status.success()).unwrap_or(true) {
+                return Err(format!("{tool} is not installed (Debian: pulseaudio pulseaudio-utils libasound2-plugins; make test installs them)"));
+            }
+        }
+        let runtime = tempdir("pulse");
+        std::fs::set_permissions(&runtime, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
+        let pulse = Pulse { runtime };
+        let started = pulse
+            .command("pulseaudio")
+            .args(["--daemonize=yes", "--exit-idle-time=-1", "-n", "--load=module-null-sink sink_name=guqin_room", "--load=module-native-protocol-unix"])
+            .output()
+            .unwrap();
+        if !started.status.success() {
+            return Err(format!("pulseaudio did not start: {}", String::from_utf8_lossy(&started.stderr)));
+        }
+        for args in [["set-default-sink", "guqin_room"], ["set-default-source", "guqin_room.monitor"]] {
+            let o = pulse.command("pactl").args(args).output().unwrap();
+            assert!(o.status.success(), "pactl {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        Ok(pulse)
+    }
+
+    fn command(&self, program: &str) -> Command {
+        let mut c = Command::new(program);
+        c.env("XDG_RUNTIME_DIR", &self.runtime);
+        c
+    }
+}
+
+impl Drop for Pulse {
+    fn drop(&mut self) {
+        if let Ok(pid) = std::fs::read_to_string(self.runtime.join("pulse/pid")) {
+            if let Ok(pid) = pid.trim().parse::<i32>() {
+                unsafe { libc::kill(pid, libc::SIGTERM) };
+            }
+        }
+        std::fs::remove_dir_all(&self.runtime).ok();
+    }
+}
+
+fn eval_json(score: &Path, wavs: &[&Path]) -> serde_json::Value {
+    let mut args = vec!["eval", "--score", score.to_str().unwrap(), "--json"];
+    args.extend(wavs.iter().map(|w| w.to_str().unwrap()));
+    let (o, _) = run("guqin", &args, Duration::from_secs(60));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn a_twin_recording_heard_through_the_default_input_scores_as_the_file_does() {
+    let pulse = match Pulse::start() {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("SKIPPED: the microphone test needs a PulseAudio server: {why}");
+            return;
+        }
+    };
+    let dir = tempdir("mic");
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    let played = dir.join("played.wav");
+    let heard = dir.join("heard.wav");
+    let (o, _) = run("sim-world", &["render", score.to_str().unwrap(), "--out", played.to_str().unwrap(), "--seed", "5"], Duration::from_secs(60));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let rig = format!("mictest{}", std::process::id());
+    let args = ["--source", "mic", "--record", heard.to_str().unwrap(), "--seconds", "27", "--listen", &listen, "--rig", &rig];
+    let mut node = spawn("audio-node", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]);
+    // Play once the node has opened the input.
+    let mut stderr = BufReader::new(node.0.stderr.take().unwrap());
+    let mut log = String::new();
+    loop {
+        let mut line = String::new();
+        assert!(stderr.read_line(&mut line).unwrap() > 0, "audio-node ended before listening:\n{log}");
+        log += &line;
+        if line.contains("listening to audio input") {
+            break;
+        }
+    }
+    eprintln!("{}", log.trim());
+    let o = pulse.command("paplay").arg(&played).output().unwrap();
+    assert!(o.status.success(), "paplay: {}", String::from_utf8_lossy(&o.stderr));
+    let out = node.output(Duration::from_secs(40));
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).ok();
+    assert!(out.status.success(), "audio-node failed:\n{log}{rest}");
+
+    let trials = eval_json(&score, &[&played, &heard]);
+    let (file, mic) = (&trials[0], &trials[1]);
+    eprintln!("from the file: {file}\nthrough the microphone: {mic}");
+    for k in ["events", "correct", "unmatched", "wrong", "extra", "s_evt", "full_phrase_success"] {
+        assert_eq!(file[k], mic[k], "{k}");
+    }
+    assert_eq!(file["correct"], 25);
+    // The capture went through PulseAudio's resampler and 16-bit quantisation twice.
+    for (k, tol) in [("rmse_t_ms", 1.0), ("mae_ioi_ms", 1.0), ("pitch_mae_cents", 0.5)] {
+        let (a, b) = (file[k].as_f64().unwrap(), mic[k].as_f64().unwrap());
+        assert!((a - b).abs() <= tol, "{k}: file {a}, microphone {b}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn without_an_input_device_the_node_says_so_and_exits() {
+    let runtime = tempdir("no-pulse");
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let rig = format!("nomic{}", std::process::id());
+    // A server address that does not exist: ALSA's default device finds no PulseAudio behind it
+    // (and none is spawned), as on a host without a sound card.
+    let nowhere = runtime.join("no-such-socket");
+    let server = format!("unix:{}", nowhere.display());
+    let g = spawn(
+        "audio-node",
+        &["--source", "mic", "--listen", &listen, "--rig", &rig],
+        &[("XDG_RUNTIME_DIR", &runtime), ("PULSE_SERVER", Path::new(&server))],
+    );
+    let out = g.output(Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(last.starts_with("audio-node: no audio input device"), "{stderr}");
+    std::fs::remove_dir_all(&runtime).ok();
+}
