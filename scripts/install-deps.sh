@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the system packages the build and the tests need, if any is missing (Debian 12).
 set -euo pipefail
-packages=(libopencv-dev clang libclang-dev libasound2-dev pkg-config)
+# pulseaudio, pulseaudio-utils and libasound2-plugins give the microphone test a real default input.
+packages=(libopencv-dev clang libclang-dev libasound2-dev pkg-config pulseaudio pulseaudio-utils libasound2-plugins)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

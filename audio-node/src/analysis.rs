@@ -33,8 +33,16 @@ const MIN_GAP_HOPS: usize = 10; // 50 ms
 const HARMONICS: usize = 6;
 /// Harmonics that locate f0.
 const PITCH_HARMONICS: usize = 8;
+/// Largest inharmonicity coefficient B a fit may find (silk and metal-nylon strings: ~1e-4).
+const MAX_STIFFNESS: f64 = 1e-3;
 /// A detection whose f0 is further than this from its candidate's expected pitch is unknown.
 pub const TOLERANCE_CENTS: f64 = 60.0;
+/// Lag range of the periodicity measure around the period of the estimated f0.
+const PERIOD_SEARCH_CENTS: f64 = 30.0;
+/// Loudness is the RMS over this many samples (20 ms) around the largest sample in the first
+/// 50 ms after the onset.
+const LOUDNESS_SEARCH: usize = 2400;
+const LOUDNESS_WINDOW: usize = 960;
 /// A second string at one onset must reach this fraction of the first one's evidence.
 const SECOND_STRING_RATIO: f32 = 0.3;
 /// Samples kept behind the analysis point.
@@ -133,15 +141,14 @@ impl Analyzer {
 
     /// `len` samples from `start`; zeros outside what is held.
     fn window(&self, start: i64, len: usize) -> Vec<f32> {
-        (start..start + len as i64)
-            .map(|i| {
-                if i < self.base as i64 {
-                    0.0
-                } else {
-                    self.buf.get((i - self.base as i64) as usize).copied().unwrap_or(0.0)
-                }
-            })
-            .collect()
+        let mut out = vec![0.0; len];
+        let (held_from, held_to) = (self.base as i64, self.end() as i64);
+        let (a, b) = (start.max(held_from), (start + len as i64).min(held_to));
+        if a < b {
+            let src = self.buf.range((a - held_from) as usize..(b - held_from) as usize);
+            out[(a - start) as usize..(b - start) as usize].iter_mut().zip(src).for_each(|(o, x)| *o = *x);
+        }
+        out
     }
 
     /// Adds samples (full scale 1) and returns the detections that became ready.
@@ -182,9 +189,9 @@ impl Analyzer {
         let start = (self.flux.len() * HOP) as i64;
         let frame = self.window(start, ONSET_FFT);
         let mut mags = std::mem::take(&mut self.mags);
-        self.onset_fft.magnitudes(&frame, &mut mags);
         let bin_hz = SAMPLE_RATE as f32 / ONSET_FFT as f32;
         let (lo, hi) = ((FLUX_MIN_HZ / bin_hz) as usize, (FLUX_MAX_HZ / bin_hz) as usize);
+        self.onset_fft.magnitudes(&frame, hi, &mut mags);
         let log: Vec<f32> = mags[lo..hi].iter().map(|m| (1.0 + 1000.0 * m).ln()).collect();
         let flux = if self.prev_log.is_empty() {
             0.0
@@ -251,50 +258,103 @@ impl Analyzer {
         let delay = (PITCH_DELAY_S * f64::from(SAMPLE_RATE)) as i64;
         let after = self.window(onset as i64 + delay, PITCH_FFT);
         let before = self.window(onset as i64 - BEFORE_LEN as i64 - 48, BEFORE_LEN);
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        self.pitch_fft.magnitudes(&after, &mut a);
-        self.before_fft.magnitudes(&before, &mut b);
-        let rise: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
+        let (mut spectrum, mut b) = (Vec::new(), Vec::new());
+        self.pitch_fft.magnitudes(&after, usize::MAX, &mut spectrum);
+        self.before_fft.magnitudes(&before, usize::MAX, &mut b);
+        let rise: Vec<f32> = spectrum.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
         let bin_hz = f64::from(SAMPLE_RATE) / self.pitch_fft.fft_len() as f64;
 
-        let loud = self.window(onset as i64, (0.05 * f64::from(SAMPLE_RATE)) as usize);
-        let rms = (loud.iter().map(|x| x * x).sum::<f32>() / loud.len() as f32).sqrt().max(1e-9);
+        // Loudness: short-time RMS around the attack's peak.
+        let attack = self.window(onset as i64, LOUDNESS_SEARCH);
+        let peak = attack.iter().enumerate().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).map_or(0, |p| p.0);
+        let around = self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW);
+        let rms = (around.iter().map(|x| x * x).sum::<f32>() / around.len() as f32).sqrt().max(1e-9);
         let loudness_dbfs = 20.0 * f64::from(rms).log10();
         let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
+        let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 
         let mut scored: Vec<(f32, Candidate)> =
-            self.candidates.iter().map(|c| (harmonic_evidence(&rise, bin_hz, c.f0, &[]), *c)).collect();
+            self.candidates.iter().map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c)).collect();
         scored.sort_by(|x, y| y.0.total_cmp(&x.0));
         let Some(&(best_score, best)) = scored.first() else {
             return Vec::new();
         };
         // An onset whose new energy is small beside what already sounds is the flux of notes
         // still ringing (beats, decay), not a pluck.
-        let loudest = self.candidates.iter().map(|c| harmonic_evidence(&a, bin_hz, c.f0, &[])).fold(0.0, f32::max);
+        let loudest = self.candidates.iter().map(|c| harmonic_evidence(&heard.spectrum, bin_hz, c.f0, &[])).fold(0.0, f32::max);
         if best_score <= MIN_NEW_SHARE * loudest {
             return Vec::new();
         }
-        let second = scored.get(1).map_or(0.0, |s| s.0);
-        let mut out = vec![self.detection(onset, &a, &rise, bin_hz, best, 1.0 - f64::from(second / best_score.max(1e-12)), loudness_dbfs, snr_db)];
+        let mut out = vec![heard.detection(best)];
         // A second string excited at the same onset (the paper's E): evidence of its own, on
         // harmonics the first string does not share.
         for &(score, c) in scored.iter().skip(1) {
-            let own = harmonic_evidence(&rise, bin_hz, c.f0, &[best.f0]);
+            let own = harmonic_evidence(&heard.rise, bin_hz, c.f0, &[best.f0]);
             if score >= SECOND_STRING_RATIO * best_score && own >= SECOND_STRING_RATIO * best_score && c.string != best.string {
-                out.push(self.detection(onset, &a, &rise, bin_hz, c, f64::from(own / best_score), loudness_dbfs, snr_db));
+                out.push(heard.detection(c));
                 break;
             }
         }
         out
     }
+}
 
-    #[allow(clippy::too_many_arguments)]
-    fn detection(&self, onset: u64, spectrum: &[f32], rise: &[f32], bin_hz: f64, c: Candidate, confidence: f64, loudness_dbfs: f64, snr_db: f64) -> Detection {
-        let f0 = harmonic_f0(spectrum, rise, bin_hz, c.f0);
+/// What the analysis has of one onset.
+struct Onset {
+    sample: u64,
+    /// The pitch window after the attack, its magnitude spectrum, and what rose against the
+    /// window before the onset.
+    after: Vec<f32>,
+    spectrum: Vec<f32>,
+    rise: Vec<f32>,
+    bin_hz: f64,
+    loudness_dbfs: f64,
+    snr_db: f64,
+}
+
+impl Onset {
+    /// The detection of candidate `c` at this onset: f0 from its partials, a label when f0 is
+    /// within the tolerance of the candidate's expected pitch, confidence from periodicity.
+    fn detection(&self, c: Candidate) -> Detection {
+        let f0 = harmonic_f0(&self.spectrum, &self.rise, self.bin_hz, c.f0);
         let string = (cents(f0, c.f0).abs() <= TOLERANCE_CENTS).then_some(c.string);
-        Detection { onset_sample: onset, string, f0, confidence: confidence.clamp(0.0, 1.0), loudness_dbfs, snr_db }
+        let confidence = periodicity(&self.after, f0, PERIOD_SEARCH_CENTS).clamp(0.0, 1.0);
+        Detection { onset_sample: self.sample, string, f0, confidence, loudness_dbfs: self.loudness_dbfs, snr_db: self.snr_db }
     }
+}
+
+/// How periodic `x` is at the period of `f0`: the largest normalised square difference
+/// function value (McLeod's NSDF, a YIN-class measure: 1 - NSDF is YIN's difference over the
+/// energy) over lags within +-`tol_cents` of the period. 1 is perfectly periodic, about 0 noise.
+fn periodicity(x: &[f32], f0: f64, tol_cents: f64) -> f64 {
+    let r = 2f64.powf(tol_cents / 1200.0);
+    let lag = |f: f64| f64::from(SAMPLE_RATE) / f;
+    let (lo, hi) = (lag(f0 * r).floor().max(1.0) as usize, lag(f0 / r).ceil() as usize);
+    if !(f0 > 0.0) || hi >= x.len() / 2 {
+        return 0.0;
+    }
+    let w = x.len() - hi;
+    let dot = |a: &[f32], b: &[f32]| -> f32 {
+        // Eight lanes, so the reduction vectorises.
+        let mut acc = [0.0f32; 8];
+        for (ca, cb) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+            for k in 0..8 {
+                acc[k] += ca[k] * cb[k];
+            }
+        }
+        let tail: f32 = a.chunks_exact(8).remainder().iter().zip(b.chunks_exact(8).remainder()).map(|(p, q)| p * q).sum();
+        acc.iter().sum::<f32>() + tail
+    };
+    let head = &x[..w];
+    let e0 = dot(head, head);
+    (lo..=hi)
+        .map(|tau| {
+            let shifted = &x[tau..tau + w];
+            let m = e0 + dot(shifted, shifted);
+            if m > 0.0 { f64::from(2.0 * dot(head, shifted) / m) } else { 0.0 }
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The strongest bin within +-`tol_cents` of `f`, if it is a true peak: a maximum on the edge
@@ -323,19 +383,21 @@ fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32
 }
 
 /// f0 from the harmonic peaks near `expected` in `spec`, each located by parabolic
-/// interpolation of the log magnitude. Each harmonic's peak / h is weighted by the new energy it
+/// interpolation of the log magnitude. Each harmonic's peak is weighted by the new energy it
 /// carries (`rise`, so a partial still ringing from an earlier note counts little) times h (a
-/// higher harmonic pins f0 more finely and sits further from other strings' partials); the
-/// result is the weighted mean of the estimates within 15 cents of their weighted median.
+/// higher harmonic pins f0 more finely and sits further from other strings' partials). Partials
+/// within 15 cents of the weighted median of f_h / h are kept, and f0 and the string's stiffness
+/// B are fitted together to f_h = h f0 sqrt(1 + B h^2): a stiff string's upper partials run
+/// sharp, and reading f0 off them unfitted would report the note sharp by cents.
 fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
-    let mut est: Vec<(f64, f64)> = (1..=PITCH_HARMONICS)
+    let mut est: Vec<(f64, f64, f64)> = (1..=PITCH_HARMONICS)
         .filter_map(|h| {
             let (k, m) = peak_near(spec, bin_hz, expected * h as f64, 45.0)?;
             let (l, c, r) = (spec[k - 1].max(1e-12).ln(), m.max(1e-12).ln(), spec[k + 1].max(1e-12).ln());
             let d = l - 2.0 * c + r;
             let offset = if d < 0.0 { 0.5 * (l - r) / d } else { 0.0 };
             let w = f64::from(rise[k]) * h as f64;
-            (w > 0.0).then(|| ((k as f64 + f64::from(offset)) * bin_hz / h as f64, w))
+            (w > 0.0).then(|| ((k as f64 + f64::from(offset)) * bin_hz / h as f64, w, h as f64))
         })
         .collect();
     if est.is_empty() {
@@ -344,13 +406,27 @@ fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
     est.sort_by(|a, b| a.0.total_cmp(&b.0));
     let half = est.iter().map(|e| e.1).sum::<f64>() / 2.0;
     let mut acc = 0.0;
-    let median = est.iter().find(|(_, w)| {
-        acc += w;
+    let median = est.iter().find(|e| {
+        acc += e.1;
         acc >= half
     });
     let median = median.map_or(est[est.len() - 1].0, |m| m.0);
-    let near: Vec<&(f64, f64)> = est.iter().filter(|(f, _)| cents(*f, median).abs() <= 15.0).collect();
-    near.iter().map(|(f, w)| f * w).sum::<f64>() / near.iter().map(|(_, w)| w).sum::<f64>()
+    let near: Vec<&(f64, f64, f64)> = est.iter().filter(|e| cents(e.0, median).abs() <= 15.0).collect();
+    let mean = near.iter().map(|e| e.0 * e.1).sum::<f64>() / near.iter().map(|e| e.1).sum::<f64>();
+    // Weighted least squares of (f_h / h)^2 = f0^2 + f0^2 B h^2 over the kept partials.
+    let sw: f64 = near.iter().map(|e| e.1).sum();
+    let mx = near.iter().map(|e| e.1 * e.2 * e.2).sum::<f64>() / sw;
+    let my = near.iter().map(|e| e.1 * e.0 * e.0).sum::<f64>() / sw;
+    let sxx: f64 = near.iter().map(|e| e.1 * (e.2 * e.2 - mx).powi(2)).sum();
+    let sxy: f64 = near.iter().map(|e| e.1 * (e.2 * e.2 - mx) * (e.0 * e.0 - my)).sum();
+    if near.len() < 3 || sxx <= 0.0 {
+        return mean;
+    }
+    let slope = sxy / sxx;
+    let f0_sq = my - slope * mx;
+    let stiffness = slope / f0_sq;
+    // A fit outside what strings do (negative or huge B) is noise between two partials.
+    if f0_sq > 0.0 && (0.0..=MAX_STIFFNESS).contains(&stiffness) { f0_sq.sqrt() } else { mean }
 }
 
 #[cfg(test)]
@@ -392,5 +468,18 @@ mod tests {
         assert_eq!(strings, vec![4, 6]);
         assert!((offline[0].onset_sample as i64 - 10_000).abs() < 96, "onset within 2 ms");
         assert!(cents(offline[0].f0, t.0[3]).abs() < 3.0, "{}", offline[0].f0);
+        assert!(offline.iter().all(|d| d.confidence > 0.9), "clean tones are periodic: {offline:?}");
+    }
+
+    #[test]
+    fn periodicity_tells_a_tone_from_noise() {
+        let tone: Vec<f32> = (0..5760).map(|i| (2.0 * std::f64::consts::PI * 98.0 * i as f64 / 48_000.0).sin() as f32).collect();
+        assert!(periodicity(&tone, 98.0, 30.0) > 0.99);
+        assert!(periodicity(&tone, 98.0 * 1.5, 30.0) < 0.5, "a fifth away is not its period");
+        let mut r = SeededRng::new(9);
+        let noise: Vec<f32> = (0..5760).map(|_| r.normal() as f32).collect();
+        assert!(periodicity(&noise, 98.0, 30.0) < 0.2);
+        assert_eq!(periodicity(&tone, 0.0, 30.0), 0.0);
+        assert_eq!(periodicity(&tone[..100], 98.0, 30.0), 0.0, "a window shorter than two periods says nothing");
     }
 }

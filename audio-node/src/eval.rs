@@ -180,6 +180,51 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
     }
 }
 
+/// Onset detection scored as `mir_eval.onset.f_measure` does: the largest one-to-one matching
+/// of estimated to reference onsets within +-`window` s (inclusive), then precision, recall and
+/// F1 (zero when either list is empty).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OnsetScore {
+    pub precision: f64,
+    pub recall: f64,
+    pub f_measure: f64,
+    /// (reference index, estimate index) pairs.
+    pub matched: Vec<(usize, usize)>,
+}
+
+/// mir_eval's onset window, s.
+pub const ONSET_WINDOW_S: f64 = 0.05;
+
+pub fn onset_f_measure(reference: &[f64], estimated: &[f64], window: f64) -> OnsetScore {
+    // Maximum bipartite matching by augmenting paths (Kuhn); phrases are short.
+    let near: Vec<Vec<usize>> = reference.iter().map(|r| (0..estimated.len()).filter(|&j| (estimated[j] - r).abs() <= window).collect()).collect();
+    let mut owner: Vec<Option<usize>> = vec![None; estimated.len()];
+    fn augment(i: usize, near: &[Vec<usize>], seen: &mut [bool], owner: &mut [Option<usize>]) -> bool {
+        for &j in &near[i] {
+            if !seen[j] {
+                seen[j] = true;
+                if owner[j].is_none_or(|k| augment(k, near, seen, owner)) {
+                    owner[j] = Some(i);
+                    return true;
+                }
+            }
+        }
+        false
+    }
+    for i in 0..reference.len() {
+        augment(i, &near, &mut vec![false; estimated.len()], &mut owner);
+    }
+    let mut matched: Vec<(usize, usize)> = owner.iter().enumerate().filter_map(|(j, i)| i.map(|i| (i, j))).collect();
+    matched.sort_unstable();
+    if reference.is_empty() || estimated.is_empty() {
+        return OnsetScore { precision: 0.0, recall: 0.0, f_measure: 0.0, matched };
+    }
+    let precision = matched.len() as f64 / estimated.len() as f64;
+    let recall = matched.len() as f64 / reference.len() as f64;
+    let f_measure = if matched.is_empty() { 0.0 } else { 2.0 * precision * recall / (precision + recall) };
+    OnsetScore { precision, recall, f_measure, matched }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -237,6 +282,20 @@ mod tests {
         assert!((t.mae_ioi_ms.unwrap() - 20.0 / 3.0).abs() < 1e-6);
         assert!((t.pitch_mae_cents.unwrap() - 10.0).abs() < 1e-9);
         assert_eq!(t.per_event[2].onset_error_ms.map(|x| x.round()), Some(10.0));
+    }
+
+    #[test]
+    fn onset_f_measure_as_mir_eval() {
+        // mir_eval.onset.f_measure([0.1, 0.5, 1.0], [0.12, 0.48, 0.52, 2.0], window=0.05)
+        // = (F 0.5714, P 0.5, R 0.6667): one estimate per reference, 0.05 inclusive.
+        let s = onset_f_measure(&[0.1, 0.5, 1.0], &[0.12, 0.48, 0.52, 2.0], 0.05);
+        assert_eq!(s.matched.len(), 2);
+        assert!((s.precision - 0.5).abs() < 1e-12 && (s.recall - 2.0 / 3.0).abs() < 1e-12);
+        assert!((s.f_measure - 4.0 / 7.0).abs() < 1e-12);
+        // Greedy nearest-first would give one match here; the maximum matching gives two.
+        assert_eq!(onset_f_measure(&[1.0, 1.06], &[1.03, 1.1], 0.05).matched, vec![(0, 0), (1, 1)]);
+        assert_eq!(onset_f_measure(&[], &[1.0], 0.05).f_measure, 0.0);
+        assert_eq!(onset_f_measure(&[0.5], &[0.56], 0.05).f_measure, 0.0, "outside the window");
     }
 
     #[test]

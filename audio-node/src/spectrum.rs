@@ -2,14 +2,15 @@
 
 use std::sync::Arc;
 
-use rustfft::num_complex::Complex;
-use rustfft::{Fft, FftPlanner};
+use realfft::num_complex::Complex;
+use realfft::{RealFftPlanner, RealToComplex};
 
-/// A Hann-windowed FFT: `len` samples, zero-padded to `fft_len`.
+/// A Hann-windowed real FFT: `len` samples, zero-padded to `fft_len`.
 pub struct Spectrum {
     window: Vec<f32>,
-    fft: Arc<dyn Fft<f32>>,
-    buf: Vec<Complex<f32>>,
+    fft: Arc<dyn RealToComplex<f32>>,
+    input: Vec<f32>,
+    output: Vec<Complex<f32>>,
     norm: f32,
 }
 
@@ -20,22 +21,27 @@ impl Spectrum {
             .collect();
         let norm = 2.0 / window.iter().sum::<f32>();
         let n = fft_len.max(len);
-        Spectrum { window, fft: FftPlanner::new().plan_fft_forward(n), buf: vec![Complex::default(); n], norm }
+        let fft = RealFftPlanner::new().plan_fft_forward(n);
+        let (input, output) = (fft.make_input_vec(), fft.make_output_vec());
+        Spectrum { window, fft, input, output, norm }
     }
 
     pub fn fft_len(&self) -> usize {
-        self.buf.len()
+        self.input.len()
     }
 
-    /// Magnitudes of bins 0..n/2 (a sinusoid of amplitude a reads a at its peak). Samples
-    /// beyond `frame` count as zero.
-    pub fn magnitudes(&mut self, frame: &[f32], out: &mut Vec<f32>) {
-        for (i, c) in self.buf.iter_mut().enumerate() {
-            let x = if i < self.window.len() { frame.get(i).copied().unwrap_or(0.0) * self.window[i] } else { 0.0 };
-            *c = Complex::new(x, 0.0);
+    /// Magnitudes of bins 0..min(n/2, `bins`) (a sinusoid of amplitude a reads a at its peak).
+    /// Samples beyond `frame` count as zero.
+    pub fn magnitudes(&mut self, frame: &[f32], bins: usize, out: &mut Vec<f32>) {
+        let used = frame.len().min(self.window.len());
+        for ((x, s), w) in self.input.iter_mut().zip(&frame[..used]).zip(&self.window) {
+            *x = s * w;
         }
-        self.fft.process(&mut self.buf);
+        self.input[used..].iter_mut().for_each(|x| *x = 0.0);
+        // The input is scratch for the transform; it is refilled on every call.
+        self.fft.process(&mut self.input, &mut self.output).expect("buffers made by the plan");
         out.clear();
-        out.extend(self.buf[..self.buf.len() / 2].iter().map(|c| c.norm() * self.norm));
+        let half = (self.input.len() / 2).min(bins);
+        out.extend(self.output[..half].iter().map(|c| (c.re * c.re + c.im * c.im).sqrt() * self.norm));
     }
 }

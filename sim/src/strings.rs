@@ -60,6 +60,13 @@ impl VibratingString {
         self.f0 / self.stop
     }
 
+    /// The pitch a pluck sounds now: with a fingertip resting on a node of the sounding part,
+    /// the lowest partial with a node there (the harmonic); otherwise the fundamental.
+    pub fn sounding_pitch(&self) -> f64 {
+        let node = self.touch.map(|t| t.fraction / self.stop).filter(|x| *x < 1.0);
+        node.and_then(|x| (1..=16).find(|k| (f64::from(*k) * PI * x).sin().abs() < 0.1)).map_or(self.sounding_f0(), |k| self.partial_hz(k))
+    }
+
     fn partial_hz(&self, k: u32) -> f64 {
         let k = f64::from(k);
         k * self.sounding_f0() * (1.0 + INHARMONICITY * k * k).sqrt()

@@ -362,7 +362,7 @@ impl World {
                 t: self.time + alpha * STEP_S,
                 string: s,
                 kind: ExcitationKind::Pluck,
-                f0_hz: vs.sounding_f0(),
+                f0_hz: vs.sounding_pitch(),
                 depth_m: depth,
             });
         }

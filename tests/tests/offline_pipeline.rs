@@ -4,18 +4,30 @@
 use std::path::Path;
 
 use audio::analysis::{Analyzer, candidates};
-use audio::eval::{Heard, Reference, evaluate};
+use audio::eval::{Heard, ONSET_WINDOW_S, Reference, TrialMetrics, evaluate, onset_f_measure};
 use guqin_core::geometry::GuqinGeometry;
-use guqin_core::protocol::{CompileRequest, Side};
+use guqin_core::instrument::cents;
+use guqin_core::protocol::{CompileRequest, ExcitationKind, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::load_score;
 use sim::world::{World, WorldConfig};
 
-fn play(score_file: &str, seed: u64) -> audio::eval::TrialMetrics {
+/// One trial in the twin, scored from what the analysis heard and from the twin's truth.
+struct Played {
+    heard: TrialMetrics,
+    truth: TrialMetrics,
+    onsets: audio::eval::OnsetScore,
+    /// Onset-matched detections (50 ms) with the right string label, and all of them.
+    labels_right: usize,
+    /// |f0 - the sounding f0 the twin reports| of each onset-matched detection, cents.
+    pitch_errors: Vec<f64>,
+}
+
+fn play(score_file: &str, seed: u64) -> Played {
     play_in(score_file, seed, None)
 }
 
-fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> audio::eval::TrialMetrics {
+fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> Played {
     let score = load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
     let rig = Rig::default_rig().unwrap();
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
@@ -28,6 +40,7 @@ fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> audio::eval
     // as real-time jitter does in a live run.
     let lead = 2.0 + 0.00137 * seed as f64;
     let mut audio = Vec::new();
+    let mut plucks = Vec::new();
     let mut next_cmd = [f64::NEG_INFINITY; 2];
     let end = schedule.duration_s + lead + 1.0;
 
@@ -42,53 +55,90 @@ fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> audio::eval
                 next_cmd[k] = t + 1.0 / traj.rate_hz;
             }
         }
-        audio.extend(world.step().samples.iter().map(|x| *x as f32));
+        let step = world.step();
+        plucks.extend(step.excitations.into_iter().filter(|e| e.kind == ExcitationKind::Pluck));
+        audio.extend(step.samples.iter().map(|x| *x as f32));
     }
     let played = schedule.events.iter().map(|e| (e.string, e.articulation));
     let detections = Analyzer::analyse(candidates(&schedule.tuning, played), &audio);
     let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let heard: Vec<Heard> = detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
-    let m = evaluate(1, &refs, &heard);
-    // Pitch against what the twin's strings really sound (its drifted tuning), not the score.
-    let truth = guqin_core::Tuning(world.tuning_hz());
-    let mut errors: Vec<f64> = schedule
-        .events
-        .iter()
-        .zip(&heard)
-        .map(|(e, h)| guqin_core::instrument::cents(h.f0, truth.pitch(e.string, e.articulation)).abs())
-        .collect();
-    errors.sort_by(f64::total_cmp);
-    let median = errors[errors.len() / 2];
-    eprintln!("  pitch error against the true strings: median {median:.2} cents, max {:.2}", errors[errors.len() - 1]);
-    assert!(median <= 3.0, "median pitch error {median} cents");
+    // The truth: every pluck the twin's strings felt, with the pitch they sounded.
+    let truth: Vec<Heard> = plucks.iter().map(|p| Heard { t: p.t - lead, string: Some(p.string), f0: p.f0_hz }).collect();
 
-    eprintln!("{score_file} seed {seed}: C {} M {} W {} E {} rmse {:?} ms pitch {:?} cents", m.correct, m.unmatched, m.wrong, m.extra, m.rmse_t_ms, m.pitch_mae_cents);
+    let onsets = onset_f_measure(&truth.iter().map(|h| h.t).collect::<Vec<_>>(), &heard.iter().map(|h| h.t).collect::<Vec<_>>(), ONSET_WINDOW_S);
+    let labels_right = onsets.matched.iter().filter(|(i, j)| heard[*j].string == truth[*i].string).count();
+    let pitch_errors: Vec<f64> = onsets.matched.iter().map(|(i, j)| cents(heard[*j].f0, truth[*i].f0).abs()).collect();
+    let p = Played { heard: evaluate(1, &refs, &heard), truth: evaluate(1, &refs, &truth), onsets, labels_right, pitch_errors };
+
+    let m = &p.heard;
+    eprintln!(
+        "{score_file} seed {seed}: C {} M {} W {} E {} rmse {:.2?} ms pitch MAE {:.2?} c | onset F1 {:.3} labels {}/{} median pitch error {:.2} c",
+        m.correct,
+        m.unmatched,
+        m.wrong,
+        m.extra,
+        m.rmse_t_ms,
+        m.pitch_mae_cents,
+        p.onsets.f_measure,
+        p.labels_right,
+        p.onsets.matched.len(),
+        median(&p.pitch_errors)
+    );
     for e in &m.per_event {
         if e.outcome != audio::eval::Outcome::Correct {
             eprintln!("  event {} string {}: {:?}", e.index, e.string, e.outcome);
         }
     }
-    m
+    p
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// Issue #5's bar over ten seeds: onset F1 >= 0.98 (50 ms), string labels >= 99 %, median pitch
+/// error <= 3 cents against the twin's truth, and the Table-I row the analysis gives equal to
+/// the one the truth gives.
+fn ten_seeds_meet_the_bar(score_file: &str) {
+    let (mut right, mut matched, mut errors) = (0, 0, Vec::new());
+    for seed in 1..=10 {
+        let p = play(score_file, seed);
+        assert!(p.onsets.f_measure >= 0.98, "seed {seed}: onset F1 {}", p.onsets.f_measure);
+        let (h, t) = (&p.heard, &p.truth);
+        assert_eq!((h.correct, h.unmatched, h.wrong, h.extra, h.full_phrase_success), (t.correct, t.unmatched, t.wrong, t.extra, t.full_phrase_success), "seed {seed}");
+        assert_eq!(h.s_evt, t.s_evt);
+        assert_eq!((h.correct, h.extra), (25, 0), "seed {seed}: the twin played every event");
+        // Timing and pitch as heard differ from the truth only by the analysis' own error.
+        let close = |a: Option<f64>, b: Option<f64>, tol: f64| a.zip(b).is_some_and(|(a, b)| (a - b).abs() <= tol);
+        assert!(close(h.rmse_t_ms, t.rmse_t_ms, 1.0) && close(h.mae_ioi_ms, t.mae_ioi_ms, 1.0), "seed {seed}: timing {:?} {:?} vs truth {:?} {:?}", h.rmse_t_ms, h.mae_ioi_ms, t.rmse_t_ms, t.mae_ioi_ms);
+        assert!(close(h.pitch_mae_cents, t.pitch_mae_cents, 1.5), "seed {seed}: pitch MAE {:?} vs truth {:?}", h.pitch_mae_cents, t.pitch_mae_cents);
+        right += p.labels_right;
+        matched += p.onsets.matched.len();
+        errors.extend(p.pitch_errors);
+    }
+    let accuracy = right as f64 / matched as f64;
+    let med = median(&errors);
+    eprintln!("{score_file}, 10 seeds: string labels {right}/{matched} ({:.2} %), median pitch error {med:.2} cents, max {:.2}", 100.0 * accuracy, errors.iter().copied().fold(0.0, f64::max));
+    assert!(accuracy >= 0.99, "string label accuracy {accuracy}");
+    assert!(med <= 3.0, "median pitch error {med} cents");
 }
 
 #[test]
-fn open_phrase_plays_correctly_in_the_twin() {
-    for seed in 1..=8 {
-        let m = play("cang-hai-xiao-open.toml", seed);
-        assert_eq!((m.correct, m.extra), (25, 0), "seed {seed}");
-    }
+fn open_phrase_over_ten_seeds() {
+    ten_seeds_meet_the_bar("cang-hai-xiao-open.toml");
 }
 
 #[test]
-fn harmonic_phrase_plays_correctly_in_the_twin() {
-    for seed in 1..=8 {
-        let m = play("cang-hai-xiao-h7.toml", seed);
-        assert_eq!((m.correct, m.extra), (25, 0), "seed {seed}");
-    }
+fn harmonic_phrase_over_ten_seeds() {
+    ten_seeds_meet_the_bar("cang-hai-xiao-h7.toml");
 }
 
 #[test]
 fn open_phrase_in_a_reverberant_room() {
-    let m = play_in("cang-hai-xiao-open.toml", 1, Some((0.8, 0.3)));
-    assert_eq!((m.correct, m.extra), (25, 0));
+    let p = play_in("cang-hai-xiao-open.toml", 1, Some((0.8, 0.3)));
+    assert_eq!((p.heard.correct, p.heard.extra), (25, 0));
+    assert!(p.onsets.f_measure >= 0.98, "onset F1 {}", p.onsets.f_measure);
 }
