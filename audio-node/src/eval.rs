@@ -56,7 +56,29 @@ pub struct TrialMetrics {
     pub full_phrase_success: bool,
     pub gated_out: usize,
     pub safety_violations: usize,
+    /// How late the audio node's events arrived after their acoustic onset (live runs only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub audio_event_latency_ms: Option<Latency>,
     pub per_event: Vec<EventOutcome>,
+}
+
+/// A latency distribution, ms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Latency {
+    pub count: usize,
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl Latency {
+    /// Nearest-rank percentiles of `samples_ms`; None when there are none.
+    pub fn of(samples_ms: &[f64]) -> Option<Latency> {
+        let mut v = samples_ms.to_vec();
+        v.sort_by(f64::total_cmp);
+        let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        (!v.is_empty()).then(|| Latency { count: v.len(), p50: rank(0.5), p99: rank(0.99), max: v[v.len() - 1] })
+    }
 }
 
 /// S_evt = 10 * 2C / (N + A), the event-level F1 on a 10-point scale.
@@ -176,6 +198,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         full_phrase_success: correct == n && extra == 0,
         gated_out: 0,
         safety_violations: 0,
+        audio_event_latency_ms: None,
         per_event,
     }
 }
@@ -282,6 +305,14 @@ mod tests {
         assert!((t.mae_ioi_ms.unwrap() - 20.0 / 3.0).abs() < 1e-6);
         assert!((t.pitch_mae_cents.unwrap() - 10.0).abs() < 1e-9);
         assert_eq!(t.per_event[2].onset_error_ms.map(|x| x.round()), Some(10.0));
+    }
+
+    #[test]
+    fn latency_percentiles_by_nearest_rank() {
+        let l = Latency::of(&(1..=100).rev().map(f64::from).collect::<Vec<_>>()).unwrap();
+        assert_eq!((l.count, l.p50, l.p99, l.max), (100, 50.0, 99.0, 100.0));
+        assert_eq!(Latency::of(&[7.0]).unwrap().p99, 7.0);
+        assert!(Latency::of(&[]).is_none());
     }
 
     #[test]

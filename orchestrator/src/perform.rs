@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use audio::eval::{Heard, Reference, TrialMetrics, evaluate};
+use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
 use guqin_core::clock::{Clock, MonotonicClock};
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
@@ -88,7 +88,8 @@ impl Drop for Services {
 
 /// What the orchestrator hears during a run.
 struct Listeners {
-    audio: transport::Inbox<AcousticEvent>,
+    /// Each acoustic event with the performance time it arrived.
+    audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>>,
     arm_events: transport::Inbox<ArmEvent>,
     truth: transport::Inbox<TruthExcitation>,
     pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>>,
@@ -101,16 +102,19 @@ impl Listeners {
         let k = bus.keys();
         let pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>> = Arc::default();
         let right: Arc<Mutex<Option<ArmState>>> = Arc::default();
+        let audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>> = Arc::default();
         let p = pcm.clone();
         let r = right.clone();
+        let a = audio.clone();
         let subs = vec![
+            bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| a.lock().expect("audio").push((e, MonotonicClock.now_ns())))?,
             bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| {
                 p.lock().expect("pcm").insert(f.header.t_ns, f.samples);
             })?,
             bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| *r.lock().expect("state") = Some(s))?,
         ];
         Ok(Listeners {
-            audio: bus.subscribe(&k.audio_event())?,
+            audio,
             arm_events: bus.subscribe(&k.arm_event_all())?,
             truth: bus.subscribe(&k.sim_truth(TruthTopic::Excitation))?,
             pcm,
@@ -250,12 +254,11 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         let lead = opts.rig.timing.lead_time_s + opts.rig.timing.preroll_s;
         let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
         let run_id = format!("{}-{trial}", schedule.id);
-        listeners.audio.drain();
+        listeners.audio.lock().expect("audio").clear();
         listeners.arm_events.drain();
         listeners.truth.drain();
         bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
         let end = epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64;
-        let mut heard: Vec<AcousticEvent> = Vec::new();
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut last_event = 0;
@@ -271,7 +274,6 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
                 eprintln!();
                 bail!(reason);
             }
-            heard.extend(listeners.audio.drain());
             arm_events.extend(listeners.arm_events.drain());
             truth.extend(listeners.truth.drain());
             let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
@@ -279,17 +281,15 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             std::thread::sleep(Duration::from_millis(100));
         }
         eprintln!();
-        heard.extend(listeners.audio.drain());
+        let heard: Vec<(AcousticEvent, i64)> = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
         arm_events.extend(listeners.arm_events.drain());
         truth.extend(listeners.truth.drain());
         write_events(&opts.out.join(format!("trial-{trial}-events.json")), epoch, &heard, &arm_events, &truth)?;
         let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
-        let heard_in_run: Vec<Heard> = heard
-            .iter()
-            .filter(|a| a.t_on_ns >= from && a.t_on_ns <= end)
-            .map(|a| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz })
-            .collect();
+        let in_run: Vec<&(AcousticEvent, i64)> = heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
+        let heard_in_run: Vec<Heard> = in_run.iter().map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz }).collect();
         let mut m = evaluate(trial, &refs, &heard_in_run);
+        m.audio_event_latency_ms = Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
         m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
         m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
         let wav = opts.out.join(format!("trial-{trial}.wav"));
@@ -304,11 +304,11 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
 
 /// Everything that happened in a trial, times in seconds after T0: what the audio node heard,
 /// what the arms did, and (on the twin) what the strings really did.
-fn write_events(path: &Path, epoch: i64, heard: &[AcousticEvent], arms: &[ArmEvent], truth: &[TruthExcitation]) -> anyhow::Result<()> {
+fn write_events(path: &Path, epoch: i64, heard: &[(AcousticEvent, i64)], arms: &[ArmEvent], truth: &[TruthExcitation]) -> anyhow::Result<()> {
     let s = |ns: i64| (ns - epoch) as f64 / 1e9;
     let doc = serde_json::json!({
-        "heard": heard.iter().map(|a| serde_json::json!({"t": s(a.t_on_ns), "string": a.string, "f0_hz": a.f0_hz,
-            "confidence": a.confidence, "loudness_dbfs": a.loudness_dbfs, "snr_db": a.snr_db})).collect::<Vec<_>>(),
+        "heard": heard.iter().map(|(a, at)| serde_json::json!({"t": s(a.t_on_ns), "string": a.string, "f0_hz": a.f0_hz,
+            "confidence": a.confidence, "loudness_dbfs": a.loudness_dbfs, "snr_db": a.snr_db, "received": s(*at)})).collect::<Vec<_>>(),
         "arms": arms.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "side": e.side, "event": e.event, "kind": e.kind})).collect::<Vec<_>>(),
         "truth": truth.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "string": e.string, "kind": e.kind, "f0_hz": e.f0_hz, "depth_m": e.depth_m})).collect::<Vec<_>>(),
     });

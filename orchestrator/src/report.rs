@@ -60,5 +60,10 @@ pub fn table(trials: &[TrialMetrics]) -> String {
             t.safety_violations
         );
     }
+    for t in trials {
+        if let Some(l) = &t.audio_event_latency_ms {
+            out += &format!("trial {}: {} acoustic events reached the orchestrator {:.0} ms (p50) / {:.0} ms (p99) / {:.0} ms (max) after their onsets\n", t.trial, l.count, l.p50, l.p99, l.max);
+        }
+    }
     out
 }
