@@ -5,6 +5,7 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use anyhow::Context;
 use clap::Parser;
 use guqin_core::clock::Clock;
 use guqin_core::protocol::*;
@@ -60,6 +61,9 @@ enum Offline {
         /// Detune the strings as the twin of this seed is (default: the score's tuning).
         #[arg(long)]
         seed: Option<u64>,
+        /// Also write the ground truth (every pluck: time s, string, sounding f0 Hz) as JSON.
+        #[arg(long)]
+        truth: Option<std::path::PathBuf>,
     },
 }
 
@@ -76,7 +80,7 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
-    if let Some(Offline::Render { score, out, seed }) = &cli.command {
+    if let Some(Offline::Render { score, out, seed, truth }) = &cli.command {
         let rig = Rig::load_or_default(cli.node.rig_file.as_deref())?;
         let score = match guqin_core::score::load_score(score) {
             Ok(s) => s,
@@ -86,9 +90,13 @@ fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
             }
         };
         let tuning = sim::render::tuning_for(&score, *seed, cli.drift_cents);
-        let samples = sim::render::ideal(&score, &rig, tuning, WorldConfig::default().noise_dbfs, seed.unwrap_or(0));
-        let pcm: Vec<i16> = samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)).collect();
+        let rendered = sim::render::ideal(&score, &rig, tuning, WorldConfig::default().noise_dbfs, seed.unwrap_or(0));
+        let pcm: Vec<i16> = rendered.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)).collect();
         guqin_core::wav::write_mono_i16(out, &pcm)?;
+        if let Some(path) = truth {
+            let plucks: Vec<_> = rendered.plucks.iter().map(|(t, s, f0)| serde_json::json!({ "t": t, "string": s.number(), "f0": f0 })).collect();
+            std::fs::write(path, serde_json::to_vec_pretty(&plucks)?).with_context(|| format!("writing {}", path.display()))?;
+        }
         println!("{}: {:.1} s of ideal performance", out.display(), pcm.len() as f64 / f64::from(SAMPLE_RATE));
         return Ok(std::process::ExitCode::SUCCESS);
     }

@@ -2,7 +2,7 @@
 //! onset with the nominal stroke, harmonic touches and stopped presses held as the rig's
 //! contact primitive says. The reference template for evaluation (`sim-world render`).
 
-use guqin_core::instrument::{Articulation, STRING_COUNT, Tuning};
+use guqin_core::instrument::{Articulation, STRING_COUNT, StringId, Tuning};
 use guqin_core::rig::Rig;
 use guqin_core::rng::SeededRng;
 use guqin_core::score::Score;
@@ -18,7 +18,7 @@ const MARGIN_S: f64 = 0.5;
 
 /// What happens to one string at one moment.
 enum Action {
-    Pluck(usize, f64),
+    Pluck(StringId, f64),
     Touch(usize, Option<f64>),
     Stop(usize, Option<f64>),
 }
@@ -34,15 +34,23 @@ pub fn tuning_for(score: &Score, seed: Option<u64>, drift_cents: f64) -> [f64; S
     }
 }
 
-/// Samples of the ideal performance at 48 kHz, with a microphone noise floor at `noise_dbfs`
-/// (seeded by `noise_seed`); the first onset is at `MARGIN_S`.
-pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbfs: f64, noise_seed: u64) -> Vec<f64> {
+/// An ideal performance and its ground truth.
+pub struct Rendered {
+    /// 48 kHz, full scale 1.
+    pub samples: Vec<f64>,
+    /// Every pluck: seconds from the start, string, the pitch it sounds.
+    pub plucks: Vec<(f64, StringId, f64)>,
+}
+
+/// The ideal performance at 48 kHz, with a microphone noise floor at `noise_dbfs` (seeded by
+/// `noise_seed`); the first onset is at `MARGIN_S`.
+pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbfs: f64, noise_seed: u64) -> Rendered {
     let c = &rig.contact;
     let mut actions: Vec<(f64, Action)> = Vec::new();
     let onsets = score.ideal_onsets();
     for (e, t) in score.events.iter().zip(&onsets) {
         let (s, t) = (e.string.index(), MARGIN_S + t);
-        actions.push((t, Action::Pluck(s, rig.pluck.u)));
+        actions.push((t, Action::Pluck(e.string, rig.pluck.u)));
         match e.articulation {
             Articulation::Open => {}
             Articulation::Harmonic { .. } => {
@@ -61,6 +69,7 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let mut inst = Instrument::new(tuning_hz);
     let mut out = vec![0.0; total];
     let mut at = 0;
+    let mut plucks = Vec::new();
     for (t, action) in actions {
         let k = ((t * f64::from(SAMPLE_RATE)) as usize).min(total);
         if k > at {
@@ -68,7 +77,11 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
             at = k;
         }
         match action {
-            Action::Pluck(s, u) => inst.strings[s].pluck(u, PLUCK_AMP),
+            Action::Pluck(s, u) => {
+                let string = &mut inst.strings[s.index()];
+                string.pluck(u, PLUCK_AMP);
+                plucks.push((t, s, string.sounding_pitch()));
+            }
             Action::Touch(s, x) => inst.strings[s].set_touch(x.map(|fraction| Touch { fraction, force: TOUCH_FORCE })),
             Action::Stop(s, x) => inst.strings[s].set_stop(x),
         }
@@ -77,5 +90,5 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let mut noise = SeededRng::stream(noise_seed, "microphone");
     let sigma = 10f64.powf(noise_dbfs / 20.0);
     out.iter_mut().for_each(|x| *x += sigma * noise.normal());
-    out
+    Rendered { samples: out, plucks }
 }

@@ -155,5 +155,22 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
     assert!(!o.status.success());
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("corrupt.wav"), "{stderr}");
+
+    // Truncated mid-sample-data: refused, named.
+    let truncated = dir.join("truncated.wav");
+    let bytes = std::fs::read(&reference).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2 + 1]).unwrap();
+    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), truncated.to_str().unwrap()], Duration::from_secs(10));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("truncated.wav"));
+
+    // Silence: nothing heard, every event unmatched; a result, not an error.
+    let silence = dir.join("silence.wav");
+    guqin_core::wav::write_mono_i16(&silence, &vec![0; 48_000 * 3]).unwrap();
+    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), silence.to_str().unwrap(), "--json"], Duration::from_secs(10));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let trials: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((trials[0]["correct"].as_u64(), trials[0]["unmatched"].as_u64(), trials[0]["extra"].as_u64()), (Some(0), Some(25), Some(0)));
+    assert_eq!(trials[0]["s_evt"].as_f64(), Some(0.0));
     std::fs::remove_dir_all(&dir).ok();
 }
