@@ -19,6 +19,18 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
     planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })
 }
 
+/// `--auto-kappa`: stretches the score's timing to the smallest feasible kappa when the score
+/// is too fast for the arms; a feasible score keeps its own tempo.
+pub fn auto_kappa(score: &mut Score, rig: &Rig) {
+    let needed = planner::timing::feasible_kappa(score, rig);
+    if needed > score.kappa {
+        eprintln!("auto-kappa: kappa {:.3} (the score's {:.3} is too fast for the arms)", needed, score.kappa);
+        score.kappa = needed;
+    } else {
+        eprintln!("auto-kappa: the score's kappa {:.3} is feasible (smallest feasible: {needed:.3})", score.kappa);
+    }
+}
+
 /// The per-event summary table of `guqin plan`.
 pub fn plan_table(s: &Schedule) -> String {
     let mut out = String::from("event string mode      hui   finger (score)   t_K s  binding\n");

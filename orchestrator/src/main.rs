@@ -33,6 +33,9 @@ enum Command {
         out: Option<PathBuf>,
         #[arg(long)]
         rig_file: Option<PathBuf>,
+        /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
+        #[arg(long)]
+        auto_kappa: bool,
     },
     /// Play a score: the local stack on loopback, or the nodes at --connect.
     Perform {
@@ -63,6 +66,9 @@ enum Command {
         /// only tuning, servos and noise vary: vision and calibration cannot measure those yet).
         #[arg(long)]
         perturb_all: bool,
+        /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
+        #[arg(long)]
+        auto_kappa: bool,
     },
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval {
@@ -125,12 +131,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Err(code) => code,
         }),
-        Command::Plan { score, json, out, rig_file } => {
-            let s = match score_or_exit(&score) {
+        Command::Plan { score, json, out, rig_file, auto_kappa } => {
+            let mut s = match score_or_exit(&score) {
                 Ok(s) => s,
                 Err(code) => return Ok(code),
             };
-            match commands::plan(&s, &rig(rig_file.as_deref())?) {
+            let rig = rig(rig_file.as_deref())?;
+            if auto_kappa {
+                commands::auto_kappa(&mut s, &rig);
+            }
+            match commands::plan(&s, &rig) {
                 Ok(schedule) => {
                     if let Some(dir) = out {
                         std::fs::create_dir_all(&dir)?;
@@ -149,15 +159,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all } => {
-            let parsed = match score_or_exit(&score) {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all, auto_kappa } => {
+            let mut parsed = match score_or_exit(&score) {
                 Ok(s) => s,
                 Err(code) => return Ok(code),
             };
+            let rig = rig(rig_file.as_deref())?;
+            if auto_kappa {
+                commands::auto_kappa(&mut parsed, &rig);
+            }
             let out = out.unwrap_or_else(|| default_out(&score));
             let opts = PerformOptions {
                 score: parsed,
-                rig: rig(rig_file.as_deref())?,
+                rig,
                 trials,
                 seed,
                 out: out.clone(),

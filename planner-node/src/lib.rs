@@ -6,7 +6,7 @@ pub mod ik;
 pub mod timing;
 pub mod trajectory;
 
-use guqin_core::protocol::{CompileRequest, Schedule, Side};
+use guqin_core::protocol::{Bound, CompileRequest, Schedule, Side};
 use guqin_core::rig::RigError;
 use thiserror::Error;
 
@@ -18,6 +18,11 @@ pub enum PlanError {
     Unreachable { event: usize, side: Side, what: &'static str },
     #[error("event {event}: the {side} arm would exceed joint {joint}'s velocity limit ({speed:.2} > {limit:.2} rad/s)")]
     TooFast { event: usize, side: Side, joint: usize, speed: f64, limit: f64 },
+    #[error(
+        "event {event}: the {bound} needs {needed_s:.3} s before the next event but the score gives {given_s:.3} s \
+         (kappa {kappa:.3}); kappa >= {kappa_needed:.3} makes the phrase feasible (--auto-kappa)"
+    )]
+    Infeasible { event: usize, bound: Bound, needed_s: f64, given_s: f64, kappa: f64, kappa_needed: f64 },
     #[error("input is not finite: {0}")]
     NotFinite(&'static str),
     #[error(transparent)]
@@ -28,7 +33,10 @@ impl PlanError {
     /// The event the error is about, if any.
     pub fn event(&self) -> Option<usize> {
         match self {
-            PlanError::NoFinger { event, .. } | PlanError::Unreachable { event, .. } | PlanError::TooFast { event, .. } => Some(*event),
+            PlanError::NoFinger { event, .. }
+            | PlanError::Unreachable { event, .. }
+            | PlanError::TooFast { event, .. }
+            | PlanError::Infeasible { event, .. } => Some(*event),
             _ => None,
         }
     }
@@ -47,7 +55,7 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
         return Err(PlanError::NotFinite("instrument geometry"));
     }
     let fingers = fingers::assign(&score.events, rig.hand(Side::Right)?, &rig.planner)?;
-    let onsets = timing::onsets(score, rig);
+    let onsets = timing::onsets(score, rig)?;
     let right = trajectory::right_arm(rig, geometry, score, &fingers, &onsets)?;
     let left = trajectory::left_arm(rig, geometry, score, &onsets)?;
     let events = timing::scheduled_events(score, rig, &fingers, &onsets);
@@ -132,5 +140,27 @@ mod tests {
         req.score = parse_score("[[event]]\nstring = 1\nioi = 1\nfinger = \"index\"\n", "s.toml").unwrap();
         req.score.events[0].ioi = f64::INFINITY;
         assert!(matches!(compile(&req), Err(PlanError::NotFinite(_))));
+    }
+
+    #[test]
+    fn a_phrase_too_fast_for_the_arms_is_refused_naming_the_bound() {
+        let mut req = request("cang-hai-xiao-open.toml");
+        let toml = "[defaults]\nfinger = \"index\"\n[[event]]\nstring = 1\nioi = 0.1\n[[event]]\nstring = 7\nioi = 0.8\n";
+        req.score = parse_score(toml, "fast.toml").unwrap();
+        let err = compile(&req).unwrap_err();
+        let PlanError::Infeasible { event, bound, needed_s, given_s, kappa_needed, .. } = err else { panic!("{err}") };
+        assert_eq!((event, bound, given_s), (1, Bound::RightArm, 0.1));
+        assert!(err_text(&req).contains("right arm's pluck cycle"), "{}", err_text(&req));
+        assert!((kappa_needed - needed_s / 0.1).abs() < 1e-9);
+        // The smallest feasible kappa makes the timing feasible, and nothing smaller does.
+        req.score.kappa = timing::feasible_kappa(&req.score, &req.rig);
+        let o = timing::onsets(&req.score, &req.rig).unwrap();
+        assert_eq!(o.binding[0], Bound::RightArm, "the arm's cycle binds at the smallest kappa");
+        req.score.kappa *= 0.99;
+        assert!(timing::onsets(&req.score, &req.rig).is_err());
+    }
+
+    fn err_text(req: &CompileRequest) -> String {
+        compile(req).unwrap_err().to_string()
     }
 }

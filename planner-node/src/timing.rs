@@ -1,10 +1,12 @@
-//! Temporal coordination (paper eq. 9-11): pluck onsets that respect the score, each arm's
-//! minimum cycle, and the left hand's contact window.
+//! Temporal coordination (paper eq. 9-11): pluck onsets at the score's timing, checked against
+//! each arm's minimum cycle and the left hand's contact window; the smallest feasible kappa.
 
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{Bound, ContactWindow, ScheduledEvent};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Event, Finger, Score};
+
+use crate::PlanError;
 
 /// Onsets t_K_i, seconds after T0 (t_K_1 = 0), and the bound that set each gap.
 pub struct Onsets {
@@ -38,7 +40,7 @@ fn left_travel(rig: &Rig, e: &Event, next: &Event) -> Option<f64> {
 /// The right hand waits at pre-pluck this long before its stroke, so the servo settles.
 pub const PRE_PLUCK_DWELL_S: f64 = 0.03;
 const TRAVEL_BASE_S: f64 = 0.10;
-const TRAVEL_PER_STRING_S: f64 = 0.02;
+const TRAVEL_PER_STRING_S: f64 = 0.035;
 /// Average fingertip speed of the left hand between contacts, m/s: slow enough for the UR5's
 /// joint velocity limits over the hui range.
 const LEFT_TRAVEL_SPEED: f64 = 0.25;
@@ -61,7 +63,22 @@ pub fn contact_hold(rig: &Rig, score: &Score, i: usize) -> f64 {
     }
 }
 
-pub fn onsets(score: &Score, rig: &Rig) -> Onsets {
+/// The least time the arms need between event `i` and the next, and which arm needs it.
+fn arm_need(rig: &Rig, e: &Event, next: &Event) -> (f64, Bound) {
+    let right = right_cycle(rig, e.string.number().abs_diff(next.string.number()));
+    let left = left_cycle(rig, e, next);
+    if left > right { (left, Bound::LeftArm) } else { (right, Bound::RightArm) }
+}
+
+/// The smallest kappa for which every gap kappa * tau_i leaves the arms the time they need
+/// (eq. 9); 0 for a phrase of one event.
+pub fn feasible_kappa(score: &Score, rig: &Rig) -> f64 {
+    score.events.windows(2).map(|w| arm_need(rig, &w[0], &w[1]).0 / w[0].ioi).fold(0.0, f64::max)
+}
+
+/// Onsets at the score's timing (t_K_{i+1} = t_K_i + kappa tau_i), refused at the first gap
+/// shorter than an arm needs. Each event's binding bound is the one with the least slack.
+pub fn onsets(score: &Score, rig: &Rig) -> Result<Onsets, PlanError> {
     let mut t_k = Vec::with_capacity(score.events.len());
     let mut binding = Vec::with_capacity(score.events.len());
     let mut t = 0.0;
@@ -71,17 +88,27 @@ pub fn onsets(score: &Score, rig: &Rig) -> Onsets {
             binding.push(Bound::Last);
             break;
         };
-        let candidates = [
-            (score.kappa * e.ioi, Bound::Score),
-            (right_cycle(rig, e.string.number().abs_diff(next.string.number())), Bound::RightArm),
-            (left_cycle(rig, e, next), Bound::LeftArm),
-        ];
-        let (gap, bound) = candidates.into_iter().fold((0.0, Bound::Score), |a, b| if b.0 > a.0 { b } else { a });
-        binding.push(bound);
+        let gap = score.kappa * e.ioi;
+        let (need, bound) = arm_need(rig, e, next);
+        // A gap within a microsecond of the need is feasible: --auto-kappa lands exactly on it.
+        if need > gap + 1e-6 {
+            return Err(PlanError::Infeasible {
+                event: e.index,
+                bound,
+                needed_s: need,
+                given_s: gap,
+                kappa: score.kappa,
+                kappa_needed: feasible_kappa(score, rig),
+            });
+        }
+        binding.push(if gap - need < BINDING_SLACK_S { bound } else { Bound::Score });
         t += gap;
     }
-    Onsets { t_k, binding }
+    Ok(Onsets { t_k, binding })
 }
+
+/// A gap with less slack than this over an arm's need is bound by that arm.
+const BINDING_SLACK_S: f64 = 0.01;
 
 pub fn scheduled_events(score: &Score, rig: &Rig, fingers: &[Finger], o: &Onsets) -> Vec<ScheduledEvent> {
     score

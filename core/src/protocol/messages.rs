@@ -160,6 +160,17 @@ pub enum Bound {
     Last,
 }
 
+impl std::fmt::Display for Bound {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Bound::Score => "score's timing",
+            Bound::RightArm => "right arm's pluck cycle",
+            Bound::LeftArm => "left arm's contact window and travel",
+            Bound::Last => "last event",
+        })
+    }
+}
+
 /// The left hand's contact around one pluck, seconds after T0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ContactWindow {
