@@ -20,15 +20,18 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
 }
 
 /// `--auto-kappa`: stretches the score's timing to the smallest feasible kappa when the score
-/// is too fast for the arms; a feasible score keeps its own tempo.
-pub fn auto_kappa(score: &mut Score, rig: &Rig) {
-    let needed = planner::timing::feasible_kappa(score, rig);
+/// is too fast for the arms (planned against the rig's nominal geometry); a feasible score
+/// keeps its own tempo.
+pub fn auto_kappa(score: &mut Score, rig: &Rig) -> Result<(), planner::PlanError> {
+    let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+    let needed = planner::feasible_kappa(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
     if needed > score.kappa {
-        eprintln!("auto-kappa: kappa {:.3} (the score's {:.3} is too fast for the arms)", needed, score.kappa);
+        eprintln!("auto-kappa: kappa {needed:.3} (the score's {:.3} is too fast for the arms)", score.kappa);
         score.kappa = needed;
     } else {
-        eprintln!("auto-kappa: the score's kappa {:.3} is feasible (smallest feasible: {needed:.3})", score.kappa);
+        eprintln!("auto-kappa: the score's kappa {:.3} is feasible", score.kappa);
     }
+    Ok(())
 }
 
 /// The per-event summary table of `guqin plan`.

@@ -137,8 +137,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(code) => return Ok(code),
             };
             let rig = rig(rig_file.as_deref())?;
-            if auto_kappa {
-                commands::auto_kappa(&mut s, &rig);
+            if auto_kappa && let Err(e) = commands::auto_kappa(&mut s, &rig) {
+                eprintln!("{}: {e}", score.display());
+                return Ok(ExitCode::from(REFUSED));
             }
             match commands::plan(&s, &rig) {
                 Ok(schedule) => {
@@ -165,8 +166,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(code) => return Ok(code),
             };
             let rig = rig(rig_file.as_deref())?;
-            if auto_kappa {
-                commands::auto_kappa(&mut parsed, &rig);
+            if auto_kappa && let Err(e) = commands::auto_kappa(&mut parsed, &rig) {
+                eprintln!("{}: {e}", score.display());
+                return Ok(ExitCode::from(REFUSED));
             }
             let out = out.unwrap_or_else(|| default_out(&score));
             let opts = PerformOptions {

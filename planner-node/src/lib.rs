@@ -1,6 +1,7 @@
 //! The planner: score + rig + geometry -> a bimanual schedule (paper section III-C). Pure; the
 //! node's `main.rs` serves it on `plan/compile`.
 
+pub mod analytic;
 pub mod fingers;
 pub mod ik;
 pub mod timing;
@@ -75,6 +76,24 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
         min_clearance_m: None,
     })
 }
+
+/// The smallest kappa (at least the score's) at which the whole plan is feasible: the timing
+/// bound of eq. 9 first, then, where a travel between events would still exceed a joint's
+/// velocity limit, stretched by the ratio of speed to limit until it compiles.
+pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
+    let mut req = req.clone();
+    req.score.kappa = req.score.kappa.max(timing::feasible_kappa(&req.score, &req.rig));
+    for _ in 0..KAPPA_SEARCH_STEPS {
+        match compile(&req) {
+            Ok(_) => return Ok(req.score.kappa),
+            Err(PlanError::TooFast { speed, limit, .. }) => req.score.kappa *= (speed / limit) * 1.01,
+            Err(e) => return Err(e),
+        }
+    }
+    compile(&req).map(|_| req.score.kappa)
+}
+
+const KAPPA_SEARCH_STEPS: usize = 20;
 
 /// A stable id for the same request (FNV-1a of its JSON).
 fn schedule_id(req: &CompileRequest) -> u64 {
@@ -158,6 +177,34 @@ mod tests {
         assert_eq!(o.binding[0], Bound::RightArm, "the arm's cycle binds at the smallest kappa");
         req.score.kappa *= 0.99;
         assert!(timing::onsets(&req.score, &req.rig).is_err());
+        // --auto-kappa: the whole plan (timing and joint velocities) is feasible at the kappa found.
+        let kappa = feasible_kappa(&req).unwrap();
+        req.score.kappa = kappa;
+        assert!(compile(&req).is_ok(), "kappa {kappa}");
+    }
+
+    #[test]
+    fn adjacent_events_never_switch_branch() {
+        for f in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
+            let req = request(f);
+            let s = compile(&req).unwrap();
+            for side in [Side::Left, Side::Right] {
+                let traj = s.trajectory(side);
+                // The configuration at each of the arm's events, in order.
+                let mut at_events: Vec<(usize, guqin_core::robot::JointVector)> = Vec::new();
+                for p in &traj.phases {
+                    if at_events.last().is_none_or(|(e, _)| *e != p.event) {
+                        at_events.push((p.event, traj.sample(p.end_s).unwrap()));
+                    }
+                }
+                let worst = at_events
+                    .windows(2)
+                    .map(|w| w[0].1.iter().zip(&w[1].1).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))
+                    .fold(0.0, f64::max);
+                eprintln!("{f} {side}: largest joint step between adjacent events {worst:.3} rad");
+                assert!(worst < 0.8, "{f} {side}: a branch switch ({worst} rad)");
+            }
+        }
     }
 
     fn err_text(req: &CompileRequest) -> String {

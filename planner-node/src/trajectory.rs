@@ -11,6 +11,7 @@ use guqin_core::score::{Finger, Score};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
+use crate::analytic::{self, Kinematics};
 use crate::{PlanError, ik};
 
 /// Time to return home after the last event, s.
@@ -27,33 +28,50 @@ struct Waypoint {
 }
 
 /// Solves fingertip targets for one arm, keeping each solution near the previous one.
+/// Where a waypoint's joints come from: a fixed configuration (home), or the branch the
+/// solver picks for one of its targets.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Fixed(JointVector),
+    Target(usize),
+}
+
+/// Inverse kinematics for one arm over a whole phrase: every target's candidate solutions (all
+/// closed-form branches and 2*pi twins within limits), then one shortest path through the
+/// layered graph of candidates, so the arm never switches branch between targets.
 struct Solver<'a> {
     side: Side,
     model: ArmModel,
+    kinematics: Option<Kinematics>,
     base_from_guqin: Isometry3<f64>,
     rig: &'a Rig,
+    nominal: JointVector,
+    /// Candidates of each target, in order.
+    layers: Vec<Vec<JointVector>>,
+    /// Numerical IK only (an arm without a closed form): the previous solution and pose.
     seed: JointVector,
-    /// The flange pose of `seed`, in the base frame.
     last: Isometry3<f64>,
 }
 
 impl<'a> Solver<'a> {
     fn new(rig: &'a Rig, geometry: &GuqinGeometry, side: Side) -> Result<Self, PlanError> {
         let model = rig.arm_model(side)?;
-        let seed = rig.arm(side).home;
+        let nominal = rig.arm(side).home;
         Ok(Solver {
             side,
-            last: model.fk(&seed),
+            last: model.fk(&nominal),
+            kinematics: Kinematics::of(&model),
             model,
             base_from_guqin: rig.arm(side).base.iso().inverse() * geometry.world_from_guqin.iso(),
             rig,
-            seed,
+            nominal,
+            layers: Vec::new(),
+            seed: nominal,
         })
     }
 
-    /// Joint positions that put `finger`'s tip at `tip` (guqin frame), the hand laid along the
-    /// string with its fingers pointing into the board.
-    fn reach(&mut self, frame: &StringFrame, tip: Point3<f64>, finger: Finger, event: usize, what: &'static str) -> Result<JointVector, PlanError> {
+    /// Adds a fingertip target (the finger on the string frame's axes) and returns its slot.
+    fn reach(&mut self, frame: &StringFrame, tip: Point3<f64>, finger: Finger, event: usize, what: &'static str) -> Result<Slot, PlanError> {
         let hand = self.rig.hand(self.side)?;
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]));
         let offset = hand
@@ -62,23 +80,77 @@ impl<'a> Solver<'a> {
         let pos = tip - rot * offset.coords;
         let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
         let target = self.base_from_guqin * flange;
-        let solved = ik::solve(&self.model, &target, &self.seed).or_else(|| self.continuation(&target)).or_else(|| {
+        let candidates = match &self.kinematics {
+            Some(k) => analytic::solutions(k, &self.model, &target),
+            None => self.numerical(&target, event, what).into_iter().collect(),
+        };
+        if candidates.is_empty() {
+            return Err(PlanError::Unreachable { event, side: self.side, what });
+        }
+        self.layers.push(candidates);
+        Ok(Slot::Target(self.layers.len() - 1))
+    }
+
+    /// The branch of every target: the path from the nominal pose through one candidate per
+    /// layer that minimises the sum of the largest joint steps, plus a pull towards the nominal
+    /// pose that keeps the arm in its calibrated posture (dynamic programming over layers).
+    fn resolve(&self) -> Vec<JointVector> {
+        let nominal_cost = |q: &JointVector| NOMINAL_WEIGHT * distance(q, &self.nominal);
+        let mut cost: Vec<f64> = Vec::new();
+        let mut back: Vec<Vec<usize>> = Vec::new();
+        for (k, layer) in self.layers.iter().enumerate() {
+            let (c, b): (Vec<f64>, Vec<usize>) = layer
+                .iter()
+                .map(|q| {
+                    if k == 0 {
+                        return (distance(&self.nominal, q) + nominal_cost(q), 0);
+                    }
+                    self.layers[k - 1]
+                        .iter()
+                        .enumerate()
+                        .map(|(i, p)| (cost[i] + distance(p, q) + nominal_cost(q), i))
+                        .min_by(|x, y| x.0.total_cmp(&y.0))
+                        .expect("layers are never empty")
+                })
+                .unzip();
+            cost = c;
+            back.push(b);
+        }
+        let Some(mut i) = cost.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).map(|(i, _)| i) else { return Vec::new() };
+        let mut path = vec![self.layers[self.layers.len() - 1][i]];
+        for k in (1..self.layers.len()).rev() {
+            i = back[k][i];
+            path.push(self.layers[k - 1][i]);
+        }
+        path.reverse();
+        path
+    }
+
+    /// Waypoints with every target slot replaced by its chosen branch.
+    fn waypoints(&self, slots: &[(f64, Slot)]) -> Vec<Waypoint> {
+        let path = self.resolve();
+        slots
+            .iter()
+            .map(|&(t, slot)| Waypoint { t, q: match slot { Slot::Fixed(q) => q, Slot::Target(k) => path[k] } })
+            .collect()
+    }
+
+    /// Damped least squares from the previous solution, with continuation and restarts.
+    fn numerical(&mut self, target: &Isometry3<f64>, event: usize, what: &'static str) -> Option<JointVector> {
+        let solved = ik::solve(&self.model, target, &self.seed).or_else(|| self.continuation(target)).or_else(|| {
             let mut rng = SeededRng::stream(event as u64, what);
             (0..RESTARTS)
                 .filter_map(|_| {
                     let s: JointVector = std::array::from_fn(|i| self.seed[i] + rng.symmetric(1.0));
-                    ik::solve(&self.model, &target, &s)
+                    ik::solve(&self.model, target, &s)
                 })
                 .min_by(|a, b| distance(a, &self.seed).total_cmp(&distance(b, &self.seed)))
-        });
-        let q = solved.ok_or(PlanError::Unreachable { event, side: self.side, what })?;
-        self.seed = q;
-        self.last = target;
-        Ok(q)
+        })?;
+        self.seed = solved;
+        self.last = *target;
+        Some(solved)
     }
 
-    /// Walks from the last solved pose to `target` in small steps, each seeded by the one
-    /// before, so that a long move stays on the branch it started on.
     fn continuation(&self, target: &Isometry3<f64>) -> Option<JointVector> {
         let mut q = self.seed;
         for k in 1..=CONTINUATION_STEPS {
@@ -88,6 +160,9 @@ impl<'a> Solver<'a> {
         Some(q)
     }
 }
+
+/// Weight of the distance to the nominal pose against the joint steps along the path.
+const NOMINAL_WEIGHT: f64 = 0.05;
 
 fn distance(a: &JointVector, b: &JointVector) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
@@ -141,7 +216,7 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
     let mut solver = Solver::new(rig, g, Side::Right)?;
     let p = &rig.pluck;
     let start = -rig.timing.preroll_s;
-    let mut wps = vec![Waypoint { t: start, q: rig.right.home }];
+    let mut slots = vec![(start, Slot::Fixed(rig.right.home))];
     let mut phases = Vec::new();
     let mut free_from = start;
     for (i, e) in score.events.iter().enumerate() {
@@ -157,7 +232,7 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
         let q_pre = solver.reach(&frame, frame.offset(c, p.pre_pluck), f, e.index, "pre-pluck")?;
         let q_end = solver.reach(&frame, frame.offset(c, p.pluck), f, e.index, "pluck")?;
         let q_ret = solver.reach(&frame, frame.offset(c, p.retract), f, e.index, "retract")?;
-        wps.extend([(t_hover, q_hover), (t_pre, q_pre), (t_stroke, q_pre), (t_end, q_end), (t_ret, q_ret)].map(|(t, q)| Waypoint { t, q }));
+        slots.extend([(t_hover, q_hover), (t_pre, q_pre), (t_stroke, q_pre), (t_end, q_end), (t_ret, q_ret)]);
         phases.extend([
             span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
             span(e.index, Phase::PrePluck, t_hover, t_stroke, Some(f)),
@@ -166,8 +241,8 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
         ]);
         free_from = t_ret;
     }
-    wps.push(Waypoint { t: free_from + HOMING_S, q: rig.right.home });
-    sample(rig, Side::Right, &solver.model, &wps, phases)
+    slots.push((free_from + HOMING_S, Slot::Fixed(rig.right.home)));
+    sample(rig, Side::Right, &solver.model, &solver.waypoints(&slots), phases)
 }
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
@@ -178,7 +253,7 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
     let hand = rig.hand(Side::Left)?;
     let finger = hand.working_finger.unwrap_or(Finger::Index);
     let start = -rig.timing.preroll_s;
-    let mut wps = vec![Waypoint { t: start, q: rig.left.home }];
+    let mut slots = vec![(start, Slot::Fixed(rig.left.home))];
     let mut phases = Vec::new();
     let mut last = start;
     for (i, e) in score.events.iter().enumerate() {
@@ -194,7 +269,7 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
         let q_app = solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?;
         let q_touch = solver.reach(&frame, frame.offset(point, depth), finger, e.index, "contact")?;
-        wps.extend([(a0, q_app), (on, q_touch), (off, q_touch), (rel, q_app)].map(|(t, q)| Waypoint { t, q }));
+        slots.extend([(a0, q_app), (on, q_touch), (off, q_touch), (rel, q_app)]);
         phases.extend([
             span(e.index, Phase::Approach, a0, on, Some(finger)),
             span(e.index, first, on, t_k, Some(finger)),
@@ -204,8 +279,8 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
         last = rel;
     }
     let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.pluck.stroke_s + rig.pluck.retract_s).max(last) + HOMING_S;
-    wps.push(Waypoint { t: end, q: rig.left.home });
-    sample(rig, Side::Left, &solver.model, &wps, phases)
+    slots.push((end, Slot::Fixed(rig.left.home)));
+    sample(rig, Side::Left, &solver.model, &solver.waypoints(&slots), phases)
 }
 
 /// The fingertip a joint configuration puts on the instrument, in the guqin frame (for tests
