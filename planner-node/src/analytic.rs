@@ -1,6 +1,6 @@
 //! Closed-form inverse kinematics of the two arms: the UR5 (standard DH, up to 8 branches) and
-//! the Elfin 3 (spherical wrist with zero offsets, the OPW form, up to 8 branches), each with
-//! the 2*pi twins of every joint that stay within its limits.
+//! the Elfin 3 (spherical wrist with zero offsets, the OPW form, up to 8 branches), and the
+//! 2*pi twins of each joint within its limits.
 
 use std::f64::consts::{PI, TAU};
 
@@ -34,38 +34,19 @@ impl Kinematics {
     }
 }
 
-/// Every solution within the model's limits: each branch with the 2*pi twins of its joints.
-pub fn solutions(kin: &Kinematics, model: &ArmModel, target: &Isometry3<f64>) -> Vec<JointVector> {
-    let mut out: Vec<JointVector> = Vec::new();
-    for b in kin.branches(target) {
-        // Candidate values of each joint: the branch's angle and its twins, within limits.
-        let options: Vec<Vec<f64>> = (0..6)
-            .map(|j| {
-                let l = model.limits[j];
-                [-TAU, 0.0, TAU].iter().map(|k| b[j] + k).filter(|v| *v >= l.lower - 1e-12 && *v <= l.upper + 1e-12).collect()
-            })
-            .collect();
-        if options.iter().any(Vec::is_empty) {
-            continue;
-        }
-        let mut idx = [0usize; 6];
-        loop {
-            out.push(std::array::from_fn(|j| options[j][idx[j]]));
-            let mut j = 0;
-            while j < 6 {
-                idx[j] += 1;
-                if idx[j] < options[j].len() {
-                    break;
-                }
-                idx[j] = 0;
-                j += 1;
-            }
-            if j == 6 {
-                break;
-            }
-        }
+/// The 2*pi twin of `branch` nearest to `near`, joint by joint, within the model's limits;
+/// None when some joint has no twin within them.
+pub fn nearest_twin(model: &ArmModel, branch: &JointVector, near: &JointVector) -> Option<JointVector> {
+    let mut q = *branch;
+    for j in 0..6 {
+        let l = model.limits[j];
+        q[j] = [-TAU, 0.0, TAU]
+            .iter()
+            .map(|k| branch[j] + k)
+            .filter(|v| *v >= l.lower - 1e-12 && *v <= l.upper + 1e-12)
+            .min_by(|a, b| (a - near[j]).abs().total_cmp(&(b - near[j]).abs()))?;
     }
-    out
+    Some(q)
 }
 
 fn wrap(a: f64) -> f64 {
@@ -228,14 +209,16 @@ mod tests {
     }
 
     #[test]
-    fn solutions_include_the_two_pi_twins_within_limits() {
+    fn the_nearest_two_pi_twin_within_limits() {
         let m = model("ur5", "base_link");
         let kin = Kinematics::of(&m).unwrap();
         let q = [0.3, -1.2, 1.7, -0.5, 1.1, 2.9];
-        let all = solutions(&kin, &m, &m.fk(&q));
-        assert!(all.iter().any(|s| s.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-6)));
-        assert!(all.iter().any(|s| (s[0] - (0.3 - TAU)).abs() < 1e-6), "q1 - 2 pi is within the UR5's +-2 pi");
-        assert!(all.iter().all(|s| m.within_limits(s)));
+        let branch = kin.branches(&m.fk(&q)).into_iter().find(|b| b.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-6)).unwrap();
+        let twin = nearest_twin(&m, &branch, &[-5.0, -1.2, 1.7, -0.5, 1.1, 2.9]).unwrap();
+        assert!((twin[0] - (0.3 - TAU)).abs() < 1e-9, "q1 - 2 pi is within the UR5's +-2 pi: {twin:?}");
+        assert_eq!(&twin[1..], &branch[1..]);
+        let elfin = model("elfin3", "elfin_base");
+        assert!(nearest_twin(&elfin, &[0.0, 3.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]).is_none(), "3.0 rad is beyond joint 2's 2.35");
         assert!(kin.branches(&Isometry3::translation(5.0, 0.0, 0.0)).is_empty(), "out of reach: no branch");
     }
 }

@@ -80,8 +80,9 @@ impl<'a> Solver<'a> {
         let pos = tip - rot * offset.coords;
         let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
         let target = self.base_from_guqin * flange;
-        let candidates = match &self.kinematics {
-            Some(k) => analytic::solutions(k, &self.model, &target),
+        let candidates: Vec<JointVector> = match &self.kinematics {
+            // Branches with at least one twin within limits (twins are picked along the path).
+            Some(k) => k.branches(&target).into_iter().filter(|b| analytic::nearest_twin(&self.model, b, b).is_some()).collect(),
             None => self.numerical(&target, event, what).into_iter().collect(),
         };
         if candidates.is_empty() {
@@ -93,37 +94,47 @@ impl<'a> Solver<'a> {
 
     /// The branch of every target: the path from the nominal pose through one candidate per
     /// layer that minimises the sum of the largest joint steps, plus a pull towards the nominal
-    /// pose that keeps the arm in its calibrated posture (dynamic programming over layers).
+    /// pose that keeps the arm in its calibrated posture (dynamic programming over layers; each
+    /// joint takes the 2*pi twin nearest to where the path comes from).
     fn resolve(&self) -> Vec<JointVector> {
-        let nominal_cost = |q: &JointVector| NOMINAL_WEIGHT * distance(q, &self.nominal);
-        let mut cost: Vec<f64> = Vec::new();
+        let twin = |b: &JointVector, from: &JointVector| analytic::nearest_twin(&self.model, b, from).unwrap_or(*b);
+        // Per candidate of the current layer: path cost, the configuration it realises, and
+        // the candidate of the previous layer it came from.
+        let mut best: Vec<(f64, JointVector)> = vec![(0.0, self.nominal)];
         let mut back: Vec<Vec<usize>> = Vec::new();
-        for (k, layer) in self.layers.iter().enumerate() {
-            let (c, b): (Vec<f64>, Vec<usize>) = layer
+        for layer in &self.layers {
+            let (next, from): (Vec<(f64, JointVector)>, Vec<usize>) = layer
                 .iter()
-                .map(|q| {
-                    if k == 0 {
-                        return (distance(&self.nominal, q) + nominal_cost(q), 0);
-                    }
-                    self.layers[k - 1]
-                        .iter()
+                .map(|b| {
+                    best.iter()
                         .enumerate()
-                        .map(|(i, p)| (cost[i] + distance(p, q) + nominal_cost(q), i))
-                        .min_by(|x, y| x.0.total_cmp(&y.0))
+                        .map(|(i, (c, p))| {
+                            let q = twin(b, p);
+                            ((c + distance(p, &q) + NOMINAL_WEIGHT * distance(&q, &self.nominal), q), i)
+                        })
+                        .min_by(|x, y| x.0.0.total_cmp(&y.0.0))
                         .expect("layers are never empty")
                 })
                 .unzip();
-            cost = c;
-            back.push(b);
+            best = next;
+            back.push(from);
         }
-        let Some(mut i) = cost.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).map(|(i, _)| i) else { return Vec::new() };
-        let mut path = vec![self.layers[self.layers.len() - 1][i]];
-        for k in (1..self.layers.len()).rev() {
+        // Walk back from the cheapest end, then realise the twins forward along the chosen path.
+        let Some(mut i) = best.iter().enumerate().min_by(|x, y| x.1.0.total_cmp(&y.1.0)).map(|(i, _)| i) else { return Vec::new() };
+        let mut choice = vec![0; self.layers.len()];
+        for k in (0..self.layers.len()).rev() {
+            choice[k] = i;
             i = back[k][i];
-            path.push(self.layers[k - 1][i]);
         }
-        path.reverse();
-        path
+        let mut q = self.nominal;
+        self.layers
+            .iter()
+            .zip(&choice)
+            .map(|(layer, &c)| {
+                q = twin(&layer[c], &q);
+                q
+            })
+            .collect()
     }
 
     /// Waypoints with every target slot replaced by its chosen branch.
