@@ -146,6 +146,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     if let Some(dir) = out {
                         std::fs::create_dir_all(&dir)?;
                         std::fs::write(dir.join("schedule.json"), guqin_core::protocol::encode(&schedule))?;
+                        std::fs::write(dir.join("timeline.svg"), report::timeline_svg(&schedule))?;
                     }
                     if json {
                         println!("{}", String::from_utf8(guqin_core::protocol::encode(&schedule))?);

@@ -67,3 +67,104 @@ pub fn table(trials: &[TrialMetrics]) -> String {
     }
     out
 }
+
+/// A timeline of the schedule in the spirit of the paper's Fig. 3: the right hand's phases,
+/// the left hand's contact windows, the tactile gate of each harmonic pluck (contact on to
+/// t_K) and every onset, on one time axis (seconds after T0).
+pub fn timeline_svg(s: &guqin_core::protocol::Schedule) -> String {
+    use guqin_core::protocol::{Phase, PhaseSpan};
+    let (t0, t1) = (s.right.start_s.min(s.left.start_s), s.duration_s);
+    let (left_margin, width, row) = (110.0, 1400.0, 34.0);
+    let x = |t: f64| left_margin + (t - t0) / (t1 - t0).max(1e-9) * width;
+    let color = |p: Phase| match p {
+        Phase::Hover => "#c8d7e8",
+        Phase::PrePluck => "#7fa6d1",
+        Phase::Pluck => "#1f4e8c",
+        Phase::Retract => "#a9c1dd",
+        Phase::Approach => "#f3d3a6",
+        Phase::Touch | Phase::Press => "#e08a2c",
+        Phase::Hold => "#b35c00",
+        Phase::Release => "#f0c089",
+        Phase::Idle => "#dddddd",
+    };
+    let mut out = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"10\" y=\"18\" font-size=\"14\">{} (kappa {:.2})</text>\n",
+        left_margin + width + 20.0,
+        6.0 * row + 40.0,
+        s.title.replace('&', "&amp;").replace('<', "&lt;"),
+        s.kappa
+    );
+    let bars = |out: &mut String, y: f64, label: &str, phases: &[PhaseSpan]| {
+        *out += &format!("<text x=\"10\" y=\"{}\">{label}</text>\n", y + row * 0.6);
+        for p in phases {
+            *out += &format!(
+                "<rect x=\"{:.1}\" y=\"{y:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\"><title>event {} {:?} {:.3}-{:.3} s</title></rect>\n",
+                x(p.start_s),
+                (x(p.end_s) - x(p.start_s)).max(0.5),
+                row * 0.8,
+                color(p.phase),
+                p.event,
+                p.phase,
+                p.start_s,
+                p.end_s
+            );
+        }
+    };
+    bars(&mut out, 30.0, "right hand", &s.right.phases);
+    bars(&mut out, 30.0 + row, "left hand", &s.left.phases);
+    let gate_y = 30.0 + 2.0 * row;
+    out += &format!("<text x=\"10\" y=\"{}\">tactile gate</text>\n", gate_y + row * 0.6);
+    for e in &s.events {
+        if let (guqin_core::Articulation::Harmonic { .. }, Some(c)) = (e.articulation, e.contact) {
+            out += &format!(
+                "<rect x=\"{:.1}\" y=\"{gate_y:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#3a9a4a\"><title>event {}: gate from contact {:.3} s to t_K {:.3} s</title></rect>\n",
+                x(c.on_s),
+                (x(e.t_k) - x(c.on_s)).max(0.5),
+                row * 0.8,
+                e.index,
+                c.on_s,
+                e.t_k
+            );
+        }
+    }
+    let onset_y = 30.0 + 3.0 * row;
+    out += &format!("<text x=\"10\" y=\"{}\">onsets t_K</text>\n", onset_y + row * 0.6);
+    for e in &s.events {
+        out += &format!(
+            "<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"30\" y2=\"{1:.1}\" stroke=\"#c0392b\" stroke-width=\"1\"/><text x=\"{0:.1}\" y=\"{2:.1}\" text-anchor=\"middle\">{3}</text>\n",
+            x(e.t_k),
+            onset_y + row * 0.8,
+            onset_y + row * 0.6,
+            e.string
+        );
+    }
+    let axis_y = 30.0 + 4.0 * row + 10.0;
+    let step = if t1 - t0 > 10.0 { 2.0 } else { 0.5 };
+    let mut t = (t0 / step).ceil() * step;
+    while t <= t1 {
+        out += &format!("<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{axis_y}\" y2=\"{1}\" stroke=\"black\"/><text x=\"{0:.1}\" y=\"{2}\" text-anchor=\"middle\">{t:.1}</text>\n", x(t), axis_y + 5.0, axis_y + 18.0);
+        t += step;
+    }
+    out += &format!("<text x=\"{}\" y=\"{}\">s after T0</text>\n</svg>\n", left_margin + width - 60.0, axis_y + 34.0);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timeline_shows_every_onset_and_the_gate_of_every_harmonic() {
+        let score = guqin_core::score::load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml")).unwrap();
+        let rig = guqin_core::rig::Rig::default_rig().unwrap();
+        let s = crate::commands::plan(&score, &rig).unwrap();
+        let svg = timeline_svg(&s);
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert_eq!(svg.matches("stroke=\"#c0392b\"").count(), s.events.len(), "one onset line per event");
+        let harmonics = s.events.iter().filter(|e| e.articulation.mode_name() == "harmonic").count();
+        assert!(harmonics > 0);
+        assert_eq!(svg.matches("fill=\"#3a9a4a\"").count(), harmonics, "one gate interval per harmonic pluck");
+        assert_eq!(svg.matches("<rect").count(), 1 + s.right.phases.len() + s.left.phases.len() + harmonics);
+    }
+}
