@@ -56,14 +56,12 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> anyhow::Result<()> {
     let NodeStart { bus, rig: _, stop } = transport::start(Node::Audio, &cli.node)?;
     let keys = bus.keys().clone();
+    // A real input is stamped on the performance clock, so its events line up with the arms'.
+    let clock = || ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock();
     let mut source: Box<dyn Source> = match cli.source {
         From::Twin => Box::new(TwinSource::subscribe(&bus)?),
-        // A real input is stamped on the performance clock, so its events line up with the arms'.
-        From::Mic => Box::new(MicSource::open(cli.device.as_deref(), ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock())?),
-        From::Wav => {
-            let path = cli.wav.as_deref().context("--source wav needs --wav FILE")?;
-            Box::new(WavSource::open(path, ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock())?)
-        }
+        From::Mic => Box::new(MicSource::open(cli.device.as_deref(), clock())?),
+        From::Wav => Box::new(WavSource::open(cli.wav.as_deref().context("--source wav needs --wav FILE")?, clock())?),
     };
     let schedules = bus.subscribe::<Schedule>(&keys.schedule())?;
     // A schedule names the pitches to listen for; taking one is acknowledged.

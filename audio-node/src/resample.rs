@@ -48,6 +48,11 @@ impl To48k {
     /// Resamples what has come; returns the 48 kHz samples that are ready.
     pub fn push(&mut self, x: &[f32]) -> Result<Vec<f32>, ResampleError> {
         self.taken += x.len() as u64;
+        self.process(x)
+    }
+
+    /// Resamples without counting `x` as input (the zero padding of `finish`).
+    fn process(&mut self, x: &[f32]) -> Result<Vec<f32>, ResampleError> {
         let Some(r) = self.inner.as_mut() else {
             self.given += x.len() as u64;
             return Ok(x.to_vec());
@@ -78,11 +83,9 @@ impl To48k {
         let target = (self.taken as f64 * self.ratio).round() as u64;
         let mut tail = Vec::new();
         if self.inner.is_some() {
-            let taken = self.taken;
             while self.given + (tail.len() as u64) < target {
-                tail.extend(self.push(&vec![0.0; CHUNK])?);
+                tail.extend(self.process(&vec![0.0; CHUNK])?);
             }
-            self.taken = taken;
         }
         tail.truncate(target.saturating_sub(self.given - tail.len() as u64) as usize);
         Ok(tail)

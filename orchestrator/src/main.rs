@@ -122,6 +122,21 @@ fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
     Ok(Rig::load_or_default(path)?)
 }
 
+/// The score (slowed to a feasible kappa with `--auto-kappa`) and the rig, or the refusal's
+/// exit status.
+fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyhow::Result<Result<(Score, Rig), ExitCode>> {
+    let mut score = match score_or_exit(path) {
+        Ok(s) => s,
+        Err(code) => return Ok(Err(code)),
+    };
+    let rig = rig(rig_file)?;
+    if auto_kappa && let Err(e) = commands::auto_kappa(&mut score, &rig) {
+        eprintln!("{}: {e}", path.display());
+        return Ok(Err(ExitCode::from(REFUSED)));
+    }
+    Ok(Ok((score, rig)))
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check { score } => Ok(match score_or_exit(&score) {
@@ -132,15 +147,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Err(code) => code,
         }),
         Command::Plan { score, json, out, rig_file, auto_kappa } => {
-            let mut s = match score_or_exit(&score) {
-                Ok(s) => s,
+            let (s, rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
+                Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
-            let rig = rig(rig_file.as_deref())?;
-            if auto_kappa && let Err(e) = commands::auto_kappa(&mut s, &rig) {
-                eprintln!("{}: {e}", score.display());
-                return Ok(ExitCode::from(REFUSED));
-            }
             match commands::plan(&s, &rig) {
                 Ok(schedule) => {
                     if let Some(dir) = out {
@@ -162,15 +172,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
         }
         Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all, auto_kappa } => {
-            let mut parsed = match score_or_exit(&score) {
-                Ok(s) => s,
+            let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
+                Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
-            let rig = rig(rig_file.as_deref())?;
-            if auto_kappa && let Err(e) = commands::auto_kappa(&mut parsed, &rig) {
-                eprintln!("{}: {e}", score.display());
-                return Ok(ExitCode::from(REFUSED));
-            }
             let out = out.unwrap_or_else(|| default_out(&score));
             let opts = PerformOptions {
                 score: parsed,

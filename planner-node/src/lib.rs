@@ -21,7 +21,7 @@ pub enum PlanError {
     TooFast { event: usize, side: Side, joint: usize, speed: f64, limit: f64 },
     #[error(
         "event {event}: the {bound} needs {needed_s:.3} s before the next event but the score gives {given_s:.3} s \
-         (kappa {kappa:.3}); kappa >= {kappa_needed:.3} makes the phrase feasible (--auto-kappa)"
+         (kappa {kappa:.3}); the timing needs kappa >= {kappa_needed:.3} (--auto-kappa finds the kappa for the whole plan)"
     )]
     Infeasible { event: usize, bound: Bound, needed_s: f64, given_s: f64, kappa: f64, kappa_needed: f64 },
     #[error("input is not finite: {0}")]
