@@ -6,7 +6,7 @@ use std::net::TcpListener;
 use std::sync::Arc;
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::clock::MonotonicClock;
 use guqin_core::protocol::Node;
 use transport::{Bus, BusArgs, ClockClient};
 
