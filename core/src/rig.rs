@@ -66,6 +66,8 @@ pub struct ArmConfig {
     pub home: JointVector,
     /// Per-joint acceleration limit, rad/s^2 (URDF carries position and velocity limits).
     pub accel_limit: f64,
+    /// Radius of the capsule around each link for collision checks, metres.
+    pub link_radius: f64,
     /// Servo rate of the controller, Hz.
     pub rate_hz: f64,
 }
@@ -91,6 +93,10 @@ pub struct HandModel {
     pub tip_radius: f64,
     /// How far a finger other than the extended one is curled back towards the flange, metres.
     pub curl_lift: f64,
+    /// The palm as a capsule along the flange's z axis from the flange, for collision checks;
+    /// the fingers run from its end to their tips.
+    pub palm_length: f64,
+    pub palm_radius: f64,
 }
 
 impl HandModel {

@@ -36,7 +36,8 @@ pub fn auto_kappa(score: &mut Score, rig: &Rig) -> Result<(), planner::PlanError
 
 /// The per-event summary table of `guqin plan`.
 pub fn plan_table(s: &Schedule) -> String {
-    let mut out = String::from("event string mode      hui   finger (score)   t_K s  binding\n");
+    let branch = |b: Option<u8>| b.map_or("-".to_owned(), |b| b.to_string());
+    let mut out = String::from("event string mode      hui   finger (score)   t_K s  branch R/L  clearance mm  binding\n");
     for e in &s.events {
         let hui = match e.articulation {
             guqin_core::Articulation::Open => "-".to_owned(),
@@ -44,18 +45,29 @@ pub fn plan_table(s: &Schedule) -> String {
             guqin_core::Articulation::Stopped { hui } => format!("{}", hui.value()),
         };
         out += &format!(
-            "{:>5} {:>6} {:<9} {:>4}   {:<6} ({:<6}) {:>7.3}  {:?}\n",
+            "{:>5} {:>6} {:<9} {:>4}   {:<6} ({:<6}) {:>7.3}  {:>10}  {:>12}  {}\n",
             e.index,
-            e.string,
+            e.string.to_string(),
             e.articulation.mode_name(),
             hui,
             e.finger.name(),
             e.score_finger.name(),
             e.t_k,
+            format!("{}/{}", branch(e.right_branch), branch(e.left_branch)),
+            e.clearance_m.map_or("-".to_owned(), |c| format!("{:.1}", c * 1e3)),
             e.binding
         );
     }
     out += &format!("duration {:.2} s (motion, from T0), schedule id {}\n", s.duration_s, s.id);
+    if let Some(c) = &s.clearance {
+        out += &format!(
+            "closest approach {:.1} mm: {} and {} at {:.3} s (no collision; within position, velocity, acceleration limits)\n",
+            c.distance_m * 1e3,
+            c.bodies[0],
+            c.bodies[1],
+            c.t_s
+        );
+    }
     out
 }
 

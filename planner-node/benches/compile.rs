@@ -36,6 +36,11 @@ fn benches(c: &mut Criterion) {
         let req = request(f);
         c.bench_function(&format!("compile {f}"), |b| b.iter(|| planner::compile(black_box(&req)).unwrap()));
     }
+    // With the Elfin's acceleration limit below what the strokes' reference needs, clarabel
+    // solves every stroke's QP with its limits active.
+    let mut req = request("cang-hai-xiao-open.toml");
+    req.rig.right.accel_limit = 40.0;
+    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 40 rad/s^2", |b| b.iter(|| planner::compile(black_box(&req)).unwrap()));
     let mut g = c.benchmark_group("compile synthetic");
     g.sample_size(10);
     for n in [100, 1_000, 5_000] {

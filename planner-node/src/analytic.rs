@@ -25,8 +25,9 @@ impl Kinematics {
         }
     }
 
-    /// Every branch that puts the flange at `target` (base frame), joints wrapped to (-pi, pi].
-    pub fn branches(&self, target: &Isometry3<f64>) -> Vec<JointVector> {
+    /// Every branch that puts the flange at `target` (base frame), joints wrapped to (-pi, pi],
+    /// each with its code: bit 2 the shoulder, bit 1 the elbow, bit 0 the wrist solution.
+    pub fn branches(&self, target: &Isometry3<f64>) -> Vec<(u8, JointVector)> {
         match *self {
             Kinematics::Ur { d1, a2, a3, d4, d5, d6 } => ur(target, [d1, a2, a3, d4, d5, d6]),
             Kinematics::Elfin { c1, c2, c3, c4 } => elfin(target, c1, c2, c3, c4),
@@ -56,7 +57,7 @@ fn wrap(a: f64) -> f64 {
 
 /// The UR closed form (Hawkins, "Analytic inverse kinematics for the Universal Robots UR-5/UR-10
 /// arms"), on the flange pose in the base frame.
-fn ur(target: &Isometry3<f64>, [d1, a2, a3, d4, d5, d6]: [f64; 6]) -> Vec<JointVector> {
+fn ur(target: &Isometry3<f64>, [d1, a2, a3, d4, d5, d6]: [f64; 6]) -> Vec<(u8, JointVector)> {
     let t: Matrix4<f64> = target.to_homogeneous();
     let m = |r: usize, c: usize| t[(r, c)];
     let mut out = Vec::new();
@@ -69,14 +70,14 @@ fn ur(target: &Isometry3<f64>, [d1, a2, a3, d4, d5, d6]: [f64; 6]) -> Vec<JointV
     }
     let acos1 = (d4 / r2.sqrt()).clamp(-1.0, 1.0).acos();
     let atan1 = (-b).atan2(a);
-    for q1 in [acos1 + atan1, -acos1 + atan1] {
+    for (shoulder, q1) in [acos1 + atan1, -acos1 + atan1].into_iter().enumerate() {
         let (s1, c1) = q1.sin_cos();
         let numer = m(0, 3) * s1 - m(1, 3) * c1 - d4;
         if numer.abs() > d6.abs() + 1e-12 {
             continue;
         }
         let acos5 = (numer / d6).clamp(-1.0, 1.0).acos();
-        for q5 in [acos5, -acos5] {
+        for (wrist, q5) in [acos5, -acos5].into_iter().enumerate() {
             let (s5, c5) = q5.sin_cos();
             if s5.abs() < 1e-10 {
                 continue; // wrist singularity: q6 is free; the planner keeps away from it
@@ -94,36 +95,40 @@ fn ur(target: &Isometry3<f64>, [d1, a2, a3, d4, d5, d6]: [f64; 6]) -> Vec<JointV
                 continue;
             }
             let acos3 = c3.clamp(-1.0, 1.0).acos();
-            for q3 in [acos3, -acos3] {
+            for (elbow, q3) in [acos3, -acos3].into_iter().enumerate() {
                 let s3 = q3.sin();
                 let (ka, kb) = (a2 + a3 * c3, a3 * s3);
                 let q2 = (ka * p13y - kb * p13x).atan2(ka * p13x + kb * p13y);
                 let (s23, c23) = (q2 + q3).sin_cos();
                 let q4 = (c23 * x04y - s23 * x04x).atan2(x04x * c23 + x04y * s23);
-                out.push([q1, q2, q3, q4, q5, q6].map(wrap));
+                out.push((code(shoulder, elbow, wrist), [q1, q2, q3, q4, q5, q6].map(wrap)));
             }
         }
     }
     out
 }
 
+fn code(shoulder: usize, elbow: usize, wrist: usize) -> u8 {
+    (shoulder << 2 | elbow << 1 | wrist) as u8
+}
+
 /// The Elfin 3: wrist centre from the flange, shoulder and elbow from a planar two-link arm,
 /// then the wrist as Z-Y-Z Euler angles (Rx(-pi/2) Rz(q5) Rx(pi/2) is a turn about y).
-fn elfin(target: &Isometry3<f64>, c1: f64, c2: f64, c3: f64, c4: f64) -> Vec<JointVector> {
+fn elfin(target: &Isometry3<f64>, c1: f64, c2: f64, c3: f64, c4: f64) -> Vec<(u8, JointVector)> {
     let rot = target.rotation.to_rotation_matrix();
     let w: Vector3<f64> = target.translation.vector - rot * Vector3::new(0.0, 0.0, c4);
     let mut out = Vec::new();
     let r = w.x.hypot(w.y);
     let y = w.z - c1;
     // W = (cos q1 X, sin q1 X, c1 + Y), X = -(c2 sin q2 + c3 sin(q2 - q3)), Y = c2 cos q2 + c3 cos(q2 - q3).
-    for (q1, x) in [(w.y.atan2(w.x), r), (w.y.atan2(w.x) + PI, -r)] {
+    for (shoulder, (q1, x)) in [(w.y.atan2(w.x), r), (w.y.atan2(w.x) + PI, -r)].into_iter().enumerate() {
         let a = -x;
         let cos3 = (a * a + y * y - c2 * c2 - c3 * c3) / (2.0 * c2 * c3);
         if cos3.abs() > 1.0 + 1e-12 {
             continue;
         }
         let acos3 = cos3.clamp(-1.0, 1.0).acos();
-        for q3 in [acos3, -acos3] {
+        for (elbow, q3) in [acos3, -acos3].into_iter().enumerate() {
             let (s3, c3q) = q3.sin_cos();
             let q2 = a.atan2(y) + (c3 * s3).atan2(c2 + c3 * c3q);
             let r03 = elfin_r03(q1, q2, q3);
@@ -132,11 +137,11 @@ fn elfin(target: &Isometry3<f64>, c1: f64, c2: f64, c3: f64, c4: f64) -> Vec<Joi
             if sin5 < 1e-10 {
                 continue; // wrist singularity
             }
-            for sign in [1.0, -1.0] {
+            for (wrist, sign) in [1.0, -1.0].into_iter().enumerate() {
                 let q5 = (sign * sin5).atan2(mw[(2, 2)]);
                 let q4 = (sign * mw[(1, 2)]).atan2(sign * mw[(0, 2)]);
                 let q6 = (sign * mw[(2, 1)]).atan2(-sign * mw[(2, 0)]);
-                out.push([q1, q2, q3, q4, q5, q6].map(wrap));
+                out.push((code(shoulder, elbow, wrist), [q1, q2, q3, q4, q5, q6].map(wrap)));
             }
         }
     }
@@ -183,13 +188,16 @@ mod tests {
             let target = m.fk(&q);
             let branches = kin.branches(&target);
             assert!(!branches.is_empty(), "{}: no branch for the pose of {q:?}", m.name);
-            for b in &branches {
+            let mut codes: Vec<u8> = branches.iter().map(|(c, _)| *c).collect();
+            codes.dedup();
+            assert_eq!(codes.len(), branches.len(), "{}: one code per branch", m.name);
+            for (_, b) in &branches {
                 let got = m.fk(b);
                 worst_p = worst_p.max((got.translation.vector - target.translation.vector).norm());
                 worst_r = worst_r.max(got.rotation.angle_to(&target.rotation));
             }
             total += branches.len();
-            if branches.iter().any(|b| b.iter().zip(&q).all(|(x, y)| wrap(x - y).abs() < 1e-6)) {
+            if branches.iter().any(|(_, b)| b.iter().zip(&q).all(|(x, y)| wrap(x - y).abs() < 1e-6)) {
                 found_origin += 1;
             }
         }
@@ -213,7 +221,7 @@ mod tests {
         let m = model("ur5", "base_link");
         let kin = Kinematics::of(&m).unwrap();
         let q = [0.3, -1.2, 1.7, -0.5, 1.1, 2.9];
-        let branch = kin.branches(&m.fk(&q)).into_iter().find(|b| b.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-6)).unwrap();
+        let (_, branch) = kin.branches(&m.fk(&q)).into_iter().find(|(_, b)| b.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-6)).unwrap();
         let twin = nearest_twin(&m, &branch, &[-5.0, -1.2, 1.7, -0.5, 1.1, 2.9]).unwrap();
         assert!((twin[0] - (0.3 - TAU)).abs() < 1e-9, "q1 - 2 pi is within the UR5's +-2 pi: {twin:?}");
         assert_eq!(&twin[1..], &branch[1..]);

@@ -2,13 +2,16 @@
 //! node's `main.rs` serves it on `plan/compile`.
 
 pub mod analytic;
+pub mod collision;
 pub mod fingers;
 pub mod ik;
+pub mod optimize;
 pub mod timing;
 pub mod trajectory;
 
 use guqin_core::protocol::{Bound, CompileRequest, Schedule, Side};
 use guqin_core::rig::RigError;
+use optimize::{OptimizeError, Quantity};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -17,13 +20,17 @@ pub enum PlanError {
     NoFinger { event: usize, string: u8 },
     #[error("event {event}: the {side} arm cannot reach its {what} target")]
     Unreachable { event: usize, side: Side, what: &'static str },
-    #[error("event {event}: the {side} arm would exceed joint {joint}'s velocity limit ({speed:.2} > {limit:.2} rad/s)")]
-    TooFast { event: usize, side: Side, joint: usize, speed: f64, limit: f64 },
+    #[error("event {event}: the {side} arm would exceed joint {joint}'s {quantity} limit ({value:.2} > {limit:.2} {})", quantity.unit())]
+    OverLimit { event: usize, side: Side, joint: usize, quantity: Quantity, value: f64, limit: f64 },
+    #[error("event {event}: the {side} arm's trajectory: {source}")]
+    Trajectory { event: usize, side: Side, source: OptimizeError },
     #[error(
         "event {event}: the {bound} needs {needed_s:.3} s before the next event but the score gives {given_s:.3} s \
          (kappa {kappa:.3}); the timing needs kappa >= {kappa_needed:.3} (--auto-kappa finds the kappa for the whole plan)"
     )]
     Infeasible { event: usize, bound: Bound, needed_s: f64, given_s: f64, kappa: f64, kappa_needed: f64 },
+    #[error("event {event}: at {t_s:.3} s the {a} and the {b} collide ({:.1} mm deep)", depth_m * 1e3)]
+    Collision { event: usize, t_s: f64, a: String, b: String, depth_m: f64 },
     #[error("input is not finite: {0}")]
     NotFinite(&'static str),
     #[error(transparent)]
@@ -36,7 +43,9 @@ impl PlanError {
         match self {
             PlanError::NoFinger { event, .. }
             | PlanError::Unreachable { event, .. }
-            | PlanError::TooFast { event, .. }
+            | PlanError::OverLimit { event, .. }
+            | PlanError::Trajectory { event, .. }
+            | PlanError::Collision { event, .. }
             | PlanError::Infeasible { event, .. } => Some(*event),
             _ => None,
         }
@@ -52,17 +61,31 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     }
     if !geometry.strings.iter().all(|l| finite(l.yueshan.coords.as_slice()) && finite(l.longyin.coords.as_slice()))
         || !geometry.hui.iter().all(|h| finite(h.coords.as_slice()))
+        || !finite(&geometry.world_from_guqin.xyz)
+        || !finite(&geometry.world_from_guqin.rpy)
     {
         return Err(PlanError::NotFinite("instrument geometry"));
     }
+    for side in [Side::Right, Side::Left] {
+        let arm = rig.arm(side);
+        if !finite(&arm.home) || !finite(&arm.base.xyz) || !finite(&arm.base.rpy) || !finite(&[arm.accel_limit, arm.rate_hz, rig.planner.lambda]) {
+            return Err(PlanError::NotFinite("rig arm placement or limits"));
+        }
+    }
     let fingers = fingers::assign(&score.events, rig.hand(Side::Right)?, &rig.planner)?;
     let onsets = timing::onsets(score, rig)?;
-    let right = trajectory::right_arm(rig, geometry, score, &fingers, &onsets)?;
-    let left = trajectory::left_arm(rig, geometry, score, &onsets)?;
-    let events = timing::scheduled_events(score, rig, &fingers, &onsets);
+    let (right, right_branches) = trajectory::right_arm(rig, geometry, score, &fingers, &onsets)?;
+    let (left, left_branches) = trajectory::left_arm(rig, geometry, score, &onsets)?;
+    let mut events = timing::scheduled_events(score, rig, &fingers, &onsets);
+    for (index, b) in right_branches {
+        events[index - 1].right_branch = b;
+    }
+    for (index, b) in left_branches {
+        events[index - 1].left_branch = b;
+    }
     let duration_s = right.end_s().max(left.end_s());
     let id = schedule_id(req);
-    Ok(Schedule {
+    let mut schedule = Schedule {
         id,
         version: 1,
         title: score.title.clone(),
@@ -73,20 +96,27 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
         right,
         left,
         duration_s,
-        min_clearance_m: None,
-    })
+        clearance: None,
+    };
+    schedule.clearance = Some(collision::Scene::new(rig, geometry)?.check(&mut schedule)?);
+    Ok(schedule)
 }
 
 /// The smallest kappa (at least the score's) at which the whole plan is feasible: the timing
 /// bound of eq. 9 first, then, where a travel between events would still exceed a joint's
-/// velocity limit, stretched by the ratio of speed to limit until it compiles.
+/// velocity or acceleration limit, stretched (by the ratio to the limit, or its square root for
+/// an acceleration) until it compiles.
 pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
     let mut req = req.clone();
     req.score.kappa = req.score.kappa.max(timing::feasible_kappa(&req.score, &req.rig));
     for _ in 0..KAPPA_SEARCH_STEPS {
         match compile(&req) {
             Ok(_) => return Ok(req.score.kappa),
-            Err(PlanError::TooFast { speed, limit, .. }) => req.score.kappa *= (speed / limit) * 1.01,
+            Err(PlanError::OverLimit { quantity: Quantity::Velocity, value, limit, .. }) => req.score.kappa *= (value / limit) * 1.01,
+            Err(PlanError::OverLimit { quantity: Quantity::Acceleration, value, limit, .. }) => {
+                req.score.kappa *= (value / limit).sqrt() * 1.01
+            }
+            Err(PlanError::Trajectory { .. }) => req.score.kappa *= 1.1,
             Err(e) => return Err(e),
         }
     }
@@ -126,18 +156,60 @@ mod tests {
                 assert!((e.t_k - t).abs() < 1e-9, "{f}: event {} moved off the score's timing", e.index);
             }
             for side in [Side::Left, Side::Right] {
-                let model = req.rig.arm_model(side).unwrap();
-                let traj = s.trajectory(side);
-                assert!(traj.q.iter().all(|q| model.within_limits(q)), "{f} {side}: within limits");
-                // Continuity: no sample-to-sample step beyond what the velocity limit allows.
-                let worst = traj
-                    .q
-                    .windows(2)
-                    .map(|w| w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))
-                    .fold(0.0, f64::max);
-                assert!(worst * traj.rate_hz <= std::f64::consts::PI, "{f} {side}: largest step {worst} rad");
+                assert_eq!(limits(&req, side).violation(&s.trajectory(side).q), None, "{f} {side}: within limits");
             }
+            // No collision, and the clearance reported overall and per event.
+            let c = s.clearance.as_ref().expect("clearance reported");
+            assert!(c.distance_m > 0.0);
+            eprintln!("{f}: closest approach {:.1} mm, {} and {} at {:.2} s", c.distance_m * 1e3, c.bodies[0], c.bodies[1], c.t_s);
+            assert!(s.events.iter().all(|e| e.clearance_m.is_some_and(|d| d >= c.distance_m)));
+            // Every event's pluck has its branch; contacts have the left arm's.
+            assert!(s.events.iter().all(|e| e.right_branch.is_some() && e.left_branch.is_some() == e.contact.is_some()));
         }
+    }
+
+    /// The limits the planner must meet for one arm (the optimisation's own check).
+    fn limits(req: &CompileRequest, side: Side) -> optimize::Problem<'static> {
+        let model = Box::leak(Box::new(req.rig.arm_model(side).unwrap()));
+        let arm = req.rig.arm(side);
+        optimize::Problem { model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: req.rig.planner.lambda }
+    }
+
+    #[test]
+    fn a_binding_acceleration_limit_is_met_by_the_optimisation() {
+        let mut req = request("cang-hai-xiao-open.toml");
+        let unlimited = compile(&req).unwrap();
+        let peak = |q: &[guqin_core::robot::JointVector], rate: f64| {
+            q.windows(3)
+                .flat_map(|w| (0..6).map(move |j| (w[2][j] - 2.0 * w[1][j] + w[0][j]).abs() * rate * rate))
+                .fold(0.0, f64::max)
+        };
+        let before = peak(&unlimited.right.q, req.rig.right.rate_hz);
+        // Below what the min-jerk reference needs: the QP must bend the strokes to meet it.
+        req.rig.right.accel_limit = 0.9 * before;
+        let s = compile(&req).unwrap();
+        let after = peak(&s.right.q, req.rig.right.rate_hz);
+        eprintln!("right arm peak acceleration {before:.1} rad/s^2 -> {after:.1} under a {:.1} limit", req.rig.right.accel_limit);
+        assert_eq!(limits(&req, Side::Right).violation(&s.right.q), None);
+        assert!(after <= req.rig.right.accel_limit * (1.0 + 1e-6));
+        // The pluck instants are kept: the fingertip still crosses the string at t_K.
+        for e in &s.events {
+            let k = ((e.t_k - (s.right.start_s + s.right.latency_s)) * s.right.rate_hz).round() as usize;
+            assert_eq!(s.right.q[k], unlimited.right.q[k], "event {}", e.index);
+        }
+    }
+
+    #[test]
+    fn a_plan_that_collides_is_refused_naming_event_time_and_bodies() {
+        let mut req = request("cang-hai-xiao-open.toml");
+        let hand = req.rig.right.hand.clone();
+        // A palm this thick clears the board at the ready pose but not while the finger plucks.
+        req.rig.hands.get_mut(&hand).unwrap().palm_radius = 0.11;
+        let err = compile(&req).unwrap_err();
+        let PlanError::Collision { event, t_s, ref a, ref b, depth_m } = err else { panic!("{err}") };
+        assert_eq!((event, a.as_str(), b.as_str()), (1, "right palm", "guqin body"), "{err}");
+        assert!(t_s > -req.rig.timing.preroll_s && t_s < 0.1 && depth_m > 0.0, "{err}");
+        assert!(err.to_string().starts_with("event 1: at "), "{err}");
     }
 
     #[test]
@@ -145,6 +217,15 @@ mod tests {
         let mut req = request("cang-hai-xiao-open.toml");
         req.geometry.strings[3].yueshan.x = f64::NAN;
         assert!(matches!(compile(&req), Err(PlanError::NotFinite(_))));
+        for poison in 0..3 {
+            let mut req = request("cang-hai-xiao-open.toml");
+            match poison {
+                0 => req.rig.left.home[2] = f64::NAN,
+                1 => req.rig.right.base.rpy[0] = f64::INFINITY,
+                _ => req.geometry.world_from_guqin.xyz[1] = f64::NAN,
+            }
+            assert!(matches!(compile(&req), Err(PlanError::NotFinite(_))), "case {poison}");
+        }
 
         let mut req = request("cang-hai-xiao-open.toml");
         req.geometry.world_from_guqin.xyz[0] += 2.0;

@@ -131,6 +131,9 @@ pub fn scheduled_events(score: &Score, rig: &Rig, fingers: &[Finger], o: &Onsets
                 expected_f0: score.tuning.pitch(e.string, e.articulation),
                 contact,
                 binding: o.binding[i],
+                right_branch: None,
+                left_branch: None,
+                clearance_m: None,
             }
         })
         .collect()

@@ -12,6 +12,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::analytic::{self, Kinematics};
+use crate::optimize::{OptimizeError, Problem};
 use crate::{PlanError, ik};
 
 /// Time to return home after the last event, s.
@@ -46,8 +47,8 @@ struct Solver<'a> {
     base_from_guqin: Isometry3<f64>,
     rig: &'a Rig,
     nominal: JointVector,
-    /// Candidates of each target, in order.
-    layers: Vec<Vec<JointVector>>,
+    /// Candidates of each target, in order, with their closed-form branch codes.
+    layers: Vec<Vec<(Option<u8>, JointVector)>>,
     /// Numerical IK only (an arm without a closed form): the previous solution and pose.
     seed: JointVector,
     last: Isometry3<f64>,
@@ -80,10 +81,15 @@ impl<'a> Solver<'a> {
         let pos = tip - rot * offset.coords;
         let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
         let target = self.base_from_guqin * flange;
-        let candidates: Vec<JointVector> = match &self.kinematics {
+        let candidates: Vec<(Option<u8>, JointVector)> = match &self.kinematics {
             // Branches with at least one twin within limits (twins are picked along the path).
-            Some(k) => k.branches(&target).into_iter().filter(|b| analytic::nearest_twin(&self.model, b, b).is_some()).collect(),
-            None => self.numerical(&target, event, what).into_iter().collect(),
+            Some(k) => k
+                .branches(&target)
+                .into_iter()
+                .filter(|(_, b)| analytic::nearest_twin(&self.model, b, b).is_some())
+                .map(|(c, b)| (Some(c), b))
+                .collect(),
+            None => self.numerical(&target, event, what).into_iter().map(|q| (None, q)).collect(),
         };
         if candidates.is_empty() {
             return Err(PlanError::Unreachable { event, side: self.side, what });
@@ -96,7 +102,7 @@ impl<'a> Solver<'a> {
     /// layer that minimises the sum of the largest joint steps, plus a pull towards the nominal
     /// pose that keeps the arm in its calibrated posture (dynamic programming over layers; each
     /// joint takes the 2*pi twin nearest to where the path comes from).
-    fn resolve(&self) -> Vec<JointVector> {
+    fn resolve(&self) -> Vec<(Option<u8>, JointVector)> {
         let twin = |b: &JointVector, from: &JointVector| analytic::nearest_twin(&self.model, b, from).unwrap_or(*b);
         // Per candidate of the current layer: path cost, the configuration it realises, and
         // the candidate of the previous layer it came from.
@@ -105,7 +111,7 @@ impl<'a> Solver<'a> {
         for layer in &self.layers {
             let (next, from): (Vec<(f64, JointVector)>, Vec<usize>) = layer
                 .iter()
-                .map(|b| {
+                .map(|(_, b)| {
                     best.iter()
                         .enumerate()
                         .map(|(i, (c, p))| {
@@ -131,19 +137,21 @@ impl<'a> Solver<'a> {
             .iter()
             .zip(&choice)
             .map(|(layer, &c)| {
-                q = twin(&layer[c], &q);
-                q
+                q = twin(&layer[c].1, &q);
+                (layer[c].0, q)
             })
             .collect()
     }
 
-    /// Waypoints with every target slot replaced by its chosen branch.
-    fn waypoints(&self, slots: &[(f64, Slot)]) -> Vec<Waypoint> {
+    /// Waypoints with every target slot replaced by its chosen branch, and the branch code of
+    /// each slot in `of` (None for an arm solved numerically).
+    fn waypoints(&self, slots: &[(f64, Slot)], of: &[Slot]) -> (Vec<Waypoint>, Vec<Option<u8>>) {
         let path = self.resolve();
-        slots
-            .iter()
-            .map(|&(t, slot)| Waypoint { t, q: match slot { Slot::Fixed(q) => q, Slot::Target(k) => path[k] } })
-            .collect()
+        let q = |slot: Slot| match slot {
+            Slot::Fixed(q) => (None, q),
+            Slot::Target(k) => path[k],
+        };
+        (slots.iter().map(|&(t, slot)| Waypoint { t, q: q(slot).1 }).collect(), of.iter().map(|&s| q(s).0).collect())
     }
 
     /// Damped least squares from the previous solution, with continuation and restarts.
@@ -184,14 +192,16 @@ fn min_jerk(s: f64) -> f64 {
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
 
-/// Samples waypoints at the arm's rate (min-jerk between them), shifted earlier by the
-/// actuator latency so the arm arrives on time, and checks velocity limits.
-fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], phases: Vec<PhaseSpan>) -> Result<ArmTrajectory, PlanError> {
+/// Samples waypoints at the arm's rate: min-jerk between them as the reference, then the
+/// trajectory optimisation of eq. 8 through them (waypoints, dwells and `anchors` held), shifted
+/// earlier by the actuator latency so the arm arrives on time, and checked against the limits.
+fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], anchors: &[f64], phases: Vec<PhaseSpan>) -> Result<ArmTrajectory, PlanError> {
     let rate = rig.arm(side).rate_hz;
     let latency = rig.timing.actuator_latency_s;
     let (t0, t1) = (wps[0].t, wps[wps.len() - 1].t);
     let n = ((t1 - t0) * rate).ceil() as usize + 1;
-    let mut q = Vec::with_capacity(n);
+    let index = |t: f64| (((t - t0) * rate).round().max(0.0) as usize).min(n - 1);
+    let mut reference = Vec::with_capacity(n);
     let mut seg = 0;
     for k in 0..n {
         let t = t0 + k as f64 / rate;
@@ -200,22 +210,37 @@ fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], phases: Vec
         }
         let (a, b) = (wps[seg], wps[(seg + 1).min(wps.len() - 1)]);
         let s = if b.t > a.t { min_jerk((t - a.t) / (b.t - a.t)) } else { 1.0 };
-        q.push(std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s));
+        reference.push(std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s));
     }
-    let traj = ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases };
-    for (k, w) in traj.q.windows(2).enumerate() {
-        for j in 0..6 {
-            let speed = (w[1][j] - w[0][j]).abs() * rate;
-            let limit = model.limits[j].velocity;
-            if speed > limit {
-                // Between phases the arm is travelling to the next event's.
-                let t = t0 + k as f64 / rate;
-                let event = traj.phase_at(t).or_else(|| traj.phases.iter().find(|p| p.start_s > t)).map_or(0, |p| p.event);
-                return Err(PlanError::TooFast { event, side, joint: j + 1, speed, limit });
-            }
+    // The hand stops at every waypoint, as the primitives are defined (a pass-through would cut
+    // corners next to the strings): the waypoint's sample and its neighbours keep the
+    // reference, which is at rest there; dwells are held throughout.
+    let mut fixed = vec![false; n];
+    for w in wps.windows(2) {
+        let k = index(w[0].t);
+        fixed[k.saturating_sub(1)..=(k + 1).min(n - 1)].fill(true);
+        if w[0].q == w[1].q {
+            fixed[k..=index(w[1].t)].fill(true);
         }
     }
-    Ok(traj)
+    fixed[n - 2..].fill(true);
+    for &t in anchors {
+        fixed[index(t)] = true;
+    }
+    let problem = Problem { model, accel_limit: rig.arm(side).accel_limit, rate_hz: rate, lambda: rig.planner.lambda };
+    let event_at = |phases: &[PhaseSpan], k: usize| {
+        // Between phases the arm is travelling to the next event's.
+        let t = t0 + k as f64 / rate;
+        phases.iter().find(|p| t >= p.start_s && t < p.end_s).or_else(|| phases.iter().find(|p| p.start_s > t)).map_or(0, |p| p.event)
+    };
+    let q = problem.solve(&reference, &fixed).map_err(|source| {
+        let OptimizeError::Infeasible { sample, .. } = &source;
+        PlanError::Trajectory { event: event_at(&phases, *sample), side, source }
+    })?;
+    if let Some((k, joint, quantity, value, limit)) = problem.violation(&q) {
+        return Err(PlanError::OverLimit { event: event_at(&phases, k), side, joint: joint + 1, quantity, value, limit });
+    }
+    Ok(ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases })
 }
 
 fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, finger: Option<Finger>) -> PhaseSpan {
@@ -223,13 +248,20 @@ fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, finger: Option<Fin
 }
 
 /// Hover -> Pre-pluck -> Pluck -> Retract for every event (paper section III-C).
-pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger], o: &Onsets) -> Result<ArmTrajectory, PlanError> {
+/// An arm's trajectory and, per event it plays, (event index, the IK branch code of its
+/// contact with the string).
+pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
+
+pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger], o: &Onsets) -> Result<Planned, PlanError> {
     let mut solver = Solver::new(rig, g, Side::Right)?;
     let p = &rig.pluck;
     let start = -rig.timing.preroll_s;
     let mut slots = vec![(start, Slot::Fixed(rig.right.home))];
     let mut phases = Vec::new();
+    let mut contacts = Vec::new();
     let mut free_from = start;
+    // The fingertip crosses the string at t_K: the optimisation keeps that sample.
+    let anchors = &o.t_k;
     for (i, e) in score.events.iter().enumerate() {
         let (f, t_k) = (fingers[i], o.t_k[i]);
         let frame = g.frame(e.string);
@@ -242,6 +274,7 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
         let q_hover = solver.reach(&frame, frame.offset(c, p.hover), f, e.index, "hover")?;
         let q_pre = solver.reach(&frame, frame.offset(c, p.pre_pluck), f, e.index, "pre-pluck")?;
         let q_end = solver.reach(&frame, frame.offset(c, p.pluck), f, e.index, "pluck")?;
+        contacts.push((e.index, q_end));
         let q_ret = solver.reach(&frame, frame.offset(c, p.retract), f, e.index, "retract")?;
         slots.extend([(t_hover, q_hover), (t_pre, q_pre), (t_stroke, q_pre), (t_end, q_end), (t_ret, q_ret)]);
         phases.extend([
@@ -253,12 +286,14 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
         free_from = t_ret;
     }
     slots.push((free_from + HOMING_S, Slot::Fixed(rig.right.home)));
-    sample(rig, Side::Right, &solver.model, &solver.waypoints(&slots), phases)
+    let (events, of): (Vec<usize>, Vec<Slot>) = contacts.into_iter().unzip();
+    let (waypoints, branches) = solver.waypoints(&slots, &of);
+    Ok((sample(rig, Side::Right, &solver.model, &waypoints, anchors, phases)?, events.into_iter().zip(branches).collect()))
 }
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
 /// (stopped); home while the right hand plays open strings.
-pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Result<ArmTrajectory, PlanError> {
+pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Result<Planned, PlanError> {
     let mut solver = Solver::new(rig, g, Side::Left)?;
     let c = &rig.contact;
     let hand = rig.hand(Side::Left)?;
@@ -266,6 +301,7 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
     let start = -rig.timing.preroll_s;
     let mut slots = vec![(start, Slot::Fixed(rig.left.home))];
     let mut phases = Vec::new();
+    let mut contacts = Vec::new();
     let mut last = start;
     for (i, e) in score.events.iter().enumerate() {
         let Some(u) = e.articulation.left_fraction() else { continue };
@@ -280,6 +316,7 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
         let q_app = solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?;
         let q_touch = solver.reach(&frame, frame.offset(point, depth), finger, e.index, "contact")?;
+        contacts.push((e.index, q_touch));
         slots.extend([(a0, q_app), (on, q_touch), (off, q_touch), (rel, q_app)]);
         phases.extend([
             span(e.index, Phase::Approach, a0, on, Some(finger)),
@@ -291,7 +328,9 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
     }
     let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.pluck.stroke_s + rig.pluck.retract_s).max(last) + HOMING_S;
     slots.push((end, Slot::Fixed(rig.left.home)));
-    sample(rig, Side::Left, &solver.model, &solver.waypoints(&slots), phases)
+    let (events, of): (Vec<usize>, Vec<Slot>) = contacts.into_iter().unzip();
+    let (waypoints, branches) = solver.waypoints(&slots, &of);
+    Ok((sample(rig, Side::Left, &solver.model, &waypoints, &[], phases)?, events.into_iter().zip(branches).collect()))
 }
 
 /// The fingertip a joint configuration puts on the instrument, in the guqin frame (for tests

@@ -174,3 +174,38 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
     assert_eq!(trials[0]["s_evt"].as_f64(), Some(0.0));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `guqin plan` refuses what cannot be played with exit 2 and a message naming why; a score too
+/// fast for the arms plays at the kappa `--auto-kappa` finds.
+#[test]
+fn plan_refuses_unplayable_input_with_exit_2() {
+    let dir = tempdir("plan-refusals");
+    let default_rig = std::fs::read_to_string(scores().join("../rigs/default.toml")).unwrap();
+    let score = scores().join("cang-hai-xiao-open.toml");
+    let refused = |rig: String, expect: &str| {
+        let file = dir.join("rig.toml");
+        std::fs::write(&file, rig).unwrap();
+        let (o, _) = guqin(&["plan", score.to_str().unwrap(), "--rig-file", file.to_str().unwrap()], Duration::from_secs(20));
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{expect}: {stderr}");
+        assert!(stderr.contains(expect), "{expect}: {stderr}");
+    };
+    let placed = "pose = { xyz = [0.0, 0.0, 0.10]";
+    assert!(default_rig.contains(placed));
+    refused(default_rig.replace(placed, "pose = { xyz = [2.0, 0.0, 0.10]"), "event 1: the right arm cannot reach its hover target");
+    refused(default_rig.replace(placed, "pose = { xyz = [nan, 0.0, 0.10]"), "input is not finite: instrument geometry");
+    let no_seventh = default_rig.replace("strings = [4, 5, 6, 7]", "strings = [4, 5, 6]").replace("strings = [1, 2, 3, 4, 5, 6, 7]", "strings = [1, 2, 3, 4, 5, 6]");
+    refused(no_seventh, "event 1: no finger of the right hand can play string 7");
+
+    let fast = dir.join("fast.toml");
+    std::fs::write(&fast, "[defaults]\nfinger = \"index\"\n[[event]]\nstring = 1\nioi = 0.1\n[[event]]\nstring = 7\nioi = 0.8\n").unwrap();
+    let (o, _) = guqin(&["plan", fast.to_str().unwrap()], Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("event 1: the right arm's pluck cycle needs"), "{stderr}");
+    let (o, _) = guqin(&["plan", fast.to_str().unwrap(), "--auto-kappa"], Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("auto-kappa: kappa "), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}

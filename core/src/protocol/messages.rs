@@ -193,6 +193,15 @@ pub struct ScheduledEvent {
     pub expected_f0: f64,
     pub contact: Option<ContactWindow>,
     pub binding: Bound,
+    /// Closed-form IK branch code of each arm's configuration on the string (bit 2 shoulder,
+    /// bit 1 elbow, bit 0 wrist); None for an arm not touching the string or solved numerically.
+    #[serde(default)]
+    pub right_branch: Option<u8>,
+    #[serde(default)]
+    pub left_branch: Option<u8>,
+    /// Smallest clearance between bodies while this event's phases run, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance_m: Option<f64>,
 }
 
 /// The compiled, executable plan of one performance.
@@ -209,8 +218,17 @@ pub struct Schedule {
     pub left: ArmTrajectory,
     /// End of the last motion, seconds after T0.
     pub duration_s: f64,
-    /// Smallest distance between bodies over the plan, metres, when collisions were checked.
-    pub min_clearance_m: Option<f64>,
+    /// The smallest distance between two bodies over the plan, when collisions were checked.
+    pub clearance: Option<Clearance>,
+}
+
+/// The closest approach of two bodies over a plan (arm links, hand parts, guqin body, table).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Clearance {
+    pub distance_m: f64,
+    /// When, seconds after T0 (arm time).
+    pub t_s: f64,
+    pub bodies: [String; 2],
 }
 
 impl Schedule {
