@@ -39,8 +39,8 @@ fn benches(c: &mut Criterion) {
     // With the Elfin's acceleration limit below what the strokes' reference needs, clarabel
     // solves every stroke's QP with its limits active.
     let mut req = request("cang-hai-xiao-open.toml");
-    req.rig.right.accel_limit = 40.0;
-    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 40 rad/s^2", |b| b.iter(|| planner::compile(black_box(&req)).unwrap()));
+    req.rig.right.accel_limit = 42.0;
+    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 42 rad/s^2", |b| b.iter(|| planner::compile(black_box(&req)).unwrap()));
     let mut g = c.benchmark_group("compile synthetic");
     g.sample_size(10);
     for n in [100, 1_000, 5_000] {

@@ -210,6 +210,7 @@ mod tests {
         assert_eq!((event, a.as_str(), b.as_str()), (1, "right palm", "guqin body"), "{err}");
         assert!(t_s > -req.rig.timing.preroll_s && t_s < 0.1 && depth_m > 0.0, "{err}");
         assert!(err.to_string().starts_with("event 1: at "), "{err}");
+        eprintln!("{err}");
     }
 
     #[test]
