@@ -17,6 +17,10 @@ pub use backend::{Backend, SimBackend};
 
 /// Ticks missing for this long stop the arm.
 pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
+/// The shortest move of a retreat, s.
+const RETREAT_MIN_S: f64 = 0.15;
+/// A retreat moves each joint at no more than this share of its velocity limit.
+const RETREAT_SPEED_SHARE: f64 = 0.5;
 
 /// What one arm adds to the shared loop.
 pub trait Role {
@@ -61,6 +65,7 @@ impl Executor<'_> {
         let schedules = self.bus.subscribe::<Schedule>(&keys.schedule())?;
         let starts = self.bus.subscribe::<PerformStart>(&keys.perform_start())?;
         let aborts = self.bus.subscribe::<PerformAbort>(&keys.perform_abort())?;
+        let alive = self.bus.watch_alive()?;
         let last_tick = Arc::new(AtomicI64::new(0));
         let _ticks = {
             let (last_tick, clock) = (last_tick.clone(), self.clock.clone());
@@ -82,7 +87,7 @@ impl Executor<'_> {
                     Some(s) if s.id == start.schedule_id => {
                         let s = s.clone();
                         aborts.drain();
-                        self.perform(&s, &start, role, &aborts, &last_tick)?;
+                        self.perform(&s, &start, role, &aborts, &alive, &last_tick)?;
                     }
                     _ => tracing::warn!(schedule = start.schedule_id, "start for a schedule this arm does not hold"),
                 }
@@ -103,6 +108,7 @@ impl Executor<'_> {
         start: &PerformStart,
         role: &mut dyn Role,
         aborts: &transport::Inbox<PerformAbort>,
+        alive: &transport::AliveWatch,
         last_tick: &AtomicI64,
     ) -> anyhow::Result<()> {
         let traj = schedule.trajectory(self.side);
@@ -117,22 +123,30 @@ impl Executor<'_> {
         last_tick.store(self.clock.now_ns(), Ordering::Relaxed);
         let mut k: u64 = 0;
         tracing::info!(run = %start.run_id, "performing");
+        let peer = Node::arm(self.side.other());
+        let mut last_q: Option<JointVector> = None;
         while next <= end_ns {
-            if self.stop.load(Ordering::Relaxed) {
-                self.event(progress.event, ArmEventKind::SafetyStop { reason: "executor stopped".into() });
-                return Ok(());
-            }
-            if let Some(a) = aborts.drain().into_iter().next() {
-                self.event(progress.event, ArmEventKind::SafetyStop { reason: format!("abort: {}", a.reason) });
-                return Ok(());
-            }
-            let wait = next - self.clock.now_ns();
-            if wait > 0 {
-                std::thread::sleep(Duration::from_nanos(wait as u64));
-            }
-            if self.clock.now_ns() - last_tick.load(Ordering::Relaxed) > TICK_TIMEOUT_NS {
-                self.event(progress.event, ArmEventKind::SafetyStop { reason: "clock ticks stopped".into() });
-                return Ok(());
+            let stop = if self.stop.load(Ordering::Relaxed) {
+                Some("executor stopped".to_owned())
+            } else if let Some(a) = aborts.drain().into_iter().next() {
+                Some(format!("abort: {}", a.reason))
+            } else {
+                // The peer arm or the orchestrator vanishing stops this arm too.
+                std::iter::from_fn(|| alive.recv_timeout(Duration::ZERO)).find_map(|e| match e {
+                    transport::AliveEvent::Gone(n) if n == peer || n == Node::Orchestrator => Some(format!("{n} went away")),
+                    _ => None,
+                })
+            };
+            let stop = stop.or_else(|| {
+                let wait = next - self.clock.now_ns();
+                if wait > 0 {
+                    std::thread::sleep(Duration::from_nanos(wait as u64));
+                }
+                (self.clock.now_ns() - last_tick.load(Ordering::Relaxed) > TICK_TIMEOUT_NS).then(|| "clock ticks stopped".to_owned())
+            });
+            if let Some(reason) = stop {
+                let t = (next - epoch) as f64 / 1e9;
+                return self.safety_stop(traj, t, last_q, progress.event, reason);
             }
             let t = (next - epoch) as f64 / 1e9;
             let planned = traj.sample(t).expect("a trajectory has samples");
@@ -143,9 +157,8 @@ impl Executor<'_> {
                 self.event(now.event, ArmEventKind::Phase { phase: now.phase });
                 progress = now;
             }
-            match self.model.limits.iter().zip(&q).position(|(l, v)| *v < l.lower || *v > l.upper) {
-                None => self.backend.send(next, &q, span.and_then(|s| s.finger))?,
-                Some(j) => self.event(progress.event, ArmEventKind::LimitViolation { joint: j + 1, value: q[j] }),
+            if self.guarded_send(next, &q, span.and_then(|s| s.finger))? {
+                last_q = Some(q);
             }
             if k % 2 == 0 {
                 let q_meas = self.backend.measured().unwrap_or(q);
@@ -158,4 +171,61 @@ impl Executor<'_> {
         self.event(progress.event, ArmEventKind::Finished);
         Ok(())
     }
+
+    /// Sends a command unless it is outside the joint limits (then reported, never sent).
+    fn guarded_send(&mut self, t_ns: i64, q: &JointVector, finger: Option<guqin_core::score::Finger>) -> anyhow::Result<bool> {
+        match self.model.limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper) {
+            None => {
+                self.backend.send(t_ns, q, finger)?;
+                Ok(true)
+            }
+            Some(j) => {
+                self.event(None, ArmEventKind::LimitViolation { joint: j + 1, value: q[j] });
+                Ok(false)
+            }
+        }
+    }
+
+    /// Stops the schedule at command time `t` and leaves the strings: to the lift-off pose of
+    /// the event under way (the end of its Retract or Release, above the string), then home,
+    /// each a min-jerk move at no more than half of every joint's velocity limit.
+    fn safety_stop(&mut self, traj: &ArmTrajectory, t: f64, from: Option<JointVector>, event: Option<usize>, reason: String) -> anyhow::Result<()> {
+        let started = std::time::Instant::now();
+        tracing::warn!(%reason, "safety stop");
+        self.event(event, ArmEventKind::SafetyStop { reason });
+        let Some(mut q) = from else {
+            // Nothing was commanded yet: the arm has not left home.
+            self.event(event, ArmEventKind::Retracted { after_ms: 0.0 });
+            return Ok(());
+        };
+        let home = *traj.q.last().expect("a trajectory has samples");
+        for target in lift_off(traj, t + traj.latency_s).into_iter().chain([home]) {
+            let step = |a: f64, b: f64, v: f64| (b - a).abs() * 1.875 / (RETREAT_SPEED_SHARE * v);
+            let duration = (0..q.len()).map(|j| step(q[j], target[j], self.model.limits[j].velocity)).fold(RETREAT_MIN_S, f64::max);
+            let n = (duration * traj.rate_hz).ceil() as usize;
+            let period = Duration::from_secs_f64(1.0 / traj.rate_hz);
+            for k in 1..=n {
+                let s = k as f64 / n as f64;
+                let s = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                let cmd: JointVector = std::array::from_fn(|j| q[j] + (target[j] - q[j]) * s);
+                self.guarded_send(self.clock.now_ns(), &cmd, None)?;
+                std::thread::sleep(period);
+            }
+            q = target;
+        }
+        self.event(event, ArmEventKind::Retracted { after_ms: started.elapsed().as_secs_f64() * 1e3 });
+        Ok(())
+    }
+}
+
+/// Where the arm leaves the string from at arm time `t`: the end of the event's Retract (right
+/// hand) or Release (left hand) while one of its contact phases runs; None when the hand is
+/// already clear of the strings.
+fn lift_off(traj: &ArmTrajectory, t: f64) -> Option<JointVector> {
+    let span = traj.phase_at(t)?;
+    if matches!(span.phase, Phase::Hover | Phase::Idle) {
+        return None;
+    }
+    let clear = traj.phases.iter().find(|p| p.event == span.event && matches!(p.phase, Phase::Retract | Phase::Release))?;
+    traj.command_for(clear.end_s)
 }

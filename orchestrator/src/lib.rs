@@ -3,5 +3,6 @@
 
 pub mod commands;
 pub mod perform;
+pub mod record;
 pub mod report;
 pub mod stack;

@@ -10,11 +10,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
 use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
+use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 
 pub struct PerformOptions {
@@ -130,10 +132,11 @@ impl Listeners {
     }
 }
 
-fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Result<Schedule> {
+/// The instrument geometry from vision, and the planner's schedule for it.
+fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Result<(Schedule, GuqinGeometry)> {
     let keys = bus.keys();
     let geometry = loop {
-        match bus.query::<FrameRequest, guqin_core::geometry::GuqinGeometry>(&keys.vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
+        match bus.query::<FrameRequest, GuqinGeometry>(&keys.vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
             Ok(g) => break g,
             Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
             Err(_) => std::thread::sleep(Duration::from_millis(200)),
@@ -141,7 +144,7 @@ fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Re
     };
     let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry };
     match bus.query::<_, Schedule>(&keys.plan_compile(), &req, Duration::from_secs(30)) {
-        Ok(s) => Ok(s),
+        Ok(s) => Ok((s, req.geometry)),
         Err(BusError::Refused { message, .. }) => {
             let f: PlanFailure = decode(message.as_bytes()).unwrap_or(PlanFailure { event: None, message });
             bail!(PlanRefused(f))
@@ -218,6 +221,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         }
     };
     let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);
+    let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig)?;
     let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
     let _services = Services::start(&bus, current.clone())?;
     let watch = bus.watch_alive()?;
@@ -239,14 +243,17 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
     };
     stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
     eprintln!("all nodes up");
+    recorder.log(Level::Info, "all nodes up");
 
-    let schedule = compile(&bus, &opts.score, &opts.rig, Instant::now() + opts.node_timeout)?;
+    let (schedule, geometry) = compile(&bus, &opts.score, &opts.rig, Instant::now() + opts.node_timeout)?;
+    recorder.scene(&geometry);
     std::fs::write(opts.out.join("schedule.json"), encode(&schedule))?;
     *current.lock().expect("schedule") = Some(schedule.clone());
     let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
     let listeners = Listeners::new(&bus)?;
     distribute(&bus, &schedule, &acks, &cancelled)?;
     eprintln!("schedule {} acknowledged by {}", schedule.id, ACKERS.map(|n| n.name()).join(", "));
+    recorder.log(Level::Info, format!("schedule {} acknowledged", schedule.id));
 
     let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let mut results = Vec::new();
@@ -258,21 +265,29 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         listeners.arm_events.drain();
         listeners.truth.drain();
         bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
+        recorder.log(Level::Info, format!("trial {trial} of {}: run {run_id}", opts.trials));
         let end = epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64;
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut last_event = 0;
         while MonotonicClock.now_ns() < end {
-            if cancelled() {
-                let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id, reason: "operator interrupt".into() });
+            let gone = watch.recv_timeout(Duration::from_millis(1)).and_then(|e| match e {
+                AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
+                _ => None,
+            });
+            let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))) };
+            if let Some((reason, gone)) = reason {
+                let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id: run_id.clone(), reason: reason.clone() });
+                recorder.log(Level::Error, format!("aborted: {reason}"));
                 eprintln!();
-                bail!("interrupted: the run was aborted");
-            }
-            if let Some(AliveEvent::Gone(node)) = watch.recv_timeout(Duration::from_millis(1)).filter(|e| matches!(e, AliveEvent::Gone(n) if Node::STACK.contains(n))) {
-                let reason = format!("{node} went away mid-phrase");
-                let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id, reason: reason.clone() });
-                eprintln!();
-                bail!(reason);
+                arm_events.extend(settle(&listeners, gone));
+                truth.extend(listeners.truth.drain());
+                let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
+                write_events(&opts.out.join(format!("trial-{trial}-events.json")), epoch, &heard, &arm_events, &truth)?;
+                let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
+                let doc = serde_json::json!({"trial": trial, "reason": reason, "node": gone, "t": t});
+                std::fs::write(opts.out.join("abort.json"), serde_json::to_vec_pretty(&doc)?)?;
+                bail!("{reason}: the run was aborted");
             }
             arm_events.extend(listeners.arm_events.drain());
             truth.extend(listeners.truth.drain());
@@ -299,8 +314,29 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
     if let Some(s) = stack.take() {
         drop(s);
     }
+    let recorded = recorder.finish()?;
+    eprintln!("session.mcap: {recorded} messages");
     Ok(results)
 }
+
+/// After an abort: the arms' events until every arm still up has retracted (or `SETTLE`).
+fn settle(listeners: &Listeners, gone: Option<Node>) -> Vec<ArmEvent> {
+    let deadline = Instant::now() + SETTLE;
+    let mut waiting: Vec<Side> = [Side::Left, Side::Right].into_iter().filter(|s| Some(Node::arm(*s)) != gone).collect();
+    let mut events = Vec::new();
+    while !waiting.is_empty() && Instant::now() < deadline {
+        if let Some(e) = listeners.arm_events.recv_timeout(Duration::from_millis(50)) {
+            if matches!(e.kind, ArmEventKind::Retracted { .. }) {
+                waiting.retain(|s| *s != e.side);
+            }
+            events.push(e);
+        }
+    }
+    events
+}
+
+/// How long an abort waits for the arms to report that they have retracted.
+const SETTLE: Duration = Duration::from_secs(5);
 
 /// Everything that happened in a trial, times in seconds after T0: what the audio node heard,
 /// what the arms did, and (on the twin) what the strings really did.

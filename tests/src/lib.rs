@@ -71,9 +71,69 @@ pub fn spawn(bin: &str, args: &[&str], env: &[(&str, &Path)]) -> Guard {
     Guard(c.spawn().unwrap())
 }
 
+/// Starts a workspace binary with its output (both streams) into `log`.
+pub fn spawn_logged(bin: &str, args: &[&str], log: &Path) -> Guard {
+    let file = std::fs::File::create(log).unwrap();
+    let mut c = Command::new(bin_dir().join(bin));
+    c.args(args).stdin(Stdio::null()).stdout(file.try_clone().unwrap()).stderr(file);
+    Guard(c.spawn().unwrap())
+}
+
 /// Runs a workspace binary to its end, killing it after `limit`.
 pub fn run(bin: &str, args: &[&str], limit: Duration) -> (Output, Duration) {
     let started = Instant::now();
     let out = spawn(bin, args, &[]).output(limit);
     (out, started.elapsed())
+}
+
+/// A Python with the `mcap` package (PyPI), in a venv under ~/.cache made on first use.
+pub fn python_with_mcap() -> PathBuf {
+    static READY: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+    let mut ready = READY.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(p) = ready.as_ref() {
+        return p.clone();
+    }
+    let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(std::env::temp_dir);
+    let venv = home.join(".cache/guqin-test-venv");
+    let python = venv.join("bin/python");
+    let has = |py: &Path| Command::new(py).args(["-c", "import mcap.reader"]).status().is_ok_and(|s| s.success());
+    if !has(&python) {
+        let ok = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().is_ok_and(|s| s.success())
+            && Command::new(venv.join("bin/pip")).args(["install", "--quiet", "mcap"]).status().is_ok_and(|s| s.success());
+        assert!(ok && has(&python), "could not install the Python mcap package into {}", venv.display());
+    }
+    *ready = Some(python.clone());
+    python
+}
+
+/// `session.mcap` as the Python `mcap` reader sees it: counts per topic, schema names, and the
+/// messages of `topics` (`{topic, log_time, data}`).
+pub fn read_mcap(path: &Path, topics: &[&str]) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/read_mcap.py");
+    let out = Command::new(python_with_mcap()).arg(script).arg(path).args(topics).output().unwrap();
+    assert!(out.status.success(), "reading {}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The pid of a running workspace binary whose command line contains `marker`.
+pub fn pid_of(binary: &str, marker: &str) -> Option<i32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
+        let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<String> = cmdline.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        let is_binary = args.first().is_some_and(|a| Path::new(a).file_name().is_some_and(|n| n == binary));
+        (is_binary && args.iter().any(|a| a.contains(marker))).then_some(pid)
+    })
+}
+
+/// Waits until `path` holds `text` (a log line, say), up to `limit`.
+pub fn wait_for_text(path: &Path, text: &str, limit: Duration) -> bool {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        if std::fs::read_to_string(path).is_ok_and(|s| s.contains(text)) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
 }

@@ -146,6 +146,19 @@ impl Bus {
             .map_err(z)
     }
 
+    /// Calls `f` with the key and payload of every sample on `key`, whatever it holds (for
+    /// recorders and monitors); quick, like `on`.
+    pub fn on_raw<F>(&self, key: &str, f: F) -> Result<Subscriber<()>, BusError>
+    where
+        F: Fn(&str, Vec<u8>) + Send + Sync + 'static,
+    {
+        self.session
+            .declare_subscriber(key)
+            .callback(move |s: Sample| f(s.key_expr().as_str(), s.payload().to_bytes().into_owned()))
+            .wait()
+            .map_err(z)
+    }
+
     /// Like `on`, for binary messages.
     pub fn on_binary<B, F>(&self, key: &str, f: F) -> Result<Subscriber<()>, BusError>
     where

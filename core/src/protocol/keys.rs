@@ -19,6 +19,14 @@ impl Side {
             Side::Right => "right",
         }
     }
+
+    /// The peer arm.
+    pub fn other(self) -> Side {
+        match self {
+            Side::Left => Side::Right,
+            Side::Right => Side::Left,
+        }
+    }
 }
 
 impl std::fmt::Display for Side {

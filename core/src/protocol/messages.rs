@@ -304,8 +304,10 @@ pub enum ArmEventKind {
     GateOpen { waited_ns: i64 },
     /// No validated contact by the deadline: the pluck was skipped.
     GatedOut { reason: String },
-    /// The executor stopped streaming and retracted.
+    /// The executor stopped the schedule and is leaving the strings (see `Retracted`).
     SafetyStop { reason: String },
+    /// After a safety stop: the arm is off the strings and home, this long after the stop.
+    Retracted { after_ms: f64 },
     /// A command outside the joint limits was withheld (a safety violation).
     LimitViolation { joint: usize, value: f64 },
     /// The last event of the schedule is done.

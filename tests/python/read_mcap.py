@@ -1,0 +1,24 @@
+"""Reads a session.mcap with the `mcap` package (independent of the Rust writer) and prints, as
+JSON, the message count per topic and the messages of the topics asked for (log time in ns,
+JSON payload decoded)."""
+import json
+import sys
+
+from mcap.reader import make_reader
+
+
+def main(path, topics):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        counts = {c.topic: summary.statistics.channel_message_counts.get(i, 0) for i, c in summary.channels.items()}
+        schemas = sorted({s.name for s in summary.schemas.values()})
+        messages = []
+        for schema, channel, message in reader.iter_messages(topics=topics or None):
+            data = json.loads(message.data) if channel.message_encoding == "json" else None
+            messages.append({"topic": channel.topic, "log_time": message.log_time, "data": data})
+    json.dump({"counts": counts, "schemas": schemas, "messages": messages}, sys.stdout)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2:])

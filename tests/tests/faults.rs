@@ -1,0 +1,140 @@
+//! Faults mid-phrase, each on a stack of its own: a killed right arm (the orchestrator aborts,
+//! the left arm lets go and retracts, the recording holds everything up to the fault), and a
+//! vanished orchestrator (both arms stop and retract by themselves). Times are compared on
+//! CLOCK_MONOTONIC, which every process here reads.
+
+use std::path::Path;
+use std::sync::Mutex;
+use std::time::Duration;
+
+use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::protocol::{ArmEvent, ArmEventKind, Side};
+use serde_json::Value;
+use system_tests::{Guard, free_port, pid_of, read_mcap, scores, spawn, spawn_logged, tempdir, wait_for_text};
+use transport::{Bus, BusArgs};
+
+/// One stack at a time: the twin runs in real time and these machines have two cores.
+static STACK: Mutex<()> = Mutex::new(());
+/// From a fault to the safe reaction, at most.
+const REACTION_NS: i64 = 300_000_000;
+/// How far into the phrase the fault comes, after the arm starts performing (the lead-in is
+/// 2.5 s).
+const INTO_PHRASE: Duration = Duration::from_secs(6);
+
+fn kill(pid: i32) -> i64 {
+    let at = MonotonicClock.now_ns();
+    // SAFETY: plain kill(2) on a pid this test found among its own descendants.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    at
+}
+
+fn messages<'a>(mcap: &'a Value, topic: &'a str) -> impl Iterator<Item = &'a Value> + 'a {
+    mcap["messages"].as_array().unwrap().iter().filter(move |m| m["topic"] == topic)
+}
+
+fn log_time(m: &Value) -> i64 {
+    m["log_time"].as_i64().unwrap()
+}
+
+#[test]
+fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let (port, out) = (free_port(), tempdir("kill-right"));
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    let guqin = spawn("guqin", &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--port", &port.to_string()], &[]);
+    assert!(wait_for_text(&out.join("logs/arm-right.log"), "performing", Duration::from_secs(90)), "the run never started");
+    std::thread::sleep(INTO_PHRASE);
+    let pid = pid_of("arm-right", &format!("127.0.0.1:{port}")).expect("arm-right is running");
+    let killed = kill(pid);
+
+    let o = guqin.output(Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && stderr.contains("arm-right went away mid-phrase"), "{stderr}");
+    let abort: Value = serde_json::from_slice(&std::fs::read(out.join("abort.json")).unwrap()).unwrap();
+    assert_eq!(abort["node"], "arm-right", "{abort}");
+
+    let k = |rel: &str| format!("guqin/default/{rel}");
+    let (abort_key, left_events, right_events, right_state) = (k("perform/abort"), k("arm/left/event"), k("arm/right/event"), k("arm/right/state"));
+    let mcap = read_mcap(&out.join("session.mcap"), &[&abort_key, &left_events, &right_events, &right_state, "/log"]);
+    let aborted = log_time(messages(&mcap, &abort_key).next().expect("the abort is recorded"));
+    eprintln!("kill -> abort: {:.1} ms", (aborted - killed) as f64 / 1e6);
+    assert!(aborted - killed < REACTION_NS, "the orchestrator aborted {} ms after the kill", (aborted - killed) / 1_000_000);
+
+    // The left arm stopped within the bound and then got clear of the strings.
+    let left: Vec<(i64, ArmEvent)> = messages(&mcap, &left_events).map(|m| (log_time(m), serde_json::from_value(m["data"].clone()).unwrap())).collect();
+    let stopped = left.iter().find(|(_, e)| matches!(e.kind, ArmEventKind::SafetyStop { .. })).expect("left arm safety stop");
+    eprintln!("kill -> left arm safety stop: {:.1} ms ({:?})", (stopped.0 - killed) as f64 / 1e6, stopped.1.kind);
+    assert!(stopped.0 - killed < REACTION_NS);
+    assert!(left.iter().any(|(t, e)| *t > stopped.0 && matches!(e.kind, ArmEventKind::Retracted { .. })), "the left arm retracted");
+
+    // Every message up to the fault: the right arm's state stream has no hole until it died,
+    // and every arm event the orchestrator saw is in the file.
+    let states: Vec<i64> = messages(&mcap, &right_state).map(log_time).collect();
+    let gap = states.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+    assert!(gap < 100_000_000, "a {} ms hole in the right arm's states", gap / 1_000_000);
+    assert!(killed - states.last().unwrap() < 100_000_000, "the last right-arm state is from before the fault");
+    let events: Value = serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
+    let seen = |side: &str| events["arms"].as_array().unwrap().iter().filter(|e| e["side"] == side).count();
+    assert_eq!(seen("right"), messages(&mcap, &right_events).count(), "right-arm events recorded");
+    assert!(seen("left") <= left.len(), "left-arm events recorded");
+    for schema in ["foxglove.RawAudio", "foxglove.Log", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "guqin.arm_state"] {
+        assert!(mcap["schemas"].as_array().unwrap().iter().any(|s| s == schema), "{schema} in {}", mcap["schemas"]);
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// The nodes started by the test around a hub of their own (the twin listens; the others and the
+/// orchestrator connect), so that the orchestrator can die alone.
+fn standalone_stack(port: u16, logs: &Path) -> Vec<Guard> {
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let sim = ["--rig", "default", "--listen", &hub, "--seed", "1", "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0"];
+    let mut nodes = vec![spawn_logged("sim-world", &sim, &logs.join("sim-world.log"))];
+    std::thread::sleep(Duration::from_millis(500));
+    for node in ["vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
+        nodes.push(spawn_logged(node, &["--rig", "default", "--connect", &hub], &logs.join(format!("{node}.log"))));
+    }
+    nodes
+}
+
+#[test]
+fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let (port, out) = (free_port(), tempdir("kill-orchestrator"));
+    let _nodes = standalone_stack(port, &out);
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let observer = Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], listen: vec![], config: None }).unwrap();
+    let events = observer.subscribe::<ArmEvent>(&observer.keys().arm_event_all()).unwrap();
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    let run = out.join("run");
+    let guqin = spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", &hub, "--out", run.to_str().unwrap()], &[]);
+    // The left arm's first phase is the sign that the phrase is under way.
+    let started = std::iter::from_fn(|| events.recv_timeout(Duration::from_secs(90)))
+        .find(|e| e.side == Side::Left && matches!(e.kind, ArmEventKind::Phase { .. }));
+    assert!(started.is_some(), "the run never started");
+    std::thread::sleep(INTO_PHRASE);
+    let killed = kill(guqin.0.id() as i32);
+    let mut stops = Vec::new();
+    let mut retracted = Vec::new();
+    while let Some(e) = events.recv_timeout(Duration::from_secs(10)) {
+        match e.kind {
+            ArmEventKind::SafetyStop { ref reason } => {
+                eprintln!("{} arm: safety stop {:.1} ms after the kill ({reason})", e.side, (e.t_ns - killed) as f64 / 1e6);
+                stops.push((e.side, e.t_ns));
+            }
+            ArmEventKind::Retracted { after_ms } => {
+                eprintln!("{} arm: retracted {after_ms:.0} ms after its stop", e.side);
+                retracted.push(e.side);
+            }
+            _ => {}
+        }
+        if retracted.len() == 2 {
+            break;
+        }
+    }
+    for side in [Side::Left, Side::Right] {
+        let (_, t) = stops.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never stopped"));
+        assert!(t - killed < REACTION_NS, "{side} arm stopped {} ms after the orchestrator vanished", (t - killed) / 1_000_000);
+        assert!(retracted.contains(&side), "{side} arm retracted");
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
