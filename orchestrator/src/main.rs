@@ -196,7 +196,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Ok(results) => {
                     report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &results)?;
                     print!("{}", report::table(&results));
-                    println!("report: {}", out.join("metrics.json").display());
+                    let html = report::write_html(&out, &opts.rig, &results)?;
+                    println!("report: {} and {}", out.join("metrics.json").display(), html.display());
                     Ok(ExitCode::SUCCESS)
                 }
                 Err(e) if e.downcast_ref::<PlanRefused>().is_some() => {

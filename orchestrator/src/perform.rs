@@ -96,6 +96,7 @@ struct Listeners {
     truth: transport::Inbox<TruthExcitation>,
     pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>>,
     right: Arc<Mutex<Option<ArmState>>>,
+    tactile: transport::Inbox<TactileSample>,
     _subs: Vec<transport::Subscription>,
 }
 
@@ -119,16 +120,18 @@ impl Listeners {
             audio,
             arm_events: bus.subscribe(&k.arm_event_all())?,
             truth: bus.subscribe(&k.sim_truth(TruthTopic::Excitation))?,
+            tactile: bus.subscribe(&k.tactile())?,
             pcm,
             right,
             _subs: subs,
         })
     }
 
-    /// Audio between two performance times, as one buffer.
-    fn recording(&self, from_ns: i64, to_ns: i64) -> Vec<i16> {
+    /// Audio between two performance times, as one buffer, with the time of its first sample.
+    fn recording(&self, from_ns: i64, to_ns: i64) -> (i64, Vec<i16>) {
         let pcm = self.pcm.lock().expect("pcm");
-        pcm.range(from_ns..to_ns).flat_map(|(_, s)| s.iter().copied()).collect()
+        let start = pcm.range(from_ns..to_ns).next().map_or(from_ns, |(t, _)| *t);
+        (start, pcm.range(from_ns..to_ns).flat_map(|(_, s)| s.iter().copied()).collect())
     }
 }
 
@@ -264,11 +267,13 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         listeners.audio.lock().expect("audio").clear();
         listeners.arm_events.drain();
         listeners.truth.drain();
+        listeners.tactile.drain();
         bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
         recorder.log(Level::Info, format!("trial {trial} of {}: run {run_id}", opts.trials));
         let end = epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64;
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
+        let mut tactile: Vec<TactileSample> = Vec::new();
         let mut last_event = 0;
         while MonotonicClock.now_ns() < end {
             let gone = watch.recv_timeout(Duration::from_millis(1)).and_then(|e| match e {
@@ -282,8 +287,10 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
                 eprintln!();
                 arm_events.extend(settle(&listeners, gone));
                 truth.extend(listeners.truth.drain());
+                tactile.extend(listeners.tactile.drain());
                 let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
-                write_events(&opts.out.join(format!("trial-{trial}-events.json")), epoch, &heard, &arm_events, &truth)?;
+                let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: None };
+                record.write(&opts.out.join(format!("trial-{trial}-events.json")))?;
                 let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
                 let doc = serde_json::json!({"trial": trial, "reason": reason, "node": gone, "t": t});
                 std::fs::write(opts.out.join("abort.json"), serde_json::to_vec_pretty(&doc)?)?;
@@ -291,6 +298,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             }
             arm_events.extend(listeners.arm_events.drain());
             truth.extend(listeners.truth.drain());
+            tactile.extend(listeners.tactile.drain());
             let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
             progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), t, &mut last_event);
             std::thread::sleep(Duration::from_millis(100));
@@ -299,8 +307,11 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         let heard: Vec<(AcousticEvent, i64)> = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
         arm_events.extend(listeners.arm_events.drain());
         truth.extend(listeners.truth.drain());
-        write_events(&opts.out.join(format!("trial-{trial}-events.json")), epoch, &heard, &arm_events, &truth)?;
+        tactile.extend(listeners.tactile.drain());
         let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
+        let (wav_start, audio) = listeners.recording(from, end);
+        let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: Some(wav_start) };
+        record.write(&opts.out.join(format!("trial-{trial}-events.json")))?;
         let in_run: Vec<&(AcousticEvent, i64)> = heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
         let heard_in_run: Vec<Heard> = in_run.iter().map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz }).collect();
         let mut m = evaluate(trial, &refs, &heard_in_run);
@@ -308,7 +319,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
         m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
         let wav = opts.out.join(format!("trial-{trial}.wav"));
-        guqin_core::wav::write_mono_i16(&wav, &listeners.recording(from, end))?;
+        guqin_core::wav::write_mono_i16(&wav, &audio)?;
         results.push(m);
     }
     if let Some(s) = stack.take() {
@@ -339,17 +350,32 @@ fn settle(listeners: &Listeners, gone: Option<Node>) -> Vec<ArmEvent> {
 const SETTLE: Duration = Duration::from_secs(5);
 
 /// Everything that happened in a trial, times in seconds after T0: what the audio node heard,
-/// what the arms did, and (on the twin) what the strings really did.
-fn write_events(path: &Path, epoch: i64, heard: &[(AcousticEvent, i64)], arms: &[ArmEvent], truth: &[TruthExcitation]) -> anyhow::Result<()> {
-    let s = |ns: i64| (ns - epoch) as f64 / 1e9;
-    let doc = serde_json::json!({
-        "heard": heard.iter().map(|(a, at)| serde_json::json!({"t": s(a.t_on_ns), "string": a.string, "f0_hz": a.f0_hz,
-            "confidence": a.confidence, "loudness_dbfs": a.loudness_dbfs, "snr_db": a.snr_db, "received": s(*at)})).collect::<Vec<_>>(),
-        "arms": arms.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "side": e.side, "event": e.event, "kind": e.kind})).collect::<Vec<_>>(),
-        "truth": truth.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "string": e.string, "kind": e.kind, "f0_hz": e.f0_hz, "depth_m": e.depth_m})).collect::<Vec<_>>(),
-    });
-    std::fs::write(path, serde_json::to_vec_pretty(&doc)?)?;
-    Ok(())
+/// what the arms did, the left hand's tactile stream, and (on the twin) what the strings really
+/// did; `trial-N-events.json`, which the report reads.
+struct TrialRecord<'a> {
+    epoch: i64,
+    heard: &'a [(AcousticEvent, i64)],
+    arms: &'a [ArmEvent],
+    truth: &'a [TruthExcitation],
+    tactile: &'a [TactileSample],
+    /// Performance time of the first sample of `trial-N.wav`.
+    wav_start_ns: Option<i64>,
+}
+
+impl TrialRecord<'_> {
+    fn write(&self, path: &Path) -> anyhow::Result<()> {
+        let s = |ns: i64| (ns - self.epoch) as f64 / 1e9;
+        let doc = serde_json::json!({
+            "heard": self.heard.iter().map(|(a, at)| serde_json::json!({"t": s(a.t_on_ns), "string": a.string, "f0_hz": a.f0_hz,
+                "confidence": a.confidence, "loudness_dbfs": a.loudness_dbfs, "snr_db": a.snr_db, "received": s(*at)})).collect::<Vec<_>>(),
+            "arms": self.arms.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "side": e.side, "event": e.event, "kind": e.kind})).collect::<Vec<_>>(),
+            "truth": self.truth.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "string": e.string, "kind": e.kind, "f0_hz": e.f0_hz, "depth_m": e.depth_m})).collect::<Vec<_>>(),
+            "tactile": self.tactile.iter().map(|x| [s(x.t_ns), x.raw]).collect::<Vec<_>>(),
+            "wav_start_s": self.wav_start_ns.map(s),
+        });
+        std::fs::write(path, serde_json::to_vec_pretty(&doc)?)?;
+        Ok(())
+    }
 }
 
 /// Default run folder: runs/<score stem>-<unix seconds>.

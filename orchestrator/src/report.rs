@@ -1,5 +1,5 @@
-//! What a run leaves behind: `metrics.json` (DESIGN.md section 9) and the Table-I rows printed
-//! for the operator.
+//! What a run leaves behind: `metrics.json` (DESIGN.md section 9), the Table-I rows printed for
+//! the operator, and `report.html` with the figures of every trial.
 
 use std::path::Path;
 
@@ -66,6 +66,70 @@ pub fn table(trials: &[TrialMetrics]) -> String {
         }
     }
     out
+}
+
+/// `report.html` in the run folder: Table I (one row per trial) and, per trial, the sound, the
+/// per-event outcome and the tactile trace, after the schedule's timeline; read from the
+/// folder's `schedule.json`, `trial-N.wav` and `trial-N-events.json`.
+pub fn write_html(dir: &Path, rig: &guqin_core::rig::Rig, trials: &[TrialMetrics]) -> anyhow::Result<std::path::PathBuf> {
+    use anyhow::Context;
+    let read = |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
+    let schedule: guqin_core::protocol::Schedule = guqin_core::protocol::decode(&read("schedule.json")?)?;
+    let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;");
+    let mut figures = vec![("timeline".to_owned(), "Schedule timeline".to_owned(), timeline_svg(&schedule).replacen("<svg ", "<svg id=\"timeline\" ", 1))];
+    let commanded: Vec<f64> = schedule.events.iter().map(|e| e.t_k).collect();
+    let windows: Vec<(f64, f64)> = schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
+    for t in trials {
+        let events: serde_json::Value = serde_json::from_slice(&read(&format!("trial-{}-events.json", t.trial))?)?;
+        let heard: Vec<f64> = events["heard"].as_array().into_iter().flatten().filter_map(|h| h["t"].as_f64()).collect();
+        let wav = guqin_core::wav::read_mono(&dir.join(format!("trial-{}.wav", t.trial)))?;
+        let start = events["wav_start_s"].as_f64().unwrap_or(0.0);
+        let id = |kind: &str| format!("{kind}-{}", t.trial);
+        figures.push((id("sound"), format!("Trial {}: sound", t.trial), crate::figures::sound(&id("sound"), &wav.samples, wav.rate, start, &commanded, &heard)));
+        figures.push((id("outcome"), format!("Trial {}: events", t.trial), crate::figures::outcomes(&id("outcome"), &t.per_event)));
+        let trace: Vec<(f64, f64)> = events["tactile"].as_array().into_iter().flatten().filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?))).collect();
+        let g = &rig.gating;
+        figures.push((id("tactile"), format!("Trial {}: tactile", t.trial), crate::figures::tactile(&id("tactile"), &trace, (g.force_min, g.force_max), g.contact_threshold, &windows, &heard)));
+    }
+    let head = ["trial", "C", "M", "W", "E", "RMSE_t ms", "MAE_IOI ms", "pitch MAE cents", "S_evt", "full phrase", "gated out", "safety"];
+    let mut rows = format!("<tr>{}</tr>\n", head.iter().map(|h| format!("<th>{h}</th>")).collect::<String>());
+    for t in trials {
+        let cells = [
+            t.trial.to_string(),
+            t.correct.to_string(),
+            t.unmatched.to_string(),
+            t.wrong.to_string(),
+            t.extra.to_string(),
+            opt(t.rmse_t_ms, 1),
+            opt(t.mae_ioi_ms, 1),
+            opt(t.pitch_mae_cents, 1),
+            format!("{:.3}", t.s_evt),
+            (if t.full_phrase_success { "yes" } else { "no" }).to_owned(),
+            t.gated_out.to_string(),
+            t.safety_violations.to_string(),
+        ];
+        rows += &format!("<tr>{}</tr>\n", cells.iter().map(|c| format!("<td>{c}</td>")).collect::<String>());
+    }
+    let body: String = figures
+        .iter()
+        .map(|(id, caption, svg)| format!("<figure data-figure=\"{id}\">\n{svg}<figcaption>{}</figcaption>\n</figure>\n", esc(caption)))
+        .collect();
+    let html = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}</title>\n\
+         <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}figure{{margin:2em 0}}</style>\n\
+         </head><body data-figures=\"{n}\">\n<h1>{title}</h1>\n<p>{mode}, kappa {kappa:.3}, schedule {id}</p>\n<h2>Table I</h2>\n<table>\n{rows}</table>\n{body}\n\
+         <script>\n// Marks the page with the figures that laid out with a size (checked by the tests).\n\
+         const drawn = [...document.querySelectorAll('figure svg')].filter(s => s.getBoundingClientRect().width > 0);\n\
+         document.body.dataset.rendered = drawn.map(s => s.id).join(' ');\n</script>\n</body></html>\n",
+        title = esc(&schedule.title),
+        n = figures.len(),
+        mode = esc(&schedule.rig),
+        kappa = schedule.kappa,
+        id = schedule.id,
+    );
+    let path = dir.join("report.html");
+    std::fs::write(&path, html)?;
+    Ok(path)
 }
 
 /// A timeline of the schedule in the spirit of the paper's Fig. 3: the right hand's phases,

@@ -137,3 +137,18 @@ pub fn wait_for_text(path: &Path, text: &str, limit: Duration) -> bool {
     }
     false
 }
+
+/// The DOM of a page after headless Chromium has loaded it and run its scripts.
+pub fn render_headless(page: &Path) -> String {
+    let url = format!("file://{}", page.canonicalize().unwrap().display());
+    // The DOM is larger than a pipe holds: it goes to a file, read once chromium is done.
+    let dom = page.with_extension("dom.html");
+    let mut c = Command::new("chromium");
+    c.args(["--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", &url])
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&dom).unwrap())
+        .stderr(Stdio::null());
+    let status = Guard(c.spawn().expect("chromium (scripts/install-deps.sh installs it)")).output(Duration::from_secs(60)).status;
+    assert!(status.success(), "chromium exited with {status}");
+    std::fs::read_to_string(&dom).unwrap()
+}

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use system_tests::{bin_dir, run, scores, tempdir};
+use system_tests::{bin_dir, render_headless, run, scores, tempdir};
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
 static STACK: Mutex<()> = Mutex::new(());
@@ -37,6 +37,10 @@ fn perform_benchmark(file: &str) {
         assert_eq!(e["outcome"], "correct", "event {}", i + 1);
     }
     assert!(out.join("trial-1.wav").exists());
+    // The report opens in a browser with every figure laid out.
+    let dom = render_headless(&out.join("report.html"));
+    let rendered = dom.split("data-rendered=\"").nth(1).and_then(|r| r.split('"').next()).unwrap_or("");
+    assert_eq!(rendered, "timeline sound-1 outcome-1 tactile-1", "figures drawn by the browser");
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -1,0 +1,287 @@
+//! SVG figures of a trial in the spirit of the paper's: the sound (spectrogram and short-time RMS
+//! with the commanded onsets dashed), each event's outcome with its onset and pitch errors, and
+//! the left hand's tactile trace with the acoustic onsets. Each is a standalone `<svg>`.
+
+use audio::eval::{EventOutcome, Outcome};
+use audio::spectrum::Spectrum;
+use base64::Engine;
+
+/// Spectrogram frame, hop and the highest frequency shown.
+const FRAME: usize = 4096;
+const HOP_S: f64 = 0.01;
+const MAX_HZ: f64 = 1200.0;
+/// Dynamic range of the spectrogram and the RMS plot, dB.
+const RANGE_DB: f32 = 70.0;
+
+/// A plotting area: data ranges mapped onto a pixel box, with its frame and tick labels.
+struct Axes {
+    x: (f64, f64),
+    y: (f64, f64),
+    left: f64,
+    top: f64,
+    width: f64,
+    height: f64,
+}
+
+impl Axes {
+    fn px(&self, x: f64) -> f64 {
+        self.left + (x - self.x.0) / (self.x.1 - self.x.0).max(1e-12) * self.width
+    }
+    fn py(&self, y: f64) -> f64 {
+        self.top + self.height - (y - self.y.0) / (self.y.1 - self.y.0).max(1e-12) * self.height
+    }
+
+    /// The box, ticks on both axes and their labels.
+    fn frame(&self, out: &mut String, x_label: &str, y_label: &str) {
+        *out += &format!(
+            "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#333\"/>\n",
+            self.left, self.top, self.width, self.height
+        );
+        for v in ticks(self.x) {
+            let x = self.px(v);
+            *out += &format!(
+                "<line x1=\"{x:.1}\" x2=\"{x:.1}\" y1=\"{0}\" y2=\"{1}\" stroke=\"#333\"/><text x=\"{x:.1}\" y=\"{2}\" text-anchor=\"middle\">{v}</text>\n",
+                self.top + self.height,
+                self.top + self.height + 4.0,
+                self.top + self.height + 16.0
+            );
+        }
+        for v in ticks(self.y) {
+            let y = self.py(v);
+            *out += &format!(
+                "<line x1=\"{0}\" x2=\"{1}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#333\"/><text x=\"{2}\" y=\"{3:.1}\" text-anchor=\"end\">{v}</text>\n",
+                self.left - 4.0,
+                self.left,
+                self.left - 6.0,
+                y + 4.0
+            );
+        }
+        *out += &format!(
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{x_label}</text><text x=\"12\" y=\"{}\" transform=\"rotate(-90 12 {})\" text-anchor=\"middle\">{y_label}</text>\n",
+            self.left + self.width / 2.0,
+            self.top + self.height + 32.0,
+            self.top + self.height / 2.0,
+            self.top + self.height / 2.0
+        );
+    }
+
+    /// Vertical lines across the area at `xs` (dashed, or solid).
+    fn marks(&self, out: &mut String, xs: &[f64], color: &str, dashed: bool, label: &str) {
+        let dash = if dashed { " stroke-dasharray=\"4 3\"" } else { "" };
+        for &x in xs.iter().filter(|x| **x >= self.x.0 && **x <= self.x.1) {
+            *out += &format!(
+                "<line class=\"{label}\" x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{1}\" y2=\"{2}\" stroke=\"{color}\"{dash}/>\n",
+                self.px(x),
+                self.top,
+                self.top + self.height
+            );
+        }
+    }
+
+    fn polyline(&self, out: &mut String, points: impl Iterator<Item = (f64, f64)>, color: &str) {
+        let pts: Vec<String> = points.map(|(x, y)| format!("{:.1},{:.1}", self.px(x), self.py(y.clamp(self.y.0, self.y.1)))).collect();
+        *out += &format!("<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1\" points=\"{}\"/>\n", pts.join(" "));
+    }
+}
+
+/// Round tick values over a range, about six of them.
+fn ticks((a, b): (f64, f64)) -> Vec<f64> {
+    let raw = (b - a).abs() / 6.0;
+    if !(raw.is_finite() && raw > 0.0) {
+        return Vec::new();
+    }
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let mut v = (a / step).ceil() * step;
+    let mut out = Vec::new();
+    while v <= b + 1e-9 {
+        // Rounded onto the step (and never -0).
+        out.push((v / step).round() * step + 0.0);
+        v += step;
+    }
+    out
+}
+
+fn svg(id: &str, width: f64, height: f64, title: &str, body: &str) -> String {
+    format!(
+        "<svg id=\"{id}\" xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"11\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/><text x=\"10\" y=\"16\" font-size=\"13\">{title}</text>\n{body}</svg>\n"
+    )
+}
+
+/// Spectrogram (0 to 1.2 kHz) over short-time RMS, both on the trial's time axis (s after T0,
+/// the recording starting at `start_s`), the commanded onsets dashed red, the heard ones green.
+pub fn sound(id: &str, samples: &[f32], rate: u32, start_s: f64, commanded: &[f64], heard: &[f64]) -> String {
+    let hop = ((HOP_S * f64::from(rate)) as usize).max(1);
+    let frames = samples.len().saturating_sub(FRAME) / hop + 1;
+    let bins = ((MAX_HZ / f64::from(rate) * FRAME as f64) as usize).max(2);
+    let mut spectrum = Spectrum::new(FRAME, FRAME);
+    let mut mags = Vec::new();
+    let mut db = vec![0f32; frames * bins];
+    for f in 0..frames {
+        let at = f * hop;
+        spectrum.magnitudes(&samples[at..(at + FRAME).min(samples.len())], bins, &mut mags);
+        for (b, m) in mags.iter().enumerate() {
+            db[f * bins + b] = 20.0 * (m + 1e-9).log10();
+        }
+    }
+    let top = db.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let (end_s, width) = (start_s + samples.len() as f64 / f64::from(rate), 1200.0);
+    let spec = Axes { x: (start_s, end_s), y: (0.0, MAX_HZ), left: 60.0, top: 30.0, width, height: 220.0 };
+    let mut body = String::new();
+    // The spectrogram as an image: one column per frame, one row per bin, highest at the top.
+    let image = png_gray(frames, bins, |x, y| {
+        let v = db[x * bins + (bins - 1 - y)];
+        (((v - (top - RANGE_DB)) / RANGE_DB).clamp(0.0, 1.0) * 255.0) as u8
+    });
+    // Frames are centred FRAME/2 samples after their start.
+    let centre = FRAME as f64 / 2.0 / f64::from(rate);
+    body += &format!(
+        "<image x=\"{:.1}\" y=\"{}\" width=\"{:.1}\" height=\"{}\" preserveAspectRatio=\"none\" href=\"data:image/png;base64,{image}\"/>\n",
+        spec.px(start_s + centre),
+        spec.top,
+        spec.px(start_s + centre + frames as f64 * HOP_S) - spec.px(start_s + centre),
+        spec.height
+    );
+    spec.marks(&mut body, commanded, "#e74c3c", true, "commanded");
+    spec.frame(&mut body, "", "Hz");
+    let rms_axes = Axes { x: spec.x, y: (-f64::from(RANGE_DB), 0.0), left: 60.0, top: 290.0, width, height: 120.0 };
+    let window = hop.max(1);
+    let rms = samples.chunks(window).enumerate().map(|(i, c)| {
+        let r = (c.iter().map(|x| x * x).sum::<f32>() / c.len() as f32).sqrt();
+        (start_s + (i as f64 + 0.5) * window as f64 / f64::from(rate), f64::from(20.0 * (r + 1e-9).log10()))
+    });
+    rms_axes.polyline(&mut body, rms, "#2c3e50");
+    rms_axes.marks(&mut body, commanded, "#e74c3c", true, "commanded");
+    rms_axes.marks(&mut body, heard, "#27ae60", false, "heard");
+    rms_axes.frame(&mut body, "s after T0", "RMS dBFS");
+    svg(id, width + 80.0, 450.0, "Spectrogram and short-time RMS; commanded onsets dashed red, heard onsets green", &body)
+}
+
+/// Each event's outcome (colour) with its onset error (ms) and pitch error (cents).
+pub fn outcomes(id: &str, per_event: &[EventOutcome]) -> String {
+    let n = per_event.len().max(1) as f64;
+    let limit = |f: fn(&EventOutcome) -> Option<f64>, floor: f64| per_event.iter().filter_map(f).map(f64::abs).fold(floor, f64::max) * 1.1;
+    let onset_max = limit(|e| e.onset_error_ms, 5.0);
+    let pitch_max = limit(|e| e.pitch_error_cents, 10.0);
+    let width = 1000.0;
+    let onset = Axes { x: (0.5, n + 0.5), y: (-onset_max, onset_max), left: 70.0, top: 50.0, width, height: 150.0 };
+    let pitch = Axes { x: (0.5, n + 0.5), y: (-pitch_max, pitch_max), left: 70.0, top: 250.0, width, height: 150.0 };
+    let mut body = String::from("<text x=\"70\" y=\"36\">");
+    for (name, color) in [("correct", "#27ae60"), ("wrong string", "#e67e22"), ("unmatched", "#c0392b")] {
+        body += &format!("<tspan fill=\"{color}\">&#9632; {name} </tspan>");
+    }
+    body += "</text>\n";
+    let bar_w = width / n * 0.6;
+    for e in per_event {
+        let color = match e.outcome {
+            Outcome::Correct => "#27ae60",
+            Outcome::Wrong => "#e67e22",
+            Outcome::Unmatched => "#c0392b",
+        };
+        let x = e.index as f64;
+        for (axes, value) in [(&onset, e.onset_error_ms), (&pitch, e.pitch_error_cents)] {
+            match value {
+                Some(v) => {
+                    let (y0, y1) = (axes.py(0.0), axes.py(v));
+                    body += &format!(
+                        "<rect class=\"event\" x=\"{:.1}\" y=\"{:.1}\" width=\"{bar_w:.1}\" height=\"{:.1}\" fill=\"{color}\"><title>event {} ({}): {v:.2}</title></rect>\n",
+                        axes.px(x) - bar_w / 2.0,
+                        y0.min(y1),
+                        (y1 - y0).abs().max(1.0),
+                        e.index,
+                        e.string
+                    );
+                }
+                None => {
+                    body += &format!(
+                        "<text class=\"event\" x=\"{:.1}\" y=\"{:.1}\" fill=\"{color}\" text-anchor=\"middle\">&#215;</text>\n",
+                        axes.px(x),
+                        axes.py(0.0) + 4.0
+                    );
+                }
+            }
+        }
+    }
+    onset.frame(&mut body, "", "onset error ms");
+    pitch.frame(&mut body, "event", "pitch error cents");
+    svg(id, width + 100.0, 440.0, "Per-event outcome, onset error and pitch error", &body)
+}
+
+/// The tactile trace (raw units) with the validation band [F_min, F_max], the contact
+/// threshold, the commanded contact windows shaded and the acoustic onsets.
+pub fn tactile(id: &str, trace: &[(f64, f64)], band: (f64, f64), threshold: f64, windows: &[(f64, f64)], heard: &[f64]) -> String {
+    let (t0, t1) = trace.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (t, _)| (a.min(*t), b.max(*t)));
+    let (t0, t1) = if t0.is_finite() { (t0, t1) } else { (0.0, 1.0) };
+    let top = trace.iter().map(|(_, v)| *v).fold(band.1, f64::max) * 1.15;
+    let width = 1200.0;
+    let axes = Axes { x: (t0, t1), y: (0.0, top), left: 60.0, top: 30.0, width, height: 200.0 };
+    let mut body = String::new();
+    for &(on, off) in windows {
+        body += &format!(
+            "<rect x=\"{:.1}\" y=\"{}\" width=\"{:.1}\" height=\"{}\" fill=\"#fdebd0\"/>\n",
+            axes.px(on),
+            axes.top,
+            (axes.px(off) - axes.px(on)).max(0.5),
+            axes.height
+        );
+    }
+    body += &format!(
+        "<rect x=\"{}\" y=\"{:.1}\" width=\"{}\" height=\"{:.1}\" fill=\"#d5f5e3\" opacity=\"0.6\"/>\n",
+        axes.left,
+        axes.py(band.1),
+        axes.width,
+        axes.py(band.0) - axes.py(band.1)
+    );
+    let y = axes.py(threshold);
+    body += &format!("<line x1=\"{}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#7f8c8d\" stroke-dasharray=\"2 2\"/>\n", axes.left, axes.left + width);
+    axes.polyline(&mut body, trace.iter().copied(), "#8e44ad");
+    axes.marks(&mut body, heard, "#27ae60", false, "heard");
+    axes.frame(&mut body, "s after T0", "tactile raw");
+    svg(id, width + 80.0, 270.0, "Left-hand tactile trace: contact windows shaded, validation band green, acoustic onsets", &body)
+}
+
+/// A grayscale PNG, base64, from a pixel function (x, y) -> 0..255.
+fn png_gray(width: usize, height: usize, pixel: impl Fn(usize, usize) -> u8) -> String {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, width.max(1) as u32, height.max(1) as u32);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut data = vec![0u8; width.max(1) * height.max(1)];
+        for y in 0..height {
+            for x in 0..width {
+                data[y * width + x] = 255 - pixel(x, y);
+            }
+        }
+        let mut w = enc.write_header().expect("PNG header into memory");
+        w.write_image_data(&data).expect("PNG data into memory");
+    }
+    base64::engine::general_purpose::STANDARD.encode(bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sound_figure_marks_every_commanded_and_heard_onset() {
+        let rate = 48_000;
+        // Two decaying 110 Hz plucks at 0.5 s and 1.5 s.
+        let samples: Vec<f32> = (0..rate * 2)
+            .map(|i| {
+                let t = i as f32 / rate as f32;
+                [0.5f32, 1.5].iter().filter(|t0| t >= **t0).map(|t0| (-(t - t0) * 3.0).exp() * (2.0 * std::f32::consts::PI * 110.0 * t).sin()).sum()
+            })
+            .collect();
+        let s = sound("s", &samples, rate as u32, -0.2, &[0.3, 1.3], &[0.31, 1.31]);
+        assert!(s.starts_with("<svg id=\"s\"") && s.contains("data:image/png;base64,"));
+        assert_eq!(s.matches("class=\"commanded\"").count(), 4, "each commanded onset on both panels");
+        assert_eq!(s.matches("class=\"heard\"").count(), 2);
+    }
+
+    #[test]
+    fn ticks_are_round() {
+        assert_eq!(ticks((-1.5, 21.0)), vec![0.0, 5.0, 10.0, 15.0, 20.0]);
+    }
+}
