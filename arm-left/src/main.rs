@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use executor::{Executor, Role, SimBackend};
+use executor::{Executor, Proprioception, Role, SimBackend};
 use guqin_core::clock::{Clock, PerformanceClock};
 use guqin_core::protocol::*;
 use guqin_core::rig::GatingConfig;
@@ -72,7 +72,7 @@ fn answer(q: Incoming, tactile: Arc<Mutex<Tactile>>, gating: GatingConfig, clock
     };
     loop {
         if let Some((contact_ns, force)) = tactile.lock().expect("tactile").validated(req.t_k_ns, &gating) {
-            let _ = q.reply(&GateReply { event: req.event, contact_ns, force });
+            let _ = q.reply(&GateReply { event: req.event, contact_ns, force, decided_ns: clock.now_ns() });
             return;
         }
         if clock.now_ns() >= req.t_k_ns {
@@ -83,12 +83,39 @@ fn answer(q: Incoming, tactile: Arc<Mutex<Tactile>>, gating: GatingConfig, clock
     }
 }
 
-struct Toucher;
+/// The left hand's role: it goes down to the string only from a settled approach pose; an
+/// unsettled arm holds the approach pose through the event (no contact, so no open gate).
+struct Toucher {
+    bus: Arc<transport::Bus>,
+    clock: PerformanceClock,
+    settled: Proprioception,
+    /// Events whose contact is skipped.
+    skipped: Vec<usize>,
+}
 
 impl Role for Toucher {
-    fn start(&mut self, _: &Schedule, _: i64) {}
-    fn command(&mut self, _: f64, planned: JointVector, _: &ArmTrajectory) -> JointVector {
-        planned
+    fn start(&mut self, _: &Schedule, _: i64) {
+        self.settled.clear();
+        self.skipped.clear();
+    }
+
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<JointVector>) -> JointVector {
+        let arm_t = t + traj.latency_s;
+        let Some(span) = traj.phase_at(arm_t) else { return planned };
+        if span.phase == Phase::Approach
+            && !self.settled.decided(span.event)
+            && let Err(deviation) = self.settled.verdict(span.event, traj, t, measured)
+        {
+            self.skipped.push(span.event);
+            let kind = ArmEventKind::Unsettled { deviation_rad: deviation };
+            let _ = self.bus.put(&self.bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns: self.clock.now_ns(), event: Some(span.event), kind });
+        }
+        if !self.skipped.contains(&span.event) {
+            return planned;
+        }
+        // The approach pose is where the event's Release ends too: holding it is continuous.
+        let approach = traj.phases.iter().find(|p| p.event == span.event && p.phase == Phase::Approach);
+        approach.and_then(|p| traj.command_for(p.start_s)).unwrap_or(planned)
     }
 }
 
@@ -129,6 +156,8 @@ fn main() -> anyhow::Result<()> {
         })
     };
 
+    // The yardstick of the gate: a query answered at once, between the same two processes.
+    let _ping = bus.answer::<Ping, Ping, _>(&bus.keys().gate_ping(), |p| p)?;
     let mut exec = Executor {
         side: Side::Left,
         bus: bus.clone(),
@@ -137,6 +166,7 @@ fn main() -> anyhow::Result<()> {
         backend: &mut backend,
         stop,
     };
-    exec.run(&mut Toucher)?;
+    let mut role = Toucher { bus: bus.clone(), clock: sync.clock(), settled: Proprioception::new(gating.eps_arm), skipped: Vec::new() };
+    exec.run(&mut role)?;
     gate.join().map_err(|_| anyhow::anyhow!("gate thread panicked"))?
 }

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use executor::{Executor, Role, SimBackend};
+use executor::{Executor, Proprioception, Role, SimBackend};
 use guqin_core::clock::Clock;
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::*;
@@ -37,6 +37,7 @@ struct Plucker {
     /// Stroke start and t_K of every harmonic event, by index.
     harmonics: Vec<(usize, f64, f64)>,
     gates: Arc<Mutex<HashMap<usize, Gate>>>,
+    settled: Proprioception,
 }
 
 impl Plucker {
@@ -53,19 +54,34 @@ impl Plucker {
             let state = if result.is_ok() { Gate::Open } else { Gate::Closed };
             gates.lock().expect("gates").insert(event, state);
             let kind = match result {
-                Ok(r) => ArmEventKind::GateOpen { waited_ns: clock.now_ns() - r.contact_ns },
+                Ok(r) => ArmEventKind::GateOpen { latency_ns: clock.now_ns() - r.decided_ns },
                 Err(e) => ArmEventKind::GatedOut { reason: e.to_string() },
             };
-            let msg = ArmEvent { side: Side::Right, t_ns: clock.now_ns(), event: Some(event), kind };
-            let _ = bus.put(&bus.keys().arm_event(Side::Right), &msg);
+            let report = |kind| {
+                let msg = ArmEvent { side: Side::Right, t_ns: clock.now_ns(), event: Some(event), kind };
+                let _ = bus.put(&bus.keys().arm_event(Side::Right), &msg);
+            };
+            report(kind);
+            // The raw round trip to the same process, right after, under the same load.
+            if let Some(rtt_ns) = ping(&bus, &clock, event as u64) {
+                report(ArmEventKind::QueryRtt { rtt_ns });
+            }
         });
     }
+}
+
+/// One raw query round trip to the left arm, ns.
+fn ping(bus: &Bus, clock: &guqin_core::clock::PerformanceClock, seq: u64) -> Option<i64> {
+    let sent = clock.now_ns();
+    bus.query::<_, Ping>(&bus.keys().gate_ping(), &Ping { seq }, Duration::from_millis(500)).ok()?;
+    Some(clock.now_ns() - sent)
 }
 
 impl Role for Plucker {
     fn start(&mut self, schedule: &Schedule, epoch_ns: i64) {
         self.epoch_ns = epoch_ns;
         self.gates.lock().expect("gates").clear();
+        self.settled.clear();
         let stroke = |i: usize| {
             schedule.right.phases.iter().find(|p| p.event == i && p.phase == Phase::Pluck).map(|p| p.start_s)
         };
@@ -77,9 +93,21 @@ impl Role for Plucker {
             .collect();
     }
 
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory) -> JointVector {
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<JointVector>) -> JointVector {
         // `t` is command time; the arm is where these commands put it `latency_s` later.
         let arm_t = t + traj.latency_s;
+        // The stroke starts only from a settled pre-pluck pose; otherwise it is skipped.
+        if let Some(span) = traj.phase_at(arm_t).filter(|s| s.phase == Phase::Pluck)
+            && !self.settled.decided(span.event)
+            && let Err(deviation) = self.settled.verdict(span.event, traj, t, measured)
+        {
+            self.gates.lock().expect("gates").insert(span.event, Gate::Closed);
+            let reason = format!("arm not settled: {deviation:.3} rad from its command");
+            for kind in [ArmEventKind::Unsettled { deviation_rad: deviation }, ArmEventKind::GatedOut { reason }] {
+                let msg = ArmEvent { side: Side::Right, t_ns: self.clock.now_ns(), event: Some(span.event), kind };
+                let _ = self.bus.put(&self.bus.keys().arm_event(Side::Right), &msg);
+            }
+        }
         for &(event, stroke_start, t_k) in &self.harmonics {
             let asked = self.gates.lock().expect("gates").contains_key(&event);
             if !asked && arm_t >= stroke_start - GATE_LEAD_S && arm_t < stroke_start {
@@ -108,7 +136,8 @@ fn main() -> anyhow::Result<()> {
     let NodeStart { bus, rig, stop } = transport::start(Node::ArmRight, &cli.node)?;
     let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
     let mut backend = SimBackend::new(bus.clone(), Side::Right, |_| {})?;
-    let mut role = Plucker { bus: bus.clone(), clock: sync.clock(), epoch_ns: 0, harmonics: Vec::new(), gates: Arc::default() };
+    let settled = Proprioception::new(rig.gating.eps_arm);
+    let mut role = Plucker { bus: bus.clone(), clock: sync.clock(), epoch_ns: 0, harmonics: Vec::new(), gates: Arc::default(), settled };
     let mut exec = Executor {
         side: Side::Right,
         bus: bus.clone(),

@@ -59,6 +59,12 @@ pub struct TrialMetrics {
     /// How late the audio node's events arrived after their acoustic onset (live runs only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub audio_event_latency_ms: Option<Latency>,
+    /// Tactile gating (live runs with harmonics): from the left arm's decision to the right arm
+    /// holding the open gate, and a raw query round trip between the same two processes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_latency_ms: Option<Latency>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub query_rtt_ms: Option<Latency>,
     pub per_event: Vec<EventOutcome>,
 }
 
@@ -199,6 +205,8 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         gated_out: 0,
         safety_violations: 0,
         audio_event_latency_ms: None,
+        gate_latency_ms: None,
+        query_rtt_ms: None,
         per_event,
     }
 }

@@ -41,6 +41,10 @@ struct Cli {
     /// Stop after this many seconds (default: run until stopped, or to the end of --wav).
     #[arg(long)]
     seconds: Option<f64>,
+    /// Publish what the input hears on audio/pcm, as the rig's microphone stream (with
+    /// --source mic or wav; the twin's own stream is already there).
+    #[arg(long)]
+    publish: bool,
 }
 
 fn main() -> std::process::ExitCode {
@@ -76,6 +80,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     // The analyser's sample count, and the performance time of the newest block's first sample.
     let mut analysed = 0u64;
     let mut heard: Vec<f32> = Vec::new();
+    let mut published = 0u64;
     let end = cli.seconds.map(|s| Instant::now() + Duration::from_secs_f64(s));
     tracing::info!("audio node listening to {}", source.describe());
     while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
@@ -90,6 +95,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         };
         if cli.record.is_some() {
             heard.extend_from_slice(&block.samples);
+        }
+        if cli.publish && cli.source != From::Twin {
+            let header = PcmHeader { sample_rate: SAMPLE_RATE, start_sample: published, t_ns: block.t_ns, count: block.samples.len() };
+            let samples = block.samples.iter().map(|x| guqin_core::wav::to_pcm16(f64::from(*x))).collect();
+            bus.put_binary(&keys.audio_pcm(), &PcmFrame { header, samples })?;
+            published += block.samples.len() as u64;
         }
         let Some(a) = analyzer.as_mut() else { continue };
         let anchor = (analysed, block.t_ns);

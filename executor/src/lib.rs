@@ -27,8 +27,42 @@ pub trait Role {
     /// Called once a performance starts, with its schedule and epoch.
     fn start(&mut self, schedule: &Schedule, epoch_ns: i64);
     /// May replace the trajectory's command at command time `t` (s after T0), e.g. to skip a
-    /// gated pluck.
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory) -> JointVector;
+    /// gated pluck; `measured` is the arm's latest measured joints.
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<JointVector>) -> JointVector;
+}
+
+/// Proprioceptive gating (paper section III-D): an event's active phase starts only while every
+/// joint is within `eps` of where the commands put it (the command sent one actuator latency
+/// earlier). Decided once per event, when the phase is due.
+pub struct Proprioception {
+    eps: f64,
+    verdicts: std::collections::HashMap<usize, Result<(), f64>>,
+}
+
+impl Proprioception {
+    pub fn new(eps: f64) -> Self {
+        Proprioception { eps, verdicts: Default::default() }
+    }
+
+    pub fn clear(&mut self) {
+        self.verdicts.clear();
+    }
+
+    /// The verdict for `event` at command time `t`: `Err(deviation)` (rad) when a joint is
+    /// farther than `eps` from its command, or nothing is measured; the first call decides.
+    pub fn verdict(&mut self, event: usize, traj: &ArmTrajectory, t: f64, measured: Option<JointVector>) -> Result<(), f64> {
+        let eps = self.eps;
+        *self.verdicts.entry(event).or_insert_with(|| {
+            let (Some(q), Some(expected)) = (measured, traj.sample(t - traj.latency_s)) else { return Err(f64::INFINITY) };
+            let deviation = q.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            if deviation <= eps { Ok(()) } else { Err(deviation) }
+        })
+    }
+
+    /// Whether `event` has been decided already.
+    pub fn decided(&self, event: usize) -> bool {
+        self.verdicts.contains_key(&event)
+    }
 }
 
 /// The phase, event and command an executor is at.
@@ -150,7 +184,7 @@ impl Executor<'_> {
             }
             let t = (next - epoch) as f64 / 1e9;
             let planned = traj.sample(t).expect("a trajectory has samples");
-            let q = role.command(t, planned, traj);
+            let q = role.command(t, planned, traj, self.backend.measured());
             let span = traj.phase_at(t + traj.latency_s);
             let now = Progress { phase: span.map_or(Phase::Idle, |s| s.phase), event: span.map(|s| s.event) };
             if now != progress {

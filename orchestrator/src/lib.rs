@@ -5,5 +5,6 @@ pub mod commands;
 pub mod figures;
 pub mod perform;
 pub mod record;
+pub mod replay;
 pub mod report;
 pub mod stack;

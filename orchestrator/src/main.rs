@@ -9,7 +9,8 @@ use std::time::Duration;
 use clap::{Parser, Subcommand};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
-use orchestrator::perform::{PerformOptions, PlanRefused, default_out, perform};
+use orchestrator::perform::{Listen, PerformOptions, PlanRefused, default_out, perform};
+use orchestrator::replay::{ReplayOptions, replay};
 use orchestrator::{commands, report};
 use transport::BusArgs;
 
@@ -69,6 +70,10 @@ enum Command {
         /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
         #[arg(long)]
         auto_kappa: bool,
+        /// How the audio node hears the twin: its audio/pcm stream, or the default audio
+        /// output and input (the twin on the speaker, the audio node on the microphone).
+        #[arg(long, value_enum, default_value = "twin")]
+        listen: Listen,
     },
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval {
@@ -104,8 +109,18 @@ enum Command {
     Calibrate,
     /// The paper's experiments (not yet available).
     Experiment,
-    /// Republish a recorded run (not yet available).
-    Replay { file: PathBuf },
+    /// Republish a recorded run (RUN/session.mcap) on the bus, at its recorded pace.
+    Replay {
+        file: PathBuf,
+        #[command(flatten)]
+        bus: BusArgs,
+        /// Pace against the recording (1 real time, 0 as fast as possible).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Also write each trial's replayed audio here as trial-N.wav, for `guqin eval`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Exit status for a refused input (score, plan).
@@ -171,7 +186,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all, auto_kappa } => {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all, auto_kappa, listen } => {
             let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
@@ -188,6 +203,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 bin_dir,
                 node_timeout: Duration::from_secs(node_timeout),
                 perturb_all,
+                listen,
             };
             let cancel = Arc::new(AtomicBool::new(false));
             let c = cancel.clone();
@@ -235,7 +251,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Calibrate | Command::Experiment | Command::Replay { .. } => {
+        Command::Replay { file, bus, speed, out } => {
+            let opts = ReplayOptions { session: file, rig: bus.rig, connect: bus.connect, listen: bus.listen, speed, out };
+            let done = replay(&opts)?;
+            println!("replayed {} messages from {}", done.messages, opts.session.display());
+            for w in &done.wavs {
+                println!("wrote {}", w.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate | Command::Experiment => {
             eprintln!("not yet: this subcommand is not implemented in this version");
             Ok(ExitCode::from(REFUSED))
         }

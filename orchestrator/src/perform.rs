@@ -33,6 +33,17 @@ pub struct PerformOptions {
     /// Let the twin draw every perturbation, including the instrument pose and string heights,
     /// which the pipeline cannot yet measure (vision reports the nominal pose; no calibration).
     pub perturb_all: bool,
+    pub listen: Listen,
+}
+
+/// How the audio node hears the instrument.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Listen {
+    /// The twin's audio/pcm stream.
+    Twin,
+    /// As on a rig: the twin plays on the default audio output, the audio node listens on the
+    /// default input and publishes what it hears on audio/pcm.
+    Mic,
 }
 
 /// Acknowledgements needed before a start.
@@ -94,7 +105,7 @@ struct Listeners {
     audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>>,
     arm_events: transport::Inbox<ArmEvent>,
     truth: transport::Inbox<TruthExcitation>,
-    pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>>,
+    pcm: PcmBuffer,
     right: Arc<Mutex<Option<ArmState>>>,
     tactile: transport::Inbox<TactileSample>,
     _subs: Vec<transport::Subscription>,
@@ -103,7 +114,7 @@ struct Listeners {
 impl Listeners {
     fn new(bus: &Bus) -> anyhow::Result<Listeners> {
         let k = bus.keys();
-        let pcm: Arc<Mutex<BTreeMap<i64, Vec<i16>>>> = Arc::default();
+        let pcm = PcmBuffer::default();
         let right: Arc<Mutex<Option<ArmState>>> = Arc::default();
         let audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>> = Arc::default();
         let p = pcm.clone();
@@ -111,9 +122,7 @@ impl Listeners {
         let a = audio.clone();
         let subs = vec![
             bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| a.lock().expect("audio").push((e, MonotonicClock.now_ns())))?,
-            bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| {
-                p.lock().expect("pcm").insert(f.header.t_ns, f.samples);
-            })?,
+            bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| p.insert(f))?,
             bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| *r.lock().expect("state") = Some(s))?,
         ];
         Ok(Listeners {
@@ -127,12 +136,29 @@ impl Listeners {
         })
     }
 
+}
+
+/// Every PCM frame heard, by the performance time of its first sample.
+#[derive(Clone, Default)]
+pub(crate) struct PcmBuffer(Arc<Mutex<BTreeMap<i64, Vec<i16>>>>);
+
+impl PcmBuffer {
+    pub(crate) fn insert(&self, frame: PcmFrame) {
+        self.0.lock().expect("pcm").insert(frame.header.t_ns, frame.samples);
+    }
+
     /// Audio between two performance times, as one buffer, with the time of its first sample.
-    fn recording(&self, from_ns: i64, to_ns: i64) -> (i64, Vec<i16>) {
-        let pcm = self.pcm.lock().expect("pcm");
+    pub(crate) fn recording(&self, from_ns: i64, to_ns: i64) -> (i64, Vec<i16>) {
+        let pcm = self.0.lock().expect("pcm");
         let start = pcm.range(from_ns..to_ns).next().map_or(from_ns, |(t, _)| *t);
         (start, pcm.range(from_ns..to_ns).flat_map(|(_, s)| s.iter().copied()).collect())
     }
+}
+
+/// The span of a trial's recording: from the first motion to the end of the tail, ns.
+pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
+    let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
+    (from, epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64)
 }
 
 /// The instrument geometry from vision, and the planner's schedule for it.
@@ -234,10 +260,18 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             let seed = opts.seed.to_string();
             // Unless asked, the instrument stays where the rig file puts it and its strings at their
             // nominal heights: vision does not measure the pose yet, nor calibration the heights.
-            let extra = |n: Node| match n {
-                Node::Sim if opts.perturb_all => vec!["--seed".to_owned(), seed.clone()],
-                Node::Sim => ["--seed", &seed, "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0"].map(String::from).to_vec(),
-                _ => vec![],
+            let mic = opts.listen == Listen::Mic;
+            let extra = |n: Node| {
+                let mut args: Vec<String> = match n {
+                    Node::Sim if opts.perturb_all => vec!["--seed".to_owned(), seed.clone()],
+                    Node::Sim => ["--seed", &seed, "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0"].map(String::from).to_vec(),
+                    Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
+                    _ => vec![],
+                };
+                if n == Node::Sim && mic {
+                    args.push("--speaker".to_owned());
+                }
+                args
             };
             eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
             Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
@@ -270,7 +304,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         listeners.tactile.drain();
         bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
         recorder.log(Level::Info, format!("trial {trial} of {}: run {run_id}", opts.trials));
-        let end = epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64;
+        let (from, end) = trial_window(&schedule, epoch);
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();
@@ -308,8 +342,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         arm_events.extend(listeners.arm_events.drain());
         truth.extend(listeners.truth.drain());
         tactile.extend(listeners.tactile.drain());
-        let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
-        let (wav_start, audio) = listeners.recording(from, end);
+        let (wav_start, audio) = listeners.pcm.recording(from, end);
         let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: Some(wav_start) };
         record.write(&opts.out.join(format!("trial-{trial}-events.json")))?;
         let in_run: Vec<&(AcousticEvent, i64)> = heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
@@ -318,6 +351,15 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         m.audio_event_latency_ms = Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
         m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
         m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
+        let ms = |f: fn(&ArmEventKind) -> Option<i64>| Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>());
+        m.gate_latency_ms = ms(|k| match k {
+            ArmEventKind::GateOpen { latency_ns } => Some(*latency_ns),
+            _ => None,
+        });
+        m.query_rtt_ms = ms(|k| match k {
+            ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
+            _ => None,
+        });
         let wav = opts.out.join(format!("trial-{trial}.wav"));
         guqin_core::wav::write_mono_i16(&wav, &audio)?;
         results.push(m);

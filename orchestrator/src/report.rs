@@ -64,6 +64,12 @@ pub fn table(trials: &[TrialMetrics]) -> String {
         if let Some(l) = &t.audio_event_latency_ms {
             out += &format!("trial {}: {} acoustic events reached the orchestrator {:.0} ms (p50) / {:.0} ms (p99) / {:.0} ms (max) after their onsets\n", t.trial, l.count, l.p50, l.p99, l.max);
         }
+        if let (Some(g), Some(r)) = (&t.gate_latency_ms, &t.query_rtt_ms) {
+            out += &format!(
+                "trial {}: tactile gate, decision to open gate {:.2} ms (p50) / {:.2} ms (p99) over {} gates; raw query round trip {:.2} / {:.2} ms\n",
+                t.trial, g.p50, g.p99, g.count, r.p50, r.p99
+            );
+        }
     }
     out
 }

@@ -6,5 +6,6 @@ pub mod camera;
 pub mod render;
 pub mod reverb;
 pub mod servo;
+pub mod speaker;
 pub mod strings;
 pub mod world;

@@ -49,6 +49,10 @@ struct Cli {
     /// Share of reverberant sound at the microphone, with --room-t60.
     #[arg(long, default_value_t = 0.3)]
     room_wet: f64,
+    /// Play the instrument's sound on the default audio output instead of publishing it on
+    /// audio/pcm (the audio node then listens through a real input: `--source mic`).
+    #[arg(long)]
+    speaker: bool,
 }
 
 #[derive(clap::Subcommand)]
@@ -153,6 +157,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         })
     };
 
+    let speaker = cli.speaker.then(sim::speaker::Speaker::open).transpose()?;
     tracing::info!(seed = cli.seed, tuning = ?world.lock().expect("world").tuning_hz(), "twin running");
     let t0 = clock.now_ns();
     let mut pcm = Vec::with_capacity(STEP_SAMPLES * FRAME_STEPS as usize);
@@ -168,7 +173,10 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
             w.command(c.side, (arrived - t0) as f64 / 1e9, c.q, c.finger);
         }
         let out = w.step();
-        pcm.extend(out.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)));
+        match &speaker {
+            Some(s) => s.play(out.samples),
+            None => pcm.extend(out.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x))),
+        }
         let tactile = out.tactile_raw;
         for e in out.excitations {
             let t_ns = t0 + (e.t * 1e9) as i64;
@@ -186,7 +194,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         }
         drop(w);
         step += 1;
-        if step % FRAME_STEPS == 0 {
+        if step % FRAME_STEPS == 0 && speaker.is_none() {
             let start_sample = (step - FRAME_STEPS) * STEP_SAMPLES as u64;
             let header = PcmHeader {
                 sample_rate: SAMPLE_RATE,

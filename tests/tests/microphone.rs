@@ -142,3 +142,37 @@ fn without_an_input_device_the_node_says_so_and_exits() {
     assert!(last.starts_with("audio-node: no audio input device"), "{stderr}");
     std::fs::remove_dir_all(&runtime).ok();
 }
+
+/// `guqin perform --listen mic`: the twin on the default output (the null sink), the audio node
+/// on the default input (its monitor), as on a rig; scored as the direct `audio/pcm` path is.
+#[test]
+fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
+    let pulse = match Pulse::start() {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("SKIPPED: the speaker-and-microphone run needs a PulseAudio server: {why}");
+            return;
+        }
+    };
+    let score = scores().join("cang-hai-xiao-open.toml");
+    let perform = |listen: &str| {
+        let out = tempdir(&format!("listen-{listen}"));
+        let port = free_port().to_string();
+        let args = ["perform", score.to_str().unwrap(), "--listen", listen, "--out", out.to_str().unwrap(), "--port", &port];
+        let o = spawn("guqin", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]).output(Duration::from_secs(120));
+        assert!(o.status.success(), "perform --listen {listen}: {}", String::from_utf8_lossy(&o.stderr));
+        let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+        std::fs::remove_dir_all(&out).ok();
+        metrics["trials"][0].clone()
+    };
+    let direct = perform("twin");
+    let mic = perform("mic");
+    let show = |t: &serde_json::Value| format!("C {} M {} W {} E {} RMSE_t {} ms MAE_IOI {} ms pitch MAE {} c", t["correct"], t["unmatched"], t["wrong"], t["extra"], t["rmse_t_ms"], t["mae_ioi_ms"], t["pitch_mae_cents"]);
+    eprintln!("direct audio/pcm: {}\nspeaker and microphone: {}", show(&direct), show(&mic));
+    for k in ["events", "correct", "unmatched", "wrong", "extra", "s_evt", "full_phrase_success"] {
+        assert_eq!(direct[k], mic[k], "{k}");
+    }
+    assert_eq!(mic["correct"], 25);
+    let (a, b) = (direct["pitch_mae_cents"].as_f64().unwrap(), mic["pitch_mae_cents"].as_f64().unwrap());
+    assert!((a - b).abs() <= 1.0, "pitch MAE: direct {a}, microphone {b}");
+}

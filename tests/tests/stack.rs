@@ -17,41 +17,74 @@ fn guqin(args: &[&str], limit: Duration) -> (Output, Duration) {
     run("guqin", args, limit)
 }
 
-fn perform_benchmark(file: &str) {
+/// Trials per benchmark phrase in the stack tests.
+const TRIALS: usize = 5;
+
+fn perform_benchmark(file: &str, harmonics: bool) {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempdir(file);
     let score = scores().join(file);
-    let (o, took) = guqin(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(120));
+    let trials = TRIALS.to_string();
+    let (o, took) = guqin(&["perform", score.to_str().unwrap(), "--trials", &trials, "--out", out.to_str().unwrap()], Duration::from_secs(60 + 40 * TRIALS as u64));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "perform failed: {stderr}");
     eprintln!("{file}: {:.1} s wall\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
     let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
-    let t = &metrics["trials"][0];
-    assert_eq!(t["events"], 25);
-    assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "{t}");
-    assert_eq!(t["gated_out"], 0);
-    assert_eq!(t["safety_violations"], 0);
-    let per_event = t["per_event"].as_array().unwrap();
-    for (i, e) in per_event.iter().enumerate() {
-        assert_eq!(e["index"].as_u64(), Some(i as u64 + 1), "events in order");
-        assert_eq!(e["outcome"], "correct", "event {}", i + 1);
+    let mut figures = vec!["timeline".to_owned()];
+    for trial in 1..=TRIALS {
+        let t = &metrics["trials"][trial - 1];
+        assert_eq!(t["events"], 25);
+        assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "trial {trial}: {t}");
+        assert_eq!((t["gated_out"].as_u64(), t["safety_violations"].as_u64()), (Some(0), Some(0)), "trial {trial}");
+        // Commanded against acoustic onsets: the schedule compensates the actuator latency.
+        let rmse = t["rmse_t_ms"].as_f64().unwrap();
+        assert!(rmse < 10.0, "trial {trial}: onset RMSE {rmse} ms");
+        for (i, e) in t["per_event"].as_array().unwrap().iter().enumerate() {
+            assert_eq!(e["index"].as_u64(), Some(i as u64 + 1), "events in order");
+            assert_eq!(e["outcome"], "correct", "trial {trial} event {}", i + 1);
+        }
+        // Every event executed: the right hand began the pluck of each.
+        let events: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(format!("trial-{trial}-events.json"))).unwrap()).unwrap();
+        let plucked = |i: u64| events["arms"].as_array().unwrap().iter().any(|e| e["side"] == "right" && e["event"] == i && e["kind"]["phase"] == "pluck");
+        assert!((1..=25).all(plucked), "trial {trial}: a pluck phase per event");
+        if harmonics {
+            let (g, r) = (&t["gate_latency_ms"], &t["query_rtt_ms"]);
+            assert_eq!(g["count"], 25, "trial {trial}: a gate latency per harmonic: {t}");
+            assert!(r["count"].as_u64().unwrap() >= 25, "trial {trial}: a raw round trip per gate");
+            eprintln!("trial {trial}: gate p50 {} p99 {} ms, raw round trip p50 {} p99 {} ms", g["p50"], g["p99"], r["p50"], r["p99"]);
+        }
+        assert!(out.join(format!("trial-{trial}.wav")).exists());
+        figures.extend(["sound", "outcome", "tactile"].map(|f| format!("{f}-{trial}")));
     }
-    assert!(out.join("trial-1.wav").exists());
+    // The recorded session, replayed on the bus, scores as the live run.
+    let replayed = out.join("replay");
+    let session = out.join("session.mcap");
+    let (o, _) = guqin(&["replay", session.to_str().unwrap(), "--speed", "0", "--out", replayed.to_str().unwrap()], Duration::from_secs(120));
+    assert!(o.status.success(), "replay: {}", String::from_utf8_lossy(&o.stderr));
+    let eval = |dir: &std::path::Path| {
+        let wavs: Vec<String> = (1..=TRIALS).map(|t| dir.join(format!("trial-{t}.wav")).to_string_lossy().into_owned()).collect();
+        let mut args = vec!["eval", "--score", score.to_str().unwrap(), "--json"];
+        args.extend(wavs.iter().map(String::as_str));
+        let (o, _) = guqin(&args, Duration::from_secs(60));
+        assert!(o.status.success(), "eval: {}", String::from_utf8_lossy(&o.stderr));
+        o.stdout
+    };
+    assert_eq!(String::from_utf8(eval(&replayed)).unwrap(), String::from_utf8(eval(&out)).unwrap(), "replayed and live metrics");
     // The report opens in a browser with every figure laid out.
     let dom = render_headless(&out.join("report.html"));
     let rendered = dom.split("data-rendered=\"").nth(1).and_then(|r| r.split('"').next()).unwrap_or("");
-    assert_eq!(rendered, "timeline sound-1 outcome-1 tactile-1", "figures drawn by the browser");
+    assert_eq!(rendered, figures.join(" "), "figures drawn by the browser");
     std::fs::remove_dir_all(&out).ok();
 }
 
 #[test]
 fn open_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-open.toml");
+    perform_benchmark("cang-hai-xiao-open.toml", false);
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-h7.toml");
+    perform_benchmark("cang-hai-xiao-h7.toml", true);
 }
 
 /// A bin folder with every node but `missing`, and `broken` replaced by a program that fails.

@@ -110,6 +110,17 @@ impl Bus {
             .map_err(z)
     }
 
+    /// Puts bytes recorded earlier, as they were (a replay); blocks rather than drop.
+    pub fn put_recorded(&self, key: &str, payload: &[u8], binary: bool) -> Result<(), BusError> {
+        let encoding = if binary { Encoding::APPLICATION_OCTET_STREAM } else { Encoding::APPLICATION_JSON };
+        self.session
+            .put(key, payload.to_vec())
+            .encoding(encoding)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(z)
+    }
+
     pub fn put_binary<B: BinaryMessage>(&self, key: &str, msg: &B) -> Result<(), BusError> {
         self.session.put(key, msg.to_bytes()).encoding(Encoding::APPLICATION_OCTET_STREAM).wait().map_err(z)
     }

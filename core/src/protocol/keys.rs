@@ -171,6 +171,10 @@ impl Keys {
     pub fn gate_harmonic_all(&self) -> String {
         self.key("gate/harmonic/*")
     }
+    /// Query: Ping -> Ping, answered by the left arm at once (the raw round trip).
+    pub fn gate_ping(&self) -> String {
+        self.key("gate/ping")
+    }
     /// Put: PcmFrame (binary).
     pub fn audio_pcm(&self) -> String {
         self.key("audio/pcm")
@@ -229,6 +233,7 @@ impl Keys {
             ("arm/*/event", self.arm_event_all()),
             ("arm/left/tactile", self.tactile()),
             ("gate/harmonic/*", self.gate_harmonic_all()),
+            ("gate/ping", self.gate_ping()),
             ("audio/pcm", self.audio_pcm()),
             ("audio/event", self.audio_event()),
             ("vision/frame", self.vision_frame()),

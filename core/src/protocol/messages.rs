@@ -34,6 +34,7 @@ message! {
     TactileSample => "tactile_sample",
     GateRequest => "gate_request",
     GateReply => "gate_reply",
+    Ping => "ping",
     AcousticEvent => "acoustic_event",
     FrameRequest => "frame_request",
     GuqinGeometry => "guqin_geometry",
@@ -300,10 +301,15 @@ pub enum ArmEventKind {
     Contact { force: f64 },
     /// The left hand left the string (t_T_off).
     ContactEnd,
-    /// The right hand's gate opened: pluck released.
-    GateOpen { waited_ns: i64 },
+    /// The right hand's gate opened: pluck released, `latency_ns` after the left arm decided.
+    GateOpen { latency_ns: i64 },
+    /// A raw query round trip to the left arm (`gate/ping`), measured beside the gates.
+    QueryRtt { rtt_ns: i64 },
     /// No validated contact by the deadline: the pluck was skipped.
     GatedOut { reason: String },
+    /// Proprioceptive gate: the arm was this far (rad, worst joint) from its command when an
+    /// event's active phase was due, so the event's contact or pluck was skipped.
+    Unsettled { deviation_rad: f64 },
     /// The executor stopped the schedule and is leaving the strings (see `Retracted`).
     SafetyStop { reason: String },
     /// After a safety stop: the arm is off the strings and home, this long after the stop.
@@ -344,6 +350,14 @@ pub struct GateReply {
     /// Validated contact onset t_T_on, performance clock, ns.
     pub contact_ns: i64,
     pub force: f64,
+    /// When the left arm decided: the contact validated with the request in hand, ns.
+    pub decided_ns: i64,
+}
+
+/// A raw query round trip (`gate/ping`), the yardstick of the gate's latency.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Ping {
+    pub seq: u64,
 }
 
 /// z^A = (t_on, string, f0, L, SNR) (paper eq. 12).
