@@ -18,7 +18,7 @@ pub use backend::{Backend, SimBackend};
 /// Ticks missing for this long stop the arm.
 pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
 /// The shortest move of a retreat, s.
-const RETREAT_MIN_S: f64 = 0.15;
+const RETREAT_MIN_S: f64 = 0.1;
 /// A retreat moves each joint at no more than this share of its velocity limit.
 const RETREAT_SPEED_SHARE: f64 = 0.5;
 
@@ -221,8 +221,9 @@ impl Executor<'_> {
     }
 
     /// Stops the schedule at command time `t` and leaves the strings: to the lift-off pose of
-    /// the event under way (the end of its Retract or Release, above the string), then home,
-    /// each a min-jerk move at no more than half of every joint's velocity limit.
+    /// the event under way (the end of its Retract or Release, above the string; `Retracted`
+    /// once there), then home, each a min-jerk move at no more than half of every joint's
+    /// velocity limit.
     fn safety_stop(&mut self, traj: &ArmTrajectory, t: f64, from: Option<JointVector>, event: Option<usize>, reason: String) -> anyhow::Result<()> {
         let started = std::time::Instant::now();
         tracing::warn!(%reason, "safety stop");
@@ -233,21 +234,31 @@ impl Executor<'_> {
             return Ok(());
         };
         let home = *traj.q.last().expect("a trajectory has samples");
-        for target in lift_off(traj, t + traj.latency_s).into_iter().chain([home]) {
-            let step = |a: f64, b: f64, v: f64| (b - a).abs() * 1.875 / (RETREAT_SPEED_SHARE * v);
-            let duration = (0..q.len()).map(|j| step(q[j], target[j], self.model.limits[j].velocity)).fold(RETREAT_MIN_S, f64::max);
-            let n = (duration * traj.rate_hz).ceil() as usize;
-            let period = Duration::from_secs_f64(1.0 / traj.rate_hz);
-            for k in 1..=n {
-                let s = k as f64 / n as f64;
-                let s = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-                let cmd: JointVector = std::array::from_fn(|j| q[j] + (target[j] - q[j]) * s);
-                self.guarded_send(self.clock.now_ns(), &cmd, None)?;
-                std::thread::sleep(period);
-            }
-            q = target;
+        // Off the strings first (reported as soon as it is), then home.
+        let lift = lift_off(traj, t + traj.latency_s);
+        if let Some(target) = lift {
+            self.move_to(&mut q, target, traj.rate_hz)?;
         }
         self.event(event, ArmEventKind::Retracted { after_ms: started.elapsed().as_secs_f64() * 1e3 });
+        self.move_to(&mut q, home, traj.rate_hz)
+    }
+
+    /// A min-jerk move from `q` to `target`, streamed at `rate_hz`, no joint faster than
+    /// `RETREAT_SPEED_SHARE` of its limit; `q` ends at `target`.
+    fn move_to(&mut self, q: &mut JointVector, target: JointVector, rate_hz: f64) -> anyhow::Result<()> {
+        let step = |a: f64, b: f64, v: f64| (b - a).abs() * 1.875 / (RETREAT_SPEED_SHARE * v);
+        let duration = (0..q.len()).map(|j| step(q[j], target[j], self.model.limits[j].velocity)).fold(RETREAT_MIN_S, f64::max);
+        let n = (duration * rate_hz).ceil() as usize;
+        let period = Duration::from_secs_f64(1.0 / rate_hz);
+        let from = *q;
+        for k in 1..=n {
+            let s = k as f64 / n as f64;
+            let s = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            let cmd: JointVector = std::array::from_fn(|j| from[j] + (target[j] - from[j]) * s);
+            self.guarded_send(self.clock.now_ns(), &cmd, None)?;
+            std::thread::sleep(period);
+        }
+        *q = target;
         Ok(())
     }
 }

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
@@ -109,6 +110,12 @@ enum Command {
     Calibrate,
     /// The paper's experiments (not yet available).
     Experiment,
+    /// Write RUN/report.html again from the run folder (after editing the rig, say).
+    Report {
+        run: PathBuf,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+    },
     /// Republish a recorded run (RUN/session.mcap) on the bus, at its recorded pace.
     Replay {
         file: PathBuf,
@@ -249,6 +256,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     println!("{name:<22} {key}");
                 }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Report { run, rig_file } => {
+            let rig = rig(rig_file.as_deref())?;
+            let path = run.join("metrics.json");
+            let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?)
+                .with_context(|| format!("{}: not JSON", path.display()))?;
+            let trials: Vec<audio::eval::TrialMetrics> =
+                serde_json::from_value(metrics["trials"].clone()).with_context(|| format!("{}: no trials", path.display()))?;
+            println!("report: {}", report::write_html(&run, &rig, &trials)?.display());
             Ok(ExitCode::SUCCESS)
         }
         Command::Replay { file, bus, speed, out } => {

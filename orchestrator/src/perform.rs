@@ -220,11 +220,17 @@ fn distribute(bus: &Bus, schedule: &Schedule, acks: &transport::Inbox<ScheduleAc
 }
 
 /// The live progress line: rewritten in place on a terminal, one line per event elsewhere.
-fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&ArmState>, t: f64, last_event: &mut usize) {
+fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&ArmState>, arm_events: &[ArmEvent], t: f64, last_event: &mut usize) {
     use std::io::IsTerminal;
     let n = schedule.events.len();
     let (event, phase) = state.map_or((0, "idle"), |s| (s.event.unwrap_or(0), s.phase.name()));
-    let line = format!("[trial {trial}/{trials}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s");
+    // The latest tactile gate's state, for phrases with harmonics.
+    let gate = arm_events.iter().rev().find_map(|e| match (&e.kind, e.event) {
+        (ArmEventKind::GateOpen { .. }, Some(i)) => Some(format!("  gate {i} open")),
+        (ArmEventKind::GatedOut { .. }, Some(i)) => Some(format!("  gate {i} CLOSED")),
+        _ => None,
+    });
+    let line = format!("[trial {trial}/{trials}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s{}", gate.unwrap_or_default());
     if std::io::stderr().is_terminal() {
         eprint!("\r{line} ");
     } else if event != *last_event && event != 0 {
@@ -310,7 +316,8 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         let mut tactile: Vec<TactileSample> = Vec::new();
         let mut last_event = 0;
         while MonotonicClock.now_ns() < end {
-            let gone = watch.recv_timeout(Duration::from_millis(1)).and_then(|e| match e {
+            // Waiting on liveliness paces the loop and wakes it the moment a node goes.
+            let gone = watch.recv_timeout(Duration::from_millis(100)).and_then(|e| match e {
                 AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
                 _ => None,
             });
@@ -334,8 +341,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             truth.extend(listeners.truth.drain());
             tactile.extend(listeners.tactile.drain());
             let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
-            progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), t, &mut last_event);
-            std::thread::sleep(Duration::from_millis(100));
+            progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
         }
         eprintln!();
         let heard: Vec<(AcousticEvent, i64)> = std::mem::take(&mut *listeners.audio.lock().expect("audio"));

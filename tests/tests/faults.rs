@@ -122,8 +122,8 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
                 stops.push((e.side, e.t_ns));
             }
             ArmEventKind::Retracted { after_ms } => {
-                eprintln!("{} arm: retracted {after_ms:.0} ms after its stop", e.side);
-                retracted.push(e.side);
+                eprintln!("{} arm: off the strings {after_ms:.0} ms after its stop, {:.1} ms after the kill", e.side, (e.t_ns - killed) as f64 / 1e6);
+                retracted.push((e.side, e.t_ns));
             }
             _ => {}
         }
@@ -134,7 +134,8 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     for side in [Side::Left, Side::Right] {
         let (_, t) = stops.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never stopped"));
         assert!(t - killed < REACTION_NS, "{side} arm stopped {} ms after the orchestrator vanished", (t - killed) / 1_000_000);
-        assert!(retracted.contains(&side), "{side} arm retracted");
+        let (_, off) = retracted.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never retracted"));
+        assert!(off - killed < REACTION_NS, "{side} arm off the strings {} ms after the orchestrator vanished", (off - killed) / 1_000_000);
     }
     std::fs::remove_dir_all(&out).ok();
 }

@@ -312,7 +312,8 @@ pub enum ArmEventKind {
     Unsettled { deviation_rad: f64 },
     /// The executor stopped the schedule and is leaving the strings (see `Retracted`).
     SafetyStop { reason: String },
-    /// After a safety stop: the arm is off the strings and home, this long after the stop.
+    /// After a safety stop: the hand is off the strings, this long after the stop (the arm
+    /// then goes home).
     Retracted { after_ms: f64 },
     /// A command outside the joint limits was withheld (a safety violation).
     LimitViolation { joint: usize, value: f64 },
