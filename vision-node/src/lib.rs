@@ -2,6 +2,8 @@
 //! the expected size arrives and publishes the rig's nominal geometry; localisation from the
 //! image replaces it.
 
+pub mod source;
+
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::RgbdFrame;
 use guqin_core::rig::Rig;
@@ -36,4 +38,56 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<GuqinGeometry, VisionError
     check(&frame.color_png, "color", opencv::imgcodecs::IMREAD_COLOR, w, h)?;
     check(&frame.depth_png, "depth", opencv::imgcodecs::IMREAD_ANYDEPTH, w, h)?;
     Ok(GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::source::{FileSource, FrameSource, SourceError};
+    use super::*;
+
+    fn twin_frame(rig: &Rig) -> RgbdFrame {
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut sim::camera::Imaging::new(3), 0).unwrap()
+    }
+
+    fn scratch(tag: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("guqin-vision-{}-{tag}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        d
+    }
+
+    #[test]
+    fn a_frame_folder_reads_back_as_the_frame_written() {
+        let rig = Rig::default_rig().unwrap();
+        let frame = twin_frame(&rig);
+        let dir = scratch("roundtrip");
+        FileSource::write(&dir, &frame).unwrap();
+        let read = FileSource::new(&dir).frame().unwrap();
+        assert_eq!((read.camera, &read.color_png, &read.depth_png), (frame.camera, &frame.color_png, &frame.depth_png));
+        assert!(locate(&read, &rig).is_ok());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn bad_frame_folders_are_typed_errors() {
+        let rig = Rig::default_rig().unwrap();
+        let frame = twin_frame(&rig);
+        let dir = scratch("bad");
+        FileSource::write(&dir, &frame).unwrap();
+        std::fs::remove_file(dir.join("depth.png")).unwrap();
+        assert!(matches!(FileSource::new(&dir).frame(), Err(SourceError::Io { path, .. }) if path.ends_with("depth.png")));
+        std::fs::write(dir.join("camera.json"), "{\"width\": 1280}").unwrap();
+        assert!(matches!(FileSource::new(&dir).frame(), Err(SourceError::Camera { .. })));
+        // A depth image of the wrong size against the intrinsics.
+        let small = opencv::core::Mat::zeros(360, 640, opencv::core::CV_16UC1).unwrap().to_mat().unwrap();
+        let mut png = Vector::<u8>::new();
+        opencv::imgcodecs::imencode(".png", &small, &mut png, &Vector::new()).unwrap();
+        let wrong = RgbdFrame { depth_png: png.to_vec(), ..frame.clone() };
+        let err = locate(&wrong, &rig).unwrap_err();
+        assert!(matches!(err, VisionError::WrongSize { which: "depth", got_w: 640, got_h: 360, .. }), "{err}");
+        let mut garbled = frame;
+        garbled.depth_png.truncate(100);
+        assert!(matches!(locate(&garbled, &rig), Err(VisionError::Undecodable { which: "depth" }) | Err(VisionError::OpenCv(_))));
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
