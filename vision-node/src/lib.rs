@@ -1,7 +1,8 @@
-//! Vision: RGB-D frames in, instrument geometry out. This first version checks that a frame of
-//! the expected size arrives and publishes the rig's nominal geometry; localisation from the
-//! image replaces it.
+//! Vision: RGB-D frames in, instrument geometry out. So far a frame must have the camera's size
+//! and show a board (a plane nearer than the background, `board`); the strings and hui are not
+//! yet measured, so the geometry is still the rig's nominal one.
 
+pub mod board;
 pub mod source;
 
 use guqin_core::geometry::GuqinGeometry;
@@ -19,6 +20,8 @@ pub enum VisionError {
     Undecodable { which: &'static str },
     #[error("{which} image is {got_w}x{got_h}, the camera says {want_w}x{want_h}")]
     WrongSize { which: &'static str, got_w: i32, got_h: i32, want_w: u32, want_h: u32 },
+    #[error(transparent)]
+    Board(#[from] board::BoardError),
 }
 
 fn check(png: &[u8], which: &'static str, flags: i32, w: u32, h: u32) -> Result<(), VisionError> {
@@ -32,11 +35,23 @@ fn check(png: &[u8], which: &'static str, flags: i32, w: u32, h: u32) -> Result<
     Ok(())
 }
 
+/// A 16-bit depth PNG as millimetres, row-major.
+pub fn decode_depth(png: &[u8]) -> Result<Vec<u16>, VisionError> {
+    let img = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(png), opencv::imgcodecs::IMREAD_ANYDEPTH)?;
+    if img.empty() || img.typ() != opencv::core::CV_16UC1 {
+        return Err(VisionError::Undecodable { which: "depth" });
+    }
+    let img = if img.is_continuous() { img } else { img.try_clone()? };
+    Ok(img.data_typed::<u16>()?.to_vec())
+}
+
 /// The instrument geometry seen in `frame`.
 pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<GuqinGeometry, VisionError> {
     let (w, h) = (frame.camera.width, frame.camera.height);
     check(&frame.color_png, "color", opencv::imgcodecs::IMREAD_COLOR, w, h)?;
     check(&frame.depth_png, "depth", opencv::imgcodecs::IMREAD_ANYDEPTH, w, h)?;
+    let board = board::fit(&frame.camera, &decode_depth(&frame.depth_png)?)?;
+    tracing::debug!(inliers = board.inliers, rms_mm = board.rms_m * 1e3, "board plane");
     Ok(GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose))
 }
 
@@ -89,5 +104,17 @@ mod tests {
         garbled.depth_png.truncate(100);
         assert!(matches!(locate(&garbled, &rig), Err(VisionError::Undecodable { which: "depth" }) | Err(VisionError::OpenCv(_))));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_frame_without_a_guqin_is_refused() {
+        let rig = Rig::default_rig().unwrap();
+        // The instrument moved out of the camera's view: only the table is seen.
+        let mut g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        g.world_from_guqin.xyz[0] += 5.0;
+        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(1), 0).unwrap();
+        let err = locate(&frame, &rig).unwrap_err();
+        assert!(matches!(err, VisionError::Board(board::BoardError::NotFound(_))), "{err}");
+        assert!(err.to_string().starts_with("no board in view"), "{err}");
     }
 }

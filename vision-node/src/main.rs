@@ -32,6 +32,7 @@ fn main() -> anyhow::Result<()> {
     tracing::info!("frames from {}", source.describe());
     let served = bus.serve(&keys.vision_geometry())?;
     let mut geometry = None;
+    let mut why = String::from("no frame yet");
     while !stop.load(Ordering::Relaxed) {
         if geometry.is_none() {
             match source.frame().map_err(anyhow::Error::from).and_then(|f| Ok(vision::locate(&f, &rig)?)) {
@@ -40,13 +41,16 @@ fn main() -> anyhow::Result<()> {
                     tracing::info!("instrument located");
                     geometry = Some(g);
                 }
-                Err(e) => tracing::warn!(error = %e, "no geometry from this frame"),
+                Err(e) => {
+                    tracing::warn!(error = %e, "no geometry from this frame");
+                    why = format!("{e:#}");
+                }
             }
         }
         if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
             match &geometry {
                 Some(g) => q.reply(g)?,
-                None => q.reply_err("the instrument has not been located yet")?,
+                None => q.reply_err(&format!("the instrument has not been located: {why}"))?,
             }
         }
     }
