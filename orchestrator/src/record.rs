@@ -309,16 +309,23 @@ fn own_schema(name: &str) -> String {
     .to_string()
 }
 
+/// The `timestamp` property of Foxglove's schemas ({sec, nsec}), as a literal for `concat!`.
+macro_rules! time_schema {
+    () => {
+        r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"#
+    };
+}
+
 const RAW_AUDIO: &str = concat!(
     r#"{"title":"foxglove.RawAudio","description":"A single block of an audio bitstream","type":"object","properties":{"#,
-    r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"#,
+    time_schema!(),
     r#""data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"},"#,
     r#""sample_rate":{"type":"integer","minimum":0},"number_of_channels":{"type":"integer","minimum":0}}}"#
 );
 
 const LOG: &str = concat!(
     r#"{"title":"foxglove.Log","description":"A log message","type":"object","properties":{"#,
-    r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"#,
+    time_schema!(),
     r#""level":{"type":"integer","oneOf":[{"const":0},{"const":1},{"const":2},{"const":3},{"const":4},{"const":5}]},"#,
     r#""message":{"type":"string"},"name":{"type":"string"},"file":{"type":"string"},"line":{"type":"integer","minimum":0}}}"#
 );
@@ -326,7 +333,7 @@ const LOG: &str = concat!(
 const FRAME_TRANSFORMS: &str = concat!(
     r#"{"title":"foxglove.FrameTransforms","description":"An array of FrameTransform messages","type":"object","properties":{"transforms":{"type":"array","items":{"#,
     r#""title":"foxglove.FrameTransform","type":"object","properties":{"#,
-    r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"#,
+    time_schema!(),
     r#""parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"#,
     r#""translation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
     r#""rotation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}}}"#

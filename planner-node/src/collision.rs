@@ -85,12 +85,34 @@ struct ArmState {
     cursor: usize,
 }
 
+/// A box of the static scene, with its bounding box computed once.
+struct Obstacle {
+    body: Body,
+    pose: Pose,
+    shape: Cuboid,
+    aabb: Aabb,
+}
+
+impl Obstacle {
+    fn new(body: Body, pose: Pose, shape: Cuboid) -> Self {
+        Obstacle { body, aabb: shape.compute_aabb(&pose), pose, shape }
+    }
+
+    /// Whether `part` is meant to touch this body (and so is not checked against it).
+    fn touched_by(&self, part: &Part) -> bool {
+        match self.body {
+            Body::Guqin => part.touches_guqin,
+            _ => part.touches_table,
+        }
+    }
+}
+
 /// The static scene and both arms' collision models.
 pub struct Scene<'a> {
     rig: &'a Rig,
     arms: [(Side, ArmModel, &'a HandModel); 2],
-    guqin: (Pose, Cuboid),
-    table: (Pose, Cuboid),
+    /// The guqin body and the table, in the order of `Part::lower`.
+    obstacles: [Obstacle; 2],
 }
 
 /// The smallest clearance found so far, and between what.
@@ -114,8 +136,10 @@ impl<'a> Scene<'a> {
                 (Side::Right, rig.arm_model(Side::Right)?, rig.hand(Side::Right)?),
                 (Side::Left, rig.arm_model(Side::Left)?, rig.hand(Side::Left)?),
             ],
-            guqin: (board.into(), Cuboid::new(half)),
-            table: (table.into(), Cuboid::new(Vector::new(TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2.0))),
+            obstacles: [
+                Obstacle::new(Body::Guqin, board.into(), Cuboid::new(half)),
+                Obstacle::new(Body::Table, table.into(), Cuboid::new(Vector::new(TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2.0))),
+            ],
         })
     }
 
@@ -224,18 +248,13 @@ impl<'a> Scene<'a> {
     /// are farther apart than that are not measured).
     fn closest(&self, right: &mut [Part], left: &mut [Part], bound: f64) -> Option<Closest> {
         let mut best: Option<Closest> = None;
-        let guqin_aabb = self.guqin.1.compute_aabb(&self.guqin.0);
-        let table_aabb = self.table.1.compute_aabb(&self.table.0);
         for part in right.iter_mut().chain(left.iter_mut()) {
-            if !part.touches_guqin {
-                let mut lower = part.lower[0];
-                consider(&mut best, bound, part, &mut lower, (Body::Guqin, &self.guqin.0, &self.guqin.1, &guqin_aabb));
-                part.lower[0] = lower;
-            }
-            if !part.touches_table {
-                let mut lower = part.lower[1];
-                consider(&mut best, bound, part, &mut lower, (Body::Table, &self.table.0, &self.table.1, &table_aabb));
-                part.lower[1] = lower;
+            for (k, o) in self.obstacles.iter().enumerate() {
+                if !o.touched_by(part) {
+                    let mut lower = part.lower[k];
+                    consider(&mut best, bound, part, &mut lower, (o.body, &o.pose, &o.shape, &o.aabb));
+                    part.lower[k] = lower;
+                }
             }
         }
         let hull = |parts: &[Part]| parts.iter().skip(1).fold(parts[0].aabb, |a, p| a.merged(&p.aabb));

@@ -156,7 +156,7 @@ mod tests {
                 assert!((e.t_k - t).abs() < 1e-9, "{f}: event {} moved off the score's timing", e.index);
             }
             for side in [Side::Left, Side::Right] {
-                assert_eq!(limits(&req, side).violation(&s.trajectory(side).q), None, "{f} {side}: within limits");
+                assert_eq!(violation(&req, side, &s.trajectory(side).q), None, "{f} {side}: within limits");
             }
             // No collision, and the clearance reported overall and per event.
             let c = s.clearance.as_ref().expect("clearance reported");
@@ -168,11 +168,11 @@ mod tests {
         }
     }
 
-    /// The limits the planner must meet for one arm (the optimisation's own check).
-    fn limits(req: &CompileRequest, side: Side) -> optimize::Problem<'static> {
-        let model = Box::leak(Box::new(req.rig.arm_model(side).unwrap()));
+    /// The first limit one arm's trajectory breaks (the optimisation's own check).
+    fn violation(req: &CompileRequest, side: Side, q: &[guqin_core::robot::JointVector]) -> Option<optimize::Violation> {
+        let model = req.rig.arm_model(side).unwrap();
         let arm = req.rig.arm(side);
-        optimize::Problem { model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: req.rig.planner.lambda }
+        optimize::Problem { model: &model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: req.rig.planner.lambda }.violation(q)
     }
 
     #[test]
@@ -190,7 +190,7 @@ mod tests {
         let s = compile(&req).unwrap();
         let after = peak(&s.right.q, req.rig.right.rate_hz);
         eprintln!("right arm peak acceleration {before:.1} rad/s^2 -> {after:.1} under a {:.1} limit", req.rig.right.accel_limit);
-        assert_eq!(limits(&req, Side::Right).violation(&s.right.q), None);
+        assert_eq!(violation(&req, Side::Right, &s.right.q), None);
         assert!(after <= req.rig.right.accel_limit * (1.0 + 1e-6));
         // The pluck instants are kept: the fingertip still crosses the string at t_K.
         for e in &s.events {

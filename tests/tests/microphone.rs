@@ -41,6 +41,11 @@ impl Pulse {
         Ok(pulse)
     }
 
+    /// The server, or None after saying visibly why `what` is skipped.
+    fn start_or_skip(what: &str) -> Option<Pulse> {
+        Pulse::start().map_err(|why| eprintln!("SKIPPED: {what} needs a PulseAudio server: {why}")).ok()
+    }
+
     fn command(&self, program: &str) -> Command {
         let mut c = Command::new(program);
         c.env("XDG_RUNTIME_DIR", &self.runtime);
@@ -69,13 +74,7 @@ fn eval_json(score: &Path, wavs: &[&Path]) -> serde_json::Value {
 
 #[test]
 fn a_twin_recording_heard_through_the_default_input_scores_as_the_file_does() {
-    let pulse = match Pulse::start() {
-        Ok(p) => p,
-        Err(why) => {
-            eprintln!("SKIPPED: the microphone test needs a PulseAudio server: {why}");
-            return;
-        }
-    };
+    let Some(pulse) = Pulse::start_or_skip("the microphone test") else { return };
     let dir = tempdir("mic");
     let score = scores().join("cang-hai-xiao-h7.toml");
     let played = dir.join("played.wav");
@@ -147,13 +146,7 @@ fn without_an_input_device_the_node_says_so_and_exits() {
 /// on the default input (its monitor), as on a rig; scored as the direct `audio/pcm` path is.
 #[test]
 fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
-    let pulse = match Pulse::start() {
-        Ok(p) => p,
-        Err(why) => {
-            eprintln!("SKIPPED: the speaker-and-microphone run needs a PulseAudio server: {why}");
-            return;
-        }
-    };
+    let Some(pulse) = Pulse::start_or_skip("the speaker-and-microphone run") else { return };
     let score = scores().join("cang-hai-xiao-open.toml");
     let perform = |listen: &str| {
         let out = tempdir(&format!("listen-{listen}"));

@@ -24,7 +24,8 @@ pub enum VisionError {
     Board(#[from] board::BoardError),
 }
 
-fn check(png: &[u8], which: &'static str, flags: i32, w: u32, h: u32) -> Result<(), VisionError> {
+/// An image of the camera's size `w` x `h`, decoded.
+fn decode(png: &[u8], which: &'static str, flags: i32, w: u32, h: u32) -> Result<opencv::core::Mat, VisionError> {
     let img = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(png), flags)?;
     if img.empty() {
         return Err(VisionError::Undecodable { which });
@@ -32,25 +33,33 @@ fn check(png: &[u8], which: &'static str, flags: i32, w: u32, h: u32) -> Result<
     if img.cols() != w as i32 || img.rows() != h as i32 {
         return Err(VisionError::WrongSize { which, got_w: img.cols(), got_h: img.rows(), want_w: w, want_h: h });
     }
-    Ok(())
+    Ok(img)
 }
 
-/// A 16-bit depth PNG as millimetres, row-major.
-pub fn decode_depth(png: &[u8]) -> Result<Vec<u16>, VisionError> {
-    let img = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(png), opencv::imgcodecs::IMREAD_ANYDEPTH)?;
-    if img.empty() || img.typ() != opencv::core::CV_16UC1 {
+/// A decoded 16-bit depth image as millimetres, row-major.
+fn millimetres(img: opencv::core::Mat) -> Result<Vec<u16>, VisionError> {
+    if img.typ() != opencv::core::CV_16UC1 {
         return Err(VisionError::Undecodable { which: "depth" });
     }
     let img = if img.is_continuous() { img } else { img.try_clone()? };
     Ok(img.data_typed::<u16>()?.to_vec())
 }
 
+/// A 16-bit depth PNG of any size as millimetres, row-major.
+pub fn decode_depth(png: &[u8]) -> Result<Vec<u16>, VisionError> {
+    let img = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(png), opencv::imgcodecs::IMREAD_ANYDEPTH)?;
+    if img.empty() {
+        return Err(VisionError::Undecodable { which: "depth" });
+    }
+    millimetres(img)
+}
+
 /// The instrument geometry seen in `frame`.
 pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<GuqinGeometry, VisionError> {
     let (w, h) = (frame.camera.width, frame.camera.height);
-    check(&frame.color_png, "color", opencv::imgcodecs::IMREAD_COLOR, w, h)?;
-    check(&frame.depth_png, "depth", opencv::imgcodecs::IMREAD_ANYDEPTH, w, h)?;
-    let board = board::fit(&frame.camera, &decode_depth(&frame.depth_png)?)?;
+    decode(&frame.color_png, "color", opencv::imgcodecs::IMREAD_COLOR, w, h)?;
+    let depth = millimetres(decode(&frame.depth_png, "depth", opencv::imgcodecs::IMREAD_ANYDEPTH, w, h)?)?;
+    let board = board::fit(&frame.camera, &depth)?;
     tracing::debug!(inliers = board.inliers, rms_mm = board.rms_m * 1e3, "board plane");
     Ok(GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose))
 }
