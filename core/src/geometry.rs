@@ -100,6 +100,14 @@ pub struct GeometryUncertainty {
     pub pose_deg: f64,
 }
 
+/// Errors of a geometry estimate against the truth (metrics.json's `vision`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GeometryAccuracy {
+    pub string_rms_mm: f64,
+    pub hui_max_mm: f64,
+    pub pose_deg: f64,
+}
+
 /// What vision knows about the instrument (paper eq. 2), everything in the guqin frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GuqinGeometry {
@@ -138,6 +146,32 @@ impl GuqinGeometry {
 
     pub fn string(&self, s: StringId) -> &StringLine {
         &self.strings[s.index()]
+    }
+
+    /// How far this estimate is from `truth`, in the world frame (what the planner aims with):
+    /// string centerlines as the RMS distance of the true centerline, sampled every tenth of
+    /// its length, from the estimated line; hui as the largest distance between estimated and
+    /// true centre; the pose as the angle of the rotation between the two guqin frames.
+    pub fn accuracy(&self, truth: &GuqinGeometry) -> GeometryAccuracy {
+        let (est, tru) = (self.world_from_guqin.iso(), truth.world_from_guqin.iso());
+        let mut sum = 0.0;
+        let mut n = 0.0;
+        for (e, t) in self.strings.iter().zip(&truth.strings) {
+            let (a, b) = (est * e.yueshan, est * e.longyin);
+            let d = (b - a).normalize();
+            for k in 0..=10 {
+                let p = tru * t.at(f64::from(k) / 10.0);
+                let off = p - a;
+                sum += (off - d * off.dot(&d)).norm_squared();
+                n += 1.0;
+            }
+        }
+        let hui = self.hui.iter().zip(&truth.hui).map(|(e, t)| (est * e - tru * t).norm()).fold(0.0, f64::max);
+        GeometryAccuracy {
+            string_rms_mm: (sum / n).sqrt() * 1e3,
+            hui_max_mm: hui * 1e3,
+            pose_deg: est.rotation.angle_to(&tru.rotation).to_degrees(),
+        }
     }
 
     /// The local frame R_s of string `s` (paper eq. 3).

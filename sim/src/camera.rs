@@ -43,8 +43,10 @@ impl Imaging {
     }
 }
 
-/// Renders one frame of the true instrument (`geometry`, with its true pose): lighting that
-/// varies across the image, a 3x3 blur, color noise and depth noise.
+/// Renders one frame of the true instrument (`geometry`, with its true pose) in perspective:
+/// color integrated over each pixel's area where strings and hui are, lighting that varies
+/// across the image, a 3x3 blur, color noise; depth of the nearest surface that covers enough
+/// of the pixel, with noise.
 pub fn render(
     cam: &CameraConfig,
     model: &GuqinModel,
@@ -56,33 +58,40 @@ pub fn render(
     let guqin_from_cam = geometry.world_from_guqin.iso().inverse() * world_from_cam;
     let (o_w, o_g) = (world_from_cam * Point3::origin(), guqin_from_cam * Point3::origin());
     let (w, h) = (cam.width as usize, cam.height as usize);
-    let mut color = vec![0u8; w * h * 3];
+    let mut color = vec![0f64; w * h * 3];
     let mut depth = vec![0u16; w * h];
-    let half_w = model.board_width / 2.0;
     for v in 0..h {
         for u in 0..w {
+            let ray = |du: f64, dv: f64| Vector3::new((u as f64 + du - cam.cx) / cam.fx, (v as f64 + dv - cam.cy) / cam.fy, 1.0);
             // Ray with unit camera-z component, so the ray parameter is the depth along z_cam.
-            let ray_cam = Vector3::new((u as f64 + 0.5 - cam.cx) / cam.fx, (v as f64 + 0.5 - cam.cy) / cam.fy, 1.0);
+            let ray_cam = ray(0.5, 0.5);
             let (ray_w, ray_g) = (world_from_cam * ray_cam, guqin_from_cam * ray_cam);
-            let mut rgb = TABLE_RGB;
             // The table is the world plane z = 0.
             let mut z_cam = if ray_w.z < 0.0 { -o_w.z / ray_w.z } else { 0.0 };
-            // The board's top surface is the guqin plane z = 0.
-            let s = -o_g.z / ray_g.z;
-            let p = o_g + ray_g * s;
-            if s > 0.0 && p.x >= model.board_x[0] && p.x <= model.board_x[1] && p.y.abs() <= half_w {
-                rgb = BOARD_RGB;
-                z_cam = s;
-                if geometry.hui.iter().any(|c| (c.x - p.x).hypot(c.y - p.y) < HUI_RADIUS) {
-                    rgb = HUI_RGB;
-                }
-                for line in &geometry.strings {
-                    let d = line.longyin - line.yueshan;
-                    let t = (p - line.yueshan).dot(&d) / d.norm_squared();
-                    let c = line.at(t);
-                    if t > 0.0 && t < 1.0 && (c.x - p.x).hypot(c.y - p.y) < STRING_RADIUS {
-                        rgb = STRING_RGB;
-                        z_cam = (c.z - o_g.z) / ray_g.z;
+            let mut rgb = TABLE_RGB.map(f64::from);
+            if let Some(centre) = surface(model, geometry, o_g, ray_g) {
+                z_cam = centre.depth;
+                rgb = centre.rgb.map(f64::from);
+                // A sensor pixel integrates light over its area: where strings and hui, smaller
+                // than or close to a pixel, cross it, it is averaged over SUPERSAMPLE^2 points.
+                // Its depth is that of the nearest surface covering at least
+                // DEPTH_MIN_COVERAGE of it (the strongest return), so a thin string reads in
+                // depth where it crosses enough of a pixel.
+                if centre.near_edge {
+                    let n = SUPERSAMPLE as f64;
+                    let (mut sum, mut string_depths) = ([0.0; 3], Vec::new());
+                    for i in 0..SUPERSAMPLE {
+                        for j in 0..SUPERSAMPLE {
+                            let r = guqin_from_cam * ray((i as f64 + 0.5) / n, (j as f64 + 0.5) / n);
+                            let sub = surface(model, geometry, o_g, r);
+                            let c = sub.as_ref().map_or(TABLE_RGB, |s| s.rgb);
+                            sum.iter_mut().zip(c).for_each(|(a, b)| *a += f64::from(b) / (n * n));
+                            string_depths.extend(sub.filter(|s| s.string).map(|s| s.depth));
+                        }
+                    }
+                    rgb = sum;
+                    if string_depths.len() as f64 >= DEPTH_MIN_COVERAGE * n * n {
+                        z_cam = string_depths.iter().sum::<f64>() / string_depths.len() as f64;
                     }
                 }
             }
@@ -102,23 +111,77 @@ pub fn render(
     })
 }
 
+/// Subsamples per pixel side where a string or hui edge crosses the pixel.
+const SUPERSAMPLE: usize = 4;
+/// A depth pixel reads a string that covers at least this share of it.
+const DEPTH_MIN_COVERAGE: f64 = 0.3;
+/// A pixel on the board is within this of a string or hui edge, metres (half a pixel diagonal at
+/// the board's distance, with margin).
+const EDGE_REACH: f64 = 0.0012;
+
+/// What the camera sees along the ray `o + s ray` (guqin frame; `s` is the depth along the
+/// camera's z): a string where the ray passes within its radius of the centerline (in
+/// perspective, at the string's height), else the board's top surface with its hui; nothing
+/// off the board.
+struct Surface {
+    rgb: [u8; 3],
+    depth: f64,
+    string: bool,
+    /// Whether a string or hui edge is within a pixel's reach.
+    near_edge: bool,
+}
+
+fn surface(model: &GuqinModel, geometry: &GuqinGeometry, o: Point3<f64>, ray: Vector3<f64>) -> Option<Surface> {
+    let s = -o.z / ray.z;
+    let p = o + ray * s;
+    if s <= 0.0 || p.x < model.board_x[0] || p.x > model.board_x[1] || p.y.abs() > model.board_width / 2.0 {
+        return None;
+    }
+    let mut out = Surface { rgb: BOARD_RGB, depth: s, string: false, near_edge: false };
+    for c in &geometry.hui {
+        let d = (c.x - p.x).hypot(c.y - p.y);
+        out.near_edge |= (d - HUI_RADIUS).abs() < EDGE_REACH;
+        if d < HUI_RADIUS {
+            out.rgb = HUI_RGB;
+        }
+    }
+    for line in &geometry.strings {
+        // Closest approach of the ray and the centerline.
+        let d = line.longyin - line.yueshan;
+        let w0 = o - line.yueshan;
+        let (a, b, c, dd, e) = (ray.dot(&ray), ray.dot(&d), d.dot(&d), ray.dot(&w0), d.dot(&w0));
+        let den = a * c - b * b;
+        let (s, t) = ((b * e - c * dd) / den, (a * e - b * dd) / den);
+        let r = ((o + ray * s) - line.at(t)).norm();
+        if t > 0.0 && t < 1.0 && s > 0.0 {
+            out.near_edge |= r < STRING_RADIUS + EDGE_REACH;
+            if r < STRING_RADIUS && s < out.depth {
+                out.rgb = STRING_RGB;
+                out.depth = s;
+                out.string = true;
+            }
+        }
+    }
+    Some(out)
+}
+
 /// What the sensor makes of the scene: 3x3 box blur, lighting gradient, noise.
-fn develop(sharp: &[u8], w: usize, h: usize, imaging: &mut Imaging) -> Vec<u8> {
+fn develop(sharp: &[f64], w: usize, h: usize, imaging: &mut Imaging) -> Vec<u8> {
     let [gain, gx, gy] = imaging.lighting;
     let mut out = vec![0u8; sharp.len()];
     for v in 0..h {
         for u in 0..w {
             let light = gain + gx * (u as f64 / w as f64 - 0.5) + gy * (v as f64 / h as f64 - 0.5);
             for c in 0..3 {
-                let mut sum = 0u32;
-                let mut n = 0u32;
+                let mut sum = 0.0;
+                let mut n = 0.0;
                 for dv in v.saturating_sub(1)..=(v + 1).min(h - 1) {
                     for du in u.saturating_sub(1)..=(u + 1).min(w - 1) {
-                        sum += u32::from(sharp[(dv * w + du) * 3 + c]);
-                        n += 1;
+                        sum += sharp[(dv * w + du) * 3 + c];
+                        n += 1.0;
                     }
                 }
-                let x = f64::from(sum) / f64::from(n) * light + COLOR_NOISE * imaging.noise.normal();
+                let x = sum / n * light + COLOR_NOISE * imaging.noise.normal();
                 out[(v * w + u) * 3 + c] = x.round().clamp(0.0, 255.0) as u8;
             }
         }

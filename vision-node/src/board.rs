@@ -1,10 +1,16 @@
-//! The soundboard from depth alone: the nearer of the two depth populations (board against
-//! table, split by Otsu's threshold), then a least-squares plane through it with the strings,
-//! hui and edge pixels rejected as outliers. The plane's normal is the board normal.
+//! The soundboard: from depth, the nearer of the two depth populations (board against table,
+//! split by Otsu's threshold) and a least-squares plane through it with the strings, hui and
+//! edge pixels rejected as outliers (the plane's normal is the board normal); from color, the
+//! board's outline in the image, where the plane's pixels have the wood's saturated color.
 
 use guqin_core::rig::CameraConfig;
 use nalgebra::{Matrix3, Point3, Unit, Vector3};
+use opencv::core::{Mat, Point, Size, Vector};
+use opencv::imgproc;
+use opencv::prelude::*;
 use thiserror::Error;
+
+use crate::raster::Raster;
 
 /// Pixels farther than this many standard deviations from the plane are dropped and the plane
 /// fitted again.
@@ -15,6 +21,10 @@ const MIN_BOARD_SHARE: f64 = 0.02;
 /// A board stands at least this far in front of what is behind it, mm; two populations closer
 /// than that are one surface's noise.
 const MIN_RELIEF_MM: f64 = 20.0;
+
+/// The board region is eroded by this many pixels, so that its edge against the table does not
+/// read as a ridge.
+const EDGE_MARGIN_PX: i32 = 6;
 
 #[derive(Debug, Error, PartialEq)]
 pub enum BoardError {
@@ -37,15 +47,76 @@ pub struct Board {
 }
 
 impl Board {
-    /// Where the camera ray through pixel (u, v) meets the board, camera frame, metres.
-    pub fn intersect(&self, cam: &CameraConfig, u: f64, v: f64) -> Point3<f64> {
-        let ray = Vector3::new((u + 0.5 - cam.cx) / cam.fx, (v + 0.5 - cam.cy) / cam.fy, 1.0);
-        Point3::from(ray * (self.offset_m / self.normal.dot(&ray)))
+    /// Where the camera ray through image point (u, v) meets the plane `height_m` above the
+    /// board, camera frame, metres (continuous image coordinates: pixel (i, j) covers
+    /// [i, i + 1) x [j, j + 1)).
+    pub fn intersect(&self, cam: &CameraConfig, u: f64, v: f64, height_m: f64) -> Point3<f64> {
+        let ray = Vector3::new((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0);
+        Point3::from(ray * ((self.offset_m + height_m) / self.normal.dot(&ray)))
+    }
+    /// Height of a camera-frame point above the board, metres.
+    pub fn height(&self, p: &Point3<f64>) -> f64 {
+        self.normal.dot(&p.coords) - self.offset_m
     }
 }
 
+/// The board's outline in the image.
+#[derive(Debug, Clone)]
+pub struct Region {
+    /// Corners of the smallest rectangle around it, continuous image coordinates.
+    pub corners: [(f64, f64); 4],
+    /// Its long side, pixels.
+    pub length_px: f64,
+    /// Its interior, `EDGE_MARGIN_PX` in from the outline.
+    pub interior: Raster<bool>,
+}
+
+/// The board in the color image (BGR): pixels on the depth plane that have the wood's color
+/// (more saturated than table, strings and hui; Otsu's split of the saturation), closed over
+/// the strings and hui, the largest connected part.
+pub fn region(color: &Mat, board: &Board) -> Result<Region, crate::VisionError> {
+    let mut hsv = Mat::default();
+    imgproc::cvt_color(color, &mut hsv, imgproc::COLOR_BGR2HSV, 0)?;
+    let mut saturation = Mat::default();
+    opencv::core::extract_channel(&hsv, &mut saturation, 1)?;
+    let mut wood = Mat::default();
+    imgproc::threshold(&saturation, &mut wood, 0.0, 255.0, imgproc::THRESH_BINARY | imgproc::THRESH_OTSU)?;
+    let (w, h) = (color.cols() as usize, color.rows() as usize);
+    let plane = Raster { width: w, height: h, data: board.mask.clone() }.to_mat()?;
+    let mut both = Mat::default();
+    opencv::core::bitwise_and(&wood, &plane, &mut both, &opencv::core::no_array())?;
+    let kernel = |d: i32| imgproc::get_structuring_element(imgproc::MORPH_ELLIPSE, Size::new(d, d), Point::new(-1, -1));
+    let mut closed = Mat::default();
+    imgproc::morphology_ex(&both, &mut closed, imgproc::MORPH_CLOSE, &kernel(9)?, Point::new(-1, -1), 1, opencv::core::BORDER_CONSTANT, imgproc::morphology_default_border_value()?)?;
+    let mut contours = Vector::<Vector<Point>>::new();
+    imgproc::find_contours(&closed, &mut contours, imgproc::RETR_EXTERNAL, imgproc::CHAIN_APPROX_SIMPLE, Point::new(0, 0))?;
+    let mut best: Option<(f64, Vector<Point>)> = None;
+    for c in contours {
+        let area = imgproc::contour_area(&c, false)?;
+        if best.as_ref().is_none_or(|(a, _)| area > *a) {
+            best = Some((area, c));
+        }
+    }
+    let share = best.as_ref().map_or(0.0, |(a, _)| a / (w * h) as f64);
+    let Some((_, outline)) = best.filter(|_| share >= MIN_BOARD_SHARE) else {
+        return Err(BoardError::NotFound(format!("no wood-colored region on the board plane ({:.1} % of the image)", share * 100.0)).into());
+    };
+    let rect = imgproc::min_area_rect(&outline)?;
+    let mut pts = [opencv::core::Point2f::default(); 4];
+    rect.points(&mut pts)?;
+    let mut filled = Mat::zeros(h as i32, w as i32, opencv::core::CV_8UC1)?.to_mat()?;
+    imgproc::fill_poly(&mut filled, &Vector::<Vector<Point>>::from_iter([outline]), opencv::core::Scalar::all(255.0), imgproc::LINE_8, 0, Point::new(0, 0))?;
+    let mut interior = Mat::default();
+    imgproc::erode(&filled, &mut interior, &kernel(2 * EDGE_MARGIN_PX + 1)?, Point::new(-1, -1), 1, opencv::core::BORDER_CONSTANT, imgproc::morphology_default_border_value()?)?;
+    Ok(Region {
+        corners: pts.map(|p| (f64::from(p.x) + 0.5, f64::from(p.y) + 0.5)),
+        length_px: f64::from(rect.size.width.max(rect.size.height)),
+        interior: Raster::<bool>::from_mat(&interior)?,
+    })
+}
+
 /// Camera-frame point of pixel (u, v) at depth `z` metres.
-fn back_project(cam: &CameraConfig, u: usize, v: usize, z: f64) -> Point3<f64> {
+pub(crate) fn back_project(cam: &CameraConfig, u: usize, v: usize, z: f64) -> Point3<f64> {
     Point3::new((u as f64 + 0.5 - cam.cx) / cam.fx * z, (v as f64 + 0.5 - cam.cy) / cam.fy * z, z)
 }
 

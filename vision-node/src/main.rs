@@ -1,12 +1,13 @@
 //! vision-node: takes a frame from its source (the bus's `vision/frame`, or a frame folder),
-//! locates the instrument, and publishes and serves `vision/geometry`.
+//! locates the instrument, publishes `vision/geometry` and serves it and the frame's debug
+//! overlay (`vision/overlay`) to whoever asks, late joiners included.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use clap::Parser;
-use guqin_core::protocol::Node;
+use guqin_core::protocol::{Node, VisionOverlay};
 use transport::{NodeArgs, NodeStart};
 use vision::source::{BusSource, FileSource, FrameSource};
 
@@ -30,27 +31,47 @@ fn main() -> anyhow::Result<()> {
         None => Box::new(BusSource::new(bus.clone(), Duration::from_secs(2))),
     };
     tracing::info!("frames from {}", source.describe());
-    let served = bus.serve(&keys.vision_geometry())?;
+    let geometry_queries = bus.serve(&keys.vision_geometry())?;
+    let overlay_queries = bus.serve(&keys.vision_overlay())?;
     let mut geometry = None;
+    let mut overlay = None;
     let mut why = String::from("no frame yet");
     while !stop.load(Ordering::Relaxed) {
         if geometry.is_none() {
-            match source.frame().map_err(anyhow::Error::from).and_then(|f| Ok(vision::locate(&f, &rig)?)) {
-                Ok(g) => {
-                    bus.put(&keys.vision_geometry(), &g)?;
-                    tracing::info!("instrument located");
-                    geometry = Some(g);
+            match source.frame() {
+                Ok(frame) => {
+                    let found = vision::locate(&frame, &rig);
+                    let drawn = match &found {
+                        Ok(l) => vision::overlay::draw(&frame.color_png, Ok(&l.features)),
+                        Err(e) => vision::overlay::draw(&frame.color_png, Err(&e.to_string())),
+                    };
+                    overlay = drawn.map(|png| VisionOverlay { t_ns: frame.t_ns, png }).map_err(|e| tracing::warn!(error = %e, "no overlay")).ok();
+                    match found {
+                        Ok(l) => {
+                            bus.put(&keys.vision_geometry(), &l.geometry)?;
+                            let u = l.geometry.uncertainty.unwrap_or_default();
+                            tracing::info!(pose_deg = u.pose_deg, "instrument located");
+                            geometry = Some(l.geometry);
+                        }
+                        Err(e) => {
+                            tracing::warn!(error = %e, "the instrument is not in this frame");
+                            why = e.to_string();
+                        }
+                    }
                 }
-                Err(e) => {
-                    tracing::warn!(error = %e, "no geometry from this frame");
-                    why = format!("{e:#}");
-                }
+                Err(e) => why = e.to_string(),
             }
         }
-        if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
+        if let Some(q) = geometry_queries.recv_timeout(Duration::from_millis(50)) {
             match &geometry {
                 Some(g) => q.reply(g)?,
-                None => q.reply_err(&format!("the instrument has not been located: {why}"))?,
+                None => q.reply_err(&format!("the instrument was not found: {why}"))?,
+            }
+        }
+        if let Some(q) = overlay_queries.recv_timeout(Duration::ZERO) {
+            match &overlay {
+                Some(o) => q.reply_binary(o)?,
+                None => q.reply_err("no frame looked at yet")?,
             }
         }
     }

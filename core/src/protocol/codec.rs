@@ -191,6 +191,9 @@ mod tests {
         let r = RgbdFrame { t_ns: 1, camera: rig.camera, color_png: vec![1, 2, 3], depth_png: vec![4, 5] };
         assert_eq!(RgbdFrame::from_bytes(&r.to_bytes()).unwrap(), r);
         assert!(RgbdFrame::from_bytes(&r.to_bytes()[..20]).is_err());
+        let o = VisionOverlay { t_ns: 2, png: vec![7; 9] };
+        assert_eq!(VisionOverlay::from_bytes(&o.to_bytes()).unwrap(), o);
+        assert!(VisionOverlay::from_bytes(&o.to_bytes()[..o.to_bytes().len() - 1]).is_err());
     }
 
     #[test]

@@ -191,6 +191,11 @@ impl Keys {
     pub fn vision_geometry(&self) -> String {
         self.key("vision/geometry")
     }
+    /// Queryable: FrameRequest -> VisionOverlay (binary), the last frame vision looked at with
+    /// what it found drawn on it.
+    pub fn vision_overlay(&self) -> String {
+        self.key("vision/overlay")
+    }
     /// Joint setpoints to the twin's controller: ArmCommand.
     pub fn sim_arm_cmd(&self, side: Side) -> String {
         self.key(&format!("sim/arm/{side}/cmd"))
@@ -238,6 +243,7 @@ impl Keys {
             ("audio/event", self.audio_event()),
             ("vision/frame", self.vision_frame()),
             ("vision/geometry", self.vision_geometry()),
+            ("vision/overlay", self.vision_overlay()),
             ("sim/arm/left/cmd", self.sim_arm_cmd(Side::Left)),
             ("sim/arm/right/cmd", self.sim_arm_cmd(Side::Right)),
             ("sim/arm/left/meas", self.sim_arm_meas(Side::Left)),

@@ -43,6 +43,7 @@ message! {
     TruthExcitation => "truth_excitation",
     PcmHeader => "pcm_frame",
     RgbdHeader => "rgbd_frame",
+    OverlayHeader => "vision_overlay",
 }
 
 /// Orchestrator -> planner: everything the pure planner needs.
@@ -495,5 +496,33 @@ impl BinaryMessage for RgbdFrame {
         }
         let (color, depth) = payload.split_at(h.color_len);
         Ok(RgbdFrame { t_ns: h.t_ns, camera: h.camera, color_png: color.to_vec(), depth_png: depth.to_vec() })
+    }
+}
+
+/// The debug overlay of the frame taken at `t_ns` (PNG): the color image with the board
+/// outline, strings and hui vision found drawn on it, or the reason it found none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisionOverlay {
+    pub t_ns: i64,
+    pub png: Vec<u8>,
+}
+
+/// Header of a binary VisionOverlay; the payload is the PNG.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OverlayHeader {
+    pub t_ns: i64,
+    pub len: usize,
+}
+
+impl BinaryMessage for VisionOverlay {
+    fn to_bytes(&self) -> Vec<u8> {
+        encode_binary(&OverlayHeader { t_ns: self.t_ns, len: self.png.len() }, &[&self.png])
+    }
+    fn from_bytes(bytes: &[u8]) -> Result<Self, DecodeError> {
+        let (h, payload): (OverlayHeader, _) = decode_binary(bytes)?;
+        if payload.len() != h.len {
+            return Err(DecodeError::Payload(format!("overlay announces {} bytes but carries {}", h.len, payload.len())));
+        }
+        Ok(VisionOverlay { t_ns: h.t_ns, png: payload.to_vec() })
     }
 }
