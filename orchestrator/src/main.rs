@@ -10,7 +10,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
-use orchestrator::perform::{Listen, PerformOptions, PlanRefused, default_out, perform};
+use orchestrator::perform::{Listen, PerformOptions, Performance, PlanRefused, default_out, perform};
 use orchestrator::replay::{ReplayOptions, replay};
 use orchestrator::{commands, report};
 use transport::BusArgs;
@@ -64,10 +64,6 @@ enum Command {
         /// How long each node may take to come up, s.
         #[arg(long, default_value_t = 20)]
         node_timeout: u64,
-        /// Let the twin also displace the instrument and vary the string heights (by default
-        /// only tuning, servos and noise vary: vision and calibration cannot measure those yet).
-        #[arg(long)]
-        perturb_all: bool,
         /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
         #[arg(long)]
         auto_kappa: bool,
@@ -193,7 +189,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, perturb_all, auto_kappa, listen } => {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen } => {
             let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
@@ -209,15 +205,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 port,
                 bin_dir,
                 node_timeout: Duration::from_secs(node_timeout),
-                perturb_all,
                 listen,
             };
             let cancel = Arc::new(AtomicBool::new(false));
             let c = cancel.clone();
             ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
             match perform(&opts, cancel) {
-                Ok(results) => {
-                    report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &results)?;
+                Ok(Performance { trials: results, vision }) => {
+                    report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &results, vision.as_ref())?;
                     print!("{}", report::table(&results));
                     let html = report::write_html(&out, &opts.rig, &results)?;
                     println!("report: {} and {}", out.join("metrics.json").display(), html.display());

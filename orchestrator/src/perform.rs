@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
 use guqin_core::clock::{Clock, MonotonicClock};
-use guqin_core::geometry::GuqinGeometry;
+use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
 use guqin_core::score::Score;
@@ -30,10 +30,13 @@ pub struct PerformOptions {
     pub port: Option<u16>,
     pub bin_dir: Option<PathBuf>,
     pub node_timeout: Duration,
-    /// Let the twin draw every perturbation, including the instrument pose and string heights,
-    /// which the pipeline cannot yet measure (vision reports the nominal pose; no calibration).
-    pub perturb_all: bool,
     pub listen: Listen,
+}
+
+/// What a performance measured: every trial, and vision against the twin's truth.
+pub struct Performance {
+    pub trials: Vec<TrialMetrics>,
+    pub vision: Option<GeometryAccuracy>,
 }
 
 /// How the audio node hears the instrument.
@@ -164,9 +167,11 @@ pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
 /// The instrument geometry from vision, and the planner's schedule for it.
 fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Result<(Schedule, GuqinGeometry)> {
     let keys = bus.keys();
+    // The vision node answers once it has looked at a frame: the geometry, or why it has none.
     let geometry = loop {
         match bus.query::<FrameRequest, GuqinGeometry>(&keys.vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
             Ok(g) => break g,
+            Err(BusError::Refused { message, .. }) => bail!("vision-node: {message}"),
             Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
             Err(_) => std::thread::sleep(Duration::from_millis(200)),
         }
@@ -180,6 +185,32 @@ fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Re
         }
         Err(e) => Err(e).context("planner-node"),
     }
+}
+
+/// Writes what vision found to the run folder (`geometry.json`, `vision-overlay.png`) and, on
+/// the twin, how far it is from the truth.
+fn vision_outputs(bus: &Bus, geometry: &GuqinGeometry, out: &Path) -> anyhow::Result<Option<GeometryAccuracy>> {
+    let keys = bus.keys();
+    let mut doc = serde_json::to_value(geometry)?;
+    doc["frames"] = guqin_core::instrument::StringId::all()
+        .map(|s| {
+            let f = geometry.frame(s);
+            serde_json::json!({ "string": s.number(), "t": f.t.as_slice(), "r": f.r.as_slice(), "n": f.n.as_slice() })
+        })
+        .collect();
+    std::fs::write(out.join("geometry.json"), serde_json::to_vec_pretty(&doc)?)?;
+    match bus.query_bytes(&keys.vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2)).map(|b| VisionOverlay::from_bytes(&b)) {
+        Ok(Ok(o)) => std::fs::write(out.join("vision-overlay.png"), o.png)?,
+        Ok(Err(e)) => eprintln!("vision overlay: {e}"),
+        Err(e) => eprintln!("vision overlay: {e}"),
+    }
+    // The twin publishes its truth every second; a rig has none.
+    let truth = bus.subscribe::<GuqinGeometry>(&keys.sim_truth(TruthTopic::Geometry))?;
+    Ok(truth.recv_timeout(Duration::from_millis(1500)).map(|t| {
+        let a = geometry.accuracy(&t);
+        eprintln!("vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg", a.string_rms_mm, a.hui_max_mm, a.pose_deg);
+        a
+    }))
 }
 
 /// The planner refused the score (exit status 2).
@@ -240,7 +271,7 @@ fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&Arm
 }
 
 /// Runs the performance; returns the metrics of every trial.
-pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<TrialMetrics>> {
+pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Performance> {
     let cancelled = || cancel.load(Ordering::Relaxed);
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let rig_name = opts.rig.name.clone();
@@ -264,13 +295,10 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         Some(hub) => {
             let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
             let seed = opts.seed.to_string();
-            // Unless asked, the instrument stays where the rig file puts it and its strings at their
-            // nominal heights: vision does not measure the pose yet, nor calibration the heights.
             let mic = opts.listen == Listen::Mic;
             let extra = |n: Node| {
                 let mut args: Vec<String> = match n {
-                    Node::Sim if opts.perturb_all => vec!["--seed".to_owned(), seed.clone()],
-                    Node::Sim => ["--seed", &seed, "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0"].map(String::from).to_vec(),
+                    Node::Sim => vec!["--seed".to_owned(), seed.clone()],
                     Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
                     _ => vec![],
                 };
@@ -290,6 +318,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
 
     let (schedule, geometry) = compile(&bus, &opts.score, &opts.rig, Instant::now() + opts.node_timeout)?;
     recorder.scene(&geometry);
+    let vision = vision_outputs(&bus, &geometry, &opts.out)?;
     std::fs::write(opts.out.join("schedule.json"), encode(&schedule))?;
     *current.lock().expect("schedule") = Some(schedule.clone());
     let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
@@ -375,7 +404,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
     }
     let recorded = recorder.finish()?;
     eprintln!("session.mcap: {recorded} messages");
-    Ok(results)
+    Ok(Performance { trials: results, vision })
 }
 
 /// After an abort: the arms' events until every arm still up has retracted (or `SETTLE`).

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use audio::eval::TrialMetrics;
+use guqin_core::geometry::GeometryAccuracy;
 use serde::Serialize;
 
 #[derive(Debug, Serialize)]
@@ -18,6 +19,9 @@ pub struct MetricsFile<'a> {
     pub mode: &'a str,
     pub trials: &'a [TrialMetrics],
     pub summary: Summary,
+    /// Vision's geometry against the twin's truth (absent on a rig).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vision: Option<&'a GeometryAccuracy>,
 }
 
 pub fn summary(trials: &[TrialMetrics]) -> Summary {
@@ -30,8 +34,8 @@ pub fn summary(trials: &[TrialMetrics]) -> Summary {
     }
 }
 
-pub fn write_metrics(path: &Path, score: &str, mode: &str, trials: &[TrialMetrics]) -> anyhow::Result<()> {
-    let file = MetricsFile { score, mode, trials, summary: summary(trials) };
+pub fn write_metrics(path: &Path, score: &str, mode: &str, trials: &[TrialMetrics], vision: Option<&GeometryAccuracy>) -> anyhow::Result<()> {
+    let file = MetricsFile { score, mode, trials, summary: summary(trials), vision };
     std::fs::write(path, serde_json::to_vec_pretty(&file)?)?;
     Ok(())
 }

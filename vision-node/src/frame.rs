@@ -22,19 +22,20 @@ const MIN_HEIGHT_READINGS: usize = 20;
 /// A hui farther than this from where the fractions put it means the blobs are not the hui.
 const HUI_FIT_M: f64 = 0.003;
 
-/// Lifts the image features into the guqin frame.
+/// Lifts the image features into the guqin frame; `strings` are in string order (string 1, the
+/// farthest from the hui, first). Puts `hui` in order too (hui 1, nearest the yueshan, first).
 pub fn assemble(
     cam: &CameraConfig,
     model: &GuqinModel,
     board: &Board,
     depth_mm: &Raster<u16>,
     strings: &[ImageLine; STRING_COUNT],
-    hui: &[HuiBlob; HUI_COUNT],
+    hui: &mut [HuiBlob; HUI_COUNT],
 ) -> Result<GuqinGeometry, VisionError> {
     // Each string in 3D, camera frame: its ends and the height profile that placed them.
     let mut lines3 = Vec::with_capacity(STRING_COUNT);
     for (i, line) in strings.iter().enumerate() {
-        let heights = height_profile(cam, board, depth_mm, line).ok_or(VisionError::StringHeight { line: i + 1 })?;
+        let heights = height_profile(cam, board, depth_mm, line).ok_or(VisionError::StringHeight { string: i + 1 })?;
         let end = |m: f64| {
             let (u, v) = line.point(m);
             board.intersect(cam, u, v, heights.at(m))
@@ -60,16 +61,16 @@ pub fn assemble(
         y.dot(&(a + (b - a) * t - mid))
     };
     let midline = mid + y * (lines3.iter().map(lateral).sum::<f64>() / STRING_COUNT as f64);
-    // String 1 is the farthest from the player (y), string 7 the nearest.
-    let mut order: Vec<usize> = (0..STRING_COUNT).collect();
-    order.sort_by(|a, b| lateral(&lines3[*a]).total_cmp(&lateral(&lines3[*b])));
     // Along the midline, the hui at their fractions of the sounding length put the yueshan.
     let len = model.sounding_length;
-    let mut along: Vec<(f64, Point3<f64>)> = hui3.iter().map(|p| (x.dot(&(p - midline)), *p)).collect();
+    let mut along: Vec<(f64, Point3<f64>, HuiBlob)> = hui3.iter().zip(hui.iter()).map(|(p, b)| (x.dot(&(p - midline)), *p, *b)).collect();
     along.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (h, (_, _, b)) in hui.iter_mut().zip(&along) {
+        *h = *b;
+    }
     let fractions: Vec<f64> = (1..=HUI_COUNT as u8).map(|k| hui_fraction(k).expect("13 hui")).collect();
-    let x0 = along.iter().zip(&fractions).map(|((a, _), f)| a - f * len).sum::<f64>() / HUI_COUNT as f64;
-    let residuals: Vec<f64> = along.iter().zip(&fractions).map(|((a, _), f)| a - x0 - f * len).collect();
+    let x0 = along.iter().zip(&fractions).map(|((a, ..), f)| a - f * len).sum::<f64>() / HUI_COUNT as f64;
+    let residuals: Vec<f64> = along.iter().zip(&fractions).map(|((a, ..), f)| a - x0 - f * len).collect();
     let worst = residuals.iter().fold(0.0f64, |w, r| w.max(r.abs()));
     if worst > HUI_FIT_M {
         return Err(VisionError::HuiFit { worst_mm: worst * 1e3 });
@@ -80,18 +81,17 @@ pub fn assemble(
     let guqin_from_cam = cam_from_guqin.inverse();
 
     let mut uncertainty = GeometryUncertainty::default();
-    let strings_g: [StringLine; STRING_COUNT] = std::array::from_fn(|s| {
-        let i = order[s];
+    let strings_g: [StringLine; STRING_COUNT] = std::array::from_fn(|i| {
         let (a, b, heights) = &lines3[i];
         let (a, b) = (guqin_from_cam * a, guqin_from_cam * b);
         let at_x = |xg: f64| a + (b - a) * ((xg - a.x) / (b.x - a.x));
         let px_m = nalgebra::center(&lines3[i].0, &lines3[i].1).z / cam.fx;
         let major = strings[i].major;
-        uncertainty.string_mm[s] = (rms_se(&strings[i].fit, major) * px_m).hypot(rms_se(heights, major)) * 1e3;
+        uncertainty.string_mm[i] = (rms_se(&strings[i].fit, major) * px_m).hypot(rms_se(heights, major)) * 1e3;
         StringLine { yueshan: at_x(0.0), longyin: at_x(len) }
     });
     // Hui on the board at their fractions; across, the line through the measured ones.
-    let across: Vec<(f64, f64)> = along.iter().zip(&fractions).map(|((_, p), f)| (*f, (guqin_from_cam * p).y)).collect();
+    let across: Vec<(f64, f64)> = along.iter().zip(&fractions).map(|((_, p, _), f)| (*f, (guqin_from_cam * p).y)).collect();
     let across = fit_line(&across, 0).ok_or(VisionError::HuiFit { worst_mm: f64::NAN })?;
     let along_se = (residuals.iter().map(|r| r * r).sum::<f64>() / (HUI_COUNT - 1) as f64).sqrt() / (HUI_COUNT as f64).sqrt();
     let hui_g: [Point3<f64>; HUI_COUNT] = std::array::from_fn(|k| {

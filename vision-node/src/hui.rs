@@ -27,8 +27,9 @@ pub struct HuiBlob {
 }
 
 /// The hui, ordered along the strings' major axis: the blobs beyond the outermost string on
-/// the side that has more of them (the player's side).
-pub fn find(whiteness: &Raster<f32>, interior: &Raster<bool>, strings: &[ImageLine; STRING_COUNT]) -> Result<[HuiBlob; HUI_COUNT], VisionError> {
+/// the side that has more of them (the player's side); and that side, +1 beyond the last of
+/// `strings` (in minor order), -1 beyond the first.
+pub fn find(whiteness: &Raster<f32>, interior: &Raster<bool>, strings: &[ImageLine; STRING_COUNT]) -> Result<([HuiBlob; HUI_COUNT], f64), VisionError> {
     let (level, sigma) = robust_level(whiteness, interior).ok_or(VisionError::HuiCount { found: 0 })?;
     let bright = quantile(whiteness, interior, 0.999).unwrap_or(level);
     let threshold = (level + 8.0 * sigma).max(0.5 * bright);
@@ -74,5 +75,5 @@ pub fn find(whiteness: &Raster<f32>, interior: &Raster<bool>, strings: &[ImageLi
         return Err(VisionError::HuiCount { found: hui.len() });
     }
     hui.sort_by(|a, b| first.major_of(a.u, a.v).total_cmp(&first.major_of(b.u, b.v)));
-    Ok(hui.try_into().expect("thirteen"))
+    Ok((hui.try_into().expect("thirteen"), sense))
 }

@@ -15,7 +15,7 @@ use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::{HUI_COUNT, STRING_COUNT};
 use guqin_core::protocol::RgbdFrame;
 use guqin_core::rig::Rig;
-use opencv::core::{Mat, Point, Size, Vector};
+use opencv::core::{Mat, Point, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 use thiserror::Error;
@@ -26,8 +26,8 @@ use raster::Raster;
 pub enum VisionError {
     #[error("opencv: {0}")]
     OpenCv(#[from] opencv::Error),
-    #[error("{which} image does not decode")]
-    Undecodable { which: &'static str },
+    #[error("{which} image does not decode: {reason}")]
+    Undecodable { which: &'static str, reason: String },
     #[error("{which} image is {got_w}x{got_h}, the camera says {want_w}x{want_h}")]
     WrongSize { which: &'static str, got_w: i32, got_h: i32, want_w: u32, want_h: u32 },
     #[error(transparent)]
@@ -36,8 +36,8 @@ pub enum VisionError {
     StringCount { found: usize },
     #[error("a string's ridge was lost while refining it")]
     RidgeLost,
-    #[error("string line {line} of 7 (counted across the image): too few depth readings above the board to place it")]
-    StringHeight { line: usize },
+    #[error("string {string}: too few depth readings above the board to place it")]
+    StringHeight { string: usize },
     #[error("found {found} hui beside the strings, expected 13")]
     HuiCount { found: usize },
     #[error("the hui do not fit their fractions of the sounding length (worst by {worst_mm:.1} mm)")]
@@ -55,49 +55,63 @@ pub struct Located {
 #[derive(Debug, Clone)]
 pub struct Features {
     pub board: [(f64, f64); 4],
+    /// String 1 first.
     pub strings: [strings::ImageLine; STRING_COUNT],
+    /// Hui 1 first.
     pub hui: [hui::HuiBlob; HUI_COUNT],
 }
 
-/// An image of the camera's size `w` x `h`, decoded.
-fn decode(png: &[u8], which: &'static str, flags: i32, w: u32, h: u32) -> Result<Mat, VisionError> {
-    let img = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(png), flags)?;
-    if img.empty() {
-        return Err(VisionError::Undecodable { which });
-    }
-    if img.cols() != w as i32 || img.rows() != h as i32 {
-        return Err(VisionError::WrongSize { which, got_w: img.cols(), got_h: img.rows(), want_w: w, want_h: h });
-    }
-    Ok(img)
+/// A PNG's pixels as 8-bit (color) or as stored (depth), with its size.
+fn decode_png(png: &[u8], which: &'static str, transformations: png::Transformations) -> Result<(png::OutputInfo, Vec<u8>), VisionError> {
+    let undecodable = |e: png::DecodingError| VisionError::Undecodable { which, reason: e.to_string() };
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(png));
+    decoder.set_transformations(transformations);
+    let mut reader = decoder.read_info().map_err(undecodable)?;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).map_err(undecodable)?;
+    buf.truncate(info.buffer_size());
+    Ok((info, buf))
 }
 
-/// A decoded 16-bit depth image as millimetres, row-major.
-fn millimetres(img: Mat) -> Result<Vec<u16>, VisionError> {
-    if img.typ() != opencv::core::CV_16UC1 {
-        return Err(VisionError::Undecodable { which: "depth" });
-    }
-    let img = if img.is_continuous() { img } else { img.try_clone()? };
-    Ok(img.data_typed::<u16>()?.to_vec())
+/// A color PNG (8 or 16 bit; gray, RGB, with or without alpha) as an 8-bit RGB image.
+pub fn decode_color(png: &[u8]) -> Result<Mat, VisionError> {
+    let (info, buf) = decode_png(png, "color", png::Transformations::normalize_to_color8())?;
+    let rgb: Vec<u8> = match info.color_type {
+        png::ColorType::Rgb => buf,
+        png::ColorType::Rgba => buf.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        png::ColorType::Grayscale => buf.iter().flat_map(|g| [*g; 3]).collect(),
+        png::ColorType::GrayscaleAlpha => buf.chunks_exact(2).flat_map(|p| [p[0]; 3]).collect(),
+        png::ColorType::Indexed => return Err(VisionError::Undecodable { which: "color", reason: "palette left unexpanded".into() }),
+    };
+    Ok(Mat::from_slice(&rgb)?.reshape(3, info.height as i32)?.try_clone()?)
 }
 
-/// A 16-bit depth PNG of any size as millimetres, row-major.
-pub fn decode_depth(png: &[u8]) -> Result<Vec<u16>, VisionError> {
-    let img = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(png), opencv::imgcodecs::IMREAD_ANYDEPTH)?;
-    if img.empty() {
-        return Err(VisionError::Undecodable { which: "depth" });
+/// A 16-bit grayscale depth PNG as millimetres.
+pub fn decode_depth(png: &[u8]) -> Result<Raster<u16>, VisionError> {
+    let (info, buf) = decode_png(png, "depth", png::Transformations::IDENTITY)?;
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
+        let reason = format!("{:?} {:?}-bit, not 16-bit grayscale millimetres", info.color_type, info.bit_depth as u8);
+        return Err(VisionError::Undecodable { which: "depth", reason });
     }
-    millimetres(img)
+    let data = buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
+    Ok(Raster { width: info.width as usize, height: info.height as usize, data })
 }
 
-/// The white top-hat of one image: what stands out brighter than its surroundings within
-/// `size` pixels.
+/// An error unless an image is `got` = (width, height) where the camera says `want`.
+fn check_size(which: &'static str, got: (usize, usize), cam: &guqin_core::rig::CameraConfig) -> Result<(), VisionError> {
+    if got != (cam.width as usize, cam.height as usize) {
+        return Err(VisionError::WrongSize { which, got_w: got.0 as i32, got_h: got.1 as i32, want_w: cam.width, want_h: cam.height });
+    }
+    Ok(())
+}
+
+/// The white top-hat of the 8-bit `img` (what stands out brighter than its surroundings within
+/// a `size` pixels square).
 fn top_hat(img: &Mat, size: i32) -> Result<Raster<f32>, VisionError> {
-    let mut f = Mat::default();
-    img.convert_to(&mut f, opencv::core::CV_32F, 1.0, 0.0)?;
-    let kernel = imgproc::get_structuring_element(imgproc::MORPH_ELLIPSE, Size::new(size, size), Point::new(-1, -1))?;
-    let mut out = Mat::default();
-    imgproc::morphology_ex(&f, &mut out, imgproc::MORPH_TOPHAT, &kernel, Point::new(-1, -1), 1, opencv::core::BORDER_REPLICATE, imgproc::morphology_default_border_value()?)?;
-    Ok(Raster::<f32>::from_mat(&out)?)
+    let kernel = imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(size, size), Point::new(-1, -1))?;
+    let mut hat = Mat::default();
+    imgproc::morphology_ex(img, &mut hat, imgproc::MORPH_TOPHAT, &kernel, Point::new(-1, -1), 1, opencv::core::BORDER_REPLICATE, imgproc::morphology_default_border_value()?)?;
+    Ok(Raster::<f32>::from_mat(&hat)?)
 }
 
 /// Ridges stand this many robust standard deviations above the board's top-hat level.
@@ -106,29 +120,47 @@ const RIDGE_SIGMAS: f32 = 6.0;
 /// Locates the instrument in `frame`.
 pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
     let cam = &frame.camera;
-    let color = decode(&frame.color_png, "color", opencv::imgcodecs::IMREAD_COLOR, cam.width, cam.height)?;
-    let depth_mm = millimetres(decode(&frame.depth_png, "depth", opencv::imgcodecs::IMREAD_ANYDEPTH, cam.width, cam.height)?)?;
-    let plane = board::fit(cam, &depth_mm)?;
+    let color = decode_color(&frame.color_png)?;
+    check_size("color", (color.cols() as usize, color.rows() as usize), cam)?;
+    let depth = decode_depth(&frame.depth_png)?;
+    check_size("depth", (depth.width, depth.height), cam)?;
+    let plane = board::fit(cam, &depth.data)?;
     tracing::debug!(inliers = plane.inliers, rms_mm = plane.rms_m * 1e3, "board plane");
-    let region = board::region(&color, &plane)?;
+    // From here on only the board's bounding box: a smaller image from the same camera, its
+    // principal point shifted.
+    let r = plane.bbox;
+    let (du, dv) = (f64::from(r.x), f64::from(r.y));
+    let cam = guqin_core::rig::CameraConfig { width: r.width as u32, height: r.height as u32, cx: cam.cx - du, cy: cam.cy - dv, ..*cam };
+    let color = Mat::roi(&color, r)?.try_clone()?;
+    let depth = depth.crop(r);
+    let region = board::region(&color, &plane.mask.crop(r))?;
     let mut gray = Mat::default();
-    imgproc::cvt_color(&color, &mut gray, imgproc::COLOR_BGR2GRAY, 0)?;
+    imgproc::cvt_color(&color, &mut gray, imgproc::COLOR_RGB2GRAY, 0)?;
     // Strings are thin and warm, hui small and white: one top-hat each, of the gray image and
     // of the blue channel.
     let ridge = top_hat(&gray, 7)?;
     let (level, sigma) = raster::robust_level(&ridge, &region.interior).ok_or(VisionError::StringCount { found: 0 })?;
-    let lines = strings::find(&ridge, &region.interior, level + RIDGE_SIGMAS * sigma.max(0.5), region.length_px)?;
+    let mut lines = strings::find(&ridge, &region.interior, level + RIDGE_SIGMAS * sigma.max(0.5), region.length_px, region.along_u)?;
     let mut blue = Mat::default();
-    opencv::core::extract_channel(&color, &mut blue, 0)?;
-    let blobs = hui::find(&top_hat(&blue, 11)?, &region.interior, &lines)?;
-    let depth = Raster { width: cam.width as usize, height: cam.height as usize, data: depth_mm };
-    let geometry = frame::assemble(cam, &rig.guqin.model, &plane, &depth, &lines, &blobs)?;
-    Ok(Located { geometry, features: Features { board: region.corners, strings: lines, hui: blobs } })
+    opencv::core::extract_channel(&color, &mut blue, 2)?;
+    let (mut blobs, side) = hui::find(&top_hat(&blue, 11)?, &region.interior, &lines)?;
+    // String 7 is the one nearest the hui (the player's side).
+    if side < 0.0 {
+        lines.reverse();
+    }
+    let geometry = frame::assemble(&cam, &rig.guqin.model, &plane, &depth, &lines, &mut blobs)?;
+    let features = Features {
+        board: region.corners.map(|(u, v)| (u + du, v + dv)),
+        strings: lines.map(|l| l.shifted(du, dv)),
+        hui: blobs.map(|b| hui::HuiBlob { u: b.u + du, v: b.v + dv, ..b }),
+    };
+    Ok(Located { geometry, features })
 }
 
 #[cfg(test)]
 mod tests {
     use super::source::{FileSource, FrameSource, SourceError};
+    use opencv::core::Vector;
     use super::*;
 
     fn twin_frame(rig: &Rig) -> RgbdFrame {
@@ -173,7 +205,7 @@ mod tests {
         assert!(matches!(err, VisionError::WrongSize { which: "depth", got_w: 640, got_h: 360, .. }), "{err}");
         let mut garbled = frame;
         garbled.depth_png.truncate(100);
-        assert!(matches!(locate(&garbled, &rig), Err(VisionError::Undecodable { which: "depth" }) | Err(VisionError::OpenCv(_))));
+        assert!(matches!(locate(&garbled, &rig), Err(VisionError::Undecodable { which: "depth", .. })));
         std::fs::remove_dir_all(&dir).ok();
     }
 
@@ -204,10 +236,10 @@ mod tests {
         assert!(s <= 0.5 && h <= 1.0 && p <= 0.3, "strings {s} mm, hui {h} mm, pose {p} deg");
     }
 
-    /// A twin frame with something painted over its color image (BGR) in the board's color.
+    /// A twin frame with something painted over its color image (RGB).
     fn painted(rig: &Rig, paint: impl Fn(&mut Mat, &dyn Fn(nalgebra::Point3<f64>) -> Point)) -> RgbdFrame {
         let frame = twin_frame(rig);
-        let mut color = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(&frame.color_png), opencv::imgcodecs::IMREAD_COLOR).unwrap();
+        let mut color = decode_color(&frame.color_png).unwrap();
         let cam_from_world = rig.camera.pose.iso().inverse();
         let world_from_guqin = rig.guqin.pose.iso();
         let project = |p: nalgebra::Point3<f64>| {
@@ -216,7 +248,9 @@ mod tests {
         };
         paint(&mut color, &project);
         let mut png = Vector::<u8>::new();
-        opencv::imgcodecs::imencode(".png", &color, &mut png, &Vector::new()).unwrap();
+        let mut bgr = Mat::default();
+        imgproc::cvt_color(&color, &mut bgr, imgproc::COLOR_RGB2BGR, 0).unwrap();
+        opencv::imgcodecs::imencode(".png", &bgr, &mut png, &Vector::new()).unwrap();
         RgbdFrame { color_png: png.to_vec(), ..frame }
     }
 
@@ -226,7 +260,7 @@ mod tests {
         let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         let frame = painted(&rig, |img: &mut Mat, project: &dyn Fn(nalgebra::Point3<f64>) -> Point| {
             let s = g.strings[2];
-            let wood = opencv::core::Scalar::new(30.0, 52.0, 96.0, 0.0);
+            let wood = opencv::core::Scalar::new(96.0, 52.0, 30.0, 0.0);
             imgproc::line(img, project(s.yueshan), project(s.longyin), wood, 5, imgproc::LINE_8, 0).unwrap();
         });
         let err = locate(&frame, &rig).unwrap_err();

@@ -35,14 +35,15 @@ fn main() -> anyhow::Result<()> {
     let overlay_queries = bus.serve(&keys.vision_overlay())?;
     let mut geometry = None;
     let mut overlay = None;
-    let mut why = String::from("no frame yet");
+    // Why there is no geometry, once a frame has been looked at; until then queries go unanswered.
+    let mut why: Option<String> = None;
     while !stop.load(Ordering::Relaxed) {
         if geometry.is_none() {
             match source.frame() {
                 Ok(frame) => {
                     let found = vision::locate(&frame, &rig);
                     let drawn = match &found {
-                        Ok(l) => vision::overlay::draw(&frame.color_png, Ok(&l.features)),
+                        Ok(l) => vision::overlay::draw(&frame.color_png, Ok(l)),
                         Err(e) => vision::overlay::draw(&frame.color_png, Err(&e.to_string())),
                     };
                     overlay = drawn.map(|png| VisionOverlay { t_ns: frame.t_ns, png }).map_err(|e| tracing::warn!(error = %e, "no overlay")).ok();
@@ -55,17 +56,18 @@ fn main() -> anyhow::Result<()> {
                         }
                         Err(e) => {
                             tracing::warn!(error = %e, "the instrument is not in this frame");
-                            why = e.to_string();
+                            why = Some(e.to_string());
                         }
                     }
                 }
-                Err(e) => why = e.to_string(),
+                Err(e) => tracing::debug!(error = %e, "no frame"),
             }
         }
         if let Some(q) = geometry_queries.recv_timeout(Duration::from_millis(50)) {
-            match &geometry {
-                Some(g) => q.reply(g)?,
-                None => q.reply_err(&format!("the instrument was not found: {why}"))?,
+            match (&geometry, &why) {
+                (Some(g), _) => q.reply(g)?,
+                (None, Some(why)) => q.reply_err(&format!("the instrument was not found: {why}"))?,
+                (None, None) => {}
             }
         }
         if let Some(q) = overlay_queries.recv_timeout(Duration::ZERO) {

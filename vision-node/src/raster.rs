@@ -5,7 +5,7 @@ use opencv::core::{CV_8UC1, CV_32FC1, Mat, Scalar};
 use opencv::prelude::*;
 
 /// A single-channel image, row-major; pixel (u, v) covers [u, u + 1) x [v, v + 1).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Raster<T> {
     pub width: usize,
     pub height: usize,
@@ -19,6 +19,15 @@ impl<T: Copy> Raster<T> {
     /// The pixel at integer coordinates, if inside the image.
     pub fn get(&self, u: i64, v: i64) -> Option<T> {
         (u >= 0 && v >= 0 && (u as usize) < self.width && (v as usize) < self.height).then(|| self.at(u as usize, v as usize))
+    }
+}
+
+impl<T: Copy> Raster<T> {
+    /// The pixels inside `r` (which must lie inside the image).
+    pub fn crop(&self, r: opencv::core::Rect) -> Raster<T> {
+        let (x, y, w, h) = (r.x as usize, r.y as usize, r.width as usize, r.height as usize);
+        let data = (y..y + h).flat_map(|v| self.data[v * self.width + x..v * self.width + x + w].iter().copied()).collect();
+        Raster { width: w, height: h, data }
     }
 }
 

@@ -40,6 +40,14 @@ impl ImageLine {
     pub fn major_of(&self, u: f64, v: f64) -> f64 {
         if self.along_u { u } else { v }
     }
+    /// The same line in an image whose pixel (0, 0) is this one's (-du, -dv).
+    pub fn shifted(&self, du: f64, dv: f64) -> ImageLine {
+        let (dm, dn) = if self.along_u { (du, dv) } else { (dv, du) };
+        let mut fit = self.fit;
+        fit.a += dn - fit.b * dm;
+        fit.x_mean += dm;
+        ImageLine { along_u: self.along_u, fit, major: self.major.map(|m| m + dm) }
+    }
     /// Signed distance of (u, v) from the line along the minor axis, pixels.
     pub fn minor_offset(&self, u: f64, v: f64) -> f64 {
         let (m, n) = if self.along_u { (u, v) } else { (v, u) };
@@ -48,11 +56,9 @@ impl ImageLine {
 }
 
 /// The seven strings, ordered by their position across the board (minor axis, increasing).
-pub fn find(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_length_px: f64) -> Result<[ImageLine; STRING_COUNT], VisionError> {
-    let segments = hough(ridge, interior, threshold, board_length_px)?;
-    // One major axis for all: the strings are nearly parallel.
-    let (across_u, across_v) = segments.iter().fold((0.0, 0.0), |(x, y), s| (x + (s.b.0 - s.a.0).abs(), y + (s.b.1 - s.a.1).abs()));
-    let along_u = across_u >= across_v;
+/// `along_u`: the board (and so every string) is closer to horizontal than vertical in the image.
+pub fn find(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_length_px: f64, along_u: bool) -> Result<[ImageLine; STRING_COUNT], VisionError> {
+    let segments = hough(ridge, interior, threshold, board_length_px, along_u)?;
     let min_length = MIN_STRING_SHARE * board_length_px;
     let strings: Vec<Cluster> = cluster(&segments, along_u).into_iter().filter(|c| c.length >= min_length).collect();
     if strings.len() != STRING_COUNT {
@@ -94,11 +100,23 @@ impl Segment {
     }
 }
 
-fn hough(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_length_px: f64) -> Result<Vec<Segment>, VisionError> {
-    let binary = Raster { width: ridge.width, height: ridge.height, data: ridge.data.iter().zip(&interior.data).map(|(r, m)| *m && *r > threshold).collect() };
+/// HoughLinesP on the ridge's crest: pixels above `threshold` that are no lower than their two
+/// neighbours across the strings (a third of the ridge's pixels, so a third of the votes).
+fn hough(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_length_px: f64, along_u: bool) -> Result<Vec<Segment>, VisionError> {
+    let (w, h) = (ridge.width, ridge.height);
+    let step = if along_u { w } else { 1 };
+    let crest = (0..w * h)
+        .map(|i| {
+            let r = ridge.data[i];
+            let (u, v) = (i % w, i / w);
+            let inner = if along_u { v > 0 && v + 1 < h } else { u > 0 && u + 1 < w };
+            interior.data[i] && r > threshold && inner && r >= ridge.data[i - step] && r >= ridge.data[i + step]
+        })
+        .collect();
+    let binary = Raster { width: w, height: h, data: crest };
     let mut found = Vector::<Vec4i>::new();
     let min_length = (0.1 * board_length_px).max(20.0);
-    imgproc::hough_lines_p(&binary.to_mat()?, &mut found, 1.0, std::f64::consts::PI / 720.0, 40, min_length, 8.0)?;
+    imgproc::hough_lines_p(&binary.to_mat()?, &mut found, 1.0, std::f64::consts::PI / 360.0, 40, min_length, 8.0)?;
     Ok(found
         .iter()
         .map(|s| Segment { a: (f64::from(s[0]) + 0.5, f64::from(s[1]) + 0.5), b: (f64::from(s[2]) + 0.5, f64::from(s[3]) + 0.5) })
