@@ -4,6 +4,7 @@
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::RgbdFrame;
 use guqin_core::geometry::GuqinModel;
+use guqin_core::instrument::StringId;
 use guqin_core::rig::CameraConfig;
 use guqin_core::rng::SeededRng;
 use nalgebra::{Point3, Vector3};
@@ -29,17 +30,19 @@ const COLOR_NOISE: f64 = 2.0;
 /// Lighting varies across the image by up to this fraction.
 const LIGHTING_SPREAD: f64 = 0.15;
 
-/// The imperfections of one camera: lighting drawn once from the seed, noise for every frame.
+/// The imperfections of one camera: lighting drawn once from the seed, noise for every frame,
+/// and strings it does not see (occluded).
 pub struct Imaging {
     lighting: [f64; 3],
     noise: SeededRng,
+    pub hidden: Vec<StringId>,
 }
 
 impl Imaging {
     pub fn new(seed: u64) -> Self {
         let mut light = SeededRng::stream(seed, "lighting");
         let lighting = [1.0 + light.symmetric(LIGHTING_SPREAD / 3.0), light.symmetric(LIGHTING_SPREAD), light.symmetric(LIGHTING_SPREAD)];
-        Imaging { lighting, noise: SeededRng::stream(seed, "camera noise") }
+        Imaging { lighting, noise: SeededRng::stream(seed, "camera noise"), hidden: Vec::new() }
     }
 }
 
@@ -69,7 +72,7 @@ pub fn render(
             // The table is the world plane z = 0.
             let mut z_cam = if ray_w.z < 0.0 { -o_w.z / ray_w.z } else { 0.0 };
             let mut rgb = TABLE_RGB.map(f64::from);
-            if let Some(centre) = surface(model, geometry, o_g, ray_g) {
+            if let Some(centre) = surface(model, geometry, &imaging.hidden, o_g, ray_g) {
                 z_cam = centre.depth;
                 rgb = centre.rgb.map(f64::from);
                 // A sensor pixel integrates light over its area: where strings and hui, smaller
@@ -83,7 +86,7 @@ pub fn render(
                     for i in 0..SUPERSAMPLE {
                         for j in 0..SUPERSAMPLE {
                             let r = guqin_from_cam * ray((i as f64 + 0.5) / n, (j as f64 + 0.5) / n);
-                            let sub = surface(model, geometry, o_g, r);
+                            let sub = surface(model, geometry, &imaging.hidden, o_g, r);
                             let c = sub.as_ref().map_or(TABLE_RGB, |s| s.rgb);
                             sum.iter_mut().zip(c).for_each(|(a, b)| *a += f64::from(b) / (n * n));
                             string_depths.extend(sub.filter(|s| s.string).map(|s| s.depth));
@@ -131,7 +134,7 @@ struct Surface {
     near_edge: bool,
 }
 
-fn surface(model: &GuqinModel, geometry: &GuqinGeometry, o: Point3<f64>, ray: Vector3<f64>) -> Option<Surface> {
+fn surface(model: &GuqinModel, geometry: &GuqinGeometry, hidden: &[StringId], o: Point3<f64>, ray: Vector3<f64>) -> Option<Surface> {
     let s = -o.z / ray.z;
     let p = o + ray * s;
     if s <= 0.0 || p.x < model.board_x[0] || p.x > model.board_x[1] || p.y.abs() > model.board_width / 2.0 {
@@ -145,7 +148,7 @@ fn surface(model: &GuqinModel, geometry: &GuqinGeometry, o: Point3<f64>, ray: Ve
             out.rgb = HUI_RGB;
         }
     }
-    for line in &geometry.strings {
+    for (line, _) in geometry.strings.iter().zip(StringId::all()).filter(|(_, s)| !hidden.contains(s)) {
         // Closest approach of the ray and the centerline.
         let d = line.longyin - line.yueshan;
         let w0 = o - line.yueshan;

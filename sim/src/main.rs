@@ -49,6 +49,9 @@ struct Cli {
     /// Share of reverberant sound at the microphone, with --room-t60.
     #[arg(long, default_value_t = 0.3)]
     room_wet: f64,
+    /// The camera does not see this string (as if a hand or a cloth covered it); repeatable.
+    #[arg(long, value_name = "STRING", value_parser = clap::value_parser!(u8).range(1..=7))]
+    hide_string: Vec<u8>,
     /// Play the instrument's sound on the default audio output instead of publishing it on
     /// audio/pcm (the audio node then listens through a real input: `--source mic`).
     #[arg(long)]
@@ -142,6 +145,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         let (bus, world, stop) = (bus.clone(), world.clone(), stop.clone());
         let (cam, model, clock) = (rig.camera, rig.guqin.model.clone(), clock.clone());
         let mut imaging = sim::camera::Imaging::new(cli.seed);
+        imaging.hidden = cli.hide_string.iter().filter_map(|n| guqin_core::instrument::StringId::new(*n).ok()).collect();
         std::thread::spawn(move || -> anyhow::Result<()> {
             let served = bus.serve(&bus.keys().vision_frame())?;
             while !stop.load(Ordering::Relaxed) {

@@ -30,6 +30,15 @@ fn perform_benchmark(file: &str, harmonics: bool) {
     assert!(o.status.success(), "perform failed: {stderr}");
     eprintln!("{file}: {:.1} s wall\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
     let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    // The twin displaced the instrument; vision's estimate, which the plan was made for, against
+    // the truth.
+    let v = &metrics["vision"];
+    let (strings, hui, pose) = (v["string_rms_mm"].as_f64().unwrap(), v["hui_max_mm"].as_f64().unwrap(), v["pose_deg"].as_f64().unwrap());
+    assert!(strings <= 0.5 && hui <= 1.0 && pose <= 0.3, "{v}");
+    let geometry: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("geometry.json")).unwrap()).unwrap();
+    assert_eq!(geometry["frames"].as_array().map(Vec::len), Some(7), "a local frame per string");
+    assert_eq!(geometry["uncertainty"]["hui_mm"].as_array().map(Vec::len), Some(13));
+    assert!(std::fs::metadata(out.join("vision-overlay.png")).unwrap().len() > 10_000);
     let mut figures = vec!["timeline".to_owned()];
     for trial in 1..=TRIALS {
         let t = &metrics["trials"][trial - 1];
@@ -87,19 +96,30 @@ fn harmonic_phrase_over_zenoh() {
     perform_benchmark("cang-hai-xiao-h7.toml", true);
 }
 
-/// A bin folder with every node but `missing`, and `broken` replaced by a program that fails.
-fn partial_bins(tag: &str, missing: Option<&str>, broken: Option<&str>) -> PathBuf {
+/// How a test bin folder differs from the real one for one node.
+enum Swap<'a> {
+    /// Not there.
+    Missing(&'a str),
+    /// A program that fails at once.
+    Broken(&'a str),
+    /// The real node with these arguments added.
+    Extra(&'a str, &'a str),
+}
+
+/// A bin folder with every node, one of them swapped.
+fn bins_with(tag: &str, swap: Swap) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
     let dir = tempdir(tag);
+    let script = |node: &str, body: String| {
+        std::fs::write(dir.join(node), format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(dir.join(node), std::fs::Permissions::from_mode(0o755)).unwrap();
+    };
     for node in ["sim-world", "vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
-        if Some(node) == missing {
-            continue;
-        }
-        if Some(node) == broken {
-            std::fs::write(dir.join(node), "#!/bin/sh\necho 'cannot open the controller' >&2\nexit 3\n").unwrap();
-            use std::os::unix::fs::PermissionsExt;
-            std::fs::set_permissions(dir.join(node), std::fs::Permissions::from_mode(0o755)).unwrap();
-        } else {
-            std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap();
+        match swap {
+            Swap::Missing(n) if n == node => {}
+            Swap::Broken(n) if n == node => script(node, "echo 'cannot open the controller' >&2\nexit 3".into()),
+            Swap::Extra(n, args) if n == node => script(node, format!("exec '{}' \"$@\" {args}", bin_dir().join(node).display())),
+            _ => std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap(),
         }
     }
     dir
@@ -117,7 +137,7 @@ fn perform_with_bins(bins: &Path) -> (Output, Duration) {
 
 #[test]
 fn a_missing_node_binary_is_named() {
-    let bins = partial_bins("missing", Some("arm-left"), None);
+    let bins = bins_with("missing", Swap::Missing("arm-left"));
     let (o, took) = perform_with_bins(&bins);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
@@ -128,12 +148,24 @@ fn a_missing_node_binary_is_named() {
 
 #[test]
 fn a_node_crashing_at_start_is_named() {
-    let bins = partial_bins("broken", None, Some("arm-right"));
+    let bins = bins_with("broken", Swap::Broken("arm-right"));
     let (o, took) = perform_with_bins(&bins);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(stderr.contains("arm-right exited"), "{stderr}");
     assert!(stderr.contains("cannot open the controller"), "the node's own last words are shown: {stderr}");
+    assert!(took < Duration::from_secs(30), "{took:?}");
+    std::fs::remove_dir_all(&bins).ok();
+}
+
+#[test]
+fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() {
+    let bins = bins_with("hidden-string", Swap::Extra("sim-world", "--hide-string 3"));
+    let (o, took) = perform_with_bins(&bins);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("vision-node: the instrument was not found: found 6 strings on the board, expected 7"), "{stderr}");
+    assert!(!bins.join("run").join("schedule.json").exists(), "nothing planned");
     assert!(took < Duration::from_secs(30), "{took:?}");
     std::fs::remove_dir_all(&bins).ok();
 }

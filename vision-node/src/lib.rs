@@ -257,12 +257,10 @@ mod tests {
     #[test]
     fn a_frame_with_a_string_hidden_is_refused() {
         let rig = Rig::default_rig().unwrap();
-        let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        let frame = painted(&rig, |img: &mut Mat, project: &dyn Fn(nalgebra::Point3<f64>) -> Point| {
-            let s = g.strings[2];
-            let wood = opencv::core::Scalar::new(96.0, 52.0, 30.0, 0.0);
-            imgproc::line(img, project(s.yueshan), project(s.longyin), wood, 5, imgproc::LINE_8, 0).unwrap();
-        });
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let mut imaging = sim::camera::Imaging::new(3);
+        imaging.hidden = vec![guqin_core::instrument::StringId::new(3).unwrap()];
+        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, 0).unwrap();
         let err = locate(&frame, &rig).unwrap_err();
         assert!(matches!(err, VisionError::StringCount { found: 6 }), "{err}");
     }
