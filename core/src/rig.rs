@@ -209,6 +209,10 @@ pub struct Rig {
     pub contact: ContactPrimitive,
     pub timing: TimingConfig,
     pub gating: GatingConfig,
+    /// What calibration measured on this rig (`guqin perform --primitives FILE`); none in a
+    /// rig file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub primitives: Option<crate::primitives::PrimitiveLibrary>,
 }
 
 /// Text of the shipped default rig.

@@ -2,6 +2,7 @@
 //! and the run report. `main.rs` maps the command line onto these.
 
 pub mod commands;
+pub mod experiment;
 pub mod figures;
 pub mod perform;
 pub mod record;

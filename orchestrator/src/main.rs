@@ -8,11 +8,12 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use guqin_core::primitives::PrimitiveLibrary;
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
 use orchestrator::perform::{Listen, PerformOptions, Performance, PlanRefused, default_out, perform};
 use orchestrator::replay::{ReplayOptions, replay};
-use orchestrator::{commands, report};
+use orchestrator::{commands, experiment, report};
 use transport::BusArgs;
 
 #[derive(Parser)]
@@ -71,6 +72,9 @@ enum Command {
         /// output and input (the twin on the speaker, the audio node on the microphone).
         #[arg(long, value_enum, default_value = "twin")]
         listen: Listen,
+        /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
+        #[arg(long)]
+        primitives: Option<PathBuf>,
     },
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval {
@@ -104,8 +108,9 @@ enum Command {
     },
     /// Acoustic and tactile calibration (not yet available).
     Calibrate,
-    /// The paper's experiments (not yet available).
-    Experiment,
+    /// The paper's experiments.
+    #[command(subcommand)]
+    Experiment(Experiment),
     /// Write RUN/report.html again from the run folder (after editing the rig, say).
     Report {
         run: PathBuf,
@@ -155,6 +160,24 @@ fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyh
     Ok(Ok((score, rig)))
 }
 
+/// Puts the primitive library at `path` (if any) into the rig, and says which primitives are used.
+fn use_primitives(rig: &mut Rig, path: Option<&Path>) -> anyhow::Result<()> {
+    rig.primitives = path.map(|p| PrimitiveLibrary::load(p, &rig.name)).transpose()?;
+    match (&rig.primitives, path) {
+        (Some(l), Some(p)) => eprintln!(
+            "primitives: {} (calibrated {} on rig {}{}: {} plucks, {} contacts)",
+            p.display(),
+            l.date,
+            l.rig,
+            l.seed.map_or(String::new(), |s| format!(", twin seed {s}")),
+            l.pluck.len(),
+            l.contact.len()
+        ),
+        _ => eprintln!("primitives: the rig's nominal ones (no --primitives)"),
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check { score } => Ok(match score_or_exit(&score) {
@@ -189,11 +212,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen } => {
-            let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen, primitives } => {
+            let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
+            use_primitives(&mut rig, primitives.as_deref())?;
             let out = out.unwrap_or_else(|| default_out(&score));
             let opts = PerformOptions {
                 score: parsed,
@@ -272,11 +296,69 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Calibrate | Command::Experiment => {
+        Command::Experiment(Experiment::Table1 { trials, seed, out, rig_file, primitives, connect, node_timeout, scores }) => {
+            let mut rig = rig(rig_file.as_deref())?;
+            use_primitives(&mut rig, primitives.as_deref())?;
+            let modes = experiment::benchmark_modes(&scores);
+            let first = guqin_core::score::load_score(&modes[0].score).map_err(|e| anyhow::anyhow!("{}: {e}", modes[0].score.display()))?;
+            let out = out.unwrap_or_else(|| default_out(Path::new("table1")));
+            let base = PerformOptions {
+                score: first,
+                rig,
+                trials,
+                seed,
+                out: out.clone(),
+                connect,
+                port: None,
+                bin_dir: None,
+                node_timeout: Duration::from_secs(node_timeout),
+                listen: Listen::Twin,
+            };
+            let cancel = Arc::new(AtomicBool::new(false));
+            let c = cancel.clone();
+            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            let results = experiment::table1(&base, &modes, cancel)?;
+            let pairs: Vec<_> = modes.iter().zip(&results).collect();
+            print!("{}", experiment::table1_markdown(&pairs));
+            println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate => {
             eprintln!("not yet: this subcommand is not implemented in this version");
             Ok(ExitCode::from(REFUSED))
         }
     }
+}
+
+/// The paper's experiments (section IV).
+#[derive(Subcommand)]
+enum Experiment {
+    /// Table I: both benchmark modes (open, H7), N trials each, fixed primitives, no
+    /// recalibration between trials; table1.md, table1.json and fig5-<mode>.svg in --out, each
+    /// mode's run folder (metrics.json, report.html) beside them.
+    Table1 {
+        #[arg(long, default_value_t = 5)]
+        trials: usize,
+        /// Seed of the twin's perturbations and noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder (default runs/table1-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+        /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
+        #[arg(long)]
+        primitives: Option<PathBuf>,
+        /// Join nodes already running at this Zenoh endpoint instead of launching them.
+        #[arg(long)]
+        connect: Option<String>,
+        #[arg(long, default_value_t = 20)]
+        node_timeout: u64,
+        /// Where the benchmark scores are.
+        #[arg(long, default_value = "scores")]
+        scores: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {

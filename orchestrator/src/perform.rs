@@ -19,6 +19,7 @@ use transport::{AliveEvent, Bus, BusArgs, BusError};
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 
+#[derive(Clone)]
 pub struct PerformOptions {
     pub score: Score,
     pub rig: Rig,
@@ -164,21 +165,24 @@ pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
     (from, epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64)
 }
 
-/// The instrument geometry from vision, and the planner's schedule for it.
-fn compile(bus: &Bus, score: &Score, rig: &Rig, deadline: Instant) -> anyhow::Result<(Schedule, GuqinGeometry)> {
-    let keys = bus.keys();
-    // The vision node answers once it has looked at a frame: the geometry, or why it has none.
-    let geometry = loop {
-        match bus.query::<FrameRequest, GuqinGeometry>(&keys.vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
-            Ok(g) => break g,
+/// The instrument geometry from vision. The vision node answers once it has looked at a frame:
+/// the geometry, or why it has none.
+fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
+    loop {
+        match bus.query::<FrameRequest, GuqinGeometry>(&bus.keys().vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
+            Ok(g) => return Ok(g),
             Err(BusError::Refused { message, .. }) => bail!("vision-node: {message}"),
             Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
             Err(_) => std::thread::sleep(Duration::from_millis(200)),
         }
-    };
-    let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry };
-    match bus.query::<_, Schedule>(&keys.plan_compile(), &req, Duration::from_secs(30)) {
-        Ok(s) => Ok((s, req.geometry)),
+    }
+}
+
+/// The planner's schedule for `score` on `rig` and the instrument `geometry`.
+fn plan(bus: &Bus, score: &Score, rig: &Rig, geometry: &GuqinGeometry) -> anyhow::Result<Schedule> {
+    let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry: geometry.clone() };
+    match bus.query::<_, Schedule>(&bus.keys().plan_compile(), &req, Duration::from_secs(30)) {
+        Ok(s) => Ok(s),
         Err(BusError::Refused { message, .. }) => {
             let f: PlanFailure = decode(message.as_bytes()).unwrap_or(PlanFailure { event: None, message });
             bail!(PlanRefused(f))
@@ -251,7 +255,7 @@ fn distribute(bus: &Bus, schedule: &Schedule, acks: &transport::Inbox<ScheduleAc
 }
 
 /// The live progress line: rewritten in place on a terminal, one line per event elsewhere.
-fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&ArmState>, arm_events: &[ArmEvent], t: f64, last_event: &mut usize) {
+fn progress(label: &str, schedule: &Schedule, state: Option<&ArmState>, arm_events: &[ArmEvent], t: f64, last_event: &mut usize) {
     use std::io::IsTerminal;
     let n = schedule.events.len();
     let (event, phase) = state.map_or((0, "idle"), |s| (s.event.unwrap_or(0), s.phase.name()));
@@ -261,7 +265,7 @@ fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&Arm
         (ArmEventKind::GatedOut { .. }, Some(i)) => Some(format!("  gate {i} CLOSED")),
         _ => None,
     });
-    let line = format!("[trial {trial}/{trials}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s{}", gate.unwrap_or_default());
+    let line = format!("[{label}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s{}", gate.unwrap_or_default());
     if std::io::stderr().is_terminal() {
         eprint!("\r{line} ");
     } else if event != *last_event && event != 0 {
@@ -272,65 +276,116 @@ fn progress(trial: usize, trials: usize, schedule: &Schedule, state: Option<&Arm
 
 /// Runs the performance; returns the metrics of every trial.
 pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Performance> {
-    let cancelled = || cancel.load(Ordering::Relaxed);
-    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
-    let rig_name = opts.rig.name.clone();
-    let (bus_args, hub) = match &opts.connect {
-        Some(ep) => (BusArgs { rig: rig_name.clone(), connect: vec![ep.clone()], listen: vec![], config: None }, None),
-        None => {
-            let port = match opts.port {
-                Some(p) => p,
-                None => stack::free_ports(1)?[0],
-            };
-            let hub = stack::endpoint(port);
-            (BusArgs { rig: rig_name.clone(), connect: vec![], listen: vec![hub.clone()], config: None }, Some(hub))
-        }
-    };
-    let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);
-    let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig)?;
-    let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
-    let _services = Services::start(&bus, current.clone())?;
-    let watch = bus.watch_alive()?;
-    let mut stack = match &hub {
-        Some(hub) => {
-            let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
-            let seed = opts.seed.to_string();
-            let mic = opts.listen == Listen::Mic;
-            let extra = |n: Node| {
-                let mut args: Vec<String> = match n {
-                    Node::Sim => vec!["--seed".to_owned(), seed.clone()],
-                    Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
-                    _ => vec![],
-                };
-                if n == Node::Sim && mic {
-                    args.push("--speaker".to_owned());
-                }
-                args
-            };
-            eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
-            Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
-        }
-        None => None,
-    };
-    stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
-    eprintln!("all nodes up");
-    recorder.log(Level::Info, "all nodes up");
-
-    let (schedule, geometry) = compile(&bus, &opts.score, &opts.rig, Instant::now() + opts.node_timeout)?;
-    recorder.scene(&geometry);
-    let vision = vision_outputs(&bus, &geometry, &opts.out)?;
+    let mut session = Session::open(opts, cancel)?;
+    let schedule = session.prepare(&opts.score, &opts.rig)?;
     std::fs::write(opts.out.join("schedule.json"), encode(&schedule))?;
-    *current.lock().expect("schedule") = Some(schedule.clone());
-    let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
-    let listeners = Listeners::new(&bus)?;
-    distribute(&bus, &schedule, &acks, &cancelled)?;
-    eprintln!("schedule {} acknowledged by {}", schedule.id, ACKERS.map(|n| n.name()).join(", "));
-    recorder.log(Level::Info, format!("schedule {} acknowledged", schedule.id));
-
-    let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let mut results = Vec::new();
     for trial in 1..=opts.trials {
-        let lead = opts.rig.timing.lead_time_s + opts.rig.timing.preroll_s;
+        let label = format!("trial {trial}/{}", opts.trials);
+        results.push(session.trial(&schedule, trial, &label, &format!("trial-{trial}"))?.metrics);
+    }
+    let vision = session.vision;
+    session.finish()?;
+    Ok(Performance { trials: results, vision })
+}
+
+/// One trial: its Table-I metrics and what the audio node heard (times after T0).
+pub struct TrialOutcome {
+    pub metrics: TrialMetrics,
+    pub heard: Vec<AcousticEvent>,
+}
+
+/// The stack up (launched or joined), the orchestrator's services running, the instrument
+/// located: schedules are prepared and trials played in it, one after another.
+pub struct Session {
+    bus: Arc<Bus>,
+    recorder: Recorder,
+    current: Arc<Mutex<Option<Schedule>>>,
+    _services: Services,
+    watch: transport::AliveWatch,
+    stack: Option<Stack>,
+    listeners: Listeners,
+    acks: transport::Inbox<ScheduleAck>,
+    cancel: Arc<AtomicBool>,
+    out: PathBuf,
+    rig: Rig,
+    /// What vision found, and on the twin how far that is from the truth.
+    pub geometry: GuqinGeometry,
+    pub vision: Option<GeometryAccuracy>,
+}
+
+impl Session {
+    /// Brings the stack up (or joins it at `opts.connect`) and locates the instrument.
+    pub fn open(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Session> {
+        let cancelled = || cancel.load(Ordering::Relaxed);
+        std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+        let rig_name = opts.rig.name.clone();
+        let (bus_args, hub) = match &opts.connect {
+            Some(ep) => (BusArgs { rig: rig_name.clone(), connect: vec![ep.clone()], listen: vec![], config: None }, None),
+            None => {
+                let port = match opts.port {
+                    Some(p) => p,
+                    None => stack::free_ports(1)?[0],
+                };
+                let hub = stack::endpoint(port);
+                (BusArgs { rig: rig_name.clone(), connect: vec![], listen: vec![hub.clone()], config: None }, Some(hub))
+            }
+        };
+        let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);
+        let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig)?;
+        let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
+        let services = Services::start(&bus, current.clone())?;
+        let watch = bus.watch_alive()?;
+        let mut stack = match &hub {
+            Some(hub) => {
+                let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
+                let seed = opts.seed.to_string();
+                let mic = opts.listen == Listen::Mic;
+                let extra = |n: Node| {
+                    let mut args: Vec<String> = match n {
+                        Node::Sim => vec!["--seed".to_owned(), seed.clone()],
+                        Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
+                        _ => vec![],
+                    };
+                    if n == Node::Sim && mic {
+                        args.push("--speaker".to_owned());
+                    }
+                    args
+                };
+                eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
+                Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
+            }
+            None => None,
+        };
+        stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
+        eprintln!("all nodes up");
+        recorder.log(Level::Info, "all nodes up");
+        let geometry = locate(&bus, Instant::now() + opts.node_timeout)?;
+        recorder.scene(&geometry);
+        let vision = vision_outputs(&bus, &geometry, &opts.out)?;
+        let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
+        let listeners = Listeners::new(&bus)?;
+        Ok(Session { bus, recorder, current, _services: services, watch, stack, listeners, acks, cancel, out: opts.out.clone(), rig: opts.rig.clone(), geometry, vision })
+    }
+
+    /// Plans `score` on `rig` for the located instrument and has every node acknowledge it.
+    pub fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule> {
+        let schedule = plan(&self.bus, score, rig, &self.geometry)?;
+        *self.current.lock().expect("schedule") = Some(schedule.clone());
+        let cancel = self.cancel.clone();
+        distribute(&self.bus, &schedule, &self.acks, &|| cancel.load(Ordering::Relaxed))?;
+        eprintln!("schedule {} acknowledged by {}", schedule.id, ACKERS.map(|n| n.name()).join(", "));
+        self.recorder.log(Level::Info, format!("schedule {} acknowledged", schedule.id));
+        Ok(schedule)
+    }
+
+    /// Plays `schedule` once; `file` names the trial's files in the run folder (`FILE.wav`,
+    /// `FILE-events.json`), `label` its progress line.
+    pub fn trial(&mut self, schedule: &Schedule, trial: usize, label: &str, file: &str) -> anyhow::Result<TrialOutcome> {
+        let (bus, listeners, recorder) = (&self.bus, &self.listeners, &self.recorder);
+        let cancelled = || self.cancel.load(Ordering::Relaxed);
+        let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+        let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s;
         let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
         let run_id = format!("{}-{trial}", schedule.id);
         listeners.audio.lock().expect("audio").clear();
@@ -338,15 +393,15 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         listeners.truth.drain();
         listeners.tactile.drain();
         bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
-        recorder.log(Level::Info, format!("trial {trial} of {}: run {run_id}", opts.trials));
-        let (from, end) = trial_window(&schedule, epoch);
+        recorder.log(Level::Info, format!("{label}: run {run_id}"));
+        let (from, end) = trial_window(schedule, epoch);
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();
         let mut last_event = 0;
         while MonotonicClock.now_ns() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
-            let gone = watch.recv_timeout(Duration::from_millis(100)).and_then(|e| match e {
+            let gone = self.watch.recv_timeout(Duration::from_millis(100)).and_then(|e| match e {
                 AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
                 _ => None,
             });
@@ -355,22 +410,22 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
                 let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id: run_id.clone(), reason: reason.clone() });
                 recorder.log(Level::Error, format!("aborted: {reason}"));
                 eprintln!();
-                arm_events.extend(settle(&listeners, gone));
+                arm_events.extend(settle(listeners, gone));
                 truth.extend(listeners.truth.drain());
                 tactile.extend(listeners.tactile.drain());
                 let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
                 let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: None };
-                record.write(&opts.out.join(format!("trial-{trial}-events.json")))?;
+                record.write(&self.out.join(format!("{file}-events.json")))?;
                 let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
                 let doc = serde_json::json!({"trial": trial, "reason": reason, "node": gone, "t": t});
-                std::fs::write(opts.out.join("abort.json"), serde_json::to_vec_pretty(&doc)?)?;
+                std::fs::write(self.out.join("abort.json"), serde_json::to_vec_pretty(&doc)?)?;
                 bail!("{reason}: the run was aborted");
             }
             arm_events.extend(listeners.arm_events.drain());
             truth.extend(listeners.truth.drain());
             tactile.extend(listeners.tactile.drain());
             let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
-            progress(trial, opts.trials, &schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
+            progress(label, schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
         }
         eprintln!();
         let heard: Vec<(AcousticEvent, i64)> = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
@@ -379,7 +434,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         tactile.extend(listeners.tactile.drain());
         let (wav_start, audio) = listeners.pcm.recording(from, end);
         let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: Some(wav_start) };
-        record.write(&opts.out.join(format!("trial-{trial}-events.json")))?;
+        record.write(&self.out.join(format!("{file}-events.json")))?;
         let in_run: Vec<&(AcousticEvent, i64)> = heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
         let heard_in_run: Vec<Heard> = in_run.iter().map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz }).collect();
         let mut m = evaluate(trial, &refs, &heard_in_run);
@@ -395,16 +450,18 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
             _ => None,
         });
-        let wav = opts.out.join(format!("trial-{trial}.wav"));
-        guqin_core::wav::write_mono_i16(&wav, &audio)?;
-        results.push(m);
+        guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
+        let heard = in_run.iter().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch, ..a.clone() }).collect();
+        Ok(TrialOutcome { metrics: m, heard })
     }
-    if let Some(s) = stack.take() {
-        drop(s);
+
+    /// Stops the local stack and closes the recording; returns how many messages it holds.
+    pub fn finish(mut self) -> anyhow::Result<u64> {
+        drop(self.stack.take());
+        let recorded = self.recorder.finish()?;
+        eprintln!("session.mcap: {recorded} messages");
+        Ok(recorded)
     }
-    let recorded = recorder.finish()?;
-    eprintln!("session.mcap: {recorded} messages");
-    Ok(Performance { trials: results, vision })
 }
 
 /// After an abort: the arms' events until every arm still up has retracted (or `SETTLE`).

@@ -200,6 +200,37 @@ mod tests {
     }
 
     #[test]
+    fn a_calibrated_pluck_offset_moves_the_end_of_the_stroke_by_that_offset() {
+        use guqin_core::primitives::{PluckCalibration, PrimitiveLibrary};
+        let mut req = request("cang-hai-xiao-open.toml");
+        let nominal = compile(&req).unwrap();
+        let first = &nominal.events[0];
+        let offset = [0.0, 0.001, -0.0015];
+        req.rig.primitives = Some(PrimitiveLibrary {
+            rig: req.rig.name.clone(),
+            date: "2026-12-13T00:00:00Z".into(),
+            seed: None,
+            pluck: vec![PluckCalibration { finger: first.finger, string: first.string, offset, loss: 0.0, trials: 1 }],
+            contact: vec![],
+        });
+        let calibrated = compile(&req).unwrap();
+        // The stroke's end is a waypoint the arm rests at, reached exactly.
+        let stroke_end = |s: &Schedule, e: &guqin_core::protocol::ScheduledEvent| {
+            let t_end = e.t_k + req.rig.pluck.stroke_s / 2.0;
+            let k = ((t_end - (s.right.start_s + s.right.latency_s)) * s.right.rate_hz).round() as usize;
+            trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger).unwrap()
+        };
+        let frame = req.geometry.frame(first.string);
+        let moved = frame.matrix().transpose() * (stroke_end(&calibrated, &calibrated.events[0]) - stroke_end(&nominal, first));
+        for (axis, (got, want)) in moved.iter().zip(offset).enumerate() {
+            assert!((got - want).abs() < 1e-6, "axis {axis}: moved {got} m, calibrated {want} m");
+        }
+        // Events on other strings or fingers keep their nominal stroke.
+        let other = nominal.events.iter().position(|e| (e.string, e.finger) != (first.string, first.finger)).unwrap();
+        assert!((stroke_end(&calibrated, &calibrated.events[other]) - stroke_end(&nominal, &nominal.events[other])).norm() < 1e-6);
+    }
+
+    #[test]
     fn a_plan_that_collides_is_refused_naming_event_time_and_bodies() {
         let mut req = request("cang-hai-xiao-open.toml");
         let hand = req.rig.right.hand.clone();

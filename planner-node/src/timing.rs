@@ -2,7 +2,7 @@
 //! each arm's minimum cycle and the left hand's contact window; the smallest feasible kappa.
 
 use guqin_core::instrument::Articulation;
-use guqin_core::protocol::{Bound, ContactWindow, ScheduledEvent};
+use guqin_core::protocol::{Bound, ContactWindow, ScheduledEvent, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Event, Finger, Score};
 
@@ -59,7 +59,14 @@ pub fn contact_hold(rig: &Rig, score: &Score, i: usize) -> f64 {
             };
             (score.kappa * e.ioi - leave).max(c.hold_s)
         }
-        _ => c.hold_s,
+        // A calibrated hold for the left hand's working finger on this string.
+        _ => rig
+            .primitives
+            .as_ref()
+            .zip(rig.hand(Side::Left).ok().map(|h| h.working_finger.unwrap_or(Finger::Index)))
+            .and_then(|(l, f)| l.contact(f, e.string))
+            .and_then(|c| c.hold_s)
+            .unwrap_or(c.hold_s),
     }
 }
 

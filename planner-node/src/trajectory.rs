@@ -271,11 +271,14 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
         let t_hover = t_pre - p.descend_s;
         let t_end = t_k + p.stroke_s / 2.0;
         let t_ret = t_end + p.retract_s;
-        let q_hover = solver.reach(&frame, frame.offset(c, p.hover), f, e.index, "hover")?;
-        let q_pre = solver.reach(&frame, frame.offset(c, p.pre_pluck), f, e.index, "pre-pluck")?;
-        let q_end = solver.reach(&frame, frame.offset(c, p.pluck), f, e.index, "pluck")?;
+        // The calibrated offset for this finger on this string moves the whole stroke.
+        let d = rig.primitives.as_ref().map_or([0.0; 3], |l| l.pluck_offset(f, e.string));
+        let at = |w: [f64; 3]| frame.offset(c, [w[0] + d[0], w[1] + d[1], w[2] + d[2]]);
+        let q_hover = solver.reach(&frame, at(p.hover), f, e.index, "hover")?;
+        let q_pre = solver.reach(&frame, at(p.pre_pluck), f, e.index, "pre-pluck")?;
+        let q_end = solver.reach(&frame, at(p.pluck), f, e.index, "pluck")?;
         contacts.push((e.index, q_end));
-        let q_ret = solver.reach(&frame, frame.offset(c, p.retract), f, e.index, "retract")?;
+        let q_ret = solver.reach(&frame, at(p.retract), f, e.index, "retract")?;
         slots.extend([(t_hover, q_hover), (t_pre, q_pre), (t_stroke, q_pre), (t_end, q_end), (t_ret, q_ret)]);
         phases.extend([
             span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
@@ -314,8 +317,10 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
         let on = t_k - c.contact_lead_s;
         let off = t_k + crate::timing::contact_hold(rig, score, i);
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
+        // The calibrated contact height for this finger on this string.
+        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, e.string)).map_or(0.0, |c| c.height);
         let q_app = solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?;
-        let q_touch = solver.reach(&frame, frame.offset(point, depth), finger, e.index, "contact")?;
+        let q_touch = solver.reach(&frame, frame.offset(point, [depth[0], depth[1], depth[2] + dz]), finger, e.index, "contact")?;
         contacts.push((e.index, q_touch));
         slots.extend([(a0, q_app), (on, q_touch), (off, q_touch), (rel, q_app)]);
         phases.extend([

@@ -220,11 +220,15 @@ mod tests {
         let mut buf = vec![0; reader.output_buffer_size()];
         let info = reader.next_frame(&mut buf).unwrap();
         assert_eq!((info.width, info.height), (1280, 720));
-        // The image centre looks at the board: camera 1.0 m up, board surface at 0.10 m.
-        let (cx, cy) = (640usize, 360usize);
-        let i = (cy * 1280 + cx) * 2;
-        let mm = u16::from_be_bytes([buf[i], buf[i + 1]]);
-        assert!((f64::from(mm) - 900.0).abs() < 5.0, "{mm} mm");
+        // Beside the strings, 45 px from the image centre across them, the camera sees the board
+        // (camera 1.0 m up, board surface at 0.10 m); at the centre, string 4 (9 mm higher there).
+        let mm_at = |u: usize, v: usize| {
+            let i = (v * 1280 + u) * 2;
+            f64::from(u16::from_be_bytes([buf[i], buf[i + 1]]))
+        };
+        let (board, string) = (mm_at(640, 405), mm_at(640, 360));
+        assert!((board - 900.0).abs() < 4.0, "board at {board} mm");
+        assert!((string - 891.0).abs() < 4.0, "string 4 at {string} mm");
         let decoder = png::Decoder::new(std::io::Cursor::new(&f.color_png));
         let info = decoder.read_info().unwrap().info().clone();
         assert_eq!((info.width, info.height, info.color_type), (1280, 720, png::ColorType::Rgb));

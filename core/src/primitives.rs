@@ -1,0 +1,118 @@
+//! The primitive library: what calibration measured on one rig, per (finger, string): the
+//! offset of the right hand's pluck in the string frame, and the left hand's contact height and
+//! harmonic hold. One TOML file, with the rig, the date and, on the twin, the seed.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::instrument::StringId;
+use crate::score::Finger;
+
+#[derive(Debug, Error)]
+pub enum LibraryError {
+    #[error("cannot read primitive library {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("primitive library {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("primitive library {path} was calibrated on rig {found:?}, not {want:?}")]
+    OtherRig { path: String, found: String, want: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PrimitiveLibrary {
+    /// The rig it was calibrated on.
+    pub rig: String,
+    /// When, RFC 3339 (UTC).
+    pub date: String,
+    /// The twin's seed, when calibrated on the twin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    #[serde(default)]
+    pub pluck: Vec<PluckCalibration>,
+    #[serde(default)]
+    pub contact: Vec<ContactCalibration>,
+}
+
+/// The right hand's pluck of one string with one finger.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PluckCalibration {
+    pub finger: Finger,
+    pub string: StringId,
+    /// Added to every waypoint of the pluck primitive, (dx, dy, dz) in the string frame, metres.
+    pub offset: [f64; 3],
+    /// The acoustic loss L_A at the accepted offset and the trial plucks it took.
+    pub loss: f64,
+    pub trials: usize,
+}
+
+/// The left hand's contact on one string with one finger.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactCalibration {
+    pub finger: Finger,
+    pub string: StringId,
+    /// Added to the touch and press depth along the string frame's n, metres.
+    pub height: f64,
+    /// The shortest hold after the pluck that leaves the harmonic, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_s: Option<f64>,
+}
+
+impl PrimitiveLibrary {
+    /// The library at `path`, checked against the rig it is used on.
+    pub fn load(path: &Path, rig: &str) -> Result<Self, LibraryError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| LibraryError::Io { path: shown.clone(), source })?;
+        let lib: PrimitiveLibrary = toml::from_str(&text).map_err(|e| LibraryError::Parse { path: shown.clone(), message: e.to_string() })?;
+        if lib.rig != rig {
+            return Err(LibraryError::OtherRig { path: shown, found: lib.rig, want: rig.to_owned() });
+        }
+        Ok(lib)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a library serialises")
+    }
+
+    /// The pluck offset for (finger, string), zero where nothing was calibrated.
+    pub fn pluck_offset(&self, finger: Finger, string: StringId) -> [f64; 3] {
+        self.pluck.iter().find(|p| p.finger == finger && p.string == string).map_or([0.0; 3], |p| p.offset)
+    }
+
+    pub fn contact(&self, finger: Finger, string: StringId) -> Option<&ContactCalibration> {
+        self.contact.iter().find(|c| c.finger == finger && c.string == string)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_library_round_trips_and_is_refused_on_another_rig() {
+        let s3 = StringId::new(3).unwrap();
+        let lib = PrimitiveLibrary {
+            rig: "default".into(),
+            date: "2026-12-13T23:00:00Z".into(),
+            seed: Some(4),
+            pluck: vec![PluckCalibration { finger: Finger::Index, string: s3, offset: [0.0, 0.001, -0.001], loss: 0.2, trials: 5 }],
+            contact: vec![ContactCalibration { finger: Finger::Index, string: s3, height: -0.0005, hold_s: Some(0.08) }],
+        };
+        let dir = std::env::temp_dir().join(format!("guqin-lib-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("primitives.toml");
+        std::fs::write(&path, lib.to_toml()).unwrap();
+        let back = PrimitiveLibrary::load(&path, "default").unwrap();
+        assert_eq!(back, lib);
+        assert_eq!(back.pluck_offset(Finger::Index, s3), [0.0, 0.001, -0.001]);
+        assert_eq!(back.pluck_offset(Finger::Middle, s3), [0.0; 3]);
+        assert!(matches!(PrimitiveLibrary::load(&path, "lab-2"), Err(LibraryError::OtherRig { .. })));
+        std::fs::write(&path, "rig = \"default\"\ndate = 3\n").unwrap();
+        assert!(matches!(PrimitiveLibrary::load(&path, "default"), Err(LibraryError::Parse { .. })));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,212 @@
+//! `guqin experiment`: the paper's experiments as commands. `table1` plays both benchmark
+//! modes (open strings, seventh-hui harmonics) for N trials each with fixed primitives and no
+//! recalibration between trials, and writes Table I (markdown and JSON) and the per-event
+//! outcome grid (the paper's Fig. 5).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use audio::eval::{Outcome, TrialMetrics};
+use serde::Serialize;
+
+use crate::perform::{PerformOptions, Performance, perform};
+use crate::report;
+
+/// One benchmark mode: its name in Table I, the trial prefix, the score file.
+pub struct Mode {
+    pub name: &'static str,
+    pub prefix: &'static str,
+    pub score: PathBuf,
+}
+
+/// The benchmark phrase in both modes, from the scores folder.
+pub fn benchmark_modes(scores: &Path) -> [Mode; 2] {
+    [
+        Mode { name: "Open", prefix: "O", score: scores.join("cang-hai-xiao-open.toml") },
+        Mode { name: "H7", prefix: "H", score: scores.join("cang-hai-xiao-h7.toml") },
+    ]
+}
+
+/// What Table I says about one mode.
+#[derive(Debug, Serialize)]
+pub struct ModeResult {
+    pub mode: String,
+    pub score: String,
+    pub trials: Vec<TrialMetrics>,
+    pub average: Average,
+}
+
+/// The "Avg." row: correctness over every event, mean M/W/E per trial, mean and standard
+/// deviation of the timing, pitch and S_evt columns over the trials that have them.
+#[derive(Debug, Serialize)]
+pub struct Average {
+    pub event_correctness: f64,
+    pub unmatched: f64,
+    pub wrong: f64,
+    pub extra: f64,
+    pub rmse_t_ms: Option<(f64, f64)>,
+    pub mae_ioi_ms: Option<(f64, f64)>,
+    pub pitch_mae_cents: Option<(f64, f64)>,
+    pub s_evt: (f64, f64),
+    pub full_phrase_success: String,
+}
+
+fn mean_sd(v: &[f64]) -> Option<(f64, f64)> {
+    if v.is_empty() {
+        return None;
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    Some((m, var.sqrt()))
+}
+
+pub fn average(trials: &[TrialMetrics]) -> Average {
+    let n = trials.len().max(1) as f64;
+    let col = |f: fn(&TrialMetrics) -> Option<f64>| mean_sd(&trials.iter().filter_map(f).collect::<Vec<_>>());
+    let sum = |f: fn(&TrialMetrics) -> usize| trials.iter().map(f).sum::<usize>() as f64;
+    Average {
+        event_correctness: sum(|t| t.correct) / sum(|t| t.events).max(1.0),
+        unmatched: sum(|t| t.unmatched) / n,
+        wrong: sum(|t| t.wrong) / n,
+        extra: sum(|t| t.extra) / n,
+        rmse_t_ms: col(|t| t.rmse_t_ms),
+        mae_ioi_ms: col(|t| t.mae_ioi_ms),
+        pitch_mae_cents: col(|t| t.pitch_mae_cents),
+        s_evt: col(|t| Some(t.s_evt)).unwrap_or((0.0, 0.0)),
+        full_phrase_success: report::summary(trials).full_phrase_success,
+    }
+}
+
+/// Table I as markdown, the paper's columns.
+pub fn table1_markdown(modes: &[(&Mode, &ModeResult)]) -> String {
+    let opt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |x| format!("{x:.2}"));
+    let pm = |v: Option<(f64, f64)>| v.map_or_else(|| "-".to_owned(), |(m, s)| format!("{m:.2} ± {s:.2}"));
+    let mut out = String::from("| Mode | Trial | Correct | M/W/E | RMSE_t (ms) | MAE_IOI (ms) | Pitch MAE (cent) | S_evt / 10 | Full phrase |\n|---|---|---|---|---|---|---|---|---|\n");
+    for (mode, r) in modes {
+        for t in &r.trials {
+            out += &format!(
+                "| {} | {}{} | {}/{} | {}/{}/{} | {} | {} | {} | {:.3} | {} |\n",
+                mode.name,
+                mode.prefix,
+                t.trial,
+                t.correct,
+                t.events,
+                t.unmatched,
+                t.wrong,
+                t.extra,
+                opt(t.rmse_t_ms),
+                opt(t.mae_ioi_ms),
+                opt(t.pitch_mae_cents),
+                t.s_evt,
+                if t.full_phrase_success { "yes" } else { "no" }
+            );
+        }
+        let a = &r.average;
+        out += &format!(
+            "| **{} Avg.** | - | **{:.1} %** | {:.1}/{:.1}/{:.1} | {} | {} | {} | {} | {} |\n",
+            mode.name,
+            a.event_correctness * 100.0,
+            a.unmatched,
+            a.wrong,
+            a.extra,
+            pm(a.rmse_t_ms),
+            pm(a.mae_ioi_ms),
+            pm(a.pitch_mae_cents),
+            pm(Some(a.s_evt)),
+            a.full_phrase_success
+        );
+    }
+    out
+}
+
+/// Every event of every trial as a cell coloured by its outcome (the paper's Fig. 5 rows), the
+/// trial's extra detections beside it.
+pub fn outcome_grid(mode: &Mode, trials: &[TrialMetrics]) -> String {
+    let events = trials.iter().map(|t| t.per_event.len()).max().unwrap_or(0);
+    let (cell, left, top) = (24.0, 60.0, 40.0);
+    let width = left + cell * events as f64 + 90.0;
+    let height = top + cell * trials.len() as f64 + 40.0;
+    let mut body = format!("<text x=\"{left}\" y=\"24\">{}: correct green, wrong string orange, unmatched red</text>\n", mode.name);
+    for (row, t) in trials.iter().enumerate() {
+        let y = top + cell * row as f64;
+        body += &format!("<text x=\"10\" y=\"{:.0}\">{}{}</text>\n", y + 16.0, mode.prefix, t.trial);
+        for e in &t.per_event {
+            let color = match e.outcome {
+                Outcome::Correct => "#27ae60",
+                Outcome::Wrong => "#e67e22",
+                Outcome::Unmatched => "#c0392b",
+            };
+            let x = left + cell * (e.index - 1) as f64;
+            body += &format!(
+                "<rect class=\"event\" x=\"{x:.0}\" y=\"{y:.0}\" width=\"{:.0}\" height=\"{:.0}\" fill=\"{color}\"><title>{}{} event {} (string {}): {:?}</title></rect>\n",
+                cell - 2.0,
+                cell - 2.0,
+                mode.prefix,
+                t.trial,
+                e.index,
+                e.string,
+                e.outcome
+            );
+        }
+        body += &format!("<text x=\"{:.0}\" y=\"{:.0}\">E {}</text>\n", left + cell * events as f64 + 8.0, y + 16.0, t.extra);
+    }
+    for k in (1..=events).filter(|k| k % 5 == 0 || *k == 1) {
+        body += &format!("<text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"middle\">{k}</text>\n", left + cell * (k as f64 - 0.5), top + cell * trials.len() as f64 + 18.0);
+    }
+    format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" font-family=\"sans-serif\" font-size=\"13\">\n{body}</svg>\n")
+}
+
+/// Runs Table I: each mode in its own run folder under `out` (a full `guqin perform` run with
+/// its report), then `table1.md`, `table1.json` and `fig5-<mode>.svg` in `out`.
+pub fn table1(base: &PerformOptions, modes: &[Mode], cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<ModeResult>> {
+    let mut results = Vec::new();
+    for mode in modes {
+        let score = guqin_core::score::load_score(&mode.score).map_err(|e| anyhow::anyhow!("{}: {e}", mode.score.display()))?;
+        let out = base.out.join(mode.name.to_lowercase());
+        eprintln!("experiment table1: {} mode, {} trials, {}", mode.name, base.trials, mode.score.display());
+        let opts = PerformOptions { score: score.clone(), out: out.clone(), ..base.clone() };
+        let Performance { trials, vision } = perform(&opts, cancel.clone())?;
+        report::write_metrics(&out.join("metrics.json"), &mode.score.display().to_string(), score.mode_summary(), &trials, vision.as_ref())?;
+        report::write_html(&out, &base.rig, &trials)?;
+        std::fs::write(base.out.join(format!("fig5-{}.svg", mode.name.to_lowercase())), outcome_grid(mode, &trials))?;
+        results.push(ModeResult { mode: mode.name.to_owned(), score: mode.score.display().to_string(), average: average(&trials), trials });
+    }
+    let pairs: Vec<(&Mode, &ModeResult)> = modes.iter().zip(&results).collect();
+    std::fs::write(base.out.join("table1.md"), table1_markdown(&pairs))?;
+    std::fs::write(base.out.join("table1.json"), serde_json::to_vec_pretty(&serde_json::json!({ "modes": &results }))?)?;
+    Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use audio::eval::{Heard, Reference, evaluate};
+    use guqin_core::instrument::StringId;
+
+    fn trial(n: usize, miss: bool) -> TrialMetrics {
+        let s = StringId::new(3).unwrap();
+        let refs: Vec<Reference> = (0..5).map(|i| Reference { t: i as f64, string: s, f0: 220.0 }).collect();
+        let heard: Vec<Heard> = refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
+        evaluate(n, &refs, &heard)
+    }
+
+    #[test]
+    fn the_average_row_and_the_markdown_follow_the_trials() {
+        let trials = vec![trial(1, false), trial(2, true)];
+        let a = average(&trials);
+        assert!((a.event_correctness - 0.9).abs() < 1e-12, "{a:?}");
+        assert!((a.unmatched - 0.5).abs() < 1e-12);
+        assert_eq!(a.full_phrase_success, "1/2");
+        let mode = Mode { name: "Open", prefix: "O", score: PathBuf::from("x.toml") };
+        let r = ModeResult { mode: "Open".into(), score: "x.toml".into(), average: a, trials };
+        let md = table1_markdown(&[(&mode, &r)]);
+        assert!(md.contains("| Open | O1 | 5/5 | 0/0/0 |"), "{md}");
+        assert!(md.contains("| Open | O2 | 4/5 | 1/0/0 |"), "{md}");
+        assert!(md.contains("| **Open Avg.** | - | **90.0 %** | 0.5/0.0/0.0 |"), "{md}");
+        let grid = outcome_grid(&mode, &r.trials);
+        assert_eq!(grid.matches("class=\"event\"").count(), 10, "every event of every trial, the missed one red");
+        assert!(grid.contains("#c0392b"));
+    }
+}
