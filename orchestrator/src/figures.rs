@@ -285,3 +285,47 @@ mod tests {
         assert_eq!(ticks((-1.5, 21.0)), vec![0.0, 5.0, 10.0, 15.0, 20.0]);
     }
 }
+
+/// The calibration's offset trajectory (the paper's Fig. 6a): per (finger, string), dy and dz
+/// of every trial pluck, with its loss L_A; kept trials filled.
+pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
+    let mut groups: Vec<(String, Vec<&crate::calibrate::TrialPluck>)> = Vec::new();
+    for t in trials {
+        let name = format!("string {} {:?}", t.string.number(), t.finger);
+        match groups.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, g)) => g.push(t),
+            None => groups.push((name, vec![t])),
+        }
+    }
+    let (w, h) = (300.0, 160.0);
+    let mut body = String::new();
+    for (i, (name, g)) in groups.iter().enumerate() {
+        let (left, top) = (70.0 + (i % 3) as f64 * (w + 80.0), 50.0 + (i / 3) as f64 * (h + 80.0));
+        let n = g.len() as f64;
+        let reach = g.iter().flat_map(|t| t.offset_mm).map(f64::abs).fold(2.0, f64::max) + 0.5;
+        let axes = Axes { x: (0.5, n + 0.5), y: (-reach, reach), left, top, width: w, height: h };
+        body += &format!("<text x=\"{left:.0}\" y=\"{:.0}\">{name}</text>\n", top - 10.0);
+        for (series, color) in [(0, "#2980b9"), (1, "#e67e22")] {
+            let pts: Vec<String> = g.iter().map(|t| format!("{:.1},{:.1}", axes.px(t.trial as f64), axes.py(t.offset_mm[series]))).collect();
+            body += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{color}\"/>\n", pts.join(" "));
+            for t in g {
+                let fill = if t.accepted { color } else { "white" };
+                body += &format!(
+                    "<circle class=\"trial\" cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\" fill=\"{fill}\" stroke=\"{color}\"><title>trial {}: dy {:+.0} dz {:+.0} mm, L_A {:.3}</title></circle>\n",
+                    axes.px(t.trial as f64),
+                    axes.py(t.offset_mm[series]),
+                    t.trial,
+                    t.offset_mm[0],
+                    t.offset_mm[1],
+                    t.loss
+                );
+            }
+        }
+        for t in g {
+            body += &format!("<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\" font-size=\"10\">{:.2}</text>\n", axes.px(t.trial as f64), top + h + 30.0, t.loss);
+        }
+        axes.frame(&mut body, "trial (L_A below)", "offset mm");
+    }
+    let rows = groups.len().div_ceil(3).max(1) as f64;
+    svg("calibration", 3.0 * (w + 80.0) + 40.0, rows * (h + 80.0) + 40.0, "Calibration offsets per trial: dy blue, dz orange; kept trials filled", &body)
+}

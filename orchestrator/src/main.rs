@@ -106,8 +106,33 @@ enum Command {
         #[arg(long)]
         all: bool,
     },
-    /// Acoustic and tactile calibration (not yet available).
-    Calibrate,
+    /// The right hand's acoustic calibration: trial plucks of every (finger, string) the score
+    /// plays, offsets adjusted by listening; writes OUT/primitives.toml for --primitives.
+    Calibrate {
+        score: PathBuf,
+        /// Seed of the twin's perturbations and noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder (default runs/calibration-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+        /// Start from this library's offsets (a recalibration) instead of the visual estimate.
+        #[arg(long)]
+        start: Option<PathBuf>,
+        /// Stop a (finger, string) once L_A is at most this.
+        #[arg(long, default_value_t = 0.3)]
+        threshold: f64,
+        /// Trial plucks per (finger, string) at most.
+        #[arg(long, default_value_t = 8)]
+        budget: usize,
+        /// Join nodes already running at this Zenoh endpoint instead of launching them.
+        #[arg(long)]
+        connect: Option<String>,
+        #[arg(long, default_value_t = 20)]
+        node_timeout: u64,
+    },
     /// The paper's experiments.
     #[command(subcommand)]
     Experiment(Experiment),
@@ -323,9 +348,35 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Calibrate => {
-            eprintln!("not yet: this subcommand is not implemented in this version");
-            Ok(ExitCode::from(REFUSED))
+        Command::Calibrate { score, seed, out, rig_file, start, threshold, budget, connect, node_timeout } => {
+            let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
+                Ok(loaded) => loaded,
+                Err(code) => return Ok(code),
+            };
+            let out = out.unwrap_or_else(orchestrator::calibrate::default_out);
+            let opts = PerformOptions {
+                score: parsed,
+                rig,
+                trials: 1,
+                seed,
+                out: out.clone(),
+                connect,
+                port: None,
+                bin_dir: None,
+                node_timeout: Duration::from_secs(node_timeout),
+                listen: Listen::Twin,
+            };
+            let cancel = Arc::new(AtomicBool::new(false));
+            let c = cancel.clone();
+            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
+            let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), threshold, budget, cancel)?;
+            println!("finger  string  dy mm  dz mm    L_A  trials");
+            for p in &library.pluck {
+                println!("{:<7} {:>6} {:>6.0} {:>6.0} {:>6.3} {:>7}", format!("{:?}", p.finger).to_lowercase(), p.string.number(), p.offset[1] * 1e3, p.offset[2] * 1e3, p.loss, p.trials);
+            }
+            println!("primitives: {} (use with guqin perform --primitives)", out.join("primitives.toml").display());
+            Ok(ExitCode::SUCCESS)
         }
     }
 }

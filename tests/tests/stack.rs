@@ -159,6 +159,41 @@ fn a_node_crashing_at_start_is_named() {
 }
 
 #[test]
+fn calibration_by_listening_recovers_a_shallow_pluck_and_perform_plays_with_the_library() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempdir("calibrate");
+    let score = dir.join("two.toml");
+    std::fs::write(&score, "title = \"two plucks\"\n[defaults]\nfinger = \"index\"\n[[event]]\nstring = 3\nioi = 1.0\n[[event]]\nstring = 5\nioi = 1.0\n").unwrap();
+    // String 3's stroke starts 2 mm too shallow: it sounds weak.
+    let start = dir.join("start.toml");
+    std::fs::write(&start, "rig = \"default\"\ndate = \"2026-12-13T00:00:00Z\"\n[[pluck]]\nfinger = \"index\"\nstring = 3\noffset = [0.0, 0.0, 0.002]\nloss = 0.0\ntrials = 0\n").unwrap();
+    let out = dir.join("cal");
+    let args = ["calibrate", score.to_str().unwrap(), "--start", start.to_str().unwrap(), "--budget", "4", "--seed", "2", "--out", out.to_str().unwrap()];
+    let (o, took) = guqin(&args, Duration::from_secs(180));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    eprintln!("calibration: {:.1} s\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
+    let log: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("calibration.json")).unwrap()).unwrap();
+    let s3: Vec<&serde_json::Value> = log.as_array().unwrap().iter().filter(|t| t["string"] == 3).collect();
+    let (first, kept) = (s3[0]["loss"].as_f64().unwrap(), s3.iter().filter(|t| t["accepted"] == true).last().unwrap());
+    assert!(kept["loss"].as_f64().unwrap() < first, "the kept offset sounds closer to the reference: {s3:?}");
+    assert!(kept["offset_mm"][1].as_f64().unwrap() < 2.0, "deeper than the shallow start: {kept}");
+    let library = std::fs::read_to_string(out.join("primitives.toml")).unwrap();
+    assert!(library.contains("rig = \"default\"") && library.contains("seed = 2"), "{library}");
+    assert!(std::fs::read_to_string(out.join("calibration.svg")).unwrap().matches("class=\"trial\"").count() >= 2 * s3.len());
+    // The library in use, said so.
+    let run = dir.join("run");
+    let lib = out.join("primitives.toml");
+    let (o, _) = guqin(&["perform", score.to_str().unwrap(), "--primitives", lib.to_str().unwrap(), "--seed", "2", "--out", run.to_str().unwrap()], Duration::from_secs(90));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("primitives: {} (calibrated", lib.display())), "{stderr}");
+    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["trials"][0]["correct"], 2, "{metrics}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() {
     let bins = bins_with("hidden-string", Swap::Extra("sim-world", "--hide-string 3"));
     let (o, took) = perform_with_bins(&bins);
