@@ -1,7 +1,8 @@
 //! `guqin experiment`: the paper's experiments as commands. `table1` plays both benchmark
 //! modes (open strings, seventh-hui harmonics) for N trials each with fixed primitives and no
 //! recalibration between trials, and writes Table I (markdown and JSON) and the per-event
-//! outcome grid (the paper's Fig. 5).
+//! outcome grid (the paper's Fig. 5). `hold-sweep` commands harmonic holds of different lengths
+//! and shows the tactile trace and what sounded (the paper's Fig. 7a).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -179,6 +180,88 @@ pub fn table1(base: &PerformOptions, modes: &[Mode], cancel: Arc<AtomicBool>) ->
     Ok(results)
 }
 
+/// One commanded hold of the sweep: every event's outcome and the pitch it sounded against the
+/// harmonic's.
+#[derive(Debug, Serialize)]
+pub struct HoldResult {
+    pub hold_ms: f64,
+    pub events: usize,
+    pub correct: usize,
+    /// Per event, the level of the octave over that of the open fundamental, dB, 0.2-0.5 s
+    /// after the pluck: a harmonic leaves the octave (well above 0), an open tone the
+    /// fundamental (below 0). The pitch tracker alone cannot tell them apart: the open string's
+    /// octave partial is where the harmonic's pitch is.
+    pub octave_over_fundamental_db: Vec<f64>,
+}
+
+/// An octave this many dB above the fundamental counts as a harmonic left sounding.
+const HARMONIC_DB: f64 = 10.0;
+
+/// The level of `f` Hz in `x` (48 kHz), dB (Goertzel).
+fn level_db(x: &[i16], f: f64) -> f64 {
+    let w = 2.0 * std::f64::consts::PI * f / f64::from(guqin_core::wav::SAMPLE_RATE);
+    let (mut s1, mut s2) = (0.0, 0.0);
+    for v in x {
+        let s0 = f64::from(*v) + 2.0 * w.cos() * s1 - s2;
+        (s2, s1) = (s1, s0);
+    }
+    let power = s1 * s1 + s2 * s2 - 2.0 * w.cos() * s1 * s2;
+    10.0 * (power.max(1e-12) / (x.len().max(1) as f64).powi(2)).log10()
+}
+
+/// What the harmonic left: octave over open fundamental, dB, in the window after each pluck.
+fn octave_over_fundamental(schedule: &guqin_core::protocol::Schedule, tuning: &guqin_core::instrument::Tuning, audio: &[i16], start_s: f64) -> Vec<f64> {
+    let rate = f64::from(guqin_core::wav::SAMPLE_RATE);
+    schedule
+        .events
+        .iter()
+        .map(|e| {
+            let at = |t: f64| (((t - start_s) * rate).max(0.0) as usize).min(audio.len());
+            let window = &audio[at(e.t_k + 0.2)..at(e.t_k + 0.5)];
+            let f0 = tuning.open(e.string);
+            level_db(window, 2.0 * f0) - level_db(window, f0)
+        })
+        .collect()
+}
+
+/// Plays `base.score` (harmonics) once per commanded hold in one session; writes
+/// `hold-sweep.md`, `hold-sweep.json` and `hold-sweep.html` (a tactile trace per hold, contact
+/// windows shaded, onsets marked) to `base.out`.
+pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<HoldResult>> {
+    let mut session = crate::perform::Session::open(base, cancel)?;
+    let mut results = Vec::new();
+    let mut figures = String::new();
+    for (k, &ms) in holds_ms.iter().enumerate() {
+        let mut rig = base.rig.clone();
+        // The sweep commands holds outside the rig's window on purpose.
+        rig.contact.hold_s = ms / 1e3;
+        rig.contact.hold_min_s = rig.contact.hold_min_s.min(rig.contact.hold_s);
+        let schedule = session.prepare(&base.score, &rig)?;
+        let out = session.trial(&schedule, k + 1, &format!("hold {ms} ms"), &format!("hold-{ms}ms"))?;
+        let octave = octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);
+        let windows: Vec<(f64, f64)> = schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
+        let heard: Vec<f64> = out.heard.iter().map(|h| h.t_on_ns as f64 / 1e9).collect();
+        let g = &base.rig.gating;
+        let id = format!("hold-{k}");
+        figures += &format!("<h3>commanded hold {ms} ms: {}/{} correct</h3>\n", out.metrics.correct, out.metrics.events);
+        figures += &crate::figures::tactile(&id, &out.tactile, (g.force_min, g.force_max), g.contact_threshold, &windows, &heard);
+        results.push(HoldResult { hold_ms: ms, events: out.metrics.events, correct: out.metrics.correct, octave_over_fundamental_db: octave });
+    }
+    session.finish()?;
+    let mut md = String::from("| commanded hold (ms) | correct (pitch) | octave over fundamental, dB (min / median / max) | harmonics left |\n|---|---|---|---|\n");
+    for r in &results {
+        let mut v = r.octave_over_fundamental_db.clone();
+        v.sort_by(f64::total_cmp);
+        let (lo, mid, hi) = (v.first().copied().unwrap_or(f64::NAN), v.get(v.len() / 2).copied().unwrap_or(f64::NAN), v.last().copied().unwrap_or(f64::NAN));
+        let left = v.iter().filter(|d| **d > HARMONIC_DB).count();
+        md += &format!("| {} | {}/{} | {lo:.1} / {mid:.1} / {hi:.1} | {left}/{} |\n", r.hold_ms, r.correct, r.events, v.len());
+    }
+    std::fs::write(base.out.join("hold-sweep.md"), &md)?;
+    std::fs::write(base.out.join("hold-sweep.json"), serde_json::to_vec_pretty(&results)?)?;
+    std::fs::write(base.out.join("hold-sweep.html"), format!("<!doctype html><meta charset=\"utf-8\"><title>hold sweep</title><body>\n{figures}</body>\n"))?;
+    Ok(results)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +273,14 @@ mod tests {
         let refs: Vec<Reference> = (0..5).map(|i| Reference { t: i as f64, string: s, f0: 220.0 }).collect();
         let heard: Vec<Heard> = refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
         evaluate(n, &refs, &heard)
+    }
+
+    #[test]
+    fn the_goertzel_level_tells_an_octave_from_a_fundamental() {
+        let tone = |f: f64, a: f64| (0..14_400).map(move |i| a * (2.0 * std::f64::consts::PI * f * f64::from(i) / 48_000.0).sin());
+        let mix: Vec<i16> = tone(110.0, 1000.0).zip(tone(220.0, 10_000.0)).map(|(a, b)| (a + b) as i16).collect();
+        let d = level_db(&mix, 220.0) - level_db(&mix, 110.0);
+        assert!((d - 20.0).abs() < 0.5, "{d} dB");
     }
 
     #[test]

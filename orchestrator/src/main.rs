@@ -348,6 +348,32 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Experiment(Experiment::HoldSweep { holds, score, seed, out, rig_file, connect, node_timeout }) => {
+            let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
+                Ok(loaded) => loaded,
+                Err(code) => return Ok(code),
+            };
+            let out = out.unwrap_or_else(|| default_out(Path::new("hold-sweep")));
+            let base = PerformOptions {
+                score: parsed,
+                rig,
+                trials: 1,
+                seed,
+                out: out.clone(),
+                connect,
+                port: None,
+                bin_dir: None,
+                node_timeout: Duration::from_secs(node_timeout),
+                listen: Listen::Twin,
+            };
+            let cancel = Arc::new(AtomicBool::new(false));
+            let c = cancel.clone();
+            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            experiment::hold_sweep(&base, &holds, cancel)?;
+            print!("{}", std::fs::read_to_string(out.join("hold-sweep.md"))?);
+            println!("hold sweep: {}", out.join("hold-sweep.html").display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Calibrate { score, seed, out, rig_file, start, threshold, budget, connect, node_timeout } => {
             let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
                 Ok(loaded) => loaded,
@@ -409,6 +435,26 @@ enum Experiment {
         /// Where the benchmark scores are.
         #[arg(long, default_value = "scores")]
         scores: PathBuf,
+    },
+    /// The harmonic hold sweep (Fig. 7a): the phrase with harmonics played once per commanded
+    /// hold; hold-sweep.md, hold-sweep.json and hold-sweep.html (tactile traces) in --out.
+    HoldSweep {
+        /// Commanded holds after the pluck, ms.
+        #[arg(long, value_delimiter = ',', default_value = "1,100,150")]
+        holds: Vec<f64>,
+        #[arg(long, default_value = "scores/cang-hai-xiao-h7.toml")]
+        score: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder (default runs/hold-sweep-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+        #[arg(long)]
+        connect: Option<String>,
+        #[arg(long, default_value_t = 20)]
+        node_timeout: u64,
     },
 }
 

@@ -289,10 +289,15 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
     Ok(Performance { trials: results, vision })
 }
 
-/// One trial: its Table-I metrics and what the audio node heard (times after T0).
+/// One trial: its Table-I metrics, what the audio node heard and the tactile trace (times
+/// after T0; the trace as (s, raw units)).
 pub struct TrialOutcome {
     pub metrics: TrialMetrics,
     pub heard: Vec<AcousticEvent>,
+    pub tactile: Vec<(f64, f64)>,
+    /// The recording (48 kHz) and the time of its first sample.
+    pub audio: Vec<i16>,
+    pub audio_start_s: f64,
 }
 
 /// The stack up (launched or joined), the orchestrator's services running, the instrument
@@ -451,8 +456,10 @@ impl Session {
             _ => None,
         });
         guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
+        let audio_start_s = (wav_start - epoch) as f64 / 1e9;
         let heard = in_run.iter().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch, ..a.clone() }).collect();
-        Ok(TrialOutcome { metrics: m, heard })
+        let tactile = tactile.iter().map(|x| ((x.t_ns - epoch) as f64 / 1e9, x.raw)).collect();
+        Ok(TrialOutcome { metrics: m, heard, tactile, audio, audio_start_s })
     }
 
     /// Stops the local stack and closes the recording; returns how many messages it holds.
