@@ -185,6 +185,14 @@ fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyh
     Ok(Ok((score, rig)))
 }
 
+/// A flag set by Ctrl-C, for the long-running commands to stop cleanly.
+fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let c = cancel.clone();
+    ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+    Ok(cancel)
+}
+
 /// Puts the primitive library at `path` (if any) into the rig, and says which primitives are used.
 fn use_primitives(rig: &mut Rig, path: Option<&Path>) -> anyhow::Result<()> {
     rig.primitives = path.map(|p| PrimitiveLibrary::load(p, &rig.name)).transpose()?;
@@ -256,9 +264,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 node_timeout: Duration::from_secs(node_timeout),
                 listen,
             };
-            let cancel = Arc::new(AtomicBool::new(false));
-            let c = cancel.clone();
-            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            let cancel = cancel_on_interrupt()?;
             match perform(&opts, cancel) {
                 Ok(Performance { trials: results, vision }) => {
                     report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &results, vision.as_ref())?;
@@ -327,21 +333,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let modes = experiment::benchmark_modes(&scores);
             let first = guqin_core::score::load_score(&modes[0].score).map_err(|e| anyhow::anyhow!("{}: {e}", modes[0].score.display()))?;
             let out = out.unwrap_or_else(|| default_out(Path::new("table1")));
-            let base = PerformOptions {
-                score: first,
-                rig,
-                trials,
-                seed,
-                out: out.clone(),
-                connect,
-                port: None,
-                bin_dir: None,
-                node_timeout: Duration::from_secs(node_timeout),
-                listen: Listen::Twin,
-            };
-            let cancel = Arc::new(AtomicBool::new(false));
-            let c = cancel.clone();
-            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            let base = PerformOptions::on_twin(first, rig, trials, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let cancel = cancel_on_interrupt()?;
             let results = experiment::table1(&base, &modes, cancel)?;
             let pairs: Vec<_> = modes.iter().zip(&results).collect();
             print!("{}", experiment::table1_markdown(&pairs));
@@ -354,21 +347,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(code) => return Ok(code),
             };
             let out = out.unwrap_or_else(|| default_out(Path::new("hold-sweep")));
-            let base = PerformOptions {
-                score: parsed,
-                rig,
-                trials: 1,
-                seed,
-                out: out.clone(),
-                connect,
-                port: None,
-                bin_dir: None,
-                node_timeout: Duration::from_secs(node_timeout),
-                listen: Listen::Twin,
-            };
-            let cancel = Arc::new(AtomicBool::new(false));
-            let c = cancel.clone();
-            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            let base = PerformOptions::on_twin(parsed, rig, 1, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let cancel = cancel_on_interrupt()?;
             experiment::hold_sweep(&base, &holds, cancel)?;
             print!("{}", std::fs::read_to_string(out.join("hold-sweep.md"))?);
             println!("hold sweep: {}", out.join("hold-sweep.html").display());
@@ -380,21 +360,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(code) => return Ok(code),
             };
             let out = out.unwrap_or_else(orchestrator::calibrate::default_out);
-            let opts = PerformOptions {
-                score: parsed,
-                rig,
-                trials: 1,
-                seed,
-                out: out.clone(),
-                connect,
-                port: None,
-                bin_dir: None,
-                node_timeout: Duration::from_secs(node_timeout),
-                listen: Listen::Twin,
-            };
-            let cancel = Arc::new(AtomicBool::new(false));
-            let c = cancel.clone();
-            ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+            let opts = PerformOptions::on_twin(parsed, rig, 1, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let cancel = cancel_on_interrupt()?;
             let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
             let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), threshold, budget, cancel)?;
             println!("finger  string  dy mm  dz mm    L_A  trials");

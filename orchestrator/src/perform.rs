@@ -34,6 +34,13 @@ pub struct PerformOptions {
     pub listen: Listen,
 }
 
+impl PerformOptions {
+    /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
+    pub fn on_twin(score: Score, rig: Rig, trials: usize, seed: u64, out: PathBuf, connect: Option<String>, node_timeout: Duration) -> Self {
+        PerformOptions { score, rig, trials, seed, out, connect, port: None, bin_dir: None, node_timeout, listen: Listen::Twin }
+    }
+}
+
 /// What a performance measured: every trial, and vision against the twin's truth.
 pub struct Performance {
     pub trials: Vec<TrialMetrics>,

@@ -194,6 +194,29 @@ fn calibration_by_listening_recovers_a_shallow_pluck_and_perform_plays_with_the_
 }
 
 #[test]
+fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_ms() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempdir("hold-sweep");
+    let score = dir.join("h5.toml");
+    let events: String = [7, 6, 5, 4, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
+    std::fs::write(&score, format!("title = \"five harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}")).unwrap();
+    let out = dir.join("sweep");
+    let (o, _) = guqin(&["experiment", "hold-sweep", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    eprintln!("{}", String::from_utf8_lossy(&o.stdout));
+    let sweep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("hold-sweep.json")).unwrap()).unwrap();
+    let db = |k: usize| -> Vec<f64> { sweep[k]["octave_over_fundamental_db"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    assert_eq!(sweep[0]["hold_ms"].as_f64(), Some(1.0));
+    assert!(db(0).iter().all(|d| *d < 0.0), "1 ms: the fundamental dominates: {:?}", db(0));
+    for k in [1, 2] {
+        assert!(db(k).iter().all(|d| *d > 10.0), "{} ms: the octave is left: {:?}", sweep[k]["hold_ms"], db(k));
+    }
+    let html = std::fs::read_to_string(out.join("hold-sweep.html")).unwrap();
+    assert_eq!(html.matches("<svg").count(), 3, "a tactile trace per hold");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() {
     let bins = bins_with("hidden-string", Swap::Extra("sim-world", "--hide-string 3"));
     let (o, took) = perform_with_bins(&bins);
