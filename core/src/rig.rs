@@ -97,6 +97,10 @@ pub struct HandModel {
     /// the fingers run from its end to their tips.
     pub palm_length: f64,
     pub palm_radius: f64,
+    /// How much longer than the rig's pluck primitive this hand's actuators take for each of its
+    /// phases (descend, stroke, retract) when it plucks; 1 when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pluck_time_scale: Option<f64>,
 }
 
 impl HandModel {
@@ -244,11 +248,23 @@ impl Rig {
         Ok(rig)
     }
 
+    /// The rig as a rig file (what `parse` reads back).
+    pub fn to_toml(&self) -> Result<String, RigError> {
+        toml::to_string(self).map_err(|e| RigError::Parse { path: self.name.clone(), message: e.to_string() })
+    }
+
     pub fn arm(&self, side: Side) -> &ArmConfig {
         match side {
             Side::Left => &self.left,
             Side::Right => &self.right,
         }
+    }
+
+    /// The pluck primitive as the right hand plays it: the rig's, its phases stretched by the
+    /// hand's `pluck_time_scale`.
+    pub fn right_pluck(&self) -> PluckPrimitive {
+        let k = self.hand(Side::Right).ok().and_then(|h| h.pluck_time_scale).unwrap_or(1.0);
+        PluckPrimitive { descend_s: self.pluck.descend_s * k, stroke_s: self.pluck.stroke_s * k, retract_s: self.pluck.retract_s * k, ..self.pluck }
     }
 
     pub fn hand(&self, side: Side) -> Result<&HandModel, RigError> {
@@ -273,6 +289,13 @@ impl Rig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rig_written_out_reads_back_the_same() {
+        let mut rig = Rig::default_rig().unwrap();
+        rig.right.hand = "linker-l20".into();
+        assert_eq!(Rig::parse(&rig.to_toml().unwrap(), "written").unwrap(), rig);
+    }
     use crate::geometry::GuqinGeometry;
     use crate::instrument::StringId;
 

@@ -2,7 +2,9 @@
 //! modes (open strings, seventh-hui harmonics) for N trials each with fixed primitives and no
 //! recalibration between trials, and writes Table I (markdown and JSON) and the per-event
 //! outcome grid (the paper's Fig. 5). `hold-sweep` commands harmonic holds of different lengths
-//! and shows the tactile trace and what sounded (the paper's Fig. 7a).
+//! and shows the tactile trace and what sounded (the paper's Fig. 7a). `transfer` swaps the
+//! right hand by rig configuration alone and measures how the schedule stretched (the paper's
+//! Q3).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -262,6 +264,97 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
     Ok(results)
 }
 
+/// How a phrase played with another right hand relates to the score's own timing.
+#[derive(Debug, Serialize)]
+pub struct Transfer {
+    pub right_hand: String,
+    /// The kappa the slower hand needed.
+    pub kappa: f64,
+    /// Correct events over all events, over the trials, and whether every trial's correct
+    /// events sounded in the score's order.
+    pub accepted: usize,
+    pub events: usize,
+    pub in_order: bool,
+    /// t_hat = a t_ref + b over every correct event of every trial, with R^2 and the residuals'
+    /// RMS.
+    pub a: f64,
+    pub b: f64,
+    pub r2: f64,
+    pub residual_rmse_ms: f64,
+    pub trials: Vec<TrialMetrics>,
+}
+
+/// Least squares t_hat = a t_ref + b: (a, b, R^2, residual RMS).
+pub fn affine_fit(points: &[(f64, f64)]) -> Option<(f64, f64, f64, f64)> {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return None;
+    }
+    let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let syy: f64 = points.iter().map(|p| (p.1 - my).powi(2)).sum();
+    if sxx == 0.0 || syy == 0.0 {
+        return None;
+    }
+    let a = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx;
+    let b = my - a * mx;
+    let ss_res: f64 = points.iter().map(|p| (p.1 - a * p.0 - b).powi(2)).sum();
+    Some((a, b, 1.0 - ss_res / syy, (ss_res / n).sqrt()))
+}
+
+/// Plays `base.score` with `base.rig` (its right hand already swapped) at the kappa the hand
+/// needs; writes `transfer.md` and `transfer.json` to `base.out`.
+pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Transfer> {
+    let reference = base.score.ideal_onsets();
+    let mut score = base.score.clone();
+    crate::commands::auto_kappa(&mut score, &base.rig)?;
+    let run = base.out.join("run");
+    let opts = PerformOptions { score: score.clone(), out: run.clone(), ..base.clone() };
+    let Performance { trials, vision } = perform(&opts, cancel)?;
+    report::write_metrics(&run.join("metrics.json"), "transfer", score.mode_summary(), &trials, vision.as_ref())?;
+    let schedule: guqin_core::protocol::Schedule = guqin_core::protocol::decode(&std::fs::read(run.join("schedule.json"))?)?;
+    let mut points = Vec::new();
+    let mut in_order = true;
+    for t in &trials {
+        let heard: Vec<(f64, f64)> = t
+            .per_event
+            .iter()
+            .filter(|e| e.outcome == Outcome::Correct)
+            .filter_map(|e| Some((reference[e.index - 1], schedule.events[e.index - 1].t_k + e.onset_error_ms? / 1e3)))
+            .collect();
+        in_order &= heard.windows(2).all(|w| w[1].1 > w[0].1);
+        points.extend(heard);
+    }
+    let (a, b, r2, rmse) = affine_fit(&points).ok_or_else(|| anyhow::anyhow!("fewer than two correct events: no fit"))?;
+    let result = Transfer {
+        right_hand: base.rig.right.hand.clone(),
+        kappa: score.kappa,
+        accepted: trials.iter().map(|t| t.correct).sum(),
+        events: trials.iter().map(|t| t.events).sum(),
+        in_order,
+        a,
+        b,
+        r2,
+        residual_rmse_ms: rmse * 1e3,
+        trials,
+    };
+    let md = format!(
+        "| right hand | kappa | accepted | in reference order | a | b (s) | R^2 | residual RMSE (ms) |\n|---|---|---|---|---|---|---|---|\n| {} | {:.3} | {}/{} | {} | {:.4} | {:.3} | {:.5} | {:.2} |\n",
+        result.right_hand,
+        result.kappa,
+        result.accepted,
+        result.events,
+        if result.in_order { "yes" } else { "no" },
+        result.a,
+        result.b,
+        result.r2,
+        result.residual_rmse_ms
+    );
+    std::fs::write(base.out.join("transfer.md"), md)?;
+    std::fs::write(base.out.join("transfer.json"), serde_json::to_vec_pretty(&result)?)?;
+    Ok(result)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,6 +366,14 @@ mod tests {
         let refs: Vec<Reference> = (0..5).map(|i| Reference { t: i as f64, string: s, f0: 220.0 }).collect();
         let heard: Vec<Heard> = refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
         evaluate(n, &refs, &heard)
+    }
+
+    #[test]
+    fn the_affine_fit_recovers_a_stretch() {
+        let pts: Vec<(f64, f64)> = (0..20).map(|i| (f64::from(i) * 0.6, 1.8 * f64::from(i) * 0.6 + 0.25 + if i % 2 == 0 { 0.001 } else { -0.001 })).collect();
+        let (a, b, r2, rmse) = affine_fit(&pts).unwrap();
+        assert!((a - 1.8).abs() < 1e-3 && (b - 0.25).abs() < 2e-3 && r2 > 0.9999 && (rmse - 0.001).abs() < 2e-4, "{a} {b} {r2} {rmse}");
+        assert!(affine_fit(&pts[..1]).is_none());
     }
 
     #[test]

@@ -341,6 +341,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Experiment(Experiment::Transfer { right_hand, trials, score, seed, out, rig_file, connect, node_timeout }) => {
+            let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
+                Ok(loaded) => loaded,
+                Err(code) => return Ok(code),
+            };
+            let hand = rig.hands.keys().find(|k| **k == right_hand || k.ends_with(&format!("-{right_hand}"))).cloned();
+            let Some(hand) = hand else {
+                eprintln!("the rig has no hand {right_hand:?} (it has {})", rig.hands.keys().cloned().collect::<Vec<_>>().join(", "));
+                return Ok(ExitCode::from(REFUSED));
+            };
+            eprintln!("transfer: right hand {} -> {hand} (rig configuration only)", rig.right.hand);
+            rig.right.hand = hand;
+            let out = out.unwrap_or_else(|| default_out(Path::new("transfer")));
+            let base = PerformOptions::on_twin(parsed, rig, trials, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            experiment::transfer(&base, cancel_on_interrupt()?)?;
+            print!("{}", std::fs::read_to_string(out.join("transfer.md"))?);
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Experiment(Experiment::HoldSweep { holds, score, seed, out, rig_file, connect, node_timeout }) => {
             let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
                 Ok(loaded) => loaded,
@@ -402,6 +420,28 @@ enum Experiment {
         /// Where the benchmark scores are.
         #[arg(long, default_value = "scores")]
         scores: PathBuf,
+    },
+    /// Hand transfer (Q3): the open phrase with another right hand, swapped by rig
+    /// configuration only, at the kappa it needs; transfer.md and transfer.json in --out.
+    Transfer {
+        /// The right hand: a hand of the rig (its name or the end of it, e.g. l20).
+        #[arg(long)]
+        right_hand: String,
+        #[arg(long, default_value_t = 1)]
+        trials: usize,
+        #[arg(long, default_value = "scores/cang-hai-xiao-open.toml")]
+        score: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder (default runs/transfer-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        rig_file: Option<PathBuf>,
+        #[arg(long)]
+        connect: Option<String>,
+        #[arg(long, default_value_t = 20)]
+        node_timeout: u64,
     },
     /// The harmonic hold sweep (Fig. 7a): the phrase with harmonics played once per commanded
     /// hold; hold-sweep.md, hold-sweep.json and hold-sweep.html (tactile traces) in --out.

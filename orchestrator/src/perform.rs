@@ -353,12 +353,17 @@ impl Session {
                 let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
                 let seed = opts.seed.to_string();
                 let mic = opts.listen == Listen::Mic;
+                // Every node plays on the rig this run plays on (the twin's arms hold its hands).
+                let rig_file = opts.out.join("rig.toml");
+                std::fs::write(&rig_file, opts.rig.to_toml()?)?;
+                let rig_file = rig_file.to_string_lossy().into_owned();
                 let extra = |n: Node| {
                     let mut args: Vec<String> = match n {
                         Node::Sim => vec!["--seed".to_owned(), seed.clone()],
                         Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
                         _ => vec![],
                     };
+                    args.extend(["--rig-file".to_owned(), rig_file.clone()]);
                     if n == Node::Sim && mic {
                         args.push("--speaker".to_owned());
                     }

@@ -216,7 +216,7 @@ mod tests {
         let calibrated = compile(&req).unwrap();
         // The stroke's end is a waypoint the arm rests at, reached exactly.
         let stroke_end = |s: &Schedule, e: &guqin_core::protocol::ScheduledEvent| {
-            let t_end = e.t_k + req.rig.pluck.stroke_s / 2.0;
+            let t_end = e.t_k + req.rig.right_pluck().stroke_s / 2.0;
             let k = ((t_end - (s.right.start_s + s.right.latency_s)) * s.right.rate_hz).round() as usize;
             trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger).unwrap()
         };

@@ -16,7 +16,7 @@ pub struct Onsets {
 
 /// Right hand: descend, dwell, stroke, retract, and travel that grows with the string jump.
 pub fn right_cycle(rig: &Rig, string_jump: u8) -> f64 {
-    let p = &rig.pluck;
+    let p = &rig.right_pluck();
     p.descend_s + PRE_PLUCK_DWELL_S + p.stroke_s + p.retract_s + TRAVEL_BASE_S + TRAVEL_PER_STRING_S * f64::from(string_jump)
 }
 

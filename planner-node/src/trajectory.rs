@@ -254,7 +254,7 @@ pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
 
 pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger], o: &Onsets) -> Result<Planned, PlanError> {
     let mut solver = Solver::new(rig, g, Side::Right)?;
-    let p = &rig.pluck;
+    let p = &rig.right_pluck();
     let start = -rig.timing.preroll_s;
     let mut slots = vec![(start, Slot::Fixed(rig.right.home))];
     let mut phases = Vec::new();
@@ -331,7 +331,7 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
         ]);
         last = rel;
     }
-    let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.pluck.stroke_s + rig.pluck.retract_s).max(last) + HOMING_S;
+    let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.right_pluck().stroke_s + rig.right_pluck().retract_s).max(last) + HOMING_S;
     slots.push((end, Slot::Fixed(rig.left.home)));
     let (events, of): (Vec<usize>, Vec<Slot>) = contacts.into_iter().unzip();
     let (waypoints, branches) = solver.waypoints(&slots, &of);

@@ -217,6 +217,27 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
 }
 
 #[test]
+fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempdir("transfer");
+    let score = scores().join("cang-hai-xiao-open.toml");
+    let (o, _) = guqin(&["experiment", "transfer", "--right-hand", "l20", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    eprintln!("{}", String::from_utf8_lossy(&o.stdout));
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("transfer.json")).unwrap()).unwrap();
+    assert_eq!(t["right_hand"], "linker-l20");
+    assert!(t["kappa"].as_f64().unwrap() > 1.0 && t["a"].as_f64().unwrap() > 1.0, "stretched: {t}");
+    assert!(t["r2"].as_f64().unwrap() > 0.99, "{t}");
+    assert_eq!(t["in_order"], true);
+    assert!(t["accepted"].as_u64().unwrap() >= 24, "{t}");
+    // The nodes ran on the swapped rig.
+    let rig = std::fs::read_to_string(out.join("run").join("rig.toml")).unwrap();
+    let right = rig.split("\n[right]\n").nth(1).and_then(|r| r.split("\n[").next()).unwrap_or("");
+    assert!(right.contains("hand = \"linker-l20\""), "{right}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
 fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() {
     let bins = bins_with("hidden-string", Swap::Extra("sim-world", "--hide-string 3"));
     let (o, took) = perform_with_bins(&bins);
