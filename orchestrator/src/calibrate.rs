@@ -117,15 +117,9 @@ fn single_pluck(score: &Score, finger: Finger, string: StringId) -> String {
 
 /// The reference tone of a one-event score: the twin's ideal rendering of it (seeded as the
 /// twin, so detuned as its strings are), analysed as a trial is.
-fn reference_tone(sim: &Path, score_file: &Path, score: &Score, seed: u64, dir: &Path) -> anyhow::Result<Tone> {
+fn reference_tone(bins: &Path, score_file: &Path, score: &Score, seed: u64, dir: &Path) -> anyhow::Result<Tone> {
     let wav = dir.join(format!("{}.ref.wav", score_file.file_stem().and_then(|s| s.to_str()).unwrap_or("ref")));
-    let out = std::process::Command::new(sim)
-        .args(["render", &score_file.to_string_lossy(), "--out", &wav.to_string_lossy(), "--seed", &seed.to_string()])
-        .output()
-        .with_context(|| format!("running {}", sim.display()))?;
-    if !out.status.success() {
-        anyhow::bail!("sim-world render: {}", String::from_utf8_lossy(&out.stderr).trim());
-    }
+    crate::commands::render_reference(bins, score_file, seed, &wav)?;
     let samples = audio::source::load_wav(&wav)?;
     let found = Analyzer::analyse(candidates(&score.tuning, score.events.iter().map(|e| (e.string, e.articulation))), &samples);
     let d = found.first().with_context(|| format!("{}: the reference rendering sounds nothing", wav.display()))?;
@@ -141,7 +135,7 @@ pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, thresh
     let mut pairs: Vec<(Finger, StringId)> = plan.events.iter().map(|e| (e.finger, e.string)).collect();
     pairs.sort();
     pairs.dedup();
-    let sim = crate::stack::bin_dir(opts.bin_dir.as_deref())?.join("sim-world");
+    let bins = crate::stack::bin_dir(opts.bin_dir.as_deref())?;
     let dir = opts.out.join("calibration");
     std::fs::create_dir_all(&dir)?;
     let mut library = PrimitiveLibrary { rig: opts.rig.name.clone(), date: now_rfc3339(), seed: Some(opts.seed), ..Default::default() };
@@ -151,7 +145,7 @@ pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, thresh
         let file = dir.join(format!("{}-{}.toml", string.number(), serde_json::to_value(finger)?.as_str().unwrap_or("finger")));
         std::fs::write(&file, &text)?;
         let score = parse_score(&text, &file.display().to_string())?;
-        let reference = reference_tone(&sim, &file, &score, opts.seed, &dir)?;
+        let reference = reference_tone(&bins, &file, &score, opts.seed, &dir)?;
         let from = start.map_or([0.0; 3], |l| l.pluck_offset(finger, string));
         let mut search = Search::new([1, 2].map(|k| (from[k] / STEP_M).round() as i32), threshold, budget);
         while let Some(at) = search.next() {

@@ -71,6 +71,20 @@ pub fn plan_table(s: &Schedule) -> String {
     out
 }
 
+/// The twin's ideal performance of `score_file` (no robots), its strings detuned as the twin
+/// of `seed`: a reference template, written to `wav` by `sim-world render` from `bins`.
+pub fn render_reference(bins: &Path, score_file: &Path, seed: u64, wav: &Path) -> anyhow::Result<()> {
+    let sim = bins.join("sim-world");
+    let out = std::process::Command::new(&sim)
+        .args(["render", &score_file.to_string_lossy(), "--out", &wav.to_string_lossy(), "--seed", &seed.to_string()])
+        .output()
+        .with_context(|| format!("running {}", sim.display()))?;
+    if !out.status.success() {
+        anyhow::bail!("sim-world render: {}", String::from_utf8_lossy(&out.stderr).trim());
+    }
+    Ok(())
+}
+
 /// Table-I metrics of each trial recording against a reference recording, or against the
 /// score's ideal timing when there is none.
 pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyhow::Result<Vec<TrialMetrics>> {

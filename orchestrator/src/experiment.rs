@@ -31,13 +31,17 @@ pub fn benchmark_modes(scores: &Path) -> [Mode; 2] {
     ]
 }
 
-/// What Table I says about one mode.
+/// What Table I says about one mode: every trial's recording scored against the reference
+/// template by the paper's protocol (first onsets aligned, pitch against the template's), and
+/// the live metrics against the schedule beside them.
 #[derive(Debug, Serialize)]
 pub struct ModeResult {
     pub mode: String,
     pub score: String,
+    pub reference: String,
     pub trials: Vec<TrialMetrics>,
     pub average: Average,
+    pub live: Vec<TrialMetrics>,
 }
 
 /// The "Avg." row: correctness over every event, mean M/W/E per trial, mean and standard
@@ -162,7 +166,8 @@ pub fn outcome_grid(mode: &Mode, trials: &[TrialMetrics]) -> String {
 }
 
 /// Runs Table I: each mode in its own run folder under `out` (a full `guqin perform` run with
-/// its report), then `table1.md`, `table1.json` and `fig5-<mode>.svg` in `out`.
+/// its report, and the reference template `reference.wav`), then `table1.md`, `table1.json` and
+/// `fig5-<mode>.svg` in `out`, every trial scored against the template.
 pub fn table1(base: &PerformOptions, modes: &[Mode], cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<ModeResult>> {
     let mut results = Vec::new();
     for mode in modes {
@@ -170,11 +175,23 @@ pub fn table1(base: &PerformOptions, modes: &[Mode], cancel: Arc<AtomicBool>) ->
         let out = base.out.join(mode.name.to_lowercase());
         eprintln!("experiment table1: {} mode, {} trials, {}", mode.name, base.trials, mode.score.display());
         let opts = PerformOptions { score: score.clone(), out: out.clone(), ..base.clone() };
-        let Performance { trials, vision } = perform(&opts, cancel.clone())?;
-        report::write_metrics(&out.join("metrics.json"), &mode.score.display().to_string(), score.mode_summary(), &trials, vision.as_ref())?;
-        report::write_html(&out, &base.rig, &trials)?;
+        let Performance { trials: live, vision } = perform(&opts, cancel.clone())?;
+        report::write_metrics(&out.join("metrics.json"), &mode.score.display().to_string(), score.mode_summary(), &live, vision.as_ref())?;
+        report::write_html(&out, &base.rig, &live)?;
+        // The reference template: the twin's ideal performance, its strings as the twin's.
+        let reference = out.join("reference.wav");
+        crate::commands::render_reference(&crate::stack::bin_dir(base.bin_dir.as_deref())?, &mode.score, base.seed, &reference)?;
+        let wavs: Vec<PathBuf> = (1..=base.trials).map(|t| out.join(format!("trial-{t}.wav"))).collect();
+        let trials = crate::commands::eval(&score, Some(&reference), &wavs)?;
         std::fs::write(base.out.join(format!("fig5-{}.svg", mode.name.to_lowercase())), outcome_grid(mode, &trials))?;
-        results.push(ModeResult { mode: mode.name.to_owned(), score: mode.score.display().to_string(), average: average(&trials), trials });
+        results.push(ModeResult {
+            mode: mode.name.to_owned(),
+            score: mode.score.display().to_string(),
+            reference: reference.display().to_string(),
+            average: average(&trials),
+            trials,
+            live,
+        });
     }
     let pairs: Vec<(&Mode, &ModeResult)> = modes.iter().zip(&results).collect();
     std::fs::write(base.out.join("table1.md"), table1_markdown(&pairs))?;
@@ -392,7 +409,7 @@ mod tests {
         assert!((a.unmatched - 0.5).abs() < 1e-12);
         assert_eq!(a.full_phrase_success, "1/2");
         let mode = Mode { name: "Open", prefix: "O", score: PathBuf::from("x.toml") };
-        let r = ModeResult { mode: "Open".into(), score: "x.toml".into(), average: a, trials };
+        let r = ModeResult { mode: "Open".into(), score: "x.toml".into(), reference: "ref.wav".into(), average: a, trials, live: vec![] };
         let md = table1_markdown(&[(&mode, &r)]);
         assert!(md.contains("| Open | O1 | 5/5 | 0/0/0 |"), "{md}");
         assert!(md.contains("| Open | O2 | 4/5 | 1/0/0 |"), "{md}");

@@ -238,6 +238,28 @@ fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order(
 }
 
 #[test]
+fn table1_scores_both_modes_against_the_reference_template() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempdir("table1");
+    let (o, _) = guqin(&["experiment", "table1", "--trials", "1", "--seed", "3", "--scores", scores().to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(180));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = String::from_utf8_lossy(&o.stdout).into_owned();
+    eprintln!("{md}");
+    assert!(md.contains("| Open | O1 | 25/25 | 0/0/0 |") && md.contains("| H7 | H1 | 25/25 | 0/0/0 |"), "{md}");
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("table1.json")).unwrap()).unwrap();
+    for m in t["modes"].as_array().unwrap() {
+        // Against the template the twin's detuned strings are no pitch error.
+        let pitch = m["trials"][0]["pitch_mae_cents"].as_f64().unwrap();
+        assert!(pitch < 5.0, "{}: {pitch} cents", m["mode"]);
+        assert_eq!(m["live"].as_array().map(Vec::len), Some(1));
+    }
+    for f in ["table1.md", "fig5-open.svg", "fig5-h7.svg", "open/report.html", "h7/metrics.json", "h7/reference.wav"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
 fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() {
     let bins = bins_with("hidden-string", Swap::Extra("sim-world", "--hide-string 3"));
     let (o, took) = perform_with_bins(&bins);
