@@ -6,7 +6,7 @@
 //! below the threshold, no step helps, or the trial budget is spent. dx (along the string) is
 //! not searched: it moves the pluck point, not whether the string sounds.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
@@ -195,11 +195,6 @@ fn rfc3339(secs: i64) -> String {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
-}
-
-/// Where a library is written by default.
-pub fn default_out() -> PathBuf {
-    crate::perform::default_out(Path::new("calibration"))
 }
 
 #[cfg(test)]

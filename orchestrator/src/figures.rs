@@ -260,32 +260,6 @@ fn png_gray(width: usize, height: usize, pixel: impl Fn(usize, usize) -> u8) -> 
     base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_sound_figure_marks_every_commanded_and_heard_onset() {
-        let rate = 48_000;
-        // Two decaying 110 Hz plucks at 0.5 s and 1.5 s.
-        let samples: Vec<f32> = (0..rate * 2)
-            .map(|i| {
-                let t = i as f32 / rate as f32;
-                [0.5f32, 1.5].iter().filter(|t0| t >= **t0).map(|t0| (-(t - t0) * 3.0).exp() * (2.0 * std::f32::consts::PI * 110.0 * t).sin()).sum()
-            })
-            .collect();
-        let s = sound("s", &samples, rate as u32, -0.2, &[0.3, 1.3], &[0.31, 1.31]);
-        assert!(s.starts_with("<svg id=\"s\"") && s.contains("data:image/png;base64,"));
-        assert_eq!(s.matches("class=\"commanded\"").count(), 4, "each commanded onset on both panels");
-        assert_eq!(s.matches("class=\"heard\"").count(), 2);
-    }
-
-    #[test]
-    fn ticks_are_round() {
-        assert_eq!(ticks((-1.5, 21.0)), vec![0.0, 5.0, 10.0, 15.0, 20.0]);
-    }
-}
-
 /// The calibration's offset trajectory (the paper's Fig. 6a): per (finger, string), dy and dz
 /// of every trial pluck, with its loss L_A; kept trials filled.
 pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
@@ -329,3 +303,30 @@ pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
     let rows = groups.len().div_ceil(3).max(1) as f64;
     svg("calibration", 3.0 * (w + 80.0) + 40.0, rows * (h + 80.0) + 40.0, "Calibration offsets per trial: dy blue, dz orange; kept trials filled", &body)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sound_figure_marks_every_commanded_and_heard_onset() {
+        let rate = 48_000;
+        // Two decaying 110 Hz plucks at 0.5 s and 1.5 s.
+        let samples: Vec<f32> = (0..rate * 2)
+            .map(|i| {
+                let t = i as f32 / rate as f32;
+                [0.5f32, 1.5].iter().filter(|t0| t >= **t0).map(|t0| (-(t - t0) * 3.0).exp() * (2.0 * std::f32::consts::PI * 110.0 * t).sin()).sum()
+            })
+            .collect();
+        let s = sound("s", &samples, rate as u32, -0.2, &[0.3, 1.3], &[0.31, 1.31]);
+        assert!(s.starts_with("<svg id=\"s\"") && s.contains("data:image/png;base64,"));
+        assert_eq!(s.matches("class=\"commanded\"").count(), 4, "each commanded onset on both panels");
+        assert_eq!(s.matches("class=\"heard\"").count(), 2);
+    }
+
+    #[test]
+    fn ticks_are_round() {
+        assert_eq!(ticks((-1.5, 21.0)), vec![0.0, 5.0, 10.0, 15.0, 20.0]);
+    }
+}
+

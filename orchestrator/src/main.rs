@@ -110,14 +110,8 @@ enum Command {
     /// plays, offsets adjusted by listening; writes OUT/primitives.toml for --primitives.
     Calibrate {
         score: PathBuf,
-        /// Seed of the twin's perturbations and noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output folder (default runs/calibration-<time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        rig_file: Option<PathBuf>,
+        #[command(flatten)]
+        run: TwinRun,
         /// Start from this library's offsets (a recalibration) instead of the visual estimate.
         #[arg(long)]
         start: Option<PathBuf>,
@@ -127,11 +121,6 @@ enum Command {
         /// Trial plucks per (finger, string) at most.
         #[arg(long, default_value_t = 8)]
         budget: usize,
-        /// Join nodes already running at this Zenoh endpoint instead of launching them.
-        #[arg(long)]
-        connect: Option<String>,
-        #[arg(long, default_value_t = 20)]
-        node_timeout: u64,
     },
     /// The paper's experiments.
     #[command(subcommand)]
@@ -327,13 +316,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Experiment(Experiment::Table1 { trials, seed, out, rig_file, primitives, connect, node_timeout, scores }) => {
-            let mut rig = rig(rig_file.as_deref())?;
+        Command::Experiment(Experiment::Table1 { trials, run, primitives, scores }) => {
+            let mut rig = rig(run.rig_file.as_deref())?;
             use_primitives(&mut rig, primitives.as_deref())?;
             let modes = experiment::benchmark_modes(&scores);
             let first = guqin_core::score::load_score(&modes[0].score).map_err(|e| anyhow::anyhow!("{}: {e}", modes[0].score.display()))?;
-            let out = out.unwrap_or_else(|| default_out(Path::new("table1")));
-            let base = PerformOptions::on_twin(first, rig, trials, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let base = run.options(first, rig, trials, "table1");
+            let out = base.out.clone();
             let cancel = cancel_on_interrupt()?;
             let results = experiment::table1(&base, &modes, cancel)?;
             let pairs: Vec<_> = modes.iter().zip(&results).collect();
@@ -341,8 +330,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Experiment(Experiment::Transfer { right_hand, trials, score, seed, out, rig_file, connect, node_timeout }) => {
-            let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
+        Command::Experiment(Experiment::Transfer { right_hand, trials, score, run }) => {
+            let (parsed, mut rig) = match score_and_rig(&score, run.rig_file.as_deref(), false)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
@@ -353,32 +342,32 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             eprintln!("transfer: right hand {} -> {hand} (rig configuration only)", rig.right.hand);
             rig.right.hand = hand;
-            let out = out.unwrap_or_else(|| default_out(Path::new("transfer")));
-            let base = PerformOptions::on_twin(parsed, rig, trials, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let base = run.options(parsed, rig, trials, "transfer");
+            let out = base.out.clone();
             experiment::transfer(&base, cancel_on_interrupt()?)?;
             print!("{}", std::fs::read_to_string(out.join("transfer.md"))?);
             Ok(ExitCode::SUCCESS)
         }
-        Command::Experiment(Experiment::HoldSweep { holds, score, seed, out, rig_file, connect, node_timeout }) => {
-            let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
+        Command::Experiment(Experiment::HoldSweep { holds, score, run }) => {
+            let (parsed, rig) = match score_and_rig(&score, run.rig_file.as_deref(), false)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
-            let out = out.unwrap_or_else(|| default_out(Path::new("hold-sweep")));
-            let base = PerformOptions::on_twin(parsed, rig, 1, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let base = run.options(parsed, rig, 1, "hold-sweep");
+            let out = base.out.clone();
             let cancel = cancel_on_interrupt()?;
             experiment::hold_sweep(&base, &holds, cancel)?;
             print!("{}", std::fs::read_to_string(out.join("hold-sweep.md"))?);
             println!("hold sweep: {}", out.join("hold-sweep.html").display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Calibrate { score, seed, out, rig_file, start, threshold, budget, connect, node_timeout } => {
-            let (parsed, rig) = match score_and_rig(&score, rig_file.as_deref(), false)? {
+        Command::Calibrate { score, run, start, threshold, budget } => {
+            let (parsed, rig) = match score_and_rig(&score, run.rig_file.as_deref(), false)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
-            let out = out.unwrap_or_else(orchestrator::calibrate::default_out);
-            let opts = PerformOptions::on_twin(parsed, rig, 1, seed, out.clone(), connect, Duration::from_secs(node_timeout));
+            let opts = run.options(parsed, rig, 1, "calibration");
+            let out = opts.out.clone();
             let cancel = cancel_on_interrupt()?;
             let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
             let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), threshold, budget, cancel)?;
@@ -392,6 +381,33 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Where and how a twin run goes: the arguments calibration and the experiments share.
+#[derive(clap::Args)]
+struct TwinRun {
+    /// Seed of the twin's perturbations and noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder (default runs/<command>-<time>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    rig_file: Option<PathBuf>,
+    /// Join nodes already running at this Zenoh endpoint instead of launching them.
+    #[arg(long)]
+    connect: Option<String>,
+    /// How long each node may take to come up, s.
+    #[arg(long, default_value_t = 20)]
+    node_timeout: u64,
+}
+
+impl TwinRun {
+    /// The run's options: `trials` of `score` on `rig`, into `out` or runs/<name>-<time>.
+    fn options(self, score: Score, rig: Rig, trials: usize, name: &str) -> PerformOptions {
+        let out = self.out.unwrap_or_else(|| default_out(Path::new(name)));
+        PerformOptions::on_twin(score, rig, trials, self.seed, out, self.connect, Duration::from_secs(self.node_timeout))
+    }
+}
+
 /// The paper's experiments (section IV).
 #[derive(Subcommand)]
 enum Experiment {
@@ -401,22 +417,11 @@ enum Experiment {
     Table1 {
         #[arg(long, default_value_t = 5)]
         trials: usize,
-        /// Seed of the twin's perturbations and noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output folder (default runs/table1-<time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        rig_file: Option<PathBuf>,
+        #[command(flatten)]
+        run: TwinRun,
         /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
         #[arg(long)]
         primitives: Option<PathBuf>,
-        /// Join nodes already running at this Zenoh endpoint instead of launching them.
-        #[arg(long)]
-        connect: Option<String>,
-        #[arg(long, default_value_t = 20)]
-        node_timeout: u64,
         /// Where the benchmark scores are.
         #[arg(long, default_value = "scores")]
         scores: PathBuf,
@@ -431,17 +436,8 @@ enum Experiment {
         trials: usize,
         #[arg(long, default_value = "scores/cang-hai-xiao-open.toml")]
         score: PathBuf,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output folder (default runs/transfer-<time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        rig_file: Option<PathBuf>,
-        #[arg(long)]
-        connect: Option<String>,
-        #[arg(long, default_value_t = 20)]
-        node_timeout: u64,
+        #[command(flatten)]
+        run: TwinRun,
     },
     /// The harmonic hold sweep (Fig. 7a): the phrase with harmonics played once per commanded
     /// hold; hold-sweep.md, hold-sweep.json and hold-sweep.html (tactile traces) in --out.
@@ -451,17 +447,8 @@ enum Experiment {
         holds: Vec<f64>,
         #[arg(long, default_value = "scores/cang-hai-xiao-h7.toml")]
         score: PathBuf,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output folder (default runs/hold-sweep-<time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        rig_file: Option<PathBuf>,
-        #[arg(long)]
-        connect: Option<String>,
-        #[arg(long, default_value_t = 20)]
-        node_timeout: u64,
+        #[command(flatten)]
+        run: TwinRun,
     },
 }
 

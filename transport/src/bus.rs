@@ -203,21 +203,13 @@ impl Bus {
             .timeout(timeout)
             .wait()
             .map_err(z)?;
-        let deadline = Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match replies.recv_timeout(left) {
-                Ok(Some(reply)) => {
-                    return match reply.into_result() {
-                        Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-                        Err(e) => Err(BusError::Refused {
-                            key: key.to_owned(),
-                            message: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
-                        }),
-                    };
-                }
-                Ok(None) | Err(_) => return Err(BusError::Timeout { key: key.to_owned(), timeout }),
-            }
+        // The first reply answers; none by the timeout (or the channel closing) is a timeout.
+        match replies.recv_timeout(timeout) {
+            Ok(Some(reply)) => match reply.into_result() {
+                Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                Err(e) => Err(BusError::Refused { key: key.to_owned(), message: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned() }),
+            },
+            Ok(None) | Err(_) => Err(BusError::Timeout { key: key.to_owned(), timeout }),
         }
     }
 
