@@ -5,6 +5,11 @@
 //! pluck offset (dy, dz) moves in 1 mm steps, a step kept only when L_A falls, until L_A is
 //! below the threshold, no step helps, or the trial budget is spent. dx (along the string) is
 //! not searched: it moves the pluck point, not whether the string sounds.
+//!
+//! The left hand, for every string the score touches for a harmonic: the contact height, by
+//! lowering (or raising) the touch in 0.5 mm steps until the tactile reading through the hold
+//! rests within the resting band (its spread is reported); then the hold, the shortest of the candidate holds that
+//! leaves the harmonic (the octave above the open fundamental). The paper's Table II.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -126,9 +131,143 @@ fn reference_tone(bins: &Path, score_file: &Path, score: &Score, seed: u64, dir:
     Ok(Tone { f0_hz: d.f0, loudness_dbfs: d.loudness_dbfs })
 }
 
+/// The resting-touch band of the tactile reading, raw units.
+const RESTING: [f64; 2] = [10.0, 15.0];
+/// One contact-height step, metres, and the most steps either way.
+const HEIGHT_STEP_M: f64 = 0.0005;
+const HEIGHT_STEPS: i32 = 6;
+/// Candidate holds after the pluck, s, shortest first.
+const HOLDS_S: [f64; 6] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.15];
+
+/// One string's left-hand calibration (a row of Table II).
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactRow {
+    pub finger: Finger,
+    pub string: StringId,
+    pub height_mm: f64,
+    /// Median and standard deviation of the tactile reading through the hold at that height.
+    pub tactile_median: f64,
+    pub tactile_sd: f64,
+    /// The shortest hold that left the harmonic, ms, and the octave over the fundamental then.
+    pub hold_ms: Option<f64>,
+    pub octave_db: Option<f64>,
+    pub trials: usize,
+}
+
+/// Median and standard deviation of the readings inside the contact window (its middle half,
+/// past the landing and before the release).
+fn resting(trace: &[(f64, f64)], on: f64, off: f64) -> Option<(f64, f64)> {
+    let (a, b) = (on + 0.25 * (off - on), off - 0.25 * (off - on));
+    let mut v: Vec<f64> = trace.iter().filter(|(t, _)| *t >= a && *t <= b).map(|(_, x)| *x).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+    Some((v[v.len() / 2], sd))
+}
+
+/// A one-event harmonic score: `string` at hui 7, plucked by the right hand's index.
+fn single_harmonic(score: &Score, string: StringId) -> String {
+    single_pluck(score, Finger::Index, string).replace("finger = \"index\"\n", "finger = \"index\"\nmode = \"harmonic\"\nhui = 7\n")
+}
+
+/// The left hand on every string `opts.score` touches for a harmonic; adds the contact
+/// calibrations to `library` and returns Table II.
+fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut PrimitiveLibrary, dir: &Path) -> anyhow::Result<Vec<ContactRow>> {
+    let finger = opts.rig.hand(guqin_core::protocol::Side::Left)?.working_finger.unwrap_or(Finger::Index);
+    let mut strings: Vec<StringId> = opts.score.events.iter().filter(|e| matches!(e.articulation, guqin_core::Articulation::Harmonic { .. })).map(|e| e.string).collect();
+    strings.sort();
+    strings.dedup();
+    let mut rows = Vec::new();
+    for string in strings {
+        let text = single_harmonic(&opts.score, string);
+        let file = dir.join(format!("{}-harmonic.toml", string.number()));
+        std::fs::write(&file, &text)?;
+        let score = parse_score(&text, &file.display().to_string())?;
+        let mut trials = 0;
+        let mut play = |session: &mut Session, height: f64, hold: Option<f64>| -> anyhow::Result<(Option<(f64, f64)>, f64)> {
+            let mut rig = opts.rig.clone();
+            let contact = guqin_core::primitives::ContactCalibration { finger, string, height, hold_s: hold };
+            rig.primitives = Some(PrimitiveLibrary { contact: vec![contact], ..library.clone() });
+            if let Some(h) = hold {
+                rig.contact.hold_min_s = rig.contact.hold_min_s.min(h);
+            }
+            let schedule = session.prepare(&score, &rig)?;
+            trials += 1;
+            let name = format!("calibration/{}-left-{trials}", string.number());
+            let out = session.trial(&schedule, trials, &format!("calibrate string {} left hand trial {trials}", string.number()), &name)?;
+            let window = schedule.events[0].contact.context("a harmonic without a contact window")?;
+            let octave = crate::experiment::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
+            Ok((resting(&out.tactile, window.on_s, window.off_s), octave))
+        };
+        // Height: step towards the band until the reading rests in it; where the steps would
+        // go back and forth, the height that read nearest the band's middle.
+        let mut tried: Vec<(i32, (f64, f64))> = Vec::new();
+        let mut steps = 0;
+        while tried.iter().all(|(k, _)| *k != steps) && steps.abs() <= HEIGHT_STEPS {
+            let (r, _) = play(session, f64::from(steps) * HEIGHT_STEP_M, None)?;
+            let (median, sd) = r.unwrap_or((0.0, 0.0));
+            eprintln!("calibrate string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}", string.number(), f64::from(steps) * HEIGHT_STEP_M * 1e3);
+            tried.push((steps, (median, sd)));
+            if (RESTING[0]..=RESTING[1]).contains(&median) {
+                break;
+            }
+            steps += if median < RESTING[0] { -1 } else { 1 };
+        }
+        let middle = (RESTING[0] + RESTING[1]) / 2.0;
+        let (steps, reading) = *tried.iter().min_by(|a, b| (a.1.0 - middle).abs().total_cmp(&(b.1.0 - middle).abs())).expect("one trial");
+        let height = f64::from(steps) * HEIGHT_STEP_M;
+        // Hold: the shortest candidate that leaves the harmonic.
+        let mut found = None;
+        for hold in HOLDS_S {
+            let (_, octave) = play(session, height, Some(hold))?;
+            eprintln!("calibrate string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental", string.number(), hold * 1e3);
+            if octave > crate::experiment::HARMONIC_DB {
+                found = Some((hold, octave));
+                break;
+            }
+        }
+        library.contact.push(guqin_core::primitives::ContactCalibration { finger, string, height, hold_s: found.map(|f| f.0) });
+        rows.push(ContactRow {
+            finger,
+            string,
+            height_mm: height * 1e3,
+            tactile_median: reading.0,
+            tactile_sd: reading.1,
+            hold_ms: found.map(|f| f.0 * 1e3),
+            octave_db: found.map(|f| f.1),
+            trials,
+        });
+    }
+    Ok(rows)
+}
+
+/// Table II as markdown.
+pub fn table2_markdown(rows: &[ContactRow]) -> String {
+    let mut out = String::from("| finger | string | contact height (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let opt = |v: Option<f64>| v.map_or_else(|| "none".to_owned(), |x| format!("{x:.0}"));
+        out += &format!(
+            "| {:?} | {} | {:+.1} | {:.1} ± {:.1} | {} | {} | {} |\n",
+            r.finger,
+            r.string.number(),
+            r.height_mm,
+            r.tactile_median,
+            r.tactile_sd,
+            opt(r.hold_ms),
+            r.octave_db.map_or_else(|| "-".to_owned(), |d| format!("{d:+.1}")),
+            r.trials
+        );
+    }
+    out
+}
+
 /// Calibrates every (finger, string) `opts.score` plucks, from the visual estimate or from the
-/// offsets of the `start` library (a recalibration); writes `primitives.toml`,
-/// `calibration.json` and `calibration.svg` to `opts.out` and returns the library.
+/// offsets of the `start` library (a recalibration), then the left hand on every string it
+/// touches for a harmonic; writes `primitives.toml`, `calibration.json`, `calibration.svg` and
+/// (with harmonics) `table2.md` and `table2.json` to `opts.out` and returns the library.
 pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, threshold: f64, budget: usize, cancel: Arc<AtomicBool>) -> anyhow::Result<PrimitiveLibrary> {
     let mut session = Session::open(opts, cancel)?;
     let plan = session.prepare(&opts.score, &opts.rig)?;
@@ -170,7 +309,12 @@ pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, thresh
         let (at, l) = search.best().expect("at least one trial");
         library.pluck.push(PluckCalibration { finger, string, offset: [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M], loss: l, trials: search.trials() });
     }
+    let table2 = calibrate_left(&mut session, opts, &mut library, &dir)?;
     session.finish()?;
+    if !table2.is_empty() {
+        std::fs::write(opts.out.join("table2.md"), table2_markdown(&table2))?;
+        std::fs::write(opts.out.join("table2.json"), serde_json::to_vec_pretty(&table2)?)?;
+    }
     std::fs::write(opts.out.join("primitives.toml"), library.to_toml())?;
     std::fs::write(opts.out.join("calibration.json"), serde_json::to_vec_pretty(&log)?)?;
     std::fs::write(opts.out.join("calibration.svg"), crate::figures::calibration(&log))?;
@@ -236,6 +380,15 @@ mod tests {
     }
 
     #[test]
+    fn the_resting_reading_is_taken_in_the_middle_of_the_contact() {
+        // Landing and release spikes at the window's ends are left out.
+        let trace: Vec<(f64, f64)> = (0..100).map(|i| (f64::from(i) * 0.01, if i < 10 || i > 90 { 40.0 } else { 12.0 + f64::from(i % 2) })).collect();
+        let (median, sd) = resting(&trace, 0.0, 0.99).unwrap();
+        assert!((12.0..=13.0).contains(&median) && sd < 0.6, "{median} {sd}");
+        assert!(resting(&trace, 5.0, 6.0).is_none());
+    }
+
+    #[test]
     fn a_single_pluck_score_parses_and_keeps_the_tuning() {
         let score = guqin_core::score::load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-open.toml")).unwrap();
         let text = single_pluck(&score, Finger::Middle, StringId::new(5).unwrap());
@@ -245,6 +398,8 @@ mod tests {
         for s in StringId::all() {
             assert!((one.tuning.open(s) - score.tuning.open(s)).abs() < 1e-3);
         }
+        let h = parse_score(&single_harmonic(&score, StringId::new(2).unwrap()), "h.toml").unwrap();
+        assert!(matches!(h.events[0].articulation, guqin_core::Articulation::Harmonic { .. }));
         assert_eq!(rfc3339(0), "1970-01-01T00:00:00Z");
         assert_eq!(rfc3339(951_782_400 + 3_723), "2000-02-29T01:02:03Z");
     }

@@ -214,7 +214,7 @@ pub struct HoldResult {
 }
 
 /// An octave this many dB above the fundamental counts as a harmonic left sounding.
-const HARMONIC_DB: f64 = 10.0;
+pub(crate) const HARMONIC_DB: f64 = 10.0;
 
 /// The level of `f` Hz in `x` (48 kHz), dB (Goertzel).
 fn level_db(x: &[i16], f: f64) -> f64 {
@@ -229,7 +229,7 @@ fn level_db(x: &[i16], f: f64) -> f64 {
 }
 
 /// What the harmonic left: octave over open fundamental, dB, in the window after each pluck.
-fn octave_over_fundamental(schedule: &guqin_core::protocol::Schedule, tuning: &guqin_core::instrument::Tuning, audio: &[i16], start_s: f64) -> Vec<f64> {
+pub(crate) fn octave_over_fundamental(schedule: &guqin_core::protocol::Schedule, tuning: &guqin_core::instrument::Tuning, audio: &[i16], start_s: f64) -> Vec<f64> {
     let rate = f64::from(guqin_core::wav::SAMPLE_RATE);
     schedule
         .events

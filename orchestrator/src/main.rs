@@ -375,6 +375,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             for p in &library.pluck {
                 println!("{:<7} {:>6} {:>6.0} {:>6.0} {:>6.3} {:>7}", format!("{:?}", p.finger).to_lowercase(), p.string.number(), p.offset[1] * 1e3, p.offset[2] * 1e3, p.loss, p.trials);
             }
+            if let Ok(table2) = std::fs::read_to_string(out.join("table2.md")) {
+                print!("{table2}");
+            }
             println!("primitives: {} (use with guqin perform --primitives)", out.join("primitives.toml").display());
             Ok(ExitCode::SUCCESS)
         }

@@ -159,11 +159,11 @@ fn a_node_crashing_at_start_is_named() {
 }
 
 #[test]
-fn calibration_by_listening_recovers_a_shallow_pluck_and_perform_plays_with_the_library() {
+fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_perform_plays_with_the_library() {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempdir("calibrate");
     let score = dir.join("two.toml");
-    std::fs::write(&score, "title = \"two plucks\"\n[defaults]\nfinger = \"index\"\n[[event]]\nstring = 3\nioi = 1.0\n[[event]]\nstring = 5\nioi = 1.0\n").unwrap();
+    std::fs::write(&score, "title = \"two plucks\"\n[defaults]\nfinger = \"index\"\n[[event]]\nstring = 3\nioi = 1.0\n[[event]]\nstring = 5\nioi = 1.0\nmode = \"harmonic\"\nhui = 7\n").unwrap();
     // String 3's stroke starts 2 mm too shallow: it sounds weak.
     let start = dir.join("start.toml");
     std::fs::write(&start, "rig = \"default\"\ndate = \"2026-12-13T00:00:00Z\"\n[[pluck]]\nfinger = \"index\"\nstring = 3\noffset = [0.0, 0.0, 0.002]\nloss = 0.0\ntrials = 0\n").unwrap();
@@ -178,7 +178,17 @@ fn calibration_by_listening_recovers_a_shallow_pluck_and_perform_plays_with_the_
     let (first, kept) = (s3[0]["loss"].as_f64().unwrap(), s3.iter().filter(|t| t["accepted"] == true).last().unwrap());
     assert!(kept["loss"].as_f64().unwrap() < first, "the kept offset sounds closer to the reference: {s3:?}");
     assert!(kept["offset_mm"][1].as_f64().unwrap() < 2.0, "deeper than the shallow start: {kept}");
+    // The left hand on string 5: resting at the band's reading, the shortest hold that leaves
+    // the harmonic.
+    let table2: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("table2.json")).unwrap()).unwrap();
+    let row = &table2[0];
+    assert_eq!(row["string"], 5, "{table2}");
+    let tactile = row["tactile_median"].as_f64().unwrap();
+    assert!((10.0..=15.0).contains(&tactile), "{row}");
+    let hold = row["hold_ms"].as_f64().expect("a hold that leaves the harmonic");
+    assert!(hold > 1.0 && hold <= 150.0, "{row}");
     let library = std::fs::read_to_string(out.join("primitives.toml")).unwrap();
+    assert!(library.contains("[[contact]]"), "{library}");
     assert!(library.contains("rig = \"default\"") && library.contains("seed = 2"), "{library}");
     assert!(std::fs::read_to_string(out.join("calibration.svg")).unwrap().matches("class=\"trial\"").count() >= 2 * s3.len());
     // The library in use, said so.
