@@ -382,7 +382,7 @@ mod tests {
     #[test]
     fn the_resting_reading_is_taken_in_the_middle_of_the_contact() {
         // Landing and release spikes at the window's ends are left out.
-        let trace: Vec<(f64, f64)> = (0..100).map(|i| (f64::from(i) * 0.01, if i < 10 || i > 90 { 40.0 } else { 12.0 + f64::from(i % 2) })).collect();
+        let trace: Vec<(f64, f64)> = (0..100).map(|i| (f64::from(i) * 0.01, if !(10..=90).contains(&i) { 40.0 } else { 12.0 + f64::from(i % 2) })).collect();
         let (median, sd) = resting(&trace, 0.0, 0.99).unwrap();
         assert!((12.0..=13.0).contains(&median) && sd < 0.6, "{median} {sd}");
         assert!(resting(&trace, 5.0, 6.0).is_none());

@@ -331,10 +331,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Experiment(Experiment::Transfer { right_hand, trials, score, run }) => {
-            let (parsed, mut rig) = match score_and_rig(&score, run.rig_file.as_deref(), false)? {
-                Ok(loaded) => loaded,
+            let mut base = match run.load(&score, trials, "transfer")? {
+                Ok(o) => o,
                 Err(code) => return Ok(code),
             };
+            let rig = &mut base.rig;
             let hand = rig.hands.keys().find(|k| **k == right_hand || k.ends_with(&format!("-{right_hand}"))).cloned();
             let Some(hand) = hand else {
                 eprintln!("the rig has no hand {right_hand:?} (it has {})", rig.hands.keys().cloned().collect::<Vec<_>>().join(", "));
@@ -342,18 +343,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             eprintln!("transfer: right hand {} -> {hand} (rig configuration only)", rig.right.hand);
             rig.right.hand = hand;
-            let base = run.options(parsed, rig, trials, "transfer");
             let out = base.out.clone();
             experiment::transfer(&base, cancel_on_interrupt()?)?;
             print!("{}", std::fs::read_to_string(out.join("transfer.md"))?);
             Ok(ExitCode::SUCCESS)
         }
         Command::Experiment(Experiment::HoldSweep { holds, score, run }) => {
-            let (parsed, rig) = match score_and_rig(&score, run.rig_file.as_deref(), false)? {
-                Ok(loaded) => loaded,
+            let base = match run.load(&score, 1, "hold-sweep")? {
+                Ok(o) => o,
                 Err(code) => return Ok(code),
             };
-            let base = run.options(parsed, rig, 1, "hold-sweep");
             let out = base.out.clone();
             let cancel = cancel_on_interrupt()?;
             experiment::hold_sweep(&base, &holds, cancel)?;
@@ -362,11 +361,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate { score, run, start, threshold, budget } => {
-            let (parsed, rig) = match score_and_rig(&score, run.rig_file.as_deref(), false)? {
-                Ok(loaded) => loaded,
+            let opts = match run.load(&score, 1, "calibration")? {
+                Ok(o) => o,
                 Err(code) => return Ok(code),
             };
-            let opts = run.options(parsed, rig, 1, "calibration");
             let out = opts.out.clone();
             let cancel = cancel_on_interrupt()?;
             let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
@@ -404,6 +402,11 @@ struct TwinRun {
 }
 
 impl TwinRun {
+    /// The score at `path` on the run's rig, `trials` trials of it; a bad score is its exit code.
+    fn load(self, path: &Path, trials: usize, name: &str) -> anyhow::Result<Result<PerformOptions, ExitCode>> {
+        Ok(score_and_rig(path, self.rig_file.as_deref(), false)?.map(|(score, rig)| self.options(score, rig, trials, name)))
+    }
+
     /// The run's options: `trials` of `score` on `rig`, into `out` or runs/<name>-<time>.
     fn options(self, score: Score, rig: Rig, trials: usize, name: &str) -> PerformOptions {
         let out = self.out.unwrap_or_else(|| default_out(Path::new(name)));
