@@ -113,11 +113,13 @@ pub struct TrialPluck {
     pub wav: String,
 }
 
-/// A one-event score: `string` plucked open by `finger`, in `tuning`'s pitches.
-fn single_pluck(score: &Score, finger: Finger, string: StringId) -> String {
+/// A one-event score: `string` plucked by `finger`, open or (`harmonic`) at hui 7, in the
+/// score's tuning.
+fn single_event(score: &Score, finger: Finger, string: StringId, harmonic: bool) -> String {
     let hz: Vec<String> = StringId::all().map(|s| format!("{:.4}", score.tuning.open(s))).collect();
     let finger = serde_json::to_value(finger).expect("finger").as_str().expect("name").to_owned();
-    format!("title = \"calibration pluck: string {}, {finger}\"\ntuning = [{}]\n\n[[event]]\nstring = {}\nioi = 1.5\nfinger = \"{finger}\"\n", string.number(), hz.join(", "), string.number())
+    let mode = if harmonic { "mode = \"harmonic\"\nhui = 7\n" } else { "" };
+    format!("title = \"calibration pluck: string {}, {finger}\"\ntuning = [{}]\n\n[[event]]\nstring = {}\nioi = 1.5\nfinger = \"{finger}\"\n{mode}", string.number(), hz.join(", "), string.number())
 }
 
 /// The reference tone of a one-event score: the twin's ideal rendering of it (seeded as the
@@ -168,11 +170,6 @@ fn resting(trace: &[(f64, f64)], on: f64, off: f64) -> Option<(f64, f64)> {
     Some((v[v.len() / 2], sd))
 }
 
-/// A one-event harmonic score: `string` at hui 7, plucked by the right hand's index.
-fn single_harmonic(score: &Score, string: StringId) -> String {
-    single_pluck(score, Finger::Index, string).replace("finger = \"index\"\n", "finger = \"index\"\nmode = \"harmonic\"\nhui = 7\n")
-}
-
 /// The left hand on every string `opts.score` touches for a harmonic; adds the contact
 /// calibrations to `library` and returns Table II.
 fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut PrimitiveLibrary, dir: &Path) -> anyhow::Result<Vec<ContactRow>> {
@@ -182,7 +179,7 @@ fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut Pr
     strings.dedup();
     let mut rows = Vec::new();
     for string in strings {
-        let text = single_harmonic(&opts.score, string);
+        let text = single_event(&opts.score, Finger::Index, string, true);
         let file = dir.join(format!("{}-harmonic.toml", string.number()));
         std::fs::write(&file, &text)?;
         let score = parse_score(&text, &file.display().to_string())?;
@@ -191,9 +188,6 @@ fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut Pr
             let mut rig = opts.rig.clone();
             let contact = guqin_core::primitives::ContactCalibration { finger, string, height, hold_s: hold };
             rig.primitives = Some(PrimitiveLibrary { contact: vec![contact], ..library.clone() });
-            if let Some(h) = hold {
-                rig.contact.hold_min_s = rig.contact.hold_min_s.min(h);
-            }
             let schedule = session.prepare(&score, &rig)?;
             trials += 1;
             let name = format!("calibration/{}-left-{trials}", string.number());
@@ -280,7 +274,7 @@ pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, thresh
     let mut library = PrimitiveLibrary { rig: opts.rig.name.clone(), date: now_rfc3339(), seed: Some(opts.seed), ..Default::default() };
     let mut log: Vec<TrialPluck> = Vec::new();
     for (finger, string) in pairs {
-        let text = single_pluck(&opts.score, finger, string);
+        let text = single_event(&opts.score, finger, string, false);
         let file = dir.join(format!("{}-{}.toml", string.number(), serde_json::to_value(finger)?.as_str().unwrap_or("finger")));
         std::fs::write(&file, &text)?;
         let score = parse_score(&text, &file.display().to_string())?;
@@ -391,14 +385,14 @@ mod tests {
     #[test]
     fn a_single_pluck_score_parses_and_keeps_the_tuning() {
         let score = guqin_core::score::load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-open.toml")).unwrap();
-        let text = single_pluck(&score, Finger::Middle, StringId::new(5).unwrap());
+        let text = single_event(&score, Finger::Middle, StringId::new(5).unwrap(), false);
         let one = parse_score(&text, "one.toml").unwrap();
         assert_eq!(one.events.len(), 1);
         assert_eq!((one.events[0].string.number(), one.events[0].finger), (5, Finger::Middle));
         for s in StringId::all() {
             assert!((one.tuning.open(s) - score.tuning.open(s)).abs() < 1e-3);
         }
-        let h = parse_score(&single_harmonic(&score, StringId::new(2).unwrap()), "h.toml").unwrap();
+        let h = parse_score(&single_event(&score, Finger::Index, StringId::new(2).unwrap(), true), "h.toml").unwrap();
         assert!(matches!(h.events[0].articulation, guqin_core::Articulation::Harmonic { .. }));
         assert_eq!(rfc3339(0), "1970-01-01T00:00:00Z");
         assert_eq!(rfc3339(951_782_400 + 3_723), "2000-02-29T01:02:03Z");

@@ -252,9 +252,7 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
     let mut figures = String::new();
     for (k, &ms) in holds_ms.iter().enumerate() {
         let mut rig = base.rig.clone();
-        // The sweep commands holds outside the rig's window on purpose.
         rig.contact.hold_s = ms / 1e3;
-        rig.contact.hold_min_s = rig.contact.hold_min_s.min(rig.contact.hold_s);
         let schedule = session.prepare(&base.score, &rig)?;
         let out = session.trial(&schedule, k + 1, &format!("hold {ms} ms"), &format!("hold-{ms}ms"))?;
         let octave = octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);

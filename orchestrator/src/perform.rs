@@ -200,7 +200,7 @@ fn plan(bus: &Bus, score: &Score, rig: &Rig, geometry: &GuqinGeometry) -> anyhow
 
 /// Writes what vision found to the run folder (`geometry.json`, `vision-overlay.png`) and, on
 /// the twin, how far it is from the truth.
-fn vision_outputs(bus: &Bus, geometry: &GuqinGeometry, out: &Path) -> anyhow::Result<Option<GeometryAccuracy>> {
+fn vision_outputs(bus: &Bus, truth: &transport::Inbox<GuqinGeometry>, geometry: &GuqinGeometry, out: &Path) -> anyhow::Result<Option<GeometryAccuracy>> {
     let keys = bus.keys();
     let mut doc = serde_json::to_value(geometry)?;
     doc["frames"] = guqin_core::instrument::StringId::all()
@@ -216,7 +216,6 @@ fn vision_outputs(bus: &Bus, geometry: &GuqinGeometry, out: &Path) -> anyhow::Re
         Err(e) => eprintln!("vision overlay: {e}"),
     }
     // The twin publishes its truth every second; a rig has none.
-    let truth = bus.subscribe::<GuqinGeometry>(&keys.sim_truth(TruthTopic::Geometry))?;
     Ok(truth.recv_timeout(Duration::from_millis(1500)).map(|t| {
         let a = geometry.accuracy(&t);
         eprintln!("vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg", a.string_rms_mm, a.hui_max_mm, a.pose_deg);
@@ -377,9 +376,11 @@ impl Session {
         stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
         eprintln!("all nodes up");
         recorder.log(Level::Info, "all nodes up");
+        // Subscribed before vision is asked, so that the twin's truth (once a second) is waiting.
+        let truth = bus.subscribe::<GuqinGeometry>(&bus.keys().sim_truth(TruthTopic::Geometry))?;
         let geometry = locate(&bus, Instant::now() + opts.node_timeout)?;
         recorder.scene(&geometry);
-        let vision = vision_outputs(&bus, &geometry, &opts.out)?;
+        let vision = vision_outputs(&bus, &truth, &geometry, &opts.out)?;
         let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
         let listeners = Listeners::new(&bus)?;
         Ok(Session { bus, recorder, current, _services: services, watch, stack, listeners, acks, cancel, out: opts.out.clone(), rig: opts.rig.clone(), geometry, vision })

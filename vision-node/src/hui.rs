@@ -8,7 +8,7 @@ use opencv::imgproc;
 use opencv::prelude::*;
 
 use crate::VisionError;
-use crate::raster::{Raster, quantile, robust_level};
+use crate::raster::{Raster, masked, quantile, robust_level};
 use crate::strings::ImageLine;
 
 /// A hui's blob covers between these many pixels (a 7 mm disc at 0.9 m is about 17).
@@ -30,8 +30,9 @@ pub struct HuiBlob {
 /// the side that has more of them (the player's side); and that side, +1 beyond the last of
 /// `strings` (in minor order), -1 beyond the first.
 pub fn find(whiteness: &Raster<f32>, interior: &Raster<bool>, strings: &[ImageLine; STRING_COUNT]) -> Result<([HuiBlob; HUI_COUNT], f64), VisionError> {
-    let (level, sigma) = robust_level(whiteness, interior).ok_or(VisionError::HuiCount { found: 0 })?;
-    let bright = quantile(whiteness, interior, 0.999).unwrap_or(level);
+    let mut values = masked(whiteness, interior);
+    let (level, sigma) = robust_level(&mut values).ok_or(VisionError::HuiCount { found: 0 })?;
+    let bright = quantile(&mut values, 0.999).unwrap_or(level);
     let threshold = (level + 8.0 * sigma).max(0.5 * bright);
     let binary = Raster { width: whiteness.width, height: whiteness.height, data: whiteness.data.iter().zip(&interior.data).map(|(x, m)| *m && *x > threshold).collect() };
     let (mut labels, mut stats, mut centroids) = (Mat::default(), Mat::default(), Mat::default());

@@ -139,7 +139,7 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
     // Strings are thin and warm, hui small and white: one top-hat each, of the gray image and
     // of the blue channel.
     let ridge = top_hat(&gray, 7)?;
-    let (level, sigma) = raster::robust_level(&ridge, &region.interior).ok_or(VisionError::StringCount { found: 0 })?;
+    let (level, sigma) = raster::robust_level(&mut raster::masked(&ridge, &region.interior)).ok_or(VisionError::StringCount { found: 0 })?;
     let mut lines = strings::find(&ridge, &region.interior, level + RIDGE_SIGMAS * sigma.max(0.5), region.length_px, region.along_u)?;
     let mut blue = Mat::default();
     opencv::core::extract_channel(&color, &mut blue, 2)?;

@@ -41,7 +41,13 @@ impl Raster<f32> {
 
 impl Raster<bool> {
     pub fn from_mat(m: &Mat) -> opencv::Result<Self> {
-        let m = if m.is_continuous() { m.clone() } else { m.try_clone()? };
+        let copy;
+        let m = if m.is_continuous() {
+            m
+        } else {
+            copy = m.try_clone()?;
+            &copy
+        };
         Ok(Raster { width: m.cols() as usize, height: m.rows() as usize, data: m.data_typed::<u8>()?.iter().map(|x| *x > 0).collect() })
     }
     /// As an 8-bit mask, 255 where true.
@@ -54,9 +60,13 @@ impl Raster<bool> {
     }
 }
 
-/// The median and a robust standard deviation (1.4826 MAD) of the values where `mask` holds.
-pub fn robust_level(values: &Raster<f32>, mask: &Raster<bool>) -> Option<(f32, f32)> {
-    let mut v: Vec<f32> = values.data.iter().zip(&mask.data).filter(|(_, m)| **m).map(|(x, _)| *x).collect();
+/// The values where `mask` holds.
+pub fn masked(values: &Raster<f32>, mask: &Raster<bool>) -> Vec<f32> {
+    values.data.iter().zip(&mask.data).filter(|(_, m)| **m).map(|(x, _)| *x).collect()
+}
+
+/// The median and a robust standard deviation (1.4826 MAD) of `v` (reordered).
+pub fn robust_level(v: &mut [f32]) -> Option<(f32, f32)> {
     if v.is_empty() {
         return None;
     }
@@ -67,9 +77,8 @@ pub fn robust_level(values: &Raster<f32>, mask: &Raster<bool>) -> Option<(f32, f
     Some((median, 1.4826 * mad))
 }
 
-/// The value below which the fraction `q` of the masked values lie.
-pub fn quantile(values: &Raster<f32>, mask: &Raster<bool>, q: f64) -> Option<f32> {
-    let mut v: Vec<f32> = values.data.iter().zip(&mask.data).filter(|(_, m)| **m).map(|(x, _)| *x).collect();
+/// The value below which the fraction `q` of `v` (reordered) lie.
+pub fn quantile(v: &mut [f32], q: f64) -> Option<f32> {
     if v.is_empty() {
         return None;
     }
