@@ -66,6 +66,10 @@ pub struct TrialMetrics {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub query_rtt_ms: Option<Latency>,
     pub per_event: Vec<EventOutcome>,
+    /// When the extra detections (those matched to no event) were heard, seconds on the
+    /// reference's time line (after the first-onset alignment).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_at_s: Vec<f64>,
 }
 
 /// A latency distribution, ms.
@@ -189,6 +193,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         .collect();
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let extra = heard.len() - pairs.len();
+    let extra_at_s = aligned.iter().enumerate().filter(|(j, _)| pairs.iter().all(|p| p.1 != *j)).map(|(_, h)| h.t).collect();
     let n = refs.len();
     TrialMetrics {
         trial,
@@ -208,6 +213,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         gate_latency_ms: None,
         query_rtt_ms: None,
         per_event,
+        extra_at_s,
     }
 }
 
@@ -294,6 +300,7 @@ mod tests {
             }
             let t = evaluate(1, &refs, &heard);
             assert_eq!((t.correct, t.unmatched, t.wrong, t.extra), (c, m, w, e));
+            assert_eq!(t.extra_at_s.len(), e, "when each extra was heard");
             assert!((t.s_evt - want).abs() < 5e-4, "{:?}: {} vs {want}", (c, m, w, e), t.s_evt);
             assert_eq!(t.full_phrase_success, c == 25 && e == 0);
         }

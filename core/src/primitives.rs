@@ -86,6 +86,18 @@ impl PrimitiveLibrary {
     pub fn contact(&self, finger: Finger, string: StringId) -> Option<&ContactCalibration> {
         self.contact.iter().find(|c| c.finger == finger && c.string == string)
     }
+
+    /// Sets the pluck calibration of its (finger, string), replacing an earlier one.
+    pub fn set_pluck(&mut self, p: PluckCalibration) {
+        self.pluck.retain(|q| (q.finger, q.string) != (p.finger, p.string));
+        self.pluck.push(p);
+    }
+
+    /// Sets the contact calibration of its (finger, string), replacing an earlier one.
+    pub fn set_contact(&mut self, c: ContactCalibration) {
+        self.contact.retain(|d| (d.finger, d.string) != (c.finger, c.string));
+        self.contact.push(c);
+    }
 }
 
 #[cfg(test)]
@@ -110,6 +122,13 @@ mod tests {
         assert_eq!(back, lib);
         assert_eq!(back.pluck_offset(Finger::Index, s3), [0.0, 0.001, -0.001]);
         assert_eq!(back.pluck_offset(Finger::Middle, s3), [0.0; 3]);
+        let mut again = back.clone();
+        again.set_pluck(PluckCalibration { finger: Finger::Index, string: s3, offset: [0.0; 3], loss: 0.1, trials: 2 });
+        again.set_pluck(PluckCalibration { finger: Finger::Middle, string: s3, offset: [0.0, 0.0, 0.002], loss: 0.1, trials: 2 });
+        again.set_contact(ContactCalibration { finger: Finger::Index, string: s3, height: 0.0, hold_s: None });
+        assert_eq!((again.pluck.len(), again.contact.len()), (2, 1));
+        assert_eq!(again.pluck_offset(Finger::Index, s3), [0.0; 3], "replaced");
+        assert_eq!(again.contact(Finger::Index, s3).map(|c| c.height), Some(0.0));
         assert!(matches!(PrimitiveLibrary::load(&path, "lab-2"), Err(LibraryError::OtherRig { .. })));
         std::fs::write(&path, "rig = \"default\"\ndate = 3\n").unwrap();
         assert!(matches!(PrimitiveLibrary::load(&path, "default"), Err(LibraryError::Parse { .. })));

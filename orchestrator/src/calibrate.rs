@@ -8,8 +8,10 @@
 //!
 //! The left hand, for every string the score touches for a harmonic: the contact height, by
 //! lowering (or raising) the touch in 0.5 mm steps until the tactile reading through the hold
-//! rests within the resting band (its spread is reported); then the hold, the shortest of the candidate holds that
-//! leaves the harmonic (the octave above the open fundamental). The paper's Table II.
+//! rests within the resting band (its spread is reported); then the hold, the shortest of the
+//! candidate holds that leaves the harmonic: the octave above the open fundamental dominates and
+//! the audio node names the string (a harmonic that sounds like another string's open tone is
+//! not yet the harmonic the score asks for). The paper's Table II.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -18,7 +20,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 use audio::analysis::{Analyzer, candidates};
 use guqin_core::instrument::StringId;
-use guqin_core::primitives::{PluckCalibration, PrimitiveLibrary};
+use guqin_core::primitives::{ContactCalibration, PluckCalibration, PrimitiveLibrary};
 use guqin_core::protocol::AcousticEvent;
 use guqin_core::score::{Finger, Score, parse_score};
 use serde::Serialize;
@@ -32,6 +34,8 @@ const CENTS_PER_UNIT: f64 = 50.0;
 const DB_PER_UNIT: f64 = 10.0;
 /// Each further detection (two strings sounding, E) costs this.
 const W_EXTRA: f64 = 1.0;
+/// The loss of a pluck nobody heard.
+const SILENT: f64 = W_S + 2.0;
 /// One offset step, metres.
 const STEP_M: f64 = 0.001;
 
@@ -45,7 +49,7 @@ pub struct Tone {
 /// The acoustic loss of one trial pluck of `string` (paper eq. 12): what was heard against the
 /// reference tone. Nothing heard costs every term in full.
 pub fn loss(string: StringId, reference: Tone, heard: &[AcousticEvent]) -> f64 {
-    let Some(first) = heard.first() else { return W_S + 2.0 };
+    let Some(first) = heard.first() else { return SILENT };
     let cents = 1200.0 * (first.f0_hz / reference.f0_hz).log2();
     let label = if first.string == Some(string) { 0.0 } else { W_S };
     label + (cents.abs() / CENTS_PER_UNIT).min(1.0) + ((first.loudness_dbfs - reference.loudness_dbfs).abs() / DB_PER_UNIT).min(1.0) + W_EXTRA * (heard.len() - 1) as f64
@@ -54,7 +58,9 @@ pub fn loss(string: StringId, reference: Tone, heard: &[AcousticEvent]) -> f64 {
 /// The coordinate search over (dy, dz) in whole steps: from the current best, the four
 /// neighbours in turn, depth first (deeper, then shallower: depth decides whether and how loud
 /// a string sounds), then across; a neighbour that lowers the loss becomes the best and the
-/// search goes on from it.
+/// search goes on from it. Silence is a plateau no step lowers, so from a silent best a silent
+/// step deeper is kept too: a finger that passes over its string has to go down until it
+/// catches it.
 #[derive(Debug, Clone)]
 pub struct Search {
     start: [i32; 2],
@@ -85,7 +91,7 @@ impl Search {
     /// The loss of a trial at `at`; kept as the best only if it is lower.
     pub fn report(&mut self, at: [i32; 2], loss: f64) -> bool {
         self.tried.push((at, loss));
-        let better = self.best.is_none_or(|(_, b)| loss < b);
+        let better = self.best.is_none_or(|(b_at, b)| loss < b || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
         if better {
             self.best = Some((at, loss));
         }
@@ -111,6 +117,8 @@ pub struct TrialPluck {
     pub accepted: bool,
     pub heard: Vec<AcousticEvent>,
     pub wav: String,
+    /// The recording's envelope, peak per 10 ms (Fig. 6b's waveform per state).
+    pub envelope: Vec<f32>,
 }
 
 /// A one-event score: `string` plucked by `finger`, open or (`harmonic`) at hui 7, in the
@@ -170,40 +178,120 @@ fn resting(trace: &[(f64, f64)], on: f64, off: f64) -> Option<(f64, f64)> {
     Some((v[v.len() / 2], sd))
 }
 
-/// The left hand on every string `opts.score` touches for a harmonic; adds the contact
-/// calibrations to `library` and returns Table II.
-fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut PrimitiveLibrary, dir: &Path) -> anyhow::Result<Vec<ContactRow>> {
-    let finger = opts.rig.hand(guqin_core::protocol::Side::Left)?.working_finger.unwrap_or(Finger::Index);
-    let mut strings: Vec<StringId> = opts.score.events.iter().filter(|e| matches!(e.articulation, guqin_core::Articulation::Harmonic { .. })).map(|e| e.string).collect();
-    strings.sort();
-    strings.dedup();
-    let mut rows = Vec::new();
-    for string in strings {
-        let text = single_event(&opts.score, Finger::Index, string, true);
-        let file = dir.join(format!("{}-harmonic.toml", string.number()));
+/// How far a calibration goes: it stops below the loss `threshold` or after `trials` trial
+/// plucks per (finger, string).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    pub threshold: f64,
+    pub trials: usize,
+}
+
+impl Default for Budget {
+    fn default() -> Self {
+        Budget { threshold: 0.3, trials: 8 }
+    }
+}
+
+/// Trial plucks and touches in one session: where their files go (`OUT/calibration/TAG-*`) and
+/// what they did.
+pub struct Calibrator<'s> {
+    session: &'s mut Session,
+    opts: &'s PerformOptions,
+    bins: std::path::PathBuf,
+    dir: std::path::PathBuf,
+    tag: String,
+    budget: Budget,
+    /// Every trial pluck of the right hand (calibration.json, calibration.svg).
+    pub log: Vec<TrialPluck>,
+    /// The left hand's rows (Table II).
+    pub table2: Vec<ContactRow>,
+    /// The last string's contact height and the index of its hold among HOLDS_S: where the
+    /// next string's search starts.
+    last: Option<(f64, usize)>,
+}
+
+impl<'s> Calibrator<'s> {
+    pub fn new(session: &'s mut Session, opts: &'s PerformOptions, budget: Budget, tag: &str) -> anyhow::Result<Self> {
+        let bins = crate::stack::bin_dir(opts.bin_dir.as_deref())?;
+        let dir = opts.out.join("calibration");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Calibrator { session, opts, bins, dir, tag: tag.to_owned(), budget, log: Vec::new(), table2: Vec::new(), last: None })
+    }
+
+    /// A one-event score written beside the trials, parsed.
+    fn score(&self, name: &str, finger: Finger, string: StringId, harmonic: bool) -> anyhow::Result<(std::path::PathBuf, Score)> {
+        let text = single_event(&self.opts.score, finger, string, harmonic);
+        let file = self.dir.join(format!("{}-{name}.toml", self.tag));
         std::fs::write(&file, &text)?;
         let score = parse_score(&text, &file.display().to_string())?;
+        Ok((file, score))
+    }
+
+    /// The right hand's pluck of `string` with `finger`, searched from the offset `library`
+    /// holds for it (zero: the visual estimate).
+    pub fn pluck(&mut self, library: &PrimitiveLibrary, finger: Finger, string: StringId) -> anyhow::Result<PluckCalibration> {
+        let finger_name = finger.name();
+        let (file, score) = self.score(&format!("{}-{finger_name}", string.number()), finger, string, false)?;
+        let reference = reference_tone(&self.bins, &file, &score, self.opts.seed, &self.dir)?;
+        let from = library.pluck_offset(finger, string);
+        let Budget { threshold, trials: budget } = self.budget;
+        let mut search = Search::new([1, 2].map(|k| (from[k] / STEP_M).round() as i32), threshold, budget);
+        while let Some(at) = search.next() {
+            let offset = [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M];
+            let mut rig = self.opts.rig.clone();
+            rig.primitives = Some(PrimitiveLibrary { pluck: vec![PluckCalibration { finger, string, offset, loss: 0.0, trials: 0 }], ..library.clone() });
+            let schedule = self.session.prepare(&score, &rig)?;
+            let trial = search.trials() + 1;
+            let name = format!("calibration/{}-{}-{finger_name}-{trial}", self.tag, string.number());
+            let out = self.session.trial(&schedule, trial, &format!("{} string {} {finger_name} trial {trial}", self.tag, string.number()), &name)?;
+            let l = loss(string, reference, &out.heard);
+            let accepted = search.report(at, l);
+            eprintln!(
+                "{} string {} {finger_name}: trial {trial}/{budget} offset dy {:+.0} dz {:+.0} mm: L_A {l:.3}{}",
+                self.tag,
+                string.number(),
+                offset[1] * 1e3,
+                offset[2] * 1e3,
+                if accepted { " (kept)" } else { "" }
+            );
+            let envelope = envelope(&out.audio);
+            self.log.push(TrialPluck { finger, string, trial, offset_mm: [offset[1] * 1e3, offset[2] * 1e3], loss: l, accepted, heard: out.heard, wav: format!("{name}.wav"), envelope });
+        }
+        let (at, l) = search.best().expect("at least one trial");
+        Ok(PluckCalibration { finger, string, offset: [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M], loss: l, trials: search.trials() })
+    }
+    /// The left hand's contact on `string` for a harmonic: the height from the one `library`
+    /// holds (else the last string's, else zero: the visual estimate) towards the resting band, then the shortest hold that
+    /// leaves the harmonic; adds the row to Table II.
+    pub fn contact(&mut self, library: &PrimitiveLibrary, string: StringId) -> anyhow::Result<ContactCalibration> {
+        let finger = self.opts.rig.hand(guqin_core::protocol::Side::Left)?.working_finger.unwrap_or(Finger::Index);
+        let (_, score) = self.score(&format!("{}-harmonic", string.number()), Finger::Index, string, true)?;
+        let from = library.contact(finger, string).map_or(self.last.map_or(0.0, |(h, _)| h), |c| c.height);
+        let (tag, opts) = (self.tag.clone(), self.opts);
         let mut trials = 0;
-        let mut play = |session: &mut Session, height: f64, hold: Option<f64>| -> anyhow::Result<(Option<(f64, f64)>, f64)> {
+        let session = &mut *self.session;
+        let mut play = |height: f64, hold: Option<f64>| -> anyhow::Result<(Option<(f64, f64)>, f64, bool)> {
             let mut rig = opts.rig.clone();
-            let contact = guqin_core::primitives::ContactCalibration { finger, string, height, hold_s: hold };
+            let contact = ContactCalibration { finger, string, height, hold_s: hold };
             rig.primitives = Some(PrimitiveLibrary { contact: vec![contact], ..library.clone() });
             let schedule = session.prepare(&score, &rig)?;
             trials += 1;
-            let name = format!("calibration/{}-left-{trials}", string.number());
-            let out = session.trial(&schedule, trials, &format!("calibrate string {} left hand trial {trials}", string.number()), &name)?;
+            let name = format!("calibration/{tag}-{}-left-{trials}", string.number());
+            let out = session.trial(&schedule, trials, &format!("{tag} string {} left hand trial {trials}", string.number()), &name)?;
             let window = schedule.events[0].contact.context("a harmonic without a contact window")?;
             let octave = crate::experiment::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
-            Ok((resting(&out.tactile, window.on_s, window.off_s), octave))
+            let named = out.heard.len() == 1 && out.heard[0].string == Some(string);
+            Ok((resting(&out.tactile, window.on_s, window.off_s), octave, named))
         };
         // Height: step towards the band until the reading rests in it; where the steps would
         // go back and forth, the height that read nearest the band's middle.
+        let height_at = |steps: i32| from + f64::from(steps) * HEIGHT_STEP_M;
         let mut tried: Vec<(i32, (f64, f64))> = Vec::new();
         let mut steps = 0;
         while tried.iter().all(|(k, _)| *k != steps) && steps.abs() <= HEIGHT_STEPS {
-            let (r, _) = play(session, f64::from(steps) * HEIGHT_STEP_M, None)?;
+            let (r, _, _) = play(height_at(steps), None)?;
             let (median, sd) = r.unwrap_or((0.0, 0.0));
-            eprintln!("calibrate string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}", string.number(), f64::from(steps) * HEIGHT_STEP_M * 1e3);
+            eprintln!("{tag} string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}", string.number(), height_at(steps) * 1e3);
             tried.push((steps, (median, sd)));
             if (RESTING[0]..=RESTING[1]).contains(&median) {
                 break;
@@ -212,19 +300,32 @@ fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut Pr
         }
         let middle = (RESTING[0] + RESTING[1]) / 2.0;
         let (steps, reading) = *tried.iter().min_by(|a, b| (a.1.0 - middle).abs().total_cmp(&(b.1.0 - middle).abs())).expect("one trial");
-        let height = f64::from(steps) * HEIGHT_STEP_M;
-        // Hold: the shortest candidate that leaves the harmonic.
-        let mut found = None;
-        for hold in HOLDS_S {
-            let (_, octave) = play(session, height, Some(hold))?;
-            eprintln!("calibrate string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental", string.number(), hold * 1e3);
-            if octave > crate::experiment::HARMONIC_DB {
-                found = Some((hold, octave));
-                break;
-            }
+        let height = height_at(steps);
+        // Hold: the shortest candidate that leaves the harmonic, searched from just below the
+        // last string's (the same hand, most likely the same neighbourhood).
+        let first = self.last.map_or(0, |(_, k)| k.saturating_sub(1));
+        let mut outcome: Vec<Option<f64>> = vec![None; HOLDS_S.len()];
+        let mut k = first;
+        loop {
+            let (_, octave, named) = play(height, Some(HOLDS_S[k]))?;
+            let heard = if named { "heard as its string" } else { "not heard as its string" };
+            eprintln!("{tag} string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental, {heard}", string.number(), HOLDS_S[k] * 1e3);
+            // The harmonic is left when its octave dominates and the monitoring names it.
+            let left = octave > crate::experiment::HARMONIC_DB && named;
+            outcome[k] = left.then_some(octave);
+            k = match (left, k) {
+                (true, 0) => break,
+                (true, _) if k <= first => k - 1,
+                (true, _) => break,
+                (false, _) if k < first => break,
+                (false, _) if k + 1 < HOLDS_S.len() => k + 1,
+                (false, _) => break,
+            };
         }
-        library.contact.push(guqin_core::primitives::ContactCalibration { finger, string, height, hold_s: found.map(|f| f.0) });
-        rows.push(ContactRow {
+        let shortest = outcome.iter().position(Option::is_some);
+        let found = shortest.map(|k| (HOLDS_S[k], outcome[k].expect("left")));
+        self.last = Some((height, shortest.unwrap_or(HOLDS_S.len() - 1)));
+        self.table2.push(ContactRow {
             finger,
             string,
             height_mm: height * 1e3,
@@ -234,8 +335,21 @@ fn calibrate_left(session: &mut Session, opts: &PerformOptions, library: &mut Pr
             octave_db: found.map(|f| f.1),
             trials,
         });
+        Ok(ContactCalibration { finger, string, height, hold_s: found.map(|f| f.0) })
     }
-    Ok(rows)
+}
+
+/// The strings `score` touches for a harmonic.
+pub fn harmonic_strings(score: &Score) -> Vec<StringId> {
+    let mut strings: Vec<StringId> = score.events.iter().filter(|e| matches!(e.articulation, guqin_core::Articulation::Harmonic { .. })).map(|e| e.string).collect();
+    strings.sort();
+    strings.dedup();
+    strings
+}
+
+/// The recording's envelope for the figure: peak magnitude (full scale 1) per 10 ms.
+fn envelope(audio: &[i16]) -> Vec<f32> {
+    audio.chunks(480).map(|c| c.iter().map(|x| f32::from(*x).abs()).fold(0.0, f32::max) / 32768.0).collect()
 }
 
 /// Table II as markdown.
@@ -262,48 +376,23 @@ pub fn table2_markdown(rows: &[ContactRow]) -> String {
 /// offsets of the `start` library (a recalibration), then the left hand on every string it
 /// touches for a harmonic; writes `primitives.toml`, `calibration.json`, `calibration.svg` and
 /// (with harmonics) `table2.md` and `table2.json` to `opts.out` and returns the library.
-pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, threshold: f64, budget: usize, cancel: Arc<AtomicBool>) -> anyhow::Result<PrimitiveLibrary> {
+pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, budget: Budget, cancel: Arc<AtomicBool>) -> anyhow::Result<PrimitiveLibrary> {
     let mut session = Session::open(opts, cancel)?;
     let plan = session.prepare(&opts.score, &opts.rig)?;
     let mut pairs: Vec<(Finger, StringId)> = plan.events.iter().map(|e| (e.finger, e.string)).collect();
     pairs.sort();
     pairs.dedup();
-    let bins = crate::stack::bin_dir(opts.bin_dir.as_deref())?;
-    let dir = opts.out.join("calibration");
-    std::fs::create_dir_all(&dir)?;
-    let mut library = PrimitiveLibrary { rig: opts.rig.name.clone(), date: now_rfc3339(), seed: Some(opts.seed), ..Default::default() };
-    let mut log: Vec<TrialPluck> = Vec::new();
+    let mut library = PrimitiveLibrary { rig: opts.rig.name.clone(), date: now_rfc3339(), seed: Some(opts.seed), ..start.cloned().unwrap_or_default() };
+    let mut cal = Calibrator::new(&mut session, opts, budget, "calibration")?;
     for (finger, string) in pairs {
-        let text = single_event(&opts.score, finger, string, false);
-        let file = dir.join(format!("{}-{}.toml", string.number(), serde_json::to_value(finger)?.as_str().unwrap_or("finger")));
-        std::fs::write(&file, &text)?;
-        let score = parse_score(&text, &file.display().to_string())?;
-        let reference = reference_tone(&bins, &file, &score, opts.seed, &dir)?;
-        let from = start.map_or([0.0; 3], |l| l.pluck_offset(finger, string));
-        let mut search = Search::new([1, 2].map(|k| (from[k] / STEP_M).round() as i32), threshold, budget);
-        while let Some(at) = search.next() {
-            let offset = [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M];
-            let mut rig = opts.rig.clone();
-            rig.primitives = Some(PrimitiveLibrary { pluck: vec![PluckCalibration { finger, string, offset, loss: 0.0, trials: 0 }], ..library.clone() });
-            let schedule = session.prepare(&score, &rig)?;
-            let trial = search.trials() + 1;
-            let name = format!("calibration/{}-{:?}-{trial}", string.number(), finger).to_lowercase();
-            let heard = session.trial(&schedule, trial, &format!("calibrate string {} {finger:?} trial {trial}", string.number()), &name)?.heard;
-            let l = loss(string, reference, &heard);
-            let accepted = search.report(at, l);
-            eprintln!(
-                "calibrate string {} {finger:?}: trial {trial}/{budget} offset dy {:+.0} dz {:+.0} mm: L_A {l:.3}{}",
-                string.number(),
-                offset[1] * 1e3,
-                offset[2] * 1e3,
-                if accepted { " (kept)" } else { "" }
-            );
-            log.push(TrialPluck { finger, string, trial, offset_mm: [offset[1] * 1e3, offset[2] * 1e3], loss: l, accepted, heard, wav: format!("{name}.wav") });
-        }
-        let (at, l) = search.best().expect("at least one trial");
-        library.pluck.push(PluckCalibration { finger, string, offset: [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M], loss: l, trials: search.trials() });
+        let p = cal.pluck(&library, finger, string)?;
+        library.set_pluck(p);
     }
-    let table2 = calibrate_left(&mut session, opts, &mut library, &dir)?;
+    for string in harmonic_strings(&opts.score) {
+        let c = cal.contact(&library, string)?;
+        library.set_contact(c);
+    }
+    let (log, table2) = (std::mem::take(&mut cal.log), std::mem::take(&mut cal.table2));
     session.finish()?;
     if !table2.is_empty() {
         std::fs::write(opts.out.join("table2.md"), table2_markdown(&table2))?;
@@ -316,7 +405,7 @@ pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, thresh
 }
 
 /// The current time as RFC 3339 UTC, to the second.
-fn now_rfc3339() -> String {
+pub(crate) fn now_rfc3339() -> String {
     rfc3339(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()) as i64)
 }
 
@@ -371,6 +460,20 @@ mod tests {
             short.report(at, bowl(at));
         }
         assert_eq!(short.trials(), 3);
+    }
+
+    #[test]
+    fn from_silence_the_search_goes_deeper_until_the_string_is_caught() {
+        // Silent above dz = +1 step; below it the bowl's floor at dz = 0.
+        let heard = |a: [i32; 2]| if a[1] > 1 { SILENT } else { 0.05 * f64::from(a[1].abs() + a[0].abs()) };
+        let mut s = Search::new([0, 4], 0.01, 10);
+        let mut path = Vec::new();
+        while let Some(at) = s.next() {
+            path.push(at);
+            s.report(at, heard(at));
+        }
+        assert_eq!(path, [[0, 4], [0, 3], [0, 2], [0, 1], [0, 0]]);
+        assert_eq!(s.best(), Some(([0, 0], 0.0)));
     }
 
     #[test]

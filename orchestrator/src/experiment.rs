@@ -13,7 +13,8 @@ use std::sync::atomic::AtomicBool;
 use audio::eval::{Outcome, TrialMetrics};
 use serde::Serialize;
 
-use crate::perform::{PerformOptions, Performance, perform};
+use crate::calibrate::Budget;
+use crate::perform::{PerformOptions, perform};
 use crate::report;
 
 /// One benchmark mode: its name in Table I, the trial prefix, the score file.
@@ -167,16 +168,26 @@ pub fn outcome_grid(mode: &Mode, trials: &[TrialMetrics]) -> String {
 
 /// Runs Table I: each mode in its own run folder under `out` (a full `guqin perform` run with
 /// its report, and the reference template `reference.wav`), then `table1.md`, `table1.json` and
-/// `fig5-<mode>.svg` in `out`, every trial scored against the template.
-pub fn table1(base: &PerformOptions, modes: &[Mode], cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<ModeResult>> {
+/// `fig5-<mode>.svg` in `out`, every trial scored against the template. With `calibrate`, each
+/// mode's phrase is calibrated first (from the rig's library, if it has one; into the mode's
+/// `calibration/` folder) and its trials played with that library, fixed.
+pub fn table1(base: &PerformOptions, modes: &[Mode], calibrate: Option<Budget>, cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<ModeResult>> {
     let mut results = Vec::new();
     for mode in modes {
         let score = guqin_core::score::load_score(&mode.score).map_err(|e| anyhow::anyhow!("{}: {e}", mode.score.display()))?;
         let out = base.out.join(mode.name.to_lowercase());
+        let mut opts = PerformOptions { score: score.clone(), out: out.clone(), ..base.clone() };
+        if let Some(budget) = calibrate {
+            eprintln!("experiment table1: calibrating the {} phrase", mode.name);
+            let calibration = PerformOptions { out: out.join("calibration"), trials: 1, ..opts.clone() };
+            std::fs::create_dir_all(&calibration.out)?;
+            let library = crate::calibrate::calibrate(&calibration, opts.rig.primitives.as_ref(), budget, cancel.clone())?;
+            opts.rig.primitives = Some(library);
+        }
         eprintln!("experiment table1: {} mode, {} trials, {}", mode.name, base.trials, mode.score.display());
-        let opts = PerformOptions { score: score.clone(), out: out.clone(), ..base.clone() };
-        let Performance { trials: live, vision } = perform(&opts, cancel.clone())?;
-        report::write_metrics(&out.join("metrics.json"), &mode.score.display().to_string(), score.mode_summary(), &live, vision.as_ref())?;
+        let performance = perform(&opts, cancel.clone())?;
+        report::write_metrics(&out.join("metrics.json"), &mode.score.display().to_string(), score.mode_summary(), &performance)?;
+        let live = performance.trials;
         report::write_html(&out, &base.rig, &live)?;
         // The reference template: the twin's ideal performance, its strings as the twin's.
         let reference = out.join("reference.wav");
@@ -325,8 +336,9 @@ pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Resul
     crate::commands::auto_kappa(&mut score, &base.rig)?;
     let run = base.out.join("run");
     let opts = PerformOptions { score: score.clone(), out: run.clone(), ..base.clone() };
-    let Performance { trials, vision } = perform(&opts, cancel)?;
-    report::write_metrics(&run.join("metrics.json"), "transfer", score.mode_summary(), &trials, vision.as_ref())?;
+    let performance = perform(&opts, cancel)?;
+    report::write_metrics(&run.join("metrics.json"), "transfer", score.mode_summary(), &performance)?;
+    let trials = performance.trials;
     let schedule: guqin_core::protocol::Schedule = guqin_core::protocol::decode(&std::fs::read(run.join("schedule.json"))?)?;
     let mut points = Vec::new();
     let mut in_order = true;

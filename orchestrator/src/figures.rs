@@ -274,9 +274,11 @@ pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
     let (w, h) = (300.0, 160.0);
     let mut body = String::new();
     for (i, (name, g)) in groups.iter().enumerate() {
-        let (left, top) = (70.0 + (i % 3) as f64 * (w + 80.0), 50.0 + (i / 3) as f64 * (h + 80.0));
+        let (left, top) = (70.0 + (i % 3) as f64 * (w + 80.0), 50.0 + (i / 3) as f64 * (h + 80.0 + WAVE_H));
         let n = g.len() as f64;
         let reach = g.iter().flat_map(|t| t.offset_mm).map(f64::abs).fold(2.0, f64::max) + 0.5;
+        // One scale for the pair's waveforms, so a quiet state looks quiet.
+        let peak = g.iter().flat_map(|t| t.envelope.iter().copied()).fold(1e-3, f32::max);
         let axes = Axes { x: (0.5, n + 0.5), y: (-reach, reach), left, top, width: w, height: h };
         body += &format!("<text x=\"{left:.0}\" y=\"{:.0}\">{name}</text>\n", top - 10.0);
         for (series, color) in [(0, "#2980b9"), (1, "#e67e22")] {
@@ -297,16 +299,53 @@ pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
         }
         for t in g {
             body += &format!("<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\" font-size=\"10\">{:.2}</text>\n", axes.px(t.trial as f64), top + h + 30.0, t.loss);
+            body += &waveform(&t.envelope, peak, [axes.px(t.trial as f64 - 0.45), top + h + 40.0, w / n * 0.9, WAVE_H], if t.accepted { "#27ae60" } else { "#999" });
         }
-        axes.frame(&mut body, "trial (L_A below)", "offset mm");
+        axes.frame(&mut body, "trial (L_A below, then the sound of each state)", "offset mm");
     }
     let rows = groups.len().div_ceil(3).max(1) as f64;
-    svg("calibration", 3.0 * (w + 80.0) + 40.0, rows * (h + 80.0) + 40.0, "Calibration offsets per trial: dy blue, dz orange; kept trials filled", &body)
+    let caption = "Calibration offsets per trial: dy blue, dz orange; kept trials filled; below, each trial's sound (kept green)";
+    svg("calibration", 3.0 * (w + 80.0) + 40.0, rows * (h + 80.0 + WAVE_H) + 40.0, caption, &body)
+}
+
+/// Height of a trial's waveform strip in the calibration figure.
+const WAVE_H: f64 = 40.0;
+
+/// An envelope (peak per interval) drawn as a symmetric filled strip in the box [left, top,
+/// width, height], `peak` filling its height.
+fn waveform(envelope: &[f32], peak: f32, [left, top, width, height]: [f64; 4], color: &str) -> String {
+    let n = envelope.len().max(1);
+    let mid = top + height / 2.0;
+    let at = |i: usize, v: f32, sign: f64| format!("{:.1},{:.1}", left + width * i as f64 / n as f64, mid - sign * f64::from(v / peak) * height / 2.0);
+    let upper = envelope.iter().enumerate().map(|(i, v)| at(i, *v, 1.0));
+    let lower = envelope.iter().enumerate().rev().map(|(i, v)| at(i, *v, -1.0));
+    let pts: Vec<String> = upper.chain(lower).collect();
+    format!("<polygon class=\"waveform\" points=\"{}\" fill=\"{color}\" stroke=\"none\"/>\n", pts.join(" "))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_calibration_figure_draws_every_trial_and_its_sound() {
+        let s = guqin_core::instrument::StringId::new(2).unwrap();
+        let trial = |k: usize, dz: f64, loss: f64, accepted: bool, amp: f32| crate::calibrate::TrialPluck {
+            finger: guqin_core::score::Finger::Middle,
+            string: s,
+            trial: k,
+            offset_mm: [0.0, dz],
+            loss,
+            accepted,
+            heard: Vec::new(),
+            wav: format!("t{k}.wav"),
+            envelope: vec![0.0, amp, amp / 2.0, amp / 4.0],
+        };
+        let svg = calibration(&[trial(1, 2.0, 0.8, true, 0.05), trial(2, 1.0, 0.1, true, 0.2), trial(3, 0.0, 0.2, false, 0.3)]);
+        assert_eq!(svg.matches("class=\"trial\"").count(), 6, "dy and dz per trial");
+        assert_eq!(svg.matches("class=\"waveform\"").count(), 3);
+        assert_eq!(svg.matches("fill=\"#27ae60\"").count(), 2, "kept states in green");
+    }
 
     #[test]
     fn the_sound_figure_marks_every_commanded_and_heard_onset() {

@@ -6,6 +6,7 @@ pub mod commands;
 pub mod experiment;
 pub mod figures;
 pub mod perform;
+pub mod recalibrate;
 pub mod record;
 pub mod replay;
 pub mod report;

@@ -11,7 +11,8 @@ use clap::{Parser, Subcommand};
 use guqin_core::primitives::PrimitiveLibrary;
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
-use orchestrator::perform::{Listen, PerformOptions, Performance, PlanRefused, default_out, perform};
+use orchestrator::calibrate::Budget;
+use orchestrator::perform::{Listen, PerformOptions, PlanRefused, default_out, perform};
 use orchestrator::replay::{ReplayOptions, replay};
 use orchestrator::{commands, experiment, report};
 use transport::BusArgs;
@@ -75,6 +76,11 @@ enum Command {
         /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
         #[arg(long)]
         primitives: Option<PathBuf>,
+        /// Between trials, recalibrate every (finger, string) whose events ended unmatched,
+        /// wrong or with an extra detection (threshold 0.3, 8 trial plucks each); the library
+        /// as it stands is written to OUT/primitives.toml.
+        #[arg(long)]
+        recalibrate: bool,
     },
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval {
@@ -234,7 +240,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen, primitives } => {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen, primitives, recalibrate } => {
             let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
@@ -252,13 +258,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 bin_dir,
                 node_timeout: Duration::from_secs(node_timeout),
                 listen,
+                recalibrate: recalibrate.then(Budget::default),
             };
             let cancel = cancel_on_interrupt()?;
             match perform(&opts, cancel) {
-                Ok(Performance { trials: results, vision }) => {
-                    report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &results, vision.as_ref())?;
-                    print!("{}", report::table(&results));
-                    let html = report::write_html(&out, &opts.rig, &results)?;
+                Ok(performance) => {
+                    report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &performance)?;
+                    print!("{}", report::table(&performance.trials));
+                    let html = report::write_html(&out, &opts.rig, &performance.trials)?;
                     println!("report: {} and {}", out.join("metrics.json").display(), html.display());
                     Ok(ExitCode::SUCCESS)
                 }
@@ -316,7 +323,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Experiment(Experiment::Table1 { trials, run, primitives, scores }) => {
+        Command::Experiment(Experiment::Table1 { trials, run, primitives, calibrate, scores }) => {
             let mut rig = rig(run.rig_file.as_deref())?;
             use_primitives(&mut rig, primitives.as_deref())?;
             let modes = experiment::benchmark_modes(&scores);
@@ -324,7 +331,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let base = run.options(first, rig, trials, "table1");
             let out = base.out.clone();
             let cancel = cancel_on_interrupt()?;
-            let results = experiment::table1(&base, &modes, cancel)?;
+            let results = experiment::table1(&base, &modes, calibrate.then(Budget::default), cancel)?;
             let pairs: Vec<_> = modes.iter().zip(&results).collect();
             print!("{}", experiment::table1_markdown(&pairs));
             println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
@@ -368,7 +375,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let out = opts.out.clone();
             let cancel = cancel_on_interrupt()?;
             let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
-            let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), threshold, budget, cancel)?;
+            let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), Budget { threshold, trials: budget }, cancel)?;
             println!("finger  string  dy mm  dz mm    L_A  trials");
             for p in &library.pluck {
                 println!("{:<7} {:>6} {:>6.0} {:>6.0} {:>6.3} {:>7}", format!("{:?}", p.finger).to_lowercase(), p.string.number(), p.offset[1] * 1e3, p.offset[2] * 1e3, p.loss, p.trials);
@@ -399,6 +406,9 @@ struct TwinRun {
     /// How long each node may take to come up, s.
     #[arg(long, default_value_t = 20)]
     node_timeout: u64,
+    /// Where the node binaries are (default: beside guqin).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
 }
 
 impl TwinRun {
@@ -410,7 +420,8 @@ impl TwinRun {
     /// The run's options: `trials` of `score` on `rig`, into `out` or runs/<name>-<time>.
     fn options(self, score: Score, rig: Rig, trials: usize, name: &str) -> PerformOptions {
         let out = self.out.unwrap_or_else(|| default_out(Path::new(name)));
-        PerformOptions::on_twin(score, rig, trials, self.seed, out, self.connect, Duration::from_secs(self.node_timeout))
+        let opts = PerformOptions::on_twin(score, rig, trials, self.seed, out, self.connect, Duration::from_secs(self.node_timeout));
+        PerformOptions { bin_dir: self.bin_dir, ..opts }
     }
 }
 
@@ -428,6 +439,10 @@ enum Experiment {
         /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
         #[arg(long)]
         primitives: Option<PathBuf>,
+        /// Calibrate each mode's phrase first (from --primitives, if given), then play its
+        /// trials with that library (MODE/calibration/primitives.toml).
+        #[arg(long)]
+        calibrate: bool,
         /// Where the benchmark scores are.
         #[arg(long, default_value = "scores")]
         scores: PathBuf,

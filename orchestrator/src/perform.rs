@@ -11,11 +11,13 @@ use anyhow::{Context, bail};
 use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
 use guqin_core::clock::{Clock, MonotonicClock};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
+use guqin_core::primitives::PrimitiveLibrary;
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
+use crate::recalibrate::Recalibration;
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 
@@ -32,19 +34,23 @@ pub struct PerformOptions {
     pub bin_dir: Option<PathBuf>,
     pub node_timeout: Duration,
     pub listen: Listen,
+    /// Between trials, recalibrate what the last trial queued (`guqin perform --recalibrate`).
+    pub recalibrate: Option<crate::calibrate::Budget>,
 }
 
 impl PerformOptions {
     /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
     pub fn on_twin(score: Score, rig: Rig, trials: usize, seed: u64, out: PathBuf, connect: Option<String>, node_timeout: Duration) -> Self {
-        PerformOptions { score, rig, trials, seed, out, connect, port: None, bin_dir: None, node_timeout, listen: Listen::Twin }
+        PerformOptions { score, rig, trials, seed, out, connect, port: None, bin_dir: None, node_timeout, listen: Listen::Twin, recalibrate: None }
     }
 }
 
-/// What a performance measured: every trial, and vision against the twin's truth.
+/// What a performance measured: every trial, vision against the twin's truth, and the
+/// recalibrations between trials.
 pub struct Performance {
     pub trials: Vec<TrialMetrics>,
     pub vision: Option<GeometryAccuracy>,
+    pub recalibrations: Vec<Recalibration>,
 }
 
 /// How the audio node hears the instrument.
@@ -283,16 +289,29 @@ fn progress(label: &str, schedule: &Schedule, state: Option<&ArmState>, arm_even
 /// Runs the performance; returns the metrics of every trial.
 pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Performance> {
     let mut session = Session::open(opts, cancel)?;
-    let schedule = session.prepare(&opts.score, &opts.rig)?;
+    let mut schedule = session.prepare(&opts.score, &opts.rig)?;
     std::fs::write(opts.out.join("schedule.json"), encode(&schedule))?;
-    let mut results = Vec::new();
+    let (mut results, mut recalibrations) = (Vec::new(), Vec::new());
+    let mut library = opts.rig.primitives.clone();
     for trial in 1..=opts.trials {
         let label = format!("trial {trial}/{}", opts.trials);
-        results.push(session.trial(&schedule, trial, &label, &format!("trial-{trial}"))?.metrics);
+        let metrics = session.trial(&schedule, trial, &label, &format!("trial-{trial}"))?.metrics;
+        let queue = crate::recalibrate::queue(&schedule.events, &metrics);
+        results.push(metrics);
+        let Some(budget) = opts.recalibrate.filter(|_| trial < opts.trials && !queue.is_empty()) else { continue };
+        eprintln!("recalibrating before trial {}: {queue}", trial + 1);
+        let start = library.take().unwrap_or_else(|| PrimitiveLibrary { rig: opts.rig.name.clone(), seed: Some(opts.seed), ..Default::default() });
+        let (recalibrated, done) = crate::recalibrate::recalibrate(&mut session, opts, budget, start, trial, queue)?;
+        std::fs::write(opts.out.join("primitives.toml"), recalibrated.to_toml())?;
+        let rig = Rig { primitives: Some(recalibrated.clone()), ..opts.rig.clone() };
+        schedule = session.prepare(&opts.score, &rig)?;
+        std::fs::write(opts.out.join(format!("schedule-{}.json", trial + 1)), encode(&schedule))?;
+        library = Some(recalibrated);
+        recalibrations.push(done);
     }
     let vision = session.vision;
     session.finish()?;
-    Ok(Performance { trials: results, vision })
+    Ok(Performance { trials: results, vision, recalibrations })
 }
 
 /// One trial: its Table-I metrics, what the audio node heard and the tactile trace (times

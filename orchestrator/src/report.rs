@@ -7,6 +7,9 @@ use audio::eval::TrialMetrics;
 use guqin_core::geometry::GeometryAccuracy;
 use serde::Serialize;
 
+use crate::perform::Performance;
+use crate::recalibrate::Recalibration;
+
 #[derive(Debug, Serialize)]
 pub struct Summary {
     pub event_correctness: f64,
@@ -22,6 +25,9 @@ pub struct MetricsFile<'a> {
     /// Vision's geometry against the twin's truth (absent on a rig).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vision: Option<&'a GeometryAccuracy>,
+    /// What was recalibrated between trials (`guqin perform --recalibrate`).
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    pub recalibrations: &'a [Recalibration],
 }
 
 pub fn summary(trials: &[TrialMetrics]) -> Summary {
@@ -34,8 +40,8 @@ pub fn summary(trials: &[TrialMetrics]) -> Summary {
     }
 }
 
-pub fn write_metrics(path: &Path, score: &str, mode: &str, trials: &[TrialMetrics], vision: Option<&GeometryAccuracy>) -> anyhow::Result<()> {
-    let file = MetricsFile { score, mode, trials, summary: summary(trials), vision };
+pub fn write_metrics(path: &Path, score: &str, mode: &str, p: &Performance) -> anyhow::Result<()> {
+    let file = MetricsFile { score, mode, trials: &p.trials, summary: summary(&p.trials), vision: p.vision.as_ref(), recalibrations: &p.recalibrations };
     std::fs::write(path, serde_json::to_vec_pretty(&file)?)?;
     Ok(())
 }

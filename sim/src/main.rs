@@ -43,6 +43,10 @@ struct Cli {
     /// String height error bound, mm.
     #[arg(long, default_value_t = 1.5)]
     height_mm: f64,
+    /// Registration error bound of each arm's base, per axis, mm (what hand-eye calibration
+    /// leaves and listening has to take out).
+    #[arg(long, default_value_t = 2.0)]
+    registration_mm: f64,
     /// Put the instrument in a room with this reverberation time, s (default: none).
     #[arg(long)]
     room_t60: Option<f64>,
@@ -120,6 +124,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         pose_mm: cli.pose_mm,
         pose_deg: cli.pose_deg,
         height_mm: cli.height_mm,
+        registration_mm: cli.registration_mm,
         room: cli.room_t60.map(|t| (t, cli.room_wet)),
         ..WorldConfig::default()
     };

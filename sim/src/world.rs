@@ -59,6 +59,9 @@ pub struct WorldConfig {
     pub pose_deg: f64,
     /// String height bound at each end, mm.
     pub height_mm: f64,
+    /// Registration of each arm's base against the world (the hand-eye calibration's error,
+    /// which vision cannot see): a translation bound per axis, mm.
+    pub registration_mm: f64,
     /// Microphone noise floor, dBFS RMS.
     pub noise_dbfs: f64,
     /// A room between the instrument and the microphone: (T60 s, wet share), or none.
@@ -75,6 +78,7 @@ impl Default for WorldConfig {
             pose_mm: 20.0,
             pose_deg: 3.0,
             height_mm: 1.5,
+            registration_mm: 2.0,
             noise_dbfs: -60.0,
             room: None,
         }
@@ -97,6 +101,13 @@ pub fn true_geometry(rig: &Rig, cfg: &WorldConfig) -> GuqinGeometry {
         line.longyin.z += heights.symmetric(cfg.height_mm / 1e3);
     }
     g
+}
+
+/// Where an arm's base truly is: the rig's pose, off by the registration error.
+pub fn true_base(rig: &Rig, side: Side, cfg: &WorldConfig) -> Isometry3<f64> {
+    let mut rng = SeededRng::stream(cfg.seed, if side == Side::Left { "registration left" } else { "registration right" });
+    let mm = cfg.registration_mm / 1e3;
+    nalgebra::Translation3::new(rng.symmetric(mm), rng.symmetric(mm), rng.symmetric(mm)) * rig.arm(side).base.iso()
 }
 
 /// Something that changed what a string sounds, for the ground-truth stream.
@@ -187,7 +198,7 @@ impl World {
                 servo: Servo::new(params, model.limits, home, noise),
                 model,
                 hand: rig.hand(side)?.clone(),
-                world_from_base: rig.arm(side).base.iso(),
+                world_from_base: true_base(rig, side, cfg),
                 tips: Vec::new(),
             };
             a.tips = a.tips(&guqin_from_world);
@@ -429,6 +440,10 @@ mod tests {
             assert!(d.rotation.angle().to_degrees() <= 3.0 * (1.0 + 2.0 / 6.0));
             for (a, b) in g.strings.iter().zip(&nominal.strings) {
                 assert!((a.yueshan.z - b.yueshan.z).abs() <= 0.0015 && (a.longyin.z - b.longyin.z).abs() <= 0.0015);
+            }
+            for side in [Side::Left, Side::Right] {
+                let off = true_base(&rig, side, &cfg).translation.vector - rig.arm(side).base.iso().translation.vector;
+                assert!(off.amax() <= 0.002 && off.amax() > 0.0, "{off}");
             }
             let w = World::new(&rig, &cfg).unwrap();
             for (f, n) in w.tuning_hz().iter().zip(Tuning::zheng_diao().0) {

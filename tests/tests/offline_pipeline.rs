@@ -34,7 +34,7 @@ fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> Played {
     let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
     // The instrument stands where the rig says (vision does not measure its pose yet); strings,
     // tuning and servos are perturbed from the seed.
-    let cfg = WorldConfig { seed, pose_mm: 0.0, pose_deg: 0.0, room, ..WorldConfig::default() };
+    let cfg = WorldConfig { seed, pose_mm: 0.0, pose_deg: 0.0, registration_mm: 0.0, room, ..WorldConfig::default() };
     let mut world = World::new(&rig, &cfg).unwrap();
     // Twin time 0 is T0 - lead; the seed also moves the onsets against the analysis hop grid,
     // as real-time jitter does in a live run.

@@ -20,12 +20,15 @@ fn guqin(args: &[&str], limit: Duration) -> (Output, Duration) {
 /// Trials per benchmark phrase in the stack tests.
 const TRIALS: usize = 5;
 
-fn perform_benchmark(file: &str, harmonics: bool) {
+/// The phrase in `file`, TRIALS trials, with the node binaries of `bins` (default: the build's).
+fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempdir(file);
     let score = scores().join(file);
     let trials = TRIALS.to_string();
-    let (o, took) = guqin(&["perform", score.to_str().unwrap(), "--trials", &trials, "--out", out.to_str().unwrap()], Duration::from_secs(60 + 40 * TRIALS as u64));
+    let mut args = vec!["perform", score.to_str().unwrap(), "--trials", &trials, "--out", out.to_str().unwrap()];
+    args.extend(bins.iter().flat_map(|b| ["--bin-dir", b.to_str().unwrap()]));
+    let (o, took) = guqin(&args, Duration::from_secs(60 + 40 * TRIALS as u64));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "perform failed: {stderr}");
     eprintln!("{file}: {:.1} s wall\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
@@ -88,12 +91,21 @@ fn perform_benchmark(file: &str, harmonics: bool) {
 
 #[test]
 fn open_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-open.toml", false);
+    perform_benchmark("cang-hai-xiao-open.toml", false, None);
+}
+
+/// The twin's arms registered exactly: for the tests of the pipeline's mechanics. With the
+/// default registration error the left hand may rest too lightly to open the gate until it
+/// is calibrated, which the calibration tests cover.
+fn registered_twin(tag: &str) -> PathBuf {
+    bins_with(tag, Swap::Extra("sim-world", "--registration-mm 0"))
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-h7.toml", true);
+    let bins = registered_twin("h7-bins");
+    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins));
+    std::fs::remove_dir_all(&bins).ok();
 }
 
 /// How a test bin folder differs from the real one for one node.
@@ -204,6 +216,39 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
 }
 
 #[test]
+fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempdir("recalibrate");
+    let score = dir.join("four.toml");
+    let events: String = [5, 3, 6, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 1.0\n")).collect();
+    std::fs::write(&score, format!("title = \"four plucks\"\n[defaults]\nfinger = \"index\"\n{events}")).unwrap();
+    // String 3's stroke 4 mm too shallow: more than the 3.5 mm it reaches below the string,
+    // whatever the twin's registration error (at most 2 mm).
+    let lib = dir.join("shallow.toml");
+    std::fs::write(&lib, "rig = \"default\"\ndate = \"2026-12-14T00:00:00Z\"\n[[pluck]]\nfinger = \"index\"\nstring = 3\noffset = [0.0, 0.0, 0.004]\nloss = 0.0\ntrials = 0\n").unwrap();
+    let run = dir.join("run");
+    let args = ["perform", score.to_str().unwrap(), "--primitives", lib.to_str().unwrap(), "--trials", "2", "--recalibrate", "--seed", "2", "--out", run.to_str().unwrap()];
+    let (o, took) = guqin(&args, Duration::from_secs(240));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    eprintln!("recalibration: {:.1} s\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
+    assert!(stderr.contains("recalibrating before trial 2: string 3 index"), "{stderr}");
+    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
+    let (first, second) = (&metrics["trials"][0], &metrics["trials"][1]);
+    let outcome = |t: &serde_json::Value, i: usize| t["per_event"][i]["outcome"].as_str().unwrap().to_owned();
+    assert_eq!((0..4).map(|i| outcome(first, i)).collect::<Vec<_>>(), ["correct", "unmatched", "correct", "unmatched"], "{first}");
+    assert_eq!(second["correct"], 4, "the next trial plays every event: {second}");
+    let r = &metrics["recalibrations"][0];
+    assert_eq!(r["after_trial"], 1);
+    assert_eq!(r["queued"]["plucks"], serde_json::json!([["index", 3]]), "{r}");
+    let dz = r["plucks"][0]["offset"][2].as_f64().unwrap();
+    assert!(dz <= 0.002, "deep enough to catch the string: {r}");
+    let library = std::fs::read_to_string(run.join("primitives.toml")).unwrap();
+    assert!(library.contains("string = 3"), "{library}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_ms() {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempdir("hold-sweep");
@@ -211,7 +256,9 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
     let events: String = [7, 6, 5, 4, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
     std::fs::write(&score, format!("title = \"five harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}")).unwrap();
     let out = dir.join("sweep");
-    let (o, _) = guqin(&["experiment", "hold-sweep", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(120));
+    let bins = registered_twin("sweep-bins");
+    let (o, _) = guqin(&["experiment", "hold-sweep", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()], Duration::from_secs(120));
+    std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
     let sweep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("hold-sweep.json")).unwrap()).unwrap();
