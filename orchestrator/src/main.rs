@@ -76,6 +76,12 @@ enum Command {
         /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
         #[arg(long)]
         primitives: Option<PathBuf>,
+        /// Join a deployment with this Zenoh configuration (e.g. config/operator.json5).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Log in to the deployment's router with this credentials file (lines user:password).
+        #[arg(long)]
+        credentials: Option<PathBuf>,
         /// Between trials, recalibrate every (finger, string) whose events ended unmatched,
         /// wrong or with an extra detection (threshold 0.3, 8 trial plucks each); the library
         /// as it stands is written to OUT/primitives.toml.
@@ -103,6 +109,39 @@ enum Command {
         /// Leave out keys starting with these (relative to guqin/{rig}/), e.g. audio/pcm.
         #[arg(long)]
         skip: Vec<String>,
+    },
+    /// Write the Zenoh configuration of a multi-host deployment: router.json5 (authentication,
+    /// access control) and one file per host role (operator, sensing, arm-left, arm-right).
+    Deploy {
+        #[arg(long, default_value = "default")]
+        rig: String,
+        /// Where the hosts reach the router.
+        #[arg(long, default_value = "tcp/10.0.0.1:7447")]
+        router: Vec<String>,
+        /// Where the router listens.
+        #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+        listen: Vec<String>,
+        /// TLS on every link with DIR/ca.pem, DIR/router.pem and DIR/router-key.pem (use tls/
+        /// endpoints in --router and --listen).
+        #[arg(long, value_name = "DIR")]
+        tls: Option<PathBuf>,
+        /// Also write OUT/credentials.txt with a fresh random password per node and the monitor.
+        #[arg(long)]
+        new_credentials: bool,
+        #[arg(long, default_value = "config")]
+        out: PathBuf,
+    },
+    /// Run the deployment's Zenoh router (instead of zenohd) until interrupted.
+    Router {
+        /// The router's configuration, e.g. config/router.json5.
+        #[arg(long)]
+        config: PathBuf,
+        /// Listen here instead of the configuration's endpoints.
+        #[arg(long)]
+        listen: Vec<String>,
+        /// The users file instead of the configuration's dictionary_file.
+        #[arg(long)]
+        credentials: Option<PathBuf>,
     },
     /// Print the rig's key-expressions (for z_sub, the Python client, ACL files).
     Keys {
@@ -240,7 +279,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen, primitives, recalibrate } => {
+        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen, primitives, recalibrate, config, credentials } => {
             let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
@@ -254,6 +293,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 seed,
                 out: out.clone(),
                 connect,
+                zenoh_config: config,
+                credentials,
                 port,
                 bin_dir,
                 node_timeout: Duration::from_secs(node_timeout),
@@ -291,6 +332,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Monitor { bus, duration, skip } => {
             commands::monitor(&bus, duration.map(Duration::from_secs_f64), &skip)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Deploy { rig, router, listen, tls, new_credentials, out } => {
+            for path in commands::deploy(&guqin_core::protocol::Keys::new(&rig)?, &router, &listen, tls.as_deref(), new_credentials, &out)? {
+                println!("wrote {}", path.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Router { config, listen, credentials } => {
+            let session = transport::deploy::open_router(&config, &listen, credentials.as_deref()).with_context(|| format!("starting the router from {}", config.display()))?;
+            println!("router {} up ({}); Ctrl-C stops it", session.zid(), config.display());
+            let stop = transport::shutdown_flag();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(100));
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Keys { rig, all } => {

@@ -29,6 +29,10 @@ pub struct PerformOptions {
     pub seed: u64,
     pub out: PathBuf,
     pub connect: Option<String>,
+    /// Joining a deployment: its Zenoh configuration (e.g. config/operator.json5) and the
+    /// credentials file to log in with.
+    pub zenoh_config: Option<PathBuf>,
+    pub credentials: Option<PathBuf>,
     /// Loopback port of the local stack's hub (default: a free one).
     pub port: Option<u16>,
     pub bin_dir: Option<PathBuf>,
@@ -41,7 +45,7 @@ pub struct PerformOptions {
 impl PerformOptions {
     /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
     pub fn on_twin(score: Score, rig: Rig, trials: usize, seed: u64, out: PathBuf, connect: Option<String>, node_timeout: Duration) -> Self {
-        PerformOptions { score, rig, trials, seed, out, connect, port: None, bin_dir: None, node_timeout, listen: Listen::Twin, recalibrate: None }
+        PerformOptions { score, rig, trials, seed, out, connect, zenoh_config: None, credentials: None, port: None, bin_dir: None, node_timeout, listen: Listen::Twin, recalibrate: None }
     }
 }
 
@@ -350,15 +354,19 @@ impl Session {
         let cancelled = || cancel.load(Ordering::Relaxed);
         std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
         let rig_name = opts.rig.name.clone();
-        let (bus_args, hub) = match &opts.connect {
-            Some(ep) => (BusArgs { rig: rig_name.clone(), connect: vec![ep.clone()], listen: vec![], config: None }, None),
-            None => {
+        let joining = opts.connect.is_some() || opts.zenoh_config.is_some();
+        let (bus_args, hub) = match joining {
+            true => {
+                let access = BusArgs { config: opts.zenoh_config.clone(), credentials: opts.credentials.clone(), ..BusArgs::default() };
+                (BusArgs { rig: rig_name.clone(), connect: opts.connect.iter().cloned().collect(), ..access }, None)
+            }
+            false => {
                 let port = match opts.port {
                     Some(p) => p,
                     None => stack::free_ports(1)?[0],
                 };
                 let hub = stack::endpoint(port);
-                (BusArgs { rig: rig_name.clone(), connect: vec![], listen: vec![hub.clone()], config: None }, Some(hub))
+                (BusArgs { rig: rig_name.clone(), listen: vec![hub.clone()], ..BusArgs::default() }, Some(hub))
             }
         };
         let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);

@@ -53,7 +53,7 @@ fn read(path: &Path) -> anyhow::Result<Vec<Recorded>> {
 pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
     let messages = read(&opts.session)?;
     let Some(first) = messages.first().map(|m| m.log_time) else { bail!("{}: no guqin messages recorded", opts.session.display()) };
-    let bus = Bus::observer(&BusArgs { rig: opts.rig.clone(), connect: opts.connect.clone(), listen: opts.listen.clone(), config: None })?;
+    let bus = Bus::observer(&BusArgs { rig: opts.rig.clone(), connect: opts.connect.clone(), listen: opts.listen.clone(), ..BusArgs::default() })?;
     let pcm = PcmBuffer::default();
     let heard = pcm.clone();
     let _audio = bus.on_binary::<PcmFrame, _>(&bus.keys().audio_pcm(), move |f| heard.insert(f))?;

@@ -102,7 +102,7 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     let (port, out) = (free_port(), tempdir("kill-orchestrator"));
     let _nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");
-    let observer = Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], listen: vec![], config: None }).unwrap();
+    let observer = Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
     let events = observer.subscribe::<ArmEvent>(&observer.keys().arm_event_all()).unwrap();
     let score = scores().join("cang-hai-xiao-h7.toml");
     let run = out.join("run");

@@ -17,7 +17,7 @@ use zenoh::query::{Query, Queryable};
 use zenoh::sample::{Sample, SampleKind};
 
 /// Where a node finds the rest of the rig. Every binary flattens this into its command line.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone, Default, clap::Args)]
 pub struct BusArgs {
     /// Rig name: the key space is guqin/{rig}/**.
     #[arg(long, default_value = "default")]
@@ -28,9 +28,14 @@ pub struct BusArgs {
     /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7448.
     #[arg(long = "listen")]
     pub listen: Vec<String>,
-    /// A Zenoh configuration file (JSON5); --connect and --listen override its endpoints.
-    #[arg(long = "zenoh-config")]
+    /// A Zenoh configuration file (JSON5, e.g. config/<host role>.json5); --connect and
+    /// --listen override its endpoints.
+    #[arg(long)]
     pub config: Option<PathBuf>,
+    /// User/password file (lines `user:password`) for a router with authentication: the
+    /// session logs in as its node's name (an observer as `monitor`).
+    #[arg(long)]
+    pub credentials: Option<PathBuf>,
 }
 
 #[derive(Debug, Error)]
@@ -45,6 +50,8 @@ pub enum BusError {
     Refused { key: String, message: String },
     #[error("{key}: undecodable reply: {source}")]
     Decode { key: String, source: DecodeError },
+    #[error("credentials {path}: {message}")]
+    Credentials { path: String, message: String },
 }
 
 fn z<E: std::fmt::Display>(e: E) -> BusError {
@@ -63,7 +70,7 @@ pub struct Bus {
 impl Bus {
     /// Joins the rig as `node`.
     pub fn open(node: Node, args: &BusArgs) -> Result<Bus, BusError> {
-        let mut bus = Self::observer(args)?;
+        let mut bus = Self::session(args, node.name())?;
         let token = bus.session.liveliness().declare_token(bus.keys.alive(node)).wait().map_err(z)?;
         bus._token = Some(token);
         Ok(bus)
@@ -71,6 +78,11 @@ impl Bus {
 
     /// Joins the rig without being one of its nodes (no liveliness token).
     pub fn observer(args: &BusArgs) -> Result<Bus, BusError> {
+        Self::session(args, crate::deploy::MONITOR)
+    }
+
+    /// A session on `args`' endpoints, logged in as `user` when there are credentials.
+    fn session(args: &BusArgs, user: &str) -> Result<Bus, BusError> {
         let keys = Keys::new(&args.rig)?;
         let mut c = match &args.config {
             Some(path) => zenoh::Config::from_file(path).map_err(z)?,
@@ -86,6 +98,11 @@ impl Bus {
         }
         if !args.connect.is_empty() {
             c.insert_json5("connect/endpoints", &json_list(&args.connect)).map_err(z)?;
+        }
+        if let Some(path) = &args.credentials {
+            let password = crate::deploy::password_of(path, user)?;
+            c.insert_json5("transport/auth/usrpwd/user", &format!("{user:?}")).map_err(z)?;
+            c.insert_json5("transport/auth/usrpwd/password", &format!("{password:?}")).map_err(z)?;
         }
         let session = zenoh::open(c).wait().map_err(z)?;
         Ok(Bus { session, keys, decode_errors: Arc::new(AtomicU64::new(0)), _token: None })

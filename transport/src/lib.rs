@@ -4,6 +4,7 @@
 
 mod bus;
 mod clock_client;
+pub mod deploy;
 
 pub use bus::{AliveEvent, AliveWatch, Bus, BusArgs, BusError, Inbox, Incoming, Served};
 pub use clock_client::ClockClient;

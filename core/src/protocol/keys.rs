@@ -112,6 +112,11 @@ impl Keys {
         if ok { Ok(Keys { prefix: format!("guqin/{rig}") }) } else { Err(BadRigName(rig.to_owned())) }
     }
 
+    /// The rig's name.
+    pub fn rig(&self) -> &str {
+        self.prefix.strip_prefix("guqin/").unwrap_or(&self.prefix)
+    }
+
     fn key(&self, rest: &str) -> String {
         format!("{}/{rest}", self.prefix)
     }
@@ -251,6 +256,22 @@ impl Keys {
             ("sim/truth/**", self.sim_truth_all()),
             ("alive/*", self.alive_all()),
         ]
+    }
+
+    /// What `node` puts (and may delete), for access control: its own keys, nothing else.
+    /// Queries, replies and subscriptions are not listed: every node of the rig may make them.
+    pub fn puts_of(&self, node: Node) -> Vec<String> {
+        match node {
+            Node::Orchestrator => vec![self.schedule(), self.key("perform/**"), self.key("clock/**")],
+            Node::Planner => Vec::new(),
+            Node::Vision => vec![self.key("vision/**")],
+            Node::Audio => vec![self.audio_event(), self.audio_pcm(), self.ack(node)],
+            Node::ArmLeft | Node::ArmRight => {
+                let side = if node == Node::ArmLeft { Side::Left } else { Side::Right };
+                vec![self.key(&format!("arm/{side}/**")), self.ack(node), self.sim_arm_cmd(side)]
+            }
+            Node::Sim => vec![self.audio_pcm(), self.key("sim/arm/*/meas"), self.sim_truth_all()],
+        }
     }
 
     /// The part of a key after `guqin/{rig}/`, for display.

@@ -1,0 +1,104 @@
+//! Access control on a deployment's router: `guqin deploy` writes the configuration and fresh
+//! credentials, `guqin router` runs it, and sessions log in as nodes (or fail to). Only the
+//! orchestrator may start a performance, only each arm may command its own controller, and a
+//! client without credentials can neither put nor subscribe.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use guqin_core::protocol::{Node, PerformStart, Side};
+use system_tests::{Guard, free_port, spawn_logged, tempdir};
+use transport::{Bus, BusArgs};
+
+/// A router with the generated configuration on a free loopback port, and its folder.
+fn router(tag: &str) -> (Guard, std::path::PathBuf, String) {
+    let dir = tempdir(tag);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let out = dir.to_str().unwrap();
+    let (o, _) = system_tests::run("guqin", &["deploy", "--router", &endpoint, "--listen", &endpoint, "--new-credentials", "--out", out], Duration::from_secs(20));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (config, creds) = (dir.join("router.json5"), dir.join("credentials.txt"));
+    let guard = spawn_logged("guqin", &["router", "--config", config.to_str().unwrap(), "--credentials", creds.to_str().unwrap()], &dir.join("router.log"));
+    let port = endpoint.rsplit(':').next().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while std::net::TcpStream::connect(format!("127.0.0.1:{port}")).is_err() {
+        assert!(Instant::now() < deadline, "the router did not come up: {}", std::fs::read_to_string(dir.join("router.log")).unwrap_or_default());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    (guard, dir, endpoint)
+}
+
+fn args(dir: &Path, credentials: Option<&Path>) -> BusArgs {
+    BusArgs { rig: "default".into(), config: Some(dir.join("operator.json5")), credentials: credentials.map(Path::to_owned), ..BusArgs::default() }
+}
+
+/// Samples that reach `sub` within `wait`.
+fn arrived(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>, wait: Duration) -> usize {
+    std::thread::sleep(wait);
+    std::iter::from_fn(|| sub.try_recv().ok().flatten()).count()
+}
+
+#[test]
+fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strangers_do_nothing() {
+    let (_router, dir, _) = router("acl");
+    let creds = dir.join("credentials.txt");
+    let open = |node: Node| Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in: {e}"));
+    let (arm_left, sim, orchestrator, audio, arm_right) = (open(Node::ArmLeft), open(Node::Sim), open(Node::Orchestrator), open(Node::Audio), open(Node::ArmRight));
+    let keys = arm_left.keys().clone();
+    let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
+    let left_cmd = sim.subscribe_raw(&keys.sim_arm_cmd(Side::Left), 64).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let msg = PerformStart { run_id: "acl".into(), schedule_id: 1, epoch_ns: 0 };
+
+    // The permitted puts arrive: the test can tell delivery from its absence.
+    orchestrator.put(&keys.perform_start(), &msg).unwrap();
+    arm_left.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+    assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "the orchestrator starts a performance");
+    assert_eq!(arrived(&left_cmd, Duration::ZERO), 1, "the left arm commands its controller");
+
+    // Other logged-in nodes are refused at the router.
+    audio.put(&keys.perform_start(), &msg).unwrap();
+    arm_right.put(&keys.perform_start(), &msg).unwrap();
+    arm_right.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+    audio.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+    assert_eq!(arrived(&start, Duration::from_millis(500)), 0, "only the orchestrator may put perform/start");
+    assert_eq!(arrived(&left_cmd, Duration::ZERO), 0, "only the left arm may command the left controller");
+
+    // The monitor logs in read-only: it overhears, but its puts are dropped.
+    let monitor = Bus::observer(&args(&dir, Some(&creds))).unwrap();
+    let overheard = monitor.subscribe_raw(&keys.perform_start(), 64).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    monitor.put(&keys.perform_start(), &msg).unwrap();
+    monitor.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+    orchestrator.put(&keys.perform_start(), &msg).unwrap();
+    assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "the monitor may not start a performance");
+    // Its own put reaches its own subscriber inside its session, never the router.
+    assert_eq!(arrived(&overheard, Duration::ZERO), 2, "the monitor hears the orchestrator's start");
+    assert_eq!(arrived(&left_cmd, Duration::ZERO), 0, "the monitor may not command a controller");
+
+    // Without credentials, or with a wrong password, no session at all; were one opened, its
+    // puts and subscriptions would match no subject and be denied.
+    let none = Bus::open(Node::Orchestrator, &args(&dir, None));
+    let wrong = dir.join("wrong.txt");
+    std::fs::write(&wrong, "orchestrator:not-the-password\n").unwrap();
+    let forged = Bus::open(Node::Orchestrator, &args(&dir, Some(&wrong)));
+    for (what, stranger) in [("no credentials", none), ("a wrong password", forged)] {
+        let stranger = match stranger {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("{what}: the router refused the session: {e}");
+                continue;
+            }
+        };
+        eprintln!("a session with {what} was opened; its traffic must still be dropped");
+        let overheard = stranger.subscribe_raw(&keys.all(), 64).unwrap();
+        stranger.put(&keys.perform_start(), &msg).unwrap();
+        stranger.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+        stranger.put(&keys.sim_arm_cmd(Side::Right), &msg).unwrap();
+        orchestrator.put(&keys.perform_start(), &msg).unwrap();
+        assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "{what}: only the orchestrator's start arrives");
+        assert_eq!(arrived(&left_cmd, Duration::ZERO), 0, "{what}: the controller is not commanded");
+        assert_eq!(arrived(&overheard, Duration::ZERO), 0, "{what}: nothing is overheard");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
