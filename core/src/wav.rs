@@ -30,8 +30,18 @@ pub struct Recording {
 /// Reads a WAV file; a truncated or corrupt file is an error, never a short read.
 pub fn read_mono(path: &Path) -> Result<Recording, WavError> {
     let shown = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|e| WavError::Read { path: shown.clone(), message: e.to_string() })?;
+    decode_mono(std::io::BufReader::new(file), shown)
+}
+
+/// A WAV file's bytes, as `read_mono` reads a file (`name` in its errors).
+pub fn parse_mono(bytes: &[u8], name: &str) -> Result<Recording, WavError> {
+    decode_mono(std::io::Cursor::new(bytes), name.to_owned())
+}
+
+fn decode_mono(reader: impl std::io::Read, shown: String) -> Result<Recording, WavError> {
     let err = |e: hound::Error| WavError::Read { path: shown.clone(), message: e.to_string() };
-    let mut r = hound::WavReader::open(path).map_err(err)?;
+    let mut r = hound::WavReader::new(reader).map_err(err)?;
     let spec = r.spec();
     if !(1..=2).contains(&spec.channels) {
         return Err(WavError::Channels { path: shown, channels: spec.channels });

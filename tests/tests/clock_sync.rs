@@ -18,7 +18,7 @@ fn offset_estimate_on_loopback_stays_within_its_bound() {
         rig: format!("clocktest{}", std::process::id()),
         connect: if listen { vec![] } else { vec![ep.clone()] },
         listen: if listen { vec![ep.clone()] } else { vec![] },
-        config: None,
+        ..BusArgs::default()
     };
     let server = Bus::open(Node::Orchestrator, &args(true)).unwrap();
     let _clock = transport::serve_clock(&server, MonotonicClock).unwrap();
@@ -36,4 +36,31 @@ fn offset_estimate_on_loopback_stays_within_its_bound() {
     eprintln!("clock offset error: now {} us, worst {} us, best RTT {} us over {} samples", e.offset_ns / 1000, worst / 1000, e.rtt_ns / 1000, e.samples);
     // The min-RTT estimate can be wrong by at most half its round trip.
     assert!(e.offset_ns.abs() <= e.bound_ns, "offset error {} ns beyond its bound {} ns", e.offset_ns, e.bound_ns);
+}
+
+#[test]
+fn a_queryable_slower_than_the_timeout_is_a_timeout_and_its_refusal_a_refusal() {
+    use guqin_core::protocol::{FrameRequest, Ping};
+    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let rig = format!("slowtest{}", std::process::id());
+    let server = Bus::open(Node::Vision, &BusArgs { rig: rig.clone(), listen: vec![ep.clone()], ..BusArgs::default() }).unwrap();
+    let client = Bus::open(Node::Orchestrator, &BusArgs { rig, connect: vec![ep], ..BusArgs::default() }).unwrap();
+    let key = server.keys().vision_geometry();
+    let served = server.serve(&key).unwrap();
+    let answering = std::thread::spawn(move || {
+        // The first query is answered too late, the second refused at once.
+        let slow = served.recv_timeout(Duration::from_secs(10)).expect("a query");
+        std::thread::sleep(Duration::from_millis(1500));
+        drop(slow);
+        let refused = served.recv_timeout(Duration::from_secs(10)).expect("a second query");
+        refused.reply_err("the instrument was not found").unwrap();
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    let slow = client.query::<FrameRequest, Ping>(&key, &FrameRequest {}, Duration::from_millis(500));
+    assert!(matches!(slow, Err(transport::BusError::Timeout { .. })), "{slow:?}");
+    std::thread::sleep(Duration::from_millis(1200));
+    let refused = client.query::<FrameRequest, Ping>(&key, &FrameRequest {}, Duration::from_secs(2));
+    assert!(matches!(&refused, Err(transport::BusError::Refused { message, .. }) if message == "the instrument was not found"), "{refused:?}");
+    answering.join().unwrap();
 }

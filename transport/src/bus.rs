@@ -221,9 +221,14 @@ impl Bus {
             .wait()
             .map_err(z)?;
         // The first reply answers; none by the timeout (or the channel closing) is a timeout.
-        match replies.recv_timeout(timeout) {
+        // Zenoh ends the query itself at `timeout`; waiting a little longer lets its ending, not
+        // a race with it, decide.
+        match replies.recv_timeout(timeout + Duration::from_millis(200)) {
             Ok(Some(reply)) => match reply.into_result() {
                 Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                // A router or peer between us and the queryable gives up with this error reply
+                // when the queryable is slower than the timeout: a timeout, not a refusal.
+                Err(e) if *e.encoding() != Encoding::TEXT_PLAIN && *e.payload().to_bytes() == *b"Timeout" => Err(BusError::Timeout { key: key.to_owned(), timeout }),
                 Err(e) => Err(BusError::Refused { key: key.to_owned(), message: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned() }),
             },
             Ok(None) | Err(_) => Err(BusError::Timeout { key: key.to_owned(), timeout }),
@@ -339,7 +344,8 @@ impl Incoming {
         self.query.reply(self.query.key_expr().clone(), bytes).encoding(encoding).wait().map_err(z)
     }
     pub fn reply_err(&self, message: &str) -> Result<(), BusError> {
-        self.query.reply_err(message.to_owned()).wait().map_err(z)
+        // Plain text, unlike the routing's own "Timeout" error reply (see `query_bytes`).
+        self.query.reply_err(message.to_owned()).encoding(Encoding::TEXT_PLAIN).wait().map_err(z)
     }
 }
 

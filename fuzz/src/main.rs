@@ -1,0 +1,50 @@
+//! guqin-fuzz: runs one fuzz target (or all) for a time budget over its corpus in
+//! fuzz/corpus/<target>/; exits 1 with the shrunk input if a target panics.
+//!
+//!     cargo run --release -p fuzz --bin guqin-fuzz -- all --seconds 60
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use fuzz::{Target, fuzz};
+
+#[derive(Parser)]
+#[command(about = "Fuzz the score parser, the message decoders and the WAV reader")]
+struct Cli {
+    /// A target, or all of them one after another.
+    #[arg(value_parser = ["score", "message", "wav", "all"])]
+    target: String,
+    /// Time budget per target, s.
+    #[arg(long, default_value_t = 60)]
+    seconds: u64,
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/corpus"))]
+    corpus: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // Panics are the findings: keep their messages out of the way of the report.
+    std::panic::set_hook(Box::new(|_| {}));
+    let targets: Vec<Target> = Target::ALL.into_iter().filter(|t| cli.target == "all" || t.name() == cli.target).collect();
+    for target in targets {
+        let corpus = match target.corpus(&cli.corpus) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("{}: cannot read the corpus in {}: {e}", target.name(), cli.corpus.display());
+                return ExitCode::from(2);
+            }
+        };
+        match fuzz(target, &corpus, Duration::from_secs(cli.seconds), cli.seed) {
+            Ok(r) => println!("{}: {} inputs in {:.1} s from {} seeds, no panic", target.name(), r.inputs, r.elapsed.as_secs_f64(), corpus.len()),
+            Err(e) => {
+                eprintln!("{}: {e}", target.name());
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
