@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -71,6 +71,12 @@ pub enum Listen {
 const ACKERS: [Node; 3] = [Node::ArmLeft, Node::ArmRight, Node::Audio];
 /// Listening goes on this long after the last motion, s.
 const TAIL_S: f64 = 1.5;
+/// An arm that has sent no state for this long while it performs is cut off (a link down is
+/// seen by Zenoh only when its lease expires, seconds later); the arms' own tick watchdog
+/// waits 200 ms.
+const ARM_SILENCE_NS: i64 = 200_000_000;
+/// The trial loop's pace, and with it how soon a fault is acted on.
+const WATCH_PERIOD: Duration = Duration::from_millis(25);
 
 /// Background services of the orchestrator: the clock server, the ticks and the schedule
 /// queryable, all stopped with the flag.
@@ -128,6 +134,8 @@ struct Listeners {
     truth: transport::Inbox<TruthExcitation>,
     pcm: PcmBuffer,
     right: Arc<Mutex<Option<ArmState>>>,
+    /// When the last state of each arm (left, right) arrived, monotonic ns.
+    heard_from: Arc<[AtomicI64; 2]>,
     tactile: transport::Inbox<TactileSample>,
     _subs: Vec<transport::Subscription>,
 }
@@ -141,10 +149,16 @@ impl Listeners {
         let p = pcm.clone();
         let r = right.clone();
         let a = audio.clone();
+        let heard_from: Arc<[AtomicI64; 2]> = Arc::default();
+        let (hl, hr) = (heard_from.clone(), heard_from.clone());
         let subs = vec![
             bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| a.lock().expect("audio").push((e, MonotonicClock.now_ns())))?,
             bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| p.insert(f))?,
-            bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| *r.lock().expect("state") = Some(s))?,
+            bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| {
+                hr[1].store(MonotonicClock.now_ns(), Ordering::Relaxed);
+                *r.lock().expect("state") = Some(s);
+            })?,
+            bus.on::<ArmState, _>(&k.arm_state(Side::Left), move |_, _| hl[0].store(MonotonicClock.now_ns(), Ordering::Relaxed))?,
         ];
         Ok(Listeners {
             audio,
@@ -153,6 +167,7 @@ impl Listeners {
             tactile: bus.subscribe(&k.tactile())?,
             pcm,
             right,
+            heard_from,
             _subs: subs,
         })
     }
@@ -444,13 +459,23 @@ impl Session {
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();
         let mut last_event = 0;
+        // Each arm is watched from its first state until it reports the end of its trajectory.
+        let mut watched = [false; 2];
         while MonotonicClock.now_ns() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
-            let gone = self.watch.recv_timeout(Duration::from_millis(100)).and_then(|e| match e {
+            let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
                 AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
                 _ => None,
             });
-            let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))) };
+            let now = MonotonicClock.now_ns();
+            let silent = [Side::Left, Side::Right].into_iter().find_map(|side| {
+                let i = usize::from(side == Side::Right);
+                let last = listeners.heard_from[i].load(Ordering::Relaxed);
+                watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
+                let finished = arm_events.iter().any(|e| e.side == side && matches!(e.kind, ArmEventKind::Finished));
+                (watched[i] && !finished && now - last > ARM_SILENCE_NS).then(|| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
+            });
+            let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent) };
             if let Some((reason, gone)) = reason {
                 let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id: run_id.clone(), reason: reason.clone() });
                 recorder.log(Level::Error, format!("aborted: {reason}"));

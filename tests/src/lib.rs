@@ -1,6 +1,8 @@
 //! Helpers for the multi-process system tests in `tests/`: where the workspace binaries are,
 //! children that are stopped when a test ends (also on failure), scratch folders and ports.
 
+pub mod hosts;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};

@@ -89,16 +89,19 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
     std::fs::remove_dir_all(&out).ok();
 }
 
-#[test]
-fn open_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-open.toml", false, None);
-}
-
 /// The twin's arms registered exactly: for the tests of the pipeline's mechanics. With the
-/// default registration error the left hand may rest too lightly to open the gate until it
-/// is calibrated, which the calibration tests cover.
+/// default registration error a stroke may reach too deep (catching a neighbour) or the left
+/// hand rest too lightly to open the gate until calibration takes the error out, which the
+/// calibration tests cover.
 fn registered_twin(tag: &str) -> PathBuf {
     bins_with(tag, Swap::Extra("sim-world", "--registration-mm 0"))
+}
+
+#[test]
+fn open_phrase_over_zenoh() {
+    let bins = registered_twin("open-bins");
+    perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins));
+    std::fs::remove_dir_all(&bins).ok();
 }
 
 #[test]
