@@ -145,6 +145,10 @@ impl Executor<'_> {
         alive: &transport::AliveWatch,
         last_tick: &AtomicI64,
     ) -> anyhow::Result<()> {
+        // Nodes that came and went, and aborts, before this start concern earlier runs (a peer
+        // restarted between runs has come back, or the start would not have come).
+        while alive.recv_timeout(Duration::ZERO).is_some() {}
+        aborts.drain();
         let traj = schedule.trajectory(self.side);
         let epoch = start.epoch_ns;
         role.start(schedule, epoch);

@@ -17,7 +17,7 @@ use anyhow::Context;
 use base64::Engine;
 use guqin_core::clock::{Clock, MonotonicClock};
 use guqin_core::geometry::{GuqinGeometry, GuqinModel};
-use guqin_core::protocol::codec::peek;
+use guqin_core::protocol::codec::{peek, split_binary};
 use guqin_core::protocol::{ArmState, BinaryMessage, PcmFrame, Side, decode};
 use guqin_core::rig::Rig;
 use guqin_core::robot::ArmModel;
@@ -35,6 +35,9 @@ pub const TF_TOPIC: &str = "/tf";
 pub const SCENE_TOPIC: &str = "/scene";
 /// Message encoding of our binary frames (`GQB1 | header length | JSON header | payload`).
 pub const BINARY_ENCODING: &str = "gqb1";
+/// Payloads that were not messages, under `/undecodable/<key>`, as they came.
+pub const UNDECODABLE_TOPIC: &str = "/undecodable";
+const RAW_ENCODING: &str = "application/octet-stream";
 
 /// Severity of a `/log` line (foxglove.Log levels).
 #[derive(Debug, Clone, Copy)]
@@ -149,7 +152,16 @@ impl Writer {
         match entry {
             Entry::Sample { key, payload, t_ns } => {
                 let mut n = 0;
-                if payload.starts_with(b"GQB1") {
+                // What is not a message is kept as it came, on a channel of its own, so that the
+                // JSON channels stay JSON for every reader.
+                let binary = payload.starts_with(b"GQB1");
+                let message = if binary { split_binary(&payload).is_ok() } else { peek(&payload).is_ok() };
+                if !message {
+                    let channel = self.channel(&format!("{UNDECODABLE_TOPIC}/{key}"), None, RAW_ENCODING)?;
+                    self.put(channel, &payload, t_ns)?;
+                    return Ok(1);
+                }
+                if binary {
                     if key.ends_with("/audio/pcm") {
                         if let Ok(frame) = PcmFrame::from_bytes(&payload) {
                             self.json(AUDIO_TOPIC, "foxglove.RawAudio", RAW_AUDIO, &raw_audio(&frame), t_ns)?;

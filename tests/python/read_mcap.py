@@ -2,9 +2,17 @@
 JSON, the message count per topic and the messages of the topics asked for (log time in ns,
 JSON payload decoded)."""
 import json
+import math
 import sys
 
 from mcap.reader import make_reader
+
+
+def number(text):
+    # A number too large for a double (1e999 from a malformed payload) stays text: the output
+    # must be JSON, which has no Infinity.
+    x = float(text)
+    return x if math.isfinite(x) else text
 
 
 def main(path, topics):
@@ -15,7 +23,7 @@ def main(path, topics):
         schemas = sorted({s.name for s in summary.schemas.values()})
         messages = []
         for schema, channel, message in reader.iter_messages(topics=topics or None):
-            data = json.loads(message.data) if channel.message_encoding == "json" else None
+            data = json.loads(message.data, parse_float=number) if channel.message_encoding == "json" else None
             messages.append({"topic": channel.topic, "log_time": message.log_time, "data": data})
     json.dump({"counts": counts, "schemas": schemas, "messages": messages}, sys.stdout)
 

@@ -1,7 +1,9 @@
-//! Faults mid-phrase, each on a stack of its own: a killed right arm (the orchestrator aborts,
-//! the left arm lets go and retracts, the recording holds everything up to the fault), and a
-//! vanished orchestrator (both arms stop and retract by themselves). Times are compared on
-//! CLOCK_MONOTONIC, which every process here reads.
+//! Faults, each on a stack of its own: a killed right arm mid-phrase (the orchestrator aborts,
+//! the left arm lets go and retracts, the recording holds everything up to the fault), a
+//! vanished orchestrator (both arms stop and retract by themselves), a node restarted between
+//! two runs (it rejoins and the next run plays), and a storm of malformed payloads on every key
+//! for a whole phrase (dropped and counted; the phrase plays). Times are compared on
+//! CLOCK_MONOTONIC, which every process here reads. (A link taken down is in `hosts.rs`.)
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -87,13 +89,116 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
 /// orchestrator connect), so that the orchestrator can die alone.
 fn standalone_stack(port: u16, logs: &Path) -> Vec<Guard> {
     let hub = format!("tcp/127.0.0.1:{port}");
-    let sim = ["--rig", "default", "--listen", &hub, "--seed", "1", "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0"];
+    let sim = ["--rig", "default", "--listen", &hub, "--seed", "1", "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0", "--registration-mm", "0"];
     let mut nodes = vec![spawn_logged("sim-world", &sim, &logs.join("sim-world.log"))];
     std::thread::sleep(Duration::from_millis(500));
-    for node in ["vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
-        nodes.push(spawn_logged(node, &["--rig", "default", "--connect", &hub], &logs.join(format!("{node}.log"))));
+    for node in STANDALONE {
+        nodes.push(start_node(node, &hub, logs));
     }
     nodes
+}
+
+/// The nodes of a standalone stack besides the twin, in start order.
+const STANDALONE: [&str; 5] = ["vision-node", "audio-node", "planner-node", "arm-left", "arm-right"];
+
+fn start_node(node: &str, hub: &str, logs: &Path) -> Guard {
+    spawn_logged(node, &["--rig", "default", "--connect", hub], &logs.join(format!("{node}.log")))
+}
+
+/// `guqin perform` of `score` joining the stack at `hub`, to its end.
+fn perform_joined(score: &str, hub: &str, out: &Path) -> std::process::Output {
+    let score = scores().join(score);
+    spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", hub, "--out", out.to_str().unwrap()], &[]).output(Duration::from_secs(120))
+}
+
+fn all_correct(out: &Path) -> Value {
+    let m: Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    let t = &m["trials"][0];
+    assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "{t}");
+    t.clone()
+}
+
+#[test]
+fn a_node_restarted_between_two_runs_rejoins_and_the_next_run_plays() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let (port, out) = (free_port(), tempdir("restart"));
+    let mut nodes = standalone_stack(port, &out);
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let o = perform_joined("cang-hai-xiao-h7.toml", &hub, &out.join("first"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    all_correct(&out.join("first"));
+    // The left arm (the tactile gate) goes and comes back between the runs.
+    let i = 1 + STANDALONE.iter().position(|n| *n == "arm-left").unwrap();
+    let restarted = out.join("restarted");
+    std::fs::create_dir_all(&restarted).unwrap();
+    drop(std::mem::replace(&mut nodes[i], start_node("arm-left", &hub, &restarted)));
+    let o = perform_joined("cang-hai-xiao-h7.toml", &hub, &out.join("second"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let t = all_correct(&out.join("second"));
+    assert_eq!(t["gate_latency_ms"]["count"], 25, "every gate answered by the restarted arm: {t}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Payloads that are not messages: empty, cut, not JSON, JSON of the wrong type or schema, bytes.
+fn malformed(n: usize) -> Vec<u8> {
+    match n % 7 {
+        0 => Vec::new(),
+        1 => b"{\"schema\":1,\"type\":\"perform_start\",\"run_id\":".to_vec(),
+        2 => b"not json at all".to_vec(),
+        3 => b"{\"schema\":1,\"type\":\"ping\",\"seq\":7}".to_vec(),
+        4 => b"{\"schema\":99,\"type\":\"clock_tick\",\"seq\":1,\"t_ns\":1}".to_vec(),
+        5 => b"{\"schema\":1,\"type\":\"arm_command\",\"q\":[1e999]}".to_vec(),
+        _ => (0..64).map(|k| (k * 37 + n * 11) as u8).collect(),
+    }
+}
+
+#[test]
+fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let (port, out) = (free_port(), tempdir("storm"));
+    let _nodes = standalone_stack(port, &out);
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let storm = Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
+    // Every key of the rig, wildcards filled in.
+    let keys: Vec<String> = storm.keys().table().into_iter().map(|(_, k)| k.replace("**", "x").replace('*', "arm-left")).filter(|k| !k.ends_with("/x")).collect();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let sent = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let storming = {
+        let (stop, sent, keys) = (stop.clone(), sent.clone(), keys.clone());
+        std::thread::spawn(move || {
+            let mut n = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                for k in &keys {
+                    let _ = storm.put_recorded(k, &malformed(n), n % 2 == 0);
+                    n += 1;
+                }
+                sent.store(n, std::sync::atomic::Ordering::Relaxed);
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        })
+    };
+    let run = out.join("run");
+    let o = perform_joined("cang-hai-xiao-h7.toml", &hub, &run);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    storming.join().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let t = all_correct(&run);
+    let sent = sent.load(std::sync::atomic::Ordering::Relaxed);
+    eprintln!("{sent} malformed payloads on {} keys during the phrase; trial: onset RMSE {} ms, gated out {}", keys.len(), t["rmse_t_ms"], t["gated_out"]);
+    assert!(sent > 10 * keys.len(), "the storm blew: {sent}");
+    assert_eq!((t["gated_out"].as_u64(), t["safety_violations"].as_u64()), (Some(0), Some(0)), "{t}");
+    // The nodes said what they dropped, and the recording stays readable.
+    let dropped: usize = STANDALONE.iter().map(|n| std::fs::read_to_string(out.join(format!("{n}.log"))).unwrap_or_default().matches("dropped an undecodable message").count()).sum();
+    assert!(dropped > 0, "no node reported a dropped message");
+    let mcap = read_mcap(&run.join("session.mcap"), &["guqin/default/audio/event"]);
+    let events = mcap["messages"].as_array().unwrap().iter().filter(|m| m["data"]["type"] == "acoustic_event").count();
+    assert_eq!(events, 25, "every acoustic event recorded among the garbage");
+    let kept: u64 = mcap["counts"].as_object().unwrap().iter().filter(|(t, _)| t.starts_with("/undecodable/")).map(|(_, n)| n.as_u64().unwrap()).sum();
+    eprintln!("{kept} undecodable payloads kept in the recording under /undecodable/");
+    assert!(kept > 0, "what arrived is recorded: {}", mcap["counts"]);
+    std::fs::remove_dir_all(&out).ok();
 }
 
 #[test]
