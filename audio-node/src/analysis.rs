@@ -140,6 +140,14 @@ impl Analyzer {
     }
 
     /// `len` samples from `start`; zeros outside what is held.
+    /// Whether a candidate at `f0` would only be an octave error: another candidate sits an
+    /// octave above it and `f0`'s own odd partials are all but missing (a harmonic at hui 7
+    /// has the partials of the string an octave below it but its odd ones, which the touch
+    /// damps).
+    fn octave_error(&self, spec: &[f32], bin_hz: f64, f0: f64) -> bool {
+        self.candidates.iter().any(|o| cents(o.f0, 2.0 * f0).abs() < 30.0) && odd_share(spec, bin_hz, f0) < ODD_SHARE_MIN
+    }
+
     fn window(&self, start: i64, len: usize) -> Vec<f32> {
         let mut out = vec![0.0; len];
         let (held_from, held_to) = (self.base as i64, self.end() as i64);
@@ -274,8 +282,12 @@ impl Analyzer {
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
         let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 
-        let mut scored: Vec<(f32, Candidate)> =
-            self.candidates.iter().map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c)).collect();
+        let mut scored: Vec<(f32, Candidate)> = self
+            .candidates
+            .iter()
+            .filter(|c| !self.octave_error(&heard.rise, bin_hz, c.f0))
+            .map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c))
+            .collect();
         scored.sort_by(|x, y| y.0.total_cmp(&x.0));
         let Some(&(best_score, best)) = scored.first() else {
             return Vec::new();
@@ -365,6 +377,17 @@ fn peak_near(spec: &[f32], bin_hz: f64, f: f64, tol_cents: f64) -> Option<(usize
     let hi = (((f * r) / bin_hz).ceil() as usize).min(spec.len().saturating_sub(2));
     let (k, m) = (lo..=hi).map(|k| (k, spec[k])).max_by(|a, b| a.1.total_cmp(&b.1))?;
     (spec[k - 1] < m && spec[k + 1] < m).then_some((k, m))
+}
+
+/// A candidate's odd partials (1, 3, 5) must carry at least this share of its even ones (2, 4,
+/// 6) for it to be heard rather than the candidate an octave above it.
+const ODD_SHARE_MIN: f32 = 0.3;
+
+/// The odd partials' share of the even ones of `f0` in `spec`.
+fn odd_share(spec: &[f32], bin_hz: f64, f0: f64) -> f32 {
+    let sum = |hs: [usize; 3]| -> f32 { hs.iter().filter_map(|h| peak_near(spec, bin_hz, f0 * *h as f64, 30.0).map(|p| p.1)).sum() };
+    let even = sum([2, 4, 6]);
+    if even > 0.0 { sum([1, 3, 5]) / even } else { f32::INFINITY }
 }
 
 /// How much of `spec` the first harmonics of `f0` explain, leaving out harmonics that fall on
@@ -469,6 +492,21 @@ mod tests {
         assert!((offline[0].onset_sample as i64 - 10_000).abs() < 96, "onset within 2 ms");
         assert!(cents(offline[0].f0, t.0[3]).abs() < 3.0, "{}", offline[0].f0);
         assert!(offline.iter().all(|d| d.confidence > 0.9), "clean tones are periodic: {offline:?}");
+    }
+
+    #[test]
+    fn a_harmonic_is_not_taken_for_the_harmonic_an_octave_below() {
+        // Recorded on the twin (seed 1, calibrated left hand, tactile about 11 raw): the hui-7
+        // harmonics of strings 7 and 6, whose odd partials the touch is still damping in the
+        // pitch window, as loud there as the harmonics of strings 2 and 1 an octave below
+        // would be.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/h7-strings-7-6.wav");
+        let rec = guqin_core::wav::read_mono(&path).unwrap();
+        let t = Tuning::zheng_diao();
+        let harmonics = candidates(&t, StringId::all().map(|s| (s, Articulation::Harmonic { hui: 7 })));
+        let heard = Analyzer::analyse(harmonics, &rec.samples);
+        let strings: Vec<u8> = heard.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
+        assert_eq!(strings, vec![7, 6], "{heard:?}");
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //!
 //! The left hand, for every string the score touches for a harmonic: the contact height, by
 //! lowering (or raising) the touch in 0.5 mm steps until the tactile reading through the hold
-//! rests within the resting band (its spread is reported); then the hold, the shortest of the
+//! rests nearest the middle of the resting band (its spread is reported); then the hold, the shortest of the
 //! candidate holds that leaves the harmonic: the octave above the open fundamental dominates and
 //! the audio node names the string (a harmonic that sounds like another string's open tone is
 //! not yet the harmonic the score asks for). The paper's Table II.
@@ -283,22 +283,25 @@ impl<'s> Calibrator<'s> {
             let named = out.heard.len() == 1 && out.heard[0].string == Some(string);
             Ok((resting(&out.tactile, window.on_s, window.off_s), octave, named))
         };
-        // Height: step towards the band until the reading rests in it; where the steps would
-        // go back and forth, the height that read nearest the band's middle.
+        // Height: step towards the middle of the resting band until the reading crosses it (or
+        // the steps run out), then the height that read nearest the middle: a touch at the
+        // band's edge damps the open fundamental too slowly for the harmonic to be heard as one
+        // at its onset.
         let height_at = |steps: i32| from + f64::from(steps) * HEIGHT_STEP_M;
+        let middle = (RESTING[0] + RESTING[1]) / 2.0;
         let mut tried: Vec<(i32, (f64, f64))> = Vec::new();
         let mut steps = 0;
         while tried.iter().all(|(k, _)| *k != steps) && steps.abs() <= HEIGHT_STEPS {
             let (r, _, _) = play(height_at(steps), None)?;
             let (median, sd) = r.unwrap_or((0.0, 0.0));
             eprintln!("{tag} string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}", string.number(), height_at(steps) * 1e3);
+            let crossed = tried.last().is_some_and(|(_, (m, _))| (m - middle).signum() != (median - middle).signum());
             tried.push((steps, (median, sd)));
-            if (RESTING[0]..=RESTING[1]).contains(&median) {
+            if crossed {
                 break;
             }
-            steps += if median < RESTING[0] { -1 } else { 1 };
+            steps += if median < middle { -1 } else { 1 };
         }
-        let middle = (RESTING[0] + RESTING[1]) / 2.0;
         let (steps, reading) = *tried.iter().min_by(|a, b| (a.1.0 - middle).abs().total_cmp(&(b.1.0 - middle).abs())).expect("one trial");
         let height = height_at(steps);
         // Hold: the shortest candidate that leaves the harmonic, searched from just below the
