@@ -3,8 +3,9 @@
 set -euo pipefail
 # pulseaudio, pulseaudio-utils and libasound2-plugins give the microphone test a real default input;
 # chromium renders the run report headless in the tests; python3-venv lets the tests install the
-# independent MCAP reader (PyPI `mcap`).
-packages=(libopencv-dev clang libclang-dev libasound2-dev pkg-config pulseaudio pulseaudio-utils libasound2-plugins chromium python3-venv)
+# independent MCAP reader (PyPI `mcap`); openssl makes the TLS test's certificates and iproute2
+# the multi-host test's network namespaces.
+packages=(libopencv-dev clang libclang-dev libasound2-dev pkg-config pulseaudio pulseaudio-utils libasound2-plugins chromium python3-venv openssl iproute2)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

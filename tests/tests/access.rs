@@ -10,12 +10,15 @@ use guqin_core::protocol::{Node, PerformStart, Side};
 use system_tests::{Guard, free_port, spawn_logged, tempdir};
 use transport::{Bus, BusArgs};
 
-/// A router with the generated configuration on a free loopback port, and its folder.
-fn router(tag: &str) -> (Guard, std::path::PathBuf, String) {
+/// A router with the generated configuration on a free loopback port (TLS with the
+/// certificates in `tls`), and its folder.
+fn router(tag: &str, tls: Option<&Path>) -> (Guard, std::path::PathBuf, String) {
     let dir = tempdir(tag);
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = format!("{}/127.0.0.1:{}", if tls.is_some() { "tls" } else { "tcp" }, free_port());
     let out = dir.to_str().unwrap();
-    let (o, _) = system_tests::run("guqin", &["deploy", "--router", &endpoint, "--listen", &endpoint, "--new-credentials", "--out", out], Duration::from_secs(20));
+    let mut args = vec!["deploy", "--router", &endpoint, "--listen", &endpoint, "--new-credentials", "--out", out];
+    args.extend(tls.iter().flat_map(|t| ["--tls", t.to_str().unwrap()]));
+    let (o, _) = system_tests::run("guqin", &args, Duration::from_secs(20));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (config, creds) = (dir.join("router.json5"), dir.join("credentials.txt"));
     let guard = spawn_logged("guqin", &["router", "--config", config.to_str().unwrap(), "--credentials", creds.to_str().unwrap()], &dir.join("router.log"));
@@ -40,7 +43,7 @@ fn arrived(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<z
 
 #[test]
 fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strangers_do_nothing() {
-    let (_router, dir, _) = router("acl");
+    let (_router, dir, _) = router("acl", None);
     let creds = dir.join("credentials.txt");
     let open = |node: Node| Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in: {e}"));
     let (arm_left, sim, orchestrator, audio, arm_right) = (open(Node::ArmLeft), open(Node::Sim), open(Node::Orchestrator), open(Node::Audio), open(Node::ArmRight));
@@ -101,4 +104,40 @@ fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strang
         assert_eq!(arrived(&overheard, Duration::ZERO), 0, "{what}: nothing is overheard");
     }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A certificate authority and the router's certificate for 127.0.0.1 (openssl), in `dir`.
+fn certificates(dir: &Path) {
+    let openssl = |args: &[&str]| {
+        let o = std::process::Command::new("openssl").args(args).current_dir(dir).output().expect("openssl");
+        assert!(o.status.success(), "openssl {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
+    };
+    let ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"];
+    openssl(&[&["req", "-x509"][..], &ec, &["-keyout", "ca-key.pem", "-out", "ca.pem", "-days", "1", "-subj", "/CN=guqin test CA"]].concat());
+    openssl(&[&["req"][..], &ec, &["-keyout", "router-key.pem", "-out", "router.csr", "-subj", "/CN=127.0.0.1"]].concat());
+    std::fs::write(dir.join("san.ext"), "subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\n").unwrap();
+    openssl(&["x509", "-req", "-in", "router.csr", "-CA", "ca.pem", "-CAkey", "ca-key.pem", "-CAcreateserial", "-out", "router.pem", "-days", "1", "-extfile", "san.ext"]);
+}
+
+#[test]
+fn over_tls_the_same_rules_hold_and_plain_tcp_is_not_spoken() {
+    let certs = tempdir("certs");
+    certificates(&certs);
+    let (_router, dir, endpoint) = router("tls", Some(&certs));
+    let creds = dir.join("credentials.txt");
+    let open = |node: Node| Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in over TLS: {e}"));
+    let (arm_left, orchestrator, audio) = (open(Node::ArmLeft), open(Node::Orchestrator), open(Node::Audio));
+    let keys = arm_left.keys().clone();
+    let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let msg = PerformStart { run_id: "tls".into(), schedule_id: 1, epoch_ns: 0 };
+    orchestrator.put(&keys.perform_start(), &msg).unwrap();
+    audio.put(&keys.perform_start(), &msg).unwrap();
+    assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "the orchestrator's start arrives over TLS, the audio node's does not");
+    // A client speaking plain TCP to the TLS port gets no session.
+    let plain = BusArgs { connect: vec![endpoint.replace("tls/", "tcp/")], ..args(&dir, Some(&creds)) };
+    let tcp = Bus::open(Node::Orchestrator, &plain);
+    assert!(tcp.is_err(), "a plain TCP session on the TLS port");
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(&certs).ok();
 }
