@@ -141,3 +141,16 @@ fn over_tls_the_same_rules_hold_and_plain_tcp_is_not_spoken() {
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&certs).ok();
 }
+
+#[test]
+fn the_shipped_configuration_is_what_guqin_deploy_writes() {
+    let dir = tempdir("deploy");
+    let (o, _) = system_tests::run("guqin", &["deploy", "--out", dir.to_str().unwrap()], Duration::from_secs(20));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+    for f in ["router.json5", "operator.json5", "sensing.json5", "arm-left.json5", "arm-right.json5"] {
+        let (a, b) = (std::fs::read_to_string(shipped.join(f)).unwrap(), std::fs::read_to_string(dir.join(f)).unwrap());
+        assert_eq!(a, b, "config/{f} differs from `guqin deploy`'s: regenerate it");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
