@@ -67,6 +67,15 @@ fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strang
     assert_eq!(arrived(&start, Duration::from_millis(500)), 0, "only the orchestrator may put perform/start");
     assert_eq!(arrived(&left_cmd, Duration::ZERO), 0, "only the left arm may command the left controller");
 
+    // Only the audio node says what was heard.
+    let heard = orchestrator.subscribe_raw(&keys.audio_event(), 64).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    sim.put(&keys.audio_event(), &msg).unwrap();
+    arm_left.put(&keys.audio_event(), &msg).unwrap();
+    assert_eq!(arrived(&heard, Duration::from_millis(500)), 0, "only the audio node may put audio/event");
+    audio.put(&keys.audio_event(), &msg).unwrap();
+    assert_eq!(arrived(&heard, Duration::from_millis(500)), 1);
+
     // The monitor logs in read-only: it overhears, but its puts are dropped.
     let monitor = Bus::observer(&args(&dir, Some(&creds))).unwrap();
     let overheard = monitor.subscribe_raw(&keys.perform_start(), 64).unwrap();
