@@ -70,6 +70,10 @@ pub struct TrialMetrics {
     /// reference's time line (after the first-onset alignment).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub extra_at_s: Vec<f64>,
+    /// Against a reference recording: the mean loudness difference of the correct events, dB
+    /// (what the right hand's calibration weighs beside pitch; not one of the paper's columns).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level_mae_db: Option<f64>,
 }
 
 /// A latency distribution, ms.
@@ -214,7 +218,25 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         query_rtt_ms: None,
         per_event,
         extra_at_s,
+        level_mae_db: None,
     }
+}
+
+/// The mean loudness difference, dB, of the events of a trial scored as `m` that were correct,
+/// `heard_db` and `reference_db` the loudness of each heard and each reference event (in the
+/// order given to `evaluate`); None without a correct event.
+pub fn level_mae(refs: &[Reference], reference_db: &[f64], heard: &[Heard], heard_db: &[f64]) -> Option<f64> {
+    let shift = match (refs.first(), heard.first()) {
+        (Some(r), Some(h)) => r.t - h.t,
+        _ => 0.0,
+    };
+    let aligned: Vec<Heard> = heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect();
+    let d: Vec<f64> = match_events(refs, &aligned, MATCH_WINDOW_S)
+        .into_iter()
+        .filter(|(i, j)| heard[*j].string == Some(refs[*i].string))
+        .map(|(i, j)| (heard_db[j] - reference_db[i]).abs())
+        .collect();
+    (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
 }
 
 /// Onset detection scored as `mir_eval.onset.f_measure` does: the largest one-to-one matching
@@ -304,6 +326,17 @@ mod tests {
             assert!((t.s_evt - want).abs() < 5e-4, "{:?}: {} vs {want}", (c, m, w, e), t.s_evt);
             assert_eq!(t.full_phrase_success, c == 25 && e == 0);
         }
+    }
+
+    #[test]
+    fn the_level_error_is_taken_over_the_correct_events_after_alignment() {
+        let refs: Vec<Reference> = (0..3).map(|i| Reference { t: i as f64, string: s(3 + i as u8), f0: 100.0 }).collect();
+        // Heard 1 s late; the second event on the wrong string (left out), the others 2 and
+        // 4 dB quieter.
+        let heard: Vec<Heard> = [3u8, 6, 5].iter().enumerate().map(|(i, n)| Heard { t: i as f64 + 1.0, string: Some(s(*n)), f0: 100.0 }).collect();
+        let mae = level_mae(&refs, &[-20.0, -20.0, -20.0], &heard, &[-22.0, -30.0, -24.0]).unwrap();
+        assert!((mae - 3.0).abs() < 1e-12, "{mae}");
+        assert_eq!(level_mae(&refs, &[-20.0; 3], &[], &[]), None);
     }
 
     #[test]

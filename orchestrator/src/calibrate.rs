@@ -237,7 +237,7 @@ impl<'s> Calibrator<'s> {
         let Budget { threshold, trials: budget } = self.budget;
         let mut search = Search::new([1, 2].map(|k| (from[k] / STEP_M).round() as i32), threshold, budget);
         while let Some(at) = search.next() {
-            let offset = [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M];
+            let offset = [from[0], f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M];
             let mut rig = self.opts.rig.clone();
             rig.primitives = Some(PrimitiveLibrary { pluck: vec![PluckCalibration { finger, string, offset, loss: 0.0, trials: 0 }], ..library.clone() });
             let schedule = self.session.prepare(&score, &rig)?;
@@ -258,7 +258,7 @@ impl<'s> Calibrator<'s> {
             self.log.push(TrialPluck { finger, string, trial, offset_mm: [offset[1] * 1e3, offset[2] * 1e3], loss: l, accepted, heard: out.heard, wav: format!("{name}.wav"), envelope });
         }
         let (at, l) = search.best().expect("at least one trial");
-        Ok(PluckCalibration { finger, string, offset: [0.0, f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M], loss: l, trials: search.trials() })
+        Ok(PluckCalibration { finger, string, offset: [from[0], f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M], loss: l, trials: search.trials() })
     }
     /// The left hand's contact on `string` for a harmonic: the height from the one `library`
     /// holds (else the last string's, else zero: the visual estimate) towards the resting band, then the shortest hold that

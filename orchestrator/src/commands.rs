@@ -89,26 +89,35 @@ pub fn render_reference(bins: &Path, score_file: &Path, seed: u64, wav: &Path) -
 /// score's ideal timing when there is none.
 pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyhow::Result<Vec<TrialMetrics>> {
     let cands = candidates(&score.tuning, score.events.iter().map(|e| (e.string, e.articulation)));
-    let listen = |p: &Path| -> anyhow::Result<Vec<Heard>> {
+    // What was heard in a recording, and how loud each was.
+    let listen = |p: &Path| -> anyhow::Result<(Vec<Heard>, Vec<f64>)> {
         let samples = audio::source::load_wav(p)?;
-        Ok(Analyzer::analyse(cands.clone(), &samples)
-            .iter()
-            .map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0 })
-            .collect())
+        Ok(Analyzer::analyse(cands.clone(), &samples).iter().map(|d| (Heard { t: d.onset_s(), string: d.string, f0: d.f0 }, d.loudness_dbfs)).unzip())
     };
-    let refs: Vec<Reference> = match reference {
-        Some(r) => listen(r)?
-            .into_iter()
-            .filter_map(|h| Some(Reference { t: h.t, string: h.string?, f0: h.f0 }))
-            .collect(),
+    let (refs, reference_db): (Vec<Reference>, Vec<f64>) = match reference {
+        Some(r) => {
+            let (heard, db) = listen(r)?;
+            heard.into_iter().zip(db).filter_map(|(h, db)| Some((Reference { t: h.t, string: h.string?, f0: h.f0 }, db))).unzip()
+        }
         None => score
             .ideal_onsets()
             .into_iter()
             .zip(&score.events)
-            .map(|(t, e)| Reference { t, string: e.string, f0: score.tuning.pitch(e.string, e.articulation) })
-            .collect(),
+            .map(|(t, e)| (Reference { t, string: e.string, f0: score.tuning.pitch(e.string, e.articulation) }, f64::NAN))
+            .unzip(),
     };
-    trials.iter().enumerate().map(|(i, p)| Ok(evaluate(i + 1, &refs, &listen(p)?))).collect()
+    trials
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let (heard, db) = listen(p)?;
+            let mut m = evaluate(i + 1, &refs, &heard);
+            if reference.is_some() {
+                m.level_mae_db = audio::eval::level_mae(&refs, &reference_db, &heard, &db);
+            }
+            Ok(m)
+        })
+        .collect()
 }
 
 /// At most 400 characters of `text`.

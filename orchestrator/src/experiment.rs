@@ -58,6 +58,7 @@ pub struct Average {
     pub pitch_mae_cents: Option<(f64, f64)>,
     pub s_evt: (f64, f64),
     pub full_phrase_success: String,
+    pub level_mae_db: Option<(f64, f64)>,
 }
 
 fn mean_sd(v: &[f64]) -> Option<(f64, f64)> {
@@ -84,6 +85,7 @@ pub fn average(trials: &[TrialMetrics]) -> Average {
         pitch_mae_cents: col(|t| t.pitch_mae_cents),
         s_evt: col(|t| Some(t.s_evt)).unwrap_or((0.0, 0.0)),
         full_phrase_success: report::summary(trials).full_phrase_success,
+        level_mae_db: col(|t| t.level_mae_db),
     }
 }
 
@@ -91,11 +93,11 @@ pub fn average(trials: &[TrialMetrics]) -> Average {
 pub fn table1_markdown(modes: &[(&Mode, &ModeResult)]) -> String {
     let opt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |x| format!("{x:.2}"));
     let pm = |v: Option<(f64, f64)>| v.map_or_else(|| "-".to_owned(), |(m, s)| format!("{m:.2} ± {s:.2}"));
-    let mut out = String::from("| Mode | Trial | Correct | M/W/E | RMSE_t (ms) | MAE_IOI (ms) | Pitch MAE (cent) | S_evt / 10 | Full phrase |\n|---|---|---|---|---|---|---|---|---|\n");
+    let mut out = String::from("| Mode | Trial | Correct | M/W/E | RMSE_t (ms) | MAE_IOI (ms) | Pitch MAE (cent) | S_evt / 10 | Full phrase | Level MAE (dB) |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for (mode, r) in modes {
         for t in &r.trials {
             out += &format!(
-                "| {} | {}{} | {}/{} | {}/{}/{} | {} | {} | {} | {:.3} | {} |\n",
+                "| {} | {}{} | {}/{} | {}/{}/{} | {} | {} | {} | {:.3} | {} | {} |\n",
                 mode.name,
                 mode.prefix,
                 t.trial,
@@ -108,12 +110,13 @@ pub fn table1_markdown(modes: &[(&Mode, &ModeResult)]) -> String {
                 opt(t.mae_ioi_ms),
                 opt(t.pitch_mae_cents),
                 t.s_evt,
-                if t.full_phrase_success { "yes" } else { "no" }
+                if t.full_phrase_success { "yes" } else { "no" },
+                opt(t.level_mae_db)
             );
         }
         let a = &r.average;
         out += &format!(
-            "| **{} Avg.** | - | **{:.1} %** | {:.1}/{:.1}/{:.1} | {} | {} | {} | {} | {} |\n",
+            "| **{} Avg.** | - | **{:.1} %** | {:.1}/{:.1}/{:.1} | {} | {} | {} | {} | {} | {} |\n",
             mode.name,
             a.event_correctness * 100.0,
             a.unmatched,
@@ -123,7 +126,8 @@ pub fn table1_markdown(modes: &[(&Mode, &ModeResult)]) -> String {
             pm(a.mae_ioi_ms),
             pm(a.pitch_mae_cents),
             pm(Some(a.s_evt)),
-            a.full_phrase_success
+            a.full_phrase_success,
+            pm(a.level_mae_db)
         );
     }
     out

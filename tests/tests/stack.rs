@@ -308,6 +308,8 @@ fn table1_scores_both_modes_against_the_reference_template() {
     assert!(md.contains("| Open | O1 | 25/25 | 0/0/0 |") && md.contains("| H7 | H1 | 25/25 | 0/0/0 |"), "{md}");
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("table1.json")).unwrap()).unwrap();
     for m in t["modes"].as_array().unwrap() {
+        let level = m["trials"][0]["level_mae_db"].as_f64().expect("a level error against the template");
+        assert!(level < 10.0, "{}: {level} dB", m["mode"]);
         // Against the template the twin's detuned strings are no pitch error.
         let pitch = m["trials"][0]["pitch_mae_cents"].as_f64().unwrap();
         assert!(pitch < 5.0, "{}: {pitch} cents", m["mode"]);
