@@ -149,6 +149,10 @@ const HEIGHT_STEPS: i32 = 6;
 /// Candidate holds after the pluck, s, shortest first.
 const HOLDS_S: [f64; 6] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.15];
 
+/// What one harmonic trial showed: the resting tactile reading (median, spread), the octave over
+/// the open fundamental (dB), and whether the audio node named the string.
+type Touched = (Option<(f64, f64)>, f64, bool);
+
 /// One string's left-hand calibration (a row of Table II).
 #[derive(Debug, Clone, Serialize)]
 pub struct ContactRow {
@@ -270,7 +274,7 @@ impl<'s> Calibrator<'s> {
         let (tag, opts) = (self.tag.clone(), self.opts);
         let mut trials = 0;
         let session = &mut *self.session;
-        let mut play = |height: f64, hold: Option<f64>| -> anyhow::Result<(Option<(f64, f64)>, f64, bool)> {
+        let mut play = |height: f64, hold: Option<f64>| -> anyhow::Result<Touched> {
             let mut rig = opts.rig.clone();
             let contact = ContactCalibration { finger, string, height, hold_s: hold };
             rig.primitives = Some(PrimitiveLibrary { contact: vec![contact], ..library.clone() });
