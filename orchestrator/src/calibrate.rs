@@ -1,4 +1,5 @@
-//! `guqin calibrate`: the right hand's acoustic calibration (paper section III-D, eq. 12-13).
+//! `guqin calibrate` and recalibration: the right hand's acoustic calibration (paper section
+//! III-D, eq. 12-13) and the left hand's tactile one.
 //! For every (finger, string) a score plays, trial plucks through the whole pipeline (arm,
 //! instrument, audio node) starting from the visual estimate; each is scored against the
 //! reference tone by L_A = w_s [s_hat != s] + w_f |f0_hat - f0_ref| + w_L |L - L_ref|, and the

@@ -151,8 +151,9 @@ enum Command {
         #[arg(long)]
         all: bool,
     },
-    /// The right hand's acoustic calibration: trial plucks of every (finger, string) the score
-    /// plays, offsets adjusted by listening; writes OUT/primitives.toml for --primitives.
+    /// Both hands' calibration: trial plucks of every (finger, string) the score plays, offsets
+    /// adjusted by listening, then the left hand's contact height and harmonic hold on every
+    /// string it touches; writes OUT/primitives.toml for --primitives.
     Calibrate {
         score: PathBuf,
         #[command(flatten)]
