@@ -304,8 +304,8 @@ fn table1_scores_both_modes_against_the_reference_template() {
     // The scoring against the template on a registered twin; calibrated runs are measured by
     // bench/table1-seeds.sh (the default registration error gates out harmonics until the left
     // hand is calibrated).
-    let bins = registered_twin("table1-bins");
-    let args = ["experiment", "table1", "--trials", "1", "--seed", "3", "--scores", scores().to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()];
+    let (bins, scores) = (registered_twin("table1-bins"), scores());
+    let args = ["experiment", "table1", "--trials", "1", "--seed", "3", "--scores", scores.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()];
     let (o, _) = guqin(&args, Duration::from_secs(180));
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
