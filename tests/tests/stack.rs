@@ -117,7 +117,7 @@ enum Swap<'a> {
     Missing(&'a str),
     /// A program that fails at once.
     Broken(&'a str),
-    /// The real node with these arguments added.
+    /// The real node with these arguments first (before a subcommand such as `sim-world render`).
     Extra(&'a str, &'a str),
 }
 
@@ -133,7 +133,7 @@ fn bins_with(tag: &str, swap: Swap) -> PathBuf {
         match swap {
             Swap::Missing(n) if n == node => {}
             Swap::Broken(n) if n == node => script(node, "echo 'cannot open the controller' >&2\nexit 3".into()),
-            Swap::Extra(n, args) if n == node => script(node, format!("exec '{}' \"$@\" {args}", bin_dir().join(node).display())),
+            Swap::Extra(n, args) if n == node => script(node, format!("exec '{}' {args} \"$@\"", bin_dir().join(node).display())),
             _ => std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap(),
         }
     }
