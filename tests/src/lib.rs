@@ -154,3 +154,17 @@ pub fn render_headless(page: &Path) -> String {
     assert!(status.success(), "chromium exited with {status}");
     std::fs::read_to_string(&dom).unwrap()
 }
+
+/// A bin folder with every node of the build, the twin's arms registered exactly
+/// (`sim-world --registration-mm 0`): for tests of the pipeline's mechanics.
+pub fn registered_twin_bins(tag: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempdir(tag);
+    for node in ["guqin", "vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
+        std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap();
+    }
+    let sim = dir.join("sim-world");
+    std::fs::write(&sim, format!("#!/bin/sh\nexec '{}' --registration-mm 0 \"$@\"\n", bin_dir().join("sim-world").display())).unwrap();
+    std::fs::set_permissions(&sim, std::fs::Permissions::from_mode(0o755)).unwrap();
+    dir
+}

@@ -148,10 +148,13 @@ fn without_an_input_device_the_node_says_so_and_exits() {
 fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
     let Some(pulse) = Pulse::start_or_skip("the speaker-and-microphone run") else { return };
     let score = scores().join("cang-hai-xiao-open.toml");
+    // Both paths hear one performance only if the twin plays it alike: arms registered exactly
+    // (with the default registration error a deep stroke now and then catches a neighbour).
+    let bins = system_tests::registered_twin_bins("mic-bins");
     let perform = |listen: &str| {
         let out = tempdir(&format!("listen-{listen}"));
         let port = free_port().to_string();
-        let args = ["perform", score.to_str().unwrap(), "--listen", listen, "--out", out.to_str().unwrap(), "--port", &port];
+        let args = ["perform", score.to_str().unwrap(), "--listen", listen, "--out", out.to_str().unwrap(), "--port", &port, "--bin-dir", bins.to_str().unwrap()];
         let o = spawn("guqin", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]).output(Duration::from_secs(120));
         assert!(o.status.success(), "perform --listen {listen}: {}", String::from_utf8_lossy(&o.stderr));
         let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
@@ -168,4 +171,5 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
     assert_eq!(mic["correct"], 25);
     let (a, b) = (direct["pitch_mae_cents"].as_f64().unwrap(), mic["pitch_mae_cents"].as_f64().unwrap());
     assert!((a - b).abs() <= 1.0, "pitch MAE: direct {a}, microphone {b}");
+    std::fs::remove_dir_all(&bins).ok();
 }
