@@ -94,7 +94,7 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
 /// hand rest too lightly to open the gate until calibration takes the error out, which the
 /// calibration tests cover.
 fn registered_twin(tag: &str) -> PathBuf {
-    bins_with(tag, Swap::Extra("sim-world", "--registration-mm 0"))
+    system_tests::registered_twin_bins(tag)
 }
 
 #[test]
