@@ -245,6 +245,11 @@ impl Rig {
             rig.hand(side)?;
             rig.arm_model(side)?;
         }
+        let c = &rig.contact;
+        if !(0.0 <= c.hold_min_s && c.hold_min_s <= c.hold_s && c.hold_s <= c.hold_max_s) {
+            let message = format!("contact: hold_s {} outside the contact window hold_min_s {} ..= hold_max_s {}", c.hold_s, c.hold_min_s, c.hold_max_s);
+            return Err(RigError::Parse { path: path.to_owned(), message });
+        }
         Ok(rig)
     }
 
@@ -335,5 +340,7 @@ mod tests {
         let broken = DEFAULT_RIG_TOML.replacen("robot = \"ur5\"", "robot = \"kuka\"", 1);
         assert!(matches!(Rig::parse(&broken, "x"), Err(RigError::UnknownRobot { .. })));
         assert!(matches!(Rig::parse("name = 3", "x"), Err(RigError::Parse { .. })));
+        let outside = DEFAULT_RIG_TOML.replacen("hold_s = 0.15", "hold_s = 0.05", 1);
+        assert!(matches!(Rig::parse(&outside, "x"), Err(RigError::Parse { message, .. }) if message.contains("contact window")));
     }
 }

@@ -147,8 +147,9 @@ const RESTING: [f64; 2] = [10.0, 15.0];
 /// One contact-height step, metres, and the most steps either way.
 const HEIGHT_STEP_M: f64 = 0.0005;
 const HEIGHT_STEPS: i32 = 6;
-/// Candidate holds after the pluck, s, shortest first.
-const HOLDS_S: [f64; 6] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.15];
+/// Candidate holds after the pluck, s, shortest first; a calibration tries those inside the
+/// rig's contact window (eq. 10), which the planner keeps every hold in.
+const HOLDS_S: [f64; 11] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.125, 0.15, 0.17, 0.20, 0.25, 0.30];
 
 /// What one harmonic trial showed: the resting tactile reading (median, spread), the octave over
 /// the open fundamental (dB), and whether the audio node named the string.
@@ -192,8 +193,10 @@ pub struct Budget {
 }
 
 impl Default for Budget {
+    /// L_A 0.1: a pluck within 1 dB (or 5 cents) of its reference tone; the right pitch and
+    /// string alone leave up to 3 dB of loudness error at 0.3.
     fn default() -> Self {
-        Budget { threshold: 0.3, trials: 8 }
+        Budget { threshold: 0.1, trials: 8 }
     }
 }
 
@@ -210,7 +213,9 @@ pub struct Calibrator<'s> {
     pub log: Vec<TrialPluck>,
     /// The left hand's rows (Table II).
     pub table2: Vec<ContactRow>,
-    /// The last string's contact height and the index of its hold among HOLDS_S: where the
+    /// The candidate holds inside the rig's contact window, shortest first.
+    holds: Vec<f64>,
+    /// The last string's contact height and the index of its hold among `holds`: where the
     /// next string's search starts.
     last: Option<(f64, usize)>,
 }
@@ -220,7 +225,10 @@ impl<'s> Calibrator<'s> {
         let bins = crate::stack::bin_dir(opts.bin_dir.as_deref())?;
         let dir = opts.out.join("calibration");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        Ok(Calibrator { session, opts, bins, dir, tag: tag.to_owned(), budget, log: Vec::new(), table2: Vec::new(), last: None })
+        let c = &opts.rig.contact;
+        let holds: Vec<f64> = HOLDS_S.into_iter().filter(|h| (c.hold_min_s..=c.hold_max_s).contains(h)).collect();
+        anyhow::ensure!(!holds.is_empty(), "no candidate hold ({HOLDS_S:?} s) inside the rig's contact window {} ..= {} s", c.hold_min_s, c.hold_max_s);
+        Ok(Calibrator { session, opts, bins, dir, tag: tag.to_owned(), budget, log: Vec::new(), table2: Vec::new(), holds, last: None })
     }
 
     /// A one-event score written beside the trials, parsed.
@@ -311,13 +319,14 @@ impl<'s> Calibrator<'s> {
         let height = height_at(steps);
         // Hold: the shortest candidate that leaves the harmonic, searched from just below the
         // last string's (the same hand, most likely the same neighbourhood).
+        let holds = &self.holds;
         let first = self.last.map_or(0, |(_, k)| k.saturating_sub(1));
-        let mut outcome: Vec<Option<f64>> = vec![None; HOLDS_S.len()];
+        let mut outcome: Vec<Option<f64>> = vec![None; holds.len()];
         let mut k = first;
         loop {
-            let (_, octave, named) = play(height, Some(HOLDS_S[k]))?;
+            let (_, octave, named) = play(height, Some(holds[k]))?;
             let heard = if named { "heard as its string" } else { "not heard as its string" };
-            eprintln!("{tag} string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental, {heard}", string.number(), HOLDS_S[k] * 1e3);
+            eprintln!("{tag} string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental, {heard}", string.number(), holds[k] * 1e3);
             // The harmonic is left when its octave dominates and the monitoring names it.
             let left = octave > crate::experiment::HARMONIC_DB && named;
             outcome[k] = left.then_some(octave);
@@ -326,13 +335,13 @@ impl<'s> Calibrator<'s> {
                 (true, _) if k <= first => k - 1,
                 (true, _) => break,
                 (false, _) if k < first => break,
-                (false, _) if k + 1 < HOLDS_S.len() => k + 1,
+                (false, _) if k + 1 < holds.len() => k + 1,
                 (false, _) => break,
             };
         }
         let shortest = outcome.iter().position(Option::is_some);
-        let found = shortest.map(|k| (HOLDS_S[k], outcome[k].expect("left")));
-        self.last = Some((height, shortest.unwrap_or(HOLDS_S.len() - 1)));
+        let found = shortest.map(|k| (holds[k], outcome[k].expect("left")));
+        self.last = Some((height, shortest.unwrap_or(holds.len() - 1)));
         self.table2.push(ContactRow {
             finger,
             string,

@@ -267,7 +267,10 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
     let mut figures = String::new();
     for (k, &ms) in holds_ms.iter().enumerate() {
         let mut rig = base.rig.clone();
+        // The sweep commands holds outside eq. 10's window on purpose (1 ms: the open tone).
         rig.contact.hold_s = ms / 1e3;
+        rig.contact.hold_min_s = rig.contact.hold_min_s.min(rig.contact.hold_s);
+        rig.contact.hold_max_s = rig.contact.hold_max_s.max(rig.contact.hold_s);
         let schedule = session.prepare(&base.score, &rig)?;
         let out = session.trial(&schedule, k + 1, &format!("hold {ms} ms"), &format!("hold-{ms}ms"))?;
         let octave = octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);

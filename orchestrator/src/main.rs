@@ -83,7 +83,7 @@ enum Command {
         #[arg(long)]
         credentials: Option<PathBuf>,
         /// Between trials, recalibrate every (finger, string) whose events ended unmatched,
-        /// wrong or with an extra detection (threshold 0.3, 8 trial plucks each); the library
+        /// wrong or with an extra detection (threshold 0.1, 8 trial plucks each); the library
         /// as it stands is written to OUT/primitives.toml.
         #[arg(long)]
         recalibrate: bool,
@@ -162,10 +162,10 @@ enum Command {
         #[arg(long)]
         start: Option<PathBuf>,
         /// Stop a (finger, string) once L_A is at most this.
-        #[arg(long, default_value_t = 0.3)]
+        #[arg(long, default_value_t = Budget::default().threshold)]
         threshold: f64,
         /// Trial plucks per (finger, string) at most.
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = Budget::default().trials)]
         budget: usize,
     },
     /// The paper's experiments.

@@ -231,6 +231,24 @@ mod tests {
     }
 
     #[test]
+    fn a_calibrated_hold_is_commanded_inside_the_contact_window() {
+        use guqin_core::primitives::{ContactCalibration, PrimitiveLibrary};
+        let mut req = request("cang-hai-xiao-h7.toml");
+        let string = req.score.events[0].string;
+        let hold = |s: &Schedule, i: usize| s.events[i].contact.map(|c| c.off_s - s.events[i].t_k).unwrap();
+        let c = req.rig.contact;
+        for (calibrated, commanded) in [(0.08, c.hold_min_s), (0.125, 0.125), (0.5, c.hold_max_s)] {
+            let contact = vec![ContactCalibration { finger: guqin_core::score::Finger::Index, string, height: 0.0, hold_s: Some(calibrated) }];
+            req.rig.primitives = Some(PrimitiveLibrary { rig: req.rig.name.clone(), date: "2026-12-14T00:00:00Z".into(), seed: None, pluck: vec![], contact });
+            let s = compile(&req).unwrap();
+            assert!((hold(&s, 0) - commanded).abs() < 1e-9, "calibrated {calibrated} s: commanded {} s", hold(&s, 0));
+            // Other strings keep the rig's hold.
+            let other = s.events.iter().position(|e| e.string != string).unwrap();
+            assert!((hold(&s, other) - c.hold_s).abs() < 1e-9);
+        }
+    }
+
+    #[test]
     fn a_plan_that_collides_is_refused_naming_event_time_and_bodies() {
         let mut req = request("cang-hai-xiao-open.toml");
         let hand = req.rig.right.hand.clone();

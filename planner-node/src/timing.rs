@@ -25,7 +25,11 @@ pub fn right_cycle(rig: &Rig, string_jump: u8) -> f64 {
 pub fn left_cycle(rig: &Rig, e: &Event, next: &Event) -> f64 {
     let c = &rig.contact;
     // A stopped note's press lasts what the gap leaves (contact_hold), at least the hold.
-    left_travel(rig, e, next).map_or(0.0, |travel| c.hold_s + c.release_s + travel + c.approach_s + c.contact_lead_s)
+    let hold = match e.articulation {
+        Articulation::Harmonic { .. } => harmonic_hold(rig, e),
+        _ => c.hold_s,
+    };
+    left_travel(rig, e, next).map_or(0.0, |travel| hold + c.release_s + travel + c.approach_s + c.contact_lead_s)
 }
 
 /// The left hand's travel from one contact to the next, s; `None` unless both events have one.
@@ -59,15 +63,25 @@ pub fn contact_hold(rig: &Rig, score: &Score, i: usize) -> f64 {
             };
             (score.kappa * e.ioi - leave).max(c.hold_s)
         }
-        // A calibrated hold for the left hand's working finger on this string.
-        _ => rig
-            .primitives
-            .as_ref()
-            .zip(rig.hand(Side::Left).ok().map(|h| h.working_finger.unwrap_or(Finger::Index)))
-            .and_then(|(l, f)| l.contact(f, e.string))
-            .and_then(|c| c.hold_s)
-            .unwrap_or(c.hold_s),
+        _ => harmonic_hold(rig, e),
     }
+}
+
+/// A harmonic's hold after t_K: the library's calibrated hold for the left hand's working
+/// finger on this string, else the rig's, kept inside the contact window of eq. 10
+/// (hold_min_s..hold_max_s). The shortest hold that left the harmonic in calibration is the
+/// edge of what works, and the release comes a few ms earlier or later from one pluck to the
+/// next, so the window's lower bound is the margin.
+pub fn harmonic_hold(rig: &Rig, e: &Event) -> f64 {
+    let c = &rig.contact;
+    rig.primitives
+        .as_ref()
+        .zip(rig.hand(Side::Left).ok().map(|h| h.working_finger.unwrap_or(Finger::Index)))
+        .and_then(|(l, f)| l.contact(f, e.string))
+        .and_then(|c| c.hold_s)
+        .unwrap_or(c.hold_s)
+        .max(c.hold_min_s)
+        .min(c.hold_max_s)
 }
 
 /// The least time the arms need between event `i` and the next, and which arm needs it.
