@@ -3,7 +3,8 @@
 //! For every (finger, string) a score plays, trial plucks through the whole pipeline (arm,
 //! instrument, audio node) starting from the visual estimate; each is scored against the
 //! reference tone by L_A = w_s [s_hat != s] + w_f |f0_hat - f0_ref| + w_L |L - L_ref|, and the
-//! pluck offset (dy, dz) moves in 1 mm steps, a step kept only when L_A falls, until L_A is
+//! pluck offset (dy, dz) moves in 1 mm steps, a step kept only when L_A falls (by more than a
+//! trial's noise), until L_A is
 //! below the threshold, no step helps, or the trial budget is spent. dx (along the string) is
 //! not searched: it moves the pluck point, not whether the string sounds.
 //!
@@ -39,6 +40,10 @@ const W_EXTRA: f64 = 1.0;
 const SILENT: f64 = W_S + 2.0;
 /// One offset step, metres.
 const STEP_M: f64 = 0.001;
+/// A step is kept only when it lowers L_A by more than this (0.3 dB, or 1.5 cents): the same
+/// pluck measures up to 0.25 dB apart from one trial to the next, and a search that follows
+/// that noise wanders off sideways (the onset moves 5 ms per mm across) or deeper.
+const MIN_GAIN: f64 = 0.03;
 
 /// What a pluck should sound like: the reference template's pitch and loudness.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -89,10 +94,10 @@ impl Search {
         [[0, -1], [0, 1], [1, 0], [-1, 0]].map(|d| [at[0] + d[0], at[1] + d[1]]).into_iter().find(|c| self.tried.iter().all(|(t, _)| t != c))
     }
 
-    /// The loss of a trial at `at`; kept as the best only if it is lower.
+    /// The loss of a trial at `at`; kept as the best only if it is lower by more than MIN_GAIN.
     pub fn report(&mut self, at: [i32; 2], loss: f64) -> bool {
         self.tried.push((at, loss));
-        let better = self.best.is_none_or(|(b_at, b)| loss < b || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
+        let better = self.best.is_none_or(|(b_at, b)| loss < b - MIN_GAIN || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
         if better {
             self.best = Some((at, loss));
         }
@@ -193,10 +198,11 @@ pub struct Budget {
 }
 
 impl Default for Budget {
-    /// L_A 0.1: a pluck within 1 dB (or 5 cents) of its reference tone; the right pitch and
-    /// string alone leave up to 3 dB of loudness error at 0.3.
+    /// L_A 0.3: the right string and pitch, within 3 dB of the reference's loudness. At 0.1
+    /// (1 dB) the isolated plucks come closer, but on the twin (seed 1) a stroke raised 1 mm for
+    /// its loudness then went unheard in the phrase (string 1, middle finger, in every trial).
     fn default() -> Self {
-        Budget { threshold: 0.1, trials: 8 }
+        Budget { threshold: 0.3, trials: 8 }
     }
 }
 
@@ -477,6 +483,13 @@ mod tests {
             short.report(at, bowl(at));
         }
         assert_eq!(short.trials(), 3);
+        // A step that lowers the loss by no more than a trial's noise is not taken.
+        let mut flat = Search::new([0, 0], 0.0, 30);
+        while let Some(at) = flat.next() {
+            flat.report(at, 0.3 - 0.02 * f64::from(at[1].abs() + at[0].abs()));
+        }
+        assert_eq!(flat.best(), Some(([0, 0], 0.3)));
+        assert_eq!(flat.trials(), 5, "the start and its four neighbours");
     }
 
     #[test]

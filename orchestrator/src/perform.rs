@@ -460,7 +460,7 @@ impl Session {
         let mut tactile: Vec<TactileSample> = Vec::new();
         let mut last_event = 0;
         // Each arm is watched from its first state until it reports the end of its trajectory.
-        let mut watched = [false; 2];
+        let (mut watched, mut finished) = ([false; 2], [false; 2]);
         while MonotonicClock.now_ns() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
             let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
@@ -472,8 +472,7 @@ impl Session {
                 let i = usize::from(side == Side::Right);
                 let last = listeners.heard_from[i].load(Ordering::Relaxed);
                 watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
-                let finished = arm_events.iter().any(|e| e.side == side && matches!(e.kind, ArmEventKind::Finished));
-                (watched[i] && !finished && now - last > ARM_SILENCE_NS).then(|| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
+                (watched[i] && !finished[i] && now - last > ARM_SILENCE_NS).then(|| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
             });
             let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent) };
             if let Some((reason, gone)) = reason {
@@ -491,7 +490,10 @@ impl Session {
                 std::fs::write(self.out.join("abort.json"), serde_json::to_vec_pretty(&doc)?)?;
                 bail!("{reason}: the run was aborted");
             }
-            arm_events.extend(listeners.arm_events.drain());
+            for e in listeners.arm_events.drain() {
+                finished[usize::from(e.side == Side::Right)] |= matches!(e.kind, ArmEventKind::Finished);
+                arm_events.push(e);
+            }
             truth.extend(listeners.truth.drain());
             tactile.extend(listeners.tactile.drain());
             let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;

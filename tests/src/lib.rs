@@ -155,16 +155,39 @@ pub fn render_headless(page: &Path) -> String {
     std::fs::read_to_string(&dom).unwrap()
 }
 
-/// A bin folder with every node of the build, the twin's arms registered exactly
-/// (`sim-world --registration-mm 0`): for tests of the pipeline's mechanics.
-pub fn registered_twin_bins(tag: &str) -> PathBuf {
+/// How a test bin folder differs from the real one for one node.
+pub enum Swap<'a> {
+    /// Not there.
+    Missing(&'a str),
+    /// A program that fails at once.
+    Broken(&'a str),
+    /// The real node with these arguments first (before a subcommand such as `sim-world render`).
+    Extra(&'a str, &'a str),
+}
+
+/// A bin folder with every node of the build, one of them swapped.
+pub fn bins_with(tag: &str, swap: Swap) -> PathBuf {
     use std::os::unix::fs::PermissionsExt;
     let dir = tempdir(tag);
-    for node in ["guqin", "vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
-        std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap();
+    let script = |node: &str, body: String| {
+        std::fs::write(dir.join(node), format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(dir.join(node), std::fs::Permissions::from_mode(0o755)).unwrap();
+    };
+    for node in ["guqin", "sim-world", "vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
+        match swap {
+            Swap::Missing(n) if n == node => {}
+            Swap::Broken(n) if n == node => script(node, "echo 'cannot open the controller' >&2\nexit 3".into()),
+            Swap::Extra(n, args) if n == node => script(node, format!("exec '{}' {args} \"$@\"", bin_dir().join(node).display())),
+            _ => std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap(),
+        }
     }
-    let sim = dir.join("sim-world");
-    std::fs::write(&sim, format!("#!/bin/sh\nexec '{}' --registration-mm 0 \"$@\"\n", bin_dir().join("sim-world").display())).unwrap();
-    std::fs::set_permissions(&sim, std::fs::Permissions::from_mode(0o755)).unwrap();
     dir
+}
+
+/// A bin folder whose twin registers its arms exactly (`sim-world --registration-mm 0`): for
+/// the tests of the pipeline's mechanics. With the default registration error a stroke may
+/// reach too deep (catching a neighbour) or the left hand rest too lightly to open the gate
+/// until calibration takes the error out, which the calibration tests cover.
+pub fn registered_twin_bins(tag: &str) -> PathBuf {
+    bins_with(tag, Swap::Extra("sim-world", "--registration-mm 0"))
 }

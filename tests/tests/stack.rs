@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use system_tests::{bin_dir, render_headless, run, scores, tempdir};
+use system_tests::{Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, tempdir};
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
 static STACK: Mutex<()> = Mutex::new(());
@@ -89,55 +89,18 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// The twin's arms registered exactly: for the tests of the pipeline's mechanics. With the
-/// default registration error a stroke may reach too deep (catching a neighbour) or the left
-/// hand rest too lightly to open the gate until calibration takes the error out, which the
-/// calibration tests cover.
-fn registered_twin(tag: &str) -> PathBuf {
-    system_tests::registered_twin_bins(tag)
-}
-
 #[test]
 fn open_phrase_over_zenoh() {
-    let bins = registered_twin("open-bins");
+    let bins = registered_twin_bins("open-bins");
     perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins));
     std::fs::remove_dir_all(&bins).ok();
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
-    let bins = registered_twin("h7-bins");
+    let bins = registered_twin_bins("h7-bins");
     perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins));
     std::fs::remove_dir_all(&bins).ok();
-}
-
-/// How a test bin folder differs from the real one for one node.
-enum Swap<'a> {
-    /// Not there.
-    Missing(&'a str),
-    /// A program that fails at once.
-    Broken(&'a str),
-    /// The real node with these arguments first (before a subcommand such as `sim-world render`).
-    Extra(&'a str, &'a str),
-}
-
-/// A bin folder with every node, one of them swapped.
-fn bins_with(tag: &str, swap: Swap) -> PathBuf {
-    use std::os::unix::fs::PermissionsExt;
-    let dir = tempdir(tag);
-    let script = |node: &str, body: String| {
-        std::fs::write(dir.join(node), format!("#!/bin/sh\n{body}\n")).unwrap();
-        std::fs::set_permissions(dir.join(node), std::fs::Permissions::from_mode(0o755)).unwrap();
-    };
-    for node in ["sim-world", "vision-node", "audio-node", "planner-node", "arm-left", "arm-right"] {
-        match swap {
-            Swap::Missing(n) if n == node => {}
-            Swap::Broken(n) if n == node => script(node, "echo 'cannot open the controller' >&2\nexit 3".into()),
-            Swap::Extra(n, args) if n == node => script(node, format!("exec '{}' {args} \"$@\"", bin_dir().join(node).display())),
-            _ => std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap(),
-        }
-    }
-    dir
 }
 
 fn perform_with_bins(bins: &Path) -> (Output, Duration) {
@@ -193,15 +156,15 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     let (first, kept) = (s3[0]["loss"].as_f64().unwrap(), s3.iter().filter(|t| t["accepted"] == true).last().unwrap());
     assert!(kept["loss"].as_f64().unwrap() < first, "the kept offset sounds closer to the reference: {s3:?}");
     assert!(kept["offset_mm"][1].as_f64().unwrap() < 2.0, "deeper than the shallow start: {kept}");
-    // The left hand on string 5: resting at the band's reading, the shortest hold that leaves
-    // the harmonic.
+    // The left hand on string 5: resting at the band's reading, the shortest hold inside the
+    // contact window that leaves the harmonic.
     let table2: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("table2.json")).unwrap()).unwrap();
     let row = &table2[0];
     assert_eq!(row["string"], 5, "{table2}");
     let tactile = row["tactile_median"].as_f64().unwrap();
     assert!((10.0..=15.0).contains(&tactile), "{row}");
     let hold = row["hold_ms"].as_f64().expect("a hold that leaves the harmonic");
-    assert!(hold > 1.0 && hold <= 150.0, "{row}");
+    assert!((100.0..=300.0).contains(&hold), "inside the rig's contact window (eq. 10): {row}");
     let library = std::fs::read_to_string(out.join("primitives.toml")).unwrap();
     assert!(library.contains("[[contact]]"), "{library}");
     assert!(library.contains("rig = \"default\"") && library.contains("seed = 2"), "{library}");
@@ -259,7 +222,7 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
     let events: String = [7, 6, 5, 4, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
     std::fs::write(&score, format!("title = \"five harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}")).unwrap();
     let out = dir.join("sweep");
-    let bins = registered_twin("sweep-bins");
+    let bins = registered_twin_bins("sweep-bins");
     let (o, _) = guqin(&["experiment", "hold-sweep", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()], Duration::from_secs(120));
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -304,7 +267,7 @@ fn table1_scores_both_modes_against_the_reference_template() {
     // The scoring against the template on a registered twin; calibrated runs are measured by
     // bench/table1-seeds.sh (the default registration error gates out harmonics until the left
     // hand is calibrated).
-    let (bins, scores) = (registered_twin("table1-bins"), scores());
+    let (bins, scores) = (registered_twin_bins("table1-bins"), scores());
     let args = ["experiment", "table1", "--trials", "1", "--seed", "3", "--scores", scores.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()];
     let (o, _) = guqin(&args, Duration::from_secs(180));
     std::fs::remove_dir_all(&bins).ok();
