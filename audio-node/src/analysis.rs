@@ -30,6 +30,11 @@ const PEAK_POST: usize = 3;
 const MEAN_PRE: usize = 20;
 const FLUX_DELTA: f32 = 0.08;
 const MIN_GAP_HOPS: usize = 10; // 50 ms
+/// One string heard again this soon after its own onset is that pluck's aftermath, not a new
+/// pluck: a fingertip's follow-through that damps and releases the string shifts its spectrum
+/// into a second onset (seen 90 ms after a low string's pluck). A hand plucks one string again
+/// no faster than every 0.4 s.
+const REPLUCK_S: f64 = 0.15;
 const HARMONICS: usize = 6;
 /// Harmonics that locate f0.
 const PITCH_HARMONICS: usize = 8;
@@ -101,6 +106,8 @@ pub struct Analyzer {
     /// Hops whose onset decision is made.
     checked: usize,
     last_onset_hop: Option<usize>,
+    /// The onset and string of the last detection.
+    last_heard: Option<(u64, StringId)>,
     pending: VecDeque<u64>,
     /// The noise floor as known at each hop, dBFS, so an onset's SNR does not depend on how
     /// much of the stream came after it.
@@ -121,6 +128,7 @@ impl Analyzer {
             flux: Vec::new(),
             checked: 0,
             last_onset_hop: None,
+            last_heard: None,
             pending: VecDeque::new(),
             floor_dbfs: Vec::new(),
             mags: Vec::new(),
@@ -298,6 +306,11 @@ impl Analyzer {
         if best_score <= MIN_NEW_SHARE * loudest {
             return Vec::new();
         }
+        let repluck = (REPLUCK_S * f64::from(SAMPLE_RATE)) as u64;
+        if self.last_heard.is_some_and(|(at, s)| s == best.string && onset.saturating_sub(at) < repluck) {
+            return Vec::new();
+        }
+        self.last_heard = Some((onset, best.string));
         let mut out = vec![heard.detection(best)];
         // A second string excited at the same onset (the paper's E): evidence of its own, on
         // harmonics the first string does not share.
@@ -507,6 +520,20 @@ mod tests {
         let heard = Analyzer::analyse(harmonics, &rec.samples);
         let strings: Vec<u8> = heard.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
         assert_eq!(strings, vec![7, 6], "{heard:?}");
+    }
+
+    #[test]
+    fn a_pluck_is_heard_once_through_its_follow_through() {
+        // Recorded on the twin (seed 3, calibrated, open phrase trial 2, its first 10.4 s: events
+        // 1-10): string 1 plucked at 9.53 s, the fingertip's follow-through damping and
+        // releasing it 17 ms later, which the audio node heard as a second pluck of string 1
+        // 90 ms after the first.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/open-string-1-follow-through.wav");
+        let rec = guqin_core::wav::read_mono(&path).unwrap();
+        let open = candidates(&Tuning::zheng_diao(), StringId::all().map(|s| (s, Articulation::Open)));
+        let heard = Analyzer::analyse(open, &rec.samples);
+        let strings: Vec<u8> = heard.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
+        assert_eq!(strings, vec![7, 6, 5, 4, 3, 5, 4, 3, 2, 1], "{heard:?}");
     }
 
     #[test]
