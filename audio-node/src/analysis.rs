@@ -34,7 +34,7 @@ const MIN_GAP_HOPS: usize = 10; // 50 ms
 /// pluck: a fingertip's follow-through that damps and releases the string shifts its spectrum
 /// into a second onset (seen 90 ms after a low string's pluck). A hand plucks one string again
 /// no faster than every 0.4 s.
-const REPLUCK_S: f64 = 0.15;
+const REPLUCK_SAMPLES: u64 = SAMPLE_RATE as u64 * 15 / 100; // 150 ms
 const HARMONICS: usize = 6;
 /// Harmonics that locate f0.
 const PITCH_HARMONICS: usize = 8;
@@ -306,8 +306,7 @@ impl Analyzer {
         if best_score <= MIN_NEW_SHARE * loudest {
             return Vec::new();
         }
-        let repluck = (REPLUCK_S * f64::from(SAMPLE_RATE)) as u64;
-        if self.last_heard.is_some_and(|(at, s)| s == best.string && onset.saturating_sub(at) < repluck) {
+        if self.last_heard.is_some_and(|(at, s)| s == best.string && onset.saturating_sub(at) < REPLUCK_SAMPLES) {
             return Vec::new();
         }
         self.last_heard = Some((onset, best.string));

@@ -72,7 +72,7 @@ pub fn contact_hold(rig: &Rig, score: &Score, i: usize) -> f64 {
 /// (hold_min_s..hold_max_s). The shortest hold that left the harmonic in calibration is the
 /// edge of what works, and the release comes a few ms earlier or later from one pluck to the
 /// next, so the window's lower bound is the margin.
-pub fn harmonic_hold(rig: &Rig, e: &Event) -> f64 {
+fn harmonic_hold(rig: &Rig, e: &Event) -> f64 {
     let c = &rig.contact;
     rig.primitives
         .as_ref()
