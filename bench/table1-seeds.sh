@@ -2,6 +2,8 @@
 # Table I over several twin seeds (default perturbations): each seed's two benchmark phrases
 # without calibration (the visual estimate only, one trial) and after `guqin calibrate` (TRIALS
 # trials with the library fixed), then the side-by-side table (bench/table1-summary.sh).
+# A run that fails (a node aborting the run, say) is tried once more from the start, its log
+# kept as RUN.log.1; both attempts are reported.
 #   bench/table1-seeds.sh [SEEDS] [TRIALS] [OUT]     defaults: "1 2 3 4 5", 5, runs/table1-seeds
 set -euo pipefail
 seeds="${1:-1 2 3 4 5}"
@@ -9,9 +11,18 @@ trials="${2:-5}"
 out="${3:-runs/table1-seeds}"
 bin="${CARGO_TARGET_DIR:-$HOME/.cache/guqin-target}/debug"
 mkdir -p "$out"
+# run NAME ARGS...: guqin experiment table1 into OUT/NAME, a second time if the first fails.
+run() {
+  local name="$1"; shift
+  if "$bin/guqin" experiment table1 "$@" --out "$out/$name" > "$out/$name.md" 2> "$out/$name.log"; then return; fi
+  echo "$name failed: $(grep -m1 '^error' "$out/$name.log" || true); running it again" >&2
+  mv "$out/$name.log" "$out/$name.log.1"
+  rm -rf "${out:?}/$name"
+  "$bin/guqin" experiment table1 "$@" --out "$out/$name" > "$out/$name.md" 2> "$out/$name.log"
+}
 for seed in $seeds; do
-  "$bin/guqin" experiment table1 --seed "$seed" --trials 1 --out "$out/seed-$seed-nominal" > "$out/seed-$seed-nominal.md" 2> "$out/seed-$seed-nominal.log"
-  "$bin/guqin" experiment table1 --seed "$seed" --trials "$trials" --calibrate --out "$out/seed-$seed-calibrated" > "$out/seed-$seed-calibrated.md" 2> "$out/seed-$seed-calibrated.log"
+  run "seed-$seed-nominal" --seed "$seed" --trials 1
+  run "seed-$seed-calibrated" --seed "$seed" --trials "$trials" --calibrate
   echo "seed $seed done"
 done
 bench/table1-summary.sh "$out" $seeds

@@ -198,11 +198,10 @@ pub struct Budget {
 }
 
 impl Default for Budget {
-    /// L_A 0.3: the right string and pitch, within 3 dB of the reference's loudness. At 0.1
-    /// (1 dB) the isolated plucks come closer, but on the twin (seed 1) a stroke raised 1 mm for
-    /// its loudness then went unheard in the phrase (string 1, middle finger, in every trial).
+    /// L_A 0.1: the right string and pitch, within 1 dB of the reference's loudness (a 1 mm
+    /// step in depth moves a pluck by 1-2 dB).
     fn default() -> Self {
-        Budget { threshold: 0.3, trials: 8 }
+        Budget { threshold: 0.1, trials: 8 }
     }
 }
 

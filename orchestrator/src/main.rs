@@ -83,7 +83,7 @@ enum Command {
         #[arg(long)]
         credentials: Option<PathBuf>,
         /// Between trials, recalibrate every (finger, string) whose events ended unmatched,
-        /// wrong or with an extra detection (threshold 0.3, 8 trial plucks each); the library
+        /// wrong or with an extra detection (threshold 0.1, 8 trial plucks each); the library
         /// as it stands is written to OUT/primitives.toml.
         #[arg(long)]
         recalibrate: bool,

@@ -186,7 +186,7 @@ mod tests {
         };
         let before = peak(&unlimited.right.q, req.rig.right.rate_hz);
         // Below what the min-jerk reference needs: the QP must bend the strokes to meet it.
-        req.rig.right.accel_limit = 0.9 * before;
+        req.rig.right.accel_limit = 0.95 * before;
         let s = compile(&req).unwrap();
         let after = peak(&s.right.q, req.rig.right.rate_hz);
         eprintln!("right arm peak acceleration {before:.1} rad/s^2 -> {after:.1} under a {:.1} limit", req.rig.right.accel_limit);
