@@ -142,6 +142,40 @@ impl Clock for PerformanceClock {
     }
 }
 
+/// How long a peer has been silent, counted in the watcher's own waking time: a watchdog whose
+/// own loop did not run for a while (its host froze, which on a shared machine happens for
+/// 100-250 ms at a time) counts at most `max_step_ns` of that gap, so it does not blame the
+/// peer for its own stall. A peer that is really gone is still found after `limit_ns` of checks.
+#[derive(Debug, Clone)]
+pub struct Silence {
+    limit_ns: i64,
+    max_step_ns: i64,
+    heard_ns: i64,
+    checked_ns: i64,
+    silent_ns: i64,
+}
+
+impl Silence {
+    /// A watch that starts at `now_ns` as if the peer had just been heard.
+    pub fn new(limit_ns: i64, max_step_ns: i64, now_ns: i64) -> Self {
+        Silence { limit_ns, max_step_ns, heard_ns: now_ns, checked_ns: now_ns, silent_ns: 0 }
+    }
+
+    /// One check at `now_ns`, the peer last heard at `heard_ns`: the silence so far when it is
+    /// over the limit.
+    pub fn check(&mut self, now_ns: i64, heard_ns: i64) -> Option<i64> {
+        let step = (now_ns - self.checked_ns).clamp(0, self.max_step_ns);
+        self.checked_ns = now_ns;
+        if heard_ns > self.heard_ns {
+            self.heard_ns = heard_ns;
+            self.silent_ns = (now_ns - heard_ns).clamp(0, step);
+        } else {
+            self.silent_ns += step;
+        }
+        (self.silent_ns > self.limit_ns).then_some(self.silent_ns)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,5 +227,25 @@ mod tests {
         let m = MonotonicClock;
         let a = m.now_ns();
         assert!(m.now_ns() >= a && a > 0);
+    }
+
+    #[test]
+    fn silence_counts_the_watchers_waking_time_only() {
+        const MS: i64 = 1_000_000;
+        // Checked every 25 ms, a peer heard last at 0 is silent past 200 ms at 225 ms.
+        let mut s = Silence::new(200 * MS, 50 * MS, 0);
+        let first = (1..=20).map(|k| k * 25 * MS).find(|t| s.check(*t, 0).is_some());
+        assert_eq!(first, Some(225 * MS));
+        // The watcher itself stalls for 240 ms right after a message: that gap counts 50 ms, and
+        // the peer heard again on waking is not silent at all.
+        let mut s = Silence::new(200 * MS, 50 * MS, 0);
+        assert_eq!(s.check(10 * MS, 10 * MS), None);
+        assert_eq!(s.check(250 * MS, 10 * MS), None);
+        assert_eq!(s.check(260 * MS, 255 * MS), None);
+        // But a peer that stays silent after the stall is found 150 ms of checks later.
+        let mut s = Silence::new(200 * MS, 50 * MS, 0);
+        assert_eq!(s.check(240 * MS, 0), None);
+        let found = (1..=20).map(|k| 240 * MS + k * 25 * MS).find(|t| s.check(*t, 0).is_some());
+        assert_eq!(found, Some(240 * MS + 175 * MS));
     }
 }

@@ -8,14 +8,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, PerformanceClock};
+use guqin_core::clock::{Clock, PerformanceClock, Silence};
 use guqin_core::protocol::*;
 use guqin_core::robot::{ArmModel, JointVector};
 use transport::Bus;
 
 pub use backend::{Backend, SimBackend};
 
-/// Ticks missing for this long stop the arm.
+/// Ticks missing for this long (in the loop's own waking time, `Silence`) stop the arm.
 pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
 /// The shortest move of a retreat, s.
 const RETREAT_MIN_S: f64 = 0.1;
@@ -159,6 +159,7 @@ impl Executor<'_> {
         let end_ns = epoch + (traj.end_s() * 1e9) as i64;
         let mut next = first_ns.max(self.clock.now_ns());
         last_tick.store(self.clock.now_ns(), Ordering::Relaxed);
+        let mut ticks = Silence::new(TICK_TIMEOUT_NS, 2 * period_ns, self.clock.now_ns());
         let mut k: u64 = 0;
         tracing::info!(run = %start.run_id, "performing");
         let peer = Node::arm(self.side.other());
@@ -180,7 +181,7 @@ impl Executor<'_> {
                 if wait > 0 {
                     std::thread::sleep(Duration::from_nanos(wait as u64));
                 }
-                (self.clock.now_ns() - last_tick.load(Ordering::Relaxed) > TICK_TIMEOUT_NS).then(|| "clock ticks stopped".to_owned())
+                ticks.check(self.clock.now_ns(), last_tick.load(Ordering::Relaxed)).map(|_| "clock ticks stopped".to_owned())
             });
             if let Some(reason) = stop {
                 let t = (next - epoch) as f64 / 1e9;

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
-use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::clock::{Clock, MonotonicClock, Silence};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::primitives::PrimitiveLibrary;
 use guqin_core::protocol::*;
@@ -73,7 +73,7 @@ const ACKERS: [Node; 3] = [Node::ArmLeft, Node::ArmRight, Node::Audio];
 const TAIL_S: f64 = 1.5;
 /// An arm that has sent no state for this long while it performs is cut off (a link down is
 /// seen by Zenoh only when its lease expires, seconds later); the arms' own tick watchdog
-/// waits 200 ms.
+/// waits 200 ms. Counted in the watch loop's own waking time (`Silence`).
 const ARM_SILENCE_NS: i64 = 200_000_000;
 /// The trial loop's pace, and with it how soon a fault is acted on.
 const WATCH_PERIOD: Duration = Duration::from_millis(25);
@@ -461,6 +461,7 @@ impl Session {
         let mut last_event = 0;
         // Each arm is watched from its first state until it reports the end of its trajectory.
         let (mut watched, mut finished) = ([false; 2], [false; 2]);
+        let mut silence = [0, 1].map(|_| Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns()));
         while MonotonicClock.now_ns() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
             let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
@@ -472,7 +473,8 @@ impl Session {
                 let i = usize::from(side == Side::Right);
                 let last = listeners.heard_from[i].load(Ordering::Relaxed);
                 watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
-                (watched[i] && !finished[i] && now - last > ARM_SILENCE_NS).then(|| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
+                let silent = silence[i].check(now, last);
+                (watched[i] && !finished[i]).then_some(silent).flatten().map(|_| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
             });
             let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent) };
             if let Some((reason, gone)) = reason {
