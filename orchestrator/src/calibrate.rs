@@ -6,7 +6,8 @@
 //! pluck offset (dy, dz) moves in 1 mm steps, a step kept only when L_A falls (by more than a
 //! trial's noise), until L_A is
 //! below the threshold, no step helps, or the trial budget is spent. dx (along the string) is
-//! not searched: it moves the pluck point, not whether the string sounds.
+//! not searched: it moves the pluck point, not whether the string sounds; dy (across) only
+//! while the right string does not sound alone, since it moves the onset.
 //!
 //! The left hand, for every string the score touches for a harmonic: the contact height, by
 //! lowering (or raising) the touch in 0.5 mm steps until the tactile reading through the hold
@@ -61,10 +62,11 @@ pub fn loss(string: StringId, reference: Tone, heard: &[AcousticEvent]) -> f64 {
     label + (cents.abs() / CENTS_PER_UNIT).min(1.0) + ((first.loudness_dbfs - reference.loudness_dbfs).abs() / DB_PER_UNIT).min(1.0) + W_EXTRA * (heard.len() - 1) as f64
 }
 
-/// The coordinate search over (dy, dz) in whole steps: from the current best, the four
-/// neighbours in turn, depth first (deeper, then shallower: depth decides whether and how loud
-/// a string sounds), then across; a neighbour that lowers the loss becomes the best and the
-/// search goes on from it. Silence is a plateau no step lowers, so from a silent best a silent
+/// The coordinate search over (dy, dz) in whole steps: from the current best, the neighbours in
+/// turn, depth first (deeper, then shallower: depth decides whether and how loud a string
+/// sounds), then across, but across only while the best does not sound the right string alone
+/// (L_A of 1 or more); a neighbour that lowers the loss becomes the best and the search goes on
+/// from it. Silence is a plateau no step lowers, so from a silent best a silent
 /// step deeper is kept too: a finger that passes over its string has to go down until it
 /// catches it.
 #[derive(Debug, Clone)]
@@ -91,7 +93,10 @@ impl Search {
         if l <= self.threshold {
             return None;
         }
-        [[0, -1], [0, 1], [1, 0], [-1, 0]].map(|d| [at[0] + d[0], at[1] + d[1]]).into_iter().find(|c| self.tried.iter().all(|(t, _)| t != c))
+        // Across only while the right string does not sound alone: loudness is depth's to set,
+        // and a step across moves the onset by 5 ms per mm.
+        let steps: &[[i32; 2]] = if l >= W_S { &[[0, -1], [0, 1], [1, 0], [-1, 0]] } else { &[[0, -1], [0, 1]] };
+        steps.iter().map(|d| [at[0] + d[0], at[1] + d[1]]).find(|c| self.tried.iter().all(|(t, _)| t != c))
     }
 
     /// The loss of a trial at `at`; kept as the best only if it is lower by more than MIN_GAIN.
@@ -468,8 +473,8 @@ mod tests {
 
     #[test]
     fn the_search_keeps_only_steps_that_lower_the_loss_and_stops() {
-        // A bowl with its minimum at (2, -1) steps.
-        let bowl = |a: [i32; 2]| f64::from((a[0] - 2).pow(2) + (a[1] + 1).pow(2)) * 0.1;
+        // A bowl with its minimum at (2, -1) steps; off dy = 2 the neighbouring string sounds.
+        let bowl = |a: [i32; 2]| if a[0] == 2 { 0.0 } else { 1.0 + 0.2 * f64::from((a[0] - 2).abs()) } + f64::from((a[1] + 1).pow(2)) * 0.1;
         let mut s = Search::new([0, 0], 0.05, 30);
         while let Some(at) = s.next() {
             s.report(at, bowl(at));
@@ -488,7 +493,13 @@ mod tests {
             flat.report(at, 0.3 - 0.02 * f64::from(at[1].abs() + at[0].abs()));
         }
         assert_eq!(flat.best(), Some(([0, 0], 0.3)));
-        assert_eq!(flat.trials(), 5, "the start and its four neighbours");
+        assert_eq!(flat.trials(), 3, "the start, deeper and shallower");
+        // The right string, only louder across: the search stays on its line.
+        let mut right = Search::new([0, 0], 0.0, 30);
+        while let Some(at) = right.next() {
+            assert_eq!(at[0], 0, "a step across for loudness");
+            right.report(at, 0.5 - 0.1 * f64::from(at[0]) + 0.05 * f64::from(at[1].abs()));
+        }
     }
 
     #[test]
