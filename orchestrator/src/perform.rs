@@ -461,7 +461,7 @@ impl Session {
         let mut last_event = 0;
         // Each arm is watched from its first state until it reports the end of its trajectory.
         let (mut watched, mut finished) = ([false; 2], [false; 2]);
-        let mut silence = [0, 1].map(|_| Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns()));
+        let mut silence: [Silence; 2] = std::array::from_fn(|_| Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns()));
         while MonotonicClock.now_ns() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
             let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
@@ -473,8 +473,7 @@ impl Session {
                 let i = usize::from(side == Side::Right);
                 let last = listeners.heard_from[i].load(Ordering::Relaxed);
                 watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
-                let silent = silence[i].check(now, last);
-                (watched[i] && !finished[i]).then_some(silent).flatten().map(|_| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
+                silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
             });
             let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent) };
             if let Some((reason, gone)) = reason {
