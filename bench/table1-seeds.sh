@@ -14,11 +14,13 @@ mkdir -p "$out"
 # run NAME ARGS...: guqin experiment table1 into OUT/NAME, a second time if the first fails.
 run() {
   local name="$1"; shift
-  if "$bin/guqin" experiment table1 "$@" --out "$out/$name" > "$out/$name.md" 2> "$out/$name.log"; then return; fi
-  echo "$name failed: $(grep -m1 '^error' "$out/$name.log" || true); running it again" >&2
-  mv "$out/$name.log" "$out/$name.log.1"
-  rm -rf "${out:?}/$name"
-  "$bin/guqin" experiment table1 "$@" --out "$out/$name" > "$out/$name.md" 2> "$out/$name.log"
+  for attempt in 1 2; do
+    if "$bin/guqin" experiment table1 "$@" --out "$out/$name" > "$out/$name.md" 2> "$out/$name.log"; then return; fi
+    [ "$attempt" = 2 ] && return 1
+    echo "$name failed: $(grep -m1 '^error' "$out/$name.log" || true); running it again" >&2
+    mv "$out/$name.log" "$out/$name.log.1"
+    rm -rf "${out:?}/$name"
+  done
 }
 for seed in $seeds; do
   run "seed-$seed-nominal" --seed "$seed" --trials 1

@@ -41,6 +41,8 @@ const W_EXTRA: f64 = 1.0;
 const SILENT: f64 = W_S + 2.0;
 /// One offset step, metres.
 const STEP_M: f64 = 0.001;
+/// A search's neighbours in (dy, dz) steps, in the order tried: deeper, shallower, then across.
+const NEIGHBOURS: [[i32; 2]; 4] = [[0, -1], [0, 1], [1, 0], [-1, 0]];
 /// A step is kept only when it lowers L_A by more than this (0.3 dB, or 1.5 cents): the same
 /// pluck measures up to 0.25 dB apart from one trial to the next, and a search that follows
 /// that noise wanders off sideways (the onset moves 5 ms per mm across) or deeper.
@@ -95,7 +97,7 @@ impl Search {
         }
         // Across only while the right string does not sound alone: loudness is depth's to set,
         // and a step across moves the onset by 5 ms per mm.
-        let steps: &[[i32; 2]] = if l >= W_S { &[[0, -1], [0, 1], [1, 0], [-1, 0]] } else { &[[0, -1], [0, 1]] };
+        let steps = if l >= W_S { &NEIGHBOURS[..] } else { &NEIGHBOURS[..2] };
         steps.iter().map(|d| [at[0] + d[0], at[1] + d[1]]).find(|c| self.tried.iter().all(|(t, _)| t != c))
     }
 
