@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use executor::{Executor, Proprioception, Role, SimBackend};
+use executor::{Executor, Measured, Proprioception, Role, SimBackend};
 use guqin_core::clock::{Clock, PerformanceClock};
 use guqin_core::protocol::*;
 use guqin_core::rig::GatingConfig;
@@ -94,20 +94,20 @@ struct Toucher {
 }
 
 impl Role for Toucher {
-    fn start(&mut self, _: &Schedule, _: i64) {
-        self.settled.clear();
+    fn start(&mut self, _: &Schedule, epoch_ns: i64) {
+        self.settled.start(epoch_ns);
         self.skipped.clear();
     }
 
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<JointVector>) -> JointVector {
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<Measured>) -> JointVector {
         let arm_t = t + traj.latency_s;
         let Some(span) = traj.phase_at(arm_t) else { return planned };
         if span.phase == Phase::Approach
             && !self.settled.decided(span.event)
-            && let Err(deviation) = self.settled.verdict(span.event, traj, t, measured)
+            && let Err(unsettled) = self.settled.verdict(span.event, traj, t, measured)
         {
             self.skipped.push(span.event);
-            let kind = ArmEventKind::Unsettled { deviation_rad: deviation };
+            let kind = ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() };
             let _ = self.bus.put(&self.bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns: self.clock.now_ns(), event: Some(span.event), kind });
         }
         if !self.skipped.contains(&span.event) {
@@ -128,10 +128,11 @@ fn main() -> anyhow::Result<()> {
     let gating = rig.gating;
 
     let mut backend = {
-        let (bus, tactile, clock) = (bus.clone(), tactile.clone(), clock.clone());
+        let (bus, tactile) = (bus.clone(), tactile.clone());
         SimBackend::new(bus.clone(), Side::Left, move |m| {
             let Some(raw) = m.tactile_raw else { return };
-            let t_ns = clock.now_ns();
+            // The reading's own instant: read late (a stalled host), a contact still began on time.
+            let t_ns = m.t_ns;
             let change = tactile.lock().expect("tactile").update(t_ns, raw, gating.contact_threshold);
             let sample = TactileSample { t_ns, raw, contact: raw > gating.contact_threshold };
             let _ = bus.put(&bus.keys().tactile(), &sample);

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use executor::{Executor, Proprioception, Role, SimBackend};
+use executor::{Executor, Measured, Proprioception, Role, SimBackend};
 use guqin_core::clock::Clock;
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::*;
@@ -22,6 +22,10 @@ struct Cli {
 
 /// The gate is asked this long before the stroke is due.
 const GATE_LEAD_S: f64 = 0.06;
+/// A reply is waited for this much past the stroke's command time: the pluck is decided at the
+/// stroke (`Plucker::command`), not by the transport's timeout, which on a host that stalls can
+/// fire before a reply already sent is read.
+const GATE_REPLY_GRACE_S: f64 = 0.25;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Gate {
@@ -41,33 +45,47 @@ struct Plucker {
 }
 
 impl Plucker {
-    /// Asks the gate for `event`; no answer by `deadline` (command time, s after T0) closes it.
+    /// Asks the gate for `event`, whose stroke is commanded at `deadline` (s after T0).
     fn ask(&self, event: usize, t_k: f64, deadline: f64) {
         let (bus, gates, clock) = (self.bus.clone(), self.gates.clone(), self.clock.clone());
         let t_k_ns = self.epoch_ns + (t_k * 1e9) as i64;
-        let deadline_ns = self.epoch_ns + (deadline * 1e9) as i64;
+        let wait_until_ns = self.epoch_ns + ((deadline + GATE_REPLY_GRACE_S) * 1e9) as i64;
         gates.lock().expect("gates").insert(event, Gate::Asked);
         std::thread::spawn(move || {
-            let timeout = Duration::from_nanos((deadline_ns - clock.now_ns()).max(1_000_000) as u64);
+            let timeout = Duration::from_nanos((wait_until_ns - clock.now_ns()).max(1_000_000) as u64);
             let req = GateRequest { event, t_k_ns };
             let result = bus.query::<_, GateReply>(&bus.keys().gate_harmonic(event), &req, timeout);
+            // The stroke may have been skipped already; that decision stands.
             let state = if result.is_ok() { Gate::Open } else { Gate::Closed };
-            gates.lock().expect("gates").insert(event, state);
-            let kind = match result {
-                Ok(r) => ArmEventKind::GateOpen { latency_ns: clock.now_ns() - r.decided_ns },
-                Err(e) => ArmEventKind::GatedOut { reason: e.to_string() },
+            let decided_here = {
+                let mut gates = gates.lock().expect("gates");
+                let asked = gates.get(&event) == Some(&Gate::Asked);
+                if asked {
+                    gates.insert(event, state);
+                }
+                asked
             };
-            let report = |kind| {
-                let msg = ArmEvent { side: Side::Right, t_ns: clock.now_ns(), event: Some(event), kind };
-                let _ = bus.put(&bus.keys().arm_event(Side::Right), &msg);
-            };
-            report(kind);
+            if decided_here {
+                let kind = match result {
+                    Ok(r) => ArmEventKind::GateOpen { latency_ns: clock.now_ns() - r.decided_ns },
+                    Err(e) => ArmEventKind::GatedOut { reason: e.to_string() },
+                };
+                report(&bus, &clock, event, kind);
+            } else {
+                tracing::warn!(event, "the gate answered after its stroke was due; the pluck stays skipped");
+            }
             // The raw round trip to the same process, right after, under the same load.
             if let Some(rtt_ns) = ping(&bus, &clock, event as u64) {
-                report(ArmEventKind::QueryRtt { rtt_ns });
+                report(&bus, &clock, event, ArmEventKind::QueryRtt { rtt_ns });
             }
         });
     }
+}
+
+/// Puts an arm event of the right arm about `event`.
+fn report(bus: &Bus, clock: &guqin_core::clock::PerformanceClock, event: usize, kind: ArmEventKind) {
+    let msg = ArmEvent { side: Side::Right, t_ns: clock.now_ns(), event: Some(event), kind };
+    let _ = bus.put(&bus.keys().arm_event(Side::Right), &msg);
 }
 
 /// One raw query round trip to the left arm, ns.
@@ -81,7 +99,7 @@ impl Role for Plucker {
     fn start(&mut self, schedule: &Schedule, epoch_ns: i64) {
         self.epoch_ns = epoch_ns;
         self.gates.lock().expect("gates").clear();
-        self.settled.clear();
+        self.settled.start(epoch_ns);
         let stroke = |i: usize| {
             schedule.right.phases.iter().find(|p| p.event == i && p.phase == Phase::Pluck).map(|p| p.start_s)
         };
@@ -93,19 +111,18 @@ impl Role for Plucker {
             .collect();
     }
 
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<JointVector>) -> JointVector {
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<Measured>) -> JointVector {
         // `t` is command time; the arm is where these commands put it `latency_s` later.
         let arm_t = t + traj.latency_s;
         // The stroke starts only from a settled pre-pluck pose; otherwise it is skipped.
         if let Some(span) = traj.phase_at(arm_t).filter(|s| s.phase == Phase::Pluck)
             && !self.settled.decided(span.event)
-            && let Err(deviation) = self.settled.verdict(span.event, traj, t, measured)
+            && let Err(unsettled) = self.settled.verdict(span.event, traj, t, measured)
         {
             self.gates.lock().expect("gates").insert(span.event, Gate::Closed);
-            let reason = format!("arm not settled: {deviation:.3} rad from its command");
-            for kind in [ArmEventKind::Unsettled { deviation_rad: deviation }, ArmEventKind::GatedOut { reason }] {
-                let msg = ArmEvent { side: Side::Right, t_ns: self.clock.now_ns(), event: Some(span.event), kind };
-                let _ = self.bus.put(&self.bus.keys().arm_event(Side::Right), &msg);
+            let reason = unsettled.to_string();
+            for kind in [ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() }, ArmEventKind::GatedOut { reason }] {
+                report(&self.bus, &self.clock, span.event, kind);
             }
         }
         for &(event, stroke_start, t_k) in &self.harmonics {
@@ -119,8 +136,17 @@ impl Role for Plucker {
         let Some(span) = traj.phase_at(arm_t).filter(|s| matches!(s.phase, Phase::Pluck | Phase::Retract)) else {
             return planned;
         };
-        if !matches!(self.gates.lock().expect("gates").get(&span.event), Some(Gate::Asked | Gate::Closed)) {
-            return planned;
+        {
+            let mut gates = self.gates.lock().expect("gates");
+            match gates.get(&span.event) {
+                None | Some(Gate::Open) => return planned,
+                Some(Gate::Closed) => {}
+                Some(Gate::Asked) => {
+                    gates.insert(span.event, Gate::Closed);
+                    let reason = format!("no reply on {} by the stroke", self.bus.keys().gate_harmonic(span.event));
+                    report(&self.bus, &self.clock, span.event, ArmEventKind::GatedOut { reason });
+                }
+            }
         }
         let find = |phase| traj.phases.iter().find(|p| p.event == span.event && p.phase == phase);
         let (Some(p), Some(r)) = (find(Phase::Pluck), find(Phase::Retract)) else { return planned };

@@ -137,6 +137,9 @@ impl Source for TwinSource {
             return Ok(Next::Idle); // late duplicate or reordered frame
         }
         let gap = (h.start_sample - expected).min(Self::MAX_GAP);
+        if gap > 0 {
+            tracing::warn!(lost_samples = h.start_sample - expected, at_sample = expected, "audio/pcm frames lost; filled with silence");
+        }
         let mut samples = vec![0.0; gap as usize];
         samples.extend(frame.samples.iter().map(|s| f32::from(*s) / 32768.0));
         self.next_sample = Some(h.start_sample + frame.samples.len() as u64);

@@ -11,8 +11,15 @@ use transport::Bus;
 pub trait Backend {
     /// Sends one joint setpoint (for performance time `t_ns`) with the finger the hand extends.
     fn send(&mut self, t_ns: i64, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()>;
-    /// The latest measured joints.
-    fn measured(&self) -> Option<JointVector>;
+    /// The latest joint measurement.
+    fn measured(&self) -> Option<Measured>;
+}
+
+/// Measured joints and the performance-clock instant they were measured at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measured {
+    pub t_ns: i64,
+    pub q: JointVector,
 }
 
 /// The twin's joint controller, on `sim/arm/{side}/cmd` and `sim/arm/{side}/meas`.
@@ -45,7 +52,7 @@ impl Backend for SimBackend {
         self.bus.put(&self.bus.keys().sim_arm_cmd(self.side), &cmd)?;
         Ok(())
     }
-    fn measured(&self) -> Option<JointVector> {
-        self.latest.lock().expect("measurement lock").as_ref().map(|m| m.q)
+    fn measured(&self) -> Option<Measured> {
+        self.latest.lock().expect("measurement lock").as_ref().map(|m| Measured { t_ns: m.t_ns, q: m.q })
     }
 }

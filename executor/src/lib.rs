@@ -13,7 +13,7 @@ use guqin_core::protocol::*;
 use guqin_core::robot::{ArmModel, JointVector};
 use transport::Bus;
 
-pub use backend::{Backend, SimBackend};
+pub use backend::{Backend, Measured, SimBackend};
 
 /// Ticks missing for this long (in the loop's own waking time, `Silence`) stop the arm.
 pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
@@ -27,35 +27,63 @@ pub trait Role {
     /// Called once a performance starts, with its schedule and epoch.
     fn start(&mut self, schedule: &Schedule, epoch_ns: i64);
     /// May replace the trajectory's command at command time `t` (s after T0), e.g. to skip a
-    /// gated pluck; `measured` is the arm's latest measured joints.
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<JointVector>) -> JointVector;
+    /// gated pluck; `measured` is the arm's latest measurement.
+    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<Measured>) -> JointVector;
 }
 
 /// Proprioceptive gating (paper section III-D): an event's active phase starts only while every
-/// joint is within `eps` of where the commands put it (the command sent one actuator latency
-/// earlier). Decided once per event, when the phase is due.
+/// joint is within `eps` of where the commands put it. Decided once per event, when the phase is
+/// due, on the latest measurement against the command in force at the instant it was measured:
+/// a measurement that arrives late (a busy host) is then judged for where the arm was, not
+/// against where it should be by now.
 pub struct Proprioception {
     eps: f64,
-    verdicts: std::collections::HashMap<usize, Result<(), f64>>,
+    epoch_ns: i64,
+    verdicts: std::collections::HashMap<usize, Result<(), Unsettled>>,
+}
+
+/// A measurement older than this (s) no longer tells where the arm is: the event is not settled.
+pub const MEASUREMENT_MAX_AGE_S: f64 = 0.25;
+
+/// Why an event's active phase did not start.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Unsettled {
+    #[error("arm not settled: {0:.3} rad from its command")]
+    Deviation(f64),
+    #[error("no measurement of the arm in the last {MEASUREMENT_MAX_AGE_S} s")]
+    NotMeasured,
+}
+
+impl Unsettled {
+    /// The deviation (rad) reported in `ArmEventKind::Unsettled`; infinite when not measured.
+    pub fn deviation_rad(&self) -> f64 {
+        match self {
+            Unsettled::Deviation(d) => *d,
+            Unsettled::NotMeasured => f64::INFINITY,
+        }
+    }
 }
 
 impl Proprioception {
     pub fn new(eps: f64) -> Self {
-        Proprioception { eps, verdicts: Default::default() }
+        Proprioception { eps, epoch_ns: 0, verdicts: Default::default() }
     }
 
-    pub fn clear(&mut self) {
+    /// Forgets the last performance's verdicts; a new one starts at `epoch_ns`.
+    pub fn start(&mut self, epoch_ns: i64) {
+        self.epoch_ns = epoch_ns;
         self.verdicts.clear();
     }
 
-    /// The verdict for `event` at command time `t`: `Err(deviation)` (rad) when a joint is
-    /// farther than `eps` from its command, or nothing is measured; the first call decides.
-    pub fn verdict(&mut self, event: usize, traj: &ArmTrajectory, t: f64, measured: Option<JointVector>) -> Result<(), f64> {
-        let eps = self.eps;
+    /// The verdict for `event` at command time `t`; the first call decides.
+    pub fn verdict(&mut self, event: usize, traj: &ArmTrajectory, t: f64, measured: Option<Measured>) -> Result<(), Unsettled> {
+        let (eps, epoch_ns) = (self.eps, self.epoch_ns);
         *self.verdicts.entry(event).or_insert_with(|| {
-            let (Some(q), Some(expected)) = (measured, traj.sample(t - traj.latency_s)) else { return Err(f64::INFINITY) };
-            let deviation = q.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            if deviation <= eps { Ok(()) } else { Err(deviation) }
+            let m = measured.ok_or(Unsettled::NotMeasured)?;
+            let t_m = (m.t_ns - epoch_ns) as f64 / 1e9;
+            let expected = traj.sample(t_m - traj.latency_s).filter(|_| t - t_m <= MEASUREMENT_MAX_AGE_S).ok_or(Unsettled::NotMeasured)?;
+            let deviation = m.q.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            if deviation <= eps { Ok(()) } else { Err(Unsettled::Deviation(deviation)) }
         })
     }
 
@@ -200,7 +228,7 @@ impl Executor<'_> {
                 last_q = Some(q);
             }
             if k % 2 == 0 {
-                let q_meas = self.backend.measured().unwrap_or(q);
+                let q_meas = self.backend.measured().map_or(q, |m| m.q);
                 let state = ArmState { side: self.side, t_ns: next, q_cmd: q, q_meas, phase: progress.phase, event: progress.event };
                 self.bus.put(&state_key, &state)?;
             }
@@ -278,4 +306,53 @@ fn lift_off(traj: &ArmTrajectory, t: f64) -> Option<JointVector> {
     }
     let clear = traj.phases.iter().find(|p| p.event == span.event && matches!(p.phase, Phase::Retract | Phase::Release))?;
     traj.command_for(clear.end_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Joint 0 ramps at 1 rad/s from 0 s, commands 10 ms ahead of the arm.
+    fn ramp() -> ArmTrajectory {
+        let q = (0..=1000).map(|k| std::array::from_fn(|j| if j == 0 { k as f64 / 1000.0 } else { 0.0 })).collect();
+        ArmTrajectory { side: Side::Right, rate_hz: 1000.0, start_s: 0.0, latency_s: 0.01, q, phases: Vec::new() }
+    }
+
+    const EPOCH_NS: i64 = 5_000_000_000;
+
+    fn measured(at_s: f64, joint0: f64) -> Option<Measured> {
+        Some(Measured { t_ns: EPOCH_NS + (at_s * 1e9) as i64, q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }) })
+    }
+
+    fn verdict(t: f64, m: Option<Measured>) -> Result<(), Unsettled> {
+        let mut p = Proprioception::new(0.05);
+        p.start(EPOCH_NS);
+        p.verdict(1, &ramp(), t, m)
+    }
+
+    #[test]
+    fn a_late_measurement_is_judged_for_the_instant_it_was_taken() {
+        // Measured on track at 0.3 s (where the command of 0.29 s put it), read at 0.42 s: the
+        // arm has been 0.12 rad behind by now only if one compares with the present command.
+        assert_eq!(verdict(0.42, measured(0.3, 0.29)), Ok(()));
+        let behind = verdict(0.42, measured(0.42, 0.29)).unwrap_err().deviation_rad();
+        assert!((behind - 0.12).abs() < 1e-9, "{behind}");
+    }
+
+    #[test]
+    fn no_recent_measurement_is_not_settled() {
+        assert_eq!(verdict(0.5, None), Err(Unsettled::NotMeasured));
+        assert_eq!(verdict(0.3 + MEASUREMENT_MAX_AGE_S + 0.01, measured(0.3, 0.29)), Err(Unsettled::NotMeasured));
+    }
+
+    #[test]
+    fn the_first_verdict_for_an_event_stands() {
+        let mut p = Proprioception::new(0.05);
+        p.start(EPOCH_NS);
+        assert!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.0)).is_err());
+        assert!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.49)).is_err());
+        assert!(p.decided(1) && !p.decided(2));
+        p.start(EPOCH_NS);
+        assert_eq!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.49)), Ok(()));
+    }
 }

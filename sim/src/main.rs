@@ -79,6 +79,10 @@ enum Offline {
 }
 
 const FRAME_STEPS: u64 = 10; // 10 ms of audio per PCM frame
+/// Behind the clock (its host stalled), the twin pauses this long per 1 ms step as it catches
+/// up, at most ten times real time: the nodes stalled with it then resend their streams before
+/// the world has run past them (`sim::world::arrival`). A step takes about 5 us.
+const CATCH_UP_PAUSE: Duration = Duration::from_micros(100);
 
 fn main() -> std::process::ExitCode {
     match run(Cli::parse()) {
@@ -137,7 +141,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
     let clock = sync.clock();
 
     // Commands arrive on Zenoh threads; they enter the physics at the next step with their
-    // arrival time.
+    // arrival time (`sim::world::arrival`).
     let inbox: Arc<Mutex<Vec<(i64, ArmCommand)>>> = Arc::default();
     let _cmd_subs = [Side::Left, Side::Right].map(|side| {
         let (inbox, clock) = (inbox.clone(), clock.clone());
@@ -174,12 +178,11 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
     while !stop.load(Ordering::Relaxed) {
         let due = t0 + (step as i64 + 1) * 1_000_000;
         let wait = due - clock.now_ns();
-        if wait > 0 {
-            std::thread::sleep(Duration::from_nanos(wait as u64));
-        }
+        std::thread::sleep(if wait > 0 { Duration::from_nanos(wait as u64) } else { CATCH_UP_PAUSE });
         let mut w = world.lock().expect("world");
-        for (arrived, c) in inbox.lock().expect("inbox").drain(..) {
-            w.command(c.side, (arrived - t0) as f64 / 1e9, c.q, c.finger);
+        let (twin_s, now_s) = (|ns: i64| (ns - t0) as f64 / 1e9, w.time());
+        for (received, c) in inbox.lock().expect("inbox").drain(..) {
+            w.command(c.side, sim::world::arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.finger);
         }
         let out = w.step();
         match &speaker {

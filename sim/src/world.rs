@@ -236,7 +236,7 @@ impl World {
         self.time
     }
 
-    /// A joint setpoint that arrived at twin time `t`.
+    /// A joint setpoint that arrived at twin time `t` (see `arrival`).
     pub fn command(&mut self, side: Side, t: f64, q: JointVector, finger: Option<Finger>) {
         self.arm_mut(side).servo.command(t, q, finger);
     }
@@ -393,9 +393,33 @@ impl World {
     }
 }
 
+/// The twin time (s) at which a setpoint stamped for `stamp` and read off the bus at `received`
+/// arrives at the arm: when it was read, so that a late sender shows as an arm lagging its
+/// command. Except when the twin itself is behind the clock at `world` (its host stalled, the
+/// twin and every node with it): then a setpoint the twin reads ahead of its own time arrives no
+/// earlier than its stamp. The world a twin stands in for does not stall with the host; without
+/// this, each stall of the host would arrive as a burst that leaves out the stroke.
+pub fn arrival(stamp: f64, received: f64, world: f64) -> f64 {
+    received.min(stamp.max(world))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_setpoint_arrives_when_read_unless_the_twin_stalled_with_its_sender() {
+        // On time: read 0.4 ms after its stamp, at the step it is read in.
+        assert_eq!(arrival(1.0, 1.0004, 1.001), 1.0004);
+        // The sender stalled, the twin did not: the arm gets it late.
+        assert_eq!(arrival(1.0, 1.15, 1.15), 1.15);
+        // The twin stalled alone: the setpoint was sent, and arrives, on time.
+        assert_eq!(arrival(1.1, 1.1003, 1.0), 1.1);
+        // Both stalled from 1.0 to 1.15 s: catching up through 1.0-1.15, the twin takes each
+        // setpoint of the sender's burst at its stamp, and one stamped before its time at once.
+        assert_eq!(arrival(1.08, 1.151, 1.002), 1.08);
+        assert_eq!(arrival(1.0, 1.151, 1.002), 1.002);
+    }
 
     fn run(seed: u64) -> (Vec<f64>, [f64; STRING_COUNT], GuqinGeometry) {
         let rig = Rig::default_rig().unwrap();

@@ -138,8 +138,15 @@ impl Bus {
             .map_err(z)
     }
 
+    /// Puts a binary stream's frame (audio); blocks rather than drop, since a lost frame of
+    /// audio becomes silence and then a false onset where the sound resumes.
     pub fn put_binary<B: BinaryMessage>(&self, key: &str, msg: &B) -> Result<(), BusError> {
-        self.session.put(key, msg.to_bytes()).encoding(Encoding::APPLICATION_OCTET_STREAM).wait().map_err(z)
+        self.session
+            .put(key, msg.to_bytes())
+            .encoding(Encoding::APPLICATION_OCTET_STREAM)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(z)
     }
 
     /// Every sample on `key` (raw), into a queue of `capacity`.
