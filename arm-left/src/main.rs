@@ -23,6 +23,8 @@ struct Cli {
 
 /// Force is judged on the mean of the last few samples.
 const FORCE_WINDOW_NS: i64 = 5_000_000;
+/// A gate with no tactile reading up to t_K is closed this long after t_K.
+const STREAM_GRACE_NS: i64 = 250_000_000;
 
 /// What the tactile stream says about contact now.
 #[derive(Default)]
@@ -51,6 +53,10 @@ impl Tactile {
             _ => None,
         }
     }
+    /// The instant of the latest reading.
+    fn latest_ns(&self) -> Option<i64> {
+        self.recent.back().map(|(t, _)| *t)
+    }
     fn force(&self) -> f64 {
         self.recent.iter().map(|(_, r)| r).sum::<f64>() / self.recent.len().max(1) as f64
     }
@@ -75,8 +81,14 @@ fn answer(q: Incoming, tactile: Arc<Mutex<Tactile>>, gating: GatingConfig, clock
             let _ = q.reply(&GateReply { event: req.event, contact_ns, force, decided_ns: clock.now_ns() });
             return;
         }
-        if clock.now_ns() >= req.t_k_ns {
+        // Judged in the stream's own time: after a stall of this host the readings up to t_K
+        // may still be on their way.
+        if tactile.lock().expect("tactile").latest_ns().is_some_and(|t| t >= req.t_k_ns) {
             let _ = q.reply_err("no validated contact before the pluck onset");
+            return;
+        }
+        if clock.now_ns() >= req.t_k_ns + STREAM_GRACE_NS {
+            let _ = q.reply_err("no tactile reading up to the pluck onset");
             return;
         }
         std::thread::sleep(Duration::from_micros(200));

@@ -26,6 +26,8 @@ const GATE_LEAD_S: f64 = 0.06;
 /// stroke (`Plucker::command`), not by the transport's timeout, which on a host that stalls can
 /// fire before a reply already sent is read.
 const GATE_REPLY_GRACE_S: f64 = 0.25;
+/// Commands or measurements this far behind the clock are being caught up after a stall.
+const CATCHING_UP_NS: i64 = 10_000_000;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Gate {
@@ -79,6 +81,36 @@ impl Plucker {
                 report(&bus, &clock, event, ArmEventKind::QueryRtt { rtt_ns });
             }
         });
+    }
+}
+
+impl Plucker {
+    /// Whether a stall is being caught up: command time `t` is well behind the clock (the loop
+    /// is sending the commands it missed) or the arm's latest measurement is (the sensor streams
+    /// are still catching up).
+    fn catching_up(&self, t: f64, measured: Option<Measured>) -> bool {
+        let now = self.clock.now_ns();
+        let behind = |t_ns: i64| now - t_ns > CATCHING_UP_NS;
+        behind(self.epoch_ns + (t * 1e9) as i64) || measured.is_some_and(|m| behind(m.t_ns))
+    }
+
+    /// Waits for the gate of `event` to be answered, or closes it after `GATE_REPLY_GRACE_S`.
+    fn await_answer(&self, event: usize) {
+        let until = std::time::Instant::now() + Duration::from_secs_f64(GATE_REPLY_GRACE_S);
+        loop {
+            let mut gates = self.gates.lock().expect("gates");
+            if gates.get(&event) != Some(&Gate::Asked) {
+                return;
+            }
+            if std::time::Instant::now() >= until {
+                gates.insert(event, Gate::Closed);
+                let reason = format!("no reply on {} within {GATE_REPLY_GRACE_S} s", self.bus.keys().gate_harmonic(event));
+                report(&self.bus, &self.clock, event, ArmEventKind::GatedOut { reason });
+                return;
+            }
+            drop(gates);
+            std::thread::sleep(Duration::from_micros(200));
+        }
     }
 }
 
@@ -141,6 +173,13 @@ impl Role for Plucker {
             match gates.get(&span.event) {
                 None | Some(Gate::Open) => return planned,
                 Some(Gate::Closed) => {}
+                Some(Gate::Asked) if self.catching_up(t, measured) => {
+                    // The left hand's readings up to t_K are held up as this arm's own are: its
+                    // answer is waited for (the arm holds the pre-pluck pose meanwhile).
+                    drop(gates);
+                    self.await_answer(span.event);
+                    return self.command(t, planned, traj, measured);
+                }
                 Some(Gate::Asked) => {
                     gates.insert(span.event, Gate::Closed);
                     let reason = format!("no reply on {} by the stroke", self.bus.keys().gate_harmonic(span.event));
