@@ -63,6 +63,69 @@ impl Drop for Guard {
     }
 }
 
+/// Stalls a process and all its descendants (SIGSTOP, then SIGCONT `stall` later) every `every`,
+/// as a host that freezes whole would; every process is continued when this is dropped.
+pub struct Stalls {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<usize>>,
+}
+
+impl Stalls {
+    pub fn start(root: u32, every: Duration, stall: Duration) -> Stalls {
+        use std::sync::atomic::Ordering;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let s = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut count = 0;
+            loop {
+                let next = Instant::now() + every;
+                while Instant::now() < next {
+                    if s.load(Ordering::Relaxed) {
+                        return count;
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let tree = process_tree(root as i32);
+                tree.iter().for_each(|pid| unsafe { libc::kill(*pid, libc::SIGSTOP); });
+                std::thread::sleep(stall);
+                tree.iter().for_each(|pid| unsafe { libc::kill(*pid, libc::SIGCONT); });
+                count += 1;
+            }
+        });
+        Stalls { stop, thread: Some(thread) }
+    }
+
+    /// Stops stalling; how many stalls there were.
+    pub fn finish(mut self) -> usize {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread.take().map_or(0, |t| t.join().unwrap_or(0))
+    }
+}
+
+impl Drop for Stalls {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// `root` and every process descended from it.
+fn process_tree(root: i32) -> Vec<i32> {
+    let mut tree = vec![root];
+    let mut i = 0;
+    while i < tree.len() {
+        let tasks = std::fs::read_dir(format!("/proc/{}/task", tree[i])).into_iter().flatten().flatten();
+        for task in tasks {
+            let children = std::fs::read_to_string(task.path().join("children")).unwrap_or_default();
+            tree.extend(children.split_whitespace().filter_map(|c| c.parse::<i32>().ok()));
+        }
+        i += 1;
+    }
+    tree
+}
+
 /// Starts a workspace binary with piped output.
 pub fn spawn(bin: &str, args: &[&str], env: &[(&str, &Path)]) -> Guard {
     let mut c = Command::new(bin_dir().join(bin));

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use system_tests::{Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, tempdir};
+use system_tests::{Stalls, Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, spawn, tempdir};
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
 static STACK: Mutex<()> = Mutex::new(());
@@ -20,18 +20,27 @@ fn guqin(args: &[&str], limit: Duration) -> (Output, Duration) {
 /// Trials per benchmark phrase in the stack tests.
 const TRIALS: usize = 5;
 
-/// The phrase in `file`, TRIALS trials, with the node binaries of `bins` (default: the build's).
-fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
+/// A host that freezes whole now and then: every process of the stack stopped for `.1` every
+/// `.0`.
+type HostStalls = (Duration, Duration);
+
+/// The phrase in `file`, `trials` trials, with the node binaries of `bins` (default: the
+/// build's), the host stalling as `stalls` says.
+fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: usize, stalls: Option<HostStalls>) {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempdir(file);
     let score = scores().join(file);
-    let trials = TRIALS.to_string();
-    let mut args = vec!["perform", score.to_str().unwrap(), "--trials", &trials, "--out", out.to_str().unwrap()];
+    let trials_arg = trials.to_string();
+    let mut args = vec!["perform", score.to_str().unwrap(), "--trials", &trials_arg, "--out", out.to_str().unwrap()];
     args.extend(bins.iter().flat_map(|b| ["--bin-dir", b.to_str().unwrap()]));
-    let (o, took) = guqin(&args, Duration::from_secs(60 + 40 * TRIALS as u64));
+    let started = std::time::Instant::now();
+    let child = spawn("guqin", &args, &[]);
+    let stalled = stalls.map(|(every, stall)| Stalls::start(child.0.id(), every, stall));
+    let o = child.output(Duration::from_secs(60 + 40 * trials as u64));
+    let stalled = stalled.map(Stalls::finish);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "perform failed: {stderr}");
-    eprintln!("{file}: {:.1} s wall\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
+    eprintln!("{file}: {:.1} s wall, {stalled:?} host stalls\n{}", started.elapsed().as_secs_f64(), String::from_utf8_lossy(&o.stdout));
     let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
     // The twin displaced the instrument; vision's estimate, which the plan was made for, against
     // the truth.
@@ -43,7 +52,7 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
     assert_eq!(geometry["uncertainty"]["hui_mm"].as_array().map(Vec::len), Some(13));
     assert!(std::fs::metadata(out.join("vision-overlay.png")).unwrap().len() > 10_000);
     let mut figures = vec!["timeline".to_owned()];
-    for trial in 1..=TRIALS {
+    for trial in 1..=trials {
         let t = &metrics["trials"][trial - 1];
         assert_eq!(t["events"], 25);
         assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "trial {trial}: {t}");
@@ -74,7 +83,7 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
     let (o, _) = guqin(&["replay", session.to_str().unwrap(), "--speed", "0", "--out", replayed.to_str().unwrap()], Duration::from_secs(120));
     assert!(o.status.success(), "replay: {}", String::from_utf8_lossy(&o.stderr));
     let eval = |dir: &std::path::Path| {
-        let wavs: Vec<String> = (1..=TRIALS).map(|t| dir.join(format!("trial-{t}.wav")).to_string_lossy().into_owned()).collect();
+        let wavs: Vec<String> = (1..=trials).map(|t| dir.join(format!("trial-{t}.wav")).to_string_lossy().into_owned()).collect();
         let mut args = vec!["eval", "--score", score.to_str().unwrap(), "--json"];
         args.extend(wavs.iter().map(String::as_str));
         let (o, _) = guqin(&args, Duration::from_secs(60));
@@ -92,14 +101,24 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>) {
 #[test]
 fn open_phrase_over_zenoh() {
     let bins = registered_twin_bins("open-bins");
-    perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins));
+    perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins), TRIALS, None);
     std::fs::remove_dir_all(&bins).ok();
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
     let bins = registered_twin_bins("h7-bins");
-    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins));
+    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins), TRIALS, None);
+    std::fs::remove_dir_all(&bins).ok();
+}
+
+/// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
+/// twin, the settle gate and the tactile gate take it as the world did not stall with it, so the
+/// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial.
+#[test]
+fn harmonic_phrase_through_host_stalls() {
+    let bins = registered_twin_bins("stalled-bins");
+    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins), 2, Some((Duration::from_millis(1500), Duration::from_millis(150))));
     std::fs::remove_dir_all(&bins).ok();
 }
 
