@@ -28,6 +28,9 @@ const GATE_LEAD_S: f64 = 0.06;
 const GATE_REPLY_GRACE_S: f64 = 0.25;
 /// Commands or measurements this far behind the clock are being caught up after a stall.
 const CATCHING_UP_NS: i64 = 10_000_000;
+/// While a stall is caught up, the stroke waits this long at most for its gate's answer (the
+/// twin catches up 150 ms in 15 ms; the orchestrator cuts off an arm silent for 200 ms).
+const GATE_AWAIT_S: f64 = 0.1;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Gate {
@@ -82,9 +85,7 @@ impl Plucker {
             }
         });
     }
-}
 
-impl Plucker {
     /// Whether a stall is being caught up: command time `t` is well behind the clock (the loop
     /// is sending the commands it missed) or the arm's latest measurement is (the sensor streams
     /// are still catching up).
@@ -94,9 +95,9 @@ impl Plucker {
         behind(self.epoch_ns + (t * 1e9) as i64) || measured.is_some_and(|m| behind(m.t_ns))
     }
 
-    /// Waits for the gate of `event` to be answered, or closes it after `GATE_REPLY_GRACE_S`.
+    /// Waits for the gate of `event` to be answered, or closes it after `GATE_AWAIT_S`.
     fn await_answer(&self, event: usize) {
-        let until = std::time::Instant::now() + Duration::from_secs_f64(GATE_REPLY_GRACE_S);
+        let until = std::time::Instant::now() + Duration::from_secs_f64(GATE_AWAIT_S);
         loop {
             let mut gates = self.gates.lock().expect("gates");
             if gates.get(&event) != Some(&Gate::Asked) {
@@ -104,7 +105,7 @@ impl Plucker {
             }
             if std::time::Instant::now() >= until {
                 gates.insert(event, Gate::Closed);
-                let reason = format!("no reply on {} within {GATE_REPLY_GRACE_S} s", self.bus.keys().gate_harmonic(event));
+                let reason = format!("no reply on {} within {GATE_AWAIT_S} s of the stroke", self.bus.keys().gate_harmonic(event));
                 report(&self.bus, &self.clock, event, ArmEventKind::GatedOut { reason });
                 return;
             }
