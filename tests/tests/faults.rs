@@ -69,12 +69,14 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     assert!(stopped.0 - killed < REACTION_NS);
     assert!(left.iter().any(|(t, e)| *t > stopped.0 && matches!(e.kind, ArmEventKind::Retracted { .. })), "the left arm retracted");
 
-    // Every message up to the fault: the right arm's state stream has no hole until it died,
-    // and every arm event the orchestrator saw is in the file.
-    let states: Vec<i64> = messages(&mcap, &right_state).map(log_time).collect();
-    let gap = states.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+    // Every message up to the fault: the right arm's state stream has no hole until it died
+    // (in the states' own stamps: a stall of the host delays them, it does not lose them), and
+    // every arm event the orchestrator saw is in the file.
+    let stamps: Vec<i64> = messages(&mcap, &right_state).map(|m| m["data"]["t_ns"].as_i64().unwrap()).collect();
+    let gap = stamps.windows(2).map(|w| w[1] - w[0]).max().unwrap();
     assert!(gap < 100_000_000, "a {} ms hole in the right arm's states", gap / 1_000_000);
-    assert!(killed - states.last().unwrap() < 100_000_000, "the last right-arm state is from before the fault");
+    let last = messages(&mcap, &right_state).map(log_time).last().unwrap();
+    assert!(killed - last < 100_000_000, "the last right-arm state is from before the fault");
     let events: Value = serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
     let seen = |side: &str| events["arms"].as_array().unwrap().iter().filter(|e| e["side"] == side).count();
     assert_eq!(seen("right"), messages(&mcap, &right_events).count(), "right-arm events recorded");

@@ -128,10 +128,12 @@ fn a_host_whose_link_goes_down_mid_phrase_is_cut_off_and_both_arms_stop() {
     let (stopped, _) = left_stop.expect("the left arm stopped");
     assert!(stopped - down < 300_000_000, "the left arm stopped {} ms after the link went down", (stopped - down) / 1_000_000);
     // Nothing from before the fault is lost: the right arm's states arrive without a hole up
-    // to the moment its link went.
-    let states: Vec<i64> = at(&right_state).iter().map(|(t, _)| *t).collect();
-    let gap = states.windows(2).filter(|w| w[1] < down).map(|w| w[1] - w[0]).max().unwrap();
+    // to the moment its link went (a hole in their own stamps: a stall of the host delays them,
+    // it does not lose them).
+    let states = at(&right_state);
+    let before: Vec<i64> = states.iter().filter(|(t, _)| *t < down).map(|(_, s)| s["t_ns"].as_i64().unwrap()).collect();
+    let gap = before.windows(2).map(|w| w[1] - w[0]).max().unwrap();
     assert!(gap < 100_000_000, "a {} ms hole in the right arm's states before the fault", gap / 1_000_000);
-    assert!(down - states.last().unwrap() < 100_000_000);
+    assert!(down - states.last().unwrap().0 < 100_000_000);
     std::fs::remove_dir_all(&d.dir).ok();
 }
