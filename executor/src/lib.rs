@@ -81,7 +81,10 @@ impl Proprioception {
         *self.verdicts.entry(event).or_insert_with(|| {
             let m = measured.ok_or(Unsettled::NotMeasured)?;
             let t_m = (m.t_ns - epoch_ns) as f64 / 1e9;
-            let expected = traj.sample(t_m - traj.latency_s).filter(|_| t - t_m <= MEASUREMENT_MAX_AGE_S).ok_or(Unsettled::NotMeasured)?;
+            if t - t_m > MEASUREMENT_MAX_AGE_S {
+                return Err(Unsettled::NotMeasured);
+            }
+            let expected = traj.sample(t_m - traj.latency_s).ok_or(Unsettled::NotMeasured)?;
             let deviation = m.q.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             if deviation <= eps { Ok(()) } else { Err(Unsettled::Deviation(deviation)) }
         })
