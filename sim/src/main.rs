@@ -81,7 +81,9 @@ enum Offline {
 const FRAME_STEPS: u64 = 10; // 10 ms of audio per PCM frame
 /// Behind the clock (its host stalled), the twin pauses this long per 1 ms step as it catches
 /// up, at most ten times real time: the nodes stalled with it then resend their streams before
-/// the world has run past them (`sim::world::arrival`). A step takes about 5 us.
+/// the world has run past them (`sim::world::arrival`). A step takes about 5 us. Not through a
+/// loudspeaker: there the output drained during the stall, and every millisecond the refill
+/// takes is heard as silence and then a false onset.
 const CATCH_UP_PAUSE: Duration = Duration::from_micros(100);
 
 fn main() -> std::process::ExitCode {
@@ -178,7 +180,11 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
     while !stop.load(Ordering::Relaxed) {
         let due = t0 + (step as i64 + 1) * 1_000_000;
         let wait = due - clock.now_ns();
-        std::thread::sleep(if wait > 0 { Duration::from_nanos(wait as u64) } else { CATCH_UP_PAUSE });
+        if wait > 0 {
+            std::thread::sleep(Duration::from_nanos(wait as u64));
+        } else if speaker.is_none() {
+            std::thread::sleep(CATCH_UP_PAUSE);
+        }
         let mut w = world.lock().expect("world");
         let (twin_s, now_s) = (|ns: i64| (ns - t0) as f64 / 1e9, w.time());
         for (received, c) in inbox.lock().expect("inbox").drain(..) {
