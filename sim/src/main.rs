@@ -81,9 +81,8 @@ enum Offline {
 const FRAME_STEPS: u64 = 10; // 10 ms of audio per PCM frame
 /// Behind the clock (its host stalled), the twin pauses this long per 1 ms step as it catches
 /// up, at most ten times real time: the nodes stalled with it then resend their streams before
-/// the world has run past them (`sim::world::arrival`). A step takes about 5 us. Not through a
-/// loudspeaker: there the output drained during the stall, and every millisecond the refill
-/// takes is heard as silence and then a false onset.
+/// the world has run past them (`sim::world::arrival`). A step takes about 5 us. Through a
+/// loudspeaker, its primed queue plays on while the twin catches up (`sim::speaker`).
 const CATCH_UP_PAUSE: Duration = Duration::from_micros(100);
 
 fn main() -> std::process::ExitCode {
@@ -172,7 +171,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         })
     };
 
-    let speaker = cli.speaker.then(sim::speaker::Speaker::open).transpose()?;
+    let mut speaker = cli.speaker.then(sim::speaker::Speaker::open).transpose()?;
     tracing::info!(seed = cli.seed, tuning = ?world.lock().expect("world").tuning_hz(), "twin running");
     let t0 = clock.now_ns();
     let mut pcm = Vec::with_capacity(STEP_SAMPLES * FRAME_STEPS as usize);
@@ -182,7 +181,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         let wait = due - clock.now_ns();
         if wait > 0 {
             std::thread::sleep(Duration::from_nanos(wait as u64));
-        } else if speaker.is_none() {
+        } else {
             std::thread::sleep(CATCH_UP_PAUSE);
         }
         let mut w = world.lock().expect("world");
@@ -191,7 +190,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
             w.command(c.side, sim::world::arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.finger);
         }
         let out = w.step();
-        match &speaker {
+        match &mut speaker {
             Some(s) => s.play(out.samples),
             None => pcm.extend(out.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x))),
         }

@@ -63,18 +63,19 @@ impl Drop for Guard {
     }
 }
 
-/// Stalls a process and all its descendants (SIGSTOP, then SIGCONT `stall` later) every `every`,
-/// as a host that freezes whole would; every process is continued when this is dropped.
+/// Stalls processes and all their descendants (SIGSTOP, then SIGCONT `stall` later) every
+/// `every`, as a host that freezes whole would; every process is continued when this is dropped.
 pub struct Stalls {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<usize>>,
 }
 
 impl Stalls {
-    pub fn start(root: u32, every: Duration, stall: Duration) -> Stalls {
+    pub fn start(roots: &[u32], every: Duration, stall: Duration) -> Stalls {
         use std::sync::atomic::Ordering;
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let s = stop.clone();
+        let roots = roots.to_vec();
         let thread = std::thread::spawn(move || {
             let mut count = 0;
             loop {
@@ -85,7 +86,7 @@ impl Stalls {
                     }
                     std::thread::sleep(Duration::from_millis(10));
                 }
-                let tree = process_tree(root as i32);
+                let tree: Vec<i32> = roots.iter().flat_map(|r| process_tree(*r as i32)).collect();
                 tree.iter().for_each(|pid| unsafe { libc::kill(*pid, libc::SIGSTOP); });
                 std::thread::sleep(stall);
                 tree.iter().for_each(|pid| unsafe { libc::kill(*pid, libc::SIGCONT); });

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-use system_tests::{free_port, run, scores, spawn, tempdir};
+use system_tests::{Stalls, free_port, run, scores, spawn, tempdir};
 
 /// A PulseAudio server in a runtime folder of its own, killed when dropped.
 struct Pulse {
@@ -44,6 +44,12 @@ impl Pulse {
     /// The server, or None after saying visibly why `what` is skipped.
     fn start_or_skip(what: &str) -> Option<Pulse> {
         Pulse::start().map_err(|why| eprintln!("SKIPPED: {what} needs a PulseAudio server: {why}")).ok()
+    }
+
+    /// The server's process id.
+    fn pid(&self) -> u32 {
+        let pid = std::fs::read_to_string(self.runtime.join("pulse/pid")).expect("pulseaudio writes its pid");
+        pid.trim().parse().expect("a pid")
     }
 
     fn command(&self, program: &str) -> Command {
@@ -144,6 +150,9 @@ fn without_an_input_device_the_node_says_so_and_exits() {
 
 /// `guqin perform --listen mic`: the twin on the default output (the null sink), the audio node
 /// on the default input (its monitor), as on a rig; scored as the direct `audio/pcm` path is.
+/// The host freezes whole now and then (every process, the sound server too, stopped 150 ms every
+/// 1.5 s), as shared machines do: the sound must carry on without a gap, which would be heard as
+/// a false onset.
 #[test]
 fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
     let Some(pulse) = Pulse::start_or_skip("the speaker-and-microphone run") else { return };
@@ -151,18 +160,22 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
     // Both paths hear one performance only if the twin plays it alike: arms registered exactly
     // (with the default registration error a deep stroke now and then catches a neighbour).
     let bins = system_tests::registered_twin_bins("mic-bins");
-    let perform = |listen: &str| {
+    let perform = |listen: &str, stalled: bool| {
         let out = tempdir(&format!("listen-{listen}"));
         let port = free_port().to_string();
         let args = ["perform", score.to_str().unwrap(), "--listen", listen, "--out", out.to_str().unwrap(), "--port", &port, "--bin-dir", bins.to_str().unwrap()];
-        let o = spawn("guqin", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]).output(Duration::from_secs(120));
+        let child = spawn("guqin", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]);
+        let stalls = stalled.then(|| Stalls::start(&[child.0.id(), pulse.pid()], Duration::from_millis(1500), Duration::from_millis(150)));
+        let o = child.output(Duration::from_secs(120));
+        let stalls = stalls.map_or(0, Stalls::finish);
         assert!(o.status.success(), "perform --listen {listen}: {}", String::from_utf8_lossy(&o.stderr));
+        eprintln!("perform --listen {listen}: {stalls} host stalls");
         let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
         std::fs::remove_dir_all(&out).ok();
         metrics["trials"][0].clone()
     };
-    let direct = perform("twin");
-    let mic = perform("mic");
+    let direct = perform("twin", false);
+    let mic = perform("mic", true);
     let show = |t: &serde_json::Value| format!("C {} M {} W {} E {} RMSE_t {} ms MAE_IOI {} ms pitch MAE {} c", t["correct"], t["unmatched"], t["wrong"], t["extra"], t["rmse_t_ms"], t["mae_ioi_ms"], t["pitch_mae_cents"]);
     eprintln!("direct audio/pcm: {}\nspeaker and microphone: {}", show(&direct), show(&mic));
     for k in ["events", "correct", "unmatched", "wrong", "extra", "s_evt", "full_phrase_success"] {

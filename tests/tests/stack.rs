@@ -35,7 +35,7 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
     args.extend(bins.iter().flat_map(|b| ["--bin-dir", b.to_str().unwrap()]));
     let started = std::time::Instant::now();
     let child = spawn("guqin", &args, &[]);
-    let stalled = stalls.map(|(every, stall)| Stalls::start(child.0.id(), every, stall));
+    let stalled = stalls.map(|(every, stall)| Stalls::start(&[child.0.id()], every, stall));
     let o = child.output(Duration::from_secs(60 + 40 * trials as u64));
     let stalled = stalled.map(Stalls::finish);
     let stderr = String::from_utf8_lossy(&o.stderr);
