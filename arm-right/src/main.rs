@@ -2,12 +2,12 @@
 //! Retract for every event; before a harmonic pluck it asks the left arm's tactile gate.
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
 use executor::{Executor, Measured, Proprioception, Role, SimBackend};
-use guqin_core::clock::Clock;
+use guqin_core::clock::{Clock, MonotonicClock, Silence};
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::*;
 use guqin_core::robot::JointVector;
@@ -29,8 +29,11 @@ const GATE_REPLY_GRACE_S: f64 = 0.25;
 /// Commands or measurements this far behind the clock are being caught up after a stall.
 const CATCHING_UP_NS: i64 = 10_000_000;
 /// While a stall is caught up, the stroke waits this long at most for its gate's answer (the
-/// twin catches up 150 ms in 15 ms; the orchestrator cuts off an arm silent for 200 ms).
+/// twin catches up 150 ms in 15 ms; the orchestrator cuts off an arm silent for 200 ms),
+/// counted in this process's waking time: a further stall of the host holds up the answer too.
 const GATE_AWAIT_S: f64 = 0.1;
+/// Of a gap in the waiting (this host froze), at most this much counts.
+const AWAIT_STEP_NS: i64 = 5_000_000;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Gate {
@@ -39,13 +42,61 @@ enum Gate {
     Closed,
 }
 
+/// The tactile gate of each harmonic event of a run: asked, then decided once, open or closed.
+#[derive(Default)]
+struct Gates {
+    state: Mutex<HashMap<usize, Gate>>,
+    decided: Condvar,
+}
+
+impl Gates {
+    fn get(&self, event: usize) -> Option<Gate> {
+        self.state.lock().expect("gates").get(&event).copied()
+    }
+
+    /// Sets the gate whatever it was.
+    fn set(&self, event: usize, gate: Gate) {
+        self.state.lock().expect("gates").insert(event, gate);
+        self.decided.notify_all();
+    }
+
+    /// Decides an asked gate; false if it was decided already (that decision stands).
+    fn decide(&self, event: usize, gate: Gate) -> bool {
+        let mut state = self.state.lock().expect("gates");
+        let asked = state.get(&event) == Some(&Gate::Asked);
+        if asked {
+            state.insert(event, gate);
+            self.decided.notify_all();
+        }
+        asked
+    }
+
+    /// The gate once it is decided, or still `Asked` after `limit_ns` of waiting in this
+    /// process's waking time.
+    fn await_decision(&self, event: usize, limit_ns: i64) -> Option<Gate> {
+        let mut waited = Silence::new(limit_ns, AWAIT_STEP_NS, MonotonicClock.now_ns());
+        let mut state = self.state.lock().expect("gates");
+        loop {
+            let gate = state.get(&event).copied();
+            if gate != Some(Gate::Asked) || waited.check(MonotonicClock.now_ns(), 0).is_some() {
+                return gate;
+            }
+            state = self.decided.wait_timeout(state, Duration::from_millis(1)).expect("gates").0;
+        }
+    }
+
+    fn clear(&self) {
+        self.state.lock().expect("gates").clear();
+    }
+}
+
 struct Plucker {
     bus: Arc<Bus>,
     clock: guqin_core::clock::PerformanceClock,
     epoch_ns: i64,
     /// Stroke start and t_K of every harmonic event, by index.
     harmonics: Vec<(usize, f64, f64)>,
-    gates: Arc<Mutex<HashMap<usize, Gate>>>,
+    gates: Arc<Gates>,
     settled: Proprioception,
 }
 
@@ -55,29 +106,20 @@ impl Plucker {
         let (bus, gates, clock) = (self.bus.clone(), self.gates.clone(), self.clock.clone());
         let t_k_ns = self.epoch_ns + (t_k * 1e9) as i64;
         let wait_until_ns = self.epoch_ns + ((deadline + GATE_REPLY_GRACE_S) * 1e9) as i64;
-        gates.lock().expect("gates").insert(event, Gate::Asked);
+        gates.set(event, Gate::Asked);
         std::thread::spawn(move || {
             let timeout = Duration::from_nanos((wait_until_ns - clock.now_ns()).max(1_000_000) as u64);
             let req = GateRequest { event, t_k_ns };
             let result = bus.query::<_, GateReply>(&bus.keys().gate_harmonic(event), &req, timeout);
             // The stroke may have been skipped already; that decision stands.
-            let state = if result.is_ok() { Gate::Open } else { Gate::Closed };
-            let decided_here = {
-                let mut gates = gates.lock().expect("gates");
-                let asked = gates.get(&event) == Some(&Gate::Asked);
-                if asked {
-                    gates.insert(event, state);
-                }
-                asked
-            };
-            if decided_here {
+            if gates.decide(event, if result.is_ok() { Gate::Open } else { Gate::Closed }) {
                 let kind = match result {
                     Ok(r) => ArmEventKind::GateOpen { latency_ns: clock.now_ns() - r.decided_ns },
                     Err(e) => ArmEventKind::GatedOut { reason: e.to_string() },
                 };
                 report(&bus, &clock, event, kind);
             } else {
-                tracing::warn!(event, "the gate answered after its stroke was due; the pluck stays skipped");
+                tracing::warn!(event, "the gate answered after the pluck was decided; it stays skipped");
             }
             // The raw round trip to the same process, right after, under the same load.
             if let Some(rtt_ns) = ping(&bus, &clock, event as u64) {
@@ -95,22 +137,10 @@ impl Plucker {
         behind(self.epoch_ns + (t * 1e9) as i64) || measured.is_some_and(|m| behind(m.t_ns))
     }
 
-    /// Waits for the gate of `event` to be answered, or closes it after `GATE_AWAIT_S`.
-    fn await_answer(&self, event: usize) {
-        let until = std::time::Instant::now() + Duration::from_secs_f64(GATE_AWAIT_S);
-        loop {
-            let mut gates = self.gates.lock().expect("gates");
-            if gates.get(&event) != Some(&Gate::Asked) {
-                return;
-            }
-            if std::time::Instant::now() >= until {
-                gates.insert(event, Gate::Closed);
-                let reason = format!("no reply on {} within {GATE_AWAIT_S} s of the stroke", self.bus.keys().gate_harmonic(event));
-                report(&self.bus, &self.clock, event, ArmEventKind::GatedOut { reason });
-                return;
-            }
-            drop(gates);
-            std::thread::sleep(Duration::from_micros(200));
+    /// Closes the gate of `event` if it is still unanswered, reporting why.
+    fn close(&self, event: usize, reason: String) {
+        if self.gates.decide(event, Gate::Closed) {
+            report(&self.bus, &self.clock, event, ArmEventKind::GatedOut { reason });
         }
     }
 }
@@ -131,7 +161,7 @@ fn ping(bus: &Bus, clock: &guqin_core::clock::PerformanceClock, seq: u64) -> Opt
 impl Role for Plucker {
     fn start(&mut self, schedule: &Schedule, epoch_ns: i64) {
         self.epoch_ns = epoch_ns;
-        self.gates.lock().expect("gates").clear();
+        self.gates.clear();
         self.settled.start(epoch_ns);
         let stroke = |i: usize| {
             schedule.right.phases.iter().find(|p| p.event == i && p.phase == Phase::Pluck).map(|p| p.start_s)
@@ -152,15 +182,14 @@ impl Role for Plucker {
             && !self.settled.decided(span.event)
             && let Err(unsettled) = self.settled.verdict(span.event, traj, t, measured)
         {
-            self.gates.lock().expect("gates").insert(span.event, Gate::Closed);
+            self.gates.set(span.event, Gate::Closed);
             let reason = unsettled.to_string();
             for kind in [ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() }, ArmEventKind::GatedOut { reason }] {
                 report(&self.bus, &self.clock, span.event, kind);
             }
         }
         for &(event, stroke_start, t_k) in &self.harmonics {
-            let asked = self.gates.lock().expect("gates").contains_key(&event);
-            if !asked && arm_t >= stroke_start - GATE_LEAD_S && arm_t < stroke_start {
+            if self.gates.get(event).is_none() && arm_t >= stroke_start - GATE_LEAD_S && arm_t < stroke_start {
                 self.ask(event, t_k, stroke_start - traj.latency_s);
             }
         }
@@ -169,24 +198,20 @@ impl Role for Plucker {
         let Some(span) = traj.phase_at(arm_t).filter(|s| matches!(s.phase, Phase::Pluck | Phase::Retract)) else {
             return planned;
         };
-        {
-            let mut gates = self.gates.lock().expect("gates");
-            match gates.get(&span.event) {
-                None | Some(Gate::Open) => return planned,
-                Some(Gate::Closed) => {}
-                Some(Gate::Asked) if self.catching_up(t, measured) => {
-                    // The left hand's readings up to t_K are held up as this arm's own are: its
-                    // answer is waited for (the arm holds the pre-pluck pose meanwhile).
-                    drop(gates);
-                    self.await_answer(span.event);
-                    return self.command(t, planned, traj, measured);
-                }
-                Some(Gate::Asked) => {
-                    gates.insert(span.event, Gate::Closed);
-                    let reason = format!("no reply on {} by the stroke", self.bus.keys().gate_harmonic(span.event));
-                    report(&self.bus, &self.clock, span.event, ArmEventKind::GatedOut { reason });
+        let key = || self.bus.keys().gate_harmonic(span.event);
+        match self.gates.get(span.event) {
+            // The left hand's readings up to t_K are held up as this arm's own are: its answer
+            // is waited for (the arm holds the pre-pluck pose meanwhile).
+            Some(Gate::Asked) if self.catching_up(t, measured) => {
+                if self.gates.await_decision(span.event, (GATE_AWAIT_S * 1e9) as i64) == Some(Gate::Asked) {
+                    self.close(span.event, format!("no reply on {} after waiting {GATE_AWAIT_S} s at the stroke", key()));
                 }
             }
+            Some(Gate::Asked) => self.close(span.event, format!("no reply on {} by the stroke", key())),
+            _ => {}
+        }
+        if matches!(self.gates.get(span.event), None | Some(Gate::Open)) {
+            return planned;
         }
         let find = |phase| traj.phases.iter().find(|p| p.event == span.event && p.phase == phase);
         let (Some(p), Some(r)) = (find(Phase::Pluck), find(Phase::Retract)) else { return planned };
@@ -213,4 +238,28 @@ fn main() -> anyhow::Result<()> {
         stop,
     };
     exec.run(&mut role)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_gate_is_decided_once_and_its_answer_awaited() {
+        let gates = Arc::new(Gates::default());
+        gates.set(1, Gate::Asked);
+        assert_eq!(gates.await_decision(1, 20_000_000), Some(Gate::Asked), "unanswered after the wait");
+        let answering = {
+            let gates = gates.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(5));
+                gates.decide(1, Gate::Open)
+            })
+        };
+        assert_eq!(gates.await_decision(1, 1_000_000_000), Some(Gate::Open), "woken by the answer");
+        assert!(answering.join().unwrap());
+        assert!(!gates.decide(1, Gate::Closed), "an answer after the decision changes nothing");
+        assert_eq!(gates.get(1), Some(Gate::Open));
+        assert_eq!(gates.await_decision(2, 1_000_000_000), None, "never asked");
+    }
 }
