@@ -89,12 +89,21 @@ impl Speaker {
         let frames = |s: f64| (s * f64::from(RATE)) as usize;
         let playout = Arc::new(Mutex::new(Playout::new(frames(PRIME_S), frames(SLACK_S))));
         let p = playout.clone();
-        let config = cpal::StreamConfig { buffer_size: cpal::BufferSize::Fixed(frames(PERIOD_S) as u32), ..supported.into() };
+        let wanted = frames(PERIOD_S) as u32;
+        let period = match supported.buffer_size() {
+            cpal::SupportedBufferSize::Range { min, max } => wanted.clamp(*min, *max),
+            cpal::SupportedBufferSize::Unknown => wanted,
+        };
+        let period_s = f64::from(period) / f64::from(RATE);
+        if period < wanted {
+            tracing::warn!(device = %name, period_s, "the output's longest period is short: a freeze of the host longer than it is heard as a gap");
+        }
+        let config = cpal::StreamConfig { buffer_size: cpal::BufferSize::Fixed(period), ..supported.into() };
         let stream = device
             .build_output_stream::<f32, _, _>(config, move |out: &mut [f32], _| p.lock().expect("playout").pull(out, channels), |e| tracing::warn!(error = %e, "speaker"), None)
-            .with_context(|| format!("{name}: opening the output with a {PERIOD_S} s period"))?;
+            .with_context(|| format!("{name}: opening the output with a {period_s} s period"))?;
         stream.play().with_context(|| format!("{name}: starting the output"))?;
-        tracing::info!(device = %name, period_s = PERIOD_S, prime_s = PRIME_S, "twin sound on the default output");
+        tracing::info!(device = %name, period_s, prime_s = PRIME_S, "twin sound on the default output");
         Ok(Speaker { playout, underruns: 0, device: name, _stream: stream })
     }
 
