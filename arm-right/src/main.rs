@@ -198,17 +198,17 @@ impl Role for Plucker {
         let Some(span) = traj.phase_at(arm_t).filter(|s| matches!(s.phase, Phase::Pluck | Phase::Retract)) else {
             return planned;
         };
-        let key = || self.bus.keys().gate_harmonic(span.event);
-        match self.gates.get(span.event) {
-            // The left hand's readings up to t_K are held up as this arm's own are: its answer
-            // is waited for (the arm holds the pre-pluck pose meanwhile).
-            Some(Gate::Asked) if self.catching_up(t, measured) => {
-                if self.gates.await_decision(span.event, (GATE_AWAIT_S * 1e9) as i64) == Some(Gate::Asked) {
-                    self.close(span.event, format!("no reply on {} after waiting {GATE_AWAIT_S} s at the stroke", key()));
-                }
-            }
-            Some(Gate::Asked) => self.close(span.event, format!("no reply on {} by the stroke", key())),
-            _ => {}
+        if self.gates.get(span.event) == Some(Gate::Asked) {
+            let key = self.bus.keys().gate_harmonic(span.event);
+            // While a stall is caught up, the left hand's readings up to t_K are held up as this
+            // arm's own are: its answer is waited for (the arm holds the pre-pluck pose meanwhile).
+            let reason = if self.catching_up(t, measured) {
+                self.gates.await_decision(span.event, (GATE_AWAIT_S * 1e9) as i64);
+                format!("no reply on {key} after waiting {GATE_AWAIT_S} s at the stroke")
+            } else {
+                format!("no reply on {key} by the stroke")
+            };
+            self.close(span.event, reason);
         }
         if matches!(self.gates.get(span.event), None | Some(Gate::Open)) {
             return planned;

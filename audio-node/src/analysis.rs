@@ -355,7 +355,7 @@ fn periodicity(x: &[f32], f0: f64, tol_cents: f64) -> f64 {
     let r = 2f64.powf(tol_cents / 1200.0);
     let lag = |f: f64| f64::from(SAMPLE_RATE) / f;
     let (lo, hi) = (lag(f0 * r).floor().max(1.0) as usize, lag(f0 / r).ceil() as usize);
-    if !(f0 > 0.0) || hi >= x.len() / 2 {
+    if f0.is_nan() || f0 <= 0.0 || hi >= x.len() / 2 {
         return 0.0;
     }
     let w = x.len() - hi;

@@ -230,7 +230,7 @@ impl Executor<'_> {
             if self.guarded_send(next, &q, span.and_then(|s| s.finger))? {
                 last_q = Some(q);
             }
-            if k % 2 == 0 {
+            if k.is_multiple_of(2) {
                 let q_meas = self.backend.measured().map_or(q, |m| m.q);
                 let state = ArmState { side: self.side, t_ns: next, q_cmd: q, q_meas, phase: progress.phase, event: progress.event };
                 self.bus.put(&state_key, &state)?;

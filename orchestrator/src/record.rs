@@ -162,11 +162,11 @@ impl Writer {
                     return Ok(1);
                 }
                 if binary {
-                    if key.ends_with("/audio/pcm") {
-                        if let Ok(frame) = PcmFrame::from_bytes(&payload) {
-                            self.json(AUDIO_TOPIC, "foxglove.RawAudio", RAW_AUDIO, &raw_audio(&frame), t_ns)?;
-                            n += 1;
-                        }
+                    if key.ends_with("/audio/pcm")
+                        && let Ok(frame) = PcmFrame::from_bytes(&payload)
+                    {
+                        self.json(AUDIO_TOPIC, "foxglove.RawAudio", RAW_AUDIO, &raw_audio(&frame), t_ns)?;
+                        n += 1;
                     }
                     let channel = self.channel(&key, None, BINARY_ENCODING)?;
                     self.put(channel, &payload, t_ns)?;

@@ -166,7 +166,7 @@ impl<'a> Scene<'a> {
         let flange = frames.last().map_or_else(Isometry3::identity, |(_, t)| *t);
         let palm_end = flange * Point3::new(0.0, 0.0, hand.palm_length);
         parts.push(Part::new(Body::Palm(*side), Capsule::new(world(flange * Point3::origin()), world(palm_end), hand.palm_radius), false, false));
-        for (&finger, _) in &hand.fingers {
+        for &finger in hand.fingers.keys() {
             let Some(tip) = hand.tip_in_flange(finger, extended) else { continue };
             let root = Point3::new(tip.x, tip.y, hand.palm_length);
             let capsule = Capsule::new(world(flange * root), world(flange * tip), hand.tip_radius);

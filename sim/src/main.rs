@@ -211,7 +211,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         }
         drop(w);
         step += 1;
-        if step % FRAME_STEPS == 0 && speaker.is_none() {
+        if step.is_multiple_of(FRAME_STEPS) && speaker.is_none() {
             let start_sample = (step - FRAME_STEPS) * STEP_SAMPLES as u64;
             let header = PcmHeader {
                 sample_rate: SAMPLE_RATE,
@@ -221,7 +221,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
             };
             bus.put_binary(&keys.audio_pcm(), &PcmFrame { header, samples: std::mem::take(&mut pcm) })?;
         }
-        if step % 1000 == 0 {
+        if step.is_multiple_of(1000) {
             let g = world.lock().expect("world").geometry().clone();
             bus.put(&keys.sim_truth(TruthTopic::Geometry), &g)?;
         }

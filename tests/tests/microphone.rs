@@ -61,10 +61,10 @@ impl Pulse {
 
 impl Drop for Pulse {
     fn drop(&mut self) {
-        if let Ok(pid) = std::fs::read_to_string(self.runtime.join("pulse/pid")) {
-            if let Ok(pid) = pid.trim().parse::<i32>() {
-                unsafe { libc::kill(pid, libc::SIGTERM) };
-            }
+        if let Ok(pid) = std::fs::read_to_string(self.runtime.join("pulse/pid"))
+            && let Ok(pid) = pid.trim().parse::<i32>()
+        {
+            unsafe { libc::kill(pid, libc::SIGTERM) };
         }
         std::fs::remove_dir_all(&self.runtime).ok();
     }

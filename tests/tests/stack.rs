@@ -172,7 +172,7 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     eprintln!("calibration: {:.1} s\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
     let log: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("calibration.json")).unwrap()).unwrap();
     let s3: Vec<&serde_json::Value> = log.as_array().unwrap().iter().filter(|t| t["string"] == 3).collect();
-    let (first, kept) = (s3[0]["loss"].as_f64().unwrap(), s3.iter().filter(|t| t["accepted"] == true).last().unwrap());
+    let (first, kept) = (s3[0]["loss"].as_f64().unwrap(), s3.iter().rfind(|t| t["accepted"] == true).unwrap());
     assert!(kept["loss"].as_f64().unwrap() < first, "the kept offset sounds closer to the reference: {s3:?}");
     assert!(kept["offset_mm"][1].as_f64().unwrap() < 2.0, "deeper than the shallow start: {kept}");
     // The left hand on string 5: resting at the band's reading, the shortest hold inside the
