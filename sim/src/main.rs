@@ -179,11 +179,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
     while !stop.load(Ordering::Relaxed) {
         let due = t0 + (step as i64 + 1) * 1_000_000;
         let wait = due - clock.now_ns();
-        if wait > 0 {
-            std::thread::sleep(Duration::from_nanos(wait as u64));
-        } else {
-            std::thread::sleep(CATCH_UP_PAUSE);
-        }
+        std::thread::sleep(if wait > 0 { Duration::from_nanos(wait as u64) } else { CATCH_UP_PAUSE });
         let mut w = world.lock().expect("world");
         let (twin_s, now_s) = (|ns: i64| (ns - t0) as f64 / 1e9, w.time());
         for (received, c) in inbox.lock().expect("inbox").drain(..) {

@@ -46,10 +46,9 @@ impl Pulse {
         Pulse::start().map_err(|why| eprintln!("SKIPPED: {what} needs a PulseAudio server: {why}")).ok()
     }
 
-    /// The server's process id.
-    fn pid(&self) -> u32 {
-        let pid = std::fs::read_to_string(self.runtime.join("pulse/pid")).expect("pulseaudio writes its pid");
-        pid.trim().parse().expect("a pid")
+    /// The server's process id, from the file it writes.
+    fn pid(&self) -> Option<i32> {
+        std::fs::read_to_string(self.runtime.join("pulse/pid")).ok()?.trim().parse().ok()
     }
 
     fn command(&self, program: &str) -> Command {
@@ -61,9 +60,7 @@ impl Pulse {
 
 impl Drop for Pulse {
     fn drop(&mut self) {
-        if let Ok(pid) = std::fs::read_to_string(self.runtime.join("pulse/pid"))
-            && let Ok(pid) = pid.trim().parse::<i32>()
-        {
+        if let Some(pid) = self.pid() {
             unsafe { libc::kill(pid, libc::SIGTERM) };
         }
         std::fs::remove_dir_all(&self.runtime).ok();
@@ -165,7 +162,7 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
         let port = free_port().to_string();
         let args = ["perform", score.to_str().unwrap(), "--listen", listen, "--out", out.to_str().unwrap(), "--port", &port, "--bin-dir", bins.to_str().unwrap()];
         let child = spawn("guqin", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]);
-        let stalls = stalled.then(|| Stalls::start(&[child.0.id(), pulse.pid()], Duration::from_millis(1500), Duration::from_millis(150)));
+        let stalls = stalled.then(|| Stalls::start(&[child.0.id(), pulse.pid().expect("pulseaudio wrote its pid") as u32], Duration::from_millis(1500), Duration::from_millis(150)));
         let o = child.output(Duration::from_secs(120));
         let stalls = stalls.map_or(0, Stalls::finish);
         assert!(o.status.success(), "perform --listen {listen}: {}", String::from_utf8_lossy(&o.stderr));
