@@ -48,6 +48,11 @@ const PERIOD_SEARCH_CENTS: f64 = 30.0;
 /// 50 ms after the onset.
 const LOUDNESS_SEARCH: usize = 2400;
 const LOUDNESS_WINDOW: usize = 960;
+/// A pluck adds energy; a fingertip landing on a ringing string, or lifting off a pressed one,
+/// absorbs most of it and leaves the string sounding a new pitch (the flux of a new spectrum)
+/// at a fraction of the level before. An onset after which the sound is this much quieter
+/// than just before it is such a press or release, not a pluck.
+const PRESS_DROP_DB: f64 = 6.0;
 /// A second string at one onset must reach this fraction of the first one's evidence.
 const SECOND_STRING_RATIO: f32 = 0.3;
 /// Samples kept behind the analysis point.
@@ -61,17 +66,33 @@ pub struct Candidate {
 }
 
 /// The pitches a performance can produce: each string with the articulations the score uses on
-/// it (paper: the string whose expected pitch for the event's articulation is nearest).
+/// it (paper: the string whose expected pitch for the event's articulation is nearest), and the
+/// open tone of each string the score touches or stops, which sounds when the left hand misses
+/// (heard as that string's open note: the evaluation's wrong note). An open tone that another
+/// string's intended note already sounds is left out: by pitch alone the two are one candidate,
+/// and the score's own is kept.
 pub fn candidates(tuning: &Tuning, played: impl IntoIterator<Item = (StringId, Articulation)>) -> Vec<Candidate> {
     let mut out: Vec<Candidate> = Vec::new();
+    let mut opens = Vec::new();
     for (s, a) in played {
         let f0 = tuning.pitch(s, a);
         if !out.iter().any(|c| c.string == s && cents(c.f0, f0).abs() < 1.0) {
             out.push(Candidate { string: s, f0 });
         }
+        if a != Articulation::Open {
+            opens.push(Candidate { string: s, f0: tuning.open(s) });
+        }
+    }
+    for o in opens {
+        if !out.iter().any(|c| cents(c.f0, o.f0).abs() < PITCH_ALIKE_CENTS) {
+            out.push(o);
+        }
     }
     out
 }
+
+/// Two candidates this close in pitch cannot be told apart by it.
+const PITCH_ALIKE_CENTS: f64 = 30.0;
 
 /// One detected acoustic event.
 #[derive(Debug, Clone, PartialEq)]
@@ -288,6 +309,10 @@ impl Analyzer {
         let loudness_dbfs = 20.0 * f64::from(rms).log10();
         let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
+        let before_rms = (before.iter().map(|x| x * x).sum::<f32>() / before.len() as f32).sqrt().max(1e-9);
+        if loudness_dbfs < 20.0 * f64::from(before_rms).log10() - PRESS_DROP_DB {
+            return Vec::new();
+        }
         let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 
         let mut scored: Vec<(f32, Candidate)> = self

@@ -6,12 +6,15 @@ use guqin_core::instrument::{StringId, cents};
 use serde::{Deserialize, Serialize};
 
 pub const MATCH_WINDOW_S: f64 = 0.25;
+/// A matched detection sounds the event's note when its f0 is within this of the intended pitch.
+pub const NOTE_TOLERANCE_CENTS: f64 = 50.0;
 
 /// What should have sounded.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reference {
     pub t: f64,
     pub string: StringId,
+    /// The intended pitch, Hz.
     pub f0: f64,
 }
 
@@ -31,13 +34,39 @@ pub enum Outcome {
     Wrong,
 }
 
+/// Why a matched event is wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WrongBy {
+    /// Another string, or none the analysis could name, sounded.
+    String,
+    /// The right string sounded another note (an open tone for a harmonic or a stopped note).
+    Note,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventOutcome {
     pub index: usize,
     pub string: StringId,
     pub outcome: Outcome,
+    /// For a wrong event: whether the string or the note was wrong.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrong_by: Option<WrongBy>,
     pub onset_error_ms: Option<f64>,
+    /// The heard f0 against the intended pitch, for every matched event heard on its string.
     pub pitch_error_cents: Option<f64>,
+}
+
+/// How a detection sounds a reference event: None when correct (DESIGN.md section 6: the right
+/// string and the right note), else what was wrong.
+pub fn judge(r: &Reference, h: &Heard) -> Option<WrongBy> {
+    if h.string != Some(r.string) {
+        Some(WrongBy::String)
+    } else if cents(h.f0, r.f0).abs() > NOTE_TOLERANCE_CENTS {
+        Some(WrongBy::Note)
+    } else {
+        None
+    }
 }
 
 /// One row of the paper's Table I, plus the per-event outcomes (metrics.json `trials[]`).
@@ -127,7 +156,7 @@ pub fn match_events(refs: &[Reference], heard: &[Heard], window: f64) -> Vec<(us
                 let dt = (heard[j - 1].t - refs[i - 1].t).abs();
                 if dt <= window {
                     let p = dp[i - 1][j - 1];
-                    let ok = usize::from(heard[j - 1].string == Some(refs[i - 1].string));
+                    let ok = usize::from(judge(&refs[i - 1], &heard[j - 1]).is_none());
                     let cand = Score(p.0 + 1, p.1 + ok, p.2 - dt);
                     if cand > best {
                         best = cand;
@@ -167,7 +196,14 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
     let mut per_event: Vec<EventOutcome> = refs
         .iter()
         .enumerate()
-        .map(|(i, r)| EventOutcome { index: i + 1, string: r.string, outcome: Outcome::Unmatched, onset_error_ms: None, pitch_error_cents: None })
+        .map(|(i, r)| EventOutcome {
+            index: i + 1,
+            string: r.string,
+            outcome: Outcome::Unmatched,
+            wrong_by: None,
+            onset_error_ms: None,
+            pitch_error_cents: None,
+        })
         .collect();
     let (mut correct, mut wrong) = (0, 0);
     let mut sq = 0.0;
@@ -178,14 +214,19 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         e.onset_error_ms = Some((h.t - r.t) * 1e3);
         sq += (h.t - r.t).powi(2);
         if h.string == Some(r.string) {
-            correct += 1;
-            e.outcome = Outcome::Correct;
-            let pc = cents(h.f0, r.f0).abs();
-            e.pitch_error_cents = Some(pc);
-            pitch.push(pc);
-        } else {
-            wrong += 1;
-            e.outcome = Outcome::Wrong;
+            e.pitch_error_cents = Some(cents(h.f0, r.f0).abs());
+        }
+        match judge(&r, &h) {
+            None => {
+                correct += 1;
+                e.outcome = Outcome::Correct;
+                pitch.extend(e.pitch_error_cents);
+            }
+            Some(by) => {
+                wrong += 1;
+                e.outcome = Outcome::Wrong;
+                e.wrong_by = Some(by);
+            }
         }
     }
     let ioi: Vec<f64> = pairs
@@ -233,7 +274,7 @@ pub fn level_mae(refs: &[Reference], reference_db: &[f64], heard: &[Heard], hear
     let aligned: Vec<Heard> = heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect();
     let d: Vec<f64> = match_events(refs, &aligned, MATCH_WINDOW_S)
         .into_iter()
-        .filter(|(i, j)| heard[*j].string == Some(refs[*i].string))
+        .filter(|(i, j)| judge(&refs[*i], &heard[*j]).is_none())
         .map(|(i, j)| (heard_db[j] - reference_db[i]).abs())
         .collect();
     (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
@@ -326,6 +367,27 @@ mod tests {
             assert!((t.s_evt - want).abs() < 5e-4, "{:?}: {} vs {want}", (c, m, w, e), t.s_evt);
             assert_eq!(t.full_phrase_success, c == 25 && e == 0);
         }
+    }
+
+    #[test]
+    fn the_right_string_sounding_the_wrong_note_is_wrong_by_note() {
+        let open = 146.83;
+        // Event 1 a harmonic at hui 7 (the octave), event 2 stopped at hui 9 (a fifth), event 3
+        // stopped 40 cents sharp of its note: the first two heard as the open string.
+        let refs = [(0.0, 2.0 * open), (1.0, 1.5 * open), (2.0, 1.5 * open)].map(|(t, f0)| Reference { t, string: s(7), f0 });
+        let sharp = 1.5 * open * 2f64.powf(40.0 / 1200.0);
+        let heard = [(0.0, open), (1.0, open), (2.0, sharp)].map(|(t, f0)| Heard { t, string: Some(s(7)), f0 });
+        let m = evaluate(1, &refs, &heard);
+        assert_eq!((m.correct, m.unmatched, m.wrong, m.extra), (1, 0, 2, 0), "{m:?}");
+        let by: Vec<Option<WrongBy>> = m.per_event.iter().map(|e| e.wrong_by).collect();
+        assert_eq!(by, [Some(WrongBy::Note), Some(WrongBy::Note), None]);
+        assert!((m.per_event[0].pitch_error_cents.unwrap() - 1200.0).abs() < 1e-9);
+        assert!((m.pitch_mae_cents.unwrap() - 40.0).abs() < 1e-9, "the pitch MAE is over the correct events");
+        // Another string is wrong by string.
+        let m = evaluate(1, &refs[..1], &[Heard { t: 0.0, string: Some(s(6)), f0: 2.0 * open }]);
+        assert_eq!(m.per_event[0].wrong_by, Some(WrongBy::String));
+        let json = serde_json::to_value(&m.per_event[0]).unwrap();
+        assert_eq!(json["wrong_by"], "string");
     }
 
     #[test]

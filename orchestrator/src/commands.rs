@@ -55,7 +55,7 @@ pub fn plan_table(s: &Schedule) -> String {
             e.t_k,
             format!("{}/{}", branch(e.right_branch), branch(e.left_branch)),
             e.clearance_m.map_or("-".to_owned(), |c| format!("{:.1}", c * 1e3)),
-            e.binding
+            e.binding_limit.map_or(e.binding.to_string(), |l| format!("{} ({l})", e.binding))
         );
     }
     out += &format!("duration {:.2} s (motion, from T0), schedule id {}\n", s.duration_s, s.id);

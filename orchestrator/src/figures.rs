@@ -168,7 +168,7 @@ pub fn outcomes(id: &str, per_event: &[EventOutcome]) -> String {
     let onset = Axes { x: (0.5, n + 0.5), y: (-onset_max, onset_max), left: 70.0, top: 50.0, width, height: 150.0 };
     let pitch = Axes { x: (0.5, n + 0.5), y: (-pitch_max, pitch_max), left: 70.0, top: 250.0, width, height: 150.0 };
     let mut body = String::from("<text x=\"70\" y=\"36\">");
-    for (name, color) in [("correct", "#27ae60"), ("wrong string", "#e67e22"), ("unmatched", "#c0392b")] {
+    for (name, color) in [("correct", "#27ae60"), ("wrong string or note", "#e67e22"), ("unmatched", "#c0392b")] {
         body += &format!("<tspan fill=\"{color}\">&#9632; {name} </tspan>");
     }
     body += "</text>\n";

@@ -106,6 +106,7 @@ mod tests {
             expected_f0: 100.0,
             contact: harmonic.then_some(ContactWindow { on_s: i as f64 - 0.05, off_s: i as f64 + 0.1 }),
             binding: Bound::Score,
+            binding_limit: None,
             right_branch: None,
             left_branch: None,
             clearance_m: None,

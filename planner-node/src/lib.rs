@@ -9,7 +9,7 @@ pub mod optimize;
 pub mod timing;
 pub mod trajectory;
 
-use guqin_core::protocol::{Bound, CompileRequest, Schedule, Side};
+use guqin_core::protocol::{Bound, CompileRequest, JointLimit, Schedule, Side};
 use guqin_core::rig::RigError;
 use optimize::{OptimizeError, Quantity};
 use thiserror::Error;
@@ -25,10 +25,11 @@ pub enum PlanError {
     #[error("event {event}: the {side} arm's trajectory: {source}")]
     Trajectory { event: usize, side: Side, source: OptimizeError },
     #[error(
-        "event {event}: the {bound} needs {needed_s:.3} s before the next event but the score gives {given_s:.3} s \
-         (kappa {kappa:.3}); the timing needs kappa >= {kappa_needed:.3} (--auto-kappa finds the kappa for the whole plan)"
+        "event {event}: the {bound} needs {needed_s:.3} s before the next event{} but the score gives {given_s:.3} s \
+         (kappa {kappa:.3}); the timing needs kappa >= {kappa_needed:.3} (--auto-kappa finds the kappa for the whole plan)",
+        limit.map_or(String::new(), |l| format!(" (its travel set by {l})"))
     )]
-    Infeasible { event: usize, bound: Bound, needed_s: f64, given_s: f64, kappa: f64, kappa_needed: f64 },
+    Infeasible { event: usize, bound: Bound, limit: Option<JointLimit>, needed_s: f64, given_s: f64, kappa: f64, kappa_needed: f64 },
     #[error("event {event}: at {t_s:.3} s the {a} and the {b} collide ({:.1} mm deep)", depth_m * 1e3)]
     Collision { event: usize, t_s: f64, a: String, b: String, depth_m: f64 },
     #[error("input is not finite: {0}")]
@@ -73,9 +74,11 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
         }
     }
     let fingers = fingers::assign(&score.events, rig.hand(Side::Right)?, &rig.planner)?;
-    let onsets = timing::onsets(score, rig)?;
-    let (right, right_branches) = trajectory::right_arm(rig, geometry, score, &fingers, &onsets)?;
-    let (left, left_branches) = trajectory::left_arm(rig, geometry, score, &onsets)?;
+    let (right_poses, left_poses) = poses(req, &fingers)?;
+    let travels = timing::Travels::new(rig, score.events.len(), &right_poses, &left_poses);
+    let onsets = timing::onsets(score, rig, &travels)?;
+    let (right, right_branches) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses)?;
+    let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses)?;
     let mut events = timing::scheduled_events(score, rig, &fingers, &onsets);
     for (index, b) in right_branches {
         events[index - 1].right_branch = b;
@@ -102,13 +105,27 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     Ok(schedule)
 }
 
+/// Both arms' targets through inverse kinematics, before any timing.
+fn poses(req: &CompileRequest, fingers: &[guqin_core::score::Finger]) -> Result<(trajectory::Poses, trajectory::Poses), PlanError> {
+    let CompileRequest { score, rig, geometry } = req;
+    Ok((trajectory::right_poses(rig, geometry, score, fingers)?, trajectory::left_poses(rig, geometry, score)?))
+}
+
+/// The timing bound of eq. 9 for a request: the smallest kappa at which every gap leaves the
+/// arms the time their phases and travels need.
+pub fn timing_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
+    let fingers = fingers::assign(&req.score.events, req.rig.hand(Side::Right)?, &req.rig.planner)?;
+    let (right, left) = poses(req, &fingers)?;
+    Ok(timing::feasible_kappa(&req.score, &req.rig, &timing::Travels::new(&req.rig, req.score.events.len(), &right, &left)))
+}
+
 /// The smallest kappa (at least the score's) at which the whole plan is feasible: the timing
 /// bound of eq. 9 first, then, where a travel between events would still exceed a joint's
 /// velocity or acceleration limit, stretched (by the ratio to the limit, or its square root for
 /// an acceleration) until it compiles.
 pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
     let mut req = req.clone();
-    req.score.kappa = req.score.kappa.max(timing::feasible_kappa(&req.score, &req.rig));
+    req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
     for _ in 0..KAPPA_SEARCH_STEPS {
         match compile(&req) {
             Ok(_) => return Ok(req.score.kappa),
@@ -303,11 +320,11 @@ mod tests {
         assert!(err_text(&req).contains("right arm's pluck cycle"), "{}", err_text(&req));
         assert!((kappa_needed - needed_s / 0.1).abs() < 1e-9);
         // The smallest feasible kappa makes the timing feasible, and nothing smaller does.
-        req.score.kappa = timing::feasible_kappa(&req.score, &req.rig);
-        let o = timing::onsets(&req.score, &req.rig).unwrap();
-        assert_eq!(o.binding[0], Bound::RightArm, "the arm's cycle binds at the smallest kappa");
+        req.score.kappa = timing_kappa(&req).unwrap();
+        let s = compile(&req).unwrap();
+        assert_eq!(s.events[0].binding, Bound::RightArm, "the arm's cycle binds at the smallest kappa");
         req.score.kappa *= 0.99;
-        assert!(timing::onsets(&req.score, &req.rig).is_err());
+        assert!(matches!(compile(&req), Err(PlanError::Infeasible { .. })));
         // --auto-kappa: the whole plan (timing and joint velocities) is feasible at the kappa found.
         let kappa = feasible_kappa(&req).unwrap();
         req.score.kappa = kappa;

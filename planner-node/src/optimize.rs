@@ -29,33 +29,15 @@ pub enum OptimizeError {
     Infeasible { joint: usize, sample: usize, quantity: Quantity, status: String },
 }
 
-/// A limited quantity of a joint's motion.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Quantity {
-    Position,
-    Velocity,
-    Acceleration,
-}
+pub use guqin_core::protocol::Quantity;
+use guqin_core::protocol::JointLimit;
 
-impl Quantity {
-    pub fn unit(self) -> &'static str {
-        match self {
-            Quantity::Position => "rad",
-            Quantity::Velocity => "rad/s",
-            Quantity::Acceleration => "rad/s^2",
-        }
-    }
-}
-
-impl std::fmt::Display for Quantity {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Quantity::Position => "position",
-            Quantity::Velocity => "velocity",
-            Quantity::Acceleration => "acceleration",
-        })
-    }
-}
+/// A waypoint's sample and its neighbours are held at rest, so a move between two waypoints has
+/// two samples fewer than its span; one more for the grid's rounding of the waypoints' times.
+const REST_SAMPLES: f64 = 3.0;
+/// The time-optimal profile sits on its limits throughout; the optimisation also stays near its
+/// min-jerk reference, and this much more time lets it.
+const REST_TO_REST_MARGIN: f64 = 1.1;
 
 /// The limits and weights of one arm's problem.
 pub struct Problem<'a> {
@@ -138,6 +120,26 @@ impl Problem<'_> {
             status,
         })?;
         Ok(free.into_iter().zip(x).collect())
+    }
+
+    /// The least time a move from rest at `a` to rest at `b` takes within every joint's
+    /// velocity limit and the acceleration limit (each joint bang-bang, or accelerate, coast
+    /// and brake once it reaches its speed limit), plus the grid samples the optimisation holds
+    /// at rest around each waypoint; and the joint limit that sets it (None for no motion).
+    pub fn rest_to_rest(&self, a: &JointVector, b: &JointVector) -> (f64, Option<JointLimit>) {
+        let mut slowest = (0.0, None);
+        for (j, l) in self.model.limits.iter().enumerate() {
+            let d = (b[j] - a[j]).abs();
+            let (t, quantity) = if d * self.accel_limit <= l.velocity * l.velocity {
+                (2.0 * (d / self.accel_limit).sqrt(), Quantity::Acceleration)
+            } else {
+                (d / l.velocity + l.velocity / self.accel_limit, Quantity::Velocity)
+            };
+            if d > 1e-9 && t > slowest.0 {
+                slowest = (t, Some(JointLimit { joint: j as u8 + 1, quantity }));
+            }
+        }
+        (slowest.0 * REST_TO_REST_MARGIN + REST_SAMPLES / self.rate_hz, slowest.1)
     }
 
     /// Whether one joint's values over a stretch of the grid meet its limits.

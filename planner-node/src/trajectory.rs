@@ -13,6 +13,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::analytic::{self, Kinematics};
 use crate::optimize::{OptimizeError, Problem};
+use guqin_core::protocol::JointLimit;
 use crate::{PlanError, ik};
 
 /// Time to return home after the last event, s.
@@ -26,15 +27,6 @@ const RESTARTS: usize = 64;
 struct Waypoint {
     t: f64,
     q: JointVector,
-}
-
-/// Solves fingertip targets for one arm, keeping each solution near the previous one.
-/// Where a waypoint's joints come from: a fixed configuration (home), or the branch the
-/// solver picks for one of its targets.
-#[derive(Debug, Clone, Copy)]
-enum Slot {
-    Fixed(JointVector),
-    Target(usize),
 }
 
 /// Inverse kinematics for one arm over a whole phrase: every target's candidate solutions (all
@@ -71,8 +63,8 @@ impl<'a> Solver<'a> {
         })
     }
 
-    /// Adds a fingertip target (the finger on the string frame's axes) and returns its slot.
-    fn reach(&mut self, frame: &StringFrame, tip: Point3<f64>, finger: Finger, event: usize, what: &'static str) -> Result<Slot, PlanError> {
+    /// Adds a fingertip target (the finger on the string frame's axes) and returns its layer.
+    fn reach(&mut self, frame: &StringFrame, tip: Point3<f64>, finger: Finger, event: usize, what: &'static str) -> Result<usize, PlanError> {
         let hand = self.rig.hand(self.side)?;
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]));
         let offset = hand
@@ -95,7 +87,7 @@ impl<'a> Solver<'a> {
             return Err(PlanError::Unreachable { event, side: self.side, what });
         }
         self.layers.push(candidates);
-        Ok(Slot::Target(self.layers.len() - 1))
+        Ok(self.layers.len() - 1)
     }
 
     /// The branch of every target: the path from the nominal pose through one candidate per
@@ -143,15 +135,15 @@ impl<'a> Solver<'a> {
             .collect()
     }
 
-    /// Waypoints with every target slot replaced by its chosen branch, and the branch code of
-    /// each slot in `of` (None for an arm solved numerically).
-    fn waypoints(&self, slots: &[(f64, Slot)], of: &[Slot]) -> (Vec<Waypoint>, Vec<Option<u8>>) {
+    /// The configuration of every target on the branch path, grouped per event: `targets` holds
+    /// (score position, the layers of its targets, which of them is the contact with the string).
+    fn poses(self, targets: Vec<(usize, Vec<usize>, usize)>) -> Poses {
         let path = self.resolve();
-        let q = |slot: Slot| match slot {
-            Slot::Fixed(q) => (None, q),
-            Slot::Target(k) => path[k],
-        };
-        (slots.iter().map(|&(t, slot)| Waypoint { t, q: q(slot).1 }).collect(), of.iter().map(|&s| q(s).0).collect())
+        let events = targets
+            .into_iter()
+            .map(|(i, layers, contact)| EventPoses { i, q: layers.iter().map(|k| path[*k].1).collect(), branch: path[layers[contact]].0 })
+            .collect();
+        Poses { side: self.side, model: self.model, home: self.nominal, events }
     }
 
     /// Damped least squares from the previous solution, with continuation and restarts.
@@ -247,39 +239,110 @@ fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, finger: Option<Fin
     PhaseSpan { event, phase, start_s, end_s, finger }
 }
 
+/// One arm's joint configurations at its targets over a whole phrase, solved before the timing:
+/// the targets are places on the strings, and only their times come from the timing, which
+/// needs the joint motion between them (`travel`).
+pub struct Poses {
+    side: Side,
+    model: ArmModel,
+    home: JointVector,
+    /// The events this arm plays, in order.
+    events: Vec<EventPoses>,
+}
+
+/// One event's targets on the branch path.
+struct EventPoses {
+    /// Position of the event in the score.
+    i: usize,
+    /// Right hand: hover, pre-pluck, pluck end, retract. Left hand: approach, contact.
+    q: Vec<JointVector>,
+    /// Closed-form branch code of the contact with the string.
+    branch: Option<u8>,
+}
+
+impl Poses {
+    fn of(&self, i: usize) -> Option<&EventPoses> {
+        self.events.binary_search_by_key(&i, |e| e.i).ok().map(|k| &self.events[k])
+    }
+
+    /// The time-optimal travel of this arm from where it leaves event `i` (the right hand's
+    /// retract, the left hand's approach pose after release) to where it starts event `j` (the
+    /// right hand's hover, the left hand's approach pose), and the joint limit that sets it;
+    /// None unless the arm plays both.
+    pub fn travel(&self, rig: &Rig, i: usize, j: usize) -> Option<(f64, Option<JointLimit>)> {
+        let (from, to) = (self.of(i)?, self.of(j)?);
+        let leave = from.q.last().filter(|_| self.side == Side::Right).unwrap_or(&from.q[0]);
+        let arm = rig.arm(self.side);
+        let problem = Problem { model: &self.model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: rig.planner.lambda };
+        Some(problem.rest_to_rest(leave, &to.q[0]))
+    }
+}
+
+/// The right hand's targets for every event (hover, pre-pluck, the stroke's end, retract), on
+/// one branch path.
+pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]) -> Result<Poses, PlanError> {
+    let mut solver = Solver::new(rig, g, Side::Right)?;
+    let p = &rig.right_pluck();
+    let mut targets = Vec::with_capacity(score.events.len());
+    for (i, e) in score.events.iter().enumerate() {
+        let (f, frame) = (fingers[i], g.frame(e.string));
+        let c = g.string(e.string).at(p.u);
+        // The calibrated offset for this finger on this string moves the whole stroke.
+        let d = rig.primitives.as_ref().map_or([0.0; 3], |l| l.pluck_offset(f, e.string));
+        let at = |w: [f64; 3]| frame.offset(c, [w[0] + d[0], w[1] + d[1], w[2] + d[2]]);
+        let layers = vec![
+            solver.reach(&frame, at(p.hover), f, e.index, "hover")?,
+            solver.reach(&frame, at(p.pre_pluck), f, e.index, "pre-pluck")?,
+            solver.reach(&frame, at(p.pluck), f, e.index, "pluck")?,
+            solver.reach(&frame, at(p.retract), f, e.index, "retract")?,
+        ];
+        targets.push((i, layers, 2));
+    }
+    Ok(solver.poses(targets))
+}
+
+/// The left hand's targets for every event it touches or presses (approach, contact), on one
+/// branch path.
+pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score) -> Result<Poses, PlanError> {
+    let mut solver = Solver::new(rig, g, Side::Left)?;
+    let c = &rig.contact;
+    let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
+    let mut targets = Vec::new();
+    for (i, e) in score.events.iter().enumerate() {
+        let Some(u) = e.articulation.left_fraction() else { continue };
+        let (frame, point) = (g.frame(e.string), g.string(e.string).at(u));
+        let depth = if matches!(e.articulation, Articulation::Stopped { .. }) { c.press } else { c.touch };
+        // The calibrated contact height for this finger on this string.
+        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, e.string)).map_or(0.0, |c| c.height);
+        let layers = vec![
+            solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?,
+            solver.reach(&frame, frame.offset(point, [depth[0], depth[1], depth[2] + dz]), finger, e.index, "contact")?,
+        ];
+        targets.push((i, layers, 1));
+    }
+    Ok(solver.poses(targets))
+}
+
 /// Hover -> Pre-pluck -> Pluck -> Retract for every event (paper section III-C).
 /// An arm's trajectory and, per event it plays, (event index, the IK branch code of its
 /// contact with the string).
 pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
 
-pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger], o: &Onsets) -> Result<Planned, PlanError> {
-    let mut solver = Solver::new(rig, g, Side::Right)?;
+pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses: &Poses) -> Result<Planned, PlanError> {
     let p = &rig.right_pluck();
     let start = -rig.timing.preroll_s;
-    let mut slots = vec![(start, Slot::Fixed(rig.right.home))];
+    let mut wps = vec![Waypoint { t: start, q: poses.home }];
     let mut phases = Vec::new();
-    let mut contacts = Vec::new();
     let mut free_from = start;
-    // The fingertip crosses the string at t_K: the optimisation keeps that sample.
-    let anchors = &o.t_k;
-    for (i, e) in score.events.iter().enumerate() {
-        let (f, t_k) = (fingers[i], o.t_k[i]);
-        let frame = g.frame(e.string);
-        let c = g.string(e.string).at(p.u);
+    for ep in &poses.events {
+        let (e, f, t_k) = (&score.events[ep.i], fingers[ep.i], o.t_k[ep.i]);
         let t_stroke = t_k - p.stroke_s / 2.0;
         let t_pre = t_stroke - PRE_PLUCK_DWELL_S;
         let t_hover = t_pre - p.descend_s;
         let t_end = t_k + p.stroke_s / 2.0;
         let t_ret = t_end + p.retract_s;
-        // The calibrated offset for this finger on this string moves the whole stroke.
-        let d = rig.primitives.as_ref().map_or([0.0; 3], |l| l.pluck_offset(f, e.string));
-        let at = |w: [f64; 3]| frame.offset(c, [w[0] + d[0], w[1] + d[1], w[2] + d[2]]);
-        let q_hover = solver.reach(&frame, at(p.hover), f, e.index, "hover")?;
-        let q_pre = solver.reach(&frame, at(p.pre_pluck), f, e.index, "pre-pluck")?;
-        let q_end = solver.reach(&frame, at(p.pluck), f, e.index, "pluck")?;
-        contacts.push((e.index, q_end));
-        let q_ret = solver.reach(&frame, at(p.retract), f, e.index, "retract")?;
-        slots.extend([(t_hover, q_hover), (t_pre, q_pre), (t_stroke, q_pre), (t_end, q_end), (t_ret, q_ret)]);
+        let [hover, pre, end, ret] = [ep.q[0], ep.q[1], ep.q[2], ep.q[3]];
+        wps.extend([(t_hover, hover), (t_pre, pre), (t_stroke, pre), (t_end, end), (t_ret, ret)].map(|(t, q)| Waypoint { t, q }));
         phases.extend([
             span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
             span(e.index, Phase::PrePluck, t_hover, t_stroke, Some(f)),
@@ -288,41 +351,29 @@ pub fn right_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]
         ]);
         free_from = t_ret;
     }
-    slots.push((free_from + HOMING_S, Slot::Fixed(rig.right.home)));
-    let (events, of): (Vec<usize>, Vec<Slot>) = contacts.into_iter().unzip();
-    let (waypoints, branches) = solver.waypoints(&slots, &of);
-    Ok((sample(rig, Side::Right, &solver.model, &waypoints, anchors, phases)?, events.into_iter().zip(branches).collect()))
+    wps.push(Waypoint { t: free_from + HOMING_S, q: poses.home });
+    // The fingertip crosses the string at t_K: the optimisation keeps that sample.
+    let trajectory = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, phases)?;
+    Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
 }
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
 /// (stopped); home while the right hand plays open strings.
-pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Result<Planned, PlanError> {
-    let mut solver = Solver::new(rig, g, Side::Left)?;
+pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses) -> Result<Planned, PlanError> {
     let c = &rig.contact;
-    let hand = rig.hand(Side::Left)?;
-    let finger = hand.working_finger.unwrap_or(Finger::Index);
+    let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
     let start = -rig.timing.preroll_s;
-    let mut slots = vec![(start, Slot::Fixed(rig.left.home))];
+    let mut wps = vec![Waypoint { t: start, q: poses.home }];
     let mut phases = Vec::new();
-    let mut contacts = Vec::new();
     let mut last = start;
-    for (i, e) in score.events.iter().enumerate() {
-        let Some(u) = e.articulation.left_fraction() else { continue };
-        let t_k = o.t_k[i];
-        let (frame, point) = (g.frame(e.string), g.string(e.string).at(u));
-        let (depth, first) = match e.articulation {
-            Articulation::Stopped { .. } => (c.press, Phase::Press),
-            _ => (c.touch, Phase::Touch),
-        };
+    for ep in &poses.events {
+        let (e, t_k) = (&score.events[ep.i], o.t_k[ep.i]);
+        let first = if matches!(e.articulation, Articulation::Stopped { .. }) { Phase::Press } else { Phase::Touch };
         let on = t_k - c.contact_lead_s;
-        let off = t_k + crate::timing::contact_hold(rig, score, i);
+        let off = t_k + o.contact_hold[ep.i];
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
-        // The calibrated contact height for this finger on this string.
-        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, e.string)).map_or(0.0, |c| c.height);
-        let q_app = solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?;
-        let q_touch = solver.reach(&frame, frame.offset(point, [depth[0], depth[1], depth[2] + dz]), finger, e.index, "contact")?;
-        contacts.push((e.index, q_touch));
-        slots.extend([(a0, q_app), (on, q_touch), (off, q_touch), (rel, q_app)]);
+        let [app, contact] = [ep.q[0], ep.q[1]];
+        wps.extend([(a0, app), (on, contact), (off, contact), (rel, app)].map(|(t, q)| Waypoint { t, q }));
         phases.extend([
             span(e.index, Phase::Approach, a0, on, Some(finger)),
             span(e.index, first, on, t_k, Some(finger)),
@@ -332,10 +383,9 @@ pub fn left_arm(rig: &Rig, g: &GuqinGeometry, score: &Score, o: &Onsets) -> Resu
         last = rel;
     }
     let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.right_pluck().stroke_s + rig.right_pluck().retract_s).max(last) + HOMING_S;
-    slots.push((end, Slot::Fixed(rig.left.home)));
-    let (events, of): (Vec<usize>, Vec<Slot>) = contacts.into_iter().unzip();
-    let (waypoints, branches) = solver.waypoints(&slots, &of);
-    Ok((sample(rig, Side::Left, &solver.model, &waypoints, &[], phases)?, events.into_iter().zip(branches).collect()))
+    wps.push(Waypoint { t: end, q: poses.home });
+    let trajectory = sample(rig, Side::Left, &poses.model, &wps, &[], phases)?;
+    Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
 }
 
 /// The fingertip a joint configuration puts on the instrument, in the guqin frame (for tests

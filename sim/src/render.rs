@@ -48,21 +48,27 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let c = &rig.contact;
     let mut actions: Vec<(f64, Action)> = Vec::new();
     let onsets = score.ideal_onsets();
-    for (e, t) in score.events.iter().zip(&onsets) {
+    let contact_on = |i: usize| score.events[i].articulation.left_fraction().map(|_| MARGIN_S + onsets[i] - c.contact_lead_s);
+    for (i, (e, t)) in score.events.iter().zip(&onsets).enumerate() {
         let (s, t) = (e.string.index(), MARGIN_S + t);
         actions.push((t, Action::Pluck(e.string, rig.pluck.u)));
+        // The finger leaves the string no later than the next contact on it: a note stopped (or
+        // touched) right after the previous one on the same string stays down through its pluck.
+        let next_on_string = (i + 1..score.events.len()).find(|j| score.events[*j].string == e.string).and_then(contact_on);
+        let release = |at: f64| next_on_string.map_or(at, |on| at.min(on));
         match e.articulation {
             Articulation::Open => {}
             Articulation::Harmonic { .. } => {
                 actions.push((t - c.contact_lead_s, Action::Touch(s, e.articulation.left_fraction())));
-                actions.push((t + c.hold_s, Action::Touch(s, None)));
+                actions.push((release(t + c.hold_s), Action::Touch(s, None)));
             }
             Articulation::Stopped { .. } => {
                 actions.push((t - c.contact_lead_s, Action::Stop(s, e.articulation.left_fraction())));
-                actions.push((t + score.kappa * e.ioi - c.release_s, Action::Stop(s, None)));
+                actions.push((release(t + score.kappa * e.ioi - c.release_s), Action::Stop(s, None)));
             }
         }
     }
+    // Stable: at one instant, a release goes before the next contact pushed after it.
     actions.sort_by(|a, b| a.0.total_cmp(&b.0));
     let end = MARGIN_S + onsets.last().copied().unwrap_or(0.0) + score.events.last().map_or(0.0, |e| score.kappa * e.ioi) + MARGIN_S;
     let total = (end * f64::from(SAMPLE_RATE)) as usize;
@@ -91,4 +97,32 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let sigma = 10f64.powf(noise_dbfs / 20.0);
     out.iter_mut().for_each(|x| *x += sigma * noise.normal());
     Rendered { samples: out, plucks }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::instrument::cents;
+    use guqin_core::score::parse_score;
+
+    /// The example of consecutive stopped notes on one string (string 7), moved to `string`.
+    fn stopped_run(string: u8) -> Score {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/examples/stopped-run.toml");
+        let text = std::fs::read_to_string(path).unwrap().replace("string = 7", &format!("string = {string}"));
+        parse_score(&text, "stopped-run.toml").unwrap()
+    }
+
+    #[test]
+    fn consecutive_stopped_notes_on_one_string_each_sound_their_pitch() {
+        let rig = Rig::default_rig().unwrap();
+        for string in 1..=7 {
+            let score = stopped_run(string);
+            let r = ideal(&score, &rig, score.tuning.0, -90.0, 1);
+            assert_eq!(r.plucks.len(), score.events.len());
+            for ((_, _, heard), e) in r.plucks.iter().zip(&score.events) {
+                let want = score.tuning.pitch(e.string, e.articulation);
+                assert!(cents(*heard, want).abs() < 0.01, "string {string} event {}: sounds {heard:.2} Hz, intended {want:.2} Hz", e.index);
+            }
+        }
+    }
 }

@@ -9,13 +9,15 @@ use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::cents;
 use guqin_core::protocol::{CompileRequest, ExcitationKind, Side};
 use guqin_core::rig::Rig;
-use guqin_core::score::load_score;
+use guqin_core::score::{Score, load_score, parse_score};
 use sim::world::{World, WorldConfig};
 
 /// One trial in the twin, scored from what the analysis heard and from the twin's truth.
 struct Played {
     heard: TrialMetrics,
     truth: TrialMetrics,
+    /// Each onset-matched detection's onset against the twin's pluck, ms.
+    onset_errors_ms: Vec<f64>,
     onsets: audio::eval::OnsetScore,
     /// Onset-matched detections (50 ms) with the right string label, and all of them.
     labels_right: usize,
@@ -29,6 +31,10 @@ fn play(score_file: &str, seed: u64) -> Played {
 
 fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> Played {
     let score = load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
+    play_score(score_file, score, seed, room)
+}
+
+fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)>) -> Played {
     let rig = Rig::default_rig().unwrap();
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
@@ -69,7 +75,8 @@ fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> Played {
     let onsets = onset_f_measure(&truth.iter().map(|h| h.t).collect::<Vec<_>>(), &heard.iter().map(|h| h.t).collect::<Vec<_>>(), ONSET_WINDOW_S);
     let labels_right = onsets.matched.iter().filter(|(i, j)| heard[*j].string == truth[*i].string).count();
     let pitch_errors: Vec<f64> = onsets.matched.iter().map(|(i, j)| cents(heard[*j].f0, truth[*i].f0).abs()).collect();
-    let p = Played { heard: evaluate(1, &refs, &heard), truth: evaluate(1, &refs, &truth), onsets, labels_right, pitch_errors };
+    let onset_errors_ms = onsets.matched.iter().map(|(i, j)| (heard[*j].t - truth[*i].t) * 1e3).collect();
+    let p = Played { heard: evaluate(1, &refs, &heard), truth: evaluate(1, &refs, &truth), onset_errors_ms, onsets, labels_right, pitch_errors };
 
     let m = &p.heard;
     eprintln!(
@@ -141,4 +148,24 @@ fn open_phrase_in_a_reverberant_room() {
     let p = play_in("cang-hai-xiao-open.toml", 1, Some((0.8, 0.3)));
     assert_eq!((p.heard.correct, p.heard.extra), (25, 0));
     assert!(p.onsets.f_measure >= 0.98, "onset F1 {}", p.onsets.f_measure);
+}
+
+#[test]
+fn consecutive_stopped_notes_on_one_string_each_sound_their_note_on_every_string() {
+    // The left hand lifts from one stopped note and presses the next while the string still
+    // rings: the press is no pluck, and every note is heard once, at its pitch, at its pluck.
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/examples/stopped-run.toml")).unwrap();
+    for string in 1..=7 {
+        let score = parse_score(&text.replace("string = 7", &format!("string = {string}")), "stopped-run.toml").unwrap();
+        let n = score.events.len();
+        let p = play_score(&format!("stopped run on string {string}"), score, u64::from(string), None);
+        let (h, t) = (&p.heard, &p.truth);
+        assert_eq!((t.correct, t.extra), (n, 0), "string {string}: the twin sounded every note once: {t:?}");
+        assert_eq!((h.correct, h.unmatched, h.wrong, h.extra), (n, 0, 0, 0), "string {string}: {h:?}");
+        assert_eq!(p.onsets.matched.len(), n, "string {string}: every pluck's onset heard");
+        let worst_pitch = p.pitch_errors.iter().copied().fold(0.0, f64::max);
+        assert!(worst_pitch <= 5.0, "string {string}: a note {worst_pitch:.2} cents from what the twin sounded");
+        let worst_onset = p.onset_errors_ms.iter().map(|e| e.abs()).fold(0.0, f64::max);
+        assert!(worst_onset <= 10.0, "string {string}: an onset {worst_onset:.1} ms from its pluck");
+    }
 }

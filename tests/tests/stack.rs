@@ -112,6 +112,39 @@ fn harmonic_phrase_over_zenoh() {
     std::fs::remove_dir_all(&bins).ok();
 }
 
+/// Stopped notes in a row on one string, live: the left hand lifts and presses again while the
+/// string still rings, the press is not taken for a pluck, and each note is heard once, at its
+/// pitch (against what the twin's string sounded), at its pluck.
+#[test]
+fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let bins = registered_twin_bins("stopped-bins");
+    let out = tempdir("stopped-run");
+    let score = scores().join("examples/stopped-run.toml");
+    let (o, _) = guqin(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()], Duration::from_secs(120));
+    std::fs::remove_dir_all(&bins).ok();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    eprintln!("{}", String::from_utf8_lossy(&o.stdout));
+    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    let t = &metrics["trials"][0];
+    let n = t["events"].as_u64().unwrap();
+    assert_eq!(n, 8);
+    assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(n), Some(0)), "{t}");
+    // Each heard note against the twin's own pluck of it: onset and pitch.
+    let events: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
+    let plucks: Vec<&serde_json::Value> = events["truth"].as_array().unwrap().iter().filter(|e| e["kind"] == "pluck").collect();
+    let heard = events["heard"].as_array().unwrap();
+    assert_eq!((plucks.len(), heard.len()), (8, 8), "{events}");
+    for (p, h) in plucks.iter().zip(heard) {
+        let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+        let onset_ms = (f(h, "t") - f(p, "t")) * 1e3;
+        let cents = 1200.0 * (f(h, "f0_hz") / f(p, "f0_hz")).log2();
+        eprintln!("pluck at {:.3} s, {:.2} Hz: heard {onset_ms:+.1} ms, {cents:+.2} cents", f(p, "t"), f(p, "f0_hz"));
+        assert!(onset_ms.abs() <= 10.0 && cents.abs() <= 5.0, "pluck {p} heard as {h}");
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
 /// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
 /// twin, the settle gate and the tactile gate take it as the world did not stall with it, so the
 /// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial.

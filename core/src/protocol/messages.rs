@@ -173,6 +173,49 @@ impl std::fmt::Display for Bound {
     }
 }
 
+/// A limited quantity of a joint's motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quantity {
+    Position,
+    Velocity,
+    Acceleration,
+}
+
+impl Quantity {
+    pub fn unit(self) -> &'static str {
+        match self {
+            Quantity::Position => "rad",
+            Quantity::Velocity => "rad/s",
+            Quantity::Acceleration => "rad/s^2",
+        }
+    }
+}
+
+impl std::fmt::Display for Quantity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Quantity::Position => "position",
+            Quantity::Velocity => "velocity",
+            Quantity::Acceleration => "acceleration",
+        })
+    }
+}
+
+/// The joint limit that sets an arm's travel between two events: the joint (1-based) whose
+/// time-optimal motion is the longest, and whether its velocity or acceleration limit binds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JointLimit {
+    pub joint: u8,
+    pub quantity: Quantity,
+}
+
+impl std::fmt::Display for JointLimit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "joint {} {}", self.joint, self.quantity)
+    }
+}
+
 /// The left hand's contact around one pluck, seconds after T0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ContactWindow {
@@ -195,6 +238,9 @@ pub struct ScheduledEvent {
     pub expected_f0: f64,
     pub contact: Option<ContactWindow>,
     pub binding: Bound,
+    /// When an arm binds: the joint limit that sets its travel to the next event.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub binding_limit: Option<JointLimit>,
     /// Closed-form IK branch code of each arm's configuration on the string (bit 2 shoulder,
     /// bit 1 elbow, bit 0 wrist); None for an arm not touching the string or solved numerically.
     #[serde(default)]
