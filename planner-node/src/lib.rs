@@ -332,6 +332,32 @@ mod tests {
     }
 
     #[test]
+    fn a_hui_7_to_hui_5_move_on_the_next_string_in_1_2_s_plans_at_kappa_1() {
+        let mut req = request("cang-hai-xiao-h7.toml");
+        let toml = "[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\n\
+                    [[event]]\nstring = 6\nhui = 7\nioi = 1.2\n[[event]]\nstring = 5\nhui = 5\nioi = 1.2\n";
+        req.score = parse_score(toml, "move.toml").unwrap();
+        let s = compile(&req).unwrap();
+        assert!((s.events[1].t_k - 1.2).abs() < 1e-9);
+        // The left hand's need is its phases plus the time-optimal travel its joints allow.
+        let kappa = timing_kappa(&req).unwrap();
+        eprintln!("hui 7 -> hui 5 on the next string: the timing needs kappa {kappa:.3} ({:.3} s of 1.2 s)", kappa * 1.2);
+        assert!(kappa < 1.0);
+        // At that kappa the left arm binds, and the plan names the joint limit behind its travel.
+        req.score.kappa = kappa;
+        let s = compile(&req).unwrap();
+        assert_eq!(s.events[0].binding, Bound::LeftArm);
+        let limit = s.events[0].binding_limit.expect("a joint limit binds");
+        eprintln!("binding: {} ({limit})", s.events[0].binding);
+        assert!((1..=6).contains(&limit.joint));
+        // Faster than that is refused naming the bound and the limit.
+        req.score.kappa *= 0.95;
+        let err = compile(&req).unwrap_err();
+        assert!(matches!(err, PlanError::Infeasible { event: 1, bound: Bound::LeftArm, limit: Some(_), .. }), "{err}");
+        assert!(err.to_string().contains(&format!("its travel set by {limit}")), "{err}");
+    }
+
+    #[test]
     fn adjacent_events_never_switch_branch() {
         for f in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
             let req = request(f);
