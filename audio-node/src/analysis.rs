@@ -48,11 +48,13 @@ const PERIOD_SEARCH_CENTS: f64 = 30.0;
 /// 50 ms after the onset.
 const LOUDNESS_SEARCH: usize = 2400;
 const LOUDNESS_WINDOW: usize = 960;
-/// A pluck adds energy; a fingertip landing on a ringing string, or lifting off a pressed one,
-/// absorbs most of it and leaves the string sounding a new pitch (the flux of a new spectrum)
-/// at a fraction of the level before. An onset after which the sound is this much quieter
-/// than just before it is such a press or release, not a pluck.
-const PRESS_DROP_DB: f64 = 6.0;
+/// A pluck adds energy: the sound just after it is louder than just before it. A fingertip
+/// landing on a ringing string, lifting off a pressed one, or moving a pressed one along it
+/// changes the pitch the string rings at (the flux of a new spectrum) without adding any: the
+/// press and the release absorb most of it, the slide keeps it. An onset after which the sound
+/// is not this much louder than before it, on the string heard last (the one still ringing), is
+/// such a change of what rings, not a pluck.
+const PLUCK_RISE_DB: f64 = 1.0;
 /// A second string at one onset must reach this fraction of the first one's evidence.
 const SECOND_STRING_RATIO: f32 = 0.3;
 /// Samples kept behind the analysis point.
@@ -310,9 +312,10 @@ impl Analyzer {
         let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
         let before_rms = (before.iter().map(|x| x * x).sum::<f32>() / before.len() as f32).sqrt().max(1e-9);
-        if loudness_dbfs < 20.0 * f64::from(before_rms).log10() - PRESS_DROP_DB {
-            return Vec::new();
-        }
+        // Levels just before and just after the onset, each over the window it has to itself:
+        // a pluck soon after a press must not count in the press's after.
+        let rms_db = |x: &[f32]| 20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10();
+        let rise_db = rms_db(&self.window(onset as i64, LOUDNESS_WINDOW)) - rms_db(&before);
         let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 
         let mut scored: Vec<(f32, Candidate)> = self
@@ -331,7 +334,7 @@ impl Analyzer {
         if best_score <= MIN_NEW_SHARE * loudest {
             return Vec::new();
         }
-        if self.last_heard.is_some_and(|(at, s)| s == best.string && onset.saturating_sub(at) < REPLUCK_SAMPLES) {
+        if self.last_heard.is_some_and(|(at, s)| s == best.string && (onset.saturating_sub(at) < REPLUCK_SAMPLES || rise_db < PLUCK_RISE_DB)) {
             return Vec::new();
         }
         self.last_heard = Some((onset, best.string));

@@ -155,7 +155,7 @@ fn consecutive_stopped_notes_on_one_string_each_sound_their_note_on_every_string
     // The left hand lifts from one stopped note and presses the next while the string still
     // rings: the press is no pluck, and every note is heard once, at its pitch, at its pluck.
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/examples/stopped-run.toml")).unwrap();
-    for string in 1..=7 {
+    for string in 1u8..=7 {
         let score = parse_score(&text.replace("string = 7", &format!("string = {string}")), "stopped-run.toml").unwrap();
         let n = score.events.len();
         let p = play_score(&format!("stopped run on string {string}"), score, u64::from(string), None);
