@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use audio::analysis::{Analyzer, candidates};
+use audio::analysis::{Analyzer, Listening};
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
@@ -20,7 +20,7 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let score = guqin_core::score::load_score(&score.ok_or_else(|| anyhow::anyhow!("--score SCORE is required"))?)?;
-    let cands = candidates(&score.tuning, score.events.iter().map(|e| (e.string, e.articulation)));
+    let cands = Listening::of_score(&score);
     let mut out = Vec::new();
     for f in &files {
         let samples = audio::source::load_wav(f)?;

@@ -52,8 +52,8 @@ const LOUDNESS_WINDOW: usize = 960;
 /// landing on a ringing string, lifting off a pressed one, or moving a pressed one along it
 /// changes the pitch the string rings at (the flux of a new spectrum) without adding any: the
 /// press and the release absorb most of it, the slide keeps it. An onset after which the sound
-/// is not this much louder than before it, on the string heard last (the one still ringing), is
-/// such a change of what rings, not a pluck.
+/// is not this much louder than before it, on the string heard last or at its pitch (what still
+/// rings), is such a change of what rings, not a pluck.
 const PLUCK_RISE_DB: f64 = 1.0;
 /// A second string at one onset must reach this fraction of the first one's evidence.
 const SECOND_STRING_RATIO: f32 = 0.3;
@@ -96,6 +96,45 @@ pub fn candidates(tuning: &Tuning, played: impl IntoIterator<Item = (StringId, A
 /// Two candidates this close in pitch cannot be told apart by it.
 const PITCH_ALIKE_CENTS: f64 = 30.0;
 
+/// What the analysis listens for in a performance: the candidates, and each event of the score
+/// with its onset (s after the first event) and intended pitch. Where two candidates sound the
+/// same pitch (string 4 stopped at hui 10 and string 6 open, 2 cents apart in zheng diao), the
+/// audio cannot tell them apart, and the one the score plays at that moment is heard. The
+/// moments are aligned on the first pluck heard, as the evaluation aligns them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Listening {
+    pub candidates: Vec<Candidate>,
+    pub events: Vec<(f64, Candidate)>,
+}
+
+impl Listening {
+    /// For a score's (or a schedule's) events: string, articulation and onset (s), in order.
+    pub fn of(tuning: &Tuning, played: impl IntoIterator<Item = (StringId, Articulation, f64)>) -> Listening {
+        let played: Vec<(StringId, Articulation, f64)> = played.into_iter().collect();
+        let t0 = played.first().map_or(0.0, |p| p.2);
+        let events = played.iter().map(|&(string, a, t)| (t - t0, Candidate { string, f0: tuning.pitch(string, a) })).collect();
+        Listening { candidates: candidates(tuning, played.iter().map(|p| (p.0, p.1))), events }
+    }
+}
+
+impl Listening {
+    /// For a score played at its own timing.
+    pub fn of_score(score: &guqin_core::score::Score) -> Listening {
+        Listening::of(&score.tuning, score.events.iter().zip(score.ideal_onsets()).map(|(e, t)| (e.string, e.articulation, t)))
+    }
+}
+
+impl From<Vec<Candidate>> for Listening {
+    /// Candidates with no score to follow.
+    fn from(candidates: Vec<Candidate>) -> Listening {
+        Listening { candidates, events: Vec::new() }
+    }
+}
+
+/// A pitch-alike choice looks at the score's events this close to the onset heard, s (the
+/// evaluation's matching window).
+const FOLLOW_WINDOW_S: f64 = 0.25;
+
 /// One detected acoustic event.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Detection {
@@ -117,6 +156,9 @@ impl Detection {
 /// Streaming analyser: push samples as they come, take detections as they are ready.
 pub struct Analyzer {
     candidates: Vec<Candidate>,
+    /// The score's events (onset after the first, pitch), and the first pluck heard.
+    events: Vec<(f64, Candidate)>,
+    first_onset: Option<u64>,
     /// Samples from `base` on.
     buf: VecDeque<f32>,
     base: u64,
@@ -129,8 +171,8 @@ pub struct Analyzer {
     /// Hops whose onset decision is made.
     checked: usize,
     last_onset_hop: Option<usize>,
-    /// The onset and string of the last detection.
-    last_heard: Option<(u64, StringId)>,
+    /// The onset and candidate of the last detection.
+    last_heard: Option<(u64, Candidate)>,
     pending: VecDeque<u64>,
     /// The noise floor as known at each hop, dBFS, so an onset's SNR does not depend on how
     /// much of the stream came after it.
@@ -139,9 +181,12 @@ pub struct Analyzer {
 }
 
 impl Analyzer {
-    pub fn new(candidates: Vec<Candidate>) -> Self {
+    pub fn new(listening: impl Into<Listening>) -> Self {
+        let Listening { candidates, events } = listening.into();
         Analyzer {
             candidates,
+            events,
+            first_onset: None,
             buf: VecDeque::new(),
             base: 0,
             onset_fft: Spectrum::new(ONSET_FFT, ONSET_FFT),
@@ -159,8 +204,8 @@ impl Analyzer {
     }
 
     /// Analyses a whole recording.
-    pub fn analyse(candidates: Vec<Candidate>, samples: &[f32]) -> Vec<Detection> {
-        let mut a = Analyzer::new(candidates);
+    pub fn analyse(listening: impl Into<Listening>, samples: &[f32]) -> Vec<Detection> {
+        let mut a = Analyzer::new(listening);
         let mut out = a.push(samples);
         out.extend(a.finish());
         out
@@ -177,6 +222,26 @@ impl Analyzer {
     /// damps).
     fn octave_error(&self, spec: &[f32], bin_hz: f64, f0: f64) -> bool {
         self.candidates.iter().any(|o| cents(o.f0, 2.0 * f0).abs() < 30.0) && odd_share(spec, bin_hz, f0) < ODD_SHARE_MIN
+    }
+
+    /// Among the candidates that sound `best`'s pitch, the one the score plays nearest to the
+    /// onset (within `FOLLOW_WINDOW_S`, aligned on the first pluck of the performance heard);
+    /// `best` itself when the score plays no such pitch then (an extra or a wrong note).
+    fn follow(&mut self, best: Candidate, onset: u64) -> Candidate {
+        let since = |first: u64| onset.saturating_sub(first) as f64 / f64::from(SAMPLE_RATE);
+        // A pluck well after the score's last event begins it again (the next trial).
+        let end = self.events.last().map_or(0.0, |e| e.0) + 2.0 * FOLLOW_WINDOW_S;
+        if self.first_onset.is_none_or(|first| since(first) > end) {
+            self.first_onset = Some(onset);
+        }
+        let t = self.first_onset.map_or(0.0, since);
+        let alike = |c: &Candidate| cents(c.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
+        let nearest = self
+            .events
+            .iter()
+            .filter(|(te, e)| (te - t).abs() <= FOLLOW_WINDOW_S && alike(e))
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()));
+        nearest.and_then(|(_, e)| self.candidates.iter().find(|c| c.string == e.string && alike(c))).copied().unwrap_or(best)
     }
 
     fn window(&self, start: i64, len: usize) -> Vec<f32> {
@@ -311,7 +376,6 @@ impl Analyzer {
         let loudness_dbfs = 20.0 * f64::from(rms).log10();
         let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
-        let before_rms = (before.iter().map(|x| x * x).sum::<f32>() / before.len() as f32).sqrt().max(1e-9);
         // Levels just before and just after the onset, each over the window it has to itself:
         // a pluck soon after a press must not count in the press's after.
         let rms_db = |x: &[f32]| 20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10();
@@ -334,10 +398,14 @@ impl Analyzer {
         if best_score <= MIN_NEW_SHARE * loudest {
             return Vec::new();
         }
-        if self.last_heard.is_some_and(|(at, s)| s == best.string && (onset.saturating_sub(at) < REPLUCK_SAMPLES || rise_db < PLUCK_RISE_DB)) {
-            return Vec::new();
+        if let Some((at, last)) = self.last_heard {
+            let ringing = last.string == best.string || cents(last.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
+            if (last.string == best.string && onset.saturating_sub(at) < REPLUCK_SAMPLES) || (ringing && rise_db < PLUCK_RISE_DB) {
+                return Vec::new();
+            }
         }
-        self.last_heard = Some((onset, best.string));
+        let best = self.follow(best, onset);
+        self.last_heard = Some((onset, best));
         let mut out = vec![heard.detection(best)];
         // A second string excited at the same onset (the paper's E): evidence of its own, on
         // harmonics the first string does not share.
@@ -532,6 +600,40 @@ mod tests {
         assert!((offline[0].onset_sample as i64 - 10_000).abs() < 96, "onset within 2 ms");
         assert!(cents(offline[0].f0, t.0[3]).abs() < 3.0, "{}", offline[0].f0);
         assert!(offline.iter().all(|d| d.confidence > 0.9), "clean tones are periodic: {offline:?}");
+    }
+
+    /// Decaying harmonic tones (full scale 0.1) at `(start sample, f0)`.
+    fn tones(len: usize, notes: &[(usize, f64)]) -> Vec<f32> {
+        let mut x = vec![0.0f32; len];
+        for &(start, f0) in notes {
+            for (i, v) in x[start..].iter_mut().enumerate() {
+                let tt = i as f64 / 48_000.0;
+                *v += (1..=8).map(|k| (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin() * (-3.0 * tt).exp() * 0.1 / k as f64).sum::<f64>() as f32;
+            }
+        }
+        x
+    }
+
+    #[test]
+    fn pitch_alike_strings_are_heard_as_the_score_plays_them() {
+        // String 4 stopped at hui 10 (130.67 Hz) and string 6 open (130.81 Hz): 2 cents apart,
+        // one pitch to the ear. The score says which string is next.
+        let t = Tuning::zheng_diao();
+        let (s4, s6) = (StringId::new(4).unwrap(), StringId::new(6).unwrap());
+        let stopped = Articulation::Stopped { hui: guqin_core::instrument::HuiPosition::new(10.0).unwrap() };
+        // One event a second.
+        let score = [(s6, Articulation::Open, 0.0), (s4, stopped, 1.0), (s6, Articulation::Open, 2.0), (s4, stopped, 3.0)];
+        let listening = Listening::of(&t, score);
+        let heard = |notes: &[(usize, f64)]| -> Vec<u8> {
+            Analyzer::analyse(listening.clone(), &tones(48_000 * 5, notes)).iter().filter_map(|d| d.string).map(|s| s.number()).collect()
+        };
+        let f = 130.74;
+        assert_eq!(heard(&[(10_000, f), (58_000, f), (106_000, f), (154_000, f)]), vec![6, 4, 6, 4]);
+        // The second event unheard: the others still heard on their own strings.
+        assert_eq!(heard(&[(10_000, f), (106_000, f), (154_000, f)]), vec![6, 6, 4]);
+        // Without the score the two cannot be told apart: one string for both.
+        let alone = Analyzer::analyse(listening.candidates.clone(), &tones(48_000 * 5, &[(10_000, f), (58_000, f)]));
+        assert_eq!(alone.iter().map(|d| d.string).collect::<Vec<_>>(), vec![alone[0].string; 2]);
     }
 
     #[test]

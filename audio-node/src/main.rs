@@ -6,7 +6,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use audio::analysis::{Analyzer, SAMPLE_RATE, candidates};
+use audio::analysis::{Analyzer, Listening, SAMPLE_RATE};
 use audio::source::{MicSource, Next, Source, TwinSource, WavSource};
 use clap::{Parser, ValueEnum};
 use guqin_core::protocol::*;
@@ -71,7 +71,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     // A schedule names the pitches to listen for; taking one is acknowledged.
     let take = |s: &Schedule| -> anyhow::Result<Analyzer> {
         bus.put_reliable(&keys.ack(Node::Audio), &ScheduleAck { node: Node::Audio, schedule_id: s.id })?;
-        Ok(Analyzer::new(candidates(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation)))))
+        Ok(Analyzer::new(Listening::of(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation, e.t_k)))))
     };
     let mut analyzer: Option<Analyzer> = None;
     if let Ok(s) = bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)) {

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use audio::analysis::{Analyzer, candidates};
+use audio::analysis::{Analyzer, Listening};
 use audio::eval::{Heard, Reference, TrialMetrics, evaluate};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::codec::{peek, split_binary};
@@ -88,7 +88,7 @@ pub fn render_reference(bins: &Path, score_file: &Path, seed: u64, wav: &Path) -
 /// Table-I metrics of each trial recording against a reference recording, or against the
 /// score's ideal timing when there is none.
 pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyhow::Result<Vec<TrialMetrics>> {
-    let cands = candidates(&score.tuning, score.events.iter().map(|e| (e.string, e.articulation)));
+    let cands = Listening::of_score(&score);
     // What was heard in a recording, and how loud each was.
     let listen = |p: &Path| -> anyhow::Result<(Vec<Heard>, Vec<f64>)> {
         let samples = audio::source::load_wav(p)?;

@@ -244,6 +244,16 @@ impl<'a> Scene<'a> {
         Ok(Clearance { distance_m: c.distance, t_s: t, bodies: [c.a.to_string(), c.b.to_string()] })
     }
 
+    /// How far apart the two arms (links, palms and fingers) are with the right arm at `right`
+    /// and the left at `left`, each with its extended finger; negative by the depth where they
+    /// overlap.
+    pub(crate) fn between_arms(&self, right: (&JointVector, Option<Finger>), left: (&JointVector, Option<Finger>)) -> f64 {
+        let (r, l) = (self.parts(0, right.0, right.1), self.parts(1, left.0, left.1));
+        r.iter()
+            .flat_map(|a| l.iter().map(move |b| signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The closest pair at one instant if it is nearer than `bound` (pairs whose bounding boxes
     /// are farther apart than that are not measured).
     fn closest(&self, right: &mut [Part], left: &mut [Part], bound: f64) -> Option<Closest> {

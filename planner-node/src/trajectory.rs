@@ -397,3 +397,4 @@ pub fn fingertip(rig: &Rig, g: &GuqinGeometry, side: Side, q: &JointVector, fing
     hand.tip_in_world(&guqin_from_flange, finger, Some(finger)).ok_or(PlanError::NoFinger { event: 0, string: 0 })
 }
 
+

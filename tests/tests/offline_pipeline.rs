@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use audio::analysis::{Analyzer, candidates};
+use audio::analysis::{Analyzer, Listening};
 use audio::eval::{Heard, ONSET_WINDOW_S, Reference, TrialMetrics, evaluate, onset_f_measure};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::cents;
@@ -65,8 +65,8 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
         plucks.extend(step.excitations.into_iter().filter(|e| e.kind == ExcitationKind::Pluck));
         audio.extend(step.samples.iter().map(|x| *x as f32));
     }
-    let played = schedule.events.iter().map(|e| (e.string, e.articulation));
-    let detections = Analyzer::analyse(candidates(&schedule.tuning, played), &audio);
+    let played = schedule.events.iter().map(|e| (e.string, e.articulation, e.t_k));
+    let detections = Analyzer::analyse(Listening::of(&schedule.tuning, played), &audio);
     let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let heard: Vec<Heard> = detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
     // The truth: every pluck the twin's strings felt, with the pitch they sounded.
@@ -167,5 +167,26 @@ fn consecutive_stopped_notes_on_one_string_each_sound_their_note_on_every_string
         assert!(worst_pitch <= 5.0, "string {string}: a note {worst_pitch:.2} cents from what the twin sounded");
         let worst_onset = p.onset_errors_ms.iter().map(|e| e.abs()).fold(0.0, f64::max);
         assert!(worst_onset <= 10.0, "string {string}: an onset {worst_onset:.1} ms from its pluck");
+    }
+}
+
+#[test]
+fn pitch_alike_strings_are_heard_as_the_score_plays_them_in_the_twin() {
+    // String 4 stopped at hui 10 sounds 130.67 Hz, string 6 open 130.81 Hz: one pitch to the
+    // ear, told apart by which the score plays when.
+    let mut toml = String::from("[defaults]\nfinger = \"index\"\n");
+    for k in 0..6 {
+        toml += if k % 2 == 0 { "[[event]]\nstring = 6\nioi = 1.0\n" } else { "[[event]]\nstring = 4\nmode = \"stopped\"\nhui = 10\nioi = 1.0\n" };
+    }
+    let score = parse_score(&toml, "alike.toml").unwrap();
+    for seed in [1, 2, 3] {
+        let p = play_score("pitch-alike strings 4 and 6", score.clone(), seed, None);
+        let (h, t) = (&p.heard, &p.truth);
+        assert_eq!((t.correct, t.extra), (6, 0), "seed {seed}: the twin sounded every note once: {t:?}");
+        assert_eq!((h.correct, h.unmatched, h.wrong, h.extra), (6, 0, 0, 0), "seed {seed}: {h:?}");
+        // Heard at its pluck, not at the press of string 4 while string 6 rings at its pitch.
+        assert_eq!(p.onsets.matched.len(), 6, "seed {seed}: every pluck's onset heard");
+        let worst_onset = p.onset_errors_ms.iter().map(|e| e.abs()).fold(0.0, f64::max);
+        assert!(worst_onset <= 10.0, "seed {seed}: an onset {worst_onset:.1} ms from its pluck");
     }
 }
