@@ -150,6 +150,29 @@ pub struct PluckPrimitive {
     pub retract_s: f64,
     /// Where along the string the right hand plucks, fraction u from the yueshan.
     pub u: f64,
+    /// The right hand's plucking finger stays at least this far along the string from the left
+    /// hand's contact, metres: where the left hand works near the yueshan (hui 1-2), the right
+    /// hand plucks nearer the yueshan, as a player's does, down to `u_min`.
+    #[serde(default = "default_clear_of_left")]
+    pub clear_of_left: f64,
+    #[serde(default = "default_u_min")]
+    pub u_min: f64,
+}
+
+fn default_clear_of_left() -> f64 {
+    0.11
+}
+
+fn default_u_min() -> f64 {
+    0.025
+}
+
+impl PluckPrimitive {
+    /// The fraction of the string the right hand plucks at, with the left hand at fraction
+    /// `left` (None: not on the string) on a string `length` metres long.
+    pub fn fraction(&self, left: Option<f64>, length: f64) -> f64 {
+        left.map_or(self.u, |x| self.u.min(x - self.clear_of_left / length).max(self.u_min))
+    }
 }
 
 /// The left hand's touch (harmonic) and press (stopped) primitives.

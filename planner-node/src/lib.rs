@@ -108,7 +108,9 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
 /// Both arms' targets through inverse kinematics, before any timing.
 fn poses(req: &CompileRequest, fingers: &[guqin_core::score::Finger]) -> Result<(trajectory::Poses, trajectory::Poses), PlanError> {
     let CompileRequest { score, rig, geometry } = req;
-    Ok((trajectory::right_poses(rig, geometry, score, fingers)?, trajectory::left_poses(rig, geometry, score)?))
+    let right = trajectory::right_poses(rig, geometry, score, fingers)?;
+    let left = trajectory::left_poses(rig, geometry, score, &right)?;
+    Ok((right, left))
 }
 
 /// The timing bound of eq. 9 for a request: the smallest kappa at which every gap leaves the

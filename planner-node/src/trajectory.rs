@@ -41,6 +41,8 @@ struct Solver<'a> {
     nominal: JointVector,
     /// Candidates of each target, in order, with their closed-form branch codes.
     layers: Vec<Vec<(Option<u8>, JointVector)>>,
+    /// Extra path cost of each candidate: a configuration that would meet the other arm.
+    penalty: Vec<Vec<f64>>,
     /// Numerical IK only (an arm without a closed form): the previous solution and pose.
     seed: JointVector,
     last: Isometry3<f64>,
@@ -59,6 +61,7 @@ impl<'a> Solver<'a> {
             rig,
             nominal,
             layers: Vec::new(),
+            penalty: Vec::new(),
             seed: nominal,
         })
     }
@@ -86,8 +89,19 @@ impl<'a> Solver<'a> {
         if candidates.is_empty() {
             return Err(PlanError::Unreachable { event, side: self.side, what });
         }
+        self.penalty.push(vec![0.0; candidates.len()]);
         self.layers.push(candidates);
         Ok(self.layers.len() - 1)
+    }
+
+    /// Makes the path avoid the candidates of `layer` for which `meets` holds, where another
+    /// candidate does not.
+    fn avoid(&mut self, layer: usize, meets: impl Fn(&JointVector) -> bool) {
+        for (p, (_, q)) in self.penalty[layer].iter_mut().zip(&self.layers[layer]) {
+            if meets(q) {
+                *p = MEETS_THE_OTHER_ARM;
+            }
+        }
     }
 
     /// The branch of every target: the path from the nominal pose through one candidate per
@@ -100,15 +114,16 @@ impl<'a> Solver<'a> {
         // the candidate of the previous layer it came from.
         let mut best: Vec<(f64, JointVector)> = vec![(0.0, self.nominal)];
         let mut back: Vec<Vec<usize>> = Vec::new();
-        for layer in &self.layers {
+        for (layer, penalty) in self.layers.iter().zip(&self.penalty) {
             let (next, from): (Vec<(f64, JointVector)>, Vec<usize>) = layer
                 .iter()
-                .map(|(_, b)| {
+                .zip(penalty)
+                .map(|((_, b), extra)| {
                     best.iter()
                         .enumerate()
                         .map(|(i, (c, p))| {
                             let q = twin(b, p);
-                            ((c + distance(p, &q) + NOMINAL_WEIGHT * distance(&q, &self.nominal), q), i)
+                            ((c + distance(p, &q) + NOMINAL_WEIGHT * distance(&q, &self.nominal) + extra, q), i)
                         })
                         .min_by(|x, y| x.0.0.total_cmp(&y.0.0))
                         .expect("layers are never empty")
@@ -135,13 +150,12 @@ impl<'a> Solver<'a> {
             .collect()
     }
 
-    /// The configuration of every target on the branch path, grouped per event: `targets` holds
-    /// (score position, the layers of its targets, which of them is the contact with the string).
-    fn poses(self, targets: Vec<(usize, Vec<usize>, usize)>) -> Poses {
+    /// The configuration of every target on the branch path, grouped per event.
+    fn poses(self, targets: Vec<Targets>) -> Poses {
         let path = self.resolve();
         let events = targets
             .into_iter()
-            .map(|(i, layers, contact)| EventPoses { i, q: layers.iter().map(|k| path[*k].1).collect(), branch: path[layers[contact]].0 })
+            .map(|t| EventPoses { i: t.i, finger: t.finger, q: t.layers.iter().map(|k| path[*k].1).collect(), branch: path[t.layers[t.contact]].0 })
             .collect();
         Poses { side: self.side, model: self.model, home: self.nominal, events }
     }
@@ -172,8 +186,24 @@ impl<'a> Solver<'a> {
     }
 }
 
+/// One event's targets as layers of the solver.
+struct Targets {
+    /// Position in the score, and the finger.
+    i: usize,
+    finger: Finger,
+    /// The layers of its targets in order, and which of them is the contact with the string.
+    layers: Vec<usize>,
+    contact: usize,
+}
+
 /// Weight of the distance to the nominal pose against the joint steps along the path.
 const NOMINAL_WEIGHT: f64 = 0.05;
+/// Path cost of a configuration that meets the other arm: more than any joint steps, so the
+/// path takes another branch wherever one is clear.
+const MEETS_THE_OTHER_ARM: f64 = 100.0;
+/// The left arm's contact and approach configurations keep this far from the right arm's
+/// configurations around the same pluck, metres.
+const ARM_CLEARANCE_M: f64 = 0.01;
 
 fn distance(a: &JointVector, b: &JointVector) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
@@ -254,6 +284,8 @@ pub struct Poses {
 struct EventPoses {
     /// Position of the event in the score.
     i: usize,
+    /// The finger it plays with.
+    finger: Finger,
     /// Right hand: hover, pre-pluck, pluck end, retract. Left hand: approach, contact.
     q: Vec<JointVector>,
     /// Closed-form branch code of the contact with the string.
@@ -286,7 +318,7 @@ pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finge
     let mut targets = Vec::with_capacity(score.events.len());
     for (i, e) in score.events.iter().enumerate() {
         let (f, frame) = (fingers[i], g.frame(e.string));
-        let c = g.string(e.string).at(p.u);
+        let c = g.string(e.string).at(p.fraction(e.articulation.left_fraction(), rig.guqin.model.sounding_length));
         // The calibrated offset for this finger on this string moves the whole stroke.
         let d = rig.primitives.as_ref().map_or([0.0; 3], |l| l.pluck_offset(f, e.string));
         let at = |w: [f64; 3]| frame.offset(c, [w[0] + d[0], w[1] + d[1], w[2] + d[2]]);
@@ -296,15 +328,17 @@ pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finge
             solver.reach(&frame, at(p.pluck), f, e.index, "pluck")?,
             solver.reach(&frame, at(p.retract), f, e.index, "retract")?,
         ];
-        targets.push((i, layers, 2));
+        targets.push(Targets { i, finger: f, layers, contact: 2 });
     }
     Ok(solver.poses(targets))
 }
 
 /// The left hand's targets for every event it touches or presses (approach, contact), on one
-/// branch path.
-pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score) -> Result<Poses, PlanError> {
+/// branch path that keeps clear of the right arm at the same event (`right`): near the yueshan
+/// the branch the left arm comes from can put its wrist where the right hand plucks.
+pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) -> Result<Poses, PlanError> {
     let mut solver = Solver::new(rig, g, Side::Left)?;
+    let scene = crate::collision::Scene::new(rig, g)?;
     let c = &rig.contact;
     let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
     let mut targets = Vec::new();
@@ -318,7 +352,12 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score) -> Result<Poses, 
             solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?,
             solver.reach(&frame, frame.offset(point, [depth[0], depth[1], depth[2] + dz]), finger, e.index, "contact")?,
         ];
-        targets.push((i, layers, 1));
+        if let Some(r) = right.of(i) {
+            for &k in &layers {
+                solver.avoid(k, |q| r.q.iter().any(|rq| scene.between_arms((rq, Some(r.finger)), (q, Some(finger))) < ARM_CLEARANCE_M));
+            }
+        }
+        targets.push(Targets { i, finger, layers, contact: 1 });
     }
     Ok(solver.poses(targets))
 }
@@ -398,3 +437,56 @@ pub fn fingertip(rig: &Rig, g: &GuqinGeometry, side: Side, q: &JointVector, fing
 }
 
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::rig::PluckPrimitive;
+
+    fn one_event(string: u8, mode: &str, hui: u8) -> Score {
+        let toml = format!("[[event]]\nstring = {string}\nmode = \"{mode}\"\nhui = {hui}\nioi = 1.0\nfinger = \"index\"\n");
+        guqin_core::score::parse_score(&toml, "one.toml").unwrap()
+    }
+
+    #[test]
+    fn the_left_arm_takes_the_branch_that_keeps_clear_of_the_right_hand_at_the_pluck() {
+        let rig = Rig::default_rig().unwrap();
+        let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let scene = crate::collision::Scene::new(&rig, &g).unwrap();
+        for string in [1, 4, 7] {
+            for hui in [3, 4] {
+                let score = one_event(string, "harmonic", hui);
+                let right = right_poses(&rig, &g, &score, &[Finger::Index]).unwrap();
+                let left = left_poses(&rig, &g, &score, &right).unwrap();
+                let clearance = |l: &JointVector| right.events[0].q.iter().map(|r| scene.between_arms((r, Some(Finger::Index)), (l, Some(Finger::Index)))).fold(f64::INFINITY, f64::min);
+                let chosen = left.events[0].q.iter().map(clearance).fold(f64::INFINITY, f64::min);
+                // The branch the path would take without looking at the right arm: the one
+                // nearest the ready pose.
+                let mut solver = Solver::new(&rig, &g, Side::Left).unwrap();
+                let e = &score.events[0];
+                let (frame, point) = (g.frame(e.string), g.string(e.string).at(e.articulation.left_fraction().unwrap()));
+                let k = solver.reach(&frame, frame.offset(point, rig.contact.touch), Finger::Index, 1, "contact").unwrap();
+                let nearest = solver.resolve()[k].1;
+                eprintln!("string {string} hui {hui}: {:.1} mm from the right arm (the nearest branch: {:.1} mm)", chosen * 1e3, clearance(&nearest) * 1e3);
+                assert!(chosen >= ARM_CLEARANCE_M, "string {string} hui {hui}: {chosen} m");
+                assert!(clearance(&nearest) < 0.0, "the nearest branch meets the right hand here");
+            }
+        }
+    }
+
+    #[test]
+    fn the_right_hand_plucks_nearer_the_yueshan_where_the_left_works_at_hui_1_and_2() {
+        let rig = Rig::default_rig().unwrap();
+        let (p, len) = (rig.pluck, rig.guqin.model.sounding_length);
+        assert_eq!(p.fraction(None, len), p.u);
+        for hui in [3, 4, 7, 9] {
+            let x = guqin_core::instrument::hui_fraction(hui).unwrap();
+            assert_eq!(p.fraction(Some(x), len), p.u, "hui {hui}: the usual pluck point");
+        }
+        let at = |hui| p.fraction(Some(guqin_core::instrument::hui_fraction(hui).unwrap()), len);
+        assert!(((guqin_core::instrument::hui_fraction(2).unwrap() - at(2)) * len - p.clear_of_left).abs() < 1e-12);
+        assert!((at(1) - p.u_min).abs() < 1e-9, "hui 1: as near the yueshan as the hand goes");
+        let near = PluckPrimitive { u_min: 0.03, ..p };
+        assert_eq!(near.fraction(Some(guqin_core::instrument::hui_fraction(1).unwrap()), len), 0.03, "never nearer than u_min");
+    }
+}
