@@ -637,6 +637,26 @@ mod tests {
     }
 
     #[test]
+    fn a_neighbour_plucked_2_to_10_ms_after_the_string_is_one_extra() {
+        let t = Tuning::zheng_diao();
+        for lag_ms in [2usize, 4, 6, 8, 10] {
+            for (a, b) in [(3usize, 4usize), (4, 5), (5, 6), (0, 1)] {
+                let x = tones(48_000 * 2, &[(10_000, t.0[a]), (10_000 + 48 * lag_ms, t.0[b])]);
+                let heard = Analyzer::analyse(open_candidates(), &x);
+                let mut strings: Vec<u8> = heard.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
+                strings.sort_unstable();
+                assert_eq!(strings, vec![a as u8 + 1, b as u8 + 1], "strings {} then {} {lag_ms} ms later: {heard:?}", a + 1, b + 1);
+                assert!(heard.iter().all(|d| d.onset_sample == heard[0].onset_sample), "one onset");
+                // Scored against the intended first string: correct, and the neighbour one extra.
+                let refs = [crate::eval::Reference { t: 0.0, string: StringId::new(a as u8 + 1).unwrap(), f0: t.0[a] }];
+                let h: Vec<crate::eval::Heard> = heard.iter().map(|d| crate::eval::Heard { t: d.onset_s(), string: d.string, f0: d.f0 }).collect();
+                let m = crate::eval::evaluate(1, &refs, &h);
+                assert_eq!((m.correct, m.unmatched, m.wrong, m.extra), (1, 0, 0, 1), "strings {} then {} {lag_ms} ms later", a + 1, b + 1);
+            }
+        }
+    }
+
+    #[test]
     fn a_harmonic_is_not_taken_for_the_harmonic_an_octave_below() {
         // Recorded on the twin (seed 1, calibrated left hand, tactile about 11 raw): the hui-7
         // harmonics of strings 7 and 6, whose odd partials the touch is still damping in the
