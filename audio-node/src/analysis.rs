@@ -115,9 +115,7 @@ impl Listening {
         let events = played.iter().map(|&(string, a, t)| (t - t0, Candidate { string, f0: tuning.pitch(string, a) })).collect();
         Listening { candidates: candidates(tuning, played.iter().map(|p| (p.0, p.1))), events }
     }
-}
 
-impl Listening {
     /// For a score played at its own timing.
     pub fn of_score(score: &guqin_core::score::Score) -> Listening {
         Listening::of(&score.tuning, score.events.iter().zip(score.ideal_onsets()).map(|(e, t)| (e.string, e.articulation, t)))
@@ -368,17 +366,15 @@ impl Analyzer {
         let rise: Vec<f32> = spectrum.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
         let bin_hz = f64::from(SAMPLE_RATE) / self.pitch_fft.fft_len() as f64;
 
+        let rms_db = |x: &[f32]| 20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10();
         // Loudness: short-time RMS around the attack's peak.
         let attack = self.window(onset as i64, LOUDNESS_SEARCH);
         let peak = attack.iter().enumerate().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).map_or(0, |p| p.0);
-        let around = self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW);
-        let rms = (around.iter().map(|x| x * x).sum::<f32>() / around.len() as f32).sqrt().max(1e-9);
-        let loudness_dbfs = 20.0 * f64::from(rms).log10();
+        let loudness_dbfs = rms_db(&self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
         let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
         // Levels just before and just after the onset, each over the window it has to itself:
         // a pluck soon after a press must not count in the press's after.
-        let rms_db = |x: &[f32]| 20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10();
         let rise_db = rms_db(&self.window(onset as i64, LOUDNESS_WINDOW)) - rms_db(&before);
         let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 

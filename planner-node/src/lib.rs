@@ -73,9 +73,7 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
             return Err(PlanError::NotFinite("rig arm placement or limits"));
         }
     }
-    let fingers = fingers::assign(&score.events, rig.hand(Side::Right)?, &rig.planner)?;
-    let (right_poses, left_poses) = poses(req, &fingers)?;
-    let travels = timing::Travels::new(rig, score.events.len(), &right_poses, &left_poses);
+    let Targets { fingers, right_poses, left_poses, travels } = targets(req)?;
     let onsets = timing::onsets(score, rig, &travels)?;
     let (right, right_branches) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses)?;
     let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses)?;
@@ -105,20 +103,28 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     Ok(schedule)
 }
 
-/// Both arms' targets through inverse kinematics, before any timing.
-fn poses(req: &CompileRequest, fingers: &[guqin_core::score::Finger]) -> Result<(trajectory::Poses, trajectory::Poses), PlanError> {
+/// What the timing needs from the arms: the right hand's fingers, both arms' targets through
+/// inverse kinematics, and each hand's travels between them.
+struct Targets {
+    fingers: Vec<guqin_core::score::Finger>,
+    right_poses: trajectory::Poses,
+    left_poses: trajectory::Poses,
+    travels: timing::Travels,
+}
+
+fn targets(req: &CompileRequest) -> Result<Targets, PlanError> {
     let CompileRequest { score, rig, geometry } = req;
-    let right = trajectory::right_poses(rig, geometry, score, fingers)?;
-    let left = trajectory::left_poses(rig, geometry, score, &right)?;
-    Ok((right, left))
+    let fingers = fingers::assign(&score.events, rig.hand(Side::Right)?, &rig.planner)?;
+    let right_poses = trajectory::right_poses(rig, geometry, score, &fingers)?;
+    let left_poses = trajectory::left_poses(rig, geometry, score, &right_poses)?;
+    let travels = timing::Travels::new(rig, score.events.len(), &right_poses, &left_poses);
+    Ok(Targets { fingers, right_poses, left_poses, travels })
 }
 
 /// The timing bound of eq. 9 for a request: the smallest kappa at which every gap leaves the
 /// arms the time their phases and travels need.
 pub fn timing_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
-    let fingers = fingers::assign(&req.score.events, req.rig.hand(Side::Right)?, &req.rig.planner)?;
-    let (right, left) = poses(req, &fingers)?;
-    Ok(timing::feasible_kappa(&req.score, &req.rig, &timing::Travels::new(&req.rig, req.score.events.len(), &right, &left)))
+    Ok(timing::feasible_kappa(&req.score, &req.rig, &targets(req)?.travels))
 }
 
 /// The smallest kappa (at least the score's) at which the whole plan is feasible: the timing

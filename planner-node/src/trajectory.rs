@@ -3,7 +3,7 @@
 
 use guqin_core::geometry::{GuqinGeometry, StringFrame};
 use guqin_core::instrument::Articulation;
-use guqin_core::protocol::{ArmTrajectory, Phase, PhaseSpan, Side};
+use guqin_core::protocol::{ArmTrajectory, JointLimit, Phase, PhaseSpan, Side};
 use guqin_core::rig::Rig;
 use guqin_core::rng::SeededRng;
 use guqin_core::robot::{ArmModel, JointVector};
@@ -13,7 +13,6 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::analytic::{self, Kinematics};
 use crate::optimize::{OptimizeError, Problem};
-use guqin_core::protocol::JointLimit;
 use crate::{PlanError, ik};
 
 /// Time to return home after the last event, s.
@@ -303,7 +302,8 @@ impl Poses {
     /// None unless the arm plays both.
     pub fn travel(&self, rig: &Rig, i: usize, j: usize) -> Option<(f64, Option<JointLimit>)> {
         let (from, to) = (self.of(i)?, self.of(j)?);
-        let leave = from.q.last().filter(|_| self.side == Side::Right).unwrap_or(&from.q[0]);
+        // The left hand leaves from its approach pose, where its release ends.
+        let leave = if self.side == Side::Right { &from.q[from.q.len() - 1] } else { &from.q[0] };
         let arm = rig.arm(self.side);
         let problem = Problem { model: &self.model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: rig.planner.lambda };
         Some(problem.rest_to_rest(leave, &to.q[0]))
@@ -435,8 +435,6 @@ pub fn fingertip(rig: &Rig, g: &GuqinGeometry, side: Side, q: &JointVector, fing
     let hand = rig.hand(side)?;
     hand.tip_in_world(&guqin_from_flange, finger, Some(finger)).ok_or(PlanError::NoFinger { event: 0, string: 0 })
 }
-
-
 
 #[cfg(test)]
 mod tests {
