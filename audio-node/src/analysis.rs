@@ -213,13 +213,18 @@ impl Analyzer {
         self.base + self.buf.len() as u64
     }
 
-    /// `len` samples from `start`; zeros outside what is held.
-    /// Whether a candidate at `f0` would only be an octave error: another candidate sits an
-    /// octave above it and `f0`'s own odd partials are all but missing (a harmonic at hui 7
-    /// has the partials of the string an octave below it but its odd ones, which the touch
-    /// damps).
-    fn octave_error(&self, spec: &[f32], bin_hz: f64, f0: f64) -> bool {
-        self.candidates.iter().any(|o| cents(o.f0, 2.0 * f0).abs() < 30.0) && odd_share(spec, bin_hz, f0) < ODD_SHARE_MIN
+    /// Whether candidate `c` would only be an overtone error: another candidate sits at an
+    /// integer multiple n of it and `c`'s own partials (those not multiples of n) are all but
+    /// missing. Across strings, an octave: a harmonic at hui 7 has the partials of the string
+    /// an octave below it but its odd ones. On one string, any multiple up to hui 1's eighth:
+    /// the string's open tone against the harmonic the score touches, whose node damps its
+    /// own partials.
+    fn overtone_error(&self, spec: &[f32], bin_hz: f64, c: &Candidate) -> bool {
+        self.candidates.iter().any(|o| {
+            let n = (o.f0 / c.f0).round();
+            let (max_n, share_min) = if o.string == c.string { (MAX_OVERTONE, OWN_SHARE_MIN_ON_STRING) } else { (2.0, OWN_SHARE_MIN) };
+            (2.0..=max_n).contains(&n) && cents(o.f0, n * c.f0).abs() < 30.0 && own_share(spec, bin_hz, c.f0, n as usize) < share_min
+        })
     }
 
     /// Among the candidates that sound `best`'s pitch, the one the score plays nearest to the
@@ -242,6 +247,7 @@ impl Analyzer {
         nearest.and_then(|(_, e)| self.candidates.iter().find(|c| c.string == e.string && alike(c))).copied().unwrap_or(best)
     }
 
+    /// `len` samples from `start`; zeros outside what is held.
     fn window(&self, start: i64, len: usize) -> Vec<f32> {
         let mut out = vec![0.0; len];
         let (held_from, held_to) = (self.base as i64, self.end() as i64);
@@ -381,7 +387,7 @@ impl Analyzer {
         let mut scored: Vec<(f32, Candidate)> = self
             .candidates
             .iter()
-            .filter(|c| !self.octave_error(&heard.rise, bin_hz, c.f0))
+            .filter(|c| !self.overtone_error(&heard.rise, bin_hz, c))
             .map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c))
             .collect();
         scored.sort_by(|x, y| y.0.total_cmp(&x.0));
@@ -483,15 +489,34 @@ fn peak_near(spec: &[f32], bin_hz: f64, f: f64, tol_cents: f64) -> Option<(usize
     (spec[k - 1] < m && spec[k + 1] < m).then_some((k, m))
 }
 
-/// A candidate's odd partials (1, 3, 5) must carry at least this share of its even ones (2, 4,
-/// 6) for it to be heard rather than the candidate an octave above it.
-const ODD_SHARE_MIN: f32 = 0.3;
+/// A candidate's partials that are not multiples of n must carry, each on average, at least
+/// this share of those that are for it to be heard rather than the candidate n times above it
+/// on another string (n = 2: the odd partials 1, 3, 5 against 2, 4, 6).
+const OWN_SHARE_MIN: f32 = 0.3;
 
-/// The odd partials' share of the even ones of `f0` in `spec`.
-fn odd_share(spec: &[f32], bin_hz: f64, f0: f64) -> f32 {
-    let sum = |hs: [usize; 3]| -> f32 { hs.iter().filter_map(|h| peak_near(spec, bin_hz, f0 * *h as f64, 30.0).map(|p| p.1)).sum() };
-    let even = sum([2, 4, 6]);
-    if even > 0.0 { sum([1, 3, 5]) / even } else { f32::INFINITY }
+/// On one string, they must be at least as strong: plucked open near the yueshan, a string has
+/// them 2-4 times as strong; touched at a node, the touch damps them, if more slowly the nearer
+/// the node is to the end of the string (at hui 1 the fundamental lingers at a third).
+const OWN_SHARE_MIN_ON_STRING: f32 = 1.0;
+
+/// The highest multiple the overtone check looks for: hui 1's harmonic is the eighth partial.
+const MAX_OVERTONE: f64 = 8.0;
+
+/// The overtone check looks at a candidate's first partials (and one past the n-th): a stiff
+/// string's upper partials run too sharp to be found at their multiple.
+const OWN_SHARE_PARTIALS: usize = 6;
+
+/// The mean of `f0`'s partials in `spec` that are not multiples of `n`, over the mean of those
+/// that are, among its first `OWN_SHARE_PARTIALS` (or n + 1).
+fn own_share(spec: &[f32], bin_hz: f64, f0: f64, n: usize) -> f32 {
+    let (mut own, mut shared) = ((0.0f32, 0usize), (0.0f32, 0usize));
+    for h in 1..=OWN_SHARE_PARTIALS.max(n + 1) {
+        let m = peak_near(spec, bin_hz, f0 * h as f64, 30.0).map_or(0.0, |p| p.1);
+        let slot = if h % n == 0 { &mut shared } else { &mut own };
+        *slot = (slot.0 + m, slot.1 + 1);
+    }
+    let mean = |(sum, k): (f32, usize)| sum / k as f32;
+    if shared.0 > 0.0 { mean(own) / mean(shared) } else { f32::INFINITY }
 }
 
 /// How much of `spec` the first harmonics of `f0` explain, leaving out harmonics that fall on

@@ -64,6 +64,14 @@ pub struct Score {
 }
 
 impl Score {
+    /// Where the left hand is on the strings, as a fraction of the sounding length, while the
+    /// right hand comes to pluck event `i`: at the event's own contact, and at the previous
+    /// event's if that is a stopped note (held until this onset); the nearer the yueshan.
+    pub fn left_during_pluck(&self, i: usize) -> Option<f64> {
+        let held = i.checked_sub(1).map(|p| &self.events[p]).filter(|p| matches!(p.articulation, Articulation::Stopped { .. }));
+        [self.events[i].articulation.left_fraction(), held.and_then(|p| p.articulation.left_fraction())].into_iter().flatten().reduce(f64::min)
+    }
+
     /// Total duration, the sum of the inter-onset intervals (unscaled).
     pub fn duration(&self) -> f64 {
         self.events.iter().map(|e| e.ioi).sum()

@@ -445,7 +445,9 @@ impl Session {
         let (bus, listeners, recorder) = (&self.bus, &self.listeners, &self.recorder);
         let cancelled = || self.cancel.load(Ordering::Relaxed);
         let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
-        let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s;
+        // The arms start their pre-roll lead_time_s from now, or earlier where a lead-in needs it.
+        let first_command = schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
+        let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
         let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
         let run_id = format!("{}-{trial}", schedule.id);
         listeners.audio.lock().expect("audio").clear();

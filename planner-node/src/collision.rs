@@ -254,6 +254,26 @@ impl<'a> Scene<'a> {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// How far the arm on `side` (links, palm and fingers) is from the other arm and from the
+    /// guqin and the table, each arm at its configuration with its extended finger; negative
+    /// by the depth of an overlap. Pairs whose bounding boxes are `enough` apart are not
+    /// measured: the answer is exact below `enough`, and at least `enough` otherwise.
+    pub(crate) fn clearance_of(&self, side: Side, own: (&JointVector, Option<Finger>), other: (&JointVector, Option<Finger>), enough: f64) -> f64 {
+        let i = usize::from(side == Side::Left);
+        let (mine, theirs) = (self.parts(i, own.0, own.1), self.parts(1 - i, other.0, other.1));
+        let mut least = enough;
+        for p in &mine {
+            let obstacles = self.obstacles.iter().filter(|o| !o.touched_by(p)).map(|o| (&o.pose, &o.shape as &dyn Shape, &o.aabb));
+            let arm = theirs.iter().map(|b| (&Pose::IDENTITY, &b.capsule as &dyn Shape, &b.aabb));
+            for (pose, shape, aabb) in obstacles.chain(arm) {
+                if gap(&p.aabb, aabb) < least {
+                    least = least.min(signed_distance(&Pose::IDENTITY, &p.capsule, pose, shape));
+                }
+            }
+        }
+        least
+    }
+
     /// The closest pair at one instant if it is nearer than `bound` (pairs whose bounding boxes
     /// are farther apart than that are not measured).
     fn closest(&self, right: &mut [Part], left: &mut [Part], bound: f64) -> Option<Closest> {

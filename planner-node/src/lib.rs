@@ -8,6 +8,7 @@ pub mod ik;
 pub mod optimize;
 pub mod timing;
 pub mod trajectory;
+pub mod transit;
 
 use guqin_core::protocol::{Bound, CompileRequest, JointLimit, Schedule, Side};
 use guqin_core::rig::RigError;
@@ -75,8 +76,13 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     }
     let Targets { fingers, right_poses, left_poses, travels } = targets(req)?;
     let onsets = timing::onsets(score, rig, &travels)?;
-    let (right, right_branches) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses)?;
-    let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses)?;
+    // The right arm's free moves first, straight; the left's kept clear of them; then the
+    // right's kept clear of the left's.
+    let scene = collision::Scene::new(rig, geometry)?;
+    let transit = |poses, other| transit::Transit::new(&scene, rig, poses, other);
+    let (first, _) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, None))?;
+    let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses, &transit(&left_poses, Some(&first)))?;
+    let (right, right_branches) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, Some(&left)))?;
     let mut events = timing::scheduled_events(score, rig, &fingers, &onsets);
     for (index, b) in right_branches {
         events[index - 1].right_branch = b;
@@ -99,7 +105,7 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
         duration_s,
         clearance: None,
     };
-    schedule.clearance = Some(collision::Scene::new(rig, geometry)?.check(&mut schedule)?);
+    schedule.clearance = Some(scene.check(&mut schedule)?);
     Ok(schedule)
 }
 

@@ -13,6 +13,8 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::analytic::{self, Kinematics};
 use crate::optimize::{OptimizeError, Problem};
+use crate::collision::Scene;
+use crate::transit::Transit;
 use crate::{PlanError, ik};
 
 /// Time to return home after the last event, s.
@@ -22,10 +24,11 @@ const CONTINUATION_STEPS: usize = 16;
 /// Random restarts around the seed when the continuation fails too.
 const RESTARTS: usize = 64;
 
+/// Where an arm is to be at rest, and when.
 #[derive(Debug, Clone, Copy)]
-struct Waypoint {
-    t: f64,
-    q: JointVector,
+pub struct Waypoint {
+    pub t: f64,
+    pub q: JointVector,
 }
 
 /// Inverse kinematics for one arm over a whole phrase: every target's candidate solutions (all
@@ -122,7 +125,7 @@ impl<'a> Solver<'a> {
                         .enumerate()
                         .map(|(i, (c, p))| {
                             let q = twin(b, p);
-                            ((c + distance(p, &q) + NOMINAL_WEIGHT * distance(&q, &self.nominal) + extra, q), i)
+                            ((c + sweep(p, &q) + NOMINAL_WEIGHT * sweep(&q, &self.nominal) + extra, q), i)
                         })
                         .min_by(|x, y| x.0.0.total_cmp(&y.0.0))
                         .expect("layers are never empty")
@@ -208,7 +211,12 @@ fn distance(a: &JointVector, b: &JointVector) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
-fn min_jerk(s: f64) -> f64 {
+fn sweep(a: &JointVector, b: &JointVector) -> f64 {
+    a.iter().zip(b).enumerate().map(|(j, (x, y))| (x - y).abs() * if j < 3 { 1.0 } else { WRIST_WEIGHT }).fold(0.0, f64::max)
+}
+const WRIST_WEIGHT: f64 = 0.5;
+
+pub(crate) fn min_jerk(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
@@ -304,9 +312,17 @@ impl Poses {
         let (from, to) = (self.of(i)?, self.of(j)?);
         // The left hand leaves from its approach pose, where its release ends.
         let leave = if self.side == Side::Right { &from.q[from.q.len() - 1] } else { &from.q[0] };
+        Some(self.problem(rig).rest_to_rest(leave, &to.q[0]))
+    }
+
+    pub fn side(&self) -> Side {
+        self.side
+    }
+
+    /// The trajectory optimisation of this arm, with its limits.
+    pub fn problem<'a>(&'a self, rig: &Rig) -> Problem<'a> {
         let arm = rig.arm(self.side);
-        let problem = Problem { model: &self.model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: rig.planner.lambda };
-        Some(problem.rest_to_rest(leave, &to.q[0]))
+        Problem { model: &self.model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: rig.planner.lambda }
     }
 }
 
@@ -318,7 +334,7 @@ pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finge
     let mut targets = Vec::with_capacity(score.events.len());
     for (i, e) in score.events.iter().enumerate() {
         let (f, frame) = (fingers[i], g.frame(e.string));
-        let c = g.string(e.string).at(p.fraction(e.articulation.left_fraction(), rig.guqin.model.sounding_length));
+        let c = g.string(e.string).at(p.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length));
         // The calibrated offset for this finger on this string moves the whole stroke.
         let d = rig.primitives.as_ref().map_or([0.0; 3], |l| l.pluck_offset(f, e.string));
         let at = |w: [f64; 3]| frame.offset(c, [w[0] + d[0], w[1] + d[1], w[2] + d[2]]);
@@ -338,7 +354,7 @@ pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finge
 /// the branch the left arm comes from can put its wrist where the right hand plucks.
 pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) -> Result<Poses, PlanError> {
     let mut solver = Solver::new(rig, g, Side::Left)?;
-    let scene = crate::collision::Scene::new(rig, g)?;
+    let scene = Scene::new(rig, g)?;
     let c = &rig.contact;
     let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
     let mut targets = Vec::new();
@@ -352,10 +368,16 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
             solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?,
             solver.reach(&frame, frame.offset(point, [depth[0], depth[1], depth[2] + dz]), finger, e.index, "contact")?,
         ];
-        if let Some(r) = right.of(i) {
-            for &k in &layers {
-                solver.avoid(k, |q| r.q.iter().any(|rq| scene.between_arms((rq, Some(r.finger)), (q, Some(finger))) < ARM_CLEARANCE_M));
-            }
+        // The right hand at this event's pluck and, since a stopped note is held until the
+        // next onset, on its way to the next event and at its pluck.
+        let mut plucks: Vec<(JointVector, Finger)> = right.of(i).into_iter().flat_map(|r| r.q.iter().map(|q| (*q, r.finger))).collect();
+        if let (Some(r), Some(next)) = (right.of(i), right.of(i + 1)) {
+            let (from, to) = (r.q[r.q.len() - 1], next.q[0]);
+            plucks.extend([0.25, 0.5, 0.75].map(|s| (std::array::from_fn(|j| from[j] + (to[j] - from[j]) * s), next.finger)));
+            plucks.extend(next.q.iter().map(|q| (*q, next.finger)));
+        }
+        for &k in &layers {
+            solver.avoid(k, |q| plucks.iter().any(|(rq, f)| scene.between_arms((rq, Some(*f)), (q, Some(finger))) < ARM_CLEARANCE_M));
         }
         targets.push(Targets { i, finger, layers, contact: 1 });
     }
@@ -367,10 +389,10 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
 /// contact with the string).
 pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
 
-pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses: &Poses) -> Result<Planned, PlanError> {
+pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses: &Poses, transit: &Transit) -> Result<Planned, PlanError> {
     let p = &rig.right_pluck();
     let start = -rig.timing.preroll_s;
-    let mut wps = vec![Waypoint { t: start, q: poses.home }];
+    let mut plucks = Vec::new();
     let mut phases = Vec::new();
     let mut free_from = start;
     for ep in &poses.events {
@@ -381,7 +403,7 @@ pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses
         let t_end = t_k + p.stroke_s / 2.0;
         let t_ret = t_end + p.retract_s;
         let [hover, pre, end, ret] = [ep.q[0], ep.q[1], ep.q[2], ep.q[3]];
-        wps.extend([(t_hover, hover), (t_pre, pre), (t_stroke, pre), (t_end, end), (t_ret, ret)].map(|(t, q)| Waypoint { t, q }));
+        plucks.push([(t_hover, hover), (t_pre, pre), (t_stroke, pre), (t_end, end), (t_ret, ret)].map(|(t, q)| Waypoint { t, q }).to_vec());
         phases.extend([
             span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
             span(e.index, Phase::PrePluck, t_hover, t_stroke, Some(f)),
@@ -390,7 +412,20 @@ pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses
         ]);
         free_from = t_ret;
     }
-    wps.push(Waypoint { t: free_from + HOMING_S, q: poses.home });
+    // The hand goes home only once the left hand is off the string: near the yueshan its way
+    // home passes the left arm's wrist.
+    let c = &rig.contact;
+    let left_off = score.events.iter().zip(&o.t_k).zip(&o.contact_hold).filter(|((e, _), _)| e.articulation.left_fraction().is_some());
+    let home_from = left_off.map(|((_, t), hold)| t + hold + c.release_s).fold(free_from, f64::max);
+    if let Some(last) = plucks.last_mut().filter(|_| home_from > free_from) {
+        let ret = last[last.len() - 1].q;
+        last.push(Waypoint { t: home_from, q: ret });
+    }
+    // From the ready pose the hand has the first event's finger out; on the way to an event,
+    // that event's; on the way home, the last one's.
+    let mut ways: Vec<Option<Finger>> = poses.events.iter().map(|ep| Some(fingers[ep.i])).collect();
+    ways.push(ways.last().copied().flatten());
+    let wps = transit.join(poses.home, &plucks, &ways, start, home_from + HOMING_S);
     // The fingertip crosses the string at t_K: the optimisation keeps that sample.
     let trajectory = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, phases)?;
     Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
@@ -398,11 +433,11 @@ pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
 /// (stopped); home while the right hand plays open strings.
-pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses) -> Result<Planned, PlanError> {
+pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &Transit) -> Result<Planned, PlanError> {
     let c = &rig.contact;
     let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
     let start = -rig.timing.preroll_s;
-    let mut wps = vec![Waypoint { t: start, q: poses.home }];
+    let mut contacts = Vec::new();
     let mut phases = Vec::new();
     let mut last = start;
     for ep in &poses.events {
@@ -412,7 +447,7 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses) -> Result<P
         let off = t_k + o.contact_hold[ep.i];
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
         let [app, contact] = [ep.q[0], ep.q[1]];
-        wps.extend([(a0, app), (on, contact), (off, contact), (rel, app)].map(|(t, q)| Waypoint { t, q }));
+        contacts.push([(a0, app), (on, contact), (off, contact), (rel, app)].map(|(t, q)| Waypoint { t, q }).to_vec());
         phases.extend([
             span(e.index, Phase::Approach, a0, on, Some(finger)),
             span(e.index, first, on, t_k, Some(finger)),
@@ -422,7 +457,10 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses) -> Result<P
         last = rel;
     }
     let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.right_pluck().stroke_s + rig.right_pluck().retract_s).max(last) + HOMING_S;
-    wps.push(Waypoint { t: end, q: poses.home });
+    // No finger is out before the first contact.
+    let mut ways = vec![Some(finger); contacts.len() + 1];
+    ways[0] = None;
+    let wps = transit.join(poses.home, &contacts, &ways, start, end);
     let trajectory = sample(rig, Side::Left, &poses.model, &wps, &[], phases)?;
     Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
 }

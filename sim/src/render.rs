@@ -51,7 +51,7 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let contact_on = |i: usize| score.events[i].articulation.left_fraction().map(|_| MARGIN_S + onsets[i] - c.contact_lead_s);
     for (i, (e, t)) in score.events.iter().zip(&onsets).enumerate() {
         let (s, t) = (e.string.index(), MARGIN_S + t);
-        actions.push((t, Action::Pluck(e.string, rig.pluck.fraction(e.articulation.left_fraction(), rig.guqin.model.sounding_length))));
+        actions.push((t, Action::Pluck(e.string, rig.pluck.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length))));
         // The finger leaves the string no later than the next contact on it: a note stopped (or
         // touched) right after the previous one on the same string stays down through its pluck.
         let next_on_string = (i + 1..score.events.len()).find(|j| score.events[*j].string == e.string).and_then(contact_on);

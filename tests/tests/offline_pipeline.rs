@@ -7,7 +7,7 @@ use audio::analysis::{Analyzer, Listening};
 use audio::eval::{Heard, ONSET_WINDOW_S, Reference, TrialMetrics, evaluate, onset_f_measure};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::cents;
-use guqin_core::protocol::{CompileRequest, ExcitationKind, Side};
+use guqin_core::protocol::{CompileRequest, ExcitationKind, Schedule, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score, parse_score};
 use sim::world::{World, WorldConfig};
@@ -23,6 +23,7 @@ struct Played {
     labels_right: usize,
     /// |f0 - the sounding f0 the twin reports| of each onset-matched detection, cents.
     pitch_errors: Vec<f64>,
+    schedule: Schedule,
 }
 
 fn play(score_file: &str, seed: u64) -> Played {
@@ -44,7 +45,8 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
     let mut world = World::new(&rig, &cfg).unwrap();
     // Twin time 0 is T0 - lead; the seed also moves the onsets against the analysis hop grid,
     // as real-time jitter does in a live run.
-    let lead = 2.0 + 0.00137 * seed as f64;
+    let first_command = schedule.right.start_s.min(schedule.left.start_s);
+    let lead = 2.0f64.max(0.5 - first_command) + 0.00137 * seed as f64;
     let mut audio = Vec::new();
     let mut plucks = Vec::new();
     let mut next_cmd = [f64::NEG_INFINITY; 2];
@@ -76,7 +78,7 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
     let labels_right = onsets.matched.iter().filter(|(i, j)| heard[*j].string == truth[*i].string).count();
     let pitch_errors: Vec<f64> = onsets.matched.iter().map(|(i, j)| cents(heard[*j].f0, truth[*i].f0).abs()).collect();
     let onset_errors_ms = onsets.matched.iter().map(|(i, j)| (heard[*j].t - truth[*i].t) * 1e3).collect();
-    let p = Played { heard: evaluate(1, &refs, &heard), truth: evaluate(1, &refs, &truth), onset_errors_ms, onsets, labels_right, pitch_errors };
+    let p = Played { heard: evaluate(1, &refs, &heard), truth: evaluate(1, &refs, &truth), onset_errors_ms, onsets, labels_right, pitch_errors, schedule };
 
     let m = &p.heard;
     eprintln!(
@@ -167,6 +169,30 @@ fn consecutive_stopped_notes_on_one_string_each_sound_their_note_on_every_string
         assert!(worst_pitch <= 5.0, "string {string}: a note {worst_pitch:.2} cents from what the twin sounded");
         let worst_onset = p.onset_errors_ms.iter().map(|e| e.abs()).fold(0.0, f64::max);
         assert!(worst_onset <= 10.0, "string {string}: an onset {worst_onset:.1} ms from its pluck");
+    }
+}
+
+#[test]
+fn harmonics_at_hui_1_to_5_and_stopped_notes_at_hui_2_to_5_plan_clear_of_the_right_arm_and_sound_on_every_string() {
+    // Near the yueshan the left arm works beside the right hand: every note plans without
+    // collision, with its clearance reported, and sounds at its pitch.
+    for string in 1u8..=7 {
+        let mut toml = String::from("[defaults]\nfinger = \"index\"\n");
+        for hui in 1..=5 {
+            toml += &format!("[[event]]\nstring = {string}\nmode = \"harmonic\"\nhui = {hui}\nioi = 1.0\n");
+        }
+        for hui in 2..=5 {
+            toml += &format!("[[event]]\nstring = {string}\nmode = \"stopped\"\nhui = {hui}\nioi = 1.0\n");
+        }
+        let score = parse_score(&toml, "near-the-yueshan.toml").unwrap();
+        let n = score.events.len();
+        let p = play_score(&format!("hui 1-5 on string {string}"), score, u64::from(string), None);
+        let clearance: Vec<f64> = p.schedule.events.iter().map(|e| e.clearance_m.expect("every event's clearance")).collect();
+        eprintln!("string {string}: clearance per event (mm) {:.1?}", clearance.iter().map(|c| c * 1e3).collect::<Vec<_>>());
+        assert!(clearance.iter().all(|c| *c > 0.0), "string {string}");
+        let (h, t) = (&p.heard, &p.truth);
+        assert_eq!((t.correct, t.extra), (n, 0), "string {string}: the twin sounded every note once: {t:?}");
+        assert_eq!((h.correct, h.unmatched, h.wrong, h.extra), (n, 0, 0, 0), "string {string}: {h:?}");
     }
 }
 

@@ -1,0 +1,151 @@
+//! Free moves (from the ready pose, between events, back to it) kept clear of the other arm's
+//! trajectory and of the instrument, through a via configuration where the straight joint path
+//! would meet them.
+
+use guqin_core::protocol::{ArmTrajectory, Side};
+use guqin_core::rig::Rig;
+use guqin_core::robot::JointVector;
+use guqin_core::score::Finger;
+
+use crate::collision::Scene;
+use crate::optimize::Problem;
+use crate::trajectory::{Poses, Waypoint, min_jerk};
+
+/// A free move keeps this far from the other arm and the instrument along its reference path
+/// (the optimised path stays within a few millimetres of it), metres.
+pub const TRANSIT_CLEARANCE_M: f64 = 0.01;
+
+/// The moves from and back to the ready pose have time to spare: this many times their least
+/// time, in which the min-jerk reference keeps within the acceleration limit (its peak is
+/// 5.77 d/T^2 where the least time's bang-bang needs 4 d/T^2).
+const SPARE: f64 = 1.25;
+
+/// One arm's free moves against the other arm's trajectory (none: the other arm is not planned
+/// yet, and every move is straight).
+pub struct Transit<'a> {
+    scene: &'a Scene<'a>,
+    side: Side,
+    other: Option<&'a ArmTrajectory>,
+    problem: Problem<'a>,
+}
+
+impl<'a> Transit<'a> {
+    pub fn new(scene: &'a Scene<'a>, rig: &Rig, poses: &'a Poses, other: Option<&'a ArmTrajectory>) -> Self {
+        Transit { scene, side: poses.side(), other, problem: poses.problem(rig) }
+    }
+
+    /// The waypoints of the move from `a` to `b`, ends included: straight if that is clear,
+    /// else through the clearer of two via configurations that is (the wrist turned first, or
+    /// the arm moved first: near the yueshan the UR5 turning its wrist on the way sweeps its
+    /// hand through the Elfin's shoulder). `times` gives the move's start and end from the
+    /// least time its route needs, which the legs share in proportion to their own.
+    pub fn route(&self, a: JointVector, b: JointVector, finger: Option<Finger>, times: impl Fn(f64) -> (f64, f64)) -> Vec<Waypoint> {
+        let timed = |via: Option<JointVector>| {
+            let legs: Vec<JointVector> = [Some(a), via, Some(b)].into_iter().flatten().collect();
+            let need: Vec<f64> = legs.windows(2).map(|w| self.problem.rest_to_rest(&w[0], &w[1]).0).collect();
+            let total: f64 = need.iter().sum();
+            let (t0, t1) = times(total);
+            let mut t = t0;
+            let mut wps = vec![Waypoint { t, q: a }];
+            for (q, n) in legs[1..].iter().zip(&need) {
+                t += (t1 - t0) * n / total.max(f64::MIN_POSITIVE);
+                wps.push(Waypoint { t, q: *q });
+            }
+            wps
+        };
+        let direct = timed(None);
+        let Some(other) = self.other.filter(|_| a != b) else { return direct };
+        let clearance = |wps: &[Waypoint]| wps.windows(2).map(|w| self.clearance(other, &w[0], &w[1], finger)).fold(f64::INFINITY, f64::min);
+        if clearance(&direct) >= TRANSIT_CLEARANCE_M {
+            return direct;
+        }
+        let wrist_first: JointVector = std::array::from_fn(|j| if j < 3 { a[j] } else { b[j] });
+        let arm_first: JointVector = std::array::from_fn(|j| if j < 3 { b[j] } else { a[j] });
+        [wrist_first, arm_first]
+            .into_iter()
+            .map(|v| timed(Some(v)))
+            .map(|wps| (clearance(&wps), wps))
+            .filter(|(c, _)| *c >= TRANSIT_CLEARANCE_M)
+            .max_by(|x, y| x.0.total_cmp(&y.0))
+            .map_or(direct, |(_, wps)| wps)
+    }
+
+    /// An arm's waypoints: every event's primitive (`events`, each at rest at its ends) joined
+    /// by the free moves from `home` at `start`, between them, and back to `home` at `end`,
+    /// with `fingers[k]` the finger out on the way to event k (the last, on the way home). The
+    /// move from home starts earlier, and the move back ends later, where their route needs it.
+    pub fn join(&self, home: JointVector, events: &[Vec<Waypoint>], fingers: &[Option<Finger>], start: f64, end: f64) -> Vec<Waypoint> {
+        let (Some(first), Some(last)) = (events.first().and_then(|e| e.first()), events.last().and_then(|e| e.last())) else {
+            return vec![Waypoint { t: start, q: home }, Waypoint { t: end, q: home }];
+        };
+        // An earlier start keeps to the grid of the pre-roll's, where the primitives' waypoints
+        // fall on the same samples.
+        let rate = self.problem.rate_hz;
+        let lead_in = |need: f64| (start - ((start - (first.t - SPARE * need)) * rate).ceil().max(0.0) / rate, first.t);
+        let mut wps = self.route(home, first.q, fingers[0], lead_in);
+        wps.pop();
+        for (k, event) in events.iter().enumerate() {
+            wps.extend(event);
+            if let (Some(from), Some(to)) = (event.last(), events.get(k + 1).and_then(|e| e.first())) {
+                let leg = self.route(from.q, to.q, fingers[k + 1], |_| (from.t, to.t));
+                wps.extend(&leg[1..leg.len() - 1]);
+            }
+        }
+        wps.extend(&self.route(last.q, home, fingers[events.len()], |need| (last.t, end.max(last.t + SPARE * need)))[1..]);
+        wps
+    }
+
+    /// The least clearance (up to a little more than needed) along the min-jerk move from `a`
+    /// to `b`, the other arm where its trajectory has it at each instant.
+    fn clearance(&self, other: &ArmTrajectory, a: &Waypoint, b: &Waypoint, finger: Option<Finger>) -> f64 {
+        let n = ((b.t - a.t) * self.problem.rate_hz).ceil().max(1.0) as usize;
+        (0..=n)
+            .map(|k| {
+                let t = a.t + (b.t - a.t) * k as f64 / n as f64;
+                let s = min_jerk(k as f64 / n as f64);
+                let q: JointVector = std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s);
+                let o = other.command_for(t).expect("trajectories are never empty");
+                self.scene.clearance_of(self.side, (&q, finger), (&o, finger_at(other, t)), 2.0 * TRANSIT_CLEARANCE_M)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// The finger an arm's hand has extended at `t`: its phase's, or its last phase's until the
+/// next (as the collision check has it).
+fn finger_at(traj: &ArmTrajectory, t: f64) -> Option<Finger> {
+    traj.phases.iter().rev().find(|p| p.start_s <= t).and_then(|p| p.finger)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::geometry::GuqinGeometry;
+    use guqin_core::protocol::{CompileRequest, Phase};
+    use guqin_core::score::parse_score;
+
+    #[test]
+    fn a_move_from_the_ready_pose_that_would_sweep_through_the_right_arm_goes_through_a_via() {
+        // Near the yueshan the left arm works with its wrist turned: turning it on the way from
+        // the ready pose sweeps the hand through the Elfin's shoulder.
+        let rig = Rig::default_rig().unwrap();
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let score = parse_score("[[event]]\nstring = 3\nmode = \"harmonic\"\nhui = 2\nioi = 1.0\nfinger = \"index\"\n", "one.toml").unwrap();
+        let req = CompileRequest { score, rig: rig.clone(), geometry: geometry.clone() };
+        let schedule = crate::compile(&req).unwrap();
+        let targets = crate::targets(&req).unwrap();
+        let scene = Scene::new(&rig, &geometry).unwrap();
+        let transit = Transit::new(&scene, &rig, &targets.left_poses, Some(&schedule.right));
+        let approach = schedule.left.phases.iter().find(|p| p.phase == Phase::Approach).unwrap().start_s;
+        let (home, to) = (rig.arm(Side::Left).home, schedule.left.command_for(approach).unwrap());
+        let start = -rig.timing.preroll_s;
+        let straight = transit.clearance(&schedule.right, &Waypoint { t: start, q: home }, &Waypoint { t: approach, q: to }, None);
+        assert!(straight < 0.0, "the straight move collides: {straight} m");
+        let route = transit.route(home, to, None, |_| (start, approach));
+        assert_eq!(route.len(), 3, "through one via");
+        for leg in route.windows(2) {
+            let c = transit.clearance(&schedule.right, &leg[0], &leg[1], None);
+            assert!(c >= TRANSIT_CLEARANCE_M, "{c} m");
+        }
+    }
+}
