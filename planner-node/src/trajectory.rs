@@ -211,9 +211,13 @@ fn distance(a: &JointVector, b: &JointVector) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
+/// The branch path's step between configurations: the largest joint step, a wrist joint's
+/// weighed at `WRIST_WEIGHT` (an arm joint swings the whole arm through the workspace; near the
+/// yueshan turning the wrist beats swinging the base round).
 fn sweep(a: &JointVector, b: &JointVector) -> f64 {
     a.iter().zip(b).enumerate().map(|(j, (x, y))| (x - y).abs() * if j < 3 { 1.0 } else { WRIST_WEIGHT }).fold(0.0, f64::max)
 }
+
 const WRIST_WEIGHT: f64 = 0.5;
 
 pub(crate) fn min_jerk(s: f64) -> f64 {
