@@ -93,6 +93,10 @@ pub fn candidates(tuning: &Tuning, played: impl IntoIterator<Item = (StringId, A
     out
 }
 
+/// The candidate the score plays at an onset is heard there if its evidence is at least this
+/// share of the strongest candidate's.
+const SCHEDULED_SHARE: f32 = 0.7;
+
 /// Two candidates this close in pitch cannot be told apart by it.
 const PITCH_ALIKE_CENTS: f64 = 30.0;
 
@@ -101,10 +105,14 @@ const PITCH_ALIKE_CENTS: f64 = 30.0;
 /// same pitch (string 4 stopped at hui 10 and string 6 open, 2 cents apart in zheng diao), the
 /// audio cannot tell them apart, and the one the score plays at that moment is heard. The
 /// moments are aligned on the first pluck heard, as the evaluation aligns them.
+///
+/// The right hand may brush a string the score never plays: the open tones of those strings
+/// (`brushed`) are listened for as a second string at an onset, never as the event itself.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Listening {
     pub candidates: Vec<Candidate>,
     pub events: Vec<(f64, Candidate)>,
+    pub brushed: Vec<Candidate>,
 }
 
 impl Listening {
@@ -113,7 +121,14 @@ impl Listening {
         let played: Vec<(StringId, Articulation, f64)> = played.into_iter().collect();
         let t0 = played.first().map_or(0.0, |p| p.2);
         let events = played.iter().map(|&(string, a, t)| (t - t0, Candidate { string, f0: tuning.pitch(string, a) })).collect();
-        Listening { candidates: candidates(tuning, played.iter().map(|p| (p.0, p.1))), events }
+        let candidates = candidates(tuning, played.iter().map(|p| (p.0, p.1)));
+        let brushed = StringId::all()
+            .into_iter()
+            .filter(|s| candidates.iter().all(|c| c.string != *s))
+            .map(|s| Candidate { string: s, f0: tuning.open(s) })
+            .filter(|o| candidates.iter().all(|c| cents(c.f0, o.f0).abs() >= PITCH_ALIKE_CENTS))
+            .collect();
+        Listening { candidates, events, brushed }
     }
 
     /// For a score played at its own timing.
@@ -125,7 +140,7 @@ impl Listening {
 impl From<Vec<Candidate>> for Listening {
     /// Candidates with no score to follow.
     fn from(candidates: Vec<Candidate>) -> Listening {
-        Listening { candidates, events: Vec::new() }
+        Listening { candidates, events: Vec::new(), brushed: Vec::new() }
     }
 }
 
@@ -154,6 +169,8 @@ impl Detection {
 /// Streaming analyser: push samples as they come, take detections as they are ready.
 pub struct Analyzer {
     candidates: Vec<Candidate>,
+    /// Open tones of strings the score never plays, heard only as a second string.
+    brushed: Vec<Candidate>,
     /// The score's events (onset after the first, pitch), and the first pluck heard.
     events: Vec<(f64, Candidate)>,
     first_onset: Option<u64>,
@@ -180,9 +197,10 @@ pub struct Analyzer {
 
 impl Analyzer {
     pub fn new(listening: impl Into<Listening>) -> Self {
-        let Listening { candidates, events } = listening.into();
+        let Listening { candidates, events, brushed } = listening.into();
         Analyzer {
             candidates,
+            brushed,
             events,
             first_onset: None,
             buf: VecDeque::new(),
@@ -215,36 +233,47 @@ impl Analyzer {
 
     /// Whether candidate `c` would only be an overtone error: another candidate sits at an
     /// integer multiple n of it and `c`'s own partials (those not multiples of n) are all but
-    /// missing. Across strings, an octave: a harmonic at hui 7 has the partials of the string
-    /// an octave below it but its odd ones. On one string, any multiple up to hui 1's eighth:
-    /// the string's open tone against the harmonic the score touches, whose node damps its
-    /// own partials.
+    /// missing. An octave apart: a harmonic at hui 7 has the partials of the note an octave
+    /// below it but its odd ones. A string's open tone (its lowest pitch) against a harmonic of
+    /// that string, at any multiple up to hui 1's eighth: the harmonic's node damps the open
+    /// tone's own partials, if not all at once.
     fn overtone_error(&self, spec: &[f32], bin_hz: f64, c: &Candidate) -> bool {
+        let open_tone = self.candidates.iter().filter(|o| o.string == c.string).all(|o| o.f0 >= c.f0);
         self.candidates.iter().any(|o| {
             let n = (o.f0 / c.f0).round();
-            let (max_n, share_min) = if o.string == c.string { (MAX_OVERTONE, OWN_SHARE_MIN_ON_STRING) } else { (2.0, OWN_SHARE_MIN) };
+            let (max_n, share_min) = if open_tone && o.string == c.string { (MAX_OVERTONE, OWN_SHARE_MIN_ON_STRING) } else { (2.0, OWN_SHARE_MIN) };
             (2.0..=max_n).contains(&n) && cents(o.f0, n * c.f0).abs() < 30.0 && own_share(spec, bin_hz, c.f0, n as usize) < share_min
         })
     }
 
-    /// Among the candidates that sound `best`'s pitch, the one the score plays nearest to the
-    /// onset (within `FOLLOW_WINDOW_S`, aligned on the first pluck of the performance heard);
-    /// `best` itself when the score plays no such pitch then (an extra or a wrong note).
-    fn follow(&mut self, best: Candidate, onset: u64) -> Candidate {
+    /// The onset's time on the score's clock, aligned on the first pluck of the performance
+    /// heard, and whether it is that first pluck (none heard yet, or well after the score's
+    /// last event: the next trial).
+    fn score_time(&self, onset: u64) -> (f64, bool) {
         let since = |first: u64| onset.saturating_sub(first) as f64 / f64::from(SAMPLE_RATE);
-        // A pluck well after the score's last event begins it again (the next trial).
         let end = self.events.last().map_or(0.0, |e| e.0) + 2.0 * FOLLOW_WINDOW_S;
-        if self.first_onset.is_none_or(|first| since(first) > end) {
-            self.first_onset = Some(onset);
+        match self.first_onset {
+            Some(first) if since(first) <= end => (since(first), false),
+            _ => (0.0, true),
         }
-        let t = self.first_onset.map_or(0.0, since);
-        let alike = |c: &Candidate| cents(c.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
-        let nearest = self
-            .events
+    }
+
+    /// The event the score plays nearest to score time `t`, within `FOLLOW_WINDOW_S`, among
+    /// those `which` admits.
+    fn scheduled(&self, t: f64, which: impl Fn(&Candidate) -> bool) -> Option<Candidate> {
+        self.events
             .iter()
-            .filter(|(te, e)| (te - t).abs() <= FOLLOW_WINDOW_S && alike(e))
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()));
-        nearest.and_then(|(_, e)| self.candidates.iter().find(|c| c.string == e.string && alike(c))).copied().unwrap_or(best)
+            .filter(|(te, e)| (te - t).abs() <= FOLLOW_WINDOW_S && which(e))
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .map(|(_, e)| *e)
+    }
+
+    /// Among the candidates that sound `best`'s pitch, the one the score plays nearest to score
+    /// time `t`; `best` itself when the score plays no such pitch then (an extra or a wrong
+    /// note).
+    fn follow(&self, best: Candidate, t: f64) -> Candidate {
+        let alike = |c: &Candidate| cents(c.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
+        self.scheduled(t, alike).and_then(|e| self.candidates.iter().find(|c| c.string == e.string && alike(c))).copied().unwrap_or(best)
     }
 
     /// `len` samples from `start`; zeros outside what is held.
@@ -394,6 +423,14 @@ impl Analyzer {
         let Some(&(best_score, best)) = scored.first() else {
             return Vec::new();
         };
+        // The score's own event at this onset is heard where the audio nearly agrees with it
+        // (two strings within a few ms blur which of them the partials favour).
+        let (t, first) = self.score_time(onset);
+        let at = self.scheduled(t, |_| true);
+        let best = at
+            .and_then(|e| scored.iter().find(|(_, c)| c.string == e.string && cents(c.f0, e.f0).abs() < 1.0))
+            .filter(|(score, _)| *score >= SCHEDULED_SHARE * best_score)
+            .map_or(best, |(_, c)| *c);
         // An onset whose new energy is small beside what already sounds is the flux of notes
         // still ringing (beats, decay), not a pluck.
         let loudest = self.candidates.iter().map(|c| harmonic_evidence(&heard.spectrum, bin_hz, c.f0, &[])).fold(0.0, f32::max);
@@ -406,13 +443,23 @@ impl Analyzer {
                 return Vec::new();
             }
         }
-        let best = self.follow(best, onset);
+        let best = self.follow(best, t);
+        if first {
+            self.first_onset = Some(onset);
+        }
         self.last_heard = Some((onset, best));
         let mut out = vec![heard.detection(best)];
         // A second string excited at the same onset (the paper's E): evidence of its own, on
-        // harmonics the first string does not share.
-        for &(score, c) in scored.iter().skip(1) {
-            let own = harmonic_evidence(&heard.rise, bin_hz, c.f0, &[best.f0]);
+        // harmonics the first string does not share (its note's, and its open tone's, which a
+        // touch leaves ringing faintly).
+        let open_of_best = self.candidates.iter().filter(|c| c.string == best.string).map(|c| c.f0).fold(best.f0, f64::min);
+        let brushed = self.brushed.iter().filter(|c| !self.overtone_error(&heard.rise, bin_hz, c)).map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c));
+        // The score's candidates first: a brushed string's open tone shares partials with
+        // most notes.
+        let mut brushed: Vec<(f32, Candidate)> = brushed.collect();
+        brushed.sort_by(|x, y| y.0.total_cmp(&x.0));
+        for &(score, c) in scored.iter().filter(|(_, c)| *c != best).chain(&brushed) {
+            let own = harmonic_evidence(&heard.rise, bin_hz, c.f0, &[best.f0, open_of_best]);
             if score >= SECOND_STRING_RATIO * best_score && own >= SECOND_STRING_RATIO * best_score && c.string != best.string {
                 out.push(heard.detection(c));
                 break;
@@ -491,12 +538,13 @@ fn peak_near(spec: &[f32], bin_hz: f64, f: f64, tol_cents: f64) -> Option<(usize
 
 /// A candidate's partials that are not multiples of n must carry, each on average, at least
 /// this share of those that are for it to be heard rather than the candidate n times above it
-/// on another string (n = 2: the odd partials 1, 3, 5 against 2, 4, 6).
+/// (n = 2: the odd partials 1, 3, 5 against 2, 4, 6).
 const OWN_SHARE_MIN: f32 = 0.3;
 
-/// On one string, they must be at least as strong: plucked open near the yueshan, a string has
-/// them 2-4 times as strong; touched at a node, the touch damps them, if more slowly the nearer
-/// the node is to the end of the string (at hui 1 the fundamental lingers at a third).
+/// A string's open tone against its harmonic: its own partials must be at least as strong.
+/// Plucked open near the yueshan they are 2-4 times as strong (an ideal string plucked at
+/// u = 0.08); touched at a node, the touch damps them, if more slowly the nearer the node is
+/// to the end of the string (in the twin, at hui 1, they average a third of the shared ones).
 const OWN_SHARE_MIN_ON_STRING: f32 = 1.0;
 
 /// The highest multiple the overtone check looks for: hui 1's harmonic is the eighth partial.
@@ -585,6 +633,7 @@ fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
 mod tests {
     use super::*;
     use guqin_core::rng::SeededRng;
+    use guqin_core::instrument::hui_fraction;
 
     fn open_candidates() -> Vec<Candidate> {
         candidates(&Tuning::zheng_diao(), StringId::all().map(|s| (s, Articulation::Open)))
@@ -673,6 +722,46 @@ mod tests {
                 let h: Vec<crate::eval::Heard> = heard.iter().map(|d| crate::eval::Heard { t: d.onset_s(), string: d.string, f0: d.f0 }).collect();
                 let m = crate::eval::evaluate(1, &refs, &h);
                 assert_eq!((m.correct, m.unmatched, m.wrong, m.extra), (1, 0, 0, 1), "strings {} then {} {lag_ms} ms later", a + 1, b + 1);
+            }
+        }
+    }
+
+    #[test]
+    fn a_harmonic_at_hui_1_to_5_is_heard_as_itself_and_its_string_plucked_open_as_the_open_tone() {
+        // An ideal string plucked near the yueshan (partial k at sin(k pi u) / k^2); touched at
+        // a node, the partials that are not multiples of n linger 30 dB down.
+        let (t, u) = (Tuning::zheng_diao(), 0.08);
+        let pluck = |f0: f64, n: usize, own: f64| -> Vec<f32> {
+            (0..48_000)
+                .map(|i| {
+                    let tt = i as f64 / 48_000.0;
+                    let x: f64 = (1..=40)
+                        .filter(|k| f0 * *k as f64 <= 20_000.0)
+                        .map(|k| {
+                            let a = (k as f64 * std::f64::consts::PI * u).sin() / (k * k) as f64 * if k % n == 0 { 1.0 } else { own };
+                            a * (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin()
+                        })
+                        .sum();
+                    let onset = if i < 4_800 { 0.0 } else { 1.0 };
+                    (x * (-3.0 * tt).exp() * onset) as f32
+                })
+                .collect::<Vec<f32>>()
+        };
+        let normalised = |x: Vec<f32>| {
+            let peak = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            x.iter().map(|v| v * 0.3 / peak).collect::<Vec<f32>>()
+        };
+        for s in StringId::all() {
+            for hui in 1..=5 {
+                let harmonic = Articulation::Harmonic { hui };
+                let n = (1.0 / hui_fraction(hui).unwrap()).round() as usize;
+                let listening = candidates(&t, [(s, harmonic)]);
+                let (open, intended) = (t.open(s), t.pitch(s, harmonic));
+                for (sound, expected) in [(pluck(open, n, 10f64.powf(-30.0 / 20.0)), intended), (pluck(open, n, 1.0), open)] {
+                    let heard = Analyzer::analyse(listening.clone(), &normalised(sound));
+                    assert_eq!(heard.len(), 1, "string {s} hui {hui}: {heard:?}");
+                    assert!(cents(heard[0].f0, expected).abs() < 50.0, "string {s} hui {hui}: heard {} Hz for {expected} Hz", heard[0].f0);
+                }
             }
         }
     }
