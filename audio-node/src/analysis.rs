@@ -123,7 +123,6 @@ impl Listening {
         let events = played.iter().map(|&(string, a, t)| (t - t0, Candidate { string, f0: tuning.pitch(string, a) })).collect();
         let candidates = candidates(tuning, played.iter().map(|p| (p.0, p.1)));
         let brushed = StringId::all()
-            .into_iter()
             .filter(|s| candidates.iter().all(|c| c.string != *s))
             .map(|s| Candidate { string: s, f0: tuning.open(s) })
             .filter(|o| candidates.iter().all(|c| cents(c.f0, o.f0).abs() >= PITCH_ALIKE_CENTS))

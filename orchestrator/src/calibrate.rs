@@ -149,7 +149,7 @@ fn reference_tone(bins: &Path, score_file: &Path, score: &Score, seed: u64, dir:
     let wav = dir.join(format!("{}.ref.wav", score_file.file_stem().and_then(|s| s.to_str()).unwrap_or("ref")));
     crate::commands::render_reference(bins, score_file, seed, &wav)?;
     let samples = audio::source::load_wav(&wav)?;
-    let found = Analyzer::analyse(Listening::of_score(&score), &samples);
+    let found = Analyzer::analyse(Listening::of_score(score), &samples);
     let d = found.first().with_context(|| format!("{}: the reference rendering sounds nothing", wav.display()))?;
     Ok(Tone { f0_hz: d.f0, loudness_dbfs: d.loudness_dbfs })
 }

@@ -88,7 +88,7 @@ pub fn render_reference(bins: &Path, score_file: &Path, seed: u64, wav: &Path) -
 /// Table-I metrics of each trial recording against a reference recording, or against the
 /// score's ideal timing when there is none.
 pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyhow::Result<Vec<TrialMetrics>> {
-    let cands = Listening::of_score(&score);
+    let cands = Listening::of_score(score);
     // What was heard in a recording, and how loud each was.
     let listen = |p: &Path| -> anyhow::Result<(Vec<Heard>, Vec<f64>)> {
         let samples = audio::source::load_wav(p)?;

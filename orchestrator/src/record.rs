@@ -50,7 +50,8 @@ pub enum Level {
 enum Entry {
     Sample { key: String, payload: Vec<u8>, t_ns: i64 },
     Log { level: Level, message: String, t_ns: i64 },
-    Scene { geometry: GuqinGeometry, t_ns: i64 },
+    // Boxed: a geometry is far larger than the samples that make up most of the stream.
+    Scene { geometry: Box<GuqinGeometry>, t_ns: i64 },
 }
 
 /// Records the bus into a file until dropped or finished.
@@ -87,7 +88,7 @@ impl Recorder {
 
     /// The instrument on `/scene`.
     pub fn scene(&self, geometry: &GuqinGeometry) {
-        let _ = self.entries.send(Some(Entry::Scene { geometry: geometry.clone(), t_ns: MonotonicClock.now_ns() }));
+        let _ = self.entries.send(Some(Entry::Scene { geometry: Box::new(geometry.clone()), t_ns: MonotonicClock.now_ns() }));
     }
 
     /// Writes what is queued and the summary; returns the number of messages recorded.

@@ -159,8 +159,8 @@ impl Problem<'_> {
         // Variable index of each sample of the chunk, or None for a fixed one (value r).
         let mut var = Vec::with_capacity(r.len());
         let mut free = Vec::new();
-        for k in chunk.lo..=chunk.hi {
-            var.push((!fixed[k]).then(|| {
+        for (k, held) in fixed.iter().enumerate().take(chunk.hi + 1).skip(chunk.lo) {
+            var.push((!held).then(|| {
                 free.push(k);
                 free.len() - 1
             }));
