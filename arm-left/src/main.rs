@@ -111,7 +111,13 @@ impl Role for Toucher {
         self.skipped.clear();
     }
 
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<Measured>) -> JointVector {
+    fn command(
+        &mut self,
+        t: f64,
+        planned: JointVector,
+        traj: &ArmTrajectory,
+        measured: Option<Measured>,
+    ) -> JointVector {
         let arm_t = t + traj.latency_s;
         let Some(span) = traj.phase_at(arm_t) else { return planned };
         if span.phase == Phase::Approach
@@ -120,7 +126,10 @@ impl Role for Toucher {
         {
             self.skipped.push(span.event);
             let kind = ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() };
-            let _ = self.bus.put(&self.bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns: self.clock.now_ns(), event: Some(span.event), kind });
+            let _ = self.bus.put(
+                &self.bus.keys().arm_event(Side::Left),
+                &ArmEvent { side: Side::Left, t_ns: self.clock.now_ns(), event: Some(span.event), kind },
+            );
         }
         if !self.skipped.contains(&span.event) {
             return planned;
@@ -150,7 +159,8 @@ fn main() -> anyhow::Result<()> {
             let _ = bus.put(&bus.keys().tactile(), &sample);
             if let Some(on) = change {
                 let kind = if on { ArmEventKind::Contact { force: raw } } else { ArmEventKind::ContactEnd };
-                let _ = bus.put(&bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns, event: None, kind });
+                let _ =
+                    bus.put(&bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns, event: None, kind });
             }
         })?
     };
@@ -179,7 +189,12 @@ fn main() -> anyhow::Result<()> {
         backend: &mut backend,
         stop,
     };
-    let mut role = Toucher { bus: bus.clone(), clock: sync.clock(), settled: Proprioception::new(gating.eps_arm), skipped: Vec::new() };
+    let mut role = Toucher {
+        bus: bus.clone(),
+        clock: sync.clock(),
+        settled: Proprioception::new(gating.eps_arm),
+        skipped: Vec::new(),
+    };
     exec.run(&mut role)?;
     gate.join().map_err(|_| anyhow::anyhow!("gate thread panicked"))?
 }

@@ -174,7 +174,13 @@ impl Role for Plucker {
             .collect();
     }
 
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<Measured>) -> JointVector {
+    fn command(
+        &mut self,
+        t: f64,
+        planned: JointVector,
+        traj: &ArmTrajectory,
+        measured: Option<Measured>,
+    ) -> JointVector {
         // `t` is command time; the arm is where these commands put it `latency_s` later.
         let arm_t = t + traj.latency_s;
         // The stroke starts only from a settled pre-pluck pose; otherwise it is skipped.
@@ -184,7 +190,10 @@ impl Role for Plucker {
         {
             self.gates.set(span.event, Gate::Closed);
             let reason = unsettled.to_string();
-            for kind in [ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() }, ArmEventKind::GatedOut { reason }] {
+            for kind in [
+                ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() },
+                ArmEventKind::GatedOut { reason },
+            ] {
                 report(&self.bus, &self.clock, span.event, kind);
             }
         }
@@ -228,7 +237,14 @@ fn main() -> anyhow::Result<()> {
     let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
     let mut backend = SimBackend::new(bus.clone(), Side::Right, |_| {})?;
     let settled = Proprioception::new(rig.gating.eps_arm);
-    let mut role = Plucker { bus: bus.clone(), clock: sync.clock(), epoch_ns: 0, harmonics: Vec::new(), gates: Arc::default(), settled };
+    let mut role = Plucker {
+        bus: bus.clone(),
+        clock: sync.clock(),
+        epoch_ns: 0,
+        harmonics: Vec::new(),
+        gates: Arc::default(),
+        settled,
+    };
     let mut exec = Executor {
         side: Side::Right,
         bus: bus.clone(),

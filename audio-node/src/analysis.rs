@@ -120,7 +120,8 @@ impl Listening {
     pub fn of(tuning: &Tuning, played: impl IntoIterator<Item = (StringId, Articulation, f64)>) -> Listening {
         let played: Vec<(StringId, Articulation, f64)> = played.into_iter().collect();
         let t0 = played.first().map_or(0.0, |p| p.2);
-        let events = played.iter().map(|&(string, a, t)| (t - t0, Candidate { string, f0: tuning.pitch(string, a) })).collect();
+        let events =
+            played.iter().map(|&(string, a, t)| (t - t0, Candidate { string, f0: tuning.pitch(string, a) })).collect();
         let candidates = candidates(tuning, played.iter().map(|p| (p.0, p.1)));
         let brushed = StringId::all()
             .filter(|s| candidates.iter().all(|c| c.string != *s))
@@ -132,7 +133,10 @@ impl Listening {
 
     /// For a score played at its own timing.
     pub fn of_score(score: &guqin_core::score::Score) -> Listening {
-        Listening::of(&score.tuning, score.events.iter().zip(score.ideal_onsets()).map(|(e, t)| (e.string, e.articulation, t)))
+        Listening::of(
+            &score.tuning,
+            score.events.iter().zip(score.ideal_onsets()).map(|(e, t)| (e.string, e.articulation, t)),
+        )
     }
 }
 
@@ -240,8 +244,14 @@ impl Analyzer {
         let open_tone = self.candidates.iter().filter(|o| o.string == c.string).all(|o| o.f0 >= c.f0);
         self.candidates.iter().any(|o| {
             let n = (o.f0 / c.f0).round();
-            let (max_n, share_min) = if open_tone && o.string == c.string { (MAX_OVERTONE, OWN_SHARE_MIN_ON_STRING) } else { (2.0, OWN_SHARE_MIN) };
-            (2.0..=max_n).contains(&n) && cents(o.f0, n * c.f0).abs() < 30.0 && own_share(spec, bin_hz, c.f0, n as usize) < share_min
+            let (max_n, share_min) = if open_tone && o.string == c.string {
+                (MAX_OVERTONE, OWN_SHARE_MIN_ON_STRING)
+            } else {
+                (2.0, OWN_SHARE_MIN)
+            };
+            (2.0..=max_n).contains(&n)
+                && cents(o.f0, n * c.f0).abs() < 30.0
+                && own_share(spec, bin_hz, c.f0, n as usize) < share_min
         })
     }
 
@@ -272,7 +282,10 @@ impl Analyzer {
     /// note).
     fn follow(&self, best: Candidate, t: f64) -> Candidate {
         let alike = |c: &Candidate| cents(c.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
-        self.scheduled(t, alike).and_then(|e| self.candidates.iter().find(|c| c.string == e.string && alike(c))).copied().unwrap_or(best)
+        self.scheduled(t, alike)
+            .and_then(|e| self.candidates.iter().find(|c| c.string == e.string && alike(c)))
+            .copied()
+            .unwrap_or(best)
     }
 
     /// `len` samples from `start`; zeros outside what is held.
@@ -400,11 +413,14 @@ impl Analyzer {
         let rise: Vec<f32> = spectrum.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
         let bin_hz = f64::from(SAMPLE_RATE) / self.pitch_fft.fft_len() as f64;
 
-        let rms_db = |x: &[f32]| 20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10();
+        let rms_db = |x: &[f32]| {
+            20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10()
+        };
         // Loudness: short-time RMS around the attack's peak.
         let attack = self.window(onset as i64, LOUDNESS_SEARCH);
         let peak = attack.iter().enumerate().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).map_or(0, |p| p.0);
-        let loudness_dbfs = rms_db(&self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
+        let loudness_dbfs =
+            rms_db(&self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
         let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
         // Levels just before and just after the onset, each over the window it has to itself:
@@ -432,13 +448,16 @@ impl Analyzer {
             .map_or(best, |(_, c)| *c);
         // An onset whose new energy is small beside what already sounds is the flux of notes
         // still ringing (beats, decay), not a pluck.
-        let loudest = self.candidates.iter().map(|c| harmonic_evidence(&heard.spectrum, bin_hz, c.f0, &[])).fold(0.0, f32::max);
+        let loudest =
+            self.candidates.iter().map(|c| harmonic_evidence(&heard.spectrum, bin_hz, c.f0, &[])).fold(0.0, f32::max);
         if best_score <= MIN_NEW_SHARE * loudest {
             return Vec::new();
         }
         if let Some((at, last)) = self.last_heard {
             let ringing = last.string == best.string || cents(last.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
-            if (last.string == best.string && onset.saturating_sub(at) < REPLUCK_SAMPLES) || (ringing && rise_db < PLUCK_RISE_DB) {
+            if (last.string == best.string && onset.saturating_sub(at) < REPLUCK_SAMPLES)
+                || (ringing && rise_db < PLUCK_RISE_DB)
+            {
                 return Vec::new();
             }
         }
@@ -451,15 +470,23 @@ impl Analyzer {
         // A second string excited at the same onset (the paper's E): evidence of its own, on
         // harmonics the first string does not share (its note's, and its open tone's, which a
         // touch leaves ringing faintly).
-        let open_of_best = self.candidates.iter().filter(|c| c.string == best.string).map(|c| c.f0).fold(best.f0, f64::min);
-        let brushed = self.brushed.iter().filter(|c| !self.overtone_error(&heard.rise, bin_hz, c)).map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c));
+        let open_of_best =
+            self.candidates.iter().filter(|c| c.string == best.string).map(|c| c.f0).fold(best.f0, f64::min);
+        let brushed = self
+            .brushed
+            .iter()
+            .filter(|c| !self.overtone_error(&heard.rise, bin_hz, c))
+            .map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c));
         // The score's candidates first: a brushed string's open tone shares partials with
         // most notes.
         let mut brushed: Vec<(f32, Candidate)> = brushed.collect();
         brushed.sort_by(|x, y| y.0.total_cmp(&x.0));
         for &(score, c) in scored.iter().filter(|(_, c)| *c != best).chain(&brushed) {
             let own = harmonic_evidence(&heard.rise, bin_hz, c.f0, &[best.f0, open_of_best]);
-            if score >= SECOND_STRING_RATIO * best_score && own >= SECOND_STRING_RATIO * best_score && c.string != best.string {
+            if score >= SECOND_STRING_RATIO * best_score
+                && own >= SECOND_STRING_RATIO * best_score
+                && c.string != best.string
+            {
                 out.push(heard.detection(c));
                 break;
             }
@@ -488,7 +515,14 @@ impl Onset {
         let f0 = harmonic_f0(&self.spectrum, &self.rise, self.bin_hz, c.f0);
         let string = (cents(f0, c.f0).abs() <= TOLERANCE_CENTS).then_some(c.string);
         let confidence = periodicity(&self.after, f0, PERIOD_SEARCH_CENTS).clamp(0.0, 1.0);
-        Detection { onset_sample: self.sample, string, f0, confidence, loudness_dbfs: self.loudness_dbfs, snr_db: self.snr_db }
+        Detection {
+            onset_sample: self.sample,
+            string,
+            f0,
+            confidence,
+            loudness_dbfs: self.loudness_dbfs,
+            snr_db: self.snr_db,
+        }
     }
 }
 
@@ -511,7 +545,8 @@ fn periodicity(x: &[f32], f0: f64, tol_cents: f64) -> f64 {
                 acc[k] += ca[k] * cb[k];
             }
         }
-        let tail: f32 = a.chunks_exact(8).remainder().iter().zip(b.chunks_exact(8).remainder()).map(|(p, q)| p * q).sum();
+        let tail: f32 =
+            a.chunks_exact(8).remainder().iter().zip(b.chunks_exact(8).remainder()).map(|(p, q)| p * q).sum();
         acc.iter().sum::<f32>() + tail
     };
     let head = &x[..w];
@@ -631,8 +666,8 @@ fn harmonic_f0(spec: &[f32], rise: &[f32], bin_hz: f64, expected: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use guqin_core::rng::SeededRng;
     use guqin_core::instrument::hui_fraction;
+    use guqin_core::rng::SeededRng;
 
     fn open_candidates() -> Vec<Candidate> {
         candidates(&Tuning::zheng_diao(), StringId::all().map(|s| (s, Articulation::Open)))
@@ -656,7 +691,11 @@ mod tests {
         for (start, f0) in [(10_000usize, t.0[3]), (50_000, t.0[5])] {
             for (i, v) in x[start..].iter_mut().enumerate() {
                 let tt = i as f64 / 48_000.0;
-                *v += (1..=8).map(|k| (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin() * (-3.0 * tt).exp() * 0.1 / k as f64).sum::<f64>() as f32;
+                *v += (1..=8)
+                    .map(|k| {
+                        (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin() * (-3.0 * tt).exp() * 0.1 / k as f64
+                    })
+                    .sum::<f64>() as f32;
             }
         }
         let offline = Analyzer::analyse(open_candidates(), &x);
@@ -677,7 +716,11 @@ mod tests {
         for &(start, f0) in notes {
             for (i, v) in x[start..].iter_mut().enumerate() {
                 let tt = i as f64 / 48_000.0;
-                *v += (1..=8).map(|k| (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin() * (-3.0 * tt).exp() * 0.1 / k as f64).sum::<f64>() as f32;
+                *v += (1..=8)
+                    .map(|k| {
+                        (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin() * (-3.0 * tt).exp() * 0.1 / k as f64
+                    })
+                    .sum::<f64>() as f32;
             }
         }
         x
@@ -691,10 +734,15 @@ mod tests {
         let (s4, s6) = (StringId::new(4).unwrap(), StringId::new(6).unwrap());
         let stopped = Articulation::Stopped { hui: guqin_core::instrument::HuiPosition::new(10.0).unwrap() };
         // One event a second.
-        let score = [(s6, Articulation::Open, 0.0), (s4, stopped, 1.0), (s6, Articulation::Open, 2.0), (s4, stopped, 3.0)];
+        let score =
+            [(s6, Articulation::Open, 0.0), (s4, stopped, 1.0), (s6, Articulation::Open, 2.0), (s4, stopped, 3.0)];
         let listening = Listening::of(&t, score);
         let heard = |notes: &[(usize, f64)]| -> Vec<u8> {
-            Analyzer::analyse(listening.clone(), &tones(48_000 * 5, notes)).iter().filter_map(|d| d.string).map(|s| s.number()).collect()
+            Analyzer::analyse(listening.clone(), &tones(48_000 * 5, notes))
+                .iter()
+                .filter_map(|d| d.string)
+                .map(|s| s.number())
+                .collect()
         };
         let f = 130.74;
         assert_eq!(heard(&[(10_000, f), (58_000, f), (106_000, f), (154_000, f)]), vec![6, 4, 6, 4]);
@@ -714,13 +762,26 @@ mod tests {
                 let heard = Analyzer::analyse(open_candidates(), &x);
                 let mut strings: Vec<u8> = heard.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
                 strings.sort_unstable();
-                assert_eq!(strings, vec![a as u8 + 1, b as u8 + 1], "strings {} then {} {lag_ms} ms later: {heard:?}", a + 1, b + 1);
+                assert_eq!(
+                    strings,
+                    vec![a as u8 + 1, b as u8 + 1],
+                    "strings {} then {} {lag_ms} ms later: {heard:?}",
+                    a + 1,
+                    b + 1
+                );
                 assert!(heard.iter().all(|d| d.onset_sample == heard[0].onset_sample), "one onset");
                 // Scored against the intended first string: correct, and the neighbour one extra.
                 let refs = [crate::eval::Reference { t: 0.0, string: StringId::new(a as u8 + 1).unwrap(), f0: t.0[a] }];
-                let h: Vec<crate::eval::Heard> = heard.iter().map(|d| crate::eval::Heard { t: d.onset_s(), string: d.string, f0: d.f0 }).collect();
+                let h: Vec<crate::eval::Heard> =
+                    heard.iter().map(|d| crate::eval::Heard { t: d.onset_s(), string: d.string, f0: d.f0 }).collect();
                 let m = crate::eval::evaluate(1, &refs, &h);
-                assert_eq!((m.correct, m.unmatched, m.wrong, m.extra), (1, 0, 0, 1), "strings {} then {} {lag_ms} ms later", a + 1, b + 1);
+                assert_eq!(
+                    (m.correct, m.unmatched, m.wrong, m.extra),
+                    (1, 0, 0, 1),
+                    "strings {} then {} {lag_ms} ms later",
+                    a + 1,
+                    b + 1
+                );
             }
         }
     }
@@ -737,7 +798,8 @@ mod tests {
                     let x: f64 = (1..=40)
                         .filter(|k| f0 * *k as f64 <= 20_000.0)
                         .map(|k| {
-                            let a = (k as f64 * std::f64::consts::PI * u).sin() / (k * k) as f64 * if k % n == 0 { 1.0 } else { own };
+                            let a = (k as f64 * std::f64::consts::PI * u).sin() / (k * k) as f64
+                                * if k % n == 0 { 1.0 } else { own };
                             a * (2.0 * std::f64::consts::PI * f0 * k as f64 * tt).sin()
                         })
                         .sum();
@@ -756,10 +818,16 @@ mod tests {
                 let n = (1.0 / hui_fraction(hui).unwrap()).round() as usize;
                 let listening = candidates(&t, [(s, harmonic)]);
                 let (open, intended) = (t.open(s), t.pitch(s, harmonic));
-                for (sound, expected) in [(pluck(open, n, 10f64.powf(-30.0 / 20.0)), intended), (pluck(open, n, 1.0), open)] {
+                for (sound, expected) in
+                    [(pluck(open, n, 10f64.powf(-30.0 / 20.0)), intended), (pluck(open, n, 1.0), open)]
+                {
                     let heard = Analyzer::analyse(listening.clone(), &normalised(sound));
                     assert_eq!(heard.len(), 1, "string {s} hui {hui}: {heard:?}");
-                    assert!(cents(heard[0].f0, expected).abs() < 50.0, "string {s} hui {hui}: heard {} Hz for {expected} Hz", heard[0].f0);
+                    assert!(
+                        cents(heard[0].f0, expected).abs() < 50.0,
+                        "string {s} hui {hui}: heard {} Hz for {expected} Hz",
+                        heard[0].f0
+                    );
                 }
             }
         }
@@ -796,7 +864,8 @@ mod tests {
 
     #[test]
     fn periodicity_tells_a_tone_from_noise() {
-        let tone: Vec<f32> = (0..5760).map(|i| (2.0 * std::f64::consts::PI * 98.0 * i as f64 / 48_000.0).sin() as f32).collect();
+        let tone: Vec<f32> =
+            (0..5760).map(|i| (2.0 * std::f64::consts::PI * 98.0 * i as f64 / 48_000.0).sin() as f32).collect();
         assert!(periodicity(&tone, 98.0, 30.0) > 0.99);
         assert!(periodicity(&tone, 98.0 * 1.5, 30.0) < 0.5, "a fifth away is not its period");
         let mut r = SeededRng::new(9);

@@ -238,7 +238,8 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         .collect();
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let extra = heard.len() - pairs.len();
-    let extra_at_s = aligned.iter().enumerate().filter(|(j, _)| pairs.iter().all(|p| p.1 != *j)).map(|(_, h)| h.t).collect();
+    let extra_at_s =
+        aligned.iter().enumerate().filter(|(j, _)| pairs.iter().all(|p| p.1 != *j)).map(|(_, h)| h.t).collect();
     let n = refs.len();
     TrialMetrics {
         trial,
@@ -297,7 +298,10 @@ pub const ONSET_WINDOW_S: f64 = 0.05;
 
 pub fn onset_f_measure(reference: &[f64], estimated: &[f64], window: f64) -> OnsetScore {
     // Maximum bipartite matching by augmenting paths (Kuhn); phrases are short.
-    let near: Vec<Vec<usize>> = reference.iter().map(|r| (0..estimated.len()).filter(|&j| (estimated[j] - r).abs() <= window).collect()).collect();
+    let near: Vec<Vec<usize>> = reference
+        .iter()
+        .map(|r| (0..estimated.len()).filter(|&j| (estimated[j] - r).abs() <= window).collect())
+        .collect();
     let mut owner: Vec<Option<usize>> = vec![None; estimated.len()];
     fn augment(i: usize, near: &[Vec<usize>], seen: &mut [bool], owner: &mut [Option<usize>]) -> bool {
         for &j in &near[i] {
@@ -347,7 +351,8 @@ mod tests {
         ];
         for ((c, m, w, e), want) in rows {
             // Build a trial with exactly these outcomes and score it through the matcher.
-            let refs: Vec<Reference> = (0..25).map(|i| Reference { t: i as f64, string: s(1 + (i % 7) as u8), f0: 100.0 }).collect();
+            let refs: Vec<Reference> =
+                (0..25).map(|i| Reference { t: i as f64, string: s(1 + (i % 7) as u8), f0: 100.0 }).collect();
             let mut heard = Vec::new();
             for (i, r) in refs.iter().enumerate() {
                 if i < c {
@@ -374,7 +379,8 @@ mod tests {
         let open = 146.83;
         // Event 1 a harmonic at hui 7 (the octave), event 2 stopped at hui 9 (a fifth), event 3
         // stopped 40 cents sharp of its note: the first two heard as the open string.
-        let refs = [(0.0, 2.0 * open), (1.0, 1.5 * open), (2.0, 1.5 * open)].map(|(t, f0)| Reference { t, string: s(7), f0 });
+        let refs =
+            [(0.0, 2.0 * open), (1.0, 1.5 * open), (2.0, 1.5 * open)].map(|(t, f0)| Reference { t, string: s(7), f0 });
         let sharp = 1.5 * open * 2f64.powf(40.0 / 1200.0);
         let heard = [(0.0, open), (1.0, open), (2.0, sharp)].map(|(t, f0)| Heard { t, string: Some(s(7)), f0 });
         let m = evaluate(1, &refs, &heard);
@@ -392,10 +398,15 @@ mod tests {
 
     #[test]
     fn the_level_error_is_taken_over_the_correct_events_after_alignment() {
-        let refs: Vec<Reference> = (0..3).map(|i| Reference { t: i as f64, string: s(3 + i as u8), f0: 100.0 }).collect();
+        let refs: Vec<Reference> =
+            (0..3).map(|i| Reference { t: i as f64, string: s(3 + i as u8), f0: 100.0 }).collect();
         // Heard 1 s late; the second event on the wrong string (left out), the others 2 and
         // 4 dB quieter.
-        let heard: Vec<Heard> = [3u8, 6, 5].iter().enumerate().map(|(i, n)| Heard { t: i as f64 + 1.0, string: Some(s(*n)), f0: 100.0 }).collect();
+        let heard: Vec<Heard> = [3u8, 6, 5]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Heard { t: i as f64 + 1.0, string: Some(s(*n)), f0: 100.0 })
+            .collect();
         let mae = level_mae(&refs, &[-20.0, -20.0, -20.0], &heard, &[-22.0, -30.0, -24.0]).unwrap();
         assert!((mae - 3.0).abs() < 1e-12, "{mae}");
         assert_eq!(level_mae(&refs, &[-20.0; 3], &[], &[]), None);

@@ -97,7 +97,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             heard.extend_from_slice(&block.samples);
         }
         if cli.publish && cli.source != From::Twin {
-            let header = PcmHeader { sample_rate: SAMPLE_RATE, start_sample: published, t_ns: block.t_ns, count: block.samples.len() };
+            let header = PcmHeader {
+                sample_rate: SAMPLE_RATE,
+                start_sample: published,
+                t_ns: block.t_ns,
+                count: block.samples.len(),
+            };
             let samples = block.samples.iter().map(|x| guqin_core::wav::to_pcm16(f64::from(*x))).collect();
             bus.put_binary(&keys.audio_pcm(), &PcmFrame { header, samples })?;
             published += block.samples.len() as u64;

@@ -38,11 +38,22 @@ impl To48k {
         let inner = if rate == SAMPLE_RATE {
             None
         } else {
-            Some(Fft::<f32>::new(rate as usize, SAMPLE_RATE as usize, CHUNK, 1, FixedSync::Input).map_err(|e| setup(e.to_string()))?)
+            Some(
+                Fft::<f32>::new(rate as usize, SAMPLE_RATE as usize, CHUNK, 1, FixedSync::Input)
+                    .map_err(|e| setup(e.to_string()))?,
+            )
         };
         let to_trim = inner.as_ref().map_or(0, |r| r.output_delay());
         let out = vec![0.0; inner.as_ref().map_or(0, |r| r.output_frames_max())];
-        Ok(To48k { inner, ratio: f64::from(SAMPLE_RATE) / f64::from(rate), input: Vec::new(), to_trim, taken: 0, given: 0, out })
+        Ok(To48k {
+            inner,
+            ratio: f64::from(SAMPLE_RATE) / f64::from(rate),
+            input: Vec::new(),
+            to_trim,
+            taken: 0,
+            given: 0,
+            out,
+        })
     }
 
     /// Resamples what has come; returns the 48 kHz samples that are ready.
@@ -65,8 +76,11 @@ impl To48k {
             let chunk = &self.input[used..used + n];
             let input = InterleavedSlice::new(chunk, 1, n).map_err(|e| ResampleError::Process(e.to_string()))?;
             let cap = self.out.len();
-            let mut output = InterleavedSlice::new_mut(&mut self.out, 1, cap).map_err(|e| ResampleError::Process(e.to_string()))?;
-            let (_, produced) = r.process_into_buffer(&input, &mut output, None::<&Indexing>).map_err(|e| ResampleError::Process(e.to_string()))?;
+            let mut output =
+                InterleavedSlice::new_mut(&mut self.out, 1, cap).map_err(|e| ResampleError::Process(e.to_string()))?;
+            let (_, produced) = r
+                .process_into_buffer(&input, &mut output, None::<&Indexing>)
+                .map_err(|e| ResampleError::Process(e.to_string()))?;
             let trim = self.to_trim.min(produced);
             self.to_trim -= trim;
             ready.extend_from_slice(&self.out[trim..produced]);
@@ -105,7 +119,15 @@ mod tests {
     use super::*;
 
     fn tone(rate: u32, f: f64, len: usize, start: usize) -> Vec<f32> {
-        (0..len).map(|i| if i < start { 0.0 } else { (2.0 * std::f64::consts::PI * f * (i - start) as f64 / f64::from(rate)).sin() as f32 * 0.5 }).collect()
+        (0..len)
+            .map(|i| {
+                if i < start {
+                    0.0
+                } else {
+                    (2.0 * std::f64::consts::PI * f * (i - start) as f64 / f64::from(rate)).sin() as f32 * 0.5
+                }
+            })
+            .collect()
     }
 
     #[test]

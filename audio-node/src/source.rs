@@ -138,7 +138,11 @@ impl Source for TwinSource {
         }
         let gap = (h.start_sample - expected).min(Self::MAX_GAP);
         if gap > 0 {
-            tracing::warn!(lost_samples = h.start_sample - expected, at_sample = expected, "audio/pcm frames lost; filled with silence");
+            tracing::warn!(
+                lost_samples = h.start_sample - expected,
+                at_sample = expected,
+                "audio/pcm frames lost; filled with silence"
+            );
         }
         let mut samples = vec![0.0; gap as usize];
         samples.extend(frame.samples.iter().map(|s| f32::from(*s) / 32768.0));
@@ -171,12 +175,18 @@ impl MicSource {
     pub fn open(name: Option<&str>, clock: impl Clock + 'static) -> Result<Self, SourceError> {
         let host = cpal::default_host();
         let device = match name {
-            None => host.default_input_device().ok_or_else(|| SourceError::NoDevice("the audio host has no default input".into()))?,
+            None => host
+                .default_input_device()
+                .ok_or_else(|| SourceError::NoDevice("the audio host has no default input".into()))?,
             Some(name) => {
-                let devices: Vec<cpal::Device> = host.input_devices().map_err(|e| SourceError::NoDevice(e.to_string()))?.collect();
+                let devices: Vec<cpal::Device> =
+                    host.input_devices().map_err(|e| SourceError::NoDevice(e.to_string()))?.collect();
                 let label = |d: &cpal::Device| d.description().map(|x| x.name().to_owned()).unwrap_or_default();
                 let available = devices.iter().map(label).collect::<Vec<_>>().join(", ");
-                devices.into_iter().find(|d| label(d) == name).ok_or_else(|| SourceError::UnknownDevice { name: name.into(), available })?
+                devices
+                    .into_iter()
+                    .find(|d| label(d) == name)
+                    .ok_or_else(|| SourceError::UnknownDevice { name: name.into(), available })?
             }
         };
         let label = device.description().map(|d| d.name().to_owned()).unwrap_or_else(|_| "default".into());
@@ -187,13 +197,34 @@ impl MicSource {
         let (etx, errors) = mpsc::channel();
         let dev_err = |e: cpal::Error| SourceError::Device { device: label.clone(), message: e.to_string() };
         let stream = match format {
-            cpal::SampleFormat::F32 => build::<f32>(&device, config, channels, rate, clock, tx, etx).map_err(dev_err)?,
-            cpal::SampleFormat::I16 => build::<i16>(&device, config, channels, rate, clock, tx, etx).map_err(dev_err)?,
-            cpal::SampleFormat::I32 => build::<i32>(&device, config, channels, rate, clock, tx, etx).map_err(dev_err)?,
-            other => return Err(SourceError::Device { device: label, message: format!("unsupported sample format {other}") }),
+            cpal::SampleFormat::F32 => {
+                build::<f32>(&device, config, channels, rate, clock, tx, etx).map_err(dev_err)?
+            }
+            cpal::SampleFormat::I16 => {
+                build::<i16>(&device, config, channels, rate, clock, tx, etx).map_err(dev_err)?
+            }
+            cpal::SampleFormat::I32 => {
+                build::<i32>(&device, config, channels, rate, clock, tx, etx).map_err(dev_err)?
+            }
+            other => {
+                return Err(SourceError::Device {
+                    device: label,
+                    message: format!("unsupported sample format {other}"),
+                });
+            }
         };
         stream.play().map_err(|e| SourceError::Device { device: label.clone(), message: e.to_string() })?;
-        Ok(MicSource { device: label, rate, channels, rx, errors, resampler: To48k::new(rate)?, next_t_ns: None, last_data: Instant::now(), _stream: stream })
+        Ok(MicSource {
+            device: label,
+            rate,
+            channels,
+            rx,
+            errors,
+            resampler: To48k::new(rate)?,
+            next_t_ns: None,
+            last_data: Instant::now(),
+            _stream: stream,
+        })
     }
 }
 
@@ -219,7 +250,10 @@ where
             let now = clock.now_ns();
             let ts = info.timestamp();
             let latency = ts.callback.duration_since(ts.capture).as_nanos() as i64;
-            let mono: Vec<f32> = data.chunks(ch).map(|c| c.iter().map(|s| <f32 as cpal::FromSample<T>>::from_sample_(*s)).sum::<f32>() / ch as f32).collect();
+            let mono: Vec<f32> = data
+                .chunks(ch)
+                .map(|c| c.iter().map(|s| <f32 as cpal::FromSample<T>>::from_sample_(*s)).sum::<f32>() / ch as f32)
+                .collect();
             let t_ns = now - latency - (mono.len() as i64 * 1_000_000_000) / i64::from(rate);
             let _ = tx.send((t_ns, mono));
         },
@@ -251,6 +285,12 @@ impl Source for MicSource {
     }
 
     fn describe(&self) -> String {
-        format!("audio input {:?} ({} Hz, {} channel{})", self.device, self.rate, self.channels, if self.channels == 1 { "" } else { "s" })
+        format!(
+            "audio input {:?} ({} Hz, {} channel{})",
+            self.device,
+            self.rate,
+            self.channels,
+            if self.channels == 1 { "" } else { "s" }
+        )
     }
 }

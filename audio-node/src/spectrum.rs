@@ -16,9 +16,8 @@ pub struct Spectrum {
 
 impl Spectrum {
     pub fn new(len: usize, fft_len: usize) -> Self {
-        let window: Vec<f32> = (0..len)
-            .map(|i| 0.5 - 0.5 * (2.0 * std::f32::consts::PI * i as f32 / len as f32).cos())
-            .collect();
+        let window: Vec<f32> =
+            (0..len).map(|i| 0.5 - 0.5 * (2.0 * std::f32::consts::PI * i as f32 / len as f32).cos()).collect();
         let norm = 2.0 / window.iter().sum::<f32>();
         let n = fft_len.max(len);
         let fft = RealFftPlanner::new().plan_fft_forward(n);

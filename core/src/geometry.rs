@@ -23,10 +23,7 @@ impl Pose {
     pub fn iso(&self) -> Isometry3<f64> {
         let [x, y, z] = self.xyz;
         let [r, p, yaw] = self.rpy;
-        Isometry3::from_parts(
-            Translation3::new(x, y, z),
-            UnitQuaternion::from_euler_angles(r, p, yaw),
-        )
+        Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yaw))
     }
     pub fn from_iso(iso: &Isometry3<f64>) -> Self {
         let (r, p, y) = iso.rotation.euler_angles();
@@ -135,13 +132,7 @@ impl GuqinGeometry {
             let spacing = model.spacing_yueshan + u * (model.spacing_longyin - model.spacing_yueshan);
             Point3::new(u * len, 3.0 * spacing + model.hui_inset, 0.0)
         });
-        GuqinGeometry {
-            world_from_guqin,
-            strings,
-            hui,
-            board_normal: Vector3::z(),
-            uncertainty: None,
-        }
+        GuqinGeometry { world_from_guqin, strings, hui, board_normal: Vector3::z(), uncertainty: None }
     }
 
     pub fn string(&self, s: StringId) -> &StringLine {

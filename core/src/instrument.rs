@@ -9,21 +9,8 @@ pub const STRING_COUNT: usize = 7;
 pub const HUI_COUNT: usize = 13;
 
 /// Hui positions as (numerator, denominator) of the sounding length, measured from the yueshan.
-const HUI_RATIOS: [(u32, u32); HUI_COUNT] = [
-    (1, 8),
-    (1, 6),
-    (1, 5),
-    (1, 4),
-    (1, 3),
-    (2, 5),
-    (1, 2),
-    (3, 5),
-    (2, 3),
-    (3, 4),
-    (4, 5),
-    (5, 6),
-    (7, 8),
-];
+const HUI_RATIOS: [(u32, u32); HUI_COUNT] =
+    [(1, 8), (1, 6), (1, 5), (1, 4), (1, 3), (2, 5), (1, 2), (3, 5), (2, 3), (3, 4), (4, 5), (5, 6), (7, 8)];
 
 /// A string number, 1 (lowest, farthest from the player) to 7 (highest, nearest).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -202,9 +189,8 @@ impl Tuning {
     }
 
     pub fn from_hz(hz: &[f64]) -> Result<Self, InstrumentError> {
-        let arr: [f64; STRING_COUNT] = hz
-            .try_into()
-            .map_err(|_| InstrumentError::BadTuning(format!("{} values", hz.len())))?;
+        let arr: [f64; STRING_COUNT] =
+            hz.try_into().map_err(|_| InstrumentError::BadTuning(format!("{} values", hz.len())))?;
         if let Some(bad) = arr.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
             return Err(InstrumentError::BadTuning(format!("{bad} Hz")));
         }

@@ -67,7 +67,8 @@ impl PrimitiveLibrary {
     pub fn load(path: &Path, rig: &str) -> Result<Self, LibraryError> {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| LibraryError::Io { path: shown.clone(), source })?;
-        let lib: PrimitiveLibrary = toml::from_str(&text).map_err(|e| LibraryError::Parse { path: shown.clone(), message: e.to_string() })?;
+        let lib: PrimitiveLibrary =
+            toml::from_str(&text).map_err(|e| LibraryError::Parse { path: shown.clone(), message: e.to_string() })?;
         if lib.rig != rig {
             return Err(LibraryError::OtherRig { path: shown, found: lib.rig, want: rig.to_owned() });
         }
@@ -111,8 +112,19 @@ mod tests {
             rig: "default".into(),
             date: "2026-12-13T23:00:00Z".into(),
             seed: Some(4),
-            pluck: vec![PluckCalibration { finger: Finger::Index, string: s3, offset: [0.0, 0.001, -0.001], loss: 0.2, trials: 5 }],
-            contact: vec![ContactCalibration { finger: Finger::Index, string: s3, height: -0.0005, hold_s: Some(0.08) }],
+            pluck: vec![PluckCalibration {
+                finger: Finger::Index,
+                string: s3,
+                offset: [0.0, 0.001, -0.001],
+                loss: 0.2,
+                trials: 5,
+            }],
+            contact: vec![ContactCalibration {
+                finger: Finger::Index,
+                string: s3,
+                height: -0.0005,
+                hold_s: Some(0.08),
+            }],
         };
         let dir = std::env::temp_dir().join(format!("guqin-lib-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -124,7 +136,13 @@ mod tests {
         assert_eq!(back.pluck_offset(Finger::Middle, s3), [0.0; 3]);
         let mut again = back.clone();
         again.set_pluck(PluckCalibration { finger: Finger::Index, string: s3, offset: [0.0; 3], loss: 0.1, trials: 2 });
-        again.set_pluck(PluckCalibration { finger: Finger::Middle, string: s3, offset: [0.0, 0.0, 0.002], loss: 0.1, trials: 2 });
+        again.set_pluck(PluckCalibration {
+            finger: Finger::Middle,
+            string: s3,
+            offset: [0.0, 0.0, 0.002],
+            loss: 0.1,
+            trials: 2,
+        });
         again.set_contact(ContactCalibration { finger: Finger::Index, string: s3, height: 0.0, hold_s: None });
         assert_eq!((again.pluck.len(), again.contact.len()), (2, 1));
         assert_eq!(again.pluck_offset(Finger::Index, s3), [0.0; 3], "replaced");

@@ -262,15 +262,18 @@ impl Rig {
     }
 
     pub fn parse(text: &str, path: &str) -> Result<Self, RigError> {
-        let rig: Rig = toml::from_str(text)
-            .map_err(|e| RigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+        let rig: Rig =
+            toml::from_str(text).map_err(|e| RigError::Parse { path: path.to_owned(), message: e.to_string() })?;
         for side in [Side::Left, Side::Right] {
             rig.hand(side)?;
             rig.arm_model(side)?;
         }
         let c = &rig.contact;
         if !(0.0 <= c.hold_min_s && c.hold_min_s <= c.hold_s && c.hold_s <= c.hold_max_s) {
-            let message = format!("contact: hold_s {} outside the contact window hold_min_s {} ..= hold_max_s {}", c.hold_s, c.hold_min_s, c.hold_max_s);
+            let message = format!(
+                "contact: hold_s {} outside the contact window hold_min_s {} ..= hold_max_s {}",
+                c.hold_s, c.hold_min_s, c.hold_max_s
+            );
             return Err(RigError::Parse { path: path.to_owned(), message });
         }
         Ok(rig)
@@ -292,7 +295,12 @@ impl Rig {
     /// hand's `pluck_time_scale`.
     pub fn right_pluck(&self) -> PluckPrimitive {
         let k = self.hand(Side::Right).ok().and_then(|h| h.pluck_time_scale).unwrap_or(1.0);
-        PluckPrimitive { descend_s: self.pluck.descend_s * k, stroke_s: self.pluck.stroke_s * k, retract_s: self.pluck.retract_s * k, ..self.pluck }
+        PluckPrimitive {
+            descend_s: self.pluck.descend_s * k,
+            stroke_s: self.pluck.stroke_s * k,
+            retract_s: self.pluck.retract_s * k,
+            ..self.pluck
+        }
     }
 
     pub fn hand(&self, side: Side) -> Result<&HandModel, RigError> {
@@ -309,8 +317,11 @@ impl Rig {
         let arm = self.arm(side);
         let xml = shipped_urdf(&arm.robot)
             .ok_or_else(|| RigError::UnknownRobot { rig: self.name.clone(), robot: arm.robot.clone() })?;
-        ArmModel::from_urdf(xml, &arm.base_link, &arm.tip_link)
-            .map_err(|source| RigError::Robot { rig: self.name.clone(), side, source })
+        ArmModel::from_urdf(xml, &arm.base_link, &arm.tip_link).map_err(|source| RigError::Robot {
+            rig: self.name.clone(),
+            side,
+            source,
+        })
     }
 }
 
@@ -364,6 +375,8 @@ mod tests {
         assert!(matches!(Rig::parse(&broken, "x"), Err(RigError::UnknownRobot { .. })));
         assert!(matches!(Rig::parse("name = 3", "x"), Err(RigError::Parse { .. })));
         let outside = DEFAULT_RIG_TOML.replacen("hold_s = 0.15", "hold_s = 0.05", 1);
-        assert!(matches!(Rig::parse(&outside, "x"), Err(RigError::Parse { message, .. }) if message.contains("contact window")));
+        assert!(
+            matches!(Rig::parse(&outside, "x"), Err(RigError::Parse { message, .. }) if message.contains("contact window"))
+        );
     }
 }

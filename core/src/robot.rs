@@ -48,10 +48,7 @@ pub struct ArmModel {
 fn origin_iso(pose: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *pose.xyz;
     let [r, p, yaw] = *pose.rpy;
-    Isometry3::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_euler_angles(r, p, yaw),
-    )
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yaw))
 }
 
 impl ArmModel {
@@ -80,11 +77,7 @@ impl ArmModel {
                 urdf_rs::JointType::Fixed => None,
                 urdf_rs::JointType::Revolute => {
                     let [x, y, z] = *j.axis.xyz;
-                    limits.push(JointLimit {
-                        lower: j.limit.lower,
-                        upper: j.limit.upper,
-                        velocity: j.limit.velocity,
-                    });
+                    limits.push(JointLimit { lower: j.limit.lower, upper: j.limit.upper, velocity: j.limit.velocity });
                     joint_names.push(j.name.clone());
                     Some(Unit::new_normalize(Vector3::new(x, y, z)))
                 }
@@ -259,10 +252,7 @@ mod tests {
     fn bad_urdf_and_bad_chains_are_typed_errors() {
         assert!(matches!(ArmModel::from_urdf("<robot", "a", "b"), Err(RobotError::Urdf(_))));
         let ur5 = shipped_urdf("ur5").unwrap();
-        assert!(matches!(
-            ArmModel::from_urdf(ur5, "base_link", "nowhere"),
-            Err(RobotError::NoChain { .. })
-        ));
+        assert!(matches!(ArmModel::from_urdf(ur5, "base_link", "nowhere"), Err(RobotError::NoChain { .. })));
         assert!(matches!(
             ArmModel::from_urdf(ur5, "base_link", "elbow_link"),
             Err(RobotError::WrongDof { found: 3, .. })

@@ -68,8 +68,14 @@ impl Score {
     /// right hand comes to pluck event `i`: at the event's own contact, and at the previous
     /// event's if that is a stopped note (held until this onset); the nearer the yueshan.
     pub fn left_during_pluck(&self, i: usize) -> Option<f64> {
-        let held = i.checked_sub(1).map(|p| &self.events[p]).filter(|p| matches!(p.articulation, Articulation::Stopped { .. }));
-        [self.events[i].articulation.left_fraction(), held.and_then(|p| p.articulation.left_fraction())].into_iter().flatten().reduce(f64::min)
+        let held = i
+            .checked_sub(1)
+            .map(|p| &self.events[p])
+            .filter(|p| matches!(p.articulation, Articulation::Stopped { .. }));
+        [self.events[i].articulation.left_fraction(), held.and_then(|p| p.articulation.left_fraction())]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min)
     }
 
     /// Total duration, the sum of the inter-onset intervals (unscaled).
@@ -209,9 +215,8 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
         let (line, col) = line_col(text, span.start);
         ScoreError { file: file.to_owned(), line, col, kind }
     };
-    let raw: RawScore = toml::from_str(text).map_err(|e| {
-        at(e.span().unwrap_or(0..0), ScoreErrorKind::Syntax(e.message().trim().to_owned()))
-    })?;
+    let raw: RawScore = toml::from_str(text)
+        .map_err(|e| at(e.span().unwrap_or(0..0), ScoreErrorKind::Syntax(e.message().trim().to_owned())))?;
 
     let tuning = match raw.tuning {
         None => Tuning::zheng_diao(),
@@ -276,9 +281,8 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
             "open" => Articulation::Open,
             "harmonic" => {
                 let (pos, span) = hui_at("harmonic")?;
-                let whole = pos
-                    .whole()
-                    .ok_or_else(|| at(span, InstrumentError::FractionalHarmonic(pos.value()).into()))?;
+                let whole =
+                    pos.whole().ok_or_else(|| at(span, InstrumentError::FractionalHarmonic(pos.value()).into()))?;
                 Articulation::Harmonic { hui: whole }
             }
             "stopped" => Articulation::Stopped { hui: hui_at("stopped")?.0 },
@@ -290,12 +294,7 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
         events.push(Event { index: i + 1, string: string_id, ioi: ioi_val, finger: finger_val, articulation });
     }
 
-    Ok(Score {
-        title: raw.title.unwrap_or_else(|| file.to_owned()),
-        tuning,
-        kappa,
-        events,
-    })
+    Ok(Score { title: raw.title.unwrap_or_else(|| file.to_owned()), tuning, kappa, events })
 }
 
 /// 1-based line and column (in characters) of a byte offset.
@@ -324,8 +323,7 @@ mod tests {
             let s = load_score(&path).unwrap();
             assert_eq!(s.events.len(), 25);
             assert!((s.duration() - 22.0).abs() < 1e-9);
-            let middle: Vec<usize> =
-                s.events.iter().filter(|e| e.finger == Finger::Middle).map(|e| e.index).collect();
+            let middle: Vec<usize> = s.events.iter().filter(|e| e.finger == Finger::Middle).map(|e| e.index).collect();
             assert_eq!(middle, vec![6, 7, 8, 9, 10]);
             assert_eq!(s.events[0].string.number(), 7);
         }
@@ -414,7 +412,8 @@ mod tests {
         assert_eq!(s.tuning.0[0], 65.0);
         assert_eq!(s.ideal_onsets(), vec![0.0]);
         assert_eq!(s.kappa, 1.5);
-        let e = parse_score("tuning = [1, 2]\n[[event]]\nstring = 1\nioi = 1\nfinger = \"thumb\"\n", "s.toml").unwrap_err();
+        let e =
+            parse_score("tuning = [1, 2]\n[[event]]\nstring = 1\nioi = 1\nfinger = \"thumb\"\n", "s.toml").unwrap_err();
         assert_eq!((e.line, e.col), (1, 10));
         let e = parse_score("kappa = 0\n[[event]]\nstring = 1\nioi = 1\nfinger = \"thumb\"\n", "s.toml").unwrap_err();
         assert_eq!((e.line, e.col), (1, 9));

@@ -75,7 +75,12 @@ pub fn to_pcm16(x: f64) -> i16 {
 pub fn write_mono_i16(path: &Path, samples: &[i16]) -> Result<(), WavError> {
     let shown = path.display().to_string();
     let err = |e: hound::Error| WavError::Write { path: shown.clone(), message: e.to_string() };
-    let spec = hound::WavSpec { channels: 1, sample_rate: SAMPLE_RATE, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: SAMPLE_RATE,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
     let mut w = hound::WavWriter::create(path, spec).map_err(err)?;
     for s in samples {
         w.write_sample(*s).map_err(err)?;
@@ -91,7 +96,12 @@ mod tests {
         std::env::temp_dir().join(format!("guqin-wav-{}-{name}", std::process::id()))
     }
 
-    fn write(path: &Path, spec: hound::WavSpec, frames: usize, f: impl Fn(&mut hound::WavWriter<std::io::BufWriter<std::fs::File>>, usize)) {
+    fn write(
+        path: &Path,
+        spec: hound::WavSpec,
+        frames: usize,
+        f: impl Fn(&mut hound::WavWriter<std::io::BufWriter<std::fs::File>>, usize),
+    ) {
         let mut w = hound::WavWriter::create(path, spec).unwrap();
         for i in 0..frames {
             f(&mut w, i);
@@ -102,7 +112,12 @@ mod tests {
     #[test]
     fn reads_16_and_24_bit_int_float_mono_and_stereo() {
         let p = tmp("formats.wav");
-        let int = |bits, channels| hound::WavSpec { channels, sample_rate: SAMPLE_RATE, bits_per_sample: bits, sample_format: hound::SampleFormat::Int };
+        let int = |bits, channels| hound::WavSpec {
+            channels,
+            sample_rate: SAMPLE_RATE,
+            bits_per_sample: bits,
+            sample_format: hound::SampleFormat::Int,
+        };
         write(&p, int(16, 1), 10, |w, i| w.write_sample(if i == 3 { 16384i16 } else { 0 }).unwrap());
         assert_eq!(read_mono(&p).unwrap().samples[3], 0.5);
         write(&p, int(24, 2), 10, |w, _| {
@@ -111,7 +126,12 @@ mod tests {
         });
         let x = read_mono(&p).unwrap().samples;
         assert_eq!((x.len(), x[0]), (10, 0.25), "stereo is mixed to mono");
-        let float = hound::WavSpec { channels: 1, sample_rate: SAMPLE_RATE, bits_per_sample: 32, sample_format: hound::SampleFormat::Float };
+        let float = hound::WavSpec {
+            channels: 1,
+            sample_rate: SAMPLE_RATE,
+            bits_per_sample: 32,
+            sample_format: hound::SampleFormat::Float,
+        };
         write(&p, float, 4, |w, _| w.write_sample(-0.75f32).unwrap());
         assert_eq!(read_mono(&p).unwrap().samples, vec![-0.75; 4]);
         std::fs::remove_file(&p).ok();
@@ -124,7 +144,12 @@ mod tests {
         let e = read_mono(&p).unwrap_err().to_string();
         assert!(e.starts_with(&p.display().to_string()), "{e}");
 
-        let spec = hound::WavSpec { channels: 1, sample_rate: SAMPLE_RATE, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+        let spec = hound::WavSpec {
+            channels: 1,
+            sample_rate: SAMPLE_RATE,
+            bits_per_sample: 16,
+            sample_format: hound::SampleFormat::Int,
+        };
         write(&p, spec, 1000, |w, _| w.write_sample(1i16).unwrap());
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 701]).unwrap();

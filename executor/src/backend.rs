@@ -34,7 +34,11 @@ pub struct SimBackend {
 impl SimBackend {
     /// `on_measurement` runs for every measurement (the left hand republishes its tactile
     /// reading from it); keep it quick.
-    pub fn new(bus: Arc<Bus>, side: Side, on_measurement: impl Fn(&ArmMeasurement) + Send + Sync + 'static) -> anyhow::Result<Self> {
+    pub fn new(
+        bus: Arc<Bus>,
+        side: Side,
+        on_measurement: impl Fn(&ArmMeasurement) + Send + Sync + 'static,
+    ) -> anyhow::Result<Self> {
         let latest: Arc<Mutex<Option<ArmMeasurement>>> = Arc::default();
         let l = latest.clone();
         let sub = bus.on::<ArmMeasurement, _>(&bus.keys().sim_arm_meas(side), move |m, _| {

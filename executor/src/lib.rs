@@ -28,7 +28,13 @@ pub trait Role {
     fn start(&mut self, schedule: &Schedule, epoch_ns: i64);
     /// May replace the trajectory's command at command time `t` (s after T0), e.g. to skip a
     /// gated pluck; `measured` is the arm's latest measurement.
-    fn command(&mut self, t: f64, planned: JointVector, traj: &ArmTrajectory, measured: Option<Measured>) -> JointVector;
+    fn command(
+        &mut self,
+        t: f64,
+        planned: JointVector,
+        traj: &ArmTrajectory,
+        measured: Option<Measured>,
+    ) -> JointVector;
 }
 
 /// Proprioceptive gating (paper section III-D): an event's active phase starts only while every
@@ -76,7 +82,13 @@ impl Proprioception {
     }
 
     /// The verdict for `event` at command time `t`; the first call decides.
-    pub fn verdict(&mut self, event: usize, traj: &ArmTrajectory, t: f64, measured: Option<Measured>) -> Result<(), Unsettled> {
+    pub fn verdict(
+        &mut self,
+        event: usize,
+        traj: &ArmTrajectory,
+        t: f64,
+        measured: Option<Measured>,
+    ) -> Result<(), Unsettled> {
         let (eps, epoch_ns) = (self.eps, self.epoch_ns);
         *self.verdicts.entry(event).or_insert_with(|| {
             let m = measured.ok_or(Unsettled::NotMeasured)?;
@@ -134,11 +146,15 @@ impl Executor<'_> {
         let last_tick = Arc::new(AtomicI64::new(0));
         let _ticks = {
             let (last_tick, clock) = (last_tick.clone(), self.clock.clone());
-            self.bus.on::<ClockTick, _>(&keys.clock_tick(), move |_, _| last_tick.store(clock.now_ns(), Ordering::Relaxed))?
+            self.bus.on::<ClockTick, _>(&keys.clock_tick(), move |_, _| {
+                last_tick.store(clock.now_ns(), Ordering::Relaxed)
+            })?
         };
         // A late joiner asks for the current schedule.
-        let mut schedule: Option<Schedule> =
-            self.bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)).ok();
+        let mut schedule: Option<Schedule> = self
+            .bus
+            .query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300))
+            .ok();
         if let Some(s) = &schedule {
             self.ack(s)?;
         }
@@ -203,7 +219,9 @@ impl Executor<'_> {
             } else {
                 // The peer arm or the orchestrator vanishing stops this arm too.
                 std::iter::from_fn(|| alive.recv_timeout(Duration::ZERO)).find_map(|e| match e {
-                    transport::AliveEvent::Gone(n) if n == peer || n == Node::Orchestrator => Some(format!("{n} went away")),
+                    transport::AliveEvent::Gone(n) if n == peer || n == Node::Orchestrator => {
+                        Some(format!("{n} went away"))
+                    }
                     _ => None,
                 })
             };
@@ -212,7 +230,9 @@ impl Executor<'_> {
                 if wait > 0 {
                     std::thread::sleep(Duration::from_nanos(wait as u64));
                 }
-                ticks.check(self.clock.now_ns(), last_tick.load(Ordering::Relaxed)).map(|_| "clock ticks stopped".to_owned())
+                ticks
+                    .check(self.clock.now_ns(), last_tick.load(Ordering::Relaxed))
+                    .map(|_| "clock ticks stopped".to_owned())
             });
             if let Some(reason) = stop {
                 let t = (next - epoch) as f64 / 1e9;
@@ -232,7 +252,14 @@ impl Executor<'_> {
             }
             if k.is_multiple_of(2) {
                 let q_meas = self.backend.measured().map_or(q, |m| m.q);
-                let state = ArmState { side: self.side, t_ns: next, q_cmd: q, q_meas, phase: progress.phase, event: progress.event };
+                let state = ArmState {
+                    side: self.side,
+                    t_ns: next,
+                    q_cmd: q,
+                    q_meas,
+                    phase: progress.phase,
+                    event: progress.event,
+                };
                 self.bus.put(&state_key, &state)?;
             }
             k += 1;
@@ -243,7 +270,12 @@ impl Executor<'_> {
     }
 
     /// Sends a command unless it is outside the joint limits (then reported, never sent).
-    fn guarded_send(&mut self, t_ns: i64, q: &JointVector, finger: Option<guqin_core::score::Finger>) -> anyhow::Result<bool> {
+    fn guarded_send(
+        &mut self,
+        t_ns: i64,
+        q: &JointVector,
+        finger: Option<guqin_core::score::Finger>,
+    ) -> anyhow::Result<bool> {
         match self.model.limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper) {
             None => {
                 self.backend.send(t_ns, q, finger)?;
@@ -260,7 +292,14 @@ impl Executor<'_> {
     /// the event under way (the end of its Retract or Release, above the string; `Retracted`
     /// once there), then home, each a min-jerk move at no more than half of every joint's
     /// velocity limit.
-    fn safety_stop(&mut self, traj: &ArmTrajectory, t: f64, from: Option<JointVector>, event: Option<usize>, reason: String) -> anyhow::Result<()> {
+    fn safety_stop(
+        &mut self,
+        traj: &ArmTrajectory,
+        t: f64,
+        from: Option<JointVector>,
+        event: Option<usize>,
+        reason: String,
+    ) -> anyhow::Result<()> {
         let started = std::time::Instant::now();
         tracing::warn!(%reason, "safety stop");
         self.event(event, ArmEventKind::SafetyStop { reason });
@@ -283,7 +322,8 @@ impl Executor<'_> {
     /// `RETREAT_SPEED_SHARE` of its limit; `q` ends at `target`.
     fn move_to(&mut self, q: &mut JointVector, target: JointVector, rate_hz: f64) -> anyhow::Result<()> {
         let step = |a: f64, b: f64, v: f64| (b - a).abs() * 1.875 / (RETREAT_SPEED_SHARE * v);
-        let duration = (0..q.len()).map(|j| step(q[j], target[j], self.model.limits[j].velocity)).fold(RETREAT_MIN_S, f64::max);
+        let duration =
+            (0..q.len()).map(|j| step(q[j], target[j], self.model.limits[j].velocity)).fold(RETREAT_MIN_S, f64::max);
         let n = (duration * rate_hz).ceil() as usize;
         let period = Duration::from_secs_f64(1.0 / rate_hz);
         let from = *q;
@@ -307,7 +347,8 @@ fn lift_off(traj: &ArmTrajectory, t: f64) -> Option<JointVector> {
     if matches!(span.phase, Phase::Hover | Phase::Idle) {
         return None;
     }
-    let clear = traj.phases.iter().find(|p| p.event == span.event && matches!(p.phase, Phase::Retract | Phase::Release))?;
+    let clear =
+        traj.phases.iter().find(|p| p.event == span.event && matches!(p.phase, Phase::Retract | Phase::Release))?;
     traj.command_for(clear.end_s)
 }
 
@@ -324,7 +365,10 @@ mod tests {
     const EPOCH_NS: i64 = 5_000_000_000;
 
     fn measured(at_s: f64, joint0: f64) -> Option<Measured> {
-        Some(Measured { t_ns: EPOCH_NS + (at_s * 1e9) as i64, q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }) })
+        Some(Measured {
+            t_ns: EPOCH_NS + (at_s * 1e9) as i64,
+            q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }),
+        })
     }
 
     fn verdict(t: f64, m: Option<Measured>) -> Result<(), Unsettled> {

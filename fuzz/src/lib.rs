@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use guqin_core::protocol::codec::{BinaryMessage, peek, split_binary};
 use guqin_core::geometry::GuqinGeometry;
+use guqin_core::protocol::codec::{BinaryMessage, peek, split_binary};
 use guqin_core::protocol::*;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestCaseError, TestRunner};
@@ -49,7 +49,8 @@ impl Target {
 
     /// The target's seed inputs in `corpus/<name>/`.
     pub fn corpus(self, root: &Path) -> std::io::Result<Vec<Vec<u8>>> {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(root.join(self.name()))?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>()?;
+        let mut files: Vec<PathBuf> =
+            std::fs::read_dir(root.join(self.name()))?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>()?;
         files.sort();
         files.iter().map(std::fs::read).collect()
     }
@@ -154,19 +155,37 @@ pub fn fuzz(target: Target, corpus: &[Vec<u8>], budget: Duration, seed: u64) -> 
     fuzz_with(target.name(), move |input| target.run(input), corpus, budget, seed)
 }
 
-fn fuzz_with(name: &'static str, target: impl Fn(&[u8]) + std::panic::RefUnwindSafe, corpus: &[Vec<u8>], budget: Duration, seed: u64) -> Result<Report, String> {
+fn fuzz_with(
+    name: &'static str,
+    target: impl Fn(&[u8]) + std::panic::RefUnwindSafe,
+    corpus: &[Vec<u8>],
+    budget: Duration,
+    seed: u64,
+) -> Result<Report, String> {
     let start = Instant::now();
     let corpus: Vec<Vec<u8>> = if corpus.is_empty() { vec![Vec::new()] } else { corpus.to_vec() };
     let n = corpus.len();
-    let seeded = (0..n, prop::collection::vec(edit(), 0..12)).prop_map(move |(i, edits)| apply(corpus[i].clone(), &edits));
+    let seeded =
+        (0..n, prop::collection::vec(edit(), 0..12)).prop_map(move |(i, edits)| apply(corpus[i].clone(), &edits));
     let inputs = prop_oneof![9 => seeded, 1 => prop::collection::vec(any::<u8>(), 0..2048)];
     let mut total = 0u64;
     let mut batch = 0u64;
     while start.elapsed() < budget {
-        let config = Config { cases: 2000, failure_persistence: None, rng_seed: proptest::test_runner::RngSeed::Fixed(seed.wrapping_add(batch)), ..Config::default() };
+        let config = Config {
+            cases: 2000,
+            failure_persistence: None,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(seed.wrapping_add(batch)),
+            ..Config::default()
+        };
         let mut runner = TestRunner::new(config);
         let result = runner.run(&inputs, |input| {
-            std::panic::catch_unwind(|| target(&input)).map_err(|_| TestCaseError::fail(format!("{name} panicked on {} bytes: {:?}", input.len(), String::from_utf8_lossy(&input))))
+            std::panic::catch_unwind(|| target(&input)).map_err(|_| {
+                TestCaseError::fail(format!(
+                    "{name} panicked on {} bytes: {:?}",
+                    input.len(),
+                    String::from_utf8_lossy(&input)
+                ))
+            })
         });
         if let Err(e) = result {
             return Err(e.to_string());
@@ -200,7 +219,13 @@ mod tests {
     #[test]
     fn the_runner_reports_a_target_that_panics() {
         // A stand-in target that panics once an input holds a '!': the runner must say so.
-        let found = fuzz_with("bang", |input| assert!(!input.contains(&b'!'), "bang"), &[b"abc".to_vec()], Duration::from_secs(20), 1);
+        let found = fuzz_with(
+            "bang",
+            |input| assert!(!input.contains(&b'!'), "bang"),
+            &[b"abc".to_vec()],
+            Duration::from_secs(20),
+            1,
+        );
         let message = found.expect_err("a panicking target is reported");
         assert!(message.contains("bang panicked"), "{message}");
     }

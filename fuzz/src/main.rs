@@ -29,7 +29,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // Panics are the findings: keep their messages out of the way of the report.
     std::panic::set_hook(Box::new(|_| {}));
-    let targets: Vec<Target> = Target::ALL.into_iter().filter(|t| cli.target == "all" || t.name() == cli.target).collect();
+    let targets: Vec<Target> =
+        Target::ALL.into_iter().filter(|t| cli.target == "all" || t.name() == cli.target).collect();
     for target in targets {
         let corpus = match target.corpus(&cli.corpus) {
             Ok(c) => c,
@@ -39,7 +40,13 @@ fn main() -> ExitCode {
             }
         };
         match fuzz(target, &corpus, Duration::from_secs(cli.seconds), cli.seed) {
-            Ok(r) => println!("{}: {} inputs in {:.1} s from {} seeds, no panic", target.name(), r.inputs, r.elapsed.as_secs_f64(), corpus.len()),
+            Ok(r) => println!(
+                "{}: {} inputs in {:.1} s from {} seeds, no panic",
+                target.name(),
+                r.inputs,
+                r.elapsed.as_secs_f64(),
+                corpus.len()
+            ),
             Err(e) => {
                 eprintln!("{}: {e}", target.name());
                 return ExitCode::FAILURE;

@@ -61,7 +61,10 @@ pub fn loss(string: StringId, reference: Tone, heard: &[AcousticEvent]) -> f64 {
     let Some(first) = heard.first() else { return SILENT };
     let cents = 1200.0 * (first.f0_hz / reference.f0_hz).log2();
     let label = if first.string == Some(string) { 0.0 } else { W_S };
-    label + (cents.abs() / CENTS_PER_UNIT).min(1.0) + ((first.loudness_dbfs - reference.loudness_dbfs).abs() / DB_PER_UNIT).min(1.0) + W_EXTRA * (heard.len() - 1) as f64
+    label
+        + (cents.abs() / CENTS_PER_UNIT).min(1.0)
+        + ((first.loudness_dbfs - reference.loudness_dbfs).abs() / DB_PER_UNIT).min(1.0)
+        + W_EXTRA * (heard.len() - 1) as f64
 }
 
 /// The coordinate search over (dy, dz) in whole steps: from the current best, the neighbours in
@@ -104,7 +107,8 @@ impl Search {
     /// The loss of a trial at `at`; kept as the best only if it is lower by more than MIN_GAIN.
     pub fn report(&mut self, at: [i32; 2], loss: f64) -> bool {
         self.tried.push((at, loss));
-        let better = self.best.is_none_or(|(b_at, b)| loss < b - MIN_GAIN || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
+        let better =
+            self.best.is_none_or(|(b_at, b)| loss < b - MIN_GAIN || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
         if better {
             self.best = Some((at, loss));
         }
@@ -140,7 +144,12 @@ fn single_event(score: &Score, finger: Finger, string: StringId, harmonic: bool)
     let hz: Vec<String> = StringId::all().map(|s| format!("{:.4}", score.tuning.open(s))).collect();
     let finger = serde_json::to_value(finger).expect("finger").as_str().expect("name").to_owned();
     let mode = if harmonic { "mode = \"harmonic\"\nhui = 7\n" } else { "" };
-    format!("title = \"calibration pluck: string {}, {finger}\"\ntuning = [{}]\n\n[[event]]\nstring = {}\nioi = 1.5\nfinger = \"{finger}\"\n{mode}", string.number(), hz.join(", "), string.number())
+    format!(
+        "title = \"calibration pluck: string {}, {finger}\"\ntuning = [{}]\n\n[[event]]\nstring = {}\nioi = 1.5\nfinger = \"{finger}\"\n{mode}",
+        string.number(),
+        hz.join(", "),
+        string.number()
+    )
 }
 
 /// The reference tone of a one-event score: the twin's ideal rendering of it (seeded as the
@@ -239,12 +248,34 @@ impl<'s> Calibrator<'s> {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let c = &opts.rig.contact;
         let holds: Vec<f64> = HOLDS_S.into_iter().filter(|h| (c.hold_min_s..=c.hold_max_s).contains(h)).collect();
-        anyhow::ensure!(!holds.is_empty(), "no candidate hold ({HOLDS_S:?} s) inside the rig's contact window {} ..= {} s", c.hold_min_s, c.hold_max_s);
-        Ok(Calibrator { session, opts, bins, dir, tag: tag.to_owned(), budget, log: Vec::new(), table2: Vec::new(), holds, last: None })
+        anyhow::ensure!(
+            !holds.is_empty(),
+            "no candidate hold ({HOLDS_S:?} s) inside the rig's contact window {} ..= {} s",
+            c.hold_min_s,
+            c.hold_max_s
+        );
+        Ok(Calibrator {
+            session,
+            opts,
+            bins,
+            dir,
+            tag: tag.to_owned(),
+            budget,
+            log: Vec::new(),
+            table2: Vec::new(),
+            holds,
+            last: None,
+        })
     }
 
     /// A one-event score written beside the trials, parsed.
-    fn score(&self, name: &str, finger: Finger, string: StringId, harmonic: bool) -> anyhow::Result<(std::path::PathBuf, Score)> {
+    fn score(
+        &self,
+        name: &str,
+        finger: Finger,
+        string: StringId,
+        harmonic: bool,
+    ) -> anyhow::Result<(std::path::PathBuf, Score)> {
         let text = single_event(&self.opts.score, finger, string, harmonic);
         let file = self.dir.join(format!("{}-{name}.toml", self.tag));
         std::fs::write(&file, &text)?;
@@ -254,7 +285,12 @@ impl<'s> Calibrator<'s> {
 
     /// The right hand's pluck of `string` with `finger`, searched from the offset `library`
     /// holds for it (zero: the visual estimate).
-    pub fn pluck(&mut self, library: &PrimitiveLibrary, finger: Finger, string: StringId) -> anyhow::Result<PluckCalibration> {
+    pub fn pluck(
+        &mut self,
+        library: &PrimitiveLibrary,
+        finger: Finger,
+        string: StringId,
+    ) -> anyhow::Result<PluckCalibration> {
         let finger_name = finger.name();
         let (file, score) = self.score(&format!("{}-{finger_name}", string.number()), finger, string, false)?;
         let reference = reference_tone(&self.bins, &file, &score, self.opts.seed, &self.dir)?;
@@ -264,11 +300,19 @@ impl<'s> Calibrator<'s> {
         while let Some(at) = search.next() {
             let offset = [from[0], f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M];
             let mut rig = self.opts.rig.clone();
-            rig.primitives = Some(PrimitiveLibrary { pluck: vec![PluckCalibration { finger, string, offset, loss: 0.0, trials: 0 }], ..library.clone() });
+            rig.primitives = Some(PrimitiveLibrary {
+                pluck: vec![PluckCalibration { finger, string, offset, loss: 0.0, trials: 0 }],
+                ..library.clone()
+            });
             let schedule = self.session.prepare(&score, &rig)?;
             let trial = search.trials() + 1;
             let name = format!("calibration/{}-{}-{finger_name}-{trial}", self.tag, string.number());
-            let out = self.session.trial(&schedule, trial, &format!("{} string {} {finger_name} trial {trial}", self.tag, string.number()), &name)?;
+            let out = self.session.trial(
+                &schedule,
+                trial,
+                &format!("{} string {} {finger_name} trial {trial}", self.tag, string.number()),
+                &name,
+            )?;
             let l = loss(string, reference, &out.heard);
             let accepted = search.report(at, l);
             eprintln!(
@@ -280,10 +324,26 @@ impl<'s> Calibrator<'s> {
                 if accepted { " (kept)" } else { "" }
             );
             let envelope = envelope(&out.audio);
-            self.log.push(TrialPluck { finger, string, trial, offset_mm: [offset[1] * 1e3, offset[2] * 1e3], loss: l, accepted, heard: out.heard, wav: format!("{name}.wav"), envelope });
+            self.log.push(TrialPluck {
+                finger,
+                string,
+                trial,
+                offset_mm: [offset[1] * 1e3, offset[2] * 1e3],
+                loss: l,
+                accepted,
+                heard: out.heard,
+                wav: format!("{name}.wav"),
+                envelope,
+            });
         }
         let (at, l) = search.best().expect("at least one trial");
-        Ok(PluckCalibration { finger, string, offset: [from[0], f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M], loss: l, trials: search.trials() })
+        Ok(PluckCalibration {
+            finger,
+            string,
+            offset: [from[0], f64::from(at[0]) * STEP_M, f64::from(at[1]) * STEP_M],
+            loss: l,
+            trials: search.trials(),
+        })
     }
     /// The left hand's contact on `string` for a harmonic: the height from the one `library`
     /// holds (else the last string's, else zero: the visual estimate) towards the resting band, then the shortest hold that
@@ -302,9 +362,15 @@ impl<'s> Calibrator<'s> {
             let schedule = session.prepare(&score, &rig)?;
             trials += 1;
             let name = format!("calibration/{tag}-{}-left-{trials}", string.number());
-            let out = session.trial(&schedule, trials, &format!("{tag} string {} left hand trial {trials}", string.number()), &name)?;
+            let out = session.trial(
+                &schedule,
+                trials,
+                &format!("{tag} string {} left hand trial {trials}", string.number()),
+                &name,
+            )?;
             let window = schedule.events[0].contact.context("a harmonic without a contact window")?;
-            let octave = crate::experiment::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
+            let octave =
+                crate::experiment::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
             let named = out.heard.len() == 1 && out.heard[0].string == Some(string);
             Ok((resting(&out.tactile, window.on_s, window.off_s), octave, named))
         };
@@ -319,7 +385,11 @@ impl<'s> Calibrator<'s> {
         while tried.iter().all(|(k, _)| *k != steps) && steps.abs() <= HEIGHT_STEPS {
             let (r, _, _) = play(height_at(steps), None)?;
             let (median, sd) = r.unwrap_or((0.0, 0.0));
-            eprintln!("{tag} string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}", string.number(), height_at(steps) * 1e3);
+            eprintln!(
+                "{tag} string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}",
+                string.number(),
+                height_at(steps) * 1e3
+            );
             let crossed = tried.last().is_some_and(|(_, (m, _))| (m - middle).signum() != (median - middle).signum());
             tried.push((steps, (median, sd)));
             if crossed {
@@ -327,7 +397,8 @@ impl<'s> Calibrator<'s> {
             }
             steps += if median < middle { -1 } else { 1 };
         }
-        let (steps, reading) = *tried.iter().min_by(|a, b| (a.1.0 - middle).abs().total_cmp(&(b.1.0 - middle).abs())).expect("one trial");
+        let (steps, reading) =
+            *tried.iter().min_by(|a, b| (a.1.0 - middle).abs().total_cmp(&(b.1.0 - middle).abs())).expect("one trial");
         let height = height_at(steps);
         // Hold: the shortest candidate that leaves the harmonic, searched from just below the
         // last string's (the same hand, most likely the same neighbourhood).
@@ -338,7 +409,11 @@ impl<'s> Calibrator<'s> {
         loop {
             let (_, octave, named) = play(height, Some(holds[k]))?;
             let heard = if named { "heard as its string" } else { "not heard as its string" };
-            eprintln!("{tag} string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental, {heard}", string.number(), holds[k] * 1e3);
+            eprintln!(
+                "{tag} string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental, {heard}",
+                string.number(),
+                holds[k] * 1e3
+            );
             // The harmonic is left when its octave dominates and the monitoring names it.
             let left = octave > crate::experiment::HARMONIC_DB && named;
             outcome[k] = left.then_some(octave);
@@ -370,7 +445,12 @@ impl<'s> Calibrator<'s> {
 
 /// The strings `score` touches for a harmonic.
 pub fn harmonic_strings(score: &Score) -> Vec<StringId> {
-    let mut strings: Vec<StringId> = score.events.iter().filter(|e| matches!(e.articulation, guqin_core::Articulation::Harmonic { .. })).map(|e| e.string).collect();
+    let mut strings: Vec<StringId> = score
+        .events
+        .iter()
+        .filter(|e| matches!(e.articulation, guqin_core::Articulation::Harmonic { .. }))
+        .map(|e| e.string)
+        .collect();
     strings.sort();
     strings.dedup();
     strings
@@ -383,7 +463,9 @@ fn envelope(audio: &[i16]) -> Vec<f32> {
 
 /// Table II as markdown.
 pub fn table2_markdown(rows: &[ContactRow]) -> String {
-    let mut out = String::from("| finger | string | contact height (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|\n");
+    let mut out = String::from(
+        "| finger | string | contact height (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|\n",
+    );
     for r in rows {
         let opt = |v: Option<f64>| v.map_or_else(|| "none".to_owned(), |x| format!("{x:.0}"));
         out += &format!(
@@ -405,13 +487,23 @@ pub fn table2_markdown(rows: &[ContactRow]) -> String {
 /// offsets of the `start` library (a recalibration), then the left hand on every string it
 /// touches for a harmonic; writes `primitives.toml`, `calibration.json`, `calibration.svg` and
 /// (with harmonics) `table2.md` and `table2.json` to `opts.out` and returns the library.
-pub fn calibrate(opts: &PerformOptions, start: Option<&PrimitiveLibrary>, budget: Budget, cancel: Arc<AtomicBool>) -> anyhow::Result<PrimitiveLibrary> {
+pub fn calibrate(
+    opts: &PerformOptions,
+    start: Option<&PrimitiveLibrary>,
+    budget: Budget,
+    cancel: Arc<AtomicBool>,
+) -> anyhow::Result<PrimitiveLibrary> {
     let mut session = Session::open(opts, cancel)?;
     let plan = session.prepare(&opts.score, &opts.rig)?;
     let mut pairs: Vec<(Finger, StringId)> = plan.events.iter().map(|e| (e.finger, e.string)).collect();
     pairs.sort();
     pairs.dedup();
-    let mut library = PrimitiveLibrary { rig: opts.rig.name.clone(), date: now_rfc3339(), seed: Some(opts.seed), ..start.cloned().unwrap_or_default() };
+    let mut library = PrimitiveLibrary {
+        rig: opts.rig.name.clone(),
+        date: now_rfc3339(),
+        seed: Some(opts.seed),
+        ..start.cloned().unwrap_or_default()
+    };
     let mut cal = Calibrator::new(&mut session, opts, budget, "calibration")?;
     for (finger, string) in pairs {
         let p = cal.pluck(&library, finger, string)?;
@@ -458,7 +550,14 @@ mod tests {
     use super::*;
 
     fn heard(string: u8, f0: f64, db: f64) -> AcousticEvent {
-        AcousticEvent { t_on_ns: 0, string: StringId::new(string).ok(), f0_hz: f0, confidence: 1.0, loudness_dbfs: db, snr_db: 40.0 }
+        AcousticEvent {
+            t_on_ns: 0,
+            string: StringId::new(string).ok(),
+            f0_hz: f0,
+            confidence: 1.0,
+            loudness_dbfs: db,
+            snr_db: 40.0,
+        }
     }
 
     #[test]
@@ -521,7 +620,9 @@ mod tests {
     #[test]
     fn the_resting_reading_is_taken_in_the_middle_of_the_contact() {
         // Landing and release spikes at the window's ends are left out.
-        let trace: Vec<(f64, f64)> = (0..100).map(|i| (f64::from(i) * 0.01, if !(10..=90).contains(&i) { 40.0 } else { 12.0 + f64::from(i % 2) })).collect();
+        let trace: Vec<(f64, f64)> = (0..100)
+            .map(|i| (f64::from(i) * 0.01, if !(10..=90).contains(&i) { 40.0 } else { 12.0 + f64::from(i % 2) }))
+            .collect();
         let (median, sd) = resting(&trace, 0.0, 0.99).unwrap();
         assert!((12.0..=13.0).contains(&median) && sd < 0.6, "{median} {sd}");
         assert!(resting(&trace, 5.0, 6.0).is_none());
@@ -529,7 +630,10 @@ mod tests {
 
     #[test]
     fn a_single_pluck_score_parses_and_keeps_the_tuning() {
-        let score = guqin_core::score::load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-open.toml")).unwrap();
+        let score = guqin_core::score::load_score(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-open.toml"),
+        )
+        .unwrap();
         let text = single_event(&score, Finger::Middle, StringId::new(5).unwrap(), false);
         let one = parse_score(&text, "one.toml").unwrap();
         assert_eq!(one.events.len(), 1);

@@ -93,7 +93,9 @@ pub fn average(trials: &[TrialMetrics]) -> Average {
 pub fn table1_markdown(modes: &[(&Mode, &ModeResult)]) -> String {
     let opt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |x| format!("{x:.2}"));
     let pm = |v: Option<(f64, f64)>| v.map_or_else(|| "-".to_owned(), |(m, s)| format!("{m:.2} ± {s:.2}"));
-    let mut out = String::from("| Mode | Trial | Correct | M/W/E | RMSE_t (ms) | MAE_IOI (ms) | Pitch MAE (cent) | S_evt / 10 | Full phrase | Level MAE (dB) |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut out = String::from(
+        "| Mode | Trial | Correct | M/W/E | RMSE_t (ms) | MAE_IOI (ms) | Pitch MAE (cent) | S_evt / 10 | Full phrase | Level MAE (dB) |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
     for (mode, r) in modes {
         for t in &r.trials {
             out += &format!(
@@ -140,7 +142,10 @@ pub fn outcome_grid(mode: &Mode, trials: &[TrialMetrics]) -> String {
     let (cell, left, top) = (24.0, 60.0, 40.0);
     let width = left + cell * events as f64 + 90.0;
     let height = top + cell * trials.len() as f64 + 40.0;
-    let mut body = format!("<text x=\"{left}\" y=\"24\">{}: correct green, wrong string orange, unmatched red</text>\n", mode.name);
+    let mut body = format!(
+        "<text x=\"{left}\" y=\"24\">{}: correct green, wrong string orange, unmatched red</text>\n",
+        mode.name
+    );
     for (row, t) in trials.iter().enumerate() {
         let y = top + cell * row as f64;
         body += &format!("<text x=\"10\" y=\"{:.0}\">{}{}</text>\n", y + 16.0, mode.prefix, t.trial);
@@ -162,12 +167,23 @@ pub fn outcome_grid(mode: &Mode, trials: &[TrialMetrics]) -> String {
                 e.outcome
             );
         }
-        body += &format!("<text x=\"{:.0}\" y=\"{:.0}\">E {}</text>\n", left + cell * events as f64 + 8.0, y + 16.0, t.extra);
+        body += &format!(
+            "<text x=\"{:.0}\" y=\"{:.0}\">E {}</text>\n",
+            left + cell * events as f64 + 8.0,
+            y + 16.0,
+            t.extra
+        );
     }
     for k in (1..=events).filter(|k| k % 5 == 0 || *k == 1) {
-        body += &format!("<text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"middle\">{k}</text>\n", left + cell * (k as f64 - 0.5), top + cell * trials.len() as f64 + 18.0);
+        body += &format!(
+            "<text x=\"{:.0}\" y=\"{:.0}\" text-anchor=\"middle\">{k}</text>\n",
+            left + cell * (k as f64 - 0.5),
+            top + cell * trials.len() as f64 + 18.0
+        );
     }
-    format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" font-family=\"sans-serif\" font-size=\"13\">\n{body}</svg>\n")
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" font-family=\"sans-serif\" font-size=\"13\">\n{body}</svg>\n"
+    )
 }
 
 /// Runs Table I: each mode in its own run folder under `out` (a full `guqin perform` run with
@@ -175,27 +191,44 @@ pub fn outcome_grid(mode: &Mode, trials: &[TrialMetrics]) -> String {
 /// `fig5-<mode>.svg` in `out`, every trial scored against the template. With `calibrate`, each
 /// mode's phrase is calibrated first (from the rig's library, if it has one; into the mode's
 /// `calibration/` folder) and its trials played with that library, fixed.
-pub fn table1(base: &PerformOptions, modes: &[Mode], calibrate: Option<Budget>, cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<ModeResult>> {
+pub fn table1(
+    base: &PerformOptions,
+    modes: &[Mode],
+    calibrate: Option<Budget>,
+    cancel: Arc<AtomicBool>,
+) -> anyhow::Result<Vec<ModeResult>> {
     let mut results = Vec::new();
     for mode in modes {
-        let score = guqin_core::score::load_score(&mode.score).map_err(|e| anyhow::anyhow!("{}: {e}", mode.score.display()))?;
+        let score =
+            guqin_core::score::load_score(&mode.score).map_err(|e| anyhow::anyhow!("{}: {e}", mode.score.display()))?;
         let out = base.out.join(mode.name.to_lowercase());
         let mut opts = PerformOptions { score: score.clone(), out: out.clone(), ..base.clone() };
         if let Some(budget) = calibrate {
             eprintln!("experiment table1: calibrating the {} phrase", mode.name);
             let calibration = PerformOptions { out: out.join("calibration"), trials: 1, ..opts.clone() };
             std::fs::create_dir_all(&calibration.out)?;
-            let library = crate::calibrate::calibrate(&calibration, opts.rig.primitives.as_ref(), budget, cancel.clone())?;
+            let library =
+                crate::calibrate::calibrate(&calibration, opts.rig.primitives.as_ref(), budget, cancel.clone())?;
             opts.rig.primitives = Some(library);
         }
         eprintln!("experiment table1: {} mode, {} trials, {}", mode.name, base.trials, mode.score.display());
         let performance = perform(&opts, cancel.clone())?;
-        report::write_metrics(&out.join("metrics.json"), &mode.score.display().to_string(), score.mode_summary(), &performance)?;
+        report::write_metrics(
+            &out.join("metrics.json"),
+            &mode.score.display().to_string(),
+            score.mode_summary(),
+            &performance,
+        )?;
         let live = performance.trials;
         report::write_html(&out, &base.rig, &live)?;
         // The reference template: the twin's ideal performance, its strings as the twin's.
         let reference = out.join("reference.wav");
-        crate::commands::render_reference(&crate::stack::bin_dir(base.bin_dir.as_deref())?, &mode.score, base.seed, &reference)?;
+        crate::commands::render_reference(
+            &crate::stack::bin_dir(base.bin_dir.as_deref())?,
+            &mode.score,
+            base.seed,
+            &reference,
+        )?;
         let wavs: Vec<PathBuf> = (1..=base.trials).map(|t| out.join(format!("trial-{t}.wav"))).collect();
         let trials = crate::commands::eval(&score, Some(&reference), &wavs)?;
         std::fs::write(base.out.join(format!("fig5-{}.svg", mode.name.to_lowercase())), outcome_grid(mode, &trials))?;
@@ -210,7 +243,10 @@ pub fn table1(base: &PerformOptions, modes: &[Mode], calibrate: Option<Budget>, 
     }
     let pairs: Vec<(&Mode, &ModeResult)> = modes.iter().zip(&results).collect();
     std::fs::write(base.out.join("table1.md"), table1_markdown(&pairs))?;
-    std::fs::write(base.out.join("table1.json"), serde_json::to_vec_pretty(&serde_json::json!({ "modes": &results }))?)?;
+    std::fs::write(
+        base.out.join("table1.json"),
+        serde_json::to_vec_pretty(&serde_json::json!({ "modes": &results }))?,
+    )?;
     Ok(results)
 }
 
@@ -244,7 +280,12 @@ fn level_db(x: &[i16], f: f64) -> f64 {
 }
 
 /// What the harmonic left: octave over open fundamental, dB, in the window after each pluck.
-pub(crate) fn octave_over_fundamental(schedule: &guqin_core::protocol::Schedule, tuning: &guqin_core::instrument::Tuning, audio: &[i16], start_s: f64) -> Vec<f64> {
+pub(crate) fn octave_over_fundamental(
+    schedule: &guqin_core::protocol::Schedule,
+    tuning: &guqin_core::instrument::Tuning,
+    audio: &[i16],
+    start_s: f64,
+) -> Vec<f64> {
     let rate = f64::from(guqin_core::wav::SAMPLE_RATE);
     schedule
         .events
@@ -274,26 +315,55 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
         let schedule = session.prepare(&base.score, &rig)?;
         let out = session.trial(&schedule, k + 1, &format!("hold {ms} ms"), &format!("hold-{ms}ms"))?;
         let octave = octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);
-        let windows: Vec<(f64, f64)> = schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
+        let windows: Vec<(f64, f64)> =
+            schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
         let heard: Vec<f64> = out.heard.iter().map(|h| h.t_on_ns as f64 / 1e9).collect();
         let g = &base.rig.gating;
         let id = format!("hold-{k}");
-        figures += &format!("<h3>commanded hold {ms} ms: {}/{} correct</h3>\n", out.metrics.correct, out.metrics.events);
-        figures += &crate::figures::tactile(&id, &out.tactile, (g.force_min, g.force_max), g.contact_threshold, &windows, &heard);
-        results.push(HoldResult { hold_ms: ms, events: out.metrics.events, correct: out.metrics.correct, octave_over_fundamental_db: octave });
+        figures +=
+            &format!("<h3>commanded hold {ms} ms: {}/{} correct</h3>\n", out.metrics.correct, out.metrics.events);
+        figures += &crate::figures::tactile(
+            &id,
+            &out.tactile,
+            (g.force_min, g.force_max),
+            g.contact_threshold,
+            &windows,
+            &heard,
+        );
+        results.push(HoldResult {
+            hold_ms: ms,
+            events: out.metrics.events,
+            correct: out.metrics.correct,
+            octave_over_fundamental_db: octave,
+        });
     }
     session.finish()?;
-    let mut md = String::from("| commanded hold (ms) | correct (pitch) | octave over fundamental, dB (min / median / max) | harmonics left |\n|---|---|---|---|\n");
+    let mut md = String::from(
+        "| commanded hold (ms) | correct (pitch) | octave over fundamental, dB (min / median / max) | harmonics left |\n|---|---|---|---|\n",
+    );
     for r in &results {
         let mut v = r.octave_over_fundamental_db.clone();
         v.sort_by(f64::total_cmp);
-        let (lo, mid, hi) = (v.first().copied().unwrap_or(f64::NAN), v.get(v.len() / 2).copied().unwrap_or(f64::NAN), v.last().copied().unwrap_or(f64::NAN));
+        let (lo, mid, hi) = (
+            v.first().copied().unwrap_or(f64::NAN),
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN),
+            v.last().copied().unwrap_or(f64::NAN),
+        );
         let left = v.iter().filter(|d| **d > HARMONIC_DB).count();
-        md += &format!("| {} | {}/{} | {lo:.1} / {mid:.1} / {hi:.1} | {left}/{} |\n", r.hold_ms, r.correct, r.events, v.len());
+        md += &format!(
+            "| {} | {}/{} | {lo:.1} / {mid:.1} / {hi:.1} | {left}/{} |\n",
+            r.hold_ms,
+            r.correct,
+            r.events,
+            v.len()
+        );
     }
     std::fs::write(base.out.join("hold-sweep.md"), &md)?;
     std::fs::write(base.out.join("hold-sweep.json"), serde_json::to_vec_pretty(&results)?)?;
-    std::fs::write(base.out.join("hold-sweep.html"), format!("<!doctype html><meta charset=\"utf-8\"><title>hold sweep</title><body>\n{figures}</body>\n"))?;
+    std::fs::write(
+        base.out.join("hold-sweep.html"),
+        format!("<!doctype html><meta charset=\"utf-8\"><title>hold sweep</title><body>\n{figures}</body>\n"),
+    )?;
     Ok(results)
 }
 
@@ -346,7 +416,8 @@ pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Resul
     let performance = perform(&opts, cancel)?;
     report::write_metrics(&run.join("metrics.json"), "transfer", score.mode_summary(), &performance)?;
     let trials = performance.trials;
-    let schedule: guqin_core::protocol::Schedule = guqin_core::protocol::decode(&std::fs::read(run.join("schedule.json"))?)?;
+    let schedule: guqin_core::protocol::Schedule =
+        guqin_core::protocol::decode(&std::fs::read(run.join("schedule.json"))?)?;
     let mut points = Vec::new();
     let mut in_order = true;
     for t in &trials {
@@ -359,7 +430,8 @@ pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Resul
         in_order &= heard.windows(2).all(|w| w[1].1 > w[0].1);
         points.extend(heard);
     }
-    let (a, b, r2, rmse) = affine_fit(&points).ok_or_else(|| anyhow::anyhow!("fewer than two correct events: no fit"))?;
+    let (a, b, r2, rmse) =
+        affine_fit(&points).ok_or_else(|| anyhow::anyhow!("fewer than two correct events: no fit"))?;
     let result = Transfer {
         right_hand: base.rig.right.hand.clone(),
         kappa: score.kappa,
@@ -398,21 +470,29 @@ mod tests {
     fn trial(n: usize, miss: bool) -> TrialMetrics {
         let s = StringId::new(3).unwrap();
         let refs: Vec<Reference> = (0..5).map(|i| Reference { t: i as f64, string: s, f0: 220.0 }).collect();
-        let heard: Vec<Heard> = refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
+        let heard: Vec<Heard> =
+            refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
         evaluate(n, &refs, &heard)
     }
 
     #[test]
     fn the_affine_fit_recovers_a_stretch() {
-        let pts: Vec<(f64, f64)> = (0..20).map(|i| (f64::from(i) * 0.6, 1.8 * f64::from(i) * 0.6 + 0.25 + if i % 2 == 0 { 0.001 } else { -0.001 })).collect();
+        let pts: Vec<(f64, f64)> = (0..20)
+            .map(|i| (f64::from(i) * 0.6, 1.8 * f64::from(i) * 0.6 + 0.25 + if i % 2 == 0 { 0.001 } else { -0.001 }))
+            .collect();
         let (a, b, r2, rmse) = affine_fit(&pts).unwrap();
-        assert!((a - 1.8).abs() < 1e-3 && (b - 0.25).abs() < 2e-3 && r2 > 0.9999 && (rmse - 0.001).abs() < 2e-4, "{a} {b} {r2} {rmse}");
+        assert!(
+            (a - 1.8).abs() < 1e-3 && (b - 0.25).abs() < 2e-3 && r2 > 0.9999 && (rmse - 0.001).abs() < 2e-4,
+            "{a} {b} {r2} {rmse}"
+        );
         assert!(affine_fit(&pts[..1]).is_none());
     }
 
     #[test]
     fn the_goertzel_level_tells_an_octave_from_a_fundamental() {
-        let tone = |f: f64, a: f64| (0..14_400).map(move |i| a * (2.0 * std::f64::consts::PI * f * f64::from(i) / 48_000.0).sin());
+        let tone = |f: f64, a: f64| {
+            (0..14_400).map(move |i| a * (2.0 * std::f64::consts::PI * f * f64::from(i) / 48_000.0).sin())
+        };
         let mix: Vec<i16> = tone(110.0, 1000.0).zip(tone(220.0, 10_000.0)).map(|(a, b)| (a + b) as i16).collect();
         let d = level_db(&mix, 220.0) - level_db(&mix, 110.0);
         assert!((d - 20.0).abs() < 0.5, "{d} dB");
@@ -426,7 +506,14 @@ mod tests {
         assert!((a.unmatched - 0.5).abs() < 1e-12);
         assert_eq!(a.full_phrase_success, "1/2");
         let mode = Mode { name: "Open", prefix: "O", score: PathBuf::from("x.toml") };
-        let r = ModeResult { mode: "Open".into(), score: "x.toml".into(), reference: "ref.wav".into(), average: a, trials, live: vec![] };
+        let r = ModeResult {
+            mode: "Open".into(),
+            score: "x.toml".into(),
+            reference: "ref.wav".into(),
+            average: a,
+            trials,
+            live: vec![],
+        };
         let md = table1_markdown(&[(&mode, &r)]);
         assert!(md.contains("| Open | O1 | 5/5 | 0/0/0 |"), "{md}");
         assert!(md.contains("| Open | O2 | 4/5 | 1/0/0 |"), "{md}");

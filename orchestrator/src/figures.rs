@@ -79,8 +79,10 @@ impl Axes {
     }
 
     fn polyline(&self, out: &mut String, points: impl Iterator<Item = (f64, f64)>, color: &str) {
-        let pts: Vec<String> = points.map(|(x, y)| format!("{:.1},{:.1}", self.px(x), self.py(y.clamp(self.y.0, self.y.1)))).collect();
-        *out += &format!("<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1\" points=\"{}\"/>\n", pts.join(" "));
+        let pts: Vec<String> =
+            points.map(|(x, y)| format!("{:.1},{:.1}", self.px(x), self.py(y.clamp(self.y.0, self.y.1)))).collect();
+        *out +=
+            &format!("<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1\" points=\"{}\"/>\n", pts.join(" "));
     }
 }
 
@@ -155,13 +157,21 @@ pub fn sound(id: &str, samples: &[f32], rate: u32, start_s: f64, commanded: &[f6
     rms_axes.marks(&mut body, commanded, "#e74c3c", true, "commanded");
     rms_axes.marks(&mut body, heard, "#27ae60", false, "heard");
     rms_axes.frame(&mut body, "s after T0", "RMS dBFS");
-    svg(id, width + 80.0, 450.0, "Spectrogram and short-time RMS; commanded onsets dashed red, heard onsets green", &body)
+    svg(
+        id,
+        width + 80.0,
+        450.0,
+        "Spectrogram and short-time RMS; commanded onsets dashed red, heard onsets green",
+        &body,
+    )
 }
 
 /// Each event's outcome (colour) with its onset error (ms) and pitch error (cents).
 pub fn outcomes(id: &str, per_event: &[EventOutcome]) -> String {
     let n = per_event.len().max(1) as f64;
-    let limit = |f: fn(&EventOutcome) -> Option<f64>, floor: f64| per_event.iter().filter_map(f).map(f64::abs).fold(floor, f64::max) * 1.1;
+    let limit = |f: fn(&EventOutcome) -> Option<f64>, floor: f64| {
+        per_event.iter().filter_map(f).map(f64::abs).fold(floor, f64::max) * 1.1
+    };
     let onset_max = limit(|e| e.onset_error_ms, 5.0);
     let pitch_max = limit(|e| e.pitch_error_cents, 10.0);
     let width = 1000.0;
@@ -210,7 +220,14 @@ pub fn outcomes(id: &str, per_event: &[EventOutcome]) -> String {
 
 /// The tactile trace (raw units) with the validation band [F_min, F_max], the contact
 /// threshold, the commanded contact windows shaded and the acoustic onsets.
-pub fn tactile(id: &str, trace: &[(f64, f64)], band: (f64, f64), threshold: f64, windows: &[(f64, f64)], heard: &[f64]) -> String {
+pub fn tactile(
+    id: &str,
+    trace: &[(f64, f64)],
+    band: (f64, f64),
+    threshold: f64,
+    windows: &[(f64, f64)],
+    heard: &[f64],
+) -> String {
     let (t0, t1) = trace.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (t, _)| (a.min(*t), b.max(*t)));
     let (t0, t1) = if t0.is_finite() { (t0, t1) } else { (0.0, 1.0) };
     let top = trace.iter().map(|(_, v)| *v).fold(band.1, f64::max) * 1.15;
@@ -234,11 +251,21 @@ pub fn tactile(id: &str, trace: &[(f64, f64)], band: (f64, f64), threshold: f64,
         axes.py(band.0) - axes.py(band.1)
     );
     let y = axes.py(threshold);
-    body += &format!("<line x1=\"{}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#7f8c8d\" stroke-dasharray=\"2 2\"/>\n", axes.left, axes.left + width);
+    body += &format!(
+        "<line x1=\"{}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#7f8c8d\" stroke-dasharray=\"2 2\"/>\n",
+        axes.left,
+        axes.left + width
+    );
     axes.polyline(&mut body, trace.iter().copied(), "#8e44ad");
     axes.marks(&mut body, heard, "#27ae60", false, "heard");
     axes.frame(&mut body, "s after T0", "tactile raw");
-    svg(id, width + 80.0, 270.0, "Left-hand tactile trace: contact windows shaded, validation band green, acoustic onsets", &body)
+    svg(
+        id,
+        width + 80.0,
+        270.0,
+        "Left-hand tactile trace: contact windows shaded, validation band green, acoustic onsets",
+        &body,
+    )
 }
 
 /// A grayscale PNG, base64, from a pixel function (x, y) -> 0..255.
@@ -282,7 +309,10 @@ pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
         let axes = Axes { x: (0.5, n + 0.5), y: (-reach, reach), left, top, width: w, height: h };
         body += &format!("<text x=\"{left:.0}\" y=\"{:.0}\">{name}</text>\n", top - 10.0);
         for (series, color) in [(0, "#2980b9"), (1, "#e67e22")] {
-            let pts: Vec<String> = g.iter().map(|t| format!("{:.1},{:.1}", axes.px(t.trial as f64), axes.py(t.offset_mm[series]))).collect();
+            let pts: Vec<String> = g
+                .iter()
+                .map(|t| format!("{:.1},{:.1}", axes.px(t.trial as f64), axes.py(t.offset_mm[series])))
+                .collect();
             body += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{color}\"/>\n", pts.join(" "));
             for t in g {
                 let fill = if t.accepted { color } else { "white" };
@@ -298,13 +328,24 @@ pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
             }
         }
         for t in g {
-            body += &format!("<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\" font-size=\"10\">{:.2}</text>\n", axes.px(t.trial as f64), top + h + 30.0, t.loss);
-            body += &waveform(&t.envelope, peak, [axes.px(t.trial as f64 - 0.45), top + h + 40.0, w / n * 0.9, WAVE_H], if t.accepted { "#27ae60" } else { "#999" });
+            body += &format!(
+                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\" font-size=\"10\">{:.2}</text>\n",
+                axes.px(t.trial as f64),
+                top + h + 30.0,
+                t.loss
+            );
+            body += &waveform(
+                &t.envelope,
+                peak,
+                [axes.px(t.trial as f64 - 0.45), top + h + 40.0, w / n * 0.9, WAVE_H],
+                if t.accepted { "#27ae60" } else { "#999" },
+            );
         }
         axes.frame(&mut body, "trial (L_A below, then the sound of each state)", "offset mm");
     }
     let rows = groups.len().div_ceil(3).max(1) as f64;
-    let caption = "Calibration offsets per trial: dy blue, dz orange; kept trials filled; below, each trial's sound (kept green)";
+    let caption =
+        "Calibration offsets per trial: dy blue, dz orange; kept trials filled; below, each trial's sound (kept green)";
     svg("calibration", 3.0 * (w + 80.0) + 40.0, rows * (h + 80.0 + WAVE_H) + 40.0, caption, &body)
 }
 
@@ -316,7 +357,9 @@ const WAVE_H: f64 = 40.0;
 fn waveform(envelope: &[f32], peak: f32, [left, top, width, height]: [f64; 4], color: &str) -> String {
     let n = envelope.len().max(1);
     let mid = top + height / 2.0;
-    let at = |i: usize, v: f32, sign: f64| format!("{:.1},{:.1}", left + width * i as f64 / n as f64, mid - sign * f64::from(v / peak) * height / 2.0);
+    let at = |i: usize, v: f32, sign: f64| {
+        format!("{:.1},{:.1}", left + width * i as f64 / n as f64, mid - sign * f64::from(v / peak) * height / 2.0)
+    };
     let upper = envelope.iter().enumerate().map(|(i, v)| at(i, *v, 1.0));
     let lower = envelope.iter().enumerate().rev().map(|(i, v)| at(i, *v, -1.0));
     let pts: Vec<String> = upper.chain(lower).collect();
@@ -341,7 +384,11 @@ mod tests {
             wav: format!("t{k}.wav"),
             envelope: vec![0.0, amp, amp / 2.0, amp / 4.0],
         };
-        let svg = calibration(&[trial(1, 2.0, 0.8, true, 0.05), trial(2, 1.0, 0.1, true, 0.2), trial(3, 0.0, 0.2, false, 0.3)]);
+        let svg = calibration(&[
+            trial(1, 2.0, 0.8, true, 0.05),
+            trial(2, 1.0, 0.1, true, 0.2),
+            trial(3, 0.0, 0.2, false, 0.3),
+        ]);
         assert_eq!(svg.matches("class=\"trial\"").count(), 6, "dy and dz per trial");
         assert_eq!(svg.matches("class=\"waveform\"").count(), 3);
         assert_eq!(svg.matches("fill=\"#27ae60\"").count(), 2, "kept states in green");
@@ -354,7 +401,11 @@ mod tests {
         let samples: Vec<f32> = (0..rate * 2)
             .map(|i| {
                 let t = i as f32 / rate as f32;
-                [0.5f32, 1.5].iter().filter(|t0| t >= **t0).map(|t0| (-(t - t0) * 3.0).exp() * (2.0 * std::f32::consts::PI * 110.0 * t).sin()).sum()
+                [0.5f32, 1.5]
+                    .iter()
+                    .filter(|t0| t >= **t0)
+                    .map(|t0| (-(t - t0) * 3.0).exp() * (2.0 * std::f32::consts::PI * 110.0 * t).sin())
+                    .sum()
             })
             .collect();
         let s = sound("s", &samples, rate as u32, -0.2, &[0.3, 1.3], &[0.31, 1.31]);
@@ -368,4 +419,3 @@ mod tests {
         assert_eq!(ticks((-1.5, 21.0)), vec![0.0, 5.0, 10.0, 15.0, 20.0]);
     }
 }
-

@@ -207,7 +207,11 @@ fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
 
 /// The score (slowed to a feasible kappa with `--auto-kappa`) and the rig, or the refusal's
 /// exit status.
-fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyhow::Result<Result<(Score, Rig), ExitCode>> {
+fn score_and_rig(
+    path: &Path,
+    rig_file: Option<&Path>,
+    auto_kappa: bool,
+) -> anyhow::Result<Result<(Score, Rig), ExitCode>> {
     let mut score = match score_or_exit(path) {
         Ok(s) => s,
         Err(code) => return Ok(Err(code)),
@@ -250,7 +254,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Check { score } => Ok(match score_or_exit(&score) {
             Ok(s) => {
-                println!("{}: ok, {} events, {:.1} s, {}", score.display(), s.events.len(), s.duration() * s.kappa, s.mode_summary());
+                println!(
+                    "{}: ok, {} events, {:.1} s, {}",
+                    score.display(),
+                    s.events.len(),
+                    s.duration() * s.kappa,
+                    s.mode_summary()
+                );
                 ExitCode::SUCCESS
             }
             Err(code) => code,
@@ -280,7 +290,23 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Perform { score, trials, seed, out, connect, port, bin_dir, rig_file, node_timeout, auto_kappa, listen, primitives, recalibrate, config, credentials } => {
+        Command::Perform {
+            score,
+            trials,
+            seed,
+            out,
+            connect,
+            port,
+            bin_dir,
+            rig_file,
+            node_timeout,
+            auto_kappa,
+            listen,
+            primitives,
+            recalibrate,
+            config,
+            credentials,
+        } => {
             let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
@@ -305,7 +331,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let cancel = cancel_on_interrupt()?;
             match perform(&opts, cancel) {
                 Ok(performance) => {
-                    report::write_metrics(&out.join("metrics.json"), &score.display().to_string(), opts.score.mode_summary(), &performance)?;
+                    report::write_metrics(
+                        &out.join("metrics.json"),
+                        &score.display().to_string(),
+                        opts.score.mode_summary(),
+                        &performance,
+                    )?;
                     print!("{}", report::table(&performance.trials));
                     let html = report::write_html(&out, &opts.rig, &performance.trials)?;
                     println!("report: {} and {}", out.join("metrics.json").display(), html.display());
@@ -336,13 +367,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Deploy { rig, router, listen, tls, new_credentials, out } => {
-            for path in commands::deploy(&guqin_core::protocol::Keys::new(&rig)?, &router, &listen, tls.as_deref(), new_credentials, &out)? {
+            for path in commands::deploy(
+                &guqin_core::protocol::Keys::new(&rig)?,
+                &router,
+                &listen,
+                tls.as_deref(),
+                new_credentials,
+                &out,
+            )? {
                 println!("wrote {}", path.display());
             }
             Ok(ExitCode::SUCCESS)
         }
         Command::Router { config, listen, credentials } => {
-            let session = transport::deploy::open_router(&config, &listen, credentials.as_deref()).with_context(|| format!("starting the router from {}", config.display()))?;
+            let session = transport::deploy::open_router(&config, &listen, credentials.as_deref())
+                .with_context(|| format!("starting the router from {}", config.display()))?;
             println!("router {} up ({}); Ctrl-C stops it", session.zid(), config.display());
             let stop = transport::shutdown_flag();
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -364,15 +403,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Report { run, rig_file } => {
             let rig = rig(rig_file.as_deref())?;
             let path = run.join("metrics.json");
-            let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?)
-                .with_context(|| format!("{}: not JSON", path.display()))?;
-            let trials: Vec<audio::eval::TrialMetrics> =
-                serde_json::from_value(metrics["trials"].clone()).with_context(|| format!("{}: no trials", path.display()))?;
+            let metrics: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?)
+                    .with_context(|| format!("{}: not JSON", path.display()))?;
+            let trials: Vec<audio::eval::TrialMetrics> = serde_json::from_value(metrics["trials"].clone())
+                .with_context(|| format!("{}: no trials", path.display()))?;
             println!("report: {}", report::write_html(&run, &rig, &trials)?.display());
             Ok(ExitCode::SUCCESS)
         }
         Command::Replay { file, bus, speed, out } => {
-            let opts = ReplayOptions { session: file, rig: bus.rig, connect: bus.connect, listen: bus.listen, speed, out };
+            let opts =
+                ReplayOptions { session: file, rig: bus.rig, connect: bus.connect, listen: bus.listen, speed, out };
             let done = replay(&opts)?;
             println!("replayed {} messages from {}", done.messages, opts.session.display());
             for w in &done.wavs {
@@ -384,7 +425,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let mut rig = rig(run.rig_file.as_deref())?;
             use_primitives(&mut rig, primitives.as_deref())?;
             let modes = experiment::benchmark_modes(&scores);
-            let first = guqin_core::score::load_score(&modes[0].score).map_err(|e| anyhow::anyhow!("{}: {e}", modes[0].score.display()))?;
+            let first = guqin_core::score::load_score(&modes[0].score)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", modes[0].score.display()))?;
             let base = run.options(first, rig, trials, "table1");
             let out = base.out.clone();
             let cancel = cancel_on_interrupt()?;
@@ -402,7 +444,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let rig = &mut base.rig;
             let hand = rig.hands.keys().find(|k| **k == right_hand || k.ends_with(&format!("-{right_hand}"))).cloned();
             let Some(hand) = hand else {
-                eprintln!("the rig has no hand {right_hand:?} (it has {})", rig.hands.keys().cloned().collect::<Vec<_>>().join(", "));
+                eprintln!(
+                    "the rig has no hand {right_hand:?} (it has {})",
+                    rig.hands.keys().cloned().collect::<Vec<_>>().join(", ")
+                );
                 return Ok(ExitCode::from(REFUSED));
             };
             eprintln!("transfer: right hand {} -> {hand} (rig configuration only)", rig.right.hand);
@@ -432,10 +477,23 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let out = opts.out.clone();
             let cancel = cancel_on_interrupt()?;
             let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
-            let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), Budget { threshold, trials: budget }, cancel)?;
+            let library = orchestrator::calibrate::calibrate(
+                &opts,
+                start.as_ref(),
+                Budget { threshold, trials: budget },
+                cancel,
+            )?;
             println!("finger  string  dy mm  dz mm    L_A  trials");
             for p in &library.pluck {
-                println!("{:<7} {:>6} {:>6.0} {:>6.0} {:>6.3} {:>7}", format!("{:?}", p.finger).to_lowercase(), p.string.number(), p.offset[1] * 1e3, p.offset[2] * 1e3, p.loss, p.trials);
+                println!(
+                    "{:<7} {:>6} {:>6.0} {:>6.0} {:>6.3} {:>7}",
+                    format!("{:?}", p.finger).to_lowercase(),
+                    p.string.number(),
+                    p.offset[1] * 1e3,
+                    p.offset[2] * 1e3,
+                    p.loss,
+                    p.trials
+                );
             }
             if let Ok(table2) = std::fs::read_to_string(out.join("table2.md")) {
                 print!("{table2}");
@@ -471,13 +529,22 @@ struct TwinRun {
 impl TwinRun {
     /// The score at `path` on the run's rig, `trials` trials of it; a bad score is its exit code.
     fn load(self, path: &Path, trials: usize, name: &str) -> anyhow::Result<Result<PerformOptions, ExitCode>> {
-        Ok(score_and_rig(path, self.rig_file.as_deref(), false)?.map(|(score, rig)| self.options(score, rig, trials, name)))
+        Ok(score_and_rig(path, self.rig_file.as_deref(), false)?
+            .map(|(score, rig)| self.options(score, rig, trials, name)))
     }
 
     /// The run's options: `trials` of `score` on `rig`, into `out` or runs/<name>-<time>.
     fn options(self, score: Score, rig: Rig, trials: usize, name: &str) -> PerformOptions {
         let out = self.out.unwrap_or_else(|| default_out(Path::new(name)));
-        let opts = PerformOptions::on_twin(score, rig, trials, self.seed, out, self.connect, Duration::from_secs(self.node_timeout));
+        let opts = PerformOptions::on_twin(
+            score,
+            rig,
+            trials,
+            self.seed,
+            out,
+            self.connect,
+            Duration::from_secs(self.node_timeout),
+        );
         PerformOptions { bin_dir: self.bin_dir, ..opts }
     }
 }

@@ -44,8 +44,30 @@ pub struct PerformOptions {
 
 impl PerformOptions {
     /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
-    pub fn on_twin(score: Score, rig: Rig, trials: usize, seed: u64, out: PathBuf, connect: Option<String>, node_timeout: Duration) -> Self {
-        PerformOptions { score, rig, trials, seed, out, connect, zenoh_config: None, credentials: None, port: None, bin_dir: None, node_timeout, listen: Listen::Twin, recalibrate: None }
+    pub fn on_twin(
+        score: Score,
+        rig: Rig,
+        trials: usize,
+        seed: u64,
+        out: PathBuf,
+        connect: Option<String>,
+        node_timeout: Duration,
+    ) -> Self {
+        PerformOptions {
+            score,
+            rig,
+            trials,
+            seed,
+            out,
+            connect,
+            zenoh_config: None,
+            credentials: None,
+            port: None,
+            bin_dir: None,
+            node_timeout,
+            listen: Listen::Twin,
+            recalibrate: None,
+        }
     }
 }
 
@@ -152,13 +174,17 @@ impl Listeners {
         let heard_from: Arc<[AtomicI64; 2]> = Arc::default();
         let (hl, hr) = (heard_from.clone(), heard_from.clone());
         let subs = vec![
-            bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| a.lock().expect("audio").push((e, MonotonicClock.now_ns())))?,
+            bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| {
+                a.lock().expect("audio").push((e, MonotonicClock.now_ns()))
+            })?,
             bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| p.insert(f))?,
             bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| {
                 hr[1].store(MonotonicClock.now_ns(), Ordering::Relaxed);
                 *r.lock().expect("state") = Some(s);
             })?,
-            bus.on::<ArmState, _>(&k.arm_state(Side::Left), move |_, _| hl[0].store(MonotonicClock.now_ns(), Ordering::Relaxed))?,
+            bus.on::<ArmState, _>(&k.arm_state(Side::Left), move |_, _| {
+                hl[0].store(MonotonicClock.now_ns(), Ordering::Relaxed)
+            })?,
         ];
         Ok(Listeners {
             audio,
@@ -171,7 +197,6 @@ impl Listeners {
             _subs: subs,
         })
     }
-
 }
 
 /// Every PCM frame heard, by the performance time of its first sample.
@@ -201,7 +226,11 @@ pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
 /// the geometry, or why it has none.
 fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
     loop {
-        match bus.query::<FrameRequest, GuqinGeometry>(&bus.keys().vision_geometry(), &FrameRequest {}, Duration::from_secs(1)) {
+        match bus.query::<FrameRequest, GuqinGeometry>(
+            &bus.keys().vision_geometry(),
+            &FrameRequest {},
+            Duration::from_secs(1),
+        ) {
             Ok(g) => return Ok(g),
             Err(BusError::Refused { message, .. }) => bail!("vision-node: {message}"),
             Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
@@ -225,7 +254,12 @@ fn plan(bus: &Bus, score: &Score, rig: &Rig, geometry: &GuqinGeometry) -> anyhow
 
 /// Writes what vision found to the run folder (`geometry.json`, `vision-overlay.png`) and, on
 /// the twin, how far it is from the truth.
-fn vision_outputs(bus: &Bus, truth: &transport::Inbox<GuqinGeometry>, geometry: &GuqinGeometry, out: &Path) -> anyhow::Result<Option<GeometryAccuracy>> {
+fn vision_outputs(
+    bus: &Bus,
+    truth: &transport::Inbox<GuqinGeometry>,
+    geometry: &GuqinGeometry,
+    out: &Path,
+) -> anyhow::Result<Option<GeometryAccuracy>> {
     let keys = bus.keys();
     let mut doc = serde_json::to_value(geometry)?;
     doc["frames"] = guqin_core::instrument::StringId::all()
@@ -235,7 +269,10 @@ fn vision_outputs(bus: &Bus, truth: &transport::Inbox<GuqinGeometry>, geometry: 
         })
         .collect();
     std::fs::write(out.join("geometry.json"), serde_json::to_vec_pretty(&doc)?)?;
-    match bus.query_bytes(&keys.vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2)).map(|b| VisionOverlay::from_bytes(&b)) {
+    match bus
+        .query_bytes(&keys.vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2))
+        .map(|b| VisionOverlay::from_bytes(&b))
+    {
         Ok(Ok(o)) => std::fs::write(out.join("vision-overlay.png"), o.png)?,
         Ok(Err(e)) => eprintln!("vision overlay: {e}"),
         Err(e) => eprintln!("vision overlay: {e}"),
@@ -243,7 +280,10 @@ fn vision_outputs(bus: &Bus, truth: &transport::Inbox<GuqinGeometry>, geometry: 
     // The twin publishes its truth every second; a rig has none.
     Ok(truth.recv_timeout(Duration::from_millis(1500)).map(|t| {
         let a = geometry.accuracy(&t);
-        eprintln!("vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg", a.string_rms_mm, a.hui_max_mm, a.pose_deg);
+        eprintln!(
+            "vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
+            a.string_rms_mm, a.hui_max_mm, a.pose_deg
+        );
         a
     }))
 }
@@ -263,7 +303,12 @@ impl std::fmt::Display for PlanRefused {
 
 impl std::error::Error for PlanRefused {}
 
-fn distribute(bus: &Bus, schedule: &Schedule, acks: &transport::Inbox<ScheduleAck>, cancelled: &dyn Fn() -> bool) -> anyhow::Result<()> {
+fn distribute(
+    bus: &Bus,
+    schedule: &Schedule,
+    acks: &transport::Inbox<ScheduleAck>,
+    cancelled: &dyn Fn() -> bool,
+) -> anyhow::Result<()> {
     let deadline = Instant::now() + Duration::from_secs(15);
     let mut have: Vec<Node> = Vec::new();
     while ACKERS.iter().any(|n| !have.contains(n)) {
@@ -286,7 +331,14 @@ fn distribute(bus: &Bus, schedule: &Schedule, acks: &transport::Inbox<ScheduleAc
 }
 
 /// The live progress line: rewritten in place on a terminal, one line per event elsewhere.
-fn progress(label: &str, schedule: &Schedule, state: Option<&ArmState>, arm_events: &[ArmEvent], t: f64, last_event: &mut usize) {
+fn progress(
+    label: &str,
+    schedule: &Schedule,
+    state: Option<&ArmState>,
+    arm_events: &[ArmEvent],
+    t: f64,
+    last_event: &mut usize,
+) {
     use std::io::IsTerminal;
     let n = schedule.events.len();
     let (event, phase) = state.map_or((0, "idle"), |s| (s.event.unwrap_or(0), s.phase.name()));
@@ -319,7 +371,11 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         results.push(metrics);
         let Some(budget) = opts.recalibrate.filter(|_| trial < opts.trials && !queue.is_empty()) else { continue };
         eprintln!("recalibrating before trial {}: {queue}", trial + 1);
-        let start = library.take().unwrap_or_else(|| PrimitiveLibrary { rig: opts.rig.name.clone(), seed: Some(opts.seed), ..Default::default() });
+        let start = library.take().unwrap_or_else(|| PrimitiveLibrary {
+            rig: opts.rig.name.clone(),
+            seed: Some(opts.seed),
+            ..Default::default()
+        });
         let (recalibrated, done) = crate::recalibrate::recalibrate(&mut session, opts, budget, start, trial, queue)?;
         std::fs::write(opts.out.join("primitives.toml"), recalibrated.to_toml())?;
         let rig = Rig { primitives: Some(recalibrated.clone()), ..opts.rig.clone() };
@@ -372,7 +428,11 @@ impl Session {
         let joining = opts.connect.is_some() || opts.zenoh_config.is_some();
         let (bus_args, hub) = match joining {
             true => {
-                let access = BusArgs { config: opts.zenoh_config.clone(), credentials: opts.credentials.clone(), ..BusArgs::default() };
+                let access = BusArgs {
+                    config: opts.zenoh_config.clone(),
+                    credentials: opts.credentials.clone(),
+                    ..BusArgs::default()
+                };
                 (BusArgs { rig: rig_name.clone(), connect: opts.connect.iter().cloned().collect(), ..access }, None)
             }
             false => {
@@ -425,7 +485,21 @@ impl Session {
         let vision = vision_outputs(&bus, &truth, &geometry, &opts.out)?;
         let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
         let listeners = Listeners::new(&bus)?;
-        Ok(Session { bus, recorder, current, _services: services, watch, stack, listeners, acks, cancel, out: opts.out.clone(), rig: opts.rig.clone(), geometry, vision })
+        Ok(Session {
+            bus,
+            recorder,
+            current,
+            _services: services,
+            watch,
+            stack,
+            listeners,
+            acks,
+            cancel,
+            out: opts.out.clone(),
+            rig: opts.rig.clone(),
+            geometry,
+            vision,
+        })
     }
 
     /// Plans `score` on `rig` for the located instrument and has every node acknowledge it.
@@ -441,12 +515,20 @@ impl Session {
 
     /// Plays `schedule` once; `file` names the trial's files in the run folder (`FILE.wav`,
     /// `FILE-events.json`), `label` its progress line.
-    pub fn trial(&mut self, schedule: &Schedule, trial: usize, label: &str, file: &str) -> anyhow::Result<TrialOutcome> {
+    pub fn trial(
+        &mut self,
+        schedule: &Schedule,
+        trial: usize,
+        label: &str,
+        file: &str,
+    ) -> anyhow::Result<TrialOutcome> {
         let (bus, listeners, recorder) = (&self.bus, &self.listeners, &self.recorder);
         let cancelled = || self.cancel.load(Ordering::Relaxed);
-        let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+        let refs: Vec<Reference> =
+            schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
         // The arms start their pre-roll lead_time_s from now, or earlier where a lead-in needs it.
-        let first_command = schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
+        let first_command =
+            schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
         let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
         let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
         let run_id = format!("{}-{trial}", schedule.id);
@@ -454,7 +536,10 @@ impl Session {
         listeners.arm_events.drain();
         listeners.truth.drain();
         listeners.tactile.drain();
-        bus.put_reliable(&bus.keys().perform_start(), &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch })?;
+        bus.put_reliable(
+            &bus.keys().perform_start(),
+            &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch },
+        )?;
         recorder.log(Level::Info, format!("{label}: run {run_id}"));
         let (from, end) = trial_window(schedule, epoch);
         let mut arm_events: Vec<ArmEvent> = Vec::new();
@@ -463,7 +548,9 @@ impl Session {
         let mut last_event = 0;
         // Each arm is watched from its first state until it reports the end of its trajectory.
         let (mut watched, mut finished) = ([false; 2], [false; 2]);
-        let mut silence: [Silence; 2] = std::array::from_fn(|_| Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns()));
+        let mut silence: [Silence; 2] = std::array::from_fn(|_| {
+            Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns())
+        });
         while MonotonicClock.now_ns() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
             let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
@@ -475,18 +562,41 @@ impl Session {
                 let i = usize::from(side == Side::Right);
                 let last = listeners.heard_from[i].load(Ordering::Relaxed);
                 watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
-                silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| (format!("{} fell silent mid-phrase (no state for {} ms)", Node::arm(side), (now - last) / 1_000_000), Some(Node::arm(side))))
+                silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| {
+                    (
+                        format!(
+                            "{} fell silent mid-phrase (no state for {} ms)",
+                            Node::arm(side),
+                            (now - last) / 1_000_000
+                        ),
+                        Some(Node::arm(side)),
+                    )
+                })
             });
-            let reason = if cancelled() { Some(("operator interrupt".to_owned(), None)) } else { gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent) };
+            let reason = if cancelled() {
+                Some(("operator interrupt".to_owned(), None))
+            } else {
+                gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent)
+            };
             if let Some((reason, gone)) = reason {
-                let _ = bus.put_reliable(&bus.keys().perform_abort(), &PerformAbort { run_id: run_id.clone(), reason: reason.clone() });
+                let _ = bus.put_reliable(
+                    &bus.keys().perform_abort(),
+                    &PerformAbort { run_id: run_id.clone(), reason: reason.clone() },
+                );
                 recorder.log(Level::Error, format!("aborted: {reason}"));
                 eprintln!();
                 arm_events.extend(settle(listeners, gone));
                 truth.extend(listeners.truth.drain());
                 tactile.extend(listeners.tactile.drain());
                 let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
-                let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: None };
+                let record = TrialRecord {
+                    epoch,
+                    heard: &heard,
+                    arms: &arm_events,
+                    truth: &truth,
+                    tactile: &tactile,
+                    wav_start_ns: None,
+                };
                 record.write(&self.out.join(format!("{file}-events.json")))?;
                 let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
                 let doc = serde_json::json!({"trial": trial, "reason": reason, "node": gone, "t": t});
@@ -508,15 +618,30 @@ impl Session {
         truth.extend(listeners.truth.drain());
         tactile.extend(listeners.tactile.drain());
         let (wav_start, audio) = listeners.pcm.recording(from, end);
-        let record = TrialRecord { epoch, heard: &heard, arms: &arm_events, truth: &truth, tactile: &tactile, wav_start_ns: Some(wav_start) };
+        let record = TrialRecord {
+            epoch,
+            heard: &heard,
+            arms: &arm_events,
+            truth: &truth,
+            tactile: &tactile,
+            wav_start_ns: Some(wav_start),
+        };
         record.write(&self.out.join(format!("{file}-events.json")))?;
-        let in_run: Vec<&(AcousticEvent, i64)> = heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
-        let heard_in_run: Vec<Heard> = in_run.iter().map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz }).collect();
+        let in_run: Vec<&(AcousticEvent, i64)> =
+            heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
+        let heard_in_run: Vec<Heard> = in_run
+            .iter()
+            .map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz })
+            .collect();
         let mut m = evaluate(trial, &refs, &heard_in_run);
-        m.audio_event_latency_ms = Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
+        m.audio_event_latency_ms =
+            Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
         m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
-        m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
-        let ms = |f: fn(&ArmEventKind) -> Option<i64>| Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>());
+        m.safety_violations =
+            arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
+        let ms = |f: fn(&ArmEventKind) -> Option<i64>| {
+            Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>())
+        };
         m.gate_latency_ms = ms(|k| match k {
             ArmEventKind::GateOpen { latency_ns } => Some(*latency_ns),
             _ => None,
@@ -544,7 +669,8 @@ impl Session {
 /// After an abort: the arms' events until every arm still up has retracted (or `SETTLE`).
 fn settle(listeners: &Listeners, gone: Option<Node>) -> Vec<ArmEvent> {
     let deadline = Instant::now() + SETTLE;
-    let mut waiting: Vec<Side> = [Side::Left, Side::Right].into_iter().filter(|s| Some(Node::arm(*s)) != gone).collect();
+    let mut waiting: Vec<Side> =
+        [Side::Left, Side::Right].into_iter().filter(|s| Some(Node::arm(*s)) != gone).collect();
     let mut events = Vec::new();
     while !waiting.is_empty() && Instant::now() < deadline {
         if let Some(e) = listeners.arm_events.recv_timeout(Duration::from_millis(50)) {

@@ -31,7 +31,8 @@ impl Queue {
 
 impl fmt::Display for Queue {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let plucks: Vec<String> = self.plucks.iter().map(|(finger, s)| format!("string {} {}", s.number(), finger.name())).collect();
+        let plucks: Vec<String> =
+            self.plucks.iter().map(|(finger, s)| format!("string {} {}", s.number(), finger.name())).collect();
         let contacts: Vec<String> = self.contacts.iter().map(|s| format!("string {} left hand", s.number())).collect();
         write!(f, "{}", [plucks, contacts].concat().join(", "))
     }
@@ -41,7 +42,8 @@ impl fmt::Display for Queue {
 /// detection the event nearest in time to it (the pluck that sounded twice or caught a
 /// neighbour).
 pub fn queue(events: &[ScheduledEvent], m: &TrialMetrics) -> Queue {
-    let mut failed: Vec<usize> = m.per_event.iter().filter(|e| e.outcome != Outcome::Correct).map(|e| e.index - 1).collect();
+    let mut failed: Vec<usize> =
+        m.per_event.iter().filter(|e| e.outcome != Outcome::Correct).map(|e| e.index - 1).collect();
     for t in &m.extra_at_s {
         let nearest = events.iter().enumerate().min_by(|a, b| (a.1.t_k - t).abs().total_cmp(&(b.1.t_k - t).abs()));
         failed.extend(nearest.map(|(i, _)| i));
@@ -71,7 +73,14 @@ pub struct Recalibration {
 
 /// Recalibrates what `queue` holds, in `session`, starting from `library`; returns the library
 /// with the new calibrations in place, and what was done.
-pub fn recalibrate(session: &mut Session, opts: &PerformOptions, budget: Budget, mut library: PrimitiveLibrary, after_trial: usize, queue: Queue) -> anyhow::Result<(PrimitiveLibrary, Recalibration)> {
+pub fn recalibrate(
+    session: &mut Session,
+    opts: &PerformOptions,
+    budget: Budget,
+    mut library: PrimitiveLibrary,
+    after_trial: usize,
+    queue: Queue,
+) -> anyhow::Result<(PrimitiveLibrary, Recalibration)> {
     let mut cal = Calibrator::new(session, opts, budget, &format!("recalibration-{after_trial}"))?;
     let mut done = Recalibration { after_trial, queued: queue.clone(), plucks: Vec::new(), contacts: Vec::new() };
     for (finger, string) in queue.plucks {
@@ -131,9 +140,15 @@ mod tests {
         assert_eq!((m.correct, m.wrong, m.unmatched, m.extra), (2, 1, 2, 1), "{m:?}");
         let q = queue(&events, &m);
         let s = |n| StringId::new(n).unwrap();
-        assert_eq!(q.plucks, [(Finger::Index, s(2)), (Finger::Index, s(5)), (Finger::Middle, s(1)), (Finger::Middle, s(3))]);
+        assert_eq!(
+            q.plucks,
+            [(Finger::Index, s(2)), (Finger::Index, s(5)), (Finger::Middle, s(1)), (Finger::Middle, s(3))]
+        );
         assert_eq!(q.contacts, [s(3)]);
-        assert_eq!(q.to_string(), "string 2 index, string 5 index, string 1 middle, string 3 middle, string 3 left hand");
+        assert_eq!(
+            q.to_string(),
+            "string 2 index, string 5 index, string 1 middle, string 3 middle, string 3 left hand"
+        );
         let all: Vec<Heard> = refs.iter().map(|r| Heard { t: r.t, string: Some(r.string), f0: 100.0 }).collect();
         assert!(queue(&events, &evaluate(2, &refs, &all)).is_empty(), "a clean trial queues nothing");
     }

@@ -76,7 +76,15 @@ impl Recorder {
         })?;
         let arms = [(Side::Right, rig.arm_model(Side::Right)?), (Side::Left, rig.arm_model(Side::Left)?)];
         let bases = [rig.arm(Side::Right).base.iso(), rig.arm(Side::Left).base.iso()];
-        let writer = Writer { mcap: writer, channels: BTreeMap::new(), schemas: BTreeMap::new(), sequence: 0, arms, bases, model: rig.guqin.model.clone() };
+        let writer = Writer {
+            mcap: writer,
+            channels: BTreeMap::new(),
+            schemas: BTreeMap::new(),
+            sequence: 0,
+            arms,
+            bases,
+            model: rig.guqin.model.clone(),
+        };
         let thread = std::thread::spawn(move || writer.run(rx));
         Ok(Recorder { entries: tx, thread: Some(thread), _sub: sub })
     }
@@ -88,7 +96,9 @@ impl Recorder {
 
     /// The instrument on `/scene`.
     pub fn scene(&self, geometry: &GuqinGeometry) {
-        let _ = self.entries.send(Some(Entry::Scene { geometry: Box::new(geometry.clone()), t_ns: MonotonicClock.now_ns() }));
+        let _ = self
+            .entries
+            .send(Some(Entry::Scene { geometry: Box::new(geometry.clone()), t_ns: MonotonicClock.now_ns() }));
     }
 
     /// Writes what is queued and the summary; returns the number of messages recorded.
@@ -368,7 +378,12 @@ mod tests {
 
     #[test]
     fn the_foxglove_schemas_are_json_with_their_titles() {
-        for (s, title) in [(RAW_AUDIO, "foxglove.RawAudio"), (LOG, "foxglove.Log"), (FRAME_TRANSFORMS, "foxglove.FrameTransforms"), (SCENE_UPDATE, "foxglove.SceneUpdate")] {
+        for (s, title) in [
+            (RAW_AUDIO, "foxglove.RawAudio"),
+            (LOG, "foxglove.Log"),
+            (FRAME_TRANSFORMS, "foxglove.FrameTransforms"),
+            (SCENE_UPDATE, "foxglove.SceneUpdate"),
+        ] {
             let v: Value = serde_json::from_str(s).unwrap_or_else(|e| panic!("{title}: {e}"));
             assert_eq!(v["title"], title);
         }

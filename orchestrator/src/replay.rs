@@ -43,7 +43,12 @@ fn read(path: &Path) -> anyhow::Result<Vec<Recorded>> {
     for m in mcap::MessageStream::new(&bytes).with_context(|| format!("{}: not an MCAP file", path.display()))? {
         let m = m.with_context(|| format!("{}: a damaged record", path.display()))?;
         if m.channel.topic.starts_with("guqin/") {
-            out.push(Recorded { topic: m.channel.topic.clone(), log_time: m.log_time, binary: m.channel.message_encoding == BINARY_ENCODING, data: m.data.into_owned() });
+            out.push(Recorded {
+                topic: m.channel.topic.clone(),
+                log_time: m.log_time,
+                binary: m.channel.message_encoding == BINARY_ENCODING,
+                data: m.data.into_owned(),
+            });
         }
     }
     out.sort_by_key(|m| m.log_time);
@@ -52,8 +57,15 @@ fn read(path: &Path) -> anyhow::Result<Vec<Recorded>> {
 
 pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
     let messages = read(&opts.session)?;
-    let Some(first) = messages.first().map(|m| m.log_time) else { bail!("{}: no guqin messages recorded", opts.session.display()) };
-    let bus = Bus::observer(&BusArgs { rig: opts.rig.clone(), connect: opts.connect.clone(), listen: opts.listen.clone(), ..BusArgs::default() })?;
+    let Some(first) = messages.first().map(|m| m.log_time) else {
+        bail!("{}: no guqin messages recorded", opts.session.display())
+    };
+    let bus = Bus::observer(&BusArgs {
+        rig: opts.rig.clone(),
+        connect: opts.connect.clone(),
+        listen: opts.listen.clone(),
+        ..BusArgs::default()
+    })?;
     let pcm = PcmBuffer::default();
     let heard = pcm.clone();
     let _audio = bus.on_binary::<PcmFrame, _>(&bus.keys().audio_pcm(), move |f| heard.insert(f))?;

@@ -41,7 +41,14 @@ pub fn summary(trials: &[TrialMetrics]) -> Summary {
 }
 
 pub fn write_metrics(path: &Path, score: &str, mode: &str, p: &Performance) -> anyhow::Result<()> {
-    let file = MetricsFile { score, mode, trials: &p.trials, summary: summary(&p.trials), vision: p.vision.as_ref(), recalibrations: &p.recalibrations };
+    let file = MetricsFile {
+        score,
+        mode,
+        trials: &p.trials,
+        summary: summary(&p.trials),
+        vision: p.vision.as_ref(),
+        recalibrations: &p.recalibrations,
+    };
     std::fs::write(path, serde_json::to_vec_pretty(&file)?)?;
     Ok(())
 }
@@ -52,7 +59,8 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 
 /// The paper's Table I, one row per trial.
 pub fn table(trials: &[TrialMetrics]) -> String {
-    let mut out = String::from("trial   C   M   W   E  RMSE_t ms  MAE_IOI ms  pitch MAE c   S_evt  full  gated  safety\n");
+    let mut out =
+        String::from("trial   C   M   W   E  RMSE_t ms  MAE_IOI ms  pitch MAE c   S_evt  full  gated  safety\n");
     for t in trials {
         out += &format!(
             "{:>5} {:>3} {:>3} {:>3} {:>3} {:>10} {:>11} {:>12} {:>7.3}  {:>4} {:>6} {:>7}\n",
@@ -72,7 +80,10 @@ pub fn table(trials: &[TrialMetrics]) -> String {
     }
     for t in trials {
         if let Some(l) = &t.audio_event_latency_ms {
-            out += &format!("trial {}: {} acoustic events reached the orchestrator {:.0} ms (p50) / {:.0} ms (p99) / {:.0} ms (max) after their onsets\n", t.trial, l.count, l.p50, l.p99, l.max);
+            out += &format!(
+                "trial {}: {} acoustic events reached the orchestrator {:.0} ms (p50) / {:.0} ms (p99) / {:.0} ms (max) after their onsets\n",
+                t.trial, l.count, l.p50, l.p99, l.max
+            );
         }
         if let (Some(g), Some(r)) = (&t.gate_latency_ms, &t.query_rtt_ms) {
             out += &format!(
@@ -87,27 +98,75 @@ pub fn table(trials: &[TrialMetrics]) -> String {
 /// `report.html` in the run folder: Table I (one row per trial) and, per trial, the sound, the
 /// per-event outcome and the tactile trace, after the schedule's timeline; read from the
 /// folder's `schedule.json`, `trial-N.wav` and `trial-N-events.json`.
-pub fn write_html(dir: &Path, rig: &guqin_core::rig::Rig, trials: &[TrialMetrics]) -> anyhow::Result<std::path::PathBuf> {
+pub fn write_html(
+    dir: &Path,
+    rig: &guqin_core::rig::Rig,
+    trials: &[TrialMetrics],
+) -> anyhow::Result<std::path::PathBuf> {
     use anyhow::Context;
-    let read = |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
+    let read =
+        |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
     let schedule: guqin_core::protocol::Schedule = guqin_core::protocol::decode(&read("schedule.json")?)?;
     let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;");
-    let mut figures = vec![("timeline".to_owned(), "Schedule timeline".to_owned(), timeline_svg(&schedule).replacen("<svg ", "<svg id=\"timeline\" ", 1))];
+    let mut figures = vec![(
+        "timeline".to_owned(),
+        "Schedule timeline".to_owned(),
+        timeline_svg(&schedule).replacen("<svg ", "<svg id=\"timeline\" ", 1),
+    )];
     let commanded: Vec<f64> = schedule.events.iter().map(|e| e.t_k).collect();
-    let windows: Vec<(f64, f64)> = schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
+    let windows: Vec<(f64, f64)> =
+        schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
     for t in trials {
         let events: serde_json::Value = serde_json::from_slice(&read(&format!("trial-{}-events.json", t.trial))?)?;
-        let heard: Vec<f64> = events["heard"].as_array().into_iter().flatten().filter_map(|h| h["t"].as_f64()).collect();
+        let heard: Vec<f64> =
+            events["heard"].as_array().into_iter().flatten().filter_map(|h| h["t"].as_f64()).collect();
         let wav = guqin_core::wav::read_mono(&dir.join(format!("trial-{}.wav", t.trial)))?;
         let start = events["wav_start_s"].as_f64().unwrap_or(0.0);
         let id = |kind: &str| format!("{kind}-{}", t.trial);
-        figures.push((id("sound"), format!("Trial {}: sound", t.trial), crate::figures::sound(&id("sound"), &wav.samples, wav.rate, start, &commanded, &heard)));
-        figures.push((id("outcome"), format!("Trial {}: events", t.trial), crate::figures::outcomes(&id("outcome"), &t.per_event)));
-        let trace: Vec<(f64, f64)> = events["tactile"].as_array().into_iter().flatten().filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?))).collect();
+        figures.push((
+            id("sound"),
+            format!("Trial {}: sound", t.trial),
+            crate::figures::sound(&id("sound"), &wav.samples, wav.rate, start, &commanded, &heard),
+        ));
+        figures.push((
+            id("outcome"),
+            format!("Trial {}: events", t.trial),
+            crate::figures::outcomes(&id("outcome"), &t.per_event),
+        ));
+        let trace: Vec<(f64, f64)> = events["tactile"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
+            .collect();
         let g = &rig.gating;
-        figures.push((id("tactile"), format!("Trial {}: tactile", t.trial), crate::figures::tactile(&id("tactile"), &trace, (g.force_min, g.force_max), g.contact_threshold, &windows, &heard)));
+        figures.push((
+            id("tactile"),
+            format!("Trial {}: tactile", t.trial),
+            crate::figures::tactile(
+                &id("tactile"),
+                &trace,
+                (g.force_min, g.force_max),
+                g.contact_threshold,
+                &windows,
+                &heard,
+            ),
+        ));
     }
-    let head = ["trial", "C", "M", "W", "E", "RMSE_t ms", "MAE_IOI ms", "pitch MAE cents", "S_evt", "full phrase", "gated out", "safety"];
+    let head = [
+        "trial",
+        "C",
+        "M",
+        "W",
+        "E",
+        "RMSE_t ms",
+        "MAE_IOI ms",
+        "pitch MAE cents",
+        "S_evt",
+        "full phrase",
+        "gated out",
+        "safety",
+    ];
     let mut rows = format!("<tr>{}</tr>\n", head.iter().map(|h| format!("<th>{h}</th>")).collect::<String>());
     for t in trials {
         let cells = [
@@ -128,7 +187,9 @@ pub fn write_html(dir: &Path, rig: &guqin_core::rig::Rig, trials: &[TrialMetrics
     }
     let body: String = figures
         .iter()
-        .map(|(id, caption, svg)| format!("<figure data-figure=\"{id}\">\n{svg}<figcaption>{}</figcaption>\n</figure>\n", esc(caption)))
+        .map(|(id, caption, svg)| {
+            format!("<figure data-figure=\"{id}\">\n{svg}<figcaption>{}</figcaption>\n</figure>\n", esc(caption))
+        })
         .collect();
     let html = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}</title>\n\
@@ -223,7 +284,12 @@ pub fn timeline_svg(s: &guqin_core::protocol::Schedule) -> String {
     let step = if t1 - t0 > 10.0 { 2.0 } else { 0.5 };
     let mut t = (t0 / step).ceil() * step;
     while t <= t1 {
-        out += &format!("<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{axis_y}\" y2=\"{1}\" stroke=\"black\"/><text x=\"{0:.1}\" y=\"{2}\" text-anchor=\"middle\">{t:.1}</text>\n", x(t), axis_y + 5.0, axis_y + 18.0);
+        out += &format!(
+            "<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{axis_y}\" y2=\"{1}\" stroke=\"black\"/><text x=\"{0:.1}\" y=\"{2}\" text-anchor=\"middle\">{t:.1}</text>\n",
+            x(t),
+            axis_y + 5.0,
+            axis_y + 18.0
+        );
         t += step;
     }
     out += &format!("<text x=\"{}\" y=\"{}\">s after T0</text>\n</svg>\n", left_margin + width - 60.0, axis_y + 34.0);
@@ -236,7 +302,10 @@ mod tests {
 
     #[test]
     fn timeline_shows_every_onset_and_the_gate_of_every_harmonic() {
-        let score = guqin_core::score::load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml")).unwrap();
+        let score = guqin_core::score::load_score(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml"),
+        )
+        .unwrap();
         let rig = guqin_core::rig::Rig::default_rig().unwrap();
         let s = crate::commands::plan(&score, &rig).unwrap();
         let svg = timeline_svg(&s);

@@ -23,11 +23,13 @@ fn request(file: &str) -> CompileRequest {
 fn repeated(n: usize) -> CompileRequest {
     let mut req = request("cang-hai-xiao-h7.toml");
     let base = req.score.events.clone();
-    req.score.events = (0..n).map(|i| {
-        let mut e = base[i % base.len()].clone();
-        e.index = i + 1;
-        e
-    }).collect();
+    req.score.events = (0..n)
+        .map(|i| {
+            let mut e = base[i % base.len()].clone();
+            e.index = i + 1;
+            e
+        })
+        .collect();
     req
 }
 
@@ -40,13 +42,17 @@ fn benches(c: &mut Criterion) {
     // solves every stroke's QP with its limits active.
     let mut req = request("cang-hai-xiao-open.toml");
     req.rig.right.accel_limit = 42.0;
-    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 42 rad/s^2", |b| b.iter(|| planner::compile(black_box(&req)).unwrap()));
+    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 42 rad/s^2", |b| {
+        b.iter(|| planner::compile(black_box(&req)).unwrap())
+    });
     let mut g = c.benchmark_group("compile synthetic");
     g.sample_size(10);
     for n in [100, 1_000, 5_000] {
         let req = repeated(n);
         g.throughput(Throughput::Elements(n as u64));
-        g.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, r| b.iter(|| planner::compile(black_box(r)).unwrap()));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, r| {
+            b.iter(|| planner::compile(black_box(r)).unwrap())
+        });
     }
     g.finish();
     let rig = Rig::default_rig().unwrap();

@@ -19,7 +19,9 @@ pub enum Kinematics {
 impl Kinematics {
     pub fn of(model: &ArmModel) -> Option<Kinematics> {
         match model.name.as_str() {
-            "ur5" => Some(Kinematics::Ur { d1: 0.089159, a2: -0.425, a3: -0.39225, d4: 0.10915, d5: 0.09465, d6: 0.0823 }),
+            "ur5" => {
+                Some(Kinematics::Ur { d1: 0.089159, a2: -0.425, a3: -0.39225, d4: 0.10915, d5: 0.09465, d6: 0.0823 })
+            }
             "elfin3" => Some(Kinematics::Elfin { c1: 0.1925, c2: 0.266, c3: 0.324, c4: 0.1565 }),
             _ => None,
         }
@@ -84,9 +86,11 @@ fn ur(target: &Isometry3<f64>, [d1, a2, a3, d4, d5, d6]: [f64; 6]) -> Vec<(u8, J
             }
             let q6 = (s5.signum() * -(m(0, 1) * s1 - m(1, 1) * c1)).atan2(s5.signum() * (m(0, 0) * s1 - m(1, 0) * c1));
             let (s6, c6) = q6.sin_cos();
-            let x04x = -s5 * (m(0, 2) * c1 + m(1, 2) * s1) - c5 * (s6 * (m(0, 1) * c1 + m(1, 1) * s1) - c6 * (m(0, 0) * c1 + m(1, 0) * s1));
+            let x04x = -s5 * (m(0, 2) * c1 + m(1, 2) * s1)
+                - c5 * (s6 * (m(0, 1) * c1 + m(1, 1) * s1) - c6 * (m(0, 0) * c1 + m(1, 0) * s1));
             let x04y = c5 * (m(2, 0) * c6 - m(2, 1) * s6) - m(2, 2) * s5;
-            let p13x = d5 * (s6 * (m(0, 0) * c1 + m(1, 0) * s1) + c6 * (m(0, 1) * c1 + m(1, 1) * s1)) - d6 * (m(0, 2) * c1 + m(1, 2) * s1)
+            let p13x = d5 * (s6 * (m(0, 0) * c1 + m(1, 0) * s1) + c6 * (m(0, 1) * c1 + m(1, 1) * s1))
+                - d6 * (m(0, 2) * c1 + m(1, 2) * s1)
                 + m(0, 3) * c1
                 + m(1, 3) * s1;
             let p13y = m(2, 3) - d1 - d6 * m(2, 2) + d5 * (m(2, 1) * c6 + m(2, 0) * s6);
@@ -201,7 +205,10 @@ mod tests {
                 found_origin += 1;
             }
         }
-        eprintln!("{}: {poses} poses, {total} branches, worst position error {worst_p:e} m, rotation {worst_r:e} rad", m.name);
+        eprintln!(
+            "{}: {poses} poses, {total} branches, worst position error {worst_p:e} m, rotation {worst_r:e} rad",
+            m.name
+        );
         assert!(worst_p < 1e-9 && worst_r < 1e-9, "{}: {worst_p} m, {worst_r} rad", m.name);
         assert_eq!(found_origin, poses, "{}: the generating configuration is always a branch", m.name);
     }
@@ -221,12 +228,19 @@ mod tests {
         let m = model("ur5", "base_link");
         let kin = Kinematics::of(&m).unwrap();
         let q = [0.3, -1.2, 1.7, -0.5, 1.1, 2.9];
-        let (_, branch) = kin.branches(&m.fk(&q)).into_iter().find(|(_, b)| b.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-6)).unwrap();
+        let (_, branch) = kin
+            .branches(&m.fk(&q))
+            .into_iter()
+            .find(|(_, b)| b.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-6))
+            .unwrap();
         let twin = nearest_twin(&m, &branch, &[-5.0, -1.2, 1.7, -0.5, 1.1, 2.9]).unwrap();
         assert!((twin[0] - (0.3 - TAU)).abs() < 1e-9, "q1 - 2 pi is within the UR5's +-2 pi: {twin:?}");
         assert_eq!(&twin[1..], &branch[1..]);
         let elfin = model("elfin3", "elfin_base");
-        assert!(nearest_twin(&elfin, &[0.0, 3.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]).is_none(), "3.0 rad is beyond joint 2's 2.35");
+        assert!(
+            nearest_twin(&elfin, &[0.0, 3.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]).is_none(),
+            "3.0 rad is beyond joint 2's 2.35"
+        );
         assert!(kin.branches(&Isometry3::translation(5.0, 0.0, 0.0)).is_empty(), "out of reach: no branch");
     }
 }

@@ -11,9 +11,9 @@ use guqin_core::rig::{HandModel, Rig};
 use guqin_core::robot::{ArmModel, JointVector};
 use guqin_core::score::Finger;
 use nalgebra::{Isometry3, Point3, Translation3};
+use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::query;
-use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::shape::{Capsule, Cuboid, Shape};
 
 use crate::PlanError;
@@ -63,7 +63,14 @@ struct Part {
 impl Part {
     fn new(body: Body, capsule: Capsule, touches_guqin: bool, touches_table: bool) -> Self {
         let (a, b, r) = (capsule.segment.a, capsule.segment.b, Vector::splat(capsule.radius));
-        Part { body, aabb: Aabb::new(a.min(b) - r, a.max(b) + r), capsule, touches_guqin, touches_table, lower: [f64::NEG_INFINITY; 2] }
+        Part {
+            body,
+            aabb: Aabb::new(a.min(b) - r, a.max(b) + r),
+            capsule,
+            touches_guqin,
+            touches_table,
+            lower: [f64::NEG_INFINITY; 2],
+        }
     }
 
     /// Carries the distance bounds of the same part at the previous instant over to this one.
@@ -138,7 +145,11 @@ impl<'a> Scene<'a> {
             ],
             obstacles: [
                 Obstacle::new(Body::Guqin, board.into(), Cuboid::new(half)),
-                Obstacle::new(Body::Table, table.into(), Cuboid::new(Vector::new(TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2.0))),
+                Obstacle::new(
+                    Body::Table,
+                    table.into(),
+                    Cuboid::new(Vector::new(TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2.0)),
+                ),
             ],
         })
     }
@@ -160,12 +171,22 @@ impl<'a> Scene<'a> {
             .windows(2)
             .enumerate()
             .map(|(link, w)| {
-                Part::new(Body::Link { side: *side, link: link + 1 }, Capsule::new(world(w[0]), world(w[1]), cfg.link_radius), false, link < MOUNTED_LINKS)
+                Part::new(
+                    Body::Link { side: *side, link: link + 1 },
+                    Capsule::new(world(w[0]), world(w[1]), cfg.link_radius),
+                    false,
+                    link < MOUNTED_LINKS,
+                )
             })
             .collect();
         let flange = frames.last().map_or_else(Isometry3::identity, |(_, t)| *t);
         let palm_end = flange * Point3::new(0.0, 0.0, hand.palm_length);
-        parts.push(Part::new(Body::Palm(*side), Capsule::new(world(flange * Point3::origin()), world(palm_end), hand.palm_radius), false, false));
+        parts.push(Part::new(
+            Body::Palm(*side),
+            Capsule::new(world(flange * Point3::origin()), world(palm_end), hand.palm_radius),
+            false,
+            false,
+        ));
         for &finger in hand.fingers.keys() {
             let Some(tip) = hand.tip_in_flange(finger, extended) else { continue };
             let root = Point3::new(tip.x, tip.y, hand.palm_length);
@@ -179,8 +200,10 @@ impl<'a> Scene<'a> {
     /// smallest overall and per event (in `events[i].clearance_m`), or the first collision.
     pub fn check(&self, schedule: &mut Schedule) -> Result<Clearance, PlanError> {
         let rate = schedule.right.rate_hz.max(schedule.left.rate_hz);
-        let start = schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
-        let end = schedule.right.end_s().max(schedule.left.end_s()) + schedule.right.latency_s.max(schedule.left.latency_s);
+        let start =
+            schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
+        let end =
+            schedule.right.end_s().max(schedule.left.end_s()) + schedule.right.latency_s.max(schedule.left.latency_s);
         let n = ((end - start) * rate).ceil() as usize + 1;
         let mut overall: Option<(Closest, f64)> = None;
         let mut per_event: Vec<Option<f64>> = vec![None; schedule.events.len()];
@@ -247,10 +270,16 @@ impl<'a> Scene<'a> {
     /// How far apart the two arms (links, palms and fingers) are with the right arm at `right`
     /// and the left at `left`, each with its extended finger; negative by the depth where they
     /// overlap.
-    pub(crate) fn between_arms(&self, right: (&JointVector, Option<Finger>), left: (&JointVector, Option<Finger>)) -> f64 {
+    pub(crate) fn between_arms(
+        &self,
+        right: (&JointVector, Option<Finger>),
+        left: (&JointVector, Option<Finger>),
+    ) -> f64 {
         let (r, l) = (self.parts(0, right.0, right.1), self.parts(1, left.0, left.1));
         r.iter()
-            .flat_map(|a| l.iter().map(move |b| signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule)))
+            .flat_map(|a| {
+                l.iter().map(move |b| signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule))
+            })
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -258,12 +287,19 @@ impl<'a> Scene<'a> {
     /// guqin and the table, each arm at its configuration with its extended finger; negative
     /// by the depth of an overlap. Pairs whose bounding boxes are `enough` apart are not
     /// measured: the answer is exact below `enough`, and at least `enough` otherwise.
-    pub(crate) fn clearance_of(&self, side: Side, own: (&JointVector, Option<Finger>), other: (&JointVector, Option<Finger>), enough: f64) -> f64 {
+    pub(crate) fn clearance_of(
+        &self,
+        side: Side,
+        own: (&JointVector, Option<Finger>),
+        other: (&JointVector, Option<Finger>),
+        enough: f64,
+    ) -> f64 {
         let i = usize::from(side == Side::Left);
         let (mine, theirs) = (self.parts(i, own.0, own.1), self.parts(1 - i, other.0, other.1));
         let mut least = enough;
         for p in &mine {
-            let obstacles = self.obstacles.iter().filter(|o| !o.touched_by(p)).map(|o| (&o.pose, &o.shape as &dyn Shape, &o.aabb));
+            let obstacles =
+                self.obstacles.iter().filter(|o| !o.touched_by(p)).map(|o| (&o.pose, &o.shape as &dyn Shape, &o.aabb));
             let arm = theirs.iter().map(|b| (&Pose::IDENTITY, &b.capsule as &dyn Shape, &b.aabb));
             for (pose, shape, aabb) in obstacles.chain(arm) {
                 if gap(&p.aabb, aabb) < least {
@@ -291,7 +327,13 @@ impl<'a> Scene<'a> {
         if gap(&hull(right), &hull(left)) < best.map_or(bound, |c| c.distance) {
             for a in right.iter() {
                 for b in left.iter() {
-                    consider(&mut best, bound, a, &mut { f64::NEG_INFINITY }, (b.body, &Pose::IDENTITY, &b.capsule, &b.aabb));
+                    consider(
+                        &mut best,
+                        bound,
+                        a,
+                        &mut { f64::NEG_INFINITY },
+                        (b.body, &Pose::IDENTITY, &b.capsule, &b.aabb),
+                    );
                 }
             }
         }
@@ -302,7 +344,13 @@ impl<'a> Scene<'a> {
 /// Measures a part against a body unless a lower bound of their distance (their boxes' gap,
 /// or `lower`, kept from an earlier measurement) already reaches the closest pair so far (or
 /// `bound`); `lower` becomes the measured distance.
-fn consider(best: &mut Option<Closest>, bound: f64, a: &Part, lower: &mut f64, (body, pose, shape, aabb): (Body, &Pose, &dyn Shape, &Aabb)) {
+fn consider(
+    best: &mut Option<Closest>,
+    bound: f64,
+    a: &Part,
+    lower: &mut f64,
+    (body, pose, shape, aabb): (Body, &Pose, &dyn Shape, &Aabb),
+) {
     let limit = best.map_or(bound, |c| c.distance);
     if *lower >= limit || gap(&a.aabb, aabb) >= limit {
         return;

@@ -21,11 +21,7 @@ pub fn cost(events: &[Event], fingers: &[Finger], w: &PlannerWeights) -> f64 {
 }
 
 fn feasible(hand: &HandModel, e: &Event) -> Vec<Finger> {
-    hand.fingers
-        .iter()
-        .filter(|(_, m)| m.strings.contains(&e.string.number()))
-        .map(|(f, _)| *f)
-        .collect()
+    hand.fingers.iter().filter(|(_, m)| m.strings.contains(&e.string.number())).map(|(f, _)| *f).collect()
 }
 
 /// The assignment minimising `cost`, ties broken towards the score's fingering.
@@ -61,9 +57,7 @@ pub fn assign(events: &[Event], hand: &HandModel, w: &PlannerWeights) -> Result<
         from.push(fr);
     }
     let last = events.len() - 1;
-    let mut k = (0..layers[last].len())
-        .min_by(|a, b| best[last][*a].total_cmp(&best[last][*b]))
-        .expect("non-empty");
+    let mut k = (0..layers[last].len()).min_by(|a, b| best[last][*a].total_cmp(&best[last][*b])).expect("non-empty");
     let mut out = vec![Finger::Index; events.len()];
     for i in (0..events.len()).rev() {
         out[i] = layers[i][k];
@@ -118,7 +112,8 @@ mod tests {
                     articulation: Articulation::Open,
                 })
                 .collect();
-            let w = PlannerWeights { w_r: rng.uniform() * 2.0, w_s: rng.uniform(), w_d: rng.uniform() * 0.3, lambda: 0.0 };
+            let w =
+                PlannerWeights { w_r: rng.uniform() * 2.0, w_s: rng.uniform(), w_d: rng.uniform() * 0.3, lambda: 0.0 };
             let got = assign(&events, hand, &w).unwrap();
             for (e, f) in events.iter().zip(&got) {
                 assert!(feasible(hand, e).contains(f));

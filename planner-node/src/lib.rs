@@ -30,7 +30,15 @@ pub enum PlanError {
          (kappa {kappa:.3}); the timing needs kappa >= {kappa_needed:.3} (--auto-kappa finds the kappa for the whole plan)",
         limit.map_or(String::new(), |l| format!(" (its travel set by {l})"))
     )]
-    Infeasible { event: usize, bound: Bound, limit: Option<JointLimit>, needed_s: f64, given_s: f64, kappa: f64, kappa_needed: f64 },
+    Infeasible {
+        event: usize,
+        bound: Bound,
+        limit: Option<JointLimit>,
+        needed_s: f64,
+        given_s: f64,
+        kappa: f64,
+        kappa_needed: f64,
+    },
     #[error("event {event}: at {t_s:.3} s the {a} and the {b} collide ({:.1} mm deep)", depth_m * 1e3)]
     Collision { event: usize, t_s: f64, a: String, b: String, depth_m: f64 },
     #[error("input is not finite: {0}")]
@@ -70,7 +78,11 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     }
     for side in [Side::Right, Side::Left] {
         let arm = rig.arm(side);
-        if !finite(&arm.home) || !finite(&arm.base.xyz) || !finite(&arm.base.rpy) || !finite(&[arm.accel_limit, arm.rate_hz, rig.planner.lambda]) {
+        if !finite(&arm.home)
+            || !finite(&arm.base.xyz)
+            || !finite(&arm.base.rpy)
+            || !finite(&[arm.accel_limit, arm.rate_hz, rig.planner.lambda])
+        {
             return Err(PlanError::NotFinite("rig arm placement or limits"));
         }
     }
@@ -81,8 +93,10 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     let scene = collision::Scene::new(rig, geometry)?;
     let transit = |poses, other| transit::Transit::new(&scene, rig, poses, other);
     let (first, _) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, None))?;
-    let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses, &transit(&left_poses, Some(&first)))?;
-    let (right, right_branches) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, Some(&left)))?;
+    let (left, left_branches) =
+        trajectory::left_arm(rig, score, &onsets, &left_poses, &transit(&left_poses, Some(&first)))?;
+    let (right, right_branches) =
+        trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, Some(&left)))?;
     let mut events = timing::scheduled_events(score, rig, &fingers, &onsets);
     for (index, b) in right_branches {
         events[index - 1].right_branch = b;
@@ -143,7 +157,9 @@ pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
     for _ in 0..KAPPA_SEARCH_STEPS {
         match compile(&req) {
             Ok(_) => return Ok(req.score.kappa),
-            Err(PlanError::OverLimit { quantity: Quantity::Velocity, value, limit, .. }) => req.score.kappa *= (value / limit) * 1.01,
+            Err(PlanError::OverLimit { quantity: Quantity::Velocity, value, limit, .. }) => {
+                req.score.kappa *= (value / limit) * 1.01
+            }
             Err(PlanError::OverLimit { quantity: Quantity::Acceleration, value, limit, .. }) => {
                 req.score.kappa *= (value / limit).sqrt() * 1.01
             }
@@ -171,7 +187,8 @@ mod tests {
     use guqin_core::score::{load_score, parse_score};
 
     fn request(score_file: &str) -> CompileRequest {
-        let score = load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
+        let score =
+            load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
         let rig = Rig::default_rig().unwrap();
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         CompileRequest { score, rig, geometry }
@@ -192,18 +209,36 @@ mod tests {
             // No collision, and the clearance reported overall and per event.
             let c = s.clearance.as_ref().expect("clearance reported");
             assert!(c.distance_m > 0.0);
-            eprintln!("{f}: closest approach {:.1} mm, {} and {} at {:.2} s", c.distance_m * 1e3, c.bodies[0], c.bodies[1], c.t_s);
+            eprintln!(
+                "{f}: closest approach {:.1} mm, {} and {} at {:.2} s",
+                c.distance_m * 1e3,
+                c.bodies[0],
+                c.bodies[1],
+                c.t_s
+            );
             assert!(s.events.iter().all(|e| e.clearance_m.is_some_and(|d| d >= c.distance_m)));
             // Every event's pluck has its branch; contacts have the left arm's.
-            assert!(s.events.iter().all(|e| e.right_branch.is_some() && e.left_branch.is_some() == e.contact.is_some()));
+            assert!(
+                s.events.iter().all(|e| e.right_branch.is_some() && e.left_branch.is_some() == e.contact.is_some())
+            );
         }
     }
 
     /// The first limit one arm's trajectory breaks (the optimisation's own check).
-    fn violation(req: &CompileRequest, side: Side, q: &[guqin_core::robot::JointVector]) -> Option<optimize::Violation> {
+    fn violation(
+        req: &CompileRequest,
+        side: Side,
+        q: &[guqin_core::robot::JointVector],
+    ) -> Option<optimize::Violation> {
         let model = req.rig.arm_model(side).unwrap();
         let arm = req.rig.arm(side);
-        optimize::Problem { model: &model, accel_limit: arm.accel_limit, rate_hz: arm.rate_hz, lambda: req.rig.planner.lambda }.violation(q)
+        optimize::Problem {
+            model: &model,
+            accel_limit: arm.accel_limit,
+            rate_hz: arm.rate_hz,
+            lambda: req.rig.planner.lambda,
+        }
+        .violation(q)
     }
 
     #[test]
@@ -220,7 +255,10 @@ mod tests {
         req.rig.right.accel_limit = 0.95 * before;
         let s = compile(&req).unwrap();
         let after = peak(&s.right.q, req.rig.right.rate_hz);
-        eprintln!("right arm peak acceleration {before:.1} rad/s^2 -> {after:.1} under a {:.1} limit", req.rig.right.accel_limit);
+        eprintln!(
+            "right arm peak acceleration {before:.1} rad/s^2 -> {after:.1} under a {:.1} limit",
+            req.rig.right.accel_limit
+        );
         assert_eq!(violation(&req, Side::Right, &s.right.q), None);
         assert!(after <= req.rig.right.accel_limit * (1.0 + 1e-6));
         // The pluck instants are kept: the fingertip still crosses the string at t_K.
@@ -252,13 +290,17 @@ mod tests {
             trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger).unwrap()
         };
         let frame = req.geometry.frame(first.string);
-        let moved = frame.matrix().transpose() * (stroke_end(&calibrated, &calibrated.events[0]) - stroke_end(&nominal, first));
+        let moved =
+            frame.matrix().transpose() * (stroke_end(&calibrated, &calibrated.events[0]) - stroke_end(&nominal, first));
         for (axis, (got, want)) in moved.iter().zip(offset).enumerate() {
             assert!((got - want).abs() < 1e-6, "axis {axis}: moved {got} m, calibrated {want} m");
         }
         // Events on other strings or fingers keep their nominal stroke.
         let other = nominal.events.iter().position(|e| (e.string, e.finger) != (first.string, first.finger)).unwrap();
-        assert!((stroke_end(&calibrated, &calibrated.events[other]) - stroke_end(&nominal, &nominal.events[other])).norm() < 1e-6);
+        assert!(
+            (stroke_end(&calibrated, &calibrated.events[other]) - stroke_end(&nominal, &nominal.events[other])).norm()
+                < 1e-6
+        );
     }
 
     #[test]
@@ -269,8 +311,19 @@ mod tests {
         let hold = |s: &Schedule, i: usize| s.events[i].contact.map(|c| c.off_s - s.events[i].t_k).unwrap();
         let c = req.rig.contact;
         for (calibrated, commanded) in [(0.08, c.hold_min_s), (0.125, 0.125), (0.5, c.hold_max_s)] {
-            let contact = vec![ContactCalibration { finger: guqin_core::score::Finger::Index, string, height: 0.0, hold_s: Some(calibrated) }];
-            req.rig.primitives = Some(PrimitiveLibrary { rig: req.rig.name.clone(), date: "2026-12-14T00:00:00Z".into(), seed: None, pluck: vec![], contact });
+            let contact = vec![ContactCalibration {
+                finger: guqin_core::score::Finger::Index,
+                string,
+                height: 0.0,
+                hold_s: Some(calibrated),
+            }];
+            req.rig.primitives = Some(PrimitiveLibrary {
+                rig: req.rig.name.clone(),
+                date: "2026-12-14T00:00:00Z".into(),
+                seed: None,
+                pluck: vec![],
+                contact,
+            });
             let s = compile(&req).unwrap();
             assert!((hold(&s, 0) - commanded).abs() < 1e-9, "calibrated {calibrated} s: commanded {} s", hold(&s, 0));
             // Other strings keep the rig's hold.
@@ -326,7 +379,8 @@ mod tests {
     #[test]
     fn a_phrase_too_fast_for_the_arms_is_refused_naming_the_bound() {
         let mut req = request("cang-hai-xiao-open.toml");
-        let toml = "[defaults]\nfinger = \"index\"\n[[event]]\nstring = 1\nioi = 0.1\n[[event]]\nstring = 7\nioi = 0.8\n";
+        let toml =
+            "[defaults]\nfinger = \"index\"\n[[event]]\nstring = 1\nioi = 0.1\n[[event]]\nstring = 7\nioi = 0.8\n";
         req.score = parse_score(toml, "fast.toml").unwrap();
         let err = compile(&req).unwrap_err();
         let PlanError::Infeasible { event, bound, needed_s, given_s, kappa_needed, .. } = err else { panic!("{err}") };
@@ -355,7 +409,10 @@ mod tests {
         assert!((s.events[1].t_k - 1.2).abs() < 1e-9);
         // The left hand's need is its phases plus the time-optimal travel its joints allow.
         let kappa = timing_kappa(&req).unwrap();
-        eprintln!("hui 7 -> hui 5 on the next string: the timing needs kappa {kappa:.3} ({:.3} s of 1.2 s)", kappa * 1.2);
+        eprintln!(
+            "hui 7 -> hui 5 on the next string: the timing needs kappa {kappa:.3} ({:.3} s of 1.2 s)",
+            kappa * 1.2
+        );
         assert!(kappa < 1.0);
         // At that kappa the left arm binds, and the plan names the joint limit behind its travel.
         req.score.kappa = kappa;

@@ -21,7 +21,8 @@ fn main() -> anyhow::Result<()> {
     tracing::info!("planner ready");
     while !stop.load(Ordering::Relaxed) {
         let Some(q) = served.recv_timeout(Duration::from_millis(100)) else { continue };
-        let failure = |event, message: String| String::from_utf8(encode(&PlanFailure { event, message })).expect("JSON is UTF-8");
+        let failure =
+            |event, message: String| String::from_utf8(encode(&PlanFailure { event, message })).expect("JSON is UTF-8");
         match q.request::<CompileRequest>() {
             Err(e) => {
                 served.count_bad(q.key(), &e);

@@ -29,8 +29,8 @@ pub enum OptimizeError {
     Infeasible { joint: usize, sample: usize, quantity: Quantity, status: String },
 }
 
-pub use guqin_core::protocol::Quantity;
 use guqin_core::protocol::JointLimit;
+pub use guqin_core::protocol::Quantity;
 
 /// A waypoint's sample and its neighbours are held at rest, so a move between two waypoints has
 /// two samples fewer than its span; one more for the grid's rounding of the waypoints' times.
@@ -100,7 +100,13 @@ impl Problem<'_> {
     }
 
     /// One joint over one chunk: returns (sample, value) for its free samples.
-    fn solve_chunk(&self, joint: usize, chunk: Chunk, r: &[f64], fixed: &[bool]) -> Result<Vec<(usize, f64)>, OptimizeError> {
+    fn solve_chunk(
+        &self,
+        joint: usize,
+        chunk: Chunk,
+        r: &[f64],
+        fixed: &[bool],
+    ) -> Result<Vec<(usize, f64)>, OptimizeError> {
         // The objective alone first: its optimum is the answer when it is within the limits.
         let (qp, free) = self.build(joint, chunk, r, fixed, false);
         if let Some(x) = qp.solve_equality_only() {
@@ -219,7 +225,8 @@ impl Problem<'_> {
         let dt = 1.0 / self.rate_hz;
         let l = self.model.limits[joint];
         let v = r.windows(2).map(|w| (w[1] - w[0]).abs() / dt).fold(0.0, f64::max) / l.velocity;
-        let a = r.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs() / (dt * dt)).fold(0.0, f64::max) / self.accel_limit;
+        let a =
+            r.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs() / (dt * dt)).fold(0.0, f64::max) / self.accel_limit;
         if v >= a { Quantity::Velocity } else { Quantity::Acceleration }
     }
 }
@@ -336,7 +343,9 @@ impl Qp {
     /// objective alone (exact when it meets every limit), then solve with the limits it comes
     /// near or breaks, adding any the solution still breaks.
     fn solve(&self) -> Result<Vec<f64>, String> {
-        let Some(mut x) = self.solve_equality_only() else { return self.solve_with(&(0..self.rows.len()).collect::<Vec<_>>()) };
+        let Some(mut x) = self.solve_equality_only() else {
+            return self.solve_with(&(0..self.rows.len()).collect::<Vec<_>>());
+        };
         let mut working: Vec<usize> = Vec::new();
         let mut in_working = vec![false; self.rows.len()];
         for _ in 0..WORKING_SET_ROUNDS {
@@ -417,7 +426,8 @@ impl Qp {
         let p = CscMatrix::new_from_triplets(self.n, self.n, pi, pj, pv);
         let a = CscMatrix::new_from_triplets(rows.len(), self.n, ai, aj, av);
         let settings = DefaultSettingsBuilder::default().verbose(false).build().map_err(|e| e.to_string())?;
-        let mut solver = DefaultSolver::new(&p, &self.q, &a, &b, &[NonnegativeConeT(rows.len())], settings).map_err(|e| format!("{e:?}"))?;
+        let mut solver = DefaultSolver::new(&p, &self.q, &a, &b, &[NonnegativeConeT(rows.len())], settings)
+            .map_err(|e| format!("{e:?}"))?;
         solver.solve();
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
@@ -429,8 +439,8 @@ impl Qp {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use guqin_core::rig::Rig;
     use guqin_core::protocol::Side;
+    use guqin_core::rig::Rig;
 
     #[test]
     fn chunks_split_where_two_fixed_samples_meet() {
@@ -446,12 +456,14 @@ mod tests {
 
     /// A step between two rests, a quarter of a second apart.
     fn step(n: usize, height: f64) -> (Vec<JointVector>, Vec<bool>) {
-        let r: Vec<JointVector> = (0..n).map(|k| {
-            let s = (k as f64 / (n - 1) as f64).clamp(0.0, 1.0);
-            let mut q = [0.0; 6];
-            q[1] = height * s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-            q
-        }).collect();
+        let r: Vec<JointVector> = (0..n)
+            .map(|k| {
+                let s = (k as f64 / (n - 1) as f64).clamp(0.0, 1.0);
+                let mut q = [0.0; 6];
+                q[1] = height * s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                q
+            })
+            .collect();
         let mut fixed = vec![false; n];
         for k in [0, 1, n - 2, n - 1] {
             fixed[k] = true;
@@ -464,7 +476,8 @@ mod tests {
         let rig = Rig::default_rig().unwrap();
         let model = rig.arm_model(Side::Left).unwrap();
         let (r, fixed) = step(26, 0.3);
-        let accel = |q: &[JointVector]| q.windows(3).map(|w| (w[2][1] - 2.0 * w[1][1] + w[0][1]) * 1e4).collect::<Vec<_>>();
+        let accel =
+            |q: &[JointVector]| q.windows(3).map(|w| (w[2][1] - 2.0 * w[1][1] + w[0][1]) * 1e4).collect::<Vec<_>>();
         let peak = |q: &[JointVector]| accel(q).iter().fold(0.0, |m: f64, a| m.max(a.abs()));
         let effort = |q: &[JointVector]| accel(q).iter().map(|a| a * a).sum::<f64>();
         let p = problem(&model, 1e-4, 30.0);

@@ -105,20 +105,31 @@ fn arm_need(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> (f64, Boun
     let right = right_cycle(rig, right_travel);
     let left_travel = travels.left[i];
     let left = left_cycle(rig, &score.events[i], left_travel);
-    if left > right { (left, Bound::LeftArm, left_travel.and_then(|t| t.1)) } else { (right, Bound::RightArm, right_limit) }
+    if left > right {
+        (left, Bound::LeftArm, left_travel.and_then(|t| t.1))
+    } else {
+        (right, Bound::RightArm, right_limit)
+    }
 }
 
 /// The smallest kappa for which every gap kappa * tau_i leaves the arms the time they need
 /// (eq. 9); 0 for a phrase of one event.
 pub fn feasible_kappa(score: &Score, rig: &Rig, travels: &Travels) -> f64 {
-    (0..score.events.len().saturating_sub(1)).map(|i| arm_need(rig, score, travels, i).0 / score.events[i].ioi).fold(0.0, f64::max)
+    (0..score.events.len().saturating_sub(1))
+        .map(|i| arm_need(rig, score, travels, i).0 / score.events[i].ioi)
+        .fold(0.0, f64::max)
 }
 
 /// Onsets at the score's timing (t_K_{i+1} = t_K_i + kappa tau_i), refused at the first gap
 /// shorter than an arm needs. Each event's binding bound is the one with the least slack.
 pub fn onsets(score: &Score, rig: &Rig, travels: &Travels) -> Result<Onsets, PlanError> {
     let n = score.events.len();
-    let mut o = Onsets { t_k: Vec::with_capacity(n), binding: Vec::with_capacity(n), binding_limit: Vec::with_capacity(n), contact_hold: Vec::new() };
+    let mut o = Onsets {
+        t_k: Vec::with_capacity(n),
+        binding: Vec::with_capacity(n),
+        binding_limit: Vec::with_capacity(n),
+        contact_hold: Vec::new(),
+    };
     let mut t = 0.0;
     for (i, e) in score.events.iter().enumerate() {
         o.t_k.push(t);

@@ -10,10 +10,10 @@ use guqin_core::robot::{ArmModel, JointVector};
 use guqin_core::score::{Finger, Score};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
-use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::analytic::{self, Kinematics};
-use crate::optimize::{OptimizeError, Problem};
 use crate::collision::Scene;
+use crate::optimize::{OptimizeError, Problem};
+use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::transit::Transit;
 use crate::{PlanError, ik};
 
@@ -69,12 +69,17 @@ impl<'a> Solver<'a> {
     }
 
     /// Adds a fingertip target (the finger on the string frame's axes) and returns its layer.
-    fn reach(&mut self, frame: &StringFrame, tip: Point3<f64>, finger: Finger, event: usize, what: &'static str) -> Result<usize, PlanError> {
+    fn reach(
+        &mut self,
+        frame: &StringFrame,
+        tip: Point3<f64>,
+        finger: Finger,
+        event: usize,
+        what: &'static str,
+    ) -> Result<usize, PlanError> {
         let hand = self.rig.hand(self.side)?;
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]));
-        let offset = hand
-            .tip_in_flange(finger, Some(finger))
-            .ok_or(PlanError::NoFinger { event, string: 0 })?;
+        let offset = hand.tip_in_flange(finger, Some(finger)).ok_or(PlanError::NoFinger { event, string: 0 })?;
         let pos = tip - rot * offset.coords;
         let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
         let target = self.base_from_guqin * flange;
@@ -135,7 +140,9 @@ impl<'a> Solver<'a> {
             back.push(from);
         }
         // Walk back from the cheapest end, then realise the twins forward along the chosen path.
-        let Some(mut i) = best.iter().enumerate().min_by(|x, y| x.1.0.total_cmp(&y.1.0)).map(|(i, _)| i) else { return Vec::new() };
+        let Some(mut i) = best.iter().enumerate().min_by(|x, y| x.1.0.total_cmp(&y.1.0)).map(|(i, _)| i) else {
+            return Vec::new();
+        };
         let mut choice = vec![0; self.layers.len()];
         for k in (0..self.layers.len()).rev() {
             choice[k] = i;
@@ -157,22 +164,28 @@ impl<'a> Solver<'a> {
         let path = self.resolve();
         let events = targets
             .into_iter()
-            .map(|t| EventPoses { i: t.i, finger: t.finger, q: t.layers.iter().map(|k| path[*k].1).collect(), branch: path[t.layers[t.contact]].0 })
+            .map(|t| EventPoses {
+                i: t.i,
+                finger: t.finger,
+                q: t.layers.iter().map(|k| path[*k].1).collect(),
+                branch: path[t.layers[t.contact]].0,
+            })
             .collect();
         Poses { side: self.side, model: self.model, home: self.nominal, events }
     }
 
     /// Damped least squares from the previous solution, with continuation and restarts.
     fn numerical(&mut self, target: &Isometry3<f64>, event: usize, what: &'static str) -> Option<JointVector> {
-        let solved = ik::solve(&self.model, target, &self.seed).or_else(|| self.continuation(target)).or_else(|| {
-            let mut rng = SeededRng::stream(event as u64, what);
-            (0..RESTARTS)
-                .filter_map(|_| {
-                    let s: JointVector = std::array::from_fn(|i| self.seed[i] + rng.symmetric(1.0));
-                    ik::solve(&self.model, target, &s)
-                })
-                .min_by(|a, b| distance(a, &self.seed).total_cmp(&distance(b, &self.seed)))
-        })?;
+        let solved =
+            ik::solve(&self.model, target, &self.seed).or_else(|| self.continuation(target)).or_else(|| {
+                let mut rng = SeededRng::stream(event as u64, what);
+                (0..RESTARTS)
+                    .filter_map(|_| {
+                        let s: JointVector = std::array::from_fn(|i| self.seed[i] + rng.symmetric(1.0));
+                        ik::solve(&self.model, target, &s)
+                    })
+                    .min_by(|a, b| distance(a, &self.seed).total_cmp(&distance(b, &self.seed)))
+            })?;
         self.seed = solved;
         self.last = *target;
         Some(solved)
@@ -215,7 +228,11 @@ fn distance(a: &JointVector, b: &JointVector) -> f64 {
 /// weighed at `WRIST_WEIGHT` (an arm joint swings the whole arm through the workspace; near the
 /// yueshan turning the wrist beats swinging the base round).
 fn sweep(a: &JointVector, b: &JointVector) -> f64 {
-    a.iter().zip(b).enumerate().map(|(j, (x, y))| (x - y).abs() * if j < 3 { 1.0 } else { WRIST_WEIGHT }).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .enumerate()
+        .map(|(j, (x, y))| (x - y).abs() * if j < 3 { 1.0 } else { WRIST_WEIGHT })
+        .fold(0.0, f64::max)
 }
 
 const WRIST_WEIGHT: f64 = 0.5;
@@ -228,7 +245,14 @@ pub(crate) fn min_jerk(s: f64) -> f64 {
 /// Samples waypoints at the arm's rate: min-jerk between them as the reference, then the
 /// trajectory optimisation of eq. 8 through them (waypoints, dwells and `anchors` held), shifted
 /// earlier by the actuator latency so the arm arrives on time, and checked against the limits.
-fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], anchors: &[f64], phases: Vec<PhaseSpan>) -> Result<ArmTrajectory, PlanError> {
+fn sample(
+    rig: &Rig,
+    side: Side,
+    model: &ArmModel,
+    wps: &[Waypoint],
+    anchors: &[f64],
+    phases: Vec<PhaseSpan>,
+) -> Result<ArmTrajectory, PlanError> {
     let rate = rig.arm(side).rate_hz;
     let latency = rig.timing.actuator_latency_s;
     let (t0, t1) = (wps[0].t, wps[wps.len() - 1].t);
@@ -264,14 +288,25 @@ fn sample(rig: &Rig, side: Side, model: &ArmModel, wps: &[Waypoint], anchors: &[
     let event_at = |phases: &[PhaseSpan], k: usize| {
         // Between phases the arm is travelling to the next event's.
         let t = t0 + k as f64 / rate;
-        phases.iter().find(|p| t >= p.start_s && t < p.end_s).or_else(|| phases.iter().find(|p| p.start_s > t)).map_or(0, |p| p.event)
+        phases
+            .iter()
+            .find(|p| t >= p.start_s && t < p.end_s)
+            .or_else(|| phases.iter().find(|p| p.start_s > t))
+            .map_or(0, |p| p.event)
     };
     let q = problem.solve(&reference, &fixed).map_err(|source| {
         let OptimizeError::Infeasible { sample, .. } = &source;
         PlanError::Trajectory { event: event_at(&phases, *sample), side, source }
     })?;
     if let Some((k, joint, quantity, value, limit)) = problem.violation(&q) {
-        return Err(PlanError::OverLimit { event: event_at(&phases, k), side, joint: joint + 1, quantity, value, limit });
+        return Err(PlanError::OverLimit {
+            event: event_at(&phases, k),
+            side,
+            joint: joint + 1,
+            quantity,
+            value,
+            limit,
+        });
     }
     Ok(ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases })
 }
@@ -370,18 +405,29 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
         let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, e.string)).map_or(0.0, |c| c.height);
         let layers = vec![
             solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?,
-            solver.reach(&frame, frame.offset(point, [depth[0], depth[1], depth[2] + dz]), finger, e.index, "contact")?,
+            solver.reach(
+                &frame,
+                frame.offset(point, [depth[0], depth[1], depth[2] + dz]),
+                finger,
+                e.index,
+                "contact",
+            )?,
         ];
         // The right hand at this event's pluck and, since a stopped note is held until the
         // next onset, on its way to the next event and at its pluck.
-        let mut plucks: Vec<(JointVector, Finger)> = right.of(i).into_iter().flat_map(|r| r.q.iter().map(|q| (*q, r.finger))).collect();
+        let mut plucks: Vec<(JointVector, Finger)> =
+            right.of(i).into_iter().flat_map(|r| r.q.iter().map(|q| (*q, r.finger))).collect();
         if let (Some(r), Some(next)) = (right.of(i), right.of(i + 1)) {
             let (from, to) = (r.q[r.q.len() - 1], next.q[0]);
-            plucks.extend([0.25, 0.5, 0.75].map(|s| (std::array::from_fn(|j| from[j] + (to[j] - from[j]) * s), next.finger)));
+            plucks.extend(
+                [0.25, 0.5, 0.75].map(|s| (std::array::from_fn(|j| from[j] + (to[j] - from[j]) * s), next.finger)),
+            );
             plucks.extend(next.q.iter().map(|q| (*q, next.finger)));
         }
         for &k in &layers {
-            solver.avoid(k, |q| plucks.iter().any(|(rq, f)| scene.between_arms((rq, Some(*f)), (q, Some(finger))) < ARM_CLEARANCE_M));
+            solver.avoid(k, |q| {
+                plucks.iter().any(|(rq, f)| scene.between_arms((rq, Some(*f)), (q, Some(finger))) < ARM_CLEARANCE_M)
+            });
         }
         targets.push(Targets { i, finger, layers, contact: 1 });
     }
@@ -393,7 +439,14 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
 /// contact with the string).
 pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
 
-pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses: &Poses, transit: &Transit) -> Result<Planned, PlanError> {
+pub fn right_arm(
+    rig: &Rig,
+    score: &Score,
+    fingers: &[Finger],
+    o: &Onsets,
+    poses: &Poses,
+    transit: &Transit,
+) -> Result<Planned, PlanError> {
     let p = &rig.right_pluck();
     let start = -rig.timing.preroll_s;
     let mut plucks = Vec::new();
@@ -407,7 +460,11 @@ pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses
         let t_end = t_k + p.stroke_s / 2.0;
         let t_ret = t_end + p.retract_s;
         let [hover, pre, end, ret] = [ep.q[0], ep.q[1], ep.q[2], ep.q[3]];
-        plucks.push([(t_hover, hover), (t_pre, pre), (t_stroke, pre), (t_end, end), (t_ret, ret)].map(|(t, q)| Waypoint { t, q }).to_vec());
+        plucks.push(
+            [(t_hover, hover), (t_pre, pre), (t_stroke, pre), (t_end, end), (t_ret, ret)]
+                .map(|(t, q)| Waypoint { t, q })
+                .to_vec(),
+        );
         phases.extend([
             span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
             span(e.index, Phase::PrePluck, t_hover, t_stroke, Some(f)),
@@ -419,7 +476,12 @@ pub fn right_arm(rig: &Rig, score: &Score, fingers: &[Finger], o: &Onsets, poses
     // The hand goes home only once the left hand is off the string: near the yueshan its way
     // home passes the left arm's wrist.
     let c = &rig.contact;
-    let left_off = score.events.iter().zip(&o.t_k).zip(&o.contact_hold).filter(|((e, _), _)| e.articulation.left_fraction().is_some());
+    let left_off = score
+        .events
+        .iter()
+        .zip(&o.t_k)
+        .zip(&o.contact_hold)
+        .filter(|((e, _), _)| e.articulation.left_fraction().is_some());
     let home_from = left_off.map(|((_, t), hold)| t + hold + c.release_s).fold(free_from, f64::max);
     if let Some(last) = plucks.last_mut().filter(|_| home_from > free_from) {
         let ret = last[last.len() - 1].q;
@@ -460,7 +522,9 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &T
         ]);
         last = rel;
     }
-    let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.right_pluck().stroke_s + rig.right_pluck().retract_s).max(last) + HOMING_S;
+    let end = (o.t_k.last().copied().unwrap_or(0.0) + rig.right_pluck().stroke_s + rig.right_pluck().retract_s)
+        .max(last)
+        + HOMING_S;
     // No finger is out before the first contact.
     let mut ways = vec![Some(finger); contacts.len() + 1];
     ways[0] = None;
@@ -471,7 +535,13 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &T
 
 /// The fingertip a joint configuration puts on the instrument, in the guqin frame (for tests
 /// and reports).
-pub fn fingertip(rig: &Rig, g: &GuqinGeometry, side: Side, q: &JointVector, finger: Finger) -> Result<Point3<f64>, PlanError> {
+pub fn fingertip(
+    rig: &Rig,
+    g: &GuqinGeometry,
+    side: Side,
+    q: &JointVector,
+    finger: Finger,
+) -> Result<Point3<f64>, PlanError> {
     let model = rig.arm_model(side)?;
     let guqin_from_flange = g.world_from_guqin.iso().inverse() * rig.arm(side).base.iso() * model.fk(q);
     let hand = rig.hand(side)?;
@@ -484,7 +554,8 @@ mod tests {
     use guqin_core::rig::PluckPrimitive;
 
     fn one_event(string: u8, mode: &str, hui: u8) -> Score {
-        let toml = format!("[[event]]\nstring = {string}\nmode = \"{mode}\"\nhui = {hui}\nioi = 1.0\nfinger = \"index\"\n");
+        let toml =
+            format!("[[event]]\nstring = {string}\nmode = \"{mode}\"\nhui = {hui}\nioi = 1.0\nfinger = \"index\"\n");
         guqin_core::score::parse_score(&toml, "one.toml").unwrap()
     }
 
@@ -498,16 +569,28 @@ mod tests {
                 let score = one_event(string, "harmonic", hui);
                 let right = right_poses(&rig, &g, &score, &[Finger::Index]).unwrap();
                 let left = left_poses(&rig, &g, &score, &right).unwrap();
-                let clearance = |l: &JointVector| right.events[0].q.iter().map(|r| scene.between_arms((r, Some(Finger::Index)), (l, Some(Finger::Index)))).fold(f64::INFINITY, f64::min);
+                let clearance = |l: &JointVector| {
+                    right.events[0]
+                        .q
+                        .iter()
+                        .map(|r| scene.between_arms((r, Some(Finger::Index)), (l, Some(Finger::Index))))
+                        .fold(f64::INFINITY, f64::min)
+                };
                 let chosen = left.events[0].q.iter().map(clearance).fold(f64::INFINITY, f64::min);
                 // The branch the path would take without looking at the right arm: the one
                 // nearest the ready pose.
                 let mut solver = Solver::new(&rig, &g, Side::Left).unwrap();
                 let e = &score.events[0];
-                let (frame, point) = (g.frame(e.string), g.string(e.string).at(e.articulation.left_fraction().unwrap()));
-                let k = solver.reach(&frame, frame.offset(point, rig.contact.touch), Finger::Index, 1, "contact").unwrap();
+                let (frame, point) =
+                    (g.frame(e.string), g.string(e.string).at(e.articulation.left_fraction().unwrap()));
+                let k =
+                    solver.reach(&frame, frame.offset(point, rig.contact.touch), Finger::Index, 1, "contact").unwrap();
                 let nearest = solver.resolve()[k].1;
-                eprintln!("string {string} hui {hui}: {:.1} mm from the right arm (the nearest branch: {:.1} mm)", chosen * 1e3, clearance(&nearest) * 1e3);
+                eprintln!(
+                    "string {string} hui {hui}: {:.1} mm from the right arm (the nearest branch: {:.1} mm)",
+                    chosen * 1e3,
+                    clearance(&nearest) * 1e3
+                );
                 assert!(chosen >= ARM_CLEARANCE_M, "string {string} hui {hui}: {chosen} m");
                 assert!(clearance(&nearest) < 0.0, "the nearest branch meets the right hand here");
             }
@@ -527,6 +610,10 @@ mod tests {
         assert!(((guqin_core::instrument::hui_fraction(2).unwrap() - at(2)) * len - p.clear_of_left).abs() < 1e-12);
         assert!((at(1) - p.u_min).abs() < 1e-9, "hui 1: as near the yueshan as the hand goes");
         let near = PluckPrimitive { u_min: 0.03, ..p };
-        assert_eq!(near.fraction(Some(guqin_core::instrument::hui_fraction(1).unwrap()), len), 0.03, "never nearer than u_min");
+        assert_eq!(
+            near.fraction(Some(guqin_core::instrument::hui_fraction(1).unwrap()), len),
+            0.03,
+            "never nearer than u_min"
+        );
     }
 }

@@ -39,7 +39,13 @@ impl<'a> Transit<'a> {
     /// the arm moved first: near the yueshan the UR5 turning its wrist on the way sweeps its
     /// hand through the Elfin's shoulder). `times` gives the move's start and end from the
     /// least time its route needs, which the legs share in proportion to their own.
-    pub fn route(&self, a: JointVector, b: JointVector, finger: Option<Finger>, times: impl Fn(f64) -> (f64, f64)) -> Vec<Waypoint> {
+    pub fn route(
+        &self,
+        a: JointVector,
+        b: JointVector,
+        finger: Option<Finger>,
+        times: impl Fn(f64) -> (f64, f64),
+    ) -> Vec<Waypoint> {
         let timed = |via: Option<JointVector>| {
             let legs: Vec<JointVector> = [Some(a), via, Some(b)].into_iter().flatten().collect();
             let need: Vec<f64> = legs.windows(2).map(|w| self.problem.rest_to_rest(&w[0], &w[1]).0).collect();
@@ -55,7 +61,9 @@ impl<'a> Transit<'a> {
         };
         let direct = timed(None);
         let Some(other) = self.other.filter(|_| a != b) else { return direct };
-        let clearance = |wps: &[Waypoint]| wps.windows(2).map(|w| self.clearance(other, &w[0], &w[1], finger)).fold(f64::INFINITY, f64::min);
+        let clearance = |wps: &[Waypoint]| {
+            wps.windows(2).map(|w| self.clearance(other, &w[0], &w[1], finger)).fold(f64::INFINITY, f64::min)
+        };
         if clearance(&direct) >= TRANSIT_CLEARANCE_M {
             return direct;
         }
@@ -74,8 +82,16 @@ impl<'a> Transit<'a> {
     /// by the free moves from `home` at `start`, between them, and back to `home` at `end`,
     /// with `fingers[k]` the finger out on the way to event k (the last, on the way home). The
     /// move from home starts earlier, and the move back ends later, where their route needs it.
-    pub fn join(&self, home: JointVector, events: &[Vec<Waypoint>], fingers: &[Option<Finger>], start: f64, end: f64) -> Vec<Waypoint> {
-        let (Some(first), Some(last)) = (events.first().and_then(|e| e.first()), events.last().and_then(|e| e.last())) else {
+    pub fn join(
+        &self,
+        home: JointVector,
+        events: &[Vec<Waypoint>],
+        fingers: &[Option<Finger>],
+        start: f64,
+        end: f64,
+    ) -> Vec<Waypoint> {
+        let (Some(first), Some(last)) = (events.first().and_then(|e| e.first()), events.last().and_then(|e| e.last()))
+        else {
             return vec![Waypoint { t: start, q: home }, Waypoint { t: end, q: home }];
         };
         // An earlier start keeps to the grid of the pre-roll's, where the primitives' waypoints
@@ -91,7 +107,9 @@ impl<'a> Transit<'a> {
                 wps.extend(&leg[1..leg.len() - 1]);
             }
         }
-        wps.extend(&self.route(last.q, home, fingers[events.len()], |need| (last.t, end.max(last.t + SPARE * need)))[1..]);
+        wps.extend(
+            &self.route(last.q, home, fingers[events.len()], |need| (last.t, end.max(last.t + SPARE * need)))[1..],
+        );
         wps
     }
 
@@ -130,7 +148,11 @@ mod tests {
         // the ready pose sweeps the hand through the Elfin's shoulder.
         let rig = Rig::default_rig().unwrap();
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        let score = parse_score("[[event]]\nstring = 3\nmode = \"harmonic\"\nhui = 2\nioi = 1.0\nfinger = \"index\"\n", "one.toml").unwrap();
+        let score = parse_score(
+            "[[event]]\nstring = 3\nmode = \"harmonic\"\nhui = 2\nioi = 1.0\nfinger = \"index\"\n",
+            "one.toml",
+        )
+        .unwrap();
         let req = CompileRequest { score, rig: rig.clone(), geometry: geometry.clone() };
         let schedule = crate::compile(&req).unwrap();
         let targets = crate::targets(&req).unwrap();
@@ -139,7 +161,8 @@ mod tests {
         let approach = schedule.left.phases.iter().find(|p| p.phase == Phase::Approach).unwrap().start_s;
         let (home, to) = (rig.arm(Side::Left).home, schedule.left.command_for(approach).unwrap());
         let start = -rig.timing.preroll_s;
-        let straight = transit.clearance(&schedule.right, &Waypoint { t: start, q: home }, &Waypoint { t: approach, q: to }, None);
+        let straight =
+            transit.clearance(&schedule.right, &Waypoint { t: start, q: home }, &Waypoint { t: approach, q: to }, None);
         assert!(straight < 0.0, "the straight move collides: {straight} m");
         let route = transit.route(home, to, None, |_| (start, approach));
         assert_eq!(route.len(), 3, "through one via");

@@ -46,5 +46,8 @@ fn main() {
     for _ in 0..frames {
         render(&rig.camera, &rig.guqin.model, &g, &mut imaging, 0).unwrap();
     }
-    println!("camera frame 1280x720 (render, blur, noise, two PNGs): {:.0} ms", t.elapsed().as_secs_f64() * 1e3 / frames as f64);
+    println!(
+        "camera frame 1280x720 (render, blur, noise, two PNGs): {:.0} ms",
+        t.elapsed().as_secs_f64() * 1e3 / frames as f64
+    );
 }

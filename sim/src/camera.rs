@@ -2,9 +2,9 @@
 //! a color PNG and a 16-bit depth PNG in millimetres.
 
 use guqin_core::geometry::GuqinGeometry;
-use guqin_core::protocol::RgbdFrame;
 use guqin_core::geometry::GuqinModel;
 use guqin_core::instrument::StringId;
+use guqin_core::protocol::RgbdFrame;
 use guqin_core::rig::CameraConfig;
 use guqin_core::rng::SeededRng;
 use nalgebra::{Point3, Vector3};
@@ -41,7 +41,11 @@ pub struct Imaging {
 impl Imaging {
     pub fn new(seed: u64) -> Self {
         let mut light = SeededRng::stream(seed, "lighting");
-        let lighting = [1.0 + light.symmetric(LIGHTING_SPREAD / 3.0), light.symmetric(LIGHTING_SPREAD), light.symmetric(LIGHTING_SPREAD)];
+        let lighting = [
+            1.0 + light.symmetric(LIGHTING_SPREAD / 3.0),
+            light.symmetric(LIGHTING_SPREAD),
+            light.symmetric(LIGHTING_SPREAD),
+        ];
         Imaging { lighting, noise: SeededRng::stream(seed, "camera noise"), hidden: Vec::new() }
     }
 }
@@ -65,7 +69,9 @@ pub fn render(
     let mut depth = vec![0u16; w * h];
     for v in 0..h {
         for u in 0..w {
-            let ray = |du: f64, dv: f64| Vector3::new((u as f64 + du - cam.cx) / cam.fx, (v as f64 + dv - cam.cy) / cam.fy, 1.0);
+            let ray = |du: f64, dv: f64| {
+                Vector3::new((u as f64 + du - cam.cx) / cam.fx, (v as f64 + dv - cam.cy) / cam.fy, 1.0)
+            };
             // Ray with unit camera-z component, so the ray parameter is the depth along z_cam.
             let ray_cam = ray(0.5, 0.5);
             let (ray_w, ray_g) = (world_from_cam * ray_cam, guqin_from_cam * ray_cam);
@@ -134,7 +140,13 @@ struct Surface {
     near_edge: bool,
 }
 
-fn surface(model: &GuqinModel, geometry: &GuqinGeometry, hidden: &[StringId], o: Point3<f64>, ray: Vector3<f64>) -> Option<Surface> {
+fn surface(
+    model: &GuqinModel,
+    geometry: &GuqinGeometry,
+    hidden: &[StringId],
+    o: Point3<f64>,
+    ray: Vector3<f64>,
+) -> Option<Surface> {
     let s = -o.z / ray.z;
     let p = o + ray * s;
     if s <= 0.0 || p.x < model.board_x[0] || p.x > model.board_x[1] || p.y.abs() > model.board_width / 2.0 {
@@ -192,7 +204,13 @@ fn develop(sharp: &[f64], w: usize, h: usize, imaging: &mut Imaging) -> Vec<u8> 
     out
 }
 
-fn encode_png(data: &[u8], w: usize, h: usize, color: png::ColorType, depth: png::BitDepth) -> Result<Vec<u8>, CameraError> {
+fn encode_png(
+    data: &[u8],
+    w: usize,
+    h: usize,
+    color: png::ColorType,
+    depth: png::BitDepth,
+) -> Result<Vec<u8>, CameraError> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, w as u32, h as u32);

@@ -110,8 +110,13 @@ fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         let pcm: Vec<i16> = rendered.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)).collect();
         guqin_core::wav::write_mono_i16(out, &pcm)?;
         if let Some(path) = truth {
-            let plucks: Vec<_> = rendered.plucks.iter().map(|(t, s, f0)| serde_json::json!({ "t": t, "string": s.number(), "f0": f0 })).collect();
-            std::fs::write(path, serde_json::to_vec_pretty(&plucks)?).with_context(|| format!("writing {}", path.display()))?;
+            let plucks: Vec<_> = rendered
+                .plucks
+                .iter()
+                .map(|(t, s, f0)| serde_json::json!({ "t": t, "string": s.number(), "f0": f0 }))
+                .collect();
+            std::fs::write(path, serde_json::to_vec_pretty(&plucks)?)
+                .with_context(|| format!("writing {}", path.display()))?;
         }
         println!("{}: {:.1} s of ideal performance", out.display(), pcm.len() as f64 / f64::from(SAMPLE_RATE));
         return Ok(std::process::ExitCode::SUCCESS);
@@ -155,7 +160,8 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         let (bus, world, stop) = (bus.clone(), world.clone(), stop.clone());
         let (cam, model, clock) = (rig.camera, rig.guqin.model.clone(), clock.clone());
         let mut imaging = sim::camera::Imaging::new(cli.seed);
-        imaging.hidden = cli.hide_string.iter().filter_map(|n| guqin_core::instrument::StringId::new(*n).ok()).collect();
+        imaging.hidden =
+            cli.hide_string.iter().filter_map(|n| guqin_core::instrument::StringId::new(*n).ok()).collect();
         std::thread::spawn(move || -> anyhow::Result<()> {
             let served = bus.serve(&bus.keys().vision_frame())?;
             while !stop.load(Ordering::Relaxed) {

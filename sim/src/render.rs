@@ -48,13 +48,18 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let c = &rig.contact;
     let mut actions: Vec<(f64, Action)> = Vec::new();
     let onsets = score.ideal_onsets();
-    let contact_on = |i: usize| score.events[i].articulation.left_fraction().map(|_| MARGIN_S + onsets[i] - c.contact_lead_s);
+    let contact_on =
+        |i: usize| score.events[i].articulation.left_fraction().map(|_| MARGIN_S + onsets[i] - c.contact_lead_s);
     for (i, (e, t)) in score.events.iter().zip(&onsets).enumerate() {
         let (s, t) = (e.string.index(), MARGIN_S + t);
-        actions.push((t, Action::Pluck(e.string, rig.pluck.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length))));
+        actions.push((
+            t,
+            Action::Pluck(e.string, rig.pluck.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length)),
+        ));
         // The finger leaves the string no later than the next contact on it: a note stopped (or
         // touched) right after the previous one on the same string stays down through its pluck.
-        let next_on_string = (i + 1..score.events.len()).find(|j| score.events[*j].string == e.string).and_then(contact_on);
+        let next_on_string =
+            (i + 1..score.events.len()).find(|j| score.events[*j].string == e.string).and_then(contact_on);
         let release = |at: f64| next_on_string.map_or(at, |on| at.min(on));
         match e.articulation {
             Articulation::Open => {}
@@ -70,7 +75,10 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     }
     // Stable: at one instant, a release goes before the next contact pushed after it.
     actions.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let end = MARGIN_S + onsets.last().copied().unwrap_or(0.0) + score.events.last().map_or(0.0, |e| score.kappa * e.ioi) + MARGIN_S;
+    let end = MARGIN_S
+        + onsets.last().copied().unwrap_or(0.0)
+        + score.events.last().map_or(0.0, |e| score.kappa * e.ioi)
+        + MARGIN_S;
     let total = (end * f64::from(SAMPLE_RATE)) as usize;
     let mut inst = Instrument::new(tuning_hz);
     let mut out = vec![0.0; total];
@@ -121,7 +129,11 @@ mod tests {
             assert_eq!(r.plucks.len(), score.events.len());
             for ((_, _, heard), e) in r.plucks.iter().zip(&score.events) {
                 let want = score.tuning.pitch(e.string, e.articulation);
-                assert!(cents(*heard, want).abs() < 0.01, "string {string} event {}: sounds {heard:.2} Hz, intended {want:.2} Hz", e.index);
+                assert!(
+                    cents(*heard, want).abs() < 0.01,
+                    "string {string} event {}: sounds {heard:.2} Hz, intended {want:.2} Hz",
+                    e.index
+                );
             }
         }
     }

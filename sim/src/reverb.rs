@@ -35,10 +35,7 @@ pub struct Reverb {
 impl Reverb {
     /// A room with reverberation time `t60_s` and a wet share `wet` (0..1).
     pub fn new(t60_s: f64, wet: f64) -> Self {
-        let combs = COMBS_MS
-            .iter()
-            .map(|ms| (Delay::new(*ms), 10f64.powf(-3.0 * ms / 1e3 / t60_s)))
-            .collect();
+        let combs = COMBS_MS.iter().map(|ms| (Delay::new(*ms), 10f64.powf(-3.0 * ms / 1e3 / t60_s))).collect();
         Reverb { combs, allpasses: ALLPASS_MS.iter().map(|ms| Delay::new(*ms)).collect(), wet }
     }
 

@@ -100,7 +100,12 @@ impl Speaker {
         }
         let config = cpal::StreamConfig { buffer_size: cpal::BufferSize::Fixed(period), ..supported.into() };
         let stream = device
-            .build_output_stream::<f32, _, _>(config, move |out: &mut [f32], _| p.lock().expect("playout").pull(out, channels), |e| tracing::warn!(error = %e, "speaker"), None)
+            .build_output_stream::<f32, _, _>(
+                config,
+                move |out: &mut [f32], _| p.lock().expect("playout").pull(out, channels),
+                |e| tracing::warn!(error = %e, "speaker"),
+                None,
+            )
             .with_context(|| format!("{name}: opening the output with a {period_s} s period"))?;
         stream.play().with_context(|| format!("{name}: starting the output"))?;
         tracing::info!(device = %name, period_s, prime_s = PRIME_S, "twin sound on the default output");

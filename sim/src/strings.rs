@@ -64,7 +64,8 @@ impl VibratingString {
     /// the lowest partial with a node there (the harmonic); otherwise the fundamental.
     pub fn sounding_pitch(&self) -> f64 {
         let node = self.touch.map(|t| t.fraction / self.stop).filter(|x| *x < 1.0);
-        node.and_then(|x| (1..=16).find(|k| (f64::from(*k) * PI * x).sin().abs() < 0.1)).map_or(self.sounding_f0(), |k| self.partial_hz(k))
+        node.and_then(|x| (1..=16).find(|k| (f64::from(*k) * PI * x).sin().abs() < 0.1))
+            .map_or(self.sounding_f0(), |k| self.partial_hz(k))
     }
 
     fn partial_hz(&self, k: u32) -> f64 {
@@ -238,7 +239,11 @@ impl Instrument {
         Instrument {
             strings: tuning_hz.iter().map(|f| VibratingString::new(*f)).collect(),
             // A few soundboard modes of a guqin-sized box.
-            body: vec![Resonance::new(190.0, 8.0, 0.25), Resonance::new(420.0, 10.0, 0.2), Resonance::new(1150.0, 6.0, 0.1)],
+            body: vec![
+                Resonance::new(190.0, 8.0, 0.25),
+                Resonance::new(420.0, 10.0, 0.2),
+                Resonance::new(1150.0, 6.0, 0.1),
+            ],
         }
     }
 

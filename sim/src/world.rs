@@ -91,7 +91,11 @@ pub fn true_geometry(rig: &Rig, cfg: &WorldConfig) -> GuqinGeometry {
     let (mm, deg) = (cfg.pose_mm / 1e3, cfg.pose_deg.to_radians());
     let offset = Isometry3::from_parts(
         nalgebra::Translation3::new(rng.symmetric(mm), rng.symmetric(mm), rng.symmetric(mm / 10.0)),
-        nalgebra::UnitQuaternion::from_euler_angles(rng.symmetric(deg / 6.0), rng.symmetric(deg / 6.0), rng.symmetric(deg)),
+        nalgebra::UnitQuaternion::from_euler_angles(
+            rng.symmetric(deg / 6.0),
+            rng.symmetric(deg / 6.0),
+            rng.symmetric(deg),
+        ),
     );
     let world_from_guqin = guqin_core::geometry::Pose::from_iso(&(rig.guqin.pose.iso() * offset));
     let mut g = GuqinGeometry::nominal(&rig.guqin.model, world_from_guqin);
@@ -105,7 +109,8 @@ pub fn true_geometry(rig: &Rig, cfg: &WorldConfig) -> GuqinGeometry {
 
 /// Where an arm's base truly is: the rig's pose, off by the registration error.
 pub fn true_base(rig: &Rig, side: Side, cfg: &WorldConfig) -> Isometry3<f64> {
-    let mut rng = SeededRng::stream(cfg.seed, if side == Side::Left { "registration left" } else { "registration right" });
+    let mut rng =
+        SeededRng::stream(cfg.seed, if side == Side::Left { "registration left" } else { "registration right" });
     let mm = cfg.registration_mm / 1e3;
     nalgebra::Translation3::new(rng.symmetric(mm), rng.symmetric(mm), rng.symmetric(mm)) * rig.arm(side).base.iso()
 }
@@ -134,11 +139,7 @@ impl ArmSim {
     fn tips(&self, guqin_from_world: &Isometry3<f64>) -> Vec<(Finger, Point3<f64>)> {
         let flange = guqin_from_world * self.world_from_base * self.model.fk(&self.servo.q());
         let extended = self.servo.finger();
-        self.hand
-            .fingers
-            .keys()
-            .filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended)?)))
-            .collect()
+        self.hand.fingers.keys().filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended)?))).collect()
     }
 }
 
@@ -247,13 +248,19 @@ impl World {
         (servo.measured(), servo.finger())
     }
 
-
     /// Follows one fingertip against one string over a step from (r0, h0) to (r1, h1). A tip
     /// below the centreline within the catch zone drags the string along; when it leaves the
     /// zone (either side) or lifts off, the string is released, and sounds if it was dragged at
     /// least `PLUCK_DRAG_MIN` across: a pluck. Returns its moment within the step (0..1) and the
     /// deepest penetration of the catch.
-    fn catch_and_release(&mut self, arm: usize, finger: Finger, s: StringId, (r0, h0): (f64, f64), (r1, h1): (f64, f64)) -> Option<(f64, f64)> {
+    fn catch_and_release(
+        &mut self,
+        arm: usize,
+        finger: Finger,
+        s: StringId,
+        (r0, h0): (f64, f64),
+        (r1, h1): (f64, f64),
+    ) -> Option<(f64, f64)> {
         let key = (arm, finger, s.index());
         let w = CATCH_HALF_WIDTH;
         let caught = match self.caught.get(&key).copied() {
@@ -276,7 +283,8 @@ impl World {
         self.caught.remove(&key);
         let exit = r1.clamp(-w, w);
         let drag = (exit - caught.entry).abs();
-        let alpha = if r1.abs() >= w && (r1 - r0).abs() > 1e-12 { ((exit - r0) / (r1 - r0)).clamp(0.0, 1.0) } else { 1.0 };
+        let alpha =
+            if r1.abs() >= w && (r1 - r0).abs() > 1e-12 { ((exit - r0) / (r1 - r0)).clamp(0.0, 1.0) } else { 1.0 };
         (drag >= PLUCK_DRAG_MIN && depth > PLUCK_DEPTH_MIN).then_some((alpha, depth))
     }
 

@@ -26,7 +26,11 @@ pub fn unavailable() -> Option<String> {
 }
 
 fn ip(args: &[&str]) {
-    let o = Command::new("ip").args(args).stdin(Stdio::null()).output().unwrap_or_else(|e| panic!("ip {}: {e}", args.join(" ")));
+    let o = Command::new("ip")
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("ip {}: {e}", args.join(" ")));
     assert!(o.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
 }
 
@@ -74,7 +78,12 @@ impl Hosts {
         let file = std::fs::File::create(log).unwrap();
         let exe = crate::bin_dir().join(bin);
         let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.ns(host)]).arg(exe).args(args).stdin(Stdio::null()).stdout(file.try_clone().unwrap()).stderr(file);
+        c.args(["netns", "exec", &self.ns(host)])
+            .arg(exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(file.try_clone().unwrap())
+            .stderr(file);
         Guard(c.spawn().unwrap())
     }
 

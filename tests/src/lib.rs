@@ -11,7 +11,11 @@ use std::time::{Duration, Instant};
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     let dir = exe.parent().and_then(Path::parent).unwrap().to_owned();
-    assert!(dir.join("guqin").exists(), "no guqin binary in {}: run `cargo build --workspace --bins` first (make test does)", dir.display());
+    assert!(
+        dir.join("guqin").exists(),
+        "no guqin binary in {}: run `cargo build --workspace --bins` first (make test does)",
+        dir.display()
+    );
     dir
 }
 
@@ -87,9 +91,13 @@ impl Stalls {
                     std::thread::sleep(Duration::from_millis(10));
                 }
                 let tree: Vec<i32> = roots.iter().flat_map(|r| process_tree(*r as i32)).collect();
-                tree.iter().for_each(|pid| unsafe { libc::kill(*pid, libc::SIGSTOP); });
+                tree.iter().for_each(|pid| unsafe {
+                    libc::kill(*pid, libc::SIGSTOP);
+                });
                 std::thread::sleep(stall);
-                tree.iter().for_each(|pid| unsafe { libc::kill(*pid, libc::SIGCONT); });
+                tree.iter().for_each(|pid| unsafe {
+                    libc::kill(*pid, libc::SIGCONT);
+                });
                 count += 1;
             }
         });
@@ -165,7 +173,10 @@ pub fn python_with_mcap() -> PathBuf {
     let has = |py: &Path| Command::new(py).args(["-c", "import mcap.reader"]).status().is_ok_and(|s| s.success());
     if !has(&python) {
         let ok = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().is_ok_and(|s| s.success())
-            && Command::new(venv.join("bin/pip")).args(["install", "--quiet", "mcap"]).status().is_ok_and(|s| s.success());
+            && Command::new(venv.join("bin/pip"))
+                .args(["install", "--quiet", "mcap"])
+                .status()
+                .is_ok_and(|s| s.success());
         assert!(ok && has(&python), "could not install the Python mcap package into {}", venv.display());
     }
     *ready = Some(python.clone());
@@ -214,7 +225,9 @@ pub fn render_headless(page: &Path) -> String {
         .stdin(Stdio::null())
         .stdout(std::fs::File::create(&dom).unwrap())
         .stderr(Stdio::null());
-    let status = Guard(c.spawn().expect("chromium (scripts/install-deps.sh installs it)")).output(Duration::from_secs(60)).status;
+    let status = Guard(c.spawn().expect("chromium (scripts/install-deps.sh installs it)"))
+        .output(Duration::from_secs(60))
+        .status;
     assert!(status.success(), "chromium exited with {status}");
     std::fs::read_to_string(&dom).unwrap()
 }
@@ -241,7 +254,9 @@ pub fn bins_with(tag: &str, swap: Swap) -> PathBuf {
         match swap {
             Swap::Missing(n) if n == node => {}
             Swap::Broken(n) if n == node => script(node, "echo 'cannot open the controller' >&2\nexit 3".into()),
-            Swap::Extra(n, args) if n == node => script(node, format!("exec '{}' {args} \"$@\"", bin_dir().join(node).display())),
+            Swap::Extra(n, args) if n == node => {
+                script(node, format!("exec '{}' {args} \"$@\"", bin_dir().join(node).display()))
+            }
             _ => std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap(),
         }
     }

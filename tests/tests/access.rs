@@ -21,22 +21,38 @@ fn router(tag: &str, tls: Option<&Path>) -> (Guard, std::path::PathBuf, String) 
     let (o, _) = system_tests::run("guqin", &args, Duration::from_secs(20));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (config, creds) = (dir.join("router.json5"), dir.join("credentials.txt"));
-    let guard = spawn_logged("guqin", &["router", "--config", config.to_str().unwrap(), "--credentials", creds.to_str().unwrap()], &dir.join("router.log"));
+    let guard = spawn_logged(
+        "guqin",
+        &["router", "--config", config.to_str().unwrap(), "--credentials", creds.to_str().unwrap()],
+        &dir.join("router.log"),
+    );
     let port = endpoint.rsplit(':').next().unwrap();
     let deadline = Instant::now() + Duration::from_secs(15);
     while std::net::TcpStream::connect(format!("127.0.0.1:{port}")).is_err() {
-        assert!(Instant::now() < deadline, "the router did not come up: {}", std::fs::read_to_string(dir.join("router.log")).unwrap_or_default());
+        assert!(
+            Instant::now() < deadline,
+            "the router did not come up: {}",
+            std::fs::read_to_string(dir.join("router.log")).unwrap_or_default()
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     (guard, dir, endpoint)
 }
 
 fn args(dir: &Path, credentials: Option<&Path>) -> BusArgs {
-    BusArgs { rig: "default".into(), config: Some(dir.join("operator.json5")), credentials: credentials.map(Path::to_owned), ..BusArgs::default() }
+    BusArgs {
+        rig: "default".into(),
+        config: Some(dir.join("operator.json5")),
+        credentials: credentials.map(Path::to_owned),
+        ..BusArgs::default()
+    }
 }
 
 /// Samples that reach `sub` within `wait`.
-fn arrived(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>, wait: Duration) -> usize {
+fn arrived(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    wait: Duration,
+) -> usize {
     std::thread::sleep(wait);
     std::iter::from_fn(|| sub.try_recv().ok().flatten()).count()
 }
@@ -45,8 +61,10 @@ fn arrived(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<z
 fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strangers_do_nothing() {
     let (_router, dir, _) = router("acl", None);
     let creds = dir.join("credentials.txt");
-    let open = |node: Node| Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in: {e}"));
-    let (arm_left, sim, orchestrator, audio, arm_right) = (open(Node::ArmLeft), open(Node::Sim), open(Node::Orchestrator), open(Node::Audio), open(Node::ArmRight));
+    let open =
+        |node: Node| Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in: {e}"));
+    let (arm_left, sim, orchestrator, audio, arm_right) =
+        (open(Node::ArmLeft), open(Node::Sim), open(Node::Orchestrator), open(Node::Audio), open(Node::ArmRight));
     let keys = arm_left.keys().clone();
     let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
     let left_cmd = sim.subscribe_raw(&keys.sim_arm_cmd(Side::Left), 64).unwrap();
@@ -122,10 +140,35 @@ fn certificates(dir: &Path) {
         assert!(o.status.success(), "openssl {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
     };
     let ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"];
-    openssl(&[&["req", "-x509"][..], &ec, &["-keyout", "ca-key.pem", "-out", "ca.pem", "-days", "1", "-subj", "/CN=guqin test CA"]].concat());
-    openssl(&[&["req"][..], &ec, &["-keyout", "router-key.pem", "-out", "router.csr", "-subj", "/CN=127.0.0.1"]].concat());
+    openssl(
+        &[
+            &["req", "-x509"][..],
+            &ec,
+            &["-keyout", "ca-key.pem", "-out", "ca.pem", "-days", "1", "-subj", "/CN=guqin test CA"],
+        ]
+        .concat(),
+    );
+    openssl(
+        &[&["req"][..], &ec, &["-keyout", "router-key.pem", "-out", "router.csr", "-subj", "/CN=127.0.0.1"]].concat(),
+    );
     std::fs::write(dir.join("san.ext"), "subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\n").unwrap();
-    openssl(&["x509", "-req", "-in", "router.csr", "-CA", "ca.pem", "-CAkey", "ca-key.pem", "-CAcreateserial", "-out", "router.pem", "-days", "1", "-extfile", "san.ext"]);
+    openssl(&[
+        "x509",
+        "-req",
+        "-in",
+        "router.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca-key.pem",
+        "-CAcreateserial",
+        "-out",
+        "router.pem",
+        "-days",
+        "1",
+        "-extfile",
+        "san.ext",
+    ]);
 }
 
 #[test]
@@ -134,7 +177,9 @@ fn over_tls_the_same_rules_hold_and_plain_tcp_is_not_spoken() {
     certificates(&certs);
     let (_router, dir, endpoint) = router("tls", Some(&certs));
     let creds = dir.join("credentials.txt");
-    let open = |node: Node| Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in over TLS: {e}"));
+    let open = |node: Node| {
+        Bus::open(node, &args(&dir, Some(&creds))).unwrap_or_else(|e| panic!("{node} logs in over TLS: {e}"))
+    };
     let (arm_left, orchestrator, audio) = (open(Node::ArmLeft), open(Node::Orchestrator), open(Node::Audio));
     let keys = arm_left.keys().clone();
     let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
@@ -142,7 +187,11 @@ fn over_tls_the_same_rules_hold_and_plain_tcp_is_not_spoken() {
     let msg = PerformStart { run_id: "tls".into(), schedule_id: 1, epoch_ns: 0 };
     orchestrator.put(&keys.perform_start(), &msg).unwrap();
     audio.put(&keys.perform_start(), &msg).unwrap();
-    assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "the orchestrator's start arrives over TLS, the audio node's does not");
+    assert_eq!(
+        arrived(&start, Duration::from_millis(500)),
+        1,
+        "the orchestrator's start arrives over TLS, the audio node's does not"
+    );
     // A client speaking plain TCP to the TLS port gets no session.
     let plain = BusArgs { connect: vec![endpoint.replace("tls/", "tcp/")], ..args(&dir, Some(&creds)) };
     let tcp = Bus::open(Node::Orchestrator, &plain);

@@ -33,7 +33,13 @@ fn offset_estimate_on_loopback_stays_within_its_bound() {
         worst = worst.max(e.offset_ns.abs());
     }
     let e = sync.estimate().unwrap();
-    eprintln!("clock offset error: now {} us, worst {} us, best RTT {} us over {} samples", e.offset_ns / 1000, worst / 1000, e.rtt_ns / 1000, e.samples);
+    eprintln!(
+        "clock offset error: now {} us, worst {} us, best RTT {} us over {} samples",
+        e.offset_ns / 1000,
+        worst / 1000,
+        e.rtt_ns / 1000,
+        e.samples
+    );
     // The min-RTT estimate can be wrong by at most half its round trip.
     assert!(e.offset_ns.abs() <= e.bound_ns, "offset error {} ns beyond its bound {} ns", e.offset_ns, e.bound_ns);
 }
@@ -44,7 +50,8 @@ fn a_queryable_slower_than_the_timeout_is_a_timeout_and_its_refusal_a_refusal() 
     let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let rig = format!("slowtest{}", std::process::id());
-    let server = Bus::open(Node::Vision, &BusArgs { rig: rig.clone(), listen: vec![ep.clone()], ..BusArgs::default() }).unwrap();
+    let server =
+        Bus::open(Node::Vision, &BusArgs { rig: rig.clone(), listen: vec![ep.clone()], ..BusArgs::default() }).unwrap();
     let client = Bus::open(Node::Orchestrator, &BusArgs { rig, connect: vec![ep], ..BusArgs::default() }).unwrap();
     let key = server.keys().vision_geometry();
     let served = server.serve(&key).unwrap();
@@ -61,6 +68,9 @@ fn a_queryable_slower_than_the_timeout_is_a_timeout_and_its_refusal_a_refusal() 
     assert!(matches!(slow, Err(transport::BusError::Timeout { .. })), "{slow:?}");
     std::thread::sleep(Duration::from_millis(1200));
     let refused = client.query::<FrameRequest, Ping>(&key, &FrameRequest {}, Duration::from_secs(2));
-    assert!(matches!(&refused, Err(transport::BusError::Refused { message, .. }) if message == "the instrument was not found"), "{refused:?}");
+    assert!(
+        matches!(&refused, Err(transport::BusError::Refused { message, .. }) if message == "the instrument was not found"),
+        "{refused:?}"
+    );
     answering.join().unwrap();
 }

@@ -65,7 +65,14 @@ fn phrases() -> Vec<Phrase> {
         Phrase {
             // Harmonics whose neighbour sounds open instead.
             name: "harmonics and their open neighbours",
-            events: vec![(s(3), harmonic(7)), (s(4), harmonic(7)), (s(5), harmonic(5)), (s(4), harmonic(4)), (s(3), harmonic(7)), (s(5), harmonic(7))],
+            events: vec![
+                (s(3), harmonic(7)),
+                (s(4), harmonic(7)),
+                (s(5), harmonic(5)),
+                (s(4), harmonic(4)),
+                (s(3), harmonic(7)),
+                (s(5), harmonic(7)),
+            ],
             faults: [
                 Faults { miss: 1, wrong: (2, (s(4), open)), double: (4, (s(4), open), 2.0) },
                 Faults { miss: 3, wrong: (5, (s(4), open)), double: (1, (s(5), open), 6.0) },
@@ -85,7 +92,15 @@ fn phrases() -> Vec<Phrase> {
         Phrase {
             // Near the yueshan: harmonics at hui 1-5 and stopped notes, the open string instead.
             name: "string 4 near the yueshan",
-            events: vec![(s(4), harmonic(1)), (s(4), harmonic(2)), (s(4), harmonic(3)), (s(4), harmonic(4)), (s(4), harmonic(5)), (s(4), stopped(3.0)), (s(4), stopped(5.0))],
+            events: vec![
+                (s(4), harmonic(1)),
+                (s(4), harmonic(2)),
+                (s(4), harmonic(3)),
+                (s(4), harmonic(4)),
+                (s(4), harmonic(5)),
+                (s(4), stopped(3.0)),
+                (s(4), stopped(5.0)),
+            ],
             faults: [
                 Faults { miss: 1, wrong: (3, (s(4), open)), double: (5, (s(5), open), 2.0) },
                 Faults { miss: 4, wrong: (2, (s(4), open)), double: (6, (s(3), open), 6.0) },
@@ -216,7 +231,14 @@ fn koto(dir: &Path, name: &str, tuning: &Tuning, played: &Played, seed: u64) -> 
 
 /// Plays the phrase (with `faults`, if any) from `source`, listens to it as the score has it,
 /// and scores it.
-fn trial(dir: &Path, source: Source, tuning: &Tuning, phrase: &Phrase, faults: Option<&Faults>, seed: u64) -> TrialMetrics {
+fn trial(
+    dir: &Path,
+    source: Source,
+    tuning: &Tuning,
+    phrase: &Phrase,
+    faults: Option<&Faults>,
+    seed: u64,
+) -> TrialMetrics {
     let onsets: Vec<f64> = (0..phrase.events.len()).map(|i| FIRST_S + i as f64 * IOI_S).collect();
     let (mut played, mut brushed): (Played, Played) = (Vec::new(), Vec::new());
     for (i, (&(string, articulation), &t)) in phrase.events.iter().zip(&onsets).enumerate() {
@@ -244,8 +266,16 @@ fn trial(dir: &Path, source: Source, tuning: &Tuning, phrase: &Phrase, faults: O
         }
     };
     let score = phrase.events.iter().zip(&onsets).map(|(&(s, a), &t)| (s, a, t));
-    let heard: Vec<Heard> = Analyzer::analyse(Listening::of(tuning, score), &audio).iter().map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0 }).collect();
-    let refs: Vec<Reference> = phrase.events.iter().zip(&onsets).map(|(&(string, a), &t)| Reference { t, string, f0: tuning.pitch(string, a) }).collect();
+    let heard: Vec<Heard> = Analyzer::analyse(Listening::of(tuning, score), &audio)
+        .iter()
+        .map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0 })
+        .collect();
+    let refs: Vec<Reference> = phrase
+        .events
+        .iter()
+        .zip(&onsets)
+        .map(|(&(string, a), &t)| Reference { t, string, f0: tuning.pitch(string, a) })
+        .collect();
     evaluate(1, &refs, &heard)
 }
 

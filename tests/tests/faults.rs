@@ -43,8 +43,15 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let (port, out) = (free_port(), tempdir("kill-right"));
     let score = scores().join("cang-hai-xiao-h7.toml");
-    let guqin = spawn("guqin", &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--port", &port.to_string()], &[]);
-    assert!(wait_for_text(&out.join("logs/arm-right.log"), "performing", Duration::from_secs(90)), "the run never started");
+    let guqin = spawn(
+        "guqin",
+        &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--port", &port.to_string()],
+        &[],
+    );
+    assert!(
+        wait_for_text(&out.join("logs/arm-right.log"), "performing", Duration::from_secs(90)),
+        "the run never started"
+    );
     std::thread::sleep(INTO_PHRASE);
     let pid = pid_of("arm-right", &format!("127.0.0.1:{port}")).expect("arm-right is running");
     let killed = kill(pid);
@@ -56,18 +63,29 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     assert_eq!(abort["node"], "arm-right", "{abort}");
 
     let k = |rel: &str| format!("guqin/default/{rel}");
-    let (abort_key, left_events, right_events, right_state) = (k("perform/abort"), k("arm/left/event"), k("arm/right/event"), k("arm/right/state"));
+    let (abort_key, left_events, right_events, right_state) =
+        (k("perform/abort"), k("arm/left/event"), k("arm/right/event"), k("arm/right/state"));
     let mcap = read_mcap(&out.join("session.mcap"), &[&abort_key, &left_events, &right_events, &right_state, "/log"]);
     let aborted = log_time(messages(&mcap, &abort_key).next().expect("the abort is recorded"));
     eprintln!("kill -> abort: {:.1} ms", (aborted - killed) as f64 / 1e6);
-    assert!(aborted - killed < REACTION_NS, "the orchestrator aborted {} ms after the kill", (aborted - killed) / 1_000_000);
+    assert!(
+        aborted - killed < REACTION_NS,
+        "the orchestrator aborted {} ms after the kill",
+        (aborted - killed) / 1_000_000
+    );
 
     // The left arm stopped within the bound and then got clear of the strings.
-    let left: Vec<(i64, ArmEvent)> = messages(&mcap, &left_events).map(|m| (log_time(m), serde_json::from_value(m["data"].clone()).unwrap())).collect();
-    let stopped = left.iter().find(|(_, e)| matches!(e.kind, ArmEventKind::SafetyStop { .. })).expect("left arm safety stop");
+    let left: Vec<(i64, ArmEvent)> = messages(&mcap, &left_events)
+        .map(|m| (log_time(m), serde_json::from_value(m["data"].clone()).unwrap()))
+        .collect();
+    let stopped =
+        left.iter().find(|(_, e)| matches!(e.kind, ArmEventKind::SafetyStop { .. })).expect("left arm safety stop");
     eprintln!("kill -> left arm safety stop: {:.1} ms ({:?})", (stopped.0 - killed) as f64 / 1e6, stopped.1.kind);
     assert!(stopped.0 - killed < REACTION_NS);
-    assert!(left.iter().any(|(t, e)| *t > stopped.0 && matches!(e.kind, ArmEventKind::Retracted { .. })), "the left arm retracted");
+    assert!(
+        left.iter().any(|(t, e)| *t > stopped.0 && matches!(e.kind, ArmEventKind::Retracted { .. })),
+        "the left arm retracted"
+    );
 
     // Every message up to the fault: the right arm's state stream has no hole until it died
     // (in the states' own stamps: a stall of the host delays them, it does not lose them), and
@@ -81,7 +99,9 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let seen = |side: &str| events["arms"].as_array().unwrap().iter().filter(|e| e["side"] == side).count();
     assert_eq!(seen("right"), messages(&mcap, &right_events).count(), "right-arm events recorded");
     assert!(seen("left") <= left.len(), "left-arm events recorded");
-    for schema in ["foxglove.RawAudio", "foxglove.Log", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "guqin.arm_state"] {
+    for schema in
+        ["foxglove.RawAudio", "foxglove.Log", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "guqin.arm_state"]
+    {
         assert!(mcap["schemas"].as_array().unwrap().iter().any(|s| s == schema), "{schema} in {}", mcap["schemas"]);
     }
     std::fs::remove_dir_all(&out).ok();
@@ -91,7 +111,22 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
 /// orchestrator connect), so that the orchestrator can die alone.
 fn standalone_stack(port: u16, logs: &Path) -> Vec<Guard> {
     let hub = format!("tcp/127.0.0.1:{port}");
-    let sim = ["--rig", "default", "--listen", &hub, "--seed", "1", "--pose-mm", "0", "--pose-deg", "0", "--height-mm", "0", "--registration-mm", "0"];
+    let sim = [
+        "--rig",
+        "default",
+        "--listen",
+        &hub,
+        "--seed",
+        "1",
+        "--pose-mm",
+        "0",
+        "--pose-deg",
+        "0",
+        "--height-mm",
+        "0",
+        "--registration-mm",
+        "0",
+    ];
     let mut nodes = vec![spawn_logged("sim-world", &sim, &logs.join("sim-world.log"))];
     std::thread::sleep(Duration::from_millis(500));
     for node in STANDALONE {
@@ -110,7 +145,8 @@ fn start_node(node: &str, hub: &str, logs: &Path) -> Guard {
 /// `guqin perform` of `score` joining the stack at `hub`, to its end.
 fn perform_joined(score: &str, hub: &str, out: &Path) -> std::process::Output {
     let score = scores().join(score);
-    spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", hub, "--out", out.to_str().unwrap()], &[]).output(Duration::from_secs(120))
+    spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", hub, "--out", out.to_str().unwrap()], &[])
+        .output(Duration::from_secs(120))
 }
 
 fn all_correct(out: &Path) -> Value {
@@ -161,9 +197,16 @@ fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
     let (port, out) = (free_port(), tempdir("storm"));
     let _nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");
-    let storm = Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
+    let storm =
+        Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
     // Every key of the rig, wildcards filled in.
-    let keys: Vec<String> = storm.keys().table().into_iter().map(|(_, k)| k.replace("**", "x").replace('*', "arm-left")).filter(|k| !k.ends_with("/x")).collect();
+    let keys: Vec<String> = storm
+        .keys()
+        .table()
+        .into_iter()
+        .map(|(_, k)| k.replace("**", "x").replace('*', "arm-left"))
+        .filter(|k| !k.ends_with("/x"))
+        .collect();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let sent = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let storming = {
@@ -188,16 +231,35 @@ fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
     assert!(o.status.success(), "{stderr}");
     let t = all_correct(&run);
     let sent = sent.load(std::sync::atomic::Ordering::Relaxed);
-    eprintln!("{sent} malformed payloads on {} keys during the phrase; trial: onset RMSE {} ms, gated out {}", keys.len(), t["rmse_t_ms"], t["gated_out"]);
+    eprintln!(
+        "{sent} malformed payloads on {} keys during the phrase; trial: onset RMSE {} ms, gated out {}",
+        keys.len(),
+        t["rmse_t_ms"],
+        t["gated_out"]
+    );
     assert!(sent > 10 * keys.len(), "the storm blew: {sent}");
     assert_eq!((t["gated_out"].as_u64(), t["safety_violations"].as_u64()), (Some(0), Some(0)), "{t}");
     // The nodes said what they dropped, and the recording stays readable.
-    let dropped: usize = STANDALONE.iter().map(|n| std::fs::read_to_string(out.join(format!("{n}.log"))).unwrap_or_default().matches("dropped an undecodable message").count()).sum();
+    let dropped: usize = STANDALONE
+        .iter()
+        .map(|n| {
+            std::fs::read_to_string(out.join(format!("{n}.log")))
+                .unwrap_or_default()
+                .matches("dropped an undecodable message")
+                .count()
+        })
+        .sum();
     assert!(dropped > 0, "no node reported a dropped message");
     let mcap = read_mcap(&run.join("session.mcap"), &["guqin/default/audio/event"]);
     let events = mcap["messages"].as_array().unwrap().iter().filter(|m| m["data"]["type"] == "acoustic_event").count();
     assert_eq!(events, 25, "every acoustic event recorded among the garbage");
-    let kept: u64 = mcap["counts"].as_object().unwrap().iter().filter(|(t, _)| t.starts_with("/undecodable/")).map(|(_, n)| n.as_u64().unwrap()).sum();
+    let kept: u64 = mcap["counts"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(t, _)| t.starts_with("/undecodable/"))
+        .map(|(_, n)| n.as_u64().unwrap())
+        .sum();
     eprintln!("{kept} undecodable payloads kept in the recording under /undecodable/");
     assert!(kept > 0, "what arrived is recorded: {}", mcap["counts"]);
     std::fs::remove_dir_all(&out).ok();
@@ -209,11 +271,13 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     let (port, out) = (free_port(), tempdir("kill-orchestrator"));
     let _nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");
-    let observer = Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
+    let observer =
+        Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
     let events = observer.subscribe::<ArmEvent>(&observer.keys().arm_event_all()).unwrap();
     let score = scores().join("cang-hai-xiao-h7.toml");
     let run = out.join("run");
-    let guqin = spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", &hub, "--out", run.to_str().unwrap()], &[]);
+    let guqin =
+        spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", &hub, "--out", run.to_str().unwrap()], &[]);
     // The left arm's first phase is the sign that the phrase is under way.
     let started = std::iter::from_fn(|| events.recv_timeout(Duration::from_secs(90)))
         .find(|e| e.side == Side::Left && matches!(e.kind, ArmEventKind::Phase { .. }));
@@ -225,11 +289,19 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     while let Some(e) = events.recv_timeout(Duration::from_secs(10)) {
         match e.kind {
             ArmEventKind::SafetyStop { ref reason } => {
-                eprintln!("{} arm: safety stop {:.1} ms after the kill ({reason})", e.side, (e.t_ns - killed) as f64 / 1e6);
+                eprintln!(
+                    "{} arm: safety stop {:.1} ms after the kill ({reason})",
+                    e.side,
+                    (e.t_ns - killed) as f64 / 1e6
+                );
                 stops.push((e.side, e.t_ns));
             }
             ArmEventKind::Retracted { after_ms } => {
-                eprintln!("{} arm: off the strings {after_ms:.0} ms after its stop, {:.1} ms after the kill", e.side, (e.t_ns - killed) as f64 / 1e6);
+                eprintln!(
+                    "{} arm: off the strings {after_ms:.0} ms after its stop, {:.1} ms after the kill",
+                    e.side,
+                    (e.t_ns - killed) as f64 / 1e6
+                );
                 retracted.push((e.side, e.t_ns));
             }
             _ => {}
@@ -240,9 +312,18 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     }
     for side in [Side::Left, Side::Right] {
         let (_, t) = stops.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never stopped"));
-        assert!(t - killed < REACTION_NS, "{side} arm stopped {} ms after the orchestrator vanished", (t - killed) / 1_000_000);
-        let (_, off) = retracted.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never retracted"));
-        assert!(off - killed < REACTION_NS, "{side} arm off the strings {} ms after the orchestrator vanished", (off - killed) / 1_000_000);
+        assert!(
+            t - killed < REACTION_NS,
+            "{side} arm stopped {} ms after the orchestrator vanished",
+            (t - killed) / 1_000_000
+        );
+        let (_, off) =
+            retracted.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never retracted"));
+        assert!(
+            off - killed < REACTION_NS,
+            "{side} arm off the strings {} ms after the orchestrator vanished",
+            (off - killed) / 1_000_000
+        );
     }
     std::fs::remove_dir_all(&out).ok();
 }

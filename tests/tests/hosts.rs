@@ -36,12 +36,30 @@ impl Deployment {
         let dir = tempdir(tag);
         let router = format!("tcp/{}:7447", Hosts::address(0));
         let config = dir.join("config");
-        let (o, _) = system_tests::run("guqin", &["deploy", "--router", &router, "--listen", &router, "--new-credentials", "--out", config.to_str().unwrap()], Duration::from_secs(20));
+        let (o, _) = system_tests::run(
+            "guqin",
+            &[
+                "deploy",
+                "--router",
+                &router,
+                "--listen",
+                &router,
+                "--new-credentials",
+                "--out",
+                config.to_str().unwrap(),
+            ],
+            Duration::from_secs(20),
+        );
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let path = |f: &str| config.join(f).to_string_lossy().into_owned();
         let creds = path("credentials.txt");
         let log = |n: &str| dir.join(format!("{n}.log"));
-        let mut nodes = vec![hosts.spawn("operator", "guqin", &["router", "--config", &path("router.json5"), "--credentials", &creds], &log("router"))];
+        let mut nodes = vec![hosts.spawn(
+            "operator",
+            "guqin",
+            &["router", "--config", &path("router.json5"), "--credentials", &creds],
+            &log("router"),
+        )];
         assert!(wait_for_text(&log("router"), "router", Duration::from_secs(15)), "the router did not come up");
         let node = |host: &str, role: &str, bin: &str, extra: &[&str]| {
             let cfg = path(&format!("{role}.json5"));
@@ -63,7 +81,18 @@ impl Deployment {
     fn perform(&self, score: &Path, trials: usize, out: &Path) -> Guard {
         let (cfg, creds) = (self.dir.join("config/operator.json5"), self.dir.join("config/credentials.txt"));
         let trials = trials.to_string();
-        let args = ["perform", score.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--credentials", creds.to_str().unwrap(), "--trials", &trials, "--out", out.to_str().unwrap()];
+        let args = [
+            "perform",
+            score.to_str().unwrap(),
+            "--config",
+            cfg.to_str().unwrap(),
+            "--credentials",
+            creds.to_str().unwrap(),
+            "--trials",
+            &trials,
+            "--out",
+            out.to_str().unwrap(),
+        ];
         self.hosts.spawn("operator", "guqin", &args, &self.dir.join("guqin.log"))
     }
 
@@ -85,10 +114,17 @@ fn the_open_phrase_plays_across_four_hosts_as_on_loopback() {
     assert!(o.status.success(), "{}", d.log());
     let m = metrics(&out);
     for t in m["trials"].as_array().unwrap() {
-        assert_eq!((t["correct"].as_u64(), t["extra"].as_u64(), t["gated_out"].as_u64()), (Some(25), Some(0), Some(0)), "{t}");
+        assert_eq!(
+            (t["correct"].as_u64(), t["extra"].as_u64(), t["gated_out"].as_u64()),
+            (Some(25), Some(0), Some(0)),
+            "{t}"
+        );
         let rmse = t["rmse_t_ms"].as_f64().unwrap();
         assert!(rmse < 10.0, "onset RMSE {rmse} ms");
-        eprintln!("across hosts: trial {}: 25/25, onset RMSE {rmse:.2} ms, audio events {} ms late (p50)", t["trial"], t["audio_event_latency_ms"]["p50"]);
+        eprintln!(
+            "across hosts: trial {}: 25/25, onset RMSE {rmse:.2} ms, audio events {} ms late (p50)",
+            t["trial"], t["audio_event_latency_ms"]["p50"]
+        );
     }
     std::fs::remove_dir_all(&d.dir).ok();
 }
@@ -119,14 +155,30 @@ fn a_host_whose_link_goes_down_mid_phrase_is_cut_off_and_both_arms_stop() {
     let (abort_key, left_events, right_state) = (k("perform/abort"), k("arm/left/event"), k("arm/right/state"));
     let mcap = read_mcap(&out.join("session.mcap"), &[&abort_key, &left_events, &right_state]);
     let at = |topic: &str| -> Vec<(i64, Value)> {
-        mcap["messages"].as_array().unwrap().iter().filter(|m| m["topic"] == topic).map(|m| (m["log_time"].as_i64().unwrap(), m["data"].clone())).collect()
+        mcap["messages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|m| m["topic"] == topic)
+            .map(|m| (m["log_time"].as_i64().unwrap(), m["data"].clone()))
+            .collect()
     };
     let aborted = at(&abort_key).first().expect("the abort is recorded").0;
-    let left_stop = at(&left_events).into_iter().find(|(_, e)| matches!(serde_json::from_value::<ArmEvent>(e.clone()).map(|e| e.kind), Ok(ArmEventKind::SafetyStop { .. })));
-    eprintln!("link down -> abort {:.1} ms, -> left arm stop {:?} ms", (aborted - down) as f64 / 1e6, left_stop.as_ref().map(|(t, _)| (t - down) / 1_000_000));
+    let left_stop = at(&left_events).into_iter().find(|(_, e)| {
+        matches!(serde_json::from_value::<ArmEvent>(e.clone()).map(|e| e.kind), Ok(ArmEventKind::SafetyStop { .. }))
+    });
+    eprintln!(
+        "link down -> abort {:.1} ms, -> left arm stop {:?} ms",
+        (aborted - down) as f64 / 1e6,
+        left_stop.as_ref().map(|(t, _)| (t - down) / 1_000_000)
+    );
     assert!(aborted - down < 300_000_000, "aborted {} ms after the link went down", (aborted - down) / 1_000_000);
     let (stopped, _) = left_stop.expect("the left arm stopped");
-    assert!(stopped - down < 300_000_000, "the left arm stopped {} ms after the link went down", (stopped - down) / 1_000_000);
+    assert!(
+        stopped - down < 300_000_000,
+        "the left arm stopped {} ms after the link went down",
+        (stopped - down) / 1_000_000
+    );
     // Nothing from before the fault is lost: the right arm's states arrive without a hole up
     // to the moment its link went (a hole in their own stamps: a stall of the host delays them,
     // it does not lose them).

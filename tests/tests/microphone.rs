@@ -19,8 +19,15 @@ impl Pulse {
     /// Starts the server, or says why it cannot.
     fn start() -> Result<Pulse, String> {
         for tool in ["pulseaudio", "pactl", "paplay"] {
-            if Command::new("sh").args(["-c", &format!("command -v {tool}")]).output().map(|o| !o.status.success()).unwrap_or(true) {
-                return Err(format!("{tool} is not installed (Debian: pulseaudio pulseaudio-utils libasound2-plugins; make test installs them)"));
+            if Command::new("sh")
+                .args(["-c", &format!("command -v {tool}")])
+                .output()
+                .map(|o| !o.status.success())
+                .unwrap_or(true)
+            {
+                return Err(format!(
+                    "{tool} is not installed (Debian: pulseaudio pulseaudio-utils libasound2-plugins; make test installs them)"
+                ));
             }
         }
         let runtime = tempdir("pulse");
@@ -28,7 +35,13 @@ impl Pulse {
         let pulse = Pulse { runtime };
         let started = pulse
             .command("pulseaudio")
-            .args(["--daemonize=yes", "--exit-idle-time=-1", "-n", "--load=module-null-sink sink_name=guqin_room", "--load=module-native-protocol-unix"])
+            .args([
+                "--daemonize=yes",
+                "--exit-idle-time=-1",
+                "-n",
+                "--load=module-null-sink sink_name=guqin_room",
+                "--load=module-native-protocol-unix",
+            ])
             .output()
             .unwrap();
         if !started.status.success() {
@@ -82,12 +95,17 @@ fn a_twin_recording_heard_through_the_default_input_scores_as_the_file_does() {
     let score = scores().join("cang-hai-xiao-h7.toml");
     let played = dir.join("played.wav");
     let heard = dir.join("heard.wav");
-    let (o, _) = run("sim-world", &["render", score.to_str().unwrap(), "--out", played.to_str().unwrap(), "--seed", "5"], Duration::from_secs(60));
+    let (o, _) = run(
+        "sim-world",
+        &["render", score.to_str().unwrap(), "--out", played.to_str().unwrap(), "--seed", "5"],
+        Duration::from_secs(60),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let listen = format!("tcp/127.0.0.1:{}", free_port());
     let rig = format!("mictest{}", std::process::id());
-    let args = ["--source", "mic", "--record", heard.to_str().unwrap(), "--seconds", "27", "--listen", &listen, "--rig", &rig];
+    let args =
+        ["--source", "mic", "--record", heard.to_str().unwrap(), "--seconds", "27", "--listen", &listen, "--rig", &rig];
     let mut node = spawn("audio-node", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]);
     // Play once the node has opened the input.
     let mut stderr = BufReader::new(node.0.stderr.take().unwrap());
@@ -160,20 +178,43 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
     let perform = |listen: &str, stalled: bool| {
         let out = tempdir(&format!("listen-{listen}"));
         let port = free_port().to_string();
-        let args = ["perform", score.to_str().unwrap(), "--listen", listen, "--out", out.to_str().unwrap(), "--port", &port, "--bin-dir", bins.to_str().unwrap()];
+        let args = [
+            "perform",
+            score.to_str().unwrap(),
+            "--listen",
+            listen,
+            "--out",
+            out.to_str().unwrap(),
+            "--port",
+            &port,
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ];
         let child = spawn("guqin", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]);
-        let stalls = stalled.then(|| Stalls::start(&[child.0.id(), pulse.pid().expect("pulseaudio wrote its pid") as u32], Duration::from_millis(1500), Duration::from_millis(150)));
+        let stalls = stalled.then(|| {
+            Stalls::start(
+                &[child.0.id(), pulse.pid().expect("pulseaudio wrote its pid") as u32],
+                Duration::from_millis(1500),
+                Duration::from_millis(150),
+            )
+        });
         let o = child.output(Duration::from_secs(120));
         let stalls = stalls.map_or(0, Stalls::finish);
         assert!(o.status.success(), "perform --listen {listen}: {}", String::from_utf8_lossy(&o.stderr));
         eprintln!("perform --listen {listen}: {stalls} host stalls");
-        let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+        let metrics: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
         std::fs::remove_dir_all(&out).ok();
         metrics["trials"][0].clone()
     };
     let direct = perform("twin", false);
     let mic = perform("mic", true);
-    let show = |t: &serde_json::Value| format!("C {} M {} W {} E {} RMSE_t {} ms MAE_IOI {} ms pitch MAE {} c", t["correct"], t["unmatched"], t["wrong"], t["extra"], t["rmse_t_ms"], t["mae_ioi_ms"], t["pitch_mae_cents"]);
+    let show = |t: &serde_json::Value| {
+        format!(
+            "C {} M {} W {} E {} RMSE_t {} ms MAE_IOI {} ms pitch MAE {} c",
+            t["correct"], t["unmatched"], t["wrong"], t["extra"], t["rmse_t_ms"], t["mae_ioi_ms"], t["pitch_mae_cents"]
+        )
+    };
     eprintln!("direct audio/pcm: {}\nspeaker and microphone: {}", show(&direct), show(&mic));
     for k in ["events", "correct", "unmatched", "wrong", "extra", "s_evt", "full_phrase_success"] {
         assert_eq!(direct[k], mic[k], "{k}");

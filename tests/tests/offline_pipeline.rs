@@ -69,16 +69,31 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
     }
     let played = schedule.events.iter().map(|e| (e.string, e.articulation, e.t_k));
     let detections = Analyzer::analyse(Listening::of(&schedule.tuning, played), &audio);
-    let refs: Vec<Reference> = schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
-    let heard: Vec<Heard> = detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
+    let refs: Vec<Reference> =
+        schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+    let heard: Vec<Heard> =
+        detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
     // The truth: every pluck the twin's strings felt, with the pitch they sounded.
-    let truth: Vec<Heard> = plucks.iter().map(|p| Heard { t: p.t - lead, string: Some(p.string), f0: p.f0_hz }).collect();
+    let truth: Vec<Heard> =
+        plucks.iter().map(|p| Heard { t: p.t - lead, string: Some(p.string), f0: p.f0_hz }).collect();
 
-    let onsets = onset_f_measure(&truth.iter().map(|h| h.t).collect::<Vec<_>>(), &heard.iter().map(|h| h.t).collect::<Vec<_>>(), ONSET_WINDOW_S);
+    let onsets = onset_f_measure(
+        &truth.iter().map(|h| h.t).collect::<Vec<_>>(),
+        &heard.iter().map(|h| h.t).collect::<Vec<_>>(),
+        ONSET_WINDOW_S,
+    );
     let labels_right = onsets.matched.iter().filter(|(i, j)| heard[*j].string == truth[*i].string).count();
     let pitch_errors: Vec<f64> = onsets.matched.iter().map(|(i, j)| cents(heard[*j].f0, truth[*i].f0).abs()).collect();
     let onset_errors_ms = onsets.matched.iter().map(|(i, j)| (heard[*j].t - truth[*i].t) * 1e3).collect();
-    let p = Played { heard: evaluate(1, &refs, &heard), truth: evaluate(1, &refs, &truth), onset_errors_ms, onsets, labels_right, pitch_errors, schedule };
+    let p = Played {
+        heard: evaluate(1, &refs, &heard),
+        truth: evaluate(1, &refs, &truth),
+        onset_errors_ms,
+        onsets,
+        labels_right,
+        pitch_errors,
+        schedule,
+    };
 
     let m = &p.heard;
     eprintln!(
@@ -117,20 +132,40 @@ fn ten_seeds_meet_the_bar(score_file: &str) {
         let p = play(score_file, seed);
         assert!(p.onsets.f_measure >= 0.98, "seed {seed}: onset F1 {}", p.onsets.f_measure);
         let (h, t) = (&p.heard, &p.truth);
-        assert_eq!((h.correct, h.unmatched, h.wrong, h.extra, h.full_phrase_success), (t.correct, t.unmatched, t.wrong, t.extra, t.full_phrase_success), "seed {seed}");
+        assert_eq!(
+            (h.correct, h.unmatched, h.wrong, h.extra, h.full_phrase_success),
+            (t.correct, t.unmatched, t.wrong, t.extra, t.full_phrase_success),
+            "seed {seed}"
+        );
         assert_eq!(h.s_evt, t.s_evt);
         assert_eq!((h.correct, h.extra), (25, 0), "seed {seed}: the twin played every event");
         // Timing and pitch as heard differ from the truth only by the analysis' own error.
         let close = |a: Option<f64>, b: Option<f64>, tol: f64| a.zip(b).is_some_and(|(a, b)| (a - b).abs() <= tol);
-        assert!(close(h.rmse_t_ms, t.rmse_t_ms, 1.0) && close(h.mae_ioi_ms, t.mae_ioi_ms, 1.0), "seed {seed}: timing {:?} {:?} vs truth {:?} {:?}", h.rmse_t_ms, h.mae_ioi_ms, t.rmse_t_ms, t.mae_ioi_ms);
-        assert!(close(h.pitch_mae_cents, t.pitch_mae_cents, 1.5), "seed {seed}: pitch MAE {:?} vs truth {:?}", h.pitch_mae_cents, t.pitch_mae_cents);
+        assert!(
+            close(h.rmse_t_ms, t.rmse_t_ms, 1.0) && close(h.mae_ioi_ms, t.mae_ioi_ms, 1.0),
+            "seed {seed}: timing {:?} {:?} vs truth {:?} {:?}",
+            h.rmse_t_ms,
+            h.mae_ioi_ms,
+            t.rmse_t_ms,
+            t.mae_ioi_ms
+        );
+        assert!(
+            close(h.pitch_mae_cents, t.pitch_mae_cents, 1.5),
+            "seed {seed}: pitch MAE {:?} vs truth {:?}",
+            h.pitch_mae_cents,
+            t.pitch_mae_cents
+        );
         right += p.labels_right;
         matched += p.onsets.matched.len();
         errors.extend(p.pitch_errors);
     }
     let accuracy = right as f64 / matched as f64;
     let med = median(&errors);
-    eprintln!("{score_file}, 10 seeds: string labels {right}/{matched} ({:.2} %), median pitch error {med:.2} cents, max {:.2}", 100.0 * accuracy, errors.iter().copied().fold(0.0, f64::max));
+    eprintln!(
+        "{score_file}, 10 seeds: string labels {right}/{matched} ({:.2} %), median pitch error {med:.2} cents, max {:.2}",
+        100.0 * accuracy,
+        errors.iter().copied().fold(0.0, f64::max)
+    );
     assert!(accuracy >= 0.99, "string label accuracy {accuracy}");
     assert!(med <= 3.0, "median pitch error {med} cents");
 }
@@ -156,9 +191,12 @@ fn open_phrase_in_a_reverberant_room() {
 fn consecutive_stopped_notes_on_one_string_each_sound_their_note_on_every_string() {
     // The left hand lifts from one stopped note and presses the next while the string still
     // rings: the press is no pluck, and every note is heard once, at its pitch, at its pluck.
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/examples/stopped-run.toml")).unwrap();
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/examples/stopped-run.toml"))
+            .unwrap();
     for string in 1u8..=7 {
-        let score = parse_score(&text.replace("string = 7", &format!("string = {string}")), "stopped-run.toml").unwrap();
+        let score =
+            parse_score(&text.replace("string = 7", &format!("string = {string}")), "stopped-run.toml").unwrap();
         let n = score.events.len();
         let p = play_score(&format!("stopped run on string {string}"), score, u64::from(string), None);
         let (h, t) = (&p.heard, &p.truth);
@@ -187,8 +225,12 @@ fn harmonics_at_hui_1_to_5_and_stopped_notes_at_hui_2_to_5_plan_clear_of_the_rig
         let score = parse_score(&toml, "near-the-yueshan.toml").unwrap();
         let n = score.events.len();
         let p = play_score(&format!("hui 1-5 on string {string}"), score, u64::from(string), None);
-        let clearance: Vec<f64> = p.schedule.events.iter().map(|e| e.clearance_m.expect("every event's clearance")).collect();
-        eprintln!("string {string}: clearance per event (mm) {:.1?}", clearance.iter().map(|c| c * 1e3).collect::<Vec<_>>());
+        let clearance: Vec<f64> =
+            p.schedule.events.iter().map(|e| e.clearance_m.expect("every event's clearance")).collect();
+        eprintln!(
+            "string {string}: clearance per event (mm) {:.1?}",
+            clearance.iter().map(|c| c * 1e3).collect::<Vec<_>>()
+        );
         assert!(clearance.iter().all(|c| *c > 0.0), "string {string}");
         let (h, t) = (&p.heard, &p.truth);
         assert_eq!((t.correct, t.extra), (n, 0), "string {string}: the twin sounded every note once: {t:?}");
@@ -202,7 +244,11 @@ fn pitch_alike_strings_are_heard_as_the_score_plays_them_in_the_twin() {
     // ear, told apart by which the score plays when.
     let mut toml = String::from("[defaults]\nfinger = \"index\"\n");
     for k in 0..6 {
-        toml += if k % 2 == 0 { "[[event]]\nstring = 6\nioi = 1.0\n" } else { "[[event]]\nstring = 4\nmode = \"stopped\"\nhui = 10\nioi = 1.0\n" };
+        toml += if k % 2 == 0 {
+            "[[event]]\nstring = 6\nioi = 1.0\n"
+        } else {
+            "[[event]]\nstring = 4\nmode = \"stopped\"\nhui = 10\nioi = 1.0\n"
+        };
     }
     let score = parse_score(&toml, "alike.toml").unwrap();
     for seed in [1, 2, 3] {

@@ -7,7 +7,9 @@ use std::process::{Command, Output};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use system_tests::{Stalls, Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, spawn, tempdir};
+use system_tests::{
+    Stalls, Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, spawn, tempdir,
+};
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
 static STACK: Mutex<()> = Mutex::new(());
@@ -40,14 +42,20 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
     let stalled = stalled.map(Stalls::finish);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "perform failed: {stderr}");
-    eprintln!("{file}: {:.1} s wall, {stalled:?} host stalls\n{}", started.elapsed().as_secs_f64(), String::from_utf8_lossy(&o.stdout));
+    eprintln!(
+        "{file}: {:.1} s wall, {stalled:?} host stalls\n{}",
+        started.elapsed().as_secs_f64(),
+        String::from_utf8_lossy(&o.stdout)
+    );
     let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
     // The twin displaced the instrument; vision's estimate, which the plan was made for, against
     // the truth.
     let v = &metrics["vision"];
-    let (strings, hui, pose) = (v["string_rms_mm"].as_f64().unwrap(), v["hui_max_mm"].as_f64().unwrap(), v["pose_deg"].as_f64().unwrap());
+    let (strings, hui, pose) =
+        (v["string_rms_mm"].as_f64().unwrap(), v["hui_max_mm"].as_f64().unwrap(), v["pose_deg"].as_f64().unwrap());
     assert!(strings <= 0.5 && hui <= 1.0 && pose <= 0.3, "{v}");
-    let geometry: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("geometry.json")).unwrap()).unwrap();
+    let geometry: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("geometry.json")).unwrap()).unwrap();
     assert_eq!(geometry["frames"].as_array().map(Vec::len), Some(7), "a local frame per string");
     assert_eq!(geometry["uncertainty"]["hui_mm"].as_array().map(Vec::len), Some(13));
     assert!(std::fs::metadata(out.join("vision-overlay.png")).unwrap().len() > 10_000);
@@ -65,14 +73,24 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
             assert_eq!(e["outcome"], "correct", "trial {trial} event {}", i + 1);
         }
         // Every event executed: the right hand began the pluck of each.
-        let events: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(format!("trial-{trial}-events.json"))).unwrap()).unwrap();
-        let plucked = |i: u64| events["arms"].as_array().unwrap().iter().any(|e| e["side"] == "right" && e["event"] == i && e["kind"]["phase"] == "pluck");
+        let events: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(format!("trial-{trial}-events.json"))).unwrap()).unwrap();
+        let plucked = |i: u64| {
+            events["arms"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|e| e["side"] == "right" && e["event"] == i && e["kind"]["phase"] == "pluck")
+        };
         assert!((1..=25).all(plucked), "trial {trial}: a pluck phase per event");
         if harmonics {
             let (g, r) = (&t["gate_latency_ms"], &t["query_rtt_ms"]);
             assert_eq!(g["count"], 25, "trial {trial}: a gate latency per harmonic: {t}");
             assert!(r["count"].as_u64().unwrap() >= 25, "trial {trial}: a raw round trip per gate");
-            eprintln!("trial {trial}: gate p50 {} p99 {} ms, raw round trip p50 {} p99 {} ms", g["p50"], g["p99"], r["p50"], r["p99"]);
+            eprintln!(
+                "trial {trial}: gate p50 {} p99 {} ms, raw round trip p50 {} p99 {} ms",
+                g["p50"], g["p99"], r["p50"], r["p99"]
+            );
         }
         assert!(out.join(format!("trial-{trial}.wav")).exists());
         figures.extend(["sound", "outcome", "tactile"].map(|f| format!("{f}-{trial}")));
@@ -80,17 +98,25 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
     // The recorded session, replayed on the bus, scores as the live run.
     let replayed = out.join("replay");
     let session = out.join("session.mcap");
-    let (o, _) = guqin(&["replay", session.to_str().unwrap(), "--speed", "0", "--out", replayed.to_str().unwrap()], Duration::from_secs(120));
+    let (o, _) = guqin(
+        &["replay", session.to_str().unwrap(), "--speed", "0", "--out", replayed.to_str().unwrap()],
+        Duration::from_secs(120),
+    );
     assert!(o.status.success(), "replay: {}", String::from_utf8_lossy(&o.stderr));
     let eval = |dir: &std::path::Path| {
-        let wavs: Vec<String> = (1..=trials).map(|t| dir.join(format!("trial-{t}.wav")).to_string_lossy().into_owned()).collect();
+        let wavs: Vec<String> =
+            (1..=trials).map(|t| dir.join(format!("trial-{t}.wav")).to_string_lossy().into_owned()).collect();
         let mut args = vec!["eval", "--score", score.to_str().unwrap(), "--json"];
         args.extend(wavs.iter().map(String::as_str));
         let (o, _) = guqin(&args, Duration::from_secs(60));
         assert!(o.status.success(), "eval: {}", String::from_utf8_lossy(&o.stderr));
         o.stdout
     };
-    assert_eq!(String::from_utf8(eval(&replayed)).unwrap(), String::from_utf8(eval(&out)).unwrap(), "replayed and live metrics");
+    assert_eq!(
+        String::from_utf8(eval(&replayed)).unwrap(),
+        String::from_utf8(eval(&out)).unwrap(),
+        "replayed and live metrics"
+    );
     // The report opens in a browser with every figure laid out.
     let dom = render_headless(&out.join("report.html"));
     let rendered = dom.split("data-rendered=\"").nth(1).and_then(|r| r.split('"').next()).unwrap_or("");
@@ -121,7 +147,10 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
     let bins = registered_twin_bins("stopped-bins");
     let out = tempdir("stopped-run");
     let score = scores().join("examples/stopped-run.toml");
-    let (o, _) = guqin(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()], Duration::from_secs(120));
+    let (o, _) = guqin(
+        &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()],
+        Duration::from_secs(120),
+    );
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
@@ -131,8 +160,10 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
     assert_eq!(n, 8);
     assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(n), Some(0)), "{t}");
     // Each heard note against the twin's own pluck of it: onset and pitch.
-    let events: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
-    let plucks: Vec<&serde_json::Value> = events["truth"].as_array().unwrap().iter().filter(|e| e["kind"] == "pluck").collect();
+    let events: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
+    let plucks: Vec<&serde_json::Value> =
+        events["truth"].as_array().unwrap().iter().filter(|e| e["kind"] == "pluck").collect();
     let heard = events["heard"].as_array().unwrap();
     assert_eq!((plucks.len(), heard.len()), (8, 8), "{events}");
     for (p, h) in plucks.iter().zip(heard) {
@@ -151,7 +182,13 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
 #[test]
 fn harmonic_phrase_through_host_stalls() {
     let bins = registered_twin_bins("stalled-bins");
-    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins), 2, Some((Duration::from_millis(1500), Duration::from_millis(150))));
+    perform_benchmark(
+        "cang-hai-xiao-h7.toml",
+        true,
+        Some(&bins),
+        2,
+        Some((Duration::from_millis(1500), Duration::from_millis(150))),
+    );
     std::fs::remove_dir_all(&bins).ok();
 }
 
@@ -198,7 +235,18 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     let start = dir.join("start.toml");
     std::fs::write(&start, "rig = \"default\"\ndate = \"2026-12-13T00:00:00Z\"\n[[pluck]]\nfinger = \"index\"\nstring = 3\noffset = [0.0, 0.0, 0.002]\nloss = 0.0\ntrials = 0\n").unwrap();
     let out = dir.join("cal");
-    let args = ["calibrate", score.to_str().unwrap(), "--start", start.to_str().unwrap(), "--budget", "4", "--seed", "2", "--out", out.to_str().unwrap()];
+    let args = [
+        "calibrate",
+        score.to_str().unwrap(),
+        "--start",
+        start.to_str().unwrap(),
+        "--budget",
+        "4",
+        "--seed",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
     let (o, took) = guqin(&args, Duration::from_secs(180));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
@@ -220,11 +268,26 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     let library = std::fs::read_to_string(out.join("primitives.toml")).unwrap();
     assert!(library.contains("[[contact]]"), "{library}");
     assert!(library.contains("rig = \"default\"") && library.contains("seed = 2"), "{library}");
-    assert!(std::fs::read_to_string(out.join("calibration.svg")).unwrap().matches("class=\"trial\"").count() >= 2 * s3.len());
+    assert!(
+        std::fs::read_to_string(out.join("calibration.svg")).unwrap().matches("class=\"trial\"").count()
+            >= 2 * s3.len()
+    );
     // The library in use, said so.
     let run = dir.join("run");
     let lib = out.join("primitives.toml");
-    let (o, _) = guqin(&["perform", score.to_str().unwrap(), "--primitives", lib.to_str().unwrap(), "--seed", "2", "--out", run.to_str().unwrap()], Duration::from_secs(90));
+    let (o, _) = guqin(
+        &[
+            "perform",
+            score.to_str().unwrap(),
+            "--primitives",
+            lib.to_str().unwrap(),
+            "--seed",
+            "2",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        Duration::from_secs(90),
+    );
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     assert!(stderr.contains(&format!("primitives: {} (calibrated", lib.display())), "{stderr}");
@@ -245,7 +308,19 @@ fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
     let lib = dir.join("shallow.toml");
     std::fs::write(&lib, "rig = \"default\"\ndate = \"2026-12-14T00:00:00Z\"\n[[pluck]]\nfinger = \"index\"\nstring = 3\noffset = [0.0, 0.0, 0.004]\nloss = 0.0\ntrials = 0\n").unwrap();
     let run = dir.join("run");
-    let args = ["perform", score.to_str().unwrap(), "--primitives", lib.to_str().unwrap(), "--trials", "2", "--recalibrate", "--seed", "2", "--out", run.to_str().unwrap()];
+    let args = [
+        "perform",
+        score.to_str().unwrap(),
+        "--primitives",
+        lib.to_str().unwrap(),
+        "--trials",
+        "2",
+        "--recalibrate",
+        "--seed",
+        "2",
+        "--out",
+        run.to_str().unwrap(),
+    ];
     let (o, took) = guqin(&args, Duration::from_secs(240));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
@@ -254,7 +329,11 @@ fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
     let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
     let (first, second) = (&metrics["trials"][0], &metrics["trials"][1]);
     let outcome = |t: &serde_json::Value, i: usize| t["per_event"][i]["outcome"].as_str().unwrap().to_owned();
-    assert_eq!((0..4).map(|i| outcome(first, i)).collect::<Vec<_>>(), ["correct", "unmatched", "correct", "unmatched"], "{first}");
+    assert_eq!(
+        (0..4).map(|i| outcome(first, i)).collect::<Vec<_>>(),
+        ["correct", "unmatched", "correct", "unmatched"],
+        "{first}"
+    );
     assert_eq!(second["correct"], 4, "the next trial plays every event: {second}");
     let r = &metrics["recalibrations"][0];
     assert_eq!(r["after_trial"], 1);
@@ -272,15 +351,34 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
     let dir = tempdir("hold-sweep");
     let score = dir.join("h5.toml");
     let events: String = [7, 6, 5, 4, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
-    std::fs::write(&score, format!("title = \"five harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}")).unwrap();
+    std::fs::write(
+        &score,
+        format!("title = \"five harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}"),
+    )
+    .unwrap();
     let out = dir.join("sweep");
     let bins = registered_twin_bins("sweep-bins");
-    let (o, _) = guqin(&["experiment", "hold-sweep", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()], Duration::from_secs(120));
+    let (o, _) = guqin(
+        &[
+            "experiment",
+            "hold-sweep",
+            "--score",
+            score.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    );
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
-    let sweep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("hold-sweep.json")).unwrap()).unwrap();
-    let db = |k: usize| -> Vec<f64> { sweep[k]["octave_over_fundamental_db"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    let sweep: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("hold-sweep.json")).unwrap()).unwrap();
+    let db = |k: usize| -> Vec<f64> {
+        sweep[k]["octave_over_fundamental_db"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+    };
     assert_eq!(sweep[0]["hold_ms"].as_f64(), Some(1.0));
     assert!(db(0).iter().all(|d| *d < 0.0), "1 ms: the fundamental dominates: {:?}", db(0));
     for k in [1, 2] {
@@ -296,7 +394,19 @@ fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order(
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempdir("transfer");
     let score = scores().join("cang-hai-xiao-open.toml");
-    let (o, _) = guqin(&["experiment", "transfer", "--right-hand", "l20", "--score", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(120));
+    let (o, _) = guqin(
+        &[
+            "experiment",
+            "transfer",
+            "--right-hand",
+            "l20",
+            "--score",
+            score.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("transfer.json")).unwrap()).unwrap();
@@ -320,7 +430,20 @@ fn table1_scores_both_modes_against_the_reference_template() {
     // bench/table1-seeds.sh (the default registration error gates out harmonics until the left
     // hand is calibrated).
     let (bins, scores) = (registered_twin_bins("table1-bins"), scores());
-    let args = ["experiment", "table1", "--trials", "1", "--seed", "3", "--scores", scores.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()];
+    let args = [
+        "experiment",
+        "table1",
+        "--trials",
+        "1",
+        "--seed",
+        "3",
+        "--scores",
+        scores.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--bin-dir",
+        bins.to_str().unwrap(),
+    ];
     let (o, _) = guqin(&args, Duration::from_secs(180));
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -348,7 +471,10 @@ fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() 
     let (o, took) = perform_with_bins(&bins);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("vision-node: the instrument was not found: found 6 strings on the board, expected 7"), "{stderr}");
+    assert!(
+        stderr.contains("vision-node: the instrument was not found: found 6 strings on the board, expected 7"),
+        "{stderr}"
+    );
     assert!(!bins.join("run").join("schedule.json").exists(), "nothing planned");
     assert!(took < Duration::from_secs(30), "{took:?}");
     std::fs::remove_dir_all(&bins).ok();
@@ -358,7 +484,12 @@ fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() 
 fn check_accepts_every_shipped_score_and_refuses_a_bad_one() {
     let mut files: Vec<PathBuf> = Vec::new();
     for dir in [scores(), scores().join("examples")] {
-        files.extend(std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "toml")));
+        files.extend(
+            std::fs::read_dir(dir)
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|p| p.extension().is_some_and(|e| e == "toml")),
+        );
     }
     assert!(files.len() >= 5, "{files:?}");
     for f in &files {
@@ -390,12 +521,23 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // Against the score's own timing, and against itself as the reference.
-    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), reference.to_str().unwrap(), "--json"], Duration::from_secs(30));
+    let (o, _) = guqin(
+        &["eval", "--score", score.to_str().unwrap(), reference.to_str().unwrap(), "--json"],
+        Duration::from_secs(30),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let trials: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints one JSON document");
     assert_eq!((trials[0]["correct"].as_u64(), trials[0]["extra"].as_u64()), (Some(25), Some(0)), "{trials}");
     let (o, _) = guqin(
-        &["eval", "--score", score.to_str().unwrap(), "--reference", reference.to_str().unwrap(), reference.to_str().unwrap(), "--json"],
+        &[
+            "eval",
+            "--score",
+            score.to_str().unwrap(),
+            "--reference",
+            reference.to_str().unwrap(),
+            reference.to_str().unwrap(),
+            "--json",
+        ],
         Duration::from_secs(30),
     );
     let trials: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -404,7 +546,8 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
 
     let corrupt = dir.join("corrupt.wav");
     std::fs::write(&corrupt, b"RIFF....WAVEfmt nothing here").unwrap();
-    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), corrupt.to_str().unwrap()], Duration::from_secs(10));
+    let (o, _) =
+        guqin(&["eval", "--score", score.to_str().unwrap(), corrupt.to_str().unwrap()], Duration::from_secs(10));
     assert!(!o.status.success());
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("corrupt.wav"), "{stderr}");
@@ -413,17 +556,24 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
     let truncated = dir.join("truncated.wav");
     let bytes = std::fs::read(&reference).unwrap();
     std::fs::write(&truncated, &bytes[..bytes.len() / 2 + 1]).unwrap();
-    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), truncated.to_str().unwrap()], Duration::from_secs(10));
+    let (o, _) =
+        guqin(&["eval", "--score", score.to_str().unwrap(), truncated.to_str().unwrap()], Duration::from_secs(10));
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("truncated.wav"));
 
     // Silence: nothing heard, every event unmatched; a result, not an error.
     let silence = dir.join("silence.wav");
     guqin_core::wav::write_mono_i16(&silence, &vec![0; 48_000 * 3]).unwrap();
-    let (o, _) = guqin(&["eval", "--score", score.to_str().unwrap(), silence.to_str().unwrap(), "--json"], Duration::from_secs(10));
+    let (o, _) = guqin(
+        &["eval", "--score", score.to_str().unwrap(), silence.to_str().unwrap(), "--json"],
+        Duration::from_secs(10),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let trials: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!((trials[0]["correct"].as_u64(), trials[0]["unmatched"].as_u64(), trials[0]["extra"].as_u64()), (Some(0), Some(25), Some(0)));
+    assert_eq!(
+        (trials[0]["correct"].as_u64(), trials[0]["unmatched"].as_u64(), trials[0]["extra"].as_u64()),
+        (Some(0), Some(25), Some(0))
+    );
     assert_eq!(trials[0]["s_evt"].as_f64(), Some(0.0));
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -438,20 +588,30 @@ fn plan_refuses_unplayable_input_with_exit_2() {
     let refused = |rig: String, expect: &str| {
         let file = dir.join("rig.toml");
         std::fs::write(&file, rig).unwrap();
-        let (o, _) = guqin(&["plan", score.to_str().unwrap(), "--rig-file", file.to_str().unwrap()], Duration::from_secs(20));
+        let (o, _) =
+            guqin(&["plan", score.to_str().unwrap(), "--rig-file", file.to_str().unwrap()], Duration::from_secs(20));
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{expect}: {stderr}");
         assert!(stderr.contains(expect), "{expect}: {stderr}");
     };
     let placed = "pose = { xyz = [0.0, 0.0, 0.10]";
     assert!(default_rig.contains(placed));
-    refused(default_rig.replace(placed, "pose = { xyz = [2.0, 0.0, 0.10]"), "event 1: the right arm cannot reach its hover target");
+    refused(
+        default_rig.replace(placed, "pose = { xyz = [2.0, 0.0, 0.10]"),
+        "event 1: the right arm cannot reach its hover target",
+    );
     refused(default_rig.replace(placed, "pose = { xyz = [nan, 0.0, 0.10]"), "input is not finite: instrument geometry");
-    let no_seventh = default_rig.replace("strings = [4, 5, 6, 7]", "strings = [4, 5, 6]").replace("strings = [1, 2, 3, 4, 5, 6, 7]", "strings = [1, 2, 3, 4, 5, 6]");
+    let no_seventh = default_rig
+        .replace("strings = [4, 5, 6, 7]", "strings = [4, 5, 6]")
+        .replace("strings = [1, 2, 3, 4, 5, 6, 7]", "strings = [1, 2, 3, 4, 5, 6]");
     refused(no_seventh, "event 1: no finger of the right hand can play string 7");
 
     let fast = dir.join("fast.toml");
-    std::fs::write(&fast, "[defaults]\nfinger = \"index\"\n[[event]]\nstring = 1\nioi = 0.1\n[[event]]\nstring = 7\nioi = 0.8\n").unwrap();
+    std::fs::write(
+        &fast,
+        "[defaults]\nfinger = \"index\"\n[[event]]\nstring = 1\nioi = 0.1\n[[event]]\nstring = 7\nioi = 0.8\n",
+    )
+    .unwrap();
     let (o, _) = guqin(&["plan", fast.to_str().unwrap()], Duration::from_secs(20));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");

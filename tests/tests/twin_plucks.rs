@@ -32,7 +32,8 @@ fn pluck_with_offset(dy: f64, dz: f64) -> Plucked {
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let schedule = planner::compile(&CompileRequest { score, rig: rig.clone(), geometry }).unwrap();
     // The exact instrument of the rig file, so the offsets are the only error.
-    let cfg = WorldConfig { pose_mm: 0.0, pose_deg: 0.0, height_mm: 0.0, registration_mm: 0.0, ..WorldConfig::default() };
+    let cfg =
+        WorldConfig { pose_mm: 0.0, pose_deg: 0.0, height_mm: 0.0, registration_mm: 0.0, ..WorldConfig::default() };
     let mut world = World::new(&rig, &cfg).unwrap();
     let lead = 2.0;
     let traj = schedule.trajectory(Side::Right);

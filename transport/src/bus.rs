@@ -88,7 +88,8 @@ impl Bus {
             Some(path) => zenoh::Config::from_file(path).map_err(z)?,
             None => zenoh::Config::default(),
         };
-        let json_list = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));
+        let json_list =
+            |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));
         if args.config.is_none() {
             c.insert_json5("mode", r#""peer""#).map_err(z)?;
             c.insert_json5("scouting/multicast/enabled", "false").map_err(z)?;
@@ -150,12 +151,12 @@ impl Bus {
     }
 
     /// Every sample on `key` (raw), into a queue of `capacity`.
-    pub fn subscribe_raw(&self, key: &str, capacity: usize) -> Result<Subscriber<FifoChannelHandler<Sample>>, BusError> {
-        self.session
-            .declare_subscriber(key)
-            .with(zenoh::handlers::FifoChannel::new(capacity))
-            .wait()
-            .map_err(z)
+    pub fn subscribe_raw(
+        &self,
+        key: &str,
+        capacity: usize,
+    ) -> Result<Subscriber<FifoChannelHandler<Sample>>, BusError> {
+        self.session.declare_subscriber(key).with(zenoh::handlers::FifoChannel::new(capacity)).wait().map_err(z)
     }
 
     /// Decoded messages of one type on `key`.
@@ -235,8 +236,13 @@ impl Bus {
                 Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
                 // A router or peer between us and the queryable gives up with this error reply
                 // when the queryable is slower than the timeout: a timeout, not a refusal.
-                Err(e) if *e.encoding() != Encoding::TEXT_PLAIN && *e.payload().to_bytes() == *b"Timeout" => Err(BusError::Timeout { key: key.to_owned(), timeout }),
-                Err(e) => Err(BusError::Refused { key: key.to_owned(), message: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned() }),
+                Err(e) if *e.encoding() != Encoding::TEXT_PLAIN && *e.payload().to_bytes() == *b"Timeout" => {
+                    Err(BusError::Timeout { key: key.to_owned(), timeout })
+                }
+                Err(e) => Err(BusError::Refused {
+                    key: key.to_owned(),
+                    message: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+                }),
             },
             Ok(None) | Err(_) => Err(BusError::Timeout { key: key.to_owned(), timeout }),
         }
@@ -263,7 +269,10 @@ impl Bus {
             .callback(move |query: Query| {
                 let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
                 let _ = match decode::<Q>(&payload) {
-                    Ok(q) => query.reply(query.key_expr().clone(), encode(&answer(q))).encoding(Encoding::APPLICATION_JSON).wait(),
+                    Ok(q) => query
+                        .reply(query.key_expr().clone(), encode(&answer(q)))
+                        .encoding(Encoding::APPLICATION_JSON)
+                        .wait(),
                     Err(e) => {
                         count(&errors, query.key_expr().as_str(), &e);
                         query.reply_err(e.to_string()).wait()
@@ -276,13 +285,8 @@ impl Bus {
 
     /// Watches the liveliness tokens of every node of the rig.
     pub fn watch_alive(&self) -> Result<AliveWatch, BusError> {
-        let sub = self
-            .session
-            .liveliness()
-            .declare_subscriber(self.keys.alive_all())
-            .history(true)
-            .wait()
-            .map_err(z)?;
+        let sub =
+            self.session.liveliness().declare_subscriber(self.keys.alive_all()).history(true).wait().map_err(z)?;
         Ok(AliveWatch { sub, keys: self.keys.clone() })
     }
 

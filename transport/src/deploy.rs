@@ -14,7 +14,8 @@ use crate::bus::BusError;
 pub const MONITOR: &str = "monitor";
 
 /// Every node of a deployment, in the order their credentials are written.
-pub const NODES: [Node; 7] = [Node::Orchestrator, Node::Planner, Node::Vision, Node::Audio, Node::Sim, Node::ArmLeft, Node::ArmRight];
+pub const NODES: [Node; 7] =
+    [Node::Orchestrator, Node::Planner, Node::Vision, Node::Audio, Node::Sim, Node::ArmLeft, Node::ArmRight];
 
 /// A machine of the lab and the nodes it runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -60,8 +61,15 @@ pub struct Tls {
     pub key: PathBuf,
 }
 
-const EVERYTHING_BUT_PUT: [&str; 7] =
-    ["declare_subscriber", "query", "declare_queryable", "reply", "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"];
+const EVERYTHING_BUT_PUT: [&str; 7] = [
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "liveliness_query",
+    "declare_liveliness_subscriber",
+];
 
 /// The router's access control: nothing is allowed unless a rule says so. Each node may put
 /// only its own keys (`Keys::puts_of`); every node may subscribe, query, answer and declare
@@ -153,7 +161,8 @@ pub fn users() -> Vec<&'static str> {
 /// `user`'s password in the credentials file at `path`.
 pub fn password_of(path: &Path, user: &str) -> Result<String, BusError> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| BusError::Credentials { path: shown.clone(), message: e.to_string() })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| BusError::Credentials { path: shown.clone(), message: e.to_string() })?;
     text.lines()
         .filter_map(|l| l.split_once(':'))
         .find(|(u, _)| u.trim() == user)
@@ -171,7 +180,8 @@ pub fn open_router(config: &Path, listen: &[String], credentials: Option<&Path>)
         c.insert_json5("listen/endpoints", &serde_json::to_string(listen).expect("strings")).map_err(z)?;
     }
     if let Some(path) = credentials {
-        c.insert_json5("transport/auth/usrpwd/dictionary_file", &format!("{:?}", path.display().to_string())).map_err(z)?;
+        c.insert_json5("transport/auth/usrpwd/dictionary_file", &format!("{:?}", path.display().to_string()))
+            .map_err(z)?;
     }
     zenoh::open(c).wait().map_err(z)
 }
@@ -187,16 +197,29 @@ mod tests {
         assert_eq!(acl["default_permission"], "deny");
         let rule = |id: &str| acl["rules"].as_array().unwrap().iter().find(|r| r["id"] == id).cloned();
         let left = rule("put-arm-left").unwrap();
-        assert_eq!(left["key_exprs"], json!(["guqin/default/arm/left/**", "guqin/default/ack/arm-left", "guqin/default/sim/arm/left/cmd"]));
-        assert_eq!(rule("put-orchestrator").unwrap()["key_exprs"], json!(["guqin/default/schedule", "guqin/default/perform/**", "guqin/default/clock/**"]));
+        assert_eq!(
+            left["key_exprs"],
+            json!(["guqin/default/arm/left/**", "guqin/default/ack/arm-left", "guqin/default/sim/arm/left/cmd"])
+        );
+        assert_eq!(
+            rule("put-orchestrator").unwrap()["key_exprs"],
+            json!(["guqin/default/schedule", "guqin/default/perform/**", "guqin/default/clock/**"])
+        );
         assert_eq!(rule("put-audio-node").unwrap()["key_exprs"][0], "guqin/default/audio/event");
         assert!(rule("put-planner-node").is_none(), "the planner only answers");
         // Every put rule is ingress only, and each is granted to its node alone.
         for p in acl["policies"].as_array().unwrap() {
-            let puts: Vec<&Value> = p["rules"].as_array().unwrap().iter().filter(|r| r.as_str().unwrap().starts_with("put-")).collect();
+            let puts: Vec<&Value> =
+                p["rules"].as_array().unwrap().iter().filter(|r| r.as_str().unwrap().starts_with("put-")).collect();
             assert!(puts.iter().all(|r| r.as_str().unwrap() == format!("put-{}", p["id"].as_str().unwrap())), "{p}");
         }
-        assert!(!acl["policies"].as_array().unwrap().iter().any(|p| p["id"] == MONITOR && p["rules"].as_array().unwrap().iter().any(|r| r == "take-part")));
+        assert!(
+            !acl["policies"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|p| p["id"] == MONITOR && p["rules"].as_array().unwrap().iter().any(|r| r == "take-part"))
+        );
     }
 
     #[test]

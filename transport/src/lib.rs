@@ -17,7 +17,10 @@ pub type Answering = zenoh::query::Queryable<()>;
 /// Serves the performance clock on `clock/sync` from `clock`.
 pub fn serve_clock(bus: &Bus, clock: impl guqin_core::clock::Clock + 'static) -> Result<Answering, BusError> {
     use guqin_core::protocol::{ClockSyncReply, ClockSyncRequest};
-    bus.answer(&bus.keys().clock_sync(), move |r: ClockSyncRequest| ClockSyncReply { client_ns: r.client_ns, server_ns: clock.now_ns() })
+    bus.answer(&bus.keys().clock_sync(), move |r: ClockSyncRequest| ClockSyncReply {
+        client_ns: r.client_ns,
+        server_ns: clock.now_ns(),
+    })
 }
 
 use std::sync::Arc;

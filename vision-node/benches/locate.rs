@@ -10,7 +10,14 @@ fn frames(rig: &Rig) -> Vec<RgbdFrame> {
     (1..=3)
         .map(|seed| {
             let world = sim::world::World::new(rig, &sim::world::WorldConfig { seed, ..Default::default() }).unwrap();
-            sim::camera::render(&rig.camera, &rig.guqin.model, world.geometry(), &mut sim::camera::Imaging::new(seed), 0).unwrap()
+            sim::camera::render(
+                &rig.camera,
+                &rig.guqin.model,
+                world.geometry(),
+                &mut sim::camera::Imaging::new(seed),
+                0,
+            )
+            .unwrap()
         })
         .collect()
 }

@@ -92,9 +92,24 @@ pub fn region(color: &Mat, plane: &Raster<bool>) -> Result<Region, crate::Vision
     // Square kernels: OpenCV runs them as a row and a column pass.
     let kernel = |d: i32| imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(d, d), Point::new(-1, -1));
     let mut closed = Mat::default();
-    imgproc::morphology_ex(&both, &mut closed, imgproc::MORPH_CLOSE, &kernel(9)?, Point::new(-1, -1), 1, opencv::core::BORDER_CONSTANT, imgproc::morphology_default_border_value()?)?;
+    imgproc::morphology_ex(
+        &both,
+        &mut closed,
+        imgproc::MORPH_CLOSE,
+        &kernel(9)?,
+        Point::new(-1, -1),
+        1,
+        opencv::core::BORDER_CONSTANT,
+        imgproc::morphology_default_border_value()?,
+    )?;
     let mut contours = Vector::<Vector<Point>>::new();
-    imgproc::find_contours(&closed, &mut contours, imgproc::RETR_EXTERNAL, imgproc::CHAIN_APPROX_SIMPLE, Point::new(0, 0))?;
+    imgproc::find_contours(
+        &closed,
+        &mut contours,
+        imgproc::RETR_EXTERNAL,
+        imgproc::CHAIN_APPROX_SIMPLE,
+        Point::new(0, 0),
+    )?;
     let mut best: Option<(f64, Vector<Point>)> = None;
     for c in contours {
         let area = imgproc::contour_area(&c, false)?;
@@ -104,15 +119,34 @@ pub fn region(color: &Mat, plane: &Raster<bool>) -> Result<Region, crate::Vision
     }
     let share = best.as_ref().map_or(0.0, |(a, _)| a / (w * h) as f64);
     let Some((_, outline)) = best.filter(|_| share >= MIN_BOARD_SHARE) else {
-        return Err(BoardError::NotFound(format!("no wood-colored region on the board plane ({:.1} % of the image)", share * 100.0)).into());
+        return Err(BoardError::NotFound(format!(
+            "no wood-colored region on the board plane ({:.1} % of the image)",
+            share * 100.0
+        ))
+        .into());
     };
     let rect = imgproc::min_area_rect(&outline)?;
     let mut pts = [opencv::core::Point2f::default(); 4];
     rect.points(&mut pts)?;
     let mut filled = Mat::zeros(h as i32, w as i32, opencv::core::CV_8UC1)?.to_mat()?;
-    imgproc::fill_poly(&mut filled, &Vector::<Vector<Point>>::from_iter([outline]), opencv::core::Scalar::all(255.0), imgproc::LINE_8, 0, Point::new(0, 0))?;
+    imgproc::fill_poly(
+        &mut filled,
+        &Vector::<Vector<Point>>::from_iter([outline]),
+        opencv::core::Scalar::all(255.0),
+        imgproc::LINE_8,
+        0,
+        Point::new(0, 0),
+    )?;
     let mut interior = Mat::default();
-    imgproc::erode(&filled, &mut interior, &kernel(2 * EDGE_MARGIN_PX + 1)?, Point::new(-1, -1), 1, opencv::core::BORDER_CONSTANT, imgproc::morphology_default_border_value()?)?;
+    imgproc::erode(
+        &filled,
+        &mut interior,
+        &kernel(2 * EDGE_MARGIN_PX + 1)?,
+        Point::new(-1, -1),
+        1,
+        opencv::core::BORDER_CONSTANT,
+        imgproc::morphology_default_border_value()?,
+    )?;
     Ok(Region {
         corners: pts.map(|p| (f64::from(p.x) + 0.5, f64::from(p.y) + 0.5)),
         length_px: f64::from(rect.size.width.max(rect.size.height)),
@@ -138,7 +172,8 @@ fn bounding_box(mask: &Raster<bool>, margin: i32) -> Option<Rect> {
         return None;
     }
     let (x0, y0) = ((lo.0 as i32 - margin).max(0), (lo.1 as i32 - margin).max(0));
-    let (x1, y1) = ((hi.0 as i32 + margin).min(mask.width as i32 - 1), (hi.1 as i32 + margin).min(mask.height as i32 - 1));
+    let (x1, y1) =
+        ((hi.0 as i32 + margin).min(mask.width as i32 - 1), (hi.1 as i32 + margin).min(mask.height as i32 - 1));
     Some(Rect::new(x0, y0, x1 - x0 + 1, y1 - y0 + 1))
 }
 
@@ -208,17 +243,26 @@ pub fn fit(cam: &CameraConfig, depth_mm: &[u16]) -> Result<Board, BoardError> {
     }
     let split = otsu(depth_mm).ok_or_else(|| BoardError::NotFound("the depth image is flat or empty".into()))?;
     if split.near_share < MIN_BOARD_SHARE {
-        return Err(BoardError::NotFound(format!("only {:.1} % of the image is nearer than the background", split.near_share * 100.0)));
+        return Err(BoardError::NotFound(format!(
+            "only {:.1} % of the image is nearer than the background",
+            split.near_share * 100.0
+        )));
     }
     let relief = split.far_mm - split.near_mm;
     if relief < MIN_RELIEF_MM {
-        return Err(BoardError::NotFound(format!("nothing stands out of the background (the nearer pixels are only {relief:.1} mm nearer)")));
+        return Err(BoardError::NotFound(format!(
+            "nothing stands out of the background (the nearer pixels are only {relief:.1} mm nearer)"
+        )));
     }
     let mut mask: Vec<bool> = depth_mm.iter().map(|d| *d > 0 && *d <= split.at).collect();
     let point = |i: usize| back_project(cam, i % w, i / w, f64::from(depth_mm[i]) / 1000.0);
     // The plane from every PLANE_STRIDE-th pixel each way (plenty for its six numbers), then
     // the mask of every pixel on it.
-    let mut sample: Vec<usize> = (0..h).step_by(PLANE_STRIDE).flat_map(|v| (0..w).step_by(PLANE_STRIDE).map(move |u| v * w + u)).filter(|i| mask[*i]).collect();
+    let mut sample: Vec<usize> = (0..h)
+        .step_by(PLANE_STRIDE)
+        .flat_map(|v| (0..w).step_by(PLANE_STRIDE).map(move |u| v * w + u))
+        .filter(|i| mask[*i])
+        .collect();
     let mut fitted = None;
     for _ in 0..=REFITS {
         let pts: Vec<Point3<f64>> = sample.iter().map(|i| point(*i)).collect();
@@ -227,12 +271,14 @@ pub fn fit(cam: &CameraConfig, depth_mm: &[u16]) -> Result<Board, BoardError> {
         fitted = Some((normal, offset, pts.len(), rms));
         sample.retain(|i| (normal.dot(&point(*i).coords) - offset).abs() <= OUTLIER_SIGMAS * rms);
     }
-    let (normal, offset_m, inliers, rms_m) = fitted.ok_or_else(|| BoardError::NotFound("no plane through the nearer pixels".into()))?;
+    let (normal, offset_m, inliers, rms_m) =
+        fitted.ok_or_else(|| BoardError::NotFound("no plane through the nearer pixels".into()))?;
     for (i, m) in mask.iter_mut().enumerate() {
         *m = *m && (normal.dot(&point(i).coords) - offset_m).abs() <= OUTLIER_SIGMAS * rms_m;
     }
     let mask = Raster { width: w, height: h, data: mask };
-    let bbox = bounding_box(&mask, 2 * EDGE_MARGIN_PX).ok_or_else(|| BoardError::NotFound("no pixel on the board plane".into()))?;
+    let bbox = bounding_box(&mask, 2 * EDGE_MARGIN_PX)
+        .ok_or_else(|| BoardError::NotFound("no pixel on the board plane".into()))?;
     Ok(Board { normal, offset_m, inliers, rms_m, mask, bbox })
 }
 
@@ -248,7 +294,8 @@ mod tests {
         let rig = Rig::default_rig().unwrap();
         let world = World::new(&rig, &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
         let g = world.geometry().clone();
-        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(seed), 0).unwrap();
+        let frame =
+            sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(seed), 0).unwrap();
         let cam_from_guqin = rig.camera.pose.iso().inverse() * g.world_from_guqin.iso();
         let normal = Unit::new_normalize(cam_from_guqin.rotation * Vector3::z());
         let offset = normal.dot(&cam_from_guqin.translation.vector);

@@ -45,10 +45,18 @@ pub fn assemble(
     let z = board.normal.into_inner();
     let flat = |d: Vector3<f64>| (d - z * z.dot(&d)).normalize();
     let first = flat(lines3[0].1 - lines3[0].0);
-    let mut x = lines3.iter().map(|(a, b, _)| flat(b - a)).map(|d| if d.dot(&first) < 0.0 { -d } else { d }).sum::<Vector3<f64>>().normalize();
+    let mut x = lines3
+        .iter()
+        .map(|(a, b, _)| flat(b - a))
+        .map(|d| if d.dot(&first) < 0.0 { -d } else { d })
+        .sum::<Vector3<f64>>()
+        .normalize();
     let on_board = |p: Point3<f64>| p - z * board.height(&p);
     let hui3: Vec<Point3<f64>> = hui.iter().map(|b| board.intersect(cam, b.u, b.v, 0.0)).collect();
-    let mid = Point3::from(lines3.iter().map(|(a, b, _)| on_board(nalgebra::center(a, b)).coords).sum::<Vector3<f64>>() / STRING_COUNT as f64);
+    let mid = Point3::from(
+        lines3.iter().map(|(a, b, _)| on_board(nalgebra::center(a, b)).coords).sum::<Vector3<f64>>()
+            / STRING_COUNT as f64,
+    );
     let hui_mid = Point3::from(hui3.iter().map(|p| p.coords).sum::<Vector3<f64>>() / HUI_COUNT as f64);
     if z.cross(&x).dot(&(hui_mid - mid)) < 0.0 {
         x = -x;
@@ -63,7 +71,8 @@ pub fn assemble(
     let midline = mid + y * (lines3.iter().map(lateral).sum::<f64>() / STRING_COUNT as f64);
     // Along the midline, the hui at their fractions of the sounding length put the yueshan.
     let len = model.sounding_length;
-    let mut along: Vec<(f64, Point3<f64>, HuiBlob)> = hui3.iter().zip(hui.iter()).map(|(p, b)| (x.dot(&(p - midline)), *p, *b)).collect();
+    let mut along: Vec<(f64, Point3<f64>, HuiBlob)> =
+        hui3.iter().zip(hui.iter()).map(|(p, b)| (x.dot(&(p - midline)), *p, *b)).collect();
     along.sort_by(|a, b| a.0.total_cmp(&b.0));
     for (h, (_, _, b)) in hui.iter_mut().zip(&along) {
         *h = *b;
@@ -77,7 +86,8 @@ pub fn assemble(
     }
     let origin = on_board(midline + x * x0);
     let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-    let cam_from_guqin = Isometry3::from_parts(Translation3::from(origin.coords), UnitQuaternion::from_rotation_matrix(&rotation));
+    let cam_from_guqin =
+        Isometry3::from_parts(Translation3::from(origin.coords), UnitQuaternion::from_rotation_matrix(&rotation));
     let guqin_from_cam = cam_from_guqin.inverse();
 
     let mut uncertainty = GeometryUncertainty::default();
@@ -91,9 +101,11 @@ pub fn assemble(
         StringLine { yueshan: at_x(0.0), longyin: at_x(len) }
     });
     // Hui on the board at their fractions; across, the line through the measured ones.
-    let across: Vec<(f64, f64)> = along.iter().zip(&fractions).map(|((_, p, _), f)| (*f, (guqin_from_cam * p).y)).collect();
+    let across: Vec<(f64, f64)> =
+        along.iter().zip(&fractions).map(|((_, p, _), f)| (*f, (guqin_from_cam * p).y)).collect();
     let across = fit_line(&across, 0).ok_or(VisionError::HuiFit { worst_mm: f64::NAN })?;
-    let along_se = (residuals.iter().map(|r| r * r).sum::<f64>() / (HUI_COUNT - 1) as f64).sqrt() / (HUI_COUNT as f64).sqrt();
+    let along_se =
+        (residuals.iter().map(|r| r * r).sum::<f64>() / (HUI_COUNT - 1) as f64).sqrt() / (HUI_COUNT as f64).sqrt();
     let hui_g: [Point3<f64>; HUI_COUNT] = std::array::from_fn(|k| {
         uncertainty.hui_mm[k] = along_se.hypot(across.se_at(fractions[k])) * 1e3;
         Point3::new(fractions[k] * len, across.at(fractions[k]), 0.0)
@@ -104,7 +116,13 @@ pub fn assemble(
     uncertainty.pose_deg = yaw_se.hypot(tilt_se).to_degrees();
 
     let world_from_guqin = cam.pose.iso() * cam_from_guqin;
-    Ok(GuqinGeometry { world_from_guqin: Pose::from_iso(&world_from_guqin), strings: strings_g, hui: hui_g, board_normal: Vector3::z(), uncertainty: Some(uncertainty) })
+    Ok(GuqinGeometry {
+        world_from_guqin: Pose::from_iso(&world_from_guqin),
+        strings: strings_g,
+        hui: hui_g,
+        board_normal: Vector3::z(),
+        uncertainty: Some(uncertainty),
+    })
 }
 
 /// RMS over the line's extent of the standard error of a fitted line.

@@ -29,19 +29,35 @@ pub struct HuiBlob {
 /// The hui, ordered along the strings' major axis: the blobs beyond the outermost string on
 /// the side that has more of them (the player's side); and that side, +1 beyond the last of
 /// `strings` (in minor order), -1 beyond the first.
-pub fn find(whiteness: &Raster<f32>, interior: &Raster<bool>, strings: &[ImageLine; STRING_COUNT]) -> Result<([HuiBlob; HUI_COUNT], f64), VisionError> {
+pub fn find(
+    whiteness: &Raster<f32>,
+    interior: &Raster<bool>,
+    strings: &[ImageLine; STRING_COUNT],
+) -> Result<([HuiBlob; HUI_COUNT], f64), VisionError> {
     let mut values = masked(whiteness, interior);
     let (level, sigma) = robust_level(&mut values).ok_or(VisionError::HuiCount { found: 0 })?;
     let bright = quantile(&mut values, 0.999).unwrap_or(level);
     let threshold = (level + 8.0 * sigma).max(0.5 * bright);
-    let binary = Raster { width: whiteness.width, height: whiteness.height, data: whiteness.data.iter().zip(&interior.data).map(|(x, m)| *m && *x > threshold).collect() };
+    let binary = Raster {
+        width: whiteness.width,
+        height: whiteness.height,
+        data: whiteness.data.iter().zip(&interior.data).map(|(x, m)| *m && *x > threshold).collect(),
+    };
     let (mut labels, mut stats, mut centroids) = (Mat::default(), Mat::default(), Mat::default());
-    let n = imgproc::connected_components_with_stats(&binary.to_mat()?, &mut labels, &mut stats, &mut centroids, 8, opencv::core::CV_32S)?;
+    let n = imgproc::connected_components_with_stats(
+        &binary.to_mat()?,
+        &mut labels,
+        &mut stats,
+        &mut centroids,
+        8,
+        opencv::core::CV_32S,
+    )?;
     let labels = labels.data_typed::<i32>()?.to_vec();
     let mut blobs: Vec<HuiBlob> = Vec::new();
     for k in 1..n {
         let stat = |c: i32| stats.at_2d::<i32>(k, c).copied();
-        let (w, h, area) = (stat(imgproc::CC_STAT_WIDTH)?, stat(imgproc::CC_STAT_HEIGHT)?, stat(imgproc::CC_STAT_AREA)?);
+        let (w, h, area) =
+            (stat(imgproc::CC_STAT_WIDTH)?, stat(imgproc::CC_STAT_HEIGHT)?, stat(imgproc::CC_STAT_AREA)?);
         if area < AREA_PX[0] || area > AREA_PX[1] || f64::from(w.max(h)) > MAX_ELONGATION * f64::from(w.min(h)) {
             continue;
         }

@@ -62,7 +62,11 @@ pub struct Features {
 }
 
 /// A PNG's pixels as 8-bit (color) or as stored (depth), with its size.
-fn decode_png(png: &[u8], which: &'static str, transformations: png::Transformations) -> Result<(png::OutputInfo, Vec<u8>), VisionError> {
+fn decode_png(
+    png: &[u8],
+    which: &'static str,
+    transformations: png::Transformations,
+) -> Result<(png::OutputInfo, Vec<u8>), VisionError> {
     let undecodable = |e: png::DecodingError| VisionError::Undecodable { which, reason: e.to_string() };
     let mut decoder = png::Decoder::new(std::io::Cursor::new(png));
     decoder.set_transformations(transformations);
@@ -81,7 +85,9 @@ pub fn decode_color(png: &[u8]) -> Result<Mat, VisionError> {
         png::ColorType::Rgba => buf.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
         png::ColorType::Grayscale => buf.iter().flat_map(|g| [*g; 3]).collect(),
         png::ColorType::GrayscaleAlpha => buf.chunks_exact(2).flat_map(|p| [p[0]; 3]).collect(),
-        png::ColorType::Indexed => return Err(VisionError::Undecodable { which: "color", reason: "palette left unexpanded".into() }),
+        png::ColorType::Indexed => {
+            return Err(VisionError::Undecodable { which: "color", reason: "palette left unexpanded".into() });
+        }
     };
     Ok(Mat::from_slice(&rgb)?.reshape(3, info.height as i32)?.try_clone()?)
 }
@@ -98,9 +104,19 @@ pub fn decode_depth(png: &[u8]) -> Result<Raster<u16>, VisionError> {
 }
 
 /// An error unless an image is `got` = (width, height) where the camera says `want`.
-fn check_size(which: &'static str, got: (usize, usize), cam: &guqin_core::rig::CameraConfig) -> Result<(), VisionError> {
+fn check_size(
+    which: &'static str,
+    got: (usize, usize),
+    cam: &guqin_core::rig::CameraConfig,
+) -> Result<(), VisionError> {
     if got != (cam.width as usize, cam.height as usize) {
-        return Err(VisionError::WrongSize { which, got_w: got.0 as i32, got_h: got.1 as i32, want_w: cam.width, want_h: cam.height });
+        return Err(VisionError::WrongSize {
+            which,
+            got_w: got.0 as i32,
+            got_h: got.1 as i32,
+            want_w: cam.width,
+            want_h: cam.height,
+        });
     }
     Ok(())
 }
@@ -110,7 +126,16 @@ fn check_size(which: &'static str, got: (usize, usize), cam: &guqin_core::rig::C
 fn top_hat(img: &Mat, size: i32) -> Result<Raster<f32>, VisionError> {
     let kernel = imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(size, size), Point::new(-1, -1))?;
     let mut hat = Mat::default();
-    imgproc::morphology_ex(img, &mut hat, imgproc::MORPH_TOPHAT, &kernel, Point::new(-1, -1), 1, opencv::core::BORDER_REPLICATE, imgproc::morphology_default_border_value()?)?;
+    imgproc::morphology_ex(
+        img,
+        &mut hat,
+        imgproc::MORPH_TOPHAT,
+        &kernel,
+        Point::new(-1, -1),
+        1,
+        opencv::core::BORDER_REPLICATE,
+        imgproc::morphology_default_border_value()?,
+    )?;
     Ok(Raster::<f32>::from_mat(&hat)?)
 }
 
@@ -130,7 +155,13 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
     // principal point shifted.
     let r = plane.bbox;
     let (du, dv) = (f64::from(r.x), f64::from(r.y));
-    let cam = guqin_core::rig::CameraConfig { width: r.width as u32, height: r.height as u32, cx: cam.cx - du, cy: cam.cy - dv, ..*cam };
+    let cam = guqin_core::rig::CameraConfig {
+        width: r.width as u32,
+        height: r.height as u32,
+        cx: cam.cx - du,
+        cy: cam.cy - dv,
+        ..*cam
+    };
     let color = Mat::roi(&color, r)?.try_clone()?;
     let depth = depth.crop(r);
     let region = board::region(&color, &plane.mask.crop(r))?;
@@ -139,8 +170,15 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
     // Strings are thin and warm, hui small and white: one top-hat each, of the gray image and
     // of the blue channel.
     let ridge = top_hat(&gray, 7)?;
-    let (level, sigma) = raster::robust_level(&mut raster::masked(&ridge, &region.interior)).ok_or(VisionError::StringCount { found: 0 })?;
-    let mut lines = strings::find(&ridge, &region.interior, level + RIDGE_SIGMAS * sigma.max(0.5), region.length_px, region.along_u)?;
+    let (level, sigma) = raster::robust_level(&mut raster::masked(&ridge, &region.interior))
+        .ok_or(VisionError::StringCount { found: 0 })?;
+    let mut lines = strings::find(
+        &ridge,
+        &region.interior,
+        level + RIDGE_SIGMAS * sigma.max(0.5),
+        region.length_px,
+        region.along_u,
+    )?;
     let mut blue = Mat::default();
     opencv::core::extract_channel(&color, &mut blue, 2)?;
     let (mut blobs, side) = hui::find(&top_hat(&blue, 11)?, &region.interior, &lines)?;
@@ -160,8 +198,8 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
 #[cfg(test)]
 mod tests {
     use super::source::{FileSource, FrameSource, SourceError};
-    use opencv::core::Vector;
     use super::*;
+    use opencv::core::Vector;
 
     fn twin_frame(rig: &Rig) -> RgbdFrame {
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
@@ -193,7 +231,9 @@ mod tests {
         let dir = scratch("bad");
         FileSource::write(&dir, &frame).unwrap();
         std::fs::remove_file(dir.join("depth.png")).unwrap();
-        assert!(matches!(FileSource::new(&dir).frame(), Err(SourceError::Io { path, .. }) if path.ends_with("depth.png")));
+        assert!(
+            matches!(FileSource::new(&dir).frame(), Err(SourceError::Io { path, .. }) if path.ends_with("depth.png"))
+        );
         std::fs::write(dir.join("camera.json"), "{\"width\": 1280}").unwrap();
         assert!(matches!(FileSource::new(&dir).frame(), Err(SourceError::Camera { .. })));
         // A depth image of the wrong size against the intrinsics.
@@ -215,9 +255,12 @@ mod tests {
         let rig = Rig::default_rig().unwrap();
         seeds
             .map(|seed| {
-                let world = sim::world::World::new(&rig, &sim::world::WorldConfig { seed, ..Default::default() }).unwrap();
+                let world =
+                    sim::world::World::new(&rig, &sim::world::WorldConfig { seed, ..Default::default() }).unwrap();
                 let truth = world.geometry();
-                let frame = sim::camera::render(&rig.camera, &rig.guqin.model, truth, &mut sim::camera::Imaging::new(seed), 0).unwrap();
+                let frame =
+                    sim::camera::render(&rig.camera, &rig.guqin.model, truth, &mut sim::camera::Imaging::new(seed), 0)
+                        .unwrap();
                 let found = locate(&frame, &rig).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
                 found.geometry.accuracy(truth)
             })
@@ -228,7 +271,10 @@ mod tests {
     fn fifty_perturbed_instruments_are_located_within_the_bounds() {
         let acc = accuracy(0..50);
         for (i, a) in acc.iter().enumerate() {
-            eprintln!("seed {i:>2}: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg", a.string_rms_mm, a.hui_max_mm, a.pose_deg);
+            eprintln!(
+                "seed {i:>2}: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
+                a.string_rms_mm, a.hui_max_mm, a.pose_deg
+            );
         }
         let worst = |f: fn(&guqin_core::geometry::GeometryAccuracy) -> f64| acc.iter().map(f).fold(0.0, f64::max);
         let (s, h, p) = (worst(|a| a.string_rms_mm), worst(|a| a.hui_max_mm), worst(|a| a.pose_deg));
@@ -244,7 +290,10 @@ mod tests {
         let world_from_guqin = rig.guqin.pose.iso();
         let project = |p: nalgebra::Point3<f64>| {
             let c = cam_from_world * (world_from_guqin * p);
-            Point::new((c.x / c.z * rig.camera.fx + rig.camera.cx) as i32, (c.y / c.z * rig.camera.fy + rig.camera.cy) as i32)
+            Point::new(
+                (c.x / c.z * rig.camera.fx + rig.camera.cx) as i32,
+                (c.y / c.z * rig.camera.fy + rig.camera.cy) as i32,
+            )
         };
         paint(&mut color, &project);
         let mut png = Vector::<u8>::new();
@@ -271,7 +320,8 @@ mod tests {
         let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         let frame = painted(&rig, |img: &mut Mat, project: &dyn Fn(nalgebra::Point3<f64>) -> Point| {
             let between = nalgebra::center(&g.hui[3], &g.hui[4]);
-            imgproc::circle(img, project(between), 2, opencv::core::Scalar::all(245.0), -1, imgproc::LINE_8, 0).unwrap();
+            imgproc::circle(img, project(between), 2, opencv::core::Scalar::all(245.0), -1, imgproc::LINE_8, 0)
+                .unwrap();
         });
         let err = locate(&frame, &rig).unwrap_err();
         assert!(matches!(err, VisionError::HuiCount { found: 14 }), "{err}");
@@ -283,7 +333,8 @@ mod tests {
         // The instrument moved out of the camera's view: only the table is seen.
         let mut g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         g.world_from_guqin.xyz[0] += 5.0;
-        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(1), 0).unwrap();
+        let frame =
+            sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(1), 0).unwrap();
         let err = locate(&frame, &rig).unwrap_err();
         assert!(matches!(err, VisionError::Board(board::BoardError::NotFound(_))), "{err}");
         assert!(err.to_string().starts_with("no board in view"), "{err}");

@@ -46,7 +46,10 @@ fn main() -> anyhow::Result<()> {
                         Ok(l) => vision::overlay::draw(&frame.color_png, Ok(l)),
                         Err(e) => vision::overlay::draw(&frame.color_png, Err(&e.to_string())),
                     };
-                    overlay = drawn.map(|png| VisionOverlay { t_ns: frame.t_ns, png }).map_err(|e| tracing::warn!(error = %e, "no overlay")).ok();
+                    overlay = drawn
+                        .map(|png| VisionOverlay { t_ns: frame.t_ns, png })
+                        .map_err(|e| tracing::warn!(error = %e, "no overlay"))
+                        .ok();
                     match found {
                         Ok(l) => {
                             bus.put(&keys.vision_geometry(), &l.geometry)?;

@@ -12,18 +12,34 @@ use crate::{Located, VisionError};
 pub fn draw(color_png: &[u8], found: Result<&Located, &str>) -> Result<Vec<u8>, VisionError> {
     let mut img = crate::decode_color(color_png)?;
     let px = |(u, v): (f64, f64)| Point::new(u.floor() as i32, v.floor() as i32);
-    let (yellow, green, red) = (Scalar::new(255.0, 220.0, 0.0, 0.0), Scalar::new(60.0, 255.0, 60.0, 0.0), Scalar::new(255.0, 60.0, 60.0, 0.0));
-    let text = |img: &mut Mat, s: &str, at: Point, color: Scalar| imgproc::put_text(img, s, at, imgproc::FONT_HERSHEY_SIMPLEX, 0.45, color, 1, imgproc::LINE_AA, false);
+    let (yellow, green, red) =
+        (Scalar::new(255.0, 220.0, 0.0, 0.0), Scalar::new(60.0, 255.0, 60.0, 0.0), Scalar::new(255.0, 60.0, 60.0, 0.0));
+    let text = |img: &mut Mat, s: &str, at: Point, color: Scalar| {
+        imgproc::put_text(img, s, at, imgproc::FONT_HERSHEY_SIMPLEX, 0.45, color, 1, imgproc::LINE_AA, false)
+    };
     match found {
         Ok(located) => {
             let f = &located.features;
             if let Some(u) = located.geometry.uncertainty {
                 let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-                let summary = format!("1 sigma: strings <= {:.3} mm, hui <= {:.3} mm, pose {:.4} deg", worst(&u.string_mm), worst(&u.hui_mm), u.pose_deg);
+                let summary = format!(
+                    "1 sigma: strings <= {:.3} mm, hui <= {:.3} mm, pose {:.4} deg",
+                    worst(&u.string_mm),
+                    worst(&u.hui_mm),
+                    u.pose_deg
+                );
                 text(&mut img, &summary, Point::new(20, 30), yellow)?;
             }
             let outline: Vector<Point> = f.board.iter().map(|c| px(*c)).collect();
-            imgproc::polylines(&mut img, &Vector::<Vector<Point>>::from_iter([outline]), true, yellow, 1, imgproc::LINE_AA, 0)?;
+            imgproc::polylines(
+                &mut img,
+                &Vector::<Vector<Point>>::from_iter([outline]),
+                true,
+                yellow,
+                1,
+                imgproc::LINE_AA,
+                0,
+            )?;
             // Labels at alternate ends, so that 7 px apart they do not overlap.
             for (i, line) in f.strings.iter().enumerate() {
                 let (a, b) = (line.point(line.major[0]), line.point(line.major[1]));

@@ -18,7 +18,8 @@ impl<T: Copy> Raster<T> {
     }
     /// The pixel at integer coordinates, if inside the image.
     pub fn get(&self, u: i64, v: i64) -> Option<T> {
-        (u >= 0 && v >= 0 && (u as usize) < self.width && (v as usize) < self.height).then(|| self.at(u as usize, v as usize))
+        (u >= 0 && v >= 0 && (u as usize) < self.width && (v as usize) < self.height)
+            .then(|| self.at(u as usize, v as usize))
     }
 }
 
@@ -26,7 +27,8 @@ impl<T: Copy> Raster<T> {
     /// The pixels inside `r` (which must lie inside the image).
     pub fn crop(&self, r: opencv::core::Rect) -> Raster<T> {
         let (x, y, w, h) = (r.x as usize, r.y as usize, r.width as usize, r.height as usize);
-        let data = (y..y + h).flat_map(|v| self.data[v * self.width + x..v * self.width + x + w].iter().copied()).collect();
+        let data =
+            (y..y + h).flat_map(|v| self.data[v * self.width + x..v * self.width + x + w].iter().copied()).collect();
         Raster { width: w, height: h, data }
     }
 }
@@ -48,7 +50,11 @@ impl Raster<bool> {
             copy = m.try_clone()?;
             &copy
         };
-        Ok(Raster { width: m.cols() as usize, height: m.rows() as usize, data: m.data_typed::<u8>()?.iter().map(|x| *x > 0).collect() })
+        Ok(Raster {
+            width: m.cols() as usize,
+            height: m.rows() as usize,
+            data: m.data_typed::<u8>()?.iter().map(|x| *x > 0).collect(),
+        })
     }
     /// As an 8-bit mask, 255 where true.
     pub fn to_mat(&self) -> opencv::Result<Mat> {
@@ -146,7 +152,8 @@ mod tests {
 
     #[test]
     fn a_line_fit_drops_outliers_and_reports_its_errors() {
-        let mut pts: Vec<(f64, f64)> = (0..100).map(|i| (f64::from(i), 2.0 + 0.5 * f64::from(i) + if i % 2 == 0 { 0.1 } else { -0.1 })).collect();
+        let mut pts: Vec<(f64, f64)> =
+            (0..100).map(|i| (f64::from(i), 2.0 + 0.5 * f64::from(i) + if i % 2 == 0 { 0.1 } else { -0.1 })).collect();
         pts.push((50.0, 100.0));
         let f = fit_line(&pts, 3).unwrap();
         assert_eq!(f.n, 100);

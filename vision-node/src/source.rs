@@ -87,7 +87,8 @@ impl FrameSource for BusSource {
     fn frame(&mut self) -> Result<RgbdFrame, SourceError> {
         let key = self.bus.keys().vision_frame();
         let fail = |message: String| SourceError::Bus { key: key.clone(), message };
-        let bytes = self.bus.query_bytes(&key, encode(&FrameRequest {}), self.timeout).map_err(|e| fail(e.to_string()))?;
+        let bytes =
+            self.bus.query_bytes(&key, encode(&FrameRequest {}), self.timeout).map_err(|e| fail(e.to_string()))?;
         RgbdFrame::from_bytes(&bytes).map_err(|e| fail(e.to_string()))
     }
 

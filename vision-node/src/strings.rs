@@ -57,7 +57,13 @@ impl ImageLine {
 
 /// The seven strings, ordered by their position across the board (minor axis, increasing).
 /// `along_u`: the board (and so every string) is closer to horizontal than vertical in the image.
-pub fn find(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_length_px: f64, along_u: bool) -> Result<[ImageLine; STRING_COUNT], VisionError> {
+pub fn find(
+    ridge: &Raster<f32>,
+    interior: &Raster<bool>,
+    threshold: f32,
+    board_length_px: f64,
+    along_u: bool,
+) -> Result<[ImageLine; STRING_COUNT], VisionError> {
     let segments = hough(ridge, interior, threshold, board_length_px, along_u)?;
     let min_length = MIN_STRING_SHARE * board_length_px;
     let strings: Vec<Cluster> = cluster(&segments, along_u).into_iter().filter(|c| c.length >= min_length).collect();
@@ -102,7 +108,13 @@ impl Segment {
 
 /// HoughLinesP on the ridge's crest: pixels above `threshold` that are no lower than their two
 /// neighbours across the strings (a third of the ridge's pixels, so a third of the votes).
-fn hough(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_length_px: f64, along_u: bool) -> Result<Vec<Segment>, VisionError> {
+fn hough(
+    ridge: &Raster<f32>,
+    interior: &Raster<bool>,
+    threshold: f32,
+    board_length_px: f64,
+    along_u: bool,
+) -> Result<Vec<Segment>, VisionError> {
     let (w, h) = (ridge.width, ridge.height);
     let step = if along_u { w } else { 1 };
     let crest = (0..w * h)
@@ -119,7 +131,10 @@ fn hough(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, board_len
     imgproc::hough_lines_p(&binary.to_mat()?, &mut found, 1.0, std::f64::consts::PI / 360.0, 40, min_length, 8.0)?;
     Ok(found
         .iter()
-        .map(|s| Segment { a: (f64::from(s[0]) + 0.5, f64::from(s[1]) + 0.5), b: (f64::from(s[2]) + 0.5, f64::from(s[3]) + 0.5) })
+        .map(|s| Segment {
+            a: (f64::from(s[0]) + 0.5, f64::from(s[1]) + 0.5),
+            b: (f64::from(s[2]) + 0.5, f64::from(s[3]) + 0.5),
+        })
         .collect())
 }
 
@@ -161,7 +176,11 @@ fn cluster(segments: &[Segment], along_u: bool) -> Vec<Cluster> {
         for i in 0..clusters.len() {
             for j in i + 1..clusters.len() {
                 let (a, b) = (&clusters[i], &clusters[j]);
-                let (lo, hi) = a.points.iter().chain(&b.points).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+                let (lo, hi) = a
+                    .points
+                    .iter()
+                    .chain(&b.points)
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
                 if [lo, hi].iter().all(|m| (a.fit.at(*m) - b.fit.at(*m)).abs() < SAME_LINE_PX) {
                     let b = clusters.swap_remove(j);
                     let a = &mut clusters[i];
@@ -180,9 +199,16 @@ fn cluster(segments: &[Segment], along_u: bool) -> Vec<Cluster> {
 
 /// One pass: the ridge's centroid in every cut across the predicted line (a column for strings
 /// along u, a row otherwise) where the ridge stands above `threshold`, then a line fit.
-fn refine(ridge: &Raster<f32>, interior: &Raster<bool>, threshold: f32, line: &ImageLine) -> Result<ImageLine, VisionError> {
+fn refine(
+    ridge: &Raster<f32>,
+    interior: &Raster<bool>,
+    threshold: f32,
+    line: &ImageLine,
+) -> Result<ImageLine, VisionError> {
     let extent = if line.along_u { ridge.width } else { ridge.height };
-    let at = |m: i64, n: i64| if line.along_u { (ridge.get(m, n), interior.get(m, n)) } else { (ridge.get(n, m), interior.get(n, m)) };
+    let at = |m: i64, n: i64| {
+        if line.along_u { (ridge.get(m, n), interior.get(m, n)) } else { (ridge.get(n, m), interior.get(n, m)) }
+    };
     let mut centroids = Vec::new();
     for m in 0..extent as i64 {
         let predicted = line.fit.at(m as f64 + 0.5);

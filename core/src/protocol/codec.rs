@@ -93,9 +93,7 @@ pub(crate) fn encode_binary<H: Message>(header: &H, payload: &[&[u8]]) -> Vec<u8
 
 /// Splits a binary frame into its JSON header bytes and its payload.
 pub fn split_binary(bytes: &[u8]) -> Result<(&[u8], &[u8]), DecodeError> {
-    let rest = bytes
-        .strip_prefix(BINARY_MAGIC)
-        .ok_or_else(|| DecodeError::Binary("missing GQB1 magic".into()))?;
+    let rest = bytes.strip_prefix(BINARY_MAGIC).ok_or_else(|| DecodeError::Binary("missing GQB1 magic".into()))?;
     if rest.len() < 4 {
         return Err(DecodeError::Binary("truncated before the header length".into()));
     }
@@ -140,7 +138,12 @@ mod tests {
 
         let ack = ScheduleAck { node: Node::ArmLeft, schedule_id: 7 };
         assert_eq!(decode::<ScheduleAck>(&encode(&ack)).unwrap(), ack);
-        let e = ArmEvent { side: Side::Right, t_ns: 5, event: Some(3), kind: ArmEventKind::GatedOut { reason: "late".into() } };
+        let e = ArmEvent {
+            side: Side::Right,
+            t_ns: 5,
+            event: Some(3),
+            kind: ArmEventKind::GatedOut { reason: "late".into() },
+        };
         assert_eq!(decode::<ArmEvent>(&encode(&e)).unwrap(), e);
 
         let rig = Rig::default_rig().unwrap();

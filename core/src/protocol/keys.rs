@@ -56,8 +56,7 @@ pub enum Node {
 
 impl Node {
     /// The nodes `guqin perform` launches on a local stack, in start order.
-    pub const STACK: [Node; 6] =
-        [Node::Sim, Node::Vision, Node::Audio, Node::Planner, Node::ArmLeft, Node::ArmRight];
+    pub const STACK: [Node; 6] = [Node::Sim, Node::Vision, Node::Audio, Node::Planner, Node::ArmLeft, Node::ArmRight];
 
     pub fn name(self) -> &'static str {
         match self {

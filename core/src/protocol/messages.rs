@@ -567,7 +567,11 @@ impl BinaryMessage for VisionOverlay {
     fn from_bytes(bytes: &[u8]) -> Result<Self, DecodeError> {
         let (h, payload): (OverlayHeader, _) = decode_binary(bytes)?;
         if payload.len() != h.len {
-            return Err(DecodeError::Payload(format!("overlay announces {} bytes but carries {}", h.len, payload.len())));
+            return Err(DecodeError::Payload(format!(
+                "overlay announces {} bytes but carries {}",
+                h.len,
+                payload.len()
+            )));
         }
         Ok(VisionOverlay { t_ns: h.t_ns, png: payload.to_vec() })
     }
