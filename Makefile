@@ -1,12 +1,13 @@
 # Two commands set everything up on a fresh Debian 12 machine with the Rust toolchain:
 #   make demo   installs what is missing, builds, and plays the benchmark phrase in the twin
-#   make test   installs what is missing, builds, and runs the whole test suite
+#   make test   installs what is missing, builds, checks formatting and lints, and runs the
+#               whole test suite
 SHELL := /bin/bash
 CARGO_TARGET_DIR ?= $(HOME)/.cache/guqin-target
 export CARGO_TARGET_DIR
 BIN := $(CARGO_TARGET_DIR)/debug
 
-.PHONY: demo test build deps check-scores
+.PHONY: demo test build lint deps check-scores
 
 deps:
 	@scripts/install-deps.sh
@@ -17,5 +18,10 @@ build: deps
 demo: build
 	@scripts/demo.sh "$(BIN)"
 
-test: build
+test: build lint
 	cargo test --workspace --no-fail-fast
+
+# The formatting rule (rustfmt.toml) and clippy's lints, as CI checks them.
+lint: deps
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -- -D warnings

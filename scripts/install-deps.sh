@@ -1,6 +1,12 @@
 #!/usr/bin/env bash
 # Installs the system packages the build and the tests need, if any is missing (Debian 12).
 set -euo pipefail
+# rustfmt and clippy check the tree in `make test`.
+for component in rustfmt clippy; do
+  if ! rustup component list --installed 2>/dev/null | grep -q "^$component"; then
+    command -v rustup >/dev/null && rustup component add "$component"
+  fi
+done
 # pulseaudio, pulseaudio-utils and libasound2-plugins give the microphone test a real default input;
 # chromium renders the run report headless in the tests; python3-venv lets the tests install the
 # independent MCAP reader (PyPI `mcap`); openssl makes the TLS test's certificates and iproute2
