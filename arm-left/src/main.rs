@@ -126,10 +126,7 @@ impl Role for Toucher {
         {
             self.skipped.push(span.event);
             let kind = ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() };
-            let _ = self.bus.put(
-                &self.bus.keys().arm_event(Side::Left),
-                &ArmEvent { side: Side::Left, t_ns: self.clock.now_ns(), event: Some(span.event), kind },
-            );
+            executor::report(&self.bus, Side::Left, self.clock.now_ns(), Some(span.event), kind);
         }
         if !self.skipped.contains(&span.event) {
             return planned;
@@ -159,8 +156,7 @@ fn main() -> anyhow::Result<()> {
             let _ = bus.put(&bus.keys().tactile(), &sample);
             if let Some(on) = change {
                 let kind = if on { ArmEventKind::Contact { force: raw } } else { ArmEventKind::ContactEnd };
-                let _ =
-                    bus.put(&bus.keys().arm_event(Side::Left), &ArmEvent { side: Side::Left, t_ns, event: None, kind });
+                executor::report(&bus, Side::Left, t_ns, None, kind);
             }
         })?
     };

@@ -10,7 +10,7 @@ use executor::{Executor, Measured, Proprioception, Role, SimBackend};
 use guqin_core::clock::{Clock, MonotonicClock, Silence};
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::*;
-use guqin_core::robot::JointVector;
+use guqin_core::robot::{JointVector, min_jerk};
 use transport::{Bus, ClockClient, NodeArgs, NodeStart};
 
 #[derive(Parser)]
@@ -147,8 +147,7 @@ impl Plucker {
 
 /// Puts an arm event of the right arm about `event`.
 fn report(bus: &Bus, clock: &guqin_core::clock::PerformanceClock, event: usize, kind: ArmEventKind) {
-    let msg = ArmEvent { side: Side::Right, t_ns: clock.now_ns(), event: Some(event), kind };
-    let _ = bus.put(&bus.keys().arm_event(Side::Right), &msg);
+    executor::report(bus, Side::Right, clock.now_ns(), Some(event), kind);
 }
 
 /// One raw query round trip to the left arm, ns.
@@ -225,8 +224,7 @@ impl Role for Plucker {
         let find = |phase| traj.phases.iter().find(|p| p.event == span.event && p.phase == phase);
         let (Some(p), Some(r)) = (find(Phase::Pluck), find(Phase::Retract)) else { return planned };
         let (a, b) = (traj.command_for(p.start_s).unwrap_or(planned), traj.command_for(r.end_s).unwrap_or(planned));
-        let s = ((arm_t - p.start_s) / (r.end_s - p.start_s)).clamp(0.0, 1.0);
-        let s = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+        let s = min_jerk((arm_t - p.start_s) / (r.end_s - p.start_s));
         std::array::from_fn(|j| a[j] + (b[j] - a[j]) * s)
     }
 }

@@ -7,6 +7,13 @@ use thiserror::Error;
 pub const ARM_DOF: usize = 6;
 pub type JointVector = [f64; ARM_DOF];
 
+/// The min-jerk rest-to-rest profile at phase `s` (clamped to 0..1): from 0 to 1 with zero
+/// velocity and acceleration at both ends.
+pub fn min_jerk(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+}
+
 #[derive(Debug, Error)]
 pub enum RobotError {
     #[error("URDF: {0}")]

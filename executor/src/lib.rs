@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use guqin_core::clock::{Clock, PerformanceClock, Silence};
 use guqin_core::protocol::*;
-use guqin_core::robot::{ArmModel, JointVector};
+use guqin_core::robot::{ArmModel, JointVector, min_jerk};
 use transport::Bus;
 
 pub use backend::{Backend, Measured, SimBackend};
@@ -21,6 +21,14 @@ pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
 const RETREAT_MIN_S: f64 = 0.1;
 /// A retreat moves each joint at no more than this share of its velocity limit.
 const RETREAT_SPEED_SHARE: f64 = 0.5;
+
+/// Puts an arm event of `side` at `t_ns` (about `event`, if any); a failure to send is logged,
+/// not fatal: the performance goes on.
+pub fn report(bus: &Bus, side: Side, t_ns: i64, event: Option<usize>, kind: ArmEventKind) {
+    if let Err(e) = bus.put(&bus.keys().arm_event(side), &ArmEvent { side, t_ns, event, kind }) {
+        tracing::warn!(error = %e, "arm event not sent");
+    }
+}
 
 /// What one arm adds to the shared loop.
 pub trait Role {
@@ -130,10 +138,7 @@ impl Executor<'_> {
     }
 
     fn event(&self, event: Option<usize>, kind: ArmEventKind) {
-        let msg = ArmEvent { side: self.side, t_ns: self.clock.now_ns(), event, kind };
-        if let Err(e) = self.bus.put(&self.bus.keys().arm_event(self.side), &msg) {
-            tracing::warn!(error = %e, "arm event not sent");
-        }
+        report(&self.bus, self.side, self.clock.now_ns(), event, kind);
     }
 
     /// Serves performances until stopped: take each schedule, acknowledge it, play it on start.
@@ -328,8 +333,7 @@ impl Executor<'_> {
         let period = Duration::from_secs_f64(1.0 / rate_hz);
         let from = *q;
         for k in 1..=n {
-            let s = k as f64 / n as f64;
-            let s = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            let s = min_jerk(k as f64 / n as f64);
             let cmd: JointVector = std::array::from_fn(|j| from[j] + (target[j] - from[j]) * s);
             self.guarded_send(self.clock.now_ns(), &cmd, None)?;
             std::thread::sleep(period);

@@ -460,7 +460,7 @@ mod tests {
             .map(|k| {
                 let s = (k as f64 / (n - 1) as f64).clamp(0.0, 1.0);
                 let mut q = [0.0; 6];
-                q[1] = height * s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                q[1] = height * guqin_core::robot::min_jerk(s);
                 q
             })
             .collect();

@@ -6,7 +6,7 @@ use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{ArmTrajectory, JointLimit, Phase, PhaseSpan, Side};
 use guqin_core::rig::Rig;
 use guqin_core::rng::SeededRng;
-use guqin_core::robot::{ArmModel, JointVector};
+use guqin_core::robot::{ArmModel, JointVector, min_jerk};
 use guqin_core::score::{Finger, Score};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
@@ -236,11 +236,6 @@ fn sweep(a: &JointVector, b: &JointVector) -> f64 {
 }
 
 const WRIST_WEIGHT: f64 = 0.5;
-
-pub(crate) fn min_jerk(s: f64) -> f64 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-}
 
 /// Samples waypoints at the arm's rate: min-jerk between them as the reference, then the
 /// trajectory optimisation of eq. 8 through them (waypoints, dwells and `anchors` held), shifted

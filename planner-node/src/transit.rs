@@ -4,12 +4,12 @@
 
 use guqin_core::protocol::{ArmTrajectory, Side};
 use guqin_core::rig::Rig;
-use guqin_core::robot::JointVector;
+use guqin_core::robot::{JointVector, min_jerk};
 use guqin_core::score::Finger;
 
 use crate::collision::Scene;
 use crate::optimize::Problem;
-use crate::trajectory::{Poses, Waypoint, min_jerk};
+use crate::trajectory::{Poses, Waypoint};
 
 /// A free move keeps this far from the other arm and the instrument along its reference path
 /// (the optimised path stays within a few millimetres of it), metres.
