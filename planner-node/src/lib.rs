@@ -14,6 +14,7 @@ use guqin_core::protocol::{Bound, CompileRequest, JointLimit, Schedule, Side};
 use guqin_core::rig::RigError;
 use optimize::{OptimizeError, Quantity};
 use thiserror::Error;
+use transit::Transit;
 
 #[derive(Debug, Error)]
 pub enum PlanError {
@@ -91,12 +92,13 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     // The right arm's free moves first, straight; the left's kept clear of them; then the
     // right's kept clear of the left's.
     let scene = collision::Scene::new(rig, geometry)?;
-    let transit = |poses, other| transit::Transit::new(&scene, rig, poses, other);
-    let (first, _) = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, None))?;
-    let (left, left_branches) =
-        trajectory::left_arm(rig, score, &onsets, &left_poses, &transit(&left_poses, Some(&first)))?;
-    let (right, right_branches) =
-        trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &transit(&right_poses, Some(&left)))?;
+    let straight_transit = Transit::new(&scene, rig, &right_poses, None);
+    let straight = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &straight_transit, None)?;
+    let left_transit = Transit::new(&scene, rig, &left_poses, Some(&straight.planned.0));
+    let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses, &left_transit)?;
+    let right_transit = Transit::new(&scene, rig, &right_poses, Some(&left));
+    let right = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &right_transit, Some(straight))?;
+    let (right, right_branches) = right.planned;
     let mut events = timing::scheduled_events(score, rig, &fingers, &onsets);
     for (index, b) in right_branches {
         events[index - 1].right_branch = b;

@@ -25,7 +25,7 @@ const CONTINUATION_STEPS: usize = 16;
 const RESTARTS: usize = 64;
 
 /// Where an arm is to be at rest, and when.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Waypoint {
     pub t: f64,
     pub q: JointVector,
@@ -434,6 +434,14 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
 /// contact with the string).
 pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
 
+/// The right arm's plan and the waypoints it was sampled through.
+pub struct RightPlan {
+    pub planned: Planned,
+    wps: Vec<Waypoint>,
+}
+
+/// The right arm's plan; `earlier` is returned as it is where its waypoints are the ones the
+/// routing gives now (the optimisation is not solved again for the same waypoints).
 pub fn right_arm(
     rig: &Rig,
     score: &Score,
@@ -441,7 +449,8 @@ pub fn right_arm(
     o: &Onsets,
     poses: &Poses,
     transit: &Transit,
-) -> Result<Planned, PlanError> {
+    earlier: Option<RightPlan>,
+) -> Result<RightPlan, PlanError> {
     let p = &rig.right_pluck();
     let start = -rig.timing.preroll_s;
     let mut plucks = Vec::new();
@@ -487,9 +496,13 @@ pub fn right_arm(
     let mut ways: Vec<Option<Finger>> = poses.events.iter().map(|ep| Some(fingers[ep.i])).collect();
     ways.push(ways.last().copied().flatten());
     let wps = transit.join(poses.home, &plucks, &ways, start, home_from + HOMING_S);
+    if let Some(plan) = earlier.filter(|e| e.wps == wps) {
+        return Ok(plan);
+    }
     // The fingertip crosses the string at t_K: the optimisation keeps that sample.
     let trajectory = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, phases)?;
-    Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
+    let branches = poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect();
+    Ok(RightPlan { planned: (trajectory, branches), wps })
 }
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release

@@ -132,7 +132,8 @@ impl<'a> Transit<'a> {
 /// The finger an arm's hand has extended at `t`: its phase's, or its last phase's until the
 /// next (as the collision check has it).
 fn finger_at(traj: &ArmTrajectory, t: f64) -> Option<Finger> {
-    traj.phases.iter().rev().find(|p| p.start_s <= t).and_then(|p| p.finger)
+    // Phases are in time order: the last one begun by `t`.
+    traj.phases[..traj.phases.partition_point(|p| p.start_s <= t)].last().and_then(|p| p.finger)
 }
 
 #[cfg(test)]

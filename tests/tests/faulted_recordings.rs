@@ -154,16 +154,8 @@ fn midi(notes: &[(f64, f64, f64)]) -> Vec<u8> {
     file
 }
 
-/// A scratch directory of this test run, removed when dropped.
+/// A scratch folder of this test (`system_tests::tempdir`), removed when dropped.
 struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("guqin-{name}-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        Scratch(dir)
-    }
-}
 
 impl Drop for Scratch {
     fn drop(&mut self) {
@@ -283,7 +275,7 @@ fn trial(
 /// (C, M, W, E) is not what was played.
 fn misjudged(source: Source) -> Vec<String> {
     let tuning = Tuning::zheng_diao();
-    let dir = Scratch::new(&format!("{source:?}-recordings"));
+    let dir = Scratch(system_tests::tempdir(&format!("{source:?}-recordings")));
     let mut failures = Vec::new();
     let mut trials = 0;
     for (p, phrase) in phrases().iter().enumerate() {
