@@ -68,14 +68,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         From::Wav => Box::new(WavSource::open(cli.wav.as_deref().context("--source wav needs --wav FILE")?, clock())?),
     };
     let schedules = bus.subscribe::<Schedule>(&keys.schedule())?;
-    // A schedule names the pitches to listen for; taking one is acknowledged.
-    let take = |s: &Schedule| -> anyhow::Result<Analyzer> {
-        bus.put_reliable(&keys.ack(Node::Audio), &ScheduleAck { node: Node::Audio, schedule_id: s.id })?;
-        Ok(Analyzer::new(Listening::of(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation, e.t_k)))))
+    // A schedule names the pitches to listen for; it is acknowledged, or refused if invalid.
+    let take = |s: &Schedule| -> anyhow::Result<Option<Analyzer>> {
+        let ack = ScheduleAck::of(Node::Audio, s);
+        bus.put_reliable(&keys.ack(Node::Audio), &ack)?;
+        if let Some(reason) = &ack.refused {
+            tracing::warn!(schedule = s.id, %reason, "schedule refused");
+            return Ok(None);
+        }
+        Ok(Some(Analyzer::new(Listening::of(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation, e.t_k))))))
     };
     let mut analyzer: Option<Analyzer> = None;
     if let Ok(s) = bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)) {
-        analyzer = Some(take(&s)?);
+        analyzer = take(&s)?;
     }
     // The analyser's sample count, and the performance time of the newest block's first sample.
     let mut analysed = 0u64;
@@ -85,8 +90,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     tracing::info!("audio node listening to {}", source.describe());
     while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
         for s in schedules.drain() {
-            analyzer = Some(take(&s)?);
-            analysed = 0;
+            if let Some(a) = take(&s)? {
+                analyzer = Some(a);
+                analysed = 0;
+            }
         }
         let block = match source.next(Duration::from_millis(50))? {
             Next::Block(b) => b,

@@ -43,7 +43,7 @@ impl SimBackend {
         let l = latest.clone();
         let sub = bus.on::<ArmMeasurement, _>(&bus.keys().sim_arm_meas(side), move |m, _| {
             on_measurement(&m);
-            *l.lock().expect("measurement lock") = Some(m);
+            *crate::link::lock(&l) = Some(m);
         })?;
         Ok(SimBackend { bus, side, seq: 0, latest, _meas: sub })
     }
@@ -57,6 +57,6 @@ impl Backend for SimBackend {
         Ok(())
     }
     fn measured(&self) -> Option<Measured> {
-        self.latest.lock().expect("measurement lock").as_ref().map(|m| Measured { t_ns: m.t_ns, q: m.q })
+        crate::link::lock(&self.latest).as_ref().map(|m| Measured { t_ns: m.t_ns, q: m.q })
     }
 }

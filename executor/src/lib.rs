@@ -1,8 +1,12 @@
 //! What both arm executors share: schedule intake and acknowledgement, streaming the joint
 //! trajectory to a hardware backend on the performance clock, phase events, the tick watchdog
-//! and the joint-limit guard. Each arm crate adds only its role (`Role`) and its `main`.
+//! and the joint-limit guard; and each arm's role in it (`pluck` for the right hand, `touch`
+//! for the left), so that an arm binary only wires them to its bus.
 
 pub mod backend;
+pub mod link;
+pub mod pluck;
+pub mod touch;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
@@ -14,6 +18,7 @@ use guqin_core::robot::{ArmModel, JointVector, min_jerk};
 use transport::Bus;
 
 pub use backend::{Backend, Measured, SimBackend};
+pub use link::{BusLink, Link, report};
 
 /// Ticks missing for this long (in the loop's own waking time, `Silence`) stop the arm.
 pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
@@ -21,14 +26,6 @@ pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
 const RETREAT_MIN_S: f64 = 0.1;
 /// A retreat moves each joint at no more than this share of its velocity limit.
 const RETREAT_SPEED_SHARE: f64 = 0.5;
-
-/// Puts an arm event of `side` at `t_ns` (about `event`, if any); a failure to send is logged,
-/// not fatal: the performance goes on.
-pub fn report(bus: &Bus, side: Side, t_ns: i64, event: Option<usize>, kind: ArmEventKind) {
-    if let Err(e) = bus.put(&bus.keys().arm_event(side), &ArmEvent { side, t_ns, event, kind }) {
-        tracing::warn!(error = %e, "arm event not sent");
-    }
-}
 
 /// What one arm adds to the shared loop.
 pub trait Role {
@@ -100,7 +97,7 @@ impl Proprioception {
         let (eps, epoch_ns) = (self.eps, self.epoch_ns);
         *self.verdicts.entry(event).or_insert_with(|| {
             let m = measured.ok_or(Unsettled::NotMeasured)?;
-            let t_m = (m.t_ns - epoch_ns) as f64 / 1e9;
+            let t_m = m.t_ns.saturating_sub(epoch_ns) as f64 / 1e9;
             if t - t_m > MEASUREMENT_MAX_AGE_S {
                 return Err(Unsettled::NotMeasured);
             }
@@ -116,11 +113,74 @@ impl Proprioception {
     }
 }
 
-/// The phase, event and command an executor is at.
+/// The phase and event an executor is at.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Progress {
-    phase: Phase,
-    event: Option<usize>,
+pub struct Progress {
+    pub phase: Phase,
+    pub event: Option<usize>,
+}
+
+/// One servo tick of a schedule: when its command is due, its command time, what the plan
+/// commands and where in the plan the arm is then.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    pub t_ns: i64,
+    /// Command time, s after T0.
+    pub t: f64,
+    pub planned: JointVector,
+    pub progress: Progress,
+    /// The finger the hand extends then.
+    pub finger: Option<guqin_core::score::Finger>,
+}
+
+/// The servo ticks of one (validated) trajectory on the performance clock, from its first
+/// sample or from `now`, whichever is later. Pure: the executor's loop steps it, and so does the
+/// schedule fuzzer.
+pub struct Stepping<'a> {
+    traj: &'a ArmTrajectory,
+    epoch_ns: i64,
+    period_ns: i64,
+    next_ns: i64,
+    end_ns: i64,
+    /// The clock ran out before the trajectory did (an epoch at the end of time).
+    overflowed: bool,
+}
+
+impl<'a> Stepping<'a> {
+    pub fn new(traj: &'a ArmTrajectory, epoch_ns: i64, now_ns: i64) -> Self {
+        let at = |s: f64| epoch_ns.saturating_add((s * 1e9) as i64);
+        let period_ns = ((1e9 / traj.rate_hz) as i64).max(1);
+        let next_ns = at(traj.start_s).max(now_ns);
+        Stepping { traj, epoch_ns, period_ns, next_ns, end_ns: at(traj.end_s()), overflowed: false }
+    }
+
+    pub fn period_ns(&self) -> i64 {
+        self.period_ns
+    }
+
+    /// When the next command is due; None once the trajectory is done.
+    pub fn due_ns(&self) -> Option<i64> {
+        (self.next_ns <= self.end_ns && !self.overflowed).then_some(self.next_ns)
+    }
+
+    /// The next command's command time, s after T0.
+    pub fn t(&self) -> f64 {
+        self.next_ns.saturating_sub(self.epoch_ns) as f64 / 1e9
+    }
+
+    /// The tick due next, and on to the one after.
+    pub fn step(&mut self) -> Option<Step> {
+        let t_ns = self.due_ns()?;
+        let t = self.t();
+        let planned = self.traj.sample(t)?;
+        let span = self.traj.phase_at(t + self.traj.latency_s);
+        let progress = Progress { phase: span.map_or(Phase::Idle, |s| s.phase), event: span.map(|s| s.event) };
+        match self.next_ns.checked_add(self.period_ns) {
+            Some(next) => self.next_ns = next,
+            None => self.overflowed = true,
+        }
+        Some(Step { t_ns, t, planned, progress, finger: span.and_then(|s| s.finger) })
+    }
 }
 
 pub struct Executor<'a> {
@@ -160,13 +220,12 @@ impl Executor<'_> {
             .bus
             .query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300))
             .ok();
-        if let Some(s) = &schedule {
-            self.ack(s)?;
+        if let Some(s) = schedule.take() {
+            schedule = self.take(s, None)?;
         }
         while !self.stop.load(Ordering::Relaxed) {
             for s in schedules.drain() {
-                self.ack(&s)?;
-                schedule = Some(s);
+                schedule = self.take(s, schedule)?;
             }
             if let Some(start) = starts.recv_timeout(Duration::from_millis(20)) {
                 match &schedule {
@@ -182,10 +241,17 @@ impl Executor<'_> {
         Ok(())
     }
 
-    fn ack(&self, s: &Schedule) -> anyhow::Result<()> {
-        let ack = ScheduleAck { node: self.node(), schedule_id: s.id };
+    /// Answers schedule `s`: the schedule held from now on is `s` if it is valid, else `held`.
+    fn take(&self, s: Schedule, held: Option<Schedule>) -> anyhow::Result<Option<Schedule>> {
+        let ack = ScheduleAck::of(self.node(), &s);
         self.bus.put_reliable(&self.bus.keys().ack(self.node()), &ack)?;
-        Ok(())
+        match &ack.refused {
+            None => Ok(Some(s)),
+            Some(reason) => {
+                tracing::warn!(schedule = s.id, %reason, "schedule refused");
+                Ok(held)
+            }
+        }
     }
 
     fn perform(
@@ -202,21 +268,17 @@ impl Executor<'_> {
         while alive.recv_timeout(Duration::ZERO).is_some() {}
         aborts.drain();
         let traj = schedule.trajectory(self.side);
-        let epoch = start.epoch_ns;
-        role.start(schedule, epoch);
-        let period_ns = (1e9 / traj.rate_hz) as i64;
+        role.start(schedule, start.epoch_ns);
         let state_key = self.bus.keys().arm_state(self.side);
         let mut progress = Progress { phase: Phase::Idle, event: None };
-        let first_ns = epoch + (traj.start_s * 1e9) as i64;
-        let end_ns = epoch + (traj.end_s() * 1e9) as i64;
-        let mut next = first_ns.max(self.clock.now_ns());
+        let mut stepping = Stepping::new(traj, start.epoch_ns, self.clock.now_ns());
         last_tick.store(self.clock.now_ns(), Ordering::Relaxed);
-        let mut ticks = Silence::new(TICK_TIMEOUT_NS, 2 * period_ns, self.clock.now_ns());
+        let mut ticks = Silence::new(TICK_TIMEOUT_NS, 2 * stepping.period_ns(), self.clock.now_ns());
         let mut k: u64 = 0;
         tracing::info!(run = %start.run_id, "performing");
         let peer = Node::arm(self.side.other());
         let mut last_q: Option<JointVector> = None;
-        while next <= end_ns {
+        while let Some(due_ns) = stepping.due_ns() {
             let stop = if self.stop.load(Ordering::Relaxed) {
                 Some("executor stopped".to_owned())
             } else if let Some(a) = aborts.drain().into_iter().next() {
@@ -231,7 +293,7 @@ impl Executor<'_> {
                 })
             };
             let stop = stop.or_else(|| {
-                let wait = next - self.clock.now_ns();
+                let wait = due_ns - self.clock.now_ns();
                 if wait > 0 {
                     std::thread::sleep(Duration::from_nanos(wait as u64));
                 }
@@ -240,26 +302,22 @@ impl Executor<'_> {
                     .map(|_| "clock ticks stopped".to_owned())
             });
             if let Some(reason) = stop {
-                let t = (next - epoch) as f64 / 1e9;
-                return self.safety_stop(traj, t, last_q, progress.event, reason);
+                return self.safety_stop(traj, stepping.t(), last_q, progress.event, reason);
             }
-            let t = (next - epoch) as f64 / 1e9;
-            let planned = traj.sample(t).expect("a trajectory has samples");
-            let q = role.command(t, planned, traj, self.backend.measured());
-            let span = traj.phase_at(t + traj.latency_s);
-            let now = Progress { phase: span.map_or(Phase::Idle, |s| s.phase), event: span.map(|s| s.event) };
-            if now != progress {
-                self.event(now.event, ArmEventKind::Phase { phase: now.phase });
-                progress = now;
+            let Some(step) = stepping.step() else { break };
+            let q = role.command(step.t, step.planned, traj, self.backend.measured());
+            if step.progress != progress {
+                self.event(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
+                progress = step.progress;
             }
-            if self.guarded_send(next, &q, span.and_then(|s| s.finger))? {
+            if self.guarded_send(step.t_ns, &q, step.finger)? {
                 last_q = Some(q);
             }
             if k.is_multiple_of(2) {
                 let q_meas = self.backend.measured().map_or(q, |m| m.q);
                 let state = ArmState {
                     side: self.side,
-                    t_ns: next,
+                    t_ns: step.t_ns,
                     q_cmd: q,
                     q_meas,
                     phase: progress.phase,
@@ -268,7 +326,6 @@ impl Executor<'_> {
                 self.bus.put(&state_key, &state)?;
             }
             k += 1;
-            next += period_ns;
         }
         self.event(progress.event, ArmEventKind::Finished);
         Ok(())
@@ -313,7 +370,8 @@ impl Executor<'_> {
             self.event(event, ArmEventKind::Retracted { after_ms: 0.0 });
             return Ok(());
         };
-        let home = *traj.q.last().expect("a trajectory has samples");
+        // A validated trajectory has samples; one without leaves the arm where it stops.
+        let Some(home) = traj.q.last().copied() else { return Ok(()) };
         // Off the strings first (reported as soon as it is), then home.
         let lift = lift_off(traj, t + traj.latency_s);
         if let Some(target) = lift {
@@ -346,7 +404,7 @@ impl Executor<'_> {
 /// Where the arm leaves the string from at arm time `t`: the end of the event's Retract (right
 /// hand) or Release (left hand) while one of its contact phases runs; None when the hand is
 /// already clear of the strings.
-fn lift_off(traj: &ArmTrajectory, t: f64) -> Option<JointVector> {
+pub fn lift_off(traj: &ArmTrajectory, t: f64) -> Option<JointVector> {
     let span = traj.phase_at(t)?;
     if matches!(span.phase, Phase::Hover | Phase::Idle) {
         return None;

@@ -11,10 +11,10 @@ use clap::Parser;
 use fuzz::{Target, fuzz};
 
 #[derive(Parser)]
-#[command(about = "Fuzz the score parser, the message decoders and the WAV reader")]
+#[command(about = "Fuzz the score parser, the message decoders, the WAV reader and the schedule intake")]
 struct Cli {
     /// A target, or all of them one after another.
-    #[arg(value_parser = ["score", "message", "wav", "all"])]
+    #[arg(value_parser = ["score", "message", "wav", "schedule", "all"])]
     target: String,
     /// Time budget per target, s.
     #[arg(long, default_value_t = 60)]
@@ -41,9 +41,10 @@ fn main() -> ExitCode {
         };
         match fuzz(target, &corpus, Duration::from_secs(cli.seconds), cli.seed) {
             Ok(r) => println!(
-                "{}: {} inputs in {:.1} s from {} seeds, no panic",
+                "{}: {} inputs{} in {:.1} s from {} seeds, no panic",
                 target.name(),
                 r.inputs,
+                r.taken.map(|n| format!(" ({n} taken and stepped, the others refused)")).unwrap_or_default(),
                 r.elapsed.as_secs_f64(),
                 corpus.len()
             ),

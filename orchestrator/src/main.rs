@@ -12,7 +12,7 @@ use guqin_core::primitives::PrimitiveLibrary;
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
 use orchestrator::calibrate::Budget;
-use orchestrator::perform::{Listen, PerformOptions, PlanRefused, default_out, perform};
+use orchestrator::perform::{Listen, PerformOptions, PlanRefused, ScheduleRefused, default_out, perform};
 use orchestrator::replay::{ReplayOptions, replay};
 use orchestrator::{commands, experiment, report};
 use transport::BusArgs;
@@ -87,6 +87,10 @@ enum Command {
         /// as it stands is written to OUT/primitives.toml.
         #[arg(long)]
         recalibrate: bool,
+        /// Play this compiled schedule (schedule.json of `guqin plan --out`) as it is, instead of
+        /// planning the score; every node checks it before acknowledging it.
+        #[arg(long, conflicts_with = "recalibrate")]
+        schedule: Option<PathBuf>,
     },
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval {
@@ -225,6 +229,12 @@ fn score_and_rig(
 }
 
 /// A flag set by Ctrl-C, for the long-running commands to stop cleanly.
+/// A compiled schedule from a file; whether it is fit to play is for the nodes to say.
+fn load_schedule(path: &Path) -> anyhow::Result<guqin_core::protocol::Schedule> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    guqin_core::protocol::decode(&bytes).with_context(|| format!("{}: not a schedule", path.display()))
+}
+
 fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
     let cancel = Arc::new(AtomicBool::new(false));
     let c = cancel.clone();
@@ -306,6 +316,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             recalibrate,
             config,
             credentials,
+            schedule,
         } => {
             let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
@@ -327,6 +338,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 node_timeout: Duration::from_secs(node_timeout),
                 listen,
                 recalibrate: recalibrate.then(Budget::default),
+                schedule: schedule.as_deref().map(load_schedule).transpose()?,
             };
             let cancel = cancel_on_interrupt()?;
             match perform(&opts, cancel) {
@@ -342,7 +354,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     println!("report: {} and {}", out.join("metrics.json").display(), html.display());
                     Ok(ExitCode::SUCCESS)
                 }
-                Err(e) if e.downcast_ref::<PlanRefused>().is_some() => {
+                Err(e)
+                    if e.downcast_ref::<PlanRefused>().is_some() || e.downcast_ref::<ScheduleRefused>().is_some() =>
+                {
                     eprintln!("{}: {e}", score.display());
                     Ok(ExitCode::from(REFUSED))
                 }
@@ -599,6 +613,7 @@ enum Experiment {
 
 fn main() -> ExitCode {
     transport::init_logging();
+    transport::panic_policy("guqin", false);
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {

@@ -40,6 +40,8 @@ pub struct PerformOptions {
     pub listen: Listen,
     /// Between trials, recalibrate what the last trial queued (`guqin perform --recalibrate`).
     pub recalibrate: Option<crate::calibrate::Budget>,
+    /// A schedule compiled already (`guqin plan --out`), played as it is instead of planning.
+    pub schedule: Option<Schedule>,
 }
 
 impl PerformOptions {
@@ -67,6 +69,7 @@ impl PerformOptions {
             node_timeout,
             listen: Listen::Twin,
             recalibrate: None,
+            schedule: None,
         }
     }
 }
@@ -303,6 +306,14 @@ impl std::fmt::Display for PlanRefused {
 
 impl std::error::Error for PlanRefused {}
 
+/// Nodes refused the schedule (exit status 2): each with its reason.
+#[derive(Debug, thiserror::Error)]
+#[error("schedule {schedule} refused by {}", by.join("; "))]
+pub struct ScheduleRefused {
+    pub schedule: u64,
+    pub by: Vec<String>,
+}
+
 fn distribute(
     bus: &Bus,
     schedule: &Schedule,
@@ -310,22 +321,28 @@ fn distribute(
     cancelled: &dyn Fn() -> bool,
 ) -> anyhow::Result<()> {
     let deadline = Instant::now() + Duration::from_secs(15);
-    let mut have: Vec<Node> = Vec::new();
-    while ACKERS.iter().any(|n| !have.contains(n)) {
+    let mut have: Vec<ScheduleAck> = Vec::new();
+    while ACKERS.iter().any(|n| have.iter().all(|a| a.node != *n)) {
         if cancelled() {
             bail!("interrupted");
         }
         if Instant::now() > deadline {
-            let missing: Vec<&str> = ACKERS.iter().filter(|n| !have.contains(n)).map(|n| n.name()).collect();
+            let missing: Vec<&str> =
+                ACKERS.iter().filter(|n| have.iter().all(|a| a.node != **n)).map(|n| n.name()).collect();
             bail!("no acknowledgement of schedule {} from {}", schedule.id, missing.join(", "));
         }
         bus.put_reliable(&bus.keys().schedule(), schedule)?;
         let until = Instant::now() + Duration::from_millis(300);
         while let Some(a) = acks.recv_timeout(until.saturating_duration_since(Instant::now())) {
-            if a.schedule_id == schedule.id && !have.contains(&a.node) {
-                have.push(a.node);
+            if a.schedule_id == schedule.id && have.iter().all(|h| h.node != a.node) {
+                have.push(a);
             }
         }
+    }
+    let refusals: Vec<String> =
+        have.iter().filter_map(|a| Some(format!("{} ({})", a.node.name(), a.refused.as_deref()?))).collect();
+    if !refusals.is_empty() {
+        return Err(ScheduleRefused { schedule: schedule.id, by: refusals }.into());
     }
     Ok(())
 }
@@ -360,7 +377,10 @@ fn progress(
 /// Runs the performance; returns the metrics of every trial.
 pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Performance> {
     let mut session = Session::open(opts, cancel)?;
-    let mut schedule = session.prepare(&opts.score, &opts.rig)?;
+    let mut schedule = match &opts.schedule {
+        Some(compiled) => session.hand_out(compiled.clone())?,
+        None => session.prepare(&opts.score, &opts.rig)?,
+    };
     std::fs::write(opts.out.join("schedule.json"), encode(&schedule))?;
     let (mut results, mut recalibrations) = (Vec::new(), Vec::new());
     let mut library = opts.rig.primitives.clone();
@@ -505,6 +525,11 @@ impl Session {
     /// Plans `score` on `rig` for the located instrument and has every node acknowledge it.
     pub fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule> {
         let schedule = plan(&self.bus, score, rig, &self.geometry)?;
+        self.hand_out(schedule)
+    }
+
+    /// Has every node acknowledge `schedule` as it is; a node's refusal is `ScheduleRefused`.
+    pub fn hand_out(&mut self, schedule: Schedule) -> anyhow::Result<Schedule> {
         *self.current.lock().expect("schedule") = Some(schedule.clone());
         let cancel = self.cancel.clone();
         distribute(&self.bus, &schedule, &self.acks, &|| cancel.load(Ordering::Relaxed))?;

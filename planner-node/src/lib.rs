@@ -201,6 +201,7 @@ mod tests {
         for f in ["cang-hai-xiao-open.toml", "cang-hai-xiao-h7.toml"] {
             let req = request(f);
             let s = compile(&req).unwrap();
+            assert_eq!(s.validate(), Ok(()), "{f}: what the executors take");
             let ideal = req.score.ideal_onsets();
             for (e, t) in s.events.iter().zip(&ideal) {
                 assert!((e.t_k - t).abs() < 1e-9, "{f}: event {} moved off the score's timing", e.index);

@@ -10,7 +10,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use guqin_core::clock::{Clock, MonotonicClock};
-use guqin_core::protocol::{ArmEvent, ArmEventKind, Side};
+use guqin_core::protocol::{ArmEvent, ArmEventKind, Node, Schedule, ScheduleAck, Side, decode, encode};
 use serde_json::Value;
 use system_tests::{Guard, free_port, pid_of, read_mcap, scores, spawn, spawn_logged, tempdir, wait_for_text};
 use transport::{Bus, BusArgs};
@@ -175,6 +175,81 @@ fn a_node_restarted_between_two_runs_rejoins_and_the_next_run_plays() {
     assert!(o.status.success(), "{stderr}");
     let t = all_correct(&out.join("second"));
     assert_eq!(t["gate_latency_ms"]["count"], 25, "every gate answered by the restarted arm: {t}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_schedule_unfit_to_play_is_refused_by_both_arms_and_the_run_stops_naming_it() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let (port, out) = (free_port(), tempdir("refused"));
+    let mut nodes = standalone_stack(port, &out);
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    let plan = spawn("guqin", &["plan", score.to_str().unwrap(), "--out", out.join("plan").to_str().unwrap()], &[])
+        .output(Duration::from_secs(120));
+    assert!(plan.status.success(), "{}", String::from_utf8_lossy(&plan.stderr));
+    let good: Schedule = decode(&std::fs::read(out.join("plan/schedule.json")).unwrap()).unwrap();
+    type Fault = fn(&mut Schedule);
+    let faults: [(&str, Fault, &str); 3] = [
+        ("empty", |s| s.left.q.clear(), "the left arm's trajectory: it has no samples"),
+        ("nan", |s| s.right.q[100][2] = f64::NAN, "the right arm's trajectory: sample 100 joint 3 is NaN"),
+        ("zero-rate", |s| s.right.rate_hz = 0.0, "the right arm's trajectory: its rate is 0 Hz"),
+    ];
+    let faulted = |n: usize, fault: Fault| {
+        let mut s = Schedule { id: good.id + 1 + n as u64, ..good.clone() };
+        fault(&mut s);
+        s
+    };
+
+    // Put on the schedule key as they are: each node answers, refusing with the reason.
+    let bus =
+        Bus::observer(&BusArgs { rig: "default".into(), connect: vec![hub.clone()], ..BusArgs::default() }).unwrap();
+    let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all()).unwrap();
+    for (n, (name, fault, reason)) in faults.iter().enumerate() {
+        let bad = faulted(n, *fault);
+        let mut refused: Vec<Node> = Vec::new();
+        let until = std::time::Instant::now() + Duration::from_secs(20);
+        while refused.len() < 2 && std::time::Instant::now() < until {
+            bus.put_reliable(&bus.keys().schedule(), &bad).unwrap();
+            while let Some(a) = acks.recv_timeout(Duration::from_millis(300)) {
+                let by_arm = matches!(a.node, Node::ArmLeft | Node::ArmRight) && !refused.contains(&a.node);
+                if a.schedule_id == bad.id && by_arm {
+                    assert_eq!(a.refused.as_deref().map(|r| r.starts_with(reason)), Some(true), "{name}: {a:?}");
+                    refused.push(a.node);
+                }
+            }
+        }
+        assert_eq!(refused.len(), 2, "{name}: refused by both arms, not {refused:?}");
+    }
+    drop((acks, bus));
+
+    // Given to `guqin perform`: it stops before the start, naming each arm's reason.
+    for (n, (name, fault, reason)) in faults.iter().enumerate() {
+        let file = out.join(format!("{name}.json"));
+        std::fs::write(&file, encode(&faulted(n, *fault))).unwrap();
+        let run = out.join(format!("run-{name}"));
+        let args = ["perform", score.to_str().unwrap(), "--connect", &hub, "--schedule", file.to_str().unwrap()];
+        let o = spawn("guqin", &[&args[..], &["--out", run.to_str().unwrap()]].concat(), &[])
+            .output(Duration::from_secs(120));
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {stderr}");
+        for arm in ["arm-left", "arm-right"] {
+            assert!(stderr.contains(&format!("{arm} ({reason}")), "{name}: {arm}'s reason in {stderr}");
+        }
+    }
+
+    // Nothing panicked, every node is still up, and the schedule as planned plays.
+    let file = out.join("plan/schedule.json");
+    let args = ["perform", score.to_str().unwrap(), "--connect", &hub, "--schedule", file.to_str().unwrap()];
+    let o = spawn("guqin", &[&args[..], &["--out", out.join("good").to_str().unwrap()]].concat(), &[])
+        .output(Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    all_correct(&out.join("good"));
+    for (node, guard) in std::iter::once("sim-world").chain(STANDALONE).zip(&mut nodes) {
+        assert!(guard.0.try_wait().unwrap().is_none(), "{node} still running");
+        let log = std::fs::read_to_string(out.join(format!("{node}.log"))).unwrap();
+        assert!(!log.contains("panicked"), "{node}: {log}");
+    }
     std::fs::remove_dir_all(&out).ok();
 }
 

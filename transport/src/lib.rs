@@ -39,7 +39,9 @@ pub fn shutdown_flag() -> Arc<AtomicBool> {
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    // Colour only on a terminal: node logs go to files, read by people and by tests.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).try_init();
 }
 
 /// What every node binary takes on its command line: where the rig's bus is, and the rig file.
@@ -59,8 +61,33 @@ pub struct NodeStart {
     pub stop: Arc<AtomicBool>,
 }
 
+/// Every node's answer to a panic, in any of its threads: the message and where, in its log,
+/// then exit with status 101 at once. The process's end is the arm's safe state: its command
+/// stream stops (a controller holds the last setpoint), its liveliness token goes, and the
+/// peer arm and the orchestrator stop the run on that. `guqin` instead unwinds (`exit` false),
+/// so that the stack it launched is stopped on the way out.
+pub fn panic_policy(node: &'static str, exit: bool) {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "(no message)".into());
+        let at = info.location().map(|l| format!("{}:{}", l.file(), l.line())).unwrap_or_default();
+        let thread = std::thread::current().name().unwrap_or("unnamed").to_owned();
+        tracing::error!(%thread, %at, "{node} panicked: {message}");
+        if exit {
+            std::process::exit(101);
+        }
+        default(info);
+    }));
+}
+
 pub fn start(node: guqin_core::protocol::Node, args: &NodeArgs) -> Result<NodeStart, StartError> {
     init_logging();
+    panic_policy(node.name(), true);
     let stop = shutdown_flag();
     let rig = guqin_core::rig::Rig::load_or_default(args.rig_file.as_deref())?;
     let bus = Arc::new(Bus::open(node, &args.bus).map_err(|source| StartError::Bus { node, source })?);

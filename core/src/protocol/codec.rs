@@ -136,8 +136,10 @@ mod tests {
         assert_eq!(v["string"], 4);
         assert_eq!(decode::<AcousticEvent>(&bytes).unwrap(), ev);
 
-        let ack = ScheduleAck { node: Node::ArmLeft, schedule_id: 7 };
+        let ack = ScheduleAck { node: Node::ArmLeft, schedule_id: 7, refused: None };
         assert_eq!(decode::<ScheduleAck>(&encode(&ack)).unwrap(), ack);
+        let refused = ScheduleAck { refused: Some("the left arm's trajectory: it has no samples".into()), ..ack };
+        assert_eq!(decode::<ScheduleAck>(&encode(&refused)).unwrap(), refused);
         let e = ArmEvent {
             side: Side::Right,
             t_ns: 5,

@@ -97,12 +97,30 @@ impl Phase {
     }
 }
 
+/// JSON has no NaN or infinity: serde_json writes them as null. The schedule's numbers read
+/// null back as NaN, so that a non-finite value arrives and `Schedule::validate` names it
+/// instead of the whole message being dropped undecoded.
+mod non_finite {
+    use serde::{Deserialize, Deserializer};
+
+    pub fn f64<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+
+    pub fn samples<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<super::JointVector>, D::Error> {
+        let q = Vec::<[Option<f64>; 6]>::deserialize(d)?;
+        Ok(q.into_iter().map(|s| s.map(|v| v.unwrap_or(f64::NAN))).collect())
+    }
+}
+
 /// One phase of one event on one arm, in seconds after the epoch T0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PhaseSpan {
     pub event: usize,
     pub phase: Phase,
+    #[serde(deserialize_with = "non_finite::f64")]
     pub start_s: f64,
+    #[serde(deserialize_with = "non_finite::f64")]
     pub end_s: f64,
     /// The finger the hand extends during this phase.
     pub finger: Option<Finger>,
@@ -115,11 +133,15 @@ pub struct PhaseSpan {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmTrajectory {
     pub side: Side,
+    #[serde(deserialize_with = "non_finite::f64")]
     pub rate_hz: f64,
     /// Command time of sample 0, seconds after T0 (negative during the pre-roll).
+    #[serde(deserialize_with = "non_finite::f64")]
     pub start_s: f64,
     /// How far commands lead the arm (actuator latency the plan compensates), s.
+    #[serde(deserialize_with = "non_finite::f64")]
     pub latency_s: f64,
+    #[serde(deserialize_with = "non_finite::samples")]
     pub q: Vec<JointVector>,
     pub phases: Vec<PhaseSpan>,
 }
@@ -233,6 +255,7 @@ pub struct ScheduledEvent {
     /// The working finger the planner assigned (paper eq. 6).
     pub finger: Finger,
     /// Pluck onset t_K, seconds after T0: the moment the fingertip crosses the string.
+    #[serde(deserialize_with = "non_finite::f64")]
     pub t_k: f64,
     /// Fundamental the event should sound, Hz, from the score's tuning.
     pub expected_f0: f64,
@@ -288,11 +311,21 @@ impl Schedule {
     }
 }
 
-/// A node holds schedule `schedule_id` and is ready to perform it.
+/// A node's answer to schedule `schedule_id`: it holds it and is ready to perform it, or it
+/// refused it (`Schedule::validate`'s reason) and keeps what it held before.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScheduleAck {
     pub node: Node,
     pub schedule_id: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+}
+
+impl ScheduleAck {
+    /// `node`'s answer to `schedule`: taken if it is valid, refused with the reason otherwise.
+    pub fn of(node: Node, schedule: &Schedule) -> Self {
+        ScheduleAck { node, schedule_id: schedule.id, refused: schedule.validate().err().map(|e| e.to_string()) }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

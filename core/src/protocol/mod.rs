@@ -1,9 +1,11 @@
 //! The bus protocol: key-expressions, message types and their wire codec.
 
 pub mod codec;
+pub mod intake;
 pub mod keys;
 pub mod messages;
 
 pub use codec::{BinaryMessage, DecodeError, Message, SCHEMA_VERSION, decode, encode};
+pub use intake::InvalidSchedule;
 pub use keys::{Keys, Node, Side, TruthTopic};
 pub use messages::*;

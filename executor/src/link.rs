@@ -1,0 +1,151 @@
+//! What an arm's role says to and asks of the rest of the rig: the bus on a rig (`BusLink`),
+//! a recorder in a test.
+
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::Duration;
+
+use guqin_core::clock::{Clock, PerformanceClock};
+use guqin_core::protocol::{ArmEvent, ArmEventKind, GateReply, GateRequest, Ping, Side};
+use transport::Bus;
+
+/// The rig as one arm's role sees it.
+pub trait Link: Send + Sync {
+    /// Now on the performance clock, ns.
+    fn now_ns(&self) -> i64;
+    /// Puts an arm event at `t_ns` (about `event`, if any); a failure to send is logged, not
+    /// fatal: the performance goes on.
+    fn report(&self, t_ns: i64, event: Option<usize>, kind: ArmEventKind);
+    /// Asks the left hand's tactile gate about a harmonic pluck; an error is why it stays shut.
+    fn ask_gate(&self, request: &GateRequest, timeout: Duration) -> Result<GateReply, String>;
+    /// One raw query round trip to the left arm, ns (the gate's yardstick).
+    fn ping(&self, seq: u64) -> Option<i64>;
+}
+
+/// A lock whose holder panicking does not take the safety path down with it: the data is what
+/// the holder left, which for the gates and the tactile window is still the best knowledge.
+pub fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Puts an arm event of `side` at `t_ns`, logging a failure to send.
+pub fn report(bus: &Bus, side: Side, t_ns: i64, event: Option<usize>, kind: ArmEventKind) {
+    if let Err(e) = bus.put(&bus.keys().arm_event(side), &ArmEvent { side, t_ns, event, kind }) {
+        tracing::warn!(error = %e, "arm event not sent");
+    }
+}
+
+/// One arm on the bus, on the performance clock.
+pub struct BusLink {
+    pub bus: Arc<Bus>,
+    pub side: Side,
+    pub clock: PerformanceClock,
+}
+
+impl Link for BusLink {
+    fn now_ns(&self) -> i64 {
+        self.clock.now_ns()
+    }
+
+    fn report(&self, t_ns: i64, event: Option<usize>, kind: ArmEventKind) {
+        report(&self.bus, self.side, t_ns, event, kind)
+    }
+
+    fn ask_gate(&self, request: &GateRequest, timeout: Duration) -> Result<GateReply, String> {
+        let key = self.bus.keys().gate_harmonic(request.event);
+        self.bus.query::<_, GateReply>(&key, request, timeout).map_err(|e| e.to_string())
+    }
+
+    fn ping(&self, seq: u64) -> Option<i64> {
+        let sent = self.clock.now_ns();
+        self.bus.query::<_, Ping>(&self.bus.keys().gate_ping(), &Ping { seq }, Duration::from_millis(500)).ok()?;
+        Some(self.clock.now_ns() - sent)
+    }
+}
+
+/// A link that keeps what it is told, for tests of the roles.
+#[cfg(test)]
+pub(crate) mod recording {
+    use super::*;
+
+    /// Answers every gate request with `answer` after `delay`.
+    pub struct Recorded {
+        pub clock: guqin_core::clock::ManualClock,
+        pub events: Mutex<Vec<(Option<usize>, ArmEventKind)>>,
+        pub answer: Mutex<Result<GateReply, String>>,
+        pub delay: Duration,
+    }
+
+    impl Recorded {
+        pub fn new(answer: Result<GateReply, String>, delay: Duration) -> Arc<Self> {
+            Arc::new(Recorded {
+                clock: guqin_core::clock::ManualClock::new(0),
+                events: Mutex::default(),
+                answer: Mutex::new(answer),
+                delay,
+            })
+        }
+
+        pub fn kinds(&self) -> Vec<(Option<usize>, ArmEventKind)> {
+            lock(&self.events).clone()
+        }
+    }
+
+    /// A schedule of one event plucked at 0.15 s with `articulation`; each arm holds still
+    /// for 0.4 s from -0.1 s at 1 kHz, with no phases.
+    pub fn one_event(articulation: guqin_core::instrument::Articulation) -> guqin_core::protocol::Schedule {
+        use guqin_core::protocol::{ArmTrajectory, Bound, Schedule, ScheduledEvent};
+        use guqin_core::score::Finger;
+        let trajectory = |side| ArmTrajectory {
+            side,
+            rate_hz: 1000.0,
+            start_s: -0.1,
+            latency_s: 0.0,
+            q: vec![[0.0; 6]; 401],
+            phases: Vec::new(),
+        };
+        let event = ScheduledEvent {
+            index: 1,
+            string: guqin_core::StringId::new(5).expect("string 5"),
+            articulation,
+            score_finger: Finger::Middle,
+            finger: Finger::Middle,
+            t_k: 0.15,
+            expected_f0: 98.0,
+            contact: None,
+            binding: Bound::Last,
+            binding_limit: None,
+            right_branch: None,
+            left_branch: None,
+            clearance_m: None,
+        };
+        Schedule {
+            id: 1,
+            version: 1,
+            title: "one event".into(),
+            rig: "default".into(),
+            tuning: Default::default(),
+            kappa: 1.0,
+            events: vec![event],
+            right: trajectory(Side::Right),
+            left: trajectory(Side::Left),
+            duration_s: 0.3,
+            clearance: None,
+        }
+    }
+
+    impl Link for Recorded {
+        fn now_ns(&self) -> i64 {
+            self.clock.now_ns()
+        }
+        fn report(&self, _: i64, event: Option<usize>, kind: ArmEventKind) {
+            lock(&self.events).push((event, kind));
+        }
+        fn ask_gate(&self, _: &GateRequest, _: Duration) -> Result<GateReply, String> {
+            std::thread::sleep(self.delay);
+            lock(&self.answer).clone()
+        }
+        fn ping(&self, _: u64) -> Option<i64> {
+            None
+        }
+    }
+}
