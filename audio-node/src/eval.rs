@@ -84,6 +84,9 @@ pub struct TrialMetrics {
     pub s_evt: f64,
     pub full_phrase_success: bool,
     pub gated_out: usize,
+    /// Why the gated-out plucks were skipped, each reason with its count (live runs).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub gated_out_reasons: std::collections::BTreeMap<String, usize>,
     pub safety_violations: usize,
     /// How late the audio node's events arrived after their acoustic onset (live runs only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -254,6 +257,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         s_evt: s_evt(correct, n, heard.len()),
         full_phrase_success: correct == n && extra == 0,
         gated_out: 0,
+        gated_out_reasons: Default::default(),
         safety_violations: 0,
         audio_event_latency_ms: None,
         gate_latency_ms: None,

@@ -99,6 +99,94 @@ impl PrimitiveLibrary {
         self.contact.retain(|d| (d.finger, d.string) != (c.finger, c.string));
         self.contact.push(c);
     }
+
+    /// This library with `newer`'s entries over its own (per (finger, string)), dated as
+    /// `newer`.
+    pub fn merged(mut self, newer: &PrimitiveLibrary) -> PrimitiveLibrary {
+        for p in &newer.pluck {
+            self.set_pluck(p.clone());
+        }
+        for c in &newer.contact {
+            self.set_contact(c.clone());
+        }
+        PrimitiveLibrary { rig: newer.rig.clone(), date: newer.date.clone(), seed: newer.seed, ..self }
+    }
+}
+
+/// Which calibration a run plays with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Calibration {
+    /// The rig's nominal primitives: nothing calibrated.
+    Nominal,
+    /// A library given by path (`--primitives`).
+    Given(std::path::PathBuf),
+    /// The current calibration of the rig (or of the twin of a seed), from the store.
+    Current(std::path::PathBuf),
+}
+
+/// Where each rig's current calibration is kept, one library per rig, and on the twin one per
+/// seed (the twin of each seed has its own registration errors, as each real rig has its own):
+/// `DIR/<rig>.toml`, `DIR/<rig>-twin-seed-<seed>.toml`. `guqin calibrate` merges what it
+/// measured into it; `guqin perform` and the experiments play with it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Store {
+    pub dir: std::path::PathBuf,
+}
+
+/// The variable that moves the store (tests, several users of one host).
+pub const STATE_DIR_VAR: &str = "GUQIN_STATE_DIR";
+
+impl Store {
+    /// `$GUQIN_STATE_DIR/calibration`, else `$XDG_STATE_HOME/guqin/calibration`, else
+    /// `~/.local/state/guqin/calibration`.
+    pub fn default_location() -> Store {
+        let var = |v: &str| std::env::var_os(v).filter(|s| !s.is_empty()).map(std::path::PathBuf::from);
+        let state = var(STATE_DIR_VAR)
+            .or_else(|| var("XDG_STATE_HOME").map(|d| d.join("guqin")))
+            .or_else(|| var("HOME").map(|h| h.join(".local/state/guqin")))
+            .unwrap_or_else(|| std::path::PathBuf::from(".guqin-state"));
+        Store { dir: state.join("calibration") }
+    }
+
+    /// The file of `rig`'s current calibration; `twin_seed` on the twin of that seed.
+    pub fn path(&self, rig: &str, twin_seed: Option<u64>) -> std::path::PathBuf {
+        match twin_seed {
+            Some(seed) => self.dir.join(format!("{rig}-twin-seed-{seed}.toml")),
+            None => self.dir.join(format!("{rig}.toml")),
+        }
+    }
+
+    /// The current calibration, if there is one.
+    pub fn current(
+        &self,
+        rig: &str,
+        twin_seed: Option<u64>,
+    ) -> Result<Option<(std::path::PathBuf, PrimitiveLibrary)>, LibraryError> {
+        let path = self.path(rig, twin_seed);
+        if !path.exists() {
+            return Ok(None);
+        }
+        PrimitiveLibrary::load(&path, rig).map(|lib| Some((path, lib)))
+    }
+
+    /// Merges `library` into the current calibration of its rig (and seed, on the twin) and
+    /// writes it; the file written.
+    pub fn store(
+        &self,
+        library: &PrimitiveLibrary,
+        twin_seed: Option<u64>,
+    ) -> Result<std::path::PathBuf, LibraryError> {
+        let merged = match self.current(&library.rig, twin_seed)? {
+            Some((_, current)) => current.merged(library),
+            None => library.clone(),
+        };
+        let path = self.path(&library.rig, twin_seed);
+        let shown = path.display().to_string();
+        std::fs::create_dir_all(&self.dir)
+            .and_then(|()| std::fs::write(&path, merged.to_toml()))
+            .map_err(|source| LibraryError::Io { path: shown, source })?;
+        Ok(path)
+    }
 }
 
 #[cfg(test)]
@@ -151,5 +239,36 @@ mod tests {
         std::fs::write(&path, "rig = \"default\"\ndate = 3\n").unwrap();
         assert!(matches!(PrimitiveLibrary::load(&path, "default"), Err(LibraryError::Parse { .. })));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_calibration_is_stored_per_rig_and_twin_seed_and_merged_with_what_was_there() {
+        let store = Store { dir: std::env::temp_dir().join(format!("guqin-store-{}", std::process::id())) };
+        let (s3, s4) = (StringId::new(3).unwrap(), StringId::new(4).unwrap());
+        let pluck = |string, dz| PluckCalibration {
+            finger: Finger::Index,
+            string,
+            offset: [0.0, 0.0, dz],
+            loss: 0.1,
+            trials: 3,
+        };
+        let lib = |date: &str, pluck: Vec<PluckCalibration>| PrimitiveLibrary {
+            rig: "default".into(),
+            date: date.into(),
+            seed: Some(2),
+            pluck,
+            contact: Vec::new(),
+        };
+        assert!(store.current("default", Some(2)).unwrap().is_none(), "nothing yet");
+        store.store(&lib("first", vec![pluck(s3, 0.001), pluck(s4, 0.002)]), Some(2)).unwrap();
+        let path = store.store(&lib("second", vec![pluck(s3, -0.001)]), Some(2)).unwrap();
+        let (found, current) = store.current("default", Some(2)).unwrap().unwrap();
+        assert_eq!(found, path);
+        assert_eq!(current.date, "second");
+        assert_eq!(current.pluck_offset(Finger::Index, s3), [0.0, 0.0, -0.001], "the newer one");
+        assert_eq!(current.pluck_offset(Finger::Index, s4), [0.0, 0.0, 0.002], "kept");
+        assert!(store.current("default", Some(3)).unwrap().is_none(), "another seed's twin");
+        assert!(store.current("default", None).unwrap().is_none(), "the real rig");
+        std::fs::remove_dir_all(&store.dir).ok();
     }
 }

@@ -211,9 +211,9 @@ impl Role for Plucker {
             // arm's own are: its answer is waited for (the arm holds the pre-pluck pose meanwhile).
             let reason = if self.catching_up(t, measured) {
                 self.gates.await_decision(span.event, (GATE_AWAIT_S * 1e9) as i64, &MonotonicClock);
-                format!("no reply from the gate of event {} after waiting {GATE_AWAIT_S} s at the stroke", span.event)
+                format!("no reply from the gate after waiting {GATE_AWAIT_S} s at the stroke")
             } else {
-                format!("no reply from the gate of event {} by the stroke", span.event)
+                "no reply from the gate by the stroke".to_owned()
             };
             self.close(span.event, reason);
         }

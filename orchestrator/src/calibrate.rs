@@ -28,7 +28,7 @@ use guqin_core::protocol::AcousticEvent;
 use guqin_core::score::{Finger, Score, parse_score};
 use serde::Serialize;
 
-use crate::perform::{PerformOptions, Session};
+use crate::perform::{PerformOptions, PlanRefused, Session};
 
 /// L_A's weights: a wrong or missing string costs 1; pitch per 50 cents and loudness per 10 dB
 /// cost 1, each capped at 1.
@@ -483,7 +483,25 @@ pub fn table2_markdown(rows: &[ContactRow]) -> String {
     out
 }
 
-/// Calibrates every (finger, string) `opts.score` plucks, from the visual estimate or from the
+/// What a calibration covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scope {
+    /// The (finger, string) pairs the score plays and the strings it touches for a harmonic.
+    Score,
+    /// Every finger of the right hand on every string, every string's contact for the left.
+    Everything,
+}
+
+/// The score `guqin calibrate --all` calibrates in without one: every string in zheng diao.
+pub fn every_string_score() -> anyhow::Result<Score> {
+    let events: String =
+        StringId::all().map(|s| format!("\n[[event]]\nstring = {}\nioi = 1.5\n", s.number())).collect();
+    let text = format!("title = \"every string\"\ntuning = \"zheng-diao\"\n{events}");
+    Ok(parse_score(&text, "every-string.toml")?)
+}
+
+/// Calibrates every (finger, string) `opts.score` plucks (every one the right hand has, with
+/// `Scope::Everything`), from the visual estimate or from the
 /// offsets of the `start` library (a recalibration), then the left hand on every string it
 /// touches for a harmonic; writes `primitives.toml`, `calibration.json`, `calibration.svg` and
 /// (with harmonics) `table2.md` and `table2.json` to `opts.out` and returns the library.
@@ -491,11 +509,21 @@ pub fn calibrate(
     opts: &PerformOptions,
     start: Option<&PrimitiveLibrary>,
     budget: Budget,
+    scope: Scope,
     cancel: Arc<AtomicBool>,
 ) -> anyhow::Result<PrimitiveLibrary> {
     let mut session = Session::open(opts, cancel)?;
-    let plan = session.prepare(&opts.score, &opts.rig)?;
-    let mut pairs: Vec<(Finger, StringId)> = plan.events.iter().map(|e| (e.finger, e.string)).collect();
+    let (mut pairs, touched): (Vec<(Finger, StringId)>, Vec<StringId>) = match scope {
+        Scope::Score => {
+            let plan = session.prepare(&opts.score, &opts.rig)?;
+            (plan.events.iter().map(|e| (e.finger, e.string)).collect(), harmonic_strings(&opts.score))
+        }
+        Scope::Everything => {
+            let fingers = opts.rig.hand(guqin_core::protocol::Side::Right)?.fingers.keys().copied().collect::<Vec<_>>();
+            let pairs = fingers.iter().flat_map(|f| StringId::all().map(move |s| (*f, s))).collect();
+            (pairs, StringId::all().collect())
+        }
+    };
     pairs.sort();
     pairs.dedup();
     let mut library = PrimitiveLibrary {
@@ -506,10 +534,16 @@ pub fn calibrate(
     };
     let mut cal = Calibrator::new(&mut session, opts, budget, "calibration")?;
     for (finger, string) in pairs {
-        let p = cal.pluck(&library, finger, string)?;
-        library.set_pluck(p);
+        match cal.pluck(&library, finger, string) {
+            Ok(p) => library.set_pluck(p),
+            // Not every finger reaches every string: with --all, what cannot be planned is left.
+            Err(e) if scope == Scope::Everything && e.downcast_ref::<PlanRefused>().is_some() => {
+                eprintln!("string {} {}: not calibrated: {e}", string.number(), finger.name());
+            }
+            Err(e) => return Err(e),
+        }
     }
-    for string in harmonic_strings(&opts.score) {
+    for string in touched {
         let c = cal.contact(&library, string)?;
         library.set_contact(c);
     }

@@ -207,8 +207,13 @@ pub fn table1(
             eprintln!("experiment table1: calibrating the {} phrase", mode.name);
             let calibration = PerformOptions { out: out.join("calibration"), trials: 1, ..opts.clone() };
             std::fs::create_dir_all(&calibration.out)?;
-            let library =
-                crate::calibrate::calibrate(&calibration, opts.rig.primitives.as_ref(), budget, cancel.clone())?;
+            let library = crate::calibrate::calibrate(
+                &calibration,
+                opts.rig.primitives.as_ref(),
+                budget,
+                crate::calibrate::Scope::Score,
+                cancel.clone(),
+            )?;
             opts.rig.primitives = Some(library);
         }
         eprintln!("experiment table1: {} mode, {} trials, {}", mode.name, base.trials, mode.score.display());

@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use guqin_core::primitives::PrimitiveLibrary;
+use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
-use orchestrator::calibrate::Budget;
+use orchestrator::calibrate::{Budget, Scope};
 use orchestrator::perform::{Listen, PerformOptions, PlanRefused, ScheduleRefused, default_out, perform};
 use orchestrator::replay::{ReplayOptions, replay};
 use orchestrator::{commands, experiment, report};
@@ -73,9 +73,12 @@ enum Command {
         /// output and input (the twin on the speaker, the audio node on the microphone).
         #[arg(long, value_enum, default_value = "twin")]
         listen: Listen,
-        /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
-        #[arg(long)]
+        /// Play with this primitive library (TOML) instead of the rig's current calibration.
+        #[arg(long, conflicts_with = "nominal")]
         primitives: Option<PathBuf>,
+        /// Play with the rig's nominal primitives, not its current calibration.
+        #[arg(long)]
+        nominal: bool,
         /// Join a deployment with this Zenoh configuration (e.g. config/operator.json5).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -159,10 +162,18 @@ enum Command {
     /// adjusted by listening, then the left hand's contact height and harmonic hold on every
     /// string it touches; writes OUT/primitives.toml for --primitives.
     Calibrate {
-        score: PathBuf,
+        /// The score whose (finger, string) pairs and harmonic strings are calibrated (with
+        /// --all, only its tuning is used).
+        #[arg(required_unless_present = "all")]
+        score: Option<PathBuf>,
+        /// Every (finger, string) of the right hand and every string's contact of the left, for
+        /// a rig that plays many pieces (zheng diao unless a SCORE gives the tuning).
+        #[arg(long)]
+        all: bool,
         #[command(flatten)]
         run: TwinRun,
-        /// Start from this library's offsets (a recalibration) instead of the visual estimate.
+        /// Start from this library's offsets instead of the current calibration (or, with
+        /// none, the visual estimate).
         #[arg(long)]
         start: Option<PathBuf>,
         /// Stop a (finger, string) once L_A is at most this.
@@ -242,22 +253,48 @@ fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(cancel)
 }
 
-/// Puts the primitive library at `path` (if any) into the rig, and says which primitives are used.
-fn use_primitives(rig: &mut Rig, path: Option<&Path>) -> anyhow::Result<()> {
-    rig.primitives = path.map(|p| PrimitiveLibrary::load(p, &rig.name)).transpose()?;
-    match (&rig.primitives, path) {
-        (Some(l), Some(p)) => eprintln!(
-            "primitives: {} (calibrated {} on rig {}{}: {} plucks, {} contacts)",
+/// Puts the calibration a run plays with into the rig and says which: the library at `path`
+/// (`--primitives`), the rig's nominal primitives (`--nominal`), else the current calibration of
+/// the rig (of the twin of `twin_seed`, on the twin) if `guqin calibrate` stored one.
+fn use_calibration(
+    rig: &mut Rig,
+    path: Option<&Path>,
+    nominal: bool,
+    twin_seed: Option<u64>,
+) -> anyhow::Result<Calibration> {
+    let store = Store::default_location();
+    let (calibration, library) = match (path, nominal) {
+        (Some(p), _) => (Calibration::Given(p.to_owned()), Some(PrimitiveLibrary::load(p, &rig.name)?)),
+        (None, true) => (Calibration::Nominal, None),
+        (None, false) => match store.current(&rig.name, twin_seed)? {
+            Some((p, library)) => (Calibration::Current(p), Some(library)),
+            None => (Calibration::Nominal, None),
+        },
+    };
+    let whose = twin_seed.map_or(format!("rig {}", rig.name), |s| format!("rig {} on the twin of seed {s}", rig.name));
+    match (&calibration, &library) {
+        (Calibration::Given(p) | Calibration::Current(p), Some(l)) => eprintln!(
+            "primitives: {} (calibrated {} on rig {}{}: {} plucks, {} contacts; {})",
             p.display(),
             l.date,
             l.rig,
             l.seed.map_or(String::new(), |s| format!(", twin seed {s}")),
             l.pluck.len(),
-            l.contact.len()
+            l.contact.len(),
+            if matches!(calibration, Calibration::Given(_)) {
+                "--primitives".to_owned()
+            } else {
+                format!("the current calibration of {whose}")
+            }
         ),
-        _ => eprintln!("primitives: the rig's nominal ones (no --primitives)"),
+        _ if nominal => eprintln!("primitives: the rig's nominal ones (--nominal)"),
+        _ => eprintln!(
+            "primitives: the rig's nominal ones (no calibration of {whose} in {}: `guqin calibrate` stores one)",
+            store.dir.display()
+        ),
     }
-    Ok(())
+    rig.primitives = library;
+    Ok(calibration)
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -317,12 +354,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             config,
             credentials,
             schedule,
+            nominal,
         } => {
             let (parsed, mut rig) = match score_and_rig(&score, rig_file.as_deref(), auto_kappa)? {
                 Ok(loaded) => loaded,
                 Err(code) => return Ok(code),
             };
-            use_primitives(&mut rig, primitives.as_deref())?;
+            let twin_seed = (connect.is_none() && config.is_none()).then_some(seed);
+            let calibration = use_calibration(&mut rig, primitives.as_deref(), nominal, twin_seed)?;
             let out = out.unwrap_or_else(|| default_out(&score));
             let opts = PerformOptions {
                 score: parsed,
@@ -350,6 +389,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         &performance,
                     )?;
                     print!("{}", report::table(&performance.trials));
+                    for line in report::diagnosis(&performance.trials, &calibration, &score) {
+                        println!("{line}");
+                    }
                     let html = report::write_html(&out, &opts.rig, &performance.trials)?;
                     println!("report: {} and {}", out.join("metrics.json").display(), html.display());
                     Ok(ExitCode::SUCCESS)
@@ -435,9 +477,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Experiment(Experiment::Table1 { trials, run, primitives, calibrate, scores }) => {
+        Command::Experiment(Experiment::Table1 { trials, run, primitives, nominal, calibrate, scores }) => {
             let mut rig = rig(run.rig_file.as_deref())?;
-            use_primitives(&mut rig, primitives.as_deref())?;
+            let twin_seed = run.connect.is_none().then_some(run.seed);
+            use_calibration(&mut rig, primitives.as_deref(), nominal, twin_seed)?;
             let modes = experiment::benchmark_modes(&scores);
             let first = guqin_core::score::load_score(&modes[0].score)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", modes[0].score.display()))?;
@@ -483,20 +526,31 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("hold sweep: {}", out.join("hold-sweep.html").display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Calibrate { score, run, start, threshold, budget } => {
-            let opts = match run.load(&score, 1, "calibration")? {
+        Command::Calibrate { score, all, run, start, threshold, budget } => {
+            let loaded = match &score {
+                Some(path) => run.load(path, 1, "calibration")?,
+                None => {
+                    let rig = rig(run.rig_file.as_deref())?;
+                    Ok(run.options(orchestrator::calibrate::every_string_score()?, rig, 1, "calibration"))
+                }
+            };
+            let opts = match loaded {
                 Ok(o) => o,
                 Err(code) => return Ok(code),
             };
             let out = opts.out.clone();
             let cancel = cancel_on_interrupt()?;
-            let start = start.as_deref().map(|p| PrimitiveLibrary::load(p, &opts.rig.name)).transpose()?;
-            let library = orchestrator::calibrate::calibrate(
-                &opts,
-                start.as_ref(),
-                Budget { threshold, trials: budget },
-                cancel,
-            )?;
+            let store = Store::default_location();
+            let start = match start {
+                Some(p) => Some(PrimitiveLibrary::load(&p, &opts.rig.name)?),
+                None => store.current(&opts.rig.name, opts.twin_seed())?.map(|(p, library)| {
+                    eprintln!("starting from the current calibration {}", p.display());
+                    library
+                }),
+            };
+            let scope = if all { Scope::Everything } else { Scope::Score };
+            let budget = Budget { threshold, trials: budget };
+            let library = orchestrator::calibrate::calibrate(&opts, start.as_ref(), budget, scope, cancel)?;
             println!("finger  string  dy mm  dz mm    L_A  trials");
             for p in &library.pluck {
                 println!(
@@ -512,7 +566,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if let Ok(table2) = std::fs::read_to_string(out.join("table2.md")) {
                 print!("{table2}");
             }
-            println!("primitives: {} (use with guqin perform --primitives)", out.join("primitives.toml").display());
+            println!("primitives: {}", out.join("primitives.toml").display());
+            let current = store.store(&library, opts.twin_seed())?;
+            println!("stored as the current calibration (guqin perform uses it): {}", current.display());
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -574,9 +630,12 @@ enum Experiment {
         trials: usize,
         #[command(flatten)]
         run: TwinRun,
-        /// Calibrated primitives (a primitive library TOML) instead of the rig's nominal ones.
-        #[arg(long)]
+        /// Play with this primitive library (TOML) instead of the rig's current calibration.
+        #[arg(long, conflicts_with = "nominal")]
         primitives: Option<PathBuf>,
+        /// Play with the rig's nominal primitives, not its current calibration.
+        #[arg(long)]
+        nominal: bool,
         /// Calibrate each mode's phrase first (from --primitives, if given), then play its
         /// trials with that library (MODE/calibration/primitives.toml).
         #[arg(long)]

@@ -45,6 +45,12 @@ pub struct PerformOptions {
 }
 
 impl PerformOptions {
+    /// The twin's seed when this run launches its own stack (the twin); None when it joins
+    /// nodes (a rig, whose calibration is the rig's).
+    pub fn twin_seed(&self) -> Option<u64> {
+        (self.connect.is_none() && self.zenoh_config.is_none()).then_some(self.seed)
+    }
+
     /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
     pub fn on_twin(
         score: Score,
@@ -662,6 +668,11 @@ impl Session {
         m.audio_event_latency_ms =
             Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
         m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
+        for e in &arm_events {
+            if let ArmEventKind::GatedOut { reason } = &e.kind {
+                *m.gated_out_reasons.entry(reason.clone()).or_default() += 1;
+            }
+        }
         m.safety_violations =
             arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
         let ms = |f: fn(&ArmEventKind) -> Option<i64>| {

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use audio::eval::TrialMetrics;
 use guqin_core::geometry::GeometryAccuracy;
+use guqin_core::primitives::Calibration;
 use serde::Serialize;
 
 use crate::perform::Performance;
@@ -51,6 +52,57 @@ pub fn write_metrics(path: &Path, score: &str, mode: &str, p: &Performance) -> a
     };
     std::fs::write(path, serde_json::to_vec_pretty(&file)?)?;
     Ok(())
+}
+
+/// What the operator should know when plucks were skipped or went unheard: how many, the
+/// likely cause, and the command that fixes it. Nothing when every event sounded.
+pub fn diagnosis(trials: &[TrialMetrics], calibration: &Calibration, score: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let score = score.display();
+    let calibrate = match calibration {
+        Calibration::Nominal => format!(
+            "nothing is calibrated for this rig: `guqin calibrate {score}` (or `guqin calibrate --all` for every \
+             string and finger) stores a calibration that guqin perform then uses"
+        ),
+        Calibration::Given(p) | Calibration::Current(p) => format!(
+            "the calibration in use ({}) does not fit this rig as it is now: `guqin calibrate {score}` again, or \
+             perform with --recalibrate",
+            p.display()
+        ),
+    };
+    for t in trials {
+        // A stroke skipped for its own arm (`executor::Unsettled`) is not the tactile gate's.
+        let unsettled = |reason: &str| reason.starts_with("arm not settled") || reason.starts_with("no measurement");
+        let (other, tactile): (Vec<_>, Vec<_>) = t.gated_out_reasons.iter().partition(|(r, _)| unsettled(r));
+        let count = |v: &[(&String, &usize)]| v.iter().map(|(_, n)| **n).sum::<usize>();
+        if !tactile.is_empty() {
+            out.push(format!(
+                "trial {}: {} of {} plucks gated out: the left hand had no contact in the tactile band by the \
+                 stroke ({}). Likely cause: the left hand's contact height is off; {calibrate}.",
+                t.trial,
+                count(&tactile),
+                t.events,
+                tactile.iter().map(|(r, n)| format!("{r}: {n}")).collect::<Vec<_>>().join("; ")
+            ));
+        }
+        if !other.is_empty() {
+            out.push(format!(
+                "trial {}: {} plucks skipped, the arm not where it was commanded: {}.",
+                t.trial,
+                count(&other),
+                other.iter().map(|(r, n)| format!("{r}: {n}")).collect::<Vec<_>>().join("; ")
+            ));
+        }
+        let unheard = t.unmatched.saturating_sub(t.gated_out);
+        if unheard > 0 {
+            out.push(format!(
+                "trial {}: {unheard} of {} plucks went unheard: a pluck that did not sound (the finger passed \
+                 over its string, or too lightly). Likely cause: the right hand's pluck offsets; {calibrate}.",
+                t.trial, t.events
+            ));
+        }
+    }
+    out
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

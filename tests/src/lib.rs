@@ -139,17 +139,24 @@ fn process_tree(root: i32) -> Vec<i32> {
 pub fn spawn(bin: &str, args: &[&str], env: &[(&str, &Path)]) -> Guard {
     let mut c = Command::new(bin_dir().join(bin));
     c.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    // A calibration `guqin calibrate` stores is found by every later run on the machine: each
+    // child keeps its own (a fresh, empty one) unless the test hands it one.
+    c.env(STATE_DIR_VAR, tempdir("state"));
     for (k, v) in env {
         c.env(k, v);
     }
     Guard(c.spawn().unwrap())
 }
 
+/// The variable that moves guqin's calibration store (`guqin_core::primitives::Store`).
+pub const STATE_DIR_VAR: &str = guqin_core::primitives::STATE_DIR_VAR;
+
 /// Starts a workspace binary with its output (both streams) into `log`.
 pub fn spawn_logged(bin: &str, args: &[&str], log: &Path) -> Guard {
     let file = std::fs::File::create(log).unwrap();
     let mut c = Command::new(bin_dir().join(bin));
     c.args(args).stdin(Stdio::null()).stdout(file.try_clone().unwrap()).stderr(file);
+    c.env(STATE_DIR_VAR, tempdir("state"));
     Guard(c.spawn().unwrap())
 }
 

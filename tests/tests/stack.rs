@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use system_tests::{
-    Stalls, Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, spawn, tempdir,
+    STATE_DIR_VAR, Stalls, Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, spawn, tempdir,
 };
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
@@ -293,6 +293,63 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     assert!(stderr.contains(&format!("primitives: {} (calibrated", lib.display())), "{stderr}");
     let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(metrics["trials"][0]["correct"], 2, "{metrics}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_stores_one_perform_then_uses() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempdir("current-calibration");
+    let state = dir.join("state");
+    let score = dir.join("three.toml");
+    let events: String = [7, 6, 5].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
+    let text =
+        format!("title = \"three harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}");
+    std::fs::write(&score, text).unwrap();
+    let guqin_here = |args: &[&str], limit| spawn("guqin", args, &[(STATE_DIR_VAR, &state)]).output(limit);
+    let perform = |run: &str| {
+        let out = dir.join(run);
+        let o =
+            guqin_here(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(90));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let metrics: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+        let (stdout, stderr) =
+            (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
+        (metrics["trials"][0]["correct"].as_u64().unwrap(), stdout, stderr)
+    };
+    // The twin of seed 1 sits its strings where the nominal touch finds no contact.
+    let (correct, stdout, stderr) = perform("nominal");
+    assert!(
+        stderr.contains("primitives: the rig's nominal ones (no calibration of rig default on the twin of seed 1"),
+        "{stderr}"
+    );
+    assert!(correct < 3, "{stdout}");
+    assert!(
+        stdout.contains("plucks gated out: the left hand had no contact in the tactile band"),
+        "the cause: {stdout}"
+    );
+    assert!(stdout.contains(&format!("`guqin calibrate {}`", score.display())), "the fix: {stdout}");
+
+    let out = dir.join("cal");
+    let args = ["calibrate", score.to_str().unwrap(), "--budget", "4", "--out", out.to_str().unwrap()];
+    let o = guqin_here(&args, Duration::from_secs(400));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let current = state.join("calibration/default-twin-seed-1.toml");
+    assert!(
+        stdout.contains(&format!("stored as the current calibration (guqin perform uses it): {}", current.display())),
+        "{stdout}"
+    );
+
+    let (correct, stdout, stderr) = perform("calibrated");
+    let said = format!("primitives: {} (calibrated", current.display());
+    assert!(
+        stderr.contains(&said) && stderr.contains("the current calibration of rig default on the twin of seed 1"),
+        "{stderr}"
+    );
+    assert_eq!(correct, 3, "{stdout}");
+    assert!(!stdout.contains("gated out") && !stdout.contains("unheard"), "nothing to diagnose: {stdout}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
