@@ -11,6 +11,8 @@ trials="${2:-5}"
 out="${3:-runs/table1-seeds}"
 bin="${CARGO_TARGET_DIR:-$HOME/.cache/guqin-target}/debug"
 mkdir -p "$out"
+# A calibration store of the bench's own: nothing stored elsewhere changes what it measures.
+export GUQIN_STATE_DIR="$out/state"
 # run NAME ARGS...: guqin experiment table1 into OUT/NAME, a second time if the first fails.
 run() {
   local name="$1"; shift
@@ -23,7 +25,7 @@ run() {
   done
 }
 for seed in $seeds; do
-  run "seed-$seed-nominal" --seed "$seed" --trials 1
+  run "seed-$seed-nominal" --seed "$seed" --trials 1 --nominal
   run "seed-$seed-calibrated" --seed "$seed" --trials "$trials" --calibrate
   echo "seed $seed done"
 done

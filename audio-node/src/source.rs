@@ -3,15 +3,22 @@
 //! block stamped with the performance-clock time of its first sample.
 
 use std::path::Path;
+#[cfg(feature = "live")]
 use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+#[cfg(feature = "live")]
+use std::time::Instant;
 
+#[cfg(feature = "live")]
 use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
 use guqin_core::clock::Clock;
+#[cfg(feature = "live")]
 use guqin_core::protocol::PcmFrame;
 
 use crate::analysis::SAMPLE_RATE;
-use crate::resample::{ResampleError, To48k};
+use crate::resample::ResampleError;
+#[cfg(feature = "live")]
+use crate::resample::To48k;
 
 /// A microphone that delivers nothing for this long has stalled.
 const STALL: Duration = Duration::from_secs(3);
@@ -30,6 +37,7 @@ pub enum SourceError {
     Wav(#[from] guqin_core::wav::WavError),
     #[error(transparent)]
     Resample(#[from] ResampleError),
+    #[cfg(feature = "live")]
     #[error("subscribing to the twin's stream: {0}")]
     Bus(#[from] transport::BusError),
 }
@@ -108,6 +116,7 @@ impl Source for WavSource {
     }
 }
 
+#[cfg(feature = "live")]
 /// The twin's `audio/pcm` stream. A lost frame becomes silence, so sample times stay true.
 pub struct TwinSource {
     rx: mpsc::Receiver<PcmFrame>,
@@ -115,6 +124,7 @@ pub struct TwinSource {
     next_sample: Option<u64>,
 }
 
+#[cfg(feature = "live")]
 impl TwinSource {
     /// At most one second of silence stands in for lost frames.
     const MAX_GAP: u64 = SAMPLE_RATE as u64;
@@ -128,6 +138,7 @@ impl TwinSource {
     }
 }
 
+#[cfg(feature = "live")]
 impl Source for TwinSource {
     fn next(&mut self, wait: Duration) -> Result<Next, SourceError> {
         let Ok(frame) = self.rx.recv_timeout(wait) else { return Ok(Next::Idle) };
@@ -156,6 +167,7 @@ impl Source for TwinSource {
     }
 }
 
+#[cfg(feature = "live")]
 /// A capture device through cpal: the default input or one chosen by name, mixed to mono and
 /// resampled to 48 kHz.
 pub struct MicSource {
@@ -171,6 +183,7 @@ pub struct MicSource {
     _stream: cpal::Stream,
 }
 
+#[cfg(feature = "live")]
 impl MicSource {
     pub fn open(name: Option<&str>, clock: impl Clock + 'static) -> Result<Self, SourceError> {
         let host = cpal::default_host();
@@ -228,6 +241,7 @@ impl MicSource {
     }
 }
 
+#[cfg(feature = "live")]
 /// An input stream that sends each callback's samples, mixed to mono, with the performance
 /// time of the first one (the callback's time less the capture latency and the block length).
 fn build<T>(
@@ -264,6 +278,7 @@ where
     )
 }
 
+#[cfg(feature = "live")]
 impl Source for MicSource {
     fn next(&mut self, wait: Duration) -> Result<Next, SourceError> {
         if let Ok(message) = self.errors.try_recv() {

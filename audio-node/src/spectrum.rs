@@ -44,3 +44,53 @@ impl Spectrum {
         out.extend(self.output[..half].iter().map(|c| (c.re * c.re + c.im * c.im).sqrt() * self.norm));
     }
 }
+
+/// An octave this many dB above the fundamental counts as a harmonic left sounding.
+pub const HARMONIC_DB: f64 = 10.0;
+
+/// The level of `f` Hz in `x` (48 kHz), dB (Goertzel).
+fn level_db(x: &[i16], f: f64) -> f64 {
+    let w = 2.0 * std::f64::consts::PI * f / f64::from(guqin_core::wav::SAMPLE_RATE);
+    let (mut s1, mut s2) = (0.0, 0.0);
+    for v in x {
+        let s0 = f64::from(*v) + 2.0 * w.cos() * s1 - s2;
+        (s2, s1) = (s1, s0);
+    }
+    let power = s1 * s1 + s2 * s2 - 2.0 * w.cos() * s1 * s2;
+    10.0 * (power.max(1e-12) / (x.len().max(1) as f64).powi(2)).log10()
+}
+
+/// What the harmonic left: octave over open fundamental, dB, in the window after each pluck.
+pub fn octave_over_fundamental(
+    schedule: &guqin_core::protocol::Schedule,
+    tuning: &guqin_core::instrument::Tuning,
+    audio: &[i16],
+    start_s: f64,
+) -> Vec<f64> {
+    let rate = f64::from(guqin_core::wav::SAMPLE_RATE);
+    schedule
+        .events
+        .iter()
+        .map(|e| {
+            let at = |t: f64| (((t - start_s) * rate).max(0.0) as usize).min(audio.len());
+            let window = &audio[at(e.t_k + 0.2)..at(e.t_k + 0.5)];
+            let f0 = tuning.open(e.string);
+            level_db(window, 2.0 * f0) - level_db(window, f0)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_goertzel_level_tells_an_octave_from_a_fundamental() {
+        let tone = |f: f64, a: f64| {
+            (0..14_400).map(move |i| a * (2.0 * std::f64::consts::PI * f * f64::from(i) / 48_000.0).sin())
+        };
+        let mix: Vec<i16> = tone(110.0, 1000.0).zip(tone(220.0, 10_000.0)).map(|(a, b)| (a + b) as i16).collect();
+        let d = level_db(&mix, 220.0) - level_db(&mix, 110.0);
+        assert!((d - 20.0).abs() < 0.5, "{d} dB");
+    }
+}

@@ -29,6 +29,7 @@ use guqin_core::score::{Finger, Score, parse_score};
 use serde::Serialize;
 
 use crate::perform::{PerformOptions, PlanRefused, Session};
+use run::records::{ContactRow, TrialPluck, table2_markdown};
 
 /// L_A's weights: a wrong or missing string costs 1; pitch per 50 cents and loudness per 10 dB
 /// cost 1, each capped at 1.
@@ -123,21 +124,6 @@ impl Search {
     }
 }
 
-/// One trial pluck, for calibration.json and the figure.
-#[derive(Debug, Clone, Serialize)]
-pub struct TrialPluck {
-    pub finger: Finger,
-    pub string: StringId,
-    pub trial: usize,
-    pub offset_mm: [f64; 2],
-    pub loss: f64,
-    pub accepted: bool,
-    pub heard: Vec<AcousticEvent>,
-    pub wav: String,
-    /// The recording's envelope, peak per 10 ms (Fig. 6b's waveform per state).
-    pub envelope: Vec<f32>,
-}
-
 /// A one-event score: `string` plucked by `finger`, open or (`harmonic`) at hui 7, in the
 /// score's tuning.
 fn single_event(score: &Score, finger: Finger, string: StringId, harmonic: bool) -> String {
@@ -175,21 +161,6 @@ const HOLDS_S: [f64; 11] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.125, 0.15, 0.17, 0.2
 /// What one harmonic trial showed: the resting tactile reading (median, spread), the octave over
 /// the open fundamental (dB), and whether the audio node named the string.
 type Touched = (Option<(f64, f64)>, f64, bool);
-
-/// One string's left-hand calibration (a row of Table II).
-#[derive(Debug, Clone, Serialize)]
-pub struct ContactRow {
-    pub finger: Finger,
-    pub string: StringId,
-    pub height_mm: f64,
-    /// Median and standard deviation of the tactile reading through the hold at that height.
-    pub tactile_median: f64,
-    pub tactile_sd: f64,
-    /// The shortest hold that left the harmonic, ms, and the octave over the fundamental then.
-    pub hold_ms: Option<f64>,
-    pub octave_db: Option<f64>,
-    pub trials: usize,
-}
 
 /// Median and standard deviation of the readings inside the contact window (its middle half,
 /// past the landing and before the release).
@@ -370,7 +341,7 @@ impl<'s> Calibrator<'s> {
             )?;
             let window = schedule.events[0].contact.context("a harmonic without a contact window")?;
             let octave =
-                crate::experiment::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
+                audio::spectrum::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
             let named = out.heard.len() == 1 && out.heard[0].string == Some(string);
             Ok((resting(&out.tactile, window.on_s, window.off_s), octave, named))
         };
@@ -415,7 +386,7 @@ impl<'s> Calibrator<'s> {
                 holds[k] * 1e3
             );
             // The harmonic is left when its octave dominates and the monitoring names it.
-            let left = octave > crate::experiment::HARMONIC_DB && named;
+            let left = octave > audio::spectrum::HARMONIC_DB && named;
             outcome[k] = left.then_some(octave);
             k = match (left, k) {
                 (true, 0) => break,
@@ -461,28 +432,6 @@ fn envelope(audio: &[i16]) -> Vec<f32> {
     audio.chunks(480).map(|c| c.iter().map(|x| f32::from(*x).abs()).fold(0.0, f32::max) / 32768.0).collect()
 }
 
-/// Table II as markdown.
-pub fn table2_markdown(rows: &[ContactRow]) -> String {
-    let mut out = String::from(
-        "| finger | string | contact height (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|\n",
-    );
-    for r in rows {
-        let opt = |v: Option<f64>| v.map_or_else(|| "none".to_owned(), |x| format!("{x:.0}"));
-        out += &format!(
-            "| {:?} | {} | {:+.1} | {:.1} ± {:.1} | {} | {} | {} |\n",
-            r.finger,
-            r.string.number(),
-            r.height_mm,
-            r.tactile_median,
-            r.tactile_sd,
-            opt(r.hold_ms),
-            r.octave_db.map_or_else(|| "-".to_owned(), |d| format!("{d:+.1}")),
-            r.trials
-        );
-    }
-    out
-}
-
 /// What a calibration covers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scope {
@@ -496,7 +445,7 @@ pub enum Scope {
 pub fn every_string_score() -> anyhow::Result<Score> {
     let events: String =
         StringId::all().map(|s| format!("\n[[event]]\nstring = {}\nioi = 1.5\n", s.number())).collect();
-    let text = format!("title = \"every string\"\ntuning = \"zheng-diao\"\n{events}");
+    let text = format!("title = \"every string\"\ntuning = \"zheng-diao\"\n[defaults]\nfinger = \"index\"\n{events}");
     Ok(parse_score(&text, "every-string.toml")?)
 }
 
@@ -555,7 +504,7 @@ pub fn calibrate(
     }
     std::fs::write(opts.out.join("primitives.toml"), library.to_toml())?;
     std::fs::write(opts.out.join("calibration.json"), serde_json::to_vec_pretty(&log)?)?;
-    std::fs::write(opts.out.join("calibration.svg"), crate::figures::calibration(&log))?;
+    std::fs::write(opts.out.join("calibration.svg"), run::figures::calibration(&log))?;
     Ok(library)
 }
 
@@ -660,6 +609,13 @@ mod tests {
         let (median, sd) = resting(&trace, 0.0, 0.99).unwrap();
         assert!((12.0..=13.0).contains(&median) && sd < 0.6, "{median} {sd}");
         assert!(resting(&trace, 5.0, 6.0).is_none());
+    }
+
+    #[test]
+    fn calibrate_all_without_a_score_plays_every_string_in_zheng_diao() {
+        let score = every_string_score().unwrap();
+        assert_eq!(score.events.iter().map(|e| e.string.number()).collect::<Vec<_>>(), [1, 2, 3, 4, 5, 6, 7]);
+        assert_eq!(score.tuning, guqin_core::Tuning::zheng_diao());
     }
 
     #[test]

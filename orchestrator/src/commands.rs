@@ -219,3 +219,25 @@ pub fn deploy(
     }
     Ok(written)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timeline_shows_every_onset_and_the_gate_of_every_harmonic() {
+        let score = guqin_core::score::load_score(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml"),
+        )
+        .unwrap();
+        let rig = guqin_core::rig::Rig::default_rig().unwrap();
+        let s = plan(&score, &rig).unwrap();
+        let svg = run::report::timeline_svg(&s);
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert_eq!(svg.matches("stroke=\"#c0392b\"").count(), s.events.len(), "one onset line per event");
+        let harmonics = s.events.iter().filter(|e| e.articulation.mode_name() == "harmonic").count();
+        assert!(harmonics > 0);
+        assert_eq!(svg.matches("fill=\"#3a9a4a\"").count(), harmonics, "one gate interval per harmonic pluck");
+        assert_eq!(svg.matches("<rect").count(), 1 + s.right.phases.len() + s.left.phases.len() + harmonics);
+    }
+}

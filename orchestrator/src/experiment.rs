@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::calibrate::Budget;
 use crate::perform::{PerformOptions, perform};
-use crate::report;
+use run::{RunFolder, report};
 
 /// One benchmark mode: its name in Table I, the trial prefix, the score file.
 pub struct Mode {
@@ -61,19 +61,10 @@ pub struct Average {
     pub level_mae_db: Option<(f64, f64)>,
 }
 
-fn mean_sd(v: &[f64]) -> Option<(f64, f64)> {
-    if v.is_empty() {
-        return None;
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 { v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
-    Some((m, var.sqrt()))
-}
-
 pub fn average(trials: &[TrialMetrics]) -> Average {
     let n = trials.len().max(1) as f64;
-    let col = |f: fn(&TrialMetrics) -> Option<f64>| mean_sd(&trials.iter().filter_map(f).collect::<Vec<_>>());
+    let col =
+        |f: fn(&TrialMetrics) -> Option<f64>| run::stats::mean_sd(&trials.iter().filter_map(f).collect::<Vec<_>>());
     let sum = |f: fn(&TrialMetrics) -> usize| trials.iter().map(f).sum::<usize>() as f64;
     Average {
         event_correctness: sum(|t| t.correct) / sum(|t| t.events).max(1.0),
@@ -84,7 +75,7 @@ pub fn average(trials: &[TrialMetrics]) -> Average {
         mae_ioi_ms: col(|t| t.mae_ioi_ms),
         pitch_mae_cents: col(|t| t.pitch_mae_cents),
         s_evt: col(|t| Some(t.s_evt)).unwrap_or((0.0, 0.0)),
-        full_phrase_success: report::summary(trials).full_phrase_success,
+        full_phrase_success: run::records::Summary::of(trials).full_phrase_success,
         level_mae_db: col(|t| t.level_mae_db),
     }
 }
@@ -218,14 +209,13 @@ pub fn table1(
         }
         eprintln!("experiment table1: {} mode, {} trials, {}", mode.name, base.trials, mode.score.display());
         let performance = perform(&opts, cancel.clone())?;
-        report::write_metrics(
-            &out.join("metrics.json"),
-            &mode.score.display().to_string(),
-            score.mode_summary(),
-            &performance,
+        let folder = RunFolder::new(&out);
+        run::records::write(
+            &folder.metrics(),
+            &performance.metrics(&mode.score.display().to_string(), score.mode_summary(), None),
         )?;
         let live = performance.trials;
-        report::write_html(&out, &base.rig, &live)?;
+        report::write_html(&folder, &base.rig, &live)?;
         // The reference template: the twin's ideal performance, its strings as the twin's.
         let reference = out.join("reference.wav");
         crate::commands::render_reference(
@@ -269,41 +259,6 @@ pub struct HoldResult {
     pub octave_over_fundamental_db: Vec<f64>,
 }
 
-/// An octave this many dB above the fundamental counts as a harmonic left sounding.
-pub(crate) const HARMONIC_DB: f64 = 10.0;
-
-/// The level of `f` Hz in `x` (48 kHz), dB (Goertzel).
-fn level_db(x: &[i16], f: f64) -> f64 {
-    let w = 2.0 * std::f64::consts::PI * f / f64::from(guqin_core::wav::SAMPLE_RATE);
-    let (mut s1, mut s2) = (0.0, 0.0);
-    for v in x {
-        let s0 = f64::from(*v) + 2.0 * w.cos() * s1 - s2;
-        (s2, s1) = (s1, s0);
-    }
-    let power = s1 * s1 + s2 * s2 - 2.0 * w.cos() * s1 * s2;
-    10.0 * (power.max(1e-12) / (x.len().max(1) as f64).powi(2)).log10()
-}
-
-/// What the harmonic left: octave over open fundamental, dB, in the window after each pluck.
-pub(crate) fn octave_over_fundamental(
-    schedule: &guqin_core::protocol::Schedule,
-    tuning: &guqin_core::instrument::Tuning,
-    audio: &[i16],
-    start_s: f64,
-) -> Vec<f64> {
-    let rate = f64::from(guqin_core::wav::SAMPLE_RATE);
-    schedule
-        .events
-        .iter()
-        .map(|e| {
-            let at = |t: f64| (((t - start_s) * rate).max(0.0) as usize).min(audio.len());
-            let window = &audio[at(e.t_k + 0.2)..at(e.t_k + 0.5)];
-            let f0 = tuning.open(e.string);
-            level_db(window, 2.0 * f0) - level_db(window, f0)
-        })
-        .collect()
-}
-
 /// Plays `base.score` (harmonics) once per commanded hold in one session; writes
 /// `hold-sweep.md`, `hold-sweep.json` and `hold-sweep.html` (a tactile trace per hold, contact
 /// windows shaded, onsets marked) to `base.out`.
@@ -319,7 +274,8 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
         rig.contact.hold_max_s = rig.contact.hold_max_s.max(rig.contact.hold_s);
         let schedule = session.prepare(&base.score, &rig)?;
         let out = session.trial(&schedule, k + 1, &format!("hold {ms} ms"), &format!("hold-{ms}ms"))?;
-        let octave = octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);
+        let octave =
+            audio::spectrum::octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);
         let windows: Vec<(f64, f64)> =
             schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
         let heard: Vec<f64> = out.heard.iter().map(|h| h.t_on_ns as f64 / 1e9).collect();
@@ -327,7 +283,7 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
         let id = format!("hold-{k}");
         figures +=
             &format!("<h3>commanded hold {ms} ms: {}/{} correct</h3>\n", out.metrics.correct, out.metrics.events);
-        figures += &crate::figures::tactile(
+        figures += &run::figures::tactile(
             &id,
             &out.tactile,
             (g.force_min, g.force_max),
@@ -354,7 +310,7 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
             v.get(v.len() / 2).copied().unwrap_or(f64::NAN),
             v.last().copied().unwrap_or(f64::NAN),
         );
-        let left = v.iter().filter(|d| **d > HARMONIC_DB).count();
+        let left = v.iter().filter(|d| **d > audio::spectrum::HARMONIC_DB).count();
         md += &format!(
             "| {} | {}/{} | {lo:.1} / {mid:.1} / {hi:.1} | {left}/{} |\n",
             r.hold_ms,
@@ -392,24 +348,6 @@ pub struct Transfer {
     pub trials: Vec<TrialMetrics>,
 }
 
-/// Least squares t_hat = a t_ref + b: (a, b, R^2, residual RMS).
-pub fn affine_fit(points: &[(f64, f64)]) -> Option<(f64, f64, f64, f64)> {
-    let n = points.len() as f64;
-    if points.len() < 2 {
-        return None;
-    }
-    let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
-    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let syy: f64 = points.iter().map(|p| (p.1 - my).powi(2)).sum();
-    if sxx == 0.0 || syy == 0.0 {
-        return None;
-    }
-    let a = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx;
-    let b = my - a * mx;
-    let ss_res: f64 = points.iter().map(|p| (p.1 - a * p.0 - b).powi(2)).sum();
-    Some((a, b, 1.0 - ss_res / syy, (ss_res / n).sqrt()))
-}
-
 /// Plays `base.score` with `base.rig` (its right hand already swapped) at the kappa the hand
 /// needs; writes `transfer.md` and `transfer.json` to `base.out`.
 pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Transfer> {
@@ -419,7 +357,7 @@ pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Resul
     let run = base.out.join("run");
     let opts = PerformOptions { score: score.clone(), out: run.clone(), ..base.clone() };
     let performance = perform(&opts, cancel)?;
-    report::write_metrics(&run.join("metrics.json"), "transfer", score.mode_summary(), &performance)?;
+    run::records::write(&RunFolder::new(&run).metrics(), &performance.metrics("transfer", score.mode_summary(), None))?;
     let trials = performance.trials;
     let schedule: guqin_core::protocol::Schedule =
         guqin_core::protocol::decode(&std::fs::read(run.join("schedule.json"))?)?;
@@ -436,7 +374,7 @@ pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Resul
         points.extend(heard);
     }
     let (a, b, r2, rmse) =
-        affine_fit(&points).ok_or_else(|| anyhow::anyhow!("fewer than two correct events: no fit"))?;
+        run::stats::affine_fit(&points).ok_or_else(|| anyhow::anyhow!("fewer than two correct events: no fit"))?;
     let result = Transfer {
         right_hand: base.rig.right.hand.clone(),
         kappa: score.kappa,
@@ -478,29 +416,6 @@ mod tests {
         let heard: Vec<Heard> =
             refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
         evaluate(n, &refs, &heard)
-    }
-
-    #[test]
-    fn the_affine_fit_recovers_a_stretch() {
-        let pts: Vec<(f64, f64)> = (0..20)
-            .map(|i| (f64::from(i) * 0.6, 1.8 * f64::from(i) * 0.6 + 0.25 + if i % 2 == 0 { 0.001 } else { -0.001 }))
-            .collect();
-        let (a, b, r2, rmse) = affine_fit(&pts).unwrap();
-        assert!(
-            (a - 1.8).abs() < 1e-3 && (b - 0.25).abs() < 2e-3 && r2 > 0.9999 && (rmse - 0.001).abs() < 2e-4,
-            "{a} {b} {r2} {rmse}"
-        );
-        assert!(affine_fit(&pts[..1]).is_none());
-    }
-
-    #[test]
-    fn the_goertzel_level_tells_an_octave_from_a_fundamental() {
-        let tone = |f: f64, a: f64| {
-            (0..14_400).map(move |i| a * (2.0 * std::f64::consts::PI * f * f64::from(i) / 48_000.0).sin())
-        };
-        let mix: Vec<i16> = tone(110.0, 1000.0).zip(tone(220.0, 10_000.0)).map(|(a, b)| (a + b) as i16).collect();
-        let d = level_db(&mix, 220.0) - level_db(&mix, 110.0);
-        assert!((d - 20.0).abs() < 0.5, "{d} dB");
     }
 
     #[test]

@@ -12,9 +12,10 @@ use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
 use orchestrator::calibrate::{Budget, Scope};
-use orchestrator::perform::{Listen, PerformOptions, PlanRefused, ScheduleRefused, default_out, perform};
+use orchestrator::perform::{Listen, PerformOptions, PlanRefused, ScheduleRefused, perform};
 use orchestrator::replay::{ReplayOptions, replay};
-use orchestrator::{commands, experiment, report};
+use orchestrator::{commands, experiment};
+use run::{RunFolder, report};
 use transport::BusArgs;
 
 #[derive(Parser)]
@@ -362,7 +363,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let twin_seed = (connect.is_none() && config.is_none()).then_some(seed);
             let calibration = use_calibration(&mut rig, primitives.as_deref(), nominal, twin_seed)?;
-            let out = out.unwrap_or_else(|| default_out(&score));
+            let out = out.unwrap_or_else(|| RunFolder::default_for(&score).root);
             let opts = PerformOptions {
                 score: parsed,
                 rig,
@@ -382,18 +383,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let cancel = cancel_on_interrupt()?;
             match perform(&opts, cancel) {
                 Ok(performance) => {
-                    report::write_metrics(
-                        &out.join("metrics.json"),
-                        &score.display().to_string(),
-                        opts.score.mode_summary(),
-                        &performance,
-                    )?;
+                    let folder = RunFolder::new(&out);
+                    let used = match &calibration {
+                        Calibration::Given(p) | Calibration::Current(p) => Some(p.display().to_string()),
+                        Calibration::Nominal => None,
+                    };
+                    let metrics = performance.metrics(&score.display().to_string(), opts.score.mode_summary(), used);
+                    run::records::write(&folder.metrics(), &metrics)?;
                     print!("{}", report::table(&performance.trials));
                     for line in report::diagnosis(&performance.trials, &calibration, &score) {
                         println!("{line}");
                     }
-                    let html = report::write_html(&out, &opts.rig, &performance.trials)?;
-                    println!("report: {} and {}", out.join("metrics.json").display(), html.display());
+                    let html = report::write_html(&folder, &opts.rig, &performance.trials)?;
+                    println!("report: {} and {}", folder.metrics().display(), html.display());
                     Ok(ExitCode::SUCCESS)
                 }
                 Err(e)
@@ -458,13 +460,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Report { run, rig_file } => {
             let rig = rig(rig_file.as_deref())?;
-            let path = run.join("metrics.json");
-            let metrics: serde_json::Value =
-                serde_json::from_slice(&std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?)
-                    .with_context(|| format!("{}: not JSON", path.display()))?;
-            let trials: Vec<audio::eval::TrialMetrics> = serde_json::from_value(metrics["trials"].clone())
-                .with_context(|| format!("{}: no trials", path.display()))?;
-            println!("report: {}", report::write_html(&run, &rig, &trials)?.display());
+            let folder = RunFolder::new(run);
+            let metrics = folder.read_metrics()?;
+            println!("report: {}", report::write_html(&folder, &rig, &metrics.trials)?.display());
             Ok(ExitCode::SUCCESS)
         }
         Command::Replay { file, bus, speed, out } => {
@@ -605,7 +603,7 @@ impl TwinRun {
 
     /// The run's options: `trials` of `score` on `rig`, into `out` or runs/<name>-<time>.
     fn options(self, score: Score, rig: Rig, trials: usize, name: &str) -> PerformOptions {
-        let out = self.out.unwrap_or_else(|| default_out(Path::new(name)));
+        let out = self.out.unwrap_or_else(|| RunFolder::default_for(Path::new(name)).root);
         let opts = PerformOptions::on_twin(
             score,
             rig,

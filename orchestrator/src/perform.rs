@@ -17,9 +17,10 @@ use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
-use crate::recalibrate::Recalibration;
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
+use run::RunFolder;
+use run::records::{Abort, Metrics, Recalibration, Summary, TrialEvents};
 
 #[derive(Clone)]
 pub struct PerformOptions {
@@ -86,6 +87,22 @@ pub struct Performance {
     pub trials: Vec<TrialMetrics>,
     pub vision: Option<GeometryAccuracy>,
     pub recalibrations: Vec<Recalibration>,
+}
+
+impl Performance {
+    /// `metrics.json` of this performance of the score at `score` (`mode`: its techniques),
+    /// played with the library at `calibration` (None: the rig's nominal primitives).
+    pub fn metrics(&self, score: &str, mode: &str, calibration: Option<String>) -> Metrics {
+        Metrics {
+            score: score.to_owned(),
+            mode: mode.to_owned(),
+            trials: self.trials.clone(),
+            summary: Summary::of(&self.trials),
+            vision: self.vision,
+            recalibrations: self.recalibrations.clone(),
+            calibration,
+        }
+    }
 }
 
 /// How the audio node hears the instrument.
@@ -393,7 +410,7 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
     for trial in 1..=opts.trials {
         let label = format!("trial {trial}/{}", opts.trials);
         let metrics = session.trial(&schedule, trial, &label, &format!("trial-{trial}"))?.metrics;
-        let queue = crate::recalibrate::queue(&schedule.events, &metrics);
+        let queue = run::recalibration::queue(&schedule.events, &metrics);
         results.push(metrics);
         let Some(budget) = opts.recalibrate.filter(|_| trial < opts.trials && !queue.is_empty()) else { continue };
         eprintln!("recalibrating before trial {}: {queue}", trial + 1);
@@ -620,18 +637,11 @@ impl Session {
                 truth.extend(listeners.truth.drain());
                 tactile.extend(listeners.tactile.drain());
                 let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
-                let record = TrialRecord {
-                    epoch,
-                    heard: &heard,
-                    arms: &arm_events,
-                    truth: &truth,
-                    tactile: &tactile,
-                    wav_start_ns: None,
-                };
-                record.write(&self.out.join(format!("{file}-events.json")))?;
+                let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, None);
+                run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
                 let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
-                let doc = serde_json::json!({"trial": trial, "reason": reason, "node": gone, "t": t});
-                std::fs::write(self.out.join("abort.json"), serde_json::to_vec_pretty(&doc)?)?;
+                let abort = Abort { trial, reason: reason.clone(), node: gone.map(|n| n.to_string()), t };
+                run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
                 bail!("{reason}: the run was aborted");
             }
             for e in listeners.arm_events.drain() {
@@ -649,15 +659,8 @@ impl Session {
         truth.extend(listeners.truth.drain());
         tactile.extend(listeners.tactile.drain());
         let (wav_start, audio) = listeners.pcm.recording(from, end);
-        let record = TrialRecord {
-            epoch,
-            heard: &heard,
-            arms: &arm_events,
-            truth: &truth,
-            tactile: &tactile,
-            wav_start_ns: Some(wav_start),
-        };
-        record.write(&self.out.join(format!("{file}-events.json")))?;
+        let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, Some(wav_start));
+        run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
         let in_run: Vec<&(AcousticEvent, i64)> =
             heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
         let heard_in_run: Vec<Heard> = in_run
@@ -721,39 +724,3 @@ fn settle(listeners: &Listeners, gone: Option<Node>) -> Vec<ArmEvent> {
 
 /// How long an abort waits for the arms to report that they have retracted.
 const SETTLE: Duration = Duration::from_secs(5);
-
-/// Everything that happened in a trial, times in seconds after T0: what the audio node heard,
-/// what the arms did, the left hand's tactile stream, and (on the twin) what the strings really
-/// did; `trial-N-events.json`, which the report reads.
-struct TrialRecord<'a> {
-    epoch: i64,
-    heard: &'a [(AcousticEvent, i64)],
-    arms: &'a [ArmEvent],
-    truth: &'a [TruthExcitation],
-    tactile: &'a [TactileSample],
-    /// Performance time of the first sample of `trial-N.wav`.
-    wav_start_ns: Option<i64>,
-}
-
-impl TrialRecord<'_> {
-    fn write(&self, path: &Path) -> anyhow::Result<()> {
-        let s = |ns: i64| (ns - self.epoch) as f64 / 1e9;
-        let doc = serde_json::json!({
-            "heard": self.heard.iter().map(|(a, at)| serde_json::json!({"t": s(a.t_on_ns), "string": a.string, "f0_hz": a.f0_hz,
-                "confidence": a.confidence, "loudness_dbfs": a.loudness_dbfs, "snr_db": a.snr_db, "received": s(*at)})).collect::<Vec<_>>(),
-            "arms": self.arms.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "side": e.side, "event": e.event, "kind": e.kind})).collect::<Vec<_>>(),
-            "truth": self.truth.iter().map(|e| serde_json::json!({"t": s(e.t_ns), "string": e.string, "kind": e.kind, "f0_hz": e.f0_hz, "depth_m": e.depth_m})).collect::<Vec<_>>(),
-            "tactile": self.tactile.iter().map(|x| [s(x.t_ns), x.raw]).collect::<Vec<_>>(),
-            "wav_start_s": self.wav_start_ns.map(s),
-        });
-        std::fs::write(path, serde_json::to_vec_pretty(&doc)?)?;
-        Ok(())
-    }
-}
-
-/// Default run folder: runs/<score stem>-<unix seconds>.
-pub fn default_out(score: &Path) -> PathBuf {
-    let stem = score.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    PathBuf::from("runs").join(format!("{stem}-{secs}"))
-}

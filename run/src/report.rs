@@ -4,55 +4,10 @@
 use std::path::Path;
 
 use audio::eval::TrialMetrics;
-use guqin_core::geometry::GeometryAccuracy;
 use guqin_core::primitives::Calibration;
-use serde::Serialize;
 
-use crate::perform::Performance;
-use crate::recalibrate::Recalibration;
-
-#[derive(Debug, Serialize)]
-pub struct Summary {
-    pub event_correctness: f64,
-    pub full_phrase_success: String,
-}
-
-#[derive(Debug, Serialize)]
-pub struct MetricsFile<'a> {
-    pub score: &'a str,
-    pub mode: &'a str,
-    pub trials: &'a [TrialMetrics],
-    pub summary: Summary,
-    /// Vision's geometry against the twin's truth (absent on a rig).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub vision: Option<&'a GeometryAccuracy>,
-    /// What was recalibrated between trials (`guqin perform --recalibrate`).
-    #[serde(skip_serializing_if = "<[_]>::is_empty")]
-    pub recalibrations: &'a [Recalibration],
-}
-
-pub fn summary(trials: &[TrialMetrics]) -> Summary {
-    let events: usize = trials.iter().map(|t| t.events).sum();
-    let correct: usize = trials.iter().map(|t| t.correct).sum();
-    let full = trials.iter().filter(|t| t.full_phrase_success).count();
-    Summary {
-        event_correctness: if events == 0 { 0.0 } else { correct as f64 / events as f64 },
-        full_phrase_success: format!("{full}/{}", trials.len()),
-    }
-}
-
-pub fn write_metrics(path: &Path, score: &str, mode: &str, p: &Performance) -> anyhow::Result<()> {
-    let file = MetricsFile {
-        score,
-        mode,
-        trials: &p.trials,
-        summary: summary(&p.trials),
-        vision: p.vision.as_ref(),
-        recalibrations: &p.recalibrations,
-    };
-    std::fs::write(path, serde_json::to_vec_pretty(&file)?)?;
-    Ok(())
-}
+use crate::folder::RunFolder;
+use crate::records::{RecordError, TrialEvents};
 
 /// What the operator should know when plucks were skipped or went unheard: how many, the
 /// likely cause, and the command that fixes it. Nothing when every event sounded.
@@ -151,14 +106,11 @@ pub fn table(trials: &[TrialMetrics]) -> String {
 /// per-event outcome and the tactile trace, after the schedule's timeline; read from the
 /// folder's `schedule.json`, `trial-N.wav` and `trial-N-events.json`.
 pub fn write_html(
-    dir: &Path,
+    folder: &RunFolder,
     rig: &guqin_core::rig::Rig,
     trials: &[TrialMetrics],
-) -> anyhow::Result<std::path::PathBuf> {
-    use anyhow::Context;
-    let read =
-        |name: &str| std::fs::read(dir.join(name)).with_context(|| format!("reading {}", dir.join(name).display()));
-    let schedule: guqin_core::protocol::Schedule = guqin_core::protocol::decode(&read("schedule.json")?)?;
+) -> Result<std::path::PathBuf, RecordError> {
+    let schedule = folder.schedule()?;
     let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;");
     let mut figures = vec![(
         "timeline".to_owned(),
@@ -169,11 +121,12 @@ pub fn write_html(
     let windows: Vec<(f64, f64)> =
         schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
     for t in trials {
-        let events: serde_json::Value = serde_json::from_slice(&read(&format!("trial-{}-events.json", t.trial))?)?;
-        let heard: Vec<f64> =
-            events["heard"].as_array().into_iter().flatten().filter_map(|h| h["t"].as_f64()).collect();
-        let wav = guqin_core::wav::read_mono(&dir.join(format!("trial-{}.wav", t.trial)))?;
-        let start = events["wav_start_s"].as_f64().unwrap_or(0.0);
+        let events: TrialEvents = crate::records::read(&folder.trial_events(t.trial), "trial's events")?;
+        let heard: Vec<f64> = events.heard.iter().map(|h| h.t).collect();
+        let wav_path = folder.trial_wav(t.trial);
+        let wav = guqin_core::wav::read_mono(&wav_path)
+            .map_err(|e| RecordError::Content { path: wav_path.display().to_string(), message: e.to_string() })?;
+        let start = events.wav_start_s.unwrap_or(0.0);
         let id = |kind: &str| format!("{kind}-{}", t.trial);
         figures.push((
             id("sound"),
@@ -185,19 +138,14 @@ pub fn write_html(
             format!("Trial {}: events", t.trial),
             crate::figures::outcomes(&id("outcome"), &t.per_event),
         ));
-        let trace: Vec<(f64, f64)> = events["tactile"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
-            .collect();
+        let trace = &events.tactile;
         let g = &rig.gating;
         figures.push((
             id("tactile"),
             format!("Trial {}: tactile", t.trial),
             crate::figures::tactile(
                 &id("tactile"),
-                &trace,
+                trace,
                 (g.force_min, g.force_max),
                 g.contact_threshold,
                 &windows,
@@ -256,8 +204,8 @@ pub fn write_html(
         kappa = schedule.kappa,
         id = schedule.id,
     );
-    let path = dir.join("report.html");
-    std::fs::write(&path, html)?;
+    let path = folder.report_html();
+    std::fs::write(&path, html).map_err(|source| RecordError::Io { path: path.display().to_string(), source })?;
     Ok(path)
 }
 
@@ -346,26 +294,4 @@ pub fn timeline_svg(s: &guqin_core::protocol::Schedule) -> String {
     }
     out += &format!("<text x=\"{}\" y=\"{}\">s after T0</text>\n</svg>\n", left_margin + width - 60.0, axis_y + 34.0);
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn timeline_shows_every_onset_and_the_gate_of_every_harmonic() {
-        let score = guqin_core::score::load_score(
-            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml"),
-        )
-        .unwrap();
-        let rig = guqin_core::rig::Rig::default_rig().unwrap();
-        let s = crate::commands::plan(&score, &rig).unwrap();
-        let svg = timeline_svg(&s);
-        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-        assert_eq!(svg.matches("stroke=\"#c0392b\"").count(), s.events.len(), "one onset line per event");
-        let harmonics = s.events.iter().filter(|e| e.articulation.mode_name() == "harmonic").count();
-        assert!(harmonics > 0);
-        assert_eq!(svg.matches("fill=\"#3a9a4a\"").count(), harmonics, "one gate interval per harmonic pluck");
-        assert_eq!(svg.matches("<rect").count(), 1 + s.right.phases.len() + s.left.phases.len() + harmonics);
-    }
 }

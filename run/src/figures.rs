@@ -289,8 +289,8 @@ fn png_gray(width: usize, height: usize, pixel: impl Fn(usize, usize) -> u8) -> 
 
 /// The calibration's offset trajectory (the paper's Fig. 6a): per (finger, string), dy and dz
 /// of every trial pluck, with its loss L_A; kept trials filled.
-pub fn calibration(trials: &[crate::calibrate::TrialPluck]) -> String {
-    let mut groups: Vec<(String, Vec<&crate::calibrate::TrialPluck>)> = Vec::new();
+pub fn calibration(trials: &[crate::records::TrialPluck]) -> String {
+    let mut groups: Vec<(String, Vec<&crate::records::TrialPluck>)> = Vec::new();
     for t in trials {
         let name = format!("string {} {:?}", t.string.number(), t.finger);
         match groups.iter_mut().find(|(n, _)| *n == name) {
@@ -373,7 +373,7 @@ mod tests {
     #[test]
     fn the_calibration_figure_draws_every_trial_and_its_sound() {
         let s = guqin_core::instrument::StringId::new(2).unwrap();
-        let trial = |k: usize, dz: f64, loss: f64, accepted: bool, amp: f32| crate::calibrate::TrialPluck {
+        let trial = |k: usize, dz: f64, loss: f64, accepted: bool, amp: f32| crate::records::TrialPluck {
             finger: guqin_core::score::Finger::Middle,
             string: s,
             trial: k,

@@ -1,0 +1,14 @@
+//! A run as files: the run folder and its typed records (`metrics.json`,
+//! `trial-N-events.json`, calibration and recalibration), the pure scoring around them (the
+//! recalibration queue, statistics), and the report and figures drawn from them. No transport:
+//! `guqin report` and `guqin eval` need nothing else.
+
+pub mod figures;
+pub mod folder;
+pub mod recalibration;
+pub mod records;
+pub mod report;
+pub mod stats;
+
+pub use folder::RunFolder;
+pub use records::{Metrics, RecordError, TrialEvents};
