@@ -24,105 +24,11 @@ use anyhow::Context;
 use audio::analysis::{Analyzer, Listening};
 use guqin_core::instrument::StringId;
 use guqin_core::primitives::{ContactCalibration, PluckCalibration, PrimitiveLibrary};
-use guqin_core::protocol::AcousticEvent;
 use guqin_core::score::{Finger, Score, parse_score};
-use serde::Serialize;
 
-use crate::perform::{PerformOptions, PlanRefused, Session};
+use crate::session::{PerformOptions, PlanRefused, Session};
+use run::calibration::{Budget, STEP_M, Search, Tone, loss, resting};
 use run::records::{ContactRow, TrialPluck, table2_markdown};
-
-/// L_A's weights: a wrong or missing string costs 1; pitch per 50 cents and loudness per 10 dB
-/// cost 1, each capped at 1.
-const W_S: f64 = 1.0;
-const CENTS_PER_UNIT: f64 = 50.0;
-const DB_PER_UNIT: f64 = 10.0;
-/// Each further detection (two strings sounding, E) costs this.
-const W_EXTRA: f64 = 1.0;
-/// The loss of a pluck nobody heard.
-const SILENT: f64 = W_S + 2.0;
-/// One offset step, metres.
-const STEP_M: f64 = 0.001;
-/// A search's neighbours in (dy, dz) steps, in the order tried: deeper, shallower, then across.
-const NEIGHBOURS: [[i32; 2]; 4] = [[0, -1], [0, 1], [1, 0], [-1, 0]];
-/// A step is kept only when it lowers L_A by more than this (0.3 dB, or 1.5 cents): the same
-/// pluck measures up to 0.25 dB apart from one trial to the next, and a search that follows
-/// that noise wanders off sideways (the onset moves 5 ms per mm across) or deeper.
-const MIN_GAIN: f64 = 0.03;
-
-/// What a pluck should sound like: the reference template's pitch and loudness.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Tone {
-    pub f0_hz: f64,
-    pub loudness_dbfs: f64,
-}
-
-/// The acoustic loss of one trial pluck of `string` (paper eq. 12): what was heard against the
-/// reference tone. Nothing heard costs every term in full.
-pub fn loss(string: StringId, reference: Tone, heard: &[AcousticEvent]) -> f64 {
-    let Some(first) = heard.first() else { return SILENT };
-    let cents = 1200.0 * (first.f0_hz / reference.f0_hz).log2();
-    let label = if first.string == Some(string) { 0.0 } else { W_S };
-    label
-        + (cents.abs() / CENTS_PER_UNIT).min(1.0)
-        + ((first.loudness_dbfs - reference.loudness_dbfs).abs() / DB_PER_UNIT).min(1.0)
-        + W_EXTRA * (heard.len() - 1) as f64
-}
-
-/// The coordinate search over (dy, dz) in whole steps: from the current best, the neighbours in
-/// turn, depth first (deeper, then shallower: depth decides whether and how loud a string
-/// sounds), then across, but across only while the best does not sound the right string alone
-/// (L_A of 1 or more); a neighbour that lowers the loss becomes the best and the search goes on
-/// from it. Silence is a plateau no step lowers, so from a silent best a silent
-/// step deeper is kept too: a finger that passes over its string has to go down until it
-/// catches it.
-#[derive(Debug, Clone)]
-pub struct Search {
-    start: [i32; 2],
-    tried: Vec<([i32; 2], f64)>,
-    best: Option<([i32; 2], f64)>,
-    threshold: f64,
-    budget: usize,
-}
-
-impl Search {
-    /// A search from `start` (in steps).
-    pub fn new(start: [i32; 2], threshold: f64, budget: usize) -> Self {
-        Search { start, tried: Vec::new(), best: None, threshold, budget }
-    }
-
-    /// The next offset to try, in steps, or None when done.
-    pub fn next(&self) -> Option<[i32; 2]> {
-        if self.tried.len() >= self.budget {
-            return None;
-        }
-        let Some((at, l)) = self.best else { return Some(self.start) };
-        if l <= self.threshold {
-            return None;
-        }
-        // Across only while the right string does not sound alone: loudness is depth's to set,
-        // and a step across moves the onset by 5 ms per mm.
-        let steps = if l >= W_S { &NEIGHBOURS[..] } else { &NEIGHBOURS[..2] };
-        steps.iter().map(|d| [at[0] + d[0], at[1] + d[1]]).find(|c| self.tried.iter().all(|(t, _)| t != c))
-    }
-
-    /// The loss of a trial at `at`; kept as the best only if it is lower by more than MIN_GAIN.
-    pub fn report(&mut self, at: [i32; 2], loss: f64) -> bool {
-        self.tried.push((at, loss));
-        let better =
-            self.best.is_none_or(|(b_at, b)| loss < b - MIN_GAIN || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
-        if better {
-            self.best = Some((at, loss));
-        }
-        better
-    }
-
-    pub fn best(&self) -> Option<([i32; 2], f64)> {
-        self.best
-    }
-    pub fn trials(&self) -> usize {
-        self.tried.len()
-    }
-}
 
 /// A one-event score: `string` plucked by `finger`, open or (`harmonic`) at hui 7, in the
 /// score's tuning.
@@ -161,36 +67,6 @@ const HOLDS_S: [f64; 11] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.125, 0.15, 0.17, 0.2
 /// What one harmonic trial showed: the resting tactile reading (median, spread), the octave over
 /// the open fundamental (dB), and whether the audio node named the string.
 type Touched = (Option<(f64, f64)>, f64, bool);
-
-/// Median and standard deviation of the readings inside the contact window (its middle half,
-/// past the landing and before the release).
-fn resting(trace: &[(f64, f64)], on: f64, off: f64) -> Option<(f64, f64)> {
-    let (a, b) = (on + 0.25 * (off - on), off - 0.25 * (off - on));
-    let mut v: Vec<f64> = trace.iter().filter(|(t, _)| *t >= a && *t <= b).map(|(_, x)| *x).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let mean = v.iter().sum::<f64>() / v.len() as f64;
-    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
-    Some((v[v.len() / 2], sd))
-}
-
-/// How far a calibration goes: it stops below the loss `threshold` or after `trials` trial
-/// plucks per (finger, string).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Budget {
-    pub threshold: f64,
-    pub trials: usize,
-}
-
-impl Default for Budget {
-    /// L_A 0.1: the right string and pitch, within 1 dB of the reference's loudness (a 1 mm
-    /// step in depth moves a pluck by 1-2 dB).
-    fn default() -> Self {
-        Budget { threshold: 0.1, trials: 8 }
-    }
-}
 
 /// Trial plucks and touches in one session: where their files go (`OUT/calibration/TAG-*`) and
 /// what they did.
@@ -477,7 +353,7 @@ pub fn calibrate(
     pairs.dedup();
     let mut library = PrimitiveLibrary {
         rig: opts.rig.name.clone(),
-        date: now_rfc3339(),
+        date: run::calibration::now_rfc3339(),
         seed: Some(opts.seed),
         ..start.cloned().unwrap_or_default()
     };
@@ -508,108 +384,9 @@ pub fn calibrate(
     Ok(library)
 }
 
-/// The current time as RFC 3339 UTC, to the second.
-pub(crate) fn now_rfc3339() -> String {
-    rfc3339(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()) as i64)
-}
-
-fn rfc3339(secs: i64) -> String {
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn heard(string: u8, f0: f64, db: f64) -> AcousticEvent {
-        AcousticEvent {
-            t_on_ns: 0,
-            string: StringId::new(string).ok(),
-            f0_hz: f0,
-            confidence: 1.0,
-            loudness_dbfs: db,
-            snr_db: 40.0,
-        }
-    }
-
-    #[test]
-    fn the_loss_weighs_string_pitch_loudness_and_extra_detections() {
-        let s = StringId::new(3).unwrap();
-        let r = Tone { f0_hz: 200.0, loudness_dbfs: -20.0 };
-        assert_eq!(loss(s, r, &[heard(3, 200.0, -20.0)]), 0.0);
-        let cents_25 = 200.0 * 2f64.powf(25.0 / 1200.0);
-        assert!((loss(s, r, &[heard(3, cents_25, -25.0)]) - 1.0).abs() < 1e-9, "half a unit each");
-        assert_eq!(loss(s, r, &[heard(4, 200.0, -20.0)]), 1.0);
-        assert_eq!(loss(s, r, &[heard(3, 200.0, -20.0), heard(4, 230.0, -30.0)]), 1.0);
-        assert_eq!(loss(s, r, &[]), 3.0);
-    }
-
-    #[test]
-    fn the_search_keeps_only_steps_that_lower_the_loss_and_stops() {
-        // A bowl with its minimum at (2, -1) steps; off dy = 2 the neighbouring string sounds.
-        let bowl = |a: [i32; 2]| if a[0] == 2 { 0.0 } else { 1.0 + 0.2 * f64::from((a[0] - 2).abs()) } + f64::from((a[1] + 1).pow(2)) * 0.1;
-        let mut s = Search::new([0, 0], 0.05, 30);
-        while let Some(at) = s.next() {
-            s.report(at, bowl(at));
-        }
-        assert_eq!(s.best(), Some(([2, -1], 0.0)));
-        // Within budget, and it stops as soon as the threshold is met.
-        assert!(s.trials() <= 12, "{}", s.trials());
-        let mut short = Search::new([5, 5], 0.0, 3);
-        while let Some(at) = short.next() {
-            short.report(at, bowl(at));
-        }
-        assert_eq!(short.trials(), 3);
-        // A step that lowers the loss by no more than a trial's noise is not taken.
-        let mut flat = Search::new([0, 0], 0.0, 30);
-        while let Some(at) = flat.next() {
-            flat.report(at, 0.3 - 0.02 * f64::from(at[1].abs() + at[0].abs()));
-        }
-        assert_eq!(flat.best(), Some(([0, 0], 0.3)));
-        assert_eq!(flat.trials(), 3, "the start, deeper and shallower");
-        // The right string, only louder across: the search stays on its line.
-        let mut right = Search::new([0, 0], 0.0, 30);
-        while let Some(at) = right.next() {
-            assert_eq!(at[0], 0, "a step across for loudness");
-            right.report(at, 0.5 - 0.1 * f64::from(at[0]) + 0.05 * f64::from(at[1].abs()));
-        }
-    }
-
-    #[test]
-    fn from_silence_the_search_goes_deeper_until_the_string_is_caught() {
-        // Silent above dz = +1 step; below it the bowl's floor at dz = 0.
-        let heard = |a: [i32; 2]| if a[1] > 1 { SILENT } else { 0.05 * f64::from(a[1].abs() + a[0].abs()) };
-        let mut s = Search::new([0, 4], 0.01, 10);
-        let mut path = Vec::new();
-        while let Some(at) = s.next() {
-            path.push(at);
-            s.report(at, heard(at));
-        }
-        assert_eq!(path, [[0, 4], [0, 3], [0, 2], [0, 1], [0, 0]]);
-        assert_eq!(s.best(), Some(([0, 0], 0.0)));
-    }
-
-    #[test]
-    fn the_resting_reading_is_taken_in_the_middle_of_the_contact() {
-        // Landing and release spikes at the window's ends are left out.
-        let trace: Vec<(f64, f64)> = (0..100)
-            .map(|i| (f64::from(i) * 0.01, if !(10..=90).contains(&i) { 40.0 } else { 12.0 + f64::from(i % 2) }))
-            .collect();
-        let (median, sd) = resting(&trace, 0.0, 0.99).unwrap();
-        assert!((12.0..=13.0).contains(&median) && sd < 0.6, "{median} {sd}");
-        assert!(resting(&trace, 5.0, 6.0).is_none());
-    }
 
     #[test]
     fn calibrate_all_without_a_score_plays_every_string_in_zheng_diao() {
@@ -633,7 +410,5 @@ mod tests {
         }
         let h = parse_score(&single_event(&score, Finger::Index, StringId::new(2).unwrap(), true), "h.toml").unwrap();
         assert!(matches!(h.events[0].articulation, guqin_core::Articulation::Harmonic { .. }));
-        assert_eq!(rfc3339(0), "1970-01-01T00:00:00Z");
-        assert_eq!(rfc3339(951_782_400 + 3_723), "2000-02-29T01:02:03Z");
     }
 }

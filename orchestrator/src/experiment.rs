@@ -13,8 +13,9 @@ use std::sync::atomic::AtomicBool;
 use audio::eval::{Outcome, TrialMetrics};
 use serde::Serialize;
 
-use crate::calibrate::Budget;
-use crate::perform::{PerformOptions, perform};
+use crate::perform::perform;
+use crate::session::PerformOptions;
+use run::calibration::Budget;
 use run::{RunFolder, report};
 
 /// One benchmark mode: its name in Table I, the trial prefix, the score file.
@@ -263,7 +264,7 @@ pub struct HoldResult {
 /// `hold-sweep.md`, `hold-sweep.json` and `hold-sweep.html` (a tactile trace per hold, contact
 /// windows shaded, onsets marked) to `base.out`.
 pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBool>) -> anyhow::Result<Vec<HoldResult>> {
-    let mut session = crate::perform::Session::open(base, cancel)?;
+    let mut session = crate::session::Session::open(base, cancel)?;
     let mut results = Vec::new();
     let mut figures = String::new();
     for (k, &ms) in holds_ms.iter().enumerate() {

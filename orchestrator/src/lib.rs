@@ -9,4 +9,5 @@ pub mod perform;
 pub mod recalibrate;
 pub mod record;
 pub mod replay;
+pub mod session;
 pub mod stack;

@@ -11,10 +11,12 @@ use clap::{Parser, Subcommand};
 use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
-use orchestrator::calibrate::{Budget, Scope};
-use orchestrator::perform::{Listen, PerformOptions, PlanRefused, ScheduleRefused, perform};
+use orchestrator::calibrate::Scope;
+use orchestrator::perform::perform;
 use orchestrator::replay::{ReplayOptions, replay};
+use orchestrator::session::{Listen, PerformOptions, PlanRefused, ScheduleRefused};
 use orchestrator::{commands, experiment};
+use run::calibration::Budget;
 use run::{RunFolder, report};
 use transport::BusArgs;
 

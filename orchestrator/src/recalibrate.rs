@@ -5,8 +5,9 @@ use guqin_core::primitives::PrimitiveLibrary;
 use run::recalibration::Queue;
 use run::records::Recalibration;
 
-use crate::calibrate::{Budget, Calibrator};
-use crate::perform::{PerformOptions, Session};
+use crate::calibrate::Calibrator;
+use crate::session::{PerformOptions, Session};
+use run::calibration::Budget;
 
 /// Recalibrates what `queue` holds, in `session`, starting from `library`; returns the library
 /// with the new calibrations in place, and what was done.
@@ -30,6 +31,6 @@ pub fn recalibrate(
         library.set_contact(c.clone());
         done.contacts.push(c);
     }
-    library.date = crate::calibrate::now_rfc3339();
+    library.date = run::calibration::now_rfc3339();
     Ok((library, done))
 }

@@ -11,8 +11,8 @@ use anyhow::{Context, bail};
 use guqin_core::protocol::{PcmFrame, PerformStart, Schedule, decode};
 use transport::{Bus, BusArgs};
 
-use crate::perform::{PcmBuffer, trial_window};
 use crate::record::BINARY_ENCODING;
+use crate::session::{PcmBuffer, trial_window};
 
 pub struct ReplayOptions {
     pub session: PathBuf,

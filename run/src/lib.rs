@@ -1,8 +1,9 @@
 //! A run as files: the run folder and its typed records (`metrics.json`,
 //! `trial-N-events.json`, calibration and recalibration), the pure scoring around them (the
-//! recalibration queue, statistics), and the report and figures drawn from them. No transport:
+//! calibration search and its loss, the recalibration queue, statistics), and the report and figures drawn from them. No transport:
 //! `guqin report` and `guqin eval` need nothing else.
 
+pub mod calibration;
 pub mod figures;
 pub mod folder;
 pub mod recalibration;

@@ -32,6 +32,17 @@ pub fn tempdir(tag: &str) -> PathBuf {
     d
 }
 
+/// `metrics.json` of the run folder `out`, through its type.
+pub fn metrics(out: &Path) -> run::Metrics {
+    run::RunFolder::new(out).read_metrics().unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `trial-N-events.json` of the run folder `out`, through its type.
+pub fn trial_events(out: &Path, trial: usize) -> run::TrialEvents {
+    run::records::read(&run::RunFolder::new(out).trial_events(trial), "trial's events")
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
 /// A TCP port free on loopback now.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()

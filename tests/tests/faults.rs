@@ -9,10 +9,14 @@ use std::path::Path;
 use std::sync::Mutex;
 use std::time::Duration;
 
+use audio::eval::TrialMetrics;
 use guqin_core::clock::{Clock, MonotonicClock};
 use guqin_core::protocol::{ArmEvent, ArmEventKind, Node, Schedule, ScheduleAck, Side, decode, encode};
+use run::records::Abort;
 use serde_json::Value;
-use system_tests::{Guard, free_port, pid_of, read_mcap, scores, spawn, spawn_logged, tempdir, wait_for_text};
+use system_tests::{
+    Guard, free_port, metrics, pid_of, read_mcap, scores, spawn, spawn_logged, tempdir, trial_events, wait_for_text,
+};
 use transport::{Bus, BusArgs};
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
@@ -59,8 +63,8 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let o = guqin.output(Duration::from_secs(60));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && stderr.contains("arm-right went away mid-phrase"), "{stderr}");
-    let abort: Value = serde_json::from_slice(&std::fs::read(out.join("abort.json")).unwrap()).unwrap();
-    assert_eq!(abort["node"], "arm-right", "{abort}");
+    let abort: Abort = run::records::read(&out.join("abort.json"), "abort").unwrap();
+    assert_eq!(abort.node.as_deref(), Some("arm-right"), "{abort:?}");
 
     let k = |rel: &str| format!("guqin/default/{rel}");
     let (abort_key, left_events, right_events, right_state) =
@@ -95,10 +99,10 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     assert!(gap < 100_000_000, "a {} ms hole in the right arm's states", gap / 1_000_000);
     let last = messages(&mcap, &right_state).map(log_time).last().unwrap();
     assert!(killed - last < 100_000_000, "the last right-arm state is from before the fault");
-    let events: Value = serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
-    let seen = |side: &str| events["arms"].as_array().unwrap().iter().filter(|e| e["side"] == side).count();
-    assert_eq!(seen("right"), messages(&mcap, &right_events).count(), "right-arm events recorded");
-    assert!(seen("left") <= left.len(), "left-arm events recorded");
+    let events = trial_events(&out, 1);
+    let seen = |side: Side| events.arms.iter().filter(|e| e.side == side).count();
+    assert_eq!(seen(Side::Right), messages(&mcap, &right_events).count(), "right-arm events recorded");
+    assert!(seen(Side::Left) <= left.len(), "left-arm events recorded");
     for schema in
         ["foxglove.RawAudio", "foxglove.Log", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "guqin.arm_state"]
     {
@@ -149,11 +153,10 @@ fn perform_joined(score: &str, hub: &str, out: &Path) -> std::process::Output {
         .output(Duration::from_secs(120))
 }
 
-fn all_correct(out: &Path) -> Value {
-    let m: Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
-    let t = &m["trials"][0];
-    assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "{t}");
-    t.clone()
+fn all_correct(out: &Path) -> TrialMetrics {
+    let t = metrics(out).trials.remove(0);
+    assert_eq!((t.correct, t.extra), (25, 0), "{t:?}");
+    t
 }
 
 #[test]
@@ -174,7 +177,11 @@ fn a_node_restarted_between_two_runs_rejoins_and_the_next_run_plays() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     let t = all_correct(&out.join("second"));
-    assert_eq!(t["gate_latency_ms"]["count"], 25, "every gate answered by the restarted arm: {t}");
+    assert_eq!(
+        t.gate_latency_ms.as_ref().map(|g| g.count),
+        Some(25),
+        "every gate answered by the restarted arm: {t:?}"
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -309,11 +316,11 @@ fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
     eprintln!(
         "{sent} malformed payloads on {} keys during the phrase; trial: onset RMSE {} ms, gated out {}",
         keys.len(),
-        t["rmse_t_ms"],
-        t["gated_out"]
+        t.rmse_t_ms.unwrap_or(f64::NAN),
+        t.gated_out
     );
     assert!(sent > 10 * keys.len(), "the storm blew: {sent}");
-    assert_eq!((t["gated_out"].as_u64(), t["safety_violations"].as_u64()), (Some(0), Some(0)), "{t}");
+    assert_eq!((t.gated_out, t.safety_violations), (0, 0), "{t:?}");
     // The nodes said what they dropped, and the recording stays readable.
     let dropped: usize = STANDALONE
         .iter()

@@ -12,7 +12,7 @@ use guqin_core::clock::{Clock, MonotonicClock};
 use guqin_core::protocol::{ArmEvent, ArmEventKind};
 use serde_json::Value;
 use system_tests::hosts::{Hosts, unavailable};
-use system_tests::{Guard, read_mcap, scores, tempdir, wait_for_text};
+use system_tests::{Guard, metrics, read_mcap, scores, tempdir, wait_for_text};
 
 /// One deployment at a time: the twin runs in real time and these machines have two cores.
 static DEPLOYMENT: Mutex<()> = Mutex::new(());
@@ -101,10 +101,6 @@ impl Deployment {
     }
 }
 
-fn metrics(out: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap()
-}
-
 #[test]
 fn the_open_phrase_plays_across_four_hosts_as_on_loopback() {
     let _one = DEPLOYMENT.lock().unwrap_or_else(|e| e.into_inner());
@@ -113,17 +109,14 @@ fn the_open_phrase_plays_across_four_hosts_as_on_loopback() {
     let o = d.perform(&scores().join("cang-hai-xiao-open.toml"), 2, &out).output(Duration::from_secs(180));
     assert!(o.status.success(), "{}", d.log());
     let m = metrics(&out);
-    for t in m["trials"].as_array().unwrap() {
-        assert_eq!(
-            (t["correct"].as_u64(), t["extra"].as_u64(), t["gated_out"].as_u64()),
-            (Some(25), Some(0), Some(0)),
-            "{t}"
-        );
-        let rmse = t["rmse_t_ms"].as_f64().unwrap();
+    for t in &m.trials {
+        assert_eq!((t.correct, t.extra, t.gated_out), (25, 0, 0), "{t:?}");
+        let rmse = t.rmse_t_ms.unwrap();
         assert!(rmse < 10.0, "onset RMSE {rmse} ms");
         eprintln!(
             "across hosts: trial {}: 25/25, onset RMSE {rmse:.2} ms, audio events {} ms late (p50)",
-            t["trial"], t["audio_event_latency_ms"]["p50"]
+            t.trial,
+            t.audio_event_latency_ms.as_ref().map_or(f64::NAN, |l| l.p50)
         );
     }
     std::fs::remove_dir_all(&d.dir).ok();
@@ -145,8 +138,8 @@ fn a_host_whose_link_goes_down_mid_phrase_is_cut_off_and_both_arms_stop() {
     let o = guqin.output(Duration::from_secs(60));
     assert!(!o.status.success(), "the run went on without the right arm: {}", d.log());
     assert!(d.log().contains("arm-right fell silent mid-phrase"), "{}", d.log());
-    let abort: Value = serde_json::from_slice(&std::fs::read(out.join("abort.json")).unwrap()).unwrap();
-    assert_eq!(abort["node"], "arm-right", "{abort}");
+    let abort: run::records::Abort = run::records::read(&out.join("abort.json"), "abort").unwrap();
+    assert_eq!(abort.node.as_deref(), Some("arm-right"), "{abort:?}");
 
     // The right arm, alone, stopped on its own watchdog; the left arm on the abort.
     let right_log = std::fs::read_to_string(d.dir.join("arm-right.log")).unwrap();

@@ -202,25 +202,25 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
         let stalls = stalls.map_or(0, Stalls::finish);
         assert!(o.status.success(), "perform --listen {listen}: {}", String::from_utf8_lossy(&o.stderr));
         eprintln!("perform --listen {listen}: {stalls} host stalls");
-        let metrics: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+        let trial = system_tests::metrics(&out).trials.remove(0);
         std::fs::remove_dir_all(&out).ok();
-        metrics["trials"][0].clone()
+        trial
     };
     let direct = perform("twin", false);
     let mic = perform("mic", true);
-    let show = |t: &serde_json::Value| {
+    let show = |t: &audio::eval::TrialMetrics| {
         format!(
-            "C {} M {} W {} E {} RMSE_t {} ms MAE_IOI {} ms pitch MAE {} c",
-            t["correct"], t["unmatched"], t["wrong"], t["extra"], t["rmse_t_ms"], t["mae_ioi_ms"], t["pitch_mae_cents"]
+            "C {} M {} W {} E {} RMSE_t {:?} ms MAE_IOI {:?} ms pitch MAE {:?} c",
+            t.correct, t.unmatched, t.wrong, t.extra, t.rmse_t_ms, t.mae_ioi_ms, t.pitch_mae_cents
         )
     };
     eprintln!("direct audio/pcm: {}\nspeaker and microphone: {}", show(&direct), show(&mic));
-    for k in ["events", "correct", "unmatched", "wrong", "extra", "s_evt", "full_phrase_success"] {
-        assert_eq!(direct[k], mic[k], "{k}");
-    }
-    assert_eq!(mic["correct"], 25);
-    let (a, b) = (direct["pitch_mae_cents"].as_f64().unwrap(), mic["pitch_mae_cents"].as_f64().unwrap());
+    let counts = |t: &audio::eval::TrialMetrics| {
+        (t.events, t.correct, t.unmatched, t.wrong, t.extra, t.s_evt, t.full_phrase_success)
+    };
+    assert_eq!(counts(&direct), counts(&mic), "events, correct, unmatched, wrong, extra, s_evt, full_phrase_success");
+    assert_eq!(mic.correct, 25);
+    let (a, b) = (direct.pitch_mae_cents.unwrap(), mic.pitch_mae_cents.unwrap());
     assert!((a - b).abs() <= 1.0, "pitch MAE: direct {a}, microphone {b}");
     std::fs::remove_dir_all(&bins).ok();
 }

@@ -7,8 +7,13 @@ use std::process::{Command, Output};
 use std::sync::Mutex;
 use std::time::Duration;
 
+use audio::eval::{Outcome, TrialMetrics};
+use guqin_core::protocol::{ArmEventKind, ExcitationKind, Phase, Side};
+use guqin_core::{Finger, StringId};
+use run::records::{ContactRow, TrialPluck};
 use system_tests::{
-    STATE_DIR_VAR, Stalls, Swap, bin_dir, bins_with, registered_twin_bins, render_headless, run, scores, spawn, tempdir,
+    STATE_DIR_VAR, Stalls, Swap, bin_dir, bins_with, metrics, registered_twin_bins, render_headless, run, scores,
+    spawn, tempdir, trial_events,
 };
 
 /// One stack at a time: the twin runs in real time and these machines have two cores.
@@ -47,13 +52,12 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
         started.elapsed().as_secs_f64(),
         String::from_utf8_lossy(&o.stdout)
     );
-    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    let metrics = metrics(&out);
     // The twin displaced the instrument; vision's estimate, which the plan was made for, against
     // the truth.
-    let v = &metrics["vision"];
-    let (strings, hui, pose) =
-        (v["string_rms_mm"].as_f64().unwrap(), v["hui_max_mm"].as_f64().unwrap(), v["pose_deg"].as_f64().unwrap());
-    assert!(strings <= 0.5 && hui <= 1.0 && pose <= 0.3, "{v}");
+    let v = metrics.vision.expect("vision against the twin's truth");
+    let (strings, hui, pose) = (v.string_rms_mm, v.hui_max_mm, v.pose_deg);
+    assert!(strings <= 0.5 && hui <= 1.0 && pose <= 0.3, "{v:?}");
     let geometry: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("geometry.json")).unwrap()).unwrap();
     assert_eq!(geometry["frames"].as_array().map(Vec::len), Some(7), "a local frame per string");
@@ -61,35 +65,32 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
     assert!(std::fs::metadata(out.join("vision-overlay.png")).unwrap().len() > 10_000);
     let mut figures = vec!["timeline".to_owned()];
     for trial in 1..=trials {
-        let t = &metrics["trials"][trial - 1];
-        assert_eq!(t["events"], 25);
-        assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(25), Some(0)), "trial {trial}: {t}");
-        assert_eq!((t["gated_out"].as_u64(), t["safety_violations"].as_u64()), (Some(0), Some(0)), "trial {trial}");
+        let t = &metrics.trials[trial - 1];
+        assert_eq!(t.events, 25);
+        assert_eq!((t.correct, t.extra), (25, 0), "trial {trial}: {t:?}");
+        assert_eq!((t.gated_out, t.safety_violations), (0, 0), "trial {trial}");
         // Commanded against acoustic onsets: the schedule compensates the actuator latency.
-        let rmse = t["rmse_t_ms"].as_f64().unwrap();
+        let rmse = t.rmse_t_ms.unwrap();
         assert!(rmse < 10.0, "trial {trial}: onset RMSE {rmse} ms");
-        for (i, e) in t["per_event"].as_array().unwrap().iter().enumerate() {
-            assert_eq!(e["index"].as_u64(), Some(i as u64 + 1), "events in order");
-            assert_eq!(e["outcome"], "correct", "trial {trial} event {}", i + 1);
+        for (i, e) in t.per_event.iter().enumerate() {
+            assert_eq!(e.index, i + 1, "events in order");
+            assert_eq!(e.outcome, Outcome::Correct, "trial {trial} event {}", i + 1);
         }
         // Every event executed: the right hand began the pluck of each.
-        let events: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join(format!("trial-{trial}-events.json"))).unwrap()).unwrap();
-        let plucked = |i: u64| {
-            events["arms"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|e| e["side"] == "right" && e["event"] == i && e["kind"]["phase"] == "pluck")
+        let events = trial_events(&out, trial);
+        let plucked = |i: usize| {
+            events.arms.iter().any(|e| {
+                e.side == Side::Right && e.event == Some(i) && e.kind == ArmEventKind::Phase { phase: Phase::Pluck }
+            })
         };
         assert!((1..=25).all(plucked), "trial {trial}: a pluck phase per event");
         if harmonics {
-            let (g, r) = (&t["gate_latency_ms"], &t["query_rtt_ms"]);
-            assert_eq!(g["count"], 25, "trial {trial}: a gate latency per harmonic: {t}");
-            assert!(r["count"].as_u64().unwrap() >= 25, "trial {trial}: a raw round trip per gate");
+            let (g, r) = (t.gate_latency_ms.as_ref().unwrap(), t.query_rtt_ms.as_ref().unwrap());
+            assert_eq!(g.count, 25, "trial {trial}: a gate latency per harmonic: {t:?}");
+            assert!(r.count >= 25, "trial {trial}: a raw round trip per gate");
             eprintln!(
                 "trial {trial}: gate p50 {} p99 {} ms, raw round trip p50 {} p99 {} ms",
-                g["p50"], g["p99"], r["p50"], r["p99"]
+                g.p50, g.p99, r.p50, r.p99
             );
         }
         assert!(out.join(format!("trial-{trial}.wav")).exists());
@@ -154,24 +155,21 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
-    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
-    let t = &metrics["trials"][0];
-    let n = t["events"].as_u64().unwrap();
+    let metrics = metrics(&out);
+    let t = &metrics.trials[0];
+    let n = t.events;
     assert_eq!(n, 8);
-    assert_eq!((t["correct"].as_u64(), t["extra"].as_u64()), (Some(n), Some(0)), "{t}");
+    assert_eq!((t.correct, t.extra), (n, 0), "{t:?}");
     // Each heard note against the twin's own pluck of it: onset and pitch.
-    let events: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("trial-1-events.json")).unwrap()).unwrap();
-    let plucks: Vec<&serde_json::Value> =
-        events["truth"].as_array().unwrap().iter().filter(|e| e["kind"] == "pluck").collect();
-    let heard = events["heard"].as_array().unwrap();
-    assert_eq!((plucks.len(), heard.len()), (8, 8), "{events}");
+    let events = trial_events(&out, 1);
+    let plucks: Vec<_> = events.truth.iter().filter(|e| e.kind == ExcitationKind::Pluck).collect();
+    let heard = &events.heard;
+    assert_eq!((plucks.len(), heard.len()), (8, 8), "{events:?}");
     for (p, h) in plucks.iter().zip(heard) {
-        let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
-        let onset_ms = (f(h, "t") - f(p, "t")) * 1e3;
-        let cents = 1200.0 * (f(h, "f0_hz") / f(p, "f0_hz")).log2();
-        eprintln!("pluck at {:.3} s, {:.2} Hz: heard {onset_ms:+.1} ms, {cents:+.2} cents", f(p, "t"), f(p, "f0_hz"));
-        assert!(onset_ms.abs() <= 10.0 && cents.abs() <= 5.0, "pluck {p} heard as {h}");
+        let onset_ms = (h.t - p.t) * 1e3;
+        let cents = 1200.0 * (h.f0_hz / p.f0_hz).log2();
+        eprintln!("pluck at {:.3} s, {:.2} Hz: heard {onset_ms:+.1} ms, {cents:+.2} cents", p.t, p.f0_hz);
+        assert!(onset_ms.abs() <= 10.0 && cents.abs() <= 5.0, "pluck {p:?} heard as {h:?}");
     }
     std::fs::remove_dir_all(&out).ok();
 }
@@ -251,20 +249,20 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     eprintln!("calibration: {:.1} s\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
-    let log: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("calibration.json")).unwrap()).unwrap();
-    let s3: Vec<&serde_json::Value> = log.as_array().unwrap().iter().filter(|t| t["string"] == 3).collect();
-    let (first, kept) = (s3[0]["loss"].as_f64().unwrap(), s3.iter().rfind(|t| t["accepted"] == true).unwrap());
-    assert!(kept["loss"].as_f64().unwrap() < first, "the kept offset sounds closer to the reference: {s3:?}");
-    assert!(kept["offset_mm"][1].as_f64().unwrap() < 2.0, "deeper than the shallow start: {kept}");
+    let log: Vec<TrialPluck> = run::records::read(&out.join("calibration.json"), "calibration log").unwrap();
+    let s3: Vec<&TrialPluck> = log.iter().filter(|t| t.string.number() == 3).collect();
+    let (first, kept) = (s3[0].loss, s3.iter().rfind(|t| t.accepted).unwrap());
+    assert!(kept.loss < first, "the kept offset sounds closer to the reference: {s3:?}");
+    assert!(kept.offset_mm[1] < 2.0, "deeper than the shallow start: {kept:?}");
     // The left hand on string 5: resting at the band's reading, the shortest hold inside the
     // contact window that leaves the harmonic.
-    let table2: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("table2.json")).unwrap()).unwrap();
+    let table2: Vec<ContactRow> = run::records::read(&out.join("table2.json"), "table 2").unwrap();
     let row = &table2[0];
-    assert_eq!(row["string"], 5, "{table2}");
-    let tactile = row["tactile_median"].as_f64().unwrap();
-    assert!((10.0..=15.0).contains(&tactile), "{row}");
-    let hold = row["hold_ms"].as_f64().expect("a hold that leaves the harmonic");
-    assert!((100.0..=300.0).contains(&hold), "inside the rig's contact window (eq. 10): {row}");
+    assert_eq!(row.string.number(), 5, "{table2:?}");
+    let tactile = row.tactile_median;
+    assert!((10.0..=15.0).contains(&tactile), "{row:?}");
+    let hold = row.hold_ms.expect("a hold that leaves the harmonic");
+    assert!((100.0..=300.0).contains(&hold), "inside the rig's contact window (eq. 10): {row:?}");
     let library = std::fs::read_to_string(out.join("primitives.toml")).unwrap();
     assert!(library.contains("[[contact]]"), "{library}");
     assert!(library.contains("rig = \"default\"") && library.contains("seed = 2"), "{library}");
@@ -291,8 +289,8 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     assert!(stderr.contains(&format!("primitives: {} (calibrated", lib.display())), "{stderr}");
-    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
-    assert_eq!(metrics["trials"][0]["correct"], 2, "{metrics}");
+    let metrics = metrics(&run);
+    assert_eq!(metrics.trials[0].correct, 2, "{metrics:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -312,11 +310,9 @@ fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_s
         let o =
             guqin_here(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(90));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let metrics: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
         let (stdout, stderr) =
             (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
-        (metrics["trials"][0]["correct"].as_u64().unwrap(), stdout, stderr)
+        (metrics(&out).trials[0].correct, stdout, stderr)
     };
     // The twin of seed 1 sits its strings where the nominal touch finds no contact.
     let (correct, stdout, stderr) = perform("nominal");
@@ -383,20 +379,20 @@ fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
     assert!(o.status.success(), "{stderr}");
     eprintln!("recalibration: {:.1} s\n{}", took.as_secs_f64(), String::from_utf8_lossy(&o.stdout));
     assert!(stderr.contains("recalibrating before trial 2: string 3 index"), "{stderr}");
-    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
-    let (first, second) = (&metrics["trials"][0], &metrics["trials"][1]);
-    let outcome = |t: &serde_json::Value, i: usize| t["per_event"][i]["outcome"].as_str().unwrap().to_owned();
+    let metrics = metrics(&run);
+    let (first, second) = (&metrics.trials[0], &metrics.trials[1]);
+    let outcome = |t: &TrialMetrics, i: usize| t.per_event[i].outcome;
     assert_eq!(
         (0..4).map(|i| outcome(first, i)).collect::<Vec<_>>(),
-        ["correct", "unmatched", "correct", "unmatched"],
-        "{first}"
+        [Outcome::Correct, Outcome::Unmatched, Outcome::Correct, Outcome::Unmatched],
+        "{first:?}"
     );
-    assert_eq!(second["correct"], 4, "the next trial plays every event: {second}");
-    let r = &metrics["recalibrations"][0];
-    assert_eq!(r["after_trial"], 1);
-    assert_eq!(r["queued"]["plucks"], serde_json::json!([["index", 3]]), "{r}");
-    let dz = r["plucks"][0]["offset"][2].as_f64().unwrap();
-    assert!(dz <= 0.002, "deep enough to catch the string: {r}");
+    assert_eq!(second.correct, 4, "the next trial plays every event: {second:?}");
+    let r = &metrics.recalibrations[0];
+    assert_eq!(r.after_trial, 1);
+    assert_eq!(r.queued.plucks, [(Finger::Index, StringId::new(3).unwrap())], "{r:?}");
+    let dz = r.plucks[0].offset[2];
+    assert!(dz <= 0.002, "deep enough to catch the string: {r:?}");
     let library = std::fs::read_to_string(run.join("primitives.toml")).unwrap();
     assert!(library.contains("string = 3"), "{library}");
     std::fs::remove_dir_all(&dir).ok();

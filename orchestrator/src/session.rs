@@ -1,0 +1,667 @@
+//! A session on the stack: bring it up (or join it), locate the instrument, plan and hand out
+//! schedules, and play trials on the performance clock, scoring what the audio node heard. The
+//! drivers (perform, calibrate, recalibrate, the experiments) play their trials in one.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
+use guqin_core::clock::{Clock, MonotonicClock, Silence};
+use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
+use guqin_core::protocol::*;
+use guqin_core::rig::Rig;
+use guqin_core::score::Score;
+use transport::{AliveEvent, Bus, BusArgs, BusError};
+
+use crate::record::{Level, Recorder};
+use crate::stack::{self, Stack};
+use run::RunFolder;
+use run::records::{Abort, TrialEvents};
+
+#[derive(Clone)]
+pub struct PerformOptions {
+    pub score: Score,
+    pub rig: Rig,
+    pub trials: usize,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub connect: Option<String>,
+    /// Joining a deployment: its Zenoh configuration (e.g. config/operator.json5) and the
+    /// credentials file to log in with.
+    pub zenoh_config: Option<PathBuf>,
+    pub credentials: Option<PathBuf>,
+    /// Loopback port of the local stack's hub (default: a free one).
+    pub port: Option<u16>,
+    pub bin_dir: Option<PathBuf>,
+    pub node_timeout: Duration,
+    pub listen: Listen,
+    /// Between trials, recalibrate what the last trial queued (`guqin perform --recalibrate`).
+    pub recalibrate: Option<run::calibration::Budget>,
+    /// A schedule compiled already (`guqin plan --out`), played as it is instead of planning.
+    pub schedule: Option<Schedule>,
+}
+
+impl PerformOptions {
+    /// The twin's seed when this run launches its own stack (the twin); None when it joins
+    /// nodes (a rig, whose calibration is the rig's).
+    pub fn twin_seed(&self) -> Option<u64> {
+        (self.connect.is_none() && self.zenoh_config.is_none()).then_some(self.seed)
+    }
+
+    /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
+    pub fn on_twin(
+        score: Score,
+        rig: Rig,
+        trials: usize,
+        seed: u64,
+        out: PathBuf,
+        connect: Option<String>,
+        node_timeout: Duration,
+    ) -> Self {
+        PerformOptions {
+            score,
+            rig,
+            trials,
+            seed,
+            out,
+            connect,
+            zenoh_config: None,
+            credentials: None,
+            port: None,
+            bin_dir: None,
+            node_timeout,
+            listen: Listen::Twin,
+            recalibrate: None,
+            schedule: None,
+        }
+    }
+}
+
+/// How the audio node hears the instrument.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Listen {
+    /// The twin's audio/pcm stream.
+    Twin,
+    /// As on a rig: the twin plays on the default audio output, the audio node listens on the
+    /// default input and publishes what it hears on audio/pcm.
+    Mic,
+}
+
+/// Acknowledgements needed before a start.
+const ACKERS: [Node; 3] = [Node::ArmLeft, Node::ArmRight, Node::Audio];
+/// Listening goes on this long after the last motion, s.
+const TAIL_S: f64 = 1.5;
+/// An arm that has sent no state for this long while it performs is cut off (a link down is
+/// seen by Zenoh only when its lease expires, seconds later); the arms' own tick watchdog
+/// waits 200 ms. Counted in the watch loop's own waking time (`Silence`).
+const ARM_SILENCE_NS: i64 = 200_000_000;
+/// The trial loop's pace, and with it how soon a fault is acted on.
+const WATCH_PERIOD: Duration = Duration::from_millis(25);
+
+/// Background services of the orchestrator: the clock server, the ticks and the schedule
+/// queryable, all stopped with the flag.
+struct Services {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+    _clock: transport::Answering,
+}
+
+impl Services {
+    fn start(bus: &Arc<Bus>, schedule: Arc<Mutex<Option<Schedule>>>) -> anyhow::Result<Services> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let clock = transport::serve_clock(bus, MonotonicClock)?;
+        let schedule_q = bus.serve(&bus.keys().schedule())?;
+        let mut threads = Vec::new();
+        let (s, b) = (stop.clone(), bus.clone());
+        threads.push(std::thread::spawn(move || {
+            let mut seq = 0;
+            while !s.load(Ordering::Relaxed) {
+                let _ = b.put(&b.keys().clock_tick(), &ClockTick { seq, t_ns: MonotonicClock.now_ns() });
+                seq += 1;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }));
+        let s = stop.clone();
+        threads.push(std::thread::spawn(move || {
+            while !s.load(Ordering::Relaxed) {
+                if let Some(q) = schedule_q.recv_timeout(Duration::from_millis(50)) {
+                    let current = schedule.lock().expect("schedule").clone();
+                    let _ = match current {
+                        Some(sch) => q.reply(&sch),
+                        None => q.reply_err("no schedule yet"),
+                    };
+                }
+            }
+        }));
+        Ok(Services { stop, threads, _clock: clock })
+    }
+}
+
+impl Drop for Services {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// What the orchestrator hears during a run.
+struct Listeners {
+    /// Each acoustic event with the performance time it arrived.
+    audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>>,
+    arm_events: transport::Inbox<ArmEvent>,
+    truth: transport::Inbox<TruthExcitation>,
+    pcm: PcmBuffer,
+    right: Arc<Mutex<Option<ArmState>>>,
+    /// When the last state of each arm (left, right) arrived, monotonic ns.
+    heard_from: Arc<[AtomicI64; 2]>,
+    tactile: transport::Inbox<TactileSample>,
+    _subs: Vec<transport::Subscription>,
+}
+
+impl Listeners {
+    fn new(bus: &Bus) -> anyhow::Result<Listeners> {
+        let k = bus.keys();
+        let pcm = PcmBuffer::default();
+        let right: Arc<Mutex<Option<ArmState>>> = Arc::default();
+        let audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>> = Arc::default();
+        let p = pcm.clone();
+        let r = right.clone();
+        let a = audio.clone();
+        let heard_from: Arc<[AtomicI64; 2]> = Arc::default();
+        let (hl, hr) = (heard_from.clone(), heard_from.clone());
+        let subs = vec![
+            bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| {
+                a.lock().expect("audio").push((e, MonotonicClock.now_ns()))
+            })?,
+            bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| p.insert(f))?,
+            bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| {
+                hr[1].store(MonotonicClock.now_ns(), Ordering::Relaxed);
+                *r.lock().expect("state") = Some(s);
+            })?,
+            bus.on::<ArmState, _>(&k.arm_state(Side::Left), move |_, _| {
+                hl[0].store(MonotonicClock.now_ns(), Ordering::Relaxed)
+            })?,
+        ];
+        Ok(Listeners {
+            audio,
+            arm_events: bus.subscribe(&k.arm_event_all())?,
+            truth: bus.subscribe(&k.sim_truth(TruthTopic::Excitation))?,
+            tactile: bus.subscribe(&k.tactile())?,
+            pcm,
+            right,
+            heard_from,
+            _subs: subs,
+        })
+    }
+}
+
+/// Every PCM frame heard, by the performance time of its first sample.
+#[derive(Clone, Default)]
+pub(crate) struct PcmBuffer(Arc<Mutex<BTreeMap<i64, Vec<i16>>>>);
+
+impl PcmBuffer {
+    pub(crate) fn insert(&self, frame: PcmFrame) {
+        self.0.lock().expect("pcm").insert(frame.header.t_ns, frame.samples);
+    }
+
+    /// Audio between two performance times, as one buffer, with the time of its first sample.
+    pub(crate) fn recording(&self, from_ns: i64, to_ns: i64) -> (i64, Vec<i16>) {
+        let pcm = self.0.lock().expect("pcm");
+        let start = pcm.range(from_ns..to_ns).next().map_or(from_ns, |(t, _)| *t);
+        (start, pcm.range(from_ns..to_ns).flat_map(|(_, s)| s.iter().copied()).collect())
+    }
+}
+
+/// The span of a trial's recording: from the first motion to the end of the tail, ns.
+pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
+    let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
+    (from, epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64)
+}
+
+/// The instrument geometry from vision. The vision node answers once it has looked at a frame:
+/// the geometry, or why it has none.
+fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
+    loop {
+        match bus.query::<FrameRequest, GuqinGeometry>(
+            &bus.keys().vision_geometry(),
+            &FrameRequest {},
+            Duration::from_secs(1),
+        ) {
+            Ok(g) => return Ok(g),
+            Err(BusError::Refused { message, .. }) => bail!("vision-node: {message}"),
+            Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(200)),
+        }
+    }
+}
+
+/// The planner's schedule for `score` on `rig` and the instrument `geometry`.
+fn plan(bus: &Bus, score: &Score, rig: &Rig, geometry: &GuqinGeometry) -> anyhow::Result<Schedule> {
+    let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry: geometry.clone() };
+    match bus.query::<_, Schedule>(&bus.keys().plan_compile(), &req, Duration::from_secs(30)) {
+        Ok(s) => Ok(s),
+        Err(BusError::Refused { message, .. }) => {
+            let f: PlanFailure = decode(message.as_bytes()).unwrap_or(PlanFailure { event: None, message });
+            bail!(PlanRefused(f))
+        }
+        Err(e) => Err(e).context("planner-node"),
+    }
+}
+
+/// Writes what vision found to the run folder (`geometry.json`, `vision-overlay.png`) and, on
+/// the twin, how far it is from the truth.
+fn vision_outputs(
+    bus: &Bus,
+    truth: &transport::Inbox<GuqinGeometry>,
+    geometry: &GuqinGeometry,
+    out: &Path,
+) -> anyhow::Result<Option<GeometryAccuracy>> {
+    let keys = bus.keys();
+    let mut doc = serde_json::to_value(geometry)?;
+    doc["frames"] = guqin_core::instrument::StringId::all()
+        .map(|s| {
+            let f = geometry.frame(s);
+            serde_json::json!({ "string": s.number(), "t": f.t.as_slice(), "r": f.r.as_slice(), "n": f.n.as_slice() })
+        })
+        .collect();
+    std::fs::write(out.join("geometry.json"), serde_json::to_vec_pretty(&doc)?)?;
+    match bus
+        .query_bytes(&keys.vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2))
+        .map(|b| VisionOverlay::from_bytes(&b))
+    {
+        Ok(Ok(o)) => std::fs::write(out.join("vision-overlay.png"), o.png)?,
+        Ok(Err(e)) => eprintln!("vision overlay: {e}"),
+        Err(e) => eprintln!("vision overlay: {e}"),
+    }
+    // The twin publishes its truth every second; a rig has none.
+    Ok(truth.recv_timeout(Duration::from_millis(1500)).map(|t| {
+        let a = geometry.accuracy(&t);
+        eprintln!(
+            "vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
+            a.string_rms_mm, a.hui_max_mm, a.pose_deg
+        );
+        a
+    }))
+}
+
+/// The planner refused the score (exit status 2).
+#[derive(Debug)]
+pub struct PlanRefused(pub PlanFailure);
+
+impl std::fmt::Display for PlanRefused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0.event {
+            Some(e) => write!(f, "the planner refused the score at event {e}: {}", self.0.message),
+            None => write!(f, "the planner refused the score: {}", self.0.message),
+        }
+    }
+}
+
+impl std::error::Error for PlanRefused {}
+
+/// Nodes refused the schedule (exit status 2): each with its reason.
+#[derive(Debug, thiserror::Error)]
+#[error("schedule {schedule} refused by {}", by.join("; "))]
+pub struct ScheduleRefused {
+    pub schedule: u64,
+    pub by: Vec<String>,
+}
+
+fn distribute(
+    bus: &Bus,
+    schedule: &Schedule,
+    acks: &transport::Inbox<ScheduleAck>,
+    cancelled: &dyn Fn() -> bool,
+) -> anyhow::Result<()> {
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut have: Vec<ScheduleAck> = Vec::new();
+    while ACKERS.iter().any(|n| have.iter().all(|a| a.node != *n)) {
+        if cancelled() {
+            bail!("interrupted");
+        }
+        if Instant::now() > deadline {
+            let missing: Vec<&str> =
+                ACKERS.iter().filter(|n| have.iter().all(|a| a.node != **n)).map(|n| n.name()).collect();
+            bail!("no acknowledgement of schedule {} from {}", schedule.id, missing.join(", "));
+        }
+        bus.put_reliable(&bus.keys().schedule(), schedule)?;
+        let until = Instant::now() + Duration::from_millis(300);
+        while let Some(a) = acks.recv_timeout(until.saturating_duration_since(Instant::now())) {
+            if a.schedule_id == schedule.id && have.iter().all(|h| h.node != a.node) {
+                have.push(a);
+            }
+        }
+    }
+    let refusals: Vec<String> =
+        have.iter().filter_map(|a| Some(format!("{} ({})", a.node.name(), a.refused.as_deref()?))).collect();
+    if !refusals.is_empty() {
+        return Err(ScheduleRefused { schedule: schedule.id, by: refusals }.into());
+    }
+    Ok(())
+}
+
+/// The live progress line: rewritten in place on a terminal, one line per event elsewhere.
+fn progress(
+    label: &str,
+    schedule: &Schedule,
+    state: Option<&ArmState>,
+    arm_events: &[ArmEvent],
+    t: f64,
+    last_event: &mut usize,
+) {
+    use std::io::IsTerminal;
+    let n = schedule.events.len();
+    let (event, phase) = state.map_or((0, "idle"), |s| (s.event.unwrap_or(0), s.phase.name()));
+    // The latest tactile gate's state, for phrases with harmonics.
+    let gate = arm_events.iter().rev().find_map(|e| match (&e.kind, e.event) {
+        (ArmEventKind::GateOpen { .. }, Some(i)) => Some(format!("  gate {i} open")),
+        (ArmEventKind::GatedOut { .. }, Some(i)) => Some(format!("  gate {i} CLOSED")),
+        _ => None,
+    });
+    let line = format!("[{label}] event {event:>2} of {n}  {phase:<9} t = {t:+6.1} s{}", gate.unwrap_or_default());
+    if std::io::stderr().is_terminal() {
+        eprint!("\r{line} ");
+    } else if event != *last_event && event != 0 {
+        eprintln!("{line}");
+    }
+    *last_event = event;
+}
+
+/// One trial: its Table-I metrics, what the audio node heard and the tactile trace (times
+/// after T0; the trace as (s, raw units)).
+pub struct TrialOutcome {
+    pub metrics: TrialMetrics,
+    pub heard: Vec<AcousticEvent>,
+    pub tactile: Vec<(f64, f64)>,
+    /// The recording (48 kHz) and the time of its first sample.
+    pub audio: Vec<i16>,
+    pub audio_start_s: f64,
+}
+
+/// The stack up (launched or joined), the orchestrator's services running, the instrument
+/// located: schedules are prepared and trials played in it, one after another.
+pub struct Session {
+    bus: Arc<Bus>,
+    recorder: Recorder,
+    current: Arc<Mutex<Option<Schedule>>>,
+    _services: Services,
+    watch: transport::AliveWatch,
+    stack: Option<Stack>,
+    listeners: Listeners,
+    acks: transport::Inbox<ScheduleAck>,
+    cancel: Arc<AtomicBool>,
+    out: PathBuf,
+    rig: Rig,
+    /// What vision found, and on the twin how far that is from the truth.
+    pub geometry: GuqinGeometry,
+    pub vision: Option<GeometryAccuracy>,
+}
+
+impl Session {
+    /// Brings the stack up (or joins it at `opts.connect`) and locates the instrument.
+    pub fn open(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Session> {
+        let cancelled = || cancel.load(Ordering::Relaxed);
+        std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+        let rig_name = opts.rig.name.clone();
+        let joining = opts.connect.is_some() || opts.zenoh_config.is_some();
+        let (bus_args, hub) = match joining {
+            true => {
+                let access = BusArgs {
+                    config: opts.zenoh_config.clone(),
+                    credentials: opts.credentials.clone(),
+                    ..BusArgs::default()
+                };
+                (BusArgs { rig: rig_name.clone(), connect: opts.connect.iter().cloned().collect(), ..access }, None)
+            }
+            false => {
+                let port = match opts.port {
+                    Some(p) => p,
+                    None => stack::free_ports(1)?[0],
+                };
+                let hub = stack::endpoint(port);
+                (BusArgs { rig: rig_name.clone(), listen: vec![hub.clone()], ..BusArgs::default() }, Some(hub))
+            }
+        };
+        let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);
+        let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig)?;
+        let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
+        let services = Services::start(&bus, current.clone())?;
+        let watch = bus.watch_alive()?;
+        let mut stack = match &hub {
+            Some(hub) => {
+                let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
+                let seed = opts.seed.to_string();
+                let mic = opts.listen == Listen::Mic;
+                // Every node plays on the rig this run plays on (the twin's arms hold its hands).
+                let rig_file = opts.out.join("rig.toml");
+                std::fs::write(&rig_file, opts.rig.to_toml()?)?;
+                let rig_file = rig_file.to_string_lossy().into_owned();
+                let extra = |n: Node| {
+                    let mut args: Vec<String> = match n {
+                        Node::Sim => vec!["--seed".to_owned(), seed.clone()],
+                        Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
+                        _ => vec![],
+                    };
+                    args.extend(["--rig-file".to_owned(), rig_file.clone()]);
+                    if n == Node::Sim && mic {
+                        args.push("--speaker".to_owned());
+                    }
+                    args
+                };
+                eprintln!("starting the local stack on {hub} ({})", Node::STACK.map(|n| n.name()).join(", "));
+                Some(Stack::launch(&Node::STACK, &bins, hub, &rig_name, extra, &opts.out.join("logs"))?)
+            }
+            None => None,
+        };
+        stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
+        eprintln!("all nodes up");
+        recorder.log(Level::Info, "all nodes up");
+        // Subscribed before vision is asked, so that the twin's truth (once a second) is waiting.
+        let truth = bus.subscribe::<GuqinGeometry>(&bus.keys().sim_truth(TruthTopic::Geometry))?;
+        let geometry = locate(&bus, Instant::now() + opts.node_timeout)?;
+        recorder.scene(&geometry);
+        let vision = vision_outputs(&bus, &truth, &geometry, &opts.out)?;
+        let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
+        let listeners = Listeners::new(&bus)?;
+        Ok(Session {
+            bus,
+            recorder,
+            current,
+            _services: services,
+            watch,
+            stack,
+            listeners,
+            acks,
+            cancel,
+            out: opts.out.clone(),
+            rig: opts.rig.clone(),
+            geometry,
+            vision,
+        })
+    }
+
+    /// Plans `score` on `rig` for the located instrument and has every node acknowledge it.
+    pub fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule> {
+        let schedule = plan(&self.bus, score, rig, &self.geometry)?;
+        self.hand_out(schedule)
+    }
+
+    /// Has every node acknowledge `schedule` as it is; a node's refusal is `ScheduleRefused`.
+    pub fn hand_out(&mut self, schedule: Schedule) -> anyhow::Result<Schedule> {
+        *self.current.lock().expect("schedule") = Some(schedule.clone());
+        let cancel = self.cancel.clone();
+        distribute(&self.bus, &schedule, &self.acks, &|| cancel.load(Ordering::Relaxed))?;
+        eprintln!("schedule {} acknowledged by {}", schedule.id, ACKERS.map(|n| n.name()).join(", "));
+        self.recorder.log(Level::Info, format!("schedule {} acknowledged", schedule.id));
+        Ok(schedule)
+    }
+
+    /// Plays `schedule` once; `file` names the trial's files in the run folder (`FILE.wav`,
+    /// `FILE-events.json`), `label` its progress line.
+    pub fn trial(
+        &mut self,
+        schedule: &Schedule,
+        trial: usize,
+        label: &str,
+        file: &str,
+    ) -> anyhow::Result<TrialOutcome> {
+        let (bus, listeners, recorder) = (&self.bus, &self.listeners, &self.recorder);
+        let cancelled = || self.cancel.load(Ordering::Relaxed);
+        let refs: Vec<Reference> =
+            schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+        // The arms start their pre-roll lead_time_s from now, or earlier where a lead-in needs it.
+        let first_command =
+            schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
+        let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
+        let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
+        let run_id = format!("{}-{trial}", schedule.id);
+        listeners.audio.lock().expect("audio").clear();
+        listeners.arm_events.drain();
+        listeners.truth.drain();
+        listeners.tactile.drain();
+        bus.put_reliable(
+            &bus.keys().perform_start(),
+            &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch },
+        )?;
+        recorder.log(Level::Info, format!("{label}: run {run_id}"));
+        let (from, end) = trial_window(schedule, epoch);
+        let mut arm_events: Vec<ArmEvent> = Vec::new();
+        let mut truth: Vec<TruthExcitation> = Vec::new();
+        let mut tactile: Vec<TactileSample> = Vec::new();
+        let mut last_event = 0;
+        // Each arm is watched from its first state until it reports the end of its trajectory.
+        let (mut watched, mut finished) = ([false; 2], [false; 2]);
+        let mut silence: [Silence; 2] = std::array::from_fn(|_| {
+            Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns())
+        });
+        while MonotonicClock.now_ns() < end {
+            // Waiting on liveliness paces the loop and wakes it the moment a node goes.
+            let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
+                AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
+                _ => None,
+            });
+            let now = MonotonicClock.now_ns();
+            let silent = [Side::Left, Side::Right].into_iter().find_map(|side| {
+                let i = usize::from(side == Side::Right);
+                let last = listeners.heard_from[i].load(Ordering::Relaxed);
+                watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
+                silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| {
+                    (
+                        format!(
+                            "{} fell silent mid-phrase (no state for {} ms)",
+                            Node::arm(side),
+                            (now - last) / 1_000_000
+                        ),
+                        Some(Node::arm(side)),
+                    )
+                })
+            });
+            let reason = if cancelled() {
+                Some(("operator interrupt".to_owned(), None))
+            } else {
+                gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent)
+            };
+            if let Some((reason, gone)) = reason {
+                let _ = bus.put_reliable(
+                    &bus.keys().perform_abort(),
+                    &PerformAbort { run_id: run_id.clone(), reason: reason.clone() },
+                );
+                recorder.log(Level::Error, format!("aborted: {reason}"));
+                eprintln!();
+                arm_events.extend(settle(listeners, gone));
+                truth.extend(listeners.truth.drain());
+                tactile.extend(listeners.tactile.drain());
+                let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
+                let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, None);
+                run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
+                let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
+                let abort = Abort { trial, reason: reason.clone(), node: gone.map(|n| n.to_string()), t };
+                run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
+                bail!("{reason}: the run was aborted");
+            }
+            for e in listeners.arm_events.drain() {
+                finished[usize::from(e.side == Side::Right)] |= matches!(e.kind, ArmEventKind::Finished);
+                arm_events.push(e);
+            }
+            truth.extend(listeners.truth.drain());
+            tactile.extend(listeners.tactile.drain());
+            let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
+            progress(label, schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
+        }
+        eprintln!();
+        let heard: Vec<(AcousticEvent, i64)> = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
+        arm_events.extend(listeners.arm_events.drain());
+        truth.extend(listeners.truth.drain());
+        tactile.extend(listeners.tactile.drain());
+        let (wav_start, audio) = listeners.pcm.recording(from, end);
+        let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, Some(wav_start));
+        run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
+        let in_run: Vec<&(AcousticEvent, i64)> =
+            heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
+        let heard_in_run: Vec<Heard> = in_run
+            .iter()
+            .map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz })
+            .collect();
+        let mut m = evaluate(trial, &refs, &heard_in_run);
+        m.audio_event_latency_ms =
+            Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
+        m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
+        for e in &arm_events {
+            if let ArmEventKind::GatedOut { reason } = &e.kind {
+                *m.gated_out_reasons.entry(reason.clone()).or_default() += 1;
+            }
+        }
+        m.safety_violations =
+            arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
+        let ms = |f: fn(&ArmEventKind) -> Option<i64>| {
+            Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>())
+        };
+        m.gate_latency_ms = ms(|k| match k {
+            ArmEventKind::GateOpen { latency_ns } => Some(*latency_ns),
+            _ => None,
+        });
+        m.query_rtt_ms = ms(|k| match k {
+            ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
+            _ => None,
+        });
+        guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
+        let audio_start_s = (wav_start - epoch) as f64 / 1e9;
+        let heard = in_run.iter().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch, ..a.clone() }).collect();
+        let tactile = tactile.iter().map(|x| ((x.t_ns - epoch) as f64 / 1e9, x.raw)).collect();
+        Ok(TrialOutcome { metrics: m, heard, tactile, audio, audio_start_s })
+    }
+
+    /// Stops the local stack and closes the recording; returns how many messages it holds.
+    pub fn finish(mut self) -> anyhow::Result<u64> {
+        drop(self.stack.take());
+        let recorded = self.recorder.finish()?;
+        eprintln!("session.mcap: {recorded} messages");
+        Ok(recorded)
+    }
+}
+
+/// After an abort: the arms' events until every arm still up has retracted (or `SETTLE`).
+fn settle(listeners: &Listeners, gone: Option<Node>) -> Vec<ArmEvent> {
+    let deadline = Instant::now() + SETTLE;
+    let mut waiting: Vec<Side> =
+        [Side::Left, Side::Right].into_iter().filter(|s| Some(Node::arm(*s)) != gone).collect();
+    let mut events = Vec::new();
+    while !waiting.is_empty() && Instant::now() < deadline {
+        if let Some(e) = listeners.arm_events.recv_timeout(Duration::from_millis(50)) {
+            if matches!(e.kind, ArmEventKind::Retracted { .. }) {
+                waiting.retain(|s| *s != e.side);
+            }
+            events.push(e);
+        }
+    }
+    events
+}
+
+/// How long an abort waits for the arms to report that they have retracted.
+const SETTLE: Duration = Duration::from_secs(5);
