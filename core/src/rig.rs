@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::geometry::{GuqinModel, Pose};
-use crate::protocol::Side;
+use crate::robot::Side;
 use crate::robot::{ArmModel, JointVector, RobotError, shipped_urdf};
 use crate::score::Finger;
 

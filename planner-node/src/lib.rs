@@ -6,6 +6,7 @@ pub mod collision;
 pub mod fingers;
 pub mod ik;
 pub mod optimize;
+pub mod poses;
 pub mod timing;
 pub mod trajectory;
 pub mod transit;

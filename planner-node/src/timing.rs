@@ -8,7 +8,7 @@ use guqin_core::rig::Rig;
 use guqin_core::score::{Event, Finger, Score};
 
 use crate::PlanError;
-use crate::trajectory::Poses;
+use crate::poses::Poses;
 
 /// Onsets t_K_i, seconds after T0 (t_K_1 = 0), the bound that set each gap (and the joint limit
 /// behind an arm's), and how long after t_K the left hand stays on the string.

@@ -9,7 +9,7 @@ use guqin_core::score::Finger;
 
 use crate::collision::Scene;
 use crate::optimize::Problem;
-use crate::trajectory::{Poses, Waypoint};
+use crate::poses::{Poses, Waypoint};
 
 /// A free move keeps this far from the other arm and the instrument along its reference path
 /// (the optimised path stays within a few millimetres of it), metres.

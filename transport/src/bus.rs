@@ -78,7 +78,7 @@ impl Bus {
 
     /// Joins the rig without being one of its nodes (no liveliness token).
     pub fn observer(args: &BusArgs) -> Result<Bus, BusError> {
-        Self::session(args, crate::deploy::MONITOR)
+        Self::session(args, MONITOR)
     }
 
     /// A session on `args`' endpoints, logged in as `user` when there are credentials.
@@ -101,7 +101,7 @@ impl Bus {
             c.insert_json5("connect/endpoints", &json_list(&args.connect)).map_err(z)?;
         }
         if let Some(path) = &args.credentials {
-            let password = crate::deploy::password_of(path, user)?;
+            let password = password_of(path, user)?;
             c.insert_json5("transport/auth/usrpwd/user", &format!("{user:?}")).map_err(z)?;
             c.insert_json5("transport/auth/usrpwd/password", &format!("{password:?}")).map_err(z)?;
         }
@@ -402,4 +402,19 @@ impl AliveWatch {
             }
         }
     }
+}
+
+/// The read-only user an observer (`guqin monitor`) logs in as.
+pub const MONITOR: &str = "monitor";
+
+/// `user`'s password in the credentials file at `path`.
+pub fn password_of(path: &std::path::Path, user: &str) -> Result<String, BusError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| BusError::Credentials { path: shown.clone(), message: e.to_string() })?;
+    text.lines()
+        .filter_map(|l| l.split_once(':'))
+        .find(|(u, _)| u.trim() == user)
+        .map(|(_, p)| p.trim().to_owned())
+        .ok_or(BusError::Credentials { path: shown, message: format!("no password for {user}") })
 }

@@ -8,10 +8,9 @@ use guqin_core::protocol::{Keys, Node};
 use serde_json::{Value, json};
 use zenoh::Wait;
 
-use crate::bus::BusError;
-
-/// The read-only user an observer (`guqin monitor`) logs in as.
-pub const MONITOR: &str = "monitor";
+#[cfg(test)]
+use crate::bus::password_of;
+use crate::bus::{BusError, MONITOR};
 
 /// Every node of a deployment, in the order their credentials are written.
 pub const NODES: [Node; 7] =
@@ -156,18 +155,6 @@ pub fn new_credentials(users: &[&str]) -> std::io::Result<String> {
 /// Every user of a deployment: the nodes and the monitor.
 pub fn users() -> Vec<&'static str> {
     NODES.iter().map(|n| n.name()).chain([MONITOR]).collect()
-}
-
-/// `user`'s password in the credentials file at `path`.
-pub fn password_of(path: &Path, user: &str) -> Result<String, BusError> {
-    let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| BusError::Credentials { path: shown.clone(), message: e.to_string() })?;
-    text.lines()
-        .filter_map(|l| l.split_once(':'))
-        .find(|(u, _)| u.trim() == user)
-        .map(|(_, p)| p.trim().to_owned())
-        .ok_or(BusError::Credentials { path: shown, message: format!("no password for {user}") })
 }
 
 /// Opens the router: the configuration at `config`, with `listen` endpoints and the

@@ -1,0 +1,116 @@
+//! `guqin perform SCORE`: the score played on the local stack (the twin) or on the nodes at
+//! `--connect`; metrics.json and report.html in the run folder, the Table-I rows and what went
+//! wrong printed.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::Context;
+use guqin_core::primitives::Calibration;
+use orchestrator::perform::perform;
+use orchestrator::session::{Listen, PerformOptions};
+use run::calibration::Budget;
+use run::{RunFolder, report};
+
+use super::shared;
+
+#[derive(clap::Args)]
+pub struct Args {
+    score: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    trials: usize,
+    /// Seed of the twin's perturbations and noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Run folder (default runs/<score>-<time>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Join nodes already running at this Zenoh endpoint instead of launching them.
+    #[arg(long)]
+    connect: Option<String>,
+    /// Loopback port the local stack meets on (default: a free one), for monitors to join.
+    #[arg(long)]
+    port: Option<u16>,
+    /// Where the node binaries are (default: beside guqin).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
+    #[arg(long)]
+    rig_file: Option<PathBuf>,
+    /// How long each node may take to come up, s.
+    #[arg(long, default_value_t = 20)]
+    node_timeout: u64,
+    /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
+    #[arg(long)]
+    auto_kappa: bool,
+    /// How the audio node hears the twin: its audio/pcm stream, or the default audio
+    /// output and input (the twin on the speaker, the audio node on the microphone).
+    #[arg(long, value_enum, default_value = "twin")]
+    listen: Listen,
+    /// Play with this primitive library (TOML) instead of the rig's current calibration.
+    #[arg(long, conflicts_with = "nominal")]
+    primitives: Option<PathBuf>,
+    /// Play with the rig's nominal primitives, not its current calibration.
+    #[arg(long)]
+    nominal: bool,
+    /// Join a deployment with this Zenoh configuration (e.g. config/operator.json5).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Log in to the deployment's router with this credentials file (lines user:password).
+    #[arg(long)]
+    credentials: Option<PathBuf>,
+    /// Between trials, recalibrate every (finger, string) whose events ended unmatched,
+    /// wrong or with an extra detection (threshold 0.1, 8 trial plucks each); the library
+    /// as it stands is written to OUT/primitives.toml.
+    #[arg(long)]
+    recalibrate: bool,
+    /// Play this compiled schedule (schedule.json of `guqin plan --out`) as it is, instead of
+    /// planning the score; every node checks it before acknowledging it.
+    #[arg(long, conflicts_with = "recalibrate")]
+    schedule: Option<PathBuf>,
+}
+
+impl Args {
+    pub fn run(self) -> anyhow::Result<()> {
+        let (score, mut rig) = shared::score_and_rig(&self.score, self.rig_file.as_deref(), self.auto_kappa)?;
+        let twin_seed = (self.connect.is_none() && self.config.is_none()).then_some(self.seed);
+        let calibration = shared::use_calibration(&mut rig, self.primitives.as_deref(), self.nominal, twin_seed)?;
+        let folder = RunFolder::new(self.out.unwrap_or_else(|| RunFolder::default_for(&self.score).root));
+        let opts = PerformOptions {
+            score,
+            rig,
+            trials: self.trials,
+            seed: self.seed,
+            out: folder.root.clone(),
+            connect: self.connect,
+            zenoh_config: self.config,
+            credentials: self.credentials,
+            port: self.port,
+            bin_dir: self.bin_dir,
+            node_timeout: Duration::from_secs(self.node_timeout),
+            listen: self.listen,
+            recalibrate: self.recalibrate.then(Budget::default),
+            schedule: self.schedule.as_deref().map(load_schedule).transpose()?,
+        };
+        let performance =
+            perform(&opts, shared::cancel_on_interrupt()?).map_err(|e| super::refusal_of(&self.score, e))?;
+        let used = match &calibration {
+            Calibration::Given(p) | Calibration::Current(p) => Some(p.display().to_string()),
+            Calibration::Nominal => None,
+        };
+        let metrics = performance.metrics(&self.score.display().to_string(), opts.score.mode_summary(), used);
+        run::records::write(&folder.metrics(), &metrics)?;
+        print!("{}", report::table(&performance.trials));
+        for line in report::diagnosis(&performance.trials, &calibration, &self.score) {
+            println!("{line}");
+        }
+        let html = report::write_html(&folder, &opts.rig, &performance.trials)?;
+        println!("report: {} and {}", folder.metrics().display(), html.display());
+        Ok(())
+    }
+}
+
+/// A compiled schedule from a file; whether it is fit to play is for the nodes to say.
+fn load_schedule(path: &Path) -> anyhow::Result<guqin_core::protocol::Schedule> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    guqin_core::protocol::decode(&bytes).with_context(|| format!("{}: not a schedule", path.display()))
+}

@@ -1,0 +1,39 @@
+//! `guqin replay RUN/session.mcap`: a recorded run republished on the bus.
+
+use std::path::PathBuf;
+
+use orchestrator::replay::{ReplayOptions, replay};
+use transport::BusArgs;
+
+#[derive(clap::Args)]
+pub struct Args {
+    file: PathBuf,
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Pace against the recording (1 real time, 0 as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Also write each trial's replayed audio here as trial-N.wav, for `guqin eval`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+impl Args {
+    pub fn run(self) -> anyhow::Result<()> {
+        let bus = self.bus;
+        let opts = ReplayOptions {
+            session: self.file,
+            rig: bus.rig,
+            connect: bus.connect,
+            listen: bus.listen,
+            speed: self.speed,
+            out: self.out,
+        };
+        let done = replay(&opts)?;
+        println!("replayed {} messages from {}", done.messages, opts.session.display());
+        for w in &done.wavs {
+            println!("wrote {}", w.display());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,132 @@
+//! What several commands take or do alike: loading a score and a rig, the twin run's arguments,
+//! the calibration a run plays with, Ctrl-C.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store};
+use guqin_core::rig::Rig;
+use guqin_core::score::{Score, load_score};
+use orchestrator::commands;
+use orchestrator::session::PerformOptions;
+use run::RunFolder;
+
+use super::Refused;
+
+/// The score at `path`, or its refusal (FILE:LINE:COL: message).
+pub fn score(path: &Path) -> anyhow::Result<Score> {
+    load_score(path).map_err(|e| Refused(e.to_string()).into())
+}
+
+pub fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
+    Ok(Rig::load_or_default(path)?)
+}
+
+/// The score (slowed to a feasible kappa with `--auto-kappa`) and the rig.
+pub fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyhow::Result<(Score, Rig)> {
+    let mut score = score(path)?;
+    let rig = rig(rig_file)?;
+    if auto_kappa && let Err(e) = commands::auto_kappa(&mut score, &rig) {
+        return Err(Refused(format!("{}: {e}", path.display())).into());
+    }
+    Ok((score, rig))
+}
+
+/// A flag set by Ctrl-C, for the long-running commands to stop cleanly.
+pub fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let c = cancel.clone();
+    ctrlc::set_handler(move || c.store(true, std::sync::atomic::Ordering::SeqCst))?;
+    Ok(cancel)
+}
+
+/// Puts the calibration a run plays with into the rig and says which: the library at `path`
+/// (`--primitives`), the rig's nominal primitives (`--nominal`), else the current calibration of
+/// the rig (of the twin of `twin_seed`, on the twin) if `guqin calibrate` stored one.
+pub fn use_calibration(
+    rig: &mut Rig,
+    path: Option<&Path>,
+    nominal: bool,
+    twin_seed: Option<u64>,
+) -> anyhow::Result<Calibration> {
+    let store = Store::default_location();
+    let (calibration, library) = match (path, nominal) {
+        (Some(p), _) => (Calibration::Given(p.to_owned()), Some(PrimitiveLibrary::load(p, &rig.name)?)),
+        (None, true) => (Calibration::Nominal, None),
+        (None, false) => match store.current(&rig.name, twin_seed)? {
+            Some((p, library)) => (Calibration::Current(p), Some(library)),
+            None => (Calibration::Nominal, None),
+        },
+    };
+    let whose = twin_seed.map_or(format!("rig {}", rig.name), |s| format!("rig {} on the twin of seed {s}", rig.name));
+    match (&calibration, &library) {
+        (Calibration::Given(p) | Calibration::Current(p), Some(l)) => eprintln!(
+            "primitives: {} (calibrated {} on rig {}{}: {} plucks, {} contacts; {})",
+            p.display(),
+            l.date,
+            l.rig,
+            l.seed.map_or(String::new(), |s| format!(", twin seed {s}")),
+            l.pluck.len(),
+            l.contact.len(),
+            if matches!(calibration, Calibration::Given(_)) {
+                "--primitives".to_owned()
+            } else {
+                format!("the current calibration of {whose}")
+            }
+        ),
+        _ if nominal => eprintln!("primitives: the rig's nominal ones (--nominal)"),
+        _ => eprintln!(
+            "primitives: the rig's nominal ones (no calibration of {whose} in {}: `guqin calibrate` stores one)",
+            store.dir.display()
+        ),
+    }
+    rig.primitives = library;
+    Ok(calibration)
+}
+
+/// Where and how a twin run goes: the arguments calibration and the experiments share.
+#[derive(clap::Args)]
+pub struct TwinRun {
+    /// Seed of the twin's perturbations and noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder (default runs/<command>-<time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub rig_file: Option<PathBuf>,
+    /// Join nodes already running at this Zenoh endpoint instead of launching them.
+    #[arg(long)]
+    pub connect: Option<String>,
+    /// How long each node may take to come up, s.
+    #[arg(long, default_value_t = 20)]
+    pub node_timeout: u64,
+    /// Where the node binaries are (default: beside guqin).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+}
+
+impl TwinRun {
+    /// The score at `path` on the run's rig, `trials` trials of it.
+    pub fn load(self, path: &Path, trials: usize, name: &str) -> anyhow::Result<PerformOptions> {
+        let (score, rig) = score_and_rig(path, self.rig_file.as_deref(), false)?;
+        Ok(self.options(score, rig, trials, name))
+    }
+
+    /// The run's options: `trials` of `score` on `rig`, into `out` or runs/<name>-<time>.
+    pub fn options(self, score: Score, rig: Rig, trials: usize, name: &str) -> PerformOptions {
+        let out = self.out.unwrap_or_else(|| RunFolder::default_for(Path::new(name)).root);
+        let opts = PerformOptions::on_twin(
+            score,
+            rig,
+            trials,
+            self.seed,
+            out,
+            self.connect,
+            Duration::from_secs(self.node_timeout),
+        );
+        PerformOptions { bin_dir: self.bin_dir, ..opts }
+    }
+}
