@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
+use audio::eval::TrialMetrics;
 use guqin_core::clock::{Clock, MonotonicClock, Silence};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::protocol::*;
@@ -21,6 +21,7 @@ use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 use run::RunFolder;
 use run::records::{Abort, TrialEvents};
+use run::scoring::Captured;
 
 #[derive(Clone)]
 pub struct PerformOptions {
@@ -513,8 +514,6 @@ impl Session {
     ) -> anyhow::Result<TrialOutcome> {
         let (bus, listeners, recorder) = (&self.bus, &self.listeners, &self.recorder);
         let cancelled = || self.cancel.load(Ordering::Relaxed);
-        let refs: Vec<Reference> =
-            schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
         // The arms start their pre-roll lead_time_s from now, or earlier where a lead-in needs it.
         let first_command =
             schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
@@ -602,37 +601,12 @@ impl Session {
         let (wav_start, audio) = listeners.pcm.recording(from, end);
         let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, Some(wav_start));
         run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
-        let in_run: Vec<&(AcousticEvent, i64)> =
-            heard.iter().filter(|(a, _)| a.t_on_ns >= from && a.t_on_ns <= end).collect();
-        let heard_in_run: Vec<Heard> = in_run
-            .iter()
-            .map(|(a, _)| Heard { t: (a.t_on_ns - epoch) as f64 / 1e9, string: a.string, f0: a.f0_hz })
-            .collect();
-        let mut m = evaluate(trial, &refs, &heard_in_run);
-        m.audio_event_latency_ms =
-            Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
-        m.gated_out = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::GatedOut { .. })).count();
-        for e in &arm_events {
-            if let ArmEventKind::GatedOut { reason } = &e.kind {
-                *m.gated_out_reasons.entry(reason.clone()).or_default() += 1;
-            }
-        }
-        m.safety_violations =
-            arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
-        let ms = |f: fn(&ArmEventKind) -> Option<i64>| {
-            Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>())
-        };
-        m.gate_latency_ms = ms(|k| match k {
-            ArmEventKind::GateOpen { latency_ns } => Some(*latency_ns),
-            _ => None,
-        });
-        m.query_rtt_ms = ms(|k| match k {
-            ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
-            _ => None,
-        });
+        let captured = Captured { epoch_ns: epoch, from_ns: from, end_ns: end, heard, arm_events };
+        let m = run::scoring::score(trial, schedule, &captured);
         guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
         let audio_start_s = (wav_start - epoch) as f64 / 1e9;
-        let heard = in_run.iter().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch, ..a.clone() }).collect();
+        let heard =
+            captured.heard_in_run().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch, ..a.clone() }).collect();
         let tactile = tactile.iter().map(|x| ((x.t_ns - epoch) as f64 / 1e9, x.raw)).collect();
         Ok(TrialOutcome { metrics: m, heard, tactile, audio, audio_start_s })
     }

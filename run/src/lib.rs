@@ -1,6 +1,7 @@
 //! A run as files: the run folder and its typed records (`metrics.json`,
-//! `trial-N-events.json`, calibration and recalibration), the pure scoring around them (the
-//! calibration search and its loss, the recalibration queue, statistics), and the report and figures drawn from them. No transport:
+//! `trial-N-events.json`, calibration and recalibration), the pure scoring around them (a
+//! trial's metrics from what it captured, the calibration search and its loss, the recalibration
+//! queue, statistics), and the report and figures drawn from them. No transport:
 //! `guqin report` and `guqin eval` need nothing else.
 
 pub mod calibration;
@@ -9,6 +10,7 @@ pub mod folder;
 pub mod recalibration;
 pub mod records;
 pub mod report;
+pub mod scoring;
 pub mod stats;
 
 pub use folder::RunFolder;

@@ -1,0 +1,156 @@
+//! A trial's Table-I metrics from what was captured while it played: the acoustic events in the
+//! trial's window against the schedule's events (paper section IV, DESIGN.md section 6), and
+//! from the arms' events the gated-out plucks with their reasons, the safety violations and the
+//! gate's latencies.
+
+use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
+use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
+
+/// What a trial captured, on the performance clock (ns).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Captured {
+    /// T0 of the trial.
+    pub epoch_ns: i64,
+    /// The window its sound is scored in.
+    pub from_ns: i64,
+    pub end_ns: i64,
+    /// Every acoustic event heard, with the instant it reached the orchestrator.
+    pub heard: Vec<(AcousticEvent, i64)>,
+    pub arm_events: Vec<ArmEvent>,
+}
+
+impl Captured {
+    /// The acoustic events inside the trial's window.
+    pub fn heard_in_run(&self) -> impl Iterator<Item = &(AcousticEvent, i64)> {
+        self.heard.iter().filter(|(a, _)| a.t_on_ns >= self.from_ns && a.t_on_ns <= self.end_ns)
+    }
+}
+
+/// Trial `trial` of `schedule` as `captured` scores.
+pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMetrics {
+    let refs: Vec<Reference> =
+        schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
+    let in_run: Vec<&(AcousticEvent, i64)> = captured.heard_in_run().collect();
+    let heard: Vec<Heard> = in_run
+        .iter()
+        .map(|(a, _)| Heard { t: (a.t_on_ns - captured.epoch_ns) as f64 / 1e9, string: a.string, f0: a.f0_hz })
+        .collect();
+    let mut m = evaluate(trial, &refs, &heard);
+    m.audio_event_latency_ms =
+        Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
+    let arm_events = &captured.arm_events;
+    for e in arm_events {
+        if let ArmEventKind::GatedOut { reason } = &e.kind {
+            m.gated_out += 1;
+            *m.gated_out_reasons.entry(reason.clone()).or_default() += 1;
+        }
+    }
+    m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
+    let ms = |f: fn(&ArmEventKind) -> Option<i64>| {
+        Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>())
+    };
+    m.gate_latency_ms = ms(|k| match k {
+        ArmEventKind::GateOpen { latency_ns } => Some(*latency_ns),
+        _ => None,
+    });
+    m.query_rtt_ms = ms(|k| match k {
+        ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
+        _ => None,
+    });
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::instrument::{Articulation, StringId, Tuning};
+    use guqin_core::protocol::{ArmTrajectory, Bound, ScheduledEvent, Side};
+    use guqin_core::score::Finger;
+
+    const EPOCH: i64 = 10_000_000_000;
+
+    fn schedule(strings: &[u8]) -> Schedule {
+        let traj = |side| ArmTrajectory {
+            side,
+            rate_hz: 1000.0,
+            start_s: 0.0,
+            latency_s: 0.0,
+            q: vec![[0.0; 6]],
+            phases: vec![],
+        };
+        let events = strings
+            .iter()
+            .enumerate()
+            .map(|(i, s)| ScheduledEvent {
+                index: i + 1,
+                string: StringId::new(*s).unwrap(),
+                articulation: Articulation::Harmonic { hui: 7 },
+                score_finger: Finger::Index,
+                finger: Finger::Index,
+                t_k: i as f64,
+                expected_f0: 100.0 * f64::from(*s),
+                contact: None,
+                binding: Bound::Score,
+                binding_limit: None,
+                right_branch: None,
+                left_branch: None,
+                clearance_m: None,
+            })
+            .collect();
+        Schedule {
+            id: 1,
+            version: 1,
+            title: "t".into(),
+            rig: "default".into(),
+            tuning: Tuning::default(),
+            kappa: 1.0,
+            events,
+            right: traj(Side::Right),
+            left: traj(Side::Left),
+            duration_s: 3.0,
+            clearance: None,
+        }
+    }
+
+    fn heard(t_s: f64, string: u8, late_ms: i64) -> (AcousticEvent, i64) {
+        let t_on_ns = EPOCH + (t_s * 1e9) as i64;
+        let a = AcousticEvent {
+            t_on_ns,
+            string: StringId::new(string).ok(),
+            f0_hz: 100.0 * f64::from(string),
+            confidence: 1.0,
+            loudness_dbfs: -20.0,
+            snr_db: 30.0,
+        };
+        (a, t_on_ns + late_ms * 1_000_000)
+    }
+
+    fn arm(kind: ArmEventKind) -> ArmEvent {
+        ArmEvent { side: Side::Right, t_ns: EPOCH, event: Some(3), kind }
+    }
+
+    #[test]
+    fn a_trial_scores_what_was_heard_in_its_window_and_what_the_arms_reported() {
+        let captured = Captured {
+            epoch_ns: EPOCH,
+            from_ns: EPOCH - 500_000_000,
+            end_ns: EPOCH + 2_500_000_000,
+            // Events 1 and 2 heard 140 ms before they reached the orchestrator; one onset after
+            // the window is not this trial's.
+            heard: vec![heard(0.0, 5, 140), heard(1.0, 6, 140), heard(2.9, 7, 140)],
+            arm_events: vec![
+                arm(ArmEventKind::GateOpen { latency_ns: 300_000 }),
+                arm(ArmEventKind::GatedOut { reason: "no reply from the gate by the stroke".into() }),
+                arm(ArmEventKind::QueryRtt { rtt_ns: 400_000 }),
+            ],
+        };
+        let m = score(1, &schedule(&[5, 6, 7]), &captured);
+        assert_eq!((m.events, m.correct, m.unmatched, m.extra), (3, 2, 1, 0), "{m:?}");
+        assert_eq!(m.gated_out, 1);
+        assert_eq!(m.gated_out_reasons.get("no reply from the gate by the stroke"), Some(&1));
+        assert_eq!(m.audio_event_latency_ms.as_ref().map(|l| (l.count, l.p50)), Some((2, 140.0)));
+        assert_eq!(m.gate_latency_ms.as_ref().map(|l| l.p50), Some(0.3));
+        assert_eq!(m.query_rtt_ms.as_ref().map(|l| l.p50), Some(0.4));
+        assert_eq!(m.safety_violations, 0);
+    }
+}
