@@ -79,7 +79,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Ok(Some(Analyzer::new(Listening::of(&s.tuning, s.events.iter().map(|e| (e.string, e.articulation, e.t_k))))))
     };
     let mut analyzer: Option<Analyzer> = None;
-    if let Ok(s) = bus.query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300)) {
+    if let Ok(s) =
+        bus.query::<FrameRequest, Schedule>(&keys.schedule_service(), &FrameRequest {}, Duration::from_millis(300))
+    {
         analyzer = take(&s)?;
     }
     // The analyser's sample count, and the performance time of the newest block's first sample.

@@ -218,7 +218,7 @@ impl Executor<'_> {
         // A late joiner asks for the current schedule.
         let mut schedule: Option<Schedule> = self
             .bus
-            .query::<FrameRequest, Schedule>(&keys.schedule(), &FrameRequest {}, Duration::from_millis(300))
+            .query::<FrameRequest, Schedule>(&keys.schedule_service(), &FrameRequest {}, Duration::from_millis(300))
             .ok();
         if let Some(s) = schedule.take() {
             schedule = self.take(s, None)?;

@@ -42,7 +42,7 @@ fn read(path: &Path) -> anyhow::Result<Vec<Recorded>> {
     let mut out = Vec::new();
     for m in mcap::MessageStream::new(&bytes).with_context(|| format!("{}: not an MCAP file", path.display()))? {
         let m = m.with_context(|| format!("{}: a damaged record", path.display()))?;
-        if m.channel.topic.starts_with("guqin/") {
+        if guqin_core::protocol::keys::is_system_key(&m.channel.topic) {
             out.push(Recorded {
                 topic: m.channel.topic.clone(),
                 log_time: m.log_time,
@@ -81,9 +81,9 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
             }
         }
         bus.put_recorded(&m.topic, &m.data, m.binary)?;
-        if m.topic == schedule_key {
+        if schedule_key == m.topic.as_str() {
             schedule = decode(&m.data).ok();
-        } else if m.topic == start_key
+        } else if start_key == m.topic.as_str()
             && let (Ok(start), Some(s)) = (decode::<PerformStart>(&m.data), &schedule)
         {
             trials.push(trial_window(s, start.epoch_ns));

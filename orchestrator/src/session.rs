@@ -115,7 +115,7 @@ impl Services {
     fn start(bus: &Arc<Bus>, schedule: Arc<Mutex<Option<Schedule>>>) -> anyhow::Result<Services> {
         let stop = Arc::new(AtomicBool::new(false));
         let clock = transport::serve_clock(bus, MonotonicClock)?;
-        let schedule_q = bus.serve(&bus.keys().schedule())?;
+        let schedule_q = bus.serve(&bus.keys().schedule_service())?;
         let mut threads = Vec::new();
         let (s, b) = (stop.clone(), bus.clone());
         threads.push(std::thread::spawn(move || {
@@ -192,7 +192,7 @@ impl Listeners {
         Ok(Listeners {
             audio,
             arm_events: bus.subscribe(&k.arm_event_all())?,
-            truth: bus.subscribe(&k.sim_truth(TruthTopic::Excitation))?,
+            truth: bus.subscribe(&k.sim_truth_excitation())?,
             tactile: bus.subscribe(&k.tactile())?,
             pcm,
             right,
@@ -230,7 +230,7 @@ pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
 fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
     loop {
         match bus.query::<FrameRequest, GuqinGeometry>(
-            &bus.keys().vision_geometry(),
+            &bus.keys().vision_geometry_service(),
             &FrameRequest {},
             Duration::from_secs(1),
         ) {
@@ -464,7 +464,7 @@ impl Session {
         eprintln!("all nodes up");
         recorder.log(Level::Info, "all nodes up");
         // Subscribed before vision is asked, so that the twin's truth (once a second) is waiting.
-        let truth = bus.subscribe::<GuqinGeometry>(&bus.keys().sim_truth(TruthTopic::Geometry))?;
+        let truth = bus.subscribe::<GuqinGeometry>(&bus.keys().sim_truth_geometry())?;
         let geometry = locate(&bus, Instant::now() + opts.node_timeout)?;
         recorder.scene(&geometry);
         let vision = vision_outputs(&bus, &truth, &geometry, &opts.out)?;

@@ -200,7 +200,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         for e in out.excitations {
             let t_ns = t0 + (e.t * 1e9) as i64;
             let msg = TruthExcitation { t_ns, string: e.string, kind: e.kind, f0_hz: e.f0_hz, depth_m: e.depth_m };
-            bus.put(&keys.sim_truth(TruthTopic::Excitation), &msg)?;
+            bus.put(&keys.sim_truth_excitation(), &msg)?;
         }
         let t_ns = t0 + (step as i64 + 1) * 1_000_000;
         let (q, finger) = w.measure(Side::Left);
@@ -225,7 +225,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         }
         if step.is_multiple_of(1000) {
             let g = world.lock().expect("world").geometry().clone();
-            bus.put(&keys.sim_truth(TruthTopic::Geometry), &g)?;
+            bus.put(&keys.sim_truth_geometry(), &g)?;
         }
     }
     camera.join().map_err(|_| anyhow::anyhow!("camera thread panicked"))??;

@@ -57,6 +57,12 @@ fn arrived(
     std::iter::from_fn(|| sub.try_recv().ok().flatten()).count()
 }
 
+/// Puts `msg` on `key` whatever the key carries: what the router lets through is the question
+/// here, not what the key's message is.
+fn put_any(bus: &Bus, key: &str, msg: &PerformStart) {
+    bus.put_recorded(key, &guqin_core::protocol::encode(msg), false).unwrap();
+}
+
 #[test]
 fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strangers_do_nothing() {
     let (_router, dir, _) = router("acl", None);
@@ -72,35 +78,35 @@ fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strang
     let msg = PerformStart { run_id: "acl".into(), schedule_id: 1, epoch_ns: 0 };
 
     // The permitted puts arrive: the test can tell delivery from its absence.
-    orchestrator.put(&keys.perform_start(), &msg).unwrap();
-    arm_left.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+    put_any(&orchestrator, &keys.perform_start(), &msg);
+    put_any(&arm_left, &keys.sim_arm_cmd(Side::Left), &msg);
     assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "the orchestrator starts a performance");
     assert_eq!(arrived(&left_cmd, Duration::ZERO), 1, "the left arm commands its controller");
 
     // Other logged-in nodes are refused at the router.
-    audio.put(&keys.perform_start(), &msg).unwrap();
-    arm_right.put(&keys.perform_start(), &msg).unwrap();
-    arm_right.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
-    audio.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
+    put_any(&audio, &keys.perform_start(), &msg);
+    put_any(&arm_right, &keys.perform_start(), &msg);
+    put_any(&arm_right, &keys.sim_arm_cmd(Side::Left), &msg);
+    put_any(&audio, &keys.sim_arm_cmd(Side::Left), &msg);
     assert_eq!(arrived(&start, Duration::from_millis(500)), 0, "only the orchestrator may put perform/start");
     assert_eq!(arrived(&left_cmd, Duration::ZERO), 0, "only the left arm may command the left controller");
 
     // Only the audio node says what was heard.
     let heard = orchestrator.subscribe_raw(&keys.audio_event(), 64).unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    sim.put(&keys.audio_event(), &msg).unwrap();
-    arm_left.put(&keys.audio_event(), &msg).unwrap();
+    put_any(&sim, &keys.audio_event(), &msg);
+    put_any(&arm_left, &keys.audio_event(), &msg);
     assert_eq!(arrived(&heard, Duration::from_millis(500)), 0, "only the audio node may put audio/event");
-    audio.put(&keys.audio_event(), &msg).unwrap();
+    put_any(&audio, &keys.audio_event(), &msg);
     assert_eq!(arrived(&heard, Duration::from_millis(500)), 1);
 
     // The monitor logs in read-only: it overhears, but its puts are dropped.
     let monitor = Bus::observer(&args(&dir, Some(&creds))).unwrap();
     let overheard = monitor.subscribe_raw(&keys.perform_start(), 64).unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    monitor.put(&keys.perform_start(), &msg).unwrap();
-    monitor.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
-    orchestrator.put(&keys.perform_start(), &msg).unwrap();
+    put_any(&monitor, &keys.perform_start(), &msg);
+    put_any(&monitor, &keys.sim_arm_cmd(Side::Left), &msg);
+    put_any(&orchestrator, &keys.perform_start(), &msg);
     assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "the monitor may not start a performance");
     // Its own put reaches its own subscriber inside its session, never the router.
     assert_eq!(arrived(&overheard, Duration::ZERO), 2, "the monitor hears the orchestrator's start");
@@ -123,9 +129,9 @@ fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strang
         eprintln!("a session with {what} was opened; its traffic must still be dropped");
         let overheard = stranger.subscribe_raw(&keys.all(), 64).unwrap();
         stranger.put(&keys.perform_start(), &msg).unwrap();
-        stranger.put(&keys.sim_arm_cmd(Side::Left), &msg).unwrap();
-        stranger.put(&keys.sim_arm_cmd(Side::Right), &msg).unwrap();
-        orchestrator.put(&keys.perform_start(), &msg).unwrap();
+        put_any(&stranger, &keys.sim_arm_cmd(Side::Left), &msg);
+        put_any(&stranger, &keys.sim_arm_cmd(Side::Right), &msg);
+        put_any(&orchestrator, &keys.perform_start(), &msg);
         assert_eq!(arrived(&start, Duration::from_millis(500)), 1, "{what}: only the orchestrator's start arrives");
         assert_eq!(arrived(&left_cmd, Duration::ZERO), 0, "{what}: the controller is not commanded");
         assert_eq!(arrived(&overheard, Duration::ZERO), 0, "{what}: nothing is overheard");
@@ -185,8 +191,8 @@ fn over_tls_the_same_rules_hold_and_plain_tcp_is_not_spoken() {
     let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
     std::thread::sleep(Duration::from_millis(500));
     let msg = PerformStart { run_id: "tls".into(), schedule_id: 1, epoch_ns: 0 };
-    orchestrator.put(&keys.perform_start(), &msg).unwrap();
-    audio.put(&keys.perform_start(), &msg).unwrap();
+    put_any(&orchestrator, &keys.perform_start(), &msg);
+    put_any(&audio, &keys.perform_start(), &msg);
     assert_eq!(
         arrived(&start, Duration::from_millis(500)),
         1,

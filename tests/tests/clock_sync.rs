@@ -46,14 +46,15 @@ fn offset_estimate_on_loopback_stays_within_its_bound() {
 
 #[test]
 fn a_queryable_slower_than_the_timeout_is_a_timeout_and_its_refusal_a_refusal() {
-    use guqin_core::protocol::{FrameRequest, Ping};
+    use guqin_core::geometry::GuqinGeometry;
+    use guqin_core::protocol::FrameRequest;
     let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let rig = format!("slowtest{}", std::process::id());
     let server =
         Bus::open(Node::Vision, &BusArgs { rig: rig.clone(), listen: vec![ep.clone()], ..BusArgs::default() }).unwrap();
     let client = Bus::open(Node::Orchestrator, &BusArgs { rig, connect: vec![ep], ..BusArgs::default() }).unwrap();
-    let key = server.keys().vision_geometry();
+    let key = server.keys().vision_geometry_service();
     let served = server.serve(&key).unwrap();
     let answering = std::thread::spawn(move || {
         // The first query is answered too late, the second refused at once.
@@ -64,10 +65,10 @@ fn a_queryable_slower_than_the_timeout_is_a_timeout_and_its_refusal_a_refusal() 
         refused.reply_err("the instrument was not found").unwrap();
     });
     std::thread::sleep(Duration::from_millis(500));
-    let slow = client.query::<FrameRequest, Ping>(&key, &FrameRequest {}, Duration::from_millis(500));
+    let slow = client.query::<FrameRequest, GuqinGeometry>(&key, &FrameRequest {}, Duration::from_millis(500));
     assert!(matches!(slow, Err(transport::BusError::Timeout { .. })), "{slow:?}");
     std::thread::sleep(Duration::from_millis(1200));
-    let refused = client.query::<FrameRequest, Ping>(&key, &FrameRequest {}, Duration::from_secs(2));
+    let refused = client.query::<FrameRequest, GuqinGeometry>(&key, &FrameRequest {}, Duration::from_secs(2));
     assert!(
         matches!(&refused, Err(transport::BusError::Refused { message, .. }) if message == "the instrument was not found"),
         "{refused:?}"

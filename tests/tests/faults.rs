@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use audio::eval::TrialMetrics;
 use guqin_core::clock::{Clock, MonotonicClock};
-use guqin_core::protocol::{ArmEvent, ArmEventKind, Node, Schedule, ScheduleAck, Side, decode, encode};
+use guqin_core::protocol::{ArmEvent, ArmEventKind, Keys, Node, Schedule, ScheduleAck, Side, decode, encode};
 use run::records::Abort;
 use serde_json::Value;
 use system_tests::{
@@ -66,9 +66,13 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let abort: Abort = run::records::read(&out.join("abort.json"), "abort").unwrap();
     assert_eq!(abort.node.as_deref(), Some("arm-right"), "{abort:?}");
 
-    let k = |rel: &str| format!("guqin/default/{rel}");
-    let (abort_key, left_events, right_events, right_state) =
-        (k("perform/abort"), k("arm/left/event"), k("arm/right/event"), k("arm/right/state"));
+    let k = Keys::new("default").unwrap();
+    let (abort_key, left_events, right_events, right_state) = (
+        k.perform_abort().to_string(),
+        k.arm_event(Side::Left).to_string(),
+        k.arm_event(Side::Right).to_string(),
+        k.arm_state(Side::Right).to_string(),
+    );
     let mcap = read_mcap(&out.join("session.mcap"), &[&abort_key, &left_events, &right_events, &right_state, "/log"]);
     let aborted = log_time(messages(&mcap, &abort_key).next().expect("the abort is recorded"));
     eprintln!("kill -> abort: {:.1} ms", (aborted - killed) as f64 / 1e6);
@@ -332,7 +336,7 @@ fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
         })
         .sum();
     assert!(dropped > 0, "no node reported a dropped message");
-    let mcap = read_mcap(&run.join("session.mcap"), &["guqin/default/audio/event"]);
+    let mcap = read_mcap(&run.join("session.mcap"), &[&Keys::new("default").unwrap().audio_event()]);
     let events = mcap["messages"].as_array().unwrap().iter().filter(|m| m["data"]["type"] == "acoustic_event").count();
     assert_eq!(events, 25, "every acoustic event recorded among the garbage");
     let kept: u64 = mcap["counts"]

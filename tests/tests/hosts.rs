@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use guqin_core::clock::{Clock, MonotonicClock};
-use guqin_core::protocol::{ArmEvent, ArmEventKind};
+use guqin_core::protocol::{ArmEvent, ArmEventKind, Side};
 use serde_json::Value;
 use system_tests::hosts::{Hosts, unavailable};
 use system_tests::{Guard, metrics, read_mcap, scores, tempdir, wait_for_text};
@@ -144,8 +144,9 @@ fn a_host_whose_link_goes_down_mid_phrase_is_cut_off_and_both_arms_stop() {
     // The right arm, alone, stopped on its own watchdog; the left arm on the abort.
     let right_log = std::fs::read_to_string(d.dir.join("arm-right.log")).unwrap();
     assert!(right_log.contains("clock ticks stopped"), "{right_log}");
-    let k = |rel: &str| format!("guqin/default/{rel}");
-    let (abort_key, left_events, right_state) = (k("perform/abort"), k("arm/left/event"), k("arm/right/state"));
+    let k = guqin_core::protocol::Keys::new("default").unwrap();
+    let (abort_key, left_events, right_state) =
+        (k.perform_abort().to_string(), k.arm_event(Side::Left).to_string(), k.arm_state(Side::Right).to_string());
     let mcap = read_mcap(&out.join("session.mcap"), &[&abort_key, &left_events, &right_state]);
     let at = |topic: &str| -> Vec<(i64, Value)> {
         mcap["messages"]

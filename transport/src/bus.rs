@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use guqin_core::protocol::keys::{Service, Topic};
 use guqin_core::protocol::{BinaryMessage, DecodeError, Keys, Message, Node, decode, encode};
 use thiserror::Error;
 use zenoh::Wait;
@@ -113,15 +114,15 @@ impl Bus {
         &self.keys
     }
 
-    pub fn put<M: Message>(&self, key: &str, msg: &M) -> Result<(), BusError> {
-        self.session.put(key, encode(msg)).encoding(Encoding::APPLICATION_JSON).wait().map_err(z)
+    pub fn put<M: Message>(&self, topic: &Topic<M>, msg: &M) -> Result<(), BusError> {
+        self.session.put(topic.as_str(), encode(msg)).encoding(Encoding::APPLICATION_JSON).wait().map_err(z)
     }
 
     /// A put that must not be dropped under congestion (control messages: schedule, start,
     /// abort, acknowledgements).
-    pub fn put_reliable<M: Message>(&self, key: &str, msg: &M) -> Result<(), BusError> {
+    pub fn put_reliable<M: Message>(&self, topic: &Topic<M>, msg: &M) -> Result<(), BusError> {
         self.session
-            .put(key, encode(msg))
+            .put(topic.as_str(), encode(msg))
             .encoding(Encoding::APPLICATION_JSON)
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
@@ -141,9 +142,9 @@ impl Bus {
 
     /// Puts a binary stream's frame (audio); blocks rather than drop, since a lost frame of
     /// audio becomes silence and then a false onset where the sound resumes.
-    pub fn put_binary<B: BinaryMessage>(&self, key: &str, msg: &B) -> Result<(), BusError> {
+    pub fn put_binary<B: BinaryMessage>(&self, topic: &Topic<B>, msg: &B) -> Result<(), BusError> {
         self.session
-            .put(key, msg.to_bytes())
+            .put(topic.as_str(), msg.to_bytes())
             .encoding(Encoding::APPLICATION_OCTET_STREAM)
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
@@ -159,21 +160,21 @@ impl Bus {
         self.session.declare_subscriber(key).with(zenoh::handlers::FifoChannel::new(capacity)).wait().map_err(z)
     }
 
-    /// Decoded messages of one type on `key`.
-    pub fn subscribe<M: Message>(&self, key: &str) -> Result<Inbox<M>, BusError> {
-        Ok(Inbox { sub: self.subscribe_raw(key, 4096)?, errors: self.decode_errors.clone(), _m: PhantomData })
+    /// Decoded messages of one type on `topic`.
+    pub fn subscribe<M: Message>(&self, topic: &Topic<M>) -> Result<Inbox<M>, BusError> {
+        Ok(Inbox { sub: self.subscribe_raw(topic, 4096)?, errors: self.decode_errors.clone(), _m: PhantomData })
     }
 
     /// Calls `f` on the Zenoh thread for every decoded message of one type on `key`. `f` must be
     /// quick: it runs on the session's executor.
-    pub fn on<M, F>(&self, key: &str, f: F) -> Result<Subscriber<()>, BusError>
+    pub fn on<M, F>(&self, topic: &Topic<M>, f: F) -> Result<Subscriber<()>, BusError>
     where
         M: Message + Send + 'static,
         F: Fn(M, &str) + Send + Sync + 'static,
     {
         let errors = self.decode_errors.clone();
         self.session
-            .declare_subscriber(key)
+            .declare_subscriber(topic.as_str())
             .callback(move |s: Sample| match decode::<M>(&s.payload().to_bytes()) {
                 Ok(m) => f(m, s.key_expr().as_str()),
                 Err(e) => count(&errors, s.key_expr().as_str(), &e),
@@ -196,14 +197,14 @@ impl Bus {
     }
 
     /// Like `on`, for binary messages.
-    pub fn on_binary<B, F>(&self, key: &str, f: F) -> Result<Subscriber<()>, BusError>
+    pub fn on_binary<B, F>(&self, topic: &Topic<B>, f: F) -> Result<Subscriber<()>, BusError>
     where
         B: BinaryMessage + Send + 'static,
         F: Fn(B) + Send + Sync + 'static,
     {
         let errors = self.decode_errors.clone();
         self.session
-            .declare_subscriber(key)
+            .declare_subscriber(topic.as_str())
             .callback(move |s: Sample| match B::from_bytes(&s.payload().to_bytes()) {
                 Ok(m) => f(m),
                 Err(e) => count(&errors, s.key_expr().as_str(), &e),
@@ -212,10 +213,15 @@ impl Bus {
             .map_err(z)
     }
 
-    /// Asks `key` and waits for the first reply.
-    pub fn query<Q: Message, R: Message>(&self, key: &str, request: &Q, timeout: Duration) -> Result<R, BusError> {
-        let bytes = self.query_bytes(key, encode(request), timeout)?;
-        decode(&bytes).map_err(|source| BusError::Decode { key: key.to_owned(), source })
+    /// Asks `service` and waits for the first reply.
+    pub fn query<Q: Message, R: Message>(
+        &self,
+        service: &Service<Q, R>,
+        request: &Q,
+        timeout: Duration,
+    ) -> Result<R, BusError> {
+        let bytes = self.query_bytes(service, encode(request), timeout)?;
+        decode(&bytes).map_err(|source| BusError::Decode { key: service.to_string(), source })
     }
 
     /// Asks `key` with a raw payload; the first reply's raw bytes.
@@ -249,14 +255,14 @@ impl Bus {
     }
 
     /// A queryable whose queries are handled on the caller's own thread (`Served::recv`).
-    pub fn serve(&self, key: &str) -> Result<Served, BusError> {
-        let q = self.session.declare_queryable(key).complete(true).wait().map_err(z)?;
+    pub fn serve<Q, R>(&self, service: &Service<Q, R>) -> Result<Served, BusError> {
+        let q = self.session.declare_queryable(service.as_str()).complete(true).wait().map_err(z)?;
         Ok(Served { q, errors: self.decode_errors.clone() })
     }
 
     /// A queryable answered on the session's own thread by `answer`, for replies that must not
     /// wait for a worker to wake (the clock server). `answer` must be quick.
-    pub fn answer<Q, R, F>(&self, key: &str, answer: F) -> Result<Queryable<()>, BusError>
+    pub fn answer<Q, R, F>(&self, service: &Service<Q, R>, answer: F) -> Result<Queryable<()>, BusError>
     where
         Q: Message + Send + 'static,
         R: Message,
@@ -264,7 +270,7 @@ impl Bus {
     {
         let errors = self.decode_errors.clone();
         self.session
-            .declare_queryable(key)
+            .declare_queryable(service.as_str())
             .complete(true)
             .callback(move |query: Query| {
                 let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();

@@ -31,7 +31,7 @@ fn main() -> anyhow::Result<()> {
         None => Box::new(BusSource::new(bus.clone(), Duration::from_secs(2))),
     };
     tracing::info!("frames from {}", source.describe());
-    let geometry_queries = bus.serve(&keys.vision_geometry())?;
+    let geometry_queries = bus.serve(&keys.vision_geometry_service())?;
     let overlay_queries = bus.serve(&keys.vision_overlay())?;
     let mut geometry = None;
     let mut overlay = None;

@@ -86,13 +86,13 @@ impl BusSource {
 impl FrameSource for BusSource {
     fn frame(&mut self) -> Result<RgbdFrame, SourceError> {
         let key = self.bus.keys().vision_frame();
-        let fail = |message: String| SourceError::Bus { key: key.clone(), message };
+        let fail = |message: String| SourceError::Bus { key: key.to_string(), message };
         let bytes =
             self.bus.query_bytes(&key, encode(&FrameRequest {}), self.timeout).map_err(|e| fail(e.to_string()))?;
         RgbdFrame::from_bytes(&bytes).map_err(|e| fail(e.to_string()))
     }
 
     fn describe(&self) -> String {
-        self.bus.keys().vision_frame()
+        self.bus.keys().vision_frame().to_string()
     }
 }

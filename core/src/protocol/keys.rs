@@ -1,70 +1,76 @@
 //! Every key-expression of the system (DESIGN.md section 3), built from the rig name. No other
 //! crate spells a key.
 
-use serde::{Deserialize, Serialize};
+use std::marker::PhantomData;
+
 use thiserror::Error;
 
+use super::messages::*;
+use crate::geometry::GuqinGeometry;
+
+pub use super::node::Node;
 pub use crate::robot::Side;
 
-/// The processes of the system; each name is also its binary's name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub enum Node {
-    #[serde(rename = "orchestrator")]
-    Orchestrator,
-    #[serde(rename = "planner-node")]
-    Planner,
-    #[serde(rename = "vision-node")]
-    Vision,
-    #[serde(rename = "audio-node")]
-    Audio,
-    #[serde(rename = "arm-left")]
-    ArmLeft,
-    #[serde(rename = "arm-right")]
-    ArmRight,
-    #[serde(rename = "sim-world")]
-    Sim,
+/// A key-expression and the message put on it: a put or a subscription of another message on
+/// it does not compile (`transport::Bus` takes these, not strings).
+pub struct Topic<M> {
+    key: String,
+    _message: PhantomData<fn() -> M>,
 }
 
-impl Node {
-    /// The nodes `guqin perform` launches on a local stack, in start order.
-    pub const STACK: [Node; 6] = [Node::Sim, Node::Vision, Node::Audio, Node::Planner, Node::ArmLeft, Node::ArmRight];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Node::Orchestrator => "orchestrator",
-            Node::Planner => "planner-node",
-            Node::Vision => "vision-node",
-            Node::Audio => "audio-node",
-            Node::ArmLeft => "arm-left",
-            Node::ArmRight => "arm-right",
-            Node::Sim => "sim-world",
-        }
-    }
-    /// The binary that runs this node.
-    pub fn binary(self) -> &'static str {
-        match self {
-            Node::Orchestrator => "guqin",
-            other => other.name(),
-        }
-    }
-    pub fn from_name(s: &str) -> Option<Node> {
-        [Node::Orchestrator, Node::Planner, Node::Vision, Node::Audio, Node::ArmLeft, Node::ArmRight, Node::Sim]
-            .into_iter()
-            .find(|n| n.name() == s)
-    }
-    pub fn arm(side: Side) -> Node {
-        match side {
-            Side::Left => Node::ArmLeft,
-            Side::Right => Node::ArmRight,
-        }
-    }
+/// A queryable key-expression with its request and its reply.
+pub struct Service<Q, R> {
+    key: String,
+    _exchange: PhantomData<fn(Q) -> R>,
 }
 
-impl std::fmt::Display for Node {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
+/// What both kinds of key share: the expression itself, shown and compared as a string.
+macro_rules! key_expression {
+    ($name:ident < $($p:ident),* >, $marker:ident) => {
+        impl<$($p),*> $name<$($p),*> {
+            fn new(key: String) -> Self {
+                $name { key, $marker: PhantomData }
+            }
+            pub fn as_str(&self) -> &str {
+                &self.key
+            }
+        }
+        impl<$($p),*> std::ops::Deref for $name<$($p),*> {
+            type Target = str;
+            fn deref(&self) -> &str {
+                &self.key
+            }
+        }
+        impl<$($p),*> std::fmt::Display for $name<$($p),*> {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(&self.key)
+            }
+        }
+        impl<$($p),*> std::fmt::Debug for $name<$($p),*> {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "{}({:?})", stringify!($name), self.key)
+            }
+        }
+        impl<$($p),*> Clone for $name<$($p),*> {
+            fn clone(&self) -> Self {
+                Self::new(self.key.clone())
+            }
+        }
+        impl<$($p),*> PartialEq<&str> for $name<$($p),*> {
+            fn eq(&self, other: &&str) -> bool {
+                self.key == *other
+            }
+        }
+        impl<$($p),*> From<$name<$($p),*>> for String {
+            fn from(k: $name<$($p),*>) -> String {
+                k.key
+            }
+        }
+    };
 }
+
+key_expression!(Topic<M>, _message);
+key_expression!(Service<Q, R>, _exchange);
 
 #[derive(Debug, Error, PartialEq)]
 #[error("rig name {0:?} is not usable in a key-expression (letters, digits, '-' and '_' only)")]
@@ -76,15 +82,23 @@ pub struct Keys {
     prefix: String,
 }
 
+/// The root of every key of the system: `guqin/{rig}/...`.
+const ROOT: &str = "guqin/";
+
+/// Whether `key` is one of this system's (of any rig), e.g. a recorded channel to replay.
+pub fn is_system_key(key: &str) -> bool {
+    key.starts_with(ROOT)
+}
+
 impl Keys {
     pub fn new(rig: &str) -> Result<Self, BadRigName> {
         let ok = !rig.is_empty() && rig.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if ok { Ok(Keys { prefix: format!("guqin/{rig}") }) } else { Err(BadRigName(rig.to_owned())) }
+        if ok { Ok(Keys { prefix: format!("{ROOT}{rig}") }) } else { Err(BadRigName(rig.to_owned())) }
     }
 
     /// The rig's name.
     pub fn rig(&self) -> &str {
-        self.prefix.strip_prefix("guqin/").unwrap_or(&self.prefix)
+        self.prefix.strip_prefix(ROOT).unwrap_or(&self.prefix)
     }
 
     fn key(&self, rest: &str) -> String {
@@ -96,92 +110,108 @@ impl Keys {
         self.key("**")
     }
     /// Queryable: CompileRequest -> Schedule.
-    pub fn plan_compile(&self) -> String {
-        self.key("plan/compile")
+    pub fn plan_compile(&self) -> Service<CompileRequest, Schedule> {
+        Service::new(self.key("plan/compile"))
     }
-    /// Put + queryable: the current Schedule.
-    pub fn schedule(&self) -> String {
-        self.key("schedule")
+    /// Put: the current Schedule.
+    pub fn schedule(&self) -> Topic<Schedule> {
+        Topic::new(self.key("schedule"))
     }
-    /// Put by each node: ScheduleAck once it holds the schedule.
-    pub fn ack(&self, node: Node) -> String {
-        self.key(&format!("ack/{}", node.name()))
+    /// Queryable on the orchestrator, on the same key: the current Schedule (for a late joiner).
+    pub fn schedule_service(&self) -> Service<FrameRequest, Schedule> {
+        Service::new(self.key("schedule"))
     }
-    pub fn ack_all(&self) -> String {
-        self.key("ack/*")
+    /// Put by each node: ScheduleAck once it holds the schedule (or refuses it).
+    pub fn ack(&self, node: Node) -> Topic<ScheduleAck> {
+        Topic::new(self.key(&format!("ack/{}", node.name())))
+    }
+    pub fn ack_all(&self) -> Topic<ScheduleAck> {
+        Topic::new(self.key("ack/*"))
     }
     /// Queryable on the orchestrator: ClockSyncRequest -> ClockSyncReply.
-    pub fn clock_sync(&self) -> String {
-        self.key("clock/sync")
+    pub fn clock_sync(&self) -> Service<ClockSyncRequest, ClockSyncReply> {
+        Service::new(self.key("clock/sync"))
     }
     /// Put at 50 Hz: ClockTick.
-    pub fn clock_tick(&self) -> String {
-        self.key("clock/tick")
+    pub fn clock_tick(&self) -> Topic<ClockTick> {
+        Topic::new(self.key("clock/tick"))
     }
-    pub fn perform_start(&self) -> String {
-        self.key("perform/start")
+    pub fn perform_start(&self) -> Topic<PerformStart> {
+        Topic::new(self.key("perform/start"))
     }
-    pub fn perform_abort(&self) -> String {
-        self.key("perform/abort")
+    pub fn perform_abort(&self) -> Topic<PerformAbort> {
+        Topic::new(self.key("perform/abort"))
     }
     /// Put: ArmState at the arm's rate.
-    pub fn arm_state(&self, side: Side) -> String {
-        self.key(&format!("arm/{side}/state"))
+    pub fn arm_state(&self, side: Side) -> Topic<ArmState> {
+        Topic::new(self.key(&format!("arm/{side}/state")))
     }
     /// Put: ArmEvent (phase transitions, gating outcomes).
-    pub fn arm_event(&self, side: Side) -> String {
-        self.key(&format!("arm/{side}/event"))
+    pub fn arm_event(&self, side: Side) -> Topic<ArmEvent> {
+        Topic::new(self.key(&format!("arm/{side}/event")))
     }
-    pub fn arm_event_all(&self) -> String {
-        self.key("arm/*/event")
+    pub fn arm_event_all(&self) -> Topic<ArmEvent> {
+        Topic::new(self.key("arm/*/event"))
     }
     /// Put at 1 kHz by the left arm: TactileSample.
-    pub fn tactile(&self) -> String {
-        self.key("arm/left/tactile")
+    pub fn tactile(&self) -> Topic<TactileSample> {
+        Topic::new(self.key("arm/left/tactile"))
     }
     /// Queryable on the left arm: GateRequest -> GateReply for harmonic event `index`.
-    pub fn gate_harmonic(&self, index: usize) -> String {
-        self.key(&format!("gate/harmonic/{index}"))
+    pub fn gate_harmonic(&self, index: usize) -> Service<GateRequest, GateReply> {
+        Service::new(self.key(&format!("gate/harmonic/{index}")))
     }
-    pub fn gate_harmonic_all(&self) -> String {
-        self.key("gate/harmonic/*")
+    pub fn gate_harmonic_all(&self) -> Service<GateRequest, GateReply> {
+        Service::new(self.key("gate/harmonic/*"))
     }
     /// Query: Ping -> Ping, answered by the left arm at once (the raw round trip).
-    pub fn gate_ping(&self) -> String {
-        self.key("gate/ping")
+    pub fn gate_ping(&self) -> Service<Ping, Ping> {
+        Service::new(self.key("gate/ping"))
     }
     /// Put: PcmFrame (binary).
-    pub fn audio_pcm(&self) -> String {
-        self.key("audio/pcm")
+    pub fn audio_pcm(&self) -> Topic<PcmFrame> {
+        Topic::new(self.key("audio/pcm"))
     }
     /// Put: AcousticEvent.
-    pub fn audio_event(&self) -> String {
-        self.key("audio/event")
+    pub fn audio_event(&self) -> Topic<AcousticEvent> {
+        Topic::new(self.key("audio/event"))
     }
     /// Queryable on the camera source: FrameRequest -> RgbdFrame (binary).
-    pub fn vision_frame(&self) -> String {
-        self.key("vision/frame")
+    pub fn vision_frame(&self) -> Service<FrameRequest, RgbdFrame> {
+        Service::new(self.key("vision/frame"))
     }
-    /// Put + queryable: GuqinGeometry.
-    pub fn vision_geometry(&self) -> String {
-        self.key("vision/geometry")
+    /// Put: GuqinGeometry.
+    pub fn vision_geometry(&self) -> Topic<GuqinGeometry> {
+        Topic::new(self.key("vision/geometry"))
+    }
+    /// Queryable on the same key: FrameRequest -> the GuqinGeometry vision found.
+    pub fn vision_geometry_service(&self) -> Service<FrameRequest, GuqinGeometry> {
+        Service::new(self.key("vision/geometry"))
     }
     /// Queryable: FrameRequest -> VisionOverlay (binary), the last frame vision looked at with
     /// what it found drawn on it.
-    pub fn vision_overlay(&self) -> String {
-        self.key("vision/overlay")
+    pub fn vision_overlay(&self) -> Service<FrameRequest, VisionOverlay> {
+        Service::new(self.key("vision/overlay"))
     }
     /// Joint setpoints to the twin's controller: ArmCommand.
-    pub fn sim_arm_cmd(&self, side: Side) -> String {
-        self.key(&format!("sim/arm/{side}/cmd"))
+    pub fn sim_arm_cmd(&self, side: Side) -> Topic<ArmCommand> {
+        Topic::new(self.key(&format!("sim/arm/{side}/cmd")))
     }
     /// Measured joints from the twin's controller: ArmMeasurement.
-    pub fn sim_arm_meas(&self, side: Side) -> String {
-        self.key(&format!("sim/arm/{side}/meas"))
+    pub fn sim_arm_meas(&self, side: Side) -> Topic<ArmMeasurement> {
+        Topic::new(self.key(&format!("sim/arm/{side}/meas")))
     }
     /// Ground truth for accuracy measurements only: `sim/truth/{topic}`.
-    pub fn sim_truth(&self, topic: TruthTopic) -> String {
+    fn sim_truth(&self, topic: TruthTopic) -> String {
         self.key(&format!("sim/truth/{}", topic.name()))
+    }
+    /// The twin's perturbed instrument (truth).
+    pub fn sim_truth_geometry(&self) -> Topic<GuqinGeometry> {
+        Topic::new(self.sim_truth(TruthTopic::Geometry))
+    }
+    /// Every string excitation with its time and pitch (truth).
+    pub fn sim_truth_excitation(&self) -> Topic<TruthExcitation> {
+        Topic::new(self.sim_truth(TruthTopic::Excitation))
     }
     pub fn sim_truth_all(&self) -> String {
         self.key("sim/truth/**")
@@ -201,28 +231,28 @@ impl Keys {
     pub fn table(&self) -> Vec<(&'static str, String)> {
         vec![
             ("all", self.all()),
-            ("plan/compile", self.plan_compile()),
-            ("schedule", self.schedule()),
-            ("ack", self.ack_all()),
-            ("clock/sync", self.clock_sync()),
-            ("clock/tick", self.clock_tick()),
-            ("perform/start", self.perform_start()),
-            ("perform/abort", self.perform_abort()),
-            ("arm/left/state", self.arm_state(Side::Left)),
-            ("arm/right/state", self.arm_state(Side::Right)),
-            ("arm/*/event", self.arm_event_all()),
-            ("arm/left/tactile", self.tactile()),
-            ("gate/harmonic/*", self.gate_harmonic_all()),
-            ("gate/ping", self.gate_ping()),
-            ("audio/pcm", self.audio_pcm()),
-            ("audio/event", self.audio_event()),
-            ("vision/frame", self.vision_frame()),
-            ("vision/geometry", self.vision_geometry()),
-            ("vision/overlay", self.vision_overlay()),
-            ("sim/arm/left/cmd", self.sim_arm_cmd(Side::Left)),
-            ("sim/arm/right/cmd", self.sim_arm_cmd(Side::Right)),
-            ("sim/arm/left/meas", self.sim_arm_meas(Side::Left)),
-            ("sim/arm/right/meas", self.sim_arm_meas(Side::Right)),
+            ("plan/compile", self.plan_compile().into()),
+            ("schedule", self.schedule().into()),
+            ("ack", self.ack_all().into()),
+            ("clock/sync", self.clock_sync().into()),
+            ("clock/tick", self.clock_tick().into()),
+            ("perform/start", self.perform_start().into()),
+            ("perform/abort", self.perform_abort().into()),
+            ("arm/left/state", self.arm_state(Side::Left).into()),
+            ("arm/right/state", self.arm_state(Side::Right).into()),
+            ("arm/*/event", self.arm_event_all().into()),
+            ("arm/left/tactile", self.tactile().into()),
+            ("gate/harmonic/*", self.gate_harmonic_all().into()),
+            ("gate/ping", self.gate_ping().into()),
+            ("audio/pcm", self.audio_pcm().into()),
+            ("audio/event", self.audio_event().into()),
+            ("vision/frame", self.vision_frame().into()),
+            ("vision/geometry", self.vision_geometry().into()),
+            ("vision/overlay", self.vision_overlay().into()),
+            ("sim/arm/left/cmd", self.sim_arm_cmd(Side::Left).into()),
+            ("sim/arm/right/cmd", self.sim_arm_cmd(Side::Right).into()),
+            ("sim/arm/left/meas", self.sim_arm_meas(Side::Left).into()),
+            ("sim/arm/right/meas", self.sim_arm_meas(Side::Right).into()),
             ("sim/truth/**", self.sim_truth_all()),
             ("alive/*", self.alive_all()),
         ]
@@ -232,15 +262,15 @@ impl Keys {
     /// Queries, replies and subscriptions are not listed: every node of the rig may make them.
     pub fn puts_of(&self, node: Node) -> Vec<String> {
         match node {
-            Node::Orchestrator => vec![self.schedule(), self.key("perform/**"), self.key("clock/**")],
+            Node::Orchestrator => vec![self.schedule().into(), self.key("perform/**"), self.key("clock/**")],
             Node::Planner => Vec::new(),
             Node::Vision => vec![self.key("vision/**")],
-            Node::Audio => vec![self.audio_event(), self.audio_pcm(), self.ack(node)],
+            Node::Audio => vec![self.audio_event().into(), self.audio_pcm().into(), self.ack(node).into()],
             Node::ArmLeft | Node::ArmRight => {
                 let side = if node == Node::ArmLeft { Side::Left } else { Side::Right };
-                vec![self.key(&format!("arm/{side}/**")), self.ack(node), self.sim_arm_cmd(side)]
+                vec![self.key(&format!("arm/{side}/**")), self.ack(node).into(), self.sim_arm_cmd(side).into()]
             }
-            Node::Sim => vec![self.audio_pcm(), self.key("sim/arm/*/meas"), self.sim_truth_all()],
+            Node::Sim => vec![self.audio_pcm().into(), self.key("sim/arm/*/meas"), self.sim_truth_all()],
         }
     }
 

@@ -4,11 +4,12 @@
 use serde::{Deserialize, Serialize};
 
 use super::codec::{BinaryMessage, DecodeError, Message, decode_binary, encode_binary};
-use super::keys::{Node, Side};
+use super::node::Node;
 use crate::geometry::GuqinGeometry;
 use crate::instrument::{Articulation, StringId, Tuning};
 use crate::rig::{CameraConfig, Rig};
 use crate::robot::JointVector;
+use crate::robot::Side;
 use crate::score::{Finger, Score};
 
 macro_rules! message {

@@ -4,8 +4,9 @@ pub mod codec;
 pub mod intake;
 pub mod keys;
 pub mod messages;
+pub mod node;
 
 pub use codec::{BinaryMessage, DecodeError, Message, SCHEMA_VERSION, decode, encode};
 pub use intake::InvalidSchedule;
-pub use keys::{Keys, Node, Side, TruthTopic};
+pub use keys::{Keys, Node, Service, Side, Topic, TruthTopic};
 pub use messages::*;
