@@ -5,6 +5,33 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, Ordering};
 
+/// Seconds as the clock's nanoseconds (saturating at its ends), and back: the one pair of
+/// conversions between the two units times are kept in.
+pub fn secs_to_ns(s: f64) -> i64 {
+    (s * 1e9) as i64
+}
+
+pub fn ns_to_secs(ns: i64) -> f64 {
+    ns as f64 / 1e9
+}
+
+/// T0 of a performance, an instant of the performance clock (ns): times of the performance
+/// are seconds after it (negative in the pre-roll), instants of the clock nanoseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Epoch(pub i64);
+
+impl Epoch {
+    /// The instant `t` s after T0 (saturating at the ends of the clock).
+    pub fn at(self, t: f64) -> i64 {
+        self.0.saturating_add(secs_to_ns(t))
+    }
+
+    /// How long after T0 the instant `t_ns` is, s.
+    pub fn since(self, t_ns: i64) -> f64 {
+        ns_to_secs(t_ns.saturating_sub(self.0))
+    }
+}
+
 /// A monotonic time source in nanoseconds. Everything that reads time takes one of these, so
 /// tests can drive time by hand.
 pub trait Clock: Send + Sync {
@@ -179,6 +206,16 @@ impl Silence {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn times_of_a_performance_and_instants_of_the_clock_convert_through_its_epoch() {
+        let t0 = Epoch(5_000_000_000);
+        assert_eq!(t0.at(-1.5), 3_500_000_000);
+        assert_eq!(t0.since(5_250_000_000), 0.25);
+        assert_eq!(t0.since(t0.at(12.345)), 12.345);
+        assert_eq!(Epoch(i64::MAX).at(1.0), i64::MAX, "saturating at the end of the clock");
+        assert_eq!((secs_to_ns(0.001), ns_to_secs(2_500_000)), (1_000_000, 0.0025));
+    }
 
     /// A server whose clock is `offset` ahead, reached through asymmetric delays.
     fn exchange(local: &ManualClock, offset: i64, up: i64, down: i64) -> SyncSample {

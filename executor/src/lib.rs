@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, PerformanceClock, Silence};
+use guqin_core::clock::{Clock, Epoch, PerformanceClock, Silence};
 use guqin_core::protocol::*;
 use guqin_core::robot::{ArmModel, JointVector, min_jerk};
 use transport::Bus;
@@ -30,7 +30,7 @@ const RETREAT_SPEED_SHARE: f64 = 0.5;
 /// What one arm adds to the shared loop.
 pub trait Role {
     /// Called once a performance starts, with its schedule and epoch.
-    fn start(&mut self, schedule: &Schedule, epoch_ns: i64);
+    fn start(&mut self, schedule: &Schedule, epoch: Epoch);
     /// May replace the trajectory's command at command time `t` (s after T0), e.g. to skip a
     /// gated pluck; `measured` is the arm's latest measurement.
     fn command(
@@ -49,7 +49,7 @@ pub trait Role {
 /// against where it should be by now.
 pub struct Proprioception {
     eps: f64,
-    epoch_ns: i64,
+    epoch: Epoch,
     verdicts: std::collections::HashMap<usize, Result<(), Unsettled>>,
 }
 
@@ -77,12 +77,12 @@ impl Unsettled {
 
 impl Proprioception {
     pub fn new(eps: f64) -> Self {
-        Proprioception { eps, epoch_ns: 0, verdicts: Default::default() }
+        Proprioception { eps, epoch: Epoch::default(), verdicts: Default::default() }
     }
 
-    /// Forgets the last performance's verdicts; a new one starts at `epoch_ns`.
-    pub fn start(&mut self, epoch_ns: i64) {
-        self.epoch_ns = epoch_ns;
+    /// Forgets the last performance's verdicts; a new one starts at `epoch`.
+    pub fn start(&mut self, epoch: Epoch) {
+        self.epoch = epoch;
         self.verdicts.clear();
     }
 
@@ -94,10 +94,10 @@ impl Proprioception {
         t: f64,
         measured: Option<Measured>,
     ) -> Result<(), Unsettled> {
-        let (eps, epoch_ns) = (self.eps, self.epoch_ns);
+        let (eps, epoch) = (self.eps, self.epoch);
         *self.verdicts.entry(event).or_insert_with(|| {
             let m = measured.ok_or(Unsettled::NotMeasured)?;
-            let t_m = m.t_ns.saturating_sub(epoch_ns) as f64 / 1e9;
+            let t_m = epoch.since(m.t_ns);
             if t - t_m > MEASUREMENT_MAX_AGE_S {
                 return Err(Unsettled::NotMeasured);
             }
@@ -138,7 +138,7 @@ pub struct Step {
 /// schedule fuzzer.
 pub struct Stepping<'a> {
     traj: &'a ArmTrajectory,
-    epoch_ns: i64,
+    epoch: Epoch,
     period_ns: i64,
     next_ns: i64,
     end_ns: i64,
@@ -147,11 +147,10 @@ pub struct Stepping<'a> {
 }
 
 impl<'a> Stepping<'a> {
-    pub fn new(traj: &'a ArmTrajectory, epoch_ns: i64, now_ns: i64) -> Self {
-        let at = |s: f64| epoch_ns.saturating_add((s * 1e9) as i64);
+    pub fn new(traj: &'a ArmTrajectory, epoch: Epoch, now_ns: i64) -> Self {
         let period_ns = ((1e9 / traj.rate_hz) as i64).max(1);
-        let next_ns = at(traj.start_s).max(now_ns);
-        Stepping { traj, epoch_ns, period_ns, next_ns, end_ns: at(traj.end_s()), overflowed: false }
+        let next_ns = epoch.at(traj.start_s).max(now_ns);
+        Stepping { traj, epoch, period_ns, next_ns, end_ns: epoch.at(traj.end_s()), overflowed: false }
     }
 
     pub fn period_ns(&self) -> i64 {
@@ -165,7 +164,7 @@ impl<'a> Stepping<'a> {
 
     /// The next command's command time, s after T0.
     pub fn t(&self) -> f64 {
-        self.next_ns.saturating_sub(self.epoch_ns) as f64 / 1e9
+        self.epoch.since(self.next_ns)
     }
 
     /// The tick due next, and on to the one after.
@@ -268,10 +267,11 @@ impl Executor<'_> {
         while alive.recv_timeout(Duration::ZERO).is_some() {}
         aborts.drain();
         let traj = schedule.trajectory(self.side);
-        role.start(schedule, start.epoch_ns);
+        let epoch = Epoch(start.epoch_ns);
+        role.start(schedule, epoch);
         let state_key = self.bus.keys().arm_state(self.side);
         let mut progress = Progress { phase: Phase::Idle, event: None };
-        let mut stepping = Stepping::new(traj, start.epoch_ns, self.clock.now_ns());
+        let mut stepping = Stepping::new(traj, epoch, self.clock.now_ns());
         last_tick.store(self.clock.now_ns(), Ordering::Relaxed);
         let mut ticks = Silence::new(TICK_TIMEOUT_NS, 2 * stepping.period_ns(), self.clock.now_ns());
         let mut k: u64 = 0;
@@ -427,15 +427,12 @@ mod tests {
     const EPOCH_NS: i64 = 5_000_000_000;
 
     fn measured(at_s: f64, joint0: f64) -> Option<Measured> {
-        Some(Measured {
-            t_ns: EPOCH_NS + (at_s * 1e9) as i64,
-            q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }),
-        })
+        Some(Measured { t_ns: Epoch(EPOCH_NS).at(at_s), q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }) })
     }
 
     fn verdict(t: f64, m: Option<Measured>) -> Result<(), Unsettled> {
         let mut p = Proprioception::new(0.05);
-        p.start(EPOCH_NS);
+        p.start(Epoch(EPOCH_NS));
         p.verdict(1, &ramp(), t, m)
     }
 
@@ -457,11 +454,11 @@ mod tests {
     #[test]
     fn the_first_verdict_for_an_event_stands() {
         let mut p = Proprioception::new(0.05);
-        p.start(EPOCH_NS);
+        p.start(Epoch(EPOCH_NS));
         assert!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.0)).is_err());
         assert!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.49)).is_err());
         assert!(p.decided(1) && !p.decided(2));
-        p.start(EPOCH_NS);
+        p.start(Epoch(EPOCH_NS));
         assert_eq!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.49)), Ok(()));
     }
 }

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, MonotonicClock, Silence};
+use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, secs_to_ns};
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{ArmEventKind, ArmTrajectory, GateRequest, Phase, Schedule};
 use guqin_core::robot::{JointVector, min_jerk};
@@ -90,7 +90,7 @@ impl Gates {
 /// The right hand's role over the shared loop.
 pub struct Plucker {
     link: Arc<dyn Link>,
-    epoch_ns: i64,
+    epoch: Epoch,
     /// Stroke start and t_K of every harmonic event, by index.
     harmonics: Vec<(usize, f64, f64)>,
     gates: Arc<Gates>,
@@ -102,7 +102,7 @@ impl Plucker {
     pub fn new(link: Arc<dyn Link>, eps_arm: f64) -> Self {
         Plucker {
             link,
-            epoch_ns: 0,
+            epoch: Epoch::default(),
             harmonics: Vec::new(),
             gates: Arc::default(),
             settled: Proprioception::new(eps_arm),
@@ -117,8 +117,8 @@ impl Plucker {
     /// Asks the gate for `event`, whose stroke is commanded at `deadline` (s after T0).
     fn ask(&self, event: usize, t_k: f64, deadline: f64) {
         let (link, gates) = (self.link.clone(), self.gates.clone());
-        let t_k_ns = self.epoch_ns + (t_k * 1e9) as i64;
-        let wait_until_ns = self.epoch_ns + ((deadline + GATE_REPLY_GRACE_S) * 1e9) as i64;
+        let t_k_ns = self.epoch.at(t_k);
+        let wait_until_ns = self.epoch.at(deadline + GATE_REPLY_GRACE_S);
         gates.set(event, Gate::Asked);
         std::thread::spawn(move || {
             let timeout = Duration::from_nanos((wait_until_ns - link.now_ns()).max(1_000_000) as u64);
@@ -146,7 +146,7 @@ impl Plucker {
     fn catching_up(&self, t: f64, measured: Option<Measured>) -> bool {
         let now = self.link.now_ns();
         let behind = |t_ns: i64| now - t_ns > CATCHING_UP_NS;
-        behind(self.epoch_ns + (t * 1e9) as i64) || measured.is_some_and(|m| behind(m.t_ns))
+        behind(self.epoch.at(t)) || measured.is_some_and(|m| behind(m.t_ns))
     }
 
     /// Closes the gate of `event` if it is still unanswered, reporting why.
@@ -158,10 +158,10 @@ impl Plucker {
 }
 
 impl Role for Plucker {
-    fn start(&mut self, schedule: &Schedule, epoch_ns: i64) {
-        self.epoch_ns = epoch_ns;
+    fn start(&mut self, schedule: &Schedule, epoch: Epoch) {
+        self.epoch = epoch;
         self.gates.clear();
-        self.settled.start(epoch_ns);
+        self.settled.start(epoch);
         let stroke = |i: usize| {
             schedule.right.phases.iter().find(|p| p.event == i && p.phase == Phase::Pluck).map(|p| p.start_s)
         };
@@ -210,7 +210,7 @@ impl Role for Plucker {
             // While a stall is caught up, the left hand's readings up to t_K are held up as this
             // arm's own are: its answer is waited for (the arm holds the pre-pluck pose meanwhile).
             let reason = if self.catching_up(t, measured) {
-                self.gates.await_decision(span.event, (GATE_AWAIT_S * 1e9) as i64, &MonotonicClock);
+                self.gates.await_decision(span.event, secs_to_ns(GATE_AWAIT_S), &MonotonicClock);
                 format!("no reply from the gate after waiting {GATE_AWAIT_S} s at the stroke")
             } else {
                 "no reply from the gate by the stroke".to_owned()
@@ -309,12 +309,12 @@ mod tests {
     /// Drives `plucker` over the schedule from -0.1 s to 0.3 s at 1 kHz, the arm exactly where
     /// it was commanded; the commands of joint 0 during the stroke.
     fn play(plucker: &mut Plucker, link: &Recorded, schedule: &Schedule, pause_before_stroke: Duration) -> Vec<f64> {
-        plucker.start(schedule, 0);
+        plucker.start(schedule, Epoch(0));
         let traj = &schedule.right;
         let mut stroke = Vec::new();
         for k in 0..=400 {
             let t = k as f64 / 1000.0 - 0.1;
-            link.clock.set((t * 1e9) as i64);
+            link.clock.set(secs_to_ns(t));
             if k == 200 {
                 std::thread::sleep(pause_before_stroke);
             }

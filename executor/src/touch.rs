@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use guqin_core::clock::Epoch;
 use guqin_core::protocol::TactileSample;
 use guqin_core::protocol::{ArmEventKind, ArmMeasurement, ArmTrajectory, GateReply, GateRequest, Phase, Schedule};
 use guqin_core::rig::GatingConfig;
@@ -164,8 +165,8 @@ impl Toucher {
 }
 
 impl Role for Toucher {
-    fn start(&mut self, _: &Schedule, epoch_ns: i64) {
-        self.settled.start(epoch_ns);
+    fn start(&mut self, _: &Schedule, epoch: Epoch) {
+        self.settled.start(epoch);
         self.skipped.clear();
     }
 
@@ -273,7 +274,7 @@ mod tests {
         s.left.q = (0..=400).map(|k| std::array::from_fn(|j| if j == 0 { k as f64 / 400.0 } else { 0.0 })).collect();
         let link = Recorded::new(Err(String::new()), Duration::ZERO);
         let mut toucher = Toucher::new(link.clone(), 0.05);
-        toucher.start(&s, 0);
+        toucher.start(&s, Epoch(0));
         let traj = &s.left;
         let approach = traj.command_for(0.0).unwrap();
         // Measured 0.2 rad off the command at the approach: the touch is skipped.
@@ -283,7 +284,7 @@ mod tests {
         assert_eq!((held, later), (approach, approach));
         assert!(matches!(link.kinds()[..], [(Some(1), ArmEventKind::Unsettled { .. })]), "{:?}", link.kinds());
         // Settled in the next run, it moves as planned.
-        toucher.start(&s, 0);
+        toucher.start(&s, Epoch(0));
         let on = Measured { t_ns: 0, q: approach };
         assert_eq!(toucher.command(0.0, approach, traj, Some(on)), approach);
         assert_eq!(toucher.command(0.15, traj.sample(0.15).unwrap(), traj, None), traj.sample(0.15).unwrap());

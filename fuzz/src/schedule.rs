@@ -5,6 +5,7 @@
 //! from its first tick to its last with a finite command at each.
 
 use executor::{Measured, Proprioception, Stepping, lift_off};
+use guqin_core::clock::Epoch;
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::{ArmTrajectory, CompileRequest, Phase, Schedule, Side};
 use guqin_core::rig::Rig;
@@ -184,12 +185,13 @@ pub fn intake(s: &Schedule, epoch_ns: i64, middle: f64) -> bool {
     for side in [Side::Right, Side::Left] {
         let traj = s.trajectory(side);
         let mut settled = Proprioception::new(0.05);
-        settled.start(epoch_ns);
-        let at = |t: f64| epoch_ns.saturating_add((t * 1e9) as i64);
+        let epoch = Epoch(epoch_ns);
+        settled.start(epoch);
+        let at = |t: f64| epoch.at(t);
         let stretch_s = TICKS as f64 / traj.rate_hz;
         let middle_s = traj.start_s + (traj.end_s() - traj.start_s) * middle;
         for from_ns in [i64::MIN, at(middle_s), at(traj.end_s() - stretch_s)] {
-            let mut stepping = Stepping::new(traj, epoch_ns, from_ns);
+            let mut stepping = Stepping::new(traj, epoch, from_ns);
             for _ in 0..TICKS {
                 if stepping.due_ns().is_none() {
                     break;

@@ -75,7 +75,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
     let started = Instant::now();
     for m in &messages {
         if opts.speed > 0.0 {
-            let due = Duration::from_secs_f64((m.log_time - first) as f64 / 1e9 / opts.speed);
+            let due = Duration::from_secs_f64(guqin_core::clock::ns_to_secs((m.log_time - first) as i64) / opts.speed);
             if let Some(wait) = due.checked_sub(started.elapsed()) {
                 std::thread::sleep(wait);
             }
@@ -86,7 +86,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
         } else if start_key == m.topic.as_str()
             && let (Ok(start), Some(s)) = (decode::<PerformStart>(&m.data), &schedule)
         {
-            trials.push(trial_window(s, start.epoch_ns));
+            trials.push(trial_window(s, guqin_core::clock::Epoch(start.epoch_ns)));
         }
     }
     let mut wavs = Vec::new();

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use audio::eval::TrialMetrics;
-use guqin_core::clock::{Clock, MonotonicClock, Silence};
+use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, secs_to_ns};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
@@ -220,9 +220,8 @@ impl PcmBuffer {
 }
 
 /// The span of a trial's recording: from the first motion to the end of the tail, ns.
-pub(crate) fn trial_window(schedule: &Schedule, epoch: i64) -> (i64, i64) {
-    let from = epoch + (schedule.right.start_s.min(schedule.left.start_s) * 1e9) as i64;
-    (from, epoch + ((schedule.duration_s + TAIL_S) * 1e9) as i64)
+pub(crate) fn trial_window(schedule: &Schedule, epoch: Epoch) -> (i64, i64) {
+    (epoch.at(schedule.right.start_s.min(schedule.left.start_s)), epoch.at(schedule.duration_s + TAIL_S))
 }
 
 /// The instrument geometry from vision. The vision node answers once it has looked at a frame:
@@ -518,7 +517,7 @@ impl Session {
         let first_command =
             schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
         let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
-        let epoch = MonotonicClock.now_ns() + (lead * 1e9) as i64;
+        let epoch = Epoch(MonotonicClock.now_ns() + secs_to_ns(lead));
         let run_id = format!("{}-{trial}", schedule.id);
         listeners.audio.lock().expect("audio").clear();
         listeners.arm_events.drain();
@@ -526,7 +525,7 @@ impl Session {
         listeners.tactile.drain();
         bus.put_reliable(
             &bus.keys().perform_start(),
-            &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch },
+            &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch.0 },
         )?;
         recorder.log(Level::Info, format!("{label}: run {run_id}"));
         let (from, end) = trial_window(schedule, epoch);
@@ -549,7 +548,7 @@ impl Session {
             let silent = [Side::Left, Side::Right].into_iter().find_map(|side| {
                 let i = usize::from(side == Side::Right);
                 let last = listeners.heard_from[i].load(Ordering::Relaxed);
-                watched[i] |= last >= epoch - (self.rig.timing.preroll_s * 1e9) as i64;
+                watched[i] |= last >= epoch.at(-self.rig.timing.preroll_s);
                 silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| {
                     (
                         format!(
@@ -579,7 +578,7 @@ impl Session {
                 let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
                 let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, None);
                 run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
-                let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
+                let t = epoch.since(MonotonicClock.now_ns());
                 let abort = Abort { trial, reason: reason.clone(), node: gone.map(|n| n.to_string()), t };
                 run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
                 bail!("{reason}: the run was aborted");
@@ -590,7 +589,7 @@ impl Session {
             }
             truth.extend(listeners.truth.drain());
             tactile.extend(listeners.tactile.drain());
-            let t = (MonotonicClock.now_ns() - epoch) as f64 / 1e9;
+            let t = epoch.since(MonotonicClock.now_ns());
             progress(label, schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
         }
         eprintln!();
@@ -601,13 +600,13 @@ impl Session {
         let (wav_start, audio) = listeners.pcm.recording(from, end);
         let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, Some(wav_start));
         run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
-        let captured = Captured { epoch_ns: epoch, from_ns: from, end_ns: end, heard, arm_events };
+        let captured = Captured { epoch, from_ns: from, end_ns: end, heard, arm_events };
         let m = run::scoring::score(trial, schedule, &captured);
         guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
-        let audio_start_s = (wav_start - epoch) as f64 / 1e9;
+        let audio_start_s = epoch.since(wav_start);
         let heard =
-            captured.heard_in_run().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch, ..a.clone() }).collect();
-        let tactile = tactile.iter().map(|x| ((x.t_ns - epoch) as f64 / 1e9, x.raw)).collect();
+            captured.heard_in_run().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch.0, ..a.clone() }).collect();
+        let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
         Ok(TrialOutcome { metrics: m, heard, tactile, audio, audio_start_s })
     }
 

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use audio::eval::TrialMetrics;
+use guqin_core::clock::Epoch;
 use guqin_core::geometry::GeometryAccuracy;
 use guqin_core::instrument::StringId;
 use guqin_core::primitives::{ContactCalibration, PluckCalibration};
@@ -136,16 +137,16 @@ pub struct TruthRecord {
 }
 
 impl TrialEvents {
-    /// The record of a trial whose T0 is `epoch_ns`; `heard` with the instant each arrived.
+    /// The record of a trial whose T0 is `epoch`; `heard` with the instant each arrived.
     pub fn of(
-        epoch_ns: i64,
+        epoch: Epoch,
         heard: &[(AcousticEvent, i64)],
         arms: &[ArmEvent],
         truth: &[TruthExcitation],
         tactile: &[TactileSample],
         wav_start_ns: Option<i64>,
     ) -> TrialEvents {
-        let s = |ns: i64| (ns - epoch_ns) as f64 / 1e9;
+        let s = |ns: i64| epoch.since(ns);
         TrialEvents {
             heard: heard
                 .iter()
@@ -309,7 +310,7 @@ mod tests {
         };
         let tactile = TactileSample { t_ns: epoch + 1_000_000, raw: 12.0, contact: true };
         let e = TrialEvents::of(
-            epoch,
+            Epoch(epoch),
             &[(heard, epoch + 400_000_000)],
             &[arm],
             &[],

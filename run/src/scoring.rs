@@ -4,13 +4,14 @@
 //! gate's latencies.
 
 use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
+use guqin_core::clock::Epoch;
 use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
 
 /// What a trial captured, on the performance clock (ns).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Captured {
     /// T0 of the trial.
-    pub epoch_ns: i64,
+    pub epoch: Epoch,
     /// The window its sound is scored in.
     pub from_ns: i64,
     pub end_ns: i64,
@@ -33,7 +34,7 @@ pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMet
     let in_run: Vec<&(AcousticEvent, i64)> = captured.heard_in_run().collect();
     let heard: Vec<Heard> = in_run
         .iter()
-        .map(|(a, _)| Heard { t: (a.t_on_ns - captured.epoch_ns) as f64 / 1e9, string: a.string, f0: a.f0_hz })
+        .map(|(a, _)| Heard { t: captured.epoch.since(a.t_on_ns), string: a.string, f0: a.f0_hz })
         .collect();
     let mut m = evaluate(trial, &refs, &heard);
     m.audio_event_latency_ms =
@@ -113,7 +114,7 @@ mod tests {
     }
 
     fn heard(t_s: f64, string: u8, late_ms: i64) -> (AcousticEvent, i64) {
-        let t_on_ns = EPOCH + (t_s * 1e9) as i64;
+        let t_on_ns = Epoch(EPOCH).at(t_s);
         let a = AcousticEvent {
             t_on_ns,
             string: StringId::new(string).ok(),
@@ -132,7 +133,7 @@ mod tests {
     #[test]
     fn a_trial_scores_what_was_heard_in_its_window_and_what_the_arms_reported() {
         let captured = Captured {
-            epoch_ns: EPOCH,
+            epoch: Epoch(EPOCH),
             from_ns: EPOCH - 500_000_000,
             end_ns: EPOCH + 2_500_000_000,
             // Events 1 and 2 heard 140 ms before they reached the orchestrator; one onset after

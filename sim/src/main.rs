@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use guqin_core::clock::Clock;
+use guqin_core::clock::{Clock, Epoch};
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
 use sim::servo::ServoParams;
@@ -187,7 +187,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         let wait = due - clock.now_ns();
         std::thread::sleep(if wait > 0 { Duration::from_nanos(wait as u64) } else { CATCH_UP_PAUSE });
         let mut w = world.lock().expect("world");
-        let (twin_s, now_s) = (|ns: i64| (ns - t0) as f64 / 1e9, w.time());
+        let (twin_s, now_s) = (|ns: i64| Epoch(t0).since(ns), w.time());
         for (received, c) in inbox.lock().expect("inbox").drain(..) {
             w.command(c.side, sim::world::arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.finger);
         }
@@ -198,7 +198,7 @@ fn serve(cli: &Cli) -> anyhow::Result<()> {
         }
         let tactile = out.tactile_raw;
         for e in out.excitations {
-            let t_ns = t0 + (e.t * 1e9) as i64;
+            let t_ns = Epoch(t0).at(e.t);
             let msg = TruthExcitation { t_ns, string: e.string, kind: e.kind, f0_hz: e.f0_hz, depth_m: e.depth_m };
             bus.put(&keys.sim_truth_excitation(), &msg)?;
         }
