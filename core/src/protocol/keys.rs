@@ -109,109 +109,10 @@ impl Keys {
     pub fn all(&self) -> String {
         self.key("**")
     }
-    /// Queryable: CompileRequest -> Schedule.
-    pub fn plan_compile(&self) -> Service<CompileRequest, Schedule> {
-        Service::new(self.key("plan/compile"))
-    }
-    /// Put: the current Schedule.
-    pub fn schedule(&self) -> Topic<Schedule> {
-        Topic::new(self.key("schedule"))
-    }
-    /// Queryable on the orchestrator, on the same key: the current Schedule (for a late joiner).
-    pub fn schedule_service(&self) -> Service<FrameRequest, Schedule> {
-        Service::new(self.key("schedule"))
-    }
-    /// Put by each node: ScheduleAck once it holds the schedule (or refuses it).
-    pub fn ack(&self, node: Node) -> Topic<ScheduleAck> {
-        Topic::new(self.key(&format!("ack/{}", node.name())))
-    }
-    pub fn ack_all(&self) -> Topic<ScheduleAck> {
-        Topic::new(self.key("ack/*"))
-    }
-    /// Queryable on the orchestrator: ClockSyncRequest -> ClockSyncReply.
-    pub fn clock_sync(&self) -> Service<ClockSyncRequest, ClockSyncReply> {
-        Service::new(self.key("clock/sync"))
-    }
-    /// Put at 50 Hz: ClockTick.
-    pub fn clock_tick(&self) -> Topic<ClockTick> {
-        Topic::new(self.key("clock/tick"))
-    }
-    pub fn perform_start(&self) -> Topic<PerformStart> {
-        Topic::new(self.key("perform/start"))
-    }
-    pub fn perform_abort(&self) -> Topic<PerformAbort> {
-        Topic::new(self.key("perform/abort"))
-    }
-    /// Put: ArmState at the arm's rate.
-    pub fn arm_state(&self, side: Side) -> Topic<ArmState> {
-        Topic::new(self.key(&format!("arm/{side}/state")))
-    }
-    /// Put: ArmEvent (phase transitions, gating outcomes).
-    pub fn arm_event(&self, side: Side) -> Topic<ArmEvent> {
-        Topic::new(self.key(&format!("arm/{side}/event")))
-    }
-    pub fn arm_event_all(&self) -> Topic<ArmEvent> {
-        Topic::new(self.key("arm/*/event"))
-    }
-    /// Put at 1 kHz by the left arm: TactileSample.
-    pub fn tactile(&self) -> Topic<TactileSample> {
-        Topic::new(self.key("arm/left/tactile"))
-    }
-    /// Queryable on the left arm: GateRequest -> GateReply for harmonic event `index`.
-    pub fn gate_harmonic(&self, index: usize) -> Service<GateRequest, GateReply> {
-        Service::new(self.key(&format!("gate/harmonic/{index}")))
-    }
-    pub fn gate_harmonic_all(&self) -> Service<GateRequest, GateReply> {
-        Service::new(self.key("gate/harmonic/*"))
-    }
-    /// Query: Ping -> Ping, answered by the left arm at once (the raw round trip).
-    pub fn gate_ping(&self) -> Service<Ping, Ping> {
-        Service::new(self.key("gate/ping"))
-    }
-    /// Put: PcmFrame (binary).
-    pub fn audio_pcm(&self) -> Topic<PcmFrame> {
-        Topic::new(self.key("audio/pcm"))
-    }
-    /// Put: AcousticEvent.
-    pub fn audio_event(&self) -> Topic<AcousticEvent> {
-        Topic::new(self.key("audio/event"))
-    }
-    /// Queryable on the camera source: FrameRequest -> RgbdFrame (binary).
-    pub fn vision_frame(&self) -> Service<FrameRequest, RgbdFrame> {
-        Service::new(self.key("vision/frame"))
-    }
-    /// Put: GuqinGeometry.
-    pub fn vision_geometry(&self) -> Topic<GuqinGeometry> {
-        Topic::new(self.key("vision/geometry"))
-    }
-    /// Queryable on the same key: FrameRequest -> the GuqinGeometry vision found.
-    pub fn vision_geometry_service(&self) -> Service<FrameRequest, GuqinGeometry> {
-        Service::new(self.key("vision/geometry"))
-    }
-    /// Queryable: FrameRequest -> VisionOverlay (binary), the last frame vision looked at with
-    /// what it found drawn on it.
-    pub fn vision_overlay(&self) -> Service<FrameRequest, VisionOverlay> {
-        Service::new(self.key("vision/overlay"))
-    }
-    /// Joint setpoints to the twin's controller: ArmCommand.
-    pub fn sim_arm_cmd(&self, side: Side) -> Topic<ArmCommand> {
-        Topic::new(self.key(&format!("sim/arm/{side}/cmd")))
-    }
-    /// Measured joints from the twin's controller: ArmMeasurement.
-    pub fn sim_arm_meas(&self, side: Side) -> Topic<ArmMeasurement> {
-        Topic::new(self.key(&format!("sim/arm/{side}/meas")))
-    }
     /// Ground truth for accuracy measurements only: `sim/truth/{topic}`.
+    #[cfg(test)]
     fn sim_truth(&self, topic: TruthTopic) -> String {
         self.key(&format!("sim/truth/{}", topic.name()))
-    }
-    /// The twin's perturbed instrument (truth).
-    pub fn sim_truth_geometry(&self) -> Topic<GuqinGeometry> {
-        Topic::new(self.sim_truth(TruthTopic::Geometry))
-    }
-    /// Every string excitation with its time and pitch (truth).
-    pub fn sim_truth_excitation(&self) -> Topic<TruthExcitation> {
-        Topic::new(self.sim_truth(TruthTopic::Excitation))
     }
     pub fn sim_truth_all(&self) -> String {
         self.key("sim/truth/**")
@@ -227,37 +128,6 @@ impl Keys {
     pub fn node_of_alive(&self, key: &str) -> Option<Node> {
         key.strip_prefix(&self.key("alive/")).and_then(Node::from_name)
     }
-    /// Every key-expression with a name, for tools outside Rust.
-    pub fn table(&self) -> Vec<(&'static str, String)> {
-        vec![
-            ("all", self.all()),
-            ("plan/compile", self.plan_compile().into()),
-            ("schedule", self.schedule().into()),
-            ("ack", self.ack_all().into()),
-            ("clock/sync", self.clock_sync().into()),
-            ("clock/tick", self.clock_tick().into()),
-            ("perform/start", self.perform_start().into()),
-            ("perform/abort", self.perform_abort().into()),
-            ("arm/left/state", self.arm_state(Side::Left).into()),
-            ("arm/right/state", self.arm_state(Side::Right).into()),
-            ("arm/*/event", self.arm_event_all().into()),
-            ("arm/left/tactile", self.tactile().into()),
-            ("gate/harmonic/*", self.gate_harmonic_all().into()),
-            ("gate/ping", self.gate_ping().into()),
-            ("audio/pcm", self.audio_pcm().into()),
-            ("audio/event", self.audio_event().into()),
-            ("vision/frame", self.vision_frame().into()),
-            ("vision/geometry", self.vision_geometry().into()),
-            ("vision/overlay", self.vision_overlay().into()),
-            ("sim/arm/left/cmd", self.sim_arm_cmd(Side::Left).into()),
-            ("sim/arm/right/cmd", self.sim_arm_cmd(Side::Right).into()),
-            ("sim/arm/left/meas", self.sim_arm_meas(Side::Left).into()),
-            ("sim/arm/right/meas", self.sim_arm_meas(Side::Right).into()),
-            ("sim/truth/**", self.sim_truth_all()),
-            ("alive/*", self.alive_all()),
-        ]
-    }
-
     /// What `node` puts (and may delete), for access control: its own keys, nothing else.
     /// Queries, replies and subscriptions are not listed: every node of the rig may make them.
     pub fn puts_of(&self, node: Node) -> Vec<String> {
@@ -278,6 +148,113 @@ impl Keys {
     pub fn relative<'a>(&self, key: &'a str) -> &'a str {
         key.strip_prefix(&self.prefix).and_then(|k| k.strip_prefix('/')).unwrap_or(key)
     }
+}
+
+/// Each typed key of the rig, defined once: the method that builds it, with its message (or its
+/// request and reply), and the rows it gives `Keys::table` (`guqin keys`), with each row's
+/// arguments.
+macro_rules! keys {
+    ($(
+        $(#[doc = $doc:literal])*
+        $name:ident($($arg:ident: $ty:ty),*) -> $kind:ident<$($m:ty),+> = $path:expr;
+        table [$($row:literal $(($($rarg:expr),*))?),*];
+    )*) => {
+        impl Keys {
+            $(
+                $(#[doc = $doc])*
+                pub fn $name(&self $(, $arg: $ty)*) -> $kind<$($m),+> {
+                    $kind::new(self.key(&$path))
+                }
+            )*
+
+            /// Every key-expression with a name, for tools outside Rust: the rows the keys'
+            /// definitions give, between the rig's whole space and the liveliness tokens.
+            pub fn table(&self) -> Vec<(&'static str, String)> {
+                let mut rows = vec![("all", self.all())];
+                $($(rows.push(($row, self.$name($($($rarg),*)?).into()));)*)*
+                rows.push(("sim/truth/**", self.sim_truth_all()));
+                rows.push(("alive/*", self.alive_all()));
+                rows
+            }
+        }
+    };
+}
+
+keys! {
+    /// Queryable: CompileRequest -> Schedule.
+    plan_compile() -> Service<CompileRequest, Schedule> = "plan/compile";
+    table ["plan/compile"];
+    /// Put: the current Schedule.
+    schedule() -> Topic<Schedule> = "schedule";
+    table ["schedule"];
+    /// Queryable on the orchestrator, on the same key: the current Schedule (for a late joiner).
+    schedule_service() -> Service<FrameRequest, Schedule> = "schedule";
+    table [];
+    /// Put by each node: ScheduleAck once it holds the schedule (or refuses it).
+    ack(node: Node) -> Topic<ScheduleAck> = format!("ack/{}", node.name());
+    table [];
+    ack_all() -> Topic<ScheduleAck> = "ack/*";
+    table ["ack"];
+    /// Queryable on the orchestrator: ClockSyncRequest -> ClockSyncReply.
+    clock_sync() -> Service<ClockSyncRequest, ClockSyncReply> = "clock/sync";
+    table ["clock/sync"];
+    /// Put at 50 Hz: ClockTick.
+    clock_tick() -> Topic<ClockTick> = "clock/tick";
+    table ["clock/tick"];
+    perform_start() -> Topic<PerformStart> = "perform/start";
+    table ["perform/start"];
+    perform_abort() -> Topic<PerformAbort> = "perform/abort";
+    table ["perform/abort"];
+    /// Put: ArmState at the arm's rate.
+    arm_state(side: Side) -> Topic<ArmState> = format!("arm/{side}/state");
+    table ["arm/left/state" (Side::Left), "arm/right/state" (Side::Right)];
+    /// Put: ArmEvent (phase transitions, gating outcomes).
+    arm_event(side: Side) -> Topic<ArmEvent> = format!("arm/{side}/event");
+    table [];
+    arm_event_all() -> Topic<ArmEvent> = "arm/*/event";
+    table ["arm/*/event"];
+    /// Put at 1 kHz by the left arm: TactileSample.
+    tactile() -> Topic<TactileSample> = "arm/left/tactile";
+    table ["arm/left/tactile"];
+    /// Queryable on the left arm: GateRequest -> GateReply for harmonic event `index`.
+    gate_harmonic(index: usize) -> Service<GateRequest, GateReply> = format!("gate/harmonic/{index}");
+    table [];
+    gate_harmonic_all() -> Service<GateRequest, GateReply> = "gate/harmonic/*";
+    table ["gate/harmonic/*"];
+    /// Query: Ping -> Ping, answered by the left arm at once (the raw round trip).
+    gate_ping() -> Service<Ping, Ping> = "gate/ping";
+    table ["gate/ping"];
+    /// Put: PcmFrame (binary).
+    audio_pcm() -> Topic<PcmFrame> = "audio/pcm";
+    table ["audio/pcm"];
+    /// Put: AcousticEvent.
+    audio_event() -> Topic<AcousticEvent> = "audio/event";
+    table ["audio/event"];
+    /// Queryable on the camera source: FrameRequest -> RgbdFrame (binary).
+    vision_frame() -> Service<FrameRequest, RgbdFrame> = "vision/frame";
+    table ["vision/frame"];
+    /// Put: GuqinGeometry.
+    vision_geometry() -> Topic<GuqinGeometry> = "vision/geometry";
+    table ["vision/geometry"];
+    /// Queryable on the same key: FrameRequest -> the GuqinGeometry vision found.
+    vision_geometry_service() -> Service<FrameRequest, GuqinGeometry> = "vision/geometry";
+    table [];
+    /// Queryable: FrameRequest -> VisionOverlay (binary), the last frame vision looked at with
+    /// what it found drawn on it.
+    vision_overlay() -> Service<FrameRequest, VisionOverlay> = "vision/overlay";
+    table ["vision/overlay"];
+    /// Joint setpoints to the twin's controller: ArmCommand.
+    sim_arm_cmd(side: Side) -> Topic<ArmCommand> = format!("sim/arm/{side}/cmd");
+    table ["sim/arm/left/cmd" (Side::Left), "sim/arm/right/cmd" (Side::Right)];
+    /// Measured joints from the twin's controller: ArmMeasurement.
+    sim_arm_meas(side: Side) -> Topic<ArmMeasurement> = format!("sim/arm/{side}/meas");
+    table ["sim/arm/left/meas" (Side::Left), "sim/arm/right/meas" (Side::Right)];
+    /// The twin's perturbed instrument (truth, for accuracy measurements only).
+    sim_truth_geometry() -> Topic<GuqinGeometry> = format!("sim/truth/{}", TruthTopic::Geometry.name());
+    table [];
+    /// Every string excitation with its time and pitch (truth).
+    sim_truth_excitation() -> Topic<TruthExcitation> = format!("sim/truth/{}", TruthTopic::Excitation.name());
+    table [];
 }
 
 /// What the twin publishes as ground truth.
