@@ -124,6 +124,16 @@ pub enum Calibration {
     Current(std::path::PathBuf),
 }
 
+impl Calibration {
+    /// The library file played with; None for the nominal primitives.
+    pub fn library(&self) -> Option<&Path> {
+        match self {
+            Calibration::Nominal => None,
+            Calibration::Given(p) | Calibration::Current(p) => Some(p),
+        }
+    }
+}
+
 /// Where each rig's current calibration is kept, one library per rig, and on the twin one per
 /// seed (the twin of each seed has its own registration errors, as each real rig has its own):
 /// `DIR/<rig>.toml`, `DIR/<rig>-twin-seed-<seed>.toml`. `guqin calibrate` merges what it

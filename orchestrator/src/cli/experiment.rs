@@ -63,12 +63,11 @@ impl Experiment {
     pub fn run(self) -> anyhow::Result<()> {
         match self {
             Experiment::Table1 { trials, run, primitives, nominal, calibrate, scores } => {
-                let mut rig = shared::rig(run.rig_file.as_deref())?;
-                let twin_seed = run.connect.is_none().then_some(run.seed);
-                shared::use_calibration(&mut rig, primitives.as_deref(), nominal, twin_seed)?;
+                let rig = shared::rig(run.rig_file.as_deref())?;
                 let modes = experiment::benchmark_modes(&scores);
                 let first = shared::score(&modes[0].score)?;
-                let base = run.options(first, rig, trials, "table1");
+                let mut base = run.options(first, rig, trials, "table1");
+                shared::use_calibration(&mut base, primitives.as_deref(), nominal)?;
                 let out = base.out.clone();
                 let cancel = shared::cancel_on_interrupt()?;
                 let results = experiment::table1(&base, &modes, calibrate.then(Budget::default), cancel)?;

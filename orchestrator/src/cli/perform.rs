@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::Context;
-use guqin_core::primitives::Calibration;
 use orchestrator::perform::perform;
 use orchestrator::session::{Listen, PerformOptions};
 use run::calibration::Budget;
@@ -71,11 +70,9 @@ pub struct Args {
 
 impl Args {
     pub fn run(self) -> anyhow::Result<()> {
-        let (score, mut rig) = shared::score_and_rig(&self.score, self.rig_file.as_deref(), self.auto_kappa)?;
-        let twin_seed = (self.connect.is_none() && self.config.is_none()).then_some(self.seed);
-        let calibration = shared::use_calibration(&mut rig, self.primitives.as_deref(), self.nominal, twin_seed)?;
+        let (score, rig) = shared::score_and_rig(&self.score, self.rig_file.as_deref(), self.auto_kappa)?;
         let folder = RunFolder::new(self.out.unwrap_or_else(|| RunFolder::default_for(&self.score).root));
-        let opts = PerformOptions {
+        let mut opts = PerformOptions {
             score,
             rig,
             trials: self.trials,
@@ -91,12 +88,10 @@ impl Args {
             recalibrate: self.recalibrate.then(Budget::default),
             schedule: self.schedule.as_deref().map(load_schedule).transpose()?,
         };
+        let calibration = shared::use_calibration(&mut opts, self.primitives.as_deref(), self.nominal)?;
         let performance =
             perform(&opts, shared::cancel_on_interrupt()?).map_err(|e| super::refusal_of(&self.score, e))?;
-        let used = match &calibration {
-            Calibration::Given(p) | Calibration::Current(p) => Some(p.display().to_string()),
-            Calibration::Nominal => None,
-        };
+        let used = calibration.library().map(|p| p.display().to_string());
         let metrics = performance.metrics(&self.score.display().to_string(), opts.score.mode_summary(), used);
         run::records::write(&folder.metrics(), &metrics)?;
         print!("{}", report::table(&performance.trials));

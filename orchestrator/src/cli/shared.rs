@@ -42,15 +42,11 @@ pub fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(cancel)
 }
 
-/// Puts the calibration a run plays with into the rig and says which: the library at `path`
+/// Puts the calibration a run plays with into its rig and says which: the library at `path`
 /// (`--primitives`), the rig's nominal primitives (`--nominal`), else the current calibration of
-/// the rig (of the twin of `twin_seed`, on the twin) if `guqin calibrate` stored one.
-pub fn use_calibration(
-    rig: &mut Rig,
-    path: Option<&Path>,
-    nominal: bool,
-    twin_seed: Option<u64>,
-) -> anyhow::Result<Calibration> {
+/// the rig (of the twin of the run's seed, on the twin) if `guqin calibrate` stored one.
+pub fn use_calibration(opts: &mut PerformOptions, path: Option<&Path>, nominal: bool) -> anyhow::Result<Calibration> {
+    let (twin_seed, rig) = (opts.twin_seed(), &mut opts.rig);
     let store = Store::default_location();
     let (calibration, library) = match (path, nominal) {
         (Some(p), _) => (Calibration::Given(p.to_owned()), Some(PrimitiveLibrary::load(p, &rig.name)?)),
