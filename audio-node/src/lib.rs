@@ -4,6 +4,9 @@
 
 pub mod analysis;
 pub mod eval;
+pub mod listener;
+#[cfg(feature = "live")]
+pub mod node;
 pub mod resample;
 pub mod source;
 pub mod spectrum;

@@ -90,47 +90,11 @@ pub(crate) mod recording {
         }
     }
 
-    /// A schedule of one event plucked at 0.15 s with `articulation`; each arm holds still
-    /// for 0.4 s from -0.1 s at 1 kHz, with no phases.
+    /// A schedule of one event on string 5 plucked at 0.15 s with `articulation`; each arm
+    /// holds still for 0.4 s from -0.1 s at 1 kHz, with no phases.
     pub fn one_event(articulation: guqin_core::instrument::Articulation) -> guqin_core::protocol::Schedule {
-        use guqin_core::protocol::{ArmTrajectory, Bound, Schedule, ScheduledEvent};
-        use guqin_core::score::Finger;
-        let trajectory = |side| ArmTrajectory {
-            side,
-            rate_hz: 1000.0,
-            start_s: -0.1,
-            latency_s: 0.0,
-            q: vec![[0.0; 6]; 401],
-            phases: Vec::new(),
-        };
-        let event = ScheduledEvent {
-            index: 1,
-            string: guqin_core::StringId::new(5).expect("string 5"),
-            articulation,
-            score_finger: Finger::Middle,
-            finger: Finger::Middle,
-            t_k: 0.15,
-            expected_f0: 98.0,
-            contact: None,
-            binding: Bound::Last,
-            binding_limit: None,
-            right_branch: None,
-            left_branch: None,
-            clearance_m: None,
-        };
-        Schedule {
-            id: 1,
-            version: 1,
-            title: "one event".into(),
-            rig: "default".into(),
-            tuning: Default::default(),
-            kappa: 1.0,
-            events: vec![event],
-            right: trajectory(Side::Right),
-            left: trajectory(Side::Left),
-            duration_s: 0.3,
-            clearance: None,
-        }
+        use guqin_core::protocol::fixtures;
+        fixtures::schedule(vec![fixtures::event(1, 5, articulation, 0.15)], -0.1, 0.3)
     }
 
     impl Link for Recorded {

@@ -64,53 +64,23 @@ pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMet
 #[cfg(test)]
 mod tests {
     use super::*;
-    use guqin_core::instrument::{Articulation, StringId, Tuning};
-    use guqin_core::protocol::{ArmTrajectory, Bound, ScheduledEvent, Side};
-    use guqin_core::score::Finger;
+    use guqin_core::instrument::{Articulation, StringId};
+    use guqin_core::protocol::{ScheduledEvent, Side, fixtures};
 
     const EPOCH: i64 = 10_000_000_000;
 
+    /// Harmonics at hui 7 on `strings`, one a second from 0 s, each expected at 100 Hz per
+    /// string number.
     fn schedule(strings: &[u8]) -> Schedule {
-        let traj = |side| ArmTrajectory {
-            side,
-            rate_hz: 1000.0,
-            start_s: 0.0,
-            latency_s: 0.0,
-            q: vec![[0.0; 6]],
-            phases: vec![],
-        };
         let events = strings
             .iter()
             .enumerate()
             .map(|(i, s)| ScheduledEvent {
-                index: i + 1,
-                string: StringId::new(*s).unwrap(),
-                articulation: Articulation::Harmonic { hui: 7 },
-                score_finger: Finger::Index,
-                finger: Finger::Index,
-                t_k: i as f64,
                 expected_f0: 100.0 * f64::from(*s),
-                contact: None,
-                binding: Bound::Score,
-                binding_limit: None,
-                right_branch: None,
-                left_branch: None,
-                clearance_m: None,
+                ..fixtures::event(i + 1, *s, Articulation::Harmonic { hui: 7 }, i as f64)
             })
             .collect();
-        Schedule {
-            id: 1,
-            version: 1,
-            title: "t".into(),
-            rig: "default".into(),
-            tuning: Tuning::default(),
-            kappa: 1.0,
-            events,
-            right: traj(Side::Right),
-            left: traj(Side::Left),
-            duration_s: 3.0,
-            clearance: None,
-        }
+        fixtures::schedule(events, 0.0, 3.0)
     }
 
     fn heard(t_s: f64, string: u8, late_ms: i64) -> (AcousticEvent, i64) {

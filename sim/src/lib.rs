@@ -1,8 +1,10 @@
 //! The digital twin: arm controllers, strings, tactile sensor, camera and microphone, so the
-//! whole system runs and is tested without hardware. Physics here is pure; `main.rs` puts it on
-//! the bus in real time.
+//! whole system runs and is tested without hardware. Physics and what it says each step are
+//! pure; `node` puts them on the bus in real time.
 
+pub mod broadcast;
 pub mod camera;
+pub mod node;
 pub mod render;
 pub mod reverb;
 pub mod servo;

@@ -2,10 +2,13 @@
 //! onset with the nominal stroke, harmonic touches and stopped presses held as the rig's
 //! contact primitive says. The reference template for evaluation (`sim-world render`).
 
+use std::path::PathBuf;
+
 use guqin_core::instrument::{Articulation, STRING_COUNT, StringId, Tuning};
 use guqin_core::rig::Rig;
 use guqin_core::rng::SeededRng;
 use guqin_core::score::Score;
+use guqin_core::wav::WavError;
 
 use crate::strings::{Instrument, SAMPLE_RATE, Touch};
 
@@ -21,6 +24,41 @@ enum Action {
     Pluck(StringId, f64),
     Touch(usize, Option<f64>),
     Stop(usize, Option<f64>),
+}
+
+/// `sim-world render`: where the reference template and its truth go.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RenderArgs {
+    pub score: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Detune the strings as the twin of this seed is (default: the score's tuning).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Also write the ground truth (every pluck: time s, string, sounding f0 Hz) as JSON.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error(transparent)]
+    Wav(#[from] WavError),
+    #[error("writing {0}: {1}")]
+    Truth(PathBuf, std::io::Error),
+}
+
+/// Renders `score` as `args` say (the twin's drift bound `drift_cents` for a seed) and writes
+/// the WAV and the truth; returns the render's length, s.
+pub fn write(score: &Score, rig: &Rig, args: &RenderArgs, drift_cents: f64) -> Result<f64, RenderError> {
+    let tuning = tuning_for(score, args.seed, drift_cents);
+    let rendered = ideal(score, rig, tuning, crate::world::WorldConfig::default().noise_dbfs, args.seed.unwrap_or(0));
+    guqin_core::wav::write_mono_i16(&args.out, &rendered.pcm16())?;
+    if let Some(path) = &args.truth {
+        let json = serde_json::to_vec_pretty(&rendered.truth()).expect("plain numbers serialise");
+        std::fs::write(path, json).map_err(|e| RenderError::Truth(path.clone(), e))?;
+    }
+    Ok(rendered.seconds())
 }
 
 /// The tuning the ideal strings have: nominal, or drifted like the twin's for a seed.
@@ -40,6 +78,30 @@ pub struct Rendered {
     pub samples: Vec<f64>,
     /// Every pluck: seconds from the start, string, the pitch it sounds.
     pub plucks: Vec<(f64, StringId, f64)>,
+}
+
+/// One pluck of the ground truth, as `sim-world render --truth` writes it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TruthPluck {
+    /// Seconds from the start of the render.
+    pub t: f64,
+    pub string: u8,
+    /// The pitch it sounds, Hz.
+    pub f0: f64,
+}
+
+impl Rendered {
+    pub fn truth(&self) -> Vec<TruthPluck> {
+        self.plucks.iter().map(|(t, s, f0)| TruthPluck { t: *t, string: s.number(), f0: *f0 }).collect()
+    }
+
+    pub fn pcm16(&self) -> Vec<i16> {
+        self.samples.iter().map(|x| guqin_core::wav::to_pcm16(*x)).collect()
+    }
+
+    pub fn seconds(&self) -> f64 {
+        self.samples.len() as f64 / f64::from(SAMPLE_RATE)
+    }
 }
 
 /// The ideal performance at 48 kHz, with a microphone noise floor at `noise_dbfs` (seeded by

@@ -6,6 +6,7 @@
 pub mod board;
 pub mod frame;
 pub mod hui;
+pub mod node;
 pub mod overlay;
 pub mod raster;
 pub mod source;

@@ -137,8 +137,9 @@ fn check_trajectory(traj: &ArmTrajectory, side: Side, events: usize) -> Result<(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::instrument::{Articulation, StringId, Tuning};
-    use crate::protocol::messages::{ArmTrajectory, Bound, PhaseSpan, ScheduledEvent};
+    use crate::instrument::Articulation;
+    use crate::protocol::fixtures;
+    use crate::protocol::messages::{ArmTrajectory, PhaseSpan};
     use crate::score::Finger;
 
     fn trajectory(side: Side, event: usize) -> ArmTrajectory {
@@ -155,34 +156,9 @@ mod tests {
 
     /// One open-string event plucked at 0.05 s, 2 s of trajectory per arm.
     fn schedule() -> Schedule {
-        let event = ScheduledEvent {
-            index: 1,
-            string: StringId::new(5).unwrap(),
-            articulation: Articulation::Open,
-            score_finger: Finger::Middle,
-            finger: Finger::Middle,
-            t_k: 0.05,
-            expected_f0: 98.0,
-            contact: None,
-            binding: Bound::Last,
-            binding_limit: None,
-            right_branch: None,
-            left_branch: None,
-            clearance_m: None,
-        };
-        Schedule {
-            id: 7,
-            version: 1,
-            title: "one".into(),
-            rig: "default".into(),
-            tuning: Tuning::default(),
-            kappa: 1.0,
-            events: vec![event],
-            right: trajectory(Side::Right, 1),
-            left: trajectory(Side::Left, 1),
-            duration_s: 1.0,
-            clearance: None,
-        }
+        let mut s = fixtures::schedule(vec![fixtures::event(1, 5, Articulation::Open, 0.05)], 0.0, 1.0);
+        (s.id, s.right, s.left) = (7, trajectory(Side::Right, 1), trajectory(Side::Left, 1));
+        s
     }
 
     fn refusal(edit: impl FnOnce(&mut Schedule)) -> String {

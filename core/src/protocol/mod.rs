@@ -1,6 +1,8 @@
 //! The bus protocol: key-expressions, message types and their wire codec.
 
 pub mod codec;
+#[cfg(any(test, feature = "fixtures"))]
+pub mod fixtures;
 pub mod intake;
 pub mod keys;
 pub mod messages;

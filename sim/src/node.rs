@@ -1,0 +1,166 @@
+//! The twin on the bus in real time: commands in, the `broadcast` of every step out on the
+//! performance clock, and camera frames served to whoever asks.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use guqin_core::clock::{Clock, Epoch};
+use guqin_core::instrument::StringId;
+use guqin_core::protocol::{ArmCommand, Side, TruthExcitation};
+use guqin_core::rig::{Rig, RigError};
+use transport::{Bus, BusError, ClockClient};
+
+use crate::broadcast::Broadcast;
+use crate::servo::ServoParams;
+use crate::world::{World, WorldConfig};
+
+/// Behind the clock (its host stalled), the twin pauses this long per 1 ms step as it catches
+/// up, at most ten times real time: the nodes stalled with it then resend their streams before
+/// the world has run past them (`world::arrival`). A step takes about 5 us. Through a
+/// loudspeaker, its primed queue plays on while the twin catches up (`speaker`).
+const CATCH_UP_PAUSE: Duration = Duration::from_micros(100);
+
+/// How the twin departs from the rig file, and where its sound goes.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TwinArgs {
+    /// Seed of every perturbation and noise source.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Controller transport latency, ms.
+    #[arg(long, default_value_t = 3.0)]
+    pub latency_ms: f64,
+    /// Servo lag time constant, ms.
+    #[arg(long, default_value_t = 20.0)]
+    pub lag_ms: f64,
+    /// Per-string tuning drift bound, cents.
+    #[arg(long, default_value_t = 25.0)]
+    pub drift_cents: f64,
+    /// Instrument placement error bound in the table plane, mm.
+    #[arg(long, default_value_t = 20.0)]
+    pub pose_mm: f64,
+    /// Instrument yaw error bound, degrees.
+    #[arg(long, default_value_t = 3.0)]
+    pub pose_deg: f64,
+    /// String height error bound, mm.
+    #[arg(long, default_value_t = 1.5)]
+    pub height_mm: f64,
+    /// Registration error bound of each arm's base, per axis, mm (what hand-eye calibration
+    /// leaves and listening has to take out).
+    #[arg(long, default_value_t = 2.0)]
+    pub registration_mm: f64,
+    /// Put the instrument in a room with this reverberation time, s (default: none).
+    #[arg(long)]
+    pub room_t60: Option<f64>,
+    /// Share of reverberant sound at the microphone, with --room-t60.
+    #[arg(long, default_value_t = 0.3)]
+    pub room_wet: f64,
+    /// The camera does not see this string (as if a hand or a cloth covered it); repeatable.
+    #[arg(long, value_name = "STRING", value_parser = clap::value_parser!(u8).range(1..=7))]
+    pub hide_string: Vec<u8>,
+    /// Play the instrument's sound on the default audio output instead of publishing it on
+    /// audio/pcm (the audio node then listens through a real input: `--source mic`).
+    #[arg(long)]
+    pub speaker: bool,
+}
+
+impl TwinArgs {
+    pub fn config(&self) -> WorldConfig {
+        WorldConfig {
+            seed: self.seed,
+            servo: ServoParams { latency_s: self.latency_ms / 1e3, tau_s: self.lag_ms / 1e3, ..ServoParams::default() },
+            drift_cents: self.drift_cents,
+            pose_mm: self.pose_mm,
+            pose_deg: self.pose_deg,
+            height_mm: self.height_mm,
+            registration_mm: self.registration_mm,
+            room: self.room_t60.map(|t| (t, self.room_wet)),
+            ..WorldConfig::default()
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TwinError {
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    #[error("the loudspeaker: {0:#}")]
+    Speaker(anyhow::Error),
+    #[error("the camera thread panicked")]
+    Camera,
+}
+
+/// Runs the twin until `stop`, on the performance clock as soon as it answers.
+pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -> Result<(), TwinError> {
+    let world = Arc::new(Mutex::new(World::new(rig, &args.config())?));
+    let keys = bus.keys().clone();
+    let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
+    if !sync.wait_synced(Duration::from_secs(10)) {
+        tracing::warn!("no performance clock yet; running on the local clock until it answers");
+    }
+    let clock = sync.clock();
+
+    // Commands arrive on Zenoh threads; they enter the physics at the next step with their
+    // arrival time.
+    let inbox: Arc<Mutex<Vec<(i64, ArmCommand)>>> = Arc::default();
+    let _cmd_subs = [Side::Left, Side::Right]
+        .map(|side| {
+            let (inbox, clock) = (inbox.clone(), clock.clone());
+            bus.on::<ArmCommand, _>(&keys.sim_arm_cmd(side), move |c, _| {
+                inbox.lock().unwrap_or_else(|e| e.into_inner()).push((clock.now_ns(), c));
+            })
+        })
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
+
+    let camera = {
+        let (bus, world, stop, clock) = (bus.clone(), world.clone(), stop.clone(), clock.clone());
+        let (cam, model) = (rig.camera, rig.guqin.model.clone());
+        let mut imaging = crate::camera::Imaging::new(args.seed);
+        imaging.hidden = args.hide_string.iter().filter_map(|n| StringId::new(*n).ok()).collect();
+        std::thread::spawn(move || -> Result<(), BusError> {
+            let served = bus.serve(&bus.keys().vision_frame())?;
+            while !stop.load(Ordering::Relaxed) {
+                if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
+                    let geometry = world.lock().unwrap_or_else(|e| e.into_inner()).geometry().clone();
+                    match crate::camera::render(&cam, &model, &geometry, &mut imaging, clock.now_ns()) {
+                        Ok(frame) => q.reply_binary(&frame)?,
+                        Err(e) => q.reply_err(&e.to_string())?,
+                    }
+                }
+            }
+            Ok(())
+        })
+    };
+
+    let mut speaker = args.speaker.then(crate::speaker::Speaker::open).transpose().map_err(TwinError::Speaker)?;
+    let tuning = world.lock().unwrap_or_else(|e| e.into_inner()).tuning_hz();
+    tracing::info!(seed = args.seed, ?tuning, "twin running");
+    let mut broadcast = Broadcast::new(Epoch(clock.now_ns()), speaker.is_none());
+    while !stop.load(Ordering::Relaxed) {
+        let wait = broadcast.due_ns() - clock.now_ns();
+        std::thread::sleep(if wait > 0 { Duration::from_nanos(wait as u64) } else { CATCH_UP_PAUSE });
+        let commands = std::mem::take(&mut *inbox.lock().unwrap_or_else(|e| e.into_inner()));
+        let out = broadcast.step(&mut world.lock().unwrap_or_else(|e| e.into_inner()), commands);
+        if let Some(s) = &mut speaker {
+            s.play(&out.sound);
+        }
+        for e in &out.excitations {
+            bus.put::<TruthExcitation>(&keys.sim_truth_excitation(), e)?;
+        }
+        for m in &out.measurements {
+            bus.put(&keys.sim_arm_meas(m.side), m)?;
+        }
+        if let Some(frame) = &out.pcm {
+            bus.put_binary(&keys.audio_pcm(), frame)?;
+        }
+        if let Some(g) = &out.geometry {
+            bus.put(&keys.sim_truth_geometry(), g)?;
+        }
+    }
+    camera.join().map_err(|_| TwinError::Camera)??;
+    tracing::info!("twin stopped");
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! The vision node on the bus: a frame looked at until the instrument is found, its geometry
+//! published once and served (with the debug overlay) to whoever asks, late joiners included.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use guqin_core::geometry::GuqinGeometry;
+use guqin_core::protocol::{RgbdFrame, VisionOverlay};
+use guqin_core::rig::Rig;
+use transport::{Bus, BusError};
+
+use crate::source::FrameSource;
+
+/// What the node has seen so far, pure: the geometry once found, the overlay of the last frame
+/// looked at, and why the instrument was not found in it.
+#[derive(Default)]
+pub struct Sight {
+    pub geometry: Option<GuqinGeometry>,
+    pub overlay: Option<VisionOverlay>,
+    why: Option<String>,
+}
+
+impl Sight {
+    /// Looks for the instrument in `frame`: the geometry it found, or why not.
+    pub fn look(&mut self, frame: &RgbdFrame, rig: &Rig) -> Result<&GuqinGeometry, &str> {
+        let found = crate::locate(frame, rig);
+        let drawn = match &found {
+            Ok(l) => crate::overlay::draw(&frame.color_png, Ok(l)),
+            Err(e) => crate::overlay::draw(&frame.color_png, Err(&e.to_string())),
+        };
+        self.overlay = drawn
+            .map(|png| VisionOverlay { t_ns: frame.t_ns, png })
+            .map_err(|e| tracing::warn!(error = %e, "no overlay"))
+            .ok();
+        match found {
+            Ok(l) => Ok(self.geometry.insert(l.geometry)),
+            Err(e) => Err(self.why.insert(e.to_string())),
+        }
+    }
+
+    /// The answer to a geometry query: the geometry, why there is none, or nothing yet (no
+    /// frame looked at: the query goes unanswered and the asker waits).
+    pub fn answer(&self) -> Option<Result<&GuqinGeometry, String>> {
+        match (&self.geometry, &self.why) {
+            (Some(g), _) => Some(Ok(g)),
+            (None, Some(why)) => Some(Err(format!("the instrument was not found: {why}"))),
+            (None, None) => None,
+        }
+    }
+}
+
+/// Looks and answers until `stop`.
+pub fn serve(
+    bus: Arc<Bus>,
+    rig: &Rig,
+    mut source: Box<dyn FrameSource>,
+    stop: Arc<AtomicBool>,
+) -> Result<(), BusError> {
+    let keys = bus.keys().clone();
+    tracing::info!("frames from {}", source.describe());
+    let geometry_queries = bus.serve(&keys.vision_geometry_service())?;
+    let overlay_queries = bus.serve(&keys.vision_overlay())?;
+    let mut sight = Sight::default();
+    while !stop.load(Ordering::Relaxed) {
+        if sight.geometry.is_none() {
+            match source.frame() {
+                Ok(frame) => match sight.look(&frame, rig) {
+                    Ok(g) => {
+                        bus.put(&keys.vision_geometry(), g)?;
+                        tracing::info!(pose_deg = g.uncertainty.unwrap_or_default().pose_deg, "instrument located");
+                    }
+                    Err(why) => tracing::warn!(error = %why, "the instrument is not in this frame"),
+                },
+                Err(e) => tracing::debug!(error = %e, "no frame"),
+            }
+        }
+        if let Some(q) = geometry_queries.recv_timeout(Duration::from_millis(50)) {
+            match sight.answer() {
+                Some(Ok(g)) => q.reply(g)?,
+                Some(Err(why)) => q.reply_err(&why)?,
+                None => {}
+            }
+        }
+        if let Some(q) = overlay_queries.recv_timeout(Duration::ZERO) {
+            match &sight.overlay {
+                Some(o) => q.reply_binary(o)?,
+                None => q.reply_err("no frame looked at yet")?,
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::instrument::StringId;
+
+    fn frame(rig: &Rig, hidden: &[u8], t_ns: i64) -> RgbdFrame {
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let mut imaging = sim::camera::Imaging::new(3);
+        imaging.hidden = hidden.iter().map(|n| StringId::new(*n).unwrap()).collect();
+        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, t_ns).unwrap()
+    }
+
+    #[test]
+    fn before_any_frame_a_query_is_left_waiting() {
+        assert!(Sight::default().answer().is_none());
+    }
+
+    #[test]
+    fn a_frame_without_the_instrument_is_answered_with_why_until_one_with_it() {
+        let rig = Rig::default_rig().unwrap();
+        let mut sight = Sight::default();
+        assert!(sight.look(&frame(&rig, &[3], 5), &rig).is_err());
+        let why = sight.answer().expect("answered").expect_err("no geometry");
+        assert!(why.starts_with("the instrument was not found: found 6 strings"), "{why}");
+        assert_eq!(sight.overlay.as_ref().map(|o| o.t_ns), Some(5), "the overlay shows the frame looked at");
+        assert!(sight.look(&frame(&rig, &[], 9), &rig).is_ok());
+        assert!(matches!(sight.answer(), Some(Ok(_))), "found now");
+        assert_eq!(sight.overlay.map(|o| o.t_ns), Some(9));
+    }
+}
