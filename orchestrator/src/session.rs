@@ -384,6 +384,15 @@ pub struct TrialOutcome {
     pub audio_start_s: f64,
 }
 
+/// What watching a trial took in: what is scored, the twin's truth and the tactile trace, and
+/// why it stopped early (with the node that went) if it did.
+struct Watched {
+    captured: Captured,
+    truth: Vec<TruthExcitation>,
+    tactile: Vec<TactileSample>,
+    aborted: Option<(String, Option<Node>)>,
+}
+
 /// The stack up (launched or joined), the orchestrator's services running, the instrument
 /// located: schedules are prepared and trials played in it, one after another.
 pub struct Session {
@@ -503,7 +512,8 @@ impl Session {
     }
 
     /// Plays `schedule` once; `file` names the trial's files in the run folder (`FILE.wav`,
-    /// `FILE-events.json`), `label` its progress line.
+    /// `FILE-events.json`), `label` its progress line. An aborted trial writes what it took in
+    /// and `abort.json`, and is an error naming why.
     pub fn trial(
         &mut self,
         schedule: &Schedule,
@@ -511,24 +521,55 @@ impl Session {
         label: &str,
         file: &str,
     ) -> anyhow::Result<TrialOutcome> {
-        let (bus, listeners, recorder) = (&self.bus, &self.listeners, &self.recorder);
-        let cancelled = || self.cancel.load(Ordering::Relaxed);
-        // The arms start their pre-roll lead_time_s from now, or earlier where a lead-in needs it.
+        let (epoch, run_id) = self.start(schedule, trial, label)?;
+        let watched = self.watch(schedule, epoch, &run_id, label);
+        let Watched { captured, truth, tactile, aborted } = watched;
+        let events_file = self.out.join(format!("{file}-events.json"));
+        if let Some((reason, gone)) = aborted {
+            let record = TrialEvents::of(epoch, &captured.heard, &captured.arm_events, &truth, &tactile, None);
+            run::records::write(&events_file, &record)?;
+            let t = epoch.since(MonotonicClock.now_ns());
+            let abort = Abort { trial, reason: reason.clone(), node: gone.map(|n| n.to_string()), t };
+            run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
+            bail!("{reason}: the run was aborted");
+        }
+        let (wav_start, audio) = self.listeners.pcm.recording(captured.from_ns, captured.end_ns);
+        let record = TrialEvents::of(epoch, &captured.heard, &captured.arm_events, &truth, &tactile, Some(wav_start));
+        run::records::write(&events_file, &record)?;
+        let metrics = run::scoring::score(trial, schedule, &captured);
+        guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
+        let heard =
+            captured.heard_in_run().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch.0, ..a.clone() }).collect();
+        let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
+        Ok(TrialOutcome { metrics, heard, tactile, audio, audio_start_s: epoch.since(wav_start) })
+    }
+
+    /// Starts a trial of `schedule`: its T0 far enough ahead for the arms' pre-roll (or a
+    /// lead-in that needs longer), the inboxes emptied, `perform/start` put. Returns T0 and
+    /// the run's id.
+    fn start(&self, schedule: &Schedule, trial: usize, label: &str) -> anyhow::Result<(Epoch, String)> {
         let first_command =
             schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
         let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
         let epoch = Epoch(MonotonicClock.now_ns() + secs_to_ns(lead));
         let run_id = format!("{}-{trial}", schedule.id);
+        let listeners = &self.listeners;
         listeners.audio.lock().expect("audio").clear();
         listeners.arm_events.drain();
         listeners.truth.drain();
         listeners.tactile.drain();
-        bus.put_reliable(
-            &bus.keys().perform_start(),
-            &PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch.0 },
-        )?;
-        recorder.log(Level::Info, format!("{label}: run {run_id}"));
-        let (from, end) = trial_window(schedule, epoch);
+        let start = PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch.0 };
+        self.bus.put_reliable(&self.bus.keys().perform_start(), &start)?;
+        self.recorder.log(Level::Info, format!("{label}: run {run_id}"));
+        Ok((epoch, run_id))
+    }
+
+    /// Watches a started trial to the end of its window, or until an arm goes or falls silent
+    /// or the operator interrupts (the arms are then told to abort and awaited as they
+    /// retract): what it took in, and why it stopped early if it did.
+    fn watch(&self, schedule: &Schedule, epoch: Epoch, run_id: &str, label: &str) -> Watched {
+        let (bus, listeners) = (&self.bus, &self.listeners);
+        let (from_ns, end_ns) = trial_window(schedule, epoch);
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();
@@ -538,7 +579,8 @@ impl Session {
         let mut silence: [Silence; 2] = std::array::from_fn(|_| {
             Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns())
         });
-        while MonotonicClock.now_ns() < end {
+        let mut aborted = None;
+        while MonotonicClock.now_ns() < end_ns {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
             let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
                 AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
@@ -550,38 +592,28 @@ impl Session {
                 let last = listeners.heard_from[i].load(Ordering::Relaxed);
                 watched[i] |= last >= epoch.at(-self.rig.timing.preroll_s);
                 silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| {
+                    let silent_ms = (now - last) / 1_000_000;
                     (
-                        format!(
-                            "{} fell silent mid-phrase (no state for {} ms)",
-                            Node::arm(side),
-                            (now - last) / 1_000_000
-                        ),
+                        format!("{} fell silent mid-phrase (no state for {silent_ms} ms)", Node::arm(side)),
                         Some(Node::arm(side)),
                     )
                 })
             });
-            let reason = if cancelled() {
+            let reason = if self.cancel.load(Ordering::Relaxed) {
                 Some(("operator interrupt".to_owned(), None))
             } else {
                 gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent)
             };
             if let Some((reason, gone)) = reason {
-                let _ = bus.put_reliable(
-                    &bus.keys().perform_abort(),
-                    &PerformAbort { run_id: run_id.clone(), reason: reason.clone() },
-                );
-                recorder.log(Level::Error, format!("aborted: {reason}"));
+                let abort = PerformAbort { run_id: run_id.to_owned(), reason: reason.clone() };
+                if let Err(e) = bus.put_reliable(&bus.keys().perform_abort(), &abort) {
+                    tracing::warn!(error = %e, "the abort could not be put; the arms stop on their own watchdogs");
+                }
+                self.recorder.log(Level::Error, format!("aborted: {reason}"));
                 eprintln!();
                 arm_events.extend(settle(listeners, gone));
-                truth.extend(listeners.truth.drain());
-                tactile.extend(listeners.tactile.drain());
-                let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
-                let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, None);
-                run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
-                let t = epoch.since(MonotonicClock.now_ns());
-                let abort = Abort { trial, reason: reason.clone(), node: gone.map(|n| n.to_string()), t };
-                run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
-                bail!("{reason}: the run was aborted");
+                aborted = Some((reason, gone));
+                break;
             }
             for e in listeners.arm_events.drain() {
                 finished[usize::from(e.side == Side::Right)] |= matches!(e.kind, ArmEventKind::Finished);
@@ -592,22 +624,14 @@ impl Session {
             let t = epoch.since(MonotonicClock.now_ns());
             progress(label, schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
         }
-        eprintln!();
-        let heard: Vec<(AcousticEvent, i64)> = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
-        arm_events.extend(listeners.arm_events.drain());
+        if aborted.is_none() {
+            eprintln!();
+            arm_events.extend(listeners.arm_events.drain());
+        }
         truth.extend(listeners.truth.drain());
         tactile.extend(listeners.tactile.drain());
-        let (wav_start, audio) = listeners.pcm.recording(from, end);
-        let record = TrialEvents::of(epoch, &heard, &arm_events, &truth, &tactile, Some(wav_start));
-        run::records::write(&self.out.join(format!("{file}-events.json")), &record)?;
-        let captured = Captured { epoch, from_ns: from, end_ns: end, heard, arm_events };
-        let m = run::scoring::score(trial, schedule, &captured);
-        guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
-        let audio_start_s = epoch.since(wav_start);
-        let heard =
-            captured.heard_in_run().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch.0, ..a.clone() }).collect();
-        let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
-        Ok(TrialOutcome { metrics: m, heard, tactile, audio, audio_start_s })
+        let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
+        Watched { captured: Captured { epoch, from_ns, end_ns, heard, arm_events }, truth, tactile, aborted }
     }
 
     /// Stops the local stack and closes the recording; returns how many messages it holds.

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
+use audio::eval::TrialMetrics;
 use system_tests::{Stalls, free_port, run, scores, spawn, tempdir};
 
 /// A PulseAudio server in a runtime folder of its own, killed when dropped.
@@ -80,7 +81,7 @@ impl Drop for Pulse {
     }
 }
 
-fn eval_json(score: &Path, wavs: &[&Path]) -> serde_json::Value {
+fn eval_json(score: &Path, wavs: &[&Path]) -> Vec<TrialMetrics> {
     let mut args = vec!["eval", "--score", score.to_str().unwrap(), "--json"];
     args.extend(wavs.iter().map(|w| w.to_str().unwrap()));
     let (o, _) = run("guqin", &args, Duration::from_secs(60));
@@ -128,14 +129,18 @@ fn a_twin_recording_heard_through_the_default_input_scores_as_the_file_does() {
 
     let trials = eval_json(&score, &[&played, &heard]);
     let (file, mic) = (&trials[0], &trials[1]);
-    eprintln!("from the file: {file}\nthrough the microphone: {mic}");
-    for k in ["events", "correct", "unmatched", "wrong", "extra", "s_evt", "full_phrase_success"] {
-        assert_eq!(file[k], mic[k], "{k}");
-    }
-    assert_eq!(file["correct"], 25);
+    eprintln!("from the file: {file:?}\nthrough the microphone: {mic:?}");
+    let counts =
+        |t: &TrialMetrics| (t.events, t.correct, t.unmatched, t.wrong, t.extra, t.s_evt, t.full_phrase_success);
+    assert_eq!(counts(file), counts(mic), "events, correct, unmatched, wrong, extra, s_evt, full_phrase_success");
+    assert_eq!(file.correct, 25);
     // The capture went through PulseAudio's resampler and 16-bit quantisation twice.
-    for (k, tol) in [("rmse_t_ms", 1.0), ("mae_ioi_ms", 1.0), ("pitch_mae_cents", 0.5)] {
-        let (a, b) = (file[k].as_f64().unwrap(), mic[k].as_f64().unwrap());
+    for (k, a, b, tol) in [
+        ("rmse_t_ms", file.rmse_t_ms, mic.rmse_t_ms, 1.0),
+        ("mae_ioi_ms", file.mae_ioi_ms, mic.mae_ioi_ms, 1.0),
+        ("pitch_mae_cents", file.pitch_mae_cents, mic.pitch_mae_cents, 0.5),
+    ] {
+        let (a, b) = (a.unwrap(), b.unwrap());
         assert!((a - b).abs() <= tol, "{k}: file {a}, microphone {b}");
     }
     std::fs::remove_dir_all(&dir).ok();
@@ -208,16 +213,15 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
     };
     let direct = perform("twin", false);
     let mic = perform("mic", true);
-    let show = |t: &audio::eval::TrialMetrics| {
+    let show = |t: &TrialMetrics| {
         format!(
             "C {} M {} W {} E {} RMSE_t {:?} ms MAE_IOI {:?} ms pitch MAE {:?} c",
             t.correct, t.unmatched, t.wrong, t.extra, t.rmse_t_ms, t.mae_ioi_ms, t.pitch_mae_cents
         )
     };
     eprintln!("direct audio/pcm: {}\nspeaker and microphone: {}", show(&direct), show(&mic));
-    let counts = |t: &audio::eval::TrialMetrics| {
-        (t.events, t.correct, t.unmatched, t.wrong, t.extra, t.s_evt, t.full_phrase_success)
-    };
+    let counts =
+        |t: &TrialMetrics| (t.events, t.correct, t.unmatched, t.wrong, t.extra, t.s_evt, t.full_phrase_success);
     assert_eq!(counts(&direct), counts(&mic), "events, correct, unmatched, wrong, extra, s_evt, full_phrase_success");
     assert_eq!(mic.correct, 25);
     let (a, b) = (direct.pitch_mae_cents.unwrap(), mic.pitch_mae_cents.unwrap());

@@ -10,6 +10,7 @@ use std::time::Duration;
 use audio::eval::{Outcome, TrialMetrics};
 use guqin_core::protocol::{ArmEventKind, ExcitationKind, Phase, Side};
 use guqin_core::{Finger, StringId};
+use run::ExperimentFolder;
 use run::records::{ContactRow, TrialPluck};
 use system_tests::{
     STATE_DIR_VAR, Stalls, Swap, bin_dir, bins_with, metrics, registered_twin_bins, render_headless, run, scores,
@@ -427,15 +428,12 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
-    let sweep: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("hold-sweep.json")).unwrap()).unwrap();
-    let db = |k: usize| -> Vec<f64> {
-        sweep[k]["octave_over_fundamental_db"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
-    };
-    assert_eq!(sweep[0]["hold_ms"].as_f64(), Some(1.0));
+    let sweep = ExperimentFolder::new(&out).read_hold_sweep().unwrap_or_else(|e| panic!("{e}"));
+    let db = |k: usize| &sweep[k].octave_over_fundamental_db;
+    assert_eq!(sweep[0].hold_ms, 1.0);
     assert!(db(0).iter().all(|d| *d < 0.0), "1 ms: the fundamental dominates: {:?}", db(0));
     for k in [1, 2] {
-        assert!(db(k).iter().all(|d| *d > 10.0), "{} ms: the octave is left: {:?}", sweep[k]["hold_ms"], db(k));
+        assert!(db(k).iter().all(|d| *d > 10.0), "{} ms: the octave is left: {:?}", sweep[k].hold_ms, db(k));
     }
     let html = std::fs::read_to_string(out.join("hold-sweep.html")).unwrap();
     assert_eq!(html.matches("<svg").count(), 3, "a tactile trace per hold");
@@ -462,12 +460,12 @@ fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order(
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
-    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("transfer.json")).unwrap()).unwrap();
-    assert_eq!(t["right_hand"], "linker-l20");
-    assert!(t["kappa"].as_f64().unwrap() > 1.0 && t["a"].as_f64().unwrap() > 1.0, "stretched: {t}");
-    assert!(t["r2"].as_f64().unwrap() > 0.99, "{t}");
-    assert_eq!(t["in_order"], true);
-    assert!(t["accepted"].as_u64().unwrap() >= 24, "{t}");
+    let t = ExperimentFolder::new(&out).read_transfer().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(t.right_hand, "linker-l20");
+    assert!(t.kappa > 1.0 && t.a > 1.0, "stretched: {t:?}");
+    assert!(t.r2 > 0.99, "{t:?}");
+    assert!(t.in_order);
+    assert!(t.accepted >= 24, "{t:?}");
     // The nodes ran on the swapped rig.
     let rig = std::fs::read_to_string(out.join("run").join("rig.toml")).unwrap();
     let right = rig.split("\n[right]\n").nth(1).and_then(|r| r.split("\n[").next()).unwrap_or("");
@@ -503,14 +501,14 @@ fn table1_scores_both_modes_against_the_reference_template() {
     let md = String::from_utf8_lossy(&o.stdout).into_owned();
     eprintln!("{md}");
     assert!(md.contains("| Open | O1 | 25/25 | 0/0/0 |") && md.contains("| H7 | H1 | 25/25 | 0/0/0 |"), "{md}");
-    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("table1.json")).unwrap()).unwrap();
-    for m in t["modes"].as_array().unwrap() {
-        let level = m["trials"][0]["level_mae_db"].as_f64().expect("a level error against the template");
-        assert!(level < 10.0, "{}: {level} dB", m["mode"]);
+    let t = ExperimentFolder::new(&out).read_table1().unwrap_or_else(|e| panic!("{e}"));
+    for m in &t.modes {
+        let level = m.trials[0].level_mae_db.expect("a level error against the template");
+        assert!(level < 10.0, "{}: {level} dB", m.mode);
         // Against the template the twin's detuned strings are no pitch error.
-        let pitch = m["trials"][0]["pitch_mae_cents"].as_f64().unwrap();
-        assert!(pitch < 5.0, "{}: {pitch} cents", m["mode"]);
-        assert_eq!(m["live"].as_array().map(Vec::len), Some(1));
+        let pitch = m.trials[0].pitch_mae_cents.unwrap();
+        assert!(pitch < 5.0, "{}: {pitch} cents", m.mode);
+        assert_eq!(m.live.len(), 1);
     }
     for f in ["table1.md", "fig5-open.svg", "fig5-h7.svg", "open/report.html", "h7/metrics.json", "h7/reference.wav"] {
         assert!(out.join(f).exists(), "{f}");
@@ -579,8 +577,8 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
         Duration::from_secs(30),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let trials: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints one JSON document");
-    assert_eq!((trials[0]["correct"].as_u64(), trials[0]["extra"].as_u64()), (Some(25), Some(0)), "{trials}");
+    let trials: Vec<TrialMetrics> = serde_json::from_slice(&o.stdout).expect("--json prints one JSON document");
+    assert_eq!((trials[0].correct, trials[0].extra), (25, 0), "{trials:?}");
     let (o, _) = guqin(
         &[
             "eval",
@@ -593,9 +591,9 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
         ],
         Duration::from_secs(30),
     );
-    let trials: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(trials[0]["s_evt"].as_f64(), Some(10.0));
-    assert_eq!(trials[0]["rmse_t_ms"].as_f64(), Some(0.0));
+    let trials: Vec<TrialMetrics> = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(trials[0].s_evt, 10.0);
+    assert_eq!(trials[0].rmse_t_ms, Some(0.0));
 
     let corrupt = dir.join("corrupt.wav");
     std::fs::write(&corrupt, b"RIFF....WAVEfmt nothing here").unwrap();
@@ -622,12 +620,9 @@ fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
         Duration::from_secs(10),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let trials: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(
-        (trials[0]["correct"].as_u64(), trials[0]["unmatched"].as_u64(), trials[0]["extra"].as_u64()),
-        (Some(0), Some(25), Some(0))
-    );
-    assert_eq!(trials[0]["s_evt"].as_f64(), Some(0.0));
+    let trials: Vec<TrialMetrics> = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((trials[0].correct, trials[0].unmatched, trials[0].extra), (0, 25, 0));
+    assert_eq!(trials[0].s_evt, 0.0);
     std::fs::remove_dir_all(&dir).ok();
 }
 

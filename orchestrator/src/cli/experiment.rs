@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use clap::Subcommand;
 use orchestrator::experiment;
+use run::ExperimentFolder;
 use run::calibration::Budget;
+use run::experiments::{benchmark_modes, table1_markdown};
 
 use super::Refused;
 use super::shared::{self, TwinRun};
@@ -64,16 +66,16 @@ impl Experiment {
         match self {
             Experiment::Table1 { trials, run, primitives, nominal, calibrate, scores } => {
                 let rig = shared::rig(run.rig_file.as_deref())?;
-                let modes = experiment::benchmark_modes(&scores);
+                let modes = benchmark_modes(&scores);
                 let first = shared::score(&modes[0].score)?;
                 let mut base = run.options(first, rig, trials, "table1");
                 shared::use_calibration(&mut base, primitives.as_deref(), nominal)?;
-                let out = base.out.clone();
+                let out = ExperimentFolder::new(&base.out);
                 let cancel = shared::cancel_on_interrupt()?;
-                let results = experiment::table1(&base, &modes, calibrate.then(Budget::default), cancel)?;
-                let pairs: Vec<_> = modes.iter().zip(&results).collect();
-                print!("{}", experiment::table1_markdown(&pairs));
-                println!("table 1: {} and {}", out.join("table1.md").display(), out.join("table1.json").display());
+                let table = experiment::table1(&base, &modes, calibrate.then(Budget::default), cancel)?;
+                let pairs: Vec<_> = modes.iter().zip(&table.modes).collect();
+                print!("{}", table1_markdown(&pairs));
+                println!("table 1: {} and {}", out.table1_md().display(), out.table1_json().display());
             }
             Experiment::Transfer { right_hand, trials, score, run } => {
                 let mut base = run.load(&score, trials, "transfer")?;
@@ -86,16 +88,16 @@ impl Experiment {
                 };
                 eprintln!("transfer: right hand {} -> {hand} (rig configuration only)", rig.right.hand);
                 rig.right.hand = hand;
-                let out = base.out.clone();
+                let out = ExperimentFolder::new(&base.out);
                 experiment::transfer(&base, shared::cancel_on_interrupt()?)?;
-                print!("{}", std::fs::read_to_string(out.join("transfer.md"))?);
+                print!("{}", std::fs::read_to_string(out.transfer_md())?);
             }
             Experiment::HoldSweep { holds, score, run } => {
                 let base = run.load(&score, 1, "hold-sweep")?;
-                let out = base.out.clone();
+                let out = ExperimentFolder::new(&base.out);
                 experiment::hold_sweep(&base, &holds, shared::cancel_on_interrupt()?)?;
-                print!("{}", std::fs::read_to_string(out.join("hold-sweep.md"))?);
-                println!("hold sweep: {}", out.join("hold-sweep.html").display());
+                print!("{}", std::fs::read_to_string(out.hold_sweep_md())?);
+                println!("hold sweep: {}", out.hold_sweep_html().display());
             }
         }
         Ok(())
