@@ -1,6 +1,7 @@
 //! The audio node's listening, pure: the schedule it listens for (taken, or refused with its
 //! reason) and every detection stamped on the performance clock as an acoustic event.
 
+use guqin_core::clock::Span;
 use guqin_core::protocol::{AcousticEvent, Node, Schedule, ScheduleAck};
 
 use crate::analysis::{Analyzer, Listening, SAMPLE_RATE};
@@ -31,23 +32,20 @@ impl Listener {
     }
 
     /// The events heard in `block`, at the instant each onset was heard (the block's first
-    /// sample was heard at `block.t_ns`).
+    /// sample was heard at `block.t`).
     pub fn hear(&mut self, block: &Block) -> Vec<AcousticEvent> {
         let Some(a) = self.analyzer.as_mut() else { return Vec::new() };
         let first = self.analysed;
         self.analysed += block.samples.len() as u64;
         a.push(&block.samples)
             .into_iter()
-            .map(|d| {
-                let after_ns = (d.onset_sample as i64 - first as i64) * 1_000_000_000 / i64::from(SAMPLE_RATE);
-                AcousticEvent {
-                    t_on_ns: block.t_ns + after_ns,
-                    string: d.string,
-                    f0_hz: d.f0,
-                    confidence: d.confidence,
-                    loudness_dbfs: d.loudness_dbfs,
-                    snr_db: d.snr_db,
-                }
+            .map(|d| AcousticEvent {
+                t_on_ns: block.t + Span::of_samples(d.onset_sample as i64 - first as i64, SAMPLE_RATE),
+                string: d.string,
+                f0_hz: d.f0,
+                confidence: d.confidence,
+                loudness_dbfs: d.loudness_dbfs,
+                snr_db: d.snr_db,
             })
             .collect()
     }
@@ -56,6 +54,7 @@ impl Listener {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use guqin_core::clock::Stamp;
     use guqin_core::instrument::Articulation;
     use guqin_core::protocol::fixtures;
 
@@ -81,15 +80,15 @@ mod tests {
         assert!(l.take(&schedule).refused.is_none());
         // 2 s in 10 ms blocks, the first sample heard at 7 s; the pluck at 0.5 s.
         let x = tone(96_000, 24_000, f0);
-        let t0 = 7_000_000_000;
+        let t0 = Stamp(7_000_000_000);
         let heard: Vec<AcousticEvent> = x
             .chunks(480)
             .enumerate()
-            .flat_map(|(k, c)| l.hear(&Block { t_ns: t0 + k as i64 * 10_000_000, samples: c.to_vec() }))
+            .flat_map(|(k, c)| l.hear(&Block { t: t0 + Span::from_millis(10) * k as i64, samples: c.to_vec() }))
             .collect();
         assert_eq!(heard.len(), 1, "{heard:?}");
         assert_eq!(heard[0].string, Some(schedule.events[0].string));
-        let late_ms = (heard[0].t_on_ns - (t0 + 500_000_000)) as f64 / 1e6;
+        let late_ms = (heard[0].t_on_ns - (t0 + Span::from_millis(500))).millis();
         assert!(late_ms.abs() < 3.0, "heard {late_ms} ms from the pluck");
     }
 
@@ -101,6 +100,6 @@ mod tests {
         let ack = l.take(&broken);
         assert!(ack.refused.as_ref().is_some_and(|r| r.contains("no samples")), "{ack:?}");
         assert!(!l.listening());
-        assert!(l.hear(&Block { t_ns: 0, samples: vec![0.0; 480] }).is_empty(), "deaf until a schedule is taken");
+        assert!(l.hear(&Block { t: Stamp(0), samples: vec![0.0; 480] }).is_empty(), "deaf until a schedule is taken");
     }
 }

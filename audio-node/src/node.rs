@@ -106,7 +106,7 @@ pub fn serve(bus: Arc<Bus>, args: &ListenArgs, stop: Arc<AtomicBool>) -> Result<
             let header = PcmHeader {
                 sample_rate: SAMPLE_RATE,
                 start_sample: published,
-                t_ns: block.t_ns,
+                t_ns: block.t,
                 count: block.samples.len(),
             };
             let samples = block.samples.iter().map(|x| guqin_core::wav::to_pcm16(f64::from(*x))).collect();

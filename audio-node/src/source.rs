@@ -11,7 +11,7 @@ use std::time::Instant;
 
 #[cfg(feature = "live")]
 use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
-use guqin_core::clock::Clock;
+use guqin_core::clock::{Clock, Span, Stamp};
 #[cfg(feature = "live")]
 use guqin_core::protocol::PcmFrame;
 
@@ -42,10 +42,10 @@ pub enum SourceError {
     Bus(#[from] transport::BusError),
 }
 
-/// Samples at 48 kHz, the first one heard at `t_ns` on the performance clock.
+/// Samples at 48 kHz, the first one heard at `t` on the performance clock.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Block {
-    pub t_ns: i64,
+    pub t: Stamp,
     pub samples: Vec<f32>,
 }
 
@@ -72,12 +72,12 @@ pub fn load_wav(path: &Path) -> Result<Vec<f32>, SourceError> {
     Ok(crate::resample::to_48k(rec.rate, &rec.samples)?)
 }
 
-/// A WAV file played out in real time, as if a microphone heard it from `start_ns` on.
+/// A WAV file played out in real time, as if a microphone heard it from `start` on.
 pub struct WavSource {
     name: String,
     samples: Vec<f32>,
     pos: usize,
-    start_ns: i64,
+    start: Stamp,
     clock: Box<dyn Clock>,
 }
 
@@ -86,8 +86,8 @@ impl WavSource {
 
     pub fn open(path: &Path, clock: impl Clock + 'static) -> Result<Self, SourceError> {
         let samples = load_wav(path)?;
-        let start_ns = clock.now_ns();
-        Ok(WavSource { name: path.display().to_string(), samples, pos: 0, start_ns, clock: Box::new(clock) })
+        let start = clock.now();
+        Ok(WavSource { name: path.display().to_string(), samples, pos: 0, start, clock: Box::new(clock) })
     }
 }
 
@@ -96,19 +96,19 @@ impl Source for WavSource {
         if self.pos >= self.samples.len() {
             return Ok(Next::End);
         }
-        let t_ns = self.start_ns + (self.pos as i64 * 1_000_000_000) / i64::from(SAMPLE_RATE);
-        let due = t_ns + (Self::BLOCK as i64 * 1_000_000_000) / i64::from(SAMPLE_RATE);
-        let ahead = due - self.clock.now_ns();
-        if ahead > 0 {
-            std::thread::sleep(Duration::from_nanos(ahead as u64).min(wait));
-            if due > self.clock.now_ns() {
+        let t = self.start + Span::of_samples(self.pos as i64, SAMPLE_RATE);
+        let due = t + Span::of_samples(Self::BLOCK as i64, SAMPLE_RATE);
+        let ahead = due - self.clock.now();
+        if ahead > Span::ZERO {
+            std::thread::sleep(ahead.to_std().min(wait));
+            if due > self.clock.now() {
                 return Ok(Next::Idle);
             }
         }
         let end = (self.pos + Self::BLOCK).min(self.samples.len());
         let samples = self.samples[self.pos..end].to_vec();
         self.pos = end;
-        Ok(Next::Block(Block { t_ns, samples }))
+        Ok(Next::Block(Block { t, samples }))
     }
 
     fn describe(&self) -> String {
@@ -158,8 +158,7 @@ impl Source for TwinSource {
         let mut samples = vec![0.0; gap as usize];
         samples.extend(frame.samples.iter().map(|s| f32::from(*s) / 32768.0));
         self.next_sample = Some(h.start_sample + frame.samples.len() as u64);
-        let t_ns = h.t_ns - (gap as i64 * 1_000_000_000) / i64::from(SAMPLE_RATE);
-        Ok(Next::Block(Block { t_ns, samples }))
+        Ok(Next::Block(Block { t: h.t_ns - Span::of_samples(gap as i64, SAMPLE_RATE), samples }))
     }
 
     fn describe(&self) -> String {
@@ -174,11 +173,11 @@ pub struct MicSource {
     device: String,
     rate: u32,
     channels: u16,
-    rx: mpsc::Receiver<(i64, Vec<f32>)>,
+    rx: mpsc::Receiver<(Stamp, Vec<f32>)>,
     errors: mpsc::Receiver<String>,
     resampler: To48k,
     /// Performance time of the next resampled sample.
-    next_t_ns: Option<i64>,
+    next_t: Option<Stamp>,
     last_data: Instant,
     _stream: cpal::Stream,
 }
@@ -234,7 +233,7 @@ impl MicSource {
             rx,
             errors,
             resampler: To48k::new(rate)?,
-            next_t_ns: None,
+            next_t: None,
             last_data: Instant::now(),
             _stream: stream,
         })
@@ -250,7 +249,7 @@ fn build<T>(
     channels: u16,
     rate: u32,
     clock: impl Clock + 'static,
-    tx: mpsc::Sender<(i64, Vec<f32>)>,
+    tx: mpsc::Sender<(Stamp, Vec<f32>)>,
     errors: mpsc::Sender<String>,
 ) -> Result<cpal::Stream, cpal::Error>
 where
@@ -261,15 +260,14 @@ where
     device.build_input_stream::<T, _, _>(
         config,
         move |data: &[T], info: &cpal::InputCallbackInfo| {
-            let now = clock.now_ns();
+            let now = clock.now();
             let ts = info.timestamp();
-            let latency = ts.callback.duration_since(ts.capture).as_nanos() as i64;
+            let latency = Span::from(ts.callback.duration_since(ts.capture));
             let mono: Vec<f32> = data
                 .chunks(ch)
                 .map(|c| c.iter().map(|s| <f32 as cpal::FromSample<T>>::from_sample_(*s)).sum::<f32>() / ch as f32)
                 .collect();
-            let t_ns = now - latency - (mono.len() as i64 * 1_000_000_000) / i64::from(rate);
-            let _ = tx.send((t_ns, mono));
+            let _ = tx.send((now - latency - Span::of_samples(mono.len() as i64, rate), mono));
         },
         move |e| {
             let _ = errors.send(e.to_string());
@@ -284,7 +282,7 @@ impl Source for MicSource {
         if let Ok(message) = self.errors.try_recv() {
             return Err(SourceError::Device { device: self.device.clone(), message });
         }
-        let Ok((t_ns, mono)) = self.rx.recv_timeout(wait) else {
+        let Ok((heard, mono)) = self.rx.recv_timeout(wait) else {
             if self.last_data.elapsed() > STALL {
                 return Err(SourceError::Stalled { device: self.device.clone() });
             }
@@ -293,10 +291,10 @@ impl Source for MicSource {
         self.last_data = Instant::now();
         // Stamps come from the first callback; later blocks follow the sample count, which the
         // device clock keeps better than callback times do.
-        let t = *self.next_t_ns.get_or_insert(t_ns);
+        let t = *self.next_t.get_or_insert(heard);
         let samples = self.resampler.push(&mono)?;
-        self.next_t_ns = Some(t + (samples.len() as i64 * 1_000_000_000) / i64::from(SAMPLE_RATE));
-        Ok(Next::Block(Block { t_ns: t, samples }))
+        self.next_t = Some(t + Span::of_samples(samples.len() as i64, SAMPLE_RATE));
+        Ok(Next::Block(Block { t, samples }))
     }
 
     fn describe(&self) -> String {

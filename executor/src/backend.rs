@@ -3,14 +3,15 @@
 
 use std::sync::{Arc, Mutex};
 
+use guqin_core::clock::Stamp;
 use guqin_core::protocol::{ArmCommand, ArmMeasurement, Side};
 use guqin_core::robot::JointVector;
 use guqin_core::score::Finger;
 use transport::Bus;
 
 pub trait Backend {
-    /// Sends one joint setpoint (for performance time `t_ns`) with the finger the hand extends.
-    fn send(&mut self, t_ns: i64, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()>;
+    /// Sends one joint setpoint (for the instant `t`) with the finger the hand extends.
+    fn send(&mut self, t: Stamp, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()>;
     /// The latest joint measurement.
     fn measured(&self) -> Option<Measured>;
 }
@@ -18,7 +19,7 @@ pub trait Backend {
 /// Measured joints and the performance-clock instant they were measured at.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measured {
-    pub t_ns: i64,
+    pub t: Stamp,
     pub q: JointVector,
 }
 
@@ -50,13 +51,13 @@ impl SimBackend {
 }
 
 impl Backend for SimBackend {
-    fn send(&mut self, t_ns: i64, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()> {
+    fn send(&mut self, t: Stamp, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()> {
         self.seq += 1;
-        let cmd = ArmCommand { side: self.side, seq: self.seq, t_ns, q: *q, finger };
+        let cmd = ArmCommand { side: self.side, seq: self.seq, t_ns: t, q: *q, finger };
         self.bus.put(&self.bus.keys().sim_arm_cmd(self.side), &cmd)?;
         Ok(())
     }
     fn measured(&self) -> Option<Measured> {
-        crate::link::lock(&self.latest).as_ref().map(|m| Measured { t_ns: m.t_ns, q: m.q })
+        crate::link::lock(&self.latest).as_ref().map(|m| Measured { t: m.t_ns, q: m.q })
     }
 }

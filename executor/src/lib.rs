@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, Epoch, PerformanceClock, Silence};
+use guqin_core::clock::{Clock, Epoch, PerformanceClock, Silence, Span, Stamp};
 use guqin_core::protocol::*;
 use guqin_core::robot::{ArmModel, JointVector, min_jerk};
 use transport::Bus;
@@ -21,7 +21,7 @@ pub use backend::{Backend, Measured, SimBackend};
 pub use link::{BusLink, Link, report};
 
 /// Ticks missing for this long (in the loop's own waking time, `Silence`) stop the arm.
-pub const TICK_TIMEOUT_NS: i64 = 200_000_000;
+pub const TICK_TIMEOUT: Span = Span::from_millis(200);
 /// The shortest move of a retreat, s.
 const RETREAT_MIN_S: f64 = 0.1;
 /// A retreat moves each joint at no more than this share of its velocity limit.
@@ -97,7 +97,7 @@ impl Proprioception {
         let (eps, epoch) = (self.eps, self.epoch);
         *self.verdicts.entry(event).or_insert_with(|| {
             let m = measured.ok_or(Unsettled::NotMeasured)?;
-            let t_m = epoch.since(m.t_ns);
+            let t_m = epoch.since(m.t);
             if t - t_m > MEASUREMENT_MAX_AGE_S {
                 return Err(Unsettled::NotMeasured);
             }
@@ -124,7 +124,8 @@ pub struct Progress {
 /// commands and where in the plan the arm is then.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {
-    pub t_ns: i64,
+    /// When its command is due.
+    pub due: Stamp,
     /// Command time, s after T0.
     pub t: f64,
     pub planned: JointVector,
@@ -139,46 +140,46 @@ pub struct Step {
 pub struct Stepping<'a> {
     traj: &'a ArmTrajectory,
     epoch: Epoch,
-    period_ns: i64,
-    next_ns: i64,
-    end_ns: i64,
+    period: Span,
+    next: Stamp,
+    end: Stamp,
     /// The clock ran out before the trajectory did (an epoch at the end of time).
     overflowed: bool,
 }
 
 impl<'a> Stepping<'a> {
-    pub fn new(traj: &'a ArmTrajectory, epoch: Epoch, now_ns: i64) -> Self {
-        let period_ns = ((1e9 / traj.rate_hz) as i64).max(1);
-        let next_ns = epoch.at(traj.start_s).max(now_ns);
-        Stepping { traj, epoch, period_ns, next_ns, end_ns: epoch.at(traj.end_s()), overflowed: false }
+    pub fn new(traj: &'a ArmTrajectory, epoch: Epoch, now: Stamp) -> Self {
+        let period = Span::from_secs(1.0 / traj.rate_hz).max(Span(1));
+        let next = epoch.at(traj.start_s).max(now);
+        Stepping { traj, epoch, period, next, end: epoch.at(traj.end_s()), overflowed: false }
     }
 
-    pub fn period_ns(&self) -> i64 {
-        self.period_ns
+    pub fn period(&self) -> Span {
+        self.period
     }
 
     /// When the next command is due; None once the trajectory is done.
-    pub fn due_ns(&self) -> Option<i64> {
-        (self.next_ns <= self.end_ns && !self.overflowed).then_some(self.next_ns)
+    pub fn due(&self) -> Option<Stamp> {
+        (self.next <= self.end && !self.overflowed).then_some(self.next)
     }
 
     /// The next command's command time, s after T0.
     pub fn t(&self) -> f64 {
-        self.epoch.since(self.next_ns)
+        self.epoch.since(self.next)
     }
 
     /// The tick due next, and on to the one after.
     pub fn step(&mut self) -> Option<Step> {
-        let t_ns = self.due_ns()?;
+        let due = self.due()?;
         let t = self.t();
         let planned = self.traj.sample(t)?;
         let span = self.traj.phase_at(t + self.traj.latency_s);
         let progress = Progress { phase: span.map_or(Phase::Idle, |s| s.phase), event: span.map(|s| s.event) };
-        match self.next_ns.checked_add(self.period_ns) {
-            Some(next) => self.next_ns = next,
+        match self.next.0.checked_add(self.period.0) {
+            Some(next) => self.next = Stamp(next),
             None => self.overflowed = true,
         }
-        Some(Step { t_ns, t, planned, progress, finger: span.and_then(|s| s.finger) })
+        Some(Step { due, t, planned, progress, finger: span.and_then(|s| s.finger) })
     }
 }
 
@@ -197,7 +198,7 @@ impl Executor<'_> {
     }
 
     fn event(&self, event: Option<usize>, kind: ArmEventKind) {
-        report(&self.bus, self.side, self.clock.now_ns(), event, kind);
+        report(&self.bus, self.side, self.clock.now(), event, kind);
     }
 
     /// Serves performances until stopped: take each schedule, acknowledge it, play it on start.
@@ -210,9 +211,8 @@ impl Executor<'_> {
         let last_tick = Arc::new(AtomicI64::new(0));
         let _ticks = {
             let (last_tick, clock) = (last_tick.clone(), self.clock.clone());
-            self.bus.on::<ClockTick, _>(&keys.clock_tick(), move |_, _| {
-                last_tick.store(clock.now_ns(), Ordering::Relaxed)
-            })?
+            self.bus
+                .on::<ClockTick, _>(&keys.clock_tick(), move |_, _| last_tick.store(clock.now().0, Ordering::Relaxed))?
         };
         // A late joiner asks for the current schedule.
         let mut schedule: Option<Schedule> = self
@@ -271,14 +271,14 @@ impl Executor<'_> {
         role.start(schedule, epoch);
         let state_key = self.bus.keys().arm_state(self.side);
         let mut progress = Progress { phase: Phase::Idle, event: None };
-        let mut stepping = Stepping::new(traj, epoch, self.clock.now_ns());
-        last_tick.store(self.clock.now_ns(), Ordering::Relaxed);
-        let mut ticks = Silence::new(TICK_TIMEOUT_NS, 2 * stepping.period_ns(), self.clock.now_ns());
+        let mut stepping = Stepping::new(traj, epoch, self.clock.now());
+        last_tick.store(self.clock.now().0, Ordering::Relaxed);
+        let mut ticks = Silence::new(TICK_TIMEOUT, stepping.period() * 2, self.clock.now());
         let mut k: u64 = 0;
         tracing::info!(run = %start.run_id, "performing");
         let peer = Node::arm(self.side.other());
         let mut last_q: Option<JointVector> = None;
-        while let Some(due_ns) = stepping.due_ns() {
+        while let Some(due) = stepping.due() {
             let stop = if self.stop.load(Ordering::Relaxed) {
                 Some("executor stopped".to_owned())
             } else if let Some(a) = aborts.drain().into_iter().next() {
@@ -293,12 +293,12 @@ impl Executor<'_> {
                 })
             };
             let stop = stop.or_else(|| {
-                let wait = due_ns - self.clock.now_ns();
-                if wait > 0 {
-                    std::thread::sleep(Duration::from_nanos(wait as u64));
+                let wait = due - self.clock.now();
+                if wait > Span::ZERO {
+                    std::thread::sleep(wait.to_std());
                 }
                 ticks
-                    .check(self.clock.now_ns(), last_tick.load(Ordering::Relaxed))
+                    .check(self.clock.now(), Stamp(last_tick.load(Ordering::Relaxed)))
                     .map(|_| "clock ticks stopped".to_owned())
             });
             if let Some(reason) = stop {
@@ -310,14 +310,14 @@ impl Executor<'_> {
                 self.event(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
                 progress = step.progress;
             }
-            if self.guarded_send(step.t_ns, &q, step.finger)? {
+            if self.guarded_send(step.due, &q, step.finger)? {
                 last_q = Some(q);
             }
             if k.is_multiple_of(2) {
                 let q_meas = self.backend.measured().map_or(q, |m| m.q);
                 let state = ArmState {
                     side: self.side,
-                    t_ns: step.t_ns,
+                    t_ns: step.due,
                     q_cmd: q,
                     q_meas,
                     phase: progress.phase,
@@ -334,13 +334,13 @@ impl Executor<'_> {
     /// Sends a command unless it is outside the joint limits (then reported, never sent).
     fn guarded_send(
         &mut self,
-        t_ns: i64,
+        due: Stamp,
         q: &JointVector,
         finger: Option<guqin_core::score::Finger>,
     ) -> anyhow::Result<bool> {
         match self.model.limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper) {
             None => {
-                self.backend.send(t_ns, q, finger)?;
+                self.backend.send(due, q, finger)?;
                 Ok(true)
             }
             Some(j) => {
@@ -393,7 +393,7 @@ impl Executor<'_> {
         for k in 1..=n {
             let s = min_jerk(k as f64 / n as f64);
             let cmd: JointVector = std::array::from_fn(|j| from[j] + (target[j] - from[j]) * s);
-            self.guarded_send(self.clock.now_ns(), &cmd, None)?;
+            self.guarded_send(self.clock.now(), &cmd, None)?;
             std::thread::sleep(period);
         }
         *q = target;
@@ -424,15 +424,15 @@ mod tests {
         ArmTrajectory { side: Side::Right, rate_hz: 1000.0, start_s: 0.0, latency_s: 0.01, q, phases: Vec::new() }
     }
 
-    const EPOCH_NS: i64 = 5_000_000_000;
+    const EPOCH: Epoch = Epoch(Stamp(5_000_000_000));
 
     fn measured(at_s: f64, joint0: f64) -> Option<Measured> {
-        Some(Measured { t_ns: Epoch(EPOCH_NS).at(at_s), q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }) })
+        Some(Measured { t: EPOCH.at(at_s), q: std::array::from_fn(|j| if j == 0 { joint0 } else { 0.0 }) })
     }
 
     fn verdict(t: f64, m: Option<Measured>) -> Result<(), Unsettled> {
         let mut p = Proprioception::new(0.05);
-        p.start(Epoch(EPOCH_NS));
+        p.start(EPOCH);
         p.verdict(1, &ramp(), t, m)
     }
 
@@ -454,11 +454,11 @@ mod tests {
     #[test]
     fn the_first_verdict_for_an_event_stands() {
         let mut p = Proprioception::new(0.05);
-        p.start(Epoch(EPOCH_NS));
+        p.start(EPOCH);
         assert!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.0)).is_err());
         assert!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.49)).is_err());
         assert!(p.decided(1) && !p.decided(2));
-        p.start(Epoch(EPOCH_NS));
+        p.start(EPOCH);
         assert_eq!(p.verdict(1, &ramp(), 0.5, measured(0.5, 0.49)), Ok(()));
     }
 }

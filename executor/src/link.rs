@@ -4,21 +4,21 @@
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, PerformanceClock};
+use guqin_core::clock::{Clock, PerformanceClock, Span, Stamp};
 use guqin_core::protocol::{ArmEvent, ArmEventKind, GateReply, GateRequest, Ping, Side};
 use transport::Bus;
 
 /// The rig as one arm's role sees it.
 pub trait Link: Send + Sync {
-    /// Now on the performance clock, ns.
-    fn now_ns(&self) -> i64;
-    /// Puts an arm event at `t_ns` (about `event`, if any); a failure to send is logged, not
-    /// fatal: the performance goes on.
-    fn report(&self, t_ns: i64, event: Option<usize>, kind: ArmEventKind);
+    /// Now on the performance clock.
+    fn now(&self) -> Stamp;
+    /// Puts an arm event at `t` (about `event`, if any); a failure to send is logged, not fatal:
+    /// the performance goes on.
+    fn report(&self, t: Stamp, event: Option<usize>, kind: ArmEventKind);
     /// Asks the left hand's tactile gate about a harmonic pluck; an error is why it stays shut.
     fn ask_gate(&self, request: &GateRequest, timeout: Duration) -> Result<GateReply, String>;
-    /// One raw query round trip to the left arm, ns (the gate's yardstick).
-    fn ping(&self, seq: u64) -> Option<i64>;
+    /// One raw query round trip to the left arm (the gate's yardstick).
+    fn ping(&self, seq: u64) -> Option<Span>;
 }
 
 /// A lock whose holder panicking does not take the safety path down with it: the data is what
@@ -27,9 +27,9 @@ pub fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-/// Puts an arm event of `side` at `t_ns`, logging a failure to send.
-pub fn report(bus: &Bus, side: Side, t_ns: i64, event: Option<usize>, kind: ArmEventKind) {
-    if let Err(e) = bus.put(&bus.keys().arm_event(side), &ArmEvent { side, t_ns, event, kind }) {
+/// Puts an arm event of `side` at `t`, logging a failure to send.
+pub fn report(bus: &Bus, side: Side, t: Stamp, event: Option<usize>, kind: ArmEventKind) {
+    if let Err(e) = bus.put(&bus.keys().arm_event(side), &ArmEvent { side, t_ns: t, event, kind }) {
         tracing::warn!(error = %e, "arm event not sent");
     }
 }
@@ -42,12 +42,12 @@ pub struct BusLink {
 }
 
 impl Link for BusLink {
-    fn now_ns(&self) -> i64 {
-        self.clock.now_ns()
+    fn now(&self) -> Stamp {
+        self.clock.now()
     }
 
-    fn report(&self, t_ns: i64, event: Option<usize>, kind: ArmEventKind) {
-        report(&self.bus, self.side, t_ns, event, kind)
+    fn report(&self, t: Stamp, event: Option<usize>, kind: ArmEventKind) {
+        report(&self.bus, self.side, t, event, kind)
     }
 
     fn ask_gate(&self, request: &GateRequest, timeout: Duration) -> Result<GateReply, String> {
@@ -55,10 +55,10 @@ impl Link for BusLink {
         self.bus.query::<_, GateReply>(&key, request, timeout).map_err(|e| e.to_string())
     }
 
-    fn ping(&self, seq: u64) -> Option<i64> {
-        let sent = self.clock.now_ns();
+    fn ping(&self, seq: u64) -> Option<Span> {
+        let sent = self.clock.now();
         self.bus.query::<_, Ping>(&self.bus.keys().gate_ping(), &Ping { seq }, Duration::from_millis(500)).ok()?;
-        Some(self.clock.now_ns() - sent)
+        Some(self.clock.now() - sent)
     }
 }
 
@@ -78,7 +78,7 @@ pub(crate) mod recording {
     impl Recorded {
         pub fn new(answer: Result<GateReply, String>, delay: Duration) -> Arc<Self> {
             Arc::new(Recorded {
-                clock: guqin_core::clock::ManualClock::new(0),
+                clock: guqin_core::clock::ManualClock::new(Stamp(0)),
                 events: Mutex::default(),
                 answer: Mutex::new(answer),
                 delay,
@@ -91,24 +91,24 @@ pub(crate) mod recording {
     }
 
     /// A schedule of one event on string 5 plucked at 0.15 s with `articulation`; each arm
-    /// holds still for 0.4 s from -0.1 s at 1 kHz, with no phases.
+    /// holds still for 0.4 s from -0.1 s at 1 kHz (`fixtures::schedule`).
     pub fn one_event(articulation: guqin_core::instrument::Articulation) -> guqin_core::protocol::Schedule {
         use guqin_core::protocol::fixtures;
         fixtures::schedule(vec![fixtures::event(1, 5, articulation, 0.15)], -0.1, 0.3)
     }
 
     impl Link for Recorded {
-        fn now_ns(&self) -> i64 {
-            self.clock.now_ns()
+        fn now(&self) -> Stamp {
+            self.clock.now()
         }
-        fn report(&self, _: i64, event: Option<usize>, kind: ArmEventKind) {
+        fn report(&self, _: Stamp, event: Option<usize>, kind: ArmEventKind) {
             lock(&self.events).push((event, kind));
         }
         fn ask_gate(&self, _: &GateRequest, _: Duration) -> Result<GateReply, String> {
             std::thread::sleep(self.delay);
             lock(&self.answer).clone()
         }
-        fn ping(&self, _: u64) -> Option<i64> {
+        fn ping(&self, _: u64) -> Option<Span> {
             None
         }
     }

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, secs_to_ns};
+use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, Span, Stamp};
 use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{ArmEventKind, ArmTrajectory, GateRequest, Phase, Schedule};
 use guqin_core::robot::{JointVector, min_jerk};
@@ -20,13 +20,13 @@ pub const GATE_LEAD_S: f64 = 0.06;
 /// fire before a reply already sent is read.
 pub const GATE_REPLY_GRACE_S: f64 = 0.25;
 /// Commands or measurements this far behind the clock are being caught up after a stall.
-const CATCHING_UP_NS: i64 = 10_000_000;
+const CATCHING_UP: Span = Span::from_millis(10);
 /// While a stall is caught up, the stroke waits this long at most for its gate's answer (the
 /// twin catches up 150 ms in 15 ms; the orchestrator cuts off an arm silent for 200 ms),
 /// counted in this process's waking time: a further stall of the host holds up the answer too.
 pub const GATE_AWAIT_S: f64 = 0.1;
 /// Of a gap in the waiting (this host froze), at most this much counts.
-const AWAIT_STEP_NS: i64 = 5_000_000;
+const AWAIT_STEP: Span = Span::from_millis(5);
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Gate {
@@ -64,14 +64,14 @@ impl Gates {
         asked
     }
 
-    /// The gate once it is decided, or still `Asked` after `limit_ns` of waiting in the waking
-    /// time of `clock` (a freeze of the host counts `AWAIT_STEP_NS` at most).
-    pub fn await_decision(&self, event: usize, limit_ns: i64, clock: &dyn Clock) -> Option<Gate> {
-        let mut waited = Silence::new(limit_ns, AWAIT_STEP_NS, clock.now_ns());
+    /// The gate once it is decided, or still `Asked` after `limit` of waiting in the waking
+    /// time of `clock` (a freeze of the host counts `AWAIT_STEP` at most).
+    pub fn await_decision(&self, event: usize, limit: Span, clock: &dyn Clock) -> Option<Gate> {
+        let mut waited = Silence::new(limit, AWAIT_STEP, clock.now());
         let mut state = lock(&self.state);
         loop {
             let gate = state.get(&event).copied();
-            if gate != Some(Gate::Asked) || waited.check(clock.now_ns(), 0).is_some() {
+            if gate != Some(Gate::Asked) || waited.check(clock.now(), Stamp::default()).is_some() {
                 return gate;
             }
             state = self
@@ -118,24 +118,24 @@ impl Plucker {
     fn ask(&self, event: usize, t_k: f64, deadline: f64) {
         let (link, gates) = (self.link.clone(), self.gates.clone());
         let t_k_ns = self.epoch.at(t_k);
-        let wait_until_ns = self.epoch.at(deadline + GATE_REPLY_GRACE_S);
+        let wait_until = self.epoch.at(deadline + GATE_REPLY_GRACE_S);
         gates.set(event, Gate::Asked);
         std::thread::spawn(move || {
-            let timeout = Duration::from_nanos((wait_until_ns - link.now_ns()).max(1_000_000) as u64);
+            let timeout = (wait_until - link.now()).max(Span::from_millis(1)).to_std();
             let result = link.ask_gate(&GateRequest { event, t_k_ns }, timeout);
             // The stroke may have been skipped already; that decision stands.
             if gates.decide(event, if result.is_ok() { Gate::Open } else { Gate::Closed }) {
                 let kind = match result {
-                    Ok(r) => ArmEventKind::GateOpen { latency_ns: link.now_ns() - r.decided_ns },
+                    Ok(r) => ArmEventKind::GateOpen { latency_ns: link.now() - r.decided_ns },
                     Err(reason) => ArmEventKind::GatedOut { reason },
                 };
-                link.report(link.now_ns(), Some(event), kind);
+                link.report(link.now(), Some(event), kind);
             } else {
                 tracing::warn!(event, "the gate answered after the pluck was decided; it stays skipped");
             }
             // The raw round trip to the same process, right after, under the same load.
             if let Some(rtt_ns) = link.ping(event as u64) {
-                link.report(link.now_ns(), Some(event), ArmEventKind::QueryRtt { rtt_ns });
+                link.report(link.now(), Some(event), ArmEventKind::QueryRtt { rtt_ns });
             }
         });
     }
@@ -144,15 +144,15 @@ impl Plucker {
     /// is sending the commands it missed) or the arm's latest measurement is (the sensor streams
     /// are still catching up).
     fn catching_up(&self, t: f64, measured: Option<Measured>) -> bool {
-        let now = self.link.now_ns();
-        let behind = |t_ns: i64| now - t_ns > CATCHING_UP_NS;
-        behind(self.epoch.at(t)) || measured.is_some_and(|m| behind(m.t_ns))
+        let now = self.link.now();
+        let behind = |at: Stamp| now - at > CATCHING_UP;
+        behind(self.epoch.at(t)) || measured.is_some_and(|m| behind(m.t))
     }
 
     /// Closes the gate of `event` if it is still unanswered, reporting why.
     fn close(&self, event: usize, reason: String) {
         if self.gates.decide(event, Gate::Closed) {
-            self.link.report(self.link.now_ns(), Some(event), ArmEventKind::GatedOut { reason });
+            self.link.report(self.link.now(), Some(event), ArmEventKind::GatedOut { reason });
         }
     }
 }
@@ -193,7 +193,7 @@ impl Role for Plucker {
                 ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() },
                 ArmEventKind::GatedOut { reason },
             ] {
-                self.link.report(self.link.now_ns(), Some(span.event), kind);
+                self.link.report(self.link.now(), Some(span.event), kind);
             }
         }
         for &(event, stroke_start, t_k) in &self.harmonics {
@@ -210,7 +210,7 @@ impl Role for Plucker {
             // While a stall is caught up, the left hand's readings up to t_K are held up as this
             // arm's own are: its answer is waited for (the arm holds the pre-pluck pose meanwhile).
             let reason = if self.catching_up(t, measured) {
-                self.gates.await_decision(span.event, secs_to_ns(GATE_AWAIT_S), &MonotonicClock);
+                self.gates.await_decision(span.event, Span::from_secs(GATE_AWAIT_S), &MonotonicClock);
                 format!("no reply from the gate after waiting {GATE_AWAIT_S} s at the stroke")
             } else {
                 "no reply from the gate by the stroke".to_owned()
@@ -233,6 +233,7 @@ mod tests {
     use super::*;
     use crate::link::recording::{Recorded, one_event};
     use guqin_core::clock::ManualClock;
+    use guqin_core::clock::Span;
     use guqin_core::protocol::{GateReply, PhaseSpan};
 
     #[test]
@@ -240,7 +241,7 @@ mod tests {
         let gates = Arc::new(Gates::default());
         gates.set(1, Gate::Asked);
         assert_eq!(
-            gates.await_decision(1, 20_000_000, &MonotonicClock),
+            gates.await_decision(1, Span::from_millis(20), &MonotonicClock),
             Some(Gate::Asked),
             "unanswered after the wait"
         );
@@ -251,11 +252,15 @@ mod tests {
                 gates.decide(1, Gate::Open)
             })
         };
-        assert_eq!(gates.await_decision(1, 1_000_000_000, &MonotonicClock), Some(Gate::Open), "woken by the answer");
+        assert_eq!(
+            gates.await_decision(1, Span::from_secs(1.0), &MonotonicClock),
+            Some(Gate::Open),
+            "woken by the answer"
+        );
         assert!(answering.join().unwrap());
         assert!(!gates.decide(1, Gate::Closed), "an answer after the decision changes nothing");
         assert_eq!(gates.get(1), Some(Gate::Open));
-        assert_eq!(gates.await_decision(2, 1_000_000_000, &MonotonicClock), None, "never asked");
+        assert_eq!(gates.await_decision(2, Span::from_secs(1.0), &MonotonicClock), None, "never asked");
     }
 
     #[test]
@@ -264,13 +269,13 @@ mod tests {
         // counts 5 ms, so a 100 ms wait is not over after it.
         let gates = Gates::default();
         gates.set(1, Gate::Asked);
-        let clock = ManualClock::new(0);
+        let clock = ManualClock::new(Stamp(0));
         let frozen = {
             let clock = clock.clone();
             std::thread::spawn(move || {
-                clock.advance(1_000_000_000);
+                clock.advance(Span::from_secs(1.0));
                 std::thread::sleep(Duration::from_millis(20));
-                clock.advance(1_000_000_000);
+                clock.advance(Span::from_secs(1.0));
             })
         };
         let (gates, started) = (Arc::new(gates), std::time::Instant::now());
@@ -281,7 +286,11 @@ mod tests {
                 gates.decide(1, Gate::Open)
             })
         };
-        assert_eq!(gates.await_decision(1, 100_000_000, &clock), Some(Gate::Open), "still waiting at the answer");
+        assert_eq!(
+            gates.await_decision(1, Span::from_millis(100), &clock),
+            Some(Gate::Open),
+            "still waiting at the answer"
+        );
         assert!(started.elapsed() >= Duration::from_millis(60));
         frozen.join().unwrap();
         assert!(answer.join().unwrap());
@@ -309,17 +318,17 @@ mod tests {
     /// Drives `plucker` over the schedule from -0.1 s to 0.3 s at 1 kHz, the arm exactly where
     /// it was commanded; the commands of joint 0 during the stroke.
     fn play(plucker: &mut Plucker, link: &Recorded, schedule: &Schedule, pause_before_stroke: Duration) -> Vec<f64> {
-        plucker.start(schedule, Epoch(0));
+        plucker.start(schedule, Epoch::default());
         let traj = &schedule.right;
         let mut stroke = Vec::new();
         for k in 0..=400 {
             let t = k as f64 / 1000.0 - 0.1;
-            link.clock.set(secs_to_ns(t));
+            link.clock.set(Epoch::default().at(t));
             if k == 200 {
                 std::thread::sleep(pause_before_stroke);
             }
             let planned = traj.sample(t).unwrap();
-            let measured = Some(Measured { t_ns: link.clock.now_ns(), q: planned });
+            let measured = Some(Measured { t: link.clock.now(), q: planned });
             let q = plucker.command(t, planned, traj, measured);
             if (0.1..0.15).contains(&t) {
                 stroke.push(q[0]);
@@ -329,7 +338,7 @@ mod tests {
     }
 
     fn reply() -> GateReply {
-        GateReply { event: 1, contact_ns: 0, force: 1.0, decided_ns: 0 }
+        GateReply { event: 1, contact_ns: Stamp(0), force: 1.0, decided_ns: Stamp(0) }
     }
 
     #[test]

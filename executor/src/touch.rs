@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use guqin_core::clock::Epoch;
+use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::protocol::TactileSample;
 use guqin_core::protocol::{ArmEventKind, ArmMeasurement, ArmTrajectory, GateReply, GateRequest, Phase, Schedule};
 use guqin_core::rig::GatingConfig;
@@ -18,33 +18,33 @@ use crate::link::{Link, lock};
 use crate::{Measured, Proprioception, Role};
 
 /// Force is judged on the mean of the last few samples.
-pub const FORCE_WINDOW_NS: i64 = 5_000_000;
+pub const FORCE_WINDOW: Span = Span::from_millis(5);
 /// A gate with no tactile reading up to t_K is closed this long after t_K.
-pub const STREAM_GRACE_NS: i64 = 250_000_000;
+pub const STREAM_GRACE: Span = Span::from_millis(250);
 
 /// What the tactile stream says about contact now.
 #[derive(Debug, Default)]
 pub struct Tactile {
-    /// Onset of the current contact, ns on the performance clock.
-    since: Option<i64>,
-    recent: VecDeque<(i64, f64)>,
+    /// Onset of the current contact.
+    since: Option<Stamp>,
+    recent: VecDeque<(Stamp, f64)>,
 }
 
 /// The gate's answer to a request, once there is one.
 pub type Answer = Result<GateReply, &'static str>;
 
 impl Tactile {
-    /// Takes the reading `raw` of `t_ns`; Some(true) when contact begins, Some(false) when it
-    /// ends.
-    pub fn update(&mut self, t_ns: i64, raw: f64, threshold: f64) -> Option<bool> {
-        self.recent.push_back((t_ns, raw));
-        while self.recent.front().is_some_and(|(t, _)| *t < t_ns - FORCE_WINDOW_NS) {
+    /// Takes the reading `raw` of instant `at`; Some(true) when contact begins, Some(false)
+    /// when it ends.
+    pub fn update(&mut self, at: Stamp, raw: f64, threshold: f64) -> Option<bool> {
+        self.recent.push_back((at, raw));
+        while self.recent.front().is_some_and(|(t, _)| *t < at - FORCE_WINDOW) {
             self.recent.pop_front();
         }
         let contact = raw > threshold;
         match (contact, self.since) {
             (true, None) => {
-                self.since = Some(t_ns);
+                self.since = Some(at);
                 Some(true)
             }
             (false, Some(_)) => {
@@ -56,7 +56,7 @@ impl Tactile {
     }
 
     /// The instant of the latest reading.
-    pub fn latest_ns(&self) -> Option<i64> {
+    pub fn latest(&self) -> Option<Stamp> {
         self.recent.back().map(|(t, _)| *t)
     }
 
@@ -65,23 +65,23 @@ impl Tactile {
     }
 
     /// Validated contact: onset before t_K, the force of the last readings inside the band.
-    pub fn validated(&self, t_k_ns: i64, g: &GatingConfig) -> Option<(i64, f64)> {
-        let since = self.since.filter(|s| *s < t_k_ns)?;
+    pub fn validated(&self, t_k: Stamp, g: &GatingConfig) -> Option<(Stamp, f64)> {
+        let since = self.since.filter(|s| *s < t_k)?;
         let f = self.force();
         (f >= g.force_min && f <= g.force_max).then_some((since, f))
     }
 
-    /// The gate's answer to `req` at `now_ns`, or None while it cannot be told yet. Judged in
-    /// the stream's own time: after a stall of this host the readings up to t_K may still be
-    /// on their way, so no reading past t_K means waiting (up to `STREAM_GRACE_NS`), not no.
-    pub fn answer(&self, req: &GateRequest, g: &GatingConfig, now_ns: i64) -> Option<Answer> {
+    /// The gate's answer to `req` at `now`, or None while it cannot be told yet. Judged in the
+    /// stream's own time: after a stall of this host the readings up to t_K may still be on
+    /// their way, so no reading past t_K means waiting (up to `STREAM_GRACE`), not no.
+    pub fn answer(&self, req: &GateRequest, g: &GatingConfig, now: Stamp) -> Option<Answer> {
         if let Some((contact_ns, force)) = self.validated(req.t_k_ns, g) {
-            return Some(Ok(GateReply { event: req.event, contact_ns, force, decided_ns: now_ns }));
+            return Some(Ok(GateReply { event: req.event, contact_ns, force, decided_ns: now }));
         }
-        if self.latest_ns().is_some_and(|t| t >= req.t_k_ns) {
+        if self.latest().is_some_and(|t| t >= req.t_k_ns) {
             return Some(Err("no validated contact before the pluck onset"));
         }
-        (now_ns >= req.t_k_ns + STREAM_GRACE_NS).then_some(Err("no tactile reading up to the pluck onset"))
+        (now >= req.t_k_ns + STREAM_GRACE).then_some(Err("no tactile reading up to the pluck onset"))
     }
 }
 
@@ -115,7 +115,7 @@ impl Touch {
     /// Waits for the answer to `req`, looking every 200 us.
     pub fn await_answer(&self, req: &GateRequest) -> Answer {
         loop {
-            if let Some(answer) = lock(&self.tactile).answer(req, &self.gating, self.link.now_ns()) {
+            if let Some(answer) = lock(&self.tactile).answer(req, &self.gating, self.link.now()) {
                 return answer;
             }
             std::thread::sleep(Duration::from_micros(200));
@@ -185,7 +185,7 @@ impl Role for Toucher {
         {
             self.skipped.push(span.event);
             let kind = ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() };
-            self.link.report(self.link.now_ns(), Some(span.event), kind);
+            self.link.report(self.link.now(), Some(span.event), kind);
         }
         if !self.skipped.contains(&span.event) {
             return planned;
@@ -211,50 +211,52 @@ mod tests {
     fn stream(until_ms: i64, raw: impl Fn(i64) -> f64) -> Tactile {
         let mut t = Tactile::default();
         for ms in 0..=until_ms {
-            t.update(ms * 1_000_000, raw(ms), gating().contact_threshold);
+            t.update(ms_(ms), raw(ms), gating().contact_threshold);
         }
         t
     }
 
-    const T_K: i64 = 50_000_000;
+    /// The instant `ms` ms after the clock's origin.
+    fn ms_(ms: i64) -> Stamp {
+        Stamp::default() + Span::from_millis(ms)
+    }
 
-    fn ask(t: &Tactile, now_ns: i64) -> Option<Answer> {
-        t.answer(&GateRequest { event: 3, t_k_ns: T_K }, &gating(), now_ns)
+    const T_K: Stamp = Stamp(50_000_000);
+
+    fn ask(t: &Tactile, now: Stamp) -> Option<Answer> {
+        t.answer(&GateRequest { event: 3, t_k_ns: T_K }, &gating(), now)
     }
 
     #[test]
     fn contact_is_validated_only_inside_the_force_band_and_before_the_pluck() {
         let pressed = |f: f64| stream(60, move |ms| if ms >= 20 { f } else { 0.0 });
-        let reply = ask(&pressed(0.5), 60_000_000).unwrap().unwrap();
-        assert_eq!((reply.event, reply.contact_ns), (3, 20_000_000));
-        assert_eq!(
-            ask(&pressed(0.9), 60_000_000),
-            Some(Err("no validated contact before the pluck onset")),
-            "too hard"
-        );
-        assert_eq!(
-            ask(&pressed(0.15), 60_000_000),
-            Some(Err("no validated contact before the pluck onset")),
-            "too light"
-        );
+        let reply = ask(&pressed(0.5), ms_(60)).unwrap().unwrap();
+        assert_eq!((reply.event, reply.contact_ns), (3, ms_(20)));
+        assert_eq!(ask(&pressed(0.9), ms_(60)), Some(Err("no validated contact before the pluck onset")), "too hard");
+        assert_eq!(ask(&pressed(0.15), ms_(60)), Some(Err("no validated contact before the pluck onset")), "too light");
         let late = stream(60, |ms| if ms >= 55 { 0.5 } else { 0.0 });
-        assert!(ask(&late, 60_000_000).unwrap().is_err(), "contact after t_K does not open the gate");
+        assert!(ask(&late, ms_(60)).unwrap().is_err(), "contact after t_K does not open the gate");
     }
 
     #[test]
     fn a_stream_behind_the_pluck_is_waited_for_then_the_gate_closes() {
         let behind = stream(30, |_| 0.0);
-        assert_eq!(ask(&behind, T_K + 100_000_000), None, "the readings up to t_K may be on their way");
-        assert_eq!(ask(&behind, T_K + STREAM_GRACE_NS), Some(Err("no tactile reading up to the pluck onset")));
+        assert_eq!(ask(&behind, T_K + Span::from_millis(100)), None, "the readings up to t_K may be on their way");
+        assert_eq!(ask(&behind, T_K + STREAM_GRACE), Some(Err("no tactile reading up to the pluck onset")));
     }
 
     #[test]
     fn contact_onsets_and_ends_are_reported_at_the_readings_instant() {
         let link = Recorded::new(Err(String::new()), Duration::ZERO);
         let touch = Touch::new(link.clone(), gating());
-        let measurement =
-            |t_ns, tactile_raw| ArmMeasurement { side: Side::Left, t_ns, q: [0.0; 6], finger: None, tactile_raw };
-        let reading = |t_ns, raw| measurement(t_ns, Some(raw));
+        let measurement = |ns, tactile_raw| ArmMeasurement {
+            side: Side::Left,
+            t_ns: Stamp(ns),
+            q: [0.0; 6],
+            finger: None,
+            tactile_raw,
+        };
+        let reading = |ns, raw| measurement(ns, Some(raw));
         assert!(touch.on_measurement(&reading(1, 0.0)).is_some_and(|s| !s.contact));
         assert!(touch.on_measurement(&reading(2, 0.5)).is_some_and(|s| s.contact));
         touch.on_measurement(&reading(3, 0.5));
@@ -274,18 +276,18 @@ mod tests {
         s.left.q = (0..=400).map(|k| std::array::from_fn(|j| if j == 0 { k as f64 / 400.0 } else { 0.0 })).collect();
         let link = Recorded::new(Err(String::new()), Duration::ZERO);
         let mut toucher = Toucher::new(link.clone(), 0.05);
-        toucher.start(&s, Epoch(0));
+        toucher.start(&s, Epoch::default());
         let traj = &s.left;
         let approach = traj.command_for(0.0).unwrap();
         // Measured 0.2 rad off the command at the approach: the touch is skipped.
-        let off = Measured { t_ns: 0, q: std::array::from_fn(|j| approach[j] + if j == 0 { 0.2 } else { 0.0 }) };
+        let off = Measured { t: Stamp(0), q: std::array::from_fn(|j| approach[j] + if j == 0 { 0.2 } else { 0.0 }) };
         let held = toucher.command(0.0, approach, traj, Some(off));
         let later = toucher.command(0.15, traj.sample(0.15).unwrap(), traj, None);
         assert_eq!((held, later), (approach, approach));
         assert!(matches!(link.kinds()[..], [(Some(1), ArmEventKind::Unsettled { .. })]), "{:?}", link.kinds());
         // Settled in the next run, it moves as planned.
-        toucher.start(&s, Epoch(0));
-        let on = Measured { t_ns: 0, q: approach };
+        toucher.start(&s, Epoch::default());
+        let on = Measured { t: Stamp(0), q: approach };
         assert_eq!(toucher.command(0.0, approach, traj, Some(on)), approach);
         assert_eq!(toucher.command(0.15, traj.sample(0.15).unwrap(), traj, None), traj.sample(0.15).unwrap());
     }

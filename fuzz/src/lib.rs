@@ -53,7 +53,7 @@ impl Target {
             }
             // Bytes on the schedule key are the message target's; this one is structured.
             Target::Schedule => {
-                let _ = decode::<Schedule>(input).map(|s| schedule::intake(&s, 0, 0.5));
+                let _ = decode::<Schedule>(input).map(|s| schedule::intake(&s, Default::default(), 0.5));
             }
         }
     }
@@ -168,7 +168,7 @@ pub fn fuzz(target: Target, corpus: &[Vec<u8>], budget: Duration, seed: u64) -> 
     if target == Target::Schedule {
         let seeds = schedule::seeds(corpus)?;
         let show =
-            |(s, epoch, _): &schedule::Input| format!("schedule {} from epoch {epoch}: {:?}", s.id, s.validate());
+            |(s, epoch, _): &schedule::Input| format!("schedule {} from epoch {:?}: {:?}", s.id, epoch.0, s.validate());
         let taken = std::sync::atomic::AtomicU64::new(0);
         let intake = |(s, epoch, middle): &schedule::Input| {
             if schedule::intake(s, *epoch, *middle) {

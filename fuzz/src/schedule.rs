@@ -5,7 +5,7 @@
 //! from its first tick to its last with a finite command at each.
 
 use executor::{Measured, Proprioception, Stepping, lift_off};
-use guqin_core::clock::Epoch;
+use guqin_core::clock::{Epoch, Stamp};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::{ArmTrajectory, CompileRequest, Phase, Schedule, Side};
 use guqin_core::rig::Rig;
@@ -175,32 +175,30 @@ fn phase(s: &mut Schedule, left: bool, at: usize, change: impl FnOnce(&mut guqin
     }
 }
 
-/// Validates `s`; if it is taken (true), steps both arms over it from `epoch_ns`, as the
-/// executor would, judging each event's settling on the command itself. Panics where an
-/// executor would.
-pub fn intake(s: &Schedule, epoch_ns: i64, middle: f64) -> bool {
+/// Validates `s`; if it is taken (true), steps both arms over it from `epoch`, as the executor
+/// would, judging each event's settling on the command itself. Panics where an executor would.
+pub fn intake(s: &Schedule, epoch: Epoch, middle: f64) -> bool {
     if s.validate().is_err() {
         return false;
     }
     for side in [Side::Right, Side::Left] {
         let traj = s.trajectory(side);
         let mut settled = Proprioception::new(0.05);
-        let epoch = Epoch(epoch_ns);
         settled.start(epoch);
         let at = |t: f64| epoch.at(t);
         let stretch_s = TICKS as f64 / traj.rate_hz;
         let middle_s = traj.start_s + (traj.end_s() - traj.start_s) * middle;
-        for from_ns in [i64::MIN, at(middle_s), at(traj.end_s() - stretch_s)] {
-            let mut stepping = Stepping::new(traj, epoch, from_ns);
+        for from in [Stamp(i64::MIN), at(middle_s), at(traj.end_s() - stretch_s)] {
+            let mut stepping = Stepping::new(traj, epoch, from);
             for _ in 0..TICKS {
-                if stepping.due_ns().is_none() {
+                if stepping.due().is_none() {
                     break;
                 }
                 let step = stepping.step().expect("a validated trajectory steps to its end");
                 assert!(step.planned.iter().all(|v| v.is_finite()), "a finite command at {} s", step.t);
                 lift_off(traj, step.t + traj.latency_s);
                 if let Some(event) = step.progress.event.filter(|_| step.progress.phase != Phase::Idle) {
-                    let measured = Measured { t_ns: step.t_ns, q: step.planned };
+                    let measured = Measured { t: step.due, q: step.planned };
                     let _ = settled.verdict(event, traj, step.t, Some(measured));
                 }
             }
@@ -211,12 +209,12 @@ pub fn intake(s: &Schedule, epoch_ns: i64, middle: f64) -> bool {
 
 /// One input: a schedule as it arrives, the epoch it is started at, and where in it (a
 /// fraction of its length) a start arriving late joins it.
-pub type Input = (Schedule, i64, f64);
+pub type Input = (Schedule, Epoch, f64);
 
 /// The schedules the runner feeds: a seed, a few edits, an epoch, a place to join at.
 pub fn inputs(seeds: Vec<Schedule>) -> impl Strategy<Value = Input> {
     let n = seeds.len();
     let epoch = prop_oneof![Just(0i64), Just(i64::MAX), Just(i64::MIN), any::<i64>(), 0..10_000_000_000i64];
     (0..n, prop::collection::vec(edit(), 0..6), epoch, 0.0..1.0f64)
-        .prop_map(move |(i, edits, epoch, middle)| (apply(seeds[i].clone(), &edits), epoch, middle))
+        .prop_map(move |(i, edits, epoch, middle)| (apply(seeds[i].clone(), &edits), Epoch(Stamp(epoch)), middle))
 }

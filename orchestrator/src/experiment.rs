@@ -104,7 +104,8 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
             audio::spectrum::octave_over_fundamental(&schedule, &base.score.tuning, &out.audio, out.audio_start_s);
         let windows: Vec<(f64, f64)> =
             schedule.events.iter().filter_map(|e| e.contact.map(|c| (c.on_s, c.off_s))).collect();
-        let heard: Vec<f64> = out.heard.iter().map(|h| guqin_core::clock::ns_to_secs(h.t_on_ns)).collect();
+        let heard: Vec<f64> =
+            out.heard.iter().map(|h| (h.t_on_ns - guqin_core::clock::Stamp::default()).secs()).collect();
         let g = &base.rig.gating;
         let id = format!("hold-{k}");
         figures +=

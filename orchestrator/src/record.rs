@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use base64::Engine;
-use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::clock::{Clock, MonotonicClock, Stamp};
 use guqin_core::geometry::{GuqinGeometry, GuqinModel};
 use guqin_core::protocol::codec::{peek, split_binary};
 use guqin_core::protocol::{ArmState, BinaryMessage, PcmFrame, Side, decode};
@@ -48,10 +48,10 @@ pub enum Level {
 }
 
 enum Entry {
-    Sample { key: String, payload: Vec<u8>, t_ns: i64 },
-    Log { level: Level, message: String, t_ns: i64 },
+    Sample { key: String, payload: Vec<u8>, at: Stamp },
+    Log { level: Level, message: String, at: Stamp },
     // Boxed: a geometry is far larger than the samples that make up most of the stream.
-    Scene { geometry: Box<GuqinGeometry>, t_ns: i64 },
+    Scene { geometry: Box<GuqinGeometry>, at: Stamp },
 }
 
 /// Records the bus into a file until dropped or finished.
@@ -72,7 +72,7 @@ impl Recorder {
         let (tx, rx) = mpsc::channel::<Option<Entry>>();
         let samples = tx.clone();
         let sub = bus.on_raw(&bus.keys().all(), move |key, payload| {
-            let _ = samples.send(Some(Entry::Sample { key: key.to_owned(), payload, t_ns: MonotonicClock.now_ns() }));
+            let _ = samples.send(Some(Entry::Sample { key: key.to_owned(), payload, at: MonotonicClock.now() }));
         })?;
         let arms = [(Side::Right, rig.arm_model(Side::Right)?), (Side::Left, rig.arm_model(Side::Left)?)];
         let bases = [rig.arm(Side::Right).base.iso(), rig.arm(Side::Left).base.iso()];
@@ -91,14 +91,13 @@ impl Recorder {
 
     /// A line on `/log`.
     pub fn log(&self, level: Level, message: impl Into<String>) {
-        let _ = self.entries.send(Some(Entry::Log { level, message: message.into(), t_ns: MonotonicClock.now_ns() }));
+        let _ = self.entries.send(Some(Entry::Log { level, message: message.into(), at: MonotonicClock.now() }));
     }
 
     /// The instrument on `/scene`.
     pub fn scene(&self, geometry: &GuqinGeometry) {
-        let _ = self
-            .entries
-            .send(Some(Entry::Scene { geometry: Box::new(geometry.clone()), t_ns: MonotonicClock.now_ns() }));
+        let _ =
+            self.entries.send(Some(Entry::Scene { geometry: Box::new(geometry.clone()), at: MonotonicClock.now() }));
     }
 
     /// Writes what is queued and the summary; returns the number of messages recorded.
@@ -161,7 +160,7 @@ impl Writer {
     /// Writes one entry (and what is derived from it); returns the messages written.
     fn write(&mut self, entry: Entry) -> anyhow::Result<u64> {
         match entry {
-            Entry::Sample { key, payload, t_ns } => {
+            Entry::Sample { key, payload, at } => {
                 let mut n = 0;
                 // What is not a message is kept as it came, on a channel of its own, so that the
                 // JSON channels stay JSON for every reader.
@@ -169,18 +168,18 @@ impl Writer {
                 let message = if binary { split_binary(&payload).is_ok() } else { peek(&payload).is_ok() };
                 if !message {
                     let channel = self.channel(&format!("{UNDECODABLE_TOPIC}/{key}"), None, RAW_ENCODING)?;
-                    self.put(channel, &payload, t_ns)?;
+                    self.put(channel, &payload, at)?;
                     return Ok(1);
                 }
                 if binary {
                     if key.ends_with("/audio/pcm")
                         && let Ok(frame) = PcmFrame::from_bytes(&payload)
                     {
-                        self.json(AUDIO_TOPIC, "foxglove.RawAudio", RAW_AUDIO, &raw_audio(&frame), t_ns)?;
+                        self.json(AUDIO_TOPIC, "foxglove.RawAudio", RAW_AUDIO, &raw_audio(&frame), at)?;
                         n += 1;
                     }
                     let channel = self.channel(&key, None, BINARY_ENCODING)?;
-                    self.put(channel, &payload, t_ns)?;
+                    self.put(channel, &payload, at)?;
                     return Ok(n + 1);
                 }
                 // A JSON message: its schema is named after its type tag.
@@ -188,32 +187,32 @@ impl Writer {
                 if kind == "arm_state"
                     && let Ok(state) = decode::<ArmState>(&payload)
                 {
-                    let tf = self.transforms(&state, t_ns);
-                    self.json(TF_TOPIC, "foxglove.FrameTransforms", FRAME_TRANSFORMS, &tf, t_ns)?;
+                    let tf = self.transforms(&state, at);
+                    self.json(TF_TOPIC, "foxglove.FrameTransforms", FRAME_TRANSFORMS, &tf, at)?;
                     n += 1;
                 }
                 let name = format!("guqin.{kind}");
                 let schema = own_schema(&name);
                 let channel = self.channel(&key, Some((&name, &schema)), "json")?;
-                self.put(channel, &payload, t_ns)?;
+                self.put(channel, &payload, at)?;
                 Ok(n + 1)
             }
-            Entry::Log { level, message, t_ns } => {
-                let msg = json!({"timestamp": time(t_ns), "level": level as u8, "message": message, "name": "guqin", "file": "", "line": 0});
-                self.json(LOG_TOPIC, "foxglove.Log", LOG, &msg, t_ns)?;
+            Entry::Log { level, message, at } => {
+                let msg = json!({"timestamp": time(at), "level": level as u8, "message": message, "name": "guqin", "file": "", "line": 0});
+                self.json(LOG_TOPIC, "foxglove.Log", LOG, &msg, at)?;
                 Ok(1)
             }
-            Entry::Scene { geometry, t_ns } => {
-                let update = scene(&geometry, &self.model, t_ns);
-                self.json(SCENE_TOPIC, "foxglove.SceneUpdate", SCENE_UPDATE, &update, t_ns)?;
+            Entry::Scene { geometry, at } => {
+                let update = scene(&geometry, &self.model, at);
+                self.json(SCENE_TOPIC, "foxglove.SceneUpdate", SCENE_UPDATE, &update, at)?;
                 Ok(1)
             }
         }
     }
 
-    fn json(&mut self, topic: &str, schema: &str, schema_json: &str, msg: &Value, t_ns: i64) -> anyhow::Result<()> {
+    fn json(&mut self, topic: &str, schema: &str, schema_json: &str, msg: &Value, at: Stamp) -> anyhow::Result<()> {
         let channel = self.channel(topic, Some((schema, schema_json)), "json")?;
-        self.put(channel, &serde_json::to_vec(msg)?, t_ns)
+        self.put(channel, &serde_json::to_vec(msg)?, at)
     }
 
     fn channel(&mut self, topic: &str, schema: Option<(&str, &str)>, encoding: &str) -> anyhow::Result<u16> {
@@ -236,25 +235,25 @@ impl Writer {
         Ok(id)
     }
 
-    fn put(&mut self, channel: u16, payload: &[u8], t_ns: i64) -> anyhow::Result<()> {
+    fn put(&mut self, channel: u16, payload: &[u8], at: Stamp) -> anyhow::Result<()> {
         self.sequence += 1;
-        let t = t_ns.max(0) as u64;
+        let t = at.0.max(0) as u64;
         let header = MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
         self.mcap.write_to_known_channel(&header, payload)?;
         Ok(())
     }
 
     /// Every link frame of one arm at its measured joints: world -> base -> joints.
-    fn transforms(&self, state: &ArmState, t_ns: i64) -> Value {
+    fn transforms(&self, state: &ArmState, at: Stamp) -> Value {
         let i = usize::from(state.side == Side::Left);
         let (side, model) = &self.arms[i];
         let base_frame = format!("{side}_base");
-        let mut transforms = vec![transform("world", &base_frame, &self.bases[i], t_ns)];
+        let mut transforms = vec![transform("world", &base_frame, &self.bases[i], at)];
         let mut parent = base_frame;
         let mut previous = Isometry3::identity();
         for (name, frame) in model.link_frames(&state.q_meas) {
             let child = format!("{side}_{name}");
-            transforms.push(transform(&parent, &child, &(previous.inverse() * frame), t_ns));
+            transforms.push(transform(&parent, &child, &(previous.inverse() * frame), at));
             previous = frame;
             parent = child;
         }
@@ -262,15 +261,15 @@ impl Writer {
     }
 }
 
-fn time(t_ns: i64) -> Value {
-    let t = t_ns.max(0);
+fn time(at: Stamp) -> Value {
+    let t = at.0.max(0);
     json!({"sec": t / 1_000_000_000, "nsec": t % 1_000_000_000})
 }
 
-fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, t_ns: i64) -> Value {
+fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, at: Stamp) -> Value {
     let (t, q): (_, &UnitQuaternion<f64>) = (iso.translation.vector, &iso.rotation);
     json!({
-        "timestamp": time(t_ns), "parent_frame_id": parent, "child_frame_id": child,
+        "timestamp": time(at), "parent_frame_id": parent, "child_frame_id": child,
         "translation": {"x": t.x, "y": t.y, "z": t.z},
         "rotation": {"x": q.i, "y": q.j, "z": q.k, "w": q.w},
     })
@@ -288,7 +287,7 @@ fn raw_audio(frame: &PcmFrame) -> Value {
 }
 
 /// The guqin body as a cube and each string as a line, in the world frame.
-fn scene(g: &GuqinGeometry, m: &GuqinModel, t_ns: i64) -> Value {
+fn scene(g: &GuqinGeometry, m: &GuqinModel, at: Stamp) -> Value {
     let world = g.world_from_guqin.iso();
     let point = |p: nalgebra::Point3<f64>| {
         let w = world * p;
@@ -305,7 +304,7 @@ fn scene(g: &GuqinGeometry, m: &GuqinModel, t_ns: i64) -> Value {
     json!({
         "deletions": [],
         "entities": [{
-            "timestamp": time(t_ns), "frame_id": "world", "id": "guqin", "lifetime": {"sec": 0, "nsec": 0},
+            "timestamp": time(at), "frame_id": "world", "id": "guqin", "lifetime": {"sec": 0, "nsec": 0},
             "frame_locked": false, "metadata": [], "arrows": [], "spheres": [], "cylinders": [], "triangles": [],
             "texts": [], "models": [],
             "cubes": [{

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use guqin_core::clock::{Epoch, Stamp};
 use guqin_core::protocol::{PcmFrame, PerformStart, Schedule, decode};
 use transport::{Bus, BusArgs};
 
@@ -71,11 +72,11 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
     let _audio = bus.on_binary::<PcmFrame, _>(&bus.keys().audio_pcm(), move |f| heard.insert(f))?;
     let (schedule_key, start_key) = (bus.keys().schedule(), bus.keys().perform_start());
     let mut schedule: Option<Schedule> = None;
-    let mut trials: Vec<(i64, i64)> = Vec::new();
+    let mut trials: Vec<(Stamp, Stamp)> = Vec::new();
     let started = Instant::now();
     for m in &messages {
         if opts.speed > 0.0 {
-            let due = Duration::from_secs_f64(guqin_core::clock::ns_to_secs((m.log_time - first) as i64) / opts.speed);
+            let due = Duration::from_nanos(m.log_time - first).div_f64(opts.speed);
             if let Some(wait) = due.checked_sub(started.elapsed()) {
                 std::thread::sleep(wait);
             }
@@ -86,7 +87,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
         } else if start_key == m.topic.as_str()
             && let (Ok(start), Some(s)) = (decode::<PerformStart>(&m.data), &schedule)
         {
-            trials.push(trial_window(s, guqin_core::clock::Epoch(start.epoch_ns)));
+            trials.push(trial_window(s, Epoch(start.epoch_ns)));
         }
     }
     let mut wavs = Vec::new();

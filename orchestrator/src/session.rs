@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use audio::eval::TrialMetrics;
-use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, secs_to_ns};
+use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, Span, Stamp};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::protocol::*;
 use guqin_core::rig::Rig;
@@ -99,7 +99,7 @@ const TAIL_S: f64 = 1.5;
 /// An arm that has sent no state for this long while it performs is cut off (a link down is
 /// seen by Zenoh only when its lease expires, seconds later); the arms' own tick watchdog
 /// waits 200 ms. Counted in the watch loop's own waking time (`Silence`).
-const ARM_SILENCE_NS: i64 = 200_000_000;
+const ARM_SILENCE: Span = Span::from_millis(200);
 /// The trial loop's pace, and with it how soon a fault is acted on.
 const WATCH_PERIOD: Duration = Duration::from_millis(25);
 
@@ -121,7 +121,7 @@ impl Services {
         threads.push(std::thread::spawn(move || {
             let mut seq = 0;
             while !s.load(Ordering::Relaxed) {
-                let _ = b.put(&b.keys().clock_tick(), &ClockTick { seq, t_ns: MonotonicClock.now_ns() });
+                let _ = b.put(&b.keys().clock_tick(), &ClockTick { seq, t_ns: MonotonicClock.now() });
                 seq += 1;
                 std::thread::sleep(Duration::from_millis(20));
             }
@@ -154,7 +154,7 @@ impl Drop for Services {
 /// What the orchestrator hears during a run.
 struct Listeners {
     /// Each acoustic event with the performance time it arrived.
-    audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>>,
+    audio: Arc<Mutex<Vec<(AcousticEvent, Stamp)>>>,
     arm_events: transport::Inbox<ArmEvent>,
     truth: transport::Inbox<TruthExcitation>,
     pcm: PcmBuffer,
@@ -170,7 +170,7 @@ impl Listeners {
         let k = bus.keys();
         let pcm = PcmBuffer::default();
         let right: Arc<Mutex<Option<ArmState>>> = Arc::default();
-        let audio: Arc<Mutex<Vec<(AcousticEvent, i64)>>> = Arc::default();
+        let audio: Arc<Mutex<Vec<(AcousticEvent, Stamp)>>> = Arc::default();
         let p = pcm.clone();
         let r = right.clone();
         let a = audio.clone();
@@ -178,15 +178,15 @@ impl Listeners {
         let (hl, hr) = (heard_from.clone(), heard_from.clone());
         let subs = vec![
             bus.on::<AcousticEvent, _>(&k.audio_event(), move |e, _| {
-                a.lock().expect("audio").push((e, MonotonicClock.now_ns()))
+                a.lock().expect("audio").push((e, MonotonicClock.now()))
             })?,
             bus.on_binary::<PcmFrame, _>(&k.audio_pcm(), move |f| p.insert(f))?,
             bus.on::<ArmState, _>(&k.arm_state(Side::Right), move |s, _| {
-                hr[1].store(MonotonicClock.now_ns(), Ordering::Relaxed);
+                hr[1].store(MonotonicClock.now().0, Ordering::Relaxed);
                 *r.lock().expect("state") = Some(s);
             })?,
             bus.on::<ArmState, _>(&k.arm_state(Side::Left), move |_, _| {
-                hl[0].store(MonotonicClock.now_ns(), Ordering::Relaxed)
+                hl[0].store(MonotonicClock.now().0, Ordering::Relaxed)
             })?,
         ];
         Ok(Listeners {
@@ -204,7 +204,7 @@ impl Listeners {
 
 /// Every PCM frame heard, by the performance time of its first sample.
 #[derive(Clone, Default)]
-pub(crate) struct PcmBuffer(Arc<Mutex<BTreeMap<i64, Vec<i16>>>>);
+pub(crate) struct PcmBuffer(Arc<Mutex<BTreeMap<Stamp, Vec<i16>>>>);
 
 impl PcmBuffer {
     pub(crate) fn insert(&self, frame: PcmFrame) {
@@ -212,15 +212,15 @@ impl PcmBuffer {
     }
 
     /// Audio between two performance times, as one buffer, with the time of its first sample.
-    pub(crate) fn recording(&self, from_ns: i64, to_ns: i64) -> (i64, Vec<i16>) {
+    pub(crate) fn recording(&self, from: Stamp, to: Stamp) -> (Stamp, Vec<i16>) {
         let pcm = self.0.lock().expect("pcm");
-        let start = pcm.range(from_ns..to_ns).next().map_or(from_ns, |(t, _)| *t);
-        (start, pcm.range(from_ns..to_ns).flat_map(|(_, s)| s.iter().copied()).collect())
+        let start = pcm.range(from..to).next().map_or(from, |(t, _)| *t);
+        (start, pcm.range(from..to).flat_map(|(_, s)| s.iter().copied()).collect())
     }
 }
 
-/// The span of a trial's recording: from the first motion to the end of the tail, ns.
-pub(crate) fn trial_window(schedule: &Schedule, epoch: Epoch) -> (i64, i64) {
+/// The span of a trial's recording: from the first motion to the end of the tail.
+pub(crate) fn trial_window(schedule: &Schedule, epoch: Epoch) -> (Stamp, Stamp) {
     (epoch.at(schedule.right.start_s.min(schedule.left.start_s)), epoch.at(schedule.duration_s + TAIL_S))
 }
 
@@ -373,8 +373,8 @@ fn progress(
     *last_event = event;
 }
 
-/// One trial: its Table-I metrics, what the audio node heard and the tactile trace (times
-/// after T0; the trace as (s, raw units)).
+/// One trial: its Table-I metrics, what the audio node heard (re-stamped on a clock whose
+/// origin is T0) and the tactile trace (s after T0, raw units).
 pub struct TrialOutcome {
     pub metrics: TrialMetrics,
     pub heard: Vec<AcousticEvent>,
@@ -528,18 +528,20 @@ impl Session {
         if let Some((reason, gone)) = aborted {
             let record = TrialEvents::of(epoch, &captured.heard, &captured.arm_events, &truth, &tactile, None);
             run::records::write(&events_file, &record)?;
-            let t = epoch.since(MonotonicClock.now_ns());
+            let t = epoch.since(MonotonicClock.now());
             let abort = Abort { trial, reason: reason.clone(), node: gone.map(|n| n.to_string()), t };
             run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
             bail!("{reason}: the run was aborted");
         }
-        let (wav_start, audio) = self.listeners.pcm.recording(captured.from_ns, captured.end_ns);
+        let (wav_start, audio) = self.listeners.pcm.recording(captured.from, captured.end);
         let record = TrialEvents::of(epoch, &captured.heard, &captured.arm_events, &truth, &tactile, Some(wav_start));
         run::records::write(&events_file, &record)?;
         let metrics = run::scoring::score(trial, schedule, &captured);
         guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
-        let heard =
-            captured.heard_in_run().map(|(a, _)| AcousticEvent { t_on_ns: a.t_on_ns - epoch.0, ..a.clone() }).collect();
+        let heard = captured
+            .heard_in_run()
+            .map(|(a, _)| AcousticEvent { t_on_ns: Stamp::default() + (a.t_on_ns - epoch.0), ..a.clone() })
+            .collect();
         let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
         Ok(TrialOutcome { metrics, heard, tactile, audio, audio_start_s: epoch.since(wav_start) })
     }
@@ -551,7 +553,7 @@ impl Session {
         let first_command =
             schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
         let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
-        let epoch = Epoch(MonotonicClock.now_ns() + secs_to_ns(lead));
+        let epoch = Epoch(MonotonicClock.now() + Span::from_secs(lead));
         let run_id = format!("{}-{trial}", schedule.id);
         let listeners = &self.listeners;
         listeners.audio.lock().expect("audio").clear();
@@ -569,30 +571,29 @@ impl Session {
     /// retract): what it took in, and why it stopped early if it did.
     fn watch(&self, schedule: &Schedule, epoch: Epoch, run_id: &str, label: &str) -> Watched {
         let (bus, listeners) = (&self.bus, &self.listeners);
-        let (from_ns, end_ns) = trial_window(schedule, epoch);
+        let (from, end) = trial_window(schedule, epoch);
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();
         let mut last_event = 0;
         // Each arm is watched from its first state until it reports the end of its trajectory.
         let (mut watched, mut finished) = ([false; 2], [false; 2]);
-        let mut silence: [Silence; 2] = std::array::from_fn(|_| {
-            Silence::new(ARM_SILENCE_NS, 2 * WATCH_PERIOD.as_nanos() as i64, MonotonicClock.now_ns())
-        });
+        let mut silence: [Silence; 2] =
+            std::array::from_fn(|_| Silence::new(ARM_SILENCE, Span::from(WATCH_PERIOD) * 2, MonotonicClock.now()));
         let mut aborted = None;
-        while MonotonicClock.now_ns() < end_ns {
+        while MonotonicClock.now() < end {
             // Waiting on liveliness paces the loop and wakes it the moment a node goes.
             let gone = self.watch.recv_timeout(WATCH_PERIOD).and_then(|e| match e {
                 AliveEvent::Gone(node) if Node::STACK.contains(&node) => Some(node),
                 _ => None,
             });
-            let now = MonotonicClock.now_ns();
+            let now = MonotonicClock.now();
             let silent = [Side::Left, Side::Right].into_iter().find_map(|side| {
                 let i = usize::from(side == Side::Right);
-                let last = listeners.heard_from[i].load(Ordering::Relaxed);
+                let last = Stamp(listeners.heard_from[i].load(Ordering::Relaxed));
                 watched[i] |= last >= epoch.at(-self.rig.timing.preroll_s);
                 silence[i].check(now, last).filter(|_| watched[i] && !finished[i]).map(|_| {
-                    let silent_ms = (now - last) / 1_000_000;
+                    let silent_ms = (now - last).millis() as i64;
                     (
                         format!("{} fell silent mid-phrase (no state for {silent_ms} ms)", Node::arm(side)),
                         Some(Node::arm(side)),
@@ -621,7 +622,7 @@ impl Session {
             }
             truth.extend(listeners.truth.drain());
             tactile.extend(listeners.tactile.drain());
-            let t = epoch.since(MonotonicClock.now_ns());
+            let t = epoch.since(MonotonicClock.now());
             progress(label, schedule, listeners.right.lock().expect("state").as_ref(), &arm_events, t, &mut last_event);
         }
         if aborted.is_none() {
@@ -631,7 +632,7 @@ impl Session {
         truth.extend(listeners.truth.drain());
         tactile.extend(listeners.tactile.drain());
         let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
-        Watched { captured: Captured { epoch, from_ns, end_ns, heard, arm_events }, truth, tactile, aborted }
+        Watched { captured: Captured { epoch, from, end, heard, arm_events }, truth, tactile, aborted }
     }
 
     /// Stops the local stack and closes the recording; returns how many messages it holds.

@@ -153,10 +153,11 @@ fn rfc3339(secs: i64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use guqin_core::clock::Stamp;
 
     fn heard(string: u8, f0: f64, db: f64) -> AcousticEvent {
         AcousticEvent {
-            t_on_ns: 0,
+            t_on_ns: Stamp::default(),
             string: StringId::new(string).ok(),
             f0_hz: f0,
             confidence: 1.0,

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use audio::eval::TrialMetrics;
-use guqin_core::clock::Epoch;
+use guqin_core::clock::{Epoch, Stamp};
 use guqin_core::geometry::GeometryAccuracy;
 use guqin_core::instrument::StringId;
 use guqin_core::primitives::{ContactCalibration, PluckCalibration};
@@ -140,13 +140,13 @@ impl TrialEvents {
     /// The record of a trial whose T0 is `epoch`; `heard` with the instant each arrived.
     pub fn of(
         epoch: Epoch,
-        heard: &[(AcousticEvent, i64)],
+        heard: &[(AcousticEvent, Stamp)],
         arms: &[ArmEvent],
         truth: &[TruthExcitation],
         tactile: &[TactileSample],
-        wav_start_ns: Option<i64>,
+        wav_start: Option<Stamp>,
     ) -> TrialEvents {
-        let s = |ns: i64| epoch.since(ns);
+        let s = |at: Stamp| epoch.since(at);
         TrialEvents {
             heard: heard
                 .iter()
@@ -175,7 +175,7 @@ impl TrialEvents {
                 })
                 .collect(),
             tactile: tactile.iter().map(|x| (s(x.t_ns), x.raw)).collect(),
-            wav_start_s: wav_start_ns.map(s),
+            wav_start_s: wav_start.map(s),
         }
     }
 }
@@ -293,9 +293,9 @@ mod tests {
 
     #[test]
     fn trial_events_round_trip_with_times_after_t0() {
-        let epoch = 5_000_000_000;
+        let epoch = Epoch(Stamp(5_000_000_000));
         let heard = AcousticEvent {
-            t_on_ns: epoch + 250_000_000,
+            t_on_ns: epoch.at(0.25),
             string: StringId::new(5).ok(),
             f0_hz: 98.0,
             confidence: 0.9,
@@ -304,19 +304,12 @@ mod tests {
         };
         let arm = ArmEvent {
             side: Side::Right,
-            t_ns: epoch,
+            t_ns: epoch.0,
             event: Some(1),
             kind: ArmEventKind::Phase { phase: Phase::Pluck },
         };
-        let tactile = TactileSample { t_ns: epoch + 1_000_000, raw: 12.0, contact: true };
-        let e = TrialEvents::of(
-            Epoch(epoch),
-            &[(heard, epoch + 400_000_000)],
-            &[arm],
-            &[],
-            &[tactile],
-            Some(epoch - 1_000_000_000),
-        );
+        let tactile = TactileSample { t_ns: epoch.at(0.001), raw: 12.0, contact: true };
+        let e = TrialEvents::of(epoch, &[(heard, epoch.at(0.4))], &[arm], &[], &[tactile], Some(epoch.at(-1.0)));
         assert_eq!(
             (e.heard[0].t, e.heard[0].received, e.tactile[0], e.wav_start_s),
             (0.25, 0.4, (0.001, 12.0), Some(-1.0))

@@ -4,26 +4,26 @@
 //! gate's latencies.
 
 use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
-use guqin_core::clock::Epoch;
+use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
 
-/// What a trial captured, on the performance clock (ns).
+/// What a trial captured, on the performance clock.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Captured {
     /// T0 of the trial.
     pub epoch: Epoch,
     /// The window its sound is scored in.
-    pub from_ns: i64,
-    pub end_ns: i64,
+    pub from: Stamp,
+    pub end: Stamp,
     /// Every acoustic event heard, with the instant it reached the orchestrator.
-    pub heard: Vec<(AcousticEvent, i64)>,
+    pub heard: Vec<(AcousticEvent, Stamp)>,
     pub arm_events: Vec<ArmEvent>,
 }
 
 impl Captured {
     /// The acoustic events inside the trial's window.
-    pub fn heard_in_run(&self) -> impl Iterator<Item = &(AcousticEvent, i64)> {
-        self.heard.iter().filter(|(a, _)| a.t_on_ns >= self.from_ns && a.t_on_ns <= self.end_ns)
+    pub fn heard_in_run(&self) -> impl Iterator<Item = &(AcousticEvent, Stamp)> {
+        self.heard.iter().filter(|(a, _)| a.t_on_ns >= self.from && a.t_on_ns <= self.end)
     }
 }
 
@@ -31,14 +31,14 @@ impl Captured {
 pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMetrics {
     let refs: Vec<Reference> =
         schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
-    let in_run: Vec<&(AcousticEvent, i64)> = captured.heard_in_run().collect();
+    let in_run: Vec<&(AcousticEvent, Stamp)> = captured.heard_in_run().collect();
     let heard: Vec<Heard> = in_run
         .iter()
         .map(|(a, _)| Heard { t: captured.epoch.since(a.t_on_ns), string: a.string, f0: a.f0_hz })
         .collect();
     let mut m = evaluate(trial, &refs, &heard);
     m.audio_event_latency_ms =
-        Latency::of(&in_run.iter().map(|(a, at)| (at - a.t_on_ns) as f64 / 1e6).collect::<Vec<_>>());
+        Latency::of(&in_run.iter().map(|(a, at)| (*at - a.t_on_ns).millis()).collect::<Vec<_>>());
     let arm_events = &captured.arm_events;
     for e in arm_events {
         if let ArmEventKind::GatedOut { reason } = &e.kind {
@@ -47,8 +47,8 @@ pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMet
         }
     }
     m.safety_violations = arm_events.iter().filter(|e| matches!(e.kind, ArmEventKind::LimitViolation { .. })).count();
-    let ms = |f: fn(&ArmEventKind) -> Option<i64>| {
-        Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(|ns| ns as f64 / 1e6).collect::<Vec<_>>())
+    let ms = |f: fn(&ArmEventKind) -> Option<Span>| {
+        Latency::of(&arm_events.iter().filter_map(|e| f(&e.kind)).map(Span::millis).collect::<Vec<_>>())
     };
     m.gate_latency_ms = ms(|k| match k {
         ArmEventKind::GateOpen { latency_ns } => Some(*latency_ns),
@@ -67,7 +67,7 @@ mod tests {
     use guqin_core::instrument::{Articulation, StringId};
     use guqin_core::protocol::{ScheduledEvent, Side, fixtures};
 
-    const EPOCH: i64 = 10_000_000_000;
+    const EPOCH: Epoch = Epoch(Stamp(10_000_000_000));
 
     /// Harmonics at hui 7 on `strings`, one a second from 0 s, each expected at 100 Hz per
     /// string number.
@@ -83,8 +83,8 @@ mod tests {
         fixtures::schedule(events, 0.0, 3.0)
     }
 
-    fn heard(t_s: f64, string: u8, late_ms: i64) -> (AcousticEvent, i64) {
-        let t_on_ns = Epoch(EPOCH).at(t_s);
+    fn heard(t_s: f64, string: u8, late_ms: i64) -> (AcousticEvent, Stamp) {
+        let t_on_ns = EPOCH.at(t_s);
         let a = AcousticEvent {
             t_on_ns,
             string: StringId::new(string).ok(),
@@ -93,26 +93,26 @@ mod tests {
             loudness_dbfs: -20.0,
             snr_db: 30.0,
         };
-        (a, t_on_ns + late_ms * 1_000_000)
+        (a, t_on_ns + Span::from_millis(late_ms))
     }
 
     fn arm(kind: ArmEventKind) -> ArmEvent {
-        ArmEvent { side: Side::Right, t_ns: EPOCH, event: Some(3), kind }
+        ArmEvent { side: Side::Right, t_ns: EPOCH.0, event: Some(3), kind }
     }
 
     #[test]
     fn a_trial_scores_what_was_heard_in_its_window_and_what_the_arms_reported() {
         let captured = Captured {
-            epoch: Epoch(EPOCH),
-            from_ns: EPOCH - 500_000_000,
-            end_ns: EPOCH + 2_500_000_000,
+            epoch: EPOCH,
+            from: EPOCH.at(-0.5),
+            end: EPOCH.at(2.5),
             // Events 1 and 2 heard 140 ms before they reached the orchestrator; one onset after
             // the window is not this trial's.
             heard: vec![heard(0.0, 5, 140), heard(1.0, 6, 140), heard(2.9, 7, 140)],
             arm_events: vec![
-                arm(ArmEventKind::GateOpen { latency_ns: 300_000 }),
+                arm(ArmEventKind::GateOpen { latency_ns: Span(300_000) }),
                 arm(ArmEventKind::GatedOut { reason: "no reply from the gate by the stroke".into() }),
-                arm(ArmEventKind::QueryRtt { rtt_ns: 400_000 }),
+                arm(ArmEventKind::QueryRtt { rtt_ns: Span(400_000) }),
             ],
         };
         let m = score(1, &schedule(&[5, 6, 7]), &captured);

@@ -44,7 +44,7 @@ fn main() {
     let frames = 5;
     let t = Instant::now();
     for _ in 0..frames {
-        render(&rig.camera, &rig.guqin.model, &g, &mut imaging, 0).unwrap();
+        render(&rig.camera, &rig.guqin.model, &g, &mut imaging, guqin_core::clock::Stamp::default()).unwrap();
     }
     println!(
         "camera frame 1280x720 (render, blur, noise, two PNGs): {:.0} ms",

@@ -2,7 +2,7 @@
 //! the ground truth, and the microphone's PCM frames. Pure: the live twin puts these messages on
 //! the bus, a test or a run in simulated time reads them directly.
 
-use guqin_core::clock::Epoch;
+use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::{ArmCommand, ArmMeasurement, PcmFrame, PcmHeader, Side, TruthExcitation};
 
@@ -16,8 +16,8 @@ pub const FRAME_STEPS: u64 = 10;
 const RIGHT_EVERY: u64 = 2;
 /// The true geometry is told every this many steps (1 s).
 const GEOMETRY_EVERY: u64 = 1000;
-/// One step on the performance clock, ns (exact, so stamps do not drift over a long run).
-const STEP_NS: i64 = 1_000_000;
+/// One step on the performance clock (exact, so stamps do not drift over a long run).
+const STEP: Span = Span::from_millis(1);
 
 /// The messages one step produced.
 #[derive(Debug, Default)]
@@ -45,19 +45,19 @@ impl Broadcast {
     }
 
     /// The instant the next step ends, when its messages are due.
-    pub fn due_ns(&self) -> i64 {
-        self.epoch.0 + (self.step as i64 + 1) * STEP_NS
+    pub fn due(&self) -> Stamp {
+        self.epoch.0 + STEP * (self.step as i64 + 1)
     }
 
     /// Advances `world` one step: the commands received so far (with the instant each arrived)
     /// enter its servos first, at their arrival in twin time (`world::arrival`).
-    pub fn step(&mut self, world: &mut World, commands: impl IntoIterator<Item = (i64, ArmCommand)>) -> Outbox {
-        let twin_s = |ns: i64| self.epoch.since(ns);
+    pub fn step(&mut self, world: &mut World, commands: impl IntoIterator<Item = (Stamp, ArmCommand)>) -> Outbox {
+        let twin_s = |at: Stamp| self.epoch.since(at);
         let now_s = world.time();
         for (received, c) in commands {
             world.command(c.side, arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.finger);
         }
-        let t_ns = self.due_ns();
+        let t_ns = self.due();
         let out = world.step();
         let mut outbox = Outbox { sound: out.samples.to_vec(), ..Outbox::default() };
         let tactile = out.tactile_raw;
@@ -89,7 +89,7 @@ impl Broadcast {
             let header = PcmHeader {
                 sample_rate: SAMPLE_RATE,
                 start_sample,
-                t_ns: self.epoch.0 + start_sample as i64 * 1_000_000_000 / i64::from(SAMPLE_RATE),
+                t_ns: self.epoch.0 + Span::of_samples(start_sample as i64, SAMPLE_RATE),
                 count: pcm.len(),
             };
             outbox.pcm = Some(PcmFrame { header, samples: std::mem::take(pcm) });
@@ -113,38 +113,38 @@ mod tests {
 
     #[test]
     fn a_pcm_frame_of_ten_steps_starts_where_the_last_ended_on_the_performance_clock() {
-        let (mut w, epoch) = (world(), Epoch(5_000_000_000));
+        let (mut w, epoch) = (world(), Epoch(Stamp(5_000_000_000)));
         let mut b = Broadcast::new(epoch, true);
         let frames: Vec<PcmFrame> = (0..30).filter_map(|_| b.step(&mut w, []).pcm).collect();
         assert_eq!(frames.len(), 3);
         for (k, f) in frames.iter().enumerate() {
             let start = k as u64 * FRAME_STEPS * STEP_SAMPLES as u64;
             assert_eq!((f.header.start_sample, f.header.count, f.samples.len()), (start, 480, 480));
-            assert_eq!(f.header.t_ns, epoch.0 + k as i64 * 10_000_000, "frame {k}");
+            assert_eq!(f.header.t_ns, epoch.0 + Span::from_millis(10) * k as i64, "frame {k}");
         }
     }
 
     #[test]
     fn the_left_arm_is_read_every_step_with_its_tactile_sensor_and_the_right_every_second() {
-        let (mut w, epoch) = (world(), Epoch(0));
+        let (mut w, epoch) = (world(), Epoch::default());
         let mut b = Broadcast::new(epoch, false);
         let steps: Vec<Outbox> = (0..4).map(|_| b.step(&mut w, [])).collect();
         let sides = |o: &Outbox| o.measurements.iter().map(|m| (m.side, m.tactile_raw.is_some())).collect::<Vec<_>>();
         assert_eq!(sides(&steps[0]), [(Side::Left, true)]);
         assert_eq!(sides(&steps[1]), [(Side::Left, true), (Side::Right, false)]);
-        assert_eq!(steps[3].measurements[1].t_ns, 4_000_000, "stamped at the end of the step");
+        assert_eq!(steps[3].measurements[1].t_ns, Stamp(4_000_000), "stamped at the end of the step");
         assert!(steps.iter().all(|o| o.pcm.is_none() && o.sound.len() == STEP_SAMPLES), "sound kept for a speaker");
     }
 
     #[test]
     fn a_command_enters_the_servo_and_the_arm_moves_towards_it() {
-        let (mut w, epoch) = (world(), Epoch(0));
+        let (mut w, epoch) = (world(), Epoch::default());
         let mut b = Broadcast::new(epoch, false);
         let (q0, _) = w.measure(Side::Right);
         let mut target = q0;
         target[0] += 0.05;
-        let cmd = ArmCommand { side: Side::Right, seq: 0, t_ns: 0, q: target, finger: None };
-        b.step(&mut w, [(0, cmd)]);
+        let cmd = ArmCommand { side: Side::Right, seq: 0, t_ns: Stamp(0), q: target, finger: None };
+        b.step(&mut w, [(Stamp(0), cmd)]);
         for _ in 0..200 {
             b.step(&mut w, []);
         }
@@ -154,7 +154,7 @@ mod tests {
 
     #[test]
     fn the_true_geometry_is_told_once_a_second() {
-        let (mut w, epoch) = (world(), Epoch(0));
+        let (mut w, epoch) = (world(), Epoch::default());
         let mut b = Broadcast::new(epoch, false);
         let told = (0..2000).filter(|_| b.step(&mut w, []).geometry.is_some()).count();
         assert_eq!(told, 2);

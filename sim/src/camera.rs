@@ -1,6 +1,7 @@
 //! The overhead RGB-D camera: renders board, strings and hui from the true instrument pose into
 //! a color PNG and a 16-bit depth PNG in millimetres.
 
+use guqin_core::clock::Stamp;
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::geometry::GuqinModel;
 use guqin_core::instrument::StringId;
@@ -59,7 +60,7 @@ pub fn render(
     model: &GuqinModel,
     geometry: &GuqinGeometry,
     imaging: &mut Imaging,
-    t_ns: i64,
+    t_ns: Stamp,
 ) -> Result<RgbdFrame, CameraError> {
     let world_from_cam = cam.pose.iso();
     let guqin_from_cam = geometry.world_from_guqin.iso().inverse() * world_from_cam;
@@ -232,7 +233,7 @@ mod tests {
     fn frame_has_the_camera_size_and_sees_the_board_at_its_depth() {
         let rig = Rig::default_rig().unwrap();
         let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        let f = render(&rig.camera, &rig.guqin.model, &g, &mut Imaging::new(1), 5).unwrap();
+        let f = render(&rig.camera, &rig.guqin.model, &g, &mut Imaging::new(1), Stamp(5)).unwrap();
         let decoder = png::Decoder::new(std::io::Cursor::new(&f.depth_png));
         let mut reader = decoder.read_info().unwrap();
         let mut buf = vec![0; reader.output_buffer_size()];

@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, Epoch};
+use guqin_core::clock::{Clock, Epoch, Span, Stamp};
 use guqin_core::instrument::StringId;
 use guqin_core::protocol::{ArmCommand, Side, TruthExcitation};
 use guqin_core::rig::{Rig, RigError};
@@ -104,12 +104,12 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
 
     // Commands arrive on Zenoh threads; they enter the physics at the next step with their
     // arrival time.
-    let inbox: Arc<Mutex<Vec<(i64, ArmCommand)>>> = Arc::default();
+    let inbox: Arc<Mutex<Vec<(Stamp, ArmCommand)>>> = Arc::default();
     let _cmd_subs = [Side::Left, Side::Right]
         .map(|side| {
             let (inbox, clock) = (inbox.clone(), clock.clone());
             bus.on::<ArmCommand, _>(&keys.sim_arm_cmd(side), move |c, _| {
-                inbox.lock().unwrap_or_else(|e| e.into_inner()).push((clock.now_ns(), c));
+                inbox.lock().unwrap_or_else(|e| e.into_inner()).push((clock.now(), c));
             })
         })
         .into_iter()
@@ -125,7 +125,7 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
             while !stop.load(Ordering::Relaxed) {
                 if let Some(q) = served.recv_timeout(Duration::from_millis(100)) {
                     let geometry = world.lock().unwrap_or_else(|e| e.into_inner()).geometry().clone();
-                    match crate::camera::render(&cam, &model, &geometry, &mut imaging, clock.now_ns()) {
+                    match crate::camera::render(&cam, &model, &geometry, &mut imaging, clock.now()) {
                         Ok(frame) => q.reply_binary(&frame)?,
                         Err(e) => q.reply_err(&e.to_string())?,
                     }
@@ -138,10 +138,10 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
     let mut speaker = args.speaker.then(crate::speaker::Speaker::open).transpose().map_err(TwinError::Speaker)?;
     let tuning = world.lock().unwrap_or_else(|e| e.into_inner()).tuning_hz();
     tracing::info!(seed = args.seed, ?tuning, "twin running");
-    let mut broadcast = Broadcast::new(Epoch(clock.now_ns()), speaker.is_none());
+    let mut broadcast = Broadcast::new(Epoch(clock.now()), speaker.is_none());
     while !stop.load(Ordering::Relaxed) {
-        let wait = broadcast.due_ns() - clock.now_ns();
-        std::thread::sleep(if wait > 0 { Duration::from_nanos(wait as u64) } else { CATCH_UP_PAUSE });
+        let wait = broadcast.due() - clock.now();
+        std::thread::sleep(if wait > Span::ZERO { wait.to_std() } else { CATCH_UP_PAUSE });
         let commands = std::mem::take(&mut *inbox.lock().unwrap_or_else(|e| e.into_inner()));
         let out = broadcast.step(&mut world.lock().unwrap_or_else(|e| e.into_inner()), commands);
         if let Some(s) = &mut speaker {

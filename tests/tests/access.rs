@@ -75,7 +75,7 @@ fn only_the_orchestrator_starts_only_each_arm_commands_its_controller_and_strang
     let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
     let left_cmd = sim.subscribe_raw(&keys.sim_arm_cmd(Side::Left), 64).unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    let msg = PerformStart { run_id: "acl".into(), schedule_id: 1, epoch_ns: 0 };
+    let msg = PerformStart { run_id: "acl".into(), schedule_id: 1, epoch_ns: Default::default() };
 
     // The permitted puts arrive: the test can tell delivery from its absence.
     put_any(&orchestrator, &keys.perform_start(), &msg);
@@ -190,7 +190,7 @@ fn over_tls_the_same_rules_hold_and_plain_tcp_is_not_spoken() {
     let keys = arm_left.keys().clone();
     let start = arm_left.subscribe_raw(&keys.perform_start(), 64).unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    let msg = PerformStart { run_id: "tls".into(), schedule_id: 1, epoch_ns: 0 };
+    let msg = PerformStart { run_id: "tls".into(), schedule_id: 1, epoch_ns: Default::default() };
     put_any(&orchestrator, &keys.perform_start(), &msg);
     put_any(&audio, &keys.perform_start(), &msg);
     assert_eq!(

@@ -30,18 +30,18 @@ fn offset_estimate_on_loopback_stays_within_its_bound() {
     for _ in 0..20 {
         std::thread::sleep(Duration::from_millis(50));
         let e = sync.estimate().unwrap();
-        worst = worst.max(e.offset_ns.abs());
+        worst = worst.max(e.offset.0.abs());
     }
     let e = sync.estimate().unwrap();
     eprintln!(
         "clock offset error: now {} us, worst {} us, best RTT {} us over {} samples",
-        e.offset_ns / 1000,
+        e.offset.0 / 1000,
         worst / 1000,
-        e.rtt_ns / 1000,
+        e.rtt.0 / 1000,
         e.samples
     );
     // The min-RTT estimate can be wrong by at most half its round trip.
-    assert!(e.offset_ns.abs() <= e.bound_ns, "offset error {} ns beyond its bound {} ns", e.offset_ns, e.bound_ns);
+    assert!(e.offset.0.abs() <= e.bound.0, "offset error {} ns beyond its bound {} ns", e.offset.0, e.bound.0);
 }
 
 #[test]

@@ -10,7 +10,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use audio::eval::TrialMetrics;
-use guqin_core::clock::{Clock, MonotonicClock};
+use guqin_core::clock::{Clock, MonotonicClock, Span, Stamp};
 use guqin_core::protocol::{ArmEvent, ArmEventKind, Keys, Node, Schedule, ScheduleAck, Side, decode, encode};
 use run::records::Abort;
 use serde_json::Value;
@@ -22,13 +22,13 @@ use transport::{Bus, BusArgs};
 /// One stack at a time: the twin runs in real time and these machines have two cores.
 static STACK: Mutex<()> = Mutex::new(());
 /// From a fault to the safe reaction, at most.
-const REACTION_NS: i64 = 300_000_000;
+const REACTION: Span = Span::from_millis(300);
 /// How far into the phrase the fault comes, after the arm starts performing (the lead-in is
 /// 2.5 s).
 const INTO_PHRASE: Duration = Duration::from_secs(6);
 
-fn kill(pid: i32) -> i64 {
-    let at = MonotonicClock.now_ns();
+fn kill(pid: i32) -> Stamp {
+    let at = MonotonicClock.now();
     // SAFETY: plain kill(2) on a pid this test found among its own descendants.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     at
@@ -38,8 +38,8 @@ fn messages<'a>(mcap: &'a Value, topic: &'a str) -> impl Iterator<Item = &'a Val
     mcap["messages"].as_array().unwrap().iter().filter(move |m| m["topic"] == topic)
 }
 
-fn log_time(m: &Value) -> i64 {
-    m["log_time"].as_i64().unwrap()
+fn log_time(m: &Value) -> Stamp {
+    Stamp(m["log_time"].as_i64().unwrap())
 }
 
 #[test]
@@ -75,21 +75,17 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     );
     let mcap = read_mcap(&out.join("session.mcap"), &[&abort_key, &left_events, &right_events, &right_state, "/log"]);
     let aborted = log_time(messages(&mcap, &abort_key).next().expect("the abort is recorded"));
-    eprintln!("kill -> abort: {:.1} ms", (aborted - killed) as f64 / 1e6);
-    assert!(
-        aborted - killed < REACTION_NS,
-        "the orchestrator aborted {} ms after the kill",
-        (aborted - killed) / 1_000_000
-    );
+    eprintln!("kill -> abort: {:.1} ms", (aborted - killed).millis());
+    assert!(aborted - killed < REACTION, "the orchestrator aborted {} ms after the kill", (aborted - killed).millis());
 
     // The left arm stopped within the bound and then got clear of the strings.
-    let left: Vec<(i64, ArmEvent)> = messages(&mcap, &left_events)
+    let left: Vec<(Stamp, ArmEvent)> = messages(&mcap, &left_events)
         .map(|m| (log_time(m), serde_json::from_value(m["data"].clone()).unwrap()))
         .collect();
     let stopped =
         left.iter().find(|(_, e)| matches!(e.kind, ArmEventKind::SafetyStop { .. })).expect("left arm safety stop");
-    eprintln!("kill -> left arm safety stop: {:.1} ms ({:?})", (stopped.0 - killed) as f64 / 1e6, stopped.1.kind);
-    assert!(stopped.0 - killed < REACTION_NS);
+    eprintln!("kill -> left arm safety stop: {:.1} ms ({:?})", (stopped.0 - killed).millis(), stopped.1.kind);
+    assert!(stopped.0 - killed < REACTION);
     assert!(
         left.iter().any(|(t, e)| *t > stopped.0 && matches!(e.kind, ArmEventKind::Retracted { .. })),
         "the left arm retracted"
@@ -102,7 +98,7 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let gap = stamps.windows(2).map(|w| w[1] - w[0]).max().unwrap();
     assert!(gap < 100_000_000, "a {} ms hole in the right arm's states", gap / 1_000_000);
     let last = messages(&mcap, &right_state).map(log_time).last().unwrap();
-    assert!(killed - last < 100_000_000, "the last right-arm state is from before the fault");
+    assert!(killed - last < Span::from_millis(100), "the last right-arm state is from before the fault");
     let events = trial_events(&out, 1);
     let seen = |side: Side| events.arms.iter().filter(|e| e.side == side).count();
     assert_eq!(seen(Side::Right), messages(&mcap, &right_events).count(), "right-arm events recorded");
@@ -375,18 +371,14 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     while let Some(e) = events.recv_timeout(Duration::from_secs(10)) {
         match e.kind {
             ArmEventKind::SafetyStop { ref reason } => {
-                eprintln!(
-                    "{} arm: safety stop {:.1} ms after the kill ({reason})",
-                    e.side,
-                    (e.t_ns - killed) as f64 / 1e6
-                );
+                eprintln!("{} arm: safety stop {:.1} ms after the kill ({reason})", e.side, (e.t_ns - killed).millis());
                 stops.push((e.side, e.t_ns));
             }
             ArmEventKind::Retracted { after_ms } => {
                 eprintln!(
                     "{} arm: off the strings {after_ms:.0} ms after its stop, {:.1} ms after the kill",
                     e.side,
-                    (e.t_ns - killed) as f64 / 1e6
+                    (e.t_ns - killed).millis()
                 );
                 retracted.push((e.side, e.t_ns));
             }
@@ -399,16 +391,16 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     for side in [Side::Left, Side::Right] {
         let (_, t) = stops.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never stopped"));
         assert!(
-            t - killed < REACTION_NS,
+            *t - killed < REACTION,
             "{side} arm stopped {} ms after the orchestrator vanished",
-            (t - killed) / 1_000_000
+            (*t - killed).millis()
         );
         let (_, off) =
             retracted.iter().find(|(s, _)| *s == side).unwrap_or_else(|| panic!("{side} arm never retracted"));
         assert!(
-            off - killed < REACTION_NS,
+            *off - killed < REACTION,
             "{side} arm off the strings {} ms after the orchestrator vanished",
-            (off - killed) / 1_000_000
+            (*off - killed).millis()
         );
     }
     std::fs::remove_dir_all(&out).ok();

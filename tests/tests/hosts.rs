@@ -133,7 +133,7 @@ fn a_host_whose_link_goes_down_mid_phrase_is_cut_off_and_both_arms_stop() {
         assert!(Instant::now() < deadline, "the run never got going: {}", d.log());
         std::thread::sleep(Duration::from_millis(50));
     }
-    let down = MonotonicClock.now_ns();
+    let down = MonotonicClock.now().0;
     d.hosts.link("right", false);
     let o = guqin.output(Duration::from_secs(60));
     assert!(!o.status.success(), "the run went on without the right arm: {}", d.log());

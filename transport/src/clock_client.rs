@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use guqin_core::clock::{Clock, MonotonicClock, OffsetEstimate, OffsetEstimator, PerformanceClock, SyncSample};
+use guqin_core::clock::{Clock, MonotonicClock, OffsetEstimate, OffsetEstimator, PerformanceClock, Span, SyncSample};
 use guqin_core::protocol::{ClockSyncReply, ClockSyncRequest};
 
 use crate::Bus;
@@ -33,14 +33,14 @@ impl ClockClient {
                     let mut est = OffsetEstimator::new(32);
                     let mut n = 0u64;
                     while !stop.load(Ordering::Relaxed) {
-                        let t0 = clock.local_ns();
+                        let t0 = clock.local_now();
                         let req = ClockSyncRequest { client_ns: t0 };
                         if let Ok(r) = bus.query::<_, ClockSyncReply>(&key, &req, Duration::from_millis(500)) {
-                            let t1 = clock.local_ns();
+                            let t1 = clock.local_now();
                             if r.client_ns == t0 {
                                 est.add(SyncSample { t0, ts: r.server_ns, t1 });
                                 if let Some(e) = est.estimate() {
-                                    clock.set_offset(e.offset_ns);
+                                    clock.set_offset(e.offset);
                                     *estimate.lock().expect("estimate lock") = Some(e);
                                 }
                             }
@@ -66,8 +66,8 @@ impl ClockClient {
 
     /// Blocks until synced or `timeout` passes; whether it synced.
     pub fn wait_synced(&self, timeout: Duration) -> bool {
-        let end = MonotonicClock.now_ns() + timeout.as_nanos() as i64;
-        while MonotonicClock.now_ns() < end {
+        let end = MonotonicClock.now() + Span::from(timeout);
+        while MonotonicClock.now() < end {
             if self.estimate().is_some_and(|e| e.samples >= 4) {
                 return true;
             }

@@ -19,7 +19,7 @@ pub fn serve_clock(bus: &Bus, clock: impl guqin_core::clock::Clock + 'static) ->
     use guqin_core::protocol::{ClockSyncReply, ClockSyncRequest};
     bus.answer(&bus.keys().clock_sync(), move |r: ClockSyncRequest| ClockSyncReply {
         client_ns: r.client_ns,
-        server_ns: clock.now_ns(),
+        server_ns: clock.now(),
     })
 }
 

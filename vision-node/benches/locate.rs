@@ -15,7 +15,7 @@ fn frames(rig: &Rig) -> Vec<RgbdFrame> {
                 &rig.guqin.model,
                 world.geometry(),
                 &mut sim::camera::Imaging::new(seed),
-                0,
+                guqin_core::clock::Stamp::default(),
             )
             .unwrap()
         })

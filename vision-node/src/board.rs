@@ -285,6 +285,7 @@ pub fn fit(cam: &CameraConfig, depth_mm: &[u16]) -> Result<Board, BoardError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use guqin_core::clock::Stamp;
     use guqin_core::rig::Rig;
     use sim::world::{World, WorldConfig};
 
@@ -295,7 +296,8 @@ mod tests {
         let world = World::new(&rig, &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
         let g = world.geometry().clone();
         let frame =
-            sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(seed), 0).unwrap();
+            sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(seed), Stamp(0))
+                .unwrap();
         let cam_from_guqin = rig.camera.pose.iso().inverse() * g.world_from_guqin.iso();
         let normal = Unit::new_normalize(cam_from_guqin.rotation * Vector3::z());
         let offset = normal.dot(&cam_from_guqin.translation.vector);

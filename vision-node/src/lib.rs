@@ -200,11 +200,13 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
 mod tests {
     use super::source::{FileSource, FrameSource, SourceError};
     use super::*;
+    use guqin_core::clock::Stamp;
     use opencv::core::Vector;
 
     fn twin_frame(rig: &Rig) -> RgbdFrame {
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut sim::camera::Imaging::new(3), 0).unwrap()
+        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut sim::camera::Imaging::new(3), Stamp(0))
+            .unwrap()
     }
 
     fn scratch(tag: &str) -> std::path::PathBuf {
@@ -259,9 +261,14 @@ mod tests {
                 let world =
                     sim::world::World::new(&rig, &sim::world::WorldConfig { seed, ..Default::default() }).unwrap();
                 let truth = world.geometry();
-                let frame =
-                    sim::camera::render(&rig.camera, &rig.guqin.model, truth, &mut sim::camera::Imaging::new(seed), 0)
-                        .unwrap();
+                let frame = sim::camera::render(
+                    &rig.camera,
+                    &rig.guqin.model,
+                    truth,
+                    &mut sim::camera::Imaging::new(seed),
+                    Stamp(0),
+                )
+                .unwrap();
                 let found = locate(&frame, &rig).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
                 found.geometry.accuracy(truth)
             })
@@ -310,7 +317,7 @@ mod tests {
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         let mut imaging = sim::camera::Imaging::new(3);
         imaging.hidden = vec![guqin_core::instrument::StringId::new(3).unwrap()];
-        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, 0).unwrap();
+        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, Stamp(0)).unwrap();
         let err = locate(&frame, &rig).unwrap_err();
         assert!(matches!(err, VisionError::StringCount { found: 6 }), "{err}");
     }
@@ -334,8 +341,8 @@ mod tests {
         // The instrument moved out of the camera's view: only the table is seen.
         let mut g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         g.world_from_guqin.xyz[0] += 5.0;
-        let frame =
-            sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(1), 0).unwrap();
+        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(1), Stamp(0))
+            .unwrap();
         let err = locate(&frame, &rig).unwrap_err();
         assert!(matches!(err, VisionError::Board(board::BoardError::NotFound(_))), "{err}");
         assert!(err.to_string().starts_with("no board in view"), "{err}");

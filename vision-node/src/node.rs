@@ -95,13 +95,14 @@ pub fn serve(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use guqin_core::clock::Stamp;
     use guqin_core::instrument::StringId;
 
     fn frame(rig: &Rig, hidden: &[u8], t_ns: i64) -> RgbdFrame {
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         let mut imaging = sim::camera::Imaging::new(3);
         imaging.hidden = hidden.iter().map(|n| StringId::new(*n).unwrap()).collect();
-        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, t_ns).unwrap()
+        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, Stamp(t_ns)).unwrap()
     }
 
     #[test]
@@ -116,9 +117,9 @@ mod tests {
         assert!(sight.look(&frame(&rig, &[3], 5), &rig).is_err());
         let why = sight.answer().expect("answered").expect_err("no geometry");
         assert!(why.starts_with("the instrument was not found: found 6 strings"), "{why}");
-        assert_eq!(sight.overlay.as_ref().map(|o| o.t_ns), Some(5), "the overlay shows the frame looked at");
+        assert_eq!(sight.overlay.as_ref().map(|o| o.t_ns), Some(Stamp(5)), "the overlay shows the frame looked at");
         assert!(sight.look(&frame(&rig, &[], 9), &rig).is_ok());
         assert!(matches!(sight.answer(), Some(Ok(_))), "found now");
-        assert_eq!(sight.overlay.map(|o| o.t_ns), Some(9));
+        assert_eq!(sight.overlay.map(|o| o.t_ns), Some(Stamp(9)));
     }
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
+use guqin_core::clock::Stamp;
 use guqin_core::protocol::{BinaryMessage, FrameRequest, RgbdFrame, encode};
 use guqin_core::rig::CameraConfig;
 use thiserror::Error;
@@ -63,7 +64,7 @@ impl FrameSource for FileSource {
         let camera_path = self.dir.join("camera.json");
         let camera: CameraConfig = serde_json::from_slice(&read("camera.json")?)
             .map_err(|e| SourceError::Camera { path: camera_path.display().to_string(), message: e.to_string() })?;
-        Ok(RgbdFrame { t_ns: 0, camera, color_png: read("color.png")?, depth_png: read("depth.png")? })
+        Ok(RgbdFrame { t_ns: Stamp::default(), camera, color_png: read("color.png")?, depth_png: read("depth.png")? })
     }
 
     fn describe(&self) -> String {

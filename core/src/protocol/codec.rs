@@ -113,6 +113,7 @@ pub(crate) fn decode_binary<H: Message>(bytes: &[u8]) -> Result<(H, &[u8]), Deco
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::clock::Stamp;
     use crate::geometry::GuqinGeometry;
     use crate::instrument::StringId;
     use crate::protocol::messages::*;
@@ -122,7 +123,7 @@ mod tests {
     #[test]
     fn json_messages_round_trip_with_schema_and_type() {
         let ev = AcousticEvent {
-            t_on_ns: 123,
+            t_on_ns: Stamp(123),
             string: Some(StringId::new(4).unwrap()),
             f0_hz: 98.1,
             confidence: 0.9,
@@ -142,7 +143,7 @@ mod tests {
         assert_eq!(decode::<ScheduleAck>(&encode(&refused)).unwrap(), refused);
         let e = ArmEvent {
             side: Side::Right,
-            t_ns: 5,
+            t_ns: Stamp(5),
             event: Some(3),
             kind: ArmEventKind::GatedOut { reason: "late".into() },
         };
@@ -180,7 +181,7 @@ mod tests {
     #[test]
     fn binary_frames_round_trip_and_refuse_truncation() {
         let f = PcmFrame {
-            header: PcmHeader { sample_rate: 48_000, start_sample: 480, t_ns: 10_000_000, count: 3 },
+            header: PcmHeader { sample_rate: 48_000, start_sample: 480, t_ns: Stamp(10_000_000), count: 3 },
             samples: vec![-1, 0, 32767],
         };
         let bytes = f.to_bytes();
@@ -193,10 +194,10 @@ mod tests {
         assert!(PcmFrame::from_bytes(b"not a frame").is_err());
 
         let rig = Rig::default_rig().unwrap();
-        let r = RgbdFrame { t_ns: 1, camera: rig.camera, color_png: vec![1, 2, 3], depth_png: vec![4, 5] };
+        let r = RgbdFrame { t_ns: Stamp(1), camera: rig.camera, color_png: vec![1, 2, 3], depth_png: vec![4, 5] };
         assert_eq!(RgbdFrame::from_bytes(&r.to_bytes()).unwrap(), r);
         assert!(RgbdFrame::from_bytes(&r.to_bytes()[..20]).is_err());
-        let o = VisionOverlay { t_ns: 2, png: vec![7; 9] };
+        let o = VisionOverlay { t_ns: Stamp(2), png: vec![7; 9] };
         assert_eq!(VisionOverlay::from_bytes(&o.to_bytes()).unwrap(), o);
         assert!(VisionOverlay::from_bytes(&o.to_bytes()[..o.to_bytes().len() - 1]).is_err());
     }

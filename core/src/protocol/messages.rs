@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::codec::{BinaryMessage, DecodeError, Message, decode_binary, encode_binary};
 use super::node::Node;
+use crate::clock::{Span, Stamp};
 use crate::geometry::GuqinGeometry;
 use crate::instrument::{Articulation, StringId, Tuning};
 use crate::rig::{CameraConfig, Rig};
@@ -332,21 +333,21 @@ impl ScheduleAck {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClockSyncRequest {
     /// The client's local clock when it sent the request, ns.
-    pub client_ns: i64,
+    pub client_ns: Stamp,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClockSyncReply {
-    pub client_ns: i64,
+    pub client_ns: Stamp,
     /// The performance clock when the orchestrator answered, ns.
-    pub server_ns: i64,
+    pub server_ns: Stamp,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClockTick {
     pub seq: u64,
     /// Performance clock, ns.
-    pub t_ns: i64,
+    pub t_ns: Stamp,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -354,7 +355,7 @@ pub struct PerformStart {
     pub run_id: String,
     pub schedule_id: u64,
     /// T0 on the performance clock, ns.
-    pub epoch_ns: i64,
+    pub epoch_ns: Stamp,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -366,7 +367,7 @@ pub struct PerformAbort {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmState {
     pub side: Side,
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub q_cmd: JointVector,
     pub q_meas: JointVector,
     pub phase: Phase,
@@ -383,9 +384,9 @@ pub enum ArmEventKind {
     /// The left hand left the string (t_T_off).
     ContactEnd,
     /// The right hand's gate opened: pluck released, `latency_ns` after the left arm decided.
-    GateOpen { latency_ns: i64 },
+    GateOpen { latency_ns: Span },
     /// A raw query round trip to the left arm (`gate/ping`), measured beside the gates.
-    QueryRtt { rtt_ns: i64 },
+    QueryRtt { rtt_ns: Span },
     /// No validated contact by the deadline: the pluck was skipped.
     GatedOut { reason: String },
     /// Proprioceptive gate: the arm was this far (rad, worst joint) from its command when an
@@ -405,7 +406,7 @@ pub enum ArmEventKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmEvent {
     pub side: Side,
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub event: Option<usize>,
     #[serde(flatten)]
     pub kind: ArmEventKind,
@@ -413,7 +414,7 @@ pub struct ArmEvent {
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TactileSample {
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     /// Raw sensor units.
     pub raw: f64,
     pub contact: bool,
@@ -423,17 +424,17 @@ pub struct TactileSample {
 pub struct GateRequest {
     pub event: usize,
     /// The pluck onset the right arm is about to release, performance clock, ns.
-    pub t_k_ns: i64,
+    pub t_k_ns: Stamp,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GateReply {
     pub event: usize,
     /// Validated contact onset t_T_on, performance clock, ns.
-    pub contact_ns: i64,
+    pub contact_ns: Stamp,
     pub force: f64,
     /// When the left arm decided: the contact validated with the request in hand, ns.
-    pub decided_ns: i64,
+    pub decided_ns: Stamp,
 }
 
 /// A raw query round trip (`gate/ping`), the yardstick of the gate's latency.
@@ -446,7 +447,7 @@ pub struct Ping {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AcousticEvent {
     /// Onset on the performance clock, ns.
-    pub t_on_ns: i64,
+    pub t_on_ns: Stamp,
     /// Identified string, `None` when no string's expected pitch is within tolerance.
     pub string: Option<StringId>,
     pub f0_hz: f64,
@@ -463,7 +464,7 @@ pub struct FrameRequest {}
 pub struct ArmCommand {
     pub side: Side,
     pub seq: u64,
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub q: JointVector,
     /// The finger the hand extends (the others are curled).
     pub finger: Option<Finger>,
@@ -473,7 +474,7 @@ pub struct ArmCommand {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmMeasurement {
     pub side: Side,
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub q: JointVector,
     pub finger: Option<Finger>,
     /// Raw reading of the hand's tactile sensor, if it has one.
@@ -492,7 +493,7 @@ pub enum ExcitationKind {
 /// Ground truth from the twin: something changed what a string sounds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TruthExcitation {
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub string: StringId,
     pub kind: ExcitationKind,
     /// The fundamental the string sounds afterwards, Hz.
@@ -508,7 +509,7 @@ pub struct PcmHeader {
     /// Index of the first sample since the source started.
     pub start_sample: u64,
     /// Performance-clock time of the first sample, ns, as the source estimates it.
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub count: usize,
 }
 
@@ -540,7 +541,7 @@ impl BinaryMessage for PcmFrame {
 /// Header of a binary RGB-D frame; the payload is the color PNG then the 16-bit depth PNG (mm).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RgbdHeader {
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub camera: CameraConfig,
     pub color_len: usize,
     pub depth_len: usize,
@@ -548,7 +549,7 @@ pub struct RgbdHeader {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct RgbdFrame {
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub camera: CameraConfig,
     pub color_png: Vec<u8>,
     pub depth_png: Vec<u8>,
@@ -583,14 +584,14 @@ impl BinaryMessage for RgbdFrame {
 /// outline, strings and hui vision found drawn on it, or the reason it found none.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisionOverlay {
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub png: Vec<u8>,
 }
 
 /// Header of a binary VisionOverlay; the payload is the PNG.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OverlayHeader {
-    pub t_ns: i64,
+    pub t_ns: Stamp,
     pub len: usize,
 }
 
