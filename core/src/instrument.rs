@@ -61,7 +61,7 @@ impl std::fmt::Display for StringId {
 pub enum InstrumentError {
     #[error("string {0} does not exist (strings are 1..7)")]
     StringOutOfRange(i64),
-    #[error("hui {0} is outside 1..13")]
+    #[error("hui {0} is not between hui 1 and the longyin (1 <= hui < 14; 13.x runs past hui 13 towards it)")]
     HuiOutOfRange(f64),
     #[error("a harmonic needs a node position: hui {0} is not a whole hui")]
     FractionalHarmonic(f64),
@@ -88,14 +88,19 @@ pub fn harmonic_partial(k: u8) -> Result<u32, InstrumentError> {
     Ok(hui_ratio(k)?.1)
 }
 
-/// A position along the string in hui.fen notation: 7.6 is 6/10 of the way from hui 7 to hui 8.
+/// Where positions end: the longyin, one "hui" past hui 13 in hui.fen notation (exclusive: a
+/// finger there stops nothing).
+pub const LONGYIN_HUI: f64 = 14.0;
+
+/// A position along the string in hui.fen notation: 7.6 is 6/10 of the way from hui 7 to hui 8,
+/// 13.5 half-way from hui 13 to the longyin.
 #[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize)]
 #[serde(try_from = "f64", into = "f64")]
 pub struct HuiPosition(f64);
 
 impl HuiPosition {
     pub fn new(x: f64) -> Result<Self, InstrumentError> {
-        if x.is_finite() && (1.0..=HUI_COUNT as f64).contains(&x) {
+        if x.is_finite() && (1.0..LONGYIN_HUI).contains(&x) {
             Ok(Self(x))
         } else {
             Err(InstrumentError::HuiOutOfRange(x))
@@ -108,14 +113,13 @@ impl HuiPosition {
     pub fn whole(self) -> Option<u8> {
         (self.0.fract() == 0.0).then_some(self.0 as u8)
     }
-    /// Fraction of the sounding length from the yueshan, interpolating linearly between hui.
+    /// Fraction of the sounding length from the yueshan, interpolating linearly between hui
+    /// (and past hui 13 between it and the longyin, the whole length).
     pub fn fraction(self) -> f64 {
         let k = self.0.floor() as u8;
         let lo = hui_fraction(k).expect("range checked at construction");
-        match hui_fraction(k + 1) {
-            Ok(hi) => lo + self.0.fract() * (hi - lo),
-            Err(_) => lo, // hui 13 exactly
-        }
+        let hi = hui_fraction(k + 1).unwrap_or(1.0);
+        lo + self.0.fract() * (hi - lo)
     }
 }
 
@@ -271,9 +275,14 @@ mod tests {
         let h = HuiPosition::new(7.6).unwrap();
         assert!((h.fraction() - 0.56).abs() < 1e-12);
         assert_eq!(HuiPosition::new(13.0).unwrap().fraction(), 0.875);
+        // Past hui 13 towards the longyin: the semitone above the open string is near 13.55.
+        assert_eq!(HuiPosition::new(13.5).unwrap().fraction(), 0.9375);
+        let semitone = HuiPosition::new(13.0 + (2f64.powf(-1.0 / 12.0) - 0.875) / 0.125).unwrap();
+        let (s1, t) = (StringId::new(1).unwrap(), Tuning::zheng_diao());
+        assert!((cents(t.pitch(s1, Articulation::Stopped { hui: semitone }), t.open(s1)) - 100.0).abs() < 1e-6);
+        assert!(HuiPosition::new(LONGYIN_HUI).is_err() && HuiPosition::new(13.99).is_ok());
         assert_eq!(HuiPosition::new(7.0).unwrap().whole(), Some(7));
         assert_eq!(h.whole(), None);
-        assert!(HuiPosition::new(13.5).is_err());
         assert!(HuiPosition::new(0.9).is_err());
         assert!(HuiPosition::new(f64::NAN).is_err());
     }

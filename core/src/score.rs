@@ -126,7 +126,7 @@ pub enum ScoreErrorKind {
     UnknownFinger(String),
     #[error("unknown mode {0:?} (open, harmonic or stopped)")]
     UnknownMode(String),
-    #[error("a {0} note needs `hui` (1..13)")]
+    #[error("a {0} note needs `hui` (1 <= hui < 14, the longyin)")]
     HuiRequired(&'static str),
     #[error("the score has no [[event]]")]
     NoEvents,
@@ -330,6 +330,19 @@ mod tests {
         let h7 = load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores/cang-hai-xiao-h7.toml")).unwrap();
         assert!(h7.events.iter().all(|e| e.articulation == Articulation::Harmonic { hui: 7 }));
         assert_eq!(h7.mode_summary(), "harmonic");
+    }
+
+    #[test]
+    fn a_stopped_note_past_hui_13_runs_to_the_longyin() {
+        let s = parse_score(
+            &format!("{HEAD}[[event]]\nstring = 1\nioi = 0.5\nmode = \"stopped\"\nhui = 13.55\n"),
+            "s.toml",
+        )
+        .unwrap();
+        let x = s.events[0].articulation.left_fraction().unwrap();
+        assert!((x - (0.875 + 0.55 * 0.125)).abs() < 1e-12, "{x}");
+        let e = err("[[event]]\nstring = 1\nioi = 0.5\nmode = \"harmonic\"\nhui = 13.5\n");
+        assert!(e.to_string().contains("node position"), "a harmonic needs a node: {e}");
     }
 
     #[test]

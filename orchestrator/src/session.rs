@@ -20,7 +20,7 @@ use transport::{AliveEvent, Bus, BusArgs, BusError};
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 use run::RunFolder;
-use run::records::{Abort, TrialEvents};
+use run::records::{Abort, TrialEvents, VisionRecord};
 use run::scoring::Captured;
 
 #[derive(Clone)]
@@ -262,20 +262,13 @@ fn vision_outputs(
     geometry: &GuqinGeometry,
     out: &Path,
 ) -> anyhow::Result<Option<GeometryAccuracy>> {
-    let keys = bus.keys();
-    let mut doc = serde_json::to_value(geometry)?;
-    doc["frames"] = guqin_core::instrument::StringId::all()
-        .map(|s| {
-            let f = geometry.frame(s);
-            serde_json::json!({ "string": s.number(), "t": f.t.as_slice(), "r": f.r.as_slice(), "n": f.n.as_slice() })
-        })
-        .collect();
-    std::fs::write(out.join("geometry.json"), serde_json::to_vec_pretty(&doc)?)?;
+    let (keys, folder) = (bus.keys(), RunFolder::new(out));
+    run::records::write(&folder.geometry(), &VisionRecord::of(geometry))?;
     match bus
         .query_bytes(&keys.vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2))
         .map(|b| VisionOverlay::from_bytes(&b))
     {
-        Ok(Ok(o)) => std::fs::write(out.join("vision-overlay.png"), o.png)?,
+        Ok(Ok(o)) => std::fs::write(folder.vision_overlay(), o.png)?,
         Ok(Err(e)) => eprintln!("vision overlay: {e}"),
         Err(e) => eprintln!("vision overlay: {e}"),
     }

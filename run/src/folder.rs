@@ -63,6 +63,14 @@ impl RunFolder {
     pub fn primitives(&self) -> PathBuf {
         self.file("primitives.toml")
     }
+    /// What vision found (`VisionRecord`).
+    pub fn geometry(&self) -> PathBuf {
+        self.file("geometry.json")
+    }
+    /// The frame vision looked at, with what it found drawn on it.
+    pub fn vision_overlay(&self) -> PathBuf {
+        self.file("vision-overlay.png")
+    }
     /// The reference template a Table I mode's trials are scored against.
     pub fn reference_wav(&self) -> PathBuf {
         self.file("reference.wav")

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use audio::eval::TrialMetrics;
 use guqin_core::clock::{Epoch, Stamp};
-use guqin_core::geometry::GeometryAccuracy;
+use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::instrument::StringId;
 use guqin_core::primitives::{ContactCalibration, PluckCalibration};
 use guqin_core::protocol::{
@@ -243,6 +243,35 @@ pub fn table2_markdown(rows: &[ContactRow]) -> String {
     out
 }
 
+/// `geometry.json`: what vision found, with each string's local frame (t along it, r across the
+/// board towards the player, n the board's normal).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VisionRecord {
+    #[serde(flatten)]
+    pub geometry: GuqinGeometry,
+    pub frames: Vec<StringFrameRecord>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StringFrameRecord {
+    pub string: u8,
+    pub t: [f64; 3],
+    pub r: [f64; 3],
+    pub n: [f64; 3],
+}
+
+impl VisionRecord {
+    pub fn of(geometry: &GuqinGeometry) -> VisionRecord {
+        let frames = StringId::all()
+            .map(|s| {
+                let f = geometry.frame(s);
+                StringFrameRecord { string: s.number(), t: f.t.into(), r: f.r.into(), n: f.n.into() }
+            })
+            .collect();
+        VisionRecord { geometry: geometry.clone(), frames }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -344,5 +373,17 @@ mod tests {
         };
         round_trip(&row);
         assert!(table2_markdown(&[row]).contains("| Index | 2 | -1.5 | 12.0 ± 0.5 | 100 | - | 4 |"));
+    }
+
+    #[test]
+    fn the_vision_record_round_trips_with_a_frame_per_string() {
+        let rig = guqin_core::rig::Rig::default_rig().unwrap();
+        let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let v = VisionRecord::of(&g);
+        assert_eq!(v.frames.len(), 7);
+        let t = v.frames[3].t;
+        assert_eq!(v.frames[3].string, 4);
+        assert!(t[0] > 0.99 && t[1] == 0.0, "string 4 runs along the guqin's x axis, rising to the yueshan: {t:?}");
+        round_trip(&v);
     }
 }

@@ -59,11 +59,11 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
     let v = metrics.vision.expect("vision against the twin's truth");
     let (strings, hui, pose) = (v.string_rms_mm, v.hui_max_mm, v.pose_deg);
     assert!(strings <= 0.5 && hui <= 1.0 && pose <= 0.3, "{v:?}");
-    let geometry: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("geometry.json")).unwrap()).unwrap();
-    assert_eq!(geometry["frames"].as_array().map(Vec::len), Some(7), "a local frame per string");
-    assert_eq!(geometry["uncertainty"]["hui_mm"].as_array().map(Vec::len), Some(13));
-    assert!(std::fs::metadata(out.join("vision-overlay.png")).unwrap().len() > 10_000);
+    let folder = run::RunFolder::new(&out);
+    let vision: run::records::VisionRecord = run::records::read(&folder.geometry(), "geometry.json").unwrap();
+    assert_eq!(vision.frames.len(), 7, "a local frame per string");
+    assert_eq!(vision.geometry.uncertainty.map(|u| u.hui_mm.len()), Some(13));
+    assert!(std::fs::metadata(folder.vision_overlay()).unwrap().len() > 10_000);
     let mut figures = vec!["timeline".to_owned()];
     for trial in 1..=trials {
         let t = &metrics.trials[trial - 1];
