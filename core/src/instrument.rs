@@ -67,7 +67,10 @@ pub enum InstrumentError {
     FractionalHarmonic(f64),
     #[error("tuning needs 7 positive frequencies in Hz, got {0}")]
     BadTuning(String),
-    #[error("unknown tuning {0:?} (known: \"zheng-diao\", or a list of 7 frequencies in Hz)")]
+    #[error(
+        "unknown tuning {0:?} (known: zheng-diao, manjiao, ruibin, mangong, qiliang, a name by the strings it \
+         raises or lowers such as 紧五弦 or 慢一三六, or a list of 7 frequencies in Hz)"
+    )]
     UnknownTuning(String),
 }
 
@@ -185,11 +188,53 @@ impl Tuning {
         Tuning(SEMITONES_FROM_A4.map(|n| 440.0 * 2f64.powf(f64::from(n) / 12.0)))
     }
 
+    /// A tuning by name: a pinyin name (`zheng-diao`, `manjiao`, `ruibin`, `mangong`,
+    /// `qiliang`), or the Chinese name by the strings raised (紧) or lowered (慢) a semitone from
+    /// zheng diao, with or without 定弦/调 (正调, 慢三弦, 紧五弦定弦, 紧二五弦, 慢一三六).
     pub fn from_name(name: &str) -> Result<Self, InstrumentError> {
-        match name {
-            "zheng-diao" => Ok(Self::zheng_diao()),
-            other => Err(InstrumentError::UnknownTuning(other.to_owned())),
+        let unknown = || InstrumentError::UnknownTuning(name.to_owned());
+        let shifts: &[(i32, &[u8])] = match name.trim() {
+            "zheng-diao" | "zhengdiao" => &[],
+            "manjiao" | "manjiao-diao" => &[(-1, &[3])],
+            "ruibin" | "ruibin-diao" => &[(1, &[5])],
+            "mangong" | "mangong-diao" => &[(-1, &[1, 3, 6])],
+            "qiliang" | "qiliang-diao" => &[(1, &[2, 5])],
+            chinese => return Self::from_chinese_name(chinese).ok_or_else(unknown),
+        };
+        Ok(Self::zheng_diao_shifted(shifts))
+    }
+
+    /// Zheng diao with the listed strings raised (+1) or lowered (-1) a semitone.
+    fn zheng_diao_shifted(shifts: &[(i32, &[u8])]) -> Self {
+        let mut t = Self::zheng_diao();
+        for (semitones, strings) in shifts {
+            for s in *strings {
+                t.0[usize::from(s - 1)] *= 2f64.powf(f64::from(*semitones) / 12.0);
+            }
         }
+        t
+    }
+
+    fn from_chinese_name(name: &str) -> Option<Self> {
+        let core = name.trim_end_matches("定弦").trim_end_matches('调').trim_end_matches('弦');
+        if core == "正" {
+            return Some(Self::zheng_diao());
+        }
+        let mut shifts: Vec<(i32, Vec<u8>)> = Vec::new();
+        for c in core.chars() {
+            match (c, "一二三四五六七".chars().position(|n| n == c)) {
+                ('紧', _) => shifts.push((1, Vec::new())),
+                ('慢', _) => shifts.push((-1, Vec::new())),
+                ('弦', _) => {}
+                (_, Some(i)) => shifts.last_mut()?.1.push(i as u8 + 1),
+                _ => return None,
+            }
+        }
+        if shifts.is_empty() || shifts.iter().any(|(_, s)| s.is_empty()) {
+            return None;
+        }
+        let borrowed: Vec<(i32, &[u8])> = shifts.iter().map(|(d, s)| (*d, s.as_slice())).collect();
+        Some(Self::zheng_diao_shifted(&borrowed))
     }
 
     pub fn from_hz(hz: &[f64]) -> Result<Self, InstrumentError> {
@@ -285,6 +330,31 @@ mod tests {
         assert_eq!(h.whole(), None);
         assert!(HuiPosition::new(0.9).is_err());
         assert!(HuiPosition::new(f64::NAN).is_err());
+    }
+
+    #[test]
+    fn tunings_by_name_raise_or_lower_strings_of_zheng_diao() {
+        let semitones = |t: Tuning| -> Vec<i64> {
+            let z = Tuning::zheng_diao();
+            t.0.iter().zip(z.0).map(|(f, z)| (cents(*f, z) / 100.0).round() as i64).collect()
+        };
+        let by = |name| semitones(Tuning::from_name(name).unwrap());
+        assert_eq!(by("zheng-diao"), vec![0; 7]);
+        assert_eq!(by("正调定弦"), vec![0; 7]);
+        assert_eq!(by("manjiao"), vec![0, 0, -1, 0, 0, 0, 0]);
+        assert_eq!(by("慢三弦定弦"), by("manjiao"));
+        assert_eq!(by("ruibin"), vec![0, 0, 0, 0, 1, 0, 0]);
+        assert_eq!(by("紧五弦"), by("ruibin"));
+        assert_eq!(by("紧二五弦"), vec![0, 1, 0, 0, 1, 0, 0]);
+        assert_eq!(by("qiliang"), by("紧二五弦"));
+        assert_eq!(by("慢一三六"), vec![-1, 0, -1, 0, 0, -1, 0]);
+        assert_eq!(by("mangong"), by("慢一三六定弦"));
+        assert_eq!(by("慢三六弦"), vec![0, 0, -1, 0, 0, -1, 0]);
+        // Manjiao's third string is E2 (82.41 Hz).
+        assert!((Tuning::from_name("manjiao").unwrap().0[2] - 82.41).abs() < 0.01);
+        for bad in ["huang-zhong", "紧", "慢八弦", "正调二", ""] {
+            assert!(matches!(Tuning::from_name(bad), Err(InstrumentError::UnknownTuning(_))), "{bad}");
+        }
     }
 
     #[test]

@@ -52,6 +52,34 @@ pub struct Event {
     pub finger: Finger,
     #[serde(flatten)]
     pub articulation: Articulation,
+    /// The second string of a chord (cuo and the other two-string strokes), sounded in the same
+    /// stroke; at most one of the two is under the left hand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with: Option<ChordNote>,
+}
+
+/// The second note of a chord.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ChordNote {
+    pub string: StringId,
+    /// The finger the score asks for; the planner's choice where absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finger: Option<Finger>,
+    #[serde(flatten)]
+    pub articulation: Articulation,
+}
+
+impl Event {
+    /// Where the left hand acts for this event (the chord's note under it, if that one), as a
+    /// fraction of the sounding length; `None` when every string sounds open.
+    pub fn left_fraction(&self) -> Option<f64> {
+        self.articulation.left_fraction().or_else(|| self.with.and_then(|w| w.articulation.left_fraction()))
+    }
+    /// Whether this event is held by the left hand's stop until the next onset.
+    pub fn stopped(&self) -> bool {
+        let stopped = |a: &Articulation| matches!(a, Articulation::Stopped { .. });
+        stopped(&self.articulation) || self.with.is_some_and(|w| stopped(&w.articulation))
+    }
 }
 
 /// A validated score.
@@ -68,11 +96,8 @@ impl Score {
     /// right hand comes to pluck event `i`: at the event's own contact, and at the previous
     /// event's if that is a stopped note (held until this onset); the nearer the yueshan.
     pub fn left_during_pluck(&self, i: usize) -> Option<f64> {
-        let held = i
-            .checked_sub(1)
-            .map(|p| &self.events[p])
-            .filter(|p| matches!(p.articulation, Articulation::Stopped { .. }));
-        [self.events[i].articulation.left_fraction(), held.and_then(|p| p.articulation.left_fraction())]
+        let held = i.checked_sub(1).map(|p| &self.events[p]).filter(|p| p.stopped());
+        [self.events[i].left_fraction(), held.and_then(Event::left_fraction)]
             .into_iter()
             .flatten()
             .reduce(f64::min)
@@ -130,6 +155,10 @@ pub enum ScoreErrorKind {
     HuiRequired(&'static str),
     #[error("the score has no [[event]]")]
     NoEvents,
+    #[error("a chord of two notes on one string (string {0}): a chord sounds two strings")]
+    ChordOnOneString(u8),
+    #[error("a chord with both strings under the left hand: at most one of its notes is harmonic or stopped")]
+    ChordBothLeft,
 }
 
 /// A refusal, located in the file it came from.
@@ -180,6 +209,16 @@ struct RawDefaults {
 struct RawEvent {
     string: Option<Spanned<Number>>,
     ioi: Option<Spanned<Number>>,
+    finger: Option<Spanned<String>>,
+    mode: Option<Spanned<String>>,
+    hui: Option<Spanned<Number>>,
+    with: Option<Spanned<RawChordNote>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawChordNote {
+    string: Option<Spanned<Number>>,
     finger: Option<Spanned<String>>,
     mode: Option<Spanned<String>>,
     hui: Option<Spanned<Number>>,
@@ -244,40 +283,27 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
     }
 
     let d = &raw.defaults;
-    let mut events = Vec::with_capacity(raw.event.len());
-    for (i, spanned) in raw.event.into_iter().enumerate() {
-        let table_span = spanned.span();
-        let ev = spanned.into_inner();
-        let missing = |name| at(table_span.clone(), ScoreErrorKind::MissingField(name));
-
-        let string = ev.string.ok_or_else(|| missing("string"))?;
-        let s_val = string.get_ref().value();
-        if s_val.fract() != 0.0 {
-            return Err(at(string.span(), ScoreErrorKind::StringNotWhole(s_val)));
+    let string_id = |string: &Spanned<Number>| {
+        let v = string.get_ref().value();
+        if v.fract() != 0.0 {
+            return Err(at(string.span(), ScoreErrorKind::StringNotWhole(v)));
         }
-        let string_id = u8::try_from(s_val as i64)
-            .map_err(|_| InstrumentError::StringOutOfRange(s_val as i64))
+        u8::try_from(v as i64)
+            .map_err(|_| InstrumentError::StringOutOfRange(v as i64))
             .and_then(StringId::new)
-            .map_err(|e| at(string.span(), e.into()))?;
-
-        let ioi = ev.ioi.as_ref().or(d.ioi.as_ref()).ok_or_else(|| missing("ioi"))?;
-        let ioi_val = ioi.get_ref().value();
-        if !(ioi_val.is_finite() && ioi_val > 0.0) {
-            return Err(at(ioi.span(), ScoreErrorKind::NonPositiveIoi(ioi_val)));
-        }
-
-        let finger = ev.finger.as_ref().or(d.finger.as_ref()).ok_or_else(|| missing("finger"))?;
-        let finger_val = Finger::from_name(finger.get_ref())
-            .ok_or_else(|| at(finger.span(), ScoreErrorKind::UnknownFinger(finger.get_ref().clone())))?;
-
-        let mode = ev.mode.as_ref().or(d.mode.as_ref());
-        let hui = ev.hui.as_ref().or(d.hui.as_ref());
+            .map_err(|e| at(string.span(), e.into()))
+    };
+    let finger_named = |finger: &Spanned<String>| {
+        Finger::from_name(finger.get_ref())
+            .ok_or_else(|| at(finger.span(), ScoreErrorKind::UnknownFinger(finger.get_ref().clone())))
+    };
+    let articulation_of = |mode: Option<&Spanned<String>>, hui: Option<&Spanned<Number>>, table: Range<usize>| {
         let hui_at = |name: &'static str| {
-            let h = hui.ok_or_else(|| at(table_span.clone(), ScoreErrorKind::HuiRequired(name)))?;
+            let h = hui.ok_or_else(|| at(table.clone(), ScoreErrorKind::HuiRequired(name)))?;
             let pos = HuiPosition::new(h.get_ref().value()).map_err(|e| at(h.span(), e.into()))?;
             Ok::<_, ScoreError>((pos, h.span()))
         };
-        let articulation = match mode.map(|m| m.get_ref().as_str()).unwrap_or("open") {
+        Ok(match mode.map(|m| m.get_ref().as_str()).unwrap_or("open") {
             "open" => Articulation::Open,
             "harmonic" => {
                 let (pos, span) = hui_at("harmonic")?;
@@ -290,8 +316,51 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
                 let m = mode.expect("a named mode came from the file");
                 return Err(at(m.span(), ScoreErrorKind::UnknownMode(other.to_owned())));
             }
+        })
+    };
+    let mut events = Vec::with_capacity(raw.event.len());
+    for (i, spanned) in raw.event.into_iter().enumerate() {
+        let table_span = spanned.span();
+        let ev = spanned.into_inner();
+        let missing = |name| at(table_span.clone(), ScoreErrorKind::MissingField(name));
+
+        let string = string_id(ev.string.as_ref().ok_or_else(|| missing("string"))?)?;
+
+        let ioi = ev.ioi.as_ref().or(d.ioi.as_ref()).ok_or_else(|| missing("ioi"))?;
+        let ioi_val = ioi.get_ref().value();
+        if !(ioi_val.is_finite() && ioi_val > 0.0) {
+            return Err(at(ioi.span(), ScoreErrorKind::NonPositiveIoi(ioi_val)));
+        }
+
+        let finger = ev.finger.as_ref().or(d.finger.as_ref()).ok_or_else(|| missing("finger"))?;
+        let finger = finger_named(finger)?;
+        let articulation = articulation_of(
+            ev.mode.as_ref().or(d.mode.as_ref()),
+            ev.hui.as_ref().or(d.hui.as_ref()),
+            table_span.clone(),
+        )?;
+        let with = match ev.with {
+            None => None,
+            Some(w) => {
+                let w_span = w.span();
+                let w = w.into_inner();
+                let chord_string = w.string.as_ref().ok_or_else(|| at(w_span.clone(), ScoreErrorKind::MissingField("string")))?;
+                let note = ChordNote {
+                    string: string_id(chord_string)?,
+                    finger: w.finger.as_ref().map(finger_named).transpose()?,
+                    // The chord's note takes no defaults: open unless it says otherwise.
+                    articulation: articulation_of(w.mode.as_ref(), w.hui.as_ref(), w_span.clone())?,
+                };
+                if note.string == string {
+                    return Err(at(chord_string.span(), ScoreErrorKind::ChordOnOneString(string.number())));
+                }
+                if articulation.left_fraction().is_some() && note.articulation.left_fraction().is_some() {
+                    return Err(at(w_span, ScoreErrorKind::ChordBothLeft));
+                }
+                Some(note)
+            }
         };
-        events.push(Event { index: i + 1, string: string_id, ioi: ioi_val, finger: finger_val, articulation });
+        events.push(Event { index: i + 1, string, ioi: ioi_val, finger, articulation, with });
     }
 
     Ok(Score { title: raw.title.unwrap_or_else(|| file.to_owned()), tuning, kappa, events })
@@ -343,6 +412,43 @@ mod tests {
         assert!((x - (0.875 + 0.55 * 0.125)).abs() < 1e-12, "{x}");
         let e = err("[[event]]\nstring = 1\nioi = 0.5\nmode = \"harmonic\"\nhui = 13.5\n");
         assert!(e.to_string().contains("node position"), "a harmonic needs a node: {e}");
+    }
+
+    #[test]
+    fn a_chord_sounds_a_second_string_in_the_same_event() {
+        let s = parse_score(
+            &format!(
+                "{HEAD}mode = \"stopped\"\nhui = 9\n[[event]]\nstring = 6\nioi = 1\nmode = \"open\"\n\
+                 with = {{ string = 1, finger = \"thumb\", mode = \"harmonic\", hui = 7 }}\n[[event]]\nstring = 4\nioi = 1\n\
+                 with = {{ string = 2 }}\n"
+            ),
+            "s.toml",
+        );
+        let s = s.unwrap();
+        let w = s.events[0].with.unwrap();
+        // The chord's note takes no defaults: open unless it says so.
+        assert_eq!((w.string.number(), w.finger), (1, Some(Finger::Thumb)));
+        assert_eq!(w.articulation, Articulation::Harmonic { hui: 7 });
+        assert_eq!(s.events[0].left_fraction(), Some(0.5), "the chord's harmonic touch");
+        assert!(!s.events[0].stopped());
+        assert_eq!(s.events[1].with.unwrap().articulation, Articulation::Open, "no defaults");
+        assert_eq!(s.events[1].left_fraction(), Some(2.0 / 3.0), "the stopped string's contact at hui 9");
+        assert!(s.events[1].stopped());
+        let json = serde_json::to_string(&s).unwrap();
+        assert_eq!(serde_json::from_str::<Score>(&json).unwrap(), s);
+    }
+
+    #[test]
+    fn chords_are_refused_on_one_string_and_with_two_left_hand_notes() {
+        let e = err("[[event]]\nstring = 3\nioi = 1\nwith = { string = 3 }\n");
+        assert_eq!((e.line, e.col), (7, 19), "{e}");
+        assert_eq!(e.kind, ScoreErrorKind::ChordOnOneString(3));
+        let e = err("[[event]]\nstring = 3\nioi = 1\nmode = \"harmonic\"\nhui = 7\nwith = { string = 5, mode = \"stopped\", hui = 9 }\n");
+        assert_eq!((e.line, &e.kind), (9, &ScoreErrorKind::ChordBothLeft), "{e}");
+        let e = err("[[event]]\nstring = 3\nioi = 1\nwith = { mode = \"open\" }\n");
+        assert_eq!(e.kind, ScoreErrorKind::MissingField("string"), "{e}");
+        let e = err("[[event]]\nstring = 3\nioi = 1\nwith = { string = 5, hui = 9, mode = \"stopped\", velocity = 1 }\n");
+        assert!(e.to_string().contains("velocity"), "{e}");
     }
 
     #[test]

@@ -110,6 +110,7 @@ mod tests {
                     ioi: 0.5,
                     finger: Finger::ALL[(rng.next_u64() % 4) as usize],
                     articulation: Articulation::Open,
+                    with: None,
                 })
                 .collect();
             let w =

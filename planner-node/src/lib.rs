@@ -43,6 +43,11 @@ pub enum PlanError {
     },
     #[error("event {event}: at {t_s:.3} s the {a} and the {b} collide ({:.1} mm deep)", depth_m * 1e3)]
     Collision { event: usize, t_s: f64, a: String, b: String, depth_m: f64 },
+    #[error(
+        "event {event}: a chord (strings {string} and {with}): the planner does not yet plan a two-finger stroke; \
+         play its strings as two events"
+    )]
+    Chord { event: usize, string: u8, with: u8 },
     #[error("input is not finite: {0}")]
     NotFinite(&'static str),
     #[error(transparent)]
@@ -58,7 +63,8 @@ impl PlanError {
             | PlanError::OverLimit { event, .. }
             | PlanError::Trajectory { event, .. }
             | PlanError::Collision { event, .. }
-            | PlanError::Infeasible { event, .. } => Some(*event),
+            | PlanError::Infeasible { event, .. }
+            | PlanError::Chord { event, .. } => Some(*event),
             _ => None,
         }
     }
@@ -70,6 +76,10 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !score.events.iter().all(|e| e.ioi.is_finite()) || !score.kappa.is_finite() {
         return Err(PlanError::NotFinite("score timing"));
+    }
+    if let Some(e) = score.events.iter().find(|e| e.with.is_some()) {
+        let with = e.with.map_or(0, |w| w.string.number());
+        return Err(PlanError::Chord { event: e.index, string: e.string.number(), with });
     }
     if !geometry.strings.iter().all(|l| finite(l.yueshan.coords.as_slice()) && finite(l.longyin.coords.as_slice()))
         || !geometry.hui.iter().all(|h| finite(h.coords.as_slice()))

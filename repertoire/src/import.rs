@@ -1,0 +1,299 @@
+//! A piece read from MusicXML made into the project's score: pitches in the tuning (movable-do
+//! or as written, the octave chosen), positions inferred, and the TOML written with a comment
+//! per event naming its measure and beat.
+
+use std::fmt::Write as _;
+
+use guqin_core::instrument::{Articulation, StringId, Tuning};
+use guqin_core::score::{Finger, ScoreError, parse_score};
+use thiserror::Error;
+
+use crate::musicxml::{JzpMode, Piece, Place, WrittenEvent, WrittenNote, trim};
+use crate::positions::{self, Candidate, Choice, Slot, Sound};
+use crate::tuning_line::Key;
+
+/// How a piece is brought in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    pub tuning: Tuning,
+    /// The tuning as named, for the score's header.
+    pub tuning_name: String,
+    /// Movable-do: written C sounds this key. `None`: pitches as written.
+    pub key: Option<Key>,
+    /// Quarter notes a minute; `None`: the file's tempo, else 60.
+    pub bpm: Option<f64>,
+    pub octave: Octave,
+    /// `<staccato/>` marks a harmonic (the Guqin Dataset's convention).
+    pub staccato_harmonics: bool,
+    /// Leave out notes no position plays (counted) instead of refusing the piece.
+    pub skip_unplayable: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            tuning: Tuning::zheng_diao(),
+            tuning_name: "zheng-diao".into(),
+            key: None,
+            bpm: None,
+            octave: Octave::Auto,
+            staccato_harmonics: true,
+            skip_unplayable: false,
+        }
+    }
+}
+
+/// The octave shift applied to every written pitch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Octave {
+    /// The shift by whole octaves under which the most notes have a position (the smallest
+    /// shift among equals).
+    Auto,
+    Shift(i32),
+}
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ImportError {
+    #[error("{place}: {spelled} (sounding {hz:.2} Hz) has no position on the instrument in this tuning (--skip-unplayable leaves it out)")]
+    Unplayable { place: Place, spelled: String, hz: f64 },
+    #[error("{place}: a chord of {spelled} and {with} has no two strings that sound it within the hand's span")]
+    UnplayableChord { place: Place, spelled: String, with: String },
+    #[error("{place}: the tablature's string {string} (xian) does not exist")]
+    BadString { place: Place, string: u8 },
+    #[error("every note was left out as unplayable")]
+    NothingPlayable,
+    #[error("the imported score does not validate ({0}); this is a fault of the importer")]
+    Invalid(#[from] ScoreError),
+}
+
+/// What an import made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Imported {
+    /// The score TOML.
+    pub toml: String,
+    pub events: usize,
+    pub chords: usize,
+    pub harmonics: usize,
+    pub stopped: usize,
+    /// Notes left out as unplayable (with `skip_unplayable`).
+    pub skipped: usize,
+    /// Harmonic-marked notes that no node sounds, played stopped or open instead.
+    pub harmonics_as_plain: usize,
+    pub octave_shift: i32,
+    pub seconds: f64,
+}
+
+/// One event on its way to the score: its written notes and the candidates of each.
+struct Pending<'a> {
+    written: &'a WrittenEvent,
+    slot: Slot,
+    harmonic_as_plain: usize,
+}
+
+/// Makes the score of `piece`; `title` names it where the file does not, `source` in its header.
+pub fn import(piece: &Piece, title: &str, source: &str, options: &Options) -> Result<Imported, ImportError> {
+    let bpm = options.bpm.or(piece.tempo).unwrap_or(60.0);
+    let key = options.key.map_or(0.0, |k| f64::from(k.0));
+    let hz = |note: &WrittenNote, shift: i32| 440.0 * 2f64.powf((note.midi + key + 12.0 * f64::from(shift) - 69.0) / 12.0);
+    let octave_shift = match options.octave {
+        Octave::Shift(s) => s,
+        Octave::Auto => (-4..=4)
+            .map(|s: i32| {
+                let playable = piece
+                    .events
+                    .iter()
+                    .flat_map(|e| [Some(&e.note), e.with.as_ref()])
+                    .flatten()
+                    .filter(|n| !note_candidates(n, hz(n, s), options).0.is_empty())
+                    .count();
+                (playable, -s.abs(), s)
+            })
+            .max()
+            .map_or(0, |(_, _, s)| s),
+    };
+
+    let mut pending: Vec<Pending> = Vec::new();
+    let mut skipped = 0;
+    for written in &piece.events {
+        let seconds = written.quarters * 60.0 / bpm;
+        let (note, note_plain) = note_candidates(&written.note, hz(&written.note, octave_shift), options);
+        check_string(&written.note)?;
+        if note.is_empty() {
+            if !options.skip_unplayable {
+                let n = &written.note;
+                return Err(ImportError::Unplayable { place: n.place.clone(), spelled: n.spelled.clone(), hz: hz(n, octave_shift) });
+            }
+            skipped += 1 + usize::from(written.with.is_some());
+            if let Some(last) = pending.last_mut() {
+                last.slot.ioi += seconds;
+            }
+            continue;
+        }
+        let (with, with_plain) = match &written.with {
+            None => (None, 0),
+            Some(w) => {
+                check_string(w)?;
+                let (c, plain) = note_candidates(w, hz(w, octave_shift), options);
+                (Some(c), plain)
+            }
+        };
+        let slot = Slot { note, with, ioi: seconds };
+        if slot.choices().is_empty() {
+            let w = written.with.as_ref().expect("single notes with candidates have choices");
+            if !options.skip_unplayable {
+                return Err(ImportError::UnplayableChord {
+                    place: written.note.place.clone(),
+                    spelled: written.note.spelled.clone(),
+                    with: w.spelled.clone(),
+                });
+            }
+            // The chord's upper note is kept; its partner is left out.
+            skipped += 1;
+            let slot = Slot { with: None, ..slot };
+            pending.push(Pending { written, slot, harmonic_as_plain: note_plain });
+            continue;
+        }
+        pending.push(Pending { written, slot, harmonic_as_plain: note_plain + with_plain });
+    }
+    let slots: Vec<Slot> = pending.iter().map(|p| p.slot.clone()).collect();
+    let choices = positions::infer(&slots).ok_or(ImportError::NothingPlayable)?;
+    let title = piece.title.clone().unwrap_or_else(|| title.to_owned());
+    let toml = write_toml(&title, source, options, bpm, octave_shift, &pending, &choices);
+    let score = parse_score(&toml, &format!("{title}.toml"))?;
+    Ok(Imported {
+        events: score.events.len(),
+        chords: score.events.iter().filter(|e| e.with.is_some()).count(),
+        harmonics: count(&choices, |a| matches!(a, Articulation::Harmonic { .. })),
+        stopped: count(&choices, |a| matches!(a, Articulation::Stopped { .. })),
+        skipped,
+        harmonics_as_plain: pending.iter().map(|p| p.harmonic_as_plain).sum(),
+        octave_shift,
+        seconds: score.duration(),
+        toml,
+    })
+}
+
+fn count(choices: &[Choice], pred: impl Fn(&Articulation) -> bool) -> usize {
+    choices.iter().flat_map(|c| [Some(c.note), c.with]).flatten().filter(|c| pred(&c.articulation)).count()
+}
+
+fn check_string(note: &WrittenNote) -> Result<(), ImportError> {
+    match note.jzp.string {
+        Some(s) if StringId::new(s).is_err() => Err(ImportError::BadString { place: note.place.clone(), string: s }),
+        _ => Ok(()),
+    }
+}
+
+/// The candidates of a note (restricted to the tablature's string, mode and position where the
+/// file gives them), and 1 if it was marked harmonic but no node sounds it.
+fn note_candidates(note: &WrittenNote, hz: f64, options: &Options) -> (Vec<Candidate>, usize) {
+    let marked = note.harmonic
+        || (options.staccato_harmonics && note.staccato)
+        || note.jzp.mode == Some(JzpMode::Harmonic);
+    let of = |sound| {
+        let mut c = positions::candidates(hz, &options.tuning, sound);
+        c.retain(|c| jzp_allows(note, c));
+        c
+    };
+    if marked {
+        let harmonic = of(Sound::Harmonic);
+        if !harmonic.is_empty() {
+            return (harmonic, 0);
+        }
+        return (of(Sound::Plain), 1);
+    }
+    (of(Sound::Plain), 0)
+}
+
+/// Whether a candidate is the one the tablature names, where it names one. A given position
+/// picks the candidate nearest it on that string (within half a hui).
+fn jzp_allows(note: &WrittenNote, c: &Candidate) -> bool {
+    let j = &note.jzp;
+    let string_ok = j.string.is_none_or(|s| s == c.string.number());
+    let mode_ok = j.mode.is_none_or(|m| match (m, c.articulation) {
+        (JzpMode::Open, Articulation::Open) => true,
+        (JzpMode::Harmonic, Articulation::Harmonic { .. }) => true,
+        (JzpMode::Stopped, Articulation::Stopped { .. }) => true,
+        _ => false,
+    });
+    let hui_ok = j.hui.is_none_or(|h| match c.articulation {
+        Articulation::Open => true,
+        Articulation::Harmonic { hui } => (f64::from(hui) - h).abs() < 0.5,
+        Articulation::Stopped { hui } => (hui.value() - h).abs() < 0.5,
+    });
+    string_ok && mode_ok && hui_ok
+}
+
+/// The score TOML, for a person to read and edit.
+fn write_toml(
+    title: &str,
+    source: &str,
+    options: &Options,
+    bpm: f64,
+    octave_shift: i32,
+    pending: &[Pending],
+    choices: &[Choice],
+) -> String {
+    let mut out = String::new();
+    let pitch = match options.key {
+        Some(k) => format!("movable-do, written C sounds pitch class {} (C = 0)", k.0),
+        None => "as written".into(),
+    };
+    let _ = writeln!(out, "# Imported from {source}: {} quarter notes a minute, pitch {pitch},", trim(bpm));
+    let _ = writeln!(out, "# octave shift {octave_shift:+}, tuning {}.", options.tuning_name);
+    let _ = writeln!(out, "title = {}", toml_string(title));
+    let hz: Vec<String> = options.tuning.0.iter().map(|f| trim_hz(*f)).collect();
+    let _ = writeln!(out, "tuning = [{}]", hz.join(", "));
+    let _ = writeln!(out, "\n[defaults]\nfinger = \"index\"");
+    for (p, choice) in pending.iter().zip(choices) {
+        let w = p.written;
+        let written = match &w.with {
+            Some(with) if choice.with.is_some() => format!("{} with {}", w.note.spelled, with.spelled),
+            _ => w.note.spelled.clone(),
+        };
+        let _ = writeln!(out, "\n[[event]] # {}: {written}", w.note.place);
+        let _ = writeln!(out, "string = {}", choice.note.string);
+        let _ = writeln!(out, "ioi = {}", trim_seconds(p.slot.ioi));
+        if let Some(f) = w.note.jzp.finger.filter(|f| *f != Finger::Index) {
+            let _ = writeln!(out, "finger = \"{f}\"");
+        }
+        let _ = writeln!(out, "{}", articulation_fields(&choice.note.articulation, "\n"));
+        if let Some(c) = choice.with {
+            let finger = w.with.as_ref().and_then(|n| n.jzp.finger).map(|f| format!(", finger = \"{f}\""));
+            let fields = articulation_fields(&c.articulation, ", ");
+            let _ = writeln!(out, "with = {{ string = {}{}, {fields} }}", c.string, finger.unwrap_or_default());
+        }
+    }
+    out
+}
+
+fn articulation_fields(a: &Articulation, sep: &str) -> String {
+    match a {
+        Articulation::Open => "mode = \"open\"".into(),
+        Articulation::Harmonic { hui } => format!("mode = \"harmonic\"{sep}hui = {hui}"),
+        Articulation::Stopped { hui } => format!("mode = \"stopped\"{sep}hui = {}", hui.value()),
+    }
+}
+
+fn trim_seconds(s: f64) -> String {
+    let t = format!("{s:.6}");
+    let t = t.trim_end_matches('0');
+    if t.ends_with('.') { format!("{t}0") } else { t.to_owned() }
+}
+
+fn trim_hz(f: f64) -> String {
+    trim_seconds(f)
+}
+
+fn toml_string(s: &str) -> String {
+    let escaped: String = s
+        .chars()
+        .flat_map(|c| match c {
+            '"' => vec!['\\', '"'],
+            '\\' => vec!['\\', '\\'],
+            c if c.is_control() => vec![' '],
+            c => vec![c],
+        })
+        .collect();
+    format!("\"{escaped}\"")
+}
