@@ -93,35 +93,69 @@ struct Pending<'a> {
 /// Makes the score of `piece`; `title` names it where the file does not, `source` in its header.
 pub fn import(piece: &Piece, title: &str, source: &str, options: &Options) -> Result<Imported, ImportError> {
     let bpm = options.bpm.or(piece.tempo).unwrap_or(60.0);
-    let key = options.key.map_or(0.0, |k| f64::from(k.0));
-    let hz = |note: &WrittenNote, shift: i32| 440.0 * 2f64.powf((note.midi + key + 12.0 * f64::from(shift) - 69.0) / 12.0);
     let octave_shift = match options.octave {
         Octave::Shift(s) => s,
-        Octave::Auto => (-4..=4)
-            .map(|s: i32| {
-                let playable = piece
-                    .events
-                    .iter()
-                    .flat_map(|e| [Some(&e.note), e.with.as_ref()])
-                    .flatten()
-                    .filter(|n| !note_candidates(n, hz(n, s), options).0.is_empty())
-                    .count();
-                (playable, -s.abs(), s)
-            })
-            .max()
-            .map_or(0, |(_, _, s)| s),
+        Octave::Auto => auto_octave(piece, options, bpm),
     };
+    let placed = place(piece, options, bpm, octave_shift)?;
+    let choices = positions::infer(&placed.slots()).ok_or(ImportError::NothingPlayable)?;
+    let title = piece.title.clone().unwrap_or_else(|| title.to_owned());
+    let toml = write_toml(&title, source, options, bpm, octave_shift, &placed.pending, &choices);
+    let score = parse_score(&toml, &format!("{title}.toml"))?;
+    Ok(Imported {
+        events: score.events.len(),
+        chords: score.events.iter().filter(|e| e.with.is_some()).count(),
+        harmonics: count(&choices, |a| matches!(a, Articulation::Harmonic { .. })),
+        stopped: count(&choices, |a| matches!(a, Articulation::Stopped { .. })),
+        skipped: placed.skipped,
+        harmonics_as_plain: placed.pending.iter().map(|p| p.harmonic_as_plain).sum(),
+        octave_shift,
+        seconds: score.duration(),
+        toml,
+    })
+}
 
+/// The octave shift under which the most notes have a position; among those, the one whose
+/// inferred positions cost least (open strings and harmonics over stopped notes far up the
+/// string), then the smallest shift.
+fn auto_octave(piece: &Piece, options: &Options, bpm: f64) -> i32 {
+    let lenient = Options { skip_unplayable: true, ..options.clone() };
+    (-4..=4)
+        .filter_map(|shift: i32| {
+            let placed = place(piece, &lenient, bpm, shift).ok()?;
+            let slots = placed.slots();
+            let cost = positions::infer(&slots).map(|c| positions::sequence_cost(&slots, &c))?;
+            Some((placed.skipped, cost, shift.abs(), shift))
+        })
+        .min_by(|a, b| (a.0, a.1, a.2).partial_cmp(&(b.0, b.1, b.2)).expect("finite costs"))
+        .map_or(0, |best| best.3)
+}
+
+/// The events with their candidates, and how many notes were left out.
+struct Placed<'a> {
+    pending: Vec<Pending<'a>>,
+    skipped: usize,
+}
+
+impl Placed<'_> {
+    fn slots(&self) -> Vec<Slot> {
+        self.pending.iter().map(|p| p.slot.clone()).collect()
+    }
+}
+
+fn place<'a>(piece: &'a Piece, options: &Options, bpm: f64, shift: i32) -> Result<Placed<'a>, ImportError> {
+    let key = options.key.map_or(0.0, |k| f64::from(k.0));
+    let hz = |note: &WrittenNote| 440.0 * 2f64.powf((note.midi + key + 12.0 * f64::from(shift) - 69.0) / 12.0);
     let mut pending: Vec<Pending> = Vec::new();
     let mut skipped = 0;
     for written in &piece.events {
         let seconds = written.quarters * 60.0 / bpm;
-        let (note, note_plain) = note_candidates(&written.note, hz(&written.note, octave_shift), options);
         check_string(&written.note)?;
+        let (note, note_plain) = note_candidates(&written.note, hz(&written.note), options);
         if note.is_empty() {
             if !options.skip_unplayable {
                 let n = &written.note;
-                return Err(ImportError::Unplayable { place: n.place.clone(), spelled: n.spelled.clone(), hz: hz(n, octave_shift) });
+                return Err(ImportError::Unplayable { place: n.place.clone(), spelled: n.spelled.clone(), hz: hz(n) });
             }
             skipped += 1 + usize::from(written.with.is_some());
             if let Some(last) = pending.last_mut() {
@@ -133,7 +167,7 @@ pub fn import(piece: &Piece, title: &str, source: &str, options: &Options) -> Re
             None => (None, 0),
             Some(w) => {
                 check_string(w)?;
-                let (c, plain) = note_candidates(w, hz(w, octave_shift), options);
+                let (c, plain) = note_candidates(w, hz(w), options);
                 (Some(c), plain)
             }
         };
@@ -147,30 +181,14 @@ pub fn import(piece: &Piece, title: &str, source: &str, options: &Options) -> Re
                     with: w.spelled.clone(),
                 });
             }
-            // The chord's upper note is kept; its partner is left out.
+            // The chord's first note is kept; its partner is left out.
             skipped += 1;
-            let slot = Slot { with: None, ..slot };
-            pending.push(Pending { written, slot, harmonic_as_plain: note_plain });
+            pending.push(Pending { written, slot: Slot { with: None, ..slot }, harmonic_as_plain: note_plain });
             continue;
         }
         pending.push(Pending { written, slot, harmonic_as_plain: note_plain + with_plain });
     }
-    let slots: Vec<Slot> = pending.iter().map(|p| p.slot.clone()).collect();
-    let choices = positions::infer(&slots).ok_or(ImportError::NothingPlayable)?;
-    let title = piece.title.clone().unwrap_or_else(|| title.to_owned());
-    let toml = write_toml(&title, source, options, bpm, octave_shift, &pending, &choices);
-    let score = parse_score(&toml, &format!("{title}.toml"))?;
-    Ok(Imported {
-        events: score.events.len(),
-        chords: score.events.iter().filter(|e| e.with.is_some()).count(),
-        harmonics: count(&choices, |a| matches!(a, Articulation::Harmonic { .. })),
-        stopped: count(&choices, |a| matches!(a, Articulation::Stopped { .. })),
-        skipped,
-        harmonics_as_plain: pending.iter().map(|p| p.harmonic_as_plain).sum(),
-        octave_shift,
-        seconds: score.duration(),
-        toml,
-    })
+    Ok(Placed { pending, skipped })
 }
 
 fn count(choices: &[Choice], pred: impl Fn(&Articulation) -> bool) -> usize {

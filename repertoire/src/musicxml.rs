@@ -212,7 +212,9 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
     let mut voice: Option<String> = None;
     for measure in part.children().filter(|n| n.has_tag_name("measure")) {
         let number = measure.attribute("number").unwrap_or("?").to_owned();
-        let mut offset = 0.0;
+        // Where in the measure the next note starts, and where the last one started (a chord's
+        // note is written where the note it joins is).
+        let (mut offset, mut onset) = (0.0, 0.0);
         for el in measure.descendants() {
             if el.has_tag_name("sound")
                 && tempo.is_none()
@@ -232,7 +234,9 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
                     }
                 }
                 "note" => {
-                    let place = Place { measure: number.clone(), beat: 1.0 + offset * beat_type / 4.0 };
+                    let chord = el.children().any(|n| n.has_tag_name("chord"));
+                    let at = if chord { onset } else { offset };
+                    let place = Place { measure: number.clone(), beat: 1.0 + at * beat_type / 4.0 };
                     let bad = |what: &str| MusicXmlError::BadNote { place: place.clone(), what: what.to_owned() };
                     if el.children().any(|n| n.has_tag_name("grace") || n.has_tag_name("cue")) {
                         continue;
@@ -252,7 +256,6 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
                     if voice.get_or_insert_with(|| v.clone()) != &v {
                         continue;
                     }
-                    let chord = el.children().any(|n| n.has_tag_name("chord"));
                     let quarters = match child_number(el, "duration") {
                         Some(d) if d >= 0.0 => d / divisions,
                         Some(_) => return Err(bad("a negative <duration>")),
@@ -297,6 +300,7 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
                         .chain(el.descendants().filter(|n| n.has_tag_name("tied")))
                         .any(|n| n.attribute("type") == Some("stop"));
                     if !chord {
+                        onset = offset;
                         offset += quarters;
                     }
                     raws.push(Raw { note, quarters, chord, tie_stop, id: el.attribute("id").map(str::to_owned) });

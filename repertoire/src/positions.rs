@@ -182,11 +182,11 @@ pub fn unplayable(slots: &[Slot]) -> Option<usize> {
     slots.iter().position(|s| s.choices().is_empty())
 }
 
-/// The sequence of lowest cost (the first found among equals), or `None` if an event has no
-/// choice. Linear in the number of events, quadratic in the choices of an event.
+/// The sequence of lowest cost (the first found among equals), or `None` if there are no events
+/// or one has no choice. Linear in the number of events, quadratic in the choices of an event.
 pub fn infer(slots: &[Slot]) -> Option<Vec<Choice>> {
     let choices: Vec<Vec<Choice>> = slots.iter().map(Slot::choices).collect();
-    if choices.iter().any(Vec::is_empty) {
+    if choices.is_empty() || choices.iter().any(Vec::is_empty) {
         return None;
     }
     // best[i][j]: the lowest cost of events 0..=i ending in choice j; from[i][j] its predecessor.

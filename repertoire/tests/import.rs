@@ -1,0 +1,324 @@
+//! MusicXML files written here (none copied from any collection), each imported to its exact
+//! events.
+
+use guqin_core::instrument::{Articulation, cents};
+use guqin_core::score::{Finger, Score, parse_score};
+use proptest::prelude::*;
+use repertoire::musicxml::{self, MusicXmlError};
+use repertoire::{ImportError, Octave, Options, TuningLine, import};
+
+/// A note of a test melody: `"C4"`, `"F#3"`, `"Bb2"`, or `"r"` for a rest, with its length in
+/// divisions and its marks.
+#[derive(Clone, Default)]
+struct N {
+    pitch: String,
+    duration: u32,
+    extra: &'static str,
+    notations: &'static str,
+}
+
+fn n(pitch: &str, duration: u32) -> N {
+    N { pitch: pitch.to_owned(), duration, ..N::default() }
+}
+
+fn note_xml(note: &N, staff: Option<u8>) -> String {
+    let body = if note.pitch == "r" {
+        "<rest/>".to_owned()
+    } else {
+        let (step, rest) = note.pitch.split_at(1);
+        let (alter, octave) = match rest.chars().next() {
+            Some('#') => ("<alter>1</alter>", &rest[1..]),
+            Some('b') => ("<alter>-1</alter>", &rest[1..]),
+            _ => ("", rest),
+        };
+        format!("<pitch><step>{step}</step>{alter}<octave>{octave}</octave></pitch>")
+    };
+    let staff = staff.map_or(String::new(), |s| format!("<staff>{s}</staff>"));
+    let notations = if note.notations.is_empty() { String::new() } else { format!("<notations>{}</notations>", note.notations) };
+    format!(
+        "<note>{}{body}<duration>{}</duration>{}<voice>1</voice><type>quarter</type>{staff}{notations}</note>",
+        if note.extra.contains("<chord/>") { "<chord/>" } else { "" },
+        note.duration,
+        note.extra.replace("<chord/>", ""),
+    )
+}
+
+/// A one-part partwise score, measures of the given notes, `divisions` per quarter.
+fn score_xml(divisions: u32, measures: &[Vec<N>], head: &str) -> String {
+    let mut body = String::new();
+    for (i, m) in measures.iter().enumerate() {
+        let attributes = if i == 0 {
+            format!("<attributes><divisions>{divisions}</divisions><time><beats>4</beats><beat-type>4</beat-type></time></attributes>{head}")
+        } else {
+            String::new()
+        };
+        let notes: String = m.iter().map(|x| note_xml(x, None)).collect();
+        body += &format!("<measure number=\"{}\">{attributes}{notes}</measure>", i + 1);
+    }
+    format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<score-partwise version=\"3.0\"><work><work-title>Test</work-title></work>\
+         <part-list><score-part id=\"P1\"><part-name>Qin</part-name></score-part></part-list><part id=\"P1\">{body}</part></score-partwise>"
+    )
+}
+
+fn imported(xml: &str, options: &Options) -> Score {
+    let piece = musicxml::parse(xml).unwrap();
+    let out = import(&piece, "t", "t.xml", options).unwrap();
+    parse_score(&out.toml, "t.toml").unwrap_or_else(|e| panic!("{e}\n{}", out.toml))
+}
+
+fn opts(line: &str) -> Options {
+    let l = TuningLine::parse(line).unwrap();
+    Options { tuning: l.tuning, tuning_name: l.text, key: l.key, ..Options::default() }
+}
+
+/// (string, mode, hui) of every event.
+fn placed(s: &Score) -> Vec<(u8, &'static str, f64)> {
+    s.events
+        .iter()
+        .map(|e| {
+            let hui = match e.articulation {
+                Articulation::Open => 0.0,
+                Articulation::Harmonic { hui } => f64::from(hui),
+                Articulation::Stopped { hui } => hui.value(),
+            };
+            (e.string.number(), e.articulation.mode_name(), hui)
+        })
+        .collect()
+}
+
+fn iois(s: &Score) -> Vec<f64> {
+    s.events.iter().map(|e| e.ioi).collect()
+}
+
+#[test]
+fn movable_do_with_a_key_sounds_written_c_as_the_key() {
+    // 1 2 3 5 6 in 1=F: F G A c d, the open strings 3 4 5 6 7 of zheng diao.
+    let xml = score_xml(1, &[vec![n("C4", 1), n("D4", 1), n("E4", 1), n("G4", 1)], vec![n("A4", 4)]], "");
+    let s = imported(&xml, &opts("1=F 正调定弦"));
+    assert_eq!(placed(&s), [3, 4, 5, 6, 7].map(|k| (k, "open", 0.0)));
+    assert_eq!(iois(&s), vec![1.0, 1.0, 1.0, 1.0, 4.0]);
+    assert_eq!(s.title, "Test");
+}
+
+#[test]
+fn absolute_pitch_as_written_with_alters_and_rests() {
+    // C3 D3 open (strings 6, 7); a rest lengthens D3; Bb2 is a stopped note.
+    let xml = score_xml(2, &[vec![n("C3", 2), n("D3", 2), n("r", 2), n("Bb2", 2)]], "");
+    let s = imported(&xml, &Options { octave: Octave::Shift(0), ..Options::default() });
+    assert_eq!(iois(&s), vec![1.0, 2.0, 1.0]);
+    assert_eq!(&placed(&s)[..2], &[(6, "open", 0.0), (7, "open", 0.0)]);
+    let bb2 = 440.0 * 2f64.powf((46.0 - 69.0) / 12.0);
+    let e = &s.events[2];
+    assert_eq!(e.articulation.mode_name(), "stopped");
+    assert!(cents(s.tuning.pitch(e.string, e.articulation), bb2).abs() < 1.0);
+}
+
+#[test]
+fn staccato_marks_a_harmonic_unless_turned_off() {
+    // C4 staccato: the octave harmonic of string 6, or C2's fourth partial, or F2's third.
+    let xml = score_xml(1, &[vec![N { notations: "<articulations><staccato/></articulations>", ..n("C4", 1) }, n("C3", 1)]], "");
+    let o = Options { octave: Octave::Shift(0), ..Options::default() };
+    let s = imported(&xml, &o);
+    let e = &s.events[0];
+    assert!(matches!(e.articulation, Articulation::Harmonic { .. }), "{:?}", e);
+    assert!(cents(s.tuning.pitch(e.string, e.articulation), 261.63).abs() < 15.0);
+    let plain = imported(&xml, &Options { staccato_harmonics: false, ..o.clone() });
+    assert_eq!(plain.events[0].articulation.mode_name(), "stopped");
+    // MusicXML's own <harmonic/> marks one too.
+    let xml = score_xml(1, &[vec![N { notations: "<technical><harmonic/></technical>", ..n("D4", 1) }]], "");
+    let s = imported(&xml, &Options { staccato_harmonics: false, ..o });
+    assert_eq!(s.events[0].articulation.mode_name(), "harmonic");
+}
+
+#[test]
+fn a_chord_is_one_event_of_two_strings() {
+    // C3 with C2 (strings 6 and 1 open, the octave cuo), then D3.
+    let xml = score_xml(1, &[vec![n("C3", 2), N { extra: "<chord/>", ..n("C2", 2) }, n("D3", 2)]], "");
+    let s = imported(&xml, &Options { octave: Octave::Shift(0), ..Options::default() });
+    assert_eq!(s.events.len(), 2);
+    let with = s.events[0].with.unwrap();
+    assert_eq!((s.events[0].string.number(), with.string.number(), with.articulation), (6, 1, Articulation::Open));
+    assert_eq!(iois(&s), vec![2.0, 2.0]);
+    // Three notes at once are refused with their place.
+    let xml = score_xml(
+        1,
+        &[vec![n("C3", 1), N { extra: "<chord/>", ..n("C2", 1) }, N { extra: "<chord/>", ..n("G2", 1) }]],
+        "",
+    );
+    let e = musicxml::parse(&xml).unwrap_err();
+    assert!(matches!(e, MusicXmlError::ChordOfThree { .. }));
+    assert_eq!(e.to_string(), "measure 1, beat 1: a chord of three or more notes (the hand plucks at most two strings at once)");
+    // Two notes only one string can sound.
+    let xml = score_xml(1, &[vec![n("C2", 1), N { extra: "<chord/>", ..n("C#2", 1) }]], "");
+    let piece = musicxml::parse(&xml).unwrap();
+    let e = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap_err();
+    assert!(matches!(e, ImportError::UnplayableChord { .. }), "{e}");
+}
+
+#[test]
+fn tuplets_ties_and_dots_give_the_sounding_lengths() {
+    // Divisions 6: a triplet of eighths (2 each, 3 in the time of 2), a dotted quarter (9), an
+    // eighth (3), a half tied to a quarter (12 + 6) sounding once.
+    let triplet = "<time-modification><actual-notes>3</actual-notes><normal-notes>2</normal-notes></time-modification>";
+    let tie_start = "<tie type=\"start\"/>";
+    let tie_stop = "<tie type=\"stop\"/>";
+    let xml = score_xml(
+        6,
+        &[
+            vec![
+                N { extra: triplet, ..n("C3", 2) },
+                N { extra: triplet, ..n("D3", 2) },
+                N { extra: triplet, ..n("C3", 2) },
+                N { extra: "<dot/>", ..n("D3", 9) },
+                n("C3", 3),
+            ],
+            vec![N { extra: tie_start, ..n("D3", 12) }, N { extra: tie_stop, ..n("D3", 6) }, n("C3", 6)],
+        ],
+        "",
+    );
+    let s = imported(&xml, &Options { octave: Octave::Shift(0), bpm: Some(120.0), ..Options::default() });
+    let expected = [1.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0, 0.75, 0.25, 1.5, 0.5];
+    assert_eq!(s.events.len(), expected.len(), "{:?}", iois(&s));
+    for (got, want) in iois(&s).iter().zip(expected) {
+        assert!((got - want).abs() < 1e-6, "{:?} vs {expected:?}", iois(&s));
+    }
+}
+
+#[test]
+fn a_tempo_in_the_file_wins_unless_bpm_is_given() {
+    let xml = score_xml(1, &[vec![n("C3", 1), n("D3", 1)]], "<direction><sound tempo=\"90\"/></direction>");
+    let s = imported(&xml, &Options { octave: Octave::Shift(0), ..Options::default() });
+    assert!((s.events[0].ioi - 60.0 / 90.0).abs() < 1e-6);
+    let s = imported(&xml, &Options { octave: Octave::Shift(0), bpm: Some(60.0), ..Options::default() });
+    assert_eq!(s.events[0].ioi, 1.0);
+}
+
+#[test]
+fn a_guqinjzp_file_keeps_the_players_strings_positions_and_fingers() {
+    // Staff 1: A2 A2 F3 (absolute); staff 2 names string 2 stopped at hui 9 with gou (middle),
+    // string 5 open with tiao, and string 7 stopped at hui 12.2 (F3, an equal-tempered minor third
+    // above D3: just past hui 12's 6/5).
+    let tab = |fields: &str| {
+        format!(
+            "<note><pitch><step>C</step><octave>4</octave></pitch><duration>1</duration><voice>5</voice><staff>2</staff>\
+             <notations><technical><other-technical>GuqinJZP@0.3;form=simple;{fields}</other-technical></technical></notations></note>"
+        )
+    };
+    let staff1: String = [n("A2", 1), n("A2", 1), n("F3", 1)].iter().map(|x| note_xml(x, Some(1))).collect();
+    let staff2 = [
+        tab("hui_finger=按音;xian_finger=勾;xian=2;hui=9;fen=0"),
+        tab("hui_finger=散音;xian_finger=挑;xian=5"),
+        tab("hui_finger=按音;xian_finger=抹;xian=7;hui=12;fen=2"),
+    ]
+    .concat();
+    let xml = format!(
+        "<score-partwise version=\"4.1\"><part-list><score-part id=\"P1\"/></part-list><part id=\"P1\"><measure number=\"1\">\
+         <attributes><divisions>1</divisions><staves>2</staves></attributes>{staff1}<backup><duration>3</duration></backup>{staff2}</measure></part></score-partwise>"
+    );
+    let s = imported(&xml, &Options { octave: Octave::Shift(0), ..Options::default() });
+    let p = placed(&s);
+    assert_eq!((p[0].0, p[0].1), (2, "stopped"));
+    assert!((p[0].2 - 9.0).abs() < 0.05, "{p:?}");
+    assert_eq!(p[1], (5, "open", 0.0));
+    assert_eq!((p[2].0, p[2].1), (7, "stopped"));
+    assert!((p[2].2 - 12.2).abs() < 0.1, "{p:?}");
+    assert_eq!(s.events.iter().map(|e| e.finger).collect::<Vec<_>>(), vec![Finger::Middle, Finger::Index, Finger::Index]);
+}
+
+/// The open strings of a tuning as jianpu degrees written in C, an octave or two from where
+/// they sound: the import finds the octave and plays each on its open string.
+#[test]
+fn each_tuning_plays_its_open_strings_from_its_jianpu() {
+    for line in ["1=F 正调定弦", "1=C 正调定弦", "1=C 慢三弦定弦", "1=bB 紧五弦定弦", "1=F 紧二五弦定弦", "1=G 慢一三六定弦", "1=F 慢三六弦"] {
+        let l = TuningLine::parse(line).unwrap();
+        let key = f64::from(l.key.unwrap().0);
+        let spelled = |midi: f64| {
+            let names = ["C", "C#", "D", "Eb", "E", "F", "F#", "G", "Ab", "A", "Bb", "B"];
+            let m = midi.round() as i64;
+            format!("{}{}", names[m.rem_euclid(12) as usize], m.div_euclid(12) - 1)
+        };
+        // Written two octaves above sounding, less the key.
+        let written: Vec<String> = l
+            .tuning
+            .0
+            .iter()
+            .map(|f| spelled(69.0 + 12.0 * (f / 440.0).log2() - key + 24.0))
+            .collect();
+        let xml = score_xml(1, &[written.iter().map(|p| n(p, 1)).collect()], "");
+        let s = imported(&xml, &opts(line));
+        assert_eq!(placed(&s), (1..=7).map(|k| (k, "open", 0.0)).collect::<Vec<_>>(), "{line}");
+    }
+}
+
+#[test]
+fn bad_files_are_refused_with_what_is_wrong() {
+    assert!(matches!(musicxml::parse("not xml <"), Err(MusicXmlError::NotXml(_))));
+    assert_eq!(musicxml::parse("<html/>").unwrap_err().to_string(), "not MusicXML: the document is <html>, not <score-partwise>");
+    assert_eq!(musicxml::parse("<score-timewise/>").unwrap_err(), MusicXmlError::Timewise);
+    let empty = score_xml(1, &[vec![n("r", 4)]], "");
+    assert_eq!(musicxml::parse(&empty).unwrap_err(), MusicXmlError::NoNotes);
+    // C1 is below every string in zheng diao.
+    let low = score_xml(1, &[vec![n("C3", 1), n("C3", 1), n("E3", 1), n("C#1", 1)]], "");
+    let piece = musicxml::parse(&low).unwrap();
+    let e = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap_err();
+    assert!(e.to_string().starts_with("measure 1, beat 4: C#1 (sounding 34.65 Hz) has no position"), "{e}");
+    let out = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), skip_unplayable: true, ..Options::default() })
+        .unwrap();
+    assert_eq!((out.events, out.skipped), (3, 1));
+}
+
+fn tuning_lines() -> impl Strategy<Value = &'static str> {
+    prop::sample::select(vec!["zheng-diao", "manjiao", "ruibin", "mangong", "qiliang", "慢三六弦"])
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    /// Every imported event sounds its written pitch within 1 cent (open or stopped; the
+    /// harmonics' just partials are checked to their own tolerance above).
+    #[test]
+    fn every_imported_pitch_is_the_written_pitch_within_a_cent(
+        line in tuning_lines(),
+        notes in prop::collection::vec((36u8..=80, 1u32..=4), 1..24),
+    ) {
+        let names = ["C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B"];
+        let written: Vec<(String, u32)> = notes
+            .iter()
+            .map(|&(m, d)| (format!("{}{}", names[usize::from(m % 12)], i32::from(m / 12) - 1), d))
+            .collect();
+        let melody: Vec<N> = written.iter().map(|(p, d)| n(p, *d)).collect();
+        let xml = score_xml(2, &[melody], "");
+        let o = Options { octave: Octave::Shift(0), ..opts(line) };
+        let s = imported(&xml, &o);
+        prop_assert_eq!(s.events.len(), notes.len());
+        for (e, (m, d)) in s.events.iter().zip(&notes) {
+            let want = 440.0 * 2f64.powf((f64::from(*m) - 69.0) / 12.0);
+            let got = s.tuning.pitch(e.string, e.articulation);
+            prop_assert!(cents(got, want).abs() < 1.0, "{}: event {} sounds {} Hz for {} Hz", line, e.index, got, want);
+            prop_assert!((e.ioi - f64::from(*d) / 2.0).abs() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn a_compressed_mxl_is_read_through_its_container() {
+    use std::io::Write;
+    let dir = std::env::temp_dir().join(format!("guqin-mxl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("piece.mxl");
+    let mut zip = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+    let deflated = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    zip.start_file("META-INF/container.xml", deflated).unwrap();
+    zip.write_all(b"<container><rootfiles><rootfile full-path=\"score/piece.xml\"/></rootfiles></container>").unwrap();
+    zip.start_file("score/decoy.xml", deflated).unwrap();
+    zip.write_all(b"<html/>").unwrap();
+    zip.start_file("score/piece.xml", deflated).unwrap();
+    zip.write_all(score_xml(1, &[vec![n("C3", 1), n("D3", 2)]], "").as_bytes()).unwrap();
+    zip.finish().unwrap();
+    let piece = musicxml::read(&path).unwrap();
+    assert_eq!(piece.events.len(), 2);
+    assert_eq!(piece.events[1].quarters, 2.0);
+    std::fs::write(&path, b"PK\x03\x04 truncated").unwrap();
+    assert!(matches!(musicxml::read(&path), Err(MusicXmlError::Archive(_))));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
