@@ -97,10 +97,7 @@ impl Score {
     /// event's if that is a stopped note (held until this onset); the nearer the yueshan.
     pub fn left_during_pluck(&self, i: usize) -> Option<f64> {
         let held = i.checked_sub(1).map(|p| &self.events[p]).filter(|p| p.stopped());
-        [self.events[i].left_fraction(), held.and_then(Event::left_fraction)]
-            .into_iter()
-            .flatten()
-            .reduce(f64::min)
+        [self.events[i].left_fraction(), held.and_then(Event::left_fraction)].into_iter().flatten().reduce(f64::min)
     }
 
     /// Total duration, the sum of the inter-onset intervals (unscaled).
@@ -344,7 +341,8 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
             Some(w) => {
                 let w_span = w.span();
                 let w = w.into_inner();
-                let chord_string = w.string.as_ref().ok_or_else(|| at(w_span.clone(), ScoreErrorKind::MissingField("string")))?;
+                let chord_string =
+                    w.string.as_ref().ok_or_else(|| at(w_span.clone(), ScoreErrorKind::MissingField("string")))?;
                 let note = ChordNote {
                     string: string_id(chord_string)?,
                     finger: w.finger.as_ref().map(finger_named).transpose()?,
@@ -443,11 +441,14 @@ mod tests {
         let e = err("[[event]]\nstring = 3\nioi = 1\nwith = { string = 3 }\n");
         assert_eq!((e.line, e.col), (7, 19), "{e}");
         assert_eq!(e.kind, ScoreErrorKind::ChordOnOneString(3));
-        let e = err("[[event]]\nstring = 3\nioi = 1\nmode = \"harmonic\"\nhui = 7\nwith = { string = 5, mode = \"stopped\", hui = 9 }\n");
+        let e = err(
+            "[[event]]\nstring = 3\nioi = 1\nmode = \"harmonic\"\nhui = 7\nwith = { string = 5, mode = \"stopped\", hui = 9 }\n",
+        );
         assert_eq!((e.line, &e.kind), (9, &ScoreErrorKind::ChordBothLeft), "{e}");
         let e = err("[[event]]\nstring = 3\nioi = 1\nwith = { mode = \"open\" }\n");
         assert_eq!(e.kind, ScoreErrorKind::MissingField("string"), "{e}");
-        let e = err("[[event]]\nstring = 3\nioi = 1\nwith = { string = 5, hui = 9, mode = \"stopped\", velocity = 1 }\n");
+        let e =
+            err("[[event]]\nstring = 3\nioi = 1\nwith = { string = 5, hui = 9, mode = \"stopped\", velocity = 1 }\n");
         assert!(e.to_string().contains("velocity"), "{e}");
     }
 

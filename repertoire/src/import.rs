@@ -54,10 +54,14 @@ pub enum Octave {
 
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum ImportError {
-    #[error("{place}: {spelled} (sounding {hz:.2} Hz) has no position on the instrument in this tuning (--skip-unplayable leaves it out)")]
+    #[error(
+        "{place}: {spelled} (sounding {hz:.2} Hz) has no position on the instrument in this tuning (--skip-unplayable leaves it out)"
+    )]
     Unplayable { place: Place, spelled: String, hz: f64 },
     #[error("{place}: a chord of {spelled} and {with} has no two strings that sound it within the hand's span")]
     UnplayableChord { place: Place, spelled: String, with: String },
+    #[error("{place}: a chord of two notes on one string: only string {string} sounds {spelled} and {with}")]
+    ChordOnOneString { place: Place, spelled: String, with: String, string: u8 },
     #[error("{place}: the tablature's string {string} (xian) does not exist")]
     BadString { place: Place, string: u8 },
     #[error("every note was left out as unplayable")]
@@ -175,10 +179,15 @@ fn place<'a>(piece: &'a Piece, options: &Options, bpm: f64, shift: i32) -> Resul
         if slot.choices().is_empty() {
             let w = written.with.as_ref().expect("single notes with candidates have choices");
             if !options.skip_unplayable {
-                return Err(ImportError::UnplayableChord {
-                    place: written.note.place.clone(),
-                    spelled: written.note.spelled.clone(),
-                    with: w.spelled.clone(),
+                let (place, spelled, with) =
+                    (written.note.place.clone(), written.note.spelled.clone(), w.spelled.clone());
+                let strings: Vec<u8> =
+                    slot.note.iter().chain(slot.with.iter().flatten()).map(|c| c.string.number()).collect();
+                return Err(match strings.as_slice() {
+                    [first, rest @ ..] if rest.iter().all(|s| s == first) => {
+                        ImportError::ChordOnOneString { place, spelled, with, string: *first }
+                    }
+                    _ => ImportError::UnplayableChord { place, spelled, with },
                 });
             }
             // The chord's first note is kept; its partner is left out.
@@ -205,9 +214,8 @@ fn check_string(note: &WrittenNote) -> Result<(), ImportError> {
 /// The candidates of a note (restricted to the tablature's string, mode and position where the
 /// file gives them), and 1 if it was marked harmonic but no node sounds it.
 fn note_candidates(note: &WrittenNote, hz: f64, options: &Options) -> (Vec<Candidate>, usize) {
-    let marked = note.harmonic
-        || (options.staccato_harmonics && note.staccato)
-        || note.jzp.mode == Some(JzpMode::Harmonic);
+    let marked =
+        note.harmonic || (options.staccato_harmonics && note.staccato) || note.jzp.mode == Some(JzpMode::Harmonic);
     let of = |sound| {
         let mut c = positions::candidates(hz, &options.tuning, sound);
         c.retain(|c| jzp_allows(note, c));
@@ -263,11 +271,23 @@ fn write_toml(
     let hz: Vec<String> = options.tuning.0.iter().map(|f| trim_hz(*f)).collect();
     let _ = writeln!(out, "tuning = [{}]", hz.join(", "));
     let _ = writeln!(out, "\n[defaults]\nfinger = \"index\"");
+    let sounding = |n: &WrittenNote| {
+        let key = options.key.map_or(0.0, |k| f64::from(k.0));
+        note_name(n.midi + key + 12.0 * f64::from(octave_shift))
+    };
     for (p, choice) in pending.iter().zip(choices) {
         let w = p.written;
         let written = match &w.with {
-            Some(with) if choice.with.is_some() => format!("{} with {}", w.note.spelled, with.spelled),
-            _ => w.note.spelled.clone(),
+            Some(with) if choice.with.is_some() => {
+                format!(
+                    "{} with {}, sounding {} with {}",
+                    w.note.spelled,
+                    with.spelled,
+                    sounding(&w.note),
+                    sounding(with)
+                )
+            }
+            _ => format!("{}, sounding {}", w.note.spelled, sounding(&w.note)),
         };
         let _ = writeln!(out, "\n[[event]] # {}: {written}", w.note.place);
         let _ = writeln!(out, "string = {}", choice.note.string);
@@ -283,6 +303,17 @@ fn write_toml(
         }
     }
     out
+}
+
+/// A pitch in MIDI numbering spelled with sharps (C4 = 60); a pitch between semitones in cents.
+fn note_name(midi: f64) -> String {
+    const NAMES: [&str; 12] = ["C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B"];
+    let m = midi.round() as i64;
+    let name = format!("{}{}", NAMES[m.rem_euclid(12) as usize], m.div_euclid(12) - 1);
+    match ((midi - m as f64) * 100.0).round() as i64 {
+        0 => name,
+        c => format!("{name}{c:+}c"),
+    }
 }
 
 fn articulation_fields(a: &Articulation, sep: &str) -> String {

@@ -8,3 +8,42 @@ pub mod tuning_line;
 
 pub use import::{ImportError, Imported, Octave, Options, import};
 pub use tuning_line::{Key, TuningLine, TuningTable};
+
+use std::path::{Path, PathBuf};
+
+/// Why a file did not import: the file, and what is wrong (with its measure and beat where
+/// there is one).
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    #[error("{file}: {source}")]
+    MusicXml { file: String, source: musicxml::MusicXmlError },
+    #[error("{file}: {source}")]
+    Import { file: String, source: ImportError },
+}
+
+/// Reads and imports one MusicXML file; the score is titled by the file's title, else its stem.
+pub fn import_file(path: &Path, options: &Options) -> Result<Imported, FileError> {
+    let file = path.display().to_string();
+    let piece = musicxml::read(path).map_err(|source| FileError::MusicXml { file: file.clone(), source })?;
+    let stem = path.file_stem().map_or_else(|| file.clone(), |s| s.to_string_lossy().into_owned());
+    import(&piece, &stem, &file, options).map_err(|source| FileError::Import { file, source })
+}
+
+/// The MusicXML files among `paths`: each file as given, and each folder's `.xml`, `.musicxml`
+/// and `.mxl` files in name order.
+pub fn musicxml_files(paths: &[PathBuf]) -> std::io::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| ["xml", "musicxml", "mxl"].contains(&&*x.to_string_lossy())))
+                .collect();
+            found.sort();
+            out.extend(found);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}

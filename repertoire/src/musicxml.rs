@@ -164,9 +164,9 @@ fn unpack_mxl(bytes: &[u8]) -> Result<String, MusicXmlError> {
         decode(buf)
     };
     let root = match entry(&mut zip, "META-INF/container.xml") {
-        Ok(container) => Document::parse(&container)
-            .ok()
-            .and_then(|d| d.descendants().find(|n| n.has_tag_name("rootfile"))?.attribute("full-path").map(str::to_owned)),
+        Ok(container) => Document::parse(&container).ok().and_then(|d| {
+            d.descendants().find(|n| n.has_tag_name("rootfile"))?.attribute("full-path").map(str::to_owned)
+        }),
         Err(_) => None,
     };
     let root = root
@@ -229,7 +229,9 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
                     if let Some(d) = child_number(el, "divisions").filter(|d| *d > 0.0) {
                         divisions = d;
                     }
-                    if let Some(bt) = el.children().find(|n| n.has_tag_name("time")).and_then(|t| child_number(t, "beat-type")) {
+                    if let Some(bt) =
+                        el.children().find(|n| n.has_tag_name("time")).and_then(|t| child_number(t, "beat-type"))
+                    {
                         beat_type = bt;
                     }
                 }
@@ -264,7 +266,10 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
                     let note = if el.children().any(|n| n.has_tag_name("rest")) {
                         None
                     } else {
-                        let pitch = el.children().find(|n| n.has_tag_name("pitch")).ok_or_else(|| bad("a note with no <pitch>"))?;
+                        let pitch = el
+                            .children()
+                            .find(|n| n.has_tag_name("pitch"))
+                            .ok_or_else(|| bad("a note with no <pitch>"))?;
                         let step = child_text(pitch, "step").map(str::trim).unwrap_or("");
                         let natural = match step {
                             "C" => 0.0,

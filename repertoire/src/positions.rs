@@ -13,7 +13,9 @@
 //!   at `LEFT_SPEED` needs more than the inter-onset interval gives, `LATE` per second short;
 //! - a chord's two notes are one choice, on two strings at most `CHORD_SPAN` apart.
 
-use guqin_core::instrument::{Articulation, HUI_COUNT, HuiPosition, StringId, Tuning, cents, harmonic_partial, hui_fraction};
+use guqin_core::instrument::{
+    Articulation, HUI_COUNT, HuiPosition, StringId, Tuning, cents, harmonic_partial, hui_fraction,
+};
 
 /// How far a harmonic's partial (just intonation) may lie from an equal-tempered written pitch:
 /// the fifth partial's major third is 13.7 cents flat of it.
@@ -244,7 +246,10 @@ mod tests {
         assert_eq!(on_1.articulation, Articulation::Stopped { hui: HuiPosition::new(5.006).unwrap() });
         // The octave harmonic of every string at hui 7; C3 also at hui 4 and 10 of no string (C1).
         let h = candidates(t.open(StringId::new(3).unwrap()) * 2.0, &t, Sound::Harmonic);
-        assert!(h.contains(&Candidate { string: StringId::new(3).unwrap(), articulation: Articulation::Harmonic { hui: 7 } }));
+        assert!(h.contains(&Candidate {
+            string: StringId::new(3).unwrap(),
+            articulation: Articulation::Harmonic { hui: 7 }
+        }));
         // The semitone above an open string lies past hui 13, with enough decimals for 0.5 cent.
         let semitone = candidates(t.open(StringId::new(1).unwrap()) * 2f64.powf(1.0 / 12.0), &t, Sound::Plain);
         let Articulation::Stopped { hui } = semitone[0].articulation else { panic!("{semitone:?}") };

@@ -161,7 +161,8 @@ mod tests {
 
     #[test]
     fn a_table_maps_pieces_and_their_phrase_files() {
-        let t = TuningTable::parse("name,tuning\nguangling,1=F 正调定弦\n\"pingsha\",\"1=C 慢三弦定弦\"\n", "t.csv").unwrap();
+        let t = TuningTable::parse("name,tuning\nguangling,1=F 正调定弦\n\"pingsha\",\"1=C 慢三弦定弦\"\n", "t.csv")
+            .unwrap();
         assert_eq!(t.for_stem("guangling").unwrap().key, Some(Key(5)));
         assert_eq!(t.for_stem("pingsha_12").unwrap().key, Some(Key(0)));
         assert!(t.for_stem("pingsha_a").is_none() && t.for_stem("liushui").is_none());

@@ -34,7 +34,8 @@ fn note_xml(note: &N, staff: Option<u8>) -> String {
         format!("<pitch><step>{step}</step>{alter}<octave>{octave}</octave></pitch>")
     };
     let staff = staff.map_or(String::new(), |s| format!("<staff>{s}</staff>"));
-    let notations = if note.notations.is_empty() { String::new() } else { format!("<notations>{}</notations>", note.notations) };
+    let notations =
+        if note.notations.is_empty() { String::new() } else { format!("<notations>{}</notations>", note.notations) };
     format!(
         "<note>{}{body}<duration>{}</duration>{}<voice>1</voice><type>quarter</type>{staff}{notations}</note>",
         if note.extra.contains("<chord/>") { "<chord/>" } else { "" },
@@ -48,7 +49,9 @@ fn score_xml(divisions: u32, measures: &[Vec<N>], head: &str) -> String {
     let mut body = String::new();
     for (i, m) in measures.iter().enumerate() {
         let attributes = if i == 0 {
-            format!("<attributes><divisions>{divisions}</divisions><time><beats>4</beats><beat-type>4</beat-type></time></attributes>{head}")
+            format!(
+                "<attributes><divisions>{divisions}</divisions><time><beats>4</beats><beat-type>4</beat-type></time></attributes>{head}"
+            )
         } else {
             String::new()
         };
@@ -117,7 +120,11 @@ fn absolute_pitch_as_written_with_alters_and_rests() {
 #[test]
 fn staccato_marks_a_harmonic_unless_turned_off() {
     // C4 staccato: the octave harmonic of string 6, or C2's fourth partial, or F2's third.
-    let xml = score_xml(1, &[vec![N { notations: "<articulations><staccato/></articulations>", ..n("C4", 1) }, n("C3", 1)]], "");
+    let xml = score_xml(
+        1,
+        &[vec![N { notations: "<articulations><staccato/></articulations>", ..n("C4", 1) }, n("C3", 1)]],
+        "",
+    );
     let o = Options { octave: Octave::Shift(0), ..Options::default() };
     let s = imported(&xml, &o);
     let e = &s.events[0];
@@ -148,12 +155,15 @@ fn a_chord_is_one_event_of_two_strings() {
     );
     let e = musicxml::parse(&xml).unwrap_err();
     assert!(matches!(e, MusicXmlError::ChordOfThree { .. }));
-    assert_eq!(e.to_string(), "measure 1, beat 1: a chord of three or more notes (the hand plucks at most two strings at once)");
+    assert_eq!(
+        e.to_string(),
+        "measure 1, beat 1: a chord of three or more notes (the hand plucks at most two strings at once)"
+    );
     // Two notes only one string can sound.
     let xml = score_xml(1, &[vec![n("C2", 1), N { extra: "<chord/>", ..n("C#2", 1) }]], "");
     let piece = musicxml::parse(&xml).unwrap();
     let e = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap_err();
-    assert!(matches!(e, ImportError::UnplayableChord { .. }), "{e}");
+    assert!(matches!(e, ImportError::ChordOnOneString { string: 1, .. }), "{e}");
 }
 
 #[test]
@@ -223,14 +233,25 @@ fn a_guqinjzp_file_keeps_the_players_strings_positions_and_fingers() {
     assert_eq!(p[1], (5, "open", 0.0));
     assert_eq!((p[2].0, p[2].1), (7, "stopped"));
     assert!((p[2].2 - 12.2).abs() < 0.1, "{p:?}");
-    assert_eq!(s.events.iter().map(|e| e.finger).collect::<Vec<_>>(), vec![Finger::Middle, Finger::Index, Finger::Index]);
+    assert_eq!(
+        s.events.iter().map(|e| e.finger).collect::<Vec<_>>(),
+        vec![Finger::Middle, Finger::Index, Finger::Index]
+    );
 }
 
 /// The open strings of a tuning as jianpu degrees written in C, an octave or two from where
 /// they sound: the import finds the octave and plays each on its open string.
 #[test]
 fn each_tuning_plays_its_open_strings_from_its_jianpu() {
-    for line in ["1=F 正调定弦", "1=C 正调定弦", "1=C 慢三弦定弦", "1=bB 紧五弦定弦", "1=F 紧二五弦定弦", "1=G 慢一三六定弦", "1=F 慢三六弦"] {
+    for line in [
+        "1=F 正调定弦",
+        "1=C 正调定弦",
+        "1=C 慢三弦定弦",
+        "1=bB 紧五弦定弦",
+        "1=F 紧二五弦定弦",
+        "1=G 慢一三六定弦",
+        "1=F 慢三六弦",
+    ] {
         let l = TuningLine::parse(line).unwrap();
         let key = f64::from(l.key.unwrap().0);
         let spelled = |midi: f64| {
@@ -239,12 +260,8 @@ fn each_tuning_plays_its_open_strings_from_its_jianpu() {
             format!("{}{}", names[m.rem_euclid(12) as usize], m.div_euclid(12) - 1)
         };
         // Written two octaves above sounding, less the key.
-        let written: Vec<String> = l
-            .tuning
-            .0
-            .iter()
-            .map(|f| spelled(69.0 + 12.0 * (f / 440.0).log2() - key + 24.0))
-            .collect();
+        let written: Vec<String> =
+            l.tuning.0.iter().map(|f| spelled(69.0 + 12.0 * (f / 440.0).log2() - key + 24.0)).collect();
         let xml = score_xml(1, &[written.iter().map(|p| n(p, 1)).collect()], "");
         let s = imported(&xml, &opts(line));
         assert_eq!(placed(&s), (1..=7).map(|k| (k, "open", 0.0)).collect::<Vec<_>>(), "{line}");
@@ -254,7 +271,10 @@ fn each_tuning_plays_its_open_strings_from_its_jianpu() {
 #[test]
 fn bad_files_are_refused_with_what_is_wrong() {
     assert!(matches!(musicxml::parse("not xml <"), Err(MusicXmlError::NotXml(_))));
-    assert_eq!(musicxml::parse("<html/>").unwrap_err().to_string(), "not MusicXML: the document is <html>, not <score-partwise>");
+    assert_eq!(
+        musicxml::parse("<html/>").unwrap_err().to_string(),
+        "not MusicXML: the document is <html>, not <score-partwise>"
+    );
     assert_eq!(musicxml::parse("<score-timewise/>").unwrap_err(), MusicXmlError::Timewise);
     let empty = score_xml(1, &[vec![n("r", 4)]], "");
     assert_eq!(musicxml::parse(&empty).unwrap_err(), MusicXmlError::NoNotes);
@@ -263,8 +283,13 @@ fn bad_files_are_refused_with_what_is_wrong() {
     let piece = musicxml::parse(&low).unwrap();
     let e = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap_err();
     assert!(e.to_string().starts_with("measure 1, beat 4: C#1 (sounding 34.65 Hz) has no position"), "{e}");
-    let out = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), skip_unplayable: true, ..Options::default() })
-        .unwrap();
+    let out = import(
+        &piece,
+        "t",
+        "t.xml",
+        &Options { octave: Octave::Shift(0), skip_unplayable: true, ..Options::default() },
+    )
+    .unwrap();
     assert_eq!((out.events, out.skipped), (3, 1));
 }
 

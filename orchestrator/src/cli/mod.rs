@@ -6,6 +6,7 @@ mod check;
 mod deploy;
 mod eval;
 mod experiment;
+mod import;
 mod keys;
 mod monitor;
 mod perform;
@@ -31,6 +32,8 @@ pub struct Cli {
 enum Command {
     /// Validate a score: exit 0, or 2 with FILE:LINE:COL: message.
     Check(check::Args),
+    /// MusicXML pieces into score TOML: pitches in the tuning, positions inferred, one file per input.
+    Import(import::Args),
     /// Compile a score offline against the rig's nominal geometry.
     Plan(plan::Args),
     /// Play a score: the local stack on loopback, or the nodes at --connect.
@@ -71,6 +74,7 @@ impl Cli {
     pub fn run(self) -> ExitCode {
         let result = match self.command {
             Command::Check(a) => a.run(),
+            Command::Import(a) => a.run(),
             Command::Plan(a) => a.run(),
             Command::Perform(a) => a.run(),
             Command::Eval(a) => a.run(),
