@@ -236,11 +236,13 @@ fn note_candidates(note: &WrittenNote, hz: f64, options: &Options) -> (Vec<Candi
 fn jzp_allows(note: &WrittenNote, c: &Candidate) -> bool {
     let j = &note.jzp;
     let string_ok = j.string.is_none_or(|s| s == c.string.number());
-    let mode_ok = j.mode.is_none_or(|m| match (m, c.articulation) {
-        (JzpMode::Open, Articulation::Open) => true,
-        (JzpMode::Harmonic, Articulation::Harmonic { .. }) => true,
-        (JzpMode::Stopped, Articulation::Stopped { .. }) => true,
-        _ => false,
+    let mode_ok = j.mode.is_none_or(|m| {
+        matches!(
+            (m, c.articulation),
+            (JzpMode::Open, Articulation::Open)
+                | (JzpMode::Harmonic, Articulation::Harmonic { .. })
+                | (JzpMode::Stopped, Articulation::Stopped { .. })
+        )
     });
     let hui_ok = j.hui.is_none_or(|h| match c.articulation {
         Articulation::Open => true,

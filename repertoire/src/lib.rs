@@ -4,6 +4,7 @@
 pub mod import;
 pub mod musicxml;
 pub mod positions;
+pub mod synthetic;
 pub mod tuning_line;
 
 pub use import::{ImportError, Imported, Octave, Options, import};

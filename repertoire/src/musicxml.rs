@@ -284,9 +284,9 @@ pub fn parse(text: &str) -> Result<Piece, MusicXmlError> {
                         let alter = child_number(pitch, "alter").unwrap_or(0.0);
                         let octave = child_number(pitch, "octave").ok_or_else(|| bad("a pitch with no <octave>"))?;
                         let accidental = match alter {
-                            a if a == 0.0 => String::new(),
-                            a if a == -1.0 => "b".into(),
-                            a if a == 1.0 => "#".into(),
+                            0.0 => String::new(),
+                            -1.0 => "b".into(),
+                            1.0 => "#".into(),
                             a => format!("{a:+}"),
                         };
                         let (jzp, _) = other_technical.unwrap_or_default();

@@ -289,9 +289,9 @@ mod tests {
             let slots: Vec<Slot> = (0..n)
                 .map(|_| {
                     let hz = |rng: &mut SeededRng| midi_hz(36.0 + (rng.next_u64() % 30) as f64);
-                    let sound = if rng.next_u64() % 5 == 0 { Sound::Harmonic } else { Sound::Plain };
+                    let sound = if rng.next_u64().is_multiple_of(5) { Sound::Harmonic } else { Sound::Plain };
                     let note = candidates(hz(&mut rng), &t, sound);
-                    let with = (rng.next_u64() % 6 == 0).then(|| candidates(hz(&mut rng), &t, Sound::Plain));
+                    let with = rng.next_u64().is_multiple_of(6).then(|| candidates(hz(&mut rng), &t, Sound::Plain));
                     let ioi = [0.125, 0.25, 0.5, 1.0][(rng.next_u64() % 4) as usize];
                     Slot { note, with, ioi }
                 })

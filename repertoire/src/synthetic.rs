@@ -1,0 +1,126 @@
+//! Phrases written in the style of real qin pieces (REPERTOIRE.md section 5), as MusicXML in
+//! the Guqin Dataset's conventions, for tests and benchmarks: every note first placed on the
+//! instrument (open strings, harmonics at many hui, stopped notes anywhere up to the longyin,
+//! octave and other two-string chords), then written as movable-do in C an octave up, with note
+//! values down to 1/8 beat.
+
+use guqin_core::instrument::{HUI_COUNT, StringId, Tuning, harmonic_partial};
+use guqin_core::rng::SeededRng;
+
+use crate::tuning_line::Key;
+
+/// What a synthetic phrase holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Style {
+    pub notes: usize,
+    /// Share of harmonics (staccato), of chords, and of open strings; the rest are stopped.
+    pub harmonics: f64,
+    pub chords: f64,
+    pub open: f64,
+    /// Note values in beats and their weights.
+    pub values: &'static [(f64, f64)],
+}
+
+impl Style {
+    /// The Guqin Dataset's proportions: about 11% harmonics and 5% chord notes, fast passages
+    /// down to 1/8 beat.
+    pub fn qin(notes: usize) -> Self {
+        Self {
+            notes,
+            harmonics: 0.11,
+            chords: 0.05,
+            open: 0.3,
+            values: &[(0.125, 0.08), (0.25, 0.2), (0.5, 0.32), (1.0, 0.28), (2.0, 0.12)],
+        }
+    }
+}
+
+/// A phrase in `style` for `tuning` with jianpu's degree 1 at `key`, seeded.
+pub fn phrase_xml(style: &Style, tuning: &Tuning, key: Key, seed: u64) -> String {
+    let mut rng = SeededRng::new(seed);
+    let mut unit = move || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    let midi = |hz: f64| (69.0 + 12.0 * (hz / 440.0).log2()).round() as i64;
+    let string = |u: f64| StringId::new(1 + (u * 7.0).min(6.0) as u8).expect("1..=7");
+    let mut notes: Vec<(Vec<(i64, bool)>, f64)> = Vec::with_capacity(style.notes);
+    while notes.len() < style.notes {
+        let r = unit();
+        let sounding: Vec<(i64, bool)> = if r < style.harmonics {
+            let s = string(unit());
+            let hui = 1 + (unit() * HUI_COUNT as f64).min(12.0) as u8;
+            let partial = f64::from(harmonic_partial(hui).expect("hui in range"));
+            vec![(midi(tuning.open(s) * partial), true)]
+        } else if r < style.harmonics + style.chords {
+            // An open string with a string above it, open or stopped (an octave on 1 and 6).
+            let low = 1 + (unit() * 4.0).min(3.0) as u8;
+            let reach = 6 - low; // strings low + 2 ..= 7
+            let high =
+                StringId::new(low + 2 + (unit() * f64::from(reach)).min(f64::from(reach - 1)) as u8).expect("within 7");
+            let stop = if unit() < 0.5 { 0.0 } else { (1.0 + unit() * 5.0).floor() };
+            let low = StringId::new(low).expect("1..=4");
+            vec![(midi(tuning.open(high)) + stop as i64, false), (midi(tuning.open(low)), false)]
+        } else if r < style.harmonics + style.chords + style.open {
+            vec![(midi(tuning.open(string(unit()))), false)]
+        } else {
+            let s = string(unit());
+            let semitones = 1 + (unit() * 24.0).min(23.0) as i64;
+            vec![(midi(tuning.open(s)) + semitones, false)]
+        };
+        let pick = unit() * style.values.iter().map(|v| v.1).sum::<f64>();
+        let mut acc = 0.0;
+        let beats = style.values.iter().find(|v| {
+            acc += v.1;
+            pick < acc
+        });
+        notes.push((sounding, beats.map_or(1.0, |v| v.0)));
+    }
+    write(&notes, key)
+}
+
+/// MusicXML of the notes (their MIDI pitches, harmonic marks, beats), movable-do in C an octave
+/// above sounding, eight divisions a quarter, 4/4 measures by onset.
+fn write(notes: &[(Vec<(i64, bool)>, f64)], key: Key) -> String {
+    const STEPS: [(&str, i64); 12] = [
+        ("C", 0),
+        ("C", 1),
+        ("D", 0),
+        ("D", 1),
+        ("E", 0),
+        ("F", 0),
+        ("F", 1),
+        ("G", 0),
+        ("G", 1),
+        ("A", 0),
+        ("A", 1),
+        ("B", 0),
+    ];
+    let mut body = String::new();
+    let (mut t, mut measure) = (0.0, 0);
+    for (sounding, beats) in notes {
+        if t >= 4.0 * f64::from(measure) {
+            if measure > 0 {
+                body += "</measure>";
+            }
+            measure += 1;
+            body += &format!("<measure number=\"{measure}\">");
+            if measure == 1 {
+                body += "<attributes><divisions>8</divisions><time><beats>4</beats><beat-type>4</beat-type></time></attributes>";
+            }
+        }
+        for (i, (m, harmonic)) in sounding.iter().enumerate() {
+            let written = m - i64::from(key.0) + 12;
+            let (step, alter) = STEPS[written.rem_euclid(12) as usize];
+            let alter = if alter == 0 { String::new() } else { format!("<alter>{alter}</alter>") };
+            body += &format!(
+                "<note>{}<pitch><step>{step}</step>{alter}<octave>{}</octave></pitch><duration>{}</duration>{}</note>",
+                if i > 0 { "<chord/>" } else { "" },
+                written.div_euclid(12) - 1,
+                (beats * 8.0).round() as i64,
+                if *harmonic { "<notations><articulations><staccato/></articulations></notations>" } else { "" },
+            );
+        }
+        t += beats;
+    }
+    format!(
+        "<score-partwise version=\"3.0\"><part-list><score-part id=\"P1\"/></part-list><part id=\"P1\">{body}</measure></part></score-partwise>"
+    )
+}
