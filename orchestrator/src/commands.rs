@@ -20,16 +20,24 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
 }
 
 /// `--auto-kappa`: stretches the score's timing to the smallest feasible kappa when the score
-/// is too fast for the arms (planned against the rig's nominal geometry); a feasible score
-/// keeps its own tempo.
-pub fn auto_kappa(score: &mut Score, rig: &Rig) -> Result<(), planner::PlanError> {
+/// is too fast for the arms (planned against the rig's nominal geometry), and slows the left
+/// hand's approach and release where its wrist needs it; a feasible score keeps its own tempo.
+pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<(), planner::PlanError> {
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-    let needed = planner::feasible_kappa(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
+    let feasible = planner::feasible(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
+    let (needed, contact) = (feasible.score.kappa, feasible.rig.contact);
     if needed > score.kappa {
         eprintln!("auto-kappa: kappa {needed:.3} (the score's {:.3} is too fast for the arms)", score.kappa);
         score.kappa = needed;
     } else {
         eprintln!("auto-kappa: the score's kappa {:.3} is feasible", score.kappa);
+    }
+    if contact != rig.contact {
+        eprintln!(
+            "auto-kappa: the left hand's approach {:.3} s and release {:.3} s (the rig's {:.3} s and {:.3} s are too fast for its wrist here)",
+            contact.approach_s, contact.release_s, rig.contact.approach_s, rig.contact.release_s
+        );
+        rig.contact = contact;
     }
     Ok(())
 }

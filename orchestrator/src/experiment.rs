@@ -160,11 +160,11 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
 /// needs; writes `transfer.md` and `transfer.json` to `base.out`.
 pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Transfer> {
     let reference = base.score.ideal_onsets();
-    let mut score = base.score.clone();
-    crate::commands::auto_kappa(&mut score, &base.rig)?;
+    let (mut score, mut rig) = (base.score.clone(), base.rig.clone());
+    crate::commands::auto_kappa(&mut score, &mut rig)?;
     let experiment = ExperimentFolder::new(&base.out);
     let folder = experiment.transfer_run();
-    let opts = PerformOptions { score: score.clone(), out: folder.root.clone(), ..base.clone() };
+    let opts = PerformOptions { score: score.clone(), rig, out: folder.root.clone(), ..base.clone() };
     let performance = perform(&opts, cancel)?;
     run::records::write(&folder.metrics(), &performance.metrics("transfer", score.mode_summary(), None))?;
     let trials = performance.trials;

@@ -160,28 +160,48 @@ pub fn timing_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
     Ok(timing::feasible_kappa(&req.score, &req.rig, &targets(req)?.travels))
 }
 
-/// The smallest kappa (at least the score's) at which the whole plan is feasible: the timing
-/// bound of eq. 9 first, then, where a travel between events would still exceed a joint's
-/// velocity or acceleration limit, stretched (by the ratio to the limit, or its square root for
-/// an acceleration) until it compiles.
-pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
+/// The request slowed just enough to plan (`--auto-kappa`): the smallest kappa (at least the
+/// score's) at which the timing bound of eq. 9 holds, then, where a travel between events
+/// would still exceed a joint's velocity or acceleration limit, stretched (by the ratio to the
+/// limit, or its square root for an acceleration) until it compiles. The left hand's approach
+/// and release take fixed times that no kappa lengthens, and near the ends of the strings its
+/// wrist cannot make them within its acceleration limit: where the left arm's trajectory finds
+/// no solution, those two primitives are slowed first (by half again each time, up to
+/// `MAX_CONTACT_SLOWDOWN` times), and kappa only after.
+pub fn feasible(req: &CompileRequest) -> Result<CompileRequest, PlanError> {
     let mut req = req.clone();
+    let (approach_s, release_s) = (req.rig.contact.approach_s, req.rig.contact.release_s);
+    let mut slowdown = 1.0;
     req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
     for _ in 0..KAPPA_SEARCH_STEPS {
         match compile(&req) {
-            Ok(_) => return Ok(req.score.kappa),
+            Ok(_) => return Ok(req),
             Err(PlanError::OverLimit { quantity: Quantity::Velocity, value, limit, .. }) => {
                 req.score.kappa *= (value / limit) * 1.01
             }
             Err(PlanError::OverLimit { quantity: Quantity::Acceleration, value, limit, .. }) => {
                 req.score.kappa *= (value / limit).sqrt() * 1.01
             }
+            Err(PlanError::Trajectory { side: Side::Left, .. }) if slowdown < MAX_CONTACT_SLOWDOWN => {
+                slowdown = (slowdown * 1.5).min(MAX_CONTACT_SLOWDOWN);
+                req.rig.contact.approach_s = approach_s * slowdown;
+                req.rig.contact.release_s = release_s * slowdown;
+                req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+            }
             Err(PlanError::Trajectory { .. }) => req.score.kappa *= 1.1,
             Err(e) => return Err(e),
         }
     }
-    compile(&req).map(|_| req.score.kappa)
+    compile(&req).map(|_| req)
 }
+
+/// The kappa of [`feasible`] (the contact primitives it may have slowed aside).
+pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
+    feasible(req).map(|r| r.score.kappa)
+}
+
+/// How many times slower than the rig's the left hand's approach and release may be made.
+pub const MAX_CONTACT_SLOWDOWN: f64 = 3.0;
 
 const KAPPA_SEARCH_STEPS: usize = 20;
 
@@ -411,6 +431,33 @@ mod tests {
         let kappa = feasible_kappa(&req).unwrap();
         req.score.kappa = kappa;
         assert!(compile(&req).is_ok(), "kappa {kappa}");
+    }
+
+    #[test]
+    fn auto_kappa_slows_the_left_hands_approach_where_no_kappa_would_do() {
+        // String 7 stopped near hui 4.6, string 1 open, string 1 stopped at hui 5.62: at any
+        // kappa the 80 ms approach to the last note asks the UR5's wrist 1 for more than its
+        // acceleration limit.
+        let mut req = request("cang-hai-xiao-open.toml");
+        let toml = "kappa = 6\n[defaults]\nfinger = \"index\"\n\
+                    [[event]]\nstring = 7\nioi = 1.0\nmode = \"stopped\"\nhui = 4.568\n\
+                    [[event]]\nstring = 1\nioi = 0.5\n\
+                    [[event]]\nstring = 1\nioi = 0.125\nmode = \"stopped\"\nhui = 5.62\n";
+        req.score = parse_score(toml, "wrist.toml").unwrap();
+        for kappa in [6.0, 12.0] {
+            req.score.kappa = kappa;
+            let err = compile(&req).unwrap_err();
+            assert!(matches!(err, PlanError::Trajectory { event: 3, side: Side::Left, .. }), "kappa {kappa}: {err}");
+        }
+        let slowed = feasible(&req).unwrap();
+        let c = (&slowed.rig.contact, &req.rig.contact);
+        assert!(c.0.approach_s > c.1.approach_s && c.0.release_s > c.1.release_s, "{c:?}");
+        assert!(c.0.approach_s <= c.1.approach_s * MAX_CONTACT_SLOWDOWN);
+        assert!(slowed.score.kappa >= req.score.kappa);
+        assert!(compile(&slowed).is_ok(), "the slowed request plans");
+        // A score that plans as it is keeps the rig's primitives.
+        let open = request("cang-hai-xiao-open.toml");
+        assert_eq!(feasible(&open).unwrap().rig.contact, open.rig.contact);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! (its notes, the kappa the plan needed, or the refusal), then the share planned and the kappa
 //! distribution.
 //!
-//!     cargo run -p repertoire --example plan_style_phrases [-- --chords] [--write DIR]
+//!     cargo run -p repertoire --example plan_style_phrases [-- --chords] [--write DIR] [--rig-file FILE]
 
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::Tuning;
@@ -19,7 +19,9 @@ fn main() {
     let chords = args.iter().any(|a| a == "--chords");
     // `--write DIR`: each phrase's score TOML there too, for `guqin plan` by hand.
     let write = args.iter().position(|a| a == "--write").and_then(|i| args.get(i + 1)).map(std::path::PathBuf::from);
-    let rig = Rig::default_rig().expect("the default rig");
+    // `--rig-file FILE`: another rig (slower contact primitives, say).
+    let rig_file = args.iter().position(|a| a == "--rig-file").and_then(|i| args.get(i + 1)).map(std::path::Path::new);
+    let rig = Rig::load_or_default(rig_file).expect("the rig");
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let key = Key::parse("F").expect("a key");
     let options = Options { key: Some(key), bpm: Some(60.0), ..Options::default() };
@@ -38,14 +40,17 @@ fn main() {
         }
         let started = std::time::Instant::now();
         let req = CompileRequest { score, rig: rig.clone(), geometry: geometry.clone() };
-        let result = planner::feasible_kappa(&req);
+        let result =
+            planner::feasible(&req).map(|r| (r.score.kappa, r.rig.contact.approach_s / req.rig.contact.approach_s));
         let head = format!(
             "phrase {seed:2}: {:2} events ({} chords, {:2} harmonics, {:2} stopped)",
             imported.events, imported.chords, imported.harmonics, imported.stopped
         );
         match result {
-            Ok(kappa) => {
-                println!("{head}: plans at kappa {kappa:.3} ({:.1} s)", started.elapsed().as_secs_f64());
+            Ok((kappa, slowdown)) => {
+                let slower =
+                    if slowdown > 1.0 { format!(", contact primitives {slowdown:.2}x slower") } else { String::new() };
+                println!("{head}: plans at kappa {kappa:.3}{slower} ({:.1} s)", started.elapsed().as_secs_f64());
                 kappas.push(kappa);
             }
             Err(e) => {

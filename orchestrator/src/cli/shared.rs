@@ -27,8 +27,8 @@ pub fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
 /// The score (slowed to a feasible kappa with `--auto-kappa`) and the rig.
 pub fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyhow::Result<(Score, Rig)> {
     let mut score = score(path)?;
-    let rig = rig(rig_file)?;
-    if auto_kappa && let Err(e) = commands::auto_kappa(&mut score, &rig) {
+    let mut rig = rig(rig_file)?;
+    if auto_kappa && let Err(e) = commands::auto_kappa(&mut score, &mut rig) {
         return Err(Refused(format!("{}: {e}", path.display())).into());
     }
     Ok((score, rig))
