@@ -93,11 +93,16 @@ pub struct Score {
 
 impl Score {
     /// Where the left hand is on the strings, as a fraction of the sounding length, while the
-    /// right hand comes to pluck event `i`: at the event's own contact, and at the previous
-    /// event's if that is a stopped note (held until this onset); the nearer the yueshan.
+    /// right hand comes to pluck event `i`: at the event's own contact, at the previous event's
+    /// (a stopped note held until this onset, or a touch it is leaving) and at the next event's
+    /// (which it is on its way to); the nearest the yueshan.
     pub fn left_during_pluck(&self, i: usize) -> Option<f64> {
-        let held = i.checked_sub(1).map(|p| &self.events[p]).filter(|p| p.stopped());
-        [self.events[i].left_fraction(), held.and_then(Event::left_fraction)].into_iter().flatten().reduce(f64::min)
+        let previous = i.checked_sub(1).map(|p| &self.events[p]);
+        [previous, Some(&self.events[i]), self.events.get(i + 1)]
+            .into_iter()
+            .flatten()
+            .filter_map(Event::left_fraction)
+            .reduce(f64::min)
     }
 
     /// Total duration, the sum of the inter-onset intervals (unscaled).
@@ -434,6 +439,22 @@ mod tests {
         assert!(s.events[1].stopped());
         let json = serde_json::to_string(&s).unwrap();
         assert_eq!(serde_json::from_str::<Score>(&json).unwrap(), s);
+    }
+
+    #[test]
+    fn the_left_hand_during_a_pluck_is_where_it_comes_from_or_goes_to() {
+        let s = parse_score(
+            &format!(
+                "{HEAD}[[event]]\nstring = 7\nioi = 1\nmode = \"harmonic\"\nhui = 1\n[[event]]\nstring = 7\nioi = 1\n\
+                 [[event]]\nstring = 6\nioi = 1\n[[event]]\nstring = 5\nioi = 1\n[[event]]\nstring = 4\nioi = 1\n\
+                 mode = \"stopped\"\nhui = 9\n"
+            ),
+            "s.toml",
+        )
+        .unwrap();
+        let during: Vec<Option<f64>> = (0..5).map(|i| s.left_during_pluck(i)).collect();
+        // Leaving hui 1 at the second event; free at the third; on its way to hui 9 at the fourth.
+        assert_eq!(during, vec![Some(0.125), Some(0.125), None, Some(2.0 / 3.0), Some(2.0 / 3.0)]);
     }
 
     #[test]
