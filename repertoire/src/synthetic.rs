@@ -124,3 +124,20 @@ fn write(notes: &[(Vec<(i64, bool)>, f64)], key: Key) -> String {
         "<score-partwise version=\"3.0\"><part-list><score-part id=\"P1\"/></part-list><part id=\"P1\">{body}</measure></part></score-partwise>"
     )
 }
+
+/// The style set: thirty phrases of 8 to 40 notes (seeds 1-30) in zheng diao, 1=F, at 60
+/// quarter notes a minute, imported as `guqin import` does; with `chords` false their chords'
+/// share is 0.
+pub fn style_set(chords: bool) -> Vec<crate::Imported> {
+    let key = Key::parse("F").expect("a key");
+    let options = crate::Options { key: Some(key), bpm: Some(60.0), ..crate::Options::default() };
+    (1..=30u64)
+        .map(|seed| {
+            let notes = 8 + (seed as usize % 5) * 8;
+            let style = Style { chords: if chords { 0.05 } else { 0.0 }, ..Style::qin(notes) };
+            let xml = phrase_xml(&style, &Tuning::zheng_diao(), key, seed);
+            let piece = crate::musicxml::parse(&xml).expect("a synthetic phrase reads");
+            crate::import(&piece, &format!("style-{seed}"), "synthetic", &options).expect("a synthetic phrase imports")
+        })
+        .collect()
+}
