@@ -25,8 +25,8 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
 pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<(), planner::PlanError> {
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let feasible = planner::feasible(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
-    let (needed, contact) = (feasible.score.kappa, feasible.rig.contact);
-    if needed > score.kappa {
+    let (needed, contact) = (feasible.score.kappa * AUTO_KAPPA_MARGIN, feasible.rig.contact);
+    if feasible.score.kappa > score.kappa {
         eprintln!("auto-kappa: kappa {needed:.3} (the score's {:.3} is too fast for the arms)", score.kappa);
         score.kappa = needed;
     } else {
@@ -41,6 +41,11 @@ pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<(), planner::PlanE
     }
     Ok(())
 }
+
+/// What `--auto-kappa` adds to the kappa it finds: a run plans against the geometry vision
+/// measures, a little off the nominal one the search plans against (a phrase found feasible at
+/// kappa 4.813 on the nominal instrument needed 4.842 on the twin's measured one).
+const AUTO_KAPPA_MARGIN: f64 = 1.02;
 
 /// The per-event summary table of `guqin plan`.
 pub fn plan_table(s: &Schedule) -> String {
