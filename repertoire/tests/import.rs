@@ -347,3 +347,29 @@ fn a_compressed_mxl_is_read_through_its_container() {
     assert!(matches!(musicxml::read(&path), Err(MusicXmlError::Archive(_))));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_chord_the_hand_cannot_span_is_refused_with_its_place() {
+    // C2 with D3, the tablature naming strings 1 and 7: six strings apart, beyond the hand.
+    let tab = |fields: &str, chord: bool| {
+        format!(
+            "<note>{}<pitch><step>C</step><octave>4</octave></pitch><duration>1</duration><voice>5</voice><staff>2</staff>\
+             <notations><technical><other-technical>GuqinJZP@0.2;form=simple;{fields}</other-technical></technical></notations></note>",
+            if chord { "<chord/>" } else { "" }
+        )
+    };
+    let staff1 =
+        [n("C2", 1), N { extra: "<chord/>", ..n("D3", 1) }].iter().map(|x| note_xml(x, Some(1))).collect::<String>();
+    let staff2 = [tab("hui_finger=散音;xian=1", false), tab("hui_finger=散音;xian=7", true)].concat();
+    let xml = format!(
+        "<score-partwise version=\"4.1\"><part-list><score-part id=\"P1\"/></part-list><part id=\"P1\"><measure number=\"3\">\
+         <attributes><divisions>1</divisions><staves>2</staves></attributes>{staff1}<backup><duration>1</duration></backup>{staff2}</measure></part></score-partwise>"
+    );
+    let piece = musicxml::parse(&xml).unwrap();
+    let e = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap_err();
+    assert!(matches!(e, ImportError::UnplayableChord { .. }), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "measure 3, beat 1: a chord of C2 and D3 has no two strings that sound it within the hand's span"
+    );
+}
