@@ -270,7 +270,7 @@ fn write_toml(
     let _ = writeln!(out, "# Imported from {source}: {} quarter notes a minute, pitch {pitch},", trim(bpm));
     let _ = writeln!(out, "# octave shift {octave_shift:+}, tuning {}.", options.tuning_name);
     let _ = writeln!(out, "title = {}", toml_string(title));
-    let hz: Vec<String> = options.tuning.0.iter().map(|f| trim_hz(*f)).collect();
+    let hz: Vec<String> = options.tuning.0.iter().map(|f| trim_seconds(*f)).collect();
     let _ = writeln!(out, "tuning = [{}]", hz.join(", "));
     let _ = writeln!(out, "\n[defaults]\nfinger = \"index\"");
     let sounding = |n: &WrittenNote| {
@@ -309,9 +309,9 @@ fn write_toml(
 
 /// A pitch in MIDI numbering spelled with sharps (C4 = 60); a pitch between semitones in cents.
 fn note_name(midi: f64) -> String {
-    const NAMES: [&str; 12] = ["C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B"];
     let m = midi.round() as i64;
-    let name = format!("{}{}", NAMES[m.rem_euclid(12) as usize], m.div_euclid(12) - 1);
+    let (step, alter, octave) = crate::musicxml::spelling(m);
+    let name = format!("{step}{}{octave}", if alter == 1 { "#" } else { "" });
     match ((midi - m as f64) * 100.0).round() as i64 {
         0 => name,
         c => format!("{name}{c:+}c"),
@@ -326,25 +326,14 @@ fn articulation_fields(a: &Articulation, sep: &str) -> String {
     }
 }
 
+/// A number with up to six decimals and no trailing zeros past the first (`1.0`, `0.083333`).
 fn trim_seconds(s: f64) -> String {
     let t = format!("{s:.6}");
     let t = t.trim_end_matches('0');
     if t.ends_with('.') { format!("{t}0") } else { t.to_owned() }
 }
 
-fn trim_hz(f: f64) -> String {
-    trim_seconds(f)
-}
-
+/// A TOML basic string, escaped as the toml crate writes it.
 fn toml_string(s: &str) -> String {
-    let escaped: String = s
-        .chars()
-        .flat_map(|c| match c {
-            '"' => vec!['\\', '"'],
-            '\\' => vec!['\\', '\\'],
-            c if c.is_control() => vec![' '],
-            c => vec![c],
-        })
-        .collect();
-    format!("\"{escaped}\"")
+    toml::Value::String(s.to_owned()).to_string()
 }

@@ -23,6 +23,27 @@ impl std::fmt::Display for Place {
     }
 }
 
+/// An equal-tempered pitch in MIDI numbering (C4 = 60) as MusicXML spells it with sharps:
+/// step, alter, octave.
+pub(crate) fn spelling(midi: i64) -> (&'static str, i64, i64) {
+    const STEPS: [(&str, i64); 12] = [
+        ("C", 0),
+        ("C", 1),
+        ("D", 0),
+        ("D", 1),
+        ("E", 0),
+        ("F", 0),
+        ("F", 1),
+        ("G", 0),
+        ("G", 1),
+        ("A", 0),
+        ("A", 1),
+        ("B", 0),
+    ];
+    let (step, alter) = STEPS[midi.rem_euclid(12) as usize];
+    (step, alter, midi.div_euclid(12) - 1)
+}
+
 /// A number with at most three decimals and no trailing zeros.
 pub(crate) fn trim(x: f64) -> String {
     let s = format!("{x:.3}");

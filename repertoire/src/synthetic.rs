@@ -79,20 +79,6 @@ pub fn phrase_xml(style: &Style, tuning: &Tuning, key: Key, seed: u64) -> String
 /// MusicXML of the notes (their MIDI pitches, harmonic marks, beats), movable-do in C an octave
 /// above sounding, eight divisions a quarter, 4/4 measures by onset.
 fn write(notes: &[(Vec<(i64, bool)>, f64)], key: Key) -> String {
-    const STEPS: [(&str, i64); 12] = [
-        ("C", 0),
-        ("C", 1),
-        ("D", 0),
-        ("D", 1),
-        ("E", 0),
-        ("F", 0),
-        ("F", 1),
-        ("G", 0),
-        ("G", 1),
-        ("A", 0),
-        ("A", 1),
-        ("B", 0),
-    ];
     let mut body = String::new();
     let (mut t, mut measure) = (0.0, 0);
     for (sounding, beats) in notes {
@@ -108,12 +94,12 @@ fn write(notes: &[(Vec<(i64, bool)>, f64)], key: Key) -> String {
         }
         for (i, (m, harmonic)) in sounding.iter().enumerate() {
             let written = m - i64::from(key.0) + 12;
-            let (step, alter) = STEPS[written.rem_euclid(12) as usize];
+            let (step, alter, octave) = crate::musicxml::spelling(written);
             let alter = if alter == 0 { String::new() } else { format!("<alter>{alter}</alter>") };
             body += &format!(
                 "<note>{}<pitch><step>{step}</step>{alter}<octave>{}</octave></pitch><duration>{}</duration>{}</note>",
                 if i > 0 { "<chord/>" } else { "" },
-                written.div_euclid(12) - 1,
+                octave,
                 (beats * 8.0).round() as i64,
                 if *harmonic { "<notations><articulations><staccato/></articulations></notations>" } else { "" },
             );
