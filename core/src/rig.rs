@@ -11,7 +11,7 @@ use thiserror::Error;
 use crate::geometry::{GuqinModel, Pose};
 use crate::robot::Side;
 use crate::robot::{ArmModel, JointVector, RobotError, shipped_urdf};
-use crate::score::Finger;
+use crate::score::{Extended, Finger};
 
 #[derive(Debug, Error)]
 pub enum RigError {
@@ -104,10 +104,10 @@ pub struct HandModel {
 }
 
 impl HandModel {
-    /// Fingertip of `finger` in the flange frame, with `extended` the finger the hand plays with.
-    pub fn tip_in_flange(&self, finger: Finger, extended: Option<Finger>) -> Option<Point3<f64>> {
+    /// Fingertip of `finger` in the flange frame, with `extended` the fingers the hand plays with.
+    pub fn tip_in_flange(&self, finger: Finger, extended: Extended) -> Option<Point3<f64>> {
         let f = self.fingers.get(&finger)?;
-        let lift = if extended == Some(finger) { 0.0 } else { self.curl_lift };
+        let lift = if extended.contains(finger) { 0.0 } else { self.curl_lift };
         Some(Point3::new(f.tip[0], f.tip[1], f.tip[2] - lift))
     }
 
@@ -116,9 +116,17 @@ impl HandModel {
         &self,
         world_from_flange: &Isometry3<f64>,
         finger: Finger,
-        extended: Option<Finger>,
+        extended: Extended,
     ) -> Option<Point3<f64>> {
         Some(world_from_flange * self.tip_in_flange(finger, extended)?)
+    }
+
+    /// How far apart the tips of two fingers are with both out: the widest two strings a
+    /// chord's stroke with them can reach, the hand turned so that the line between the tips
+    /// crosses the strings.
+    pub fn span(&self, a: Finger, b: Finger) -> Option<f64> {
+        let both = Extended::of([a, b]);
+        Some((self.tip_in_flange(a, both)? - self.tip_in_flange(b, both)?).norm())
     }
 }
 

@@ -33,6 +33,36 @@ impl Finger {
     pub fn from_name(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|f| f.name() == s)
     }
+    fn bit(self) -> u8 {
+        1 << self as u8
+    }
+}
+
+/// The fingers a hand has out: one for a single pluck or a touch, two for a chord's stroke;
+/// the others are curled back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub struct Extended(u8);
+
+impl Extended {
+    pub const NONE: Extended = Extended(0);
+    pub fn of(fingers: impl IntoIterator<Item = Finger>) -> Self {
+        Extended(fingers.into_iter().fold(0, |b, f| b | f.bit()))
+    }
+    pub fn contains(self, f: Finger) -> bool {
+        self.0 & f.bit() != 0
+    }
+}
+
+impl From<Option<Finger>> for Extended {
+    fn from(f: Option<Finger>) -> Self {
+        Extended::of(f)
+    }
+}
+
+impl From<Finger> for Extended {
+    fn from(f: Finger) -> Self {
+        Extended::of([f])
+    }
 }
 
 impl std::fmt::Display for Finger {
@@ -73,7 +103,13 @@ impl Event {
     /// Where the left hand acts for this event (the chord's note under it, if that one), as a
     /// fraction of the sounding length; `None` when every string sounds open.
     pub fn left_fraction(&self) -> Option<f64> {
-        self.articulation.left_fraction().or_else(|| self.with.and_then(|w| w.articulation.left_fraction()))
+        self.left_note().and_then(|(_, a)| a.left_fraction())
+    }
+    /// The note the left hand touches or stops (the chord's other note when this event's own
+    /// string sounds open); `None` when every string sounds open.
+    pub fn left_note(&self) -> Option<(StringId, Articulation)> {
+        let touched = |s: StringId, a: Articulation| a.left_fraction().map(|_| (s, a));
+        touched(self.string, self.articulation).or_else(|| self.with.and_then(|w| touched(w.string, w.articulation)))
     }
     /// Whether this event is held by the left hand's stop until the next onset.
     pub fn stopped(&self) -> bool {

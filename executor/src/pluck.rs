@@ -6,7 +6,6 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, Span, Stamp};
-use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{ArmEventKind, ArmTrajectory, GateRequest, Phase, Schedule};
 use guqin_core::robot::{JointVector, min_jerk};
 
@@ -168,7 +167,7 @@ impl Role for Plucker {
         self.harmonics = schedule
             .events
             .iter()
-            .filter(|e| matches!(e.articulation, Articulation::Harmonic { .. }))
+            .filter(|e| e.harmonic())
             .filter_map(|e| Some((e.index, stroke(e.index)?, e.t_k)))
             .collect();
     }
@@ -235,6 +234,7 @@ mod tests {
     use guqin_core::clock::ManualClock;
     use guqin_core::clock::Span;
     use guqin_core::protocol::{GateReply, PhaseSpan};
+    use guqin_core::instrument::Articulation;
 
     #[test]
     fn a_gate_is_decided_once_and_its_answer_awaited() {
@@ -300,7 +300,7 @@ mod tests {
     /// of the plan is 1 in the middle of the stroke (0.11-0.14 s), 0 elsewhere.
     fn harmonic() -> Schedule {
         let mut s = one_event(Articulation::Harmonic { hui: 7 });
-        let span = |phase, start_s, end_s| PhaseSpan { event: 1, phase, start_s, end_s, finger: None };
+        let span = |phase, start_s, end_s| PhaseSpan { event: 1, phase, start_s, end_s, finger: None, with: None };
         s.right.phases =
             vec![span(Phase::PrePluck, 0.0, 0.1), span(Phase::Pluck, 0.1, 0.15), span(Phase::Retract, 0.15, 0.3)];
         s.right.latency_s = 0.0;

@@ -271,7 +271,7 @@ mod tests {
     #[test]
     fn an_unsettled_arm_holds_the_approach_pose_through_the_event() {
         let mut s = one_event(Articulation::Harmonic { hui: 7 });
-        let span = |phase, start_s, end_s| PhaseSpan { event: 1, phase, start_s, end_s, finger: None };
+        let span = |phase, start_s, end_s| PhaseSpan { event: 1, phase, start_s, end_s, finger: None, with: None };
         s.left.phases = vec![span(Phase::Approach, 0.0, 0.1), span(Phase::Touch, 0.1, 0.2)];
         s.left.q = (0..=400).map(|k| std::array::from_fn(|j| if j == 0 { k as f64 / 400.0 } else { 0.0 })).collect();
         let link = Recorded::new(Err(String::new()), Duration::ZERO);

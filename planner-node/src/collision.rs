@@ -9,7 +9,7 @@ use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::{Clearance, Schedule, Side};
 use guqin_core::rig::{HandModel, Rig};
 use guqin_core::robot::{ArmModel, JointVector};
-use guqin_core::score::Finger;
+use guqin_core::score::{Extended, Finger};
 use nalgebra::{Isometry3, Point3, Translation3};
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose, Vector};
@@ -88,7 +88,7 @@ impl Part {
 #[derive(Default)]
 struct ArmState {
     parts: Vec<Part>,
-    pose: Option<(JointVector, Option<Finger>)>,
+    pose: Option<(JointVector, Extended)>,
     cursor: usize,
 }
 
@@ -154,8 +154,8 @@ impl<'a> Scene<'a> {
         })
     }
 
-    /// The capsules of one arm and its hand at `q`, with `extended` the finger it plays with.
-    fn parts(&self, arm: usize, q: &JointVector, extended: Option<Finger>) -> Vec<Part> {
+    /// The capsules of one arm and its hand at `q`, with `extended` the fingers it plays with.
+    fn parts(&self, arm: usize, q: &JointVector, extended: Extended) -> Vec<Part> {
         let (side, model, hand) = &self.arms[arm];
         let cfg = self.rig.arm(*side);
         let base = cfg.base.iso();
@@ -191,7 +191,7 @@ impl<'a> Scene<'a> {
             let Some(tip) = hand.tip_in_flange(finger, extended) else { continue };
             let root = Point3::new(tip.x, tip.y, hand.palm_length);
             let capsule = Capsule::new(world(flange * root), world(flange * tip), hand.tip_radius);
-            parts.push(Part::new(Body::Finger { side: *side, finger }, capsule, extended == Some(finger), false));
+            parts.push(Part::new(Body::Finger { side: *side, finger }, capsule, extended.contains(finger), false));
         }
         parts
     }
@@ -222,8 +222,9 @@ impl<'a> Scene<'a> {
                 let active = traj.phases.get(state.cursor).filter(|p| p.start_s <= t);
                 event = event.or(active.map(|p| p.event));
                 upcoming = upcoming.or(traj.phases.get(state.cursor).map(|p| p.event));
-                // The hand keeps the finger of its last phase extended until the next one.
-                let finger = active.or(state.cursor.checked_sub(1).map(|c| &traj.phases[c])).and_then(|p| p.finger);
+                // The hand keeps the fingers of its last phase extended until the next one.
+                let finger = active.or(state.cursor.checked_sub(1).map(|c| &traj.phases[c])).map(|p| p.extended());
+                let finger = finger.unwrap_or_default();
                 let q = traj.command_for(t).expect("trajectories are never empty");
                 if state.pose != Some((q, finger)) {
                     let mut parts = self.parts(i, &q, finger);
@@ -268,12 +269,12 @@ impl<'a> Scene<'a> {
     }
 
     /// How far apart the two arms (links, palms and fingers) are with the right arm at `right`
-    /// and the left at `left`, each with its extended finger; negative by the depth where they
+    /// and the left at `left`, each with its extended fingers; negative by the depth where they
     /// overlap.
     pub(crate) fn between_arms(
         &self,
-        right: (&JointVector, Option<Finger>),
-        left: (&JointVector, Option<Finger>),
+        right: (&JointVector, Extended),
+        left: (&JointVector, Extended),
     ) -> f64 {
         let (r, l) = (self.parts(0, right.0, right.1), self.parts(1, left.0, left.1));
         r.iter()
@@ -284,14 +285,14 @@ impl<'a> Scene<'a> {
     }
 
     /// How far the arm on `side` (links, palm and fingers) is from the other arm and from the
-    /// guqin and the table, each arm at its configuration with its extended finger; negative
+    /// guqin and the table, each arm at its configuration with its extended fingers; negative
     /// by the depth of an overlap. Pairs whose bounding boxes are `enough` apart are not
     /// measured: the answer is exact below `enough`, and at least `enough` otherwise.
     pub(crate) fn clearance_of(
         &self,
         side: Side,
-        own: (&JointVector, Option<Finger>),
-        other: (&JointVector, Option<Finger>),
+        own: (&JointVector, Extended),
+        other: (&JointVector, Extended),
         enough: f64,
     ) -> f64 {
         let i = usize::from(side == Side::Left);

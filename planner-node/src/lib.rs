@@ -44,10 +44,10 @@ pub enum PlanError {
     #[error("event {event}: at {t_s:.3} s the {a} and the {b} collide ({:.1} mm deep)", depth_m * 1e3)]
     Collision { event: usize, t_s: f64, a: String, b: String, depth_m: f64 },
     #[error(
-        "event {event}: a chord (strings {string} and {with}): the planner does not yet plan a two-finger stroke; \
-         play its strings as two events"
+        "event {event}: a chord on strings {string} and {with}, {:.0} mm apart at the pluck point: no two fingers \
+         of the right hand span it (the widest two, {:.0} mm)", apart_m * 1e3, widest_m * 1e3
     )]
-    Chord { event: usize, string: u8, with: u8 },
+    Span { event: usize, string: u8, with: u8, apart_m: f64, widest_m: f64 },
     #[error("input is not finite: {0}")]
     NotFinite(&'static str),
     #[error(transparent)]
@@ -64,7 +64,7 @@ impl PlanError {
             | PlanError::Trajectory { event, .. }
             | PlanError::Collision { event, .. }
             | PlanError::Infeasible { event, .. }
-            | PlanError::Chord { event, .. } => Some(*event),
+            | PlanError::Span { event, .. } => Some(*event),
             _ => None,
         }
     }
@@ -76,10 +76,6 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !score.events.iter().all(|e| e.ioi.is_finite()) || !score.kappa.is_finite() {
         return Err(PlanError::NotFinite("score timing"));
-    }
-    if let Some(e) = score.events.iter().find(|e| e.with.is_some()) {
-        let with = e.with.map_or(0, |w| w.string.number());
-        return Err(PlanError::Chord { event: e.index, string: e.string.number(), with });
     }
     if !geometry.strings.iter().all(|l| finite(l.yueshan.coords.as_slice()) && finite(l.longyin.coords.as_slice()))
         || !geometry.hui.iter().all(|h| finite(h.coords.as_slice()))
@@ -98,19 +94,19 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
             return Err(PlanError::NotFinite("rig arm placement or limits"));
         }
     }
-    let Targets { fingers, right_poses, left_poses, travels } = targets(req)?;
+    let Targets { strokes, right_poses, left_poses, travels } = targets(req)?;
     let onsets = timing::onsets(score, rig, &travels)?;
     // The right arm's free moves first, straight; the left's kept clear of them; then the
     // right's kept clear of the left's.
     let scene = collision::Scene::new(rig, geometry)?;
     let straight_transit = Transit::new(&scene, rig, &right_poses, None);
-    let straight = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &straight_transit, None)?;
+    let straight = trajectory::right_arm(rig, score, &strokes, &onsets, &right_poses, &straight_transit, None)?;
     let left_transit = Transit::new(&scene, rig, &left_poses, Some(&straight.planned.0));
     let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses, &left_transit)?;
     let right_transit = Transit::new(&scene, rig, &right_poses, Some(&left));
-    let right = trajectory::right_arm(rig, score, &fingers, &onsets, &right_poses, &right_transit, Some(straight))?;
+    let right = trajectory::right_arm(rig, score, &strokes, &onsets, &right_poses, &right_transit, Some(straight))?;
     let (right, right_branches) = right.planned;
-    let mut events = timing::scheduled_events(score, rig, &fingers, &onsets);
+    let mut events = timing::scheduled_events(score, rig, &strokes, &onsets);
     for (index, b) in right_branches {
         events[index - 1].right_branch = b;
     }
@@ -139,7 +135,7 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
 /// What the timing needs from the arms: the right hand's fingers, both arms' targets through
 /// inverse kinematics, and each hand's travels between them.
 struct Targets {
-    fingers: Vec<guqin_core::score::Finger>,
+    strokes: Vec<fingers::Stroke>,
     right_poses: trajectory::Poses,
     left_poses: trajectory::Poses,
     travels: timing::Travels,
@@ -147,11 +143,12 @@ struct Targets {
 
 fn targets(req: &CompileRequest) -> Result<Targets, PlanError> {
     let CompileRequest { score, rig, geometry } = req;
-    let fingers = fingers::assign(&score.events, rig.hand(Side::Right)?, &rig.planner)?;
-    let right_poses = trajectory::right_poses(rig, geometry, score, &fingers)?;
+    let apart: Vec<Option<f64>> = (0..score.events.len()).map(|i| poses::chord_apart(rig, geometry, score, i)).collect();
+    let strokes = fingers::assign(&score.events, &apart, rig.hand(Side::Right)?, &rig.planner)?;
+    let right_poses = trajectory::right_poses(rig, geometry, score, &strokes)?;
     let left_poses = trajectory::left_poses(rig, geometry, score, &right_poses)?;
     let travels = timing::Travels::new(rig, score.events.len(), &right_poses, &left_poses);
-    Ok(Targets { fingers, right_poses, left_poses, travels })
+    Ok(Targets { strokes, right_poses, left_poses, travels })
 }
 
 /// The timing bound of eq. 9 for a request: the smallest kappa at which every gap leaves the

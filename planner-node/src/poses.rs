@@ -9,11 +9,12 @@ use guqin_core::protocol::{JointLimit, Side};
 use guqin_core::rig::Rig;
 use guqin_core::rng::SeededRng;
 use guqin_core::robot::{ArmModel, JointVector};
-use guqin_core::score::{Finger, Score};
+use guqin_core::score::{Extended, Finger, Score};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::analytic::{self, Kinematics};
 use crate::collision::Scene;
+use crate::fingers::Stroke;
 use crate::optimize::Problem;
 use crate::{PlanError, ik};
 
@@ -66,18 +67,20 @@ impl<'a> Solver<'a> {
         })
     }
 
-    /// Adds a fingertip target (the finger on the string frame's axes) and returns its layer.
+    /// Adds a fingertip target (`finger`'s tip at `tip`, the hand turned to `hand`, guqin
+    /// frame, with the fingers `extended` out) and returns its layer.
     fn reach(
         &mut self,
-        frame: &StringFrame,
+        hand: &Rotation3<f64>,
         tip: Point3<f64>,
         finger: Finger,
+        extended: Extended,
         event: usize,
         what: &'static str,
     ) -> Result<usize, PlanError> {
-        let hand = self.rig.hand(self.side)?;
-        let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]));
-        let offset = hand.tip_in_flange(finger, Some(finger)).ok_or(PlanError::NoFinger { event, string: 0 })?;
+        let rot = *hand;
+        let model = self.rig.hand(self.side)?;
+        let offset = model.tip_in_flange(finger, extended).ok_or(PlanError::NoFinger { event, string: 0 })?;
         let pos = tip - rot * offset.coords;
         let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
         let target = self.base_from_guqin * flange;
@@ -164,7 +167,7 @@ impl<'a> Solver<'a> {
             .into_iter()
             .map(|t| EventPoses {
                 i: t.i,
-                finger: t.finger,
+                stroke: t.stroke,
                 q: t.layers.iter().map(|k| path[*k].1).collect(),
                 branch: path[t.layers[t.contact]].0,
             })
@@ -201,9 +204,9 @@ impl<'a> Solver<'a> {
 
 /// One event's targets as layers of the solver.
 struct Targets {
-    /// Position in the score, and the finger.
+    /// Position in the score, and the fingers.
     i: usize,
-    finger: Finger,
+    stroke: Stroke,
     /// The layers of its targets in order, and which of them is the contact with the string.
     layers: Vec<usize>,
     contact: usize,
@@ -250,8 +253,8 @@ pub struct Poses {
 pub(crate) struct EventPoses {
     /// Position of the event in the score.
     pub(crate) i: usize,
-    /// The finger it plays with.
-    pub(crate) finger: Finger,
+    /// The fingers it plays with.
+    pub(crate) stroke: Stroke,
     /// Right hand: hover, pre-pluck, pluck end, retract. Left hand: approach, contact.
     pub(crate) q: Vec<JointVector>,
     /// Closed-form branch code of the contact with the string.
@@ -285,25 +288,101 @@ impl Poses {
     }
 }
 
+/// The hand turned along the string, fingers down: the posture of a single pluck and of the
+/// left hand's touch and press.
+fn along(frame: &StringFrame) -> Rotation3<f64> {
+    Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]))
+}
+
+/// Where the right hand plucks event `i`'s string: at the pluck primitive's fraction, kept
+/// clear of the left hand around the event.
+fn pluck_point(rig: &Rig, g: &GuqinGeometry, score: &Score, i: usize) -> Point3<f64> {
+    let e = &score.events[i];
+    g.string(e.string).at(rig.right_pluck().fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length))
+}
+
+/// How far apart a chord's two strings are at its pluck point (None for a single note): the
+/// least span of the two fingers that play it.
+pub fn chord_apart(rig: &Rig, g: &GuqinGeometry, score: &Score, i: usize) -> Option<f64> {
+    let with = score.events[i].with?;
+    let c = pluck_point(rig, g, score, i);
+    let line = g.string(with.string);
+    let d = (line.longyin - line.yueshan).normalize();
+    let v = c - line.yueshan;
+    Some((v - d * v.dot(&d)).norm())
+}
+
+/// A chord's stroke: the hand turned about the board's normal (and tilted, where the two tips
+/// are not equally long) so that the line between the two fingertips crosses both strings, the
+/// two tips centred along the strings on the pluck point. Returns the hand's orientation and
+/// where the main finger's string is crossed.
+fn chord_turn(
+    rig: &Rig,
+    g: &GuqinGeometry,
+    score: &Score,
+    i: usize,
+    stroke: Stroke,
+) -> Result<(Rotation3<f64>, Point3<f64>), PlanError> {
+    let e = &score.events[i];
+    let (Some(with), Some(g_finger)) = (e.with, stroke.with) else {
+        return Ok((along(&g.frame(e.string)), pluck_point(rig, g, score, i)));
+    };
+    let hand = rig.hand(Side::Right)?;
+    let rot0 = along(&g.frame(e.string));
+    let ext = stroke.extended();
+    let unreachable = || PlanError::Unreachable { event: e.index, side: Side::Right, what: "chord" };
+    let tip = |f| hand.tip_in_flange(f, ext).ok_or(PlanError::NoFinger { event: e.index, string: with.string.number() });
+    let v0 = rot0 * (tip(g_finger)? - tip(stroke.finger)?);
+    let span = v0.norm();
+    let (a, b) = (g.string(e.string), g.string(with.string));
+    let u = rig.right_pluck().fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length);
+    // The along-string offset of the second tip from the first keeps the sign it has with the
+    // hand along the string, so the hand turns by less than a right angle.
+    let sign = if v0.dot(&g.frame(e.string).t) >= 0.0 { 1.0 } else { -1.0 };
+    let apart = |du: f64| (b.at(u + du / 2.0) - a.at(u - du / 2.0)).norm() - span;
+    let across = chord_apart(rig, g, score, i).unwrap_or(0.0);
+    if across > span {
+        return Err(unreachable());
+    }
+    // Newton on the offset (in fractions of the string) that puts the tips `span` apart.
+    let mut du = sign * (span * span - across * across).sqrt() / a.length();
+    for _ in 0..8 {
+        let h = 1e-7;
+        let slope = (apart(du + h) - apart(du - h)) / (2.0 * h);
+        if slope.abs() < 1e-12 {
+            break;
+        }
+        du -= apart(du) / slope;
+    }
+    let (ca, cb) = (a.at(u - du / 2.0), b.at(u + du / 2.0));
+    if apart(du).abs() > 1e-6 || !(0.0..=1.0).contains(&(u - du / 2.0)) || !(0.0..=1.0).contains(&(u + du / 2.0)) {
+        return Err(unreachable());
+    }
+    let turn = Rotation3::rotation_between(&v0, &(cb - ca)).ok_or_else(unreachable)?;
+    Ok((turn * rot0, ca))
+}
+
 /// The right hand's targets for every event (hover, pre-pluck, the stroke's end, retract), on
-/// one branch path.
-pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, fingers: &[Finger]) -> Result<Poses, PlanError> {
+/// one branch path; a chord's with the hand turned across its two strings.
+pub fn right_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, strokes: &[Stroke]) -> Result<Poses, PlanError> {
     let mut solver = Solver::new(rig, g, Side::Right)?;
     let p = &rig.right_pluck();
     let mut targets = Vec::with_capacity(score.events.len());
     for (i, e) in score.events.iter().enumerate() {
-        let (f, frame) = (fingers[i], g.frame(e.string));
-        let c = g.string(e.string).at(p.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length));
+        let (stroke, frame) = (strokes[i], g.frame(e.string));
+        let f = stroke.finger;
+        let (hand, c) = chord_turn(rig, g, score, i, stroke)?;
         // The calibrated offset for this finger on this string moves the whole stroke.
         let d = rig.primitives.as_ref().map_or([0.0; 3], |l| l.pluck_offset(f, e.string));
         let at = |w: [f64; 3]| frame.offset(c, [w[0] + d[0], w[1] + d[1], w[2] + d[2]]);
+        let ext = stroke.extended();
         let layers = vec![
-            solver.reach(&frame, at(p.hover), f, e.index, "hover")?,
-            solver.reach(&frame, at(p.pre_pluck), f, e.index, "pre-pluck")?,
-            solver.reach(&frame, at(p.pluck), f, e.index, "pluck")?,
-            solver.reach(&frame, at(p.retract), f, e.index, "retract")?,
+            solver.reach(&hand, at(p.hover), f, ext, e.index, "hover")?,
+            solver.reach(&hand, at(p.pre_pluck), f, ext, e.index, "pre-pluck")?,
+            solver.reach(&hand, at(p.pluck), f, ext, e.index, "pluck")?,
+            solver.reach(&hand, at(p.retract), f, ext, e.index, "retract")?,
         ];
-        targets.push(Targets { i, finger: f, layers, contact: 2 });
+        targets.push(Targets { i, stroke, layers, contact: 2 });
     }
     Ok(solver.poses(targets))
 }
@@ -316,40 +395,41 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
     let scene = Scene::new(rig, g)?;
     let c = &rig.contact;
     let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
+    let out = Extended::from(finger);
     let mut targets = Vec::new();
     for (i, e) in score.events.iter().enumerate() {
-        let Some(u) = e.articulation.left_fraction() else { continue };
-        let (frame, point) = (g.frame(e.string), g.string(e.string).at(u));
-        let depth = if matches!(e.articulation, Articulation::Stopped { .. }) { c.press } else { c.touch };
+        let Some((string, articulation)) = e.left_note() else { continue };
+        let Some(u) = articulation.left_fraction() else { continue };
+        let (frame, point) = (g.frame(string), g.string(string).at(u));
+        let depth = if matches!(articulation, Articulation::Stopped { .. }) { c.press } else { c.touch };
         // The calibrated contact height for this finger on this string.
-        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, e.string)).map_or(0.0, |c| c.height);
+        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, string)).map_or(0.0, |c| c.height);
+        let hand = along(&frame);
         let layers = vec![
-            solver.reach(&frame, frame.offset(point, c.approach), finger, e.index, "approach")?,
+            solver.reach(&hand, frame.offset(point, c.approach), finger, out, e.index, "approach")?,
             solver.reach(
-                &frame,
+                &hand,
                 frame.offset(point, [depth[0], depth[1], depth[2] + dz]),
                 finger,
+                out,
                 e.index,
                 "contact",
             )?,
         ];
         // The right hand at this event's pluck and, since a stopped note is held until the
         // next onset, on its way to the next event and at its pluck.
-        let mut plucks: Vec<(JointVector, Finger)> =
-            right.of(i).into_iter().flat_map(|r| r.q.iter().map(|q| (*q, r.finger))).collect();
+        let mut plucks: Vec<(JointVector, Extended)> =
+            right.of(i).into_iter().flat_map(|r| r.q.iter().map(|q| (*q, r.stroke.extended()))).collect();
         if let (Some(r), Some(next)) = (right.of(i), right.of(i + 1)) {
             let (from, to) = (r.q[r.q.len() - 1], next.q[0]);
-            plucks.extend(
-                [0.25, 0.5, 0.75].map(|s| (std::array::from_fn(|j| from[j] + (to[j] - from[j]) * s), next.finger)),
-            );
-            plucks.extend(next.q.iter().map(|q| (*q, next.finger)));
+            let ext = next.stroke.extended();
+            plucks.extend([0.25, 0.5, 0.75].map(|s| (std::array::from_fn(|j| from[j] + (to[j] - from[j]) * s), ext)));
+            plucks.extend(next.q.iter().map(|q| (*q, ext)));
         }
         for &k in &layers {
-            solver.avoid(k, |q| {
-                plucks.iter().any(|(rq, f)| scene.between_arms((rq, Some(*f)), (q, Some(finger))) < ARM_CLEARANCE_M)
-            });
+            solver.avoid(k, |q| plucks.iter().any(|(rq, f)| scene.between_arms((rq, *f), (q, out)) < ARM_CLEARANCE_M));
         }
-        targets.push(Targets { i, finger, layers, contact: 1 });
+        targets.push(Targets { i, stroke: Stroke::one(finger), layers, contact: 1 });
     }
     Ok(solver.poses(targets))
 }
@@ -372,13 +452,13 @@ mod tests {
         for string in [1, 4, 7] {
             for hui in [3, 4] {
                 let score = one_event(string, "harmonic", hui);
-                let right = right_poses(&rig, &g, &score, &[Finger::Index]).unwrap();
+                let right = right_poses(&rig, &g, &score, &[Stroke::one(Finger::Index)]).unwrap();
                 let left = left_poses(&rig, &g, &score, &right).unwrap();
                 let clearance = |l: &JointVector| {
                     right.events[0]
                         .q
                         .iter()
-                        .map(|r| scene.between_arms((r, Some(Finger::Index)), (l, Some(Finger::Index))))
+                        .map(|r| scene.between_arms((r, Finger::Index.into()), (l, Finger::Index.into())))
                         .fold(f64::INFINITY, f64::min)
                 };
                 let chosen = left.events[0].q.iter().map(clearance).fold(f64::INFINITY, f64::min);
@@ -389,7 +469,16 @@ mod tests {
                 let (frame, point) =
                     (g.frame(e.string), g.string(e.string).at(e.articulation.left_fraction().unwrap()));
                 let k =
-                    solver.reach(&frame, frame.offset(point, rig.contact.touch), Finger::Index, 1, "contact").unwrap();
+                    solver
+                    .reach(
+                        &along(&frame),
+                        frame.offset(point, rig.contact.touch),
+                        Finger::Index,
+                        Finger::Index.into(),
+                        1,
+                        "contact",
+                    )
+                    .unwrap();
                 let nearest = solver.resolve()[k].1;
                 eprintln!(
                     "string {string} hui {hui}: {:.1} mm from the right arm (the nearest branch: {:.1} mm)",

@@ -2,12 +2,13 @@
 //! each arm's minimum cycle (its phases plus the time-optimal travel its joint limits allow
 //! along its path) and the left hand's contact window; the smallest feasible kappa.
 
-use guqin_core::instrument::Articulation;
-use guqin_core::protocol::{Bound, ContactWindow, JointLimit, ScheduledEvent, Side};
+use guqin_core::instrument::{Articulation, StringId};
+use guqin_core::protocol::{Bound, ContactWindow, JointLimit, ScheduledChordNote, ScheduledEvent, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Event, Finger, Score};
 
 use crate::PlanError;
+use crate::fingers::Stroke;
 use crate::poses::Poses;
 
 /// Onsets t_K_i, seconds after T0 (t_K_1 = 0), the bound that set each gap (and the joint limit
@@ -53,8 +54,8 @@ pub fn right_cycle(rig: &Rig, travel_s: f64) -> f64 {
 pub fn left_cycle(rig: &Rig, e: &Event, travel: Option<Travel>) -> f64 {
     let c = &rig.contact;
     // A stopped note's press lasts what the gap leaves (contact_hold), at least the hold.
-    let hold = match e.articulation {
-        Articulation::Harmonic { .. } => harmonic_hold(rig, e),
+    let hold = match e.left_note() {
+        Some((string, Articulation::Harmonic { .. })) => harmonic_hold(rig, string),
         _ => c.hold_s,
     };
     travel.map_or(0.0, |(t, _)| hold + c.release_s + t + c.approach_s + c.contact_lead_s)
@@ -69,15 +70,16 @@ pub const PRE_PLUCK_DWELL_S: f64 = 0.03;
 fn contact_hold(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> f64 {
     let c = &rig.contact;
     let e = &score.events[i];
-    match e.articulation {
-        Articulation::Stopped { .. } => {
+    match e.left_note() {
+        Some((_, Articulation::Stopped { .. })) => {
             let leave = match travels.left.get(i).copied().flatten() {
                 Some((travel, _)) => c.release_s + travel + c.approach_s + c.contact_lead_s,
                 None => c.release_s,
             };
             (score.kappa * e.ioi - leave).max(c.hold_s)
         }
-        _ => harmonic_hold(rig, e),
+        Some((string, _)) => harmonic_hold(rig, string),
+        None => c.hold_s,
     }
 }
 
@@ -86,12 +88,12 @@ fn contact_hold(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> f64 {
 /// (hold_min_s..hold_max_s). The shortest hold that left the harmonic in calibration is the
 /// edge of what works, and the release comes a few ms earlier or later from one pluck to the
 /// next, so the window's lower bound is the margin.
-fn harmonic_hold(rig: &Rig, e: &Event) -> f64 {
+fn harmonic_hold(rig: &Rig, string: StringId) -> f64 {
     let c = &rig.contact;
     rig.primitives
         .as_ref()
         .zip(rig.hand(Side::Left).ok().map(|h| h.working_finger.unwrap_or(Finger::Index)))
-        .and_then(|(l, f)| l.contact(f, e.string))
+        .and_then(|(l, f)| l.contact(f, string))
         .and_then(|c| c.hold_s)
         .unwrap_or(c.hold_s)
         .max(c.hold_min_s)
@@ -164,23 +166,30 @@ pub fn onsets(score: &Score, rig: &Rig, travels: &Travels) -> Result<Onsets, Pla
 /// A gap with less slack than this over an arm's need is bound by that arm.
 const BINDING_SLACK_S: f64 = 0.01;
 
-pub fn scheduled_events(score: &Score, rig: &Rig, fingers: &[Finger], o: &Onsets) -> Vec<ScheduledEvent> {
+pub fn scheduled_events(score: &Score, rig: &Rig, strokes: &[Stroke], o: &Onsets) -> Vec<ScheduledEvent> {
     score
         .events
         .iter()
         .enumerate()
         .map(|(i, e)| {
             let t_k = o.t_k[i];
-            let contact = match e.articulation {
-                Articulation::Open => None,
-                _ => Some(ContactWindow { on_s: t_k - rig.contact.contact_lead_s, off_s: t_k + o.contact_hold[i] }),
-            };
+            let contact = e.left_note().map(|_| ContactWindow {
+                on_s: t_k - rig.contact.contact_lead_s,
+                off_s: t_k + o.contact_hold[i],
+            });
+            let with = e.with.zip(strokes[i].with).map(|(c, finger)| ScheduledChordNote {
+                string: c.string,
+                articulation: c.articulation,
+                score_finger: c.finger,
+                finger,
+                expected_f0: score.tuning.pitch(c.string, c.articulation),
+            });
             ScheduledEvent {
                 index: e.index,
                 string: e.string,
                 articulation: e.articulation,
                 score_finger: e.finger,
-                finger: fingers[i],
+                finger: strokes[i].finger,
                 t_k,
                 expected_f0: score.tuning.pitch(e.string, e.articulation),
                 contact,
@@ -189,6 +198,7 @@ pub fn scheduled_events(score: &Score, rig: &Rig, fingers: &[Finger], o: &Onsets
                 right_branch: None,
                 left_branch: None,
                 clearance_m: None,
+                with,
             }
         })
         .collect()

@@ -2,14 +2,14 @@
 //! sampled joint trajectory each executor streams.
 
 use guqin_core::geometry::GuqinGeometry;
-use guqin_core::instrument::Articulation;
 use guqin_core::protocol::{ArmTrajectory, Phase, PhaseSpan, Side};
 use guqin_core::rig::Rig;
 use guqin_core::robot::{ArmModel, JointVector, min_jerk};
-use guqin_core::score::{Finger, Score};
+use guqin_core::score::{Extended, Finger, Score};
 use nalgebra::Point3;
 
 use crate::PlanError;
+use crate::fingers::Stroke;
 use crate::optimize::{OptimizeError, Problem};
 pub use crate::poses::{Poses, Waypoint, left_poses, right_poses};
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
@@ -86,8 +86,8 @@ fn sample(
     Ok(ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases })
 }
 
-fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, finger: Option<Finger>) -> PhaseSpan {
-    PhaseSpan { event, phase, start_s, end_s, finger }
+fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, stroke: Stroke) -> PhaseSpan {
+    PhaseSpan { event, phase, start_s, end_s, finger: Some(stroke.finger), with: stroke.with }
 }
 
 /// Hover -> Pre-pluck -> Pluck -> Retract for every event (paper section III-C).
@@ -106,7 +106,7 @@ pub struct RightPlan {
 pub fn right_arm(
     rig: &Rig,
     score: &Score,
-    fingers: &[Finger],
+    strokes: &[Stroke],
     o: &Onsets,
     poses: &Poses,
     transit: &Transit,
@@ -118,7 +118,7 @@ pub fn right_arm(
     let mut phases = Vec::new();
     let mut free_from = start;
     for ep in &poses.events {
-        let (e, f, t_k) = (&score.events[ep.i], fingers[ep.i], o.t_k[ep.i]);
+        let (e, f, t_k) = (&score.events[ep.i], strokes[ep.i], o.t_k[ep.i]);
         let t_stroke = t_k - p.stroke_s / 2.0;
         let t_pre = t_stroke - PRE_PLUCK_DWELL_S;
         let t_hover = t_pre - p.descend_s;
@@ -131,10 +131,10 @@ pub fn right_arm(
                 .to_vec(),
         );
         phases.extend([
-            span(e.index, Phase::Hover, free_from, t_hover, Some(f)),
-            span(e.index, Phase::PrePluck, t_hover, t_stroke, Some(f)),
-            span(e.index, Phase::Pluck, t_stroke, t_end, Some(f)),
-            span(e.index, Phase::Retract, t_end, t_ret, Some(f)),
+            span(e.index, Phase::Hover, free_from, t_hover, f),
+            span(e.index, Phase::PrePluck, t_hover, t_stroke, f),
+            span(e.index, Phase::Pluck, t_stroke, t_end, f),
+            span(e.index, Phase::Retract, t_end, t_ret, f),
         ]);
         free_from = t_ret;
     }
@@ -146,16 +146,16 @@ pub fn right_arm(
         .iter()
         .zip(&o.t_k)
         .zip(&o.contact_hold)
-        .filter(|((e, _), _)| e.articulation.left_fraction().is_some());
+        .filter(|((e, _), _)| e.left_fraction().is_some());
     let home_from = left_off.map(|((_, t), hold)| t + hold + c.release_s).fold(free_from, f64::max);
     if let Some(last) = plucks.last_mut().filter(|_| home_from > free_from) {
         let ret = last[last.len() - 1].q;
         last.push(Waypoint { t: home_from, q: ret });
     }
-    // From the ready pose the hand has the first event's finger out; on the way to an event,
+    // From the ready pose the hand has the first event's fingers out; on the way to an event,
     // that event's; on the way home, the last one's.
-    let mut ways: Vec<Option<Finger>> = poses.events.iter().map(|ep| Some(fingers[ep.i])).collect();
-    ways.push(ways.last().copied().flatten());
+    let mut ways: Vec<Extended> = poses.events.iter().map(|ep| strokes[ep.i].extended()).collect();
+    ways.push(ways.last().copied().unwrap_or_default());
     let wps = transit.join(poses.home, &plucks, &ways, start, home_from + HOMING_S);
     if let Some(plan) = earlier.filter(|e| e.wps == wps) {
         return Ok(plan);
@@ -170,24 +170,24 @@ pub fn right_arm(
 /// (stopped); home while the right hand plays open strings.
 pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &Transit) -> Result<Planned, PlanError> {
     let c = &rig.contact;
-    let finger = rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index);
+    let finger = Stroke::one(rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index));
     let start = -rig.timing.preroll_s;
     let mut contacts = Vec::new();
     let mut phases = Vec::new();
     let mut last = start;
     for ep in &poses.events {
         let (e, t_k) = (&score.events[ep.i], o.t_k[ep.i]);
-        let first = if matches!(e.articulation, Articulation::Stopped { .. }) { Phase::Press } else { Phase::Touch };
+        let first = if e.stopped() { Phase::Press } else { Phase::Touch };
         let on = t_k - c.contact_lead_s;
         let off = t_k + o.contact_hold[ep.i];
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
         let [app, contact] = [ep.q[0], ep.q[1]];
         contacts.push([(a0, app), (on, contact), (off, contact), (rel, app)].map(|(t, q)| Waypoint { t, q }).to_vec());
         phases.extend([
-            span(e.index, Phase::Approach, a0, on, Some(finger)),
-            span(e.index, first, on, t_k, Some(finger)),
-            span(e.index, Phase::Hold, t_k, off, Some(finger)),
-            span(e.index, Phase::Release, off, rel, Some(finger)),
+            span(e.index, Phase::Approach, a0, on, finger),
+            span(e.index, first, on, t_k, finger),
+            span(e.index, Phase::Hold, t_k, off, finger),
+            span(e.index, Phase::Release, off, rel, finger),
         ]);
         last = rel;
     }
@@ -195,8 +195,8 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &T
         .max(last)
         + HOMING_S;
     // No finger is out before the first contact.
-    let mut ways = vec![Some(finger); contacts.len() + 1];
-    ways[0] = None;
+    let mut ways = vec![finger.extended(); contacts.len() + 1];
+    ways[0] = Extended::NONE;
     let wps = transit.join(poses.home, &contacts, &ways, start, end);
     let trajectory = sample(rig, Side::Left, &poses.model, &wps, &[], phases)?;
     Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
@@ -214,7 +214,7 @@ pub fn fingertip(
     let model = rig.arm_model(side)?;
     let guqin_from_flange = g.world_from_guqin.iso().inverse() * rig.arm(side).base.iso() * model.fk(q);
     let hand = rig.hand(side)?;
-    hand.tip_in_world(&guqin_from_flange, finger, Some(finger)).ok_or(PlanError::NoFinger { event: 0, string: 0 })
+    hand.tip_in_world(&guqin_from_flange, finger, finger.into()).ok_or(PlanError::NoFinger { event: 0, string: 0 })
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 use guqin_core::protocol::{ArmTrajectory, Side};
 use guqin_core::rig::Rig;
 use guqin_core::robot::{JointVector, min_jerk};
-use guqin_core::score::Finger;
+use guqin_core::score::Extended;
 
 use crate::collision::Scene;
 use crate::optimize::Problem;
@@ -43,7 +43,7 @@ impl<'a> Transit<'a> {
         &self,
         a: JointVector,
         b: JointVector,
-        finger: Option<Finger>,
+        finger: Extended,
         times: impl Fn(f64) -> (f64, f64),
     ) -> Vec<Waypoint> {
         let timed = |via: Option<JointVector>| {
@@ -80,13 +80,13 @@ impl<'a> Transit<'a> {
 
     /// An arm's waypoints: every event's primitive (`events`, each at rest at its ends) joined
     /// by the free moves from `home` at `start`, between them, and back to `home` at `end`,
-    /// with `fingers[k]` the finger out on the way to event k (the last, on the way home). The
+    /// with `fingers[k]` the fingers out on the way to event k (the last, on the way home). The
     /// move from home starts earlier, and the move back ends later, where their route needs it.
     pub fn join(
         &self,
         home: JointVector,
         events: &[Vec<Waypoint>],
-        fingers: &[Option<Finger>],
+        fingers: &[Extended],
         start: f64,
         end: f64,
     ) -> Vec<Waypoint> {
@@ -115,7 +115,7 @@ impl<'a> Transit<'a> {
 
     /// The least clearance (up to a little more than needed) along the min-jerk move from `a`
     /// to `b`, the other arm where its trajectory has it at each instant.
-    fn clearance(&self, other: &ArmTrajectory, a: &Waypoint, b: &Waypoint, finger: Option<Finger>) -> f64 {
+    fn clearance(&self, other: &ArmTrajectory, a: &Waypoint, b: &Waypoint, finger: Extended) -> f64 {
         let n = ((b.t - a.t) * self.problem.rate_hz).ceil().max(1.0) as usize;
         (0..=n)
             .map(|k| {
@@ -129,11 +129,11 @@ impl<'a> Transit<'a> {
     }
 }
 
-/// The finger an arm's hand has extended at `t`: its phase's, or its last phase's until the
+/// The fingers an arm's hand has extended at `t`: its phase's, or its last phase's until the
 /// next (as the collision check has it).
-fn finger_at(traj: &ArmTrajectory, t: f64) -> Option<Finger> {
+fn finger_at(traj: &ArmTrajectory, t: f64) -> Extended {
     // Phases are in time order: the last one begun by `t`.
-    traj.phases[..traj.phases.partition_point(|p| p.start_s <= t)].last().and_then(|p| p.finger)
+    traj.phases[..traj.phases.partition_point(|p| p.start_s <= t)].last().map(|p| p.extended()).unwrap_or_default()
 }
 
 #[cfg(test)]
@@ -163,12 +163,12 @@ mod tests {
         let (home, to) = (rig.arm(Side::Left).home, schedule.left.command_for(approach).unwrap());
         let start = -rig.timing.preroll_s;
         let straight =
-            transit.clearance(&schedule.right, &Waypoint { t: start, q: home }, &Waypoint { t: approach, q: to }, None);
+            transit.clearance(&schedule.right, &Waypoint { t: start, q: home }, &Waypoint { t: approach, q: to }, Extended::NONE);
         assert!(straight < 0.0, "the straight move collides: {straight} m");
-        let route = transit.route(home, to, None, |_| (start, approach));
+        let route = transit.route(home, to, Extended::NONE, |_| (start, approach));
         assert_eq!(route.len(), 3, "through one via");
         for leg in route.windows(2) {
-            let c = transit.clearance(&schedule.right, &leg[0], &leg[1], None);
+            let c = transit.clearance(&schedule.right, &leg[0], &leg[1], Extended::NONE);
             assert!(c >= TRANSIT_CLEARANCE_M, "{c} m");
         }
     }

@@ -80,6 +80,7 @@ mod tests {
             right_branch: None,
             left_branch: None,
             clearance_m: None,
+            with: None,
         }
     }
 

@@ -139,7 +139,7 @@ impl ArmSim {
     fn tips(&self, guqin_from_world: &Isometry3<f64>) -> Vec<(Finger, Point3<f64>)> {
         let flange = guqin_from_world * self.world_from_base * self.model.fk(&self.servo.q());
         let extended = self.servo.finger();
-        self.hand.fingers.keys().filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended)?))).collect()
+        self.hand.fingers.keys().filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended.into())?))).collect()
     }
 }
 

@@ -22,6 +22,7 @@ pub fn event(index: usize, string: u8, articulation: Articulation, t_k: f64) -> 
         right_branch: None,
         left_branch: None,
         clearance_m: None,
+        with: None,
     }
 }
 
@@ -43,6 +44,7 @@ pub fn schedule(events: Vec<ScheduledEvent>, start_s: f64, duration_s: f64) -> S
             start_s: (e.t_k - 0.05).max(start_s),
             end_s: e.t_k,
             finger: Some(e.finger),
+            with: None,
         })
         .collect();
     Schedule {

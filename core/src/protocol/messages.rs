@@ -11,7 +11,7 @@ use crate::instrument::{Articulation, StringId, Tuning};
 use crate::rig::{CameraConfig, Rig};
 use crate::robot::JointVector;
 use crate::robot::Side;
-use crate::score::{Finger, Score};
+use crate::score::{Extended, Finger, Score};
 
 macro_rules! message {
     ($($t:ty => $name:literal),* $(,)?) => {
@@ -126,6 +126,16 @@ pub struct PhaseSpan {
     pub end_s: f64,
     /// The finger the hand extends during this phase.
     pub finger: Option<Finger>,
+    /// The second finger out during a chord's stroke.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with: Option<Finger>,
+}
+
+impl PhaseSpan {
+    /// The fingers the hand has out during this phase.
+    pub fn extended(&self) -> Extended {
+        Extended::of(self.finger.into_iter().chain(self.with))
+    }
 }
 
 /// A joint trajectory sampled at the arm's servo rate, with the phases laid over it.
@@ -275,6 +285,28 @@ pub struct ScheduledEvent {
     /// Smallest clearance between bodies while this event's phases run, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clearance_m: Option<f64>,
+    /// A chord's second string, sounded by a second finger in the same stroke.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with: Option<ScheduledChordNote>,
+}
+
+/// The second note of a chord's stroke.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ScheduledChordNote {
+    pub string: StringId,
+    #[serde(flatten)]
+    pub articulation: Articulation,
+    pub score_finger: Option<Finger>,
+    pub finger: Finger,
+    pub expected_f0: f64,
+}
+
+impl ScheduledEvent {
+    /// Whether the pluck waits for the left hand's gate: a harmonic on either string.
+    pub fn harmonic(&self) -> bool {
+        let harmonic = |a: &Articulation| matches!(a, Articulation::Harmonic { .. });
+        harmonic(&self.articulation) || self.with.is_some_and(|w| harmonic(&w.articulation))
+    }
 }
 
 /// The compiled, executable plan of one performance.
