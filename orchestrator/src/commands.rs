@@ -39,6 +39,21 @@ pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<(), planner::PlanE
         );
         rig.contact = contact;
     }
+    let pluck = feasible.rig.pluck;
+    if pluck.stroke_s != rig.pluck.stroke_s {
+        eprintln!(
+            "auto-kappa: the right hand's stroke {:.3} s (the rig's {:.3} s is too fast for the arm's joints here), \
+             its descend and retract slowed as much",
+            pluck.stroke_s, rig.pluck.stroke_s
+        );
+    }
+    if pluck.u != rig.pluck.u {
+        eprintln!(
+            "auto-kappa: the right hand plucks at {:.3} of the string (the rig's {:.3} brings the arms together here)",
+            pluck.u, rig.pluck.u
+        );
+    }
+    rig.pluck = pluck;
     Ok(())
 }
 

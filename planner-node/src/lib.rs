@@ -160,15 +160,20 @@ pub fn timing_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
 /// The request slowed just enough to plan (`--auto-kappa`): the smallest kappa (at least the
 /// score's) at which the timing bound of eq. 9 holds, then, where a travel between events
 /// would still exceed a joint's velocity or acceleration limit, stretched (by the ratio to the
-/// limit, or its square root for an acceleration) until it compiles. The left hand's approach
-/// and release take fixed times that no kappa lengthens, and near the ends of the strings its
-/// wrist cannot make them within its acceleration limit: where the left arm's trajectory finds
-/// no solution, those two primitives are slowed first (by half again each time, up to
-/// `MAX_CONTACT_SLOWDOWN` times), and kappa only after.
+/// limit, or its square root for an acceleration) until it compiles. The primitives take fixed
+/// times that no kappa lengthens: the left hand's approach and release, which near the ends of
+/// the strings its wrist cannot make within its acceleration limit, and the right hand's
+/// descend, stroke and retract, which with the hand turned across a chord's two strings can ask
+/// the arm's joints for more than their velocity limit. Where an arm's trajectory finds no
+/// solution, its primitives are slowed first (the left's by half again each time, up to
+/// `MAX_CONTACT_SLOWDOWN` times; the right's by a quarter, up to `MAX_PLUCK_SLOWDOWN` times),
+/// and kappa only after. Where the arms would collide, the right hand plucks nearer the yueshan
+/// (by `PLUCK_POINT_STEP` of the string at a time, down to the rig's `u_min`).
 pub fn feasible(req: &CompileRequest) -> Result<CompileRequest, PlanError> {
     let mut req = req.clone();
     let (approach_s, release_s) = (req.rig.contact.approach_s, req.rig.contact.release_s);
-    let mut slowdown = 1.0;
+    let pluck = req.rig.pluck;
+    let (mut slowdown, mut pluck_slowdown) = (1.0, 1.0);
     req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
     for _ in 0..KAPPA_SEARCH_STEPS {
         match compile(&req) {
@@ -185,7 +190,20 @@ pub fn feasible(req: &CompileRequest) -> Result<CompileRequest, PlanError> {
                 req.rig.contact.release_s = release_s * slowdown;
                 req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
             }
+            Err(PlanError::Trajectory { side: Side::Right, .. }) if pluck_slowdown < MAX_PLUCK_SLOWDOWN => {
+                pluck_slowdown = (pluck_slowdown * 1.25).min(MAX_PLUCK_SLOWDOWN);
+                req.rig.pluck.descend_s = pluck.descend_s * pluck_slowdown;
+                req.rig.pluck.stroke_s = pluck.stroke_s * pluck_slowdown;
+                req.rig.pluck.retract_s = pluck.retract_s * pluck_slowdown;
+                req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+            }
             Err(PlanError::Trajectory { .. }) => req.score.kappa *= 1.1,
+            // Nearer the yueshan the right arm's forearm and hand keep further from the left
+            // hand working between hui 3 and 7.
+            Err(PlanError::Collision { .. }) if req.rig.pluck.u > req.rig.pluck.u_min => {
+                req.rig.pluck.u = (req.rig.pluck.u - PLUCK_POINT_STEP).max(req.rig.pluck.u_min);
+                req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+            }
             Err(e) => return Err(e),
         }
     }
@@ -199,8 +217,15 @@ pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
 
 /// How many times slower than the rig's the left hand's approach and release may be made.
 pub const MAX_CONTACT_SLOWDOWN: f64 = 3.0;
+/// How many times slower than the rig's the right hand's pluck may be made: at twice its time
+/// the fingertip still crosses the string at about 0.18 m/s, a stroke rather than a rest.
+pub const MAX_PLUCK_SLOWDOWN: f64 = 2.0;
 
-const KAPPA_SEARCH_STEPS: usize = 20;
+/// How far nearer the yueshan each step of [`feasible`] moves the pluck point, a fraction of the
+/// string (11 mm on the default instrument).
+pub const PLUCK_POINT_STEP: f64 = 0.01;
+
+const KAPPA_SEARCH_STEPS: usize = 30;
 
 /// A stable id for the same request (FNV-1a of its JSON).
 fn schedule_id(req: &CompileRequest) -> u64 {
@@ -318,7 +343,7 @@ mod tests {
         let stroke_end = |s: &Schedule, e: &guqin_core::protocol::ScheduledEvent| {
             let t_end = e.t_k + req.rig.right_pluck().stroke_s / 2.0;
             let k = ((t_end - (s.right.start_s + s.right.latency_s)) * s.right.rate_hz).round() as usize;
-            trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger).unwrap()
+            trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger, e.finger.into()).unwrap()
         };
         let frame = req.geometry.frame(first.string);
         let moved =
@@ -360,6 +385,99 @@ mod tests {
             // Other strings keep the rig's hold.
             let other = s.events.iter().position(|e| e.string != string).unwrap();
             assert!((hold(&s, other) - c.hold_s).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_chords_two_fingertips_cross_both_strings_together_at_the_onset() {
+        let mut req = request("cang-hai-xiao-open.toml");
+        // The octave of zheng diao, an open string over a stopped one, an open string over a
+        // harmonic (the left hand on the chord's other note), then a single note.
+        let toml = "[defaults]\nfinger = \"middle\"\n\
+                    [[event]]\nstring = 1\nioi = 1.5\nwith = { string = 6, mode = \"open\" }\n\
+                    [[event]]\nstring = 7\nioi = 1.5\nwith = { string = 5, mode = \"stopped\", hui = 9 }\n\
+                    [[event]]\nstring = 3\nioi = 1.5\nwith = { string = 4, mode = \"harmonic\", hui = 7 }\n\
+                    [[event]]\nstring = 2\nioi = 1.5\n";
+        req.score = parse_score(toml, "chords.toml").unwrap();
+        req.score.kappa = feasible_kappa(&req).unwrap();
+        let s = compile(&req).unwrap();
+        eprintln!("chords plan at kappa {:.3}", req.score.kappa);
+        assert_eq!(s.validate(), Ok(()));
+        for side in [Side::Left, Side::Right] {
+            assert_eq!(violation(&req, side, &s.trajectory(side).q), None, "{side}: within limits");
+        }
+        assert!(s.clearance.as_ref().is_some_and(|c| c.distance_m > 0.0), "collision-free");
+        let k_of = |t: f64| ((t - (s.right.start_s + s.right.latency_s)) * s.right.rate_hz).round() as usize;
+        for e in &s.events[..3] {
+            let with = e.with.expect("a chord in the schedule");
+            assert_ne!(with.finger, e.finger);
+            assert_eq!(e.contact.is_some(), e.index > 1, "event {}: the left hand on the touched note", e.index);
+            let out = guqin_core::score::Extended::of([e.finger, with.finger]);
+            let q = &s.right.q[k_of(e.t_k)];
+            // Each tip in its own string's frame: across the centerline and below it.
+            let place = |finger, string| {
+                let tip = trajectory::fingertip(&req.rig, &req.geometry, Side::Right, q, finger, out).unwrap();
+                let line = req.geometry.string(string);
+                let frame = req.geometry.frame(string);
+                let v = tip - line.yueshan;
+                (v.dot(&frame.r), v.dot(&frame.n) - (line.at(v.dot(&frame.t) / line.length()) - line.yueshan).dot(&frame.n))
+            };
+            let (a, b) = (place(e.finger, e.string), place(with.finger, with.string));
+            eprintln!(
+                "event {}: {:?} on string {} at {:+.2} mm across, {:+.2} mm up; {:?} on string {} at {:+.2}, {:+.2}",
+                e.index, e.finger, e.string, a.0 * 1e3, a.1 * 1e3, with.finger, with.string, b.0 * 1e3, b.1 * 1e3
+            );
+            assert!((a.0 - b.0).abs() < 5e-4 && (a.1 - b.1).abs() < 5e-4, "event {}: {a:?} vs {b:?}", e.index);
+            assert!(a.0.abs() < 2e-3 && (a.1 - req.rig.right_pluck().pluck[2]).abs() < 1e-3, "event {}: {a:?}", e.index);
+        }
+        assert!(s.events[3].with.is_none());
+    }
+
+    #[test]
+    fn a_phrase_of_every_technique_plans_within_limits_and_collision_free_at_the_kappa_found() {
+        use guqin_core::Articulation;
+        let req = request("techniques.toml");
+        // What the phrase holds, so that it keeps testing what it says.
+        let events = &req.score.events;
+        let chords = events.iter().filter(|e| e.with.is_some()).count();
+        let harmonic_hui: std::collections::BTreeSet<u8> = events
+            .iter()
+            .flat_map(|e| [Some(e.articulation), e.with.map(|w| w.articulation)])
+            .filter_map(|a| match a {
+                Some(Articulation::Harmonic { hui }) => Some(hui),
+                _ => None,
+            })
+            .collect();
+        let stopped: Vec<f64> = events
+            .iter()
+            .filter_map(|e| match e.articulation {
+                Articulation::Stopped { hui } => Some(hui.value()),
+                _ => None,
+            })
+            .collect();
+        let run = events.windows(4).any(|w| w.iter().take(3).all(|e| e.ioi <= 0.125));
+        assert!(chords >= 3 && harmonic_hui.len() >= 6 && run, "{chords} chords, harmonics at {harmonic_hui:?}");
+        assert!(stopped.iter().any(|h| h.fract() != 0.0) && stopped.iter().any(|h| *h > 13.0));
+        assert!(stopped.iter().filter(|h| **h <= 5.0).count() >= 3, "the left hand at hui 1-5: {stopped:?}");
+
+        let slowed = feasible(&req).unwrap();
+        let s = compile(&slowed).unwrap();
+        eprintln!(
+            "techniques: kappa {:.3}, stroke {:.3} s, pluck point {:.3}, approach {:.3} s; closest approach {:.1} mm",
+            slowed.score.kappa,
+            slowed.rig.pluck.stroke_s,
+            slowed.rig.pluck.u,
+            slowed.rig.contact.approach_s,
+            s.clearance.as_ref().unwrap().distance_m * 1e3
+        );
+        assert_eq!(s.validate(), Ok(()));
+        for side in [Side::Left, Side::Right] {
+            assert_eq!(violation(&slowed, side, &s.trajectory(side).q), None, "{side}: within limits");
+        }
+        assert!(s.clearance.as_ref().is_some_and(|c| c.distance_m > 0.0), "collision-free");
+        for (e, planned) in events.iter().zip(&s.events) {
+            assert_eq!(planned.with.map(|w| w.string), e.with.map(|w| w.string), "event {}", e.index);
+            assert_eq!(planned.contact.is_some(), e.left_note().is_some(), "event {}", e.index);
         }
     }
 

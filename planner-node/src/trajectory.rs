@@ -202,19 +202,20 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &T
     Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
 }
 
-/// The fingertip a joint configuration puts on the instrument, in the guqin frame (for tests
-/// and reports).
+/// The fingertip a joint configuration puts on the instrument, with the fingers `extended` out,
+/// in the guqin frame (for tests and reports).
 pub fn fingertip(
     rig: &Rig,
     g: &GuqinGeometry,
     side: Side,
     q: &JointVector,
     finger: Finger,
+    extended: Extended,
 ) -> Result<Point3<f64>, PlanError> {
     let model = rig.arm_model(side)?;
     let guqin_from_flange = g.world_from_guqin.iso().inverse() * rig.arm(side).base.iso() * model.fk(q);
     let hand = rig.hand(side)?;
-    hand.tip_in_world(&guqin_from_flange, finger, finger.into()).ok_or(PlanError::NoFinger { event: 0, string: 0 })
+    hand.tip_in_world(&guqin_from_flange, finger, extended).ok_or(PlanError::NoFinger { event: 0, string: 0 })
 }
 
 #[cfg(test)]
