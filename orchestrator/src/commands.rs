@@ -67,18 +67,18 @@ pub fn plan_table(s: &Schedule) -> String {
     let branch = |b: Option<u8>| b.map_or("-".to_owned(), |b| b.to_string());
     let mut out =
         String::from("event string mode      hui   finger (score)   t_K s  branch R/L  clearance mm  binding\n");
+    let hui = |a: guqin_core::Articulation| match a {
+        guqin_core::Articulation::Open => "-".to_owned(),
+        guqin_core::Articulation::Harmonic { hui } => hui.to_string(),
+        guqin_core::Articulation::Stopped { hui } => format!("{}", hui.value()),
+    };
     for e in &s.events {
-        let hui = match e.articulation {
-            guqin_core::Articulation::Open => "-".to_owned(),
-            guqin_core::Articulation::Harmonic { hui } => hui.to_string(),
-            guqin_core::Articulation::Stopped { hui } => format!("{}", hui.value()),
-        };
         out += &format!(
             "{:>5} {:>6} {:<9} {:>4}   {:<6} ({:<6}) {:>7.3}  {:>10}  {:>12}  {}\n",
             e.index,
             e.string.to_string(),
             e.articulation.mode_name(),
-            hui,
+            hui(e.articulation),
             e.finger.name(),
             e.score_finger.name(),
             e.t_k,
@@ -86,6 +86,18 @@ pub fn plan_table(s: &Schedule) -> String {
             e.clearance_m.map_or("-".to_owned(), |c| format!("{:.1}", c * 1e3)),
             e.binding_limit.map_or(e.binding.to_string(), |l| format!("{} ({l})", e.binding))
         );
+        // A chord's other string, in the same stroke.
+        if let Some(w) = e.with {
+            out += &format!(
+                "{:>5} {:>6} {:<9} {:>4}   {:<6} ({:<6})\n",
+                "+",
+                w.string.to_string(),
+                w.articulation.mode_name(),
+                hui(w.articulation),
+                w.finger.name(),
+                w.score_finger.map_or("-", |f| f.name())
+            );
+        }
     }
     out += &format!("duration {:.2} s (motion, from T0), schedule id {}\n", s.duration_s, s.id);
     if let Some(c) = &s.clearance {

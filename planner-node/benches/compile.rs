@@ -1,5 +1,6 @@
 //! Planner benchmarks: a full compile of the 25-event benchmark phrase (both arms, every stage),
-//! synthetic phrases of 100 / 1,000 / 5,000 events, and closed-form IK calls per arm.
+//! synthetic phrases of 100 / 1,000 / 5,000 events, the phrase of every technique and a
+//! 2,000-event piece of it (chords among them), and closed-form IK calls per arm.
 //!
 //!     cargo bench -p planner-node --bench compile
 
@@ -19,9 +20,8 @@ fn request(file: &str) -> CompileRequest {
     CompileRequest { score, rig, geometry }
 }
 
-/// The benchmark phrase repeated to `n` events.
-fn repeated(n: usize) -> CompileRequest {
-    let mut req = request("cang-hai-xiao-h7.toml");
+/// A phrase repeated to `n` events.
+fn repeated(mut req: CompileRequest, n: usize) -> CompileRequest {
     let base = req.score.events.clone();
     req.score.events = (0..n)
         .map(|i| {
@@ -48,12 +48,27 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("compile synthetic");
     g.sample_size(10);
     for n in [100, 1_000, 5_000] {
-        let req = repeated(n);
+        let req = repeated(request("cang-hai-xiao-h7.toml"), n);
         g.throughput(Throughput::Elements(n as u64));
         g.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, r| {
             b.iter(|| planner::compile(black_box(r)).unwrap())
         });
     }
+    g.finish();
+    // The phrase of every technique (4 chords among its 20 events, a run of 0.125 s notes,
+    // stopped notes past hui 13 and at hui 2-5) at the kappa and primitives auto-kappa finds,
+    // and repeated to a 2,000-event piece.
+    let techniques = planner::feasible(&request("techniques.toml")).unwrap();
+    c.bench_function("compile techniques.toml (20 events, 4 chords)", |b| {
+        b.iter(|| planner::compile(black_box(&techniques)).unwrap())
+    });
+    let mut g = c.benchmark_group("compile with chords");
+    g.sample_size(10);
+    let piece = repeated(techniques, 2_000);
+    g.throughput(Throughput::Elements(2_000));
+    g.bench_with_input(BenchmarkId::from_parameter(2_000), &piece, |b, r| {
+        b.iter(|| planner::compile(black_box(r)).unwrap())
+    });
     g.finish();
     let rig = Rig::default_rig().unwrap();
     let mut g = c.benchmark_group("closed-form IK");

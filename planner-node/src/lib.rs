@@ -576,6 +576,30 @@ mod tests {
     }
 
     #[test]
+    fn auto_kappa_slows_the_stroke_of_a_chord_the_arm_cannot_strike_in_the_rigs_time() {
+        // Index finger on string 6 and thumb on string 4: the turned hand's stroke asks the
+        // Elfin's joint 3 for more than 1.57 rad/s at any kappa.
+        let mut req = request("cang-hai-xiao-open.toml");
+        let toml = "[defaults]\nfinger = \"index\"\n\
+                    [[event]]\nstring = 1\nioi = 0.25\n\
+                    [[event]]\nstring = 1\nioi = 0.25\nmode = \"stopped\"\nhui = 5.62\n\
+                    [[event]]\nstring = 6\nioi = 0.25\nwith = { string = 4, mode = \"open\" }\n";
+        req.score = parse_score(toml, "stroke.toml").unwrap();
+        for kappa in [10.0, 40.0] {
+            req.score.kappa = kappa;
+            let err = compile(&req).unwrap_err();
+            assert!(matches!(err, PlanError::Trajectory { event: 3, side: Side::Right, .. }), "kappa {kappa}: {err}");
+        }
+        req.score.kappa = 1.0;
+        let slowed = feasible(&req).unwrap();
+        let (p, rig) = (&slowed.rig.pluck, &req.rig.pluck);
+        assert!(p.stroke_s > rig.stroke_s && p.stroke_s <= rig.stroke_s * MAX_PLUCK_SLOWDOWN, "{p:?}");
+        assert!((p.descend_s / rig.descend_s - p.stroke_s / rig.stroke_s).abs() < 1e-9);
+        assert!(compile(&slowed).is_ok());
+        eprintln!("stroke slowed to {:.3} s at kappa {:.3}", p.stroke_s, slowed.score.kappa);
+    }
+
+    #[test]
     fn a_hui_7_to_hui_5_move_on_the_next_string_in_1_2_s_plans_at_kappa_1() {
         let mut req = request("cang-hai-xiao-h7.toml");
         let toml = "[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\n\

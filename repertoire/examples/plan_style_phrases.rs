@@ -38,8 +38,15 @@ fn main() {
         match planner::feasible(&req) {
             Ok(slowed) => {
                 let slowdown = slowed.rig.contact.approach_s / req.rig.contact.approach_s;
-                let slower =
+                let mut slower =
                     if slowdown > 1.0 { format!(", contact primitives {slowdown:.2}x slower") } else { String::new() };
+                let stroke = slowed.rig.pluck.stroke_s / req.rig.pluck.stroke_s;
+                if stroke > 1.0 {
+                    slower += &format!(", pluck {stroke:.2}x slower");
+                }
+                if slowed.rig.pluck.u != req.rig.pluck.u {
+                    slower += &format!(", plucked at {:.3} of the string", slowed.rig.pluck.u);
+                }
                 let kappa = slowed.score.kappa;
                 println!("{head}: plans at kappa {kappa:.3}{slower} ({:.1} s)", started.elapsed().as_secs_f64());
                 kappas.push(kappa);

@@ -1,7 +1,7 @@
-//! The style set (thirty phrases written in the style of real pieces, chords aside: harmonics at
-//! many hui, stopped notes anywhere up to the longyin, note values down to 1/8 beat) plans with
-//! `--auto-kappa`'s search, at least 90% of it, and every phrase that does not is refused naming
-//! its event.
+//! The style set (thirty phrases written in the style of real pieces: two-string chords,
+//! harmonics at many hui, stopped notes anywhere up to the longyin, note values down to 1/8 beat)
+//! plans with `--auto-kappa`'s search, at least 90% of it, and every phrase that does not is
+//! refused naming its event.
 
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::CompileRequest;
@@ -13,7 +13,7 @@ fn at_least_nine_in_ten_style_phrases_plan_and_the_rest_are_refused_naming_the_e
     let rig = Rig::default_rig().unwrap();
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let mut planned = Vec::new();
-    for (n, imported) in repertoire::synthetic::style_set(false).iter().enumerate() {
+    for (n, imported) in repertoire::synthetic::style_set(true).iter().enumerate() {
         let score = parse_score(&imported.toml, "style.toml").unwrap();
         let req = CompileRequest { score, rig: rig.clone(), geometry: geometry.clone() };
         match planner::feasible(&req) {

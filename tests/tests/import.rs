@@ -65,7 +65,7 @@ fn a_folder_imports_with_its_tuning_table_and_the_scores_check() {
 }
 
 #[test]
-fn the_example_piece_imports_checks_and_plans_or_is_refused_naming_the_event() {
+fn the_example_piece_imports_checks_and_plans_its_chord_as_one_stroke() {
     let out = tempdir("import-example").join("example.toml");
     let example = scores().join("musicxml/import-example.musicxml");
     let (code, stdout, stderr) =
@@ -76,10 +76,12 @@ fn the_example_piece_imports_checks_and_plans_or_is_refused_naming_the_event() {
     assert!(text.contains("[[event]] # measure 3, beat 1: C4 with C3, sounding F3 with F2"), "{text}");
     let (code, _, stderr) = guqin(&["check", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{stderr}");
-    // The planner does not plan a two-finger stroke yet: it refuses naming the chord's event.
-    let (code, _, stderr) = guqin(&["plan", out.to_str().unwrap(), "--auto-kappa"]);
-    assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("event 8: a chord (strings"), "{stderr}");
+    // The chord (event 8) is one stroke of two fingers: its second string on a row of its own.
+    let (code, stdout, stderr) = guqin(&["plan", out.to_str().unwrap(), "--auto-kappa"]);
+    assert_eq!(code, 0, "{stderr}");
+    let chord = stdout.lines().skip_while(|l| !l.trim_start().starts_with("8 ")).nth(1).unwrap_or_default();
+    assert!(chord.trim_start().starts_with("+      3 open"), "{stdout}");
+    assert!(stdout.contains("no collision; within position, velocity, acceleration limits"), "{stdout}");
 }
 
 #[test]
