@@ -92,6 +92,21 @@ struct ArmState {
     cursor: usize,
 }
 
+/// One arm's capsules at one configuration.
+pub(crate) struct Posture(Vec<Part>);
+
+impl Posture {
+    /// Whether the two postures come nearer each other than `distance` (bounding boxes first).
+    pub(crate) fn within(&self, other: &Posture, distance: f64) -> bool {
+        self.0.iter().any(|a| {
+            other.0.iter().any(|b| {
+                gap(&a.aabb, &b.aabb) < distance
+                    && signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule) < distance
+            })
+        })
+    }
+}
+
 /// A box of the static scene, with its bounding box computed once.
 struct Obstacle {
     body: Body,
@@ -271,17 +286,18 @@ impl<'a> Scene<'a> {
     /// How far apart the two arms (links, palms and fingers) are with the right arm at `right`
     /// and the left at `left`, each with its extended fingers; negative by the depth where they
     /// overlap.
-    pub(crate) fn between_arms(
-        &self,
-        right: (&JointVector, Extended),
-        left: (&JointVector, Extended),
-    ) -> f64 {
-        let (r, l) = (self.parts(0, right.0, right.1), self.parts(1, left.0, left.1));
-        r.iter()
+    pub(crate) fn between_arms(&self, right: (&JointVector, Extended), left: (&JointVector, Extended)) -> f64 {
+        let (r, l) = (self.posture(Side::Right, right.0, right.1), self.posture(Side::Left, left.0, left.1));
+        r.0.iter()
             .flat_map(|a| {
-                l.iter().map(move |b| signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule))
+                l.0.iter().map(move |b| signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule))
             })
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// One arm's capsules at `q` with the fingers `extended`, kept for repeated queries.
+    pub(crate) fn posture(&self, side: Side, q: &JointVector, extended: Extended) -> Posture {
+        Posture(self.parts(usize::from(side == Side::Left), q, extended))
     }
 
     /// How far the arm on `side` (links, palm and fingers) is from the other arm and from the

@@ -13,7 +13,7 @@ use guqin_core::score::{Extended, Finger, Score};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use crate::analytic::{self, Kinematics};
-use crate::collision::Scene;
+use crate::collision::{Posture, Scene};
 use crate::fingers::Stroke;
 use crate::optimize::Problem;
 use crate::{PlanError, ik};
@@ -426,8 +426,12 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
             plucks.extend([0.25, 0.5, 0.75].map(|s| (std::array::from_fn(|j| from[j] + (to[j] - from[j]) * s), ext)));
             plucks.extend(next.q.iter().map(|q| (*q, ext)));
         }
+        let plucks: Vec<Posture> = plucks.iter().map(|(q, f)| scene.posture(Side::Right, q, *f)).collect();
         for &k in &layers {
-            solver.avoid(k, |q| plucks.iter().any(|(rq, f)| scene.between_arms((rq, *f), (q, out)) < ARM_CLEARANCE_M));
+            solver.avoid(k, |q| {
+                let left = scene.posture(Side::Left, q, out);
+                plucks.iter().any(|r| r.within(&left, ARM_CLEARANCE_M))
+            });
         }
         targets.push(Targets { i, stroke: Stroke::one(finger), layers, contact: 1 });
     }
