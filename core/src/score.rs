@@ -51,6 +51,10 @@ impl Extended {
     pub fn contains(self, f: Finger) -> bool {
         self.0 & f.bit() != 0
     }
+    /// The fingers out, thumb first.
+    pub fn iter(self) -> impl Iterator<Item = Finger> {
+        Finger::ALL.into_iter().filter(move |f| self.contains(*f))
+    }
 }
 
 impl From<Option<Finger>> for Extended {

@@ -6,12 +6,12 @@ use std::sync::{Arc, Mutex};
 use guqin_core::clock::Stamp;
 use guqin_core::protocol::{ArmCommand, ArmMeasurement, Side};
 use guqin_core::robot::JointVector;
-use guqin_core::score::Finger;
+use guqin_core::score::Extended;
 use transport::Bus;
 
 pub trait Backend {
-    /// Sends one joint setpoint (for the instant `t`) with the finger the hand extends.
-    fn send(&mut self, t: Stamp, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()>;
+    /// Sends one joint setpoint (for the instant `t`) with the fingers the hand extends.
+    fn send(&mut self, t: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<()>;
     /// The latest joint measurement.
     fn measured(&self) -> Option<Measured>;
 }
@@ -51,9 +51,10 @@ impl SimBackend {
 }
 
 impl Backend for SimBackend {
-    fn send(&mut self, t: Stamp, q: &JointVector, finger: Option<Finger>) -> anyhow::Result<()> {
+    fn send(&mut self, t: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<()> {
         self.seq += 1;
-        let cmd = ArmCommand { side: self.side, seq: self.seq, t_ns: t, q: *q, finger };
+        let mut out = fingers.iter();
+        let cmd = ArmCommand { side: self.side, seq: self.seq, t_ns: t, q: *q, finger: out.next(), with: out.next() };
         self.bus.put(&self.bus.keys().sim_arm_cmd(self.side), &cmd)?;
         Ok(())
     }

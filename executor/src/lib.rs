@@ -15,6 +15,7 @@ use std::time::Duration;
 use guqin_core::clock::{Clock, Epoch, PerformanceClock, Silence, Span, Stamp};
 use guqin_core::protocol::*;
 use guqin_core::robot::{ArmModel, JointVector, min_jerk};
+use guqin_core::score::Extended;
 use transport::Bus;
 
 pub use backend::{Backend, Measured, SimBackend};
@@ -130,8 +131,8 @@ pub struct Step {
     pub t: f64,
     pub planned: JointVector,
     pub progress: Progress,
-    /// The finger the hand extends then.
-    pub finger: Option<guqin_core::score::Finger>,
+    /// The fingers the hand extends then.
+    pub fingers: Extended,
 }
 
 /// The servo ticks of one (validated) trajectory on the performance clock, from its first
@@ -179,7 +180,7 @@ impl<'a> Stepping<'a> {
             Some(next) => self.next = Stamp(next),
             None => self.overflowed = true,
         }
-        Some(Step { due, t, planned, progress, finger: span.and_then(|s| s.finger) })
+        Some(Step { due, t, planned, progress, fingers: span.map(|s| s.extended()).unwrap_or_default() })
     }
 }
 
@@ -310,7 +311,7 @@ impl Executor<'_> {
                 self.event(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
                 progress = step.progress;
             }
-            if self.guarded_send(step.due, &q, step.finger)? {
+            if self.guarded_send(step.due, &q, step.fingers)? {
                 last_q = Some(q);
             }
             if k.is_multiple_of(2) {
@@ -336,11 +337,11 @@ impl Executor<'_> {
         &mut self,
         due: Stamp,
         q: &JointVector,
-        finger: Option<guqin_core::score::Finger>,
+        fingers: Extended,
     ) -> anyhow::Result<bool> {
         match self.model.limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper) {
             None => {
-                self.backend.send(due, q, finger)?;
+                self.backend.send(due, q, fingers)?;
                 Ok(true)
             }
             Some(j) => {
@@ -393,7 +394,7 @@ impl Executor<'_> {
         for k in 1..=n {
             let s = min_jerk(k as f64 / n as f64);
             let cmd: JointVector = std::array::from_fn(|j| from[j] + (target[j] - from[j]) * s);
-            self.guarded_send(self.clock.now(), &cmd, None)?;
+            self.guarded_send(self.clock.now(), &cmd, Extended::NONE)?;
             std::thread::sleep(period);
         }
         *q = target;

@@ -38,11 +38,11 @@ fn benches(c: &mut Criterion) {
         let req = request(f);
         c.bench_function(&format!("compile {f}"), |b| b.iter(|| planner::compile(black_box(&req)).unwrap()));
     }
-    // With the Elfin's acceleration limit below what the strokes' reference needs, clarabel
-    // solves every stroke's QP with its limits active.
+    // With the Elfin's acceleration limit below what the strokes' reference needs (53.3 rad/s^2
+    // at the peak), clarabel solves the strokes' QPs with their limits active.
     let mut req = request("cang-hai-xiao-open.toml");
-    req.rig.right.accel_limit = 42.0;
-    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 42 rad/s^2", |b| {
+    req.rig.right.accel_limit = 50.0;
+    c.bench_function("compile cang-hai-xiao-open.toml, right arm limited to 50 rad/s^2", |b| {
         b.iter(|| planner::compile(black_box(&req)).unwrap())
     });
     let mut g = c.benchmark_group("compile synthetic");

@@ -286,6 +286,7 @@ impl<'a> Scene<'a> {
     /// How far apart the two arms (links, palms and fingers) are with the right arm at `right`
     /// and the left at `left`, each with its extended fingers; negative by the depth where they
     /// overlap.
+    #[cfg(test)]
     pub(crate) fn between_arms(&self, right: (&JointVector, Extended), left: (&JointVector, Extended)) -> f64 {
         let (r, l) = (self.posture(Side::Right, right.0, right.1), self.posture(Side::Left, left.0, left.1));
         r.0.iter()

@@ -32,7 +32,7 @@ fn main() {
     let t = Instant::now();
     for k in 0..steps {
         for side in [Side::Left, Side::Right] {
-            world.command(side, k as f64 * 1e-3, rig.arm(side).home, Some(Finger::Index));
+            world.command(side, k as f64 * 1e-3, rig.arm(side).home, Finger::Index.into());
         }
         world.step();
     }

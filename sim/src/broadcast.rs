@@ -55,7 +55,7 @@ impl Broadcast {
         let twin_s = |at: Stamp| self.epoch.since(at);
         let now_s = world.time();
         for (received, c) in commands {
-            world.command(c.side, arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.finger);
+            world.command(c.side, arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.extended());
         }
         let t_ns = self.due();
         let out = world.step();
@@ -143,7 +143,7 @@ mod tests {
         let (q0, _) = w.measure(Side::Right);
         let mut target = q0;
         target[0] += 0.05;
-        let cmd = ArmCommand { side: Side::Right, seq: 0, t_ns: Stamp(0), q: target, finger: None };
+        let cmd = ArmCommand { side: Side::Right, seq: 0, t_ns: Stamp(0), q: target, finger: None, with: None };
         b.step(&mut w, [(Stamp(0), cmd)]);
         for _ in 0..200 {
             b.step(&mut w, []);

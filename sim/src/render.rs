@@ -110,27 +110,30 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
     let c = &rig.contact;
     let mut actions: Vec<(f64, Action)> = Vec::new();
     let onsets = score.ideal_onsets();
-    let contact_on =
-        |i: usize| score.events[i].articulation.left_fraction().map(|_| MARGIN_S + onsets[i] - c.contact_lead_s);
+    let left_string = |i: usize| score.events[i].left_note().map(|(string, _)| string);
+    let contact_on = |i: usize| score.events[i].left_note().map(|_| MARGIN_S + onsets[i] - c.contact_lead_s);
     for (i, (e, t)) in score.events.iter().zip(&onsets).enumerate() {
-        let (s, t) = (e.string.index(), MARGIN_S + t);
-        actions.push((
-            t,
-            Action::Pluck(e.string, rig.pluck.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length)),
-        ));
+        let t = MARGIN_S + t;
+        // A chord's two strings in the same stroke, at the same fraction of the string.
+        let u = rig.pluck.fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length);
+        for string in std::iter::once(e.string).chain(e.with.map(|w| w.string)) {
+            actions.push((t, Action::Pluck(string, u)));
+        }
+        let Some((string, articulation)) = e.left_note() else { continue };
+        let s = string.index();
         // The finger leaves the string no later than the next contact on it: a note stopped (or
         // touched) right after the previous one on the same string stays down through its pluck.
         let next_on_string =
-            (i + 1..score.events.len()).find(|j| score.events[*j].string == e.string).and_then(contact_on);
+            (i + 1..score.events.len()).find(|j| left_string(*j) == Some(string)).and_then(contact_on);
         let release = |at: f64| next_on_string.map_or(at, |on| at.min(on));
-        match e.articulation {
+        match articulation {
             Articulation::Open => {}
             Articulation::Harmonic { .. } => {
-                actions.push((t - c.contact_lead_s, Action::Touch(s, e.articulation.left_fraction())));
+                actions.push((t - c.contact_lead_s, Action::Touch(s, articulation.left_fraction())));
                 actions.push((release(t + c.hold_s), Action::Touch(s, None)));
             }
             Articulation::Stopped { .. } => {
-                actions.push((t - c.contact_lead_s, Action::Stop(s, e.articulation.left_fraction())));
+                actions.push((t - c.contact_lead_s, Action::Stop(s, articulation.left_fraction())));
                 actions.push((release(t + score.kappa * e.ioi - c.release_s), Action::Stop(s, None)));
             }
         }
@@ -197,6 +200,28 @@ mod tests {
                     e.index
                 );
             }
+        }
+    }
+
+    #[test]
+    fn a_chord_sounds_both_strings_each_at_its_pitch() {
+        let rig = Rig::default_rig().unwrap();
+        let toml = "[defaults]\nfinger = \"middle\"\n\
+                    [[event]]\nstring = 1\nioi = 1.0\nwith = { string = 6, mode = \"open\" }\n\
+                    [[event]]\nstring = 7\nioi = 1.0\nwith = { string = 5, mode = \"stopped\", hui = 9 }\n\
+                    [[event]]\nstring = 3\nioi = 1.0\nwith = { string = 4, mode = \"harmonic\", hui = 7 }\n";
+        let score = parse_score(toml, "chords.toml").unwrap();
+        let r = ideal(&score, &rig, score.tuning.0, -90.0, 1);
+        let notes: Vec<(StringId, Articulation)> = score
+            .events
+            .iter()
+            .flat_map(|e| std::iter::once((e.string, e.articulation)).chain(e.with.map(|w| (w.string, w.articulation))))
+            .collect();
+        assert_eq!(r.plucks.len(), 6);
+        for ((t, string, heard), (s, a)) in r.plucks.iter().zip(&notes) {
+            assert_eq!(string, s, "at {t:.2} s");
+            let want = score.tuning.pitch(*s, *a);
+            assert!(cents(*heard, want).abs() < 1.0, "string {s}: sounds {heard:.2} Hz, intended {want:.2} Hz");
         }
     }
 }

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 
 use guqin_core::rng::SeededRng;
 use guqin_core::robot::{ARM_DOF, JointLimit, JointVector};
-use guqin_core::score::Finger;
+use guqin_core::score::Extended;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ServoParams {
@@ -29,8 +29,8 @@ pub struct Servo {
     limits: [JointLimit; ARM_DOF],
     q: JointVector,
     target: JointVector,
-    finger: Option<Finger>,
-    pending: VecDeque<(f64, JointVector, Option<Finger>)>,
+    fingers: Extended,
+    pending: VecDeque<(f64, JointVector, Extended)>,
     noise: SeededRng,
     /// Commands that asked for a position outside the limits (clamped).
     pub clamped: u64,
@@ -38,18 +38,18 @@ pub struct Servo {
 
 impl Servo {
     pub fn new(params: ServoParams, limits: [JointLimit; ARM_DOF], start: JointVector, noise: SeededRng) -> Self {
-        Servo { params, limits, q: start, target: start, finger: None, pending: VecDeque::new(), noise, clamped: 0 }
+        Servo { params, limits, q: start, target: start, fingers: Extended::NONE, pending: VecDeque::new(), noise, clamped: 0 }
     }
 
     /// A setpoint that reached the controller's network interface at time `t` (s).
-    pub fn command(&mut self, t: f64, q: JointVector, finger: Option<Finger>) {
-        self.pending.push_back((t + self.params.latency_s, q, finger));
+    pub fn command(&mut self, t: f64, q: JointVector, fingers: Extended) {
+        self.pending.push_back((t + self.params.latency_s, q, fingers));
     }
 
     /// Advances the controller to time `t` by `dt`.
     pub fn step(&mut self, t: f64, dt: f64) {
         while self.pending.front().is_some_and(|(at, _, _)| *at <= t) {
-            let (_, q, finger) = self.pending.pop_front().expect("checked");
+            let (_, q, fingers) = self.pending.pop_front().expect("checked");
             for (i, l) in self.limits.iter().enumerate() {
                 let c = q[i].clamp(l.lower, l.upper);
                 if c != q[i] {
@@ -57,7 +57,7 @@ impl Servo {
                 }
                 self.target[i] = c;
             }
-            self.finger = finger;
+            self.fingers = fingers;
         }
         let a = 1.0 - (-dt / self.params.tau_s).exp();
         for i in 0..ARM_DOF {
@@ -69,8 +69,9 @@ impl Servo {
     pub fn q(&self) -> JointVector {
         self.q
     }
-    pub fn finger(&self) -> Option<Finger> {
-        self.finger
+    /// The fingers the hand has out.
+    pub fn fingers(&self) -> Extended {
+        self.fingers
     }
     /// What the encoders report.
     pub fn measured(&mut self) -> JointVector {
@@ -91,7 +92,7 @@ mod tests {
     fn step_response_has_latency_then_first_order_lag() {
         let p = ServoParams { latency_s: 0.003, tau_s: 0.02, noise_rad: 0.0 };
         let mut s = Servo::new(p, limits(), [0.0; 6], SeededRng::new(1));
-        s.command(0.0, [0.5; 6], None);
+        s.command(0.0, [0.5; 6], Extended::NONE);
         let dt = 0.001;
         let mut t = 0.0;
         for _ in 0..2 {
@@ -110,7 +111,7 @@ mod tests {
     #[test]
     fn limits_are_enforced_and_counted() {
         let mut s = Servo::new(ServoParams::default(), limits(), [0.0; 6], SeededRng::new(1));
-        s.command(0.0, [2.0, 0.0, 0.0, 0.0, 0.0, -3.0], None);
+        s.command(0.0, [2.0, 0.0, 0.0, 0.0, 0.0, -3.0], Extended::NONE);
         for i in 1..1000 {
             s.step(i as f64 * 0.001, 0.001);
         }

@@ -7,7 +7,7 @@ use guqin_core::protocol::{ExcitationKind, Side};
 use guqin_core::rig::{HandModel, Rig, RigError};
 use guqin_core::rng::SeededRng;
 use guqin_core::robot::{ArmModel, JointVector};
-use guqin_core::score::Finger;
+use guqin_core::score::{Extended, Finger};
 use nalgebra::{Isometry3, Point3};
 
 use crate::servo::{Servo, ServoParams};
@@ -138,8 +138,8 @@ struct ArmSim {
 impl ArmSim {
     fn tips(&self, guqin_from_world: &Isometry3<f64>) -> Vec<(Finger, Point3<f64>)> {
         let flange = guqin_from_world * self.world_from_base * self.model.fk(&self.servo.q());
-        let extended = self.servo.finger();
-        self.hand.fingers.keys().filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended.into())?))).collect()
+        let extended = self.servo.fingers();
+        self.hand.fingers.keys().filter_map(|f| Some((*f, self.hand.tip_in_world(&flange, *f, extended)?))).collect()
     }
 }
 
@@ -238,14 +238,14 @@ impl World {
     }
 
     /// A joint setpoint that arrived at twin time `t` (see `arrival`).
-    pub fn command(&mut self, side: Side, t: f64, q: JointVector, finger: Option<Finger>) {
-        self.arm_mut(side).servo.command(t, q, finger);
+    pub fn command(&mut self, side: Side, t: f64, q: JointVector, fingers: Extended) {
+        self.arm_mut(side).servo.command(t, q, fingers);
     }
 
-    /// Encoder reading and extended finger of one arm.
+    /// Encoder reading and extended finger of one arm (a chord's first, thumb first).
     pub fn measure(&mut self, side: Side) -> (JointVector, Option<Finger>) {
         let servo = &mut self.arm_mut(side).servo;
-        (servo.measured(), servo.finger())
+        (servo.measured(), servo.fingers().iter().next())
     }
 
     /// Follows one fingertip against one string over a step from (r0, h0) to (r1, h1). A tip
@@ -436,7 +436,7 @@ mod tests {
         let mut audio = Vec::new();
         for k in 0..300 {
             home[0] += 1e-4;
-            w.command(Side::Left, k as f64 * STEP_S, home, Some(Finger::Index));
+            w.command(Side::Left, k as f64 * STEP_S, home, Finger::Index.into());
             let out = w.step();
             audio.extend_from_slice(out.samples);
             audio.push(out.tactile_raw);

@@ -131,3 +131,17 @@ fn bad_inputs_are_one_line_naming_the_file_with_exit_2() {
         assert!(!Path::new(&file.with_extension("toml")).exists(), "nothing written for a refused file");
     }
 }
+
+#[test]
+fn a_chord_the_hand_cannot_span_is_refused_by_the_planner_in_one_line_with_exit_2() {
+    let score = tempdir("wide-chord").join("wide.toml");
+    std::fs::write(&score, "[[event]]\nstring = 1\nioi = 1.0\nfinger = \"middle\"\nwith = { string = 7, mode = \"open\" }\n")
+        .unwrap();
+    let (code, _, stderr) = guqin(&["plan", score.to_str().unwrap(), "--auto-kappa"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("wide.toml: event 1: a chord on strings 1 and 7, 82 mm apart at the pluck point: no two fingers"),
+        "{stderr}"
+    );
+}

@@ -58,8 +58,8 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
             let traj = schedule.trajectory(side);
             if t >= next_cmd[k] {
                 let q = traj.sample(t).unwrap();
-                let finger = traj.phase_at(t + traj.latency_s).and_then(|p| p.finger);
-                world.command(side, world.time(), q, finger);
+                let fingers = traj.phase_at(t + traj.latency_s).map(|p| p.extended()).unwrap_or_default();
+                world.command(side, world.time(), q, fingers);
                 next_cmd[k] = t + 1.0 / traj.rate_hz;
             }
         }

@@ -1,12 +1,13 @@
 //! A wrong plan sounds wrong in the twin: a stroke 3 mm too shallow is silent, and one a string's
 //! spacing off sideways sounds the neighbouring string instead. The nominal stroke leaves its
-//! string ringing, also with the arm's registration off by its bound.
+//! string ringing, also with the arm's registration off by its bound. A chord's stroke sounds
+//! both its strings, and with its second finger curled only the first.
 
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::StringId;
-use guqin_core::protocol::{CompileRequest, ExcitationKind, Side};
+use guqin_core::protocol::{CompileRequest, ExcitationKind, PhaseSpan, Side};
 use guqin_core::rig::Rig;
-use guqin_core::score::parse_score;
+use guqin_core::score::{Extended, parse_score};
 use sim::world::{Excitation, World, WorldConfig};
 
 /// What one pluck did: the twin's excitations and the RMS of the sound around the onset.
@@ -28,20 +29,26 @@ fn pluck_with_offset(dy: f64, dz: f64) -> Plucked {
         p[1] += dy;
         p[2] += dz;
     }
-    let score = parse_score("[[event]]\nstring = 4\nioi = 1.0\nfinger = \"index\"\n", "one.toml").unwrap();
+    play(&rig, "[[event]]\nstring = 4\nioi = 1.0\nfinger = \"index\"\n", PhaseSpan::extended)
+}
+
+/// Plays a score of open strings in the exact instrument of the rig file (so the plan is the
+/// only error), the hand's fingers out as `out` says for each phase.
+fn play(rig: &Rig, score: &str, out: impl Fn(&PhaseSpan) -> Extended) -> Plucked {
+    let score = parse_score(score, "score.toml").unwrap();
+    let duration = score.duration();
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let schedule = planner::compile(&CompileRequest { score, rig: rig.clone(), geometry }).unwrap();
-    // The exact instrument of the rig file, so the offsets are the only error.
     let cfg =
         WorldConfig { pose_mm: 0.0, pose_deg: 0.0, height_mm: 0.0, registration_mm: 0.0, ..WorldConfig::default() };
-    let mut world = World::new(&rig, &cfg).unwrap();
+    let mut world = World::new(rig, &cfg).unwrap();
     let lead = 2.0;
     let traj = schedule.trajectory(Side::Right);
     let (mut excitations, mut audio) = (Vec::new(), Vec::new());
-    while world.time() < lead + 1.0 {
+    while world.time() < lead + duration {
         let t = world.time() - lead;
-        let finger = traj.phase_at(t + traj.latency_s).and_then(|p| p.finger);
-        world.command(Side::Right, world.time(), traj.sample(t).unwrap(), finger);
+        let fingers = traj.phase_at(t + traj.latency_s).map(&out).unwrap_or_default();
+        world.command(Side::Right, world.time(), traj.sample(t).unwrap(), fingers);
         let out = world.step();
         excitations.extend(out.excitations);
         if t > -0.05 && t < 0.3 {
@@ -88,4 +95,25 @@ fn a_stroke_a_string_spacing_off_sideways_sounds_the_neighbour() {
     let spacing = 0.0135;
     assert_eq!(pluck_with_offset(spacing, 0.0).strings(), vec![s(5)]);
     assert_eq!(pluck_with_offset(-spacing, 0.0).strings(), vec![s(3)]);
+}
+
+/// The octave of zheng diao (strings 1 and 6), then strings 6 and 4, then 3 and 4.
+const CHORDS: &str = "[defaults]\nfinger = \"middle\"\n\
+                      [[event]]\nstring = 1\nioi = 2.0\nwith = { string = 6, mode = \"open\" }\n\
+                      [[event]]\nstring = 6\nioi = 2.0\nwith = { string = 4, mode = \"open\" }\n\
+                      [[event]]\nstring = 3\nioi = 2.0\nwith = { string = 4, mode = \"open\" }\n";
+
+#[test]
+fn a_chords_stroke_sounds_both_its_strings() {
+    let rig = Rig::default_rig().unwrap();
+    let mut heard = play(&rig, CHORDS, PhaseSpan::extended).strings();
+    heard.sort();
+    assert_eq!(heard, vec![s(1), s(3), s(4), s(4), s(6), s(6)]);
+}
+
+#[test]
+fn a_chords_stroke_with_its_second_finger_curled_sounds_only_the_first_string() {
+    let rig = Rig::default_rig().unwrap();
+    let heard = play(&rig, CHORDS, |p| Extended::of(p.finger)).strings();
+    assert_eq!(heard, vec![s(1), s(6), s(3)]);
 }

@@ -500,6 +500,16 @@ pub struct ArmCommand {
     pub q: JointVector,
     /// The finger the hand extends (the others are curled).
     pub finger: Option<Finger>,
+    /// A second finger out, for a chord's stroke.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with: Option<Finger>,
+}
+
+impl ArmCommand {
+    /// The fingers the hand has out.
+    pub fn extended(&self) -> Extended {
+        Extended::of(self.finger.into_iter().chain(self.with))
+    }
 }
 
 /// Measured joints from a controller.
