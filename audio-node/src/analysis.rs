@@ -57,6 +57,15 @@ const LOUDNESS_WINDOW: usize = 960;
 const PLUCK_RISE_DB: f64 = 1.0;
 /// A second string at one onset must reach this fraction of the first one's evidence.
 const SECOND_STRING_RATIO: f32 = 0.3;
+/// A chord's second string, where the score plays one, needs this fraction of the first's
+/// evidence on partials of its own.
+const CHORD_SECOND_RATIO: f32 = 0.1;
+/// The upper string of an octave chord is heard where the lower string's own partials (the odd
+/// ones) carry on average less than this share of the shared ones (the upper string adds to the
+/// even ones only). In the twin an octave chord's share was 0.51-1.09 and a single open string's
+/// 0.49-3.5 (median 1.13, over the open benchmark phrase's ten seeds): the level tells them
+/// apart only in part, and an octave's upper string that sounds may go unheard.
+const CHORD_UPPER_SHARE_MAX: f32 = 1.0;
 /// Samples kept behind the analysis point.
 const HISTORY: usize = 3 * SAMPLE_RATE as usize;
 
@@ -135,7 +144,7 @@ impl Listening {
     pub fn of_score(score: &guqin_core::score::Score) -> Listening {
         Listening::of(
             &score.tuning,
-            score.events.iter().zip(score.ideal_onsets()).map(|(e, t)| (e.string, e.articulation, t)),
+            score.events.iter().zip(score.ideal_onsets()).flat_map(|(e, t)| e.notes().map(move |(s, a)| (s, a, t))),
         )
     }
 }
@@ -275,6 +284,17 @@ impl Analyzer {
             .filter(|(te, e)| (te - t).abs() <= FOLLOW_WINDOW_S && which(e))
             .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
             .map(|(_, e)| *e)
+    }
+
+    /// The other note of a chord the score plays at score time `t`, where `best` is one of its
+    /// notes.
+    fn chord_partner(&self, t: f64, best: Candidate) -> Option<Candidate> {
+        let near = self.events.iter().filter(|(te, _)| (te - t).abs() <= FOLLOW_WINDOW_S);
+        let at = near.clone().min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))?.0;
+        let chord: Vec<Candidate> = near.filter(|(te, _)| *te == at).map(|(_, c)| *c).collect();
+        (chord.len() == 2 && chord.iter().any(|c| c.string == best.string))
+            .then(|| chord.into_iter().find(|c| c.string != best.string))
+            .flatten()
     }
 
     /// Among the candidates that sound `best`'s pitch, the one the score plays nearest to score
@@ -472,6 +492,24 @@ impl Analyzer {
         // touch leaves ringing faintly).
         let open_of_best =
             self.candidates.iter().filter(|c| c.string == best.string).map(|c| c.f0).fold(best.f0, f64::min);
+        // A chord the score plays here: its other string is heard on less evidence than an
+        // unplanned one (the score says to listen for it).
+        if let Some(other) = self.chord_partner(t, best) {
+            let own = harmonic_evidence(&heard.rise, bin_hz, other.f0, &[best.f0, open_of_best]);
+            let n = (other.f0 / best.f0).round();
+            // The upper string of an octave (or a twelfth) has no partial of its own: it is heard
+            // where the lower one's partials that it shares rose more than the others.
+            let shares_every_partial = n >= 2.0 && cents(other.f0, n * best.f0).abs() < 30.0;
+            let heard_it = if shares_every_partial {
+                own_share(&heard.rise, bin_hz, best.f0, n as usize) < CHORD_UPPER_SHARE_MAX
+            } else {
+                own >= CHORD_SECOND_RATIO * best_score
+            };
+            if heard_it {
+                out.push(heard.detection(other));
+                return out;
+            }
+        }
         let brushed = self
             .brushed
             .iter()

@@ -3,6 +3,7 @@
 //! compute RMSE_t, MAE_IOI, pitch MAE and S_evt.
 
 use guqin_core::instrument::{StringId, cents};
+use guqin_core::protocol::Schedule;
 use serde::{Deserialize, Serialize};
 
 pub const MATCH_WINDOW_S: f64 = 0.25;
@@ -188,6 +189,24 @@ pub fn match_events(refs: &[Reference], heard: &[Heard], window: f64) -> Vec<(us
     pairs
 }
 
+/// Scores one trial of a schedule: every note an event, a chord's two strings two events of the
+/// same onset (DESIGN.md section 6), each outcome under the index of its score event.
+pub fn evaluate_schedule(trial: usize, schedule: &Schedule, heard: &[Heard]) -> TrialMetrics {
+    let mut notes: Vec<(usize, Reference)> = schedule
+        .events
+        .iter()
+        .flat_map(|e| e.notes().map(|(string, _, f0)| (e.index, Reference { t: e.t_k, string, f0 })))
+        .collect();
+    // Within a chord, in string order, as the heard strings of one onset are matched.
+    notes.sort_by(|a, b| a.1.t.total_cmp(&b.1.t).then(a.1.string.cmp(&b.1.string)));
+    let refs: Vec<Reference> = notes.iter().map(|n| n.1).collect();
+    let mut m = evaluate(trial, &refs, heard);
+    for (outcome, (index, _)) in m.per_event.iter_mut().zip(&notes) {
+        outcome.index = *index;
+    }
+    m
+}
+
 /// Scores one trial against the reference.
 pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetrics {
     let shift = match (refs.first(), heard.first()) {
@@ -195,7 +214,17 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         _ => 0.0,
     };
     let aligned: Vec<Heard> = heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect();
-    let pairs = match_events(refs, &aligned, MATCH_WINDOW_S);
+    let mut pairs = match_events(refs, &aligned, MATCH_WINDOW_S);
+    // A chord's two strings (references of one onset) are matched by string: two strings heard
+    // a moment apart in the other order swap.
+    for k in 1..pairs.len() {
+        let ((i, j), (i2, j2)) = (pairs[k - 1], pairs[k]);
+        let by_string = |r: usize, h: usize| aligned[h].string == Some(refs[r].string);
+        if refs[i].t == refs[i2].t && !by_string(i, j) && by_string(i, j2) && by_string(i2, j) {
+            pairs[k - 1].1 = j2;
+            pairs[k].1 = j;
+        }
+    }
     let mut per_event: Vec<EventOutcome> = refs
         .iter()
         .enumerate()

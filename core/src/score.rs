@@ -115,6 +115,10 @@ impl Event {
         let touched = |s: StringId, a: Articulation| a.left_fraction().map(|_| (s, a));
         touched(self.string, self.articulation).or_else(|| self.with.and_then(|w| touched(w.string, w.articulation)))
     }
+    /// The strings this event sounds with their articulations: its own, then a chord's other.
+    pub fn notes(&self) -> impl Iterator<Item = (StringId, Articulation)> + '_ {
+        std::iter::once((self.string, self.articulation)).chain(self.with.map(|w| (w.string, w.articulation)))
+    }
     /// Whether this event is held by the left hand's stop until the next onset.
     pub fn stopped(&self) -> bool {
         let stopped = |a: &Articulation| matches!(a, Articulation::Stopped { .. });

@@ -3,7 +3,7 @@
 //! from the arms' events the gated-out plucks with their reasons, the safety violations and the
 //! gate's latencies.
 
-use audio::eval::{Heard, Latency, Reference, TrialMetrics, evaluate};
+use audio::eval::{Heard, Latency, TrialMetrics, evaluate_schedule};
 use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
 
@@ -29,14 +29,12 @@ impl Captured {
 
 /// Trial `trial` of `schedule` as `captured` scores.
 pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMetrics {
-    let refs: Vec<Reference> =
-        schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let in_run: Vec<&(AcousticEvent, Stamp)> = captured.heard_in_run().collect();
     let heard: Vec<Heard> = in_run
         .iter()
         .map(|(a, _)| Heard { t: captured.epoch.since(a.t_on_ns), string: a.string, f0: a.f0_hz })
         .collect();
-    let mut m = evaluate(trial, &refs, &heard);
+    let mut m = evaluate_schedule(trial, schedule, &heard);
     m.audio_event_latency_ms =
         Latency::of(&in_run.iter().map(|(a, at)| (*at - a.t_on_ns).millis()).collect::<Vec<_>>());
     let arm_events = &captured.arm_events;

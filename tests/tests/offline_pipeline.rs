@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use audio::analysis::{Analyzer, Listening};
-use audio::eval::{Heard, ONSET_WINDOW_S, Reference, TrialMetrics, evaluate, onset_f_measure};
+use audio::eval::{Heard, ONSET_WINDOW_S, TrialMetrics, evaluate_schedule, onset_f_measure};
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::cents;
 use guqin_core::protocol::{CompileRequest, ExcitationKind, Schedule, Side};
@@ -67,10 +67,8 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
         plucks.extend(step.excitations.into_iter().filter(|e| e.kind == ExcitationKind::Pluck));
         audio.extend(step.samples.iter().map(|x| *x as f32));
     }
-    let played = schedule.events.iter().map(|e| (e.string, e.articulation, e.t_k));
+    let played = schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k)));
     let detections = Analyzer::analyse(Listening::of(&schedule.tuning, played), &audio);
-    let refs: Vec<Reference> =
-        schedule.events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: e.expected_f0 }).collect();
     let heard: Vec<Heard> =
         detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
     // The truth: every pluck the twin's strings felt, with the pitch they sounded.
@@ -86,8 +84,8 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
     let pitch_errors: Vec<f64> = onsets.matched.iter().map(|(i, j)| cents(heard[*j].f0, truth[*i].f0).abs()).collect();
     let onset_errors_ms = onsets.matched.iter().map(|(i, j)| (heard[*j].t - truth[*i].t) * 1e3).collect();
     let p = Played {
-        heard: evaluate(1, &refs, &heard),
-        truth: evaluate(1, &refs, &truth),
+        heard: evaluate_schedule(1, &schedule, &heard),
+        truth: evaluate_schedule(1, &schedule, &truth),
         onset_errors_ms,
         onsets,
         labels_right,
@@ -285,4 +283,33 @@ fn pitch_alike_strings_are_heard_as_the_score_plays_them_in_the_twin() {
         let worst_onset = p.onset_errors_ms.iter().map(|e| e.abs()).fold(0.0, f64::max);
         assert!(worst_onset <= 10.0, "seed {seed}: an onset {worst_onset:.1} ms from its pluck");
     }
+}
+
+#[test]
+fn chords_are_heard_and_scored_string_by_string() {
+    // An octave (strings 1 and 6), a fifth (1 and 5), strings 6 and 4, 3 and 4, an open string
+    // over a stopped one and over a harmonic.
+    let toml = "[defaults]\nfinger = \"middle\"\n\
+                [[event]]\nstring = 1\nioi = 2.0\nwith = { string = 6, mode = \"open\" }\n\
+                [[event]]\nstring = 1\nioi = 2.0\nwith = { string = 5, mode = \"open\" }\n\
+                [[event]]\nstring = 6\nioi = 2.0\nwith = { string = 4, mode = \"open\" }\n\
+                [[event]]\nstring = 3\nioi = 2.0\nwith = { string = 4, mode = \"open\" }\n\
+                [[event]]\nstring = 7\nioi = 2.0\nwith = { string = 5, mode = \"stopped\", hui = 9 }\n\
+                [[event]]\nstring = 3\nioi = 2.0\nwith = { string = 4, mode = \"harmonic\", hui = 7 }\n";
+    let mut octave_heard = 0;
+    for seed in 1..=3 {
+        let p = play_score("chords.toml", parse_score(toml, "chords.toml").unwrap(), seed, None);
+        let (h, t) = (&p.heard, &p.truth);
+        assert_eq!((t.events, t.correct, t.extra), (12, 12, 0), "seed {seed}: the twin sounds every string");
+        // Each chord's two outcomes under its event's index, one per string.
+        let strings: Vec<(usize, u8)> = h.per_event.iter().map(|e| (e.index, e.string.number())).collect();
+        assert_eq!(strings[..4], [(1, 1), (1, 6), (2, 1), (2, 5)], "seed {seed}");
+        // Every string of every chord heard, but for the upper string of the octave, which
+        // shares every partial with the lower one (see the analysis' CHORD_UPPER_SHARE_MAX).
+        let octave_upper = h.per_event[1].outcome == audio::eval::Outcome::Correct;
+        octave_heard += usize::from(octave_upper);
+        assert_eq!((h.wrong, h.extra), (0, 0), "seed {seed}");
+        assert_eq!(h.correct, 11 + usize::from(octave_upper), "seed {seed}");
+    }
+    eprintln!("the octave's upper string heard in {octave_heard} of 3 seeds");
 }

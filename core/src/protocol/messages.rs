@@ -302,6 +302,12 @@ pub struct ScheduledChordNote {
 }
 
 impl ScheduledEvent {
+    /// The strings this event sounds, each with its articulation and the fundamental it should
+    /// sound: its own, then a chord's other.
+    pub fn notes(&self) -> impl Iterator<Item = (StringId, Articulation, f64)> + '_ {
+        std::iter::once((self.string, self.articulation, self.expected_f0))
+            .chain(self.with.map(|w| (w.string, w.articulation, w.expected_f0)))
+    }
     /// Whether the pluck waits for the left hand's gate: a harmonic on either string.
     pub fn harmonic(&self) -> bool {
         let harmonic = |a: &Articulation| matches!(a, Articulation::Harmonic { .. });
