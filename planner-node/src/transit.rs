@@ -116,7 +116,14 @@ impl<'a> Transit<'a> {
     /// The least clearance (up to a little more than needed) along the min-jerk move from `a`
     /// to `b`, the other arm where its trajectory has it at each instant.
     fn clearance(&self, other: &ArmTrajectory, a: &Waypoint, b: &Waypoint, finger: Extended) -> f64 {
-        let n = ((b.t - a.t) * self.problem.rate_hz).ceil().max(1.0) as usize;
+        // As many instants as either arm needs to move no joint more than `TRANSIT_STEP_RAD`
+        // between two (the min-jerk move's peak speed is 1.875 times its mean), at most one per
+        // servo period: a slow move is checked as finely as a fast one. The plan's own check
+        // walks every state afterwards.
+        let own = a.q.iter().zip(&b.q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) * 1.875;
+        let moved = own.max(travel(other, a.t, b.t));
+        let per_period = ((b.t - a.t) * self.problem.rate_hz).ceil().max(1.0);
+        let n = (moved / TRANSIT_STEP_RAD).ceil().clamp(1.0, per_period) as usize;
         (0..=n)
             .map(|k| {
                 let t = a.t + (b.t - a.t) * k as f64 / n as f64;
@@ -127,6 +134,20 @@ impl<'a> Transit<'a> {
             })
             .fold(f64::INFINITY, f64::min)
     }
+}
+
+/// The finest joint step the free moves' clearance is checked at, rad.
+const TRANSIT_STEP_RAD: f64 = 0.01;
+
+/// The largest distance one joint of `traj` travels between arm times `t0` and `t1`, rad.
+fn travel(traj: &ArmTrajectory, t0: f64, t1: f64) -> f64 {
+    let index = |t: f64| {
+        (((t - traj.latency_s - traj.start_s) * traj.rate_hz).max(0.0) as usize).min(traj.q.len().saturating_sub(1))
+    };
+    let samples = &traj.q[index(t0)..=index(t1).max(index(t0))];
+    (0..6)
+        .map(|j| samples.windows(2).map(|w| (w[1][j] - w[0][j]).abs()).sum::<f64>())
+        .fold(0.0, f64::max)
 }
 
 /// The fingers an arm's hand has extended at `t`: its phase's, or its last phase's until the
