@@ -333,12 +333,7 @@ impl Executor<'_> {
     }
 
     /// Sends a command unless it is outside the joint limits (then reported, never sent).
-    fn guarded_send(
-        &mut self,
-        due: Stamp,
-        q: &JointVector,
-        fingers: Extended,
-    ) -> anyhow::Result<bool> {
+    fn guarded_send(&mut self, due: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<bool> {
         match self.model.limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper) {
             None => {
                 self.backend.send(due, q, fingers)?;

@@ -233,8 +233,8 @@ mod tests {
     use crate::link::recording::{Recorded, one_event};
     use guqin_core::clock::ManualClock;
     use guqin_core::clock::Span;
-    use guqin_core::protocol::{GateReply, PhaseSpan};
     use guqin_core::instrument::Articulation;
+    use guqin_core::protocol::{GateReply, PhaseSpan};
 
     #[test]
     fn a_gate_is_decided_once_and_its_answer_awaited() {

@@ -197,12 +197,17 @@ mod tests {
                 .map(|i| {
                     let s = string(&mut rng);
                     // A third of the notes are chords within the hand's span.
-                    let with = (rng.next_u64() % 3 == 0)
+                    let with = rng
+                        .next_u64()
+                        .is_multiple_of(3)
                         .then(|| string(&mut rng))
                         .filter(|w| *w != s && w.number().abs_diff(s.number()) <= 5)
                         .map(|w| ChordNote {
                             string: w,
-                            finger: (rng.next_u64() % 2 == 0).then(|| Finger::ALL[(rng.next_u64() % 4) as usize]),
+                            finger: rng
+                                .next_u64()
+                                .is_multiple_of(2)
+                                .then(|| Finger::ALL[(rng.next_u64() % 4) as usize]),
                             articulation: Articulation::Open,
                         });
                     chords += usize::from(with.is_some());
@@ -241,7 +246,11 @@ mod tests {
             ioi: 1.0,
             finger: Finger::Middle,
             articulation: Articulation::Open,
-            with: Some(ChordNote { string: StringId::new(with).unwrap(), finger: None, articulation: Articulation::Open }),
+            with: Some(ChordNote {
+                string: StringId::new(with).unwrap(),
+                finger: None,
+                articulation: Articulation::Open,
+            }),
         };
         // The octave of zheng diao, strings 1 and 6, takes the thumb and the ring finger.
         let octave = [chord(1, 6)];

@@ -143,7 +143,8 @@ struct Targets {
 
 fn targets(req: &CompileRequest) -> Result<Targets, PlanError> {
     let CompileRequest { score, rig, geometry } = req;
-    let apart: Vec<Option<f64>> = (0..score.events.len()).map(|i| poses::chord_apart(rig, geometry, score, i)).collect();
+    let apart: Vec<Option<f64>> =
+        (0..score.events.len()).map(|i| poses::chord_apart(rig, geometry, score, i)).collect();
     let strokes = fingers::assign(&score.events, &apart, rig.hand(Side::Right)?, &rig.planner)?;
     let right_poses = trajectory::right_poses(rig, geometry, score, &strokes)?;
     let left_poses = trajectory::left_poses(rig, geometry, score, &right_poses)?;
@@ -343,7 +344,8 @@ mod tests {
         let stroke_end = |s: &Schedule, e: &guqin_core::protocol::ScheduledEvent| {
             let t_end = e.t_k + req.rig.right_pluck().stroke_s / 2.0;
             let k = ((t_end - (s.right.start_s + s.right.latency_s)) * s.right.rate_hz).round() as usize;
-            trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger, e.finger.into()).unwrap()
+            trajectory::fingertip(&req.rig, &req.geometry, Side::Right, &s.right.q[k], e.finger, e.finger.into())
+                .unwrap()
         };
         let frame = req.geometry.frame(first.string);
         let moved =
@@ -420,15 +422,30 @@ mod tests {
                 let line = req.geometry.string(string);
                 let frame = req.geometry.frame(string);
                 let v = tip - line.yueshan;
-                (v.dot(&frame.r), v.dot(&frame.n) - (line.at(v.dot(&frame.t) / line.length()) - line.yueshan).dot(&frame.n))
+                (
+                    v.dot(&frame.r),
+                    v.dot(&frame.n) - (line.at(v.dot(&frame.t) / line.length()) - line.yueshan).dot(&frame.n),
+                )
             };
             let (a, b) = (place(e.finger, e.string), place(with.finger, with.string));
             eprintln!(
                 "event {}: {:?} on string {} at {:+.2} mm across, {:+.2} mm up; {:?} on string {} at {:+.2}, {:+.2}",
-                e.index, e.finger, e.string, a.0 * 1e3, a.1 * 1e3, with.finger, with.string, b.0 * 1e3, b.1 * 1e3
+                e.index,
+                e.finger,
+                e.string,
+                a.0 * 1e3,
+                a.1 * 1e3,
+                with.finger,
+                with.string,
+                b.0 * 1e3,
+                b.1 * 1e3
             );
             assert!((a.0 - b.0).abs() < 5e-4 && (a.1 - b.1).abs() < 5e-4, "event {}: {a:?} vs {b:?}", e.index);
-            assert!(a.0.abs() < 2e-3 && (a.1 - req.rig.right_pluck().pluck[2]).abs() < 1e-3, "event {}: {a:?}", e.index);
+            assert!(
+                a.0.abs() < 2e-3 && (a.1 - req.rig.right_pluck().pluck[2]).abs() < 1e-3,
+                "event {}: {a:?}",
+                e.index
+            );
         }
         assert!(s.events[3].with.is_none());
     }

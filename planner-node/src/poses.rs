@@ -331,7 +331,8 @@ fn chord_turn(
     let rot0 = along(&g.frame(e.string));
     let ext = stroke.extended();
     let unreachable = || PlanError::Unreachable { event: e.index, side: Side::Right, what: "chord" };
-    let tip = |f| hand.tip_in_flange(f, ext).ok_or(PlanError::NoFinger { event: e.index, string: with.string.number() });
+    let tip =
+        |f| hand.tip_in_flange(f, ext).ok_or(PlanError::NoFinger { event: e.index, string: with.string.number() });
     let v0 = rot0 * (tip(g_finger)? - tip(stroke.finger)?);
     let span = v0.norm();
     let (a, b) = (g.string(e.string), g.string(with.string));
@@ -472,8 +473,7 @@ mod tests {
                 let e = &score.events[0];
                 let (frame, point) =
                     (g.frame(e.string), g.string(e.string).at(e.articulation.left_fraction().unwrap()));
-                let k =
-                    solver
+                let k = solver
                     .reach(
                         &along(&frame),
                         frame.offset(point, rig.contact.touch),

@@ -173,10 +173,9 @@ pub fn scheduled_events(score: &Score, rig: &Rig, strokes: &[Stroke], o: &Onsets
         .enumerate()
         .map(|(i, e)| {
             let t_k = o.t_k[i];
-            let contact = e.left_note().map(|_| ContactWindow {
-                on_s: t_k - rig.contact.contact_lead_s,
-                off_s: t_k + o.contact_hold[i],
-            });
+            let contact = e
+                .left_note()
+                .map(|_| ContactWindow { on_s: t_k - rig.contact.contact_lead_s, off_s: t_k + o.contact_hold[i] });
             let with = e.with.zip(strokes[i].with).map(|(c, finger)| ScheduledChordNote {
                 string: c.string,
                 articulation: c.articulation,

@@ -141,12 +141,8 @@ pub fn right_arm(
     // The hand goes home only once the left hand is off the string: near the yueshan its way
     // home passes the left arm's wrist.
     let c = &rig.contact;
-    let left_off = score
-        .events
-        .iter()
-        .zip(&o.t_k)
-        .zip(&o.contact_hold)
-        .filter(|((e, _), _)| e.left_fraction().is_some());
+    let left_off =
+        score.events.iter().zip(&o.t_k).zip(&o.contact_hold).filter(|((e, _), _)| e.left_fraction().is_some());
     let home_from = left_off.map(|((_, t), hold)| t + hold + c.release_s).fold(free_from, f64::max);
     if let Some(last) = plucks.last_mut().filter(|_| home_from > free_from) {
         let ret = last[last.len() - 1].q;

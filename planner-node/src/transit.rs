@@ -145,9 +145,7 @@ fn travel(traj: &ArmTrajectory, t0: f64, t1: f64) -> f64 {
         (((t - traj.latency_s - traj.start_s) * traj.rate_hz).max(0.0) as usize).min(traj.q.len().saturating_sub(1))
     };
     let samples = &traj.q[index(t0)..=index(t1).max(index(t0))];
-    (0..6)
-        .map(|j| samples.windows(2).map(|w| (w[1][j] - w[0][j]).abs()).sum::<f64>())
-        .fold(0.0, f64::max)
+    (0..6).map(|j| samples.windows(2).map(|w| (w[1][j] - w[0][j]).abs()).sum::<f64>()).fold(0.0, f64::max)
 }
 
 /// The fingers an arm's hand has extended at `t`: its phase's, or its last phase's until the
@@ -183,8 +181,12 @@ mod tests {
         let approach = schedule.left.phases.iter().find(|p| p.phase == Phase::Approach).unwrap().start_s;
         let (home, to) = (rig.arm(Side::Left).home, schedule.left.command_for(approach).unwrap());
         let start = -rig.timing.preroll_s;
-        let straight =
-            transit.clearance(&schedule.right, &Waypoint { t: start, q: home }, &Waypoint { t: approach, q: to }, Extended::NONE);
+        let straight = transit.clearance(
+            &schedule.right,
+            &Waypoint { t: start, q: home },
+            &Waypoint { t: approach, q: to },
+            Extended::NONE,
+        );
         assert!(straight < 0.0, "the straight move collides: {straight} m");
         let route = transit.route(home, to, Extended::NONE, |_| (start, approach));
         assert_eq!(route.len(), 3, "through one via");

@@ -123,8 +123,7 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
         let s = string.index();
         // The finger leaves the string no later than the next contact on it: a note stopped (or
         // touched) right after the previous one on the same string stays down through its pluck.
-        let next_on_string =
-            (i + 1..score.events.len()).find(|j| left_string(*j) == Some(string)).and_then(contact_on);
+        let next_on_string = (i + 1..score.events.len()).find(|j| left_string(*j) == Some(string)).and_then(contact_on);
         let release = |at: f64| next_on_string.map_or(at, |on| at.min(on));
         match articulation {
             Articulation::Open => {}

@@ -38,7 +38,16 @@ pub struct Servo {
 
 impl Servo {
     pub fn new(params: ServoParams, limits: [JointLimit; ARM_DOF], start: JointVector, noise: SeededRng) -> Self {
-        Servo { params, limits, q: start, target: start, fingers: Extended::NONE, pending: VecDeque::new(), noise, clamped: 0 }
+        Servo {
+            params,
+            limits,
+            q: start,
+            target: start,
+            fingers: Extended::NONE,
+            pending: VecDeque::new(),
+            noise,
+            clamped: 0,
+        }
     }
 
     /// A setpoint that reached the controller's network interface at time `t` (s).

@@ -135,13 +135,17 @@ fn bad_inputs_are_one_line_naming_the_file_with_exit_2() {
 #[test]
 fn a_chord_the_hand_cannot_span_is_refused_by_the_planner_in_one_line_with_exit_2() {
     let score = tempdir("wide-chord").join("wide.toml");
-    std::fs::write(&score, "[[event]]\nstring = 1\nioi = 1.0\nfinger = \"middle\"\nwith = { string = 7, mode = \"open\" }\n")
-        .unwrap();
+    std::fs::write(
+        &score,
+        "[[event]]\nstring = 1\nioi = 1.0\nfinger = \"middle\"\nwith = { string = 7, mode = \"open\" }\n",
+    )
+    .unwrap();
     let (code, _, stderr) = guqin(&["plan", score.to_str().unwrap(), "--auto-kappa"]);
     assert_eq!(code, 2, "{stderr}");
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(
-        stderr.contains("wide.toml: event 1: a chord on strings 1 and 7, 82 mm apart at the pluck point: no two fingers"),
+        stderr
+            .contains("wide.toml: event 1: a chord on strings 1 and 7, 82 mm apart at the pluck point: no two fingers"),
         "{stderr}"
     );
 }

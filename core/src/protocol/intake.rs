@@ -150,7 +150,14 @@ mod tests {
             start_s: -1.0,
             latency_s: 0.01,
             q: vec![[0.0; 6]; 201],
-            phases: vec![PhaseSpan { event, phase, start_s: 0.0, end_s: 0.1, finger: Some(Finger::Middle), with: None }],
+            phases: vec![PhaseSpan {
+                event,
+                phase,
+                start_s: 0.0,
+                end_s: 0.1,
+                finger: Some(Finger::Middle),
+                with: None,
+            }],
         }
     }
 
