@@ -57,17 +57,34 @@ impl Problem<'_> {
     pub fn solve(&self, reference: &[JointVector], fixed: &[bool]) -> Result<Vec<JointVector>, OptimizeError> {
         assert_eq!(reference.len(), fixed.len(), "one fixed flag per sample");
         let mut q = reference.to_vec();
-        for chunk in chunks(fixed) {
-            for j in 0..ARM_DOF {
+        // Every (chunk, joint) is a QP of its own: they are shared out over the cores, and their
+        // results (and the first error, in chunk and joint order) taken in order.
+        let jobs: Vec<(Chunk, usize, Vec<f64>)> = chunks(fixed)
+            .into_iter()
+            .flat_map(|chunk| (0..ARM_DOF).map(move |j| (chunk, j)))
+            .filter_map(|(chunk, j)| {
                 let r: Vec<f64> = (chunk.lo..=chunk.hi).map(|k| reference[k][j]).collect();
                 let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-                if hi - lo < 1e-12 {
-                    continue; // a joint at rest through the chunk: the reference is optimal
-                }
-                let x = self.solve_chunk(j, chunk, &r, fixed)?;
-                for (k, v) in x {
-                    q[k][j] = v;
-                }
+                // A joint at rest through the chunk: the reference is optimal.
+                (hi - lo >= 1e-12).then_some((chunk, j, r))
+            })
+            .collect();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len()).max(1);
+        let per = jobs.len().div_ceil(threads);
+        let solved: Vec<Result<Vec<(usize, f64)>, OptimizeError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = jobs
+                .chunks(per.max(1))
+                .map(|part| {
+                    scope.spawn(move || {
+                        part.iter().map(|(chunk, j, r)| self.solve_chunk(*j, *chunk, r, fixed)).collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            handles.into_iter().flat_map(|h| h.join().expect("a QP worker does not panic")).collect()
+        });
+        for ((_, j, _), x) in jobs.iter().zip(solved) {
+            for (k, v) in x? {
+                q[k][*j] = v;
             }
         }
         Ok(q)
