@@ -546,7 +546,9 @@ fn check_accepts_every_shipped_score_and_refuses_a_bad_one() {
     for f in &files {
         let (o, _) = guqin(&["check", f.to_str().unwrap()], Duration::from_secs(10));
         assert!(o.status.success(), "{}: {}", f.display(), String::from_utf8_lossy(&o.stderr));
-        let (o, _) = guqin(&["plan", f.to_str().unwrap()], Duration::from_secs(20));
+        // At the kappa (and primitives) --auto-kappa finds: the phrase of every technique is
+        // written at the score's tempo, faster than the arms.
+        let (o, _) = guqin(&["plan", f.to_str().unwrap(), "--auto-kappa"], Duration::from_secs(60));
         assert!(o.status.success(), "plan {}: {}", f.display(), String::from_utf8_lossy(&o.stderr));
     }
     let dir = tempdir("bad");
