@@ -140,6 +140,11 @@ impl Listening {
         Listening { candidates, events, brushed }
     }
 
+    /// For a schedule's notes (a chord's two strings at its onset) at their t_K.
+    pub fn of_schedule(schedule: &guqin_core::protocol::Schedule) -> Listening {
+        Listening::of(&schedule.tuning, schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k))))
+    }
+
     /// For a score played at its own timing.
     pub fn of_score(score: &guqin_core::score::Score) -> Listening {
         Listening::of(

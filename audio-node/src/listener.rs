@@ -20,8 +20,7 @@ impl Listener {
     pub fn take(&mut self, schedule: &Schedule) -> ScheduleAck {
         let ack = ScheduleAck::of(Node::Audio, schedule);
         if ack.refused.is_none() {
-            let played = schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k)));
-            self.analyzer = Some(Analyzer::new(Listening::of(&schedule.tuning, played)));
+            self.analyzer = Some(Analyzer::new(Listening::of_schedule(schedule)));
             self.analysed = 0;
         }
         ack

@@ -78,11 +78,10 @@ impl<'a> Solver<'a> {
         event: usize,
         what: &'static str,
     ) -> Result<usize, PlanError> {
-        let rot = *hand;
         let model = self.rig.hand(self.side)?;
         let offset = model.tip_in_flange(finger, extended).ok_or(PlanError::NoFinger { event, string: 0 })?;
-        let pos = tip - rot * offset.coords;
-        let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(&rot));
+        let pos = tip - hand * offset.coords;
+        let flange = Isometry3::from_parts(Translation3::from(pos.coords), UnitQuaternion::from_rotation_matrix(hand));
         let target = self.base_from_guqin * flange;
         let candidates: Vec<(Option<u8>, JointVector)> = match &self.kinematics {
             // Branches with at least one twin within limits (twins are picked along the path).
@@ -294,11 +293,15 @@ fn along(frame: &StringFrame) -> Rotation3<f64> {
     Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[frame.t, -frame.r, -frame.n]))
 }
 
-/// Where the right hand plucks event `i`'s string: at the pluck primitive's fraction, kept
+/// The fraction of the string the right hand plucks event `i` at: the pluck primitive's, kept
 /// clear of the left hand around the event.
+fn pluck_fraction(rig: &Rig, score: &Score, i: usize) -> f64 {
+    rig.right_pluck().fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length)
+}
+
+/// Where the right hand plucks event `i`'s string.
 fn pluck_point(rig: &Rig, g: &GuqinGeometry, score: &Score, i: usize) -> Point3<f64> {
-    let e = &score.events[i];
-    g.string(e.string).at(rig.right_pluck().fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length))
+    g.string(score.events[i].string).at(pluck_fraction(rig, score, i))
 }
 
 /// How far apart a chord's two strings are at its pluck point (None for a single note): the
@@ -336,7 +339,7 @@ fn chord_turn(
     let v0 = rot0 * (tip(g_finger)? - tip(stroke.finger)?);
     let span = v0.norm();
     let (a, b) = (g.string(e.string), g.string(with.string));
-    let u = rig.right_pluck().fraction(score.left_during_pluck(i), rig.guqin.model.sounding_length);
+    let u = pluck_fraction(rig, score, i);
     // The along-string offset of the second tip from the first keeps the sign it has with the
     // hand along the string, so the hand turns by less than a right angle.
     let sign = if v0.dot(&g.frame(e.string).t) >= 0.0 { 1.0 } else { -1.0 };

@@ -4,7 +4,7 @@
 
 use guqin_core::protocol::{ArmTrajectory, Side};
 use guqin_core::rig::Rig;
-use guqin_core::robot::{JointVector, min_jerk};
+use guqin_core::robot::{ARM_DOF, JointVector, min_jerk};
 use guqin_core::score::Extended;
 
 use crate::collision::Scene;
@@ -145,7 +145,7 @@ fn travel(traj: &ArmTrajectory, t0: f64, t1: f64) -> f64 {
         (((t - traj.latency_s - traj.start_s) * traj.rate_hz).max(0.0) as usize).min(traj.q.len().saturating_sub(1))
     };
     let samples = &traj.q[index(t0)..=index(t1).max(index(t0))];
-    (0..6).map(|j| samples.windows(2).map(|w| (w[1][j] - w[0][j]).abs()).sum::<f64>()).fold(0.0, f64::max)
+    (0..ARM_DOF).map(|j| samples.windows(2).map(|w| (w[1][j] - w[0][j]).abs()).sum::<f64>()).fold(0.0, f64::max)
 }
 
 /// The fingers an arm's hand has extended at `t`: its phase's, or its last phase's until the

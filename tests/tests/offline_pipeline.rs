@@ -67,8 +67,7 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
         plucks.extend(step.excitations.into_iter().filter(|e| e.kind == ExcitationKind::Pluck));
         audio.extend(step.samples.iter().map(|x| *x as f32));
     }
-    let played = schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k)));
-    let detections = Analyzer::analyse(Listening::of(&schedule.tuning, played), &audio);
+    let detections = Analyzer::analyse(Listening::of_schedule(&schedule), &audio);
     let heard: Vec<Heard> =
         detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
     // The truth: every pluck the twin's strings felt, with the pitch they sounded.
