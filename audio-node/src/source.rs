@@ -156,7 +156,7 @@ impl Source for TwinSource {
             );
         }
         let mut samples = vec![0.0; gap as usize];
-        samples.extend(frame.samples.iter().map(|s| f32::from(*s) / 32768.0));
+        samples.extend(frame.samples.iter().map(|s| guqin_core::wav::from_pcm16(*s)));
         self.next_sample = Some(h.start_sample + frame.samples.len() as u64);
         Ok(Next::Block(Block { t: h.t_ns - Span::of_samples(gap as i64, SAMPLE_RATE), samples }))
     }

@@ -71,6 +71,11 @@ pub fn to_pcm16(x: f64) -> i16 {
     (x * 32767.0).round().clamp(-32768.0, 32767.0) as i16
 }
 
+/// A 16-bit PCM sample at full scale 1 (as a WAV reader reads it).
+pub fn from_pcm16(x: i16) -> f32 {
+    f32::from(x) / 32768.0
+}
+
 /// Writes 16-bit mono PCM at 48 kHz.
 pub fn write_mono_i16(path: &Path, samples: &[i16]) -> Result<(), WavError> {
     let shown = path.display().to_string();

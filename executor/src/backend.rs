@@ -53,8 +53,7 @@ impl SimBackend {
 impl Backend for SimBackend {
     fn send(&mut self, t: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<()> {
         self.seq += 1;
-        let mut out = fingers.iter();
-        let cmd = ArmCommand { side: self.side, seq: self.seq, t_ns: t, q: *q, finger: out.next(), with: out.next() };
+        let cmd = ArmCommand::new(self.side, self.seq, t, *q, fingers);
         self.bus.put(&self.bus.keys().sim_arm_cmd(self.side), &cmd)?;
         Ok(())
     }

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use guqin_core::clock::{Clock, Epoch, PerformanceClock, Silence, Span, Stamp};
 use guqin_core::protocol::*;
-use guqin_core::robot::{ArmModel, JointVector, min_jerk};
+use guqin_core::robot::{ARM_DOF, ArmModel, JointLimit, JointVector, min_jerk};
 use guqin_core::score::Extended;
 use transport::Bus;
 
@@ -121,6 +121,11 @@ pub struct Progress {
     pub event: Option<usize>,
 }
 
+impl Progress {
+    /// Before the first tick.
+    pub const IDLE: Progress = Progress { phase: Phase::Idle, event: None };
+}
+
 /// One servo tick of a schedule: when its command is due, its command time, what the plan
 /// commands and where in the plan the arm is then.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -182,6 +187,85 @@ impl<'a> Stepping<'a> {
         }
         Some(Step { due, t, planned, progress, fingers: span.map(|s| s.extended()).unwrap_or_default() })
     }
+}
+
+/// One arm playing a schedule tick by tick, without waiting or transport: the servo ticks
+/// (`Stepping`), the role's say over each command, the phase each tick enters and the
+/// joint-limit guard. The executor's loop drives it on the performance clock, a run in
+/// simulated time (`simulate`) on the twin's.
+pub struct Playing<'a> {
+    stepping: Stepping<'a>,
+    traj: &'a ArmTrajectory,
+    limits: &'a [JointLimit; ARM_DOF],
+    progress: Progress,
+}
+
+/// What one tick commands: `q` due at `due`, with the hand's `fingers`; a command outside the
+/// joint limits is reported and never sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    pub due: Stamp,
+    pub q: JointVector,
+    pub fingers: Extended,
+    pub within_limits: bool,
+}
+
+impl<'a> Playing<'a> {
+    /// Plays `traj` (validated) from T0 at `epoch`, its first tick no earlier than `now`.
+    pub fn new(traj: &'a ArmTrajectory, epoch: Epoch, now: Stamp, limits: &'a [JointLimit; ARM_DOF]) -> Self {
+        Playing { stepping: Stepping::new(traj, epoch, now), traj, limits, progress: Progress::IDLE }
+    }
+
+    pub fn traj(&self) -> &'a ArmTrajectory {
+        self.traj
+    }
+
+    /// When the next tick is due; None once the trajectory is done.
+    pub fn due(&self) -> Option<Stamp> {
+        self.stepping.due()
+    }
+
+    /// The next tick's command time, s after T0.
+    pub fn t(&self) -> f64 {
+        self.stepping.t()
+    }
+
+    pub fn period(&self) -> Span {
+        self.stepping.period()
+    }
+
+    /// The phase and event the last tick was in.
+    pub fn progress(&self) -> Progress {
+        self.progress
+    }
+
+    /// The next tick, as the role commands it from the arm's latest measurement; `report` is
+    /// told of a new phase and of a command outside the joint limits. None once done.
+    pub fn tick(
+        &mut self,
+        role: &mut dyn Role,
+        measured: Option<Measured>,
+        report: &mut dyn FnMut(Option<usize>, ArmEventKind),
+    ) -> Option<Tick> {
+        let step = self.stepping.step()?;
+        let q = role.command(step.t, step.planned, self.traj, measured);
+        if step.progress != self.progress {
+            report(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
+            self.progress = step.progress;
+        }
+        let violation = outside_limits(self.limits, &q);
+        let within_limits = violation.is_none();
+        if let Some(v) = violation {
+            report(None, v);
+        }
+        Some(Tick { due: step.due, q, fingers: step.fingers, within_limits })
+    }
+}
+
+/// The violation of the first joint of `q` outside its limits, if any.
+pub fn outside_limits(limits: &[JointLimit; ARM_DOF], q: &JointVector) -> Option<ArmEventKind> {
+    let j = limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper)?;
+    Some(ArmEventKind::LimitViolation { joint: j + 1, value: q[j] })
 }
 
 pub struct Executor<'a> {
@@ -271,15 +355,14 @@ impl Executor<'_> {
         let epoch = Epoch(start.epoch_ns);
         role.start(schedule, epoch);
         let state_key = self.bus.keys().arm_state(self.side);
-        let mut progress = Progress { phase: Phase::Idle, event: None };
-        let mut stepping = Stepping::new(traj, epoch, self.clock.now());
+        let mut playing = Playing::new(traj, epoch, self.clock.now(), &self.model.limits);
         last_tick.store(self.clock.now().0, Ordering::Relaxed);
-        let mut ticks = Silence::new(TICK_TIMEOUT, stepping.period() * 2, self.clock.now());
+        let mut ticks = Silence::new(TICK_TIMEOUT, playing.period() * 2, self.clock.now());
         let mut k: u64 = 0;
         tracing::info!(run = %start.run_id, "performing");
         let peer = Node::arm(self.side.other());
         let mut last_q: Option<JointVector> = None;
-        while let Some(due) = stepping.due() {
+        while let Some(due) = playing.due() {
             let stop = if self.stop.load(Ordering::Relaxed) {
                 Some("executor stopped".to_owned())
             } else if let Some(a) = aborts.drain().into_iter().next() {
@@ -303,23 +386,22 @@ impl Executor<'_> {
                     .map(|_| "clock ticks stopped".to_owned())
             });
             if let Some(reason) = stop {
-                return self.safety_stop(traj, stepping.t(), last_q, progress.event, reason);
+                return self.safety_stop(traj, playing.t(), last_q, playing.progress().event, reason);
             }
-            let Some(step) = stepping.step() else { break };
-            let q = role.command(step.t, step.planned, traj, self.backend.measured());
-            if step.progress != progress {
-                self.event(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
-                progress = step.progress;
-            }
-            if self.guarded_send(step.due, &q, step.fingers)? {
-                last_q = Some(q);
+            let measured = self.backend.measured();
+            let Some(tick) = playing.tick(role, measured, &mut |event, kind| self.event(event, kind)) else { break };
+            if tick.within_limits {
+                self.backend.send(tick.due, &tick.q, tick.fingers)?;
+                last_q = Some(tick.q);
             }
             if k.is_multiple_of(2) {
-                let q_meas = self.backend.measured().map_or(q, |m| m.q);
+                let q_cmd = tick.q;
+                let q_meas = self.backend.measured().map_or(q_cmd, |m| m.q);
+                let progress = playing.progress();
                 let state = ArmState {
                     side: self.side,
-                    t_ns: step.due,
-                    q_cmd: q,
+                    t_ns: tick.due,
+                    q_cmd,
                     q_meas,
                     phase: progress.phase,
                     event: progress.event,
@@ -328,20 +410,17 @@ impl Executor<'_> {
             }
             k += 1;
         }
-        self.event(progress.event, ArmEventKind::Finished);
+        self.event(playing.progress().event, ArmEventKind::Finished);
         Ok(())
     }
 
     /// Sends a command unless it is outside the joint limits (then reported, never sent).
-    fn guarded_send(&mut self, due: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<bool> {
-        match self.model.limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper) {
-            None => {
-                self.backend.send(due, q, fingers)?;
-                Ok(true)
-            }
-            Some(j) => {
-                self.event(None, ArmEventKind::LimitViolation { joint: j + 1, value: q[j] });
-                Ok(false)
+    fn guarded_send(&mut self, due: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<()> {
+        match outside_limits(&self.model.limits, q) {
+            None => self.backend.send(due, q, fingers),
+            Some(violation) => {
+                self.event(None, violation);
+                Ok(())
             }
         }
     }

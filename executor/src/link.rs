@@ -15,11 +15,17 @@ pub trait Link: Send + Sync {
     /// Puts an arm event at `t` (about `event`, if any); a failure to send is logged, not fatal:
     /// the performance goes on.
     fn report(&self, t: Stamp, event: Option<usize>, kind: ArmEventKind);
-    /// Asks the left hand's tactile gate about a harmonic pluck; an error is why it stays shut.
-    fn ask_gate(&self, request: &GateRequest, timeout: Duration) -> Result<GateReply, String>;
+    /// Asks the left hand's tactile gate about a harmonic pluck; `answered` is called once, on
+    /// whichever thread the answer comes, with the reply or why the gate stays shut. The bus
+    /// waits for it (up to `timeout`) on a thread of its own; a run in simulated time answers
+    /// it when the twin's tactile stream tells.
+    fn ask_gate(&self, request: GateRequest, timeout: Duration, answered: GateAnswer);
     /// One raw query round trip to the left arm (the gate's yardstick).
     fn ping(&self, seq: u64) -> Option<Span>;
 }
+
+/// What is done with the gate's answer: the reply, or why the gate stays shut.
+pub type GateAnswer = Box<dyn FnOnce(Result<GateReply, String>) + Send>;
 
 /// A lock whose holder panicking does not take the safety path down with it: the data is what
 /// the holder left, which for the gates and the tactile window is still the best knowledge.
@@ -50,9 +56,12 @@ impl Link for BusLink {
         report(&self.bus, self.side, t, event, kind)
     }
 
-    fn ask_gate(&self, request: &GateRequest, timeout: Duration) -> Result<GateReply, String> {
-        let key = self.bus.keys().gate_harmonic(request.event);
-        self.bus.query::<_, GateReply>(&key, request, timeout).map_err(|e| e.to_string())
+    fn ask_gate(&self, request: GateRequest, timeout: Duration, answered: GateAnswer) {
+        let bus = self.bus.clone();
+        std::thread::spawn(move || {
+            let key = bus.keys().gate_harmonic(request.event);
+            answered(bus.query::<_, GateReply>(&key, &request, timeout).map_err(|e| e.to_string()))
+        });
     }
 
     fn ping(&self, seq: u64) -> Option<Span> {
@@ -104,9 +113,12 @@ pub(crate) mod recording {
         fn report(&self, _: Stamp, event: Option<usize>, kind: ArmEventKind) {
             lock(&self.events).push((event, kind));
         }
-        fn ask_gate(&self, _: &GateRequest, _: Duration) -> Result<GateReply, String> {
-            std::thread::sleep(self.delay);
-            lock(&self.answer).clone()
+        fn ask_gate(&self, _: GateRequest, _: Duration, answered: GateAnswer) {
+            let (answer, delay) = (lock(&self.answer).clone(), self.delay);
+            std::thread::spawn(move || {
+                std::thread::sleep(delay);
+                answered(answer)
+            });
         }
         fn ping(&self, _: u64) -> Option<Span> {
             None

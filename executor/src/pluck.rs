@@ -116,27 +116,30 @@ impl Plucker {
     /// Asks the gate for `event`, whose stroke is commanded at `deadline` (s after T0).
     fn ask(&self, event: usize, t_k: f64, deadline: f64) {
         let (link, gates) = (self.link.clone(), self.gates.clone());
-        let t_k_ns = self.epoch.at(t_k);
-        let wait_until = self.epoch.at(deadline + GATE_REPLY_GRACE_S);
+        let request = GateRequest { event, t_k_ns: self.epoch.at(t_k) };
+        let timeout = (self.epoch.at(deadline + GATE_REPLY_GRACE_S) - link.now()).max(Span::from_millis(1)).to_std();
         gates.set(event, Gate::Asked);
-        std::thread::spawn(move || {
-            let timeout = (wait_until - link.now()).max(Span::from_millis(1)).to_std();
-            let result = link.ask_gate(&GateRequest { event, t_k_ns }, timeout);
-            // The stroke may have been skipped already; that decision stands.
-            if gates.decide(event, if result.is_ok() { Gate::Open } else { Gate::Closed }) {
-                let kind = match result {
-                    Ok(r) => ArmEventKind::GateOpen { latency_ns: link.now() - r.decided_ns },
-                    Err(reason) => ArmEventKind::GatedOut { reason },
-                };
-                link.report(link.now(), Some(event), kind);
-            } else {
-                tracing::warn!(event, "the gate answered after the pluck was decided; it stays skipped");
-            }
-            // The raw round trip to the same process, right after, under the same load.
-            if let Some(rtt_ns) = link.ping(event as u64) {
-                link.report(link.now(), Some(event), ArmEventKind::QueryRtt { rtt_ns });
-            }
-        });
+        let asker = link.clone();
+        asker.ask_gate(
+            request,
+            timeout,
+            Box::new(move |result| {
+                // The stroke may have been skipped already; that decision stands.
+                if gates.decide(event, if result.is_ok() { Gate::Open } else { Gate::Closed }) {
+                    let kind = match result {
+                        Ok(r) => ArmEventKind::GateOpen { latency_ns: link.now() - r.decided_ns },
+                        Err(reason) => ArmEventKind::GatedOut { reason },
+                    };
+                    link.report(link.now(), Some(event), kind);
+                } else {
+                    tracing::debug!(event, "the gate answered after the pluck was decided; it stays skipped");
+                }
+                // The raw round trip to the same process, right after, under the same load.
+                if let Some(rtt_ns) = link.ping(event as u64) {
+                    link.report(link.now(), Some(event), ArmEventKind::QueryRtt { rtt_ns });
+                }
+            }),
+        );
     }
 
     /// Whether a stall is being caught up: command time `t` is well behind the clock (the loop

@@ -112,10 +112,15 @@ impl Touch {
         Some(TactileSample { t_ns: m.t_ns, raw, contact: raw > threshold })
     }
 
+    /// The gate's answer to `req` now, or None while the stream cannot tell yet.
+    pub fn answer(&self, req: &GateRequest) -> Option<Answer> {
+        lock(&self.tactile).answer(req, &self.gating, self.link.now())
+    }
+
     /// Waits for the answer to `req`, looking every 200 us.
     pub fn await_answer(&self, req: &GateRequest) -> Answer {
         loop {
-            if let Some(answer) = lock(&self.tactile).answer(req, &self.gating, self.link.now()) {
+            if let Some(answer) = self.answer(req) {
                 return answer;
             }
             std::thread::sleep(Duration::from_micros(200));

@@ -10,4 +10,5 @@ pub mod recalibrate;
 pub mod record;
 pub mod replay;
 pub mod session;
+pub mod simulated;
 pub mod stack;

@@ -13,7 +13,8 @@ use guqin_core::protocol::{PcmFrame, PerformStart, Schedule, decode};
 use transport::{Bus, BusArgs};
 
 use crate::record::BINARY_ENCODING;
-use crate::session::{PcmBuffer, trial_window};
+use crate::session::PcmBuffer;
+use run::scoring::trial_window;
 
 pub struct ReplayOptions {
     pub session: PathBuf,

@@ -94,8 +94,6 @@ pub enum Listen {
 
 /// Acknowledgements needed before a start.
 const ACKERS: [Node; 3] = [Node::ArmLeft, Node::ArmRight, Node::Audio];
-/// Listening goes on this long after the last motion, s.
-const TAIL_S: f64 = 1.5;
 /// An arm that has sent no state for this long while it performs is cut off (a link down is
 /// seen by Zenoh only when its lease expires, seconds later); the arms' own tick watchdog
 /// waits 200 ms. Counted in the watch loop's own waking time (`Silence`).
@@ -219,11 +217,6 @@ impl PcmBuffer {
     }
 }
 
-/// The span of a trial's recording: from the first motion to the end of the tail.
-pub(crate) fn trial_window(schedule: &Schedule, epoch: Epoch) -> (Stamp, Stamp) {
-    (epoch.at(schedule.right.start_s.min(schedule.left.start_s)), epoch.at(schedule.duration_s + TAIL_S))
-}
-
 /// The instrument geometry from vision. The vision node answers once it has looked at a frame:
 /// the geometry, or why it has none.
 fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
@@ -262,25 +255,45 @@ fn vision_outputs(
     geometry: &GuqinGeometry,
     out: &Path,
 ) -> anyhow::Result<Option<GeometryAccuracy>> {
-    let (keys, folder) = (bus.keys(), RunFolder::new(out));
-    run::records::write(&folder.geometry(), &VisionRecord::of(geometry))?;
-    match bus
-        .query_bytes(&keys.vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2))
+    let overlay = match bus
+        .query_bytes(&bus.keys().vision_overlay(), encode(&FrameRequest {}), Duration::from_secs(2))
         .map(|b| VisionOverlay::from_bytes(&b))
     {
-        Ok(Ok(o)) => std::fs::write(folder.vision_overlay(), o.png)?,
-        Ok(Err(e)) => eprintln!("vision overlay: {e}"),
-        Err(e) => eprintln!("vision overlay: {e}"),
-    }
+        Ok(Ok(o)) => Some(o),
+        Ok(Err(e)) => {
+            eprintln!("vision overlay: {e}");
+            None
+        }
+        Err(e) => {
+            eprintln!("vision overlay: {e}");
+            None
+        }
+    };
     // The twin publishes its truth every second; a rig has none.
-    Ok(truth.recv_timeout(Duration::from_millis(1500)).map(|t| {
-        let a = geometry.accuracy(&t);
+    let accuracy = truth.recv_timeout(Duration::from_millis(1500)).map(|t| geometry.accuracy(&t));
+    write_vision(&RunFolder::new(out), geometry, overlay.as_ref(), accuracy)?;
+    Ok(accuracy)
+}
+
+/// Writes `geometry.json` and the overlay to `folder`, and says how far the geometry is from the
+/// twin's truth where there is one.
+pub(crate) fn write_vision(
+    folder: &RunFolder,
+    geometry: &GuqinGeometry,
+    overlay: Option<&VisionOverlay>,
+    accuracy: Option<GeometryAccuracy>,
+) -> anyhow::Result<()> {
+    run::records::write(&folder.geometry(), &VisionRecord::of(geometry))?;
+    if let Some(o) = overlay {
+        std::fs::write(folder.vision_overlay(), &o.png)?;
+    }
+    if let Some(a) = accuracy {
         eprintln!(
             "vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
             a.string_rms_mm, a.hui_max_mm, a.pose_deg
         );
-        a
-    }))
+    }
+    Ok(())
 }
 
 /// The planner refused the score (exit status 2).
@@ -543,10 +556,7 @@ impl Session {
     /// lead-in that needs longer), the inboxes emptied, `perform/start` put. Returns T0 and
     /// the run's id.
     fn start(&self, schedule: &Schedule, trial: usize, label: &str) -> anyhow::Result<(Epoch, String)> {
-        let first_command =
-            schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
-        let lead = self.rig.timing.lead_time_s + self.rig.timing.preroll_s.max(-first_command);
-        let epoch = Epoch(MonotonicClock.now() + Span::from_secs(lead));
+        let epoch = Epoch(MonotonicClock.now() + Span::from_secs(run::scoring::lead_s(schedule, &self.rig.timing)));
         let run_id = format!("{}-{trial}", schedule.id);
         let listeners = &self.listeners;
         listeners.audio.lock().expect("audio").clear();
@@ -564,7 +574,7 @@ impl Session {
     /// retract): what it took in, and why it stopped early if it did.
     fn watch(&self, schedule: &Schedule, epoch: Epoch, run_id: &str, label: &str) -> Watched {
         let (bus, listeners) = (&self.bus, &self.listeners);
-        let (from, end) = trial_window(schedule, epoch);
+        let (from, end) = run::scoring::trial_window(schedule, epoch);
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();

@@ -6,6 +6,24 @@
 use audio::eval::{Heard, Latency, TrialMetrics, evaluate_schedule};
 use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
+use guqin_core::rig::TimingConfig;
+
+/// Listening goes on this long after the last motion, s.
+pub const TAIL_S: f64 = 1.5;
+
+/// The window a trial of `schedule` with T0 at `epoch` is scored in: from the first command to
+/// `TAIL_S` after the last motion.
+pub fn trial_window(schedule: &Schedule, epoch: Epoch) -> (Stamp, Stamp) {
+    (epoch.at(schedule.right.start_s.min(schedule.left.start_s)), epoch.at(schedule.duration_s + TAIL_S))
+}
+
+/// How far ahead of its start a trial's T0 lies, s: the rig's lead time, then the arms'
+/// pre-roll or, where the first command comes earlier, that.
+pub fn lead_s(schedule: &Schedule, timing: &TimingConfig) -> f64 {
+    let first_command =
+        schedule.right.start_s.min(schedule.left.start_s) + schedule.right.latency_s.min(schedule.left.latency_s);
+    timing.lead_time_s + timing.preroll_s.max(-first_command)
+}
 
 /// What a trial captured, on the performance clock.
 #[derive(Debug, Clone, PartialEq)]

@@ -512,6 +512,13 @@ pub struct ArmCommand {
 }
 
 impl ArmCommand {
+    /// Setpoint `seq` of `side` for the instant `t_ns`, with `fingers` out (a chord's two, the
+    /// thumb's first).
+    pub fn new(side: Side, seq: u64, t_ns: Stamp, q: JointVector, fingers: Extended) -> ArmCommand {
+        let mut out = fingers.iter();
+        ArmCommand { side, seq, t_ns, q, finger: out.next(), with: out.next() }
+    }
+
     /// The fingers the hand has out.
     pub fn extended(&self) -> Extended {
         Extended::of(self.finger.into_iter().chain(self.with))

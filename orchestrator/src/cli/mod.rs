@@ -15,6 +15,7 @@ mod replay;
 mod report;
 mod router;
 mod shared;
+mod simulate;
 
 use std::process::ExitCode;
 
@@ -38,6 +39,8 @@ enum Command {
     Plan(plan::Args),
     /// Play a score: the local stack on loopback, or the nodes at --connect.
     Perform(Box<perform::Args>),
+    /// Play a score on the twin in simulated time, in one process, as fast as the machine allows.
+    Simulate(simulate::Args),
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval(eval::Args),
     /// Print every message under guqin/{rig}/** as readable JSON.
@@ -77,6 +80,7 @@ impl Cli {
             Command::Import(a) => a.run(),
             Command::Plan(a) => a.run(),
             Command::Perform(a) => a.run(),
+            Command::Simulate(a) => a.run(),
             Command::Eval(a) => a.run(),
             Command::Monitor(a) => a.run(),
             Command::Deploy(a) => a.run(),

@@ -2,10 +2,9 @@
 //! `--connect`; metrics.json and report.html in the run folder, the Table-I rows and what went
 //! wrong printed.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Context;
 use orchestrator::perform::perform;
 use orchestrator::session::{Listen, PerformOptions};
 use run::calibration::Budget;
@@ -86,7 +85,7 @@ impl Args {
             node_timeout: Duration::from_secs(self.node_timeout),
             listen: self.listen,
             recalibrate: self.recalibrate.then(Budget::default),
-            schedule: self.schedule.as_deref().map(load_schedule).transpose()?,
+            schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
         };
         let calibration = shared::use_calibration(&mut opts, self.primitives.as_deref(), self.nominal)?;
         let performance =
@@ -102,10 +101,4 @@ impl Args {
         println!("report: {} and {}", folder.metrics().display(), html.display());
         Ok(())
     }
-}
-
-/// A compiled schedule from a file; whether it is fit to play is for the nodes to say.
-fn load_schedule(path: &Path) -> anyhow::Result<guqin_core::protocol::Schedule> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    guqin_core::protocol::decode(&bytes).with_context(|| format!("{}: not a schedule", path.display()))
 }

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use anyhow::Context;
 use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
@@ -46,7 +47,17 @@ pub fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
 /// (`--primitives`), the rig's nominal primitives (`--nominal`), else the current calibration of
 /// the rig (of the twin of the run's seed, on the twin) if `guqin calibrate` stored one.
 pub fn use_calibration(opts: &mut PerformOptions, path: Option<&Path>, nominal: bool) -> anyhow::Result<Calibration> {
-    let (twin_seed, rig) = (opts.twin_seed(), &mut opts.rig);
+    let twin_seed = opts.twin_seed();
+    calibrate_rig(&mut opts.rig, twin_seed, path, nominal)
+}
+
+/// `use_calibration` for `rig`, on the twin of `twin_seed` (None: a rig of hardware).
+pub fn calibrate_rig(
+    rig: &mut Rig,
+    twin_seed: Option<u64>,
+    path: Option<&Path>,
+    nominal: bool,
+) -> anyhow::Result<Calibration> {
     let store = Store::default_location();
     let (calibration, library) = match (path, nominal) {
         (Some(p), _) => (Calibration::Given(p.to_owned()), Some(PrimitiveLibrary::load(p, &rig.name)?)),
@@ -125,4 +136,10 @@ impl TwinRun {
         );
         PerformOptions { bin_dir: self.bin_dir, ..opts }
     }
+}
+
+/// A compiled schedule from a file; whether it is fit to play is for the nodes to say.
+pub fn load_schedule(path: &Path) -> anyhow::Result<guqin_core::protocol::Schedule> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    guqin_core::protocol::decode(&bytes).with_context(|| format!("{}: not a schedule", path.display()))
 }
