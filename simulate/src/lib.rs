@@ -22,7 +22,7 @@ use guqin_core::protocol::{
     VisionOverlay,
 };
 use guqin_core::rig::{Rig, RigError};
-use guqin_core::robot::ArmModel;
+use guqin_core::robot::{ARM_DOF, JointLimit};
 use run::scoring::{Captured, lead_s, trial_window};
 use sim::broadcast::Broadcast;
 use sim::camera::Imaging;
@@ -68,7 +68,8 @@ pub struct SimulatedTrial {
 pub struct Simulation {
     rig: Rig,
     seed: u64,
-    models: [ArmModel; 2],
+    /// Each arm's joint limits (left, right), which its executor guards.
+    limits: [[JointLimit; ARM_DOF]; 2],
     world: World,
     broadcast: Broadcast,
     clock: ManualClock,
@@ -84,7 +85,7 @@ impl Simulation {
         Ok(Simulation {
             rig: rig.clone(),
             seed: cfg.seed,
-            models: [rig.arm_model(Side::Left)?, rig.arm_model(Side::Right)?],
+            limits: [rig.arm_model(Side::Left)?.limits, rig.arm_model(Side::Right)?.limits],
             world: World::new(rig, cfg)?,
             broadcast: Broadcast::new(Epoch(origin), true),
             clock: ManualClock::new(origin),
@@ -142,10 +143,10 @@ impl Simulation {
         toucher.start(schedule, epoch);
         plucker.start(schedule, epoch);
         let now = self.clock.now();
-        let [left, right] = &self.models;
+        let [left, right] = self.limits;
         let mut playing = [
-            Playing::new(&schedule.left, epoch, now, &left.limits),
-            Playing::new(&schedule.right, epoch, now, &right.limits),
+            Playing::new(&schedule.left, epoch, now, &left),
+            Playing::new(&schedule.right, epoch, now, &right),
         ];
         let mut finished = [false; 2];
         let mut measured: [Option<Measured>; 2] = [None; 2];
@@ -172,9 +173,8 @@ impl Simulation {
                     link.report(now, playing[k].progress().event, ArmEventKind::Finished);
                 }
             }
-            let out = self.broadcast.step(&mut self.world, commands);
-            self.clock.advance(STEP);
-            for m in &out.measurements {
+            let step = self.step(commands);
+            for m in &step.out.measurements {
                 measured[usize::from(m.side == Side::Right)] = Some(Measured { t: m.t_ns, q: m.q });
                 if m.side == Side::Left
                     && let Some(sample) = touch.on_measurement(m)
@@ -183,22 +183,49 @@ impl Simulation {
                 }
             }
             exchange.answer(&touch);
-            truth.extend(out.excitations);
-            if let Some(frame) = out.pcm {
-                let t = frame.header.t_ns;
-                let block =
-                    Block { t, samples: frame.samples.iter().map(|s| guqin_core::wav::from_pcm16(*s)).collect() };
-                heard.extend(self.listener.hear(&block).into_iter().map(|a| (a, self.clock.now())));
-                if t >= from && t < end {
-                    wav_start.get_or_insert(t);
-                    audio.extend(frame.samples);
-                }
+            truth.extend(step.out.excitations);
+            heard.extend(step.heard);
+            if let Some(frame) = step.out.pcm.filter(|f| f.header.t_ns >= from && f.header.t_ns < end) {
+                wav_start.get_or_insert(frame.header.t_ns);
+                audio.extend(frame.samples);
             }
         }
         let arm_events = std::mem::take(&mut *lock(&exchange.events));
         let captured = Captured { epoch, from, end, heard, arm_events };
         let metrics = run::scoring::score(trial, schedule, &captured);
         Ok(SimulatedTrial { metrics, captured, truth, tactile, audio, wav_start: wav_start.unwrap_or(from) })
+    }
+}
+
+/// What one step of the twin gave: its messages, and what the listener heard in its sound
+/// (with the instant it was heard).
+struct Stepped {
+    out: sim::broadcast::Outbox,
+    heard: Vec<(AcousticEvent, Stamp)>,
+}
+
+impl Simulation {
+    /// One step of the twin with `commands` (each with the instant it arrived), its sound heard.
+    fn step(&mut self, commands: Vec<(Stamp, ArmCommand)>) -> Stepped {
+        let out = self.broadcast.step(&mut self.world, commands);
+        self.clock.advance(STEP);
+        let heard = match &out.pcm {
+            Some(frame) => {
+                let samples = frame.samples.iter().map(|s| guqin_core::wav::from_pcm16(*s)).collect();
+                let now = self.clock.now();
+                self.listener.hear(&Block { t: frame.header.t_ns, samples }).into_iter().map(|a| (a, now)).collect()
+            }
+            None => Vec::new(),
+        };
+        Stepped { out, heard }
+    }
+
+    /// The twin runs on for `span` (to the millisecond) with no new commands: the arms hold where
+    /// they are, the strings ring out, the listener hears it.
+    pub fn idle(&mut self, span: Span) {
+        for _ in 0..(span.0 / STEP.0).max(0) {
+            self.step(Vec::new());
+        }
     }
 }
 

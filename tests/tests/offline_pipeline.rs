@@ -1,16 +1,17 @@
-//! The pipeline without transport: plan a benchmark score, drive the twin's controllers with the
-//! schedule's commands in simulated time, listen to what the twin sounds, and score it.
+//! The pipeline without transport (`simulate`): plan a score, play it in simulated time through
+//! the executors' roles on the twin, listen to what the twin sounds, and score it, against the
+//! twin's truth.
 
 use std::path::Path;
 
-use audio::analysis::{Analyzer, Listening};
 use audio::eval::{Heard, ONSET_WINDOW_S, TrialMetrics, evaluate_schedule, onset_f_measure};
-use guqin_core::geometry::GuqinGeometry;
 use guqin_core::instrument::cents;
-use guqin_core::protocol::{CompileRequest, ExcitationKind, Schedule, Side};
+use guqin_core::clock::Span;
+use guqin_core::protocol::{CompileRequest, ExcitationKind, Schedule};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score, parse_score};
-use sim::world::{World, WorldConfig};
+use sim::world::WorldConfig;
+use simulate::Simulation;
 
 /// One trial in the twin, scored from what the analysis heard and from the twin's truth.
 struct Played {
@@ -37,42 +38,31 @@ fn play_in(score_file: &str, seed: u64, room: Option<(f64, f64)>) -> Played {
 
 fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)>) -> Played {
     let rig = Rig::default_rig().unwrap();
-    let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-    let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
-    // The instrument stands where the rig says (vision does not measure its pose yet); strings,
-    // tuning and servos are perturbed from the seed.
+    // The instrument stands where the rig says and each arm's base where it is registered;
+    // strings (their heights too), tuning and servos are perturbed from the seed, and the plan is
+    // made for what vision sees, as in a live run (the nominal geometry would leave the left
+    // hand's contact outside the gate's force band where a string stands higher or lower).
     let cfg = WorldConfig { seed, pose_mm: 0.0, pose_deg: 0.0, registration_mm: 0.0, room, ..WorldConfig::default() };
-    let mut world = World::new(&rig, &cfg).unwrap();
-    // Twin time 0 is T0 - lead; the seed also moves the onsets against the analysis hop grid,
-    // as real-time jitter does in a live run.
-    let first_command = schedule.right.start_s.min(schedule.left.start_s);
-    let lead = 2.0f64.max(0.5 - first_command) + 0.00137 * seed as f64;
-    let mut audio = Vec::new();
-    let mut plucks = Vec::new();
-    let mut next_cmd = [f64::NEG_INFINITY; 2];
-    let end = schedule.duration_s + lead + 1.0;
-
-    while world.time() < end {
-        let t = world.time() - lead;
-        for (k, side) in [Side::Left, Side::Right].into_iter().enumerate() {
-            let traj = schedule.trajectory(side);
-            if t >= next_cmd[k] {
-                let q = traj.sample(t).unwrap();
-                let fingers = traj.phase_at(t + traj.latency_s).map(|p| p.extended()).unwrap_or_default();
-                world.command(side, world.time(), q, fingers);
-                next_cmd[k] = t + 1.0 / traj.rate_hz;
-            }
-        }
-        let step = world.step();
-        plucks.extend(step.excitations.into_iter().filter(|e| e.kind == ExcitationKind::Pluck));
-        audio.extend(step.samples.iter().map(|x| *x as f32));
-    }
-    let detections = Analyzer::analyse(Listening::of_schedule(&schedule), &audio);
-    let heard: Vec<Heard> =
-        detections.iter().map(|d| Heard { t: d.onset_s() - lead, string: d.string, f0: d.f0 }).collect();
+    let mut sim = Simulation::new(&rig, &cfg).unwrap();
+    let geometry = sim.locate().unwrap().geometry;
+    let schedule = planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry }).unwrap();
+    // The seed also moves the onsets against the analysis hop grid, as real-time jitter does in
+    // a live run.
+    sim.idle(Span::from_millis(seed as i64 % 10));
+    let trial = sim.trial(&schedule, 1).unwrap();
+    let epoch = trial.captured.epoch;
+    let heard: Vec<Heard> = trial
+        .captured
+        .heard_in_run()
+        .map(|(a, _)| Heard { t: epoch.since(a.t_on_ns), string: a.string, f0: a.f0_hz })
+        .collect();
     // The truth: every pluck the twin's strings felt, with the pitch they sounded.
-    let truth: Vec<Heard> =
-        plucks.iter().map(|p| Heard { t: p.t - lead, string: Some(p.string), f0: p.f0_hz }).collect();
+    let truth: Vec<Heard> = trial
+        .truth
+        .iter()
+        .filter(|e| e.kind == ExcitationKind::Pluck)
+        .map(|p| Heard { t: epoch.since(p.t_ns), string: Some(p.string), f0: p.f0_hz })
+        .collect();
 
     let onsets = onset_f_measure(
         &truth.iter().map(|h| h.t).collect::<Vec<_>>(),
@@ -83,7 +73,7 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
     let pitch_errors: Vec<f64> = onsets.matched.iter().map(|(i, j)| cents(heard[*j].f0, truth[*i].f0).abs()).collect();
     let onset_errors_ms = onsets.matched.iter().map(|(i, j)| (heard[*j].t - truth[*i].t) * 1e3).collect();
     let p = Played {
-        heard: evaluate_schedule(1, &schedule, &heard),
+        heard: trial.metrics,
         truth: evaluate_schedule(1, &schedule, &truth),
         onset_errors_ms,
         onsets,
