@@ -144,10 +144,8 @@ impl Simulation {
         plucker.start(schedule, epoch);
         let now = self.clock.now();
         let [left, right] = self.limits;
-        let mut playing = [
-            Playing::new(&schedule.left, epoch, now, &left),
-            Playing::new(&schedule.right, epoch, now, &right),
-        ];
+        let mut playing =
+            [Playing::new(&schedule.left, epoch, now, &left), Playing::new(&schedule.right, epoch, now, &right)];
         let mut finished = [false; 2];
         let mut measured: [Option<Measured>; 2] = [None; 2];
         let mut seq = 0u64;

@@ -5,8 +5,8 @@
 use std::path::Path;
 
 use audio::eval::{Heard, ONSET_WINDOW_S, TrialMetrics, evaluate_schedule, onset_f_measure};
-use guqin_core::instrument::cents;
 use guqin_core::clock::Span;
+use guqin_core::instrument::cents;
 use guqin_core::protocol::{CompileRequest, ExcitationKind, Schedule};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score, parse_score};

@@ -1,0 +1,72 @@
+//! A performance in simulated time goes through the executors' own gating: the left hand's
+//! contact opens the right hand's gate before every harmonic pluck, a contact the left hand
+//! cannot make keeps the pluck skipped, and the same seed plays the same performance.
+
+use std::path::Path;
+
+use guqin_core::protocol::{ArmEventKind, CompileRequest, Schedule, Side};
+use guqin_core::rig::Rig;
+use guqin_core::score::load_score;
+use sim::world::WorldConfig;
+use simulate::{SimulatedTrial, Simulation};
+
+fn score(name: &str) -> guqin_core::score::Score {
+    load_score(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(name)).unwrap()
+}
+
+/// The score planned for what vision sees on the twin of `cfg`, played once.
+fn play(name: &str, cfg: &WorldConfig) -> (Schedule, SimulatedTrial) {
+    let rig = Rig::default_rig().unwrap();
+    let mut sim = Simulation::new(&rig, cfg).unwrap();
+    let geometry = sim.locate().unwrap().geometry;
+    let schedule = planner::compile(&CompileRequest { score: score(name), rig, geometry }).unwrap();
+    let trial = sim.trial(&schedule, 1).unwrap();
+    (schedule, trial)
+}
+
+fn count(trial: &SimulatedTrial, side: Side, kind: fn(&ArmEventKind) -> bool) -> usize {
+    trial.captured.arm_events.iter().filter(|e| e.side == side && kind(&e.kind)).count()
+}
+
+#[test]
+fn every_harmonic_pluck_waits_for_the_left_hands_contact_and_the_phrase_plays_correctly() {
+    // Arms registered exactly: the left hand's contact lands in the gate's force band.
+    let cfg = WorldConfig { registration_mm: 0.0, ..WorldConfig::default() };
+    let (schedule, trial) = play("cang-hai-xiao-h7.toml", &cfg);
+    let harmonics = schedule.events.iter().filter(|e| e.harmonic()).count();
+    assert!(harmonics >= 10, "{harmonics} harmonics");
+    let m = &trial.metrics;
+    assert_eq!((m.correct, m.unmatched, m.wrong, m.extra, m.gated_out), (25, 0, 0, 0, 0), "{m:?}");
+    assert_eq!(count(&trial, Side::Right, |k| matches!(k, ArmEventKind::GateOpen { .. })), harmonics);
+    assert_eq!(m.gate_latency_ms.as_ref().map(|l| l.count), Some(harmonics));
+    // The left hand's contacts were felt by its tactile stream, and both arms played to the end.
+    assert!(count(&trial, Side::Left, |k| matches!(k, ArmEventKind::Contact { .. })) >= harmonics);
+    assert!(trial.tactile.iter().any(|s| s.contact));
+    for side in [Side::Left, Side::Right] {
+        assert_eq!(count(&trial, side, |k| matches!(k, ArmEventKind::Finished)), 1, "{side:?}");
+    }
+    assert!(!trial.audio.is_empty() && trial.wav_start >= trial.captured.from);
+}
+
+#[test]
+fn a_contact_the_left_hand_cannot_make_leaves_every_harmonic_pluck_skipped() {
+    // The twin's default registration error (2 mm) with the rig's nominal primitives: the left
+    // hand touches outside the force band, so no gate opens, and no harmonic sounds.
+    let (schedule, trial) = play("cang-hai-xiao-h7.toml", &WorldConfig::default());
+    let harmonics = schedule.events.iter().filter(|e| e.harmonic()).count();
+    let m = &trial.metrics;
+    assert_eq!(m.gated_out, harmonics, "{m:?}");
+    assert_eq!(count(&trial, Side::Right, |k| matches!(k, ArmEventKind::GateOpen { .. })), 0);
+    assert!(m.gated_out_reasons.contains_key("no reply from the gate by the stroke"), "{:?}", m.gated_out_reasons);
+    assert_eq!(m.correct, 0, "{m:?}");
+}
+
+#[test]
+fn the_same_seed_plays_the_same_performance() {
+    let cfg = WorldConfig { seed: 3, registration_mm: 0.0, ..WorldConfig::default() };
+    let (_, a) = play("cang-hai-xiao-open.toml", &cfg);
+    let (_, b) = play("cang-hai-xiao-open.toml", &cfg);
+    assert_eq!(a.metrics, b.metrics);
+    assert_eq!(a.captured, b.captured);
+    assert_eq!(a.audio, b.audio);
+}
