@@ -22,39 +22,41 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
 /// `--auto-kappa`: stretches the score's timing to the smallest feasible kappa when the score
 /// is too fast for the arms (planned against the rig's nominal geometry), and slows the left
 /// hand's approach and release where its wrist needs it; a feasible score keeps its own tempo.
-pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<(), planner::PlanError> {
+/// Returns what it changed, a line each, for the operator.
+pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<Vec<String>, planner::PlanError> {
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
     let feasible = planner::feasible(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
     let (needed, contact) = (feasible.score.kappa * AUTO_KAPPA_MARGIN, feasible.rig.contact);
+    let mut said = Vec::new();
     if feasible.score.kappa > score.kappa {
-        eprintln!("auto-kappa: kappa {needed:.3} (the score's {:.3} is too fast for the arms)", score.kappa);
+        said.push(format!("auto-kappa: kappa {needed:.3} (the score's {:.3} is too fast for the arms)", score.kappa));
         score.kappa = needed;
     } else {
-        eprintln!("auto-kappa: the score's kappa {:.3} is feasible", score.kappa);
+        said.push(format!("auto-kappa: the score's kappa {:.3} is feasible", score.kappa));
     }
     if contact != rig.contact {
-        eprintln!(
+        said.push(format!(
             "auto-kappa: the left hand's approach {:.3} s and release {:.3} s (the rig's {:.3} s and {:.3} s are too fast for its wrist here)",
             contact.approach_s, contact.release_s, rig.contact.approach_s, rig.contact.release_s
-        );
+        ));
         rig.contact = contact;
     }
     let pluck = feasible.rig.pluck;
     if pluck.stroke_s != rig.pluck.stroke_s {
-        eprintln!(
+        said.push(format!(
             "auto-kappa: the right hand's stroke {:.3} s (the rig's {:.3} s is too fast for the arm's joints here), \
              its descend and retract slowed as much",
             pluck.stroke_s, rig.pluck.stroke_s
-        );
+        ));
     }
     if pluck.u != rig.pluck.u {
-        eprintln!(
+        said.push(format!(
             "auto-kappa: the right hand plucks at {:.3} of the string (the rig's {:.3} brings the arms together here)",
             pluck.u, rig.pluck.u
-        );
+        ));
     }
     rig.pluck = pluck;
-    Ok(())
+    Ok(said)
 }
 
 /// What `--auto-kappa` adds to the kappa it finds: a run plans against the geometry vision

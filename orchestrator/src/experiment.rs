@@ -161,7 +161,9 @@ pub fn hold_sweep(base: &PerformOptions, holds_ms: &[f64], cancel: Arc<AtomicBoo
 pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Transfer> {
     let reference = base.score.ideal_onsets();
     let (mut score, mut rig) = (base.score.clone(), base.rig.clone());
-    crate::commands::auto_kappa(&mut score, &mut rig)?;
+    for line in crate::commands::auto_kappa(&mut score, &mut rig)? {
+        eprintln!("{line}");
+    }
     let experiment = ExperimentFolder::new(&base.out);
     let folder = experiment.transfer_run();
     let opts = PerformOptions { score: score.clone(), rig, out: folder.root.clone(), ..base.clone() };

@@ -8,6 +8,7 @@ pub mod experiment;
 pub mod perform;
 pub mod recalibrate;
 pub mod record;
+pub mod repertoire;
 pub mod replay;
 pub mod session;
 pub mod simulated;

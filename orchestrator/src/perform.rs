@@ -37,6 +37,20 @@ impl Performance {
             calibration,
         }
     }
+
+    /// Writes `metrics.json` and `report.html` of this performance to `folder` (as `metrics`
+    /// names them); returns the report's path.
+    pub fn write(
+        &self,
+        folder: &RunFolder,
+        rig: &Rig,
+        score: &str,
+        mode: &str,
+        calibration: Option<String>,
+    ) -> anyhow::Result<std::path::PathBuf> {
+        run::records::write(&folder.metrics(), &self.metrics(score, mode, calibration))?;
+        Ok(run::report::write_html(folder, rig, &self.trials)?)
+    }
 }
 
 /// Runs the performance; returns the metrics of every trial.

@@ -271,29 +271,32 @@ fn vision_outputs(
     };
     // The twin publishes its truth every second; a rig has none.
     let accuracy = truth.recv_timeout(Duration::from_millis(1500)).map(|t| geometry.accuracy(&t));
-    write_vision(&RunFolder::new(out), geometry, overlay.as_ref(), accuracy)?;
+    write_vision(&RunFolder::new(out), geometry, overlay.as_ref())?;
+    if let Some(a) = &accuracy {
+        say_accuracy(a);
+    }
     Ok(accuracy)
 }
 
-/// Writes `geometry.json` and the overlay to `folder`, and says how far the geometry is from the
-/// twin's truth where there is one.
+/// Writes `geometry.json` and the overlay to `folder`.
 pub(crate) fn write_vision(
     folder: &RunFolder,
     geometry: &GuqinGeometry,
     overlay: Option<&VisionOverlay>,
-    accuracy: Option<GeometryAccuracy>,
 ) -> anyhow::Result<()> {
     run::records::write(&folder.geometry(), &VisionRecord::of(geometry))?;
     if let Some(o) = overlay {
         std::fs::write(folder.vision_overlay(), &o.png)?;
     }
-    if let Some(a) = accuracy {
-        eprintln!(
-            "vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
-            a.string_rms_mm, a.hui_max_mm, a.pose_deg
-        );
-    }
     Ok(())
+}
+
+/// Says how far what vision found is from the twin's truth.
+pub(crate) fn say_accuracy(a: &GeometryAccuracy) {
+    eprintln!(
+        "vision against the twin's truth: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
+        a.string_rms_mm, a.hui_max_mm, a.pose_deg
+    );
 }
 
 /// The planner refused the score (exit status 2).

@@ -15,7 +15,7 @@ use sim::world::WorldConfig;
 use simulate::Simulation;
 
 use crate::perform::Performance;
-use crate::session::{PlanRefused, write_vision};
+use crate::session::{PlanRefused, say_accuracy, write_vision};
 
 pub struct SimulateOptions {
     pub score: Score,
@@ -26,6 +26,15 @@ pub struct SimulateOptions {
     pub out: PathBuf,
     /// Play this schedule as it is instead of planning the score.
     pub schedule: Option<Schedule>,
+    /// Say what vision found and how each trial went, on stderr.
+    pub verbose: bool,
+}
+
+/// A simulated performance: what it measured, the schedule it played, and how fast it ran.
+pub struct Simulated {
+    pub performance: Performance,
+    pub schedule: Schedule,
+    pub speed: Speed,
 }
 
 /// How fast a simulated performance ran.
@@ -47,12 +56,15 @@ impl Speed {
 /// Locates the instrument on the twin's camera, plans the score for it (or takes the given
 /// schedule) and plays every trial in simulated time; the run folder gets what `guqin perform`
 /// writes but the session recording.
-pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<(Performance, Speed)> {
+pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let folder = RunFolder::new(&opts.out);
     let mut sim = Simulation::new(&opts.rig, &opts.world)?;
     let sighted = sim.locate()?;
-    write_vision(&folder, &sighted.geometry, sighted.overlay.as_ref(), Some(sighted.accuracy))?;
+    write_vision(&folder, &sighted.geometry, sighted.overlay.as_ref())?;
+    if opts.verbose {
+        say_accuracy(&sighted.accuracy);
+    }
     let schedule = match &opts.schedule {
         Some(s) => s.clone(),
         None => {
@@ -66,14 +78,16 @@ pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<(Performance, Speed)> 
     for trial in 1..=opts.trials {
         let t = sim.trial(&schedule, trial)?;
         let m = &t.metrics;
-        eprintln!(
-            "trial {trial}/{}: {} of {} events correct ({:.1} s simulated so far in {:.2} s)",
-            opts.trials,
-            m.correct,
-            m.events,
-            sim.elapsed().secs(),
-            started.elapsed().as_secs_f64()
-        );
+        if opts.verbose {
+            eprintln!(
+                "trial {trial}/{}: {} of {} events correct ({:.1} s simulated so far in {:.2} s)",
+                opts.trials,
+                m.correct,
+                m.events,
+                sim.elapsed().secs(),
+                started.elapsed().as_secs_f64()
+            );
+        }
         let c = &t.captured;
         let record = TrialEvents::of(c.epoch, &c.heard, &c.arm_events, &t.truth, &t.tactile, Some(t.wav_start));
         run::records::write(&folder.trial_events(trial), &record)?;
@@ -81,5 +95,6 @@ pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<(Performance, Speed)> 
         trials.push(t.metrics);
     }
     let speed = Speed { simulated_s: sim.elapsed().secs(), wall_s: started.elapsed().as_secs_f64() };
-    Ok((Performance { trials, vision: Some(sighted.accuracy), recalibrations: Vec::new() }, speed))
+    let performance = Performance { trials, vision: Some(sighted.accuracy), recalibrations: Vec::new() };
+    Ok(Simulated { performance, schedule, speed })
 }

@@ -30,15 +30,41 @@ pub fn import_file(path: &Path, options: &Options) -> Result<Imported, FileError
     import(&piece, &stem, &file, options).map_err(|source| FileError::Import { file, source })
 }
 
+/// How the file of stem `stem` comes in: in the tuning `line` given, else in its piece's row of
+/// `table`, else in zheng diao; movable-do in `key`, else in the line's own key; the rest as in
+/// `base`.
+pub fn options_for(
+    stem: &str,
+    line: Option<&TuningLine>,
+    table: Option<&TuningTable>,
+    key: Option<Key>,
+    base: &Options,
+) -> Options {
+    let line = line
+        .or_else(|| table.and_then(|t| t.for_stem(stem)))
+        .cloned()
+        .unwrap_or_else(|| TuningLine::parse("zheng-diao").expect("a known tuning"));
+    Options { tuning: line.tuning, tuning_name: line.text, key: key.or(line.key), ..base.clone() }
+}
+
+/// The file extensions of MusicXML.
+pub const MUSICXML: [&str; 3] = ["xml", "musicxml", "mxl"];
+
 /// The MusicXML files among `paths`: each file as given, and each folder's `.xml`, `.musicxml`
 /// and `.mxl` files in name order.
 pub fn musicxml_files(paths: &[PathBuf]) -> std::io::Result<Vec<PathBuf>> {
+    files_with(paths, &MUSICXML)
+}
+
+/// The files among `paths`: each file as given, and each folder's files ending in one of
+/// `extensions`, in name order.
+pub fn files_with(paths: &[PathBuf], extensions: &[&str]) -> std::io::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
             let mut found: Vec<PathBuf> = std::fs::read_dir(p)?
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.extension().is_some_and(|x| ["xml", "musicxml", "mxl"].contains(&&*x.to_string_lossy())))
+                .filter(|f| f.extension().is_some_and(|x| extensions.contains(&&*x.to_string_lossy())))
                 .collect();
             found.sort();
             out.extend(found);

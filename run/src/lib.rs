@@ -11,6 +11,7 @@ pub mod figures;
 pub mod folder;
 pub mod recalibration;
 pub mod records;
+pub mod repertoire;
 pub mod report;
 pub mod scoring;
 pub mod stats;

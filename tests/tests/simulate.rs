@@ -55,3 +55,57 @@ fn simulate_refuses_a_malformed_score_and_a_file_that_is_not_a_schedule() {
     assert_ne!(code, 0);
     assert!(stderr.contains("not a schedule"), "{stderr}");
 }
+
+#[test]
+fn the_repertoire_experiment_plays_a_collection_and_says_why_a_phrase_did_not_play() {
+    let dir = tempdir("repertoire");
+    let inputs = dir.join("in");
+    std::fs::create_dir_all(&inputs).unwrap();
+    std::fs::copy(scores().join("cang-hai-xiao-open.toml"), inputs.join("open_1.toml")).unwrap();
+    std::fs::copy(scores().join("musicxml/import-example.musicxml"), inputs.join("example.musicxml")).unwrap();
+    std::fs::write(inputs.join("bad_2.toml"), "[[event]]\nstring = 9\n").unwrap();
+    // Strings 1 and 7 together: no two fingers of the right hand span them.
+    std::fs::write(
+        inputs.join("wide.toml"),
+        "[[event]]\nstring = 1\nioi = 1.0\nfinger = \"middle\"\nwith = { string = 7, mode = \"open\" }\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let args = [
+        "experiment",
+        "repertoire",
+        inputs.to_str().unwrap(),
+        "--registration-mm",
+        "0",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, stdout, stderr) = guqin(&args);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(stderr.contains("phrase 4 of 4"), "a progress line per phrase: {stderr}");
+    let report: run::repertoire::Repertoire =
+        serde_json::from_slice(&std::fs::read(out.join("repertoire.json")).unwrap()).unwrap();
+    let by_file = |end: &str| report.phrases.iter().find(|p| p.file.ends_with(end)).unwrap();
+    let open = by_file("open_1.toml");
+    assert_eq!(open.piece, "open", "a phrase file's piece is its stem before _N");
+    let played = open.played.as_ref().unwrap();
+    assert_eq!((played.correct, played.events), (25, 25));
+    assert!(out.join(&played.run).join("metrics.json").is_file(), "each phrase has its run folder");
+    let example = by_file("example.musicxml");
+    assert!(example.asks.chords >= 1 && example.played.is_some(), "{example:?}");
+    assert!(out.join(&example.played.as_ref().unwrap().run).join("score.toml").is_file(), "the imported score kept");
+    let (stage, reason) = by_file("bad_2.toml").refused.clone().unwrap();
+    assert_eq!(stage, run::repertoire::Stage::Import);
+    assert!(reason.contains("bad_2.toml:2"), "{reason}");
+    let (stage, reason) = by_file("wide.toml").refused.clone().unwrap();
+    assert_eq!(stage, run::repertoire::Stage::Plan);
+    assert!(reason.contains("no two fingers of the right hand span it"), "{reason}");
+    assert_eq!((report.overall.phrases, report.overall.played), (4, 2));
+    assert!(report.techniques.iter().any(|t| t.technique == "chord"));
+    assert!(stdout.contains("phrases (2 played)"), "{stdout}");
+    for f in ["repertoire.md", "repertoire.html"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+}

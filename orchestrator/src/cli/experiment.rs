@@ -1,12 +1,17 @@
-//! `guqin experiment table1 | transfer | hold-sweep`: the paper's experiments (section IV).
+//! `guqin experiment table1 | transfer | hold-sweep`: the paper's experiments (section IV);
+//! `guqin experiment repertoire`: the repertoire benchmark.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
 use orchestrator::experiment;
+use orchestrator::repertoire::{ImportRules, RepertoireFolder, RepertoireOptions};
+use repertoire::{Key, Options, TuningLine, TuningTable};
 use run::ExperimentFolder;
+use run::RunFolder;
 use run::calibration::Budget;
 use run::experiments::{benchmark_modes, table1_markdown};
+use sim::world::WorldConfig;
 
 use super::Refused;
 use super::shared::{self, TwinRun};
@@ -59,6 +64,93 @@ pub enum Experiment {
         #[command(flatten)]
         run: TwinRun,
     },
+    /// The repertoire benchmark: score TOML and MusicXML files (or folders of them), each phrase
+    /// imported as `guqin import` does, planned at the kappa it needs (--auto-kappa) and played
+    /// on the twin in simulated time into OUT/phrases/NNN-NAME/ (the run folder `guqin perform`
+    /// writes); repertoire.md, repertoire.json and repertoire.html in --out.
+    Repertoire(Box<RepertoireArgs>),
+}
+
+#[derive(clap::Args)]
+pub struct RepertoireArgs {
+    /// Score TOML and MusicXML files (.xml, .musicxml, .mxl), or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// The tuning of every MusicXML piece, as `guqin import --tuning` takes it.
+    #[arg(long)]
+    tuning: Option<String>,
+    /// A CSV of `piece name,tuning line` rows, looked up by file stem (or the stem before `_N`).
+    #[arg(long)]
+    tuning_table: Option<PathBuf>,
+    /// Movable-do: written C sounds this key.
+    #[arg(long)]
+    key: Option<String>,
+    /// Quarter notes a minute (default: the file's tempo, else 60).
+    #[arg(long)]
+    bpm: Option<f64>,
+    /// Leave out notes no position plays instead of refusing the phrase.
+    #[arg(long)]
+    skip_unplayable: bool,
+    /// Seed of the twin every phrase plays on.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Phrases played at once.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Output folder (default runs/repertoire-<time>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    rig_file: Option<PathBuf>,
+    /// Play with this primitive library (TOML) instead of the rig's current calibration.
+    #[arg(long, conflicts_with = "nominal")]
+    primitives: Option<PathBuf>,
+    /// Play with the rig's nominal primitives, not its current calibration.
+    #[arg(long)]
+    nominal: bool,
+    /// Registration error bound of each arm's base on the twin, per axis, mm.
+    #[arg(long, default_value_t = sim::world::WorldConfig::default().registration_mm)]
+    registration_mm: f64,
+}
+
+impl RepertoireArgs {
+    fn run(self) -> anyhow::Result<()> {
+        let refuse = |e: String| anyhow::Error::from(Refused(e));
+        let line = self.tuning.as_deref().map(TuningLine::parse).transpose().map_err(|e| refuse(e.to_string()))?;
+        let table =
+            self.tuning_table.as_deref().map(TuningTable::load).transpose().map_err(|e| refuse(e.to_string()))?;
+        let key = self.key.as_deref().map(Key::parse).transpose().map_err(|e| refuse(e.to_string()))?;
+        let extensions = [&repertoire::MUSICXML[..], &["toml"]].concat();
+        let files = repertoire::files_with(&self.inputs, &extensions)?;
+        if files.is_empty() {
+            return Err(refuse("no score TOML or MusicXML files in the inputs".into()));
+        }
+        let mut rig = shared::rig(self.rig_file.as_deref())?;
+        let calibration = shared::calibrate_rig(&mut rig, Some(self.seed), self.primitives.as_deref(), self.nominal)?;
+        let out = self.out.unwrap_or_else(|| RunFolder::default_for(Path::new("repertoire")).root);
+        let base = Options { bpm: self.bpm, skip_unplayable: self.skip_unplayable, ..Options::default() };
+        let opts = RepertoireOptions {
+            files,
+            import: ImportRules { line, table, key, base },
+            rig,
+            calibration: calibration
+                .library()
+                .map_or("the rig's nominal primitives".to_owned(), |p| p.display().to_string()),
+            world: WorldConfig { seed: self.seed, registration_mm: self.registration_mm, ..WorldConfig::default() },
+            jobs: self.jobs,
+            out: out.clone(),
+        };
+        let report = orchestrator::repertoire::repertoire(&opts)?;
+        let folder = RepertoireFolder(out);
+        println!("{}", report.headline());
+        println!(
+            "repertoire: {}, {} and {}",
+            folder.markdown().display(),
+            folder.json().display(),
+            folder.html().display()
+        );
+        Ok(())
+    }
 }
 
 impl Experiment {
@@ -92,6 +184,7 @@ impl Experiment {
                 experiment::transfer(&base, shared::cancel_on_interrupt()?)?;
                 print!("{}", std::fs::read_to_string(out.transfer_md())?);
             }
+            Experiment::Repertoire(args) => args.run()?,
             Experiment::HoldSweep { holds, score, run } => {
                 let base = run.load(&score, 1, "hold-sweep")?;
                 let out = ExperimentFolder::new(&base.out);

@@ -65,19 +65,14 @@ impl Args {
         let mut refused = Vec::new();
         for file in &files {
             let stem = file.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-            let line = line
-                .clone()
-                .or_else(|| table.as_ref().and_then(|t| t.for_stem(&stem)).cloned())
-                .unwrap_or_else(|| TuningLine::parse("zheng-diao").expect("a known tuning"));
-            let options = Options {
-                tuning: line.tuning,
-                tuning_name: line.text.clone(),
-                key: key.or(line.key),
+            let base = Options {
                 bpm: self.bpm,
                 octave: self.octave,
                 staccato_harmonics: self.harmonic_mark == "staccato",
                 skip_unplayable: self.skip_unplayable,
+                ..Options::default()
             };
+            let options = repertoire::options_for(&stem, line.as_ref(), table.as_ref(), key, &base);
             match repertoire::import_file(file, &options) {
                 Ok(imported) => {
                     let out = output_path(file, self.out.as_deref(), single_file_out.is_some());

@@ -91,13 +91,12 @@ impl Args {
         let performance =
             perform(&opts, shared::cancel_on_interrupt()?).map_err(|e| super::refusal_of(&self.score, e))?;
         let used = calibration.library().map(|p| p.display().to_string());
-        let metrics = performance.metrics(&self.score.display().to_string(), opts.score.mode_summary(), used);
-        run::records::write(&folder.metrics(), &metrics)?;
+        let (score, mode) = (self.score.display().to_string(), opts.score.mode_summary());
+        let html = performance.write(&folder, &opts.rig, &score, mode, used)?;
         print!("{}", report::table(&performance.trials));
         for line in report::diagnosis(&performance.trials, &calibration, &self.score) {
             println!("{line}");
         }
-        let html = report::write_html(&folder, &opts.rig, &performance.trials)?;
         println!("report: {} and {}", folder.metrics().display(), html.display());
         Ok(())
     }

@@ -29,8 +29,12 @@ pub fn rig(path: Option<&Path>) -> anyhow::Result<Rig> {
 pub fn score_and_rig(path: &Path, rig_file: Option<&Path>, auto_kappa: bool) -> anyhow::Result<(Score, Rig)> {
     let mut score = score(path)?;
     let mut rig = rig(rig_file)?;
-    if auto_kappa && let Err(e) = commands::auto_kappa(&mut score, &mut rig) {
-        return Err(Refused(format!("{}: {e}", path.display())).into());
+    if auto_kappa {
+        let said =
+            commands::auto_kappa(&mut score, &mut rig).map_err(|e| Refused(format!("{}: {e}", path.display())))?;
+        for line in said {
+            eprintln!("{line}");
+        }
     }
     Ok((score, rig))
 }

@@ -53,16 +53,17 @@ impl Args {
             world: WorldConfig { seed: self.seed, registration_mm: self.registration_mm, ..WorldConfig::default() },
             out: folder.root.clone(),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
+            verbose: true,
         };
-        let (performance, speed) = simulate(&opts).map_err(|e| super::refusal_of(&self.score, e))?;
+        let simulated = simulate(&opts).map_err(|e| super::refusal_of(&self.score, e))?;
+        let (performance, speed) = (simulated.performance, simulated.speed);
         let used = calibration.library().map(|p| p.display().to_string());
-        let metrics = performance.metrics(&self.score.display().to_string(), opts.score.mode_summary(), used);
-        run::records::write(&folder.metrics(), &metrics)?;
+        let (score, mode) = (self.score.display().to_string(), opts.score.mode_summary());
+        let html = performance.write(&folder, &opts.rig, &score, mode, used)?;
         print!("{}", report::table(&performance.trials));
         for line in report::diagnosis(&performance.trials, &calibration, &self.score) {
             println!("{line}");
         }
-        let html = report::write_html(&folder, &opts.rig, &performance.trials)?;
         println!(
             "simulated {:.1} s in {:.2} s ({:.1}x real time)",
             speed.simulated_s,
