@@ -26,7 +26,7 @@ use guqin_core::instrument::StringId;
 use guqin_core::primitives::{ContactCalibration, PluckCalibration, PrimitiveLibrary};
 use guqin_core::score::{Finger, Score, parse_score};
 
-use crate::session::{PerformOptions, PlanRefused, Session};
+use crate::session::{PerformOptions, PlanRefused, Session, Stage};
 use run::calibration::{Budget, STEP_M, Search, Tone, loss, resting};
 use run::records::{ContactRow, TrialPluck, table2_markdown};
 
@@ -71,7 +71,7 @@ type Touched = (Option<(f64, f64)>, f64, bool);
 /// Trial plucks and touches in one session: where their files go (`OUT/calibration/TAG-*`) and
 /// what they did.
 pub struct Calibrator<'s> {
-    session: &'s mut Session,
+    session: &'s mut dyn Stage,
     opts: &'s PerformOptions,
     bins: std::path::PathBuf,
     dir: std::path::PathBuf,
@@ -89,7 +89,12 @@ pub struct Calibrator<'s> {
 }
 
 impl<'s> Calibrator<'s> {
-    pub fn new(session: &'s mut Session, opts: &'s PerformOptions, budget: Budget, tag: &str) -> anyhow::Result<Self> {
+    pub fn new(
+        session: &'s mut dyn Stage,
+        opts: &'s PerformOptions,
+        budget: Budget,
+        tag: &str,
+    ) -> anyhow::Result<Self> {
         let bins = crate::stack::bin_dir(opts.bin_dir.as_deref())?;
         let dir = opts.out.join("calibration");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -338,9 +343,22 @@ pub fn calibrate(
     cancel: Arc<AtomicBool>,
 ) -> anyhow::Result<PrimitiveLibrary> {
     let mut session = Session::open(opts, cancel)?;
+    let library = calibrate_on(&mut session, opts, start, budget, scope)?;
+    session.finish()?;
+    Ok(library)
+}
+
+/// `calibrate` with its trials played on `stage`.
+pub fn calibrate_on(
+    stage: &mut dyn Stage,
+    opts: &PerformOptions,
+    start: Option<&PrimitiveLibrary>,
+    budget: Budget,
+    scope: Scope,
+) -> anyhow::Result<PrimitiveLibrary> {
     let (mut pairs, touched): (Vec<(Finger, StringId)>, Vec<StringId>) = match scope {
         Scope::Score => {
-            let plan = session.prepare(&opts.score, &opts.rig)?;
+            let plan = stage.prepare(&opts.score, &opts.rig)?;
             (plan.events.iter().map(|e| (e.finger, e.string)).collect(), harmonic_strings(&opts.score))
         }
         Scope::Everything => {
@@ -357,7 +375,7 @@ pub fn calibrate(
         seed: Some(opts.seed),
         ..start.cloned().unwrap_or_default()
     };
-    let mut cal = Calibrator::new(&mut session, opts, budget, "calibration")?;
+    let mut cal = Calibrator::new(stage, opts, budget, "calibration")?;
     for (finger, string) in pairs {
         match cal.pluck(&library, finger, string) {
             Ok(p) => library.set_pluck(p),
@@ -373,7 +391,6 @@ pub fn calibrate(
         library.set_contact(c);
     }
     let (log, table2) = (std::mem::take(&mut cal.log), std::mem::take(&mut cal.table2));
-    session.finish()?;
     if !table2.is_empty() {
         std::fs::write(opts.out.join("table2.md"), table2_markdown(&table2))?;
         std::fs::write(opts.out.join("table2.json"), serde_json::to_vec_pretty(&table2)?)?;

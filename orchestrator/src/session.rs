@@ -393,6 +393,52 @@ pub struct TrialOutcome {
     pub audio_start_s: f64,
 }
 
+/// Writes a trial's files to `out` (`FILE-events.json`, `FILE.wav`) and returns what it
+/// measured, heard and felt, on a clock whose origin is its T0.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn keep_trial(
+    out: &Path,
+    file: &str,
+    metrics: TrialMetrics,
+    captured: &Captured,
+    truth: &[TruthExcitation],
+    tactile: &[TactileSample],
+    wav_start: Stamp,
+    audio: Vec<i16>,
+) -> anyhow::Result<TrialOutcome> {
+    let epoch = captured.epoch;
+    let record = TrialEvents::of(epoch, &captured.heard, &captured.arm_events, truth, tactile, Some(wav_start));
+    run::records::write(&out.join(format!("{file}-events.json")), &record)?;
+    guqin_core::wav::write_mono_i16(&out.join(format!("{file}.wav")), &audio)?;
+    let heard = captured
+        .heard_in_run()
+        .map(|(a, _)| AcousticEvent { t_on_ns: Stamp::default() + (a.t_on_ns - epoch.0), ..a.clone() })
+        .collect();
+    let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
+    Ok(TrialOutcome { metrics, heard, tactile, audio, audio_start_s: epoch.since(wav_start) })
+}
+
+/// Where trials are played: the stack (`Session`) or the twin in simulated time
+/// (`simulated::SimulatedStage`). Calibration plays its trial plucks on either.
+pub trait Stage {
+    /// `score` planned on `rig` for the located instrument, ready to play; the planner's
+    /// refusal is `PlanRefused`.
+    fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule>;
+    /// Plays `schedule` once as trial `trial`; its files are `FILE-events.json` and `FILE.wav`
+    /// in the run folder, `label` its progress line.
+    fn trial(&mut self, schedule: &Schedule, trial: usize, label: &str, file: &str) -> anyhow::Result<TrialOutcome>;
+}
+
+impl Stage for Session {
+    fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule> {
+        Session::prepare(self, score, rig)
+    }
+
+    fn trial(&mut self, schedule: &Schedule, trial: usize, label: &str, file: &str) -> anyhow::Result<TrialOutcome> {
+        Session::trial(self, schedule, trial, label, file)
+    }
+}
+
 /// What watching a trial took in: what is scored, the twin's truth and the tactile trace, and
 /// why it stopped early (with the node that went) if it did.
 struct Watched {
@@ -543,16 +589,8 @@ impl Session {
             bail!("{reason}: the run was aborted");
         }
         let (wav_start, audio) = self.listeners.pcm.recording(captured.from, captured.end);
-        let record = TrialEvents::of(epoch, &captured.heard, &captured.arm_events, &truth, &tactile, Some(wav_start));
-        run::records::write(&events_file, &record)?;
         let metrics = run::scoring::score(trial, schedule, &captured);
-        guqin_core::wav::write_mono_i16(&self.out.join(format!("{file}.wav")), &audio)?;
-        let heard = captured
-            .heard_in_run()
-            .map(|(a, _)| AcousticEvent { t_on_ns: Stamp::default() + (a.t_on_ns - epoch.0), ..a.clone() })
-            .collect();
-        let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
-        Ok(TrialOutcome { metrics, heard, tactile, audio, audio_start_s: epoch.since(wav_start) })
+        keep_trial(&self.out, file, metrics, &captured, &truth, &tactile, wav_start, audio)
     }
 
     /// Starts a trial of `schedule`: its T0 far enough ahead for the arms' pre-roll (or a

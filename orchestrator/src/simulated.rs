@@ -1,21 +1,25 @@
 //! `guqin simulate`: a performance in simulated time (the `simulate` library: the executors'
 //! roles, the twin, the audio node's listening and the scoring in one process), written to a run
-//! folder as `guqin perform` writes one.
+//! folder as `guqin perform` writes one; and the twin in simulated time as a `Stage` that
+//! calibration plays its trial plucks on.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
+use guqin_core::geometry::GuqinGeometry;
+use guqin_core::primitives::PrimitiveLibrary;
 use guqin_core::protocol::{CompileRequest, PlanFailure, Schedule, encode};
 use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use run::RunFolder;
-use run::records::TrialEvents;
+use run::calibration::Budget;
 use sim::world::WorldConfig;
-use simulate::Simulation;
+use simulate::{Sighted, Simulation};
 
+use crate::calibrate::{Scope, calibrate_on};
 use crate::perform::Performance;
-use crate::session::{PlanRefused, say_accuracy, write_vision};
+use crate::session::{PerformOptions, PlanRefused, Stage, TrialOutcome, keep_trial, say_accuracy, write_vision};
 
 pub struct SimulateOptions {
     pub score: Score,
@@ -28,13 +32,6 @@ pub struct SimulateOptions {
     pub schedule: Option<Schedule>,
     /// Say what vision found and how each trial went, on stderr.
     pub verbose: bool,
-}
-
-/// A simulated performance: what it measured, the schedule it played, and how fast it ran.
-pub struct Simulated {
-    pub performance: Performance,
-    pub schedule: Schedule,
-    pub speed: Speed,
 }
 
 /// How fast a simulated performance ran.
@@ -53,48 +50,93 @@ impl Speed {
     }
 }
 
+/// A simulated performance: what it measured, the schedule it played, and how fast it ran.
+pub struct Simulated {
+    pub performance: Performance,
+    pub schedule: Schedule,
+    pub speed: Speed,
+}
+
+/// The twin of `world` in simulated time, its instrument located by vision, its run folder at
+/// `out`.
+pub struct SimulatedStage {
+    sim: Simulation,
+    geometry: GuqinGeometry,
+    out: PathBuf,
+}
+
+impl SimulatedStage {
+    /// Brings up the twin and locates its instrument (geometry.json and the overlay written).
+    pub fn open(rig: &Rig, world: &WorldConfig, out: PathBuf) -> anyhow::Result<(SimulatedStage, Sighted)> {
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let mut sim = Simulation::new(rig, world)?;
+        let sighted = sim.locate()?;
+        write_vision(&RunFolder::new(&out), &sighted.geometry, sighted.overlay.as_ref())?;
+        Ok((SimulatedStage { sim, geometry: sighted.geometry.clone(), out }, sighted))
+    }
+
+    /// Simulated time so far, s.
+    pub fn elapsed_s(&self) -> f64 {
+        self.sim.elapsed().secs()
+    }
+}
+
+impl Stage for SimulatedStage {
+    fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule> {
+        let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry: self.geometry.clone() };
+        Ok(planner::compile(&req).map_err(|e| PlanRefused(PlanFailure { event: e.event(), message: e.to_string() }))?)
+    }
+
+    fn trial(&mut self, schedule: &Schedule, trial: usize, _label: &str, file: &str) -> anyhow::Result<TrialOutcome> {
+        let t = self.sim.trial(schedule, trial)?;
+        keep_trial(&self.out, file, t.metrics, &t.captured, &t.truth, &t.tactile, t.wav_start, t.audio)
+    }
+}
+
 /// Locates the instrument on the twin's camera, plans the score for it (or takes the given
 /// schedule) and plays every trial in simulated time; the run folder gets what `guqin perform`
 /// writes but the session recording.
 pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
-    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
-    let folder = RunFolder::new(&opts.out);
-    let mut sim = Simulation::new(&opts.rig, &opts.world)?;
-    let sighted = sim.locate()?;
-    write_vision(&folder, &sighted.geometry, sighted.overlay.as_ref())?;
+    let (mut stage, sighted) = SimulatedStage::open(&opts.rig, &opts.world, opts.out.clone())?;
     if opts.verbose {
         say_accuracy(&sighted.accuracy);
     }
     let schedule = match &opts.schedule {
         Some(s) => s.clone(),
-        None => {
-            let req = CompileRequest { score: opts.score.clone(), rig: opts.rig.clone(), geometry: sighted.geometry };
-            planner::compile(&req).map_err(|e| PlanRefused(PlanFailure { event: e.event(), message: e.to_string() }))?
-        }
+        None => stage.prepare(&opts.score, &opts.rig)?,
     };
-    std::fs::write(folder.schedule_file(), encode(&schedule))?;
+    std::fs::write(RunFolder::new(&opts.out).schedule_file(), encode(&schedule))?;
     let started = Instant::now();
     let mut trials = Vec::new();
     for trial in 1..=opts.trials {
-        let t = sim.trial(&schedule, trial)?;
-        let m = &t.metrics;
+        let label = format!("trial {trial}/{}", opts.trials);
+        let m = stage.trial(&schedule, trial, &label, &format!("trial-{trial}"))?.metrics;
         if opts.verbose {
             eprintln!(
-                "trial {trial}/{}: {} of {} events correct ({:.1} s simulated so far in {:.2} s)",
-                opts.trials,
+                "{label}: {} of {} events correct ({:.1} s simulated so far in {:.2} s)",
                 m.correct,
                 m.events,
-                sim.elapsed().secs(),
+                stage.elapsed_s(),
                 started.elapsed().as_secs_f64()
             );
         }
-        let c = &t.captured;
-        let record = TrialEvents::of(c.epoch, &c.heard, &c.arm_events, &t.truth, &t.tactile, Some(t.wav_start));
-        run::records::write(&folder.trial_events(trial), &record)?;
-        guqin_core::wav::write_mono_i16(&folder.trial_wav(trial), &t.audio)?;
-        trials.push(t.metrics);
+        trials.push(m);
     }
-    let speed = Speed { simulated_s: sim.elapsed().secs(), wall_s: started.elapsed().as_secs_f64() };
+    let speed = Speed { simulated_s: stage.elapsed_s(), wall_s: started.elapsed().as_secs_f64() };
     let performance = Performance { trials, vision: Some(sighted.accuracy), recalibrations: Vec::new() };
     Ok(Simulated { performance, schedule, speed })
+}
+
+/// `calibrate::calibrate` on the twin of `world` in simulated time: the same trial plucks and
+/// touches, searches and files, in one process.
+pub fn calibrate(
+    opts: &PerformOptions,
+    world: &WorldConfig,
+    start: Option<&PrimitiveLibrary>,
+    budget: Budget,
+    scope: Scope,
+) -> anyhow::Result<PrimitiveLibrary> {
+    let (mut stage, sighted) = SimulatedStage::open(&opts.rig, world, opts.out.clone())?;
+    say_accuracy(&sighted.accuracy);
+    calibrate_on(&mut stage, opts, start, budget, scope)
 }

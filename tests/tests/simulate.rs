@@ -1,5 +1,6 @@
-//! `guqin simulate` as an operator runs it: the run folder `guqin perform` writes, from one
-//! process in simulated time, and bad input refused with a clear message.
+//! `guqin simulate` and `guqin experiment repertoire` as an operator runs them: the run folder
+//! `guqin perform` writes, from one process in simulated time, a collection played and
+//! reported phrase by phrase, and bad input refused with a clear message.
 
 use std::time::Duration;
 
@@ -61,7 +62,7 @@ fn the_repertoire_experiment_plays_a_collection_and_says_why_a_phrase_did_not_pl
     let dir = tempdir("repertoire");
     let inputs = dir.join("in");
     std::fs::create_dir_all(&inputs).unwrap();
-    std::fs::copy(scores().join("cang-hai-xiao-open.toml"), inputs.join("open_1.toml")).unwrap();
+    std::fs::copy(scores().join("cang-hai-xiao-h7.toml"), inputs.join("h7_1.toml")).unwrap();
     std::fs::copy(scores().join("musicxml/import-example.musicxml"), inputs.join("example.musicxml")).unwrap();
     std::fs::write(inputs.join("bad_2.toml"), "[[event]]\nstring = 9\n").unwrap();
     // Strings 1 and 7 together: no two fingers of the right hand span them.
@@ -71,27 +72,21 @@ fn the_repertoire_experiment_plays_a_collection_and_says_why_a_phrase_did_not_pl
     )
     .unwrap();
     let out = dir.join("out");
-    let args = [
-        "experiment",
-        "repertoire",
-        inputs.to_str().unwrap(),
-        "--registration-mm",
-        "0",
-        "--jobs",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ];
+    let args = ["experiment", "repertoire", inputs.to_str().unwrap(), "--jobs", "2", "--out", out.to_str().unwrap()];
     let (code, stdout, stderr) = guqin(&args);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(stderr.contains("phrase 4 of 4"), "a progress line per phrase: {stderr}");
+    // The twin's arms stand off their registration and nothing is calibrated for it: every
+    // string is calibrated first, in simulated time, and stored for the twin of the seed.
+    assert!(stderr.contains("calibrating every string first"), "{stderr}");
+    assert!(out.join("calibration/primitives.toml").is_file());
     let report: run::repertoire::Repertoire =
         serde_json::from_slice(&std::fs::read(out.join("repertoire.json")).unwrap()).unwrap();
     let by_file = |end: &str| report.phrases.iter().find(|p| p.file.ends_with(end)).unwrap();
-    let open = by_file("open_1.toml");
-    assert_eq!(open.piece, "open", "a phrase file's piece is its stem before _N");
-    let played = open.played.as_ref().unwrap();
-    assert_eq!((played.correct, played.events), (25, 25));
+    let h7 = by_file("h7_1.toml");
+    assert_eq!(h7.piece, "h7", "a phrase file's piece is its stem before _N");
+    let played = h7.played.as_ref().unwrap();
+    assert_eq!((played.correct, played.events, played.gated_out), (25, 25, 0), "every harmonic's gate opened");
     assert!(out.join(&played.run).join("metrics.json").is_file(), "each phrase has its run folder");
     let example = by_file("example.musicxml");
     assert!(example.asks.chords >= 1 && example.played.is_some(), "{example:?}");

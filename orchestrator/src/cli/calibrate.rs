@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use guqin_core::primitives::{PrimitiveLibrary, Store};
 use orchestrator::calibrate::{Scope, calibrate, every_string_score};
 use run::calibration::Budget;
+use sim::world::WorldConfig;
 
 use super::shared::{self, TwinRun};
 
@@ -31,6 +32,10 @@ pub struct Args {
     /// Trial plucks per (finger, string) at most.
     #[arg(long, default_value_t = Budget::default().trials)]
     budget: usize,
+    /// Calibrate the twin of --seed in simulated time, in one process (as `guqin simulate`
+    /// plays), instead of on the local stack.
+    #[arg(long, conflicts_with = "connect")]
+    simulate: bool,
 }
 
 impl Args {
@@ -43,7 +48,6 @@ impl Args {
             }
         };
         let out = opts.out.clone();
-        let cancel = shared::cancel_on_interrupt()?;
         let store = Store::default_location();
         let start = match self.start {
             Some(p) => Some(PrimitiveLibrary::load(&p, &opts.rig.name)?),
@@ -54,7 +58,12 @@ impl Args {
         };
         let scope = if self.all { Scope::Everything } else { Scope::Score };
         let budget = Budget { threshold: self.threshold, trials: self.budget };
-        let library = calibrate(&opts, start.as_ref(), budget, scope, cancel)?;
+        let library = if self.simulate {
+            let world = WorldConfig { seed: opts.seed, ..WorldConfig::default() };
+            orchestrator::simulated::calibrate(&opts, &world, start.as_ref(), budget, scope)?
+        } else {
+            calibrate(&opts, start.as_ref(), budget, scope, shared::cancel_on_interrupt()?)?
+        };
         println!("finger  string  dy mm  dz mm    L_A  trials");
         for p in &library.pluck {
             println!(

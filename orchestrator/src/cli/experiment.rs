@@ -2,10 +2,14 @@
 //! `guqin experiment repertoire`: the repertoire benchmark.
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use clap::Subcommand;
+use guqin_core::primitives::Store;
+use orchestrator::calibrate::Scope;
 use orchestrator::experiment;
 use orchestrator::repertoire::{ImportRules, RepertoireFolder, RepertoireOptions};
+use orchestrator::session::PerformOptions;
 use repertoire::{Key, Options, TuningLine, TuningTable};
 use run::ExperimentFolder;
 use run::RunFolder;
@@ -128,15 +132,38 @@ impl RepertoireArgs {
         let mut rig = shared::rig(self.rig_file.as_deref())?;
         let calibration = shared::calibrate_rig(&mut rig, Some(self.seed), self.primitives.as_deref(), self.nominal)?;
         let out = self.out.unwrap_or_else(|| RunFolder::default_for(Path::new("repertoire")).root);
+        let world = WorldConfig { seed: self.seed, registration_mm: self.registration_mm, ..WorldConfig::default() };
+        let calibration = match calibration.library() {
+            Some(p) => p.display().to_string(),
+            None if self.nominal => "the rig's nominal primitives".to_owned(),
+            // The twin's registration error leaves every harmonic gated out uncalibrated.
+            None => {
+                eprintln!("no calibration of the twin of seed {}: calibrating every string first", self.seed);
+                let score = orchestrator::calibrate::every_string_score()?;
+                let opts = PerformOptions::on_twin(
+                    score,
+                    rig.clone(),
+                    1,
+                    self.seed,
+                    out.join("calibration"),
+                    None,
+                    Duration::ZERO,
+                );
+                let library =
+                    orchestrator::simulated::calibrate(&opts, &world, None, Budget::default(), Scope::Everything)?;
+                let stored = Store::default_location().store(&library, Some(self.seed))?;
+                eprintln!("stored as the current calibration of the twin of seed {}: {}", self.seed, stored.display());
+                rig.primitives = Some(library);
+                stored.display().to_string()
+            }
+        };
         let base = Options { bpm: self.bpm, skip_unplayable: self.skip_unplayable, ..Options::default() };
         let opts = RepertoireOptions {
             files,
             import: ImportRules { line, table, key, base },
             rig,
-            calibration: calibration
-                .library()
-                .map_or("the rig's nominal primitives".to_owned(), |p| p.display().to_string()),
-            world: WorldConfig { seed: self.seed, registration_mm: self.registration_mm, ..WorldConfig::default() },
+            calibration,
+            world,
             jobs: self.jobs,
             out: out.clone(),
         };
