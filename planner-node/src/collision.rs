@@ -178,13 +178,49 @@ struct Anchor {
     apart: Apart,
 }
 
-/// Writes the events' clearances and returns the overall one.
-fn report(schedule: &mut Schedule, per_event: Vec<Option<f64>>, overall: Option<(Closest, f64)>) -> Clearance {
-    for (e, c) in schedule.events.iter_mut().zip(per_event) {
-        e.clearance_m = c;
+/// The smallest clearances found so far: overall (with its instant) and per event.
+struct Minima {
+    overall: Option<(Closest, f64)>,
+    per_event: Vec<Option<f64>>,
+}
+
+impl Minima {
+    fn new(events: usize) -> Self {
+        Minima { overall: None, per_event: vec![None; events] }
     }
-    let (c, t) = overall.expect("a schedule has at least one state");
-    Clearance { distance_m: c.distance, t_s: t, bodies: [c.a.to_string(), c.b.to_string()] }
+
+    /// Only what is nearer than this at `s` could lower a minimum kept (its event's, or the
+    /// overall one between events).
+    fn bound(&self, s: &Instant) -> f64 {
+        match s.event {
+            Some(e) => self.per_event[e - 1].unwrap_or(f64::INFINITY),
+            None => self.overall.map_or(f64::INFINITY, |(c, _)| c.distance),
+        }
+    }
+
+    /// Takes the closest pair measured at `s`; a collision is the error.
+    fn take(&mut self, s: &Instant, c: Closest) -> Result<(), PlanError> {
+        if c.distance < 0.0 {
+            return Err(s.collision(&c));
+        }
+        if let Some(e) = s.event {
+            let slot = &mut self.per_event[e - 1];
+            *slot = Some(slot.map_or(c.distance, |d| d.min(c.distance)));
+        }
+        if self.overall.is_none_or(|(o, _)| c.distance < o.distance) {
+            self.overall = Some((c, s.t));
+        }
+        Ok(())
+    }
+
+    /// Writes the events' clearances and returns the overall one.
+    fn report(self, schedule: &mut Schedule) -> Clearance {
+        for (e, c) in schedule.events.iter_mut().zip(self.per_event) {
+            e.clearance_m = c;
+        }
+        let (c, t) = self.overall.expect("a schedule has at least one state");
+        Clearance { distance_m: c.distance, t_s: t, bodies: [c.a.to_string(), c.b.to_string()] }
+    }
 }
 
 /// For every joint of an arm, how far from the joint's origin any capsule end beyond it can
@@ -361,17 +397,13 @@ impl<'a> Scene<'a> {
             upper_overall = upper_overall.min(c.distance);
             anchors.push(Anchor { k, poses: s.poses, closest: c, apart });
         }
-        let mut overall: Option<(Closest, f64)> = None;
-        let mut per_event: Vec<Option<f64>> = vec![None; schedule.events.len()];
+        let mut minima = Minima::new(schedule.events.len());
         let mut arms = [ArmState::default(), ArmState::default()];
         // The last state measured in this pass, and lower bounds of its clearances.
         let mut measured: Option<([ArmPose; 2], Apart)> = None;
         let mut next = 0;
         for (k, s) in instants().enumerate() {
-            let bound = match s.event {
-                Some(e) => per_event[e - 1].unwrap_or(f64::INFINITY),
-                None => overall.map_or(f64::INFINITY, |(c, _)| c.distance),
-            };
+            let bound = minima.bound(&s);
             while anchors[next].k < k {
                 next += 1;
             }
@@ -394,7 +426,7 @@ impl<'a> Scene<'a> {
                     None => upper_overall,
                 }
                 .max(0.0);
-                let reached = overall.is_some_and(|(o, _)| o.distance <= lower);
+                let reached = minima.overall.is_some_and(|(o, _)| o.distance <= lower);
                 if lower > threshold || (lower == threshold && reached) {
                     continue;
                 }
@@ -406,49 +438,25 @@ impl<'a> Scene<'a> {
                 c
             };
             if let Some(c) = c {
-                if c.distance < 0.0 {
-                    return Err(s.collision(&c));
-                }
-                if let Some(e) = s.event {
-                    let slot = &mut per_event[e - 1];
-                    *slot = Some(slot.map_or(c.distance, |d| d.min(c.distance)));
-                }
-                if overall.is_none_or(|(o, _)| c.distance < o.distance) {
-                    overall = Some((c, s.t));
-                }
+                minima.take(&s, c)?;
             }
         }
-        Ok(report(schedule, per_event, overall))
+        Ok(minima.report(schedule))
     }
 
     /// [`Scene::check`] measuring every state.
     #[cfg(test)]
     pub(crate) fn check_every_state(&self, schedule: &mut Schedule) -> Result<Clearance, PlanError> {
-        let mut overall: Option<(Closest, f64)> = None;
-        let mut per_event: Vec<Option<f64>> = vec![None; schedule.events.len()];
+        let mut minima = Minima::new(schedule.events.len());
         let mut arms = [ArmState::default(), ArmState::default()];
         for s in Instants::new(schedule) {
-            // Only what could lower the minimum being kept (the event's, or the overall one).
-            let bound = match s.event {
-                Some(e) => per_event[e - 1].unwrap_or(f64::INFINITY),
-                None => overall.map_or(f64::INFINITY, |(c, _)| c.distance),
-            };
             self.pose(&mut arms, &s);
             let [right, left] = &mut arms;
-            if let Some(c) = self.closest(&mut right.parts, &mut left.parts, bound) {
-                if c.distance < 0.0 {
-                    return Err(s.collision(&c));
-                }
-                if let Some(e) = s.event {
-                    let slot = &mut per_event[e - 1];
-                    *slot = Some(slot.map_or(c.distance, |d| d.min(c.distance)));
-                }
-                if overall.is_none_or(|(o, _)| c.distance < o.distance) {
-                    overall = Some((c, s.t));
-                }
+            if let Some(c) = self.closest(&mut right.parts, &mut left.parts, minima.bound(&s)) {
+                minima.take(&s, c)?;
             }
         }
-        Ok(report(schedule, per_event, overall))
+        Ok(minima.report(schedule))
     }
 
     /// Brings both arms' parts to one state.

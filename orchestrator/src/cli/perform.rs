@@ -8,21 +8,14 @@ use std::time::Duration;
 use orchestrator::perform::perform;
 use orchestrator::session::{Listen, PerformOptions};
 use run::calibration::Budget;
-use run::{RunFolder, report};
+use run::report;
 
 use super::shared;
 
 #[derive(clap::Args)]
 pub struct Args {
-    score: PathBuf,
-    #[arg(long, default_value_t = 1)]
-    trials: usize,
-    /// Seed of the twin's perturbations and noise.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Run folder (default runs/<score>-<time>).
-    #[arg(long)]
-    out: Option<PathBuf>,
+    #[command(flatten)]
+    play: shared::Play,
     /// Join nodes already running at this Zenoh endpoint instead of launching them.
     #[arg(long)]
     connect: Option<String>,
@@ -32,24 +25,13 @@ pub struct Args {
     /// Where the node binaries are (default: beside guqin).
     #[arg(long)]
     bin_dir: Option<PathBuf>,
-    #[arg(long)]
-    rig_file: Option<PathBuf>,
     /// How long each node may take to come up, s.
     #[arg(long, default_value_t = 20)]
     node_timeout: u64,
-    /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
-    #[arg(long)]
-    auto_kappa: bool,
     /// How the audio node hears the twin: its audio/pcm stream, or the default audio
     /// output and input (the twin on the speaker, the audio node on the microphone).
     #[arg(long, value_enum, default_value = "twin")]
     listen: Listen,
-    /// Play with this primitive library (TOML) instead of the rig's current calibration.
-    #[arg(long, conflicts_with = "nominal")]
-    primitives: Option<PathBuf>,
-    /// Play with the rig's nominal primitives, not its current calibration.
-    #[arg(long)]
-    nominal: bool,
     /// Join a deployment with this Zenoh configuration (e.g. config/operator.json5).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -69,13 +51,14 @@ pub struct Args {
 
 impl Args {
     pub fn run(self) -> anyhow::Result<()> {
-        let (score, rig) = shared::score_and_rig(&self.score, self.rig_file.as_deref(), self.auto_kappa)?;
-        let folder = RunFolder::new(self.out.unwrap_or_else(|| RunFolder::default_for(&self.score).root));
+        let play = &self.play;
+        let (score, rig) = shared::score_and_rig(&play.score, play.rig_file.as_deref(), play.auto_kappa)?;
+        let folder = play.folder();
         let mut opts = PerformOptions {
             score,
             rig,
-            trials: self.trials,
-            seed: self.seed,
+            trials: play.trials,
+            seed: play.seed,
             out: folder.root.clone(),
             connect: self.connect,
             zenoh_config: self.config,
@@ -87,14 +70,14 @@ impl Args {
             recalibrate: self.recalibrate.then(Budget::default),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
         };
-        let calibration = shared::use_calibration(&mut opts, self.primitives.as_deref(), self.nominal)?;
+        let calibration = shared::use_calibration(&mut opts, play.primitives.as_deref(), play.nominal)?;
         let performance =
-            perform(&opts, shared::cancel_on_interrupt()?).map_err(|e| super::refusal_of(&self.score, e))?;
+            perform(&opts, shared::cancel_on_interrupt()?).map_err(|e| super::refusal_of(&play.score, e))?;
         let used = calibration.library().map(|p| p.display().to_string());
-        let (score, mode) = (self.score.display().to_string(), opts.score.mode_summary());
+        let (score, mode) = (play.score.display().to_string(), opts.score.mode_summary());
         let html = performance.write(&folder, &opts.rig, &score, mode, used)?;
         print!("{}", report::table(&performance.trials));
-        for line in report::diagnosis(&performance.trials, &calibration, &self.score) {
+        for line in report::diagnosis(&performance.trials, &calibration, &play.score) {
             println!("{line}");
         }
         println!("report: {} and {}", folder.metrics().display(), html.display());

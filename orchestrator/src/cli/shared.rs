@@ -147,3 +147,36 @@ pub fn load_schedule(path: &Path) -> anyhow::Result<guqin_core::protocol::Schedu
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     guqin_core::protocol::decode(&bytes).with_context(|| format!("{}: not a schedule", path.display()))
 }
+
+/// What the commands that play a score take alike: the score, its trials, the twin's seed, the
+/// run folder, the rig, the kappa and the primitives.
+#[derive(clap::Args)]
+pub struct Play {
+    pub score: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    pub trials: usize,
+    /// Seed of the twin's perturbations and noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run folder (default runs/<score>-<time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub rig_file: Option<PathBuf>,
+    /// Slow the whole phrase (kappa) just enough for the arms, if the score is too fast.
+    #[arg(long)]
+    pub auto_kappa: bool,
+    /// Play with this primitive library (TOML) instead of the rig's current calibration.
+    #[arg(long, conflicts_with = "nominal")]
+    pub primitives: Option<PathBuf>,
+    /// Play with the rig's nominal primitives, not its current calibration.
+    #[arg(long)]
+    pub nominal: bool,
+}
+
+impl Play {
+    /// The run folder: `--out`, else runs/<score>-<time>.
+    pub fn folder(&self) -> RunFolder {
+        RunFolder::new(self.out.clone().unwrap_or_else(|| RunFolder::default_for(&self.score).root))
+    }
+}
