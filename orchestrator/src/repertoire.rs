@@ -1,10 +1,14 @@
 //! `guqin experiment repertoire`: a collection (MusicXML imported as `guqin import` imports it,
-//! and score TOML) planned at the kappa each phrase needs and played in simulated time, each
-//! phrase into a run folder of its own; `repertoire.md`, `.json` and `.html` over them all.
+//! and score TOML) planned at the kappa each phrase needs and played in simulated time (or live
+//! over Zenoh), each phrase into a run folder of its own; `repertoire.md`, `.json` and `.html`
+//! over them all.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context;
 
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score, parse_score};
@@ -13,7 +17,7 @@ use run::RunFolder;
 use run::repertoire::{Asks, Phrase, Played, Repertoire, Stage};
 use sim::world::WorldConfig;
 
-use crate::session::PlanRefused;
+use crate::session::{PerformOptions, PlanRefused};
 use crate::simulated::{SimulateOptions, simulate};
 
 /// How the collection comes in: the tuning line for every file, else a piece's row of the
@@ -37,6 +41,17 @@ pub struct RepertoireOptions {
     /// Phrases played at once.
     pub jobs: usize,
     pub out: PathBuf,
+    /// Play each phrase live over Zenoh (`guqin perform`'s session on a local stack of the
+    /// twin) instead of in simulated time.
+    pub live: Option<Live>,
+}
+
+/// How the phrases are played live: where the node binaries are, how long each may take to
+/// come up, and the operator's interrupt.
+pub struct Live {
+    pub bin_dir: Option<PathBuf>,
+    pub node_timeout: Duration,
+    pub cancel: Arc<AtomicBool>,
 }
 
 /// The repertoire's files: `repertoire.json`, `.md`, `.html`, and a run folder per phrase.
@@ -132,22 +147,35 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
         return phrase;
     }
     phrase.kappa = Some(score.kappa);
-    let sim = SimulateOptions {
-        score,
-        rig,
-        trials: 1,
-        world: opts.world.clone(),
-        out: run_folder.root.clone(),
-        schedule: None,
-        verbose: false,
-    };
-    let played = simulate(&sim).and_then(|s| {
-        let mode = sim.score.mode_summary();
-        s.performance.write(&run_folder, &sim.rig, &phrase.file, mode, Some(opts.calibration.clone()))?;
-        Ok(s)
+    let (out, mode) = (run_folder.root.clone(), score.mode_summary());
+    let played = match &opts.live {
+        None => {
+            let sim = SimulateOptions {
+                score,
+                rig: rig.clone(),
+                trials: 1,
+                world: opts.world.clone(),
+                out,
+                schedule: None,
+                verbose: false,
+            };
+            simulate(&sim).map(|s| (s.performance, s.schedule))
+        }
+        Some(live) => {
+            let perform = PerformOptions {
+                bin_dir: live.bin_dir.clone(),
+                ..PerformOptions::on_twin(score, rig.clone(), 1, opts.world.seed, out, None, live.node_timeout)
+            };
+            crate::perform::perform(&perform, live.cancel.clone())
+                .and_then(|p| Ok((p, run_folder.schedule().context("the schedule played")?)))
+        }
+    }
+    .and_then(|(performance, schedule)| {
+        performance.write(&run_folder, &rig, &phrase.file, mode, Some(opts.calibration.clone()))?;
+        Ok((performance, schedule))
     });
     match played {
-        Ok(s) => phrase.played = Some(Played::of(run, &s.schedule, &s.performance.trials[0])),
+        Ok((performance, schedule)) => phrase.played = Some(Played::of(run, &schedule, &performance.trials[0])),
         Err(e) if e.downcast_ref::<PlanRefused>().is_some() => phrase.refused = Some((Stage::Plan, e.to_string())),
         Err(e) => phrase.refused = Some((Stage::Run, format!("{e:#}"))),
     }

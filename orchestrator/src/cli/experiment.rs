@@ -8,7 +8,7 @@ use clap::Subcommand;
 use guqin_core::primitives::Store;
 use orchestrator::calibrate::Scope;
 use orchestrator::experiment;
-use orchestrator::repertoire::{ImportRules, RepertoireFolder, RepertoireOptions};
+use orchestrator::repertoire::{ImportRules, Live, RepertoireFolder, RepertoireOptions};
 use orchestrator::session::PerformOptions;
 use repertoire::{Key, Options, TuningLine, TuningTable};
 use run::ExperimentFolder;
@@ -70,8 +70,8 @@ pub enum Experiment {
     },
     /// The repertoire benchmark: score TOML and MusicXML files (or folders of them), each phrase
     /// imported as `guqin import` does, planned at the kappa it needs (--auto-kappa) and played
-    /// on the twin in simulated time into OUT/phrases/NNN-NAME/ (the run folder `guqin perform`
-    /// writes); repertoire.md, repertoire.json and repertoire.html in --out.
+    /// on the twin in simulated time (or --live over Zenoh) into OUT/phrases/NNN-NAME/ (the run
+    /// folder `guqin perform` writes); repertoire.md, repertoire.json and repertoire.html in --out.
     Repertoire(Box<RepertoireArgs>),
 }
 
@@ -112,9 +112,20 @@ pub struct RepertoireArgs {
     /// Play with the rig's nominal primitives, not its current calibration.
     #[arg(long)]
     nominal: bool,
-    /// Registration error bound of each arm's base on the twin, per axis, mm.
-    #[arg(long, default_value_t = sim::world::WorldConfig::default().registration_mm)]
+    /// Registration error bound of each arm's base on the twin, per axis, mm (simulated
+    /// time; a live twin has its default).
+    #[arg(long, default_value_t = sim::world::WorldConfig::default().registration_mm, conflicts_with = "live")]
     registration_mm: f64,
+    /// Play each phrase live over Zenoh on a local stack of the twin (as `guqin perform`),
+    /// instead of in simulated time.
+    #[arg(long)]
+    live: bool,
+    /// With --live: how long each node may take to come up, s.
+    #[arg(long, default_value_t = 20)]
+    node_timeout: u64,
+    /// With --live: where the node binaries are (default: beside guqin).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
 }
 
 impl RepertoireArgs {
@@ -166,6 +177,13 @@ impl RepertoireArgs {
             world,
             jobs: self.jobs,
             out: out.clone(),
+            live: self
+                .live
+                .then(|| -> anyhow::Result<Live> {
+                    let node_timeout = Duration::from_secs(self.node_timeout);
+                    Ok(Live { bin_dir: self.bin_dir.clone(), node_timeout, cancel: shared::cancel_on_interrupt()? })
+                })
+                .transpose()?,
         };
         let report = orchestrator::repertoire::repertoire(&opts)?;
         let folder = RepertoireFolder(out);
