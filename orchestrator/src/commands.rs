@@ -25,6 +25,15 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
 /// Returns what it changed, a line each, for the operator.
 pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<Vec<String>, planner::PlanError> {
     let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+    auto_kappa_on(score, rig, geometry)
+}
+
+/// `auto_kappa` planned against `geometry` (what vision measured, where it has looked already).
+pub fn auto_kappa_on(
+    score: &mut Score,
+    rig: &mut Rig,
+    geometry: GuqinGeometry,
+) -> Result<Vec<String>, planner::PlanError> {
     let feasible = planner::feasible(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
     let (needed, contact) = (feasible.score.kappa * AUTO_KAPPA_MARGIN, feasible.rig.contact);
     let mut said = Vec::new();
@@ -60,7 +69,8 @@ pub fn auto_kappa(score: &mut Score, rig: &mut Rig) -> Result<Vec<String>, plann
 }
 
 /// What `--auto-kappa` adds to the kappa it finds: a run plans against the geometry vision
-/// measures, a little off the nominal one the search plans against (a phrase found feasible at
+/// measures, a little off the nominal one the search plans against (and the plan of a search on
+/// the measured one differs from its search by numerical noise) (a phrase found feasible at
 /// kappa 4.813 on the nominal instrument needed 4.842 on the twin's measured one).
 const AUTO_KAPPA_MARGIN: f64 = 1.02;
 

@@ -142,13 +142,9 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
     };
     phrase.asks = Asks::of(&score);
     let (mut score, mut rig) = (score, opts.rig.clone());
-    if let Err(e) = crate::commands::auto_kappa(&mut score, &mut rig) {
-        phrase.refused = Some((Stage::Plan, e.to_string()));
-        return phrase;
-    }
-    phrase.kappa = Some(score.kappa);
     let (out, mode) = (run_folder.root.clone(), score.mode_summary());
     let played = match &opts.live {
+        // The kappa searched on the instrument vision finds on the twin.
         None => {
             let sim = SimulateOptions {
                 score,
@@ -157,11 +153,21 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
                 world: opts.world.clone(),
                 out,
                 schedule: None,
+                auto_kappa: true,
                 verbose: false,
             };
-            simulate(&sim).map(|s| (s.performance, s.schedule))
+            simulate(&sim).map(|s| {
+                phrase.kappa = Some(s.kappa);
+                (s.performance, s.schedule)
+            })
         }
+        // The live session locates the instrument itself: the kappa searched on the nominal one.
         Some(live) => {
+            if let Err(e) = crate::commands::auto_kappa(&mut score, &mut rig) {
+                phrase.refused = Some((Stage::Plan, e.to_string()));
+                return phrase;
+            }
+            phrase.kappa = Some(score.kappa);
             let perform = PerformOptions {
                 bin_dir: live.bin_dir.clone(),
                 ..PerformOptions::on_twin(score, rig.clone(), 1, opts.world.seed, out, None, live.node_timeout)

@@ -30,6 +30,9 @@ pub struct SimulateOptions {
     pub out: PathBuf,
     /// Play this schedule as it is instead of planning the score.
     pub schedule: Option<Schedule>,
+    /// Slow the score (kappa, the primitives) just enough for the arms on the instrument
+    /// vision found, as `--auto-kappa` does on the nominal one.
+    pub auto_kappa: bool,
     /// Say what vision found and how each trial went, on stderr.
     pub verbose: bool,
 }
@@ -50,10 +53,12 @@ impl Speed {
     }
 }
 
-/// A simulated performance: what it measured, the schedule it played, and how fast it ran.
+/// A simulated performance: what it measured, the schedule it played (at the kappa `kappa`),
+/// and how fast it ran.
 pub struct Simulated {
     pub performance: Performance,
     pub schedule: Schedule,
+    pub kappa: f64,
     pub speed: Speed,
 }
 
@@ -101,9 +106,17 @@ pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
     if opts.verbose {
         say_accuracy(&sighted.accuracy);
     }
+    let (mut score, mut rig) = (opts.score.clone(), opts.rig.clone());
+    if opts.auto_kappa && opts.schedule.is_none() {
+        let said = crate::commands::auto_kappa_on(&mut score, &mut rig, sighted.geometry.clone())
+            .map_err(|e| PlanRefused(PlanFailure { event: e.event(), message: e.to_string() }))?;
+        for line in said.iter().filter(|_| opts.verbose) {
+            eprintln!("{line}");
+        }
+    }
     let schedule = match &opts.schedule {
         Some(s) => s.clone(),
-        None => stage.prepare(&opts.score, &opts.rig)?,
+        None => stage.prepare(&score, &rig)?,
     };
     std::fs::write(RunFolder::new(&opts.out).schedule_file(), encode(&schedule))?;
     let started = Instant::now();
@@ -124,7 +137,7 @@ pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
     }
     let speed = Speed { simulated_s: stage.elapsed_s(), wall_s: started.elapsed().as_secs_f64() };
     let performance = Performance { trials, vision: Some(sighted.accuracy), recalibrations: Vec::new() };
-    Ok(Simulated { performance, schedule, speed })
+    Ok(Simulated { performance, schedule, kappa: score.kappa, speed })
 }
 
 /// `calibrate::calibrate` on the twin of `world` in simulated time: the same trial plucks and

@@ -26,7 +26,8 @@ pub struct Args {
 impl Args {
     pub fn run(self) -> anyhow::Result<()> {
         let play = &self.play;
-        let (score, mut rig) = shared::score_and_rig(&play.score, play.rig_file.as_deref(), play.auto_kappa)?;
+        // --auto-kappa searches on the instrument vision finds on the twin, in `simulate`.
+        let (score, mut rig) = shared::score_and_rig(&play.score, play.rig_file.as_deref(), false)?;
         let folder = play.folder();
         let calibration = shared::calibrate_rig(&mut rig, Some(play.seed), play.primitives.as_deref(), play.nominal)?;
         let opts = SimulateOptions {
@@ -36,6 +37,7 @@ impl Args {
             world: WorldConfig { seed: play.seed, registration_mm: self.registration_mm, ..WorldConfig::default() },
             out: folder.root.clone(),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
+            auto_kappa: play.auto_kappa,
             verbose: true,
         };
         let simulated = simulate(&opts).map_err(|e| super::refusal_of(&play.score, e))?;
