@@ -407,6 +407,47 @@ mod tests {
         }
     }
 
+    /// String 5 at 0 s, a chord of strings 1 and 6 at 1 s, string 3 at 2 s; each heard `heard`
+    /// (string, s after its event) plus what the chord is heard as, scored.
+    fn chord_trial(chord: &[(u8, f64)]) -> TrialMetrics {
+        use guqin_core::instrument::Articulation;
+        use guqin_core::protocol::{ScheduledChordNote, fixtures};
+        let mut with = fixtures::event(2, 1, Articulation::Open, 1.0);
+        with.with = Some(ScheduledChordNote {
+            string: s(6),
+            articulation: Articulation::Open,
+            score_finger: None,
+            finger: guqin_core::score::Finger::Middle,
+            expected_f0: 130.8,
+        });
+        let events =
+            vec![fixtures::event(1, 5, Articulation::Open, 0.0), with, fixtures::event(3, 3, Articulation::Open, 2.0)];
+        let schedule = fixtures::schedule(events, 0.0, 3.0);
+        let f0 = |n: u8| {
+            let e = schedule.events.iter().flat_map(|e| e.notes()).find(|(string, _, _)| *string == s(n));
+            e.map_or(100.0, |(_, _, f0)| f0)
+        };
+        let mut heard = vec![Heard { t: 0.0, string: Some(s(5)), f0: f0(5) }];
+        heard.extend(chord.iter().map(|&(n, dt)| Heard { t: 1.0 + dt, string: Some(s(n)), f0: f0(n) }));
+        heard.push(Heard { t: 2.0, string: Some(s(3)), f0: f0(3) });
+        heard.sort_by(|a, b| a.t.total_cmp(&b.t));
+        evaluate_schedule(1, &schedule, &heard)
+    }
+
+    #[test]
+    fn a_chords_strings_are_scored_as_events_of_one_onset_matched_by_string() {
+        let counts = |m: &TrialMetrics| (m.events, m.correct, m.unmatched, m.wrong, m.extra);
+        assert_eq!(counts(&chord_trial(&[(1, 0.0), (6, 0.002)])), (4, 4, 0, 0, 0), "both strings heard");
+        assert_eq!(counts(&chord_trial(&[(6, 0.0), (1, 0.003)])), (4, 4, 0, 0, 0), "heard in the other order");
+        let missing = chord_trial(&[(6, 0.0)]);
+        assert_eq!(counts(&missing), (4, 3, 1, 0, 0), "one string missing");
+        let lost: Vec<(usize, u8, Outcome)> =
+            missing.per_event.iter().map(|e| (e.index, e.string.number(), e.outcome)).collect();
+        assert!(lost.contains(&(2, 1, Outcome::Unmatched)) && lost.contains(&(2, 6, Outcome::Correct)), "{lost:?}");
+        assert_eq!(counts(&chord_trial(&[(1, 0.0), (6, 0.002), (4, 0.004)])), (4, 4, 0, 0, 1), "a third string");
+        assert!(!chord_trial(&[(1, 0.0), (6, 0.002), (4, 0.004)]).full_phrase_success);
+    }
+
     #[test]
     fn the_right_string_sounding_the_wrong_note_is_wrong_by_note() {
         let open = 146.83;

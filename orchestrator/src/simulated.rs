@@ -102,7 +102,9 @@ impl Stage for SimulatedStage {
 /// schedule) and plays every trial in simulated time; the run folder gets what `guqin perform`
 /// writes but the session recording.
 pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
-    let (mut stage, sighted) = SimulatedStage::open(&opts.rig, &opts.world, opts.out.clone())?;
+    // The twin's strings tuned to the score's tuning, as a player tunes the qin for a piece.
+    let world = WorldConfig { tuning: opts.score.tuning, ..opts.world.clone() };
+    let (mut stage, sighted) = SimulatedStage::open(&opts.rig, &world, opts.out.clone())?;
     if opts.verbose {
         say_accuracy(&sighted.accuracy);
     }

@@ -66,6 +66,9 @@ pub struct WorldConfig {
     pub noise_dbfs: f64,
     /// A room between the instrument and the microphone: (T60 s, wet share), or none.
     pub room: Option<(f64, f64)>,
+    /// What the strings are tuned to, before their drift (zheng diao unless a piece in
+    /// another tuning is played on a twin tuned for it).
+    pub tuning: Tuning,
 }
 
 impl Default for WorldConfig {
@@ -81,6 +84,7 @@ impl Default for WorldConfig {
             registration_mm: 2.0,
             noise_dbfs: -60.0,
             room: None,
+            tuning: Tuning::zheng_diao(),
         }
     }
 }
@@ -184,7 +188,7 @@ impl World {
         let geometry = true_geometry(rig, cfg);
         let guqin_from_world = geometry.world_from_guqin.iso().inverse();
         let mut drift = SeededRng::stream(cfg.seed, "tuning drift");
-        let tuning_hz = Tuning::zheng_diao().0.map(|f| f * 2f64.powf(drift.symmetric(cfg.drift_cents) / 1200.0));
+        let tuning_hz = cfg.tuning.0.map(|f| f * 2f64.powf(drift.symmetric(cfg.drift_cents) / 1200.0));
         let arm = |side: Side| -> Result<ArmSim, RigError> {
             let model = rig.arm_model(side)?;
             let mut noise = SeededRng::stream(cfg.seed, if side == Side::Left { "servo left" } else { "servo right" });

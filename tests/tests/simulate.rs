@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use run::RunFolder;
-use system_tests::{run, scores, tempdir};
+use system_tests::{render_headless, run, scores, tempdir};
 
 fn guqin(args: &[&str]) -> (i32, String, String) {
     let (o, _) = run("guqin", args, Duration::from_secs(120));
@@ -103,4 +103,80 @@ fn the_repertoire_experiment_plays_a_collection_and_says_why_a_phrase_did_not_pl
     for f in ["repertoire.md", "repertoire.html"] {
         assert!(out.join(f).is_file(), "{f}");
     }
+}
+
+#[test]
+fn the_repertoire_experiment_exits_non_zero_only_when_nothing_played() {
+    let dir = tempdir("repertoire-none");
+    std::fs::write(dir.join("bad.toml"), "[[event]]\nstring = 9\n").unwrap();
+    let out = dir.join("out");
+    let args = ["experiment", "repertoire", dir.to_str().unwrap(), "--nominal", "--out", out.to_str().unwrap()];
+    let (code, stdout, stderr) = guqin(&args);
+    assert_eq!(code, 2, "{stdout}\n{stderr}");
+    assert!(stderr.contains("no phrase played"), "{stderr}");
+    assert!(out.join("repertoire.md").is_file(), "the report is written all the same");
+}
+
+#[test]
+fn the_repertoire_experiment_plays_twenty_phrases_of_two_pieces_each_in_its_tuning() {
+    use repertoire::synthetic::{Style, phrase_xml};
+    use repertoire::{Key, TuningLine};
+    let dir = tempdir("repertoire-20");
+    let inputs = dir.join("in");
+    std::fs::create_dir_all(&inputs).unwrap();
+    // Two pieces of ten phrases each, written in the style of real pieces (harmonics, chords,
+    // stopped notes, fast values) for their tunings, the tunings given by a table.
+    let pieces = [("pingsha", "1=F 正调定弦"), ("guangling", "1=F 慢三弦定弦")];
+    std::fs::write(dir.join("tunings.csv"), pieces.map(|(p, t)| format!("{p},{t}\n")).concat()).unwrap();
+    let key = Key::parse("F").unwrap();
+    for (k, (piece, line)) in pieces.iter().enumerate() {
+        let tuning = TuningLine::parse(line).unwrap().tuning;
+        for n in 1..=10u64 {
+            let xml = phrase_xml(&Style::qin(8 + 2 * n as usize), &tuning, key, 10 * k as u64 + n);
+            std::fs::write(inputs.join(format!("{piece}_{n}.musicxml")), xml).unwrap();
+        }
+    }
+    let out = dir.join("out");
+    let table = dir.join("tunings.csv");
+    let args = [
+        "experiment",
+        "repertoire",
+        inputs.to_str().unwrap(),
+        "--tuning-table",
+        table.to_str().unwrap(),
+        "--registration-mm",
+        "0",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, stdout, stderr) = guqin(&args);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let report: run::repertoire::Repertoire =
+        serde_json::from_slice(&std::fs::read(out.join("repertoire.json")).unwrap()).unwrap();
+    assert_eq!(report.phrases.len(), 20);
+    assert!(report.phrases.iter().all(|p| p.played.is_some() || p.refused.is_some()), "every phrase has its row");
+    let names: Vec<&str> = report.pieces.iter().map(|t| t.name.as_str()).collect();
+    assert_eq!(names, ["guangling", "pingsha"], "phrase files NAME_N make piece NAME");
+    assert_eq!(report.pieces.iter().map(|t| t.phrases).sum::<usize>(), 20);
+    let o = &report.overall;
+    assert_eq!(
+        (o.events, o.correct),
+        (report.pieces.iter().map(|t| t.events).sum(), report.pieces.iter().map(|t| t.correct).sum())
+    );
+    eprintln!("{}", report.headline());
+    assert!(o.played >= 18 && o.correct_percent() >= 95.0, "{}", report.headline());
+    // Each piece on a twin tuned as its score says.
+    assert!(report.pieces.iter().all(|t| t.correct_percent() >= 95.0), "{:?}", report.pieces);
+    let guangling = report.phrases.iter().find_map(|p| p.played.as_ref().filter(|_| p.piece == "guangling")).unwrap();
+    let imported = std::fs::read_to_string(out.join(&guangling.run).join("score.toml")).unwrap();
+    assert!(imported.contains("慢三弦"), "a guangling phrase imported in its own tuning: {imported}");
+    let md = std::fs::read_to_string(out.join("repertoire.md")).unwrap();
+    assert!(report.phrases.iter().all(|p| md.contains(&format!("| {} |", p.file))), "every phrase in repertoire.md");
+    // The HTML as a browser renders it: the headline, a bar per technique, every phrase's row.
+    let dom = render_headless(&out.join("repertoire.html"));
+    assert!(dom.contains(&report.headline()), "the headline");
+    assert_eq!(dom.matches("<rect").count(), report.techniques.len(), "a bar per technique");
+    assert!(report.phrases.iter().all(|p| dom.contains(&p.file)), "every phrase's row");
 }

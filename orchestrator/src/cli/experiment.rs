@@ -194,6 +194,9 @@ impl RepertoireArgs {
             folder.json().display(),
             folder.html().display()
         );
+        if report.overall.played == 0 {
+            return Err(refuse(format!("no phrase played (each row of {} says why)", folder.markdown().display())));
+        }
         Ok(())
     }
 }
