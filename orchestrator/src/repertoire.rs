@@ -123,7 +123,7 @@ pub fn repertoire(opts: &RepertoireOptions) -> anyhow::Result<Repertoire> {
 /// The `n`th phrase, from `file`: brought in, planned at the kappa it needs, played.
 fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Path) -> Phrase {
     let stem = file.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    let piece = stem.rsplit_once('_').filter(|(_, k)| k.chars().all(|c| c.is_ascii_digit())).map_or(&*stem, |p| p.0);
+    let piece = repertoire::piece_of(&stem);
     let mut phrase = Phrase {
         file: file.display().to_string(),
         piece: piece.to_owned(),

@@ -8,7 +8,7 @@ pub mod synthetic;
 pub mod tuning_line;
 
 pub use import::{ImportError, Imported, Octave, Options, import};
-pub use tuning_line::{Key, TuningLine, TuningTable};
+pub use tuning_line::{Key, TuningLine, TuningTable, piece_of};
 
 use std::path::{Path, PathBuf};
 

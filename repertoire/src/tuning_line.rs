@@ -88,6 +88,12 @@ fn frequencies(text: &str) -> Option<Vec<f64>> {
     (parts.len() > 1).then(|| parts.iter().map(|p| p.parse().ok()).collect()).flatten()
 }
 
+/// The piece a file of stem `stem` belongs to: the stem before a trailing `_N` (a phrase file),
+/// else the stem itself.
+pub fn piece_of(stem: &str) -> &str {
+    stem.rsplit_once('_').filter(|(_, n)| n.chars().all(|c| c.is_ascii_digit())).map_or(stem, |(p, _)| p)
+}
+
 /// A collection's tuning lines by piece name, read from a CSV of `name,tuning line` rows (a
 /// header row whose second cell is not a tuning is skipped).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -121,9 +127,8 @@ impl TuningTable {
 
     /// The line for a piece: its file stem, or the stem before `_N` for a phrase file.
     pub fn for_stem(&self, stem: &str) -> Option<&TuningLine> {
-        let piece = stem.rsplit_once('_').filter(|(_, n)| n.chars().all(|c| c.is_ascii_digit())).map(|(p, _)| p);
         let find = |name: &str| self.0.iter().find(|(n, _)| n == name).map(|(_, l)| l);
-        find(stem).or_else(|| piece.and_then(find))
+        find(stem).or_else(|| find(piece_of(stem)))
     }
 }
 

@@ -8,7 +8,6 @@ use std::time::Duration;
 use orchestrator::perform::perform;
 use orchestrator::session::{Listen, PerformOptions};
 use run::calibration::Budget;
-use run::report;
 
 use super::shared;
 
@@ -73,13 +72,7 @@ impl Args {
         let calibration = shared::use_calibration(&mut opts, play.primitives.as_deref(), play.nominal)?;
         let performance =
             perform(&opts, shared::cancel_on_interrupt()?).map_err(|e| super::refusal_of(&play.score, e))?;
-        let used = calibration.library().map(|p| p.display().to_string());
-        let (score, mode) = (play.score.display().to_string(), opts.score.mode_summary());
-        let html = performance.write(&folder, &opts.rig, &score, mode, used)?;
-        print!("{}", report::table(&performance.trials));
-        for line in report::diagnosis(&performance.trials, &calibration, &play.score) {
-            println!("{line}");
-        }
+        let html = shared::conclude(play, &performance, &opts.rig, opts.score.mode_summary(), &calibration, &folder)?;
         println!("report: {} and {}", folder.metrics().display(), html.display());
         Ok(())
     }

@@ -180,3 +180,22 @@ impl Play {
         RunFolder::new(self.out.clone().unwrap_or_else(|| RunFolder::default_for(&self.score).root))
     }
 }
+
+/// Writes `performance`'s metrics.json and report.html to `folder` and prints its Table-I rows
+/// and what went wrong; returns the report's path.
+pub fn conclude(
+    play: &Play,
+    performance: &orchestrator::perform::Performance,
+    rig: &Rig,
+    mode: &str,
+    calibration: &Calibration,
+    folder: &RunFolder,
+) -> anyhow::Result<PathBuf> {
+    let used = calibration.library().map(|p| p.display().to_string());
+    let html = performance.write(folder, rig, &play.score.display().to_string(), mode, used)?;
+    print!("{}", run::report::table(&performance.trials));
+    for line in run::report::diagnosis(&performance.trials, calibration, &play.score) {
+        println!("{line}");
+    }
+    Ok(html)
+}

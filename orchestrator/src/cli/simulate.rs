@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 
 use orchestrator::simulated::{SimulateOptions, simulate};
-use run::report;
 use sim::world::WorldConfig;
 
 use super::shared;
@@ -42,13 +41,7 @@ impl Args {
         };
         let simulated = simulate(&opts).map_err(|e| super::refusal_of(&play.score, e))?;
         let (performance, speed) = (simulated.performance, simulated.speed);
-        let used = calibration.library().map(|p| p.display().to_string());
-        let (score, mode) = (play.score.display().to_string(), opts.score.mode_summary());
-        let html = performance.write(&folder, &opts.rig, &score, mode, used)?;
-        print!("{}", report::table(&performance.trials));
-        for line in report::diagnosis(&performance.trials, &calibration, &play.score) {
-            println!("{line}");
-        }
+        let html = shared::conclude(play, &performance, &opts.rig, opts.score.mode_summary(), &calibration, &folder)?;
         println!(
             "simulated {:.1} s in {:.2} s ({:.1}x real time)",
             speed.simulated_s,
