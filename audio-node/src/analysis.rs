@@ -453,22 +453,26 @@ impl Analyzer {
         let rise_db = rms_db(&self.window(onset as i64, LOUDNESS_WINDOW)) - rms_db(&before);
         let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 
+        // The score's own event at this onset is heard where the audio nearly agrees with it
+        // (two strings within a few ms blur which of them the partials favour); it is never
+        // taken for an overtone of another candidate (in a fast run the string still ringing
+        // leaves an open tone's own partials little rise beside its harmonic's).
+        let (t, first) = self.score_time(onset);
+        let at = self.scheduled(t, |_| true);
+        let is_at = |c: &Candidate| at.is_some_and(|e| c.string == e.string && cents(c.f0, e.f0).abs() < 1.0);
         let mut scored: Vec<(f32, Candidate)> = self
             .candidates
             .iter()
-            .filter(|c| !self.overtone_error(&heard.rise, bin_hz, c))
+            .filter(|c| is_at(c) || !self.overtone_error(&heard.rise, bin_hz, c))
             .map(|c| (harmonic_evidence(&heard.rise, bin_hz, c.f0, &[]), *c))
             .collect();
         scored.sort_by(|x, y| y.0.total_cmp(&x.0));
         let Some(&(best_score, best)) = scored.first() else {
             return Vec::new();
         };
-        // The score's own event at this onset is heard where the audio nearly agrees with it
-        // (two strings within a few ms blur which of them the partials favour).
-        let (t, first) = self.score_time(onset);
-        let at = self.scheduled(t, |_| true);
-        let best = at
-            .and_then(|e| scored.iter().find(|(_, c)| c.string == e.string && cents(c.f0, e.f0).abs() < 1.0))
+        let best = scored
+            .iter()
+            .find(|(_, c)| is_at(c))
             .filter(|(score, _)| *score >= SCHEDULED_SHARE * best_score)
             .map_or(best, |(_, c)| *c);
         // An onset whose new energy is small beside what already sounds is the flux of notes
@@ -524,8 +528,17 @@ impl Analyzer {
         // most notes.
         let mut brushed: Vec<(f32, Candidate)> = brushed.collect();
         brushed.sort_by(|x, y| y.0.total_cmp(&x.0));
+        // The spectral peaks the first string's partials stand on (about its expected pitch and
+        // the one heard: a drifted string or a stiff one's sharp upper partials sit off the
+        // expected multiples, inside another candidate's window).
+        let rise = &heard.rise;
+        let taken: Vec<usize> = [best.f0, out[0].f0, open_of_best]
+            .into_iter()
+            .flat_map(|f0| (1..=HARMONICS).filter_map(move |h| peak_near(rise, bin_hz, f0 * h as f64, 30.0)))
+            .map(|(k, _)| k)
+            .collect();
         for &(score, c) in scored.iter().filter(|(_, c)| *c != best).chain(&brushed) {
-            let own = harmonic_evidence(&heard.rise, bin_hz, c.f0, &[best.f0, open_of_best]);
+            let own = harmonic_evidence_apart(&heard.rise, bin_hz, c.f0, &[best.f0, open_of_best], &taken);
             if score >= SECOND_STRING_RATIO * best_score
                 && own >= SECOND_STRING_RATIO * best_score
                 && c.string != best.string
@@ -647,6 +660,11 @@ fn own_share(spec: &[f32], bin_hz: f64, f0: f64, n: usize) -> f32 {
 /// How much of `spec` the first harmonics of `f0` explain, leaving out harmonics that fall on
 /// a harmonic of any fundamental in `exclude`.
 fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32 {
+    harmonic_evidence_apart(spec, bin_hz, f0, exclude, &[])
+}
+
+/// [`harmonic_evidence`], also leaving out the peaks at the bins `taken` (another note's).
+fn harmonic_evidence_apart(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64], taken: &[usize]) -> f32 {
     (1..=HARMONICS)
         .filter(|h| {
             let f = f0 * *h as f64;
@@ -655,7 +673,9 @@ fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32
                 cents(f, k * e).abs() < 30.0
             })
         })
-        .filter_map(|h| peak_near(spec, bin_hz, f0 * h as f64, 30.0).map(|p| p.1))
+        .filter_map(|h| peak_near(spec, bin_hz, f0 * h as f64, 30.0))
+        .filter(|(k, _)| !taken.contains(k))
+        .map(|(_, m)| m)
         .sum()
 }
 

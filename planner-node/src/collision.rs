@@ -84,7 +84,7 @@ impl Part {
 }
 
 /// An arm's configuration and the fingers its hand has out.
-type ArmPose = (JointVector, Extended);
+pub(crate) type ArmPose = (JointVector, Extended);
 
 /// The first pass of the check measures every this many states (at 200 Hz, 125 ms apart).
 const ANCHOR_EVERY: usize = 25;
@@ -98,6 +98,8 @@ struct ArmState {
 
 /// One state of the schedule: both arms' poses, and the event it counts towards.
 struct Instant {
+    /// Its index among the schedule's states.
+    k: usize,
     t: f64,
     /// The event of the phase either arm is in (the right arm's first).
     event: Option<usize>,
@@ -139,6 +141,11 @@ impl<'s> Instants<'s> {
         let n = ((end - start) * rate).ceil() as usize + 1;
         Instants { schedule, start, rate, k: 0, n, cursors: [0; 2] }
     }
+
+    /// The states from the `k`-th on.
+    fn from(self, k: usize) -> Self {
+        Instants { k, ..self }
+    }
 }
 
 impl Iterator for Instants<'_> {
@@ -148,7 +155,7 @@ impl Iterator for Instants<'_> {
         if self.k >= self.n {
             return None;
         }
-        let t = self.start + self.k as f64 / self.rate;
+        let (k, t) = (self.k, self.start + self.k as f64 / self.rate);
         self.k += 1;
         let mut event = None;
         let mut upcoming = None;
@@ -166,16 +173,23 @@ impl Iterator for Instants<'_> {
             let finger = active.or(cursor.checked_sub(1).map(|c| &traj.phases[c])).map(|p| p.extended());
             (traj.command_for(t).expect("trajectories are never empty"), finger.unwrap_or_default())
         });
-        Some(Instant { t, event, upcoming, poses })
+        Some(Instant { k, t, event, upcoming, poses })
     }
 }
 
 /// A state measured in full by the check's first pass.
 struct Anchor {
     k: usize,
+    event: Option<usize>,
     poses: [ArmPose; 2],
     closest: Closest,
     apart: Apart,
+}
+
+/// Upper bounds of the smallest clearances, from the anchors: per event and overall.
+struct Upper {
+    per_event: Vec<f64>,
+    overall: f64,
 }
 
 /// The smallest clearances found so far: overall (with its instant) and per event.
@@ -211,6 +225,20 @@ impl Minima {
             self.overall = Some((c, s.t));
         }
         Ok(())
+    }
+
+    /// Takes in the minima of the states after these (the overall minimum stays the earliest
+    /// of equally near ones).
+    fn merge(&mut self, later: Minima) {
+        for (slot, d) in self.per_event.iter_mut().zip(later.per_event) {
+            *slot = match (*slot, d) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+        }
+        if let Some((c, t)) = later.overall.filter(|(c, _)| self.overall.is_none_or(|(o, _)| c.distance < o.distance)) {
+            self.overall = Some((c, t));
+        }
     }
 
     /// Writes the events' clearances and returns the overall one.
@@ -255,10 +283,10 @@ impl Posture {
     /// Whether the two postures come nearer each other than `distance` (bounding boxes first).
     pub(crate) fn within(&self, other: &Posture, distance: f64) -> bool {
         self.0.iter().any(|a| {
-            other.0.iter().any(|b| {
-                gap(&a.aabb, &b.aabb) < distance
-                    && signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule) < distance
-            })
+            other
+                .0
+                .iter()
+                .any(|b| gap(&a.aabb, &b.aabb) < distance && capsule_distance(&a.capsule, &b.capsule) < distance)
         })
     }
 }
@@ -380,29 +408,60 @@ impl<'a> Scene<'a> {
     /// two measured ones is nearer than either by at most how far the arms can have moved
     /// (`Scene::moved`), and is measured only where that lower bound does not clear the
     /// minimum of its event (or zero, so that no collision is missed).
+    ///
+    /// Both passes share the states out over the cores in runs of consecutive states.
     pub fn check(&self, schedule: &mut Schedule) -> Result<Clearance, PlanError> {
-        let instants = || Instants::new(schedule);
-        let mut anchors: Vec<Anchor> = Vec::new();
-        let mut upper = vec![f64::INFINITY; schedule.events.len()];
-        let mut upper_overall = f64::INFINITY;
-        let mut arms = [ArmState::default(), ArmState::default()];
-        let last = instants().n - 1;
-        for (k, s) in instants().enumerate().filter(|(k, _)| k % ANCHOR_EVERY == 0 || *k == last) {
-            self.pose(&mut arms, &s);
-            let [right, left] = &mut arms;
-            let (c, apart) = self.closest_by_kind(&mut right.parts, &mut left.parts);
-            if let Some(e) = s.event {
-                upper[e - 1] = upper[e - 1].min(c.distance);
+        let parts = crate::workers::ranges(Instants::new(schedule).n, ANCHOR_EVERY);
+        let anchors: Vec<Anchor> =
+            crate::workers::map(&parts, |range| self.anchors(schedule, range.clone())).into_iter().flatten().collect();
+        let mut upper = Upper { per_event: vec![f64::INFINITY; schedule.events.len()], overall: f64::INFINITY };
+        for a in &anchors {
+            if let Some(e) = a.event {
+                upper.per_event[e - 1] = upper.per_event[e - 1].min(a.closest.distance);
             }
-            upper_overall = upper_overall.min(c.distance);
-            anchors.push(Anchor { k, poses: s.poses, closest: c, apart });
+            upper.overall = upper.overall.min(a.closest.distance);
         }
+        let mut minima = Minima::new(schedule.events.len());
+        for part in crate::workers::map(&parts, |range| self.between(schedule, &anchors, &upper, range.clone())) {
+            minima.merge(part?);
+        }
+        Ok(minima.report(schedule))
+    }
+
+    /// The first pass over `range`: every `ANCHOR_EVERY`-th state (and the last) measured.
+    fn anchors(&self, schedule: &Schedule, range: std::ops::Range<usize>) -> Vec<Anchor> {
+        let mut arms = [ArmState::default(), ArmState::default()];
+        let instants = Instants::new(schedule);
+        let last = instants.n - 1;
+        instants
+            .from(range.start)
+            .take(range.len())
+            .filter(|s| s.k % ANCHOR_EVERY == 0 || s.k == last)
+            .map(|s| {
+                self.pose(&mut arms, &s);
+                let [right, left] = &mut arms;
+                let (closest, apart) = self.closest_by_kind(&mut right.parts, &mut left.parts);
+                Anchor { k: s.k, event: s.event, poses: s.poses, closest, apart }
+            })
+            .collect()
+    }
+
+    /// The second pass over `range` (starting at an anchor): the smallest clearances of its
+    /// states, measuring only those the anchors' bounds (`upper`) cannot rule out.
+    fn between(
+        &self,
+        schedule: &Schedule,
+        anchors: &[Anchor],
+        upper: &Upper,
+        range: std::ops::Range<usize>,
+    ) -> Result<Minima, PlanError> {
         let mut minima = Minima::new(schedule.events.len());
         let mut arms = [ArmState::default(), ArmState::default()];
         // The last state measured in this pass, and lower bounds of its clearances.
         let mut measured: Option<([ArmPose; 2], Apart)> = None;
-        let mut next = 0;
-        for (k, s) in instants().enumerate() {
+        let mut next = anchors.partition_point(|a| a.k < range.start);
+        for s in Instants::new(schedule).from(range.start).take(range.len()) {
+            let k = s.k;
             let bound = minima.bound(&s);
             while anchors[next].k < k {
                 next += 1;
@@ -422,8 +481,8 @@ impl<'a> Scene<'a> {
                 // Below its event's minimum it would lower that; at the overall minimum before
                 // any state has reached it, it would be the first to; below zero it collides.
                 let threshold = match s.event {
-                    Some(e) => upper[e - 1],
-                    None => upper_overall,
+                    Some(e) => upper.per_event[e - 1],
+                    None => upper.overall,
                 }
                 .max(0.0);
                 let reached = minima.overall.is_some_and(|(o, _)| o.distance <= lower);
@@ -441,7 +500,7 @@ impl<'a> Scene<'a> {
                 minima.take(&s, c)?;
             }
         }
-        Ok(minima.report(schedule))
+        Ok(minima)
     }
 
     /// [`Scene::check`] measuring every state.
@@ -478,7 +537,7 @@ impl<'a> Scene<'a> {
     /// `from` (infinite where a hand's fingers change): turning joint j alone by d moves no
     /// point farther than d times its reach, and any change of configuration is one joint
     /// turned after another.
-    fn moved(&self, from: &[ArmPose; 2], to: &[ArmPose; 2]) -> [f64; 2] {
+    pub(crate) fn moved(&self, from: &[ArmPose; 2], to: &[ArmPose; 2]) -> [f64; 2] {
         std::array::from_fn(|i| {
             let ((a, fa), (b, fb)) = (from[i], to[i]);
             if fa != fb {
@@ -495,9 +554,7 @@ impl<'a> Scene<'a> {
     pub(crate) fn between_arms(&self, right: (&JointVector, Extended), left: (&JointVector, Extended)) -> f64 {
         let (r, l) = (self.posture(Side::Right, right.0, right.1), self.posture(Side::Left, left.0, left.1));
         r.0.iter()
-            .flat_map(|a| {
-                l.0.iter().map(move |b| signed_distance(&Pose::IDENTITY, &a.capsule, &Pose::IDENTITY, &b.capsule))
-            })
+            .flat_map(|a| l.0.iter().map(move |b| capsule_distance(&a.capsule, &b.capsule)))
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -521,12 +578,10 @@ impl<'a> Scene<'a> {
         let (mine, theirs) = (self.parts(i, own.0, own.1), self.parts(1 - i, other.0, other.1));
         let mut least = enough;
         for p in &mine {
-            let obstacles =
-                self.obstacles.iter().filter(|o| !o.touched_by(p)).map(|o| (&o.pose, &o.shape as &dyn Shape, &o.aabb));
-            let arm = theirs.iter().map(|b| (&Pose::IDENTITY, &b.capsule as &dyn Shape, &b.aabb));
-            for (pose, shape, aabb) in obstacles.chain(arm) {
-                if gap(&p.aabb, aabb) < least {
-                    least = least.min(signed_distance(&Pose::IDENTITY, &p.capsule, pose, shape));
+            let obstacles = self.obstacles.iter().filter(|o| !o.touched_by(p)).map(Against::Obstacle);
+            for other in obstacles.chain(theirs.iter().map(Against::Part)) {
+                if gap(&p.aabb, other.aabb()) < least {
+                    least = least.min(other.distance(&p.capsule));
                 }
             }
         }
@@ -541,7 +596,7 @@ impl<'a> Scene<'a> {
             for (k, o) in self.obstacles.iter().enumerate() {
                 if !o.touched_by(part) {
                     let mut lower = part.lower[k];
-                    consider(&mut best, bound, part, &mut lower, (o.body, &o.pose, &o.shape, &o.aabb));
+                    consider(&mut best, bound, part, &mut lower, Against::Obstacle(o));
                     part.lower[k] = lower;
                 }
             }
@@ -550,13 +605,7 @@ impl<'a> Scene<'a> {
         if gap(&hull(right), &hull(left)) < best.map_or(bound, |c| c.distance) {
             for a in right.iter() {
                 for b in left.iter() {
-                    consider(
-                        &mut best,
-                        bound,
-                        a,
-                        &mut { f64::NEG_INFINITY },
-                        (b.body, &Pose::IDENTITY, &b.capsule, &b.aabb),
-                    );
+                    consider(&mut best, bound, a, &mut { f64::NEG_INFINITY }, Against::Part(b));
                 }
             }
         }
@@ -568,18 +617,18 @@ impl<'a> Scene<'a> {
     fn closest_by_kind(&self, right: &mut [Part], left: &mut [Part]) -> (Closest, Apart) {
         let distance = |c: Option<(Closest, usize)>| c.map_or(f64::INFINITY, |(c, _)| c.distance);
         // Pairs in the order of their lower bounds, until the nearest so far is no farther.
-        let nearest = |mut pairs: Vec<(f64, usize, &Part, Body, &Pose, &dyn Shape)>, limit: f64| {
+        let nearest = |mut pairs: Vec<(f64, usize, &Part, Against)>, limit: f64| {
             pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
             let mut best: Option<(Closest, usize)> = None;
             let mut measured = Vec::new();
-            for (lower, order, a, body, pose, shape) in pairs {
+            for (lower, order, a, other) in pairs {
                 if lower >= limit || lower > distance(best) {
                     break;
                 }
-                let d = signed_distance(&Pose::IDENTITY, &a.capsule, pose, shape);
+                let d = other.distance(&a.capsule);
                 measured.push((order, d));
                 if best.is_none_or(|(c, o)| d < c.distance || (d == c.distance && order < o)) {
-                    best = Some((Closest { distance: d, a: a.body, b: body }, order));
+                    best = Some((Closest { distance: d, a: a.body, b: other.body() }, order));
                 }
             }
             (best, measured)
@@ -591,16 +640,7 @@ impl<'a> Scene<'a> {
                 .enumerate()
                 .flat_map(|(i, p)| self.obstacles.iter().enumerate().map(move |(k, o)| (i, k, p, o)))
                 .filter(|(_, _, p, o)| !o.touched_by(p))
-                .map(|(i, k, p, o)| {
-                    (
-                        p.lower[k].max(gap(&p.aabb, &o.aabb)),
-                        first + 2 * i + k,
-                        p,
-                        o.body,
-                        &o.pose,
-                        &o.shape as &dyn Shape,
-                    )
-                })
+                .map(|(i, k, p, o)| (p.lower[k].max(gap(&p.aabb, &o.aabb)), first + 2 * i + k, p, Against::Obstacle(o)))
                 .collect();
             let (best, measured) = nearest(pairs, f64::INFINITY);
             for (order, d) in measured {
@@ -620,7 +660,7 @@ impl<'a> Scene<'a> {
             .flat_map(|(i, a)| left.iter().enumerate().map(move |(j, b)| (i, j, a, b)))
             .map(|(i, j, a, b)| {
                 let order = first + i * left.len() + j;
-                (gap(&a.aabb, &b.aabb), order, a, b.body, &Pose::IDENTITY, &b.capsule as &dyn Shape)
+                (gap(&a.aabb, &b.aabb), order, a, Against::Part(b))
             })
             .collect();
         let (arms, _) = nearest(pairs, limit);
@@ -653,21 +693,46 @@ struct Apart {
 /// Measures a part against a body unless a lower bound of their distance (their boxes' gap,
 /// or `lower`, kept from an earlier measurement) already reaches the closest pair so far (or
 /// `bound`); `lower` becomes the measured distance.
-fn consider(
-    best: &mut Option<Closest>,
-    bound: f64,
-    a: &Part,
-    lower: &mut f64,
-    (body, pose, shape, aabb): (Body, &Pose, &dyn Shape, &Aabb),
-) {
+fn consider(best: &mut Option<Closest>, bound: f64, a: &Part, lower: &mut f64, other: Against) {
     let limit = best.map_or(bound, |c| c.distance);
-    if *lower >= limit || gap(&a.aabb, aabb) >= limit {
+    if *lower >= limit || gap(&a.aabb, other.aabb()) >= limit {
         return;
     }
-    let d = signed_distance(&Pose::IDENTITY, &a.capsule, pose, shape);
+    let d = other.distance(&a.capsule);
     *lower = d;
     if d < limit {
-        *best = Some(Closest { distance: d, a: a.body, b: body });
+        *best = Some(Closest { distance: d, a: a.body, b: other.body() });
+    }
+}
+
+/// What a part is measured against: a box of the static scene, or a part of the other arm.
+#[derive(Clone, Copy)]
+enum Against<'s> {
+    Obstacle(&'s Obstacle),
+    Part(&'s Part),
+}
+
+impl Against<'_> {
+    fn body(&self) -> Body {
+        match self {
+            Against::Obstacle(o) => o.body,
+            Against::Part(p) => p.body,
+        }
+    }
+
+    fn aabb(&self) -> &Aabb {
+        match self {
+            Against::Obstacle(o) => &o.aabb,
+            Against::Part(p) => &p.aabb,
+        }
+    }
+
+    /// How far `capsule` is from it, negative by the depth of an overlap.
+    fn distance(&self, capsule: &Capsule) -> f64 {
+        match self {
+            Against::Obstacle(o) => signed_distance(capsule, &o.pose, &o.shape),
+            Against::Part(p) => capsule_distance(capsule, &p.capsule),
+        }
     }
 }
 
@@ -677,26 +742,54 @@ fn gap(a: &Aabb, b: &Aabb) -> f64 {
     d.length()
 }
 
-/// Distance between two shapes, negative by the penetration depth where they overlap.
-fn signed_distance(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape) -> f64 {
-    match query::distance(p1, s1, p2, s2) {
+/// Distance from a capsule (in the world frame) to a box at `pose`, negative by the
+/// penetration depth where they overlap.
+fn signed_distance(capsule: &Capsule, pose: &Pose, cuboid: &Cuboid) -> f64 {
+    match query::distance(&Pose::IDENTITY, capsule, pose, cuboid) {
         Ok(d) if d.distance > 0.0 => d.distance,
-        _ => query::contact(p1, s1, p2, s2, 0.0).ok().flatten().map_or(0.0, |c| c.dist.min(0.0)),
+        _ => {
+            query::contact(&Pose::IDENTITY, capsule, pose, cuboid, 0.0).ok().flatten().map_or(0.0, |c| c.dist.min(0.0))
+        }
     }
+}
+
+/// Distance between two capsules, negative by the depth where they overlap: that of their
+/// segments (closest points in closed form, Ericson's *Real-Time Collision Detection* 5.1.9)
+/// less both radii. Several times faster than the general query on this, the commonest pair.
+fn capsule_distance(c1: &Capsule, c2: &Capsule) -> f64 {
+    let (p1, p2) = (c1.segment.a, c2.segment.a);
+    let (d1, d2, r) = (c1.segment.b - p1, c2.segment.b - p2, p1 - p2);
+    let (a, e, f) = (d1.dot(d1), d2.dot(d2), d2.dot(r));
+    const EPS: f64 = 1e-18;
+    let (s, t) = if a <= EPS && e <= EPS {
+        (0.0, 0.0)
+    } else if a <= EPS {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(r);
+        if e <= EPS {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(d2);
+            let denom = a * e - b * b;
+            let s = if denom > 0.0 { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let t = (b * s + f) / e;
+            if t < 0.0 {
+                ((-c / a).clamp(0.0, 1.0), 0.0)
+            } else if t > 1.0 {
+                (((b - c) / a).clamp(0.0, 1.0), 1.0)
+            } else {
+                (s, t)
+            }
+        }
+    };
+    ((p1 + d1 * s) - (p2 + d2 * t)).length() - c1.radius - c2.radius
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use guqin_core::protocol::CompileRequest;
-    use guqin_core::score::load_score;
-
-    fn request(file: &str) -> CompileRequest {
-        let score = load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(file)).unwrap();
-        let rig = Rig::default_rig().unwrap();
-        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        CompileRequest { score, rig, geometry }
-    }
+    use crate::tests::request;
 
     /// Both checks' verdicts on a schedule: the clearance or collision, and every event's.
     fn verdicts(scene: &Scene, schedule: &Schedule) -> [String; 2] {
@@ -729,6 +822,31 @@ mod tests {
                 collided |= fast.contains("Collision");
             }
             assert!(collided, "{f}: some placement collides");
+        }
+    }
+
+    #[test]
+    fn capsules_are_as_far_apart_as_the_general_query_says() {
+        // Crossing, parallel, end to end, overlapping and degenerate (a point) segments.
+        let capsule = |a: [f64; 3], b: [f64; 3], r: f64| Capsule::new(Vector::from(a), Vector::from(b), r);
+        let mut pairs = vec![
+            (capsule([0.0; 3], [1.0, 0.0, 0.0], 0.05), capsule([0.5, -1.0, 0.2], [0.5, 1.0, 0.2], 0.03)),
+            (capsule([0.0; 3], [1.0, 0.0, 0.0], 0.05), capsule([0.0, 0.3, 0.0], [1.0, 0.3, 0.0], 0.05)),
+            (capsule([0.0; 3], [1.0, 0.0, 0.0], 0.05), capsule([1.2, 0.0, 0.0], [2.0, 0.0, 0.0], 0.05)),
+            (capsule([0.0; 3], [1.0, 0.0, 0.0], 0.05), capsule([0.5, 0.02, -0.5], [0.5, 0.02, 0.5], 0.04)),
+            (capsule([0.3; 3], [0.3; 3], 0.05), capsule([0.0; 3], [1.0, 1.0, 0.0], 0.02)),
+        ];
+        for k in 0..200 {
+            let v = |i: usize| std::array::from_fn(|j| (((k * 7 + i * 3 + j) as f64) * 1.37).sin() * 0.4);
+            pairs.push((capsule(v(0), v(1), 0.03), capsule(v(2), v(3), 0.05)));
+        }
+        for (a, b) in &pairs {
+            let general = match query::distance(&Pose::IDENTITY, a, &Pose::IDENTITY, b).unwrap().distance {
+                d if d > 0.0 => d,
+                _ => query::contact(&Pose::IDENTITY, a, &Pose::IDENTITY, b, 0.0).unwrap().map_or(0.0, |c| c.dist),
+            };
+            let closed = capsule_distance(a, b);
+            assert!((closed - general).abs() < 1e-6, "{a:?} {b:?}: {closed} m, the query says {general} m");
         }
     }
 

@@ -10,6 +10,7 @@ pub mod poses;
 pub mod timing;
 pub mod trajectory;
 pub mod transit;
+mod workers;
 
 use guqin_core::protocol::{Bound, CompileRequest, JointLimit, Schedule, Side};
 use guqin_core::rig::RigError;
@@ -242,7 +243,8 @@ mod tests {
     use guqin_core::rig::Rig;
     use guqin_core::score::{load_score, parse_score};
 
-    fn request(score_file: &str) -> CompileRequest {
+    /// A request for a score of `scores/` on the default rig and the nominal instrument.
+    pub(crate) fn request(score_file: &str) -> CompileRequest {
         let score =
             load_score(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scores").join(score_file)).unwrap();
         let rig = Rig::default_rig().unwrap();

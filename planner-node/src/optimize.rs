@@ -69,19 +69,7 @@ impl Problem<'_> {
                 (hi - lo >= 1e-12).then_some((chunk, j, r))
             })
             .collect();
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len()).max(1);
-        let per = jobs.len().div_ceil(threads);
-        let solved: Vec<Result<Vec<(usize, f64)>, OptimizeError>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = jobs
-                .chunks(per.max(1))
-                .map(|part| {
-                    scope.spawn(move || {
-                        part.iter().map(|(chunk, j, r)| self.solve_chunk(*j, *chunk, r, fixed)).collect::<Vec<_>>()
-                    })
-                })
-                .collect();
-            handles.into_iter().flat_map(|h| h.join().expect("a QP worker does not panic")).collect()
-        });
+        let solved = crate::workers::map(&jobs, |(chunk, j, r)| self.solve_chunk(*j, *chunk, r, fixed));
         for ((_, j, _), x) in jobs.iter().zip(solved) {
             for (k, v) in x? {
                 q[k][*j] = v;

@@ -7,7 +7,7 @@ use guqin_core::rig::Rig;
 use guqin_core::robot::{ARM_DOF, JointVector, min_jerk};
 use guqin_core::score::Extended;
 
-use crate::collision::Scene;
+use crate::collision::{ArmPose, Scene};
 use crate::optimize::Problem;
 use crate::poses::{Poses, Waypoint};
 
@@ -100,10 +100,18 @@ impl<'a> Transit<'a> {
         let lead_in = |need: f64| (start - ((start - (first.t - SPARE * need)) * rate).ceil().max(0.0) / rate, first.t);
         let mut wps = self.route(home, first.q, fingers[0], lead_in);
         wps.pop();
+        // The moves between events are independent of each other: routed on every core.
+        let gaps: Vec<_> = events
+            .windows(2)
+            .zip(&fingers[1..])
+            .map(|(w, &finger)| Some((*w[0].last()?, *w[1].first()?, finger)))
+            .collect();
+        let legs = crate::workers::map(&gaps, |gap| {
+            gap.map(|(from, to, finger)| self.route(from.q, to.q, finger, |_| (from.t, to.t)))
+        });
         for (k, event) in events.iter().enumerate() {
             wps.extend(event);
-            if let (Some(from), Some(to)) = (event.last(), events.get(k + 1).and_then(|e| e.first())) {
-                let leg = self.route(from.q, to.q, fingers[k + 1], |_| (from.t, to.t));
+            if let Some(leg) = legs.get(k).and_then(Option::as_ref) {
                 wps.extend(&leg[1..leg.len() - 1]);
             }
         }
@@ -116,6 +124,19 @@ impl<'a> Transit<'a> {
     /// The least clearance (up to a little more than needed) along the min-jerk move from `a`
     /// to `b`, the other arm where its trajectory has it at each instant.
     fn clearance(&self, other: &ArmTrajectory, a: &Waypoint, b: &Waypoint, finger: Extended) -> f64 {
+        self.instants(other, a, b, finger, true).fold(f64::INFINITY, f64::min)
+    }
+
+    /// The clearance at each instant of the move, up to `ENOUGH` (where it is farther, it is
+    /// `ENOUGH`); `skip` false measures every instant.
+    fn instants(
+        &self,
+        other: &ArmTrajectory,
+        a: &Waypoint,
+        b: &Waypoint,
+        finger: Extended,
+        skip: bool,
+    ) -> impl Iterator<Item = f64> {
         // As many instants as either arm needs to move no joint more than `TRANSIT_STEP_RAD`
         // between two (the min-jerk move's peak speed is 1.875 times its mean), at most one per
         // servo period: a slow move is checked as finely as a fast one. The plan's own check
@@ -124,20 +145,43 @@ impl<'a> Transit<'a> {
         let moved = own.max(travel(other, a.t, b.t));
         let per_period = ((b.t - a.t) * self.problem.rate_hz).ceil().max(1.0);
         let n = (moved / TRANSIT_STEP_RAD).ceil().clamp(1.0, per_period) as usize;
-        (0..=n)
-            .map(|k| {
-                let t = a.t + (b.t - a.t) * k as f64 / n as f64;
-                let s = min_jerk(k as f64 / n as f64);
-                let q: JointVector = std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s);
-                let o = other.command_for(t).expect("trajectories are never empty");
-                self.scene.clearance_of(self.side, (&q, finger), (&o, finger_at(other, t)), 2.0 * TRANSIT_CLEARANCE_M)
-            })
-            .fold(f64::INFINITY, f64::min)
+        // Measured out to `MEASURED_TO`, a clearance lets the instants after it go unmeasured
+        // while the arms cannot have moved enough since (`Scene::moved`) to come nearer than
+        // `ENOUGH`: the same answer as measuring every instant.
+        let mut measured: Option<([ArmPose; 2], f64)> = None;
+        let (a, b) = (*a, *b);
+        (0..=n).map(move |k| {
+            let t = a.t + (b.t - a.t) * k as f64 / n as f64;
+            let s = min_jerk(k as f64 / n as f64);
+            let q: JointVector = std::array::from_fn(|j| a.q[j] + (b.q[j] - a.q[j]) * s);
+            let o = (other.command_for(t).expect("trajectories are never empty"), finger_at(other, t));
+            let poses = match self.side {
+                Side::Right => [(q, finger), o],
+                Side::Left => [o, (q, finger)],
+            };
+            if let Some((at, c)) = measured.as_ref().filter(|_| skip) {
+                let [r, l] = self.scene.moved(at, &poses);
+                if c - r - l >= ENOUGH {
+                    return ENOUGH;
+                }
+            }
+            let c = self.scene.clearance_of(self.side, (&q, finger), (&o.0, o.1), MEASURED_TO);
+            measured = Some((poses, c));
+            c.min(ENOUGH)
+        })
     }
 }
 
+/// How near a free move's clearance is measured, m: past twice what it needs, the via's choice
+/// would not change.
+const ENOUGH: f64 = 2.0 * TRANSIT_CLEARANCE_M;
+
 /// The finest joint step the free moves' clearance is checked at, rad.
 const TRANSIT_STEP_RAD: f64 = 0.01;
+
+/// How far the free moves' clearance is measured exactly at an instant, m: beyond what they
+/// need, so that the instants after it need not be.
+const MEASURED_TO: f64 = 0.1;
 
 /// The largest distance one joint of `traj` travels between arm times `t0` and `t1`, rad.
 fn travel(traj: &ArmTrajectory, t0: f64, t1: f64) -> f64 {
@@ -158,9 +202,42 @@ fn finger_at(traj: &ArmTrajectory, t: f64) -> Extended {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::tests::request;
     use guqin_core::geometry::GuqinGeometry;
     use guqin_core::protocol::{CompileRequest, Phase};
     use guqin_core::score::parse_score;
+
+    #[test]
+    fn skipping_instants_finds_the_clearance_measuring_every_instant_finds() {
+        // Every free move of both arms in the phrase of every technique (the left hand near the
+        // yueshan, chords, a fast run) against the other arm's planned trajectory, also with
+        // the left arm's base moved towards the right arm, where the moves come near it.
+        let req = crate::feasible(&request("techniques.toml")).unwrap();
+        let schedule = crate::compile(&req).unwrap();
+        let targets = crate::targets(&req).unwrap();
+        let mut near = 0;
+        for dx in [0.0, 0.1, 0.2, 0.3] {
+            let mut rig = req.rig.clone();
+            rig.left.base.xyz[0] -= dx;
+            let scene = Scene::new(&rig, &req.geometry).unwrap();
+            for (poses, traj, other) in [
+                (&targets.right_poses, &schedule.right, &schedule.left),
+                (&targets.left_poses, &schedule.left, &schedule.right),
+            ] {
+                let transit = Transit::new(&scene, &rig, poses, Some(other));
+                let at = |t: f64| Waypoint { t, q: traj.command_for(t).unwrap() };
+                let moves = traj.phases.windows(2).map(|w| (w[0].end_s, w[1].start_s)).filter(|(t0, t1)| t1 > t0);
+                for (t0, t1) in moves {
+                    let (a, b, finger) = (at(t0), at(t1), finger_at(traj, t0));
+                    let fast: Vec<f64> = transit.instants(other, &a, &b, finger, true).collect();
+                    let every: Vec<f64> = transit.instants(other, &a, &b, finger, false).collect();
+                    assert_eq!(fast, every, "{} {t0}..{t1}, left base {dx} m nearer", poses.side());
+                    near += fast.iter().filter(|&&c| c < ENOUGH).count();
+                }
+            }
+        }
+        assert!(near > 100, "{near} instants come near enough to be measured");
+    }
 
     #[test]
     fn a_move_from_the_ready_pose_that_would_sweep_through_the_right_arm_goes_through_a_via() {

@@ -258,6 +258,8 @@ pub enum Swap<'a> {
     Broken(&'a str),
     /// The real node with these arguments first (before a subcommand such as `sim-world render`).
     Extra(&'a str, &'a str),
+    /// The real node, but the `k`-th time it is started (from 1) it fails at once.
+    FailsOnStart(&'a str, usize),
 }
 
 /// A bin folder with every node of the build, one of them swapped.
@@ -274,6 +276,19 @@ pub fn bins_with(tag: &str, swap: Swap) -> PathBuf {
             Swap::Broken(n) if n == node => script(node, "echo 'cannot open the controller' >&2\nexit 3".into()),
             Swap::Extra(n, args) if n == node => {
                 script(node, format!("exec '{}' {args} \"$@\"", bin_dir().join(node).display()))
+            }
+            Swap::FailsOnStart(n, k) if n == node => {
+                let count = dir.join(format!(".{node}.starts"));
+                script(
+                    node,
+                    format!(
+                        "n=$(( $(cat '{c}' 2>/dev/null || echo 0) + 1 ))\necho $n > '{c}'\n\
+                         [ $n -eq {k} ] && {{ echo 'the controller dropped out' >&2; exit 3; }}\n\
+                         exec '{}' \"$@\"",
+                        bin_dir().join(node).display(),
+                        c = count.display()
+                    ),
+                )
             }
             _ => std::os::unix::fs::symlink(bin_dir().join(node), dir.join(node)).unwrap(),
         }

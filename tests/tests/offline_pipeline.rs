@@ -229,9 +229,8 @@ fn harmonics_at_hui_1_to_5_and_stopped_notes_at_hui_2_to_5_plan_clear_of_the_rig
 fn stopped_notes_past_hui_13_towards_the_longyin_plan_and_sound_on_every_string() {
     // Between hui 13 and the longyin lie the semitone and the quarter tones above each open
     // string (13.55 is the semitone), which real pieces use often. Every note plans, sounds and
-    // is heard at its pitch; the analysis may also name the string above with it when that open
-    // string is tuned near the stopped pitch (a known limit, counted in the README), so extras
-    // are printed, not asserted.
+    // is heard at its pitch, and only it: the open string above, tuned near the stopped pitch,
+    // is not heard on the stopped note's own partials.
     for string in 1u8..=7 {
         let mut toml = String::from("[defaults]\nfinger = \"index\"\nmode = \"stopped\"\n");
         for hui in [13.2, 13.55, 13.8, 13.35] {
@@ -242,8 +241,7 @@ fn stopped_notes_past_hui_13_towards_the_longyin_plan_and_sound_on_every_string(
         let p = play_score(&format!("past hui 13 on string {string}"), score, u64::from(string), None);
         let (h, t) = (&p.heard, &p.truth);
         assert_eq!((t.correct, t.extra), (n, 0), "string {string}: the twin sounded every note once: {t:?}");
-        assert_eq!((h.correct, h.unmatched, h.wrong), (n, 0, 0), "string {string}: {h:?}");
-        eprintln!("string {string}: {} extra at {:?} s", h.extra, h.extra_at_s);
+        assert_eq!((h.correct, h.unmatched, h.wrong, h.extra), (n, 0, 0, 0), "string {string}: {h:?}");
         let worst_pitch = p.pitch_errors.iter().copied().fold(0.0, f64::max);
         assert!(worst_pitch <= 5.0, "string {string}: a note {worst_pitch:.2} cents from what the twin sounded");
     }

@@ -2,10 +2,11 @@
 //! `guqin perform` writes, from one process in simulated time, a collection played and
 //! reported phrase by phrase, and bad input refused with a clear message.
 
+use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
 
 use run::RunFolder;
-use system_tests::{render_headless, run, scores, tempdir};
+use system_tests::{Swap, bin_dir, bins_with, render_headless, run, scores, tempdir};
 
 fn guqin(args: &[&str]) -> (i32, String, String) {
     let (o, _) = run("guqin", args, Duration::from_secs(120));
@@ -103,6 +104,53 @@ fn the_repertoire_experiment_plays_a_collection_and_says_why_a_phrase_did_not_pl
     for f in ["repertoire.md", "repertoire.html"] {
         assert!(out.join(f).is_file(), "{f}");
     }
+}
+
+#[test]
+fn the_repertoire_experiment_live_gives_a_phrase_whose_node_failed_its_row_and_carries_on() {
+    // Three short phrases live over Zenoh, one phrase at a time; the right arm's executor fails
+    // as it starts for the second.
+    let dir = tempdir("repertoire-live");
+    let inputs = dir.join("in");
+    std::fs::create_dir_all(&inputs).unwrap();
+    for (name, strings) in [("a_1", [5, 6, 7]), ("a_2", [4, 5, 6]), ("a_3", [3, 4, 5])] {
+        let events: String =
+            strings.iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\nfinger = \"middle\"\n")).collect();
+        std::fs::write(inputs.join(format!("{name}.toml")), events).unwrap();
+    }
+    let bins = bins_with("repertoire-live-bins", Swap::FailsOnStart("arm-right", 2));
+    std::fs::remove_file(bins.join("sim-world")).unwrap();
+    let twin = format!("#!/bin/sh\nexec '{}' --registration-mm 0 \"$@\"\n", bin_dir().join("sim-world").display());
+    std::fs::write(bins.join("sim-world"), twin).unwrap();
+    std::fs::set_permissions(bins.join("sim-world"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let out = dir.join("out");
+    let args = [
+        "experiment",
+        "repertoire",
+        inputs.to_str().unwrap(),
+        "--live",
+        "--bin-dir",
+        bins.to_str().unwrap(),
+        "--nominal",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (o, _) = run("guqin", &args, Duration::from_secs(240));
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "{stdout}\n{stderr}");
+    let report: run::repertoire::Repertoire =
+        serde_json::from_slice(&std::fs::read(out.join("repertoire.json")).unwrap()).unwrap();
+    let by_file = |end: &str| report.phrases.iter().find(|p| p.file.ends_with(end)).unwrap();
+    for f in ["a_1.toml", "a_3.toml"] {
+        let played = by_file(f).played.as_ref().unwrap_or_else(|| panic!("{f}: {:?}", by_file(f).refused));
+        assert_eq!((played.correct, played.events), (3, 3), "{f}");
+    }
+    let (stage, reason) = by_file("a_2.toml").refused.clone().expect("the phrase whose node failed");
+    assert_eq!(stage, run::repertoire::Stage::Run);
+    assert!(reason.contains("arm-right") && reason.contains("the controller dropped out"), "{reason}");
+    assert_eq!((report.overall.phrases, report.overall.played), (3, 2));
+    let markdown = std::fs::read_to_string(out.join("repertoire.md")).unwrap();
+    assert!(markdown.contains("the controller dropped out"), "the row says why: {markdown}");
 }
 
 #[test]
