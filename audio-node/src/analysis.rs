@@ -66,6 +66,9 @@ const CHORD_SECOND_RATIO: f32 = 0.1;
 /// 0.49-3.5 (median 1.13, over the open benchmark phrase's ten seeds): the level tells them
 /// apart only in part, and an octave's upper string that sounds may go unheard.
 const CHORD_UPPER_SHARE_MAX: f32 = 1.0;
+/// Hops of flux and noise floor forgotten at once, once nothing looks at them (a minute's
+/// worth is 12,000): the analysis' state stays bounded over a piece of any length.
+const FORGET_HOPS: usize = 2000;
 /// Samples kept behind the analysis point.
 const HISTORY: usize = 3 * SAMPLE_RATE as usize;
 
@@ -198,16 +201,17 @@ pub struct Analyzer {
     pitch_fft: Spectrum,
     before_fft: Spectrum,
     prev_log: Vec<f32>,
-    /// Spectral flux of every hop so far.
+    /// Spectral flux of each hop from `hop_base` on (the ones before are decided and forgotten).
     flux: Vec<f32>,
+    hop_base: usize,
     /// Hops whose onset decision is made.
     checked: usize,
     last_onset_hop: Option<usize>,
     /// The onset and candidate of the last detection.
     last_heard: Option<(u64, Candidate)>,
     pending: VecDeque<u64>,
-    /// The noise floor as known at each hop, dBFS, so an onset's SNR does not depend on how
-    /// much of the stream came after it.
+    /// The noise floor as known at each hop from `hop_base` on, dBFS, so an onset's SNR does
+    /// not depend on how much of the stream came after it.
     floor_dbfs: Vec<f64>,
     mags: Vec<f32>,
 }
@@ -227,6 +231,7 @@ impl Analyzer {
             before_fft: Spectrum::new(BEFORE_LEN, PITCH_FFT * PITCH_PAD),
             prev_log: Vec::new(),
             flux: Vec::new(),
+            hop_base: 0,
             checked: 0,
             last_onset_hop: None,
             last_heard: None,
@@ -234,6 +239,13 @@ impl Analyzer {
             floor_dbfs: Vec::new(),
             mags: Vec::new(),
         }
+    }
+
+    /// Listens for `listening` from now on (a streamed schedule's next window came), the
+    /// stream's state kept.
+    pub fn listen_for(&mut self, listening: impl Into<Listening>) {
+        let Listening { candidates, events, brushed } = listening.into();
+        (self.candidates, self.events, self.brushed) = (candidates, events, brushed);
     }
 
     /// Analyses a whole recording.
@@ -336,8 +348,13 @@ impl Analyzer {
         self.run(true)
     }
 
+    /// Hops analysed so far.
+    fn hops(&self) -> usize {
+        self.hop_base + self.flux.len()
+    }
+
     fn run(&mut self, flush: bool) -> Vec<Detection> {
-        while ((self.flux.len() * HOP + ONSET_FFT) as u64) <= self.end() {
+        while ((self.hops() * HOP + ONSET_FFT) as u64) <= self.end() {
             self.onset_frame();
         }
         self.pick_peaks(flush);
@@ -356,11 +373,20 @@ impl Analyzer {
         let drop = keep_from.saturating_sub(self.base).min(self.buf.len() as u64);
         self.buf.drain(..drop as usize);
         self.base += drop;
+        // Hops the peak picking and the onsets still pending no longer look at.
+        let pending_hop = self.pending.front().map_or(usize::MAX, |o| *o as usize / HOP);
+        let keep_hop = self.checked.saturating_sub(MEAN_PRE.max(PEAK_PRE)).min(pending_hop);
+        let forget = keep_hop.saturating_sub(self.hop_base).min(self.flux.len().saturating_sub(1));
+        if forget >= FORGET_HOPS {
+            self.flux.drain(..forget);
+            self.floor_dbfs.drain(..forget);
+            self.hop_base += forget;
+        }
         out
     }
 
     fn onset_frame(&mut self) {
-        let start = (self.flux.len() * HOP) as i64;
+        let start = (self.hops() * HOP) as i64;
         let frame = self.window(start, ONSET_FFT);
         let mut mags = std::mem::take(&mut self.mags);
         let bin_hz = SAMPLE_RATE as f32 / ONSET_FFT as f32;
@@ -383,18 +409,19 @@ impl Analyzer {
     }
 
     fn pick_peaks(&mut self, flush: bool) {
-        let decided_until = if flush { self.flux.len() } else { self.flux.len().saturating_sub(PEAK_POST + 1) };
+        let decided_until = if flush { self.hops() } else { self.hops().saturating_sub(PEAK_POST + 1) };
+        let base = self.hop_base;
         while self.checked < decided_until {
             let n = self.checked;
             self.checked += 1;
-            let f = self.flux[n];
-            let lo = n.saturating_sub(PEAK_PRE);
-            let hi = (n + PEAK_POST).min(self.flux.len() - 1);
-            if self.flux[lo..=hi].iter().any(|x| *x > f) {
+            let f = self.flux[n - base];
+            let lo = n.saturating_sub(PEAK_PRE).max(base);
+            let hi = (n + PEAK_POST).min(self.hops() - 1);
+            if self.flux[lo - base..=hi - base].iter().any(|x| *x > f) {
                 continue;
             }
-            let m_lo = n.saturating_sub(MEAN_PRE);
-            let mean = self.flux[m_lo..=hi].iter().sum::<f32>() / (hi - m_lo + 1) as f32;
+            let m_lo = n.saturating_sub(MEAN_PRE).max(base);
+            let mean = self.flux[m_lo - base..=hi - base].iter().sum::<f32>() / (hi - m_lo + 1) as f32;
             if f < mean + FLUX_DELTA {
                 continue;
             }
@@ -446,7 +473,7 @@ impl Analyzer {
         let peak = attack.iter().enumerate().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).map_or(0, |p| p.0);
         let loudness_dbfs =
             rms_db(&self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
-        let hop = (onset as usize / HOP).min(self.floor_dbfs.len().saturating_sub(1));
+        let hop = (onset as usize / HOP).saturating_sub(self.hop_base).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
         // Levels just before and just after the onset, each over the window it has to itself:
         // a pluck soon after a press must not count in the press's after.
@@ -787,6 +814,33 @@ mod tests {
             }
         }
         x
+    }
+
+    #[test]
+    fn the_state_of_a_long_stream_stays_bounded_and_every_onset_is_heard() {
+        // Thirty seconds, a tone every half second on strings 1 to 7 in turn, each 0.45 s long.
+        let t = Tuning::zheng_diao();
+        let notes: Vec<(usize, usize)> = (0..60).map(|i| (12_000 + i * 24_000, i % 7)).collect();
+        let mut x = vec![0.0f32; 31 * 48_000];
+        for &(start, s) in &notes {
+            for (i, v) in x[start..start + 21_600].iter_mut().enumerate() {
+                let tt = i as f64 / 48_000.0;
+                let tone = (1..=6).map(|k| (std::f64::consts::TAU * t.0[s] * k as f64 * tt).sin() / k as f64);
+                *v += (tone.sum::<f64>() * (-3.0 * tt).exp() * 0.1) as f32;
+            }
+        }
+        let mut a = Analyzer::new(open_candidates());
+        let mut heard = Vec::new();
+        let mut held_most = 0;
+        for c in x.chunks(480) {
+            heard.extend(a.push(c));
+            held_most = held_most.max(a.flux.len() + a.floor_dbfs.len() + a.buf.len() / HOP);
+        }
+        heard.extend(a.finish());
+        assert!(a.hops() > 3 * FORGET_HOPS, "{} hops", a.hops());
+        assert!(held_most < 2 * (FORGET_HOPS + HISTORY / HOP + 100), "{held_most} hops held at most");
+        let strings: Vec<usize> = heard.iter().filter_map(|d| d.string).map(|s| s.number() as usize - 1).collect();
+        assert_eq!(strings, notes.iter().map(|n| n.1).collect::<Vec<_>>());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! reason) and every detection stamped on the performance clock as an acoustic event.
 
 use guqin_core::clock::Span;
-use guqin_core::protocol::{AcousticEvent, Node, Schedule, ScheduleAck};
+use guqin_core::protocol::{AcousticEvent, InvalidWindow, Node, Schedule, ScheduleAck, ScheduleWindow, Streaming};
 
 use crate::analysis::{Analyzer, Listening, SAMPLE_RATE};
 use crate::source::Block;
@@ -11,6 +11,8 @@ use crate::source::Block;
 #[derive(Default)]
 pub struct Listener {
     analyzer: Option<Analyzer>,
+    /// The schedule's events so far (a streamed one's windows add to them), no trajectory.
+    held: Option<Streaming>,
     /// Samples the analyser has been given since the schedule was taken.
     analysed: u64,
 }
@@ -22,8 +24,25 @@ impl Listener {
         if ack.refused.is_none() {
             self.analyzer = Some(Analyzer::new(Listening::of_schedule(schedule)));
             self.analysed = 0;
+            let mut held = Streaming::new(schedule.clone());
+            held.forget_before(f64::INFINITY);
+            self.held = Some(held);
         }
         ack
+    }
+
+    /// Adds a window of the streamed schedule taken to what it listens for, or refuses it. A
+    /// window held already (the schedule's next trial streams it again) is taken as it is.
+    pub fn extend(&mut self, window: &ScheduleWindow) -> ScheduleAck {
+        let taken = match (&mut self.held, &mut self.analyzer) {
+            (Some(held), _) if window.schedule_id == held.schedule().id && window.index <= held.held() => Ok(()),
+            (Some(held), Some(analyzer)) => held.append(window.clone()).map(|()| {
+                held.forget_before(f64::INFINITY);
+                analyzer.listen_for(Listening::of_schedule(held.schedule()));
+            }),
+            _ => Err(InvalidWindow::NoHead { index: window.index, found: window.schedule_id }),
+        };
+        ScheduleAck::of_window(Node::Audio, window, taken)
     }
 
     pub fn listening(&self) -> bool {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use guqin_core::protocol::{FrameRequest, Node, PcmFrame, PcmHeader, Schedule};
+use guqin_core::protocol::{FrameRequest, Node, PcmFrame, PcmHeader, Schedule, ScheduleWindow};
 use transport::{Bus, BusError, ClockClient};
 
 use crate::analysis::SAMPLE_RATE;
@@ -74,6 +74,7 @@ pub fn serve(bus: Arc<Bus>, args: &ListenArgs, stop: Arc<AtomicBool>) -> Result<
     let keys = bus.keys().clone();
     let mut source = open(&bus, args)?;
     let schedules = bus.subscribe::<Schedule>(&keys.schedule())?;
+    let windows = bus.subscribe::<ScheduleWindow>(&keys.schedule_window())?;
     let mut listener = Listener::default();
     let take = |listener: &mut Listener, s: &Schedule| -> Result<(), BusError> {
         let ack = listener.take(s);
@@ -93,6 +94,13 @@ pub fn serve(bus: Arc<Bus>, args: &ListenArgs, stop: Arc<AtomicBool>) -> Result<
     while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
         for s in schedules.drain() {
             take(&mut listener, &s)?;
+        }
+        for w in windows.drain() {
+            let ack = listener.extend(&w);
+            if let Some(reason) = &ack.refused {
+                tracing::warn!(schedule = w.schedule_id, window = w.index, %reason, "schedule window refused");
+            }
+            bus.put_reliable(&keys.ack(Node::Audio), &ack)?;
         }
         let block = match source.next(Duration::from_millis(50))? {
             Next::Block(b) => b,

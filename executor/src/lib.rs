@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::time::Duration;
 
 use guqin_core::clock::{Clock, Epoch, PerformanceClock, Silence, Span, Stamp};
+use guqin_core::protocol::streaming::KEEP_BEHIND_S;
 use guqin_core::protocol::*;
 use guqin_core::robot::{ARM_DOF, ArmModel, JointLimit, JointVector, min_jerk};
 use guqin_core::score::Extended;
@@ -30,8 +31,11 @@ const RETREAT_SPEED_SHARE: f64 = 0.5;
 
 /// What one arm adds to the shared loop.
 pub trait Role {
-    /// Called once a performance starts, with its schedule and epoch.
+    /// Called once a performance starts, with its schedule (or the head of a streamed one)
+    /// and epoch.
     fn start(&mut self, schedule: &Schedule, epoch: Epoch);
+    /// Called each time a window of a streamed schedule has been added to it.
+    fn extend(&mut self, _schedule: &Schedule) {}
     /// May replace the trajectory's command at command time `t` (s after T0), e.g. to skip a
     /// gated pluck; `measured` is the arm's latest measurement.
     fn command(
@@ -142,31 +146,35 @@ pub struct Step {
 
 /// The servo ticks of one (validated) trajectory on the performance clock, from its first
 /// sample or from `now`, whichever is later. Pure: the executor's loop steps it, and so does the
-/// schedule fuzzer.
-pub struct Stepping<'a> {
-    traj: &'a ArmTrajectory,
+/// schedule fuzzer. The trajectory is given at each step: a streamed one grows as its windows
+/// arrive (and forgets what was played).
+pub struct Stepping {
     epoch: Epoch,
     period: Span,
     next: Stamp,
-    end: Stamp,
     /// The clock ran out before the trajectory did (an epoch at the end of time).
     overflowed: bool,
 }
 
-impl<'a> Stepping<'a> {
-    pub fn new(traj: &'a ArmTrajectory, epoch: Epoch, now: Stamp) -> Self {
+impl Stepping {
+    pub fn new(traj: &ArmTrajectory, epoch: Epoch, now: Stamp) -> Self {
         let period = Span::from_secs(1.0 / traj.rate_hz).max(Span(1));
         let next = epoch.at(traj.start_s).max(now);
-        Stepping { traj, epoch, period, next, end: epoch.at(traj.end_s()), overflowed: false }
+        Stepping { epoch, period, next, overflowed: false }
     }
 
     pub fn period(&self) -> Span {
         self.period
     }
 
-    /// When the next command is due; None once the trajectory is done.
-    pub fn due(&self) -> Option<Stamp> {
-        (self.next <= self.end && !self.overflowed).then_some(self.next)
+    /// When the next command is due, held in `traj` or not; None once the clock ran out.
+    pub fn next(&self) -> Option<Stamp> {
+        (!self.overflowed).then_some(self.next)
+    }
+
+    /// When the next command is due; None once `traj` holds no more.
+    pub fn due(&self, traj: &ArmTrajectory) -> Option<Stamp> {
+        self.next().filter(|n| *n <= self.epoch.at(traj.end_s()))
     }
 
     /// The next command's command time, s after T0.
@@ -175,11 +183,11 @@ impl<'a> Stepping<'a> {
     }
 
     /// The tick due next, and on to the one after.
-    pub fn step(&mut self) -> Option<Step> {
-        let due = self.due()?;
+    pub fn step(&mut self, traj: &ArmTrajectory) -> Option<Step> {
+        let due = self.due(traj)?;
         let t = self.t();
-        let planned = self.traj.sample(t)?;
-        let span = self.traj.phase_at(t + self.traj.latency_s);
+        let planned = traj.sample(t)?;
+        let span = traj.phase_at(t + traj.latency_s);
         let progress = Progress { phase: span.map_or(Phase::Idle, |s| s.phase), event: span.map(|s| s.event) };
         match self.next.0.checked_add(self.period.0) {
             Some(next) => self.next = Stamp(next),
@@ -194,8 +202,7 @@ impl<'a> Stepping<'a> {
 /// joint-limit guard. The executor's loop drives it on the performance clock, a run in
 /// simulated time (`simulate`) on the twin's.
 pub struct Playing<'a> {
-    stepping: Stepping<'a>,
-    traj: &'a ArmTrajectory,
+    stepping: Stepping,
     limits: &'a [JointLimit; ARM_DOF],
     progress: Progress,
 }
@@ -212,17 +219,18 @@ pub struct Tick {
 
 impl<'a> Playing<'a> {
     /// Plays `traj` (validated) from T0 at `epoch`, its first tick no earlier than `now`.
-    pub fn new(traj: &'a ArmTrajectory, epoch: Epoch, now: Stamp, limits: &'a [JointLimit; ARM_DOF]) -> Self {
-        Playing { stepping: Stepping::new(traj, epoch, now), traj, limits, progress: Progress::IDLE }
+    pub fn new(traj: &ArmTrajectory, epoch: Epoch, now: Stamp, limits: &'a [JointLimit; ARM_DOF]) -> Self {
+        Playing { stepping: Stepping::new(traj, epoch, now), limits, progress: Progress::IDLE }
     }
 
-    pub fn traj(&self) -> &'a ArmTrajectory {
-        self.traj
+    /// When the next tick is due; None once `traj` holds no more.
+    pub fn due(&self, traj: &ArmTrajectory) -> Option<Stamp> {
+        self.stepping.due(traj)
     }
 
-    /// When the next tick is due; None once the trajectory is done.
-    pub fn due(&self) -> Option<Stamp> {
-        self.stepping.due()
+    /// When the next tick is due, held yet or not; None once the clock ran out.
+    pub fn next(&self) -> Option<Stamp> {
+        self.stepping.next()
     }
 
     /// The next tick's command time, s after T0.
@@ -239,16 +247,18 @@ impl<'a> Playing<'a> {
         self.progress
     }
 
-    /// The next tick, as the role commands it from the arm's latest measurement; `report` is
-    /// told of a new phase and of a command outside the joint limits. None once done.
+    /// The next tick of `traj`, as the role commands it from the arm's latest measurement;
+    /// `report` is told of a new phase and of a command outside the joint limits. None once
+    /// `traj` holds no more.
     pub fn tick(
         &mut self,
+        traj: &ArmTrajectory,
         role: &mut dyn Role,
         measured: Option<Measured>,
         report: &mut dyn FnMut(Option<usize>, ArmEventKind),
     ) -> Option<Tick> {
-        let step = self.stepping.step()?;
-        let q = role.command(step.t, step.planned, self.traj, measured);
+        let step = self.stepping.step(traj)?;
+        let q = role.command(step.t, step.planned, traj, measured);
         if step.progress != self.progress {
             report(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
             self.progress = step.progress;
@@ -267,6 +277,16 @@ pub fn outside_limits(limits: &[JointLimit; ARM_DOF], q: &JointVector) -> Option
     let j = limits.iter().zip(q).position(|(l, v)| *v < l.lower || *v > l.upper)?;
     Some(ArmEventKind::LimitViolation { joint: j + 1, value: q[j] })
 }
+
+/// What a performance listens to besides the clock.
+struct Inboxes<'a> {
+    aborts: &'a transport::Inbox<PerformAbort>,
+    windows: &'a transport::Inbox<ScheduleWindow>,
+    alive: &'a transport::AliveWatch,
+}
+
+/// Ticks between two forgettings of what the arm played.
+const FORGET_EVERY: u64 = 1000;
 
 pub struct Executor<'a> {
     pub side: Side,
@@ -292,6 +312,7 @@ impl Executor<'_> {
         let schedules = self.bus.subscribe::<Schedule>(&keys.schedule())?;
         let starts = self.bus.subscribe::<PerformStart>(&keys.perform_start())?;
         let aborts = self.bus.subscribe::<PerformAbort>(&keys.perform_abort())?;
+        let windows = self.bus.subscribe::<ScheduleWindow>(&keys.schedule_window())?;
         let alive = self.bus.watch_alive()?;
         let last_tick = Arc::new(AtomicI64::new(0));
         let _ticks = {
@@ -316,7 +337,8 @@ impl Executor<'_> {
                     Some(s) if s.id == start.schedule_id => {
                         let s = s.clone();
                         aborts.drain();
-                        self.perform(&s, &start, role, &aborts, &alive, &last_tick)?;
+                        let inboxes = Inboxes { aborts: &aborts, windows: &windows, alive: &alive };
+                        self.perform(&s, &start, role, &inboxes, &last_tick)?;
                     }
                     _ => tracing::warn!(schedule = start.schedule_id, "start for a schedule this arm does not hold"),
                 }
@@ -338,31 +360,57 @@ impl Executor<'_> {
         }
     }
 
+    /// Adds the windows of run `run` that have come to `held`, acknowledging each; a refused
+    /// one is the reason to stop.
+    fn absorb(
+        &self,
+        held: &mut Streaming,
+        windows: &transport::Inbox<ScheduleWindow>,
+        run: &str,
+        role: &mut dyn Role,
+    ) -> Result<(), String> {
+        for w in windows.drain().into_iter().filter(|w| w.run_id == run) {
+            let index = w.index;
+            let taken = held.append(w.clone());
+            let ack = ScheduleAck::of_window(self.node(), &w, taken.clone());
+            if let Err(e) = self.bus.put_reliable(&self.bus.keys().ack(self.node()), &ack) {
+                tracing::warn!(error = %e, window = index, "window acknowledgement not sent");
+            }
+            match taken {
+                Ok(()) => role.extend(held.schedule()),
+                Err(e) => return Err(format!("schedule window refused: {e}")),
+            }
+        }
+        Ok(())
+    }
+
     fn perform(
         &mut self,
         schedule: &Schedule,
         start: &PerformStart,
         role: &mut dyn Role,
-        aborts: &transport::Inbox<PerformAbort>,
-        alive: &transport::AliveWatch,
+        inboxes: &Inboxes,
         last_tick: &AtomicI64,
     ) -> anyhow::Result<()> {
+        let Inboxes { aborts, windows, alive } = inboxes;
         // Nodes that came and went, and aborts, before this start concern earlier runs (a peer
         // restarted between runs has come back, or the start would not have come).
         while alive.recv_timeout(Duration::ZERO).is_some() {}
         aborts.drain();
-        let traj = schedule.trajectory(self.side);
+        let side = self.side;
+        let mut held = Streaming::new(schedule.clone());
         let epoch = Epoch(start.epoch_ns);
-        role.start(schedule, epoch);
-        let state_key = self.bus.keys().arm_state(self.side);
-        let mut playing = Playing::new(traj, epoch, self.clock.now(), &self.model.limits);
+        role.start(held.schedule(), epoch);
+        let state_key = self.bus.keys().arm_state(side);
+        let limits = self.model.limits;
+        let mut playing = Playing::new(held.schedule().trajectory(side), epoch, self.clock.now(), &limits);
         last_tick.store(self.clock.now().0, Ordering::Relaxed);
         let mut ticks = Silence::new(TICK_TIMEOUT, playing.period() * 2, self.clock.now());
         let mut k: u64 = 0;
         tracing::info!(run = %start.run_id, "performing");
-        let peer = Node::arm(self.side.other());
+        let peer = Node::arm(side.other());
         let mut last_q: Option<JointVector> = None;
-        while let Some(due) = playing.due() {
+        while let Some(due) = playing.next() {
             let stop = if self.stop.load(Ordering::Relaxed) {
                 Some("executor stopped".to_owned())
             } else if let Some(a) = aborts.drain().into_iter().next() {
@@ -385,11 +433,26 @@ impl Executor<'_> {
                     .check(self.clock.now(), Stamp(last_tick.load(Ordering::Relaxed)))
                     .map(|_| "clock ticks stopped".to_owned())
             });
+            // The windows that came in time, and whether the next tick is among them.
+            let stop = stop.or_else(|| self.absorb(&mut held, windows, &start.run_id, role).err());
+            let ran_out = stop.is_none() && playing.due(held.schedule().trajectory(side)).is_none();
+            if ran_out && held.complete() {
+                break;
+            }
+            let stop = stop.or_else(|| {
+                ran_out.then(|| {
+                    format!("the schedule ran out at {:.3} s: window {} has not come", playing.t(), held.held() + 1)
+                })
+            });
             if let Some(reason) = stop {
-                return self.safety_stop(traj, playing.t(), last_q, playing.progress().event, reason);
+                let (traj, home) = (held.schedule().trajectory(side), held.home(side));
+                return self.safety_stop(traj, home, playing.t(), last_q, playing.progress().event, reason);
             }
             let measured = self.backend.measured();
-            let Some(tick) = playing.tick(role, measured, &mut |event, kind| self.event(event, kind)) else { break };
+            let traj = held.schedule().trajectory(side);
+            let Some(tick) = playing.tick(traj, role, measured, &mut |event, kind| self.event(event, kind)) else {
+                break;
+            };
             if tick.within_limits {
                 self.backend.send(tick.due, &tick.q, tick.fingers)?;
                 last_q = Some(tick.q);
@@ -398,15 +461,12 @@ impl Executor<'_> {
                 let q_cmd = tick.q;
                 let q_meas = self.backend.measured().map_or(q_cmd, |m| m.q);
                 let progress = playing.progress();
-                let state = ArmState {
-                    side: self.side,
-                    t_ns: tick.due,
-                    q_cmd,
-                    q_meas,
-                    phase: progress.phase,
-                    event: progress.event,
-                };
+                let state =
+                    ArmState { side, t_ns: tick.due, q_cmd, q_meas, phase: progress.phase, event: progress.event };
                 self.bus.put(&state_key, &state)?;
+            }
+            if k.is_multiple_of(FORGET_EVERY) {
+                held.forget_before(playing.t() - KEEP_BEHIND_S);
             }
             k += 1;
         }
@@ -427,11 +487,12 @@ impl Executor<'_> {
 
     /// Stops the schedule at command time `t` and leaves the strings: to the lift-off pose of
     /// the event under way (the end of its Retract or Release, above the string; `Retracted`
-    /// once there), then home, each a min-jerk move at no more than half of every joint's
+    /// once there), then `home` (where the trajectory starts and ends), each a min-jerk move at no more than half of every joint's
     /// velocity limit.
     fn safety_stop(
         &mut self,
         traj: &ArmTrajectory,
+        home: JointVector,
         t: f64,
         from: Option<JointVector>,
         event: Option<usize>,
@@ -445,8 +506,6 @@ impl Executor<'_> {
             self.event(event, ArmEventKind::Retracted { after_ms: 0.0 });
             return Ok(());
         };
-        // A validated trajectory has samples; one without leaves the arm where it stops.
-        let Some(home) = traj.q.last().copied() else { return Ok(()) };
         // Off the strings first (reported as soon as it is), then home.
         let lift = lift_off(traj, t + traj.latency_s);
         if let Some(target) = lift {

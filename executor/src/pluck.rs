@@ -92,6 +92,8 @@ pub struct Plucker {
     epoch: Epoch,
     /// Stroke start and t_K of every harmonic event, by index.
     harmonics: Vec<(usize, f64, f64)>,
+    /// The last event of the schedule looked at.
+    known: usize,
     gates: Arc<Gates>,
     settled: Proprioception,
 }
@@ -103,6 +105,7 @@ impl Plucker {
             link,
             epoch: Epoch::default(),
             harmonics: Vec::new(),
+            known: 0,
             gates: Arc::default(),
             settled: Proprioception::new(eps_arm),
         }
@@ -164,15 +167,18 @@ impl Role for Plucker {
         self.epoch = epoch;
         self.gates.clear();
         self.settled.start(epoch);
+        self.harmonics.clear();
+        self.known = 0;
+        self.extend(schedule);
+    }
+
+    fn extend(&mut self, schedule: &Schedule) {
         let stroke = |i: usize| {
-            schedule.right.phases.iter().find(|p| p.event == i && p.phase == Phase::Pluck).map(|p| p.start_s)
+            schedule.right.phases.iter().rev().find(|p| p.event == i && p.phase == Phase::Pluck).map(|p| p.start_s)
         };
-        self.harmonics = schedule
-            .events
-            .iter()
-            .filter(|e| e.harmonic())
-            .filter_map(|e| Some((e.index, stroke(e.index)?, e.t_k)))
-            .collect();
+        let new = schedule.events.iter().filter(|e| e.index > self.known);
+        self.harmonics.extend(new.filter(|e| e.harmonic()).filter_map(|e| Some((e.index, stroke(e.index)?, e.t_k))));
+        self.known = schedule.events.last().map_or(self.known, |e| e.index);
     }
 
     fn command(

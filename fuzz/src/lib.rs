@@ -79,6 +79,7 @@ fn decode_all(bytes: &[u8]) {
         CompileRequest,
         PlanFailure,
         Schedule,
+        ScheduleWindow,
         ScheduleAck,
         ClockSyncRequest,
         ClockSyncReply,

@@ -1,13 +1,15 @@
 //! The schedule target: plans of the corpus's scores, mutated field by field (non-finite and
 //! extreme numbers, cut or emptied trajectories, phases moved, swapped, dropped or pointed at
 //! other events, events renumbered or retimed), each given to `Schedule::validate` and, when it
-//! is taken, to the executor's stepping over both arms. A schedule that validates must step
-//! from its first tick to its last with a finite command at each.
+//! is taken, to the streaming in windows and the executor's stepping over both arms. A schedule
+//! that validates must stream in windows that are all taken, and step from its first tick to its
+//! last with a finite command at each.
 
 use executor::{Measured, Proprioception, Stepping, lift_off};
 use guqin_core::clock::{Epoch, Stamp};
 use guqin_core::geometry::GuqinGeometry;
-use guqin_core::protocol::{ArmTrajectory, CompileRequest, Phase, Schedule, Side};
+use guqin_core::protocol::streaming::WINDOW_S;
+use guqin_core::protocol::{ArmTrajectory, CompileRequest, Phase, Schedule, Side, Streaming};
 use guqin_core::rig::Rig;
 use proptest::prelude::*;
 
@@ -181,6 +183,15 @@ pub fn intake(s: &Schedule, epoch: Epoch, middle: f64) -> bool {
     if s.validate().is_err() {
         return false;
     }
+    // What the intake takes streams in windows that every node takes, and is itself again.
+    let (head, windows) = s.windows(WINDOW_S);
+    assert_eq!(head.validate(), Ok(()), "the head of a valid schedule is valid");
+    let mut held = Streaming::new(head);
+    for w in windows {
+        let index = w.index;
+        held.append(w).unwrap_or_else(|e| panic!("window {index} of a valid schedule is taken: {e}"));
+    }
+    assert!(held.complete() && held.schedule().events == s.events, "streamed, it is the schedule again");
     for side in [Side::Right, Side::Left] {
         let traj = s.trajectory(side);
         let mut settled = Proprioception::new(0.05);
@@ -191,10 +202,10 @@ pub fn intake(s: &Schedule, epoch: Epoch, middle: f64) -> bool {
         for from in [Stamp(i64::MIN), at(middle_s), at(traj.end_s() - stretch_s)] {
             let mut stepping = Stepping::new(traj, epoch, from);
             for _ in 0..TICKS {
-                if stepping.due().is_none() {
+                if stepping.due(traj).is_none() {
                     break;
                 }
-                let step = stepping.step().expect("a validated trajectory steps to its end");
+                let step = stepping.step(traj).expect("a validated trajectory steps to its end");
                 assert!(step.planned.iter().all(|v| v.is_finite()), "a finite command at {} s", step.t);
                 lift_off(traj, step.t + traj.latency_s);
                 if let Some(event) = step.progress.event.filter(|_| step.progress.phase != Phase::Idle) {

@@ -5,6 +5,7 @@
 pub mod calibrate;
 pub mod commands;
 pub mod experiment;
+pub mod feed;
 pub mod perform;
 pub mod recalibrate;
 pub mod record;

@@ -17,6 +17,7 @@ use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
+use crate::feed::Feed;
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 use run::RunFolder;
@@ -342,7 +343,7 @@ fn distribute(
         bus.put_reliable(&bus.keys().schedule(), schedule)?;
         let until = Instant::now() + Duration::from_millis(300);
         while let Some(a) = acks.recv_timeout(until.saturating_duration_since(Instant::now())) {
-            if a.schedule_id == schedule.id && have.iter().all(|h| h.node != a.node) {
+            if a.schedule_id == schedule.id && a.window.is_none() && have.iter().all(|h| h.node != a.node) {
                 have.push(a);
             }
         }
@@ -453,7 +454,10 @@ struct Watched {
 pub struct Session {
     bus: Arc<Bus>,
     recorder: Recorder,
+    /// The head of the schedule handed out (what a late joiner is given).
     current: Arc<Mutex<Option<Schedule>>>,
+    /// The windows after it, streamed in every trial.
+    windows: Vec<ScheduleWindow>,
     _services: Services,
     watch: transport::AliveWatch,
     stack: Option<Stack>,
@@ -537,6 +541,7 @@ impl Session {
             bus,
             recorder,
             current,
+            windows: Vec::new(),
             _services: services,
             watch,
             stack,
@@ -556,12 +561,24 @@ impl Session {
         self.hand_out(schedule)
     }
 
-    /// Has every node acknowledge `schedule` as it is; a node's refusal is `ScheduleRefused`.
+    /// Has every node acknowledge the head of `schedule` as it is (the windows after it are
+    /// streamed in each trial); a node's refusal is `ScheduleRefused`.
     pub fn hand_out(&mut self, schedule: Schedule) -> anyhow::Result<Schedule> {
-        *self.current.lock().expect("schedule") = Some(schedule.clone());
+        let (head, windows) = schedule.windows(streaming::WINDOW_S);
+        *self.current.lock().expect("schedule") = Some(head.clone());
+        self.windows = windows;
         let cancel = self.cancel.clone();
-        distribute(&self.bus, &schedule, &self.acks, &|| cancel.load(Ordering::Relaxed))?;
-        eprintln!("schedule {} acknowledged by {}", schedule.id, ACKERS.map(|n| n.name()).join(", "));
+        distribute(&self.bus, &head, &self.acks, &|| cancel.load(Ordering::Relaxed))?;
+        let largest = self.windows.iter().map(|w| encode(w).len()).max().unwrap_or(0);
+        eprintln!(
+            "schedule {} acknowledged by {} (head {:.0} KB; {} windows of {} s to stream, the largest {:.0} KB)",
+            schedule.id,
+            ACKERS.map(|n| n.name()).join(", "),
+            encode(&head).len() as f64 / 1e3,
+            self.windows.len(),
+            streaming::WINDOW_S,
+            largest as f64 / 1e3
+        );
         self.recorder.log(Level::Info, format!("schedule {} acknowledged", schedule.id));
         Ok(schedule)
     }
@@ -616,6 +633,12 @@ impl Session {
     fn watch(&self, schedule: &Schedule, epoch: Epoch, run_id: &str, label: &str) -> Watched {
         let (bus, listeners) = (&self.bus, &self.listeners);
         let (from, end) = run::scoring::trial_window(schedule, epoch);
+        let head = self.current.lock().expect("schedule").clone().filter(|h| h.id == schedule.id);
+        let head = head.unwrap_or_else(|| schedule.clone());
+        let windows = if head.streamed.is_some() { &self.windows[..] } else { &[] };
+        let mut feed = Feed::new(&head, windows, run_id, &ACKERS);
+        let mut put =
+            |w: &ScheduleWindow| bus.put_reliable(&bus.keys().schedule_window(), w).map_err(|e| e.to_string());
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
         let mut tactile: Vec<TactileSample> = Vec::new();
@@ -644,10 +667,11 @@ impl Session {
                     )
                 })
             });
+            let fed = feed.pump(epoch.since(now), &mut put, self.acks.drain());
             let reason = if self.cancel.load(Ordering::Relaxed) {
                 Some(("operator interrupt".to_owned(), None))
             } else {
-                gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent)
+                gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent).or(fed.err().map(|r| (r, None)))
             };
             if let Some((reason, gone)) = reason {
                 let abort = PerformAbort { run_id: run_id.to_owned(), reason: reason.clone() };

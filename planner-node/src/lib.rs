@@ -128,6 +128,7 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
         left,
         duration_s,
         clearance: None,
+        streamed: None,
     };
     schedule.clearance = Some(scene.check(&mut schedule)?);
     Ok(schedule)

@@ -1,7 +1,8 @@
 //! A performance in simulated time: the executors' own stepping and roles (`executor::Playing`,
 //! the right hand's `Plucker` with its tactile gate, the left hand's `Toucher` and `Touch`)
 //! drive the twin's physics (`sim::broadcast`) one millisecond at a time, the audio node's
-//! `Listener` hears the twin's sound, vision looks at the twin's camera, and each trial is
+//! `Listener` hears the twin's sound, vision looks at the twin's camera, the schedule is
+//! streamed in windows as the orchestrator streams it (`protocol::streaming`), and each trial is
 //! scored as a live one is (`run::scoring`). No transport and no waiting: as fast as the machine
 //! allows, and a pass here means the same code passed.
 
@@ -17,9 +18,10 @@ use executor::touch::{Touch, Toucher};
 use executor::{Measured, Playing, Role};
 use guqin_core::clock::{Clock, Epoch, ManualClock, Span, Stamp};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
+use guqin_core::protocol::streaming::{KEEP_BEHIND_S, WINDOW_S};
 use guqin_core::protocol::{
-    AcousticEvent, ArmCommand, ArmEvent, ArmEventKind, GateRequest, Schedule, Side, TactileSample, TruthExcitation,
-    VisionOverlay,
+    AcousticEvent, ArmCommand, ArmEvent, ArmEventKind, GateRequest, Schedule, Side, Streaming, TactileSample,
+    TruthExcitation, VisionOverlay,
 };
 use guqin_core::rig::{Rig, RigError};
 use guqin_core::robot::{ARM_DOF, JointLimit};
@@ -121,14 +123,17 @@ impl Simulation {
         Ok(Sighted { geometry, overlay: sight.overlay, accuracy })
     }
 
-    /// Plays `schedule` once, as trial `trial`, from T0 the rig's lead time ahead: both arms'
-    /// ticks due by each step commanded, the step taken, its measurements given to the arms and
-    /// the left hand's tactile stream, the gates answered once the stream tells, its sound
-    /// heard; to the end of the trial's window.
+    /// Plays `schedule` once, as trial `trial`, from T0 the rig's lead time ahead, streamed
+    /// as a live one is: its head held first, each window added `LOOKAHEAD_S` ahead of the
+    /// clock (and what was played forgotten); both arms' ticks due by each step commanded, the
+    /// step taken, its measurements given to the arms and the left hand's tactile stream, the
+    /// gates answered once the stream tells, its sound heard; to the end of the trial's window.
     pub fn trial(&mut self, schedule: &Schedule, trial: usize) -> Result<SimulatedTrial, SimulateError> {
-        schedule.validate().map_err(|e| SimulateError::Schedule { id: schedule.id, reason: e.to_string() })?;
+        let refused = |reason: String| SimulateError::Schedule { id: schedule.id, reason };
+        schedule.validate().map_err(|e| refused(e.to_string()))?;
+        let (head, windows) = schedule.windows(WINDOW_S);
         if self.listening_for != Some(schedule.id) {
-            self.listener.take(schedule);
+            self.listener.take(&head);
             self.listening_for = Some(schedule.id);
         }
         let epoch = Epoch(self.clock.now() + Span::from_secs(lead_s(schedule, &self.rig.timing)));
@@ -140,12 +145,16 @@ impl Simulation {
         let eps = self.rig.gating.eps_arm;
         let mut toucher = Toucher::new(links[0].clone(), eps);
         let mut plucker = Plucker::new(links[1].clone(), eps);
-        toucher.start(schedule, epoch);
-        plucker.start(schedule, epoch);
+        let mut held = Streaming::new(head.clone());
+        let mut windows = windows.into_iter().peekable();
+        toucher.start(held.schedule(), epoch);
+        plucker.start(held.schedule(), epoch);
         let now = self.clock.now();
         let [left, right] = self.limits;
-        let mut playing =
-            [Playing::new(&schedule.left, epoch, now, &left), Playing::new(&schedule.right, epoch, now, &right)];
+        let mut playing = [
+            Playing::new(&held.schedule().left, epoch, now, &left),
+            Playing::new(&held.schedule().right, epoch, now, &right),
+        ];
         let mut finished = [false; 2];
         let mut measured: [Option<Measured>; 2] = [None; 2];
         let mut seq = 0u64;
@@ -154,22 +163,32 @@ impl Simulation {
 
         while self.clock.now() < end {
             let now = self.clock.now();
+            while let Some(w) = windows.next_if(|w| epoch.at(w.put_at(&head)) <= now) {
+                self.listener.extend(&w);
+                held.append(w).map_err(|e| refused(e.to_string()))?;
+                toucher.extend(held.schedule());
+                plucker.extend(held.schedule());
+            }
             let mut commands = Vec::new();
             for k in 0..2 {
                 let role: &mut dyn Role = if k == 0 { &mut toucher } else { &mut plucker };
-                let link = &links[k];
-                while playing[k].due().is_some_and(|d| d <= now) {
+                let (link, side) = (&links[k], links[k].side);
+                let traj = held.schedule().trajectory(side);
+                while playing[k].due(traj).is_some_and(|d| d <= now) {
                     let report = &mut |event, kind| link.report(now, event, kind);
-                    let Some(tick) = playing[k].tick(role, measured[k], report) else { break };
+                    let Some(tick) = playing[k].tick(traj, role, measured[k], report) else { break };
                     if tick.within_limits {
                         seq += 1;
-                        commands.push((now, ArmCommand::new(link.side, seq, tick.due, tick.q, tick.fingers)));
+                        commands.push((now, ArmCommand::new(side, seq, tick.due, tick.q, tick.fingers)));
                     }
                 }
-                if playing[k].due().is_none() && !finished[k] {
+                if playing[k].due(traj).is_none() && held.complete() && !finished[k] {
                     finished[k] = true;
                     link.report(now, playing[k].progress().event, ArmEventKind::Finished);
                 }
+            }
+            if (now - Stamp::default()).0 % Span::from_secs(1.0).0 == 0 {
+                held.forget_before(epoch.since(now) - KEEP_BEHIND_S);
             }
             let step = self.step(commands);
             for m in &step.out.measurements {

@@ -137,7 +137,7 @@ mod tests {
         assert_eq!(v["string"], 4);
         assert_eq!(decode::<AcousticEvent>(&bytes).unwrap(), ev);
 
-        let ack = ScheduleAck { node: Node::ArmLeft, schedule_id: 7, refused: None };
+        let ack = ScheduleAck { node: Node::ArmLeft, schedule_id: 7, window: None, refused: None };
         assert_eq!(decode::<ScheduleAck>(&encode(&ack)).unwrap(), ack);
         let refused = ScheduleAck { refused: Some("the left arm's trajectory: it has no samples".into()), ..ack };
         assert_eq!(decode::<ScheduleAck>(&encode(&refused)).unwrap(), refused);

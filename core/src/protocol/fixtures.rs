@@ -59,6 +59,7 @@ pub fn schedule(events: Vec<ScheduledEvent>, start_s: f64, duration_s: f64) -> S
         left: still(Side::Left, start_s, samples),
         duration_s,
         clearance: None,
+        streamed: None,
     }
 }
 

@@ -2,7 +2,9 @@
 //! refused with its reason here, never found wanting in a 1 kHz loop.
 
 use super::keys::Side;
-use super::messages::{ArmTrajectory, Phase, Schedule};
+use super::messages::{ArmTrajectory, Phase, PhaseSpan, Schedule, ScheduledEvent};
+use super::streaming::Streamed;
+use crate::robot::JointVector;
 
 /// Servo rates a trajectory may have, Hz: a slower one holds a sample for over a second, a faster
 /// one leaves no time between ticks.
@@ -59,24 +61,15 @@ pub enum TrajectoryProblem {
 impl Schedule {
     /// Every check an executor relies on: events numbered in order with finite onsets, each
     /// plucked by the right arm; per arm a non-empty trajectory of finite samples at a rate in
-    /// `RATE_HZ`, with finite phases in order, inside it, of the schedule's events.
+    /// `RATE_HZ`, with finite phases in order, inside it, of the schedule's events. A streamed
+    /// schedule's head is checked for what it holds, its phases against the whole trajectory.
     pub fn validate(&self) -> Result<(), InvalidSchedule> {
-        if self.events.is_empty() {
+        if self.streamed.map_or(self.events.len(), |s| s.events) == 0 {
             return Err(InvalidSchedule::NoEvents);
         }
-        for (position, e) in self.events.iter().enumerate() {
-            if e.index != position + 1 {
-                return Err(InvalidSchedule::EventIndex { position: position + 1, index: e.index });
-            }
-            if !e.t_k.is_finite() {
-                return Err(InvalidSchedule::EventTime { event: e.index, t_k: e.t_k });
-            }
-            if position > 0 && e.t_k < self.events[position - 1].t_k {
-                return Err(InvalidSchedule::EventOrder { event: e.index, previous: position, t_k: e.t_k });
-            }
-        }
+        check_events(&self.events, None)?;
         for side in [Side::Right, Side::Left] {
-            check_trajectory(self.trajectory(side), side, self.events.len())
+            check_trajectory(self.trajectory(side), side, self.streamed, self.events.len())
                 .map_err(|problem| InvalidSchedule::Trajectory { side, problem })?;
         }
         for e in &self.events {
@@ -88,7 +81,37 @@ impl Schedule {
     }
 }
 
-fn check_trajectory(traj: &ArmTrajectory, side: Side, events: usize) -> Result<(), TrajectoryProblem> {
+/// Events numbered on from `previous` (or from 1), with finite onsets in order.
+pub(super) fn check_events(
+    events: &[ScheduledEvent],
+    previous: Option<&ScheduledEvent>,
+) -> Result<(), InvalidSchedule> {
+    let first = previous.map_or(1, |p| p.index + 1);
+    let mut previous = previous;
+    for (k, e) in events.iter().enumerate() {
+        let position = first + k;
+        if e.index != position {
+            return Err(InvalidSchedule::EventIndex { position, index: e.index });
+        }
+        if !e.t_k.is_finite() {
+            return Err(InvalidSchedule::EventTime { event: e.index, t_k: e.t_k });
+        }
+        if let Some(p) = previous
+            && e.t_k < p.t_k
+        {
+            return Err(InvalidSchedule::EventOrder { event: e.index, previous: p.index, t_k: e.t_k });
+        }
+        previous = Some(e);
+    }
+    Ok(())
+}
+
+fn check_trajectory(
+    traj: &ArmTrajectory,
+    side: Side,
+    streamed: Option<Streamed>,
+    events: usize,
+) -> Result<(), TrajectoryProblem> {
     use TrajectoryProblem as P;
     if traj.side != side {
         return Err(P::Side(traj.side));
@@ -105,23 +128,53 @@ fn check_trajectory(traj: &ArmTrajectory, side: Side, events: usize) -> Result<(
     if !(traj.latency_s.is_finite() && traj.latency_s >= 0.0) {
         return Err(P::Latency(traj.latency_s));
     }
-    let duration = traj.end_s() - traj.start_s;
+    let extent = arm_extent(traj, 0, streamed);
+    let duration = extent.1 - extent.0;
     if duration > MAX_DURATION_S {
         return Err(P::Duration(duration));
     }
-    for (sample, q) in traj.q.iter().enumerate() {
+    check_samples(&traj.q, 0)?;
+    check_phases(&traj.phases, f64::NEG_INFINITY, extent, events, traj.latency_s)
+}
+
+/// Finite samples; `first` is the index of the first in the whole trajectory.
+pub(super) fn check_samples(q: &[JointVector], first: usize) -> Result<(), TrajectoryProblem> {
+    for (k, q) in q.iter().enumerate() {
         if let Some(joint) = q.iter().position(|v| !v.is_finite()) {
-            return Err(P::Sample { sample, joint: joint + 1, value: q[joint] });
+            return Err(TrajectoryProblem::Sample { sample: first + k, joint: joint + 1, value: q[joint] });
         }
     }
-    // Phases are in arm time: the arm is where sample k puts it `latency_s` after it is sent.
-    let (from, to) = (traj.start_s + traj.latency_s - EDGE_S, traj.end_s() + traj.latency_s + EDGE_S);
-    for (position, p) in traj.phases.iter().enumerate() {
+    Ok(())
+}
+
+/// The arm time (s after T0) the whole of `traj` spans, of which `forgotten` samples at the front
+/// are no longer held and the rest may be still to come (`streamed`).
+pub(super) fn arm_extent(traj: &ArmTrajectory, forgotten: usize, streamed: Option<Streamed>) -> (f64, f64) {
+    let start = traj.start_s - forgotten as f64 / traj.rate_hz;
+    let samples = streamed.map_or(forgotten + traj.q.len(), |s| s.samples(traj.side));
+    let end = start + samples.saturating_sub(1) as f64 / traj.rate_hz;
+    (start, end)
+}
+
+/// Finite phases in order after one starting at `ahead`, inside `extent` (in command time; phases
+/// are in arm time: the arm is where sample k puts it `latency_s` after it is sent), of events
+/// 1..=`events`.
+pub(super) fn check_phases(
+    phases: &[PhaseSpan],
+    ahead: f64,
+    extent: (f64, f64),
+    events: usize,
+    latency_s: f64,
+) -> Result<(), TrajectoryProblem> {
+    use TrajectoryProblem as P;
+    let (from, to) = (extent.0 + latency_s - EDGE_S, extent.1 + latency_s + EDGE_S);
+    let mut ahead = ahead;
+    for (position, p) in phases.iter().enumerate() {
         let (position, event, phase) = (position + 1, p.event, p.phase.name());
         if !(p.start_s.is_finite() && p.end_s.is_finite() && p.start_s <= p.end_s) {
             return Err(P::PhaseSpan { position, event, phase, start_s: p.start_s, end_s: p.end_s });
         }
-        if position > 1 && p.start_s < traj.phases[position - 2].start_s {
+        if p.start_s < ahead {
             return Err(P::PhaseOrder { position, event, phase });
         }
         if p.start_s < from || p.end_s > to {
@@ -130,6 +183,7 @@ fn check_trajectory(traj: &ArmTrajectory, side: Side, events: usize) -> Result<(
         if p.event == 0 || p.event > events {
             return Err(P::PhaseEvent { position, event, phase });
         }
+        ahead = p.start_s;
     }
     Ok(())
 }

@@ -6,6 +6,7 @@ use std::marker::PhantomData;
 use thiserror::Error;
 
 use super::messages::*;
+use super::streaming::ScheduleWindow;
 use crate::geometry::GuqinGeometry;
 
 pub use super::node::Node;
@@ -132,7 +133,12 @@ impl Keys {
     /// Queries, replies and subscriptions are not listed: every node of the rig may make them.
     pub fn puts_of(&self, node: Node) -> Vec<String> {
         match node {
-            Node::Orchestrator => vec![self.schedule().into(), self.key("perform/**"), self.key("clock/**")],
+            Node::Orchestrator => vec![
+                self.schedule().into(),
+                self.schedule_window().into(),
+                self.key("perform/**"),
+                self.key("clock/**"),
+            ],
             Node::Planner => Vec::new(),
             Node::Vision => vec![self.key("vision/**")],
             Node::Audio => vec![self.audio_event().into(), self.audio_pcm().into(), self.ack(node).into()],
@@ -184,9 +190,12 @@ keys! {
     /// Queryable: CompileRequest -> Schedule.
     plan_compile() -> Service<CompileRequest, Schedule> = "plan/compile";
     table ["plan/compile"];
-    /// Put: the current Schedule.
+    /// Put: the current Schedule, or the head of one streamed in windows.
     schedule() -> Topic<Schedule> = "schedule";
     table ["schedule"];
+    /// Put ahead of the clock while a performance runs: each ScheduleWindow after the head.
+    schedule_window() -> Topic<ScheduleWindow> = "schedule/window";
+    table ["schedule/window"];
     /// Queryable on the orchestrator, on the same key: the current Schedule (for a late joiner).
     schedule_service() -> Service<FrameRequest, Schedule> = "schedule";
     table [];
@@ -284,6 +293,7 @@ mod tests {
         let k = Keys::new("default").unwrap();
         assert_eq!(k.plan_compile(), "guqin/default/plan/compile");
         assert_eq!(k.schedule(), "guqin/default/schedule");
+        assert_eq!(k.schedule_window(), "guqin/default/schedule/window");
         assert_eq!(k.clock_sync(), "guqin/default/clock/sync");
         assert_eq!(k.clock_tick(), "guqin/default/clock/tick");
         assert_eq!(k.perform_start(), "guqin/default/perform/start");

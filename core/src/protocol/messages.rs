@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::codec::{BinaryMessage, DecodeError, Message, decode_binary, encode_binary};
 use super::node::Node;
+use super::streaming::ScheduleWindow;
 use crate::clock::{Span, Stamp};
 use crate::geometry::GuqinGeometry;
 use crate::instrument::{Articulation, StringId, Tuning};
@@ -25,6 +26,7 @@ message! {
     CompileRequest => "compile_request",
     PlanFailure => "plan_failure",
     Schedule => "schedule",
+    ScheduleWindow => "schedule_window",
     ScheduleAck => "schedule_ack",
     ClockSyncRequest => "clock_sync_request",
     ClockSyncReply => "clock_sync_reply",
@@ -102,7 +104,7 @@ impl Phase {
 /// JSON has no NaN or infinity: serde_json writes them as null. The schedule's numbers read
 /// null back as NaN, so that a non-finite value arrives and `Schedule::validate` names it
 /// instead of the whole message being dropped undecoded.
-mod non_finite {
+pub(super) mod non_finite {
     use serde::{Deserialize, Deserializer};
 
     pub fn f64<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
@@ -331,6 +333,9 @@ pub struct Schedule {
     pub duration_s: f64,
     /// The smallest distance between two bodies over the plan, when collisions were checked.
     pub clearance: Option<Clearance>,
+    /// On a head put ahead of a performance: what the windows after it bring (`streaming`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub streamed: Option<super::Streamed>,
 }
 
 /// The closest approach of two bodies over a plan (arm links, hand parts, guqin body, table).
@@ -357,6 +362,9 @@ impl Schedule {
 pub struct ScheduleAck {
     pub node: Node,
     pub schedule_id: u64,
+    /// The window answered; None for the schedule (or its head).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<u32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refused: Option<String>,
 }
@@ -364,7 +372,14 @@ pub struct ScheduleAck {
 impl ScheduleAck {
     /// `node`'s answer to `schedule`: taken if it is valid, refused with the reason otherwise.
     pub fn of(node: Node, schedule: &Schedule) -> Self {
-        ScheduleAck { node, schedule_id: schedule.id, refused: schedule.validate().err().map(|e| e.to_string()) }
+        let refused = schedule.validate().err().map(|e| e.to_string());
+        ScheduleAck { node, schedule_id: schedule.id, window: None, refused }
+    }
+
+    /// `node`'s answer to window `window`: taken, or refused with the reason.
+    pub fn of_window(node: Node, window: &super::ScheduleWindow, taken: Result<(), super::InvalidWindow>) -> Self {
+        let refused = taken.err().map(|e| e.to_string());
+        ScheduleAck { node, schedule_id: window.schedule_id, window: Some(window.index), refused }
     }
 }
 

@@ -1,0 +1,141 @@
+//! A streamed schedule's windows put ahead of a trial's clock, and their acknowledgements
+//! watched: a window every node has not taken in time is a lost window, which stops the
+//! performance as a lost clock does. Pure: the session gives it the time, the bus put and the
+//! acknowledgements that came.
+
+use guqin_core::protocol::streaming::{ACK_TIMEOUT_S, LOOKAHEAD_S};
+use guqin_core::protocol::{Node, Schedule, ScheduleAck, ScheduleWindow};
+
+/// The windows of one trial.
+pub struct Feed<'a> {
+    head: &'a Schedule,
+    windows: &'a [ScheduleWindow],
+    run_id: String,
+    /// The next window to put.
+    next: usize,
+    /// Windows put and not yet taken by every node: index, when put (s after T0), who has not.
+    awaiting: Vec<(u32, f64, Vec<Node>)>,
+    /// The nodes that take every window.
+    takers: &'a [Node],
+}
+
+impl<'a> Feed<'a> {
+    pub fn new(head: &'a Schedule, windows: &'a [ScheduleWindow], run_id: &str, takers: &'a [Node]) -> Self {
+        Feed { head, windows, run_id: run_id.to_owned(), next: 0, awaiting: Vec::new(), takers }
+    }
+
+    /// At `t` (s after T0): puts each window due by then (`LOOKAHEAD_S` ahead of its first
+    /// command), counts the acknowledgements that came, and says why the performance must stop
+    /// if a window was refused or is lost (not taken by every node `ACK_TIMEOUT_S` after it was
+    /// put; a put that fails is retried until then).
+    pub fn pump(
+        &mut self,
+        t: f64,
+        put: &mut dyn FnMut(&ScheduleWindow) -> Result<(), String>,
+        acks: impl IntoIterator<Item = ScheduleAck>,
+    ) -> Result<(), String> {
+        while let Some(w) = self.windows.get(self.next).filter(|w| w.put_at(self.head) <= t) {
+            let w = ScheduleWindow { run_id: self.run_id.clone(), ..w.clone() };
+            if let Err(e) = put(&w) {
+                tracing::warn!(window = w.index, error = %e, "window not put; retried");
+                break;
+            }
+            self.awaiting.push((w.index, t, self.takers.to_vec()));
+            self.next += 1;
+        }
+        for a in acks.into_iter().filter(|a| a.schedule_id == self.head.id) {
+            let Some(index) = a.window else { continue };
+            if let Some(reason) = a.refused {
+                return Err(format!("{} refused window {index} of schedule {}: {reason}", a.node, self.head.id));
+            }
+            if let Some((_, _, waiting)) = self.awaiting.iter_mut().find(|(i, _, _)| *i == index) {
+                waiting.retain(|n| *n != a.node);
+            }
+        }
+        self.awaiting.retain(|(_, _, waiting)| !waiting.is_empty());
+        let late = self.awaiting.iter().find(|(_, put, _)| t - put > ACK_TIMEOUT_S);
+        if let Some((index, _, waiting)) = late {
+            let who: Vec<&str> = waiting.iter().map(|n| n.name()).collect();
+            return Err(format!(
+                "window {index} of schedule {} lost: not acknowledged by {} {ACK_TIMEOUT_S} s after it was put",
+                self.head.id,
+                who.join(", ")
+            ));
+        }
+        match self.windows.get(self.next) {
+            Some(w) if w.starts_at(self.head) - t < LOOKAHEAD_S - ACK_TIMEOUT_S => {
+                Err(format!("window {} of schedule {} could not be put in time", w.index, self.head.id))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Windows put so far.
+    pub fn put(&self) -> usize {
+        self.next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use guqin_core::instrument::Articulation;
+    use guqin_core::protocol::fixtures;
+    use guqin_core::protocol::streaming::WINDOW_S;
+
+    const TAKERS: [Node; 2] = [Node::ArmLeft, Node::Audio];
+
+    fn split() -> (Schedule, Vec<ScheduleWindow>) {
+        let events = (1..=8).map(|i| fixtures::event(i, 5, Articulation::Open, i as f64 * 0.5)).collect();
+        fixtures::schedule(events, -1.0, 5.0).windows(WINDOW_S)
+    }
+
+    fn ack(node: Node, w: &ScheduleWindow) -> ScheduleAck {
+        ScheduleAck::of_window(node, w, Ok(()))
+    }
+
+    #[test]
+    fn windows_go_out_a_lookahead_ahead_of_the_clock_for_the_run() {
+        let (head, windows) = split();
+        let mut feed = Feed::new(&head, &windows, "1-2", &TAKERS);
+        let mut sent = Vec::new();
+        feed.pump(-2.5, &mut |w| Ok(sent.push(w.clone())), []).unwrap();
+        let ahead = |w: &ScheduleWindow| w.starts_at(&head) - -2.5;
+        assert_eq!(sent.len(), 2, "windows 1 and 2 start by -0.5 s");
+        assert!(sent.iter().all(|w| ahead(w) <= LOOKAHEAD_S && w.run_id == "1-2"));
+        assert!(ahead(&windows[sent.len()]) > LOOKAHEAD_S, "the next is not due yet");
+    }
+
+    #[test]
+    fn a_window_every_node_took_is_done_and_one_a_node_did_not_take_is_lost() {
+        let (head, windows) = split();
+        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
+        let mut sent = Vec::new();
+        feed.pump(-2.5, &mut |w| Ok(sent.push(w.clone())), []).unwrap();
+        let acks: Vec<ScheduleAck> = sent.iter().flat_map(|w| [ack(Node::ArmLeft, w), ack(Node::Audio, w)]).collect();
+        feed.pump(-2.0, &mut |w| Ok(sent.push(w.clone())), acks).unwrap();
+        assert_eq!(sent.len(), 4);
+        let only_arm = sent[2..].iter().map(|w| ack(Node::ArmLeft, w)).collect::<Vec<_>>();
+        let lost = feed.pump(-2.0 + ACK_TIMEOUT_S + 0.01, &mut |_| Ok(()), only_arm).unwrap_err();
+        assert!(lost.starts_with("window 3 of schedule 1 lost: not acknowledged by audio"), "{lost}");
+    }
+
+    #[test]
+    fn a_refused_window_stops_with_the_reason_and_a_put_that_keeps_failing_is_said() {
+        let (head, windows) = split();
+        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
+        feed.pump(-2.5, &mut |_| Ok(()), []).unwrap();
+        let refused = ScheduleAck::of_window(
+            Node::ArmLeft,
+            &windows[0],
+            Err(guqin_core::protocol::InvalidWindow::OutOfTurn { index: 1, expected: 2 }),
+        );
+        let said = feed.pump(-2.4, &mut |_| Ok(()), [refused]).unwrap_err();
+        assert!(said.contains("refused window 1") && said.contains("came where window 2 was due"), "{said}");
+        let mut failing = Feed::new(&head, &windows, "1-1", &TAKERS);
+        assert!(failing.pump(-2.5, &mut |_| Err("no route".into()), []).is_ok(), "retried while there is time");
+        let late = failing.pump(-1.0, &mut |_| Err("no route".into()), []).unwrap_err();
+        assert!(late.contains("could not be put in time"), "{late}");
+        assert_eq!(failing.put(), 0);
+    }
+}
