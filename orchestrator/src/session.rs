@@ -562,8 +562,14 @@ impl Session {
     }
 
     /// Has every node acknowledge the head of `schedule` as it is (the windows after it are
-    /// streamed in each trial); a node's refusal is `ScheduleRefused`.
+    /// streamed in each trial); a refusal (the orchestrator's own check of the whole, or a
+    /// node's of the head) is `ScheduleRefused`.
     pub fn hand_out(&mut self, schedule: Schedule) -> anyhow::Result<Schedule> {
+        // The nodes see each window only as it comes: the whole is checked here first.
+        if let Err(e) = schedule.validate() {
+            let by = vec![format!("{} ({e})", Node::Orchestrator.name())];
+            return Err(ScheduleRefused { schedule: schedule.id, by }.into());
+        }
         let (head, windows) = schedule.windows(streaming::WINDOW_S);
         *self.current.lock().expect("schedule") = Some(head.clone());
         self.windows = windows;

@@ -230,7 +230,8 @@ fn a_schedule_unfit_to_play_is_refused_by_both_arms_and_the_run_stops_naming_it(
     }
     drop((acks, bus));
 
-    // Given to `guqin perform`: it stops before the start, naming each arm's reason.
+    // Given to `guqin perform`: it stops before the start, naming the reason (the nodes take
+    // it window by window, so the orchestrator checks the whole first).
     for (n, (name, fault, reason)) in faults.iter().enumerate() {
         let file = out.join(format!("{name}.json"));
         std::fs::write(&file, encode(&faulted(n, *fault))).unwrap();
@@ -240,9 +241,8 @@ fn a_schedule_unfit_to_play_is_refused_by_both_arms_and_the_run_stops_naming_it(
             .output(Duration::from_secs(120));
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{name}: {stderr}");
-        for arm in ["arm-left", "arm-right"] {
-            assert!(stderr.contains(&format!("{arm} ({reason}")), "{name}: {arm}'s reason in {stderr}");
-        }
+        let refused = format!("schedule {} refused by orchestrator ({reason}", good.id + 1 + n as u64);
+        assert!(stderr.contains(&refused), "{name}: the reason in {stderr}");
     }
 
     // Nothing panicked, every node is still up, and the schedule as planned plays.
