@@ -53,5 +53,5 @@ wav = sum(os.path.getsize(f"{work}/run/{f}") for f in os.listdir(f"{work}/run") 
 minutes = (end - start) / 60
 print(f"recording: session.mcap {mcap:.1f} MB ({mcap / minutes:.1f} MB/min), WAV {wav:.1f} MB ({wav / minutes:.1f} MB/min)")
 m = json.load(open(f"{work}/run/metrics.json"))["trials"][0]
-print(f"trial: {m['correct']}/{m['events']} correct, missed {m['missed']}, wrong {m['wrong']}, extra {m['extra']}")
+print(f"trial: {m['correct']}/{m['events']} correct, missed {m['unmatched']}, wrong {m['wrong']}, extra {m['extra']}")
 PY

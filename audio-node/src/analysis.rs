@@ -265,12 +265,14 @@ impl Analyzer {
     /// missing. An octave apart: a harmonic at hui 7 has the partials of the note an octave
     /// below it but its odd ones. A string's open tone (its lowest pitch) against a harmonic of
     /// that string, at any multiple up to hui 1's eighth: the harmonic's node damps the open
-    /// tone's own partials, if not all at once.
+    /// tone's own partials, if not all at once. That open tone's pitch is checked so whichever
+    /// string it is a candidate of (string 3 stopped at hui 12.4 sounds string 6's open tone).
     fn overtone_error(&self, spec: &[f32], bin_hz: f64, c: &Candidate) -> bool {
-        let open_tone = self.candidates.iter().filter(|o| o.string == c.string).all(|o| o.f0 >= c.f0);
+        let open_of =
+            |s: StringId| self.candidates.iter().filter(|o| o.string == s).map(|o| o.f0).fold(f64::MAX, f64::min);
         self.candidates.iter().any(|o| {
             let n = (o.f0 / c.f0).round();
-            let (max_n, share_min) = if open_tone && o.string == c.string {
+            let (max_n, share_min) = if cents(c.f0, open_of(o.string)).abs() < PITCH_ALIKE_CENTS {
                 (MAX_OVERTONE, OWN_SHARE_MIN_ON_STRING)
             } else {
                 (2.0, OWN_SHARE_MIN)
@@ -475,9 +477,10 @@ impl Analyzer {
             rms_db(&self.window(onset as i64 + peak as i64 - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
         let hop = (onset as usize / HOP).saturating_sub(self.hop_base).min(self.floor_dbfs.len().saturating_sub(1));
         let snr_db = loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs);
-        // Levels just before and just after the onset, each over the window it has to itself:
-        // a pluck soon after a press must not count in the press's after.
-        let rise_db = rms_db(&self.window(onset as i64, LOUDNESS_WINDOW)) - rms_db(&before);
+        // Levels just before and just after the onset over windows of one length (a shorter
+        // after swings by 2 dB with the phase of a low string's period, as loud as a lift), the
+        // after short enough that a pluck soon after a press does not count in the press's.
+        let rise_db = rms_db(&self.window(onset as i64, BEFORE_LEN)) - rms_db(&before);
         let heard = Onset { sample: onset, after, spectrum, rise, bin_hz, loudness_dbfs, snr_db };
 
         // The score's own event at this onset is heard where the audio nearly agrees with it
@@ -510,9 +513,16 @@ impl Analyzer {
             return Vec::new();
         }
         if let Some((at, last)) = self.last_heard {
-            let ringing = last.string == best.string || cents(last.f0, best.f0).abs() < PITCH_ALIKE_CENTS;
+            // A change of what rings sounds a string the score does not play here as readily as
+            // the one heard last: the left hand letting go of a stopped note leaves the shared
+            // partials of whatever still rings to explain the new spectrum.
+            let unplayed = !self.events.is_empty()
+                && self
+                    .scheduled(t, |c| c.string == best.string || cents(c.f0, best.f0).abs() < PITCH_ALIKE_CENTS)
+                    .is_none();
+            let changed = last.string == best.string || cents(last.f0, best.f0).abs() < PITCH_ALIKE_CENTS || unplayed;
             if (last.string == best.string && onset.saturating_sub(at) < REPLUCK_SAMPLES)
-                || (ringing && rise_db < PLUCK_RISE_DB)
+                || (changed && rise_db < PLUCK_RISE_DB)
             {
                 return Vec::new();
             }
@@ -685,19 +695,23 @@ fn own_share(spec: &[f32], bin_hz: f64, f0: f64, n: usize) -> f32 {
 }
 
 /// How much of `spec` the first harmonics of `f0` explain, leaving out harmonics that fall on
-/// a harmonic of any fundamental in `exclude`.
+/// a harmonic of any fundamental in `exclude`: within 30 cents, or within the pitch window's
+/// main lobe (the two make one peak there: string 3's 87.6 Hz and 91.1 Hz, string 2 stopped at
+/// hui 10.8, 3.5 Hz apart).
 fn harmonic_evidence(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64]) -> f32 {
     harmonic_evidence_apart(spec, bin_hz, f0, exclude, &[])
 }
 
 /// [`harmonic_evidence`], also leaving out the peaks at the bins `taken` (another note's).
 fn harmonic_evidence_apart(spec: &[f32], bin_hz: f64, f0: f64, exclude: &[f64], taken: &[usize]) -> f32 {
+    // A Hann window's main lobe spans two bins of the unpadded transform either side.
+    let main_lobe_hz = 2.0 * bin_hz * PITCH_PAD as f64;
     (1..=HARMONICS)
         .filter(|h| {
             let f = f0 * *h as f64;
             !exclude.iter().any(|e| {
                 let k = (f / e).round().max(1.0);
-                cents(f, k * e).abs() < 30.0
+                cents(f, k * e).abs() < 30.0 || (f - k * e).abs() < main_lobe_hz
             })
         })
         .filter_map(|h| peak_near(spec, bin_hz, f0 * h as f64, 30.0))

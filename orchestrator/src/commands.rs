@@ -34,10 +34,17 @@ pub fn auto_kappa_on(
     rig: &mut Rig,
     geometry: GuqinGeometry,
 ) -> Result<Vec<String>, planner::PlanError> {
-    let feasible = planner::feasible(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
-    let (needed, contact) = (feasible.score.kappa * AUTO_KAPPA_MARGIN, feasible.rig.contact);
-    let mut said = Vec::new();
+    let mut feasible = planner::feasible(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })?;
     if feasible.score.kappa > score.kappa {
+        // The margin's kappa is searched from too: feasibility is not monotone in kappa (a
+        // stretch moves where a joint's velocity limit binds), 1.02 times a feasible kappa
+        // can leave a stroke without a trajectory.
+        feasible.score.kappa *= AUTO_KAPPA_MARGIN;
+        feasible = planner::feasible(&feasible)?;
+    }
+    let (needed, contact) = (feasible.score.kappa, feasible.rig.contact);
+    let mut said = Vec::new();
+    if needed > score.kappa {
         said.push(format!("auto-kappa: kappa {needed:.3} (the score's {:.3} is too fast for the arms)", score.kappa));
         score.kappa = needed;
     } else {

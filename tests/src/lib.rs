@@ -2,6 +2,7 @@
 //! children that are stopped when a test ends (also on failure), scratch folders and ports.
 
 pub mod hosts;
+pub mod piece;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

@@ -228,3 +228,43 @@ fn the_repertoire_experiment_plays_twenty_phrases_of_two_pieces_each_in_its_tuni
     assert_eq!(dom.matches("<rect").count(), report.techniques.len(), "a bar per technique");
     assert!(report.phrases.iter().all(|p| dom.contains(&p.file)), "every phrase's row");
 }
+
+/// The test piece (`system_tests::piece`: 101 events, octave chords, harmonics at six hui,
+/// stopped notes at fen positions, two runs of 0.125 s notes) at the kappa `--auto-kappa` finds,
+/// on five twins seeded apart (the instrument's placement, the strings, the noise): at least 99%
+/// of its notes correct and no extra detection on every one.
+#[test]
+fn the_test_piece_plays_at_least_99_percent_correct_with_no_extra_on_five_seeds() {
+    let dir = tempdir("piece");
+    let score = dir.join("piece.toml");
+    std::fs::write(&score, system_tests::piece::test_piece()).unwrap();
+    let (notes, chords, harmonics, stopped) = system_tests::piece::counts();
+    assert!(notes >= 80 && chords >= 4 && harmonics >= 20 && stopped >= 20);
+    for seed in 1..=5 {
+        let out = dir.join(format!("seed-{seed}"));
+        let seed = seed.to_string();
+        let args = [
+            "simulate",
+            score.to_str().unwrap(),
+            "--auto-kappa",
+            "--seed",
+            &seed,
+            "--registration-mm",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        let (code, stdout, stderr) = guqin(&args);
+        assert_eq!(code, 0, "seed {seed}: {stdout}\n{stderr}");
+        eprintln!("seed {seed}:\n{stdout}");
+        let t = &system_tests::metrics(&out).trials[0];
+        assert_eq!(t.events, notes, "a chord's strings count as notes");
+        let wrong: Vec<_> = t.per_event.iter().filter(|e| e.outcome != audio::eval::Outcome::Correct).collect();
+        assert!(
+            100 * t.correct >= 99 * notes && t.extra == 0,
+            "seed {seed}: {} of {notes} correct, not: {wrong:?}, extra at {:?} s",
+            t.correct,
+            t.extra_at_s
+        );
+    }
+}

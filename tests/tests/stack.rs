@@ -175,6 +175,37 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// The test piece (`system_tests::piece`, 101 events) live over Zenoh, its schedule streamed in
+/// windows, at the kappa `--auto-kappa` finds: the counts its simulated run on the same seed
+/// gives, at least 99% of the notes correct and no extra.
+#[test]
+fn the_test_piece_live_gives_the_counts_of_its_simulated_run() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempdir("piece-live");
+    let score = dir.join("piece.toml");
+    std::fs::write(&score, system_tests::piece::test_piece()).unwrap();
+    let counts = |out: &Path| {
+        let t = &metrics(out).trials[0];
+        (t.events, t.correct, t.unmatched, t.wrong, t.extra)
+    };
+    let simulated = dir.join("simulated");
+    let args = ["simulate", score.to_str().unwrap(), "--auto-kappa", "--registration-mm", "0", "--out"];
+    let (o, _) = guqin(&[&args[..], &[simulated.to_str().unwrap()]].concat(), Duration::from_secs(120));
+    assert!(o.status.success(), "simulate: {}", String::from_utf8_lossy(&o.stderr));
+    let bins = registered_twin_bins("piece-bins");
+    let live = dir.join("live");
+    let args = ["perform", score.to_str().unwrap(), "--auto-kappa", "--bin-dir", bins.to_str().unwrap(), "--out"];
+    let (o, wall) = guqin(&[&args[..], &[live.to_str().unwrap()]].concat(), Duration::from_secs(600));
+    std::fs::remove_dir_all(&bins).ok();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "perform: {stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    eprintln!("live in {:.0} s:\n{stdout}", wall.as_secs_f64());
+    let (notes, correct, _, _, extra) = counts(&live);
+    assert!(100 * correct >= 99 * notes && extra == 0, "live: {:?}", counts(&live));
+    assert_eq!(counts(&live), counts(&simulated), "live and simulated (events, C, M, W, E)");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
 /// twin, the settle gate and the tactile gate take it as the world did not stall with it, so the
 /// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial.
