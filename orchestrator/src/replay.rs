@@ -13,7 +13,7 @@ use guqin_core::protocol::{PcmFrame, PerformStart, Schedule, decode};
 use transport::{Bus, BusArgs};
 
 use crate::record::BINARY_ENCODING;
-use crate::session::PcmBuffer;
+use crate::pcm::PcmBuffer;
 use run::scoring::trial_window;
 
 pub struct ReplayOptions {
@@ -68,7 +68,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
         listen: opts.listen.clone(),
         ..BusArgs::default()
     })?;
-    let pcm = PcmBuffer::default();
+    let pcm = PcmBuffer::new().context("a spool for the audio stream")?;
     let heard = pcm.clone();
     let _audio = bus.on_binary::<PcmFrame, _>(&bus.keys().audio_pcm(), move |f| heard.insert(f))?;
     let (schedule_key, start_key) = (bus.keys().schedule(), bus.keys().perform_start());
@@ -98,7 +98,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<Replayed> {
         std::fs::create_dir_all(dir)?;
         for (i, (from, end)) in trials.iter().enumerate() {
             let path = dir.join(format!("trial-{}.wav", i + 1));
-            guqin_core::wav::write_mono_i16(&path, &pcm.recording(*from, *end).1)?;
+            guqin_core::wav::write_mono_i16(&path, &pcm.recording(*from, *end)?.1)?;
             wavs.push(path);
         }
     }

@@ -2,7 +2,6 @@
 //! schedules, and play trials on the performance clock, scoring what the audio node heard. The
 //! drivers (perform, calibrate, recalibrate, the experiments) play their trials in one.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -18,6 +17,7 @@ use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
 use crate::feed::Feed;
+use crate::pcm::PcmBuffer;
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 use run::RunFolder;
@@ -167,7 +167,7 @@ struct Listeners {
 impl Listeners {
     fn new(bus: &Bus) -> anyhow::Result<Listeners> {
         let k = bus.keys();
-        let pcm = PcmBuffer::default();
+        let pcm = PcmBuffer::new().context("a spool for the audio stream")?;
         let right: Arc<Mutex<Option<ArmState>>> = Arc::default();
         let audio: Arc<Mutex<Vec<(AcousticEvent, Stamp)>>> = Arc::default();
         let p = pcm.clone();
@@ -198,23 +198,6 @@ impl Listeners {
             heard_from,
             _subs: subs,
         })
-    }
-}
-
-/// Every PCM frame heard, by the performance time of its first sample.
-#[derive(Clone, Default)]
-pub(crate) struct PcmBuffer(Arc<Mutex<BTreeMap<Stamp, Vec<i16>>>>);
-
-impl PcmBuffer {
-    pub(crate) fn insert(&self, frame: PcmFrame) {
-        self.0.lock().expect("pcm").insert(frame.header.t_ns, frame.samples);
-    }
-
-    /// Audio between two performance times, as one buffer, with the time of its first sample.
-    pub(crate) fn recording(&self, from: Stamp, to: Stamp) -> (Stamp, Vec<i16>) {
-        let pcm = self.0.lock().expect("pcm");
-        let start = pcm.range(from..to).next().map_or(from, |(t, _)| *t);
-        (start, pcm.range(from..to).flat_map(|(_, s)| s.iter().copied()).collect())
     }
 }
 
@@ -611,7 +594,8 @@ impl Session {
             run::records::write(&RunFolder::new(&self.out).abort(), &abort)?;
             bail!("{reason}: the run was aborted");
         }
-        let (wav_start, audio) = self.listeners.pcm.recording(captured.from, captured.end);
+        let (wav_start, audio) =
+            self.listeners.pcm.recording(captured.from, captured.end).context("the trial's audio from its spool")?;
         let metrics = run::scoring::score(trial, schedule, &captured);
         keep_trial(&self.out, file, metrics, &captured, &truth, &tactile, wav_start, audio)
     }
