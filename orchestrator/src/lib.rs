@@ -6,7 +6,7 @@ pub mod calibrate;
 pub mod commands;
 pub mod experiment;
 pub mod feed;
-mod pcm;
+mod spool;
 pub mod perform;
 pub mod recalibrate;
 pub mod record;

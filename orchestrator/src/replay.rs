@@ -13,7 +13,7 @@ use guqin_core::protocol::{PcmFrame, PerformStart, Schedule, decode};
 use transport::{Bus, BusArgs};
 
 use crate::record::BINARY_ENCODING;
-use crate::pcm::PcmBuffer;
+use crate::spool::PcmBuffer;
 use run::scoring::trial_window;
 
 pub struct ReplayOptions {

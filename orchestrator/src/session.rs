@@ -17,7 +17,7 @@ use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
 use crate::feed::Feed;
-use crate::pcm::PcmBuffer;
+use crate::spool::{PcmBuffer, TactileTrace};
 use crate::record::{Level, Recorder};
 use crate::stack::{self, Stack};
 use run::RunFolder;
@@ -161,6 +161,8 @@ struct Listeners {
     /// When the last state of each arm (left, right) arrived, monotonic ns.
     heard_from: Arc<[AtomicI64; 2]>,
     tactile: transport::Inbox<TactileSample>,
+    /// The trial's tactile trace, on disk while it plays.
+    trace: Mutex<TactileTrace>,
     _subs: Vec<transport::Subscription>,
 }
 
@@ -193,6 +195,7 @@ impl Listeners {
             arm_events: bus.subscribe(&k.arm_event_all())?,
             truth: bus.subscribe(&k.sim_truth_excitation())?,
             tactile: bus.subscribe(&k.tactile())?,
+            trace: Mutex::new(TactileTrace::new().context("a spool for the tactile trace")?),
             pcm,
             right,
             heard_from,
@@ -611,6 +614,7 @@ impl Session {
         listeners.arm_events.drain();
         listeners.truth.drain();
         listeners.tactile.drain();
+        listeners.trace.lock().expect("trace").clear().context("emptying the tactile spool")?;
         let start = PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch.0 };
         self.bus.put_reliable(&self.bus.keys().perform_start(), &start)?;
         self.recorder.log(Level::Info, format!("{label}: run {run_id}"));
@@ -631,7 +635,7 @@ impl Session {
             |w: &ScheduleWindow| bus.put_reliable(&bus.keys().schedule_window(), w).map_err(|e| e.to_string());
         let mut arm_events: Vec<ArmEvent> = Vec::new();
         let mut truth: Vec<TruthExcitation> = Vec::new();
-        let mut tactile: Vec<TactileSample> = Vec::new();
+        let mut tactile = listeners.trace.lock().expect("trace");
         let mut last_event = 0;
         // Each arm is watched from its first state until it reports the end of its trajectory.
         let (mut watched, mut finished) = ([false; 2], [false; 2]);
@@ -689,6 +693,10 @@ impl Session {
         }
         truth.extend(listeners.truth.drain());
         tactile.extend(listeners.tactile.drain());
+        let tactile = tactile.read().unwrap_or_else(|e| {
+            tracing::warn!(error = %e, "the tactile trace could not be read back from its spool");
+            Vec::new()
+        });
         let heard = std::mem::take(&mut *listeners.audio.lock().expect("audio"));
         Watched { captured: Captured { epoch, from, end, heard, arm_events }, truth, tactile, aborted }
     }

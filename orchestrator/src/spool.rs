@@ -1,5 +1,6 @@
-//! The audio stream as it arrives, spooled to an unlinked file so that a whole piece is not
-//! held in memory, and each trial's recording cut from it by performance time.
+//! What streams in over a performance, spooled to unlinked files so that a whole piece is not
+//! held in memory: the audio (each trial's recording cut from it by performance time) and the
+//! tactile trace (read back once the trial has ended, for its record).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -8,7 +9,18 @@ use std::os::unix::fs::FileExt;
 use std::sync::{Arc, Mutex};
 
 use guqin_core::clock::Stamp;
-use guqin_core::protocol::PcmFrame;
+use guqin_core::protocol::{PcmFrame, TactileSample};
+
+/// A file in the system's temporary folder, removed from the folder at once: it goes with the
+/// process, however that ends.
+fn unlinked(tag: &str) -> std::io::Result<File> {
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = std::env::temp_dir().join(format!("guqin-{tag}-{}-{n}", std::process::id()));
+    let file = File::options().read(true).write(true).create_new(true).open(&path)?;
+    std::fs::remove_file(&path)?;
+    Ok(file)
+}
 
 /// Every frame's samples on disk, indexed in memory by the time of its first sample (24 bytes
 /// a frame: about 140 KB an hour of 10-ms frames). Cloned handles share the spool.
@@ -23,14 +35,8 @@ struct Spool {
 }
 
 impl PcmBuffer {
-    /// A spool in the system's temporary folder, removed from the folder at once: the file
-    /// goes with the process, however it ends.
     pub(crate) fn new() -> std::io::Result<PcmBuffer> {
-        static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-        let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let path = std::env::temp_dir().join(format!("guqin-pcm-{}-{n}", std::process::id()));
-        let file = File::options().read(true).write(true).create_new(true).open(&path)?;
-        std::fs::remove_file(&path)?;
+        let file = unlinked("pcm")?;
         Ok(PcmBuffer(Arc::new(Mutex::new(Spool { file, len: 0, index: BTreeMap::new() }))))
     }
 
@@ -63,6 +69,57 @@ impl PcmBuffer {
     }
 }
 
+/// A trial's tactile samples, 17 bytes each on disk (time, raw reading, contact).
+pub(crate) struct TactileTrace {
+    file: File,
+    samples: u64,
+}
+
+const TACTILE_BYTES: usize = 17;
+
+impl TactileTrace {
+    pub(crate) fn new() -> std::io::Result<TactileTrace> {
+        Ok(TactileTrace { file: unlinked("tactile")?, samples: 0 })
+    }
+
+    /// Forgets what the last trial kept.
+    pub(crate) fn clear(&mut self) -> std::io::Result<()> {
+        self.samples = 0;
+        self.file.set_len(0)
+    }
+
+    /// Appends samples; ones the disk does not take are left out of the trace, said once.
+    pub(crate) fn extend(&mut self, samples: impl IntoIterator<Item = TactileSample>) {
+        let mut bytes = Vec::new();
+        let mut n = 0;
+        for s in samples {
+            bytes.extend(s.t_ns.0.to_le_bytes());
+            bytes.extend(s.raw.to_le_bytes());
+            bytes.push(u8::from(s.contact));
+            n += 1;
+        }
+        match self.file.write_all_at(&bytes, self.samples * TACTILE_BYTES as u64) {
+            Ok(()) => self.samples += n,
+            Err(e) => tracing::warn!(error = %e, "tactile samples could not be spooled; the trace has a gap"),
+        }
+    }
+
+    /// Every sample kept, in the order they came.
+    pub(crate) fn read(&self) -> std::io::Result<Vec<TactileSample>> {
+        let mut bytes = vec![0; self.samples as usize * TACTILE_BYTES];
+        self.file.read_exact_at(&mut bytes, 0)?;
+        let word = |b: &[u8]| <[u8; 8]>::try_from(b).expect("8 bytes");
+        Ok(bytes
+            .chunks_exact(TACTILE_BYTES)
+            .map(|b| TactileSample {
+                t_ns: Stamp(i64::from_le_bytes(word(&b[..8]))),
+                raw: f64::from_le_bytes(word(&b[8..16])),
+                contact: b[16] != 0,
+            })
+            .collect())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -83,6 +140,18 @@ mod tests {
         assert_eq!(pcm.recording(Stamp(0), Stamp(30)).unwrap(), (Stamp(0), vec![1, 2, 3, -4, 5, 6]));
         assert_eq!(pcm.recording(Stamp(5), Stamp(100)).unwrap(), (Stamp(10), vec![3, -4, 5, 6, 7]));
         assert_eq!(pcm.recording(Stamp(40), Stamp(50)).unwrap(), (Stamp(40), vec![]));
+    }
+
+    #[test]
+    fn a_tactile_trace_reads_back_as_it_came_and_starts_empty_after_a_clear() {
+        let mut trace = TactileTrace::new().unwrap();
+        let sample = |t: i64, raw: f64, contact: bool| TactileSample { t_ns: Stamp(t), raw, contact };
+        trace.extend([sample(1, 0.5, false), sample(2, -1.25, true)]);
+        trace.extend([sample(3, 1e9, true)]);
+        assert_eq!(trace.read().unwrap(), [sample(1, 0.5, false), sample(2, -1.25, true), sample(3, 1e9, true)]);
+        trace.clear().unwrap();
+        trace.extend([sample(4, 2.0, false)]);
+        assert_eq!(trace.read().unwrap(), [sample(4, 2.0, false)]);
     }
 
     #[test]
