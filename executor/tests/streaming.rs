@@ -122,8 +122,7 @@ fn play(put: impl Fn(&ScheduleWindow) -> bool) -> Vec<ArmEventKind> {
     stop.store(true, Ordering::Relaxed);
     ticks.join().unwrap();
     arm.join().unwrap().unwrap();
-    let kinds = events.lock().unwrap().clone();
-    kinds
+    events.lock().unwrap().clone()
 }
 
 #[test]

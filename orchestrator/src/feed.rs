@@ -94,12 +94,20 @@ mod tests {
         ScheduleAck::of_window(node, w, Ok(()))
     }
 
+    /// A put that keeps what it is given.
+    fn keep(sent: &mut Vec<ScheduleWindow>) -> impl FnMut(&ScheduleWindow) -> Result<(), String> + '_ {
+        |w| {
+            sent.push(w.clone());
+            Ok(())
+        }
+    }
+
     #[test]
     fn windows_go_out_a_lookahead_ahead_of_the_clock_for_the_run() {
         let (head, windows) = split();
         let mut feed = Feed::new(&head, &windows, "1-2", &TAKERS);
         let mut sent = Vec::new();
-        feed.pump(-2.5, &mut |w| Ok(sent.push(w.clone())), []).unwrap();
+        feed.pump(-2.5, &mut keep(&mut sent), []).unwrap();
         let ahead = |w: &ScheduleWindow| w.starts_at(&head) - -2.5;
         assert_eq!(sent.len(), 2, "windows 1 and 2 start by -0.5 s");
         assert!(sent.iter().all(|w| ahead(w) <= LOOKAHEAD_S && w.run_id == "1-2"));
@@ -111,9 +119,9 @@ mod tests {
         let (head, windows) = split();
         let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
         let mut sent = Vec::new();
-        feed.pump(-2.5, &mut |w| Ok(sent.push(w.clone())), []).unwrap();
+        feed.pump(-2.5, &mut keep(&mut sent), []).unwrap();
         let acks: Vec<ScheduleAck> = sent.iter().flat_map(|w| [ack(Node::ArmLeft, w), ack(Node::Audio, w)]).collect();
-        feed.pump(-2.0, &mut |w| Ok(sent.push(w.clone())), acks).unwrap();
+        feed.pump(-2.0, &mut keep(&mut sent), acks).unwrap();
         assert_eq!(sent.len(), 4);
         let only_arm = sent[2..].iter().map(|w| ack(Node::ArmLeft, w)).collect::<Vec<_>>();
         let lost = feed.pump(-2.0 + ACK_TIMEOUT_S + 0.01, &mut |_| Ok(()), only_arm).unwrap_err();

@@ -17,8 +17,8 @@ use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
 use crate::feed::Feed;
-use crate::spool::{PcmBuffer, TactileTrace};
 use crate::record::{Level, Recorder};
+use crate::spool::{PcmBuffer, TactileTrace};
 use crate::stack::{self, Stack};
 use run::RunFolder;
 use run::records::{Abort, TrialEvents, VisionRecord};
