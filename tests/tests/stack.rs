@@ -596,6 +596,8 @@ fn check_accepts_every_shipped_score_and_refuses_a_bad_one() {
 
 #[test]
 fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
+    // The render takes both cores for seconds: not while a stack plays in real time.
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempdir("eval");
     let score = scores().join("cang-hai-xiao-h7.toml");
     let reference = dir.join("ref.wav");

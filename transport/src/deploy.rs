@@ -190,7 +190,12 @@ mod tests {
         );
         assert_eq!(
             rule("put-orchestrator").unwrap()["key_exprs"],
-            json!(["guqin/default/schedule", "guqin/default/perform/**", "guqin/default/clock/**"])
+            json!([
+                "guqin/default/schedule",
+                "guqin/default/schedule/window",
+                "guqin/default/perform/**",
+                "guqin/default/clock/**"
+            ])
         );
         assert_eq!(rule("put-audio-node").unwrap()["key_exprs"][0], "guqin/default/audio/event");
         assert!(rule("put-planner-node").is_none(), "the planner only answers");
