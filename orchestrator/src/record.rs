@@ -2,9 +2,14 @@
 //! arrives, in zstd chunks closed at least every `FLUSH_EVERY` (a crash loses at most the last
 //! one). Each key is a channel carrying its payload unchanged (JSON messages as `json` with the
 //! message's schema, binary frames as `gqb1`), so a replay can put it back on the bus; beside
-//! them, Foxglove's well-known schemas: `/audio` (foxglove.RawAudio), `/log` (foxglove.Log),
-//! `/tf` (foxglove.FrameTransforms of both arms' links, from FK of the measured joints) and
-//! `/scene` (foxglove.SceneUpdate: the guqin body and its strings).
+//! them, Foxglove's well-known messages (the SDK's types, protobuf): `/audio`
+//! (foxglove.RawAudio), `/log` (foxglove.Log), `/tf` (foxglove.FrameTransforms of both arms'
+//! links, from FK of the measured joints) and `/scene` (foxglove.SceneUpdate: the guqin body and
+//! its strings).
+//!
+//! The audio is kept once: the `audio/pcm` frames go to `/audio` only, which carries all a replay
+//! needs to put them back (`pcm_of`). The SDK's own MCAP writer is not used because a replay needs
+//! each message's log time as it arrived, and our channels' payloads as they came.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -14,16 +19,20 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use base64::Engine;
+use foxglove::Encode;
+use foxglove::schemas::{
+    Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Log, Point3, Pose, Quaternion, RawAudio,
+    SceneEntity, SceneUpdate, Timestamp, Vector3,
+};
 use guqin_core::clock::{Clock, MonotonicClock, Stamp};
 use guqin_core::geometry::{GuqinGeometry, GuqinModel};
 use guqin_core::protocol::codec::{peek, split_binary};
-use guqin_core::protocol::{ArmState, BinaryMessage, PcmFrame, Side, decode};
+use guqin_core::protocol::{ArmState, BinaryMessage, PcmFrame, PcmHeader, Side, decode};
 use guqin_core::rig::Rig;
 use guqin_core::robot::ArmModel;
 use mcap::records::MessageHeader;
 use nalgebra::{Isometry3, UnitQuaternion};
-use serde_json::{Value, json};
+use serde_json::json;
 use transport::Bus;
 
 /// Chunks are closed and written out at least this often.
@@ -175,12 +184,12 @@ impl Writer {
                     if key.ends_with("/audio/pcm")
                         && let Ok(frame) = PcmFrame::from_bytes(&payload)
                     {
-                        self.json(AUDIO_TOPIC, "foxglove.RawAudio", RAW_AUDIO, &raw_audio(&frame), at)?;
-                        n += 1;
+                        self.typed(AUDIO_TOPIC, &raw_audio(&frame), at)?;
+                        return Ok(1);
                     }
                     let channel = self.channel(&key, None, BINARY_ENCODING)?;
                     self.put(channel, &payload, at)?;
-                    return Ok(n + 1);
+                    return Ok(1);
                 }
                 // A JSON message: its schema is named after its type tag.
                 let kind = peek(&payload).map(|h| h.kind).unwrap_or_else(|_| "undecodable".to_owned());
@@ -188,42 +197,53 @@ impl Writer {
                     && let Ok(state) = decode::<ArmState>(&payload)
                 {
                     let tf = self.transforms(&state, at);
-                    self.json(TF_TOPIC, "foxglove.FrameTransforms", FRAME_TRANSFORMS, &tf, at)?;
+                    self.typed(TF_TOPIC, &tf, at)?;
                     n += 1;
                 }
                 let name = format!("guqin.{kind}");
                 let schema = own_schema(&name);
-                let channel = self.channel(&key, Some((&name, &schema)), "json")?;
+                let channel = self.channel(&key, Some((&name, "jsonschema", schema.as_bytes())), "json")?;
                 self.put(channel, &payload, at)?;
                 Ok(n + 1)
             }
             Entry::Log { level, message, at } => {
-                let msg = json!({"timestamp": time(at), "level": level as u8, "message": message, "name": "guqin", "file": "", "line": 0});
-                self.json(LOG_TOPIC, "foxglove.Log", LOG, &msg, at)?;
+                let log = Log {
+                    timestamp: Some(time(at)),
+                    level: level as i32,
+                    message,
+                    name: "guqin".into(),
+                    ..Log::default()
+                };
+                self.typed(LOG_TOPIC, &log, at)?;
                 Ok(1)
             }
             Entry::Scene { geometry, at } => {
                 let update = scene(&geometry, &self.model, at);
-                self.json(SCENE_TOPIC, "foxglove.SceneUpdate", SCENE_UPDATE, &update, at)?;
+                self.typed(SCENE_TOPIC, &update, at)?;
                 Ok(1)
             }
         }
     }
 
-    fn json(&mut self, topic: &str, schema: &str, schema_json: &str, msg: &Value, at: Stamp) -> anyhow::Result<()> {
-        let channel = self.channel(topic, Some((schema, schema_json)), "json")?;
-        self.put(channel, &serde_json::to_vec(msg)?, at)
+    /// One of Foxglove's well-known messages, in the SDK's encoding under its schema.
+    fn typed<M: Encode>(&mut self, topic: &str, msg: &M, at: Stamp) -> anyhow::Result<()> {
+        let schema = M::get_schema().with_context(|| format!("{topic}: a Foxglove type without a schema"))?;
+        let channel =
+            self.channel(topic, Some((&schema.name, &schema.encoding, &schema.data)), &M::get_message_encoding())?;
+        let mut bytes = Vec::with_capacity(msg.encoded_len().unwrap_or(256));
+        msg.encode(&mut bytes).map_err(|e| anyhow::anyhow!("encoding {topic}: {e}"))?;
+        self.put(channel, &bytes, at)
     }
 
-    fn channel(&mut self, topic: &str, schema: Option<(&str, &str)>, encoding: &str) -> anyhow::Result<u16> {
+    fn channel(&mut self, topic: &str, schema: Option<(&str, &str, &[u8])>, encoding: &str) -> anyhow::Result<u16> {
         if let Some(c) = self.channels.get(topic) {
             return Ok(*c);
         }
         let schema_id = match schema {
-            Some((name, text)) => match self.schemas.get(name) {
+            Some((name, schema_encoding, data)) => match self.schemas.get(name) {
                 Some(id) => *id,
                 None => {
-                    let id = self.mcap.add_schema(name, "jsonschema", text.as_bytes())?;
+                    let id = self.mcap.add_schema(name, schema_encoding, data)?;
                     self.schemas.insert(name.to_owned(), id);
                     id
                 }
@@ -244,7 +264,7 @@ impl Writer {
     }
 
     /// Every link frame of one arm at its measured joints: world -> base -> joints.
-    fn transforms(&self, state: &ArmState, at: Stamp) -> Value {
+    fn transforms(&self, state: &ArmState, at: Stamp) -> FrameTransforms {
         let i = usize::from(state.side == Side::Left);
         let (side, model) = &self.arms[i];
         let base_frame = format!("{side}_base");
@@ -257,64 +277,104 @@ impl Writer {
             previous = frame;
             parent = child;
         }
-        json!({ "transforms": transforms })
+        FrameTransforms { transforms }
     }
 }
 
-fn time(at: Stamp) -> Value {
+fn time(at: Stamp) -> Timestamp {
     let t = at.0.max(0);
-    json!({"sec": t / 1_000_000_000, "nsec": t % 1_000_000_000})
+    Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)
 }
 
-fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, at: Stamp) -> Value {
+fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, at: Stamp) -> FrameTransform {
     let (t, q): (_, &UnitQuaternion<f64>) = (iso.translation.vector, &iso.rotation);
-    json!({
-        "timestamp": time(at), "parent_frame_id": parent, "child_frame_id": child,
-        "translation": {"x": t.x, "y": t.y, "z": t.z},
-        "rotation": {"x": q.i, "y": q.j, "z": q.k, "w": q.w},
-    })
+    FrameTransform {
+        timestamp: Some(time(at)),
+        parent_frame_id: parent.into(),
+        child_frame_id: child.into(),
+        translation: Some(Vector3 { x: t.x, y: t.y, z: t.z }),
+        rotation: Some(quaternion(q)),
+    }
 }
 
-fn raw_audio(frame: &PcmFrame) -> Value {
+fn quaternion(q: &UnitQuaternion<f64>) -> Quaternion {
+    Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
+}
+
+fn raw_audio(frame: &PcmFrame) -> RawAudio {
     let bytes: Vec<u8> = frame.samples.iter().flat_map(|s| s.to_le_bytes()).collect();
-    json!({
-        "timestamp": time(frame.header.t_ns),
-        "data": base64::engine::general_purpose::STANDARD.encode(bytes),
-        "format": "pcm-s16",
-        "sample_rate": frame.header.sample_rate,
-        "number_of_channels": 1,
-    })
+    RawAudio {
+        timestamp: Some(time(frame.header.t_ns)),
+        data: bytes.into(),
+        format: "pcm-s16".into(),
+        sample_rate: frame.header.sample_rate,
+        number_of_channels: 1,
+    }
+}
+
+/// The `audio/pcm` frame a recorded `/audio` message was made from. The recording does not keep
+/// `start_sample`, so the caller numbers the samples on from `start_sample` (the frames of one
+/// recording follow one another without loss: the recorder blocks rather than drop).
+pub fn pcm_of(raw_audio: &[u8], start_sample: u64) -> anyhow::Result<PcmFrame> {
+    let audio = <RawAudio as foxglove::Decode>::decode(raw_audio).context("a damaged /audio message")?;
+    if audio.format != "pcm-s16" || audio.number_of_channels != 1 || audio.data.len() % 2 != 0 {
+        anyhow::bail!(
+            "an /audio message of {} channel(s) in {:?} ({} bytes): not the mono pcm-s16 this system records",
+            audio.number_of_channels,
+            audio.format,
+            audio.data.len()
+        );
+    }
+    let samples: Vec<i16> = audio.data.chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])).collect();
+    let t = audio.timestamp.unwrap_or_default();
+    let header = PcmHeader {
+        sample_rate: audio.sample_rate,
+        start_sample,
+        t_ns: Stamp(i64::from(t.sec()) * 1_000_000_000 + i64::from(t.nsec())),
+        count: samples.len(),
+    };
+    Ok(PcmFrame { header, samples })
 }
 
 /// The guqin body as a cube and each string as a line, in the world frame.
-fn scene(g: &GuqinGeometry, m: &GuqinModel, at: Stamp) -> Value {
+fn scene(g: &GuqinGeometry, m: &GuqinModel, at: Stamp) -> SceneUpdate {
     let world = g.world_from_guqin.iso();
     let point = |p: nalgebra::Point3<f64>| {
         let w = world * p;
-        json!({"x": w.x, "y": w.y, "z": w.z})
+        Point3 { x: w.x, y: w.y, z: w.z }
     };
-    let q = world.rotation;
-    let strings: Vec<Value> = g.strings.iter().map(|s| json!({
-        "type": 0, "pose": {"position": {"x": 0, "y": 0, "z": 0}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}},
-        "thickness": 0.0015, "scale_invariant": false, "points": [point(s.yueshan), point(s.longyin)],
-        "color": {"r": 0.9, "g": 0.85, "b": 0.7, "a": 1.0}, "colors": [], "indices": [],
-    })).collect();
+    let identity =
+        Pose { position: Some(Vector3::default()), orientation: Some(Quaternion { w: 1.0, ..Quaternion::default() }) };
+    let strings = g
+        .strings
+        .iter()
+        .map(|s| LinePrimitive {
+            pose: Some(identity),
+            thickness: 0.0015,
+            points: vec![point(s.yueshan), point(s.longyin)],
+            color: Some(Color { r: 0.9, g: 0.85, b: 0.7, a: 1.0 }),
+            ..LinePrimitive::default()
+        })
+        .collect();
     let (x0, x1) = (m.board_x[0], m.board_x[1]);
     let centre = point(nalgebra::Point3::new((x0 + x1) / 2.0, 0.0, -m.board_thickness / 2.0));
-    json!({
-        "deletions": [],
-        "entities": [{
-            "timestamp": time(at), "frame_id": "world", "id": "guqin", "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": false, "metadata": [], "arrows": [], "spheres": [], "cylinders": [], "triangles": [],
-            "texts": [], "models": [],
-            "cubes": [{
-                "pose": {"position": centre, "orientation": {"x": q.i, "y": q.j, "z": q.k, "w": q.w}},
-                "size": {"x": x1 - x0, "y": m.board_width, "z": m.board_thickness},
-                "color": {"r": 0.45, "g": 0.27, "b": 0.15, "a": 1.0},
-            }],
-            "lines": strings,
-        }],
-    })
+    let body = CubePrimitive {
+        pose: Some(Pose {
+            position: Some(Vector3 { x: centre.x, y: centre.y, z: centre.z }),
+            orientation: Some(quaternion(&world.rotation)),
+        }),
+        size: Some(Vector3 { x: x1 - x0, y: m.board_width, z: m.board_thickness }),
+        color: Some(Color { r: 0.45, g: 0.27, b: 0.15, a: 1.0 }),
+    };
+    let entity = SceneEntity {
+        timestamp: Some(time(at)),
+        frame_id: "world".into(),
+        id: "guqin".into(),
+        cubes: vec![body],
+        lines: strings,
+        ..SceneEntity::default()
+    };
+    SceneUpdate { deletions: vec![], entities: vec![entity] }
 }
 
 /// The schema of one of our JSON messages: an object with the `type` tag and schema version
@@ -331,60 +391,39 @@ fn own_schema(name: &str) -> String {
     .to_string()
 }
 
-/// The `timestamp` property of Foxglove's schemas ({sec, nsec}), as a literal for `concat!`.
-macro_rules! time_schema {
-    () => {
-        r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"#
-    };
-}
-
-const RAW_AUDIO: &str = concat!(
-    r#"{"title":"foxglove.RawAudio","description":"A single block of an audio bitstream","type":"object","properties":{"#,
-    time_schema!(),
-    r#""data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"},"#,
-    r#""sample_rate":{"type":"integer","minimum":0},"number_of_channels":{"type":"integer","minimum":0}}}"#
-);
-
-const LOG: &str = concat!(
-    r#"{"title":"foxglove.Log","description":"A log message","type":"object","properties":{"#,
-    time_schema!(),
-    r#""level":{"type":"integer","oneOf":[{"const":0},{"const":1},{"const":2},{"const":3},{"const":4},{"const":5}]},"#,
-    r#""message":{"type":"string"},"name":{"type":"string"},"file":{"type":"string"},"line":{"type":"integer","minimum":0}}}"#
-);
-
-const FRAME_TRANSFORMS: &str = concat!(
-    r#"{"title":"foxglove.FrameTransforms","description":"An array of FrameTransform messages","type":"object","properties":{"transforms":{"type":"array","items":{"#,
-    r#""title":"foxglove.FrameTransform","type":"object","properties":{"#,
-    time_schema!(),
-    r#""parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"#,
-    r#""translation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
-    r#""rotation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}}}"#
-);
-
-const SCENE_UPDATE: &str = concat!(
-    r#"{"title":"foxglove.SceneUpdate","description":"An update to the entities displayed in a 3D scene","type":"object","properties":{"#,
-    r#""deletions":{"type":"array","items":{"type":"object"}},"#,
-    r#""entities":{"type":"array","items":{"title":"foxglove.SceneEntity","type":"object","properties":{"#,
-    r#""timestamp":{"type":"object"},"frame_id":{"type":"string"},"id":{"type":"string"},"lifetime":{"type":"object"},"#,
-    r#""frame_locked":{"type":"boolean"},"metadata":{"type":"array"},"arrows":{"type":"array"},"cubes":{"type":"array"},"#,
-    r#""spheres":{"type":"array"},"cylinders":{"type":"array"},"lines":{"type":"array"},"triangles":{"type":"array"},"#,
-    r#""texts":{"type":"array"},"models":{"type":"array"}}}}}}"#
-);
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_foxglove_schemas_are_json_with_their_titles() {
-        for (s, title) in [
-            (RAW_AUDIO, "foxglove.RawAudio"),
-            (LOG, "foxglove.Log"),
-            (FRAME_TRANSFORMS, "foxglove.FrameTransforms"),
-            (SCENE_UPDATE, "foxglove.SceneUpdate"),
-        ] {
-            let v: Value = serde_json::from_str(s).unwrap_or_else(|e| panic!("{title}: {e}"));
-            assert_eq!(v["title"], title);
+    fn frame(start_sample: u64, t_ns: i64, samples: Vec<i16>) -> PcmFrame {
+        PcmFrame {
+            header: PcmHeader { sample_rate: 48_000, start_sample, t_ns: Stamp(t_ns), count: samples.len() },
+            samples,
         }
+    }
+
+    fn encoded(frame: &PcmFrame) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        raw_audio(frame).encode(&mut bytes).unwrap();
+        bytes
+    }
+
+    #[test]
+    fn a_recorded_audio_message_gives_back_its_frame_numbered_on_from_the_caller() {
+        let f = frame(4_800, 1_234_567_891, vec![0, 1, -1, i16::MAX, i16::MIN]);
+        let back = pcm_of(&encoded(&f), 9).unwrap();
+        assert_eq!(back, PcmFrame { header: PcmHeader { start_sample: 9, ..f.header.clone() }, ..f });
+    }
+
+    #[test]
+    fn a_damaged_or_foreign_audio_message_is_refused_by_name() {
+        let mut stereo = raw_audio(&frame(0, 0, vec![1, 2]));
+        stereo.number_of_channels = 2;
+        let mut bytes = Vec::new();
+        stereo.encode(&mut bytes).unwrap();
+        let e = pcm_of(&bytes, 0).unwrap_err().to_string();
+        assert!(e.contains("2 channel(s)"), "{e}");
+        let e = format!("{:#}", pcm_of(&[0xff, 0xff, 0xff], 0).unwrap_err());
+        assert!(e.contains("damaged /audio"), "{e}");
     }
 }

@@ -179,7 +179,8 @@ pub fn run(bin: &str, args: &[&str], limit: Duration) -> (Output, Duration) {
     (out, started.elapsed())
 }
 
-/// A Python with the `mcap` package (PyPI), in a venv under ~/.cache made on first use.
+/// A Python with the `mcap` and `mcap-protobuf-support` packages (PyPI), in a venv under ~/.cache
+/// made on first use.
 pub fn python_with_mcap() -> PathBuf {
     static READY: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
     let mut ready = READY.lock().unwrap_or_else(|e| e.into_inner());
@@ -189,14 +190,16 @@ pub fn python_with_mcap() -> PathBuf {
     let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(std::env::temp_dir);
     let venv = home.join(".cache/guqin-test-venv");
     let python = venv.join("bin/python");
-    let has = |py: &Path| Command::new(py).args(["-c", "import mcap.reader"]).status().is_ok_and(|s| s.success());
+    let has = |py: &Path| {
+        Command::new(py).args(["-c", "import mcap.reader, mcap_protobuf.decoder"]).status().is_ok_and(|s| s.success())
+    };
     if !has(&python) {
         let ok = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().is_ok_and(|s| s.success())
             && Command::new(venv.join("bin/pip"))
-                .args(["install", "--quiet", "mcap"])
+                .args(["install", "--quiet", "mcap", "mcap-protobuf-support"])
                 .status()
                 .is_ok_and(|s| s.success());
-        assert!(ok && has(&python), "could not install the Python mcap package into {}", venv.display());
+        assert!(ok && has(&python), "could not install the Python mcap packages into {}", venv.display());
     }
     *ready = Some(python.clone());
     python

@@ -107,7 +107,18 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
         ["foxglove.RawAudio", "foxglove.Log", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "guqin.arm_state"]
     {
         assert!(mcap["schemas"].as_array().unwrap().iter().any(|s| s == schema), "{schema} in {}", mcap["schemas"]);
+        let encoding = if schema.starts_with("foxglove.") { "protobuf" } else { "jsonschema" };
+        assert_eq!(mcap["encodings"][schema], encoding, "{schema}'s encoding");
     }
+    // The Foxglove channels decode by their well-known schemas, and the audio is kept once.
+    let logged: Vec<&str> = messages(&mcap, "/log").filter_map(|m| m["data"]["message"].as_str()).collect();
+    assert!(logged.iter().any(|l| l.contains("arm-right")), "the abort on /log: {logged:?}");
+    assert!(mcap["counts"]["/audio"].as_u64().unwrap() > 0, "{}", mcap["counts"]);
+    assert!(
+        mcap["counts"].get(k.audio_pcm().to_string()).is_none(),
+        "audio/pcm kept beside /audio: {}",
+        mcap["counts"]
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
