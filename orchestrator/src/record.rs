@@ -412,7 +412,7 @@ mod tests {
     fn a_recorded_audio_message_gives_back_its_frame_numbered_on_from_the_caller() {
         let f = frame(4_800, 1_234_567_891, vec![0, 1, -1, i16::MAX, i16::MIN]);
         let back = pcm_of(&encoded(&f), 9).unwrap();
-        assert_eq!(back, PcmFrame { header: PcmHeader { start_sample: 9, ..f.header.clone() }, ..f });
+        assert_eq!(back, PcmFrame { header: PcmHeader { start_sample: 9, ..f.header }, ..f });
     }
 
     #[test]
