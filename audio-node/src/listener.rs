@@ -32,17 +32,22 @@ impl Listener {
     }
 
     /// Adds a window of the streamed schedule taken to what it listens for, or refuses it. A
-    /// window held already (the schedule's next trial streams it again) is taken as it is.
-    pub fn extend(&mut self, window: &ScheduleWindow) -> ScheduleAck {
+    /// window held already (put again, or streamed again for the next trial) is taken as it is;
+    /// one ahead of its turn (one before it was lost on the way) is left for its re-put: `None`,
+    /// no acknowledgement.
+    pub fn extend(&mut self, window: &ScheduleWindow) -> Option<ScheduleAck> {
         let taken = match (&mut self.held, &mut self.analyzer) {
-            (Some(held), _) if window.schedule_id == held.schedule().id && window.index <= held.held() => Ok(()),
+            (Some(held), _) if held.holds(window) => Ok(()),
             (Some(held), Some(analyzer)) => held.append(window.clone()).map(|()| {
                 held.forget_before(f64::INFINITY);
                 analyzer.listen_for(Listening::of_schedule(held.schedule()));
             }),
             _ => Err(InvalidWindow::NoHead { index: window.index, found: window.schedule_id }),
         };
-        ScheduleAck::of_window(Node::Audio, window, taken)
+        if matches!(taken, Err(InvalidWindow::OutOfTurn { .. })) {
+            return None;
+        }
+        Some(ScheduleAck::of_window(Node::Audio, window, taken))
     }
 
     pub fn listening(&self) -> bool {

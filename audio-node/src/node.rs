@@ -96,7 +96,14 @@ pub fn serve(bus: Arc<Bus>, args: &ListenArgs, stop: Arc<AtomicBool>) -> Result<
             take(&mut listener, &s)?;
         }
         for w in windows.drain() {
-            let ack = listener.extend(&w);
+            let Some(ack) = listener.extend(&w) else {
+                tracing::warn!(
+                    schedule = w.schedule_id,
+                    window = w.index,
+                    "window ahead of its turn; left for its re-put"
+                );
+                continue;
+            };
             if let Some(reason) = &ack.refused {
                 tracing::warn!(schedule = w.schedule_id, window = w.index, %reason, "schedule window refused");
             }

@@ -371,12 +371,19 @@ impl Executor<'_> {
     ) -> Result<(), String> {
         for w in windows.drain().into_iter().filter(|w| w.run_id == run) {
             let index = w.index;
-            let taken = held.append(w.clone());
+            let again = held.holds(&w);
+            let taken = if again { Ok(()) } else { held.append(w.clone()) };
+            if let Err(InvalidWindow::OutOfTurn { expected, .. }) = taken {
+                // One before it was lost on the way: it comes again, and this one after it.
+                tracing::warn!(window = index, expected, "window ahead of its turn; left for its re-put");
+                continue;
+            }
             let ack = ScheduleAck::of_window(self.node(), &w, taken.clone());
             if let Err(e) = self.bus.put_reliable(&self.bus.keys().ack(self.node()), &ack) {
                 tracing::warn!(error = %e, window = index, "window acknowledgement not sent");
             }
             match taken {
+                Ok(()) if again => {}
                 Ok(()) => role.extend(held.schedule()),
                 Err(e) => return Err(format!("schedule window refused: {e}")),
             }

@@ -3,8 +3,19 @@
 //! performance as a lost clock does. Pure: the session gives it the time, the bus put and the
 //! acknowledgements that came.
 
-use guqin_core::protocol::streaming::{ACK_TIMEOUT_S, LOOKAHEAD_S};
+use guqin_core::protocol::streaming::{ACK_TIMEOUT_S, LOOKAHEAD_S, REPUT_S};
 use guqin_core::protocol::{Node, Schedule, ScheduleAck, ScheduleWindow};
+
+/// A window put and not yet taken by every node.
+struct Awaiting {
+    /// Where it is in the trial's windows.
+    at: usize,
+    /// When it was first put and last put, s after T0.
+    first: f64,
+    last: f64,
+    /// The nodes that have not taken it.
+    waiting: Vec<Node>,
+}
 
 /// The windows of one trial.
 pub struct Feed<'a> {
@@ -13,8 +24,8 @@ pub struct Feed<'a> {
     run_id: String,
     /// The next window to put.
     next: usize,
-    /// Windows put and not yet taken by every node: index, when put (s after T0), who has not.
-    awaiting: Vec<(u32, f64, Vec<Node>)>,
+    /// Windows put and not yet taken by every node.
+    awaiting: Vec<Awaiting>,
     /// The nodes that take every window.
     takers: &'a [Node],
 }
@@ -25,22 +36,22 @@ impl<'a> Feed<'a> {
     }
 
     /// At `t` (s after T0): puts each window due by then (`LOOKAHEAD_S` ahead of its first
-    /// command), counts the acknowledgements that came, and says why the performance must stop
-    /// if a window was refused or is lost (not taken by every node `ACK_TIMEOUT_S` after it was
-    /// put; a put that fails is retried until then).
+    /// command), counts the acknowledgements that came, puts again every `REPUT_S` what is not
+    /// yet taken, and says why the performance must stop if a window was refused or is lost (not
+    /// taken by every node `ACK_TIMEOUT_S` after it was first put; a put that fails is retried
+    /// until then).
     pub fn pump(
         &mut self,
         t: f64,
         put: &mut dyn FnMut(&ScheduleWindow) -> Result<(), String>,
         acks: impl IntoIterator<Item = ScheduleAck>,
     ) -> Result<(), String> {
-        while let Some(w) = self.windows.get(self.next).filter(|w| w.put_at(self.head) <= t) {
-            let w = ScheduleWindow { run_id: self.run_id.clone(), ..w.clone() };
-            if let Err(e) = put(&w) {
-                tracing::warn!(window = w.index, error = %e, "window not put; retried");
+        while self.windows.get(self.next).is_some_and(|w| w.put_at(self.head) <= t) {
+            if let Err(e) = put(&self.for_run(self.next)) {
+                tracing::warn!(window = self.windows[self.next].index, error = %e, "window not put; retried");
                 break;
             }
-            self.awaiting.push((w.index, t, self.takers.to_vec()));
+            self.awaiting.push(Awaiting { at: self.next, first: t, last: t, waiting: self.takers.to_vec() });
             self.next += 1;
         }
         for a in acks.into_iter().filter(|a| a.schedule_id == self.head.id) {
@@ -48,19 +59,29 @@ impl<'a> Feed<'a> {
             if let Some(reason) = a.refused {
                 return Err(format!("{} refused window {index} of schedule {}: {reason}", a.node, self.head.id));
             }
-            if let Some((_, _, waiting)) = self.awaiting.iter_mut().find(|(i, _, _)| *i == index) {
-                waiting.retain(|n| *n != a.node);
+            if let Some(w) = self.awaiting.iter_mut().find(|w| self.windows[w.at].index == index) {
+                w.waiting.retain(|n| *n != a.node);
             }
         }
-        self.awaiting.retain(|(_, _, waiting)| !waiting.is_empty());
-        let late = self.awaiting.iter().find(|(_, put, _)| t - put > ACK_TIMEOUT_S);
-        if let Some((index, _, waiting)) = late {
-            let who: Vec<&str> = waiting.iter().map(|n| n.name()).collect();
+        self.awaiting.retain(|w| !w.waiting.is_empty());
+        if let Some(late) = self.awaiting.iter().find(|w| t - w.first > ACK_TIMEOUT_S) {
+            let who: Vec<&str> = late.waiting.iter().map(|n| n.name()).collect();
             return Err(format!(
-                "window {index} of schedule {} lost: not acknowledged by {} {ACK_TIMEOUT_S} s after it was put",
+                "window {} of schedule {} lost: not acknowledged by {} {ACK_TIMEOUT_S} s after it was put",
+                self.windows[late.at].index,
                 self.head.id,
                 who.join(", ")
             ));
+        }
+        for i in 0..self.awaiting.len() {
+            if t - self.awaiting[i].last >= REPUT_S {
+                let w = self.for_run(self.awaiting[i].at);
+                match put(&w) {
+                    Ok(()) => tracing::warn!(window = w.index, "window not yet acknowledged; put again"),
+                    Err(e) => tracing::warn!(window = w.index, error = %e, "window not put again"),
+                }
+                self.awaiting[i].last = t;
+            }
         }
         match self.windows.get(self.next) {
             Some(w) if w.starts_at(self.head) - t < LOOKAHEAD_S - ACK_TIMEOUT_S => {
@@ -73,6 +94,10 @@ impl<'a> Feed<'a> {
     /// Windows put so far.
     pub fn put(&self) -> usize {
         self.next
+    }
+
+    fn for_run(&self, at: usize) -> ScheduleWindow {
+        ScheduleWindow { run_id: self.run_id.clone(), ..self.windows[at].clone() }
     }
 }
 
@@ -126,6 +151,28 @@ mod tests {
         let only_arm = sent[2..].iter().map(|w| ack(Node::ArmLeft, w)).collect::<Vec<_>>();
         let lost = feed.pump(-2.0 + ACK_TIMEOUT_S + 0.01, &mut |_| Ok(()), only_arm).unwrap_err();
         assert!(lost.starts_with("window 3 of schedule 1 lost: not acknowledged by audio"), "{lost}");
+    }
+
+    #[test]
+    fn a_window_not_yet_taken_is_put_again_until_taken_and_only_then() {
+        let (head, windows) = split();
+        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
+        let mut sent = Vec::new();
+        feed.pump(-2.5, &mut keep(&mut sent), []).unwrap();
+        assert_eq!(sent.len(), 2);
+        let first = sent[0].clone();
+        // Window 1 taken by both, window 2 by the arm only: window 2 alone goes again.
+        let acks = [ack(Node::ArmLeft, &first), ack(Node::Audio, &first), ack(Node::ArmLeft, &sent[1])];
+        let mut again = Vec::new();
+        feed.pump(-2.5 + REPUT_S, &mut keep(&mut again), acks).unwrap();
+        let indices: Vec<u32> = again.iter().map(|w| w.index).collect();
+        assert_eq!(indices.iter().filter(|i| **i == 2).count(), 1, "{indices:?}");
+        assert!(!indices.contains(&1), "{indices:?}");
+        assert_eq!(again.iter().find(|w| w.index == 2).unwrap(), &sent[1], "the same window, for the same run");
+        // Taken after its re-put: it is not lost, and goes no more.
+        let mut later = Vec::new();
+        feed.pump(-2.5 + ACK_TIMEOUT_S + 0.01, &mut keep(&mut later), [ack(Node::Audio, &sent[1])]).unwrap();
+        assert!(later.iter().all(|w| w.index != 2), "{:?}", later.iter().map(|w| w.index).collect::<Vec<_>>());
     }
 
     #[test]

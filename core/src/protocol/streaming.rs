@@ -21,6 +21,9 @@ pub const LOOKAHEAD_S: f64 = 2.0;
 /// A window not acknowledged by every node this long after it was put is lost, s: the
 /// performance stops (it would run out a second later).
 pub const ACK_TIMEOUT_S: f64 = 1.0;
+/// A window not yet acknowledged by every node is put again this often until then, s: a put
+/// the link lost (or an acknowledgement it lost) costs a quarter of a second, not the run.
+pub const REPUT_S: f64 = 0.25;
 /// What a node holding a streamed schedule keeps behind the command time, s: the lift-off of
 /// the event under way and the approach of a held contact are looked up behind it.
 pub const KEEP_BEHIND_S: f64 = 10.0;
@@ -252,6 +255,12 @@ impl Streaming {
         self.held
     }
 
+    /// Whether `w` is held already: put again because an acknowledgement was lost, or streamed
+    /// again for the schedule's next trial. It is acknowledged as taken, and changes nothing.
+    pub fn holds(&self, w: &ScheduleWindow) -> bool {
+        w.schedule_id == self.schedule.id && w.index >= 1 && w.index <= self.held
+    }
+
     /// Adds the next window, if it is the next and its content is valid (the checks of
     /// `Schedule::validate`, on what it adds); otherwise the schedule stays as it was.
     pub fn append(&mut self, w: ScheduleWindow) -> Result<(), InvalidWindow> {
@@ -389,6 +398,18 @@ mod tests {
                 assert!(first - sent >= EVENT_LEAD_S - 1e-9, "event {} sent at {sent} s for {first} s", e.index);
             }
         }
+    }
+
+    #[test]
+    fn a_window_held_is_known_as_held_and_one_not_yet_come_or_of_another_schedule_is_not() {
+        let s = piece();
+        let (mut held, windows) = streamed(&s);
+        assert!(!held.holds(&windows[0]));
+        held.append(windows[0].clone()).unwrap();
+        held.append(windows[1].clone()).unwrap();
+        assert!(held.holds(&windows[0]) && held.holds(&windows[1]));
+        assert!(!held.holds(&windows[2]));
+        assert!(!held.holds(&ScheduleWindow { schedule_id: 9, ..windows[0].clone() }));
     }
 
     #[test]
