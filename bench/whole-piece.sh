@@ -9,7 +9,8 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/guqin-target}"
 cargo build --quiet --workspace --bins
 bin="$CARGO_TARGET_DIR/debug"
 work=$(mktemp -d)
-trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$work"' EXIT
+# KEEP=DIR keeps the run folder (metrics, WAV, session.mcap, the log) there.
+trap 'kill $(jobs -p) 2>/dev/null || true; [ -n "${KEEP:-}" ] && mkdir -p "$KEEP" && cp -r "$work/run" "$work/perform.log" "$KEEP/"; rm -rf "$work"' EXIT
 python3 - "$work/open-x20.toml" <<'PY'
 import sys
 text = open("scores/cang-hai-xiao-open.toml").read()
@@ -38,6 +39,8 @@ print(head.strip())
 playing = [float(t) for t, l in log if re.search(r"\] event +\d+ of", l)]
 start, end = playing[0], playing[-1]
 print(f"performance: {end - start:.0f} s of progress lines")
+reput = sum("put again" in l for _, l in log)
+print(f"windows put again (not acknowledged within {0.25} s): {reput}")
 rss = collections.defaultdict(list)
 for line in open(f"{work}/rss.txt"):
     t, name, kb = line.split()

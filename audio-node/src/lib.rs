@@ -3,6 +3,7 @@
 //! audio node and by `guqin eval`.
 
 pub mod analysis;
+pub mod contour;
 pub mod eval;
 pub mod listener;
 #[cfg(feature = "live")]

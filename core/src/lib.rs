@@ -4,6 +4,7 @@
 pub mod clock;
 pub mod geometry;
 pub mod instrument;
+pub mod ornament;
 pub mod primitives;
 pub mod protocol;
 pub mod rig;

@@ -9,6 +9,10 @@ use thiserror::Error;
 use toml::Spanned;
 
 use crate::instrument::{Articulation, HuiPosition, InstrumentError, StringId, Tuning};
+use crate::ornament::{Approach, ApproachKind, OrnamentError, Ornaments, Slide, Vibrato, VibratoKind};
+
+/// How long a slide takes where the score does not say, s.
+pub const DEFAULT_SLIDE_S: f64 = 0.15;
 
 /// A right- or left-hand finger, as the score names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -90,6 +94,10 @@ pub struct Event {
     /// stroke; at most one of the two is under the left hand.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub with: Option<ChordNote>,
+    /// What the left hand does with a stopped note besides holding it: an approach, vibrato,
+    /// slides to new notes.
+    #[serde(default, skip_serializing_if = "Ornaments::is_empty")]
+    pub ornaments: Ornaments,
 }
 
 /// The second note of a chord.
@@ -205,6 +213,14 @@ pub enum ScoreErrorKind {
     ChordOnOneString(u8),
     #[error("a chord with both strings under the left hand: at most one of its notes is harmonic or stopped")]
     ChordBothLeft,
+    #[error("unknown approach {0:?} (chuo, from below, or zhu, from above)")]
+    UnknownApproach(String),
+    #[error("unknown vibrato {0:?} (yin or nao)")]
+    UnknownVibrato(String),
+    #[error("{0} needs a stopped note; this event is {1}")]
+    OrnamentNotStopped(&'static str, &'static str),
+    #[error("{0}")]
+    Ornament(#[from] OrnamentError),
 }
 
 /// A refusal, located in the file it came from.
@@ -259,6 +275,43 @@ struct RawEvent {
     mode: Option<Spanned<String>>,
     hui: Option<Spanned<Number>>,
     with: Option<Spanned<RawChordNote>>,
+    approach: Option<Spanned<RawOrnament<RawApproach>>>,
+    vibrato: Option<Spanned<RawOrnament<RawVibrato>>>,
+    #[serde(default)]
+    slide: Vec<Spanned<RawSlide>>,
+}
+
+/// An ornament by its name alone (its defaults), or as a table.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawOrnament<T> {
+    Name(String),
+    Table(T),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawApproach {
+    kind: String,
+    cents: Option<Number>,
+    dur: Option<Number>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVibrato {
+    kind: String,
+    width: Option<Number>,
+    rate: Option<Number>,
+    start: Option<Number>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSlide {
+    to: Option<Spanned<Number>>,
+    at: Option<Number>,
+    dur: Option<Number>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -407,7 +460,80 @@ pub fn parse_score(text: &str, file: &str) -> Result<Score, ScoreError> {
                 Some(note)
             }
         };
-        events.push(Event { index: i + 1, string, ioi: ioi_val, finger, articulation, with });
+        let ornaments = Ornaments {
+            approach: match ev.approach {
+                None => None,
+                Some(a) => {
+                    let span = a.span();
+                    let (kind, cents, dur) = match a.into_inner() {
+                        RawOrnament::Name(n) => (n, None, None),
+                        RawOrnament::Table(t) => (t.kind, t.cents, t.dur),
+                    };
+                    let d = match kind.as_str() {
+                        "chuo" => ApproachKind::Chuo.default(),
+                        "zhu" => ApproachKind::Zhu.default(),
+                        _ => return Err(at(span, ScoreErrorKind::UnknownApproach(kind))),
+                    };
+                    Some(Approach {
+                        cents: cents.map_or(d.cents, Number::value),
+                        dur: dur.map_or(d.dur, Number::value),
+                        ..d
+                    })
+                }
+            },
+            vibrato: match ev.vibrato {
+                None => None,
+                Some(v) => {
+                    let span = v.span();
+                    let (kind, width, rate, start) = match v.into_inner() {
+                        RawOrnament::Name(n) => (n, None, None, None),
+                        RawOrnament::Table(t) => (t.kind, t.width, t.rate, t.start),
+                    };
+                    let d = match kind.as_str() {
+                        "yin" => VibratoKind::Yin.default(),
+                        "nao" => VibratoKind::Nao.default(),
+                        _ => return Err(at(span, ScoreErrorKind::UnknownVibrato(kind))),
+                    };
+                    Some(Vibrato {
+                        width: width.map_or(d.width, Number::value),
+                        rate: rate.map_or(d.rate, Number::value),
+                        start: start.map_or(d.start, Number::value),
+                        ..d
+                    })
+                }
+            },
+            slides: ev
+                .slide
+                .iter()
+                .map(|sl| {
+                    let table = sl.span();
+                    let sl = sl.get_ref();
+                    let to = sl.to.as_ref().ok_or_else(|| at(table.clone(), ScoreErrorKind::MissingField("to")))?;
+                    Ok(Slide {
+                        to: HuiPosition::new(to.get_ref().value()).map_err(|e| at(to.span(), e.into()))?,
+                        at: sl.at.ok_or_else(|| at(table.clone(), ScoreErrorKind::MissingField("at")))?.value(),
+                        dur: sl.dur.map_or(DEFAULT_SLIDE_S, Number::value),
+                    })
+                })
+                .collect::<Result<_, ScoreError>>()?,
+        };
+        if !ornaments.is_empty() {
+            let what = if ornaments.approach.is_some() {
+                "an approach"
+            } else if ornaments.vibrato.is_some() {
+                "vibrato"
+            } else {
+                "a slide"
+            };
+            let Articulation::Stopped { hui } = articulation else {
+                return Err(at(table_span, ScoreErrorKind::OrnamentNotStopped(what, articulation.mode_name())));
+            };
+            if with.is_some() {
+                return Err(at(table_span, ScoreErrorKind::OrnamentNotStopped(what, "a chord")));
+            }
+            ornaments.check(hui.fraction(), ioi_val).map_err(|e| at(table_span.clone(), e.into()))?;
+        }
+        events.push(Event { index: i + 1, string, ioi: ioi_val, finger, articulation, with, ornaments });
     }
 
     Ok(Score { title: raw.title.unwrap_or_else(|| file.to_owned()), tuning, kappa, events })
@@ -515,6 +641,42 @@ mod tests {
         let e =
             err("[[event]]\nstring = 3\nioi = 1\nwith = { string = 5, hui = 9, mode = \"stopped\", velocity = 1 }\n");
         assert!(e.to_string().contains("velocity"), "{e}");
+    }
+
+    #[test]
+    fn a_stopped_note_takes_an_approach_vibrato_and_slides_with_their_defaults() {
+        let s = parse_score(
+            "[[event]]\nstring = 5\nioi = 1.2\nfinger = \"index\"\nmode = \"stopped\"\nhui = 10\napproach = \"chuo\"\n\
+             vibrato = { kind = \"nao\", width = 60 }\n\
+             [[event.slide]]\nto = 9\nat = 0.6\n[[event.slide]]\nto = 10\nat = 0.9\ndur = 0.2\n",
+            "o.toml",
+        )
+        .unwrap();
+        let o = &s.events[0].ornaments;
+        assert_eq!(o.approach, Some(ApproachKind::Chuo.default()));
+        assert_eq!(o.vibrato, Some(Vibrato { width: 60.0, ..VibratoKind::Nao.default() }));
+        let slides: Vec<(f64, f64, f64)> = o.slides.iter().map(|s| (s.to.value(), s.at, s.dur)).collect();
+        assert_eq!(slides, [(9.0, 0.6, DEFAULT_SLIDE_S), (10.0, 0.9, 0.2)]);
+        let plain = parse_score("[[event]]\nstring = 5\nioi = 1\nfinger = \"index\"\n", "p.toml").unwrap();
+        assert!(plain.events[0].ornaments.is_empty());
+    }
+
+    #[test]
+    fn ornaments_off_a_stopped_note_or_past_it_are_refused_where_they_are() {
+        let head = "[[event]]\nstring = 5\nioi = 1\nfinger = \"index\"\n";
+        let e = err(&format!("{head}vibrato = \"yin\"\n"));
+        assert_eq!(e.to_string(), "s.toml:4:1: vibrato needs a stopped note; this event is open");
+        let e = err(&format!("{head}mode = \"stopped\"\nhui = 9\napproach = \"slide\"\n"));
+        assert!(e.to_string().starts_with("s.toml:10:12: unknown approach \"slide\""), "{e}");
+        let e = err(&format!("{head}mode = \"stopped\"\nhui = 9\n[[event.slide]]\nto = 14\nat = 0.2\n"));
+        assert!(e.to_string().starts_with("s.toml:11:6: hui 14 is not between"), "{e}");
+        let e = err(&format!("{head}mode = \"stopped\"\nhui = 9\n[[event.slide]]\nto = 8\nat = 0.95\n"));
+        assert!(
+            e.to_string().contains("a slide's end at 1.100 s is past the note's end (1.000 s after its pluck)"),
+            "{e}"
+        );
+        let e = err(&format!("{head}mode = \"stopped\"\nhui = 9\n[[event.slide]]\nat = 0.2\n"));
+        assert!(e.to_string().starts_with("s.toml:10:1: missing field `to`"), "{e}");
     }
 
     #[test]

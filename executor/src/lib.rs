@@ -24,6 +24,8 @@ pub use link::{BusLink, Link, report};
 
 /// Ticks missing for this long (in the loop's own waking time, `Silence`) stop the arm.
 pub const TICK_TIMEOUT: Span = Span::from_millis(200);
+/// How often windows are taken while an executor waits for its next tick.
+const WINDOW_POLL: Duration = Duration::from_millis(10);
 /// The shortest move of a retreat, s.
 const RETREAT_MIN_S: f64 = 0.1;
 /// A retreat moves each joint at no more than this share of its velocity limit.
@@ -360,6 +362,28 @@ impl Executor<'_> {
         }
     }
 
+    /// Sleeps until `due`, taking the windows that come meanwhile: before the first tick the
+    /// wait is the whole pre-roll, and a window must not wait for it to be acknowledged.
+    fn wait_until(
+        &self,
+        due: Stamp,
+        held: &mut Streaming,
+        windows: &transport::Inbox<ScheduleWindow>,
+        run: &str,
+        role: &mut dyn Role,
+    ) -> Result<(), String> {
+        let wait = due - self.clock.now();
+        let until = std::time::Instant::now() + if wait > Span::ZERO { wait.to_std() } else { Duration::ZERO };
+        loop {
+            self.absorb(held, windows, run, role)?;
+            let left = until.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(());
+            }
+            std::thread::sleep(left.min(WINDOW_POLL));
+        }
+    }
+
     /// Adds the windows of run `run` that have come to `held`, acknowledging each; a refused
     /// one is the reason to stop.
     fn absorb(
@@ -431,15 +455,14 @@ impl Executor<'_> {
                     _ => None,
                 })
             };
-            let stop = stop.or_else(|| {
-                let wait = due - self.clock.now();
-                if wait > Span::ZERO {
-                    std::thread::sleep(wait.to_std());
-                }
-                ticks
-                    .check(self.clock.now(), Stamp(last_tick.load(Ordering::Relaxed)))
-                    .map(|_| "clock ticks stopped".to_owned())
-            });
+            let stop = match stop {
+                Some(s) => Some(s),
+                None => self.wait_until(due, &mut held, windows, &start.run_id, role).err().or_else(|| {
+                    ticks
+                        .check(self.clock.now(), Stamp(last_tick.load(Ordering::Relaxed)))
+                        .map(|_| "clock ticks stopped".to_owned())
+                }),
+            };
             // The windows that came in time, and whether the next tick is among them.
             let stop = stop.or_else(|| self.absorb(&mut held, windows, &start.run_id, role).err());
             let ran_out = stop.is_none() && playing.due(held.schedule().trajectory(side)).is_none();

@@ -218,6 +218,7 @@ mod tests {
                         finger: Finger::ALL[(rng.next_u64() % 4) as usize],
                         articulation: Articulation::Open,
                         with,
+                        ornaments: Default::default(),
                     }
                 })
                 .collect();
@@ -251,6 +252,7 @@ mod tests {
                 finger: None,
                 articulation: Articulation::Open,
             }),
+            ornaments: Default::default(),
         };
         // The octave of zheng diao, strings 1 and 6, takes the thumb and the ring finger.
         let octave = [chord(1, 6)];

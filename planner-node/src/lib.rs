@@ -103,7 +103,7 @@ pub fn compile(req: &CompileRequest) -> Result<Schedule, PlanError> {
     let straight_transit = Transit::new(&scene, rig, &right_poses, None);
     let straight = trajectory::right_arm(rig, score, &strokes, &onsets, &right_poses, &straight_transit, None)?;
     let left_transit = Transit::new(&scene, rig, &left_poses, Some(&straight.planned.0));
-    let (left, left_branches) = trajectory::left_arm(rig, score, &onsets, &left_poses, &left_transit)?;
+    let (left, left_branches) = trajectory::left_arm(rig, geometry, score, &onsets, &left_poses, &left_transit)?;
     let right_transit = Transit::new(&scene, rig, &right_poses, Some(&left));
     let right = trajectory::right_arm(rig, score, &strokes, &onsets, &right_poses, &right_transit, Some(straight))?;
     let (right, right_branches) = right.planned;

@@ -404,21 +404,13 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
     for (i, e) in score.events.iter().enumerate() {
         let Some((string, articulation)) = e.left_note() else { continue };
         let Some(u) = articulation.left_fraction() else { continue };
-        let (frame, point) = (g.frame(string), g.string(string).at(u));
-        let depth = if matches!(articulation, Articulation::Stopped { .. }) { c.press } else { c.touch };
-        // The calibrated contact height for this finger on this string.
-        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, string)).map_or(0.0, |c| c.height);
-        let hand = along(&frame);
+        // An approach into the note presses where it starts.
+        let u = e.ornaments.approach_start(u).unwrap_or(u);
+        let contact = LeftContact::of(rig, g, string, articulation, finger);
+        let point = g.string(string).at(u);
         let layers = vec![
-            solver.reach(&hand, frame.offset(point, c.approach), finger, out, e.index, "approach")?,
-            solver.reach(
-                &hand,
-                frame.offset(point, [depth[0], depth[1], depth[2] + dz]),
-                finger,
-                out,
-                e.index,
-                "contact",
-            )?,
+            solver.reach(&contact.hand, contact.frame.offset(point, c.approach), finger, out, e.index, "approach")?,
+            solver.reach(&contact.hand, contact.tip(g, u), finger, out, e.index, "contact")?,
         ];
         // The right hand at this event's pluck and, since a stopped note is held until the
         // next onset, on its way to the next event and at its pluck.
@@ -440,6 +432,73 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
         targets.push(Targets { i, stroke: Stroke::one(finger), layers, contact: 1 });
     }
     Ok(solver.poses(targets))
+}
+
+/// Where the left hand's working fingertip goes on a string to touch or press it, and how the
+/// hand is turned there.
+struct LeftContact {
+    frame: StringFrame,
+    hand: Rotation3<f64>,
+    string: guqin_core::instrument::StringId,
+    /// The contact's offset from the string's line in its frame (the calibrated height in).
+    depth: [f64; 3],
+}
+
+impl LeftContact {
+    fn of(
+        rig: &Rig,
+        g: &GuqinGeometry,
+        string: guqin_core::instrument::StringId,
+        articulation: Articulation,
+        finger: Finger,
+    ) -> LeftContact {
+        let c = &rig.contact;
+        let depth = if matches!(articulation, Articulation::Stopped { .. }) { c.press } else { c.touch };
+        // The calibrated contact height for this finger on this string.
+        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, string)).map_or(0.0, |c| c.height);
+        let frame = g.frame(string);
+        LeftContact { hand: along(&frame), frame, string, depth: [depth[0], depth[1], depth[2] + dz] }
+    }
+
+    /// The fingertip in contact at sounding fraction `u`, guqin frame.
+    fn tip(&self, g: &GuqinGeometry, u: f64) -> Point3<f64> {
+        self.frame.offset(g.string(self.string).at(u), self.depth)
+    }
+}
+
+/// The left arm pressed on `string` at each sounding fraction of `fractions` in turn, from
+/// `from` (the press at the first): a slide or a vibrato keeps the fingertip on the string at
+/// its press depth while it moves along it. Each configuration is solved from the one before,
+/// so the arm stays on its branch.
+pub fn pressed_path(
+    rig: &Rig,
+    g: &GuqinGeometry,
+    string: guqin_core::instrument::StringId,
+    articulation: Articulation,
+    fractions: impl IntoIterator<Item = f64>,
+    from: JointVector,
+    event: usize,
+) -> Result<Vec<JointVector>, PlanError> {
+    let side = Side::Left;
+    let model = rig.arm_model(side)?;
+    let finger = rig.hand(side)?.working_finger.unwrap_or(Finger::Index);
+    let offset = rig
+        .hand(side)?
+        .tip_in_flange(finger, Extended::from(finger))
+        .ok_or(PlanError::NoFinger { event, string: string.number() })?;
+    let contact = LeftContact::of(rig, g, string, articulation, finger);
+    let base_from_guqin = rig.arm(side).base.iso().inverse() * g.world_from_guqin.iso();
+    let rotation = UnitQuaternion::from_rotation_matrix(&contact.hand);
+    let mut q = from;
+    fractions
+        .into_iter()
+        .map(|u| {
+            let flange = contact.tip(g, u) - contact.hand * offset.coords;
+            let target = base_from_guqin * Isometry3::from_parts(Translation3::from(flange.coords), rotation);
+            q = ik::solve(&model, &target, &q).ok_or(PlanError::Unreachable { event, side, what: "a slide" })?;
+            Ok(q)
+        })
+        .collect()
 }
 
 #[cfg(test)]

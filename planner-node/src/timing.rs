@@ -71,13 +71,7 @@ fn contact_hold(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> f64 {
     let c = &rig.contact;
     let e = &score.events[i];
     match e.left_note() {
-        Some((_, Articulation::Stopped { .. })) => {
-            let leave = match travels.left.get(i).copied().flatten() {
-                Some((travel, _)) => c.release_s + travel + c.approach_s + c.contact_lead_s,
-                None => c.release_s,
-            };
-            (score.kappa * e.ioi - leave).max(c.hold_s)
-        }
+        Some((_, Articulation::Stopped { .. })) => (score.kappa * e.ioi - leave(rig, travels, i)).max(c.hold_s),
         Some((string, _)) => harmonic_hold(rig, string),
         None => c.hold_s,
     }
@@ -100,6 +94,29 @@ fn harmonic_hold(rig: &Rig, string: StringId) -> f64 {
         .min(c.hold_max_s)
 }
 
+/// How long before the next onset the left hand must let go of a stopped note `i`: its release,
+/// and its travel and approach to the next contact if there is one.
+fn leave(rig: &Rig, travels: &Travels, i: usize) -> f64 {
+    let c = &rig.contact;
+    match travels.left.get(i).copied().flatten() {
+        Some((travel, _)) => c.release_s + travel + c.approach_s + c.contact_lead_s,
+        None => c.release_s,
+    }
+}
+
+/// The smallest kappa at which the left hand finishes the approach and slides of event `i`
+/// (score time, scaled by kappa) and still leaves in time (`leave`, not scaled): 0 for a note
+/// without them. Its vibrato sways in whole cycles within whatever hold there is.
+fn ornament_kappa(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> f64 {
+    let e = &score.events[i];
+    let moves = e.ornaments.moves_until(0.0);
+    if moves == 0.0 || i + 1 == score.events.len() {
+        return 0.0;
+    }
+    let room = e.ioi - moves;
+    if room <= 0.0 { f64::INFINITY } else { leave(rig, travels, i) / room }
+}
+
 /// The least time the arms need between event `i` and the next, which arm needs it, and the
 /// joint limit behind that arm's travel.
 fn arm_need(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> (f64, Bound, Option<JointLimit>) {
@@ -118,7 +135,7 @@ fn arm_need(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> (f64, Boun
 /// (eq. 9); 0 for a phrase of one event.
 pub fn feasible_kappa(score: &Score, rig: &Rig, travels: &Travels) -> f64 {
     (0..score.events.len().saturating_sub(1))
-        .map(|i| arm_need(rig, score, travels, i).0 / score.events[i].ioi)
+        .map(|i| (arm_need(rig, score, travels, i).0 / score.events[i].ioi).max(ornament_kappa(rig, score, travels, i)))
         .fold(0.0, f64::max)
 }
 
@@ -141,7 +158,12 @@ pub fn onsets(score: &Score, rig: &Rig, travels: &Travels) -> Result<Onsets, Pla
             break;
         }
         let gap = score.kappa * e.ioi;
-        let (need, bound, limit) = arm_need(rig, score, travels, i);
+        let (mut need, mut bound, mut limit) = arm_need(rig, score, travels, i);
+        // The left hand's moves along the string come before it leaves.
+        let ornamented = score.kappa * e.ornaments.moves_until(0.0) + leave(rig, travels, i);
+        if score.kappa < ornament_kappa(rig, score, travels, i) && ornamented > need {
+            (need, bound, limit) = (ornamented, Bound::LeftArm, None);
+        }
         // A gap within a microsecond of the need is feasible: --auto-kappa lands exactly on it.
         if need > gap + 1e-6 {
             return Err(PlanError::Infeasible {
@@ -187,6 +209,7 @@ pub fn scheduled_events(score: &Score, rig: &Rig, strokes: &[Stroke], o: &Onsets
                 index: e.index,
                 string: e.string,
                 articulation: e.articulation,
+                ornaments: e.ornaments.scaled(score.kappa),
                 score_finger: e.finger,
                 finger: strokes[i].finger,
                 t_k,

@@ -26,6 +26,7 @@ fn sample(
     model: &ArmModel,
     wps: &[Waypoint],
     anchors: &[f64],
+    paths: &[Path],
     phases: Vec<PhaseSpan>,
 ) -> Result<ArmTrajectory, PlanError> {
     let rate = rig.arm(side).rate_hz;
@@ -59,6 +60,14 @@ fn sample(
     for &t in anchors {
         fixed[index(t)] = true;
     }
+    // A path along the string is the reference and is held: the fingertip stays pressed.
+    for p in paths {
+        for (k, q) in p.q.iter().enumerate() {
+            let i = index(p.from + (k + 1) as f64 / rate);
+            reference[i] = *q;
+            fixed[i] = true;
+        }
+    }
     let problem = Problem { model, accel_limit: rig.arm(side).accel_limit, rate_hz: rate, lambda: rig.planner.lambda };
     let event_at = |phases: &[PhaseSpan], k: usize| {
         // Between phases the arm is travelling to the next event's.
@@ -84,6 +93,12 @@ fn sample(
         });
     }
     Ok(ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases })
+}
+
+/// Configurations at the arm's rate from just after `from` (s after T0), held as they are.
+struct Path {
+    from: f64,
+    q: Vec<JointVector>,
 }
 
 fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, stroke: Stroke) -> PhaseSpan {
@@ -157,28 +172,51 @@ pub fn right_arm(
         return Ok(plan);
     }
     // The fingertip crosses the string at t_K: the optimisation keeps that sample.
-    let trajectory = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, phases)?;
+    let trajectory = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, &[], phases)?;
     let branches = poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect();
     Ok(RightPlan { planned: (trajectory, branches), wps })
 }
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
-/// (stopped); home while the right hand plays open strings.
-pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &Transit) -> Result<Planned, PlanError> {
+/// (stopped), the hold of an ornamented note moving along the string pressed; home while the
+/// right hand plays open strings.
+pub fn left_arm(
+    rig: &Rig,
+    g: &GuqinGeometry,
+    score: &Score,
+    o: &Onsets,
+    poses: &Poses,
+    transit: &Transit,
+) -> Result<Planned, PlanError> {
     let c = &rig.contact;
     let finger = Stroke::one(rig.hand(Side::Left)?.working_finger.unwrap_or(Finger::Index));
     let start = -rig.timing.preroll_s;
+    let rate = rig.arm(Side::Left).rate_hz;
     let mut contacts = Vec::new();
+    let mut paths = Vec::new();
     let mut phases = Vec::new();
     let mut last = start;
     for ep in &poses.events {
         let (e, t_k) = (&score.events[ep.i], o.t_k[ep.i]);
         let first = if e.stopped() { Phase::Press } else { Phase::Touch };
         let on = t_k - c.contact_lead_s;
-        let off = t_k + o.contact_hold[ep.i];
+        let held = o.contact_hold[ep.i];
+        let off = t_k + held;
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
         let [app, contact] = [ep.q[0], ep.q[1]];
-        contacts.push([(a0, app), (on, contact), (off, contact), (rel, app)].map(|(t, q)| Waypoint { t, q }).to_vec());
+        let mut way = vec![(a0, app), (on, contact)];
+        let ornaments = e.ornaments.scaled(score.kappa);
+        let mut left_at = contact;
+        if let (false, Some(u)) = (ornaments.is_empty(), e.articulation.left_fraction()) {
+            let steps = (ornaments.moves_until(held) * rate).ceil() as usize;
+            let along = (1..=steps).map(|k| ornaments.fraction(u, held, k as f64 / rate));
+            let q = crate::poses::pressed_path(rig, g, e.string, e.articulation, along, contact, e.index)?;
+            left_at = q.last().copied().unwrap_or(contact);
+            way.extend([(t_k, contact), (t_k + steps as f64 / rate, left_at)]);
+            paths.push(Path { from: t_k, q });
+        }
+        way.extend([(off, left_at), (rel, app)]);
+        contacts.push(way.into_iter().map(|(t, q)| Waypoint { t, q }).collect::<Vec<_>>());
         phases.extend([
             span(e.index, Phase::Approach, a0, on, finger),
             span(e.index, first, on, t_k, finger),
@@ -194,7 +232,7 @@ pub fn left_arm(rig: &Rig, score: &Score, o: &Onsets, poses: &Poses, transit: &T
     let mut ways = vec![finger.extended(); contacts.len() + 1];
     ways[0] = Extended::NONE;
     let wps = transit.join(poses.home, &contacts, &ways, start, end);
-    let trajectory = sample(rig, Side::Left, &poses.model, &wps, &[], phases)?;
+    let trajectory = sample(rig, Side::Left, &poses.model, &wps, &[], &paths, phases)?;
     Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
 }
 

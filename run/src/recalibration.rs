@@ -70,6 +70,7 @@ mod tests {
             index: i + 1,
             string,
             articulation: if harmonic { Articulation::Harmonic { hui: 7 } } else { Articulation::Open },
+            ornaments: Default::default(),
             score_finger: finger,
             finger,
             t_k: i as f64,

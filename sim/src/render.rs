@@ -161,7 +161,7 @@ pub fn ideal(score: &Score, rig: &Rig, tuning_hz: [f64; STRING_COUNT], noise_dbf
                 plucks.push((t, s, string.sounding_pitch()));
             }
             Action::Touch(s, x) => inst.strings[s].set_touch(x.map(|fraction| Touch { fraction, force: TOUCH_FORCE })),
-            Action::Stop(s, x) => inst.strings[s].set_stop(x),
+            Action::Stop(s, x) => inst.strings[s].set_stop(x, 0.0),
         }
     }
     inst.render(&mut out[at..]);

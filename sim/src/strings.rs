@@ -19,6 +19,12 @@ const TOUCH_DAMPING_PER_UNIT: f64 = 5.0;
 const PRESS_ABSORPTION: f64 = 0.05;
 /// Modes quieter than this are dropped.
 const SILENT: f64 = 1e-7;
+/// Extra decay while a pressed fingertip slides along the string (1/s): the friction of the
+/// press. A slide of 0.15 s costs 2 dB; one of two seconds leaves the string all but silent.
+const SLIDE_DAMPING: f64 = 1.5;
+/// How much more a light press damps a slide: at the threshold of a press the slide damps
+/// `1 + LIGHT_SLIDE_FACTOR` times as much as at a full press.
+const LIGHT_SLIDE_FACTOR: f64 = 4.0;
 
 #[derive(Debug, Clone)]
 struct Mode {
@@ -46,13 +52,15 @@ pub struct VibratingString {
     /// Sounding fraction: 1 when open, x while pressed at x.
     stop: f64,
     touch: Option<Touch>,
+    /// Extra decay of a slide under way (1/s), 0 while the stop rests.
+    friction: f64,
     modes: Vec<Mode>,
     dirty: bool,
 }
 
 impl VibratingString {
     pub fn new(f0: f64) -> Self {
-        VibratingString { f0, stop: 1.0, touch: None, modes: Vec::new(), dirty: false }
+        VibratingString { f0, stop: 1.0, touch: None, friction: 0.0, modes: Vec::new(), dirty: false }
     }
 
     /// The fundamental the open or pressed string sounds now.
@@ -98,9 +106,19 @@ impl VibratingString {
         }
     }
 
-    /// Pressed to the board at `fraction` (None: released, the open string sounds).
-    pub fn set_stop(&mut self, fraction: Option<f64>) {
+    /// Pressed to the board at `fraction` (None: released, the open string sounds). A press that
+    /// moves from one step to the next is a slide: the partials glide with the sounding length,
+    /// the string rings on, and the press's friction damps it, the more the lighter the press
+    /// (`lightness` 0 at a full press, 1 at the threshold of one).
+    pub fn set_stop(&mut self, fraction: Option<f64>, lightness: f64) {
         let stop = fraction.unwrap_or(1.0).clamp(0.05, 1.0);
+        let sliding = stop != self.stop && stop < 1.0 && self.stop < 1.0;
+        let friction =
+            if sliding { SLIDE_DAMPING * (1.0 + LIGHT_SLIDE_FACTOR * lightness.clamp(0.0, 1.0)) } else { 0.0 };
+        if friction != self.friction {
+            self.friction = friction;
+            self.dirty = true;
+        }
         if stop != self.stop {
             if (stop == 1.0) != (self.stop == 1.0) {
                 for m in &mut self.modes {
@@ -118,7 +136,7 @@ impl VibratingString {
         for i in 0..self.modes.len() {
             let k = self.modes[i].k;
             let f = self.partial_hz(k);
-            let mut sigma = DECAY[0] + DECAY[1] * f + DECAY[2] * f * f;
+            let mut sigma = DECAY[0] + DECAY[1] * f + DECAY[2] * f * f + self.friction;
             if let Some(t) = self.touch {
                 // Only the sounding part vibrates; a touch beyond the stop does nothing.
                 let x = t.fraction / self.stop;
@@ -300,9 +318,9 @@ mod tests {
     #[test]
     fn press_shortens_the_string() {
         let mut s = VibratingString::new(146.83);
-        s.set_stop(Some(0.56));
+        s.set_stop(Some(0.56), 0.0);
         assert!((s.sounding_f0() - 146.83 / 0.56).abs() < 1e-9);
-        s.set_stop(None);
+        s.set_stop(None, 0.0);
         assert_eq!(s.sounding_f0(), 146.83);
     }
 }
@@ -358,7 +376,7 @@ mod spectral_tests {
         let f0 = Tuning::zheng_diao().0[6];
         let x = HuiPosition::new(7.6).unwrap().fraction();
         let mut inst = Instrument::new([f0; 7]);
-        inst.strings[0].set_stop(Some(x));
+        inst.strings[0].set_stop(Some(x), 0.0);
         inst.strings[0].pluck(0.08, 0.2);
         let mut out = vec![0.0; SAMPLE_RATE as usize];
         inst.render(&mut out);
@@ -369,5 +387,86 @@ mod spectral_tests {
             .max_by(|a, b| amplitude(&out, *a).total_cmp(&amplitude(&out, *b)))
             .unwrap();
         assert!(cents(heard, want).abs() < 2.0, "{heard} Hz vs {want} Hz");
+    }
+}
+
+#[cfg(test)]
+mod slide_tests {
+    use super::*;
+    use audio::contour::{cents, track};
+    use guqin_core::instrument::{HuiPosition, StringId, Tuning};
+
+    const STEPS_PER_S: usize = 1000;
+
+    /// String 5 of zheng diao plucked stopped at hui 10, then slid to hui 9 over 0.15 s from
+    /// 0.3 s (minimum jerk), stepped as the world steps; `release` lets go at that time.
+    fn slide(release: Option<f64>) -> (Vec<f32>, f64, impl Fn(f64) -> f64) {
+        let open = Tuning::zheng_diao().open(StringId::new(5).unwrap());
+        let (a, b) = (HuiPosition::new(10.0).unwrap().fraction(), HuiPosition::new(9.0).unwrap().fraction());
+        let at = move |t: f64| {
+            let s = ((t - 0.3) / 0.15).clamp(0.0, 1.0);
+            a + (b - a) * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+        };
+        let mut string = VibratingString::new(open);
+        string.set_stop(Some(a), 0.0);
+        string.pluck(0.08, 0.2);
+        let step = SAMPLE_RATE as usize / STEPS_PER_S;
+        let mut out = Vec::new();
+        for k in 0..STEPS_PER_S {
+            let t = k as f64 / STEPS_PER_S as f64;
+            let pressed = release.is_none_or(|r| t < r);
+            string.set_stop(pressed.then(|| at(t)), 0.0);
+            let mut buf = vec![0.0; step];
+            string.render_into(&mut buf);
+            out.extend(buf.iter().map(|v| *v as f32));
+        }
+        (out, open, at)
+    }
+
+    #[test]
+    fn a_slide_from_hui_10_to_hui_9_glides_the_pitch_with_the_finger_at_every_instant() {
+        let (x, open, at) = slide(None);
+        let pitch = |t: f64| open / at(t);
+        assert!((pitch(0.0) / open - 4.0 / 3.0).abs() < 1e-12 && (pitch(0.9) / open - 1.5).abs() < 1e-12);
+        // The step's position holds for its millisecond: the pitch sounds it half a step late.
+        let sounding = |t: f64| pitch(t - 0.0005);
+        let contour = track(&x, f64::from(SAMPLE_RATE), 0.05, 0.9, sounding);
+        assert!(contour.len() >= 165, "{} of 171 frames pitched", contour.len());
+        let worst = contour.iter().map(|p| cents(p.f0_hz, sounding(p.t)).abs()).fold(0.0, f64::max);
+        assert!(worst < 2.0, "worst {worst:.2} cents off the finger's position");
+    }
+
+    #[test]
+    fn a_slide_let_go_halfway_falls_to_the_open_string_and_all_but_silence() {
+        let (x, open, at) = slide(Some(0.375));
+        let rate = f64::from(SAMPLE_RATE);
+        let rms = |from: f64, to: f64| {
+            let s = &x[(from * rate) as usize..(to * rate) as usize];
+            (s.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>() / s.len() as f64).sqrt()
+        };
+        let drop = 20.0 * (rms(0.33, 0.37) / rms(0.38, 0.42)).log10();
+        assert!(drop > 20.0, "{drop:.1} dB quieter after the release");
+        assert!(track(&x, rate, 0.45, 0.9, |t| open / at(t)).is_empty(), "no stopped pitch after the release");
+        let heard = track(&x, rate, 0.45, 0.9, |_| open);
+        assert!(heard.len() > 60 && heard.iter().all(|p| cents(p.f0_hz, open).abs() < 5.0), "the open string rings");
+    }
+
+    #[test]
+    fn a_slow_or_light_slide_dies_out_faster_than_the_string_alone() {
+        let decay = |sliding: bool, lightness: f64| {
+            let mut s = VibratingString::new(110.0);
+            s.set_stop(Some(0.75), 0.0);
+            s.pluck(0.08, 0.2);
+            for k in 0..2000 {
+                let x = if sliding { 0.75 - 0.1 * k as f64 / 2000.0 } else { 0.75 };
+                s.set_stop(Some(x), lightness);
+                let mut buf = vec![0.0; 48];
+                s.render_into(&mut buf);
+            }
+            s.partial_amplitude(1)
+        };
+        let (rest, slid, light) = (decay(false, 0.0), decay(true, 0.0), decay(true, 1.0));
+        assert!(slid < rest * 0.1, "two seconds of sliding: {slid} against {rest} at rest");
+        assert!(light < slid * 0.01, "a light press: {light} against {slid}");
     }
 }

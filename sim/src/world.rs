@@ -305,7 +305,6 @@ impl World {
             let is_left = ai == 0;
             let before = std::mem::take(&mut self.arms[ai].tips);
             for ((finger, p0), (_, p1)) in before.iter().zip(&now) {
-                let speed = (p1 - p0).norm() / STEP_S;
                 for s in StringId::all() {
                     let (_, r0, h0) = string_coords(&self.geometry, s, p0);
                     let (u1, r1, h1) = string_coords(&self.geometry, s, p1);
@@ -315,6 +314,8 @@ impl World {
                     if let Some((alpha, depth)) = self.catch_and_release(ai, *finger, s, (r0, h0), (r1, h1)) {
                         plucks.push((alpha, s, u1, depth));
                     }
+                    // Across the string and down: a fingertip sliding along it stays on it.
+                    let speed = (r1 - r0).hypot(h1 - h0) / STEP_S;
                     if r1.abs() < CONTACT_HALF_WIDTH && h1 < 0.0 && speed < RESTING_SPEED {
                         let slot = &mut resting[s.index()];
                         if slot.is_none_or(|(_, d)| -h1 > d) {
@@ -341,17 +342,19 @@ impl World {
             });
             let vs = &mut self.instrument.strings[i];
             match state {
-                Some((ExcitationKind::Press, u, _)) => {
+                Some((ExcitationKind::Press, u, depth)) => {
+                    let height = line.at(u).z;
+                    let lightness = 1.0 - (depth - PRESS_FRACTION * height) / ((1.0 - PRESS_FRACTION) * height);
                     vs.set_touch(None);
-                    vs.set_stop(Some(u));
+                    vs.set_stop(Some(u), lightness);
                 }
                 Some((_, u, depth)) => {
-                    vs.set_stop(None);
+                    vs.set_stop(None, 0.0);
                     vs.set_touch(Some(Touch { fraction: u, force: TACTILE_UNITS_PER_MM * depth * 1000.0 }));
                 }
                 None => {
                     vs.set_touch(None);
-                    vs.set_stop(None);
+                    vs.set_stop(None, 0.0);
                 }
             }
             let now = state.map(|(k, u, _)| (k, u));

@@ -183,7 +183,15 @@ fn twin(tuning: &Tuning, played: &Played, brushed: &Played, seed: u64) -> Vec<f3
             .enumerate()
             .map(|(i, &(t, string, articulation))| {
                 let ioi = notes.get(i + 1).map_or(IOI_S, |next| next.0 - t);
-                Event { index: i + 1, string, ioi, finger: Finger::Index, articulation, with: None }
+                Event {
+                    index: i + 1,
+                    string,
+                    ioi,
+                    finger: Finger::Index,
+                    articulation,
+                    with: None,
+                    ornaments: Default::default(),
+                }
             })
             .collect();
         let score = Score { title: "performed".into(), tuning: *tuning, kappa: 1.0, events };

@@ -12,6 +12,7 @@ pub fn event(index: usize, string: u8, articulation: Articulation, t_k: f64) -> 
         index,
         string,
         articulation,
+        ornaments: Default::default(),
         score_finger: Finger::Middle,
         finger: Finger::Middle,
         t_k,

@@ -9,6 +9,7 @@ use super::streaming::ScheduleWindow;
 use crate::clock::{Span, Stamp};
 use crate::geometry::GuqinGeometry;
 use crate::instrument::{Articulation, StringId, Tuning};
+use crate::ornament::Ornaments;
 use crate::rig::{CameraConfig, Rig};
 use crate::robot::JointVector;
 use crate::robot::Side;
@@ -265,6 +266,10 @@ pub struct ScheduledEvent {
     pub string: StringId,
     #[serde(flatten)]
     pub articulation: Articulation,
+    /// The left hand's ornaments on this stopped note, in performance time (the score's times
+    /// scaled by kappa); the vibrato sways in whole cycles within the contact window.
+    #[serde(default, skip_serializing_if = "Ornaments::is_empty")]
+    pub ornaments: Ornaments,
     pub score_finger: Finger,
     /// The working finger the planner assigned (paper eq. 6).
     pub finger: Finger,
