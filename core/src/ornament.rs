@@ -248,6 +248,11 @@ impl Ornaments {
         }
     }
 
+    /// Where the finger ends, for a note stopped at `at`: the last slide's place, or its own.
+    pub fn end_fraction(&self, at: f64) -> f64 {
+        self.slides.last().map_or(at, |s| s.to.fraction())
+    }
+
     /// Where the approach starts, as a sounding fraction.
     pub fn approach_start(&self, at: f64) -> Option<f64> {
         self.approach.map(|a| match a.kind {
@@ -270,7 +275,9 @@ impl Ornaments {
     /// The whole cycles of vibrato in a note of `ioi` s: (start, end) s after the pluck.
     pub fn vibrato_window(&self, ioi: f64) -> Option<(f64, f64)> {
         let v = self.vibrato?;
-        let cycles = ((self.vibrato_end(ioi) - v.start) * v.rate).floor();
+        // Whole cycles, a hair's breadth under a whole number counted whole: the same window
+        // whichever way the note's length was summed.
+        let cycles = ((self.vibrato_end(ioi) - v.start) * v.rate + 1e-6).floor();
         (cycles >= 1.0).then(|| (v.start, v.start + cycles / v.rate))
     }
 }

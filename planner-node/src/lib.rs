@@ -241,8 +241,9 @@ fn schedule_id(req: &CompileRequest) -> u64 {
 mod tests {
     use super::*;
     use guqin_core::geometry::GuqinGeometry;
+    use guqin_core::instrument::Articulation;
     use guqin_core::rig::Rig;
-    use guqin_core::score::{load_score, parse_score};
+    use guqin_core::score::{Finger, load_score, parse_score};
 
     /// A request for a score of `scores/` on the default rig and the nominal instrument.
     pub(crate) fn request(score_file: &str) -> CompileRequest {
@@ -593,6 +594,70 @@ mod tests {
         // A score that plans as it is keeps the rig's primitives.
         let open = request("cang-hai-xiao-open.toml");
         assert_eq!(feasible(&open).unwrap().rig.contact, open.rig.contact);
+    }
+
+    /// Sounding fraction and height above the string of the left fingertip at `t` s after T0.
+    fn left_tip_on(req: &CompileRequest, s: &Schedule, string: guqin_core::instrument::StringId, t: f64) -> (f64, f64) {
+        let (rig, g) = (&req.rig, &req.geometry);
+        let traj = &s.left;
+        let q = traj.sample(t - traj.latency_s).unwrap();
+        let finger = rig.hand(Side::Left).unwrap().working_finger.unwrap_or(Finger::Index);
+        let tip = trajectory::fingertip(rig, g, Side::Left, &q, finger, finger.into()).unwrap();
+        let line = g.string(string);
+        let along = line.longyin - line.yueshan;
+        let u = (tip - line.yueshan).dot(&along) / along.norm_squared();
+        (u, tip.z - line.at(u).z)
+    }
+
+    #[test]
+    fn the_left_hand_slides_and_sways_pressed_along_the_string_as_the_score_asks() {
+        let req = feasible(&request("left-hand.toml")).unwrap();
+        let s = compile(&req).unwrap();
+        assert_eq!(s.validate(), Ok(()));
+        let (mut checked, mut worst) = (0, 0.0f64);
+        for (e, se) in req.score.events.iter().zip(&s.events).filter(|(e, _)| !e.ornaments.is_empty()) {
+            let Articulation::Stopped { hui } = e.articulation else { unreachable!("ornaments are on stopped notes") };
+            let contact = se.contact.unwrap();
+            let (held, o) = (contact.off_s - se.t_k, &se.ornaments);
+            assert_eq!(o, &e.ornaments.scaled(req.score.kappa), "event {}: in performance time", e.index);
+            let (_, press) = left_tip_on(&req, &s, e.string, se.t_k);
+            // Up to the release, which begins at the contact window's end.
+            for k in 0..100 {
+                let t = held * k as f64 / 100.0;
+                let (u, z) = left_tip_on(&req, &s, e.string, se.t_k + t);
+                let want = o.fraction(hui.fraction(), held, t);
+                let mm = (u - want).abs() * req.rig.guqin.model.sounding_length * 1e3;
+                // Between the arm's samples (125 Hz for the UR5) the executor interpolates its
+                // joints: 0.5 mm of the string is about a cent.
+                assert!(mm < 0.5, "event {} at {t:.3} s: the fingertip {mm:.3} mm off its place", e.index);
+                worst = worst.max(mm);
+                assert!(
+                    (z - press).abs() < 1e-4,
+                    "event {} at {t:.3} s: {:.3} mm off the press",
+                    e.index,
+                    (z - press) * 1e3
+                );
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 9 * 100, "nine ornamented notes");
+        eprintln!("left-hand.toml at kappa {:.3}: the fingertip at most {worst:.3} mm off its place", req.score.kappa);
+    }
+
+    #[test]
+    fn a_slide_too_fast_for_the_left_arm_is_refused_naming_the_event_until_auto_kappa() {
+        let mut req = request("cang-hai-xiao-open.toml");
+        let toml = "[defaults]\nfinger = \"middle\"\n[[event]]\nstring = 4\nioi = 1.0\n\
+                    [[event]]\nstring = 5\nioi = 1.0\nmode = \"stopped\"\nhui = 10\n\
+                    [[event.slide]]\nto = 7\nat = 0.3\ndur = 0.03\n[[event]]\nstring = 6\nioi = 1.0\n";
+        req.score = parse_score(toml, "fast.toml").unwrap();
+        let err = compile(&req).unwrap_err();
+        assert!(
+            matches!(err, PlanError::OverLimit { event: 2, side: Side::Left, .. }),
+            "a three-hui slide in 30 ms: {err}"
+        );
+        let slowed = feasible(&req).unwrap();
+        assert!(slowed.score.kappa > 1.0 && compile(&slowed).is_ok(), "kappa {}", slowed.score.kappa);
     }
 
     #[test]

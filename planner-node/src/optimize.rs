@@ -79,6 +79,31 @@ impl Problem<'_> {
     }
 
     /// The first limit a trajectory breaks, if any.
+    /// The velocity or acceleration excess of `q` that needs the most slowing down (velocity
+    /// scales with 1/kappa, acceleration with 1/kappa^2): where a path is held as it is, the
+    /// kappa it needs.
+    pub fn worst_excess(&self, q: &[JointVector]) -> Option<Violation> {
+        let dt = 1.0 / self.rate_hz;
+        let mut worst: Option<(f64, Violation)> = None;
+        for k in 1..q.len() {
+            for (j, l) in self.model.limits.iter().enumerate() {
+                let v = ((q[k][j] - q[k - 1][j]) / dt).abs();
+                let mut found = vec![(v / l.velocity, (k, j, Quantity::Velocity, v, l.velocity))];
+                if k >= 2 {
+                    let a = ((q[k][j] - 2.0 * q[k - 1][j] + q[k - 2][j]) / (dt * dt)).abs();
+                    found
+                        .push(((a / self.accel_limit).sqrt(), (k - 1, j, Quantity::Acceleration, a, self.accel_limit)));
+                }
+                for (factor, v) in found {
+                    if factor > 1.0 + 1e-6 && worst.as_ref().is_none_or(|w| factor > w.0) {
+                        worst = Some((factor, v));
+                    }
+                }
+            }
+        }
+        worst.map(|w| w.1)
+    }
+
     pub fn violation(&self, q: &[JointVector]) -> Option<Violation> {
         let dt = 1.0 / self.rate_hz;
         for (k, s) in q.iter().enumerate() {

@@ -254,7 +254,8 @@ pub(crate) struct EventPoses {
     pub(crate) i: usize,
     /// The fingers it plays with.
     pub(crate) stroke: Stroke,
-    /// Right hand: hover, pre-pluck, pluck end, retract. Left hand: approach, contact.
+    /// Right hand: hover, pre-pluck, pluck end, retract. Left hand: approach, contact, and for a
+    /// note slid elsewhere the approach pose above its last place.
     pub(crate) q: Vec<JointVector>,
     /// Closed-form branch code of the contact with the string.
     pub(crate) branch: Option<u8>,
@@ -271,8 +272,10 @@ impl Poses {
     /// None unless the arm plays both.
     pub fn travel(&self, rig: &Rig, i: usize, j: usize) -> Option<(f64, Option<JointLimit>)> {
         let (from, to) = (self.of(i)?, self.of(j)?);
-        // The left hand leaves from its approach pose, where its release ends.
-        let leave = if self.side == Side::Right { &from.q[from.q.len() - 1] } else { &from.q[0] };
+        // The left hand leaves from its approach pose, where its release ends (above where a
+        // slide took it).
+        let leave =
+            if self.side == Side::Right { &from.q[from.q.len() - 1] } else { from.q.get(2).unwrap_or(&from.q[0]) };
         Some(self.problem(rig).rest_to_rest(leave, &to.q[0]))
     }
 
@@ -431,8 +434,28 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
         }
         targets.push(Targets { i, stroke: Stroke::one(finger), layers, contact: 1 });
     }
-    Ok(solver.poses(targets))
+    let mut poses = solver.poses(targets);
+    // A note slid elsewhere is let go there: the pose above its last place, reached from the
+    // contact along the string as the slide goes, is where the hand leaves from.
+    for ep in &mut poses.events {
+        let e = &score.events[ep.i];
+        let Some((string, articulation)) = e.left_note() else { continue };
+        let Some(u) = articulation.left_fraction() else { continue };
+        let (from, to) = (e.ornaments.approach_start(u).unwrap_or(u), e.ornaments.end_fraction(u));
+        if from == to {
+            continue;
+        }
+        let along = (1..=LEAVE_STEPS).map(|k| from + (to - from) * k as f64 / LEAVE_STEPS as f64);
+        let pressed = left_along(rig, g, string, articulation, along, ep.q[1], e.index, false)?;
+        let lifted = left_along(rig, g, string, articulation, [to], pressed[LEAVE_STEPS - 1], e.index, true)?;
+        ep.q.push(lifted[0]);
+    }
+    Ok(poses)
 }
+
+/// Steps along the string from a slid note's contact to its last place, each solved from the
+/// one before so the arm keeps its branch.
+const LEAVE_STEPS: usize = 50;
 
 /// Where the left hand's working fingertip goes on a string to touch or press it, and how the
 /// hand is turned there.
@@ -479,6 +502,22 @@ pub fn pressed_path(
     from: JointVector,
     event: usize,
 ) -> Result<Vec<JointVector>, PlanError> {
+    left_along(rig, g, string, articulation, fractions, from, event, false)
+}
+
+/// The left arm along `string` at each sounding fraction in turn from `from`: pressed, or
+/// `lifted` to the approach pose above the string.
+#[allow(clippy::too_many_arguments)]
+fn left_along(
+    rig: &Rig,
+    g: &GuqinGeometry,
+    string: guqin_core::instrument::StringId,
+    articulation: Articulation,
+    fractions: impl IntoIterator<Item = f64>,
+    from: JointVector,
+    event: usize,
+    lifted: bool,
+) -> Result<Vec<JointVector>, PlanError> {
     let side = Side::Left;
     let model = rig.arm_model(side)?;
     let finger = rig.hand(side)?.working_finger.unwrap_or(Finger::Index);
@@ -486,7 +525,10 @@ pub fn pressed_path(
         .hand(side)?
         .tip_in_flange(finger, Extended::from(finger))
         .ok_or(PlanError::NoFinger { event, string: string.number() })?;
-    let contact = LeftContact::of(rig, g, string, articulation, finger);
+    let mut contact = LeftContact::of(rig, g, string, articulation, finger);
+    if lifted {
+        contact.depth = rig.contact.approach;
+    }
     let base_from_guqin = rig.arm(side).base.iso().inverse() * g.world_from_guqin.iso();
     let rotation = UnitQuaternion::from_rotation_matrix(&contact.hand);
     let mut q = from;

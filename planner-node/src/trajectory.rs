@@ -60,12 +60,16 @@ fn sample(
     for &t in anchors {
         fixed[index(t)] = true;
     }
-    // A path along the string is the reference and is held: the fingertip stays pressed.
+    // A path along the string is the reference and is held: the fingertip stays pressed. Its
+    // configurations are at its own times, interpolated onto the servo grid.
     for p in paths {
-        for (k, q) in p.q.iter().enumerate() {
-            let i = index(p.from + (k + 1) as f64 / rate);
-            reference[i] = *q;
-            fixed[i] = true;
+        let end = p.from + p.q.len() as f64 / rate;
+        for (i, (r, f)) in reference.iter_mut().zip(fixed.iter_mut()).enumerate() {
+            let t = t0 + i as f64 / rate;
+            if t > p.from && t <= end {
+                *r = p.at(t, rate);
+                *f = true;
+            }
         }
     }
     let problem = Problem { model, accel_limit: rig.arm(side).accel_limit, rate_hz: rate, lambda: rig.planner.lambda };
@@ -95,10 +99,23 @@ fn sample(
     Ok(ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases })
 }
 
-/// Configurations at the arm's rate from just after `from` (s after T0), held as they are.
+/// Configurations at the arm's rate from just after `from` (s after T0), held as they are;
+/// the one at `from` is the contact the path starts from.
 struct Path {
     from: f64,
+    start: JointVector,
     q: Vec<JointVector>,
+}
+
+impl Path {
+    /// The configuration at `t` (from < t <= its end), between its samples.
+    fn at(&self, t: f64, rate: f64) -> JointVector {
+        let x = ((t - self.from) * rate).clamp(0.0, self.q.len() as f64);
+        let k = (x.floor() as usize).min(self.q.len() - 1);
+        let (a, b) = (if k == 0 { self.start } else { self.q[k - 1] }, self.q[k]);
+        let w = x - k as f64;
+        std::array::from_fn(|j| a[j] + (b[j] - a[j]) * w)
+    }
 }
 
 fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, stroke: Stroke) -> PhaseSpan {
@@ -208,14 +225,30 @@ pub fn left_arm(
         let ornaments = e.ornaments.scaled(score.kappa);
         let mut left_at = contact;
         if let (false, Some(u)) = (ornaments.is_empty(), e.articulation.left_fraction()) {
-            let steps = (ornaments.moves_until(held) * rate).ceil() as usize;
-            let along = (1..=steps).map(|k| ornaments.fraction(u, held, k as f64 / rate));
+            // On the servo grid (the trajectory's samples are at start + k / rate), from the
+            // last sample at or before the pluck to the first after the last move.
+            let from = start + ((t_k - start) * rate).floor() / rate;
+            let steps = ((t_k + ornaments.moves_until(held) - from) * rate).ceil() as usize;
+            let along = (1..=steps).map(|k| ornaments.fraction(u, held, from + k as f64 / rate - t_k));
             let q = crate::poses::pressed_path(rig, g, e.string, e.articulation, along, contact, e.index)?;
+            // Held as it is, the path itself must be within the arm's limits.
+            let checked: Vec<JointVector> = std::iter::repeat_n(contact, 2).chain(q.iter().copied()).collect();
+            if let Some((_, joint, quantity, value, limit)) = poses.problem(rig).worst_excess(&checked) {
+                return Err(PlanError::OverLimit {
+                    event: e.index,
+                    side: Side::Left,
+                    joint: joint + 1,
+                    quantity,
+                    value,
+                    limit,
+                });
+            }
             left_at = q.last().copied().unwrap_or(contact);
-            way.extend([(t_k, contact), (t_k + steps as f64 / rate, left_at)]);
-            paths.push(Path { from: t_k, q });
+            way.extend([(from, contact), (from + steps as f64 / rate, left_at)]);
+            paths.push(Path { from, start: contact, q });
         }
-        way.extend([(off, left_at), (rel, app)]);
+        let lift = ep.q.get(2).copied().unwrap_or(app);
+        way.extend([(off, left_at), (rel, lift)]);
         contacts.push(way.into_iter().map(|(t, q)| Waypoint { t, q }).collect::<Vec<_>>());
         phases.extend([
             span(e.index, Phase::Approach, a0, on, finger),
