@@ -120,11 +120,16 @@ const PITCH_ALIKE_CENTS: f64 = 30.0;
 ///
 /// The right hand may brush a string the score never plays: the open tones of those strings
 /// (`brushed`) are listened for as a second string at an onset, never as the event itself.
+///
+/// A note the left hand slides into (chuo, zhu) reaches its pitch only after the approach:
+/// `settles` holds those events' onsets (as `events`) and how long their approach lasts, and
+/// the pitch is heard after it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Listening {
     pub candidates: Vec<Candidate>,
     pub events: Vec<(f64, Candidate)>,
     pub brushed: Vec<Candidate>,
+    pub settles: Vec<(f64, f64)>,
 }
 
 impl Listening {
@@ -140,27 +145,45 @@ impl Listening {
             .map(|s| Candidate { string: s, f0: tuning.open(s) })
             .filter(|o| candidates.iter().all(|c| cents(c.f0, o.f0).abs() >= PITCH_ALIKE_CENTS))
             .collect();
-        Listening { candidates, events, brushed }
+        Listening { candidates, events, brushed, settles: Vec::new() }
     }
 
     /// For a schedule's notes (a chord's two strings at its onset) at their t_K.
     pub fn of_schedule(schedule: &guqin_core::protocol::Schedule) -> Listening {
-        Listening::of(&schedule.tuning, schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k))))
+        let l = Listening::of(
+            &schedule.tuning,
+            schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k))),
+        );
+        let t0 = schedule.events.first().map_or(0.0, |e| e.t_k);
+        l.settling(schedule.events.iter().filter_map(|e| e.ornaments.approach.map(|a| (e.t_k - t0, a.dur))))
     }
 
     /// For a score played at its own timing.
     pub fn of_score(score: &guqin_core::score::Score) -> Listening {
-        Listening::of(
+        let onsets = score.ideal_onsets();
+        let l = Listening::of(
             &score.tuning,
-            score.events.iter().zip(score.ideal_onsets()).flat_map(|(e, t)| e.notes().map(move |(s, a)| (s, a, t))),
+            score.events.iter().zip(&onsets).flat_map(|(e, t)| e.notes().map(move |(s, a)| (s, a, *t))),
+        );
+        let t0 = onsets.first().copied().unwrap_or(0.0);
+        l.settling(
+            score
+                .events
+                .iter()
+                .zip(&onsets)
+                .filter_map(|(e, t)| e.ornaments.approach.map(|a| (t - t0, a.dur * score.kappa))),
         )
+    }
+
+    fn settling(self, settles: impl IntoIterator<Item = (f64, f64)>) -> Listening {
+        Listening { settles: settles.into_iter().collect(), ..self }
     }
 }
 
 impl From<Vec<Candidate>> for Listening {
     /// Candidates with no score to follow.
     fn from(candidates: Vec<Candidate>) -> Listening {
-        Listening { candidates, events: Vec::new(), brushed: Vec::new() }
+        Listening { candidates, events: Vec::new(), brushed: Vec::new(), settles: Vec::new() }
     }
 }
 
@@ -189,6 +212,8 @@ impl Detection {
 /// Streaming analyser: push samples as they come, take detections as they are ready.
 pub struct Analyzer {
     candidates: Vec<Candidate>,
+    /// Events whose pitch is heard only after an approach: (score time, approach s).
+    settles: Vec<(f64, f64)>,
     /// Open tones of strings the score never plays, heard only as a second string.
     brushed: Vec<Candidate>,
     /// The score's events (onset after the first, pitch), and the first pluck heard.
@@ -218,9 +243,10 @@ pub struct Analyzer {
 
 impl Analyzer {
     pub fn new(listening: impl Into<Listening>) -> Self {
-        let Listening { candidates, events, brushed } = listening.into();
+        let Listening { candidates, events, brushed, settles } = listening.into();
         Analyzer {
             candidates,
+            settles,
             brushed,
             events,
             first_onset: None,
@@ -244,8 +270,8 @@ impl Analyzer {
     /// Listens for `listening` from now on (a streamed schedule's next window came), the
     /// stream's state kept.
     pub fn listen_for(&mut self, listening: impl Into<Listening>) {
-        let Listening { candidates, events, brushed } = listening.into();
-        (self.candidates, self.events, self.brushed) = (candidates, events, brushed);
+        let Listening { candidates, events, brushed, settles } = listening.into();
+        (self.candidates, self.events, self.brushed, self.settles) = (candidates, events, brushed, settles);
     }
 
     /// Analyses a whole recording.
@@ -360,7 +386,8 @@ impl Analyzer {
             self.onset_frame();
         }
         self.pick_peaks(flush);
-        let ready_after = (PITCH_DELAY_S * f64::from(SAMPLE_RATE)) as u64 + PITCH_FFT as u64;
+        let longest = self.settles.iter().map(|s| s.1).fold(0.0, f64::max);
+        let ready_after = ((PITCH_DELAY_S + longest) * f64::from(SAMPLE_RATE)) as u64 + PITCH_FFT as u64;
         let mut out = Vec::new();
         while let Some(&onset) = self.pending.front() {
             if !flush && onset + ready_after > self.end() {
@@ -458,7 +485,14 @@ impl Analyzer {
 
     /// The acoustic event starting at `onset`, with each string that the new energy shows.
     fn describe(&mut self, onset: u64) -> Vec<Detection> {
-        let delay = (PITCH_DELAY_S * f64::from(SAMPLE_RATE)) as i64;
+        let (t, _) = self.score_time(onset);
+        let settle = self
+            .settles
+            .iter()
+            .filter(|(te, _)| (te - t).abs() <= FOLLOW_WINDOW_S)
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .map_or(0.0, |s| s.1);
+        let delay = ((PITCH_DELAY_S + settle) * f64::from(SAMPLE_RATE)) as i64;
         let after = self.window(onset as i64 + delay, PITCH_FFT);
         let before = self.window(onset as i64 - BEFORE_LEN as i64 - 48, BEFORE_LEN);
         let (mut spectrum, mut b) = (Vec::new(), Vec::new());

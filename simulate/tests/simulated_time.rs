@@ -70,3 +70,20 @@ fn the_same_seed_plays_the_same_performance() {
     assert_eq!(a.captured, b.captured);
     assert_eq!(a.audio, b.audio);
 }
+
+#[test]
+fn every_plucked_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_once_settled() {
+    // Two slides up and two down, chuo, zhu, yin, nao: the plucks are heard at their strings and
+    // pitches (a chuo or zhu after its approach), and no slide or sway is taken for a pluck.
+    for seed in 1..=3 {
+        let cfg = WorldConfig { seed, registration_mm: 0.0, ..WorldConfig::default() };
+        let rig = Rig::default_rig().unwrap();
+        let mut sim = Simulation::new(&rig, &cfg).unwrap();
+        let geometry = sim.locate().unwrap().geometry;
+        let req = planner::feasible(&CompileRequest { score: score("left-hand.toml"), rig, geometry }).unwrap();
+        let schedule = planner::compile(&req).unwrap();
+        assert!(schedule.events.iter().filter(|e| e.ornaments.approach.is_some()).count() >= 3);
+        let m = sim.trial(&schedule, 1).unwrap().metrics;
+        assert_eq!((m.events, m.correct, m.unmatched, m.wrong, m.extra), (16, 16, 0, 0, 0), "seed {seed}: {m:?}");
+    }
+}
