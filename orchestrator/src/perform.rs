@@ -56,9 +56,19 @@ impl Performance {
 /// Runs the performance; returns the metrics of every trial.
 pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result<Performance> {
     let mut session = Session::open(opts, cancel)?;
+    // Where the instrument is now known, kappa is searched again on it: a slide or a stroke that
+    // was within the joints' limits on the nominal instrument may not be on the located one.
+    let (mut score, mut rig) = (opts.score.clone(), opts.rig.clone());
+    if opts.auto_kappa && opts.schedule.is_none() {
+        let changed = crate::commands::auto_kappa_on(&mut score, &mut rig, session.geometry.clone())
+            .map_err(crate::session::PlanRefused::from)?;
+        if score.kappa != opts.score.kappa || rig.contact != opts.rig.contact || rig.pluck != opts.rig.pluck {
+            changed.iter().for_each(|l| eprintln!("on the located instrument, {l}"));
+        }
+    }
     let mut schedule = match &opts.schedule {
         Some(compiled) => session.hand_out(compiled.clone())?,
-        None => session.prepare(&opts.score, &opts.rig)?,
+        None => session.prepare(&score, &rig)?,
     };
     let folder = RunFolder::new(&opts.out);
     std::fs::write(folder.schedule_file(), encode(&schedule))?;
@@ -78,8 +88,8 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
         });
         let (recalibrated, done) = crate::recalibrate::recalibrate(&mut session, opts, budget, start, trial, queue)?;
         std::fs::write(folder.primitives(), recalibrated.to_toml())?;
-        let rig = Rig { primitives: Some(recalibrated.clone()), ..opts.rig.clone() };
-        schedule = session.prepare(&opts.score, &rig)?;
+        let rig = Rig { primitives: Some(recalibrated.clone()), ..rig.clone() };
+        schedule = session.prepare(&score, &rig)?;
         std::fs::write(folder.replanned_schedule(trial + 1), encode(&schedule))?;
         library = Some(recalibrated);
         recalibrations.push(done);

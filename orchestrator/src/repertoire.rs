@@ -161,7 +161,8 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
                 (s.performance, s.schedule)
             })
         }
-        // The live session locates the instrument itself: the kappa searched on the nominal one.
+        // The live session locates the instrument itself: the kappa searched on the nominal one,
+        // then again on the located one.
         Some(live) => {
             if let Err(e) = crate::commands::auto_kappa(&mut score, &mut rig) {
                 phrase.refused = Some((Stage::Plan, e.to_string()));
@@ -170,6 +171,7 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
             phrase.kappa = Some(score.kappa);
             let perform = PerformOptions {
                 bin_dir: live.bin_dir.clone(),
+                auto_kappa: true,
                 ..PerformOptions::on_twin(score, rig.clone(), 1, opts.world.seed, out, None, live.node_timeout)
             };
             crate::perform::perform(&perform, live.cancel.clone())
@@ -181,7 +183,10 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
         Ok((performance, schedule))
     });
     match played {
-        Ok((performance, schedule)) => phrase.played = Some(Played::of(run, &schedule, &performance.trials[0])),
+        Ok((performance, schedule)) => {
+            phrase.kappa = Some(schedule.kappa);
+            phrase.played = Some(Played::of(run, &schedule, &performance.trials[0]));
+        }
         Err(e) if e.downcast_ref::<PlanRefused>().is_some() => phrase.refused = Some((Stage::Plan, e.to_string())),
         Err(e) => phrase.refused = Some((Stage::Run, format!("{e:#}"))),
     }

@@ -45,6 +45,9 @@ pub struct PerformOptions {
     pub recalibrate: Option<run::calibration::Budget>,
     /// A schedule compiled already (`guqin plan --out`), played as it is instead of planning.
     pub schedule: Option<Schedule>,
+    /// Search kappa again on the instrument vision located (`--auto-kappa`: the first search
+    /// was on the rig's nominal geometry, before any node was up).
+    pub auto_kappa: bool,
 }
 
 impl PerformOptions {
@@ -79,6 +82,7 @@ impl PerformOptions {
             listen: Listen::Twin,
             recalibrate: None,
             schedule: None,
+            auto_kappa: false,
         }
     }
 }
@@ -300,6 +304,13 @@ impl std::fmt::Display for PlanRefused {
 }
 
 impl std::error::Error for PlanRefused {}
+
+impl From<planner::PlanError> for PlanRefused {
+    /// The planner's refusal, planned in this process.
+    fn from(e: planner::PlanError) -> PlanRefused {
+        PlanRefused(PlanFailure { event: e.event(), message: e.to_string() })
+    }
+}
 
 /// Nodes refused the schedule (exit status 2): each with its reason.
 #[derive(Debug, thiserror::Error)]

@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Context;
 use guqin_core::geometry::GuqinGeometry;
 use guqin_core::primitives::PrimitiveLibrary;
-use guqin_core::protocol::{CompileRequest, PlanFailure, Schedule, encode};
+use guqin_core::protocol::{CompileRequest, Schedule, encode};
 use guqin_core::rig::Rig;
 use guqin_core::score::Score;
 use run::RunFolder;
@@ -89,7 +89,7 @@ impl SimulatedStage {
 impl Stage for SimulatedStage {
     fn prepare(&mut self, score: &Score, rig: &Rig) -> anyhow::Result<Schedule> {
         let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry: self.geometry.clone() };
-        Ok(planner::compile(&req).map_err(|e| PlanRefused(PlanFailure { event: e.event(), message: e.to_string() }))?)
+        Ok(planner::compile(&req).map_err(PlanRefused::from)?)
     }
 
     fn trial(&mut self, schedule: &Schedule, trial: usize, _label: &str, file: &str) -> anyhow::Result<TrialOutcome> {
@@ -111,7 +111,7 @@ pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
     let (mut score, mut rig) = (opts.score.clone(), opts.rig.clone());
     if opts.auto_kappa && opts.schedule.is_none() {
         let said = crate::commands::auto_kappa_on(&mut score, &mut rig, sighted.geometry.clone())
-            .map_err(|e| PlanRefused(PlanFailure { event: e.event(), message: e.to_string() }))?;
+            .map_err(PlanRefused::from)?;
         for line in said.iter().filter(|_| opts.verbose) {
             eprintln!("{line}");
         }

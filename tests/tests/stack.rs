@@ -206,6 +206,25 @@ fn the_test_piece_live_gives_the_counts_of_its_simulated_run() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The left hand's phrase (two slides up and two down, chuo, zhu, yin, nao) live over Zenoh:
+/// the executors play the pressed paths the planner laid along the strings, and every plucked
+/// note is heard correct with no slide or sway taken for a pluck.
+#[test]
+fn the_left_hands_phrase_plays_live_every_plucked_note_correct() {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempdir("left-hand-live");
+    let bins = registered_twin_bins("left-hand-bins");
+    let score = scores().join("left-hand.toml");
+    let args = ["perform", score.to_str().unwrap(), "--auto-kappa", "--bin-dir", bins.to_str().unwrap(), "--out"];
+    let (o, _) = guqin(&[&args[..], &[dir.to_str().unwrap()]].concat(), Duration::from_secs(300));
+    std::fs::remove_dir_all(&bins).ok();
+    assert!(o.status.success(), "perform: {}", String::from_utf8_lossy(&o.stderr));
+    let t = &metrics(&dir).trials[0];
+    assert_eq!((t.events, t.correct, t.unmatched, t.wrong, t.extra), (16, 16, 0, 0, 0), "{t:?}");
+    assert_eq!(t.safety_violations, 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
 /// twin, the settle gate and the tactile gate take it as the world did not stall with it, so the
 /// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial.

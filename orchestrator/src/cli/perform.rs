@@ -68,6 +68,7 @@ impl Args {
             listen: self.listen,
             recalibrate: self.recalibrate.then(Budget::default),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
+            auto_kappa: play.auto_kappa,
         };
         let calibration = shared::use_calibration(&mut opts, play.primitives.as_deref(), play.nominal)?;
         let performance =
