@@ -445,10 +445,10 @@ pub fn left_poses(rig: &Rig, g: &GuqinGeometry, score: &Score, right: &Poses) ->
         if from == to {
             continue;
         }
+        let hand = AlongString { rig, g, string, articulation, event: e.index };
         let along = (1..=LEAVE_STEPS).map(|k| from + (to - from) * k as f64 / LEAVE_STEPS as f64);
-        let pressed = left_along(rig, g, string, articulation, along, ep.q[1], e.index, false)?;
-        let lifted = left_along(rig, g, string, articulation, [to], pressed[LEAVE_STEPS - 1], e.index, true)?;
-        ep.q.push(lifted[0]);
+        let pressed = hand.pressed(along, ep.q[1])?;
+        ep.q.push(hand.above(to, pressed[LEAVE_STEPS - 1])?);
     }
     Ok(poses)
 }
@@ -489,58 +489,64 @@ impl LeftContact {
     }
 }
 
-/// The left arm pressed on `string` at each sounding fraction of `fractions` in turn, from
-/// `from` (the press at the first): a slide or a vibrato keeps the fingertip on the string at
-/// its press depth while it moves along it. Each configuration is solved from the one before,
-/// so the arm stays on its branch.
-pub fn pressed_path(
-    rig: &Rig,
-    g: &GuqinGeometry,
-    string: guqin_core::instrument::StringId,
-    articulation: Articulation,
-    fractions: impl IntoIterator<Item = f64>,
-    from: JointVector,
-    event: usize,
-) -> Result<Vec<JointVector>, PlanError> {
-    left_along(rig, g, string, articulation, fractions, from, event, false)
+/// The left hand on one note's string, moving along it: a slide or a vibrato keeps the
+/// fingertip on the string at its press depth while it moves. Each configuration is solved from
+/// the one before, so the arm stays on its branch.
+pub struct AlongString<'a> {
+    pub rig: &'a Rig,
+    pub g: &'a GuqinGeometry,
+    pub string: guqin_core::instrument::StringId,
+    pub articulation: Articulation,
+    pub event: usize,
 }
 
-/// The left arm along `string` at each sounding fraction in turn from `from`: pressed, or
-/// `lifted` to the approach pose above the string.
-#[allow(clippy::too_many_arguments)]
-fn left_along(
-    rig: &Rig,
-    g: &GuqinGeometry,
-    string: guqin_core::instrument::StringId,
-    articulation: Articulation,
-    fractions: impl IntoIterator<Item = f64>,
-    from: JointVector,
-    event: usize,
-    lifted: bool,
-) -> Result<Vec<JointVector>, PlanError> {
-    let side = Side::Left;
-    let model = rig.arm_model(side)?;
-    let finger = rig.hand(side)?.working_finger.unwrap_or(Finger::Index);
-    let offset = rig
-        .hand(side)?
-        .tip_in_flange(finger, Extended::from(finger))
-        .ok_or(PlanError::NoFinger { event, string: string.number() })?;
-    let mut contact = LeftContact::of(rig, g, string, articulation, finger);
-    if lifted {
-        contact.depth = rig.contact.approach;
+impl AlongString<'_> {
+    /// Pressed at each sounding fraction in turn, from `from` (the press at the first).
+    pub fn pressed(
+        &self,
+        fractions: impl IntoIterator<Item = f64>,
+        from: JointVector,
+    ) -> Result<Vec<JointVector>, PlanError> {
+        self.solve(fractions, from, None)
     }
-    let base_from_guqin = rig.arm(side).base.iso().inverse() * g.world_from_guqin.iso();
-    let rotation = UnitQuaternion::from_rotation_matrix(&contact.hand);
-    let mut q = from;
-    fractions
-        .into_iter()
-        .map(|u| {
-            let flange = contact.tip(g, u) - contact.hand * offset.coords;
-            let target = base_from_guqin * Isometry3::from_parts(Translation3::from(flange.coords), rotation);
-            q = ik::solve(&model, &target, &q).ok_or(PlanError::Unreachable { event, side, what: "a slide" })?;
-            Ok(q)
-        })
-        .collect()
+
+    /// The approach pose above the string at sounding fraction `u`, from `from`.
+    pub fn above(&self, u: f64, from: JointVector) -> Result<JointVector, PlanError> {
+        Ok(self.solve([u], from, Some(self.rig.contact.approach))?[0])
+    }
+
+    /// At each fraction, at the contact's depth or at `depth` in the string's frame.
+    fn solve(
+        &self,
+        fractions: impl IntoIterator<Item = f64>,
+        from: JointVector,
+        depth: Option<[f64; 3]>,
+    ) -> Result<Vec<JointVector>, PlanError> {
+        let AlongString { rig, g, string, articulation, event } = *self;
+        let side = Side::Left;
+        let model = rig.arm_model(side)?;
+        let finger = rig.hand(side)?.working_finger.unwrap_or(Finger::Index);
+        let offset = rig
+            .hand(side)?
+            .tip_in_flange(finger, Extended::from(finger))
+            .ok_or(PlanError::NoFinger { event, string: string.number() })?;
+        let mut contact = LeftContact::of(rig, g, string, articulation, finger);
+        if let Some(d) = depth {
+            contact.depth = d;
+        }
+        let base_from_guqin = rig.arm(side).base.iso().inverse() * g.world_from_guqin.iso();
+        let rotation = UnitQuaternion::from_rotation_matrix(&contact.hand);
+        let mut q = from;
+        fractions
+            .into_iter()
+            .map(|u| {
+                let flange = contact.tip(g, u) - contact.hand * offset.coords;
+                let target = base_from_guqin * Isometry3::from_parts(Translation3::from(flange.coords), rotation);
+                q = ik::solve(&model, &target, &q).ok_or(PlanError::Unreachable { event, side, what: "a slide" })?;
+                Ok(q)
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]

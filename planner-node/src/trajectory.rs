@@ -11,7 +11,7 @@ use nalgebra::Point3;
 use crate::PlanError;
 use crate::fingers::Stroke;
 use crate::optimize::{OptimizeError, Problem};
-pub use crate::poses::{Poses, Waypoint, left_poses, right_poses};
+pub use crate::poses::{AlongString, Poses, Waypoint, left_poses, right_poses};
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::transit::Transit;
 
@@ -230,7 +230,8 @@ pub fn left_arm(
             let from = start + ((t_k - start) * rate).floor() / rate;
             let steps = ((t_k + ornaments.moves_until(held) - from) * rate).ceil() as usize;
             let along = (1..=steps).map(|k| ornaments.fraction(u, held, from + k as f64 / rate - t_k));
-            let q = crate::poses::pressed_path(rig, g, e.string, e.articulation, along, contact, e.index)?;
+            let hand = AlongString { rig, g, string: e.string, articulation: e.articulation, event: e.index };
+            let q = hand.pressed(along, contact)?;
             // Held as it is, the path itself must be within the arm's limits.
             let checked: Vec<JointVector> = std::iter::repeat_n(contact, 2).chain(q.iter().copied()).collect();
             if let Some((_, joint, quantity, value, limit)) = poses.problem(rig).worst_excess(&checked) {
