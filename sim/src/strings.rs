@@ -22,6 +22,9 @@ const SILENT: f64 = 1e-7;
 /// Extra decay while a pressed fingertip slides along the string (1/s): the friction of the
 /// press. A slide of 0.15 s costs 2 dB; one of two seconds leaves the string all but silent.
 const SLIDE_DAMPING: f64 = 1.5;
+/// A press moving more than this share of the string from one step to the next slides (5 mm/s
+/// at the world's 1 ms step).
+const SLIDE_MIN_STEP: f64 = 5e-6;
 /// How much more a light press damps a slide: at the threshold of a press the slide damps
 /// `1 + LIGHT_SLIDE_FACTOR` times as much as at a full press.
 const LIGHT_SLIDE_FACTOR: f64 = 4.0;
@@ -112,7 +115,8 @@ impl VibratingString {
     /// (`lightness` 0 at a full press, 1 at the threshold of one).
     pub fn set_stop(&mut self, fraction: Option<f64>, lightness: f64) {
         let stop = fraction.unwrap_or(1.0).clamp(0.05, 1.0);
-        let sliding = stop != self.stop && stop < 1.0 && self.stop < 1.0;
+        // A press settling on its place (the servo's lag) creeps by far less than a slide moves.
+        let sliding = (stop - self.stop).abs() > SLIDE_MIN_STEP && stop < 1.0 && self.stop < 1.0;
         let friction =
             if sliding { SLIDE_DAMPING * (1.0 + LIGHT_SLIDE_FACTOR * lightness.clamp(0.0, 1.0)) } else { 0.0 };
         if friction != self.friction {
