@@ -155,7 +155,8 @@ fn a_lost_last_window_stops_the_arm_where_the_schedule_runs_out() {
 }
 
 #[test]
-fn a_window_lost_between_two_stops_the_arm_as_the_next_one_comes() {
+fn a_window_lost_between_and_never_put_again_stops_the_arm_where_the_schedule_runs_out() {
+    // Window 10 came where 9 was due: left for 9's re-put, not refused; 9 never came.
     let reason = stopped(&play(|w| w.index != 9));
-    assert_eq!(reason, "schedule window refused: window 10 came where window 9 was due");
+    assert_eq!(reason, "the schedule ran out at 1.750 s: window 9 has not come");
 }
