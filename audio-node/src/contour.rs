@@ -4,6 +4,8 @@
 //! periods (the difference function of YIN), refined between samples, so that a glide is
 //! followed sample-accurately rather than smeared over a spectral window. Pure.
 
+use guqin_core::instrument::cents;
+
 /// One f0 every this many seconds.
 pub const HOP_S: f64 = 0.005;
 /// The window holds this many periods of the expected pitch.
@@ -76,11 +78,6 @@ pub fn pitch_at(x: &[f32], rate: f64, t: f64, expected_hz: f64) -> Option<Pitch>
     let den = a - 2.0 * b + c;
     let shift = if den > 0.0 { (0.5 * (a - c) / den).clamp(-0.5, 0.5) } else { 0.0 };
     Some(Pitch { t, f0_hz: rate / (best as f64 + shift), aperiodicity })
-}
-
-/// Cents of `f` above `reference`.
-pub fn cents(f: f64, reference: f64) -> f64 {
-    1200.0 * (f / reference).log2()
 }
 
 /// The swing of a contour about its mean, in cents of `reference`: (rate in Hz from its mean

@@ -28,12 +28,6 @@ pub enum ApproachKind {
 }
 
 impl ApproachKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            ApproachKind::Chuo => "chuo",
-            ApproachKind::Zhu => "zhu",
-        }
-    }
     /// A whole tone, reached in 0.15 s.
     pub fn default(self) -> Approach {
         Approach { kind: self, cents: 200.0, dur: 0.15 }
@@ -63,12 +57,6 @@ pub enum VibratoKind {
 }
 
 impl VibratoKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            VibratoKind::Yin => "yin",
-            VibratoKind::Nao => "nao",
-        }
-    }
     /// Yin 30 cents wide at 5 Hz, nao 80 cents at 3 Hz, both from 0.15 s after the pluck.
     pub fn default(self) -> Vibrato {
         match self {
@@ -93,10 +81,6 @@ impl Slide {
     /// When the new note is reached, s after the pluck.
     pub fn reached(&self) -> f64 {
         self.at + self.dur
-    }
-    /// Whether it rises in pitch from `from` (a sounding fraction).
-    pub fn rises(&self, from: f64) -> bool {
-        self.to.fraction() < from
     }
 }
 
@@ -158,11 +142,6 @@ impl Ornaments {
         let slides = self.slides.last().map_or(0.0, Slide::reached);
         let vibrato = self.vibrato_window(held).map_or(0.0, |w| w.1);
         approach.max(slides).max(vibrato)
-    }
-
-    /// The pitch contour: cents above the stopped note's pitch `t` s after the pluck.
-    pub fn cents(&self, at: f64, held: f64, t: f64) -> f64 {
-        1200.0 * (at / self.fraction(at, held, t)).log2()
     }
 
     /// Checks the ornaments of a note stopped at sounding fraction `at` that lasts `ioi` s.

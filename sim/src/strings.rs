@@ -397,8 +397,8 @@ mod spectral_tests {
 #[cfg(test)]
 mod slide_tests {
     use super::*;
-    use audio::contour::{cents, track};
-    use guqin_core::instrument::{HuiPosition, StringId, Tuning};
+    use audio::contour::track;
+    use guqin_core::instrument::{HuiPosition, StringId, Tuning, cents};
 
     const STEPS_PER_S: usize = 1000;
 
