@@ -80,6 +80,144 @@ pub fn pitch_at(x: &[f32], rate: f64, t: f64, expected_hz: f64) -> Option<Pitch>
     Some(Pitch { t, f0_hz: rate / (best as f64 + shift), aperiodicity })
 }
 
+/// `follow`'s window (Blackman-Harris, its main lobe 4 / this wide either side, its side lobes
+/// under -92 dB), s: another string's partial beating inside the main lobe would sway the
+/// phase read by as much as the beat is fast, so the lobe is kept narrow, and the window short
+/// enough for a slide's or a vibrato's departures to be followed.
+const FOLLOW_WINDOW_S: f64 = 0.1;
+/// `follow` reads the phase's advance over this span, s (its departures from the intended
+/// contour must stay under 1 / (2 k span) Hz on partial k).
+const FOLLOW_SPAN_S: f64 = 0.01;
+/// `follow` demodulates again around what it heard this many times, so that what the window
+/// smoothed of a large departure (a slide late, a sway the score did not ask for) is taken up.
+const FOLLOW_PASSES: usize = 3;
+/// The partials `follow` demodulates.
+const FOLLOW_PARTIALS: usize = 6;
+/// A frame whose partials near the intended contour hold less than this share of the window's
+/// energy is not the note's (it has died, or another string drowns it).
+const FOLLOW_SHARE_MIN: f64 = 0.02;
+
+/// The f0 of a note meant to follow `intended(t)` Hz, every `HOP_S` from `from_s` to `to_s`:
+/// each of its first partials is demodulated by the intended contour's own phase, so that only
+/// the heard pitch's departure from it is left (a few Hz, read from the phase's advance), and
+/// the partials of other strings ringing, which do not follow the contour, average out over
+/// the window. A partial near one of another note's (`others`: the fundamentals of what else
+/// may be ringing) is left out at that instant. Frames where the note is not there are left
+/// out.
+pub fn follow(
+    x: &[f32],
+    rate: f64,
+    from_s: f64,
+    to_s: f64,
+    intended: impl Fn(f64) -> f64,
+    others: &[f64],
+) -> Vec<Pitch> {
+    let mut heard = demodulated(x, rate, from_s, to_s, &intended, others);
+    for _ in 1..FOLLOW_PASSES {
+        if heard.is_empty() {
+            break;
+        }
+        // What was heard, as a ratio to what was meant: linear between frames, held beyond.
+        let ratio: Vec<(f64, f64)> = heard.iter().map(|p| (p.t, p.f0_hz / intended(p.t))).collect();
+        let around = |t: f64| {
+            let i = ratio.partition_point(|r| r.0 <= t);
+            let r = match (i.checked_sub(1).map(|j| ratio[j]), ratio.get(i)) {
+                (Some(a), Some(b)) => a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0),
+                (Some(a), None) => a.1,
+                (None, b) => b.map_or(1.0, |b| b.1),
+            };
+            intended(t) * r
+        };
+        heard = demodulated(x, rate, from_s, to_s, &around, others);
+    }
+    heard
+}
+
+/// One pass of `follow`: the departures from `intended`.
+fn demodulated(
+    x: &[f32],
+    rate: f64,
+    from_s: f64,
+    to_s: f64,
+    intended: &dyn Fn(f64) -> f64,
+    others: &[f64],
+) -> Vec<Pitch> {
+    let half = (FOLLOW_WINDOW_S * rate / 2.0).round() as i64;
+    let lead = half + (FOLLOW_SPAN_S * rate / 2.0).round() as i64 + 1;
+    let first = ((from_s * rate).floor() as i64 - lead).max(0);
+    let last = ((to_s * rate).ceil() as i64 + lead).min(x.len() as i64 - 1);
+    if last <= first + 2 * lead {
+        return Vec::new();
+    }
+    // Each partial of the signal turned down by the intended phase, sample by sample from
+    // `first`: what follows the intended contour is left near 0 Hz.
+    let len = (last - first + 1) as usize;
+    let mut base = vec![vec![(0.0, 0.0); len]; FOLLOW_PARTIALS];
+    let mut cycles = 0.0f64;
+    for i in 0..len {
+        let n = first + i as i64;
+        let turn = -2.0 * std::f64::consts::PI * cycles;
+        let (step, mut p) = ((turn.cos(), turn.sin()), (1.0, 0.0));
+        let v = f64::from(x[n as usize]);
+        for b in &mut base {
+            p = (p.0 * step.0 - p.1 * step.1, p.0 * step.1 + p.1 * step.0);
+            b[i] = (v * p.0, v * p.1);
+        }
+        cycles = (cycles + intended(n as f64 / rate) / rate).fract();
+    }
+    let window: Vec<f64> = (0..=2 * half)
+        .map(|n| {
+            let a = 2.0 * std::f64::consts::PI * n as f64 / (2 * half) as f64;
+            0.35875 - 0.48829 * a.cos() + 0.14128 * (2.0 * a).cos() - 0.01168 * (3.0 * a).cos()
+        })
+        .collect();
+    let norm: f64 = window.iter().sum();
+    // Partial k (from 1) of the window centred on index c, demodulated.
+    let baseband = |c: i64, k: usize| -> (f64, f64) {
+        let b = &base[k - 1][(c - half) as usize..=(c + half) as usize];
+        let (re, im) = b.iter().zip(&window).fold((0.0, 0.0), |(re, im), (v, w)| (re + w * v.0, im + w * v.1));
+        (re / norm, im / norm)
+    };
+    let span = (FOLLOW_SPAN_S * rate / 2.0).round() as i64;
+    let mut out = Vec::new();
+    let steps = ((to_s - from_s) / HOP_S).floor().max(-1.0) as i64;
+    for step in 0..=steps {
+        let t = from_s + step as f64 * HOP_S;
+        let c = (t * rate).round() as i64 - first;
+        if c - span - half < 0 || c + span + half >= len as i64 {
+            continue;
+        }
+        let f = intended(t);
+        let frame = &x[(first + c - half) as usize..=(first + c + half) as usize];
+        let energy = frame.iter().zip(&window).map(|(v, w)| w * f64::from(*v).powi(2)).sum::<f64>() / norm;
+        if !(f.is_finite() && f > 0.0) || energy <= 1e-18 {
+            continue;
+        }
+        let (mut held, mut sum, mut weights) = (0.0, 0.0, 0.0);
+        for k in 1..=FOLLOW_PARTIALS {
+            let kf = k as f64 * f;
+            let near = |o: &f64| (1..=2 * FOLLOW_PARTIALS).any(|j| (kf - j as f64 * o).abs() < 4.0 / FOLLOW_WINDOW_S);
+            if kf > 0.45 * rate || others.iter().any(near) {
+                continue;
+            }
+            let (a, b) = (baseband(c - span, k), baseband(c + span, k));
+            // The phase advanced over the span beyond the intended one, in cycles of partial k.
+            let (re, im) = (b.0 * a.0 + b.1 * a.1, b.1 * a.0 - b.0 * a.1);
+            let power = (a.0 * a.0 + a.1 * a.1 + b.0 * b.0 + b.1 * b.1) / 2.0;
+            held += 2.0 * power;
+            let departure = im.atan2(re) / (2.0 * std::f64::consts::PI) / (2.0 * span as f64 / rate) / k as f64;
+            sum += power * departure;
+            weights += power;
+        }
+        let share = held / energy;
+        if weights <= 0.0 || share < FOLLOW_SHARE_MIN {
+            continue;
+        }
+        out.push(Pitch { t, f0_hz: f + sum / weights, aperiodicity: 1.0 - share.min(1.0) });
+    }
+    out
+}
+
 /// The swing of a contour about its mean, in cents of `reference`: (rate in Hz from its mean
 /// crossings, peak-to-peak width as twice the RMS deviation times sqrt 2).
 pub fn vibrato(contour: &[Pitch], reference: f64) -> Option<(f64, f64)> {
@@ -151,6 +289,44 @@ mod tests {
         let (rate, width) = vibrato(&contour, 200.0).unwrap();
         assert!((rate - 5.0).abs() < 0.1, "rate {rate}");
         assert!((width - 50.0).abs() < 3.0, "width {width}");
+    }
+
+    /// The worst error of `contour` against `truth`, cents, and when.
+    fn worst(contour: &[Pitch], truth: impl Fn(f64) -> f64) -> (f64, f64) {
+        contour.iter().map(|p| (cents(p.f0_hz, truth(p.t)).abs(), p.t)).fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+    }
+
+    #[test]
+    fn followed_against_what_was_meant_the_heard_pitch_is_measured_not_the_intended() {
+        // Meant: hui 10 to hui 9 of a 110 Hz string at 0.3 s in 0.15 s. Heard: 30 ms late,
+        // 15 cents sharp, with a 5 Hz sway of 20 cents the score did not ask for.
+        let (a, b) = (110.0 * 4.0 / 3.0, 110.0 * 1.5);
+        let glide = move |t: f64, at: f64| {
+            let s = ((t - at) / 0.15).clamp(0.0, 1.0);
+            a + (b - a) * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+        };
+        let meant = move |t: f64| glide(t, 0.3);
+        let heard =
+            move |t: f64| glide(t, 0.33) * 2f64.powf((15.0 + 10.0 * (2.0 * PI * 5.0 * t).sin()) / 1200.0);
+        let x = synth(0.9, heard);
+        let contour = follow(&x, RATE, 0.05, 0.8, meant, &[]);
+        assert!(contour.len() >= 148, "{} of 151 frames", contour.len());
+        let (worst, when) = worst(&contour, heard);
+        assert!(worst < 3.0, "worst {worst:.2} cents at {when:.3} s");
+    }
+
+    #[test]
+    fn another_string_ringing_louder_is_not_followed() {
+        // The note glides from 146.7 to 165 Hz; the open string below it (130.8 Hz, twice as
+        // loud) rings through, its partials among the glide's.
+        let meant = |t: f64| 146.7 * 2f64.powf(200.0 / 1200.0 * ((t - 0.3) / 0.2).clamp(0.0, 1.0));
+        let note = synth(1.0, meant);
+        let other = synth(1.0, |_| 130.8);
+        let x: Vec<f32> = note.iter().zip(&other).map(|(a, b)| a + 2.0 * b).collect();
+        let contour = follow(&x, RATE, 0.05, 0.9, meant, &[130.8]);
+        assert!(contour.len() >= 150, "{} of 171 frames", contour.len());
+        let (worst, when) = worst(&contour, meant);
+        assert!(worst < 5.0, "worst {worst:.2} cents at {when:.3} s");
     }
 
     #[test]

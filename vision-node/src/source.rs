@@ -23,8 +23,8 @@ pub enum SourceError {
     Bus { key: String, message: String },
 }
 
-/// A supplier of RGB-D frames.
-pub trait FrameSource {
+/// A supplier of RGB-D frames (taken on the node's looking thread).
+pub trait FrameSource: Send {
     /// The next frame (for a file source, always the same one).
     fn frame(&mut self) -> Result<RgbdFrame, SourceError>;
     /// Where frames come from, for logs.
