@@ -84,10 +84,13 @@ pub fn pitch_at(x: &[f32], rate: f64, t: f64, expected_hz: f64) -> Option<Pitch>
 /// under -92 dB), s: another string's partial beating inside the main lobe would sway the
 /// phase read by as much as the beat is fast, so the lobe is kept narrow, and the window short
 /// enough for a slide's or a vibrato's departures to be followed.
-const FOLLOW_WINDOW_S: f64 = 0.1;
+pub const FOLLOW_WINDOW_S: f64 = 0.1;
 /// `follow` reads the phase's advance over this span, s (its departures from the intended
 /// contour must stay under 1 / (2 k span) Hz on partial k).
 const FOLLOW_SPAN_S: f64 = 0.01;
+/// Another note's partial within this many window-widths' reciprocal (Hz) of one of the note's
+/// leaks through the window's main lobe enough to sway its phase (30 Hz away: -65 dB).
+const BESIDE: f64 = 4.0;
 /// `follow` demodulates again around what it heard this many times, so that what the window
 /// smoothed of a large departure (a slide late, a sway the score did not ask for) is taken up.
 const FOLLOW_PASSES: usize = 3;
@@ -101,8 +104,8 @@ const FOLLOW_SHARE_MIN: f64 = 0.02;
 /// each of its first partials is demodulated by the intended contour's own phase, so that only
 /// the heard pitch's departure from it is left (a few Hz, read from the phase's advance), and
 /// the partials of other strings ringing, which do not follow the contour, average out over
-/// the window. A partial near one of another note's (`others`: the fundamentals of what else
-/// may be ringing) is left out at that instant. Frames where the note is not there are left
+/// the window. A partial near one of another note's (`others`: from when and until when, s,
+/// and at what fundamental, Hz, something else may be ringing) is left out at that instant. Frames where the note is not there are left
 /// out.
 pub fn follow(
     x: &[f32],
@@ -110,7 +113,7 @@ pub fn follow(
     from_s: f64,
     to_s: f64,
     intended: impl Fn(f64) -> f64,
-    others: &[f64],
+    others: &[(f64, f64, f64)],
 ) -> Vec<Pitch> {
     let mut heard = demodulated(x, rate, from_s, to_s, &intended, others);
     for _ in 1..FOLLOW_PASSES {
@@ -140,7 +143,7 @@ fn demodulated(
     from_s: f64,
     to_s: f64,
     intended: &dyn Fn(f64) -> f64,
-    others: &[f64],
+    others: &[(f64, f64, f64)],
 ) -> Vec<Pitch> {
     let half = (FOLLOW_WINDOW_S * rate / 2.0).round() as i64;
     let lead = half + (FOLLOW_SPAN_S * rate / 2.0).round() as i64 + 1;
@@ -194,22 +197,25 @@ fn demodulated(
             continue;
         }
         let (mut held, mut sum, mut weights) = (0.0, 0.0, 0.0);
-        for k in 1..=FOLLOW_PARTIALS {
-            let kf = k as f64 * f;
-            let near = |o: &f64| (1..=2 * FOLLOW_PARTIALS).any(|j| (kf - j as f64 * o).abs() < 4.0 / FOLLOW_WINDOW_S);
-            if kf > 0.45 * rate || others.iter().any(near) {
-                continue;
-            }
+        for k in (1..=FOLLOW_PARTIALS).filter(|k| (*k as f64 * f) < 0.45 * rate) {
             let (a, b) = (baseband(c - span, k), baseband(c + span, k));
-            // The phase advanced over the span beyond the intended one, in cycles of partial k.
-            let (re, im) = (b.0 * a.0 + b.1 * a.1, b.1 * a.0 - b.0 * a.1);
             let power = (a.0 * a.0 + a.1 * a.1 + b.0 * b.0 + b.1 * b.1) / 2.0;
             held += 2.0 * power;
+            // Beside another note's partial the phase sways with the beat: not read there.
+            let kf = k as f64 * f;
+            let near = |o: &f64| (1..=FOLLOW_PARTIALS).any(|j| (kf - j as f64 * o).abs() < BESIDE / FOLLOW_WINDOW_S);
+            if others.iter().filter(|o| o.0 <= t && t < o.1).any(|o| near(&o.2)) {
+                continue;
+            }
+            // The phase advanced over the span beyond the intended one, in cycles of partial k.
+            let (re, im) = (b.0 * a.0 + b.1 * a.1, b.1 * a.0 - b.0 * a.1);
             let departure = im.atan2(re) / (2.0 * std::f64::consts::PI) / (2.0 * span as f64 / rate) / k as f64;
             sum += power * departure;
             weights += power;
         }
         let share = held / energy;
+        // A note whose every partial lies beside another's (a unison with a string still
+        // ringing) is masked: left out, as a note not heard is.
         if weights <= 0.0 || share < FOLLOW_SHARE_MIN {
             continue;
         }
@@ -218,27 +224,38 @@ fn demodulated(
     out
 }
 
-/// The swing of a contour about its mean, in cents of `reference`: (rate in Hz from its mean
-/// crossings, peak-to-peak width as twice the RMS deviation times sqrt 2).
-pub fn vibrato(contour: &[Pitch], reference: f64) -> Option<(f64, f64)> {
-    if contour.len() < 8 {
+/// The swing of a contour about its mean, in cents of `reference`: the sine (and a constant)
+/// that fits it best in least squares, its rate searched from `rates.0` to `rates.1` Hz, as
+/// (rate Hz, peak-to-peak width cents). A fit rather than a count of crossings, so that frames
+/// left out or a noisy frame do not add or drop a cycle.
+pub fn vibrato(contour: &[Pitch], reference: f64, rates: (f64, f64)) -> Option<(f64, f64)> {
+    if contour.len() < 8 || !(rates.0 > 0.0 && rates.1 >= rates.0) {
         return None;
     }
-    let c: Vec<f64> = contour.iter().map(|p| cents(p.f0_hz, reference)).collect();
-    let mean = c.iter().sum::<f64>() / c.len() as f64;
-    let rms = (c.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / c.len() as f64).sqrt();
-    // Upward crossings of the mean, each between two samples, interpolated in time.
-    let ups: Vec<f64> = contour
-        .windows(2)
-        .zip(c.windows(2))
-        .filter(|(_, v)| v[0] < mean && v[1] >= mean)
-        .map(|(p, v)| p[0].t + (p[1].t - p[0].t) * (mean - v[0]) / (v[1] - v[0]))
-        .collect();
-    if ups.len() < 2 {
-        return None;
-    }
-    let rate = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
-    Some((rate, 2.0 * std::f64::consts::SQRT_2 * rms))
+    let c: Vec<(f64, f64)> = contour.iter().map(|p| (p.t, cents(p.f0_hz, reference))).collect();
+    let n = c.len() as f64;
+    let mean = c.iter().map(|p| p.1).sum::<f64>() / n;
+    let fit = |rate: f64| -> (f64, f64) {
+        // The normal equations of a sin + b cos on the mean-removed contour.
+        let w = 2.0 * std::f64::consts::PI * rate;
+        let (mut ss, mut cc, mut sc, mut ys, mut yc) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (t, y) in &c {
+            let (sn, cs) = (w * t).sin_cos();
+            let y = y - mean;
+            (ss, cc, sc, ys, yc) = (ss + sn * sn, cc + cs * cs, sc + sn * cs, ys + y * sn, yc + y * cs);
+        }
+        let det = ss * cc - sc * sc;
+        if det.abs() < 1e-12 {
+            return (0.0, 0.0);
+        }
+        let (a, b) = ((ys * cc - yc * sc) / det, (yc * ss - ys * sc) / det);
+        // The share of the swing's energy the sine explains, and its amplitude.
+        (a * ys + b * yc, a.hypot(b))
+    };
+    let steps = ((rates.1 - rates.0) / 0.01).ceil() as usize;
+    let (rate, (_, amplitude)) =
+        (0..=steps).map(|k| rates.0 + k as f64 * 0.01).map(|r| (r, fit(r))).max_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+    Some((rate, 2.0 * amplitude))
 }
 
 #[cfg(test)]
@@ -286,14 +303,17 @@ mod tests {
         let f0 = |t: f64| 200.0 * 2f64.powf(25.0 / 1200.0 * (2.0 * PI * 5.0 * t).sin());
         let x = synth(1.2, f0);
         let contour = track(&x, RATE, 0.1, 1.1, |_| 200.0);
-        let (rate, width) = vibrato(&contour, 200.0).unwrap();
+        let (rate, width) = vibrato(&contour, 200.0, (2.5, 10.0)).unwrap();
         assert!((rate - 5.0).abs() < 0.1, "rate {rate}");
-        assert!((width - 50.0).abs() < 3.0, "width {width}");
+        assert!((width - 50.0).abs() < 2.0, "width {width}");
     }
 
     /// The worst error of `contour` against `truth`, cents, and when.
     fn worst(contour: &[Pitch], truth: impl Fn(f64) -> f64) -> (f64, f64) {
-        contour.iter().map(|p| (cents(p.f0_hz, truth(p.t)).abs(), p.t)).fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+        contour
+            .iter()
+            .map(|p| (cents(p.f0_hz, truth(p.t)).abs(), p.t))
+            .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
     }
 
     #[test]
@@ -306,8 +326,7 @@ mod tests {
             a + (b - a) * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
         };
         let meant = move |t: f64| glide(t, 0.3);
-        let heard =
-            move |t: f64| glide(t, 0.33) * 2f64.powf((15.0 + 10.0 * (2.0 * PI * 5.0 * t).sin()) / 1200.0);
+        let heard = move |t: f64| glide(t, 0.33) * 2f64.powf((15.0 + 10.0 * (2.0 * PI * 5.0 * t).sin()) / 1200.0);
         let x = synth(0.9, heard);
         let contour = follow(&x, RATE, 0.05, 0.8, meant, &[]);
         assert!(contour.len() >= 148, "{} of 151 frames", contour.len());
@@ -323,7 +342,7 @@ mod tests {
         let note = synth(1.0, meant);
         let other = synth(1.0, |_| 130.8);
         let x: Vec<f32> = note.iter().zip(&other).map(|(a, b)| a + 2.0 * b).collect();
-        let contour = follow(&x, RATE, 0.05, 0.9, meant, &[130.8]);
+        let contour = follow(&x, RATE, 0.05, 0.9, meant, &[(0.0, 1.0, 130.8)]);
         assert!(contour.len() >= 150, "{} of 171 frames", contour.len());
         let (worst, when) = worst(&contour, meant);
         assert!(worst < 5.0, "worst {worst:.2} cents at {when:.3} s");

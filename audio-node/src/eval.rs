@@ -107,6 +107,9 @@ pub struct TrialMetrics {
     /// (what the right hand's calibration weighs beside pitch; not one of the paper's columns).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub level_mae_db: Option<f64>,
+    /// The left hand's ornamented notes as heard, where the trial's sound was kept with it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub voice: Vec<crate::voice::VoiceScore>,
 }
 
 /// A latency distribution, ms.
@@ -294,6 +297,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         per_event,
         extra_at_s,
         level_mae_db: None,
+        voice: Vec::new(),
     }
 }
 

@@ -1,5 +1,6 @@
 //! The system's ear: where PCM comes from (microphone, twin, WAV), acoustic event detection
-//! (onset, string, f0, loudness, SNR) and the paper's evaluation, used alike by the streaming
+//! (onset, string, f0, loudness, SNR), the pitch contour of the left hand's ornaments, and the
+//! paper's evaluation, used alike by the streaming
 //! audio node and by `guqin eval`.
 
 pub mod analysis;
@@ -11,3 +12,4 @@ pub mod node;
 pub mod resample;
 pub mod source;
 pub mod spectrum;
+pub mod voice;

@@ -610,7 +610,7 @@ impl Session {
         }
         let (wav_start, audio) =
             self.listeners.pcm.recording(captured.from, captured.end).context("the trial's audio from its spool")?;
-        let metrics = run::scoring::score(trial, schedule, &captured);
+        let metrics = run::scoring::score(trial, schedule, &captured, (wav_start, &audio));
         keep_trial(&self.out, file, metrics, &captured, &truth, &tactile, wav_start, audio)
     }
 

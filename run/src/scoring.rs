@@ -7,6 +7,7 @@ use audio::eval::{Heard, Latency, TrialMetrics, evaluate_schedule};
 use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
 use guqin_core::rig::TimingConfig;
+use guqin_core::wav::SAMPLE_RATE;
 
 /// Listening goes on this long after the last motion, s.
 pub const TAIL_S: f64 = 1.5;
@@ -45,8 +46,9 @@ impl Captured {
     }
 }
 
-/// Trial `trial` of `schedule` as `captured` scores.
-pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMetrics {
+/// Trial `trial` of `schedule` as `captured` scores, its ornamented notes heard in `sound` (the
+/// trial's audio from the instant it starts at).
+pub fn score(trial: usize, schedule: &Schedule, captured: &Captured, sound: (Stamp, &[i16])) -> TrialMetrics {
     let in_run: Vec<&(AcousticEvent, Stamp)> = captured.heard_in_run().collect();
     let heard: Vec<Heard> = in_run
         .iter()
@@ -74,6 +76,8 @@ pub fn score(trial: usize, schedule: &Schedule, captured: &Captured) -> TrialMet
         ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
         _ => None,
     });
+    let samples: Vec<f32> = sound.1.iter().map(|v| f32::from(*v) / 32768.0).collect();
+    m.voice = audio::voice::score(schedule, &samples, f64::from(SAMPLE_RATE), captured.epoch.since(sound.0));
     m
 }
 
@@ -131,7 +135,7 @@ mod tests {
                 arm(ArmEventKind::QueryRtt { rtt_ns: Span(400_000) }),
             ],
         };
-        let m = score(1, &schedule(&[5, 6, 7]), &captured);
+        let m = score(1, &schedule(&[5, 6, 7]), &captured, (EPOCH.0, &[]));
         assert_eq!((m.events, m.correct, m.unmatched, m.extra), (3, 2, 1, 0), "{m:?}");
         assert_eq!(m.gated_out, 1);
         assert_eq!(m.gated_out_reasons.get("no reply from the gate by the stroke"), Some(&1));

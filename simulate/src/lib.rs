@@ -118,7 +118,10 @@ impl Simulation {
         )
         .map_err(|e| SimulateError::Camera(e.to_string()))?;
         let mut sight = vision::node::Sight::default();
-        let geometry = sight.look(&frame, &self.rig).map_err(|e| SimulateError::Vision(e.to_owned()))?.clone();
+        let geometry = sight
+            .take(vision::node::Seen::of(&frame, &self.rig))
+            .map_err(|e| SimulateError::Vision(e.to_owned()))?
+            .clone();
         let accuracy = geometry.accuracy(self.world.geometry());
         Ok(Sighted { geometry, overlay: sight.overlay, accuracy })
     }
@@ -209,8 +212,9 @@ impl Simulation {
         }
         let arm_events = std::mem::take(&mut *lock(&exchange.events));
         let captured = Captured { epoch, from, end, heard, arm_events };
-        let metrics = run::scoring::score(trial, schedule, &captured);
-        Ok(SimulatedTrial { metrics, captured, truth, tactile, audio, wav_start: wav_start.unwrap_or(from) })
+        let wav_start = wav_start.unwrap_or(from);
+        let metrics = run::scoring::score(trial, schedule, &captured, (wav_start, &audio));
+        Ok(SimulatedTrial { metrics, captured, truth, tactile, audio, wav_start })
     }
 }
 

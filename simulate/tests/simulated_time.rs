@@ -85,5 +85,31 @@ fn every_plucked_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_o
         assert!(schedule.events.iter().filter(|e| e.ornaments.approach.is_some()).count() >= 3);
         let m = sim.trial(&schedule, 1).unwrap().metrics;
         assert_eq!((m.events, m.correct, m.unmatched, m.wrong, m.extra), (16, 16, 0, 0, 0), "seed {seed}: {m:?}");
+        // The left hand's voice as heard: every ornamented note scored; every slide heard
+        // reaches its note within 30 ms of the intended contour's arrival; every vibrato at the
+        // score's rate within 0.5 Hz and the intended width within 30%.
+        assert_eq!(m.voice.len(), 9, "seed {seed}");
+        for v in &m.voice {
+            eprintln!(
+                "seed {seed} event {} {:?}: offset {:?} c, contour rms {:?} c over {:.0}% of it",
+                v.index,
+                v.techniques,
+                v.offset_cents.map(|c| c.round()),
+                v.contour_rms_cents.map(|c| (c * 10.0).round() / 10.0),
+                v.heard_share * 100.0
+            );
+            for s in &v.slides {
+                if s.reached.is_some() {
+                    assert_eq!(s.reached, Some(true), "seed {seed} event {}: {s:?}", v.index);
+                    assert!(s.late_ms.unwrap().abs() <= 30.0, "seed {seed} event {}: {s:?}", v.index);
+                }
+            }
+            if let Some(w) = &v.vibrato {
+                assert!((w.rate_hz.unwrap() - w.score_rate_hz).abs() < 0.5, "seed {seed} event {}: {w:?}", v.index);
+                let ratio = w.width_cents.unwrap() / w.intended_width_cents.unwrap();
+                assert!((ratio - 1.0).abs() < 0.3, "seed {seed} event {}: {w:?}", v.index);
+            }
+        }
+        assert!(m.voice.iter().flat_map(|v| &v.slides).filter(|s| s.reached == Some(true)).count() >= 3, "seed {seed}");
     }
 }
