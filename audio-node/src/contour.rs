@@ -98,7 +98,7 @@ const FOLLOW_PASSES: usize = 3;
 const FOLLOW_PARTIALS: usize = 6;
 /// A frame whose partials near the intended contour hold less than this share of the window's
 /// energy is not the note's (it has died, or another string drowns it).
-const FOLLOW_SHARE_MIN: f64 = 0.02;
+const FOLLOW_SHARE_MIN: f64 = 0.1;
 
 /// The f0 of a note meant to follow `intended(t)` Hz, every `HOP_S` from `from_s` to `to_s`:
 /// each of its first partials is demodulated by the intended contour's own phase, so that only

@@ -11,6 +11,13 @@ use crate::contour::{self, Pitch};
 
 /// A slide has reached its note once the heard pitch is this close to it.
 pub const REACHED_CENTS: f64 = 20.0;
+/// What a note's voice is held to: a slide arrives within this of the intended contour, ms...
+pub const ON_TIME_MS: f64 = 30.0;
+/// ...the contour's error stays under this RMS, cents...
+pub const CONTOUR_RMS_MAX_CENTS: f64 = 15.0;
+/// ...a vibrato sways within this of the score's rate, Hz, and this share of the intended width.
+pub const VIBRATO_RATE_TOLERANCE_HZ: f64 = 0.5;
+pub const VIBRATO_WIDTH_TOLERANCE: f64 = 0.3;
 /// The contour is scored from this long after the pluck (the attack's noise, and a window of
 /// `follow`'s that reaches back before the pluck)...
 const ATTACK_S: f64 = contour::FOLLOW_WINDOW_S / 2.0 + 0.02;
@@ -46,6 +53,68 @@ pub struct VoiceScore {
     /// Every frame: seconds on the trial's time line, intended Hz, heard Hz (none where the note
     /// was not heard). What the report draws.
     pub contour: Vec<(f64, f64, Option<f64>)>,
+}
+
+/// Where a note's voice falls short of what it is held to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shortfall {
+    /// The contour's error over `CONTOUR_RMS_MAX_CENTS`.
+    Contour {
+        rms_cents: f64,
+    },
+    /// A slide heard after it began that never reached its note.
+    SlideMissed {
+        to_hui: f64,
+    },
+    /// A slide that arrived more than `ON_TIME_MS` off the intended contour.
+    SlideOffTime {
+        to_hui: f64,
+        late_ms: f64,
+    },
+    /// A vibrato whose rate or width is off the score's (or not measured).
+    VibratoRate {
+        heard_hz: Option<f64>,
+        score_hz: f64,
+    },
+    VibratoWidth {
+        heard_cents: Option<f64>,
+        intended_cents: Option<f64>,
+    },
+}
+
+impl VoiceScore {
+    /// Every bound this note misses. What was masked or not heard is not judged.
+    pub fn shortfalls(&self) -> Vec<Shortfall> {
+        let mut out = Vec::new();
+        if let Some(rms) = self.contour_rms_cents.filter(|r| *r >= CONTOUR_RMS_MAX_CENTS) {
+            out.push(Shortfall::Contour { rms_cents: rms });
+        }
+        for s in &self.slides {
+            match (s.reached, s.late_ms) {
+                (Some(false), _) => out.push(Shortfall::SlideMissed { to_hui: s.to_hui }),
+                (Some(true), Some(late)) if late.abs() > ON_TIME_MS => {
+                    out.push(Shortfall::SlideOffTime { to_hui: s.to_hui, late_ms: late })
+                }
+                _ => {}
+            }
+        }
+        if let Some(v) = &self.vibrato {
+            if !v.rate_hz.is_some_and(|r| (r - v.score_rate_hz).abs() <= VIBRATO_RATE_TOLERANCE_HZ) {
+                out.push(Shortfall::VibratoRate { heard_hz: v.rate_hz, score_hz: v.score_rate_hz });
+            }
+            let within = v
+                .width_cents
+                .zip(v.intended_width_cents)
+                .is_some_and(|(w, i)| (w / i - 1.0).abs() <= VIBRATO_WIDTH_TOLERANCE);
+            if !within {
+                out.push(Shortfall::VibratoWidth {
+                    heard_cents: v.width_cents,
+                    intended_cents: v.intended_width_cents,
+                });
+            }
+        }
+        out
+    }
 }
 
 /// One slide of a note.
@@ -341,6 +410,7 @@ mod tests {
         let late = slid.late_ms.unwrap();
         assert!((late - 15.0).abs() <= 5.0, "{late} ms");
         assert!((slid.held_cents.unwrap() - 10.0).abs() < 1.0, "{slid:?}");
+        assert_eq!(v.shortfalls(), [], "on time, and the offset is the pitch error's, not the contour's");
     }
 
     #[test]
@@ -352,6 +422,8 @@ mod tests {
         let v = &score(&s, &synth(|_| stays), RATE, 0.0)[0];
         assert_eq!(v.slides[0].reached, Some(false), "{v:?}");
         assert!(v.contour_rms_cents.unwrap() > 50.0, "{v:?}");
+        let short = v.shortfalls();
+        assert!(matches!(short[..], [Shortfall::Contour { .. }, Shortfall::SlideMissed { to_hui: 9.0 }]), "{short:?}");
     }
 
     #[test]

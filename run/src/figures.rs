@@ -1,9 +1,11 @@
 //! SVG figures of a trial in the spirit of the paper's: the sound (spectrogram and short-time RMS
 //! with the commanded onsets dashed), each event's outcome with its onset and pitch errors, and
-//! the left hand's tactile trace with the acoustic onsets. Each is a standalone `<svg>`.
+//! the left hand's tactile trace with the acoustic onsets, and the ornamented notes' contours.
+//! Each is a standalone `<svg>`.
 
 use audio::eval::{EventOutcome, Outcome};
 use audio::spectrum::Spectrum;
+use audio::voice::VoiceScore;
 use base64::Engine;
 
 /// Spectrogram frame, hop and the highest frequency shown.
@@ -40,20 +42,22 @@ impl Axes {
         for v in ticks(self.x) {
             let x = self.px(v);
             *out += &format!(
-                "<line x1=\"{x:.1}\" x2=\"{x:.1}\" y1=\"{0}\" y2=\"{1}\" stroke=\"#333\"/><text x=\"{x:.1}\" y=\"{2}\" text-anchor=\"middle\">{v}</text>\n",
+                "<line x1=\"{x:.1}\" x2=\"{x:.1}\" y1=\"{0}\" y2=\"{1}\" stroke=\"#333\"/><text x=\"{x:.1}\" y=\"{2}\" text-anchor=\"middle\">{3}</text>\n",
                 self.top + self.height,
                 self.top + self.height + 4.0,
-                self.top + self.height + 16.0
+                self.top + self.height + 16.0,
+                label(v)
             );
         }
         for v in ticks(self.y) {
             let y = self.py(v);
             *out += &format!(
-                "<line x1=\"{0}\" x2=\"{1}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#333\"/><text x=\"{2}\" y=\"{3:.1}\" text-anchor=\"end\">{v}</text>\n",
+                "<line x1=\"{0}\" x2=\"{1}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#333\"/><text x=\"{2}\" y=\"{3:.1}\" text-anchor=\"end\">{4}</text>\n",
                 self.left - 4.0,
                 self.left,
                 self.left - 6.0,
-                y + 4.0
+                y + 4.0,
+                label(v)
             );
         }
         *out += &format!(
@@ -84,6 +88,11 @@ impl Axes {
         *out +=
             &format!("<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1\" points=\"{}\"/>\n", pts.join(" "));
     }
+}
+
+/// A tick's value as written: no digits of floating-point noise.
+fn label(v: f64) -> String {
+    ((v * 1e6).round() / 1e6 + 0.0).to_string()
 }
 
 /// Round tick values over a range, about six of them.
@@ -162,6 +171,90 @@ pub fn sound(id: &str, samples: &[f32], rate: u32, start_s: f64, commanded: &[f6
         width + 80.0,
         450.0,
         "Spectrogram and short-time RMS; commanded onsets dashed red, heard onsets green",
+        &body,
+    )
+}
+
+/// The left hand's ornamented notes, one panel each: the spectrogram about the note's
+/// fundamental over its time, the intended contour dashed yellow and the heard one cyan.
+pub fn voice(id: &str, notes: &[VoiceScore], samples: &[f32], rate: u32, start_s: f64) -> String {
+    const PER_ROW: usize = 3;
+    const FFT: usize = 4 * FRAME;
+    let (w, h, gap) = (330.0, 160.0, 60.0);
+    let mut spectrum = Spectrum::new(FRAME, FFT);
+    let mut mags = Vec::new();
+    let mut body = String::new();
+    for (n, note) in notes.iter().enumerate() {
+        let (Some(first), Some(last)) = (note.contour.first(), note.contour.last()) else { continue };
+        let meant = note.contour.iter().map(|c| c.1);
+        let (lo, hi) = meant.clone().fold((f64::INFINITY, 0.0f64), |(a, b), f| (a.min(f), b.max(f)));
+        let axes = Axes {
+            x: (first.0, last.0),
+            y: (lo / 1.08, hi * 1.08),
+            left: 60.0 + (n % PER_ROW) as f64 * (w + gap),
+            top: 40.0 + (n / PER_ROW) as f64 * (h + gap),
+            width: w,
+            height: h,
+        };
+        // Frames every HOP_S over the note, bins over the panel's band.
+        let bin_hz = f64::from(rate) / FFT as f64;
+        let (b0, b1) = ((axes.y.0 / bin_hz).floor() as usize, (axes.y.1 / bin_hz).ceil() as usize + 1);
+        let times: Vec<f64> = (0..).map(|k| first.0 + k as f64 * HOP_S).take_while(|t| *t <= last.0).collect();
+        let mut db = Vec::with_capacity(times.len() * (b1 - b0));
+        for t in &times {
+            let centre = ((t - start_s) * f64::from(rate)) as i64;
+            let at = (centre - FRAME as i64 / 2).clamp(0, samples.len() as i64) as usize;
+            spectrum.magnitudes(&samples[at..(at + FRAME).min(samples.len())], b1, &mut mags);
+            mags.resize(b1, 0.0);
+            db.extend(mags[b0..b1].iter().map(|m| 20.0 * (m + 1e-9).log10()));
+        }
+        let rows = b1 - b0;
+        let top = db.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let image = png_gray(times.len(), rows, |x, y| {
+            let v = db[x * rows + (rows - 1 - y)];
+            (((v - (top - RANGE_DB)) / RANGE_DB).clamp(0.0, 1.0) * 255.0) as u8
+        });
+        body += &format!(
+            "<image x=\"{:.1}\" y=\"{:.1}\" width=\"{w}\" height=\"{:.1}\" preserveAspectRatio=\"none\" href=\"data:image/png;base64,{image}\"/>\n",
+            axes.left,
+            axes.py(b1 as f64 * bin_hz),
+            axes.py(b0 as f64 * bin_hz) - axes.py(b1 as f64 * bin_hz),
+        );
+        body += &format!(
+            "<clipPath id=\"{id}-clip-{n}\"><rect x=\"{}\" y=\"{}\" width=\"{w}\" height=\"{h}\"/></clipPath><g clip-path=\"url(#{id}-clip-{n})\">\n",
+            axes.left, axes.top
+        );
+        let pts = |v: &mut dyn Iterator<Item = (f64, f64)>| {
+            v.map(|(x, y)| format!("{:.1},{:.1}", axes.px(x), axes.py(y))).collect::<Vec<_>>().join(" ")
+        };
+        body += &format!(
+            "<polyline class=\"intended\" fill=\"none\" stroke=\"#f1c40f\" stroke-width=\"1.5\" stroke-dasharray=\"5 3\" points=\"{}\"/>\n",
+            pts(&mut note.contour.iter().map(|c| (c.0, c.1)))
+        );
+        // The heard contour, broken where the note was not heard.
+        for run in note.contour.split(|c| c.2.is_none()).filter(|r| !r.is_empty()) {
+            body += &format!(
+                "<polyline class=\"heard\" fill=\"none\" stroke=\"#00e5ff\" stroke-width=\"1.5\" points=\"{}\"/>\n",
+                pts(&mut run.iter().filter_map(|c| c.2.map(|f| (c.0, f))))
+            );
+        }
+        body += "</g>\n";
+        axes.frame(&mut body, "s after T0", "Hz");
+        let rms = note.contour_rms_cents.map_or("masked or not heard".to_owned(), |c| format!("contour {c:.1} c rms"));
+        body += &format!(
+            "<text x=\"{}\" y=\"{}\">event {}: {} ({rms})</text>\n",
+            axes.left,
+            axes.top - 6.0,
+            note.index,
+            note.techniques.join(", ")
+        );
+    }
+    let rows = notes.len().div_ceil(PER_ROW).max(1) as f64;
+    svg(
+        id,
+        60.0 + PER_ROW as f64 * (w + gap),
+        40.0 + rows * (h + gap),
+        "The left hand's ornaments: intended contour dashed yellow, heard cyan, over the spectrogram (dark: loud)",
         &body,
     )
 }

@@ -133,6 +133,13 @@ pub fn write_html(
             format!("Trial {}: sound", t.trial),
             crate::figures::sound(&id("sound"), &wav.samples, wav.rate, start, &commanded, &heard),
         ));
+        if !t.voice.is_empty() {
+            figures.push((
+                id("voice"),
+                format!("Trial {}: the left hand's ornaments", t.trial),
+                crate::figures::voice(&id("voice"), &t.voice, &wav.samples, wav.rate, start),
+            ));
+        }
         figures.push((
             id("outcome"),
             format!("Trial {}: events", t.trial),

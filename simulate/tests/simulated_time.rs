@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use audio::voice::Shortfall;
 use guqin_core::protocol::{ArmEventKind, CompileRequest, Schedule, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::load_score;
@@ -86,8 +87,9 @@ fn every_plucked_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_o
         let m = sim.trial(&schedule, 1).unwrap().metrics;
         assert_eq!((m.events, m.correct, m.unmatched, m.wrong, m.extra), (16, 16, 0, 0, 0), "seed {seed}: {m:?}");
         // The left hand's voice as heard: every ornamented note scored; every slide heard
-        // reaches its note within 30 ms of the intended contour's arrival; every vibrato at the
-        // score's rate within 0.5 Hz and the intended width within 30%.
+        // reaches its note on time, every vibrato at the score's rate and the intended width
+        // (audio::voice's bounds). The contour's error is printed: it is not yet under its
+        // bound for every note (the README has the figures).
         assert_eq!(m.voice.len(), 9, "seed {seed}");
         for v in &m.voice {
             eprintln!(
@@ -98,17 +100,9 @@ fn every_plucked_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_o
                 v.contour_rms_cents.map(|c| (c * 10.0).round() / 10.0),
                 v.heard_share * 100.0
             );
-            for s in &v.slides {
-                if s.reached.is_some() {
-                    assert_eq!(s.reached, Some(true), "seed {seed} event {}: {s:?}", v.index);
-                    assert!(s.late_ms.unwrap().abs() <= 30.0, "seed {seed} event {}: {s:?}", v.index);
-                }
-            }
-            if let Some(w) = &v.vibrato {
-                assert!((w.rate_hz.unwrap() - w.score_rate_hz).abs() < 0.5, "seed {seed} event {}: {w:?}", v.index);
-                let ratio = w.width_cents.unwrap() / w.intended_width_cents.unwrap();
-                assert!((ratio - 1.0).abs() < 0.3, "seed {seed} event {}: {w:?}", v.index);
-            }
+            let short: Vec<_> =
+                v.shortfalls().into_iter().filter(|s| !matches!(s, Shortfall::Contour { .. })).collect();
+            assert!(short.is_empty(), "seed {seed} event {}: {short:?}", v.index);
         }
         assert!(m.voice.iter().flat_map(|v| &v.slides).filter(|s| s.reached == Some(true)).count() >= 3, "seed {seed}");
     }

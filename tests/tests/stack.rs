@@ -8,6 +8,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use audio::eval::{Outcome, TrialMetrics};
+use audio::voice::Shortfall;
 use guqin_core::protocol::{ArmEventKind, ExcitationKind, Phase, Side};
 use guqin_core::{Finger, StringId};
 use run::ExperimentFolder;
@@ -222,6 +223,13 @@ fn the_left_hands_phrase_plays_live_every_plucked_note_correct() {
     let t = &metrics(&dir).trials[0];
     assert_eq!((t.events, t.correct, t.unmatched, t.wrong, t.extra), (16, 16, 0, 0, 0), "{t:?}");
     assert_eq!(t.safety_violations, 0);
+    // Heard live as in simulated time: slides on time, vibrato at its rate and width.
+    assert_eq!(t.voice.len(), 9);
+    for v in &t.voice {
+        let short: Vec<_> = v.shortfalls().into_iter().filter(|s| !matches!(s, Shortfall::Contour { .. })).collect();
+        assert!(short.is_empty(), "event {}: {short:?}", v.index);
+    }
+    assert!(dir.join("report.html").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 
