@@ -3,7 +3,7 @@
 //! width against the score's (DESIGN.md section 6, ornaments). Pure.
 
 use guqin_core::instrument::{Articulation, cents};
-use guqin_core::ornament::{ApproachKind, Ornaments, VibratoKind};
+use guqin_core::ornament::Ornaments;
 use guqin_core::protocol::{Schedule, ScheduledEvent};
 use serde::{Deserialize, Serialize};
 
@@ -252,26 +252,15 @@ fn judge(
 }
 
 fn techniques(o: &Ornaments, u: f64) -> Vec<String> {
-    let mut names = Vec::new();
-    if let Some(a) = o.approach {
-        names.push(match a.kind {
-            ApproachKind::Chuo => "chuo",
-            ApproachKind::Zhu => "zhu",
-        });
-    }
+    let mut names: Vec<String> = o.approach.iter().map(|a| a.kind.to_string()).collect();
     let mut at = u;
     for s in &o.slides {
         // Towards the yueshan the sounding length shortens and the pitch rises.
-        names.push(if s.to.fraction() < at { "shang" } else { "xia" });
+        names.push((if s.to.fraction() < at { "shang" } else { "xia" }).to_owned());
         at = s.to.fraction();
     }
-    if let Some(v) = o.vibrato {
-        names.push(match v.kind {
-            VibratoKind::Yin => "yin",
-            VibratoKind::Nao => "nao",
-        });
-    }
-    names.into_iter().map(str::to_owned).collect()
+    names.extend(o.vibrato.iter().map(|v| v.kind.to_string()));
+    names
 }
 
 /// The middle value of `v` (the upper of the two middle ones), `None` for none.
@@ -349,7 +338,7 @@ fn vibrato(o: &Ornaments, t_k: f64, held: f64, intended: &dyn Fn(f64) -> f64, he
 mod tests {
     use super::*;
     use guqin_core::instrument::HuiPosition;
-    use guqin_core::ornament::{Slide, Vibrato};
+    use guqin_core::ornament::{Slide, Vibrato, VibratoKind};
     use guqin_core::protocol::{ContactWindow, fixtures};
     use std::f64::consts::PI;
 

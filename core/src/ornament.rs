@@ -34,6 +34,16 @@ impl ApproachKind {
     }
 }
 
+/// The name the score format writes (`approach = "chuo"`).
+impl std::fmt::Display for ApproachKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ApproachKind::Chuo => "chuo",
+            ApproachKind::Zhu => "zhu",
+        })
+    }
+}
+
 /// The stopping finger swaying about its position.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Vibrato {
@@ -63,6 +73,16 @@ impl VibratoKind {
             VibratoKind::Yin => Vibrato { kind: self, width: 30.0, rate: 5.0, start: 0.15 },
             VibratoKind::Nao => Vibrato { kind: self, width: 80.0, rate: 3.0, start: 0.15 },
         }
+    }
+}
+
+/// The name the score format writes (`vibrato = "yin"`).
+impl std::fmt::Display for VibratoKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            VibratoKind::Yin => "yin",
+            VibratoKind::Nao => "nao",
+        })
     }
 }
 

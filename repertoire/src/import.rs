@@ -5,10 +5,11 @@
 use std::fmt::Write as _;
 
 use guqin_core::instrument::{Articulation, StringId, Tuning};
+use guqin_core::ornament::{ApproachKind, Ornaments, VibratoKind};
 use guqin_core::score::{Finger, ScoreError, parse_score};
 use thiserror::Error;
 
-use crate::musicxml::{JzpMode, Piece, Place, WrittenEvent, WrittenNote, trim};
+use crate::musicxml::{Jzp, JzpMode, Piece, Place, WrittenEvent, WrittenNote, trim};
 use crate::positions::{self, Candidate, Choice, Slot, Sound};
 use crate::tuning_line::Key;
 
@@ -298,11 +299,51 @@ fn write_toml(
             let _ = writeln!(out, "finger = \"{f}\"");
         }
         let _ = writeln!(out, "{}", articulation_fields(&choice.note.articulation, "\n"));
+        out += &ornament_fields(&w.note.jzp, &choice.note.articulation, choice.with.is_some(), p.slot.ioi);
         if let Some(c) = choice.with {
             let finger = w.with.as_ref().and_then(|n| n.jzp.finger).map(|f| format!(", finger = \"{f}\""));
             let fields = articulation_fields(&c.articulation, ", ");
             let _ = writeln!(out, "with = {{ string = {}{}, {fields} }}", c.string, finger.unwrap_or_default());
         }
+    }
+    out
+}
+
+/// The left hand's ornaments a GuqinJZP field gives a note (`special`, `move_finger`), as the
+/// score format's fields; what cannot be played as written is left out with a comment saying
+/// why.
+fn ornament_fields(jzp: &Jzp, a: &Articulation, chord: bool, ioi: f64) -> String {
+    let mut out = String::new();
+    let written = Ornaments {
+        approach: jzp.approach.map(ApproachKind::default),
+        vibrato: jzp.vibrato.map(VibratoKind::default),
+        slides: Vec::new(),
+    };
+    let fields: Vec<(&str, String)> = [
+        ("approach", written.approach.map(|a| a.kind.to_string())),
+        ("vibrato", written.vibrato.map(|v| v.kind.to_string())),
+    ]
+    .into_iter()
+    .filter_map(|(key, name)| Some((key, name?)))
+    .collect();
+    if !fields.is_empty() {
+        let why = match (a, chord) {
+            (_, true) => Some("not on a chord".to_owned()),
+            (Articulation::Stopped { hui }, false) => written.check(hui.fraction(), ioi).err().map(|e| e.to_string()),
+            _ => Some("not a stopped note".to_owned()),
+        };
+        match why {
+            None => fields.iter().for_each(|(key, name)| {
+                let _ = writeln!(out, "{key} = \"{name}\"");
+            }),
+            Some(why) => {
+                let names: Vec<&str> = fields.iter().map(|f| f.1.as_str()).collect();
+                let _ = writeln!(out, "# {} left out: {why}", names.join(" and "));
+            }
+        }
+    }
+    if let Some(m) = jzp.other_move {
+        let _ = writeln!(out, "# {m}: the note it moves to is written as the next note, and plucked");
     }
     out
 }

@@ -5,6 +5,7 @@
 use std::io::Read;
 use std::path::Path;
 
+use guqin_core::ornament::{ApproachKind, VibratoKind};
 use guqin_core::score::Finger;
 use roxmltree::{Document, Node};
 use thiserror::Error;
@@ -78,8 +79,8 @@ pub enum JzpMode {
     Stopped,
 }
 
-/// What a GuqinJZP `<other-technical>` says of a note: the player's string, position, mode and
-/// right-hand finger, where given.
+/// What a GuqinJZP `<other-technical>` says of a note: the player's string, position, mode,
+/// right-hand finger and the left hand's ornaments, where given.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Jzp {
     pub string: Option<u8>,
@@ -87,6 +88,13 @@ pub struct Jzp {
     pub hui: Option<f64>,
     pub mode: Option<JzpMode>,
     pub finger: Option<Finger>,
+    /// `special=绰|注`: the left hand slides into the note.
+    pub approach: Option<ApproachKind>,
+    /// `move_finger=吟|猱`: it sways about it.
+    pub vibrato: Option<VibratoKind>,
+    /// `move_finger=上|下|进|退|复`: a move after the pluck the score format has no form for
+    /// yet as written (the note it reaches is written as a note of its own), as written.
+    pub other_move: Option<char>,
 }
 
 impl Jzp {
@@ -112,6 +120,18 @@ impl Jzp {
                         _ => None,
                     }
                 }
+                "special" => {
+                    jzp.approach = match v {
+                        "绰" => Some(ApproachKind::Chuo),
+                        "注" => Some(ApproachKind::Zhu),
+                        _ => None,
+                    }
+                }
+                "move_finger" => match v {
+                    "吟" => jzp.vibrato = Some(VibratoKind::Yin),
+                    "猱" => jzp.vibrato = Some(VibratoKind::Nao),
+                    _ => jzp.other_move = v.chars().next(),
+                },
                 "xian_finger" => {
                     jzp.finger = match v {
                         "挑" | "抹" => Some(Finger::Index),

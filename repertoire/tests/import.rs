@@ -2,6 +2,7 @@
 //! events.
 
 use guqin_core::instrument::{Articulation, cents};
+use guqin_core::ornament::{ApproachKind, VibratoKind};
 use guqin_core::score::{Finger, Score, parse_score};
 use proptest::prelude::*;
 use repertoire::musicxml::{self, MusicXmlError};
@@ -204,17 +205,27 @@ fn a_tempo_in_the_file_wins_unless_bpm_is_given() {
     assert_eq!(s.events[0].ioi, 1.0);
 }
 
+/// A GuqinJZP tablature note (staff 2) with `fields`.
+fn tab(fields: &str) -> String {
+    format!(
+        "<note><pitch><step>C</step><octave>4</octave></pitch><duration>1</duration><voice>5</voice><staff>2</staff>\
+         <notations><technical><other-technical>GuqinJZP@0.3;form=simple;{fields}</other-technical></technical></notations></note>"
+    )
+}
+
+/// One measure of `beats` quarter notes: `staff1` the jianpu layer, `staff2` the tablature.
+fn jzp_xml(staff1: &str, staff2: &str, beats: u32) -> String {
+    format!(
+        "<score-partwise version=\"4.1\"><part-list><score-part id=\"P1\"/></part-list><part id=\"P1\"><measure number=\"1\">\
+         <attributes><divisions>1</divisions><staves>2</staves></attributes>{staff1}<backup><duration>{beats}</duration></backup>{staff2}</measure></part></score-partwise>"
+    )
+}
+
 #[test]
 fn a_guqinjzp_file_keeps_the_players_strings_positions_and_fingers() {
     // Staff 1: A2 A2 F3 (absolute); staff 2 names string 2 stopped at hui 9 with gou (middle),
     // string 5 open with tiao, and string 7 stopped at hui 12.2 (F3, an equal-tempered minor third
     // above D3: just past hui 12's 6/5).
-    let tab = |fields: &str| {
-        format!(
-            "<note><pitch><step>C</step><octave>4</octave></pitch><duration>1</duration><voice>5</voice><staff>2</staff>\
-             <notations><technical><other-technical>GuqinJZP@0.3;form=simple;{fields}</other-technical></technical></notations></note>"
-        )
-    };
     let staff1: String = [n("A2", 1), n("A2", 1), n("F3", 1)].iter().map(|x| note_xml(x, Some(1))).collect();
     let staff2 = [
         tab("hui_finger=按音;xian_finger=勾;xian=2;hui=9;fen=0"),
@@ -222,11 +233,7 @@ fn a_guqinjzp_file_keeps_the_players_strings_positions_and_fingers() {
         tab("hui_finger=按音;xian_finger=抹;xian=7;hui=12;fen=2"),
     ]
     .concat();
-    let xml = format!(
-        "<score-partwise version=\"4.1\"><part-list><score-part id=\"P1\"/></part-list><part id=\"P1\"><measure number=\"1\">\
-         <attributes><divisions>1</divisions><staves>2</staves></attributes>{staff1}<backup><duration>3</duration></backup>{staff2}</measure></part></score-partwise>"
-    );
-    let s = imported(&xml, &Options { octave: Octave::Shift(0), ..Options::default() });
+    let s = imported(&jzp_xml(&staff1, &staff2, 3), &Options { octave: Octave::Shift(0), ..Options::default() });
     let p = placed(&s);
     assert_eq!((p[0].0, p[0].1), (2, "stopped"));
     assert!((p[0].2 - 9.0).abs() < 0.05, "{p:?}");
@@ -372,4 +379,38 @@ fn a_chord_the_hand_cannot_span_is_refused_with_its_place() {
         e.to_string(),
         "measure 3, beat 1: a chord of C2 and D3 has no two strings that sound it within the hand's span"
     );
+}
+
+#[test]
+fn a_guqinjzp_files_chuo_zhu_yin_and_nao_become_the_scores_ornaments() {
+    // A2 stopped on string 2 at hui 9 with chuo and yin; D3 stopped on string 4 at hui 9 with
+    // zhu; A2 open on string 5 marked nao (no finger to sway: left out); G2 with shang, which
+    // the score format has no written form for yet (kept as a plucked note, said in a comment).
+    let staff1: String =
+        [n("A2", 2), n("D3", 1), n("A2", 1), n("G2", 1)].iter().map(|x| note_xml(x, Some(1))).collect();
+    let staff2 = [
+        tab("hui_finger=按音;xian_finger=勾;xian=2;hui=9;fen=0;special=绰;move_finger=吟"),
+        tab("hui_finger=按音;xian_finger=勾;xian=4;hui=9;fen=0;special=注"),
+        tab("hui_finger=散音;xian_finger=挑;xian=5;move_finger=猱"),
+        tab("hui_finger=散音;xian_finger=挑;xian=4;move_finger=上"),
+    ]
+    .concat();
+    let piece = musicxml::parse(&jzp_xml(&staff1, &staff2, 5)).unwrap();
+    let out = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap();
+    let s = parse_score(&out.toml, "t.toml").unwrap_or_else(|e| panic!("{e}\n{}", out.toml));
+    let o: Vec<_> =
+        s.events.iter().map(|e| (e.ornaments.approach.map(|a| a.kind), e.ornaments.vibrato.map(|v| v.kind))).collect();
+    assert_eq!(
+        o,
+        [
+            (Some(ApproachKind::Chuo), Some(VibratoKind::Yin)),
+            (Some(ApproachKind::Zhu), None),
+            (None, None),
+            (None, None)
+        ],
+        "{}",
+        out.toml
+    );
+    assert!(out.toml.contains("# nao left out: not a stopped note"), "{}", out.toml);
+    assert!(out.toml.contains("# 上: the note it moves to is written as the next note, and plucked"), "{}", out.toml);
 }
