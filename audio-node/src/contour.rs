@@ -1,8 +1,10 @@
-//! A sounding note's pitch over time: its f0 every `HOP_S`, found near the pitch the score
-//! expects at that instant (so that another string ringing, or the note's own octave, is not
-//! taken for it). Time domain: the lag that best repeats the signal over a window of a few
-//! periods (the difference function of YIN), refined between samples, so that a glide is
-//! followed sample-accurately rather than smeared over a spectral window. Pure.
+//! A sounding note's pitch over time, its f0 every `HOP_S`, two ways. `follow`, for a note among
+//! others: its partials demodulated by the phase of the contour the score means, the heard
+//! pitch read from how far their phase runs ahead of it (what the listening scores the left
+//! hand's ornaments with). `track`, for a string sounding alone: the lag that best repeats the
+//! signal over a window of a few periods (the difference function of YIN) near the expected
+//! pitch, refined between samples, so that a glide is followed sample-accurately (what the
+//! twin's own tests measure its strings with). Pure.
 
 use guqin_core::instrument::cents;
 
