@@ -105,6 +105,9 @@ pub fn plan_table(s: &Schedule) -> String {
             e.clearance_m.map_or("-".to_owned(), |c| format!("{:.1}", c * 1e3)),
             e.binding_limit.map_or(e.binding.to_string(), |l| format!("{} ({l})", e.binding))
         );
+        if !e.ornaments.is_empty() {
+            out += &format!("{:>5} {}\n", "~", ornaments_line(&e.ornaments));
+        }
         // A chord's other string, in the same stroke.
         if let Some(w) = e.with {
             out += &format!(
@@ -129,6 +132,16 @@ pub fn plan_table(s: &Schedule) -> String {
         );
     }
     out
+}
+
+/// What the left hand does with a note, in performance time after its pluck: `chuo from 200 c
+/// in 0.150 s; slide to hui 9 at +0.500 s in 0.150 s; yin 30 c at 5.00 Hz from +0.150 s`.
+fn ornaments_line(o: &guqin_core::ornament::Ornaments) -> String {
+    let approach = o.approach.iter().map(|a| format!("{} from {:.0} c in {:.3} s", a.kind, a.cents, a.dur));
+    let slides = o.slides.iter().map(|s| format!("slide to hui {} at +{:.3} s in {:.3} s", s.to.value(), s.at, s.dur));
+    let vibrato =
+        o.vibrato.iter().map(|v| format!("{} {:.0} c at {:.2} Hz from +{:.3} s", v.kind, v.width, v.rate, v.start));
+    approach.chain(slides).chain(vibrato).collect::<Vec<_>>().join("; ")
 }
 
 /// The twin's ideal performance of `score_file` (no robots), its strings detuned as the twin
@@ -298,5 +311,19 @@ mod tests {
         assert!(harmonics > 0);
         assert_eq!(svg.matches("fill=\"#3a9a4a\"").count(), harmonics, "one gate interval per harmonic pluck");
         assert_eq!(svg.matches("<rect").count(), 1 + s.right.phases.len() + s.left.phases.len() + harmonics);
+    }
+
+    #[test]
+    fn the_plan_table_says_what_the_left_hand_does_with_each_ornamented_note() {
+        use guqin_core::ornament::{ApproachKind, Ornaments, Slide, VibratoKind};
+        let o = Ornaments {
+            approach: Some(ApproachKind::Chuo.default()),
+            vibrato: Some(guqin_core::ornament::Vibrato { start: 0.4, ..VibratoKind::Yin.default() }),
+            slides: vec![Slide { to: guqin_core::instrument::HuiPosition::new(9.0).unwrap(), at: 0.2, dur: 0.15 }],
+        };
+        assert_eq!(
+            ornaments_line(&o),
+            "chuo from 200 c in 0.150 s; slide to hui 9 at +0.200 s in 0.150 s; yin 30 c at 5.00 Hz from +0.400 s"
+        );
     }
 }
