@@ -167,7 +167,12 @@ pub fn score(schedule: &Schedule, x: &[f32], rate: f64, t0: f64) -> Vec<VoiceSco
             let others = ringing(schedule, e, end);
             let (from, to) = (e.t_k + ATTACK_S, end);
             // Another pluck's attack is broadband: the note is not heard through it.
-            let attacked = |t: f64| events.iter().any(|o| o.index != e.index && (t - o.t_k).abs() < ATTACK_S);
+            let plucks: Vec<f64> = events
+                .iter()
+                .filter(|o| o.index != e.index && o.t_k > from - ATTACK_S && o.t_k < to + ATTACK_S)
+                .map(|o| o.t_k)
+                .collect();
+            let attacked = |t: f64| plucks.iter().any(|p| (t - p).abs() < ATTACK_S);
             let heard: Vec<Pitch> = contour::follow(x, rate, from - t0, to - t0, |t| intended(t + t0), &others)
                 .into_iter()
                 .map(|p| Pitch { t: p.t + t0, ..p })
@@ -223,8 +228,10 @@ fn judge(
     let frames = ((span.1 - span.0) / contour::HOP_S).floor().max(-1.0) as i64 + 1;
     let mut contour: Vec<(f64, f64, Option<f64>)> =
         (0..frames).map(|k| span.0 + k as f64 * contour::HOP_S).map(|t| (t, intended(t), None)).collect();
+    // The heard frames lie on the same grid from span.0.
     for p in heard {
-        if let Some(c) = contour.iter_mut().find(|c| (c.0 - p.t).abs() < 1e-9) {
+        let k = ((p.t - span.0) / contour::HOP_S).round();
+        if let Some(c) = contour.get_mut(k as usize).filter(|c| k >= 0.0 && (c.0 - p.t).abs() < 1e-9) {
             c.2 = Some(p.f0_hz);
         }
     }
