@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 
 use guqin_core::instrument::{Articulation, StringId, Tuning, cents};
 
+use crate::glide::{self, Glide};
 use crate::spectrum::Spectrum;
 
 pub use guqin_core::wav::SAMPLE_RATE;
@@ -71,6 +72,9 @@ const CHORD_UPPER_SHARE_MAX: f32 = 1.0;
 const FORGET_HOPS: usize = 2000;
 /// Samples kept behind the analysis point.
 const HISTORY: usize = 3 * SAMPLE_RATE as usize;
+/// A slide's reading is given this much sound either side of its span, s (the contour's window
+/// reaches half its width beyond each frame).
+const GLIDE_PAD_S: f64 = crate::contour::FOLLOW_WINDOW_S / 2.0 + 0.01;
 
 /// A pitch the analysis may attribute to a string.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,12 +128,16 @@ const PITCH_ALIKE_CENTS: f64 = 30.0;
 /// A note the left hand slides into (chuo, zhu) reaches its pitch only after the approach:
 /// `settles` holds those events' onsets (as `events`) and how long their approach lasts, and
 /// the pitch is heard after it.
+///
+/// A note the left hand reaches by sliding has no onset: `glides` are the score's slides, each
+/// listened for as the ringing string's pitch changing to a new note.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Listening {
     pub candidates: Vec<Candidate>,
     pub events: Vec<(f64, Candidate)>,
     pub brushed: Vec<Candidate>,
     pub settles: Vec<(f64, f64)>,
+    pub glides: Vec<Glide>,
 }
 
 impl Listening {
@@ -145,7 +153,7 @@ impl Listening {
             .map(|s| Candidate { string: s, f0: tuning.open(s) })
             .filter(|o| candidates.iter().all(|c| cents(c.f0, o.f0).abs() >= PITCH_ALIKE_CENTS))
             .collect();
-        Listening { candidates, events, brushed, settles: Vec::new() }
+        Listening { candidates, events, brushed, settles: Vec::new(), glides: Vec::new() }
     }
 
     /// For a schedule's notes (a chord's two strings at its onset) at their t_K.
@@ -155,7 +163,8 @@ impl Listening {
             schedule.events.iter().flat_map(|e| e.notes().map(|(s, a, _)| (s, a, e.t_k))),
         );
         let t0 = schedule.events.first().map_or(0.0, |e| e.t_k);
-        l.settling(schedule.events.iter().filter_map(|e| e.ornaments.approach.map(|a| (e.t_k - t0, a.dur))))
+        let l = l.settling(schedule.events.iter().filter_map(|e| e.ornaments.approach.map(|a| (e.t_k - t0, a.dur))));
+        Listening { glides: Glide::of_schedule(schedule), ..l }
     }
 
     /// For a score played at its own timing.
@@ -183,7 +192,7 @@ impl Listening {
 impl From<Vec<Candidate>> for Listening {
     /// Candidates with no score to follow.
     fn from(candidates: Vec<Candidate>) -> Listening {
-        Listening { candidates, events: Vec::new(), brushed: Vec::new(), settles: Vec::new() }
+        Listening { candidates, ..Listening::default() }
     }
 }
 
@@ -194,8 +203,10 @@ const FOLLOW_WINDOW_S: f64 = 0.25;
 /// One detected acoustic event.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Detection {
-    /// Onset, in samples from the start of the stream.
+    /// Onset, in samples from the start of the stream; for a slide, its arrival.
     pub onset_sample: u64,
+    /// A note reached by a slide, not plucked.
+    pub slide: bool,
     pub string: Option<StringId>,
     pub f0: f64,
     pub confidence: f64,
@@ -214,6 +225,9 @@ pub struct Analyzer {
     candidates: Vec<Candidate>,
     /// Events whose pitch is heard only after an approach: (score time, approach s).
     settles: Vec<(f64, f64)>,
+    /// The score's slides, and how many of them this trial has been listened for.
+    glides: Vec<Glide>,
+    glided: usize,
     /// Open tones of strings the score never plays, heard only as a second string.
     brushed: Vec<Candidate>,
     /// The score's events (onset after the first, pitch), and the first pluck heard.
@@ -243,10 +257,12 @@ pub struct Analyzer {
 
 impl Analyzer {
     pub fn new(listening: impl Into<Listening>) -> Self {
-        let Listening { candidates, events, brushed, settles } = listening.into();
+        let Listening { candidates, events, brushed, settles, glides } = listening.into();
         Analyzer {
             candidates,
             settles,
+            glides,
+            glided: 0,
             brushed,
             events,
             first_onset: None,
@@ -270,8 +286,9 @@ impl Analyzer {
     /// Listens for `listening` from now on (a streamed schedule's next window came), the
     /// stream's state kept.
     pub fn listen_for(&mut self, listening: impl Into<Listening>) {
-        let Listening { candidates, events, brushed, settles } = listening.into();
-        (self.candidates, self.events, self.brushed, self.settles) = (candidates, events, brushed, settles);
+        let Listening { candidates, events, brushed, settles, glides } = listening.into();
+        (self.candidates, self.events, self.brushed, self.settles, self.glides) =
+            (candidates, events, brushed, settles, glides);
     }
 
     /// Analyses a whole recording.
@@ -396,8 +413,13 @@ impl Analyzer {
             self.pending.pop_front();
             out.extend(self.describe(onset));
         }
+        out.extend(self.glide(flush));
         // Keep enough history for the pitch windows still to come.
-        let needed = self.pending.front().copied().unwrap_or(u64::MAX).min((self.checked * HOP) as u64);
+        let next_glide = self.first_onset.zip(self.glides.get(self.glided)).map_or(u64::MAX, |(first, g)| {
+            let (from, _) = g.span();
+            (first as i64 + Self::samples(from - GLIDE_PAD_S)).max(0) as u64
+        });
+        let needed = self.pending.front().copied().unwrap_or(u64::MAX).min((self.checked * HOP) as u64).min(next_glide);
         let keep_from = needed.saturating_sub(PITCH_FFT as u64 * 2).min(self.end().saturating_sub(HISTORY as u64));
         let drop = keep_from.saturating_sub(self.base).min(self.buf.len() as u64);
         self.buf.drain(..drop as usize);
@@ -410,6 +432,43 @@ impl Analyzer {
             self.flux.drain(..forget);
             self.floor_dbfs.drain(..forget);
             self.hop_base += forget;
+        }
+        out
+    }
+
+    fn samples(s: f64) -> i64 {
+        (s * f64::from(SAMPLE_RATE)).round() as i64
+    }
+
+    /// The slides of this trial whose reading the stream has passed (all of them at its end),
+    /// each heard where its pitch changed to a new note.
+    fn glide(&mut self, flush: bool) -> Vec<Detection> {
+        let mut out = Vec::new();
+        let Some(first) = self.first_onset else { return out };
+        while let Some(g) = self.glides.get(self.glided) {
+            let (from, to) = g.span();
+            let (start, end) =
+                (first as i64 + Self::samples(from - GLIDE_PAD_S), first as i64 + Self::samples(to + GLIDE_PAD_S));
+            if !flush && end > self.end() as i64 {
+                break;
+            }
+            self.glided += 1;
+            let x = self.window(start, (end - start) as usize);
+            let x_t0 = (start - first as i64) as f64 / f64::from(SAMPLE_RATE);
+            let Some(heard) = glide::hear(g, &x, f64::from(SAMPLE_RATE), x_t0) else { continue };
+            let at = first as i64 + Self::samples(heard.t);
+            let loudness_dbfs = rms_db(&self.window(at - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
+            let hop =
+                (at.max(0) as usize / HOP).saturating_sub(self.hop_base).min(self.floor_dbfs.len().saturating_sub(1));
+            out.push(Detection {
+                onset_sample: at.max(0) as u64,
+                slide: true,
+                string: Some(g.string),
+                f0: heard.f0,
+                confidence: heard.heard_share,
+                loudness_dbfs,
+                snr_db: loudness_dbfs - self.floor_dbfs.get(hop).copied().unwrap_or(loudness_dbfs),
+            });
         }
         out
     }
@@ -501,9 +560,6 @@ impl Analyzer {
         let rise: Vec<f32> = spectrum.iter().zip(&b).map(|(x, y)| (x - y).max(0.0)).collect();
         let bin_hz = f64::from(SAMPLE_RATE) / self.pitch_fft.fft_len() as f64;
 
-        let rms_db = |x: &[f32]| {
-            20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10()
-        };
         // Loudness: short-time RMS around the attack's peak.
         let attack = self.window(onset as i64, LOUDNESS_SEARCH);
         let peak = attack.iter().enumerate().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).map_or(0, |p| p.0);
@@ -564,6 +620,7 @@ impl Analyzer {
         let best = self.follow(best, t);
         if first {
             self.first_onset = Some(onset);
+            self.glided = 0;
         }
         self.last_heard = Some((onset, best));
         let mut out = vec![heard.detection(best)];
@@ -622,6 +679,11 @@ impl Analyzer {
     }
 }
 
+/// The RMS level of `x`, dBFS.
+fn rms_db(x: &[f32]) -> f64 {
+    20.0 * f64::from((x.iter().map(|v| v * v).sum::<f32>() / x.len() as f32).sqrt().max(1e-9)).log10()
+}
+
 /// What the analysis has of one onset.
 struct Onset {
     sample: u64,
@@ -644,6 +706,7 @@ impl Onset {
         let confidence = periodicity(&self.after, f0, PERIOD_SEARCH_CENTS).clamp(0.0, 1.0);
         Detection {
             onset_sample: self.sample,
+            slide: false,
             string,
             f0,
             confidence,
@@ -936,9 +999,16 @@ mod tests {
                 );
                 assert!(heard.iter().all(|d| d.onset_sample == heard[0].onset_sample), "one onset");
                 // Scored against the intended first string: correct, and the neighbour one extra.
-                let refs = [crate::eval::Reference { t: 0.0, string: StringId::new(a as u8 + 1).unwrap(), f0: t.0[a] }];
-                let h: Vec<crate::eval::Heard> =
-                    heard.iter().map(|d| crate::eval::Heard { t: d.onset_s(), string: d.string, f0: d.f0 }).collect();
+                let refs = [crate::eval::Reference {
+                    t: 0.0,
+                    string: StringId::new(a as u8 + 1).unwrap(),
+                    f0: t.0[a],
+                    slide: false,
+                }];
+                let h: Vec<crate::eval::Heard> = heard
+                    .iter()
+                    .map(|d| crate::eval::Heard { t: d.onset_s(), string: d.string, f0: d.f0, slide: false })
+                    .collect();
                 let m = crate::eval::evaluate(1, &refs, &h);
                 assert_eq!(
                     (m.correct, m.unmatched, m.wrong, m.extra),
@@ -1025,6 +1095,27 @@ mod tests {
         let heard = Analyzer::analyse(open, &rec.samples);
         let strings: Vec<u8> = heard.iter().filter_map(|d| d.string).map(|s| s.number()).collect();
         assert_eq!(strings, vec![7, 6, 5, 4, 3, 5, 4, 3, 2, 1], "{heard:?}");
+    }
+
+    #[test]
+    fn a_slide_is_heard_as_a_note_of_its_own_at_its_arrival_and_never_as_an_onset() {
+        let schedule = crate::synthetic::sliding_note();
+        let meant = crate::glide::Meant::of(&schedule.events[0]).unwrap();
+        // 20 ms behind the score, streamed in 10 ms blocks.
+        let x = crate::synthetic::string(|t| meant.hz(t - 0.5 - 0.02));
+        let mut a = Analyzer::new(Listening::of_schedule(&schedule));
+        let mut heard: Vec<Detection> = x.chunks(480).flat_map(|c| a.push(c)).collect();
+        heard.extend(a.finish());
+        let onsets: Vec<&Detection> = heard.iter().filter(|d| !d.slide).collect();
+        let slides: Vec<&Detection> = heard.iter().filter(|d| d.slide).collect();
+        assert_eq!(onsets.len(), 1, "one pluck, no onset at the slide: {heard:?}");
+        assert_eq!(slides.len(), 1, "{heard:?}");
+        let (pluck, slide) = (onsets[0], slides[0]);
+        assert!((pluck.onset_s() - 0.5).abs() < 0.003, "{pluck:?}");
+        assert_eq!(slide.string, pluck.string);
+        assert!(cents(slide.f0, meant.target(0)).abs() < 2.0, "{slide:?}");
+        let late_ms = (slide.onset_s() - 0.5 - meant.arrives(0)) * 1e3;
+        assert!((late_ms - 20.0).abs() <= 6.0, "arrived {late_ms} ms after the score's arrival");
     }
 
     #[test]

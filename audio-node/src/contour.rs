@@ -102,6 +102,17 @@ const FOLLOW_PARTIALS: usize = 6;
 /// energy is not the note's (it has died, or another string drowns it).
 const FOLLOW_SHARE_MIN: f64 = 0.1;
 
+/// Whether a note at `other` Hz leaves `follow` no partial of a note at `note` Hz to read: each
+/// of its partials lies beside one of the other's (a unison, or an octave below it).
+pub fn masks(other: f64, note: f64) -> bool {
+    (1..=FOLLOW_PARTIALS).all(|k| beside(k as f64 * note, other))
+}
+
+/// Whether the partial at `hz` lies beside one of a note's at `other` Hz.
+fn beside(hz: f64, other: f64) -> bool {
+    (1..=FOLLOW_PARTIALS).any(|j| (hz - j as f64 * other).abs() < BESIDE / FOLLOW_WINDOW_S)
+}
+
 /// The f0 of a note meant to follow `intended(t)` Hz, every `HOP_S` from `from_s` to `to_s`:
 /// each of its first partials is demodulated by the intended contour's own phase, so that only
 /// the heard pitch's departure from it is left (a few Hz, read from the phase's advance), and
@@ -204,9 +215,7 @@ fn demodulated(
             let power = (a.0 * a.0 + a.1 * a.1 + b.0 * b.0 + b.1 * b.1) / 2.0;
             held += 2.0 * power;
             // Beside another note's partial the phase sways with the beat: not read there.
-            let kf = k as f64 * f;
-            let near = |o: &f64| (1..=FOLLOW_PARTIALS).any(|j| (kf - j as f64 * o).abs() < BESIDE / FOLLOW_WINDOW_S);
-            if others.iter().filter(|o| o.0 <= t && t < o.1).any(|o| near(&o.2)) {
+            if others.iter().filter(|o| o.0 <= t && t < o.1).any(|o| beside(k as f64 * f, o.2)) {
                 continue;
             }
             // The phase advanced over the span beyond the intended one, in cycles of partial k.

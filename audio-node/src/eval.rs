@@ -1,9 +1,12 @@
 //! The paper's evaluation protocol (DESIGN.md section 6): align the first detection to the
 //! reference start, match monotonically one-to-one within 0.25 s, count C / M / W / E, and
-//! compute RMSE_t, MAE_IOI, pitch MAE and S_evt.
+//! compute RMSE_t, MAE_IOI, pitch MAE and S_evt. A note the left hand reaches by sliding is an
+//! event too, heard by its pitch change: slides are matched with slides, onsets with onsets.
 
 use guqin_core::instrument::{StringId, cents};
 use guqin_core::protocol::Schedule;
+
+use crate::glide::Meant;
 use serde::{Deserialize, Serialize};
 
 pub const MATCH_WINDOW_S: f64 = 0.25;
@@ -13,10 +16,13 @@ pub const NOTE_TOLERANCE_CENTS: f64 = 50.0;
 /// What should have sounded.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reference {
+    /// When the note should begin: its pluck, or where a slide should arrive at it.
     pub t: f64,
     pub string: StringId,
     /// The intended pitch, Hz.
     pub f0: f64,
+    /// Reached by a slide, not plucked.
+    pub slide: bool,
 }
 
 /// What was heard.
@@ -25,6 +31,8 @@ pub struct Heard {
     pub t: f64,
     pub string: Option<StringId>,
     pub f0: f64,
+    /// A pitch change without an onset: a slide's arrival.
+    pub slide: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -56,6 +64,10 @@ pub struct EventOutcome {
     pub onset_error_ms: Option<f64>,
     /// The heard f0 against the intended pitch, for every matched event heard on its string.
     pub pitch_error_cents: Option<f64>,
+    /// For a note reached by sliding: which of the event's slides, from 1 (its time is the
+    /// slide's arrival).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slide: Option<usize>,
 }
 
 /// How a detection sounds a reference event: None when correct (DESIGN.md section 6: the right
@@ -192,38 +204,76 @@ pub fn match_events(refs: &[Reference], heard: &[Heard], window: f64) -> Vec<(us
     pairs
 }
 
+/// `heard` on the references' time line: its first onset at their first (DESIGN.md section 6).
+fn align(refs: &[Reference], heard: &[Heard]) -> Vec<Heard> {
+    let shift = match (refs.iter().find(|r| !r.slide), heard.iter().find(|h| !h.slide)) {
+        (Some(r), Some(h)) => r.t - h.t,
+        _ => 0.0,
+    };
+    heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect()
+}
+
+/// `match_events` of the onsets among themselves and of the slides among themselves (a slide
+/// arrives when the next pluck may already sound: one order over both would lose one of them),
+/// the pairs in reference order.
+fn match_kinds(refs: &[Reference], heard: &[Heard]) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    for slide in [false, true] {
+        let r: Vec<usize> = (0..refs.len()).filter(|&i| refs[i].slide == slide).collect();
+        let mut h: Vec<usize> = (0..heard.len()).filter(|&j| heard[j].slide == slide).collect();
+        h.sort_by(|a, b| heard[*a].t.total_cmp(&heard[*b].t));
+        let (rr, hh): (Vec<Reference>, Vec<Heard>) =
+            (r.iter().map(|&i| refs[i]).collect(), h.iter().map(|&j| heard[j]).collect());
+        pairs.extend(match_events(&rr, &hh, MATCH_WINDOW_S).into_iter().map(|(i, j)| (r[i], h[j])));
+    }
+    pairs.sort_unstable();
+    pairs
+}
+
 /// Scores one trial of a schedule: every note an event, a chord's two strings two events of the
-/// same onset (DESIGN.md section 6), each outcome under the index of its score event.
+/// same onset, each slide's note an event at its arrival (DESIGN.md section 6), each outcome
+/// under the index of its score event.
 pub fn evaluate_schedule(trial: usize, schedule: &Schedule, heard: &[Heard]) -> TrialMetrics {
-    let mut notes: Vec<(usize, Reference)> = schedule
+    let mut notes: Vec<(usize, Option<usize>, Reference)> = schedule
         .events
         .iter()
-        .flat_map(|e| e.notes().map(|(string, _, f0)| (e.index, Reference { t: e.t_k, string, f0 })))
+        .flat_map(|e| {
+            let plucked =
+                e.notes().map(|(string, _, f0)| (e.index, None, Reference { t: e.t_k, string, f0, slide: false }));
+            let slid = Meant::of(e).into_iter().flat_map(move |m| {
+                (0..m.ornaments.slides.len()).map(move |k| {
+                    let r = Reference { t: e.t_k + m.arrives(k), string: e.string, f0: m.target(k), slide: true };
+                    (e.index, Some(k + 1), r)
+                })
+            });
+            plucked.chain(slid)
+        })
         .collect();
     // Within a chord, in string order, as the heard strings of one onset are matched.
-    notes.sort_by(|a, b| a.1.t.total_cmp(&b.1.t).then(a.1.string.cmp(&b.1.string)));
-    let refs: Vec<Reference> = notes.iter().map(|n| n.1).collect();
+    notes.sort_by(|a, b| a.2.t.total_cmp(&b.2.t).then(a.2.string.cmp(&b.2.string)));
+    let refs: Vec<Reference> = notes.iter().map(|n| n.2).collect();
     let mut m = evaluate(trial, &refs, heard);
-    for (outcome, (index, _)) in m.per_event.iter_mut().zip(&notes) {
-        outcome.index = *index;
+    for (outcome, (index, slide, _)) in m.per_event.iter_mut().zip(&notes) {
+        (outcome.index, outcome.slide) = (*index, *slide);
     }
     m
 }
 
 /// Scores one trial against the reference.
 pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetrics {
-    let shift = match (refs.first(), heard.first()) {
-        (Some(r), Some(h)) => r.t - h.t,
-        _ => 0.0,
-    };
-    let aligned: Vec<Heard> = heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect();
-    let mut pairs = match_events(refs, &aligned, MATCH_WINDOW_S);
+    let aligned = align(refs, heard);
+    let mut pairs = match_kinds(refs, &aligned);
     // A chord's two strings (references of one onset) are matched by string: two strings heard
     // a moment apart in the other order swap.
     for k in 1..pairs.len() {
         let ((i, j), (i2, j2)) = (pairs[k - 1], pairs[k]);
         let by_string = |r: usize, h: usize| aligned[h].string == Some(refs[r].string);
-        if refs[i].t == refs[i2].t && !by_string(i, j) && by_string(i, j2) && by_string(i2, j) {
+        if refs[i].t == refs[i2].t
+            && refs[i].slide == refs[i2].slide
+            && !by_string(i, j)
+            && by_string(i, j2)
+            && by_string(i2, j)
+        {
             pairs[k - 1].1 = j2;
             pairs[k].1 = j;
         }
@@ -238,6 +288,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
             wrong_by: None,
             onset_error_ms: None,
             pitch_error_cents: None,
+            slide: None,
         })
         .collect();
     let (mut correct, mut wrong) = (0, 0);
@@ -305,12 +356,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
 /// `heard_db` and `reference_db` the loudness of each heard and each reference event (in the
 /// order given to `evaluate`); None without a correct event.
 pub fn level_mae(refs: &[Reference], reference_db: &[f64], heard: &[Heard], heard_db: &[f64]) -> Option<f64> {
-    let shift = match (refs.first(), heard.first()) {
-        (Some(r), Some(h)) => r.t - h.t,
-        _ => 0.0,
-    };
-    let aligned: Vec<Heard> = heard.iter().map(|h| Heard { t: h.t + shift, ..*h }).collect();
-    let d: Vec<f64> = match_events(refs, &aligned, MATCH_WINDOW_S)
+    let d: Vec<f64> = match_kinds(refs, &align(refs, heard))
         .into_iter()
         .filter(|(i, j)| judge(&refs[*i], &heard[*j]).is_none())
         .map(|(i, j)| (heard_db[j] - reference_db[i]).abs())
@@ -388,20 +434,21 @@ mod tests {
         ];
         for ((c, m, w, e), want) in rows {
             // Build a trial with exactly these outcomes and score it through the matcher.
-            let refs: Vec<Reference> =
-                (0..25).map(|i| Reference { t: i as f64, string: s(1 + (i % 7) as u8), f0: 100.0 }).collect();
+            let refs: Vec<Reference> = (0..25)
+                .map(|i| Reference { t: i as f64, string: s(1 + (i % 7) as u8), f0: 100.0, slide: false })
+                .collect();
             let mut heard = Vec::new();
             for (i, r) in refs.iter().enumerate() {
                 if i < c {
-                    heard.push(Heard { t: r.t, string: Some(r.string), f0: 100.0 });
+                    heard.push(Heard { t: r.t, string: Some(r.string), f0: 100.0, slide: false });
                 } else if i < c + w {
                     let other = s(1 + ((r.string.number() as usize) % 7) as u8);
-                    heard.push(Heard { t: r.t, string: Some(other), f0: 100.0 });
+                    heard.push(Heard { t: r.t, string: Some(other), f0: 100.0, slide: false });
                 }
             }
             assert_eq!(heard.len(), c + w);
             for k in 0..e {
-                heard.push(Heard { t: 24.0 + 0.6 + 0.1 * k as f64, string: Some(s(1)), f0: 100.0 });
+                heard.push(Heard { t: 24.0 + 0.6 + 0.1 * k as f64, string: Some(s(1)), f0: 100.0, slide: false });
             }
             let t = evaluate(1, &refs, &heard);
             assert_eq!((t.correct, t.unmatched, t.wrong, t.extra), (c, m, w, e));
@@ -409,6 +456,46 @@ mod tests {
             assert!((t.s_evt - want).abs() < 5e-4, "{:?}: {} vs {want}", (c, m, w, e), t.s_evt);
             assert_eq!(t.full_phrase_success, c == 25 && e == 0);
         }
+    }
+
+    /// `synthetic::sliding_note` with string 3 plucked open as its slide arrives,
+    /// scored with its pluck, its slide heard `slide` (s after the pluck, Hz) and string 3 heard
+    /// 5 ms after its pluck.
+    fn sliding_trial(slide: Option<(f64, f64)>) -> TrialMetrics {
+        let mut schedule = crate::synthetic::sliding_note();
+        schedule.events.push(fixtures_open(2, 3, 1.1));
+        let e = &schedule.events[0];
+        let mut heard = vec![Heard { t: e.t_k, string: Some(e.string), f0: e.expected_f0, slide: false }];
+        heard.push(Heard { t: 1.105, string: Some(s(3)), f0: schedule.events[1].expected_f0, slide: false });
+        heard.extend(slide.map(|(t, f0)| Heard { t: e.t_k + t, string: Some(e.string), f0, slide: true }));
+        evaluate_schedule(1, &schedule, &heard)
+    }
+
+    fn fixtures_open(index: usize, string: u8, t: f64) -> guqin_core::protocol::ScheduledEvent {
+        guqin_core::protocol::fixtures::event(index, string, guqin_core::instrument::Articulation::Open, t)
+    }
+
+    #[test]
+    fn a_slide_s_note_is_an_event_of_its_own_matched_only_by_a_slide() {
+        let target = {
+            let e = &crate::synthetic::sliding_note().events[0];
+            crate::glide::Meant::of(e).unwrap().target(0)
+        };
+        // Heard arriving 10 ms late, after string 3's onset: matched all the same.
+        let arrives = Meant::of(&crate::synthetic::sliding_note().events[0]).unwrap().arrives(0);
+        let m = sliding_trial(Some((arrives + 0.01, target)));
+        assert_eq!((m.events, m.correct, m.extra), (3, 3, 0), "{m:?}");
+        let slid = m.per_event.iter().find(|o| o.slide == Some(1)).unwrap();
+        assert_eq!(slid.index, 1, "under its score event");
+        assert!((slid.onset_error_ms.unwrap() - 10.0).abs() < 1e-6, "{slid:?}");
+        // Not heard: one unmatched, the pluck's onset no stand-in for it.
+        let m = sliding_trial(None);
+        assert_eq!((m.events, m.correct, m.unmatched, m.extra), (3, 2, 1, 0), "{m:?}");
+        assert_eq!(m.per_event.iter().find(|o| o.outcome == Outcome::Unmatched).unwrap().slide, Some(1));
+        // Slid to the wrong note: wrong by note.
+        let m = sliding_trial(Some((arrives, target * 1.1)));
+        assert_eq!((m.correct, m.wrong), (2, 1), "{m:?}");
+        assert_eq!(m.per_event.iter().find(|o| o.outcome == Outcome::Wrong).unwrap().wrong_by, Some(WrongBy::Note));
     }
 
     /// String 5 at 0 s, a chord of strings 1 and 6 at 1 s, string 3 at 2 s; each heard `heard`
@@ -431,9 +518,9 @@ mod tests {
             let e = schedule.events.iter().flat_map(|e| e.notes()).find(|(string, _, _)| *string == s(n));
             e.map_or(100.0, |(_, _, f0)| f0)
         };
-        let mut heard = vec![Heard { t: 0.0, string: Some(s(5)), f0: f0(5) }];
-        heard.extend(chord.iter().map(|&(n, dt)| Heard { t: 1.0 + dt, string: Some(s(n)), f0: f0(n) }));
-        heard.push(Heard { t: 2.0, string: Some(s(3)), f0: f0(3) });
+        let mut heard = vec![Heard { t: 0.0, string: Some(s(5)), f0: f0(5), slide: false }];
+        heard.extend(chord.iter().map(|&(n, dt)| Heard { t: 1.0 + dt, string: Some(s(n)), f0: f0(n), slide: false }));
+        heard.push(Heard { t: 2.0, string: Some(s(3)), f0: f0(3), slide: false });
         heard.sort_by(|a, b| a.t.total_cmp(&b.t));
         evaluate_schedule(1, &schedule, &heard)
     }
@@ -457,10 +544,15 @@ mod tests {
         let open = 146.83;
         // Event 1 a harmonic at hui 7 (the octave), event 2 stopped at hui 9 (a fifth), event 3
         // stopped 40 cents sharp of its note: the first two heard as the open string.
-        let refs =
-            [(0.0, 2.0 * open), (1.0, 1.5 * open), (2.0, 1.5 * open)].map(|(t, f0)| Reference { t, string: s(7), f0 });
+        let refs = [(0.0, 2.0 * open), (1.0, 1.5 * open), (2.0, 1.5 * open)].map(|(t, f0)| Reference {
+            t,
+            string: s(7),
+            f0,
+            slide: false,
+        });
         let sharp = 1.5 * open * 2f64.powf(40.0 / 1200.0);
-        let heard = [(0.0, open), (1.0, open), (2.0, sharp)].map(|(t, f0)| Heard { t, string: Some(s(7)), f0 });
+        let heard =
+            [(0.0, open), (1.0, open), (2.0, sharp)].map(|(t, f0)| Heard { t, string: Some(s(7)), f0, slide: false });
         let m = evaluate(1, &refs, &heard);
         assert_eq!((m.correct, m.unmatched, m.wrong, m.extra), (1, 0, 2, 0), "{m:?}");
         let by: Vec<Option<WrongBy>> = m.per_event.iter().map(|e| e.wrong_by).collect();
@@ -468,7 +560,7 @@ mod tests {
         assert!((m.per_event[0].pitch_error_cents.unwrap() - 1200.0).abs() < 1e-9);
         assert!((m.pitch_mae_cents.unwrap() - 40.0).abs() < 1e-9, "the pitch MAE is over the correct events");
         // Another string is wrong by string.
-        let m = evaluate(1, &refs[..1], &[Heard { t: 0.0, string: Some(s(6)), f0: 2.0 * open }]);
+        let m = evaluate(1, &refs[..1], &[Heard { t: 0.0, string: Some(s(6)), f0: 2.0 * open, slide: false }]);
         assert_eq!(m.per_event[0].wrong_by, Some(WrongBy::String));
         let json = serde_json::to_value(&m.per_event[0]).unwrap();
         assert_eq!(json["wrong_by"], "string");
@@ -477,13 +569,13 @@ mod tests {
     #[test]
     fn the_level_error_is_taken_over_the_correct_events_after_alignment() {
         let refs: Vec<Reference> =
-            (0..3).map(|i| Reference { t: i as f64, string: s(3 + i as u8), f0: 100.0 }).collect();
+            (0..3).map(|i| Reference { t: i as f64, string: s(3 + i as u8), f0: 100.0, slide: false }).collect();
         // Heard 1 s late; the second event on the wrong string (left out), the others 2 and
         // 4 dB quieter.
         let heard: Vec<Heard> = [3u8, 6, 5]
             .iter()
             .enumerate()
-            .map(|(i, n)| Heard { t: i as f64 + 1.0, string: Some(s(*n)), f0: 100.0 })
+            .map(|(i, n)| Heard { t: i as f64 + 1.0, string: Some(s(*n)), f0: 100.0, slide: false })
             .collect();
         let mae = level_mae(&refs, &[-20.0, -20.0, -20.0], &heard, &[-22.0, -30.0, -24.0]).unwrap();
         assert!((mae - 3.0).abs() < 1e-12, "{mae}");
@@ -492,11 +584,17 @@ mod tests {
 
     #[test]
     fn alignment_timing_and_pitch_errors() {
-        let refs: Vec<Reference> = (0..4).map(|i| Reference { t: i as f64 * 0.5, string: s(3), f0: 100.0 }).collect();
+        let refs: Vec<Reference> =
+            (0..4).map(|i| Reference { t: i as f64 * 0.5, string: s(3), f0: 100.0, slide: false }).collect();
         // Heard 2 s late overall, with +10 ms on the third onset and 10 cents sharp.
         let sharp = 100.0 * 2f64.powf(10.0 / 1200.0);
         let heard: Vec<Heard> = (0..4)
-            .map(|i| Heard { t: 2.0 + i as f64 * 0.5 + if i == 2 { 0.01 } else { 0.0 }, string: Some(s(3)), f0: sharp })
+            .map(|i| Heard {
+                t: 2.0 + i as f64 * 0.5 + if i == 2 { 0.01 } else { 0.0 },
+                string: Some(s(3)),
+                f0: sharp,
+                slide: false,
+            })
             .collect();
         let t = evaluate(1, &refs, &heard);
         assert_eq!(t.correct, 4);
@@ -530,8 +628,8 @@ mod tests {
 
     #[test]
     fn matching_is_monotonic_and_windowed() {
-        let refs = [0.0, 1.0, 2.0].map(|t| Reference { t, string: s(1), f0: 1.0 });
-        let heard = [0.0, 2.1, 1.9, 5.0].map(|t| Heard { t, string: Some(s(1)), f0: 1.0 });
+        let refs = [0.0, 1.0, 2.0].map(|t| Reference { t, string: s(1), f0: 1.0, slide: false });
+        let heard = [0.0, 2.1, 1.9, 5.0].map(|t| Heard { t, string: Some(s(1)), f0: 1.0, slide: false });
         let pairs = match_events(&refs, &heard, 0.25);
         assert!(pairs.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1));
         assert_eq!(pairs.len(), 2, "one of 2.1/1.9 can match 2.0, nothing near 1.0: {pairs:?}");

@@ -2,7 +2,9 @@
 //! reason) and every detection stamped on the performance clock as an acoustic event.
 
 use guqin_core::clock::Span;
-use guqin_core::protocol::{AcousticEvent, InvalidWindow, Node, Schedule, ScheduleAck, ScheduleWindow, Streaming};
+use guqin_core::protocol::{
+    AcousticEvent, AcousticKind, InvalidWindow, Node, Schedule, ScheduleAck, ScheduleWindow, Streaming,
+};
 
 use crate::analysis::{Analyzer, Listening, SAMPLE_RATE};
 use crate::source::Block;
@@ -54,8 +56,8 @@ impl Listener {
         self.analyzer.is_some()
     }
 
-    /// The events heard in `block`, at the instant each onset was heard (the block's first
-    /// sample was heard at `block.t`).
+    /// The events heard in `block`, at the instant each onset was heard or each slide arrived
+    /// (the block's first sample was heard at `block.t`).
     pub fn hear(&mut self, block: &Block) -> Vec<AcousticEvent> {
         let Some(a) = self.analyzer.as_mut() else { return Vec::new() };
         let first = self.analysed;
@@ -64,6 +66,7 @@ impl Listener {
             .into_iter()
             .map(|d| AcousticEvent {
                 t_on_ns: block.t + Span::of_samples(d.onset_sample as i64 - first as i64, SAMPLE_RATE),
+                kind: if d.slide { AcousticKind::Slide } else { AcousticKind::Onset },
                 string: d.string,
                 f0_hz: d.f0,
                 confidence: d.confidence,

@@ -2,12 +2,13 @@
 //! ornaments mean, whether and when each slide reached its note, and the vibrato's rate and
 //! width against the score's (DESIGN.md section 6, ornaments). Pure.
 
-use guqin_core::instrument::{Articulation, cents};
+use guqin_core::instrument::cents;
 use guqin_core::ornament::Ornaments;
 use guqin_core::protocol::{Schedule, ScheduledEvent};
 use serde::{Deserialize, Serialize};
 
 use crate::contour::{self, Pitch};
+use crate::glide::{self, Meant, median, ringing};
 
 /// A slide has reached its note once the heard pitch is this close to it.
 pub const REACHED_CENTS: f64 = 20.0;
@@ -23,11 +24,6 @@ pub const VIBRATO_WIDTH_TOLERANCE: f64 = 0.3;
 const ATTACK_S: f64 = contour::FOLLOW_WINDOW_S / 2.0 + 0.02;
 /// ...to this long before the left hand lets go or the string is plucked again.
 const RELEASE_S: f64 = contour::FOLLOW_WINDOW_S / 2.0 + 0.02;
-/// Another note is taken to ring on for this long after its pluck.
-const RINGS_S: f64 = 4.0;
-/// A slide is heard to arrive where the pitch first stays within `REACHED_CENTS` of its note
-/// for this long.
-const STAYS_S: f64 = 0.02;
 
 /// One ornamented note, as heard (metrics.json `trials[].voice[]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -158,13 +154,14 @@ pub fn score(schedule: &Schedule, x: &[f32], rate: f64, t0: f64) -> Vec<VoiceSco
         .enumerate()
         .filter(|(_, e)| !e.ornaments.is_empty())
         .filter_map(|(i, e)| {
-            let u = stopped_at(e)?;
-            let held = e.contact.map(|c| c.off_s - e.t_k)?;
+            let meant = Meant::of(e)?;
+            let (u, held) = (meant.at, meant.held);
             // The note ends where the hand lets go or its string is plucked again.
             let replucked = events[i + 1..].iter().filter(|n| n.notes().any(|(s, ..)| s == e.string)).map(|n| n.t_k);
             let end = replucked.fold(e.t_k + held, f64::min) - RELEASE_S;
-            let intended = |t: f64| e.expected_f0 * u / e.ornaments.fraction(u, held, t - e.t_k);
-            let others = ringing(schedule, e, end);
+            let intended = |t: f64| meant.hz(t - e.t_k);
+            let others: Vec<(f64, f64, f64)> =
+                ringing(schedule, e, end).into_iter().map(|(a, b, f)| (a - t0, b - t0, f)).collect();
             let (from, to) = (e.t_k + ATTACK_S, end);
             // Another pluck's attack is broadband: the note is not heard through it.
             let plucks: Vec<f64> = events
@@ -181,38 +178,6 @@ pub fn score(schedule: &Schedule, x: &[f32], rate: f64, t0: f64) -> Vec<VoiceSco
             Some(judge(e, u, held, (from, to), &intended, &heard))
         })
         .collect()
-}
-
-/// What else may ring while `e` sounds until `end`: (from, until, Hz) of the other strings'
-/// notes, each at its pitch until its first slide, at each slide's note from where it starts,
-/// and open from where the left hand lets go.
-fn ringing(schedule: &Schedule, e: &ScheduledEvent, end: f64) -> Vec<(f64, f64, f64)> {
-    let mut out = Vec::new();
-    for o in schedule.events.iter().filter(|o| o.t_k < end && o.t_k > e.t_k - RINGS_S) {
-        for (string, _, f) in o.notes().filter(|(s, ..)| *s != e.string) {
-            let Some(at) = stopped_at(o).filter(|_| o.string == string) else {
-                out.push((o.t_k, f64::INFINITY, f));
-                continue;
-            };
-            let off = o.contact.map_or(f64::INFINITY, |c| c.off_s);
-            let mut from = (o.t_k, f);
-            for s in &o.ornaments.slides {
-                out.push((from.0, o.t_k + s.reached(), from.1));
-                from = (o.t_k + s.at, f * at / s.to.fraction());
-            }
-            out.push((from.0, off, from.1));
-            out.push((off, f64::INFINITY, f * at));
-        }
-    }
-    out
-}
-
-/// Where `e`'s stopping finger presses, as a sounding fraction.
-fn stopped_at(e: &ScheduledEvent) -> Option<f64> {
-    match e.articulation {
-        Articulation::Stopped { .. } => e.articulation.left_fraction(),
-        _ => None,
-    }
 }
 
 /// `heard` (on the trial's time line) against what `e`'s ornaments mean over `span`.
@@ -270,12 +235,6 @@ fn techniques(o: &Ornaments, u: f64) -> Vec<String> {
     names
 }
 
-/// The middle value of `v` (the upper of the two middle ones), `None` for none.
-fn median(v: &mut [f64]) -> Option<f64> {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied()
-}
-
 /// Each slide of `e` as `heard` against `intended`, the note `offset` cents off throughout.
 fn slides(
     e: &ScheduledEvent,
@@ -294,14 +253,7 @@ fn slides(
             let until = slides.get(i + 1).map_or(end, |n| e.t_k + n.at);
             let after: Vec<&Pitch> = heard.iter().filter(|p| p.t >= e.t_k + s.at && p.t < until).collect();
             let close = |f: f64| (cents(f, target) - offset).abs() <= REACHED_CENTS;
-            let arrival = |frames: &[(f64, f64)]| {
-                (0..frames.len())
-                    .find(|&k| {
-                        let stay = frames[k..].iter().take_while(|p| p.0 - frames[k].0 <= STAYS_S);
-                        frames.len() - k > 1 && stay.clone().count() > 1 && stay.into_iter().all(|p| close(p.1))
-                    })
-                    .map(|k| frames[k].0)
-            };
+            let arrival = |frames: &[(f64, f64)]| glide::arrival(frames, close);
             let heard_after: Vec<(f64, f64)> = after.iter().map(|p| (p.t, p.f0_hz)).collect();
             // The intended contour on the same frames, offset alike.
             let meant: Vec<(f64, f64)> =
@@ -344,45 +296,14 @@ fn vibrato(o: &Ornaments, t_k: f64, held: f64, intended: &dyn Fn(f64) -> f64, he
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::synthetic::{RATE, stopped_note as schedule, string as synth};
     use guqin_core::instrument::HuiPosition;
     use guqin_core::ornament::{Slide, Vibrato, VibratoKind};
-    use guqin_core::protocol::{ContactWindow, fixtures};
-    use std::f64::consts::PI;
-
-    const RATE: f64 = 48_000.0;
-
-    /// String 5 stopped at hui 10 at 0.5 s, held 1.5 s, with `ornaments`.
-    fn schedule(ornaments: Ornaments) -> Schedule {
-        let hui = HuiPosition::new(10.0).unwrap();
-        let e = ScheduledEvent {
-            ornaments,
-            contact: Some(ContactWindow { on_s: 0.4, off_s: 2.0 }),
-            ..fixtures::event(1, 5, Articulation::Stopped { hui }, 0.5)
-        };
-        fixtures::schedule(vec![e], 0.0, 2.5)
-    }
-
-    /// A decaying string from 0.5 s whose f0 follows `f0(t)`.
-    fn synth(f0: impl Fn(f64) -> f64) -> Vec<f32> {
-        let mut phase = 0.0;
-        (0..(2.5 * RATE) as usize)
-            .map(|i| {
-                let t = i as f64 / RATE;
-                if t < 0.5 {
-                    return 0.0;
-                }
-                phase += 2.0 * PI * f0(t) / RATE;
-                let v: f64 = (1..=6).map(|k| (k as f64 * phase).sin() / k as f64).sum();
-                (0.2 * v * (-(t - 0.5)).exp()) as f32
-            })
-            .collect()
-    }
 
     /// What `schedule`'s only event means at `t`, Hz.
     fn meant(s: &Schedule) -> impl Fn(f64) -> f64 + '_ {
-        let e = &s.events[0];
-        let u = e.articulation.left_fraction().unwrap();
-        move |t| e.expected_f0 * u / e.ornaments.fraction(u, 1.5, t - e.t_k)
+        let (e, m) = (&s.events[0], Meant::of(&s.events[0]).unwrap());
+        move |t| m.hz(t - e.t_k)
     }
 
     #[test]

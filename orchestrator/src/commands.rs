@@ -167,7 +167,7 @@ pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyh
         let samples = audio::source::load_wav(p)?;
         Ok(Analyzer::analyse(cands.clone(), &samples)
             .iter()
-            .map(|d| (Heard { t: d.onset_s(), string: d.string, f0: d.f0 }, d.loudness_dbfs))
+            .map(|d| (Heard { t: d.onset_s(), string: d.string, f0: d.f0, slide: d.slide }, d.loudness_dbfs))
             .unzip())
     };
     let (refs, reference_db): (Vec<Reference>, Vec<f64>) = match reference {
@@ -176,7 +176,7 @@ pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyh
             heard
                 .into_iter()
                 .zip(db)
-                .filter_map(|(h, db)| Some((Reference { t: h.t, string: h.string?, f0: h.f0 }, db)))
+                .filter_map(|(h, db)| Some((Reference { t: h.t, string: h.string?, f0: h.f0, slide: false }, db)))
                 .unzip()
         }
         None => score
@@ -184,7 +184,10 @@ pub fn eval(score: &Score, reference: Option<&Path>, trials: &[PathBuf]) -> anyh
             .into_iter()
             .zip(&score.events)
             .map(|(t, e)| {
-                (Reference { t, string: e.string, f0: score.tuning.pitch(e.string, e.articulation) }, f64::NAN)
+                (
+                    Reference { t, string: e.string, f0: score.tuning.pitch(e.string, e.articulation), slide: false },
+                    f64::NAN,
+                )
             })
             .unzip(),
     };

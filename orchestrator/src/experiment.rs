@@ -177,7 +177,7 @@ pub fn transfer(base: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Resul
         let heard: Vec<(f64, f64)> = t
             .per_event
             .iter()
-            .filter(|e| e.outcome == Outcome::Correct)
+            .filter(|e| e.outcome == Outcome::Correct && e.slide.is_none())
             .filter_map(|e| Some((reference[e.index - 1], schedule.events[e.index - 1].t_k + e.onset_error_ms? / 1e3)))
             .collect();
         in_order &= heard.windows(2).all(|w| w[1].1 > w[0].1);

@@ -158,6 +158,7 @@ mod tests {
     fn heard(string: u8, f0: f64, db: f64) -> AcousticEvent {
         AcousticEvent {
             t_on_ns: Stamp::default(),
+            kind: guqin_core::protocol::AcousticKind::Onset,
             string: StringId::new(string).ok(),
             f0_hz: f0,
             confidence: 1.0,

@@ -222,9 +222,13 @@ mod tests {
 
     fn trial(n: usize, miss: bool) -> TrialMetrics {
         let s = StringId::new(3).unwrap();
-        let refs: Vec<Reference> = (0..5).map(|i| Reference { t: i as f64, string: s, f0: 220.0 }).collect();
-        let heard: Vec<Heard> =
-            refs.iter().skip(usize::from(miss)).map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0 }).collect();
+        let refs: Vec<Reference> =
+            (0..5).map(|i| Reference { t: i as f64, string: s, f0: 220.0, slide: false }).collect();
+        let heard: Vec<Heard> = refs
+            .iter()
+            .skip(usize::from(miss))
+            .map(|r| Heard { t: r.t + 0.004, string: Some(s), f0: 221.0, slide: false })
+            .collect();
         evaluate(n, &refs, &heard)
     }
 

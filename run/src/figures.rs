@@ -259,7 +259,8 @@ pub fn voice(id: &str, notes: &[VoiceScore], samples: &[f32], rate: u32, start_s
     )
 }
 
-/// Each event's outcome (colour) with its onset error (ms) and pitch error (cents).
+/// Each event's outcome (colour) with its onset error (ms) and pitch error (cents); a note an
+/// event's slide reaches beside it, its error that of the slide's arrival.
 pub fn outcomes(id: &str, per_event: &[EventOutcome]) -> String {
     let n = per_event.len().max(1) as f64;
     let limit = |f: fn(&EventOutcome) -> Option<f64>, floor: f64| {
@@ -282,13 +283,14 @@ pub fn outcomes(id: &str, per_event: &[EventOutcome]) -> String {
             Outcome::Wrong => "#e67e22",
             Outcome::Unmatched => "#c0392b",
         };
-        let x = e.index as f64;
+        let x = e.index as f64 + if e.slide.is_some() { 0.3 } else { 0.0 };
+        let what = e.slide.map_or(String::new(), |k| format!(", slide {k}"));
         for (axes, value) in [(&onset, e.onset_error_ms), (&pitch, e.pitch_error_cents)] {
             match value {
                 Some(v) => {
                     let (y0, y1) = (axes.py(0.0), axes.py(v));
                     body += &format!(
-                        "<rect class=\"event\" x=\"{:.1}\" y=\"{:.1}\" width=\"{bar_w:.1}\" height=\"{:.1}\" fill=\"{color}\"><title>event {} ({}): {v:.2}</title></rect>\n",
+                        "<rect class=\"event\" x=\"{:.1}\" y=\"{:.1}\" width=\"{bar_w:.1}\" height=\"{:.1}\" fill=\"{color}\"><title>event {} ({}{what}): {v:.2}</title></rect>\n",
                         axes.px(x) - bar_w / 2.0,
                         y0.min(y1),
                         (y1 - y0).abs().max(1.0),

@@ -94,8 +94,9 @@ mod tests {
             event(3, 1, Finger::Middle, false),
             event(4, 5, Finger::Index, false),
         ];
-        let refs: Vec<Reference> = events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: 100.0 }).collect();
-        let heard = |i: usize, s: u8| Heard { t: i as f64, string: StringId::new(s).ok(), f0: 100.0 };
+        let refs: Vec<Reference> =
+            events.iter().map(|e| Reference { t: e.t_k, string: e.string, f0: 100.0, slide: false }).collect();
+        let heard = |i: usize, s: u8| Heard { t: i as f64, string: StringId::new(s).ok(), f0: 100.0, slide: false };
         // Event 2 wrong (string 4 heard), event 3 missed, event 4 missed too (the same pair as
         // event 1, queued once), event 5 sounded twice; event 1 correct.
         let h = vec![heard(0, 1), heard(1, 4), Heard { t: 4.0, ..heard(4, 5) }, Heard { t: 4.6, ..heard(4, 6) }];
@@ -112,7 +113,8 @@ mod tests {
             q.to_string(),
             "string 2 index, string 5 index, string 1 middle, string 3 middle, string 3 left hand"
         );
-        let all: Vec<Heard> = refs.iter().map(|r| Heard { t: r.t, string: Some(r.string), f0: 100.0 }).collect();
+        let all: Vec<Heard> =
+            refs.iter().map(|r| Heard { t: r.t, string: Some(r.string), f0: 100.0, slide: false }).collect();
         assert!(queue(&events, &evaluate(2, &refs, &all)).is_empty(), "a clean trial queues nothing");
     }
 }

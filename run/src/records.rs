@@ -9,7 +9,7 @@ use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::instrument::StringId;
 use guqin_core::primitives::{ContactCalibration, PluckCalibration};
 use guqin_core::protocol::{
-    AcousticEvent, ArmEvent, ArmEventKind, ExcitationKind, Side, TactileSample, TruthExcitation,
+    AcousticEvent, AcousticKind, ArmEvent, ArmEventKind, ExcitationKind, Side, TactileSample, TruthExcitation,
 };
 use guqin_core::score::Finger;
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
@@ -110,6 +110,8 @@ pub struct TrialEvents {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeardEvent {
     pub t: f64,
+    #[serde(default)]
+    pub kind: AcousticKind,
     pub string: Option<StringId>,
     pub f0_hz: f64,
     pub confidence: f64,
@@ -152,6 +154,7 @@ impl TrialEvents {
                 .iter()
                 .map(|(a, at)| HeardEvent {
                     t: s(a.t_on_ns),
+                    kind: a.kind,
                     string: a.string,
                     f0_hz: a.f0_hz,
                     confidence: a.confidence,
@@ -285,8 +288,8 @@ mod tests {
 
     fn metrics() -> Metrics {
         let s3 = StringId::new(3).unwrap();
-        let refs = [Reference { t: 0.0, string: s3, f0: 130.8 }];
-        let trial = evaluate(1, &refs, &[Heard { t: 0.01, string: Some(s3), f0: 131.0 }]);
+        let refs = [Reference { t: 0.0, string: s3, f0: 130.8, slide: false }];
+        let trial = evaluate(1, &refs, &[Heard { t: 0.01, string: Some(s3), f0: 131.0, slide: false }]);
         Metrics {
             score: "scores/x.toml".into(),
             mode: "open".into(),
@@ -324,6 +327,7 @@ mod tests {
     fn trial_events_round_trip_with_times_after_t0() {
         let epoch = Epoch(Stamp(5_000_000_000));
         let heard = AcousticEvent {
+            kind: AcousticKind::Onset,
             t_on_ns: epoch.at(0.25),
             string: StringId::new(5).ok(),
             f0_hz: 98.0,

@@ -44,7 +44,8 @@ pub fn technique(chord: bool, articulation: Articulation) -> String {
     }
 }
 
-/// Each scored note of a trial of `schedule` by technique: (notes, correct).
+/// Each scored note of a trial of `schedule` by technique: (notes, correct). A note reached by
+/// sliding counts under `slide`.
 pub fn by_technique(schedule: &Schedule, metrics: &TrialMetrics) -> BTreeMap<String, (usize, usize)> {
     let mut counts: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     for o in &metrics.per_event {
@@ -53,7 +54,8 @@ pub fn by_technique(schedule: &Schedule, metrics: &TrialMetrics) -> BTreeMap<Str
             Some(w) if w.string == o.string => w.articulation,
             _ => e.articulation,
         };
-        let c = counts.entry(technique(e.with.is_some(), articulation)).or_default();
+        let name = if o.slide.is_some() { "slide".into() } else { technique(e.with.is_some(), articulation) };
+        let c = counts.entry(name).or_default();
         c.0 += 1;
         c.1 += usize::from(o.outcome == Outcome::Correct);
     }
@@ -326,6 +328,7 @@ mod tests {
             wrong_by: None,
             onset_error_ms: None,
             pitch_error_cents: None,
+            slide: None,
         }
     }
 

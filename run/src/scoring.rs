@@ -5,7 +5,7 @@
 
 use audio::eval::{Heard, Latency, TrialMetrics, evaluate_schedule};
 use guqin_core::clock::{Epoch, Span, Stamp};
-use guqin_core::protocol::{AcousticEvent, ArmEvent, ArmEventKind, Schedule};
+use guqin_core::protocol::{AcousticEvent, AcousticKind, ArmEvent, ArmEventKind, Schedule};
 use guqin_core::rig::TimingConfig;
 use guqin_core::wav::SAMPLE_RATE;
 
@@ -52,7 +52,12 @@ pub fn score(trial: usize, schedule: &Schedule, captured: &Captured, sound: (Sta
     let in_run: Vec<&(AcousticEvent, Stamp)> = captured.heard_in_run().collect();
     let heard: Vec<Heard> = in_run
         .iter()
-        .map(|(a, _)| Heard { t: captured.epoch.since(a.t_on_ns), string: a.string, f0: a.f0_hz })
+        .map(|(a, _)| Heard {
+            t: captured.epoch.since(a.t_on_ns),
+            string: a.string,
+            f0: a.f0_hz,
+            slide: a.kind == AcousticKind::Slide,
+        })
         .collect();
     let mut m = evaluate_schedule(trial, schedule, &heard);
     m.audio_event_latency_ms =
@@ -107,6 +112,7 @@ mod tests {
         let t_on_ns = EPOCH.at(t_s);
         let a = AcousticEvent {
             t_on_ns,
+            kind: AcousticKind::Onset,
             string: StringId::new(string).ok(),
             f0_hz: 100.0 * f64::from(string),
             confidence: 1.0,

@@ -73,9 +73,10 @@ fn the_same_seed_plays_the_same_performance() {
 }
 
 #[test]
-fn every_plucked_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_once_settled() {
+fn every_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_once_settled() {
     // Two slides up and two down, chuo, zhu, yin, nao: the plucks are heard at their strings and
-    // pitches (a chuo or zhu after its approach), and no slide or sway is taken for a pluck.
+    // pitches (a chuo or zhu after its approach), each note a slide reaches as an event of its
+    // own, and no slide or sway is taken for a pluck.
     for seed in 1..=3 {
         let cfg = WorldConfig { seed, registration_mm: 0.0, ..WorldConfig::default() };
         let rig = Rig::default_rig().unwrap();
@@ -85,7 +86,24 @@ fn every_plucked_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_o
         let schedule = planner::compile(&req).unwrap();
         assert!(schedule.events.iter().filter(|e| e.ornaments.approach.is_some()).count() >= 3);
         let m = sim.trial(&schedule, 1).unwrap().metrics;
-        assert_eq!((m.events, m.correct, m.unmatched, m.wrong, m.extra), (16, 16, 0, 0, 0), "seed {seed}: {m:?}");
+        let slides: usize = schedule.events.iter().map(|e| e.ornaments.slides.len()).sum();
+        assert_eq!((schedule.events.len(), slides), (16, 4));
+        assert_eq!(
+            (m.events, m.correct, m.unmatched, m.wrong, m.extra),
+            (20, 20, 0, 0, 0),
+            "seed {seed}: {:?}",
+            m.per_event
+        );
+        let slid = m.per_event.iter().filter(|o| o.slide.is_some());
+        assert!(
+            slid.clone().all(|o| o.onset_error_ms.is_some_and(|ms| ms.abs() <= 30.0)),
+            "seed {seed}: {:?}",
+            m.per_event
+        );
+        eprintln!(
+            "seed {seed}: slides heard {:?} ms from the score",
+            slid.map(|o| o.onset_error_ms.map(|ms| ms.round())).collect::<Vec<_>>()
+        );
         // The left hand's voice as heard: every ornamented note scored; every slide heard
         // reaches its note on time, every vibrato at the score's rate and the intended width
         // (audio::voice's bounds). The contour's error is printed: it is not yet under its

@@ -268,13 +268,13 @@ fn trial(
     let score = phrase.events.iter().zip(&onsets).map(|(&(s, a), &t)| (s, a, t));
     let heard: Vec<Heard> = Analyzer::analyse(Listening::of(tuning, score), &audio)
         .iter()
-        .map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0 })
+        .map(|d| Heard { t: d.onset_s(), string: d.string, f0: d.f0, slide: d.slide })
         .collect();
     let refs: Vec<Reference> = phrase
         .events
         .iter()
         .zip(&onsets)
-        .map(|(&(string, a), &t)| Reference { t, string, f0: tuning.pitch(string, a) })
+        .map(|(&(string, a), &t)| Reference { t, string, f0: tuning.pitch(string, a), slide: false })
         .collect();
     evaluate(1, &refs, &heard)
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use audio::eval::{Heard, ONSET_WINDOW_S, TrialMetrics, evaluate_schedule, onset_f_measure};
 use guqin_core::clock::Span;
 use guqin_core::instrument::cents;
-use guqin_core::protocol::{CompileRequest, ExcitationKind, Schedule};
+use guqin_core::protocol::{AcousticKind, CompileRequest, ExcitationKind, Schedule};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score, parse_score};
 use sim::world::WorldConfig;
@@ -54,14 +54,19 @@ fn play_score(score_file: &str, score: Score, seed: u64, room: Option<(f64, f64)
     let heard: Vec<Heard> = trial
         .captured
         .heard_in_run()
-        .map(|(a, _)| Heard { t: epoch.since(a.t_on_ns), string: a.string, f0: a.f0_hz })
+        .map(|(a, _)| Heard {
+            t: epoch.since(a.t_on_ns),
+            string: a.string,
+            f0: a.f0_hz,
+            slide: a.kind == AcousticKind::Slide,
+        })
         .collect();
     // The truth: every pluck the twin's strings felt, with the pitch they sounded.
     let truth: Vec<Heard> = trial
         .truth
         .iter()
         .filter(|e| e.kind == ExcitationKind::Pluck)
-        .map(|p| Heard { t: epoch.since(p.t_ns), string: Some(p.string), f0: p.f0_hz })
+        .map(|p| Heard { t: epoch.since(p.t_ns), string: Some(p.string), f0: p.f0_hz, slide: false })
         .collect();
 
     let onsets = onset_f_measure(

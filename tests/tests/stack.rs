@@ -208,10 +208,11 @@ fn the_test_piece_live_gives_the_counts_of_its_simulated_run() {
 }
 
 /// The left hand's phrase (two slides up and two down, chuo, zhu, yin, nao) live over Zenoh:
-/// the executors play the pressed paths the planner laid along the strings, and every plucked
-/// note is heard correct with no slide or sway taken for a pluck.
+/// the executors play the pressed paths the planner laid along the strings, and every note is
+/// heard correct, each plucked one at its onset and each a slide reaches at its arrival, with no
+/// slide or sway taken for a pluck.
 #[test]
-fn the_left_hands_phrase_plays_live_every_plucked_note_correct() {
+fn the_left_hands_phrase_plays_live_every_note_correct() {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempdir("left-hand-live");
     let bins = registered_twin_bins("left-hand-bins");
@@ -221,8 +222,11 @@ fn the_left_hands_phrase_plays_live_every_plucked_note_correct() {
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "perform: {}", String::from_utf8_lossy(&o.stderr));
     let t = &metrics(&dir).trials[0];
-    assert_eq!((t.events, t.correct, t.unmatched, t.wrong, t.extra), (16, 16, 0, 0, 0), "{t:?}");
+    assert_eq!((t.events, t.correct, t.unmatched, t.wrong, t.extra), (20, 20, 0, 0, 0), "{:?}", t.per_event);
     assert_eq!(t.safety_violations, 0);
+    let slid: Vec<f64> = t.per_event.iter().filter(|o| o.slide.is_some()).filter_map(|o| o.onset_error_ms).collect();
+    eprintln!("slides heard {slid:?} ms from the score");
+    assert!(slid.len() == 4 && slid.iter().all(|ms| ms.abs() <= 30.0), "{slid:?}");
     // Heard live: every ornamented note scored and every slide heard on time. The contour's
     // error and the vibrato's width vary live from run to run (a yin measured 18.7 cents wide
     // against the intended 27.6 in one run, 27.6 in another): printed, held to their bounds in

@@ -124,6 +124,7 @@ mod tests {
     fn json_messages_round_trip_with_schema_and_type() {
         let ev = AcousticEvent {
             t_on_ns: Stamp(123),
+            kind: AcousticKind::Slide,
             string: Some(StringId::new(4).unwrap()),
             f0_hz: 98.1,
             confidence: 0.9,
@@ -135,7 +136,13 @@ mod tests {
         assert_eq!(v["schema"], 1);
         assert_eq!(v["type"], "acoustic_event");
         assert_eq!(v["string"], 4);
+        assert_eq!(v["kind"], "slide");
         assert_eq!(decode::<AcousticEvent>(&bytes).unwrap(), ev);
+        // Recorded before a slide was heard as an event: an onset.
+        let mut old = v.clone();
+        old.as_object_mut().unwrap().remove("kind");
+        let old = decode::<AcousticEvent>(&serde_json::to_vec(&old).unwrap()).unwrap();
+        assert_eq!(old.kind, AcousticKind::Onset);
 
         let ack = ScheduleAck { node: Node::ArmLeft, schedule_id: 7, window: None, refused: None };
         assert_eq!(decode::<ScheduleAck>(&encode(&ack)).unwrap(), ack);

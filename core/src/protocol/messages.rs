@@ -501,17 +501,32 @@ pub struct Ping {
     pub seq: u64,
 }
 
-/// z^A = (t_on, string, f0, L, SNR) (paper eq. 12).
+/// z^A = (t_on, string, f0, L, SNR) (paper eq. 12), and a note reached by a slide (a pitch
+/// change without an onset).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AcousticEvent {
-    /// Onset on the performance clock, ns.
+    /// Onset on the performance clock, ns; for a slide, when the pitch arrived at its note.
     pub t_on_ns: Stamp,
+    #[serde(default)]
+    pub kind: AcousticKind,
     /// Identified string, `None` when no string's expected pitch is within tolerance.
     pub string: Option<StringId>,
     pub f0_hz: f64,
     pub confidence: f64,
     pub loudness_dbfs: f64,
     pub snr_db: f64,
+}
+
+/// How a heard note began.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AcousticKind {
+    /// A pluck's onset.
+    #[default]
+    Onset,
+    /// The left hand slid the ringing string to a new note: its loudness and SNR are the
+    /// string's as it arrived.
+    Slide,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
