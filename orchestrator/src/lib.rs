@@ -15,3 +15,4 @@ pub mod session;
 pub mod simulated;
 mod spool;
 pub mod stack;
+pub mod viewer;

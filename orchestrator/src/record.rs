@@ -35,6 +35,8 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use serde_json::json;
 use transport::Bus;
 
+use crate::viewer::Viewer;
+
 /// Chunks are closed and written out at least this often.
 const FLUSH_EVERY: Duration = Duration::from_millis(100);
 /// Topic names of the Foxglove channels.
@@ -46,7 +48,7 @@ pub const SCENE_TOPIC: &str = "/scene";
 pub const BINARY_ENCODING: &str = "gqb1";
 /// Payloads that were not messages, under `/undecodable/<key>`, as they came.
 pub const UNDECODABLE_TOPIC: &str = "/undecodable";
-const RAW_ENCODING: &str = "application/octet-stream";
+pub const RAW_ENCODING: &str = "application/octet-stream";
 
 /// Severity of a `/log` line (foxglove.Log levels).
 #[derive(Debug, Clone, Copy)]
@@ -71,7 +73,9 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    pub fn start(bus: &Bus, path: &Path, rig: &Rig) -> anyhow::Result<Recorder> {
+    /// Records into `path`; each channel recorded is also served to `viewer`'s clients (the
+    /// binary and undecodable ones excepted).
+    pub fn start(bus: &Bus, path: &Path, rig: &Rig, viewer: Option<Viewer>) -> anyhow::Result<Recorder> {
         let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -93,6 +97,7 @@ impl Recorder {
             arms,
             bases,
             model: rig.guqin.model.clone(),
+            viewer,
         };
         let thread = std::thread::spawn(move || writer.run(rx));
         Ok(Recorder { entries: tx, thread: Some(thread), _sub: sub })
@@ -139,6 +144,7 @@ struct Writer {
     arms: [(Side, ArmModel); 2],
     bases: [Isometry3<f64>; 2],
     model: GuqinModel,
+    viewer: Option<Viewer>,
 }
 
 impl Writer {
@@ -156,6 +162,9 @@ impl Writer {
             if flushed.elapsed() >= FLUSH_EVERY {
                 self.mcap.flush()?;
                 flushed = Instant::now();
+            }
+            if let Some(viewer) = &mut self.viewer {
+                viewer.release();
             }
         }
         // What arrived before the stop.
@@ -252,6 +261,9 @@ impl Writer {
         };
         let id = self.mcap.add_channel(schema_id, topic, encoding, &BTreeMap::new())?;
         self.channels.insert(topic.to_owned(), id);
+        if let Some(viewer) = self.viewer.as_mut().filter(|_| ![BINARY_ENCODING, RAW_ENCODING].contains(&encoding)) {
+            viewer.advertise(id, topic, schema, encoding)?;
+        }
         Ok(id)
     }
 
@@ -260,6 +272,9 @@ impl Writer {
         let t = at.0.max(0) as u64;
         let header = MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
         self.mcap.write_to_known_channel(&header, payload)?;
+        if let Some(viewer) = &mut self.viewer {
+            viewer.log(channel, payload, at);
+        }
         Ok(())
     }
 

@@ -20,6 +20,7 @@ use crate::feed::Feed;
 use crate::record::{Level, Recorder};
 use crate::spool::{PcmBuffer, TactileTrace};
 use crate::stack::{self, Stack};
+use crate::viewer::Viewer;
 use run::RunFolder;
 use run::records::{Abort, TrialEvents, VisionRecord};
 use run::scoring::Captured;
@@ -48,6 +49,8 @@ pub struct PerformOptions {
     /// Search kappa again on the instrument vision located (`--auto-kappa`: the first search
     /// was on the rig's nominal geometry, before any node was up).
     pub auto_kappa: bool,
+    /// Serve the performance live to the Foxglove app here (`--foxglove`).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 impl PerformOptions {
@@ -83,6 +86,7 @@ impl PerformOptions {
             recalibrate: None,
             schedule: None,
             auto_kappa: false,
+            foxglove: None,
         }
     }
 }
@@ -494,7 +498,15 @@ impl Session {
             }
         };
         let bus = Arc::new(Bus::open(Node::Orchestrator, &bus_args).context("opening the bus")?);
-        let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig)?;
+        let viewer = opts.foxglove.map(Viewer::start).transpose()?;
+        if let Some(v) = &viewer {
+            eprintln!(
+                "foxglove: serving the performance at ws://{}:{} (layout: foxglove/guqin-layout.json)",
+                opts.foxglove.map_or_else(String::new, |a| a.ip().to_string()),
+                v.port()
+            );
+        }
+        let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig, viewer)?;
         let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
         let services = Services::start(&bus, current.clone())?;
         let watch = bus.watch_alive()?;

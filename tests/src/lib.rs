@@ -1,6 +1,7 @@
 //! Helpers for the multi-process system tests in `tests/`: where the workspace binaries are,
 //! children that are stopped when a test ends (also on failure), scratch folders and ports.
 
+pub mod foxglove;
 pub mod hosts;
 pub mod piece;
 

@@ -245,6 +245,75 @@ fn the_left_hands_phrase_plays_live_every_note_correct() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `guqin perform --foxglove` serves the performance to the Foxglove app live: a viewer that
+/// speaks its WebSocket protocol and subscribes to every channel receives, while the H7 phrase
+/// plays, the transforms of every link of both arms, the tactile samples, every acoustic event,
+/// the log lines and the scene; a second viewer that subscribes and then never reads stalls
+/// nothing: the phrase plays 25/25.
+#[test]
+fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
+    use foxglove::Decode;
+    use foxglove::schemas::FrameTransforms;
+    use system_tests::foxglove::Viewer;
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tempdir("foxglove-live");
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    let bins = registered_twin_bins("foxglove-bins");
+    let port = system_tests::free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let (out_arg, bins_arg) = (out.to_str().unwrap(), bins.to_str().unwrap());
+    let args = ["perform", score.to_str().unwrap(), "--out", out_arg, "--bin-dir", bins_arg, "--foxglove", &addr];
+    let child = spawn("guqin", &args, &[]);
+    let viewer = Viewer::connect(port, Duration::from_secs(60), false).expect("a viewer connects");
+    let stalled = Viewer::connect(port, Duration::from_secs(10), true).expect("a second viewer connects");
+    let o = child.output(Duration::from_secs(150));
+    let (seen, _) = (viewer.finish(), stalled.finish());
+    std::fs::remove_dir_all(&bins).ok();
+    assert!(o.status.success(), "perform: {}", String::from_utf8_lossy(&o.stderr));
+    let t = &metrics(&out).trials[0];
+    assert_eq!((t.correct, t.extra), (25, 0), "{:?} {:?}", t.gated_out_reasons, t.per_event);
+    let count = |topic: &str| seen.get(topic).map_or(0, |c| c.messages.len());
+    let counts: Vec<(&String, usize)> = seen.iter().map(|(k, c)| (k, c.messages.len())).collect();
+    eprintln!("foxglove: {counts:?}; gate p50 {:?} ms", t.gate_latency_ms.as_ref().map(|g| g.p50));
+    // Every link of both arms, as the recording's /tf names them.
+    let rig = guqin_core::rig::Rig::default_rig().unwrap();
+    let mut links: Vec<String> = Vec::new();
+    for side in [Side::Right, Side::Left] {
+        links.push(format!("{side}_base"));
+        let model = rig.arm_model(side).unwrap();
+        links.extend(model.link_frames(&[0.0; guqin_core::robot::ARM_DOF]).iter().map(|(n, _)| format!("{side}_{n}")));
+    }
+    let tf = seen.get("/tf").expect("/tf advertised");
+    assert_eq!((tf.encoding.as_str(), tf.schema_name.as_str()), ("protobuf", "foxglove.FrameTransforms"));
+    let framed: std::collections::BTreeSet<String> = tf
+        .messages
+        .iter()
+        .flat_map(|(_, m)| FrameTransforms::decode(&m[..]).unwrap().transforms)
+        .map(|f| f.child_frame_id)
+        .collect();
+    assert!(links.iter().all(|l| framed.contains(l)), "{links:?} against {framed:?}");
+    let rig_key = |k: &str| format!("guqin/{}/{k}", rig.name);
+    assert!(count(&rig_key("arm/left/tactile")) > 1000, "{counts:?}");
+    let heard = trial_events(&out, 1).heard.len();
+    assert!(count(&rig_key("audio/event")) >= heard && heard >= 25, "{counts:?}");
+    assert!(count("/log") >= 3 && count("/scene") >= 1, "{counts:?}");
+    assert_eq!(seen.get("/audio").map(|c| c.schema_name.as_str()), Some("foxglove.RawAudio"));
+    // The recording replayed to a viewer: the same channels, each with what it carried.
+    let port = system_tests::free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let session = out.join("session.mcap");
+    let child = spawn("guqin", &["replay", session.to_str().unwrap(), "--speed", "4", "--foxglove", &addr], &[]);
+    let viewer = Viewer::connect(port, Duration::from_secs(30), false).expect("a viewer connects to the replay");
+    let o = child.output(Duration::from_secs(60));
+    let replayed = viewer.finish();
+    assert!(o.status.success(), "replay: {}", String::from_utf8_lossy(&o.stderr));
+    let carried = |s: &system_tests::foxglove::Seen| -> Vec<(String, String)> {
+        s.values().filter(|c| !c.messages.is_empty()).map(|c| (c.topic.clone(), c.schema_name.clone())).collect()
+    };
+    assert_eq!(carried(&replayed), carried(&seen), "replayed and live channels");
+    std::fs::remove_dir_all(&out).ok();
+}
+
 /// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
 /// twin, the settle gate and the tactile gate take it as the world did not stall with it, so the
 /// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial.

@@ -46,6 +46,10 @@ pub struct Args {
     /// planning the score; every node checks it before acknowledging it.
     #[arg(long, conflicts_with = "recalibrate")]
     schedule: Option<PathBuf>,
+    /// Serve the performance live to the Foxglove app (a Foxglove WebSocket server) at
+    /// ADDR:PORT; open foxglove/guqin-layout.json in the app.
+    #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::viewer::DEFAULT_ADDR, value_name = "ADDR:PORT")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 impl Args {
@@ -69,6 +73,7 @@ impl Args {
             recalibrate: self.recalibrate.then(Budget::default),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
             auto_kappa: play.auto_kappa,
+            foxglove: self.foxglove,
         };
         let calibration = shared::use_calibration(&mut opts, play.primitives.as_deref(), play.nominal)?;
         let performance =

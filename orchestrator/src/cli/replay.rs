@@ -16,6 +16,9 @@ pub struct Args {
     /// Also write each trial's replayed audio here as trial-N.wav, for `guqin eval`.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Serve the replay to the Foxglove app (a Foxglove WebSocket server) at ADDR:PORT.
+    #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::viewer::DEFAULT_ADDR, value_name = "ADDR:PORT")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 impl Args {
@@ -28,6 +31,7 @@ impl Args {
             listen: bus.listen,
             speed: self.speed,
             out: self.out,
+            foxglove: self.foxglove,
         };
         let done = replay(&opts)?;
         println!("replayed {} messages from {}", done.messages, opts.session.display());
