@@ -298,6 +298,17 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
     assert!(count(&rig_key("audio/event")) >= heard && heard >= 25, "{counts:?}");
     assert!(count("/log") >= 3 && count("/scene") >= 1, "{counts:?}");
     assert_eq!(seen.get("/audio").map(|c| c.schema_name.as_str()), Some("foxglove.RawAudio"));
+    // The checked-in layout shows channels the run has.
+    let layout = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../foxglove/guqin-layout.json"));
+    let layout: serde_json::Value = serde_json::from_str(&layout.unwrap()).unwrap();
+    let mut shown: Vec<String> = layout["configById"]["3D!guqin"]["topics"].as_object().unwrap().keys().cloned().collect();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        let paths = panel["paths"].as_array().into_iter().flatten().map(|p| &p["value"]);
+        for path in paths.chain([&panel["topicPath"], &panel["topicToRender"]]).filter_map(|p| p.as_str()) {
+            shown.push(path.trim_start_matches('"').split(['"', '.']).next().unwrap().to_owned());
+        }
+    }
+    assert!(shown.len() >= 6 && shown.iter().all(|t| count(t) > 0), "{shown:?} against {counts:?}");
     // The recording replayed to a viewer: the same channels, each with what it carried.
     let port = system_tests::free_port();
     let addr = format!("127.0.0.1:{port}");
@@ -312,6 +323,48 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
     };
     assert_eq!(carried(&replayed), carried(&seen), "replayed and live channels");
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// The gate's latency with a viewer that subscribes to everything and never reads, against
+/// none, side by side: runs of the H7 phrase in turn, each of `trials`. A measurement
+/// (`bench/foxglove.sh`), not a bound: the figures go in the README.
+#[test]
+#[ignore]
+fn a_stalled_foxglove_viewer_against_none_gate_latency() {
+    use system_tests::foxglove::Viewer;
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let bins = registered_twin_bins("foxglove-bench-bins");
+    let score = scores().join("cang-hai-xiao-h7.toml");
+    for round in 0..4 {
+        let viewed = round % 2 == 1;
+        let out = tempdir("foxglove-bench");
+        let port = system_tests::free_port();
+        let addr = format!("127.0.0.1:{port}");
+        let mut args = vec!["perform", score.to_str().unwrap(), "--trials", "2", "--out", out.to_str().unwrap()];
+        args.extend(["--bin-dir", bins.to_str().unwrap()]);
+        if viewed {
+            args.extend(["--foxglove", &addr]);
+        }
+        let child = spawn("guqin", &args, &[]);
+        let stalled = viewed.then(|| Viewer::connect(port, Duration::from_secs(60), true).expect("a viewer connects"));
+        let o = child.output(Duration::from_secs(200));
+        drop(stalled);
+        assert!(o.status.success(), "perform: {}", String::from_utf8_lossy(&o.stderr));
+        for t in &metrics(&out).trials {
+            let g = t.gate_latency_ms.as_ref().unwrap();
+            eprintln!(
+                "{} trial {}: {}/25 correct, {} extra, gate p50 {:.2} p99 {:.2} ms",
+                if viewed { "stalled viewer" } else { "no viewer    " },
+                t.trial,
+                t.correct,
+                t.extra,
+                g.p50,
+                g.p99
+            );
+        }
+        std::fs::remove_dir_all(&out).ok();
+    }
+    std::fs::remove_dir_all(&bins).ok();
 }
 
 /// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
