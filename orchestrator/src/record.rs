@@ -4,8 +4,8 @@
 //! message's schema, binary frames as `gqb1`), so a replay can put it back on the bus; beside
 //! them, Foxglove's well-known messages (the SDK's types, protobuf): `/audio`
 //! (foxglove.RawAudio), `/log` (foxglove.Log), `/tf` (foxglove.FrameTransforms of both arms'
-//! links, from FK of the measured joints) and `/scene` (foxglove.SceneUpdate: the guqin body and
-//! its strings).
+//! links, from FK of the measured joints), `/joint_states` (foxglove.JointStates: the measured
+//! joints) and `/scene` (foxglove.SceneUpdate: the guqin body and its strings).
 //!
 //! The audio is kept once: the `audio/pcm` frames go to `/audio` only, which carries all a replay
 //! needs to put them back (`pcm_of`). The SDK's own MCAP writer is not used because a replay needs
@@ -21,8 +21,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use foxglove::Encode;
 use foxglove::schemas::{
-    Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Log, Point3, Pose, Quaternion, RawAudio,
-    SceneEntity, SceneUpdate, Timestamp, Vector3,
+    Color, CubePrimitive, FrameTransform, FrameTransforms, JointState, JointStates, LinePrimitive, Log, Point3, Pose,
+    Quaternion, RawAudio, SceneEntity, SceneUpdate, Timestamp, Vector3,
 };
 use guqin_core::clock::{Clock, MonotonicClock, Stamp};
 use guqin_core::geometry::{GuqinGeometry, GuqinModel};
@@ -44,6 +44,7 @@ pub const AUDIO_TOPIC: &str = "/audio";
 pub const LOG_TOPIC: &str = "/log";
 pub const TF_TOPIC: &str = "/tf";
 pub const SCENE_TOPIC: &str = "/scene";
+pub const JOINTS_TOPIC: &str = "/joint_states";
 /// Message encoding of our binary frames (`GQB1 | header length | JSON header | payload`).
 pub const BINARY_ENCODING: &str = "gqb1";
 /// Payloads that were not messages, under `/undecodable/<key>`, as they came.
@@ -207,7 +208,9 @@ impl Writer {
                 {
                     let tf = self.transforms(&state, at);
                     self.typed(TF_TOPIC, &tf, at)?;
-                    n += 1;
+                    let joints = self.joints(&state, at);
+                    self.typed(JOINTS_TOPIC, &joints, at)?;
+                    n += 2;
                 }
                 let name = format!("guqin.{kind}");
                 let schema = own_schema(&name);
@@ -276,6 +279,18 @@ impl Writer {
             viewer.log(channel, payload, at);
         }
         Ok(())
+    }
+
+    /// One arm's measured joints, each named `{side}_{joint}`.
+    fn joints(&self, state: &ArmState, at: Stamp) -> JointStates {
+        let (side, model) = &self.arms[usize::from(state.side == Side::Left)];
+        let joints = model
+            .joint_names
+            .iter()
+            .zip(state.q_meas)
+            .map(|(name, q)| JointState { name: format!("{side}_{name}"), position: Some(q), ..JointState::default() })
+            .collect();
+        JointStates { timestamp: Some(time(at)), joints }
     }
 
     /// Every link frame of one arm at its measured joints: world -> base -> joints.

@@ -103,9 +103,14 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let seen = |side: Side| events.arms.iter().filter(|e| e.side == side).count();
     assert_eq!(seen(Side::Right), messages(&mcap, &right_events).count(), "right-arm events recorded");
     assert!(seen(Side::Left) <= left.len(), "left-arm events recorded");
-    for schema in
-        ["foxglove.RawAudio", "foxglove.Log", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "guqin.arm_state"]
-    {
+    for schema in [
+        "foxglove.RawAudio",
+        "foxglove.Log",
+        "foxglove.FrameTransforms",
+        "foxglove.JointStates",
+        "foxglove.SceneUpdate",
+        "guqin.arm_state",
+    ] {
         assert!(mcap["schemas"].as_array().unwrap().iter().any(|s| s == schema), "{schema} in {}", mcap["schemas"]);
         let encoding = if schema.starts_with("foxglove.") { "protobuf" } else { "jsonschema" };
         assert_eq!(mcap["encodings"][schema], encoding, "{schema}'s encoding");

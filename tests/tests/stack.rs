@@ -292,6 +292,14 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
         .map(|f| f.child_frame_id)
         .collect();
     assert!(links.iter().all(|l| framed.contains(l)), "{links:?} against {framed:?}");
+    let joints = seen.get("/joint_states").expect("/joint_states advertised");
+    let named: std::collections::BTreeSet<String> = joints
+        .messages
+        .iter()
+        .flat_map(|(_, m)| foxglove::schemas::JointStates::decode(&m[..]).unwrap().joints)
+        .map(|j| j.name)
+        .collect();
+    assert_eq!(named.len(), 2 * guqin_core::robot::ARM_DOF, "{named:?}");
     let rig_key = |k: &str| format!("guqin/{}/{k}", rig.name);
     assert!(count(&rig_key("arm/left/tactile")) > 1000, "{counts:?}");
     let heard = trial_events(&out, 1).heard.len();
@@ -301,7 +309,8 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
     // The checked-in layout shows channels the run has.
     let layout = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../foxglove/guqin-layout.json"));
     let layout: serde_json::Value = serde_json::from_str(&layout.unwrap()).unwrap();
-    let mut shown: Vec<String> = layout["configById"]["3D!guqin"]["topics"].as_object().unwrap().keys().cloned().collect();
+    let mut shown: Vec<String> =
+        layout["configById"]["3D!guqin"]["topics"].as_object().unwrap().keys().cloned().collect();
     for panel in layout["configById"].as_object().unwrap().values() {
         let paths = panel["paths"].as_array().into_iter().flatten().map(|p| &p["value"]);
         for path in paths.chain([&panel["topicPath"], &panel["topicToRender"]]).filter_map(|p| p.as_str()) {
