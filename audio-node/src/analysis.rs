@@ -225,9 +225,9 @@ pub struct Analyzer {
     candidates: Vec<Candidate>,
     /// Events whose pitch is heard only after an approach: (score time, approach s).
     settles: Vec<(f64, f64)>,
-    /// The score's slides, and how many of them this trial has been listened for.
+    /// The score's slides, and the last of them this trial has been listened for.
     glides: Vec<Glide>,
-    glided: usize,
+    glided: Option<(f64, f64, usize)>,
     /// Open tones of strings the score never plays, heard only as a second string.
     brushed: Vec<Candidate>,
     /// The score's events (onset after the first, pitch), and the first pluck heard.
@@ -262,7 +262,7 @@ impl Analyzer {
             candidates,
             settles,
             glides,
-            glided: 0,
+            glided: None,
             brushed,
             events,
             first_onset: None,
@@ -415,7 +415,7 @@ impl Analyzer {
         }
         out.extend(self.glide(flush));
         // Keep enough history for the pitch windows still to come.
-        let next_glide = self.first_onset.zip(self.glides.get(self.glided)).map_or(u64::MAX, |(first, g)| {
+        let next_glide = self.first_onset.zip(self.next_glide()).map_or(u64::MAX, |(first, g)| {
             let (from, _) = g.span();
             (first as i64 + Self::samples(from - GLIDE_PAD_S)).max(0) as u64
         });
@@ -436,6 +436,13 @@ impl Analyzer {
         out
     }
 
+    /// The first slide not yet listened for, in `Glide::order` after the last one (a streamed
+    /// window adds slides after it, or ones already past).
+    fn next_glide(&self) -> Option<&Glide> {
+        let after = |g: &Glide| self.glided.is_some_and(|last| glide::before(g.order(), last).is_le());
+        self.glides.get(self.glides.partition_point(after))
+    }
+
     fn samples(s: f64) -> i64 {
         (s * f64::from(SAMPLE_RATE)).round() as i64
     }
@@ -445,17 +452,17 @@ impl Analyzer {
     fn glide(&mut self, flush: bool) -> Vec<Detection> {
         let mut out = Vec::new();
         let Some(first) = self.first_onset else { return out };
-        while let Some(g) = self.glides.get(self.glided) {
+        while let Some(g) = self.next_glide().cloned() {
             let (from, to) = g.span();
             let (start, end) =
                 (first as i64 + Self::samples(from - GLIDE_PAD_S), first as i64 + Self::samples(to + GLIDE_PAD_S));
             if !flush && end > self.end() as i64 {
                 break;
             }
-            self.glided += 1;
+            self.glided = Some(g.order());
             let x = self.window(start, (end - start) as usize);
             let x_t0 = (start - first as i64) as f64 / f64::from(SAMPLE_RATE);
-            let Some(heard) = glide::hear(g, &x, f64::from(SAMPLE_RATE), x_t0) else { continue };
+            let Some(heard) = glide::hear(&g, &x, f64::from(SAMPLE_RATE), x_t0) else { continue };
             let at = first as i64 + Self::samples(heard.t);
             let loudness_dbfs = rms_db(&self.window(at - LOUDNESS_WINDOW as i64 / 2, LOUDNESS_WINDOW));
             let hop =
@@ -620,7 +627,7 @@ impl Analyzer {
         let best = self.follow(best, t);
         if first {
             self.first_onset = Some(onset);
-            self.glided = 0;
+            self.glided = None;
         }
         self.last_heard = Some((onset, best));
         let mut out = vec![heard.detection(best)];

@@ -100,7 +100,7 @@ pub struct Glide {
 
 impl Glide {
     /// Every slide of `schedule`'s stopped notes, plucks on the time line of its first event,
-    /// in the order their reading ends.
+    /// in `order`.
     pub fn of_schedule(schedule: &Schedule) -> Vec<Glide> {
         let t0 = schedule.events.first().map_or(0.0, |e| e.t_k);
         let mut out: Vec<Glide> = schedule
@@ -133,8 +133,14 @@ impl Glide {
                 })
             })
             .collect();
-        out.sort_by(|a, b| a.span().1.total_cmp(&b.span().1));
+        out.sort_by(|a, b| before(a.order(), b.order()));
         out
+    }
+
+    /// Where it comes among the slides listened for: by when its reading ends, then its pluck
+    /// and which of the note's slides it is.
+    pub fn order(&self) -> (f64, f64, usize) {
+        (self.span().1, self.pluck, self.slide)
     }
 
     /// What is read of the note, s on the listening's time line: from before the slide starts
@@ -143,6 +149,11 @@ impl Glide {
         let s = &self.meant.ornaments.slides[self.slide];
         (self.pluck + (s.at - BEFORE_S).max(CLEAR_S), self.pluck + self.until)
     }
+}
+
+/// How two `Glide::order`s compare.
+pub fn before(a: (f64, f64, usize), b: (f64, f64, usize)) -> std::cmp::Ordering {
+    a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
 }
 
 /// A slide as heard: when it arrived, at what pitch, and the share of its frames after the
