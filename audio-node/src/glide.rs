@@ -24,7 +24,7 @@ const LEFT_CENTS: f64 = 25.0;
 const BEFORE_S: f64 = 0.08;
 const AFTER_S: f64 = 0.12;
 /// Nothing is read this close to the pluck (its attack) or to the hand letting go, s.
-const CLEAR_S: f64 = contour::FOLLOW_WINDOW_S / 2.0 + 0.02;
+pub const CLEAR_S: f64 = contour::FOLLOW_WINDOW_S / 2.0 + 0.02;
 /// Another note is taken to ring on for this long after its pluck, s.
 const RINGS_S: f64 = 4.0;
 
@@ -110,12 +110,7 @@ impl Glide {
             .filter(|(_, e)| !e.ornaments.slides.is_empty())
             .filter_map(|(i, e)| Some((i, e, Meant::of(e)?)))
             .flat_map(|(i, e, meant)| {
-                let replucked = schedule.events[i + 1..]
-                    .iter()
-                    .filter(|n| n.notes().any(|(s, ..)| s == e.string))
-                    .map(|n| n.t_k - e.t_k)
-                    .fold(meant.held, f64::min);
-                let end = replucked - CLEAR_S;
+                let end = sounds_until(schedule, i, &meant) - CLEAR_S;
                 let others: Vec<(f64, f64, f64)> =
                     ringing(schedule, e, e.t_k + end).into_iter().map(|(a, b, f)| (a - e.t_k, b - e.t_k, f)).collect();
                 let slides = meant.ornaments.slides.clone();
@@ -149,6 +144,17 @@ impl Glide {
         let s = &self.meant.ornaments.slides[self.slide];
         (self.pluck + (s.at - BEFORE_S).max(CLEAR_S), self.pluck + self.until)
     }
+}
+
+/// How long event `i` of `schedule` (meaning `meant`) sounds, s after its pluck: until the
+/// hand lets go or its string is plucked again.
+pub fn sounds_until(schedule: &Schedule, i: usize, meant: &Meant) -> f64 {
+    let e = &schedule.events[i];
+    schedule.events[i + 1..]
+        .iter()
+        .filter(|n| n.notes().any(|(s, ..)| s == e.string))
+        .map(|n| n.t_k - e.t_k)
+        .fold(meant.held, f64::min)
 }
 
 /// How two `Glide::order`s compare.

@@ -157,8 +157,7 @@ pub fn score(schedule: &Schedule, x: &[f32], rate: f64, t0: f64) -> Vec<VoiceSco
             let meant = Meant::of(e)?;
             let (u, held) = (meant.at, meant.held);
             // The note ends where the hand lets go or its string is plucked again.
-            let replucked = events[i + 1..].iter().filter(|n| n.notes().any(|(s, ..)| s == e.string)).map(|n| n.t_k);
-            let end = replucked.fold(e.t_k + held, f64::min) - RELEASE_S;
+            let end = e.t_k + glide::sounds_until(schedule, i, &meant) - RELEASE_S;
             let intended = |t: f64| meant.hz(t - e.t_k);
             let others: Vec<(f64, f64, f64)> =
                 ringing(schedule, e, end).into_iter().map(|(a, b, f)| (a - t0, b - t0, f)).collect();

@@ -1,5 +1,5 @@
-//! The live view: a Foxglove WebSocket server (`foxglove.websocket.v1`, the Foxglove SDK's)
-//! that the Foxglove app connects to, fed each channel of the session recording as it is
+//! The live view: the Foxglove SDK's WebSocket server (Foxglove's published protocol, which the
+//! SDK 0.30 negotiates as `foxglove.sdk.v1`) that the Foxglove app connects to, fed each channel of the session recording as it is
 //! written, stamped on the performance clock. It runs on the recorder's thread and the SDK's
 //! own, never on a node's real-time path; a viewer that reads too slowly loses the oldest of
 //! its own queued messages (`BACKLOG`), never the run's.
