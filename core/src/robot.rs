@@ -138,6 +138,12 @@ impl ArmModel {
         self.link_frames(q).last().map(|(_, t)| *t).unwrap_or_else(Isometry3::identity)
     }
 
+    /// Every joint of the chain, base to flange: its name, its frame in its parent's at q = 0
+    /// and its rotation axis in its own frame (`None` for a fixed joint), as the URDF gives them.
+    pub fn joints(&self) -> impl Iterator<Item = (&str, &Isometry3<f64>, Option<&Unit<Vector3<f64>>>)> {
+        self.chain.iter().map(|j| (j.name.as_str(), &j.origin, j.axis.as_ref()))
+    }
+
     /// Every joint frame along the chain (after its rotation), base to flange, with its name.
     pub fn link_frames(&self, q: &JointVector) -> Vec<(&str, Isometry3<f64>)> {
         let mut t = Isometry3::identity();

@@ -11,6 +11,7 @@ pub mod recalibrate;
 pub mod record;
 pub mod repertoire;
 pub mod replay;
+pub mod scene;
 pub mod session;
 pub mod simulated;
 mod spool;

@@ -5,7 +5,12 @@
 //! them, Foxglove's well-known messages (the SDK's types, protobuf): `/audio`
 //! (foxglove.RawAudio), `/log` (foxglove.Log), `/tf` (foxglove.FrameTransforms of both arms'
 //! links, from FK of the measured joints), `/joint_states` (foxglove.JointStates: the measured
-//! joints) and `/scene` (foxglove.SceneUpdate: the guqin body and its strings).
+//! joints), `/scene` (foxglove.SceneUpdate: the guqin's body, strings and hui, and the
+//! fingertips), `/robot_description` (the arms' URDF, `std_msgs/String` as JSON, where the app's
+//! 3D panel looks for a robot) and `/markers` (foxglove.SceneUpdate: the events on the strings,
+//! commanded and heard as they come, then by their outcome once a trial is scored); the
+//! commanded and heard events also go on `/log`. The scene and the robot are sent again every
+//! `SCENE_EVERY` and `ROBOT_EVERY`, for a viewer that connects late.
 //!
 //! The audio is kept once: the `audio/pcm` frames go to `/audio` only, which carries all a replay
 //! needs to put them back (`pcm_of`). The SDK's own MCAP writer is not used because a replay needs
@@ -19,15 +24,18 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use audio::eval::EventOutcome;
 use foxglove::Encode;
 use foxglove::schemas::{
-    Color, CubePrimitive, FrameTransform, FrameTransforms, JointState, JointStates, LinePrimitive, Log, Point3, Pose,
-    Quaternion, RawAudio, SceneEntity, SceneUpdate, Timestamp, Vector3,
+    FrameTransform, FrameTransforms, JointState, JointStates, Log, RawAudio, SceneUpdate, Vector3,
 };
 use guqin_core::clock::{Clock, MonotonicClock, Stamp};
-use guqin_core::geometry::{GuqinGeometry, GuqinModel};
+use guqin_core::geometry::GuqinGeometry;
 use guqin_core::protocol::codec::{peek, split_binary};
-use guqin_core::protocol::{ArmState, BinaryMessage, PcmFrame, PcmHeader, Side, decode};
+use guqin_core::protocol::{
+    AcousticEvent, AcousticKind, ArmEvent, ArmEventKind, ArmState, BinaryMessage, Message, PcmFrame, PcmHeader, Phase,
+    Schedule, Side, decode,
+};
 use guqin_core::rig::Rig;
 use guqin_core::robot::ArmModel;
 use mcap::records::MessageHeader;
@@ -35,16 +43,24 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use serde_json::json;
 use transport::Bus;
 
+use crate::scene::{self, quaternion, time};
 use crate::viewer::Viewer;
 
 /// Chunks are closed and written out at least this often.
 const FLUSH_EVERY: Duration = Duration::from_millis(100);
+/// The scene and the robot are sent again this often.
+const SCENE_EVERY: Duration = Duration::from_secs(1);
+const ROBOT_EVERY: Duration = Duration::from_secs(5);
 /// Topic names of the Foxglove channels.
 pub const AUDIO_TOPIC: &str = "/audio";
 pub const LOG_TOPIC: &str = "/log";
 pub const TF_TOPIC: &str = "/tf";
 pub const SCENE_TOPIC: &str = "/scene";
 pub const JOINTS_TOPIC: &str = "/joint_states";
+pub const ROBOT_TOPIC: &str = "/robot_description";
+pub const MARKERS_TOPIC: &str = "/markers";
+/// The schema the app's 3D panel reads a URDF from: a string field `data`.
+const ROBOT_SCHEMA: &str = "std_msgs/String";
 /// Message encoding of our binary frames (`GQB1 | header length | JSON header | payload`).
 pub const BINARY_ENCODING: &str = "gqb1";
 /// Payloads that were not messages, under `/undecodable/<key>`, as they came.
@@ -60,10 +76,33 @@ pub enum Level {
 }
 
 enum Entry {
-    Sample { key: String, payload: Vec<u8>, at: Stamp },
-    Log { level: Level, message: String, at: Stamp },
-    // Boxed: a geometry is far larger than the samples that make up most of the stream.
-    Scene { geometry: Box<GuqinGeometry>, at: Stamp },
+    Sample {
+        key: String,
+        payload: Vec<u8>,
+        at: Stamp,
+    },
+    Log {
+        level: Level,
+        message: String,
+        at: Stamp,
+    },
+    // Boxed: a geometry or a schedule is far larger than the samples that make up most of the
+    // stream.
+    Scene {
+        geometry: Box<GuqinGeometry>,
+        at: Stamp,
+    },
+    /// The schedule the arms play next, whose events the markers show.
+    Plan(Box<Schedule>),
+    /// A trial starts: the last one's markers go.
+    Trial {
+        at: Stamp,
+    },
+    /// A trial is scored.
+    Outcomes {
+        outcomes: Vec<EventOutcome>,
+        at: Stamp,
+    },
 }
 
 /// Records the bus into a file until dropped or finished.
@@ -90,6 +129,7 @@ impl Recorder {
         })?;
         let arms = [(Side::Right, rig.arm_model(Side::Right)?), (Side::Left, rig.arm_model(Side::Left)?)];
         let bases = [rig.arm(Side::Right).base.iso(), rig.arm(Side::Left).base.iso()];
+        let robot = json!({ "data": scene::urdf(rig)? }).to_string();
         let writer = Writer {
             mcap: writer,
             channels: BTreeMap::new(),
@@ -97,7 +137,11 @@ impl Recorder {
             sequence: 0,
             arms,
             bases,
-            model: rig.guqin.model.clone(),
+            rig: rig.clone(),
+            robot,
+            geometry: None,
+            schedule: None,
+            sent: None,
             viewer,
         };
         let thread = std::thread::spawn(move || writer.run(rx));
@@ -109,10 +153,25 @@ impl Recorder {
         let _ = self.entries.send(Some(Entry::Log { level, message: message.into(), at: MonotonicClock.now() }));
     }
 
-    /// The instrument on `/scene`.
+    /// The instrument on `/scene` (and the arms on `/robot_description`), from now on.
     pub fn scene(&self, geometry: &GuqinGeometry) {
         let _ =
             self.entries.send(Some(Entry::Scene { geometry: Box::new(geometry.clone()), at: MonotonicClock.now() }));
+    }
+
+    /// The schedule whose events the markers show.
+    pub fn plan(&self, schedule: &Schedule) {
+        let _ = self.entries.send(Some(Entry::Plan(Box::new(schedule.clone()))));
+    }
+
+    /// A trial starts: the markers of the one before go.
+    pub fn trial(&self) {
+        let _ = self.entries.send(Some(Entry::Trial { at: MonotonicClock.now() }));
+    }
+
+    /// A scored trial's outcomes, as markers on the strings.
+    pub fn outcomes(&self, outcomes: &[EventOutcome]) {
+        let _ = self.entries.send(Some(Entry::Outcomes { outcomes: outcomes.to_vec(), at: MonotonicClock.now() }));
     }
 
     /// Writes what is queued and the summary; returns the number of messages recorded.
@@ -144,7 +203,13 @@ struct Writer {
     sequence: u32,
     arms: [(Side, ArmModel); 2],
     bases: [Isometry3<f64>; 2],
-    model: GuqinModel,
+    rig: Rig,
+    /// The `/robot_description` message.
+    robot: String,
+    geometry: Option<GuqinGeometry>,
+    schedule: Option<Schedule>,
+    /// When the scene and the robot were last sent.
+    sent: Option<(Instant, Instant)>,
     viewer: Option<Viewer>,
 }
 
@@ -160,6 +225,7 @@ impl Writer {
                 Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
             }
+            count += self.again()?;
             if flushed.elapsed() >= FLUSH_EVERY {
                 self.mcap.flush()?;
                 flushed = Instant::now();
@@ -212,6 +278,7 @@ impl Writer {
                     self.typed(JOINTS_TOPIC, &joints, at)?;
                     n += 2;
                 }
+                n += self.markers(&kind, &payload, at)?;
                 let name = format!("guqin.{kind}");
                 let schema = own_schema(&name);
                 let channel = self.channel(&key, Some((&name, "jsonschema", schema.as_bytes())), "json")?;
@@ -230,11 +297,87 @@ impl Writer {
                 Ok(1)
             }
             Entry::Scene { geometry, at } => {
-                let update = scene(&geometry, &self.model, at);
-                self.typed(SCENE_TOPIC, &update, at)?;
+                self.geometry = Some(*geometry);
+                self.sent = None;
+                self.again_at(at)
+            }
+            Entry::Plan(schedule) => {
+                self.schedule = Some(*schedule);
+                Ok(0)
+            }
+            Entry::Trial { at } => {
+                self.typed(MARKERS_TOPIC, &SceneUpdate { deletions: vec![scene::clear(at)], entities: vec![] }, at)?;
+                Ok(1)
+            }
+            Entry::Outcomes { outcomes, at } => {
+                let (Some(g), Some(s)) = (&self.geometry, &self.schedule) else { return Ok(0) };
+                let update = scene::outcomes(g, &self.rig, &s.events, &outcomes, at);
+                self.typed(MARKERS_TOPIC, &update, at)?;
                 Ok(1)
             }
         }
+    }
+
+    /// The scene and the robot, if they are due again.
+    fn again(&mut self) -> anyhow::Result<u64> {
+        match self.sent {
+            Some((scene, _)) if scene.elapsed() < SCENE_EVERY => Ok(0),
+            None if self.geometry.is_none() => Ok(0),
+            _ => self.again_at(MonotonicClock.now()),
+        }
+    }
+
+    fn again_at(&mut self, at: Stamp) -> anyhow::Result<u64> {
+        let Some(g) = &self.geometry else { return Ok(0) };
+        let mut entities = vec![scene::instrument(g, &self.rig.guqin.model, at)];
+        entities.extend(scene::fingertips(&self.rig, at)?);
+        self.typed(SCENE_TOPIC, &SceneUpdate { deletions: vec![], entities }, at)?;
+        let now = Instant::now();
+        if self.sent.is_some_and(|(_, robot)| robot.elapsed() < ROBOT_EVERY) {
+            self.sent = self.sent.map(|(_, robot)| (now, robot));
+            return Ok(1);
+        }
+        let schema = robot_schema();
+        let channel = self.channel(ROBOT_TOPIC, Some((ROBOT_SCHEMA, "jsonschema", schema.as_bytes())), "json")?;
+        let robot = std::mem::take(&mut self.robot);
+        self.put(channel, robot.as_bytes(), at)?;
+        self.robot = robot;
+        self.sent = Some((now, now));
+        Ok(2)
+    }
+
+    /// The markers (and `/log` lines) of a commanded pluck or a heard note; the number of
+    /// messages written.
+    fn markers(&mut self, kind: &str, payload: &[u8], at: Stamp) -> anyhow::Result<u64> {
+        let Some(g) = &self.geometry else { return Ok(0) };
+        let (update, line) = if kind == ArmEvent::TYPE
+            && let Ok(e) = decode::<ArmEvent>(payload)
+            && e.side == Side::Right
+            && e.kind == (ArmEventKind::Phase { phase: Phase::Pluck })
+            && let Some(event) = e.event.and_then(|i| self.schedule.as_ref()?.events.iter().find(|s| s.index == i))
+        {
+            let strings: Vec<String> = event.notes().map(|(s, a, _)| format!("string {s} {}", a.mode_name())).collect();
+            let line = format!("event {}: pluck {}", event.index, strings.join(" with "));
+            (scene::commanded(g, &self.rig, event, at), line)
+        } else if kind == AcousticEvent::TYPE
+            && let Ok(a) = decode::<AcousticEvent>(payload)
+        {
+            let how = if a.kind == AcousticKind::Slide { "slid to" } else { "heard" };
+            let on = a.string.map_or("no string".to_owned(), |s| format!("string {s}"));
+            let line = format!("{how} {:.1} Hz on {on}", a.f0_hz);
+            match a.string {
+                Some(s) => (scene::heard(g, &self.rig, s, at), line),
+                None => {
+                    self.write(Entry::Log { level: Level::Info, message: line, at })?;
+                    return Ok(1);
+                }
+            }
+        } else {
+            return Ok(0);
+        };
+        self.typed(MARKERS_TOPIC, &update, at)?;
+        self.write(Entry::Log { level: Level::Info, message: line, at })?;
+        Ok(2)
     }
 
     /// One of Foxglove's well-known messages, in the SDK's encoding under its schema.
@@ -288,7 +431,11 @@ impl Writer {
             .joint_names
             .iter()
             .zip(state.q_meas)
-            .map(|(name, q)| JointState { name: format!("{side}_{name}"), position: Some(q), ..JointState::default() })
+            .map(|(name, q)| JointState {
+                name: scene::link_frame(*side, name),
+                position: Some(q),
+                ..JointState::default()
+            })
             .collect();
         JointStates { timestamp: Some(time(at)), joints }
     }
@@ -297,23 +444,18 @@ impl Writer {
     fn transforms(&self, state: &ArmState, at: Stamp) -> FrameTransforms {
         let i = usize::from(state.side == Side::Left);
         let (side, model) = &self.arms[i];
-        let base_frame = format!("{side}_base");
+        let base_frame = scene::base_frame(*side);
         let mut transforms = vec![transform("world", &base_frame, &self.bases[i], at)];
         let mut parent = base_frame;
         let mut previous = Isometry3::identity();
         for (name, frame) in model.link_frames(&state.q_meas) {
-            let child = format!("{side}_{name}");
+            let child = scene::link_frame(*side, name);
             transforms.push(transform(&parent, &child, &(previous.inverse() * frame), at));
             previous = frame;
             parent = child;
         }
         FrameTransforms { transforms }
     }
-}
-
-fn time(at: Stamp) -> Timestamp {
-    let t = at.0.max(0);
-    Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)
 }
 
 fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, at: Stamp) -> FrameTransform {
@@ -325,10 +467,6 @@ fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, at: Stamp) -> Fram
         translation: Some(Vector3 { x: t.x, y: t.y, z: t.z }),
         rotation: Some(quaternion(q)),
     }
-}
-
-fn quaternion(q: &UnitQuaternion<f64>) -> Quaternion {
-    Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
 }
 
 fn raw_audio(frame: &PcmFrame) -> RawAudio {
@@ -366,45 +504,16 @@ pub fn pcm_of(raw_audio: &[u8], start_sample: u64) -> anyhow::Result<PcmFrame> {
     Ok(PcmFrame { header, samples })
 }
 
-/// The guqin body as a cube and each string as a line, in the world frame.
-fn scene(g: &GuqinGeometry, m: &GuqinModel, at: Stamp) -> SceneUpdate {
-    let world = g.world_from_guqin.iso();
-    let point = |p: nalgebra::Point3<f64>| {
-        let w = world * p;
-        Point3 { x: w.x, y: w.y, z: w.z }
-    };
-    let identity =
-        Pose { position: Some(Vector3::default()), orientation: Some(Quaternion { w: 1.0, ..Quaternion::default() }) };
-    let strings = g
-        .strings
-        .iter()
-        .map(|s| LinePrimitive {
-            pose: Some(identity),
-            thickness: 0.0015,
-            points: vec![point(s.yueshan), point(s.longyin)],
-            color: Some(Color { r: 0.9, g: 0.85, b: 0.7, a: 1.0 }),
-            ..LinePrimitive::default()
-        })
-        .collect();
-    let (x0, x1) = (m.board_x[0], m.board_x[1]);
-    let centre = point(nalgebra::Point3::new((x0 + x1) / 2.0, 0.0, -m.board_thickness / 2.0));
-    let body = CubePrimitive {
-        pose: Some(Pose {
-            position: Some(Vector3 { x: centre.x, y: centre.y, z: centre.z }),
-            orientation: Some(quaternion(&world.rotation)),
-        }),
-        size: Some(Vector3 { x: x1 - x0, y: m.board_width, z: m.board_thickness }),
-        color: Some(Color { r: 0.45, g: 0.27, b: 0.15, a: 1.0 }),
-    };
-    let entity = SceneEntity {
-        timestamp: Some(time(at)),
-        frame_id: "world".into(),
-        id: "guqin".into(),
-        cubes: vec![body],
-        lines: strings,
-        ..SceneEntity::default()
-    };
-    SceneUpdate { deletions: vec![], entities: vec![entity] }
+/// The schema of the `/robot_description` message: the URDF in `data`.
+fn robot_schema() -> String {
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": ROBOT_SCHEMA,
+        "type": "object",
+        "properties": {"data": {"type": "string"}},
+        "required": ["data"],
+    })
+    .to_string()
 }
 
 /// The schema of one of our JSON messages: an object with the `type` tag and schema version

@@ -580,6 +580,7 @@ impl Session {
             return Err(ScheduleRefused { schedule: schedule.id, by }.into());
         }
         let (head, windows) = schedule.windows(streaming::WINDOW_S);
+        self.recorder.plan(&schedule);
         *self.current.lock().expect("schedule") = Some(head.clone());
         self.windows = windows;
         let cancel = self.cancel.clone();
@@ -623,6 +624,7 @@ impl Session {
         let (wav_start, audio) =
             self.listeners.pcm.recording(captured.from, captured.end).context("the trial's audio from its spool")?;
         let metrics = run::scoring::score(trial, schedule, &captured, (wav_start, &audio));
+        self.recorder.outcomes(&metrics.per_event);
         keep_trial(&self.out, file, metrics, &captured, &truth, &tactile, wav_start, audio)
     }
 
@@ -640,6 +642,7 @@ impl Session {
         listeners.trace.lock().expect("trace").clear().context("emptying the tactile spool")?;
         let start = PerformStart { run_id: run_id.clone(), schedule_id: schedule.id, epoch_ns: epoch.0 };
         self.bus.put_reliable(&self.bus.keys().perform_start(), &start)?;
+        self.recorder.trial();
         self.recorder.log(Level::Info, format!("{label}: run {run_id}"));
         Ok((epoch, run_id))
     }

@@ -5,8 +5,8 @@
 use std::fmt::Write as _;
 
 use guqin_core::instrument::{Articulation, StringId, Tuning};
-use guqin_core::ornament::{ApproachKind, Ornaments, VibratoKind};
-use guqin_core::score::{Finger, ScoreError, parse_score};
+use guqin_core::ornament::{ApproachKind, Ornaments, Slide, VibratoKind};
+use guqin_core::score::{DEFAULT_SLIDE_S, Finger, ScoreError, parse_score};
 use thiserror::Error;
 
 use crate::musicxml::{Jzp, JzpMode, Piece, Place, WrittenEvent, WrittenNote, trim};
@@ -80,6 +80,9 @@ pub struct Imported {
     pub chords: usize,
     pub harmonics: usize,
     pub stopped: usize,
+    /// Notes reached by sliding from the note before them (GuqinJZP's 上下进退复), without a
+    /// pluck.
+    pub slides: usize,
     /// Notes left out as unplayable (with `skip_unplayable`).
     pub skipped: usize,
     /// Harmonic-marked notes that no node sounds, played stopped or open instead.
@@ -93,7 +96,21 @@ struct Pending<'a> {
     written: &'a WrittenEvent,
     slot: Slot,
     harmonic_as_plain: usize,
+    /// The notes after it its stopping finger slides to.
+    slides: Vec<Reached<'a>>,
 }
+
+/// A written note reached by sliding from the event before it: where each string stops its
+/// pitch, and when it sounds, s after the event's pluck.
+struct Reached<'a> {
+    note: &'a WrittenNote,
+    targets: Vec<Candidate>,
+    after: f64,
+}
+
+/// The moves after a pluck that reach the next written note by sliding (进 jin, 退 tui and
+/// 复 fu as 上 shang and 下 xia: the pitch written is the pitch slid to).
+const SLIDES: [char; 5] = ['上', '下', '进', '退', '复'];
 
 /// Makes the score of `piece`; `title` names it where the file does not, `source` in its header.
 pub fn import(piece: &Piece, title: &str, source: &str, options: &Options) -> Result<Imported, ImportError> {
@@ -112,6 +129,7 @@ pub fn import(piece: &Piece, title: &str, source: &str, options: &Options) -> Re
         chords: score.events.iter().filter(|e| e.with.is_some()).count(),
         harmonics: count(&choices, |a| matches!(a, Articulation::Harmonic { .. })),
         stopped: count(&choices, |a| matches!(a, Articulation::Stopped { .. })),
+        slides: score.events.iter().map(|e| e.ornaments.slides.len()).sum(),
         skipped: placed.skipped,
         harmonics_as_plain: placed.pending.iter().map(|p| p.harmonic_as_plain).sum(),
         octave_shift,
@@ -156,6 +174,11 @@ fn place<'a>(piece: &'a Piece, options: &Options, bpm: f64, shift: i32) -> Resul
     for written in &piece.events {
         let seconds = written.quarters * 60.0 / bpm;
         check_string(&written.note)?;
+        if let Some(from) = pending.last_mut()
+            && slide_to(from, written, hz(&written.note), seconds, options)
+        {
+            continue;
+        }
         let (note, note_plain) = note_candidates(&written.note, hz(&written.note), options);
         if note.is_empty() {
             if !options.skip_unplayable {
@@ -193,12 +216,56 @@ fn place<'a>(piece: &'a Piece, options: &Options, bpm: f64, shift: i32) -> Resul
             }
             // The chord's first note is kept; its partner is left out.
             skipped += 1;
-            pending.push(Pending { written, slot: Slot { with: None, ..slot }, harmonic_as_plain: note_plain });
+            let slot = Slot { with: None, ..slot };
+            pending.push(Pending { written, slot, harmonic_as_plain: note_plain, slides: Vec::new() });
             continue;
         }
-        pending.push(Pending { written, slot, harmonic_as_plain: note_plain + with_plain });
+        pending.push(Pending { written, slot, harmonic_as_plain: note_plain + with_plain, slides: Vec::new() });
     }
     Ok(Placed { pending, skipped })
+}
+
+/// Makes `written` a note reached by sliding from `from` if the note before it (`from`'s own or
+/// its last slide's) moves on after its pluck, `written` is a single note the tablature does not
+/// pluck, and some string stops both: `from` is then held on such a string.
+fn slide_to<'a>(from: &mut Pending<'a>, written: &'a WrittenEvent, hz: f64, seconds: f64, options: &Options) -> bool {
+    let before = from.slides.last().map_or(&from.written.note, |r| r.note);
+    let moves = before.jzp.other_move.is_some_and(|m| SLIDES.contains(&m));
+    if !moves || written.with.is_some() || from.slot.with.is_some() || written.note.jzp.finger.is_some() {
+        return false;
+    }
+    let stopped = |c: &Candidate| matches!(c.articulation, Articulation::Stopped { .. });
+    let mut targets = positions::candidates(hz, &options.tuning, Sound::Plain);
+    targets.retain(|c| stopped(c) && jzp_allows(&written.note, c));
+    let held: Vec<Candidate> =
+        from.slot.note.iter().filter(|c| stopped(c) && targets.iter().any(|t| t.string == c.string)).copied().collect();
+    if held.is_empty() {
+        return false;
+    }
+    from.slot.note = held;
+    from.slides.push(Reached { note: &written.note, targets, after: from.slot.ioi });
+    from.slot.ioi += seconds;
+    true
+}
+
+/// The slides of an event played on `string`, each ending as its note is written to sound:
+/// it takes `DEFAULT_SLIDE_S`, or half the time since the one before ended if that is less. A
+/// note at the position already held is held on, not slid to.
+/// Each slide comes with the index of its note in `slides`.
+fn slides_of(slides: &[Reached], string: StringId, start: f64) -> Vec<(usize, Slide)> {
+    let (mut from, mut end) = (start, 0.0);
+    let mut out = Vec::new();
+    for (i, r) in slides.iter().enumerate() {
+        let to = r.targets.iter().find_map(|c| match c.articulation {
+            Articulation::Stopped { hui } if c.string == string => Some(hui),
+            _ => None,
+        });
+        let Some(to) = to.filter(|to| (to.fraction() - from).abs() > 1e-9) else { continue };
+        let dur = DEFAULT_SLIDE_S.min((r.after - end) / 2.0);
+        out.push((i, Slide { to, at: r.after - dur, dur }));
+        (from, end) = (to.fraction(), r.after);
+    }
+    out
 }
 
 fn count(choices: &[Choice], pred: impl Fn(&Articulation) -> bool) -> usize {
@@ -299,11 +366,41 @@ fn write_toml(
             let _ = writeln!(out, "finger = \"{f}\"");
         }
         let _ = writeln!(out, "{}", articulation_fields(&choice.note.articulation, "\n"));
-        out += &ornament_fields(&w.note.jzp, &choice.note.articulation, choice.with.is_some(), p.slot.ioi);
+        let a = &choice.note.articulation;
+        let slides = match a {
+            Articulation::Stopped { hui } => slides_of(&p.slides, choice.note.string, hui.fraction()),
+            _ => Vec::new(),
+        };
+        let moved = |k: usize| k < p.slides.len();
+        let jzp = &w.note.jzp;
+        let ornaments = ornament_fields(jzp, a, choice.with.is_some(), p.slot.ioi, &slides, moved(0));
+        out += &ornaments;
         if let Some(c) = choice.with {
             let finger = w.with.as_ref().and_then(|n| n.jzp.finger).map(|f| format!(", finger = \"{f}\""));
             let fields = articulation_fields(&c.articulation, ", ");
             let _ = writeln!(out, "with = {{ string = {}{}, {fields} }}", c.string, finger.unwrap_or_default());
+        }
+        for (i, slide) in &slides {
+            let note = p.slides[*i].note;
+            let mover = if *i == 0 { &w.note } else { p.slides[i - 1].note };
+            let m = mover.jzp.other_move.unwrap_or('上');
+            let _ = writeln!(
+                out,
+                "\n[[event.slide]] # {}: {}, sounding {}, reached by {m} without a pluck",
+                note.place,
+                note.spelled,
+                sounding(note)
+            );
+            let _ = writeln!(
+                out,
+                "to = {}\nat = {}\ndur = {}",
+                slide.to.value(),
+                trim_seconds(slide.at),
+                trim_seconds(slide.dur)
+            );
+            if let Some(m) = note.jzp.other_move.filter(|_| !moved(i + 1)) {
+                out += &unmoved(m);
+            }
         }
     }
     out
@@ -312,12 +409,19 @@ fn write_toml(
 /// The left hand's ornaments a GuqinJZP field gives a note (`special`, `move_finger`), as the
 /// score format's fields; what cannot be played as written is left out with a comment saying
 /// why.
-fn ornament_fields(jzp: &Jzp, a: &Articulation, chord: bool, ioi: f64) -> String {
+fn ornament_fields(
+    jzp: &Jzp,
+    a: &Articulation,
+    chord: bool,
+    ioi: f64,
+    slides: &[(usize, Slide)],
+    moved: bool,
+) -> String {
     let mut out = String::new();
     let written = Ornaments {
         approach: jzp.approach.map(ApproachKind::default),
         vibrato: jzp.vibrato.map(VibratoKind::default),
-        slides: Vec::new(),
+        slides: slides.iter().map(|(_, s)| *s).collect(),
     };
     let fields: Vec<(&str, String)> = [
         ("approach", written.approach.map(|a| a.kind.to_string())),
@@ -342,10 +446,15 @@ fn ornament_fields(jzp: &Jzp, a: &Articulation, chord: bool, ioi: f64) -> String
             }
         }
     }
-    if let Some(m) = jzp.other_move {
-        let _ = writeln!(out, "# {m}: the note it moves to is written as the next note, and plucked");
+    if let Some(m) = jzp.other_move.filter(|_| !moved) {
+        out += &unmoved(m);
     }
     out
+}
+
+/// The comment on a move after a pluck that reaches no note by sliding.
+fn unmoved(m: char) -> String {
+    format!("# {m} not played: no note after it that this string slides to without a pluck\n")
 }
 
 /// A pitch in MIDI numbering spelled with sharps (C4 = 60); a pitch between semitones in cents.

@@ -412,5 +412,76 @@ fn a_guqinjzp_files_chuo_zhu_yin_and_nao_become_the_scores_ornaments() {
         out.toml
     );
     assert!(out.toml.contains("# nao left out: not a stopped note"), "{}", out.toml);
-    assert!(out.toml.contains("# 上: the note it moves to is written as the next note, and plucked"), "{}", out.toml);
+    assert!(
+        out.toml.contains("# 上 not played: no note after it that this string slides to without a pluck"),
+        "{}",
+        out.toml
+    );
+}
+
+#[test]
+fn a_guqinjzp_shang_and_xia_make_the_notes_after_them_slides_of_one_pluck() {
+    // D3 plucked on string 5 stopped at hui 10 with shang, E3 at hui 9 (no pluck) with xia, D3
+    // at hui 10 again (no pluck): one event whose finger slides up and back down, each slide
+    // ending as its note is written to sound.
+    let staff1: String = [n("D3", 1), n("E3", 1), n("D3", 2)].iter().map(|x| note_xml(x, Some(1))).collect();
+    let staff2 = [
+        tab("hui_finger=按音;xian_finger=勾;xian=5;hui=10;fen=0;move_finger=上"),
+        tab("hui_finger=按音;xian=5;hui=9;fen=0;move_finger=下"),
+        tab("hui_finger=按音;xian=5;hui=10;fen=0"),
+    ]
+    .concat();
+    let piece = musicxml::parse(&jzp_xml(&staff1, &staff2, 4)).unwrap();
+    let out = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap();
+    let s = parse_score(&out.toml, "t.toml").unwrap_or_else(|e| panic!("{e}\n{}", out.toml));
+    assert_eq!((out.events, out.slides), (1, 2), "{}", out.toml);
+    let e = &s.events[0];
+    // Equal-tempered pitches: hui 10 and 9 move by the 2 and 4 cents between just and equal.
+    let Articulation::Stopped { hui: from } = e.articulation else { panic!("{}", out.toml) };
+    assert_eq!((e.string.number(), e.ioi), (5, 4.0));
+    assert!((from.value() - 10.0).abs() < 0.05, "{}", out.toml);
+    let slides: Vec<(f64, f64, f64)> = e.ornaments.slides.iter().map(|s| (s.to.value().round(), s.at, s.dur)).collect();
+    assert_eq!(slides, [(9.0, 0.85, 0.15), (10.0, 1.85, 0.15)], "{}", out.toml);
+    let open = s.tuning.0[4];
+    let midi_hz = |m: f64| 440.0 * 2f64.powf((m - 69.0) / 12.0);
+    for (slide, midi) in e.ornaments.slides.iter().zip([52.0, 50.0]) {
+        assert!(cents(open / slide.to.fraction(), midi_hz(midi)).abs() < 1.0, "{}", out.toml);
+    }
+    assert!(out.toml.contains("reached by 上 without a pluck") && out.toml.contains("reached by 下 without a pluck"));
+}
+
+#[test]
+fn a_slide_without_the_tablatures_positions_stays_on_a_string_that_stops_both_notes() {
+    // D3 then F3 slid to, then a plucked A2: only the moves say which notes are slid to; the
+    // inference picks the string, and each slide sounds its written pitch within a cent.
+    let staff1: String = [n("D3", 1), n("F3", 1), n("A2", 1)].iter().map(|x| note_xml(x, Some(1))).collect();
+    let staff2 = [tab("xian_finger=勾;move_finger=上"), tab("hui_finger=按音"), tab("xian_finger=挑")].concat();
+    let piece = musicxml::parse(&jzp_xml(&staff1, &staff2, 3)).unwrap();
+    let out = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap();
+    let s = parse_score(&out.toml, "t.toml").unwrap_or_else(|e| panic!("{e}\n{}", out.toml));
+    assert_eq!((out.events, out.slides), (2, 1), "{}", out.toml);
+    let e = &s.events[0];
+    let Articulation::Stopped { hui: from } = e.articulation else { panic!("{}", out.toml) };
+    let open = s.tuning.0[e.string.index()];
+    let midi_hz = |m: f64| 440.0 * 2f64.powf((m - 69.0) / 12.0);
+    assert!(cents(open / from.fraction(), midi_hz(50.0)).abs() < 1.0, "{}", out.toml);
+    let to = e.ornaments.slides[0].to;
+    assert!(cents(open / to.fraction(), midi_hz(53.0)).abs() < 1.0, "{}", out.toml);
+    assert_eq!((e.ioi, s.events[1].string.number()), (2.0, 5));
+}
+
+#[test]
+fn a_move_before_a_plucked_note_or_an_open_string_plucks_the_next_note() {
+    // Shang after an open string, then a note the tablature plucks after shang: three events.
+    let staff1: String = [n("A2", 1), n("C3", 1), n("D3", 1)].iter().map(|x| note_xml(x, Some(1))).collect();
+    let staff2 = [
+        tab("hui_finger=散音;xian_finger=挑;xian=5;move_finger=上"),
+        tab("hui_finger=按音;xian_finger=勾;xian=5;hui=12;fen=0;move_finger=上"),
+        tab("hui_finger=按音;xian_finger=勾;xian=5;hui=10;fen=0"),
+    ]
+    .concat();
+    let piece = musicxml::parse(&jzp_xml(&staff1, &staff2, 3)).unwrap();
+    let out = import(&piece, "t", "t.xml", &Options { octave: Octave::Shift(0), ..Options::default() }).unwrap();
+    assert_eq!((out.events, out.slides), (3, 0), "{}", out.toml);
+    assert_eq!(out.toml.matches("# 上 not played").count(), 2, "{}", out.toml);
 }

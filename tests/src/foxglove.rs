@@ -93,23 +93,43 @@ fn read(ws: &mut WebSocket<MaybeTlsStream<TcpStream>>, stop: &AtomicBool, stalle
         match ws.read() {
             Ok(Message::Text(text)) => {
                 let Ok(v) = serde_json::from_str::<Value>(text.as_str()) else { continue };
-                if v["op"] != "advertise" {
-                    continue;
-                }
                 let mut subscribe = Vec::new();
-                for c in v["channels"].as_array().into_iter().flatten() {
-                    let id = c["id"].as_u64().unwrap_or_default();
-                    let text = |k: &str| c[k].as_str().unwrap_or_default().to_owned();
-                    let channel = Channel {
-                        topic: text("topic"),
-                        encoding: text("encoding"),
-                        schema_name: text("schemaName"),
-                        messages: Vec::new(),
-                    };
-                    channels.insert(id, channel);
+                let mut to = |id: u64, subscriptions: &mut BTreeMap<u32, u64>| {
                     let sub = subscriptions.len() as u32 + 1;
                     subscriptions.insert(sub, id);
                     subscribe.push(json!({"id": sub, "channelId": id}));
+                };
+                // The SDK's server (0.30) sends a channel's advertisement before it records the
+                // channel as advertised to the client, so a subscription that comes back fast
+                // can find it unknown: it is asked for again.
+                let unknown = v["message"].as_str().and_then(|m| m.strip_prefix("Unknown channel ID: "));
+                if v["op"] == "status"
+                    && let Some(id) =
+                        unknown.and_then(|id| id.parse::<u64>().ok()).filter(|id| channels.contains_key(id))
+                {
+                    std::thread::sleep(Duration::from_millis(5));
+                    to(id, &mut subscriptions);
+                }
+                if v["op"] == "advertise" {
+                    for c in v["channels"].as_array().into_iter().flatten() {
+                        let id = c["id"].as_u64().unwrap_or_default();
+                        // A channel advertised as the viewer connects can come twice.
+                        if channels.contains_key(&id) {
+                            continue;
+                        }
+                        let text = |k: &str| c[k].as_str().unwrap_or_default().to_owned();
+                        let channel = Channel {
+                            topic: text("topic"),
+                            encoding: text("encoding"),
+                            schema_name: text("schemaName"),
+                            messages: Vec::new(),
+                        };
+                        channels.insert(id, channel);
+                        to(id, &mut subscriptions);
+                    }
+                }
+                if subscribe.is_empty() {
+                    continue;
                 }
                 let msg = json!({"op": "subscribe", "subscriptions": subscribe}).to_string();
                 if ws.send(Message::Text(msg.into())).is_err() {

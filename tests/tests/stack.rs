@@ -318,6 +318,31 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
         }
     }
     assert!(shown.len() >= 6 && shown.iter().all(|t| count(t) > 0), "{shown:?} against {counts:?}");
+    // The arms' URDF as the 3D panel reads it (a string `data`): each arm's chain from its base
+    // to its flange, its links the /tf frames.
+    let robot = seen.get("/robot_description").expect("/robot_description advertised");
+    assert_eq!(robot.schema_name, "std_msgs/String");
+    let urdf: serde_json::Value = serde_json::from_slice(&robot.messages[0].1).unwrap();
+    for side in [Side::Right, Side::Left] {
+        let last = links.iter().rfind(|l| l.starts_with(&format!("{side}_"))).unwrap();
+        let served =
+            guqin_core::robot::ArmModel::from_urdf(urdf["data"].as_str().unwrap(), &format!("{side}_base"), last);
+        assert!(served.is_ok(), "{side}: {served:?}");
+    }
+    // The events as markers: each pluck as the right arm strikes it, each heard note, and once
+    // the trial is scored all 25 correct (green), each at its place on its string.
+    let markers: Vec<foxglove::schemas::SceneEntity> = seen["/markers"]
+        .messages
+        .iter()
+        .flat_map(|(_, m)| foxglove::schemas::SceneUpdate::decode(&m[..]).unwrap().entities)
+        .collect();
+    let with_id = |prefix: &str| markers.iter().filter(|e| e.id.starts_with(prefix)).collect::<Vec<_>>();
+    assert_eq!(with_id("commanded").len(), 25, "{counts:?}");
+    assert!(with_id("heard-").len() >= 25, "{counts:?}");
+    let scored = with_id("event-");
+    let green = |e: &&&foxglove::schemas::SceneEntity| e.spheres[0].color.is_some_and(|c| c.g > 0.5 && c.r < 0.5);
+    assert_eq!((scored.len(), scored.iter().filter(green).count()), (25, 25));
+    assert!(count("/log") >= 3 + 25 + heard, "every commanded and heard event on /log: {counts:?}");
     // The recording replayed to a viewer: the same channels, each with what it carried.
     let port = system_tests::free_port();
     let addr = format!("127.0.0.1:{port}");

@@ -85,13 +85,14 @@ impl Args {
                         n => format!(", {n} unplayable notes left out"),
                     };
                     println!(
-                        "{} -> {}: {} events ({} chords, {} harmonics, {} stopped), octave {:+}, {:.1} s{skipped}",
+                        "{} -> {}: {} events ({} chords, {} harmonics, {} stopped, {} slides), octave {:+}, {:.1} s{skipped}",
                         file.display(),
                         out.display(),
                         imported.events,
                         imported.chords,
                         imported.harmonics,
                         imported.stopped,
+                        imported.slides,
                         imported.octave_shift,
                         imported.seconds,
                     );
