@@ -141,7 +141,8 @@ impl Recorder {
             robot,
             geometry: None,
             schedule: None,
-            sent: None,
+            scene_sent: None,
+            robot_sent: None,
             viewer,
         };
         let thread = std::thread::spawn(move || writer.run(rx));
@@ -208,8 +209,9 @@ struct Writer {
     robot: String,
     geometry: Option<GuqinGeometry>,
     schedule: Option<Schedule>,
-    /// When the scene and the robot were last sent.
-    sent: Option<(Instant, Instant)>,
+    /// When the scene and the robot were last sent (None: due).
+    scene_sent: Option<Instant>,
+    robot_sent: Option<Instant>,
     viewer: Option<Viewer>,
 }
 
@@ -225,7 +227,7 @@ impl Writer {
                 Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
             }
-            count += self.again()?;
+            count += self.again(MonotonicClock.now())?;
             if flushed.elapsed() >= FLUSH_EVERY {
                 self.mcap.flush()?;
                 flushed = Instant::now();
@@ -298,8 +300,8 @@ impl Writer {
             }
             Entry::Scene { geometry, at } => {
                 self.geometry = Some(*geometry);
-                self.sent = None;
-                self.again_at(at)
+                (self.scene_sent, self.robot_sent) = (None, None);
+                self.again(at)
             }
             Entry::Plan(schedule) => {
                 self.schedule = Some(*schedule);
@@ -318,32 +320,27 @@ impl Writer {
         }
     }
 
-    /// The scene and the robot, if they are due again.
-    fn again(&mut self) -> anyhow::Result<u64> {
-        match self.sent {
-            Some((scene, _)) if scene.elapsed() < SCENE_EVERY => Ok(0),
-            None if self.geometry.is_none() => Ok(0),
-            _ => self.again_at(MonotonicClock.now()),
-        }
-    }
-
-    fn again_at(&mut self, at: Stamp) -> anyhow::Result<u64> {
+    /// The scene and the robot at `at`, each if it is due (once the instrument is located).
+    fn again(&mut self, at: Stamp) -> anyhow::Result<u64> {
         let Some(g) = &self.geometry else { return Ok(0) };
-        let mut entities = vec![scene::instrument(g, &self.rig.guqin.model, at)];
-        entities.extend(scene::fingertips(&self.rig, at)?);
-        self.typed(SCENE_TOPIC, &SceneUpdate { deletions: vec![], entities }, at)?;
-        let now = Instant::now();
-        if self.sent.is_some_and(|(_, robot)| robot.elapsed() < ROBOT_EVERY) {
-            self.sent = self.sent.map(|(_, robot)| (now, robot));
-            return Ok(1);
+        let due = |sent: Option<Instant>, every: Duration| sent.is_none_or(|t| t.elapsed() >= every);
+        let mut n = 0;
+        if due(self.scene_sent, SCENE_EVERY) {
+            let mut entities = vec![scene::instrument(g, &self.rig.guqin.model, at)];
+            entities.extend(scene::fingertips(&self.rig, &self.arms, at)?);
+            self.typed(SCENE_TOPIC, &SceneUpdate { deletions: vec![], entities }, at)?;
+            self.scene_sent = Some(Instant::now());
+            n += 1;
         }
-        let schema = robot_schema();
-        let channel = self.channel(ROBOT_TOPIC, Some((ROBOT_SCHEMA, "jsonschema", schema.as_bytes())), "json")?;
-        let robot = std::mem::take(&mut self.robot);
-        self.put(channel, robot.as_bytes(), at)?;
-        self.robot = robot;
-        self.sent = Some((now, now));
-        Ok(2)
+        if due(self.robot_sent, ROBOT_EVERY) {
+            let schema = robot_schema();
+            let channel = self.channel(ROBOT_TOPIC, Some((ROBOT_SCHEMA, "jsonschema", schema.as_bytes())), "json")?;
+            let robot = self.robot.clone();
+            self.put(channel, robot.as_bytes(), at)?;
+            self.robot_sent = Some(Instant::now());
+            n += 1;
+        }
+        Ok(n)
     }
 
     /// The markers (and `/log` lines) of a commanded pluck or a heard note; the number of

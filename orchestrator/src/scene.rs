@@ -16,6 +16,7 @@ use guqin_core::geometry::{GuqinGeometry, GuqinModel};
 use guqin_core::instrument::{Articulation, StringId};
 use guqin_core::protocol::{ScheduledEvent, Side};
 use guqin_core::rig::Rig;
+use guqin_core::robot::ArmModel;
 use guqin_core::score::Extended;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3 as V3};
 
@@ -106,13 +107,12 @@ pub fn instrument(g: &GuqinGeometry, m: &GuqinModel, at: Stamp) -> SceneEntity {
     }
 }
 
-/// Each hand's fingertips in its working posture, on the arm's last `/tf` frame (so that they
-/// follow the arm).
-pub fn fingertips(rig: &Rig, at: Stamp) -> anyhow::Result<Vec<SceneEntity>> {
-    [Side::Right, Side::Left]
-        .into_iter()
-        .map(|side| {
-            let (model, hand) = (rig.arm_model(side)?, rig.hand(side)?);
+/// Each hand's fingertips in its working posture, on its arm's last `/tf` frame (so that they
+/// follow the arm); `arms` are the rig's arm models.
+pub fn fingertips(rig: &Rig, arms: &[(Side, ArmModel)], at: Stamp) -> anyhow::Result<Vec<SceneEntity>> {
+    arms.iter()
+        .map(|(side, model)| {
+            let (side, hand) = (*side, rig.hand(*side)?);
             let flange = model.joints().last().map(|(name, _, _)| link_frame(side, name)).unwrap_or(base_frame(side));
             let spheres = hand
                 .fingers
@@ -141,6 +141,7 @@ pub fn spot(g: &GuqinGeometry, rig: &Rig, string: StringId, articulation: &Artic
     world * (g.string(string).at(u) + g.board_normal * ABOVE_M)
 }
 
+/// A labelled marker (a scored event) stays; one without a label flashes for `FLASH_NS`.
 fn marker(id: String, spots: &[nalgebra::Point3<f64>], color: Color, label: Option<String>, at: Stamp) -> SceneEntity {
     let lifetime = if label.is_some() { None } else { Some(Duration::new(0, FLASH_NS)) };
     let texts = label
@@ -335,7 +336,7 @@ fn rod(from: &V3<f64>, to: &V3<f64>, radius: f64, colour: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use guqin_core::robot::{ARM_DOF, ArmModel};
+    use guqin_core::robot::ARM_DOF;
 
     #[test]
     fn the_urdf_moves_each_arm_as_its_own_model_does() {
@@ -440,7 +441,8 @@ mod tests {
     #[test]
     fn the_fingertips_ride_on_each_arms_last_frame() {
         let rig = Rig::default_rig().unwrap();
-        let tips = fingertips(&rig, Stamp(0)).unwrap();
+        let arms = [Side::Right, Side::Left].map(|s| (s, rig.arm_model(s).unwrap()));
+        let tips = fingertips(&rig, &arms, Stamp(0)).unwrap();
         for (side, e) in [Side::Right, Side::Left].into_iter().zip(&tips) {
             let model = rig.arm_model(side).unwrap();
             let last = model.link_frames(&[0.0; ARM_DOF]).last().unwrap().0.to_owned();

@@ -250,8 +250,8 @@ fn slide_to<'a>(from: &mut Pending<'a>, written: &'a WrittenEvent, hz: f64, seco
 
 /// The slides of an event played on `string`, each ending as its note is written to sound:
 /// it takes `DEFAULT_SLIDE_S`, or half the time since the one before ended if that is less. A
-/// note at the position already held is held on, not slid to.
-/// Each slide comes with the index of its note in `slides`.
+/// note at the position already held is held on, not slid to. Each slide comes with the index
+/// of its note in `slides`.
 fn slides_of(slides: &[Reached], string: StringId, start: f64) -> Vec<(usize, Slide)> {
     let (mut from, mut end) = (start, 0.0);
     let mut out = Vec::new();
@@ -373,8 +373,7 @@ fn write_toml(
         };
         let moved = |k: usize| k < p.slides.len();
         let jzp = &w.note.jzp;
-        let ornaments = ornament_fields(jzp, a, choice.with.is_some(), p.slot.ioi, &slides, moved(0));
-        out += &ornaments;
+        out += &ornament_fields(jzp, a, choice.with.is_some(), p.slot.ioi, &slides, moved(0));
         if let Some(c) = choice.with {
             let finger = w.with.as_ref().and_then(|n| n.jzp.finger).map(|f| format!(", finger = \"{f}\""));
             let fields = articulation_fields(&c.articulation, ", ");
