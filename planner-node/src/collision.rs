@@ -146,6 +146,12 @@ impl<'s> Instants<'s> {
     fn from(self, k: usize) -> Self {
         Instants { k, ..self }
     }
+
+    /// The `k`-th state (k not before the last one taken, and within the schedule).
+    fn at(&mut self, k: usize) -> Instant {
+        self.k = k;
+        self.next().expect("a state of the schedule")
+    }
 }
 
 impl Iterator for Instants<'_> {
@@ -297,11 +303,23 @@ struct Obstacle {
     pose: Pose,
     shape: Cuboid,
     aabb: Aabb,
+    /// The box's frame from the world's.
+    local: Isometry3<f64>,
 }
 
 impl Obstacle {
-    fn new(body: Body, pose: Pose, shape: Cuboid) -> Self {
-        Obstacle { body, aabb: shape.compute_aabb(&pose), pose, shape }
+    fn new(body: Body, iso: Isometry3<f64>, shape: Cuboid) -> Self {
+        let pose: Pose = iso.into();
+        Obstacle { body, aabb: shape.compute_aabb(&pose), pose, shape, local: iso.inverse() }
+    }
+
+    /// How far `capsule` is from the box, negative by the depth of an overlap: in closed form
+    /// where they are apart, from parry's contact query where they overlap.
+    fn distance(&self, capsule: &Capsule) -> f64 {
+        let local = |v: Vector| self.local * Point3::new(v.x, v.y, v.z);
+        let h = self.shape.half_extents;
+        let d = segment_to_box(local(capsule.segment.a), local(capsule.segment.b), [h.x, h.y, h.z]) - capsule.radius;
+        if d > 0.0 { d } else { signed_distance(capsule, &self.pose, &self.shape) }
     }
 
     /// Whether `part` is meant to touch this body (and so is not checked against it).
@@ -321,6 +339,8 @@ pub struct Scene<'a> {
     obstacles: [Obstacle; 2],
     /// Per arm and joint, the reach of [`reach`].
     reach: [JointVector; 2],
+    /// Per arm, where its base is in the world.
+    bases: [Isometry3<f64>; 2],
 }
 
 /// The smallest clearance found so far, and between what.
@@ -345,13 +365,14 @@ impl<'a> Scene<'a> {
         let reach = arms.each_ref().map(|(side, model, hand)| reach(model, hand, &rig.arm(*side).home));
         Ok(Scene {
             rig,
+            bases: arms.each_ref().map(|(side, ..)| rig.arm(*side).base.iso()),
             arms,
             reach,
             obstacles: [
-                Obstacle::new(Body::Guqin, board.into(), Cuboid::new(half)),
+                Obstacle::new(Body::Guqin, board, Cuboid::new(half)),
                 Obstacle::new(
                     Body::Table,
-                    table.into(),
+                    table,
                     Cuboid::new(Vector::new(TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2.0)),
                 ),
             ],
@@ -362,39 +383,35 @@ impl<'a> Scene<'a> {
     fn parts(&self, arm: usize, q: &JointVector, extended: Extended) -> Vec<Part> {
         let (side, model, hand) = &self.arms[arm];
         let cfg = self.rig.arm(*side);
-        let base = cfg.base.iso();
-        let world = |p: Point3<f64>| -> Vector {
-            let w = base * p;
-            Vector::new(w.x, w.y, w.z)
-        };
+        let vector = |p: Point3<f64>| Vector::new(p.x, p.y, p.z);
+        // The link frames in the world, from the arm's mount on.
         let frames = model.link_frames(q);
-        let mut points = vec![Point3::origin()];
-        points.extend(frames.iter().map(|(_, t)| Point3::from(t.translation.vector)));
+        let base = &self.bases[arm];
+        let mut points = Vec::with_capacity(frames.len() + 1);
+        points.push(base * Point3::origin());
+        points.extend(frames.iter().map(|(_, t)| base * Point3::from(t.translation.vector)));
         points.dedup_by(|a, b| (*a - *b).norm() < 1e-6);
-        let mut parts: Vec<Part> = points
-            .windows(2)
-            .enumerate()
-            .map(|(link, w)| {
-                Part::new(
-                    Body::Link { side: *side, link: link + 1 },
-                    Capsule::new(world(w[0]), world(w[1]), cfg.link_radius),
-                    false,
-                    link < MOUNTED_LINKS,
-                )
-            })
-            .collect();
-        let flange = frames.last().map_or_else(Isometry3::identity, |(_, t)| *t);
+        let mut parts = Vec::with_capacity(points.len() + hand.fingers.len());
+        parts.extend(points.windows(2).enumerate().map(|(link, w)| {
+            Part::new(
+                Body::Link { side: *side, link: link + 1 },
+                Capsule::new(vector(w[0]), vector(w[1]), cfg.link_radius),
+                false,
+                link < MOUNTED_LINKS,
+            )
+        }));
+        let flange = base * frames.last().map_or_else(Isometry3::identity, |(_, t)| *t);
         let palm_end = flange * Point3::new(0.0, 0.0, hand.palm_length);
         parts.push(Part::new(
             Body::Palm(*side),
-            Capsule::new(world(flange * Point3::origin()), world(palm_end), hand.palm_radius),
+            Capsule::new(vector(flange * Point3::origin()), vector(palm_end), hand.palm_radius),
             false,
             false,
         ));
         for &finger in hand.fingers.keys() {
             let Some(tip) = hand.tip_in_flange(finger, extended) else { continue };
             let root = Point3::new(tip.x, tip.y, hand.palm_length);
-            let capsule = Capsule::new(world(flange * root), world(flange * tip), hand.tip_radius);
+            let capsule = Capsule::new(vector(flange * root), vector(flange * tip), hand.tip_radius);
             parts.push(Part::new(Body::Finger { side: *side, finger }, capsule, extended.contains(finger), false));
         }
         parts
@@ -431,13 +448,12 @@ impl<'a> Scene<'a> {
     /// The first pass over `range`: every `ANCHOR_EVERY`-th state (and the last) measured.
     fn anchors(&self, schedule: &Schedule, range: std::ops::Range<usize>) -> Vec<Anchor> {
         let mut arms = [ArmState::default(), ArmState::default()];
-        let instants = Instants::new(schedule);
+        let mut instants = Instants::new(schedule);
         let last = instants.n - 1;
-        instants
-            .from(range.start)
-            .take(range.len())
-            .filter(|s| s.k % ANCHOR_EVERY == 0 || s.k == last)
-            .map(|s| {
+        range
+            .filter(|k| k % ANCHOR_EVERY == 0 || *k == last)
+            .map(|k| {
+                let s = instants.at(k);
                 self.pose(&mut arms, &s);
                 let [right, left] = &mut arms;
                 let (closest, apart) = self.closest_by_kind(&mut right.parts, &mut left.parts);
@@ -563,31 +579,37 @@ impl<'a> Scene<'a> {
         Posture(self.parts(usize::from(side == Side::Left), q, extended))
     }
 
-    /// How far the arm on `side` (links, palm and fingers) is from the other arm and from the
-    /// guqin and the table, each arm at its configuration with its extended fingers; negative
-    /// by the depth of an overlap. Pairs whose bounding boxes are `enough` apart are not
-    /// measured: the answer is exact below `enough`, and at least `enough` otherwise.
-    pub(crate) fn clearance_of(
-        &self,
-        side: Side,
-        own: (&JointVector, Extended),
-        other: (&JointVector, Extended),
-        enough: f64,
-    ) -> f64 {
-        let i = usize::from(side == Side::Left);
-        let (mine, theirs) = (self.parts(i, own.0, own.1), self.parts(1 - i, other.0, other.1));
-        let mut least = enough;
-        for p in &mine {
-            let obstacles = self.obstacles.iter().filter(|o| !o.touched_by(p)).map(Against::Obstacle);
-            for other in obstacles.chain(theirs.iter().map(Against::Part)) {
-                if gap(&p.aabb, other.aabb()) < least {
-                    least = least.min(other.distance(&p.capsule));
-                }
-            }
-        }
-        least
+    /// How far a posture (links, palm and fingers) is from the guqin and the table; negative by
+    /// the depth of an overlap. Pairs whose bounding boxes are `enough` apart are not measured:
+    /// the answer is exact below `enough`, and at least `enough` otherwise.
+    pub(crate) fn clearance_to_instrument(&self, posture: &Posture, enough: f64) -> f64 {
+        let pairs = posture
+            .0
+            .iter()
+            .flat_map(|p| self.obstacles.iter().filter(|o| !o.touched_by(p)).map(move |o| (p, Against::Obstacle(o))));
+        nearest_below(pairs, enough)
     }
+}
 
+impl Posture {
+    /// How far apart two arms' postures are, as [`Scene::clearance_to_instrument`] measures.
+    pub(crate) fn clearance_to(&self, other: &Posture, enough: f64) -> f64 {
+        nearest_below(self.0.iter().flat_map(|p| other.0.iter().map(move |o| (p, Against::Part(o)))), enough)
+    }
+}
+
+/// The least distance of the pairs, exact below `enough` (pairs whose bounding boxes are
+/// farther apart than the least so far are not measured), `enough` where none is nearer.
+fn nearest_below<'s>(pairs: impl Iterator<Item = (&'s Part, Against<'s>)>, enough: f64) -> f64 {
+    pairs.fold(
+        enough,
+        |least, (p, other)| {
+            if gap(&p.aabb, other.aabb()) < least { least.min(other.distance(&p.capsule)) } else { least }
+        },
+    )
+}
+
+impl<'a> Scene<'a> {
     /// The closest pair at one instant if it is nearer than `bound` (pairs whose bounding boxes
     /// are farther apart than that are not measured).
     fn closest(&self, right: &mut [Part], left: &mut [Part], bound: f64) -> Option<Closest> {
@@ -618,7 +640,9 @@ impl<'a> Scene<'a> {
         let distance = |c: Option<(Closest, usize)>| c.map_or(f64::INFINITY, |(c, _)| c.distance);
         // Pairs in the order of their lower bounds, until the nearest so far is no farther.
         let nearest = |mut pairs: Vec<(f64, usize, &Part, Against)>, limit: f64| {
-            pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+            // Pairs at or past the limit are never measured; of equally near ones all are.
+            pairs.retain(|p| p.0 < limit);
+            pairs.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
             let mut best: Option<(Closest, usize)> = None;
             let mut measured = Vec::new();
             for (lower, order, a, other) in pairs {
@@ -730,7 +754,7 @@ impl Against<'_> {
     /// How far `capsule` is from it, negative by the depth of an overlap.
     fn distance(&self, capsule: &Capsule) -> f64 {
         match self {
-            Against::Obstacle(o) => signed_distance(capsule, &o.pose, &o.shape),
+            Against::Obstacle(o) => o.distance(capsule),
             Against::Part(p) => capsule_distance(capsule, &p.capsule),
         }
     }
@@ -751,6 +775,50 @@ fn signed_distance(capsule: &Capsule, pose: &Pose, cuboid: &Cuboid) -> f64 {
             query::contact(&Pose::IDENTITY, capsule, pose, cuboid, 0.0).ok().flatten().map_or(0.0, |c| c.dist.min(0.0))
         }
     }
+}
+
+/// Distance from the segment a-b to the box of half extents `h` about the origin (0 where they
+/// meet). The squared distance from a point moving along the segment is convex and, between
+/// the parameters where the point crosses a face's plane, a quadratic: its least value is at
+/// the vertex of one of those pieces or at their ends.
+fn segment_to_box(a: Point3<f64>, b: Point3<f64>, h: [f64; 3]) -> f64 {
+    let d = b - a;
+    let mut cuts = vec![0.0, 1.0];
+    for i in 0..3 {
+        if d[i] != 0.0 {
+            cuts.extend([(-h[i] - a[i]) / d[i], (h[i] - a[i]) / d[i]].into_iter().filter(|t| *t > 0.0 && *t < 1.0));
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    let outside = |t: f64| -> [f64; 3] {
+        std::array::from_fn(|i| {
+            let x = a[i] + t * d[i];
+            if x > h[i] {
+                x - h[i]
+            } else if x < -h[i] {
+                x + h[i]
+            } else {
+                0.0
+            }
+        })
+    };
+    let squared = |t: f64| outside(t).iter().map(|e| e * e).sum::<f64>();
+    let mut least = squared(0.0).min(squared(1.0));
+    for w in cuts.windows(2) {
+        // Within the piece the same coordinates are outside, on the same sides: the sum of their
+        // squares is least where its derivative vanishes.
+        let mid = outside((w[0] + w[1]) / 2.0);
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in (0..3).filter(|&i| mid[i] != 0.0) {
+            let face = if mid[i] > 0.0 { h[i] } else { -h[i] };
+            num += (a[i] - face) * d[i];
+            den += d[i] * d[i];
+        }
+        if den > 0.0 {
+            least = least.min(squared((-num / den).clamp(w[0], w[1])));
+        }
+    }
+    least.sqrt()
 }
 
 /// Distance between two capsules, negative by the depth where they overlap: that of their
@@ -848,6 +916,36 @@ mod tests {
             let closed = capsule_distance(a, b);
             assert!((closed - general).abs() < 1e-6, "{a:?} {b:?}: {closed} m, the query says {general} m");
         }
+    }
+
+    #[test]
+    fn capsules_are_as_far_from_a_box_as_the_general_query_says() {
+        let rig = Rig::default_rig().unwrap();
+        let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+        let scene = Scene::new(&rig, &geometry).unwrap();
+        let (mut apart, mut overlapping) = (0, 0);
+        for o in &scene.obstacles {
+            let centre = o.local.inverse() * Point3::origin();
+            for k in 0..400 {
+                let v = |i: usize| {
+                    Vector::from(std::array::from_fn::<f64, 3, _>(|j| {
+                        centre[j] + (((k * 11 + i * 5 + j) as f64) * 0.73).sin() * [1.2, 0.5, 0.3][j]
+                    }))
+                };
+                // Segments of every length, a point among them.
+                let b = if k % 50 == 0 { v(0) } else { v(1) };
+                let capsule = Capsule::new(v(0), b, 0.02);
+                let general = signed_distance(&capsule, &o.pose, &o.shape);
+                let closed = o.distance(&capsule);
+                assert!(
+                    (closed - general).abs() < 1e-6,
+                    "{} {capsule:?}: {closed} m, the query says {general} m",
+                    o.body
+                );
+                if general > 0.0 { apart += 1 } else { overlapping += 1 }
+            }
+        }
+        assert!(apart > 100 && overlapping > 100, "{apart} apart, {overlapping} overlapping");
     }
 
     #[test]

@@ -55,27 +55,59 @@ pub type Violation = (usize, usize, Quantity, f64, f64);
 impl Problem<'_> {
     /// Optimises `reference` with the samples marked in `fixed` held where they are.
     pub fn solve(&self, reference: &[JointVector], fixed: &[bool]) -> Result<Vec<JointVector>, OptimizeError> {
+        self.solve_again(reference, fixed, None).map(|(q, _)| q)
+    }
+
+    /// [`Problem::solve`], taking the solution of every chunk an `earlier` solve (its result
+    /// and chunks) had the same as it is: a trajectory solved again through mostly the same
+    /// waypoints solves only the stretches that changed.
+    pub fn solve_again(
+        &self,
+        reference: &[JointVector],
+        fixed: &[bool],
+        earlier: Option<(&[JointVector], &Chunks)>,
+    ) -> Result<(Vec<JointVector>, Chunks), OptimizeError> {
         assert_eq!(reference.len(), fixed.len(), "one fixed flag per sample");
         let mut q = reference.to_vec();
-        // Every (chunk, joint) is a QP of its own: they are shared out over the cores, and their
-        // results (and the first error, in chunk and joint order) taken in order.
-        let jobs: Vec<(Chunk, usize, Vec<f64>)> = chunks(fixed)
-            .into_iter()
-            .flat_map(|chunk| (0..ARM_DOF).map(move |j| (chunk, j)))
-            .filter_map(|(chunk, j)| {
-                let r: Vec<f64> = (chunk.lo..=chunk.hi).map(|k| reference[k][j]).collect();
-                let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-                // A joint at rest through the chunk: the reference is optimal.
-                (hi - lo >= 1e-12).then_some((chunk, j, r))
-            })
-            .collect();
-        let solved = crate::workers::map(&jobs, |(chunk, j, r)| self.solve_chunk(*j, *chunk, r, fixed));
-        for ((_, j, _), x) in jobs.iter().zip(solved) {
-            for (k, v) in x? {
-                q[k][*j] = v;
+        let mut solved = Chunks::default();
+        // Every (chunk, joint) is a QP of its own. The joints of a chunk share its objective's
+        // matrix (which samples are held decides it), factored once; the chunks are shared out
+        // over the cores, and their results (and the first error, in chunk and joint order)
+        // taken in order.
+        let jobs = chunks(fixed);
+        let results = crate::workers::map(&jobs, |chunk| {
+            let fixed = &fixed[chunk.lo..=chunk.hi];
+            let mut objective: Option<Objective> = None;
+            (0..ARM_DOF)
+                .filter_map(|j| {
+                    let r: Vec<f64> = (chunk.lo..=chunk.hi).map(|k| reference[k][j]).collect();
+                    let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+                    // A joint at rest through the chunk: the reference is optimal.
+                    if hi - lo < 1e-12 {
+                        return None;
+                    }
+                    let digest = digest(j, &r, fixed);
+                    let reused = earlier.and_then(|(q, chunks)| {
+                        let lo = *chunks.0.get(&digest)?;
+                        Some(free_samples(fixed).map(|i| (chunk.lo + i, q[lo + i][j])).collect())
+                    });
+                    let x = reused.map_or_else(
+                        || self.solve_chunk(j, *chunk, &r, objective.get_or_insert_with(|| self.objective(fixed))),
+                        Ok,
+                    );
+                    Some((j, digest, x))
+                })
+                .collect::<Vec<_>>()
+        });
+        for (chunk, solutions) in jobs.iter().zip(results) {
+            for (j, digest, x) in solutions {
+                for (k, v) in x? {
+                    q[k][j] = v;
+                }
+                solved.0.insert(digest, chunk.lo);
             }
         }
-        Ok(q)
+        Ok((q, solved))
     }
 
     /// The first limit a trajectory breaks, if any.
@@ -129,33 +161,40 @@ impl Problem<'_> {
         None
     }
 
-    /// One joint over one chunk: returns (sample, value) for its free samples.
+    /// One joint over one chunk (`r` its reference, `objective` the chunk's): returns
+    /// (sample, value) for its free samples.
     fn solve_chunk(
         &self,
         joint: usize,
         chunk: Chunk,
         r: &[f64],
-        fixed: &[bool],
+        objective: &Objective,
     ) -> Result<Vec<(usize, f64)>, OptimizeError> {
+        let free = || objective.free.iter().map(|i| chunk.lo + i);
+        let q = self.gradient(objective, r);
         // The objective alone first: its optimum is the answer when it is within the limits.
-        let (qp, free) = self.build(joint, chunk, r, fixed, false);
-        if let Some(x) = qp.solve_equality_only() {
+        let x = objective.factor.as_ref().map(|l| banded_solve(l, &q.iter().map(|v| -v).collect::<Vec<_>>()));
+        if let Some(x) = &x {
             let mut values = r.to_vec();
-            for (&k, v) in free.iter().zip(&x) {
-                values[k - chunk.lo] = *v;
+            for (&i, v) in objective.free.iter().zip(x) {
+                values[i] = *v;
             }
             if self.within_limits(joint, &values) {
-                return Ok(free.into_iter().zip(x).collect());
+                return Ok(free().zip(x.iter().copied()).collect());
             }
         }
-        let (qp, free) = self.build(joint, chunk, r, fixed, true);
-        let x = qp.solve().map_err(|status| OptimizeError::Infeasible {
+        let mut qp = Qp { n: objective.free.len(), p: objective.p.clone(), q, rows: Vec::new() };
+        self.limits(&mut qp, joint, r, &objective.var);
+        // The dual active-set method through the banded factor first, clarabel where it gives
+        // no answer (a limit it cannot meet, or a step it cannot take).
+        let by_active_set = objective.factor.as_ref().zip(x.clone()).and_then(|(l, x)| qp.active_set(l, x));
+        let x = by_active_set.map_or_else(|| qp.solve(x), Ok).map_err(|status| OptimizeError::Infeasible {
             joint: joint + 1,
-            sample: free[0],
+            sample: chunk.lo + objective.free[0],
             quantity: self.binding_quantity(joint, r),
             status,
         })?;
-        Ok(free.into_iter().zip(x).collect())
+        Ok(free().zip(x).collect())
     }
 
     /// The least time a move from rest at `a` to rest at `b` takes within every joint's
@@ -187,67 +226,73 @@ impl Problem<'_> {
             && values.windows(3).all(|w| (w[2] - 2.0 * w[1] + w[0]).abs() <= self.accel_limit * dt * dt)
     }
 
-    /// The chunk's QP: the objective, and its limits when `limits`; with the chunk samples
-    /// of its variables.
-    fn build(&self, joint: usize, chunk: Chunk, r: &[f64], fixed: &[bool], limits: bool) -> (Qp, Vec<usize>) {
-        let dt = 1.0 / self.rate_hz;
-        let limit = self.model.limits[joint];
-        // Variable index of each sample of the chunk, or None for a fixed one (value r).
-        let mut var = Vec::with_capacity(r.len());
+    /// A chunk's objective without its reference (`fixed` the chunk's held samples).
+    fn objective(&self, fixed: &[bool]) -> Objective {
+        let mut var = Vec::with_capacity(fixed.len());
         let mut free = Vec::new();
-        for (k, held) in fixed.iter().enumerate().take(chunk.hi + 1).skip(chunk.lo) {
+        for (i, held) in fixed.iter().enumerate() {
             var.push((!held).then(|| {
-                free.push(k);
+                free.push(i);
                 free.len() - 1
             }));
         }
-        let n = free.len();
-        let mut qp = Qp::new(n);
-        for (i, &k) in free.iter().enumerate() {
-            qp.square(&[(i, 1.0)], -r[k - chunk.lo], 1.0);
-            if limits {
-                let range = limit.upper - limit.lower;
-                qp.row(Terms::one(i, 1.0), limit.upper, range);
-                qp.row(Terms::one(i, -1.0), -limit.lower, range);
-            }
-        }
-        // A difference over a window of samples: its variable terms and its constant part.
-        let window = |k0: usize, coefs: &[f64]| {
-            let mut terms = [(0, 0.0); 3];
-            let mut len = 0;
-            let mut constant = 0.0;
-            for (d, c) in coefs.iter().enumerate() {
-                match var[k0 + d] {
-                    Some(i) => {
-                        terms[len] = (i, *c);
-                        len += 1;
-                    }
-                    None => constant += c * r[k0 + d],
+        // 1/2 x'Px with P = 2 (I + mu D2'D2) over the free samples, kept as its upper band.
+        let mut p = vec![[2.0, 0.0, 0.0]; free.len()];
+        let mu = self.mu();
+        for k0 in 0..fixed.len().saturating_sub(2) {
+            let t = window(&var, k0, &SECOND);
+            for &(i, ci) in t.get() {
+                for &(j, cj) in t.get().iter().filter(|(j, _)| *j >= i) {
+                    p[i][j - i] += 2.0 * mu * ci * cj;
                 }
             }
-            (Terms { terms, len }, constant)
-        };
-        let mu = self.lambda / dt.powi(4);
-        for k0 in 0..r.len().saturating_sub(1) {
-            let (t, c) = window(k0, &[-1.0, 1.0]);
-            if limits && t.len > 0 {
-                let bound = limit.velocity * dt;
+        }
+        Objective { factor: cholesky(&p), var, free, p }
+    }
+
+    /// The linear term of a chunk's objective for one joint's reference `r`: from the
+    /// deviation, and from the second differences that reach held samples.
+    fn gradient(&self, objective: &Objective, r: &[f64]) -> Vec<f64> {
+        let mut q: Vec<f64> = objective.free.iter().map(|&i| -2.0 * r[i]).collect();
+        let mu = self.mu();
+        for k0 in 0..r.len().saturating_sub(2) {
+            let t = window(&objective.var, k0, &SECOND);
+            if t.len > 0 && t.len < SECOND.len() {
+                let c = constant(&objective.var, r, k0, &SECOND);
+                for &(i, ci) in t.get() {
+                    q[i] += 2.0 * mu * c * ci;
+                }
+            }
+        }
+        q
+    }
+
+    /// Weight of the squared second difference against the squared deviation.
+    fn mu(&self) -> f64 {
+        self.lambda * self.rate_hz.powi(4)
+    }
+
+    /// Adds one joint's position, velocity and acceleration limits to a chunk's QP.
+    fn limits(&self, qp: &mut Qp, joint: usize, r: &[f64], var: &[Option<usize>]) {
+        let dt = 1.0 / self.rate_hz;
+        let limit = self.model.limits[joint];
+        let range = limit.upper - limit.lower;
+        for i in 0..qp.n {
+            qp.row(Terms::one(i, 1.0), limit.upper, range);
+            qp.row(Terms::one(i, -1.0), -limit.lower, range);
+        }
+        let mut bounded = |t: Terms, c: f64, bound: f64| {
+            if t.len > 0 {
                 qp.row(t, bound - c, bound);
                 qp.row(t.negated(), bound + c, bound);
             }
+        };
+        for k0 in 0..r.len().saturating_sub(1) {
+            bounded(window(var, k0, &FIRST), constant(var, r, k0, &FIRST), limit.velocity * dt);
             if k0 + 2 < r.len() {
-                let (t, c) = window(k0, &[1.0, -2.0, 1.0]);
-                if t.len > 0 {
-                    qp.square(t.get(), c, mu);
-                    if limits {
-                        let bound = self.accel_limit * dt * dt;
-                        qp.row(t, bound - c, bound);
-                        qp.row(t.negated(), bound + c, bound);
-                    }
-                }
+                bounded(window(var, k0, &SECOND), constant(var, r, k0, &SECOND), self.accel_limit * dt * dt);
             }
         }
-        (qp, free)
     }
 
     /// What most likely makes a chunk infeasible: the reference's largest ratio to a limit.
@@ -259,6 +304,43 @@ impl Problem<'_> {
             r.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs() / (dt * dt)).fold(0.0, f64::max) / self.accel_limit;
         if v >= a { Quantity::Velocity } else { Quantity::Acceleration }
     }
+}
+
+/// The first and second differences on the grid.
+const FIRST: [f64; 2] = [-1.0, 1.0];
+const SECOND: [f64; 3] = [1.0, -2.0, 1.0];
+
+/// A difference over the samples from `k0` on: its terms in the variables.
+fn window(var: &[Option<usize>], k0: usize, coefs: &[f64]) -> Terms {
+    let mut terms = Terms { terms: [(0, 0.0); 3], len: 0 };
+    for (d, c) in coefs.iter().enumerate() {
+        if let Some(i) = var[k0 + d] {
+            terms.terms[terms.len] = (i, *c);
+            terms.len += 1;
+        }
+    }
+    terms
+}
+
+/// A difference over the samples from `k0` on: its part from the held samples (value r).
+fn constant(var: &[Option<usize>], r: &[f64], k0: usize, coefs: &[f64]) -> f64 {
+    coefs.iter().enumerate().filter(|(d, _)| var[k0 + d].is_none()).map(|(d, c)| c * r[k0 + d]).sum()
+}
+
+/// A chunk's objective as far as it is the same for every joint: which samples are free, and
+/// P with its Cholesky factor (None if it is not positive definite).
+struct Objective {
+    /// The variable of each of the chunk's samples (None for a held one).
+    var: Vec<Option<usize>>,
+    /// The chunk's samples (from its first) that are variables, in order.
+    free: Vec<usize>,
+    p: Vec<[f64; BAND + 1]>,
+    factor: Option<Vec<[f64; BAND + 1]>>,
+}
+
+/// The chunk's free samples, counted from its first.
+fn free_samples(fixed: &[bool]) -> impl Iterator<Item = usize> + '_ {
+    fixed.iter().enumerate().filter(|(_, f)| !**f).map(|(i, _)| i)
 }
 
 /// The variable terms of one difference (at most three: a second difference).
@@ -293,6 +375,24 @@ struct Chunk {
     hi: usize,
 }
 
+/// The chunks of a solve, by [`digest`], with the sample each starts at.
+#[derive(Default)]
+pub struct Chunks(std::collections::HashMap<u128, usize>);
+
+/// A 128-bit digest of what a chunk's solution depends on: the joint (its limits), the
+/// reference and which samples are held.
+fn digest(joint: usize, r: &[f64], fixed: &[bool]) -> u128 {
+    let held = fixed.chunks(64).map(|f| f.iter().fold(0u64, |w, &b| (w << 1) | u64::from(b)));
+    let words = [joint as u64, r.len() as u64].into_iter().chain(r.iter().map(|x| x.to_bits())).chain(held);
+    let (a, b) = words.fold((0x9e37_79b9_7f4a_7c15u64, 0xc2b2_ae3d_27d4_eb4fu64), |(a, b), w| {
+        (
+            (a ^ w).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(29),
+            (b ^ w.rotate_left(17)).wrapping_mul(0xff51_afd7_ed55_8ccd).rotate_left(31),
+        )
+    });
+    (u128::from(a) << 64) | u128::from(b)
+}
+
 /// Free samples grouped so that no difference links two groups: a group ends where two
 /// consecutive samples are fixed.
 fn chunks(fixed: &[bool]) -> Vec<Chunk> {
@@ -319,10 +419,14 @@ fn chunks(fixed: &[bool]) -> Vec<Chunk> {
     out
 }
 
-/// A QP in clarabel's form: min 1/2 x'Px + q'x s.t. Ax <= b.
+/// Bandwidth of P: the second differences of the grid link a sample to the two after it.
+const BAND: usize = 2;
+
+/// A QP in clarabel's form: min 1/2 x'Px + q'x s.t. Ax <= b, with P banded.
 struct Qp {
     n: usize,
-    p: Vec<(usize, usize, f64)>,
+    /// p[i][d] = P[i][i + d].
+    p: Vec<[f64; BAND + 1]>,
     q: Vec<f64>,
     rows: Vec<Row>,
 }
@@ -344,36 +448,23 @@ impl Row {
     }
 }
 
+/// Steps of the active-set method before clarabel is given the chunk.
+const ACTIVE_SET_STEPS: usize = 100;
+
 /// Rounds of adding violated limits to the working set before giving clarabel all of them.
 const WORKING_SET_ROUNDS: usize = 8;
 
 impl Qp {
-    fn new(n: usize) -> Self {
-        Qp { n, p: Vec::new(), q: vec![0.0; n], rows: Vec::new() }
-    }
-
-    /// Adds weight * (terms . x + constant)^2 to the objective.
-    fn square(&mut self, terms: &[(usize, f64)], constant: f64, weight: f64) {
-        for &(i, ci) in terms {
-            self.q[i] += 2.0 * weight * constant * ci;
-            for &(j, cj) in terms {
-                if i <= j {
-                    // 1/2 x'Px with P = 2 w c c', given by its upper triangle.
-                    self.p.push((i, j, 2.0 * weight * ci * cj));
-                }
-            }
-        }
-    }
-
     fn row(&mut self, terms: Terms, bound: f64, scale: f64) {
         self.rows.push(Row { terms, bound, scale });
     }
 
     /// The constrained optimum. Most limits are far from active: start from the optimum of the
-    /// objective alone (exact when it meets every limit), then solve with the limits it comes
-    /// near or breaks, adding any the solution still breaks.
-    fn solve(&self) -> Result<Vec<f64>, String> {
-        let Some(mut x) = self.solve_equality_only() else {
+    /// objective alone (`start`, exact when it meets every limit; None where P is not positive
+    /// definite), then solve with the limits it comes near or breaks, adding any the solution
+    /// still breaks.
+    fn solve(&self, start: Option<Vec<f64>>) -> Result<Vec<f64>, String> {
+        let Some(mut x) = start else {
             return self.solve_with(&(0..self.rows.len()).collect::<Vec<_>>());
         };
         let mut working: Vec<usize> = Vec::new();
@@ -395,54 +486,82 @@ impl Qp {
         self.solve_with(&(0..self.rows.len()).collect::<Vec<_>>())
     }
 
-    /// The minimiser of the objective alone, for a P of bandwidth 2 (the second differences
-    /// of the grid); None if P is not positive definite.
-    fn solve_equality_only(&self) -> Option<Vec<f64>> {
-        const B: usize = 2;
-        let n = self.n;
-        // band[i][d] = P[i][i + d]
-        let mut band = vec![[0.0; B + 1]; n];
-        for &(i, j, v) in &self.p {
-            let d = j.checked_sub(i).filter(|d| *d <= B)?;
-            band[i][d] += v;
-        }
-        // Cholesky P = L L', l[i][d] = L[i][i - d].
-        let mut l = vec![[0.0; B + 1]; n];
-        for i in 0..n {
-            for j in i.saturating_sub(B)..=i {
-                let mut s = band[j][i - j];
-                for k in i.saturating_sub(B)..j {
-                    s -= l[i][i - k] * l[j][j - k];
-                }
-                if i == j {
-                    if s <= 0.0 {
-                        return None;
+    /// The constrained optimum by the dual active-set method of Goldfarb and Idnani, from `x`,
+    /// the optimum of the objective alone (L the Cholesky factor of P): the most violated limit
+    /// is made active, one at a time, and a limit whose multiplier would turn negative on the
+    /// way is let go; every step is the exact optimum with its active limits as equalities,
+    /// through L and the Cholesky factor of the active limits' Schur complement, kept as limits
+    /// come and go. None where no step can meet a limit (the limits cannot all hold) or it has
+    /// not finished in `ACTIVE_SET_STEPS`.
+    fn active_set(&self, l: &[[f64; BAND + 1]], mut x: Vec<f64>) -> Option<Vec<f64>> {
+        let mut active = Active { qp: self, rows: Vec::new(), u: Vec::new(), m: Vec::new(), l: Vec::new() };
+        for _ in 0..ACTIVE_SET_STEPS {
+            let worst = (0..self.rows.len())
+                .filter(|r| !active.rows.contains(r))
+                .map(|r| (r, self.rows[r].slack(&x) / self.rows[r].scale))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((p, _)) = worst.filter(|(_, s)| *s < -TOLERANCE) else { return Some(x) };
+            // The limit as n'x >= -bound, n its terms negated; m_p is P^-1 n.
+            let mut n = vec![0.0; self.n];
+            for &(i, c) in self.rows[p].terms() {
+                n[i] -= c;
+            }
+            let m_p = banded_solve(l, &n);
+            let mut multiplier = 0.0;
+            loop {
+                // The step in x that keeps the active limits and moves p's slack, and how the
+                // active multipliers change along it.
+                let b: Vec<f64> = active.rows.iter().map(|&i| self.normal_dot(i, &m_p)).collect();
+                let r = active.solve(&b);
+                let mut z = m_p.clone();
+                for (m_j, r_j) in active.m.iter().zip(&r) {
+                    for (zi, mi) in z.iter_mut().zip(m_j) {
+                        *zi -= r_j * mi;
                     }
-                    l[i][0] = s.sqrt();
-                } else {
-                    l[i][i - j] = s / l[j][0];
+                }
+                let along = self.normal_dot(p, &z);
+                let full = if along > 1e-14 { -self.rows[p].slack(&x) / along } else { f64::INFINITY };
+                let partial = (0..r.len())
+                    .filter(|&k| r[k] > 0.0)
+                    .map(|k| (active.u[k] / r[k], k))
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                let t = partial.map_or(full, |(t, _)| t.min(full));
+                if !t.is_finite() {
+                    return None;
+                }
+                for (xi, zi) in x.iter_mut().zip(&z) {
+                    *xi += t * zi;
+                }
+                for (u, r_j) in active.u.iter_mut().zip(&r) {
+                    *u -= t * r_j;
+                }
+                multiplier += t;
+                match partial.filter(|(tp, _)| *tp < full) {
+                    Some((_, k)) => active.remove(k),
+                    None => {
+                        active.add(p, multiplier, m_p)?;
+                        break;
+                    }
                 }
             }
         }
-        let mut y = vec![0.0; n];
-        for i in 0..n {
-            let s: f64 = (i.saturating_sub(B)..i).map(|k| l[i][i - k] * y[k]).sum();
-            y[i] = (-self.q[i] - s) / l[i][0];
-        }
-        for i in (0..n).rev() {
-            let s: f64 = (i + 1..(i + B + 1).min(n)).map(|k| l[k][k - i] * y[k]).sum();
-            y[i] = (y[i] - s) / l[i][0];
-        }
-        Some(y)
+        None
+    }
+
+    /// n'v for the normal n of row `r` (its terms negated).
+    fn normal_dot(&self, r: usize, v: &[f64]) -> f64 {
+        self.rows[r].terms().iter().map(|&(i, c)| -c * v[i]).sum()
     }
 
     /// clarabel on the objective with the given rows.
     fn solve_with(&self, rows: &[usize]) -> Result<Vec<f64>, String> {
         let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-        for &(i, j, v) in &self.p {
-            pi.push(i);
-            pj.push(j);
-            pv.push(v);
+        for (i, row) in self.p.iter().enumerate() {
+            for (d, &v) in row.iter().enumerate().filter(|(d, v)| i + d < self.n && **v != 0.0) {
+                pi.push(i);
+                pj.push(i + d);
+                pv.push(v);
+            }
         }
         let (mut ai, mut aj, mut av, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (k, &r) in rows.iter().enumerate() {
@@ -462,6 +581,105 @@ impl Qp {
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
             s => Err(format!("{s:?}")),
+        }
+    }
+}
+
+/// The Cholesky factor L of a banded P (P = L L', l[i][d] = L[i][i - d]); None if P is not
+/// positive definite.
+fn cholesky(p: &[[f64; BAND + 1]]) -> Option<Vec<[f64; BAND + 1]>> {
+    const B: usize = BAND;
+    let mut l = vec![[0.0; B + 1]; p.len()];
+    for i in 0..p.len() {
+        for j in i.saturating_sub(B)..=i {
+            let mut s = p[j][i - j];
+            for k in i.saturating_sub(B)..j {
+                s -= l[i][i - k] * l[j][j - k];
+            }
+            if i == j {
+                if s <= 0.0 {
+                    return None;
+                }
+                l[i][0] = s.sqrt();
+            } else {
+                l[i][i - j] = s / l[j][0];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// The solution of P y = v, with L the Cholesky factor of P.
+fn banded_solve(l: &[[f64; BAND + 1]], v: &[f64]) -> Vec<f64> {
+    const B: usize = BAND;
+    let n = l.len();
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        let s: f64 = (i.saturating_sub(B)..i).map(|k| l[i][i - k] * y[k]).sum();
+        y[i] = (v[i] - s) / l[i][0];
+    }
+    for i in (0..n).rev() {
+        let s: f64 = (i + 1..(i + B + 1).min(n)).map(|k| l[k][k - i] * y[k]).sum();
+        y[i] = (y[i] - s) / l[i][0];
+    }
+    y
+}
+
+/// The active limits of [`Qp::active_set`]: their rows, multipliers and P^-1 n, and the
+/// Cholesky factor of S = N' P^-1 N (N their normals), row by row.
+struct Active<'q> {
+    qp: &'q Qp,
+    rows: Vec<usize>,
+    u: Vec<f64>,
+    m: Vec<Vec<f64>>,
+    l: Vec<Vec<f64>>,
+}
+
+impl Active<'_> {
+    /// S r = b.
+    fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let k = b.len();
+        let mut y = vec![0.0; k];
+        for i in 0..k {
+            y[i] = (b[i] - (0..i).map(|j| self.l[i][j] * y[j]).sum::<f64>()) / self.l[i][i];
+        }
+        for i in (0..k).rev() {
+            y[i] = (y[i] - (i + 1..k).map(|j| self.l[j][i] * y[j]).sum::<f64>()) / self.l[i][i];
+        }
+        y
+    }
+
+    /// Makes row `p` active with its multiplier; None where it depends on the active ones.
+    fn add(&mut self, p: usize, u: f64, m_p: Vec<f64>) -> Option<()> {
+        let s: Vec<f64> = self.rows.iter().map(|&i| self.qp.normal_dot(i, &m_p)).collect();
+        let mut y = vec![0.0; s.len()];
+        for i in 0..s.len() {
+            y[i] = (s[i] - (0..i).map(|j| self.l[i][j] * y[j]).sum::<f64>()) / self.l[i][i];
+        }
+        let s_pp = self.qp.normal_dot(p, &m_p);
+        let d = s_pp - y.iter().map(|v| v * v).sum::<f64>();
+        if d <= 1e-12 * s_pp.abs() {
+            return None;
+        }
+        y.push(d.sqrt());
+        self.l.push(y);
+        self.rows.push(p);
+        self.u.push(u);
+        self.m.push(m_p);
+        Some(())
+    }
+
+    /// Lets the `k`-th active row go, and factors S again.
+    fn remove(&mut self, k: usize) {
+        self.rows.remove(k);
+        self.u.remove(k);
+        self.m.remove(k);
+        let (rows, m) = (std::mem::take(&mut self.rows), std::mem::take(&mut self.m));
+        let u = std::mem::take(&mut self.u);
+        self.l.clear();
+        for ((p, u), m_p) in rows.into_iter().zip(u).zip(m) {
+            // Independent before, independent still.
+            self.add(p, u, m_p).expect("a subset of independent limits");
         }
     }
 }
@@ -525,6 +743,53 @@ mod tests {
         assert_eq!(p.violation(&q), None);
         assert!(peak(&q) <= 0.8 * peak(&r) * (1.0 + 1e-6));
         assert!(p.violation(&r).is_some_and(|v| v.2 == Quantity::Acceleration));
+    }
+
+    #[test]
+    fn the_active_set_method_finds_the_optimum_clarabel_finds() {
+        // Steps of every height under acceleration and velocity limits that bind, some held in
+        // the middle too: both methods on the same QPs, to within clarabel's tolerance.
+        let rig = Rig::default_rig().unwrap();
+        let model = rig.arm_model(Side::Left).unwrap();
+        let mut bound = 0;
+        for k in 0..60 {
+            let height = 0.05 + 0.01 * k as f64;
+            let n = 30 + k % 7;
+            let (r, mut fixed) = step(n, height);
+            if k % 3 == 0 {
+                fixed[15] = true;
+            }
+            // Below the min-jerk reference's peaks (5.77 h / T^2 and 1.875 h / T).
+            let t = (n - 1) as f64 / 100.0;
+            let mut p = problem(&model, 1e-4, (4.5 + 0.02 * k as f64) * height / (t * t));
+            let mut limited = model.clone();
+            limited.limits[1].velocity = (1.6 + 0.005 * k as f64) * height / t;
+            p.model = &limited;
+            let objective = p.objective(&fixed);
+            let q = p.gradient(&objective, &r.iter().map(|s| s[1]).collect::<Vec<_>>());
+            let mut qp = Qp { n: objective.free.len(), p: objective.p.clone(), q, rows: Vec::new() };
+            p.limits(&mut qp, 1, &r.iter().map(|s| s[1]).collect::<Vec<_>>(), &objective.var);
+            let l = objective.factor.as_ref().unwrap();
+            let start = banded_solve(l, &qp.q.iter().map(|v| -v).collect::<Vec<_>>());
+            let broken = qp.rows.iter().any(|row| row.slack(&start) < 0.0);
+            let Ok(clarabel) = qp.solve_with(&(0..qp.rows.len()).collect::<Vec<_>>()) else { continue };
+            let active = qp.active_set(l, start).expect("the limits can be met");
+            // Within the limits, no worse than clarabel's, and near it (clarabel stops within
+            // its own tolerance of the optimum).
+            assert!(qp.rows.iter().all(|row| row.slack(&active) >= -TOLERANCE * row.scale), "step {k}: a limit broken");
+            let cost = |x: &[f64]| {
+                let px = |i: usize| {
+                    (0..=BAND).filter(|d| i + d < qp.n).map(|d| qp.p[i][d] * x[i + d]).sum::<f64>()
+                        + (1..=BAND.min(i)).map(|d| qp.p[i - d][d] * x[i - d]).sum::<f64>()
+                };
+                (0..qp.n).map(|i| 0.5 * x[i] * px(i) + qp.q[i] * x[i]).sum::<f64>()
+            };
+            assert!(cost(&active) <= cost(&clarabel) + 1e-9 * cost(&clarabel).abs(), "step {k}: a higher cost");
+            let worst = active.iter().zip(&clarabel).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-4, "step {k}: {worst} rad apart");
+            bound += usize::from(broken);
+        }
+        assert!(bound > 20, "{bound} of the QPs have limits the objective alone breaks");
     }
 
     #[test]

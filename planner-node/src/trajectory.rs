@@ -10,7 +10,7 @@ use nalgebra::Point3;
 
 use crate::PlanError;
 use crate::fingers::Stroke;
-use crate::optimize::{OptimizeError, Problem};
+use crate::optimize::{Chunks, OptimizeError, Problem};
 pub use crate::poses::{AlongString, Poses, Waypoint, left_poses, right_poses};
 use crate::timing::{Onsets, PRE_PLUCK_DWELL_S};
 use crate::transit::Transit;
@@ -20,6 +20,8 @@ const HOMING_S: f64 = 1.0;
 /// Samples waypoints at the arm's rate: min-jerk between them as the reference, then the
 /// trajectory optimisation of eq. 8 through them (waypoints, dwells and `anchors` held), shifted
 /// earlier by the actuator latency so the arm arrives on time, and checked against the limits.
+/// The stretches an `earlier` trajectory of the arm solved the same are taken from it.
+#[allow(clippy::too_many_arguments)]
 fn sample(
     rig: &Rig,
     side: Side,
@@ -28,7 +30,8 @@ fn sample(
     anchors: &[f64],
     paths: &[Path],
     phases: Vec<PhaseSpan>,
-) -> Result<ArmTrajectory, PlanError> {
+    earlier: Option<(&[JointVector], &Chunks)>,
+) -> Result<(ArmTrajectory, Chunks), PlanError> {
     let rate = rig.arm(side).rate_hz;
     let latency = rig.timing.actuator_latency_s;
     let (t0, t1) = (wps[0].t, wps[wps.len() - 1].t);
@@ -82,7 +85,7 @@ fn sample(
             .or_else(|| phases.iter().find(|p| p.start_s > t))
             .map_or(0, |p| p.event)
     };
-    let q = problem.solve(&reference, &fixed).map_err(|source| {
+    let (q, chunks) = problem.solve_again(&reference, &fixed, earlier).map_err(|source| {
         let OptimizeError::Infeasible { sample, .. } = &source;
         PlanError::Trajectory { event: event_at(&phases, *sample), side, source }
     })?;
@@ -96,7 +99,7 @@ fn sample(
             limit,
         });
     }
-    Ok(ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases })
+    Ok((ArmTrajectory { side, rate_hz: rate, start_s: t0 - latency, latency_s: latency, q, phases }, chunks))
 }
 
 /// Configurations at the arm's rate from just after `from` (s after T0), held as they are;
@@ -127,14 +130,16 @@ fn span(event: usize, phase: Phase, start_s: f64, end_s: f64, stroke: Stroke) ->
 /// contact with the string).
 pub type Planned = (ArmTrajectory, Vec<(usize, Option<u8>)>);
 
-/// The right arm's plan and the waypoints it was sampled through.
+/// The right arm's plan, the waypoints it was sampled through and its optimisation's chunks.
 pub struct RightPlan {
     pub planned: Planned,
     wps: Vec<Waypoint>,
+    chunks: Chunks,
 }
 
 /// The right arm's plan; `earlier` is returned as it is where its waypoints are the ones the
-/// routing gives now (the optimisation is not solved again for the same waypoints).
+/// routing gives now, and otherwise gives the stretches between waypoints that did not change
+/// (the optimisation is not solved again for the same waypoints).
 pub fn right_arm(
     rig: &Rig,
     score: &Score,
@@ -142,7 +147,7 @@ pub fn right_arm(
     o: &Onsets,
     poses: &Poses,
     transit: &Transit,
-    earlier: Option<RightPlan>,
+    mut earlier: Option<RightPlan>,
 ) -> Result<RightPlan, PlanError> {
     let p = &rig.right_pluck();
     let start = -rig.timing.preroll_s;
@@ -185,13 +190,14 @@ pub fn right_arm(
     let mut ways: Vec<Extended> = poses.events.iter().map(|ep| strokes[ep.i].extended()).collect();
     ways.push(ways.last().copied().unwrap_or_default());
     let wps = transit.join(poses.home, &plucks, &ways, start, home_from + HOMING_S);
-    if let Some(plan) = earlier.filter(|e| e.wps == wps) {
+    if let Some(plan) = earlier.take_if(|e| e.wps == wps) {
         return Ok(plan);
     }
     // The fingertip crosses the string at t_K: the optimisation keeps that sample.
-    let trajectory = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, &[], phases)?;
+    let solved = earlier.as_ref().map(|e| (e.planned.0.q.as_slice(), &e.chunks));
+    let (trajectory, chunks) = sample(rig, Side::Right, &poses.model, &wps, &o.t_k, &[], phases, solved)?;
     let branches = poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect();
-    Ok(RightPlan { planned: (trajectory, branches), wps })
+    Ok(RightPlan { planned: (trajectory, branches), wps, chunks })
 }
 
 /// Approach -> Touch -> Hold -> Release (harmonic) and Approach -> Press -> Hold -> Release
@@ -266,7 +272,7 @@ pub fn left_arm(
     let mut ways = vec![finger.extended(); contacts.len() + 1];
     ways[0] = Extended::NONE;
     let wps = transit.join(poses.home, &contacts, &ways, start, end);
-    let trajectory = sample(rig, Side::Left, &poses.model, &wps, &[], &paths, phases)?;
+    let (trajectory, _) = sample(rig, Side::Left, &poses.model, &wps, &[], &paths, phases, None)?;
     Ok((trajectory, poses.events.iter().map(|ep| (score.events[ep.i].index, ep.branch)).collect()))
 }
 

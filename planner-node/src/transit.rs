@@ -147,9 +147,13 @@ impl<'a> Transit<'a> {
         let n = (moved / TRANSIT_STEP_RAD).ceil().clamp(1.0, per_period) as usize;
         // Measured out to `MEASURED_TO`, a clearance lets the instants after it go unmeasured
         // while the arms cannot have moved enough since (`Scene::moved`) to come nearer than
-        // `ENOUGH`: the same answer as measuring every instant.
-        let mut measured: Option<([ArmPose; 2], f64)> = None;
+        // `ENOUGH`: the same answer as measuring every instant. The instrument's clearance and
+        // the other arm's are kept apart: only this arm's motion brings it nearer the
+        // instrument.
+        let mut instrument: Option<([ArmPose; 2], f64)> = None;
+        let mut arm: Option<([ArmPose; 2], f64)> = None;
         let (a, b) = (*a, *b);
+        let own = usize::from(self.side == Side::Left);
         (0..=n).map(move |k| {
             let t = a.t + (b.t - a.t) * k as f64 / n as f64;
             let s = min_jerk(k as f64 / n as f64);
@@ -159,15 +163,29 @@ impl<'a> Transit<'a> {
                 Side::Right => [(q, finger), o],
                 Side::Left => [o, (q, finger)],
             };
-            if let Some((at, c)) = measured.as_ref().filter(|_| skip) {
-                let [r, l] = self.scene.moved(at, &poses);
-                if c - r - l >= ENOUGH {
-                    return ENOUGH;
+            let clear = |measured: &Option<([ArmPose; 2], f64)>, both: bool| {
+                measured.as_ref().filter(|_| skip).is_some_and(|(at, c)| {
+                    let moved = self.scene.moved(at, &poses);
+                    c - moved[own] - if both { moved[1 - own] } else { 0.0 } >= ENOUGH
+                })
+            };
+            let (to_instrument, to_arm) = (!clear(&instrument, false), !clear(&arm, true));
+            let mut least = ENOUGH;
+            if to_instrument || to_arm {
+                let mine = self.scene.posture(self.side, &q, finger);
+                if to_instrument {
+                    let c = self.scene.clearance_to_instrument(&mine, MEASURED_TO);
+                    instrument = Some((poses, c));
+                    least = least.min(c);
+                }
+                if to_arm {
+                    let theirs = self.scene.posture(self.side.other(), &o.0, o.1);
+                    let c = mine.clearance_to(&theirs, MEASURED_TO);
+                    arm = Some((poses, c));
+                    least = least.min(c);
                 }
             }
-            let c = self.scene.clearance_of(self.side, (&q, finger), (&o.0, o.1), MEASURED_TO);
-            measured = Some((poses, c));
-            c.min(ENOUGH)
+            least
         })
     }
 }
