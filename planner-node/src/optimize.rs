@@ -793,6 +793,34 @@ mod tests {
     }
 
     #[test]
+    fn solving_again_takes_the_unchanged_stretches_and_solves_the_changed_one() {
+        // Two steps, held apart; the second made higher.
+        let rig = Rig::default_rig().unwrap();
+        let model = rig.arm_model(Side::Left).unwrap();
+        let p = problem(&model, 1e-4, 30.0);
+        let (a, fa) = step(26, 0.3);
+        let two = |height: f64| {
+            let (b, fb) = step(26, height);
+            let r: Vec<JointVector> = a
+                .iter()
+                .chain(b.iter().map(|q| [q[0], q[1] + 0.3, 0.0, 0.0, 0.0, 0.0]).collect::<Vec<_>>().iter())
+                .copied()
+                .collect();
+            (r, [fa.clone(), fb].concat())
+        };
+        let (r1, f1) = two(0.2);
+        let (q1, chunks) = p.solve_again(&r1, &f1, None).unwrap();
+        let (r2, f2) = two(0.25);
+        // Marked, so that what is taken from the earlier solution shows.
+        let marked: Vec<JointVector> = q1.iter().map(|q| q.map(|x| x + 1e-3)).collect();
+        let (again, _) = p.solve_again(&r2, &f2, Some((&marked, &chunks))).unwrap();
+        let fresh = p.solve(&r2, &f2).unwrap();
+        let free = |k: usize| !f2[k];
+        assert!((0..26).filter(|&k| free(k)).all(|k| again[k][1] == marked[k][1]), "the first step taken as it was");
+        assert_eq!(again[26..], fresh[26..], "the second solved again");
+    }
+
+    #[test]
     fn an_impossible_limit_is_an_error_naming_joint_and_quantity() {
         let rig = Rig::default_rig().unwrap();
         let model = rig.arm_model(Side::Left).unwrap();
