@@ -1,5 +1,4 @@
-//! Trajectory optimisation (paper eq. 8) with clarabel: joint positions on the executor's time
-//! grid that stay near the reference through the phase waypoints, with the least squared
+//! Trajectory optimisation (paper eq. 8): joint positions on the executor's time grid that stay near the reference through the phase waypoints, with the least squared
 //! acceleration, inside position, velocity and acceleration limits.
 //!
 //! Per joint the problem is
@@ -10,10 +9,12 @@
 //!
 //! with finite differences on the grid. Joints are independent, and two consecutive fixed
 //! samples cut the grid (no difference spans them), so it is solved chunk by chunk: one small
-//! banded QP per joint and stretch of free samples, linear in the length of the phrase. Each
-//! chunk first gets the optimum with the equalities alone (a banded Cholesky solve); when that
-//! is inside every limit no inequality is active and it is the constrained optimum too.
-//! Otherwise clarabel's interior-point method solves the chunk with all its limits.
+//! banded QP per joint and stretch of free samples, linear in the length of the phrase. The
+//! joints of a chunk share its matrix, factored once (banded Cholesky); each first gets the
+//! optimum with the equalities alone, which, inside every limit, is the constrained optimum
+//! too. Otherwise a dual active-set method through the same factor makes the limits it breaks
+//! active one at a time (`Qp::active_set`), and clarabel's interior-point method solves the
+//! few chunks that method gives up on.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
