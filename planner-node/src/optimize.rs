@@ -492,8 +492,9 @@ impl Qp {
     /// is made active, one at a time, and a limit whose multiplier would turn negative on the
     /// way is let go; every step is the exact optimum with its active limits as equalities,
     /// through L and the Cholesky factor of the active limits' Schur complement, kept as limits
-    /// come and go. None where no step can meet a limit (the limits cannot all hold) or it has
-    /// not finished in `ACTIVE_SET_STEPS`.
+    /// come and go. None where no step can meet a limit (the limits cannot all hold), where the
+    /// active limits are too near dependent to factor, or where it has not finished in
+    /// `ACTIVE_SET_STEPS`.
     fn active_set(&self, l: &[[f64; BAND + 1]], mut x: Vec<f64>) -> Option<Vec<f64>> {
         let mut active = Active { qp: self, rows: Vec::new(), u: Vec::new(), m: Vec::new(), l: Vec::new() };
         for _ in 0..ACTIVE_SET_STEPS {
@@ -538,7 +539,7 @@ impl Qp {
                 }
                 multiplier += t;
                 match partial.filter(|(tp, _)| *tp < full) {
-                    Some((_, k)) => active.remove(k),
+                    Some((_, k)) => active.remove(k)?,
                     None => {
                         active.add(p, multiplier, m_p)?;
                         break;
@@ -670,8 +671,9 @@ impl Active<'_> {
         Some(())
     }
 
-    /// Lets the `k`-th active row go, and factors S again.
-    fn remove(&mut self, k: usize) {
+    /// Lets the `k`-th active row go, and factors S again; None where rounding leaves the rest
+    /// too near dependent to factor (independent before, they are in exact arithmetic).
+    fn remove(&mut self, k: usize) -> Option<()> {
         self.rows.remove(k);
         self.u.remove(k);
         self.m.remove(k);
@@ -679,9 +681,9 @@ impl Active<'_> {
         let u = std::mem::take(&mut self.u);
         self.l.clear();
         for ((p, u), m_p) in rows.into_iter().zip(u).zip(m) {
-            // Independent before, independent still.
-            self.add(p, u, m_p).expect("a subset of independent limits");
+            self.add(p, u, m_p)?;
         }
+        Some(())
     }
 }
 
