@@ -783,12 +783,17 @@ fn signed_distance(capsule: &Capsule, pose: &Pose, cuboid: &Cuboid) -> f64 {
 /// the vertex of one of those pieces or at their ends.
 fn segment_to_box(a: Point3<f64>, b: Point3<f64>, h: [f64; 3]) -> f64 {
     let d = b - a;
-    let mut cuts = vec![0.0, 1.0];
-    for i in 0..3 {
-        if d[i] != 0.0 {
-            cuts.extend([(-h[i] - a[i]) / d[i], (h[i] - a[i]) / d[i]].into_iter().filter(|t| *t > 0.0 && *t < 1.0));
+    // The ends and at most two planes' crossings per axis, on the stack: this is measured at
+    // every state the check looks at.
+    let (mut cuts, mut len) = ([0.0; 8], 2);
+    cuts[1] = 1.0;
+    for i in (0..3).filter(|&i| d[i] != 0.0) {
+        for t in [(-h[i] - a[i]) / d[i], (h[i] - a[i]) / d[i]].into_iter().filter(|t| *t > 0.0 && *t < 1.0) {
+            cuts[len] = t;
+            len += 1;
         }
     }
+    let cuts = &mut cuts[..len];
     cuts.sort_by(f64::total_cmp);
     let outside = |t: f64| -> [f64; 3] {
         std::array::from_fn(|i| {

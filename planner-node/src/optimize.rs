@@ -638,13 +638,19 @@ struct Active<'q> {
 }
 
 impl Active<'_> {
+    /// L y = b, L the factor of S.
+    fn forward(&self, b: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; b.len()];
+        for i in 0..b.len() {
+            y[i] = (b[i] - (0..i).map(|j| self.l[i][j] * y[j]).sum::<f64>()) / self.l[i][i];
+        }
+        y
+    }
+
     /// S r = b.
     fn solve(&self, b: &[f64]) -> Vec<f64> {
         let k = b.len();
-        let mut y = vec![0.0; k];
-        for i in 0..k {
-            y[i] = (b[i] - (0..i).map(|j| self.l[i][j] * y[j]).sum::<f64>()) / self.l[i][i];
-        }
+        let mut y = self.forward(b);
         for i in (0..k).rev() {
             y[i] = (y[i] - (i + 1..k).map(|j| self.l[j][i] * y[j]).sum::<f64>()) / self.l[i][i];
         }
@@ -654,10 +660,7 @@ impl Active<'_> {
     /// Makes row `p` active with its multiplier; None where it depends on the active ones.
     fn add(&mut self, p: usize, u: f64, m_p: Vec<f64>) -> Option<()> {
         let s: Vec<f64> = self.rows.iter().map(|&i| self.qp.normal_dot(i, &m_p)).collect();
-        let mut y = vec![0.0; s.len()];
-        for i in 0..s.len() {
-            y[i] = (s[i] - (0..i).map(|j| self.l[i][j] * y[j]).sum::<f64>()) / self.l[i][i];
-        }
+        let mut y = self.forward(&s);
         let s_pp = self.qp.normal_dot(p, &m_p);
         let d = s_pp - y.iter().map(|v| v * v).sum::<f64>();
         if d <= 1e-12 * s_pp.abs() {
