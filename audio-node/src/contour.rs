@@ -101,25 +101,43 @@ const FOLLOW_PARTIALS: usize = 6;
 /// A frame whose partials near the intended contour hold less than this share of the window's
 /// energy is not the note's (it has died, or another string drowns it).
 const FOLLOW_SHARE_MIN: f64 = 0.1;
+/// Another note's partial beside one of the note's is taken out before the note is followed:
+/// estimated as a slowly changing amplitude at a fixed frequency through this window
+/// (Blackman-Harris), long, so that its main lobe (4 / this wide either side) holds the other
+/// partial and none of the note's, which lie further off or move with the contour.
+const TAKE_OUT_WINDOW_S: f64 = 0.5;
+/// The estimate runs on the signal turned down by the other partial and summed in blocks this
+/// long (a box whose response is flat near the partial), every `TAKE_OUT_HOP_BLOCKS` blocks.
+const TAKE_OUT_BLOCK_S: f64 = 0.001;
+const TAKE_OUT_HOP_BLOCKS: usize = 5;
+/// The other notes' partials considered, from the first.
+const TAKE_OUT_PARTIALS: usize = 10;
+/// Where the note's partial comes within the estimate's main lobe of the other's, the estimate
+/// holds both: there the other is carried on as what a string ringing freely does (one
+/// frequency, an exponential decay), fitted to its estimate over this long beside the stretch.
+const TAKE_OUT_MODEL_S: f64 = 1.0;
+/// How many times each one's frequency is refined from its estimate's phase before it is taken
+/// out: the score gives the other string's nominal pitch, and it may be off it, and inharmonic.
+const TAKE_OUT_REFINE: usize = 2;
 
 /// Whether a note at `other` Hz leaves `follow` no partial of a note at `note` Hz to read: each
-/// of its partials lies beside one of the other's (a unison, or an octave below it).
+/// of its partials lies so near one of the other's that taking that one out takes it too (a
+/// unison, or an octave below it).
 pub fn masks(other: f64, note: f64) -> bool {
-    (1..=FOLLOW_PARTIALS).all(|k| beside(k as f64 * note, other))
-}
-
-/// Whether the partial at `hz` lies beside one of a note's at `other` Hz.
-fn beside(hz: f64, other: f64) -> bool {
-    (1..=FOLLOW_PARTIALS).any(|j| (hz - j as f64 * other).abs() < BESIDE / FOLLOW_WINDOW_S)
+    (1..=FOLLOW_PARTIALS).all(|k| {
+        (1..=TAKE_OUT_PARTIALS).any(|j| (k as f64 * note - j as f64 * other).abs() < BESIDE / TAKE_OUT_WINDOW_S)
+    })
 }
 
 /// The f0 of a note meant to follow `intended(t)` Hz, every `HOP_S` from `from_s` to `to_s`:
 /// each of its first partials is demodulated by the intended contour's own phase, so that only
 /// the heard pitch's departure from it is left (a few Hz, read from the phase's advance), and
 /// the partials of other strings ringing, which do not follow the contour, average out over
-/// the window. A partial near one of another note's (`others`: from when and until when, s,
-/// and at what fundamental, Hz, something else may be ringing) is left out at that instant. Frames where the note is not there are left
-/// out.
+/// the window. Another note's partial beside one of the note's (`others`: from when and until
+/// when, s, and at what fundamental, Hz, something else may be ringing) would sway its phase
+/// with their beat: it is taken out first (`Cleaned`), and where the note's partial comes so
+/// near it that it went out too, that partial is not read. Frames where the note is not there
+/// are left out.
 pub fn follow(
     x: &[f32],
     rate: f64,
@@ -128,7 +146,8 @@ pub fn follow(
     intended: impl Fn(f64) -> f64,
     others: &[(f64, f64, f64)],
 ) -> Vec<Pitch> {
-    let mut heard = demodulated(x, rate, from_s, to_s, &intended, others);
+    let clean = Cleaned::of(x, rate, (from_s, to_s), &intended, others);
+    let mut heard = demodulated(&clean, rate, from_s, to_s, &intended);
     for _ in 1..FOLLOW_PASSES {
         if heard.is_empty() {
             break;
@@ -144,27 +163,253 @@ pub fn follow(
             };
             intended(t) * r
         };
-        heard = demodulated(x, rate, from_s, to_s, &around, others);
+        heard = demodulated(&clean, rate, from_s, to_s, &around);
     }
     heard
 }
 
-/// One pass of `follow`: the departures from `intended`.
-fn demodulated(
-    x: &[f32],
-    rate: f64,
-    from_s: f64,
-    to_s: f64,
-    intended: &dyn Fn(f64) -> f64,
-    others: &[(f64, f64, f64)],
-) -> Vec<Pitch> {
+/// The stretch of a signal a note is followed over, with the other notes' partials that lie
+/// beside the note's taken out.
+struct Cleaned {
+    /// The signal's samples from `first` on.
+    x: Vec<f32>,
+    first: i64,
+    /// What was taken out: from, until (s) and Hz.
+    taken: Vec<(f64, f64, f64)>,
+}
+
+impl Cleaned {
+    /// `x` about `span` (s), without each partial of `others` that comes beside one of the
+    /// note's (meant to follow `intended`) there.
+    fn of(x: &[f32], rate: f64, span: (f64, f64), intended: &dyn Fn(f64) -> f64, others: &[(f64, f64, f64)]) -> Self {
+        let reach = ((FOLLOW_WINDOW_S + FOLLOW_SPAN_S + TAKE_OUT_WINDOW_S) * rate / 2.0).ceil() as i64 + 1;
+        // Before the note, far enough back for a model of what rings into it.
+        let back = reach + ((FOLLOW_WINDOW_S + TAKE_OUT_WINDOW_S + TAKE_OUT_MODEL_S) * rate).ceil() as i64;
+        let first = ((span.0 * rate).floor() as i64 - back).max(0);
+        let last = ((span.1 * rate).ceil() as i64 + reach).min(x.len() as i64 - 1);
+        let mut clean = Cleaned { x: Vec::new(), first, taken: Vec::new() };
+        if last < first {
+            return clean;
+        }
+        clean.x = x[first as usize..=last as usize].to_vec();
+        // The note sounds from its pluck, a window before `span` (its attack).
+        let sounds = span.0 - FOLLOW_WINDOW_S;
+        let steps = ((span.1 - sounds) / HOP_S).floor().max(-1.0) as i64;
+        let note: Vec<(f64, f64)> = (0..=steps).map(|k| sounds + k as f64 * HOP_S).map(|t| (t, intended(t))).collect();
+        // When one of the note's partials is within `within` Hz of `hz`.
+        let near = |hz: f64, within: f64, n: &(f64, f64)| {
+            (1..=FOLLOW_PARTIALS).any(|k| (k as f64 * n.1 - hz).abs() < within && k as f64 * n.1 < 0.45 * rate)
+        };
+        for &(a, b, f) in others {
+            for j in 1..=TAKE_OUT_PARTIALS {
+                let hz = j as f64 * f;
+                // The other string may be a few cents off its pitch, and inharmonic.
+                let off = 0.01 * hz;
+                let during = |n: &&(f64, f64)| a <= n.0 && n.0 < b && n.0 >= span.0;
+                if !note.iter().filter(during).any(|n| near(hz, BESIDE / FOLLOW_WINDOW_S + off, n)) {
+                    continue;
+                }
+                let close: Vec<f64> =
+                    note.iter().filter(|n| near(hz, BESIDE / TAKE_OUT_WINDOW_S + off, n)).map(|n| n.0).collect();
+                if let Some((hz, unmodelled)) = clean.take_out(rate, (a, b), hz, &close) {
+                    clean.taken.extend(unmodelled.into_iter().map(|(from, until)| (from, until, hz)));
+                }
+            }
+        }
+        clean
+    }
+
+    /// Takes out the partial near `hz` that sounds from `during.0` until `during.1` s: its
+    /// amplitude and phase through `TAKE_OUT_WINDOW_S` about each instant, its frequency
+    /// refined from how its phase runs. About the instants `close` (s), where the note's partial
+    /// lies within that estimate's reach, the partial is carried on as a free string's from
+    /// beside them. The frequency taken out and the stretches (s) where that could not be done
+    /// and the estimate holds the note's partial too; none where the partial sounds too briefly
+    /// here to be estimated.
+    fn take_out(&mut self, rate: f64, during: (f64, f64), hz: f64, close: &[f64]) -> Option<(f64, Vec<(f64, f64)>)> {
+        use std::f64::consts::PI;
+        let block = (TAKE_OUT_BLOCK_S * rate).round().max(1.0) as usize;
+        let len = self.x.len() as i64;
+        let n0 = ((during.0 * rate).ceil() as i64 - self.first).clamp(0, len) as usize;
+        let n1 = ((during.1 * rate).floor().min(1e15) as i64 - self.first).clamp(0, len) as usize;
+        let blocks = n1.saturating_sub(n0) / block;
+        let half = (TAKE_OUT_WINDOW_S / TAKE_OUT_BLOCK_S / 2.0).round() as usize;
+        if blocks < 2 * TAKE_OUT_HOP_BLOCKS + 1 {
+            return None;
+        }
+        let window: Vec<f64> = (0..=2 * half)
+            .map(|n| {
+                let a = 2.0 * PI * n as f64 / (2 * half) as f64;
+                0.35875 - 0.48829 * a.cos() + 0.14128 * (2.0 * a).cos() - 0.01168 * (3.0 * a).cos()
+            })
+            .collect();
+        // The partial's phase `i` samples from n0, and its advance per sample, as rotators
+        // (a rotator is exact enough over a block).
+        let phase = |hz: f64, i: usize| {
+            let (sin, cos) = (2.0 * PI * (hz * i as f64 / rate).fract()).sin_cos();
+            (cos, sin)
+        };
+        // The partial's complex amplitude (at the phase of `hz` counted from n0) at the centre of
+        // every `TAKE_OUT_HOP_BLOCKS`-th block.
+        let estimate = |hz: f64| -> Vec<(f64, (f64, f64))> {
+            let step = phase(hz, 1);
+            let sums: Vec<(f64, f64)> = (0..blocks)
+                .map(|m| {
+                    let (mut re, mut im) = (0.0, 0.0);
+                    let mut p = phase(hz, m * block);
+                    for n in n0 + m * block..n0 + (m + 1) * block {
+                        let v = f64::from(self.x[n]);
+                        (re, im) = (re + v * p.0, im - v * p.1);
+                        p = (p.0 * step.0 - p.1 * step.1, p.0 * step.1 + p.1 * step.0);
+                    }
+                    (re, im)
+                })
+                .collect();
+            (0..blocks)
+                .step_by(TAKE_OUT_HOP_BLOCKS)
+                .map(|m| {
+                    let (lo, hi) = (m.saturating_sub(half), (m + half).min(blocks - 1));
+                    let (mut re, mut im, mut norm) = (0.0, 0.0, 0.0);
+                    for (i, s) in sums.iter().enumerate().take(hi + 1).skip(lo) {
+                        let w = window[i + half - m];
+                        (re, im, norm) = (re + w * s.0, im + w * s.1, norm + w);
+                    }
+                    let scale = 2.0 / (norm * block as f64);
+                    (n0 as f64 + (m as f64 + 0.5) * block as f64, (re * scale, im * scale))
+                })
+                .collect()
+        };
+        // No further than the string can be off its pitch: beyond, the estimate has found
+        // another partial (the note's, louder).
+        let (nominal, off) = (hz, 0.01 * hz + 1.0);
+        // Which estimates hold nothing of the note's partial: none beside it through their
+        // window, and their window not cut short by more than half a side by where the partial
+        // begins or ends here (a window cut short lets partials further off in).
+        let seconds = |i: f64| (i + self.first as f64) / rate;
+        let edge = TAKE_OUT_WINDOW_S * rate / 4.0;
+        let clear = |at: f64| {
+            if at - (n0 as f64) < edge || (n1 as f64) - at < edge {
+                return false;
+            }
+            let t = seconds(at);
+            let i = close.partition_point(|c| *c < t - TAKE_OUT_WINDOW_S / 2.0);
+            close.get(i).is_none_or(|c| *c > t + TAKE_OUT_WINDOW_S / 2.0)
+        };
+        let mut hz = hz;
+        for _ in 0..TAKE_OUT_REFINE {
+            let e = estimate(hz);
+            let both = |w: &&[(f64, (f64, f64))]| clear(w[0].0) && clear(w[1].0);
+            let pairs: Vec<&[(f64, (f64, f64))]> = e.windows(2).filter(both).collect();
+            let pairs = if pairs.is_empty() { e.windows(2).collect() } else { pairs };
+            let (re, im) = pairs.iter().fold((0.0, 0.0), |(re, im), w| {
+                let (a, b) = (w[0].1, w[1].1);
+                (re + a.0 * b.0 + a.1 * b.1, im + a.0 * b.1 - a.1 * b.0)
+            });
+            hz = (hz + im.atan2(re) / (2.0 * PI) * rate / (e[1].0 - e[0].0)).clamp(nominal - off, nominal + off);
+        }
+        let mut e = estimate(hz);
+        let step = phase(hz, 1);
+        let clean: Vec<bool> = e.iter().map(|p| clear(p.0)).collect();
+        let mut unmodelled = Vec::new();
+        let mut i = 0;
+        while i < e.len() {
+            if clean[i] {
+                i += 1;
+                continue;
+            }
+            let run = i..(i..e.len()).find(|&k| clean[k]).unwrap_or(e.len());
+            let reach = (TAKE_OUT_MODEL_S / (TAKE_OUT_HOP_BLOCKS as f64 * TAKE_OUT_BLOCK_S)).round() as usize;
+            let before = run.start.saturating_sub(reach)..run.start;
+            let after = run.end..(run.end + reach).min(e.len()).max(run.end);
+            let model = [before, after].into_iter().find_map(|side| free(&e[side]));
+            match model {
+                Some(m) => {
+                    for p in &mut e[run.clone()] {
+                        p.1 = m(p.0);
+                    }
+                }
+                None => unmodelled.push((seconds(e[run.start].0), seconds(e[run.end - 1].0))),
+            }
+            i = run.end;
+        }
+        let (mut k, mut p) = (0, (1.0, 0.0));
+        for n in n0..n1 {
+            if (n - n0) % block == 0 {
+                p = phase(hz, n - n0);
+            }
+            let at = n as f64;
+            while k + 2 < e.len() && e[k + 1].0 <= at {
+                k += 1;
+            }
+            let (a, b) = (e[k], e[k + 1]);
+            let s = ((at - a.0) / (b.0 - a.0)).clamp(0.0, 1.0);
+            let (re, im) = (a.1.0 + s * (b.1.0 - a.1.0), a.1.1 + s * (b.1.1 - a.1.1));
+            self.x[n] -= (re * p.0 - im * p.1) as f32;
+            p = (p.0 * step.0 - p.1 * step.1, p.0 * step.1 + p.1 * step.0);
+        }
+        Some((hz, unmodelled))
+    }
+}
+
+/// A partial ringing freely through `estimates` (where, in samples, and its complex amplitude):
+/// the one frequency and exponential decay that fit them best (least squares on the log of the
+/// amplitude and the phase, weighted by the amplitude), as the complex amplitude at any sample.
+/// None for too few estimates.
+fn free(estimates: &[(f64, (f64, f64))]) -> Option<impl Fn(f64) -> (f64, f64) + use<>> {
+    const FEWEST: usize = 10;
+    if estimates.len() < FEWEST {
+        return None;
+    }
+    let origin = estimates[0].0;
+    let (mut phase, mut last): (f64, Option<f64>) = (0.0, None);
+    let points: Vec<(f64, f64, f64, f64)> = estimates
+        .iter()
+        .map(|&(at, (re, im))| {
+            let angle = im.atan2(re);
+            // Unwrapped: a free partial's phase here turns slowly.
+            phase = match last {
+                None => angle,
+                Some(was) => phase + (angle - was + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI,
+            };
+            last = Some(angle);
+            let amplitude = re.hypot(im);
+            (at - origin, amplitude.max(1e-30).ln(), phase, amplitude)
+        })
+        .collect();
+    let line = |y: fn(&(f64, f64, f64, f64)) -> f64| {
+        let (mut sw, mut st, mut sy, mut stt, mut sty) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for p in &points {
+            let (w, t, v) = (p.3, p.0, y(p));
+            (sw, st, sy, stt, sty) = (sw + w, st + w * t, sy + w * v, stt + w * t * t, sty + w * t * v);
+        }
+        let det = sw * stt - st * st;
+        (det > 0.0).then(|| {
+            let slope = (sw * sty - st * sy) / det;
+            ((sy - slope * st) / sw, slope)
+        })
+    };
+    let (level, decay) = line(|p| p.1)?;
+    let (start, turn) = line(|p| p.2)?;
+    // A free string does not grow louder.
+    let decay = decay.min(0.0);
+    Some(move |at: f64| {
+        let t = at - origin;
+        let (amplitude, angle) = ((level + decay * t).exp(), start + turn * t);
+        (amplitude * angle.cos(), amplitude * angle.sin())
+    })
+}
+
+/// One pass of `follow`: the departures from `intended` in `clean`.
+fn demodulated(clean: &Cleaned, rate: f64, from_s: f64, to_s: f64, intended: &dyn Fn(f64) -> f64) -> Vec<Pitch> {
+    let x = &clean.x;
     let half = (FOLLOW_WINDOW_S * rate / 2.0).round() as i64;
     let lead = half + (FOLLOW_SPAN_S * rate / 2.0).round() as i64 + 1;
-    let first = ((from_s * rate).floor() as i64 - lead).max(0);
-    let last = ((to_s * rate).ceil() as i64 + lead).min(x.len() as i64 - 1);
+    let first = ((from_s * rate).floor() as i64 - lead).max(clean.first);
+    let last = ((to_s * rate).ceil() as i64 + lead).min(clean.first + x.len() as i64 - 1);
     if last <= first + 2 * lead {
         return Vec::new();
     }
+    let at = |n: i64| f64::from(x[(n - clean.first) as usize]);
     // Each partial of the signal turned down by the intended phase, sample by sample from
     // `first`: what follows the intended contour is left near 0 Hz.
     let len = (last - first + 1) as usize;
@@ -174,7 +419,7 @@ fn demodulated(
         let n = first + i as i64;
         let turn = -2.0 * std::f64::consts::PI * cycles;
         let (step, mut p) = ((turn.cos(), turn.sin()), (1.0, 0.0));
-        let v = f64::from(x[n as usize]);
+        let v = at(n);
         for b in &mut base {
             p = (p.0 * step.0 - p.1 * step.1, p.0 * step.1 + p.1 * step.0);
             b[i] = (v * p.0, v * p.1);
@@ -204,8 +449,8 @@ fn demodulated(
             continue;
         }
         let f = intended(t);
-        let frame = &x[(first + c - half) as usize..=(first + c + half) as usize];
-        let energy = frame.iter().zip(&window).map(|(v, w)| w * f64::from(*v).powi(2)).sum::<f64>() / norm;
+        let energy =
+            (-half..=half).zip(&window).map(|(d, w)| w * at(first + c + d).powi(2)).sum::<f64>() / norm;
         if !(f.is_finite() && f > 0.0) || energy <= 1e-18 {
             continue;
         }
@@ -214,8 +459,9 @@ fn demodulated(
             let (a, b) = (baseband(c - span, k), baseband(c + span, k));
             let power = (a.0 * a.0 + a.1 * a.1 + b.0 * b.0 + b.1 * b.1) / 2.0;
             held += 2.0 * power;
-            // Beside another note's partial the phase sways with the beat: not read there.
-            if others.iter().filter(|o| o.0 <= t && t < o.1).any(|o| beside(k as f64 * f, o.2)) {
+            // So near a partial taken out that it went out with it: not read there.
+            let gone = |o: &&(f64, f64, f64)| o.0 <= t && t < o.1;
+            if clean.taken.iter().filter(gone).any(|o| (k as f64 * f - o.2).abs() < BESIDE / TAKE_OUT_WINDOW_S) {
                 continue;
             }
             // The phase advanced over the span beyond the intended one, in cycles of partial k.
@@ -357,6 +603,74 @@ mod tests {
         assert!(contour.len() >= 150, "{} of 171 frames", contour.len());
         let (worst, when) = worst(&contour, meant);
         assert!(worst < 5.0, "worst {worst:.2} cents at {when:.3} s");
+    }
+
+    /// A string plucked at `start` s ringing freely at `f0` Hz: `count` partials, inharmonic as
+    /// the twin's are, the higher decaying faster.
+    fn ringing(secs: f64, start: f64, f0: f64, count: usize) -> Vec<f32> {
+        (0..(secs * RATE) as usize)
+            .map(|i| {
+                let t = i as f64 / RATE - start;
+                if t < 0.0 {
+                    return 0.0;
+                }
+                let v: f64 = (1..=count)
+                    .map(|k| {
+                        let (k, hz) = (k as f64, k as f64 * f0 * (1.0 + 4e-5 * (k * k) as f64).sqrt());
+                        (2.0 * PI * hz * t + k).sin() / k * (-(0.6 + 0.002 * hz) * t).exp()
+                    })
+                    .sum();
+                0.2 * v as f32
+            })
+            .collect()
+    }
+
+    /// `note` begun `start` s into the signal.
+    fn plucked_at(start: f64, note: Vec<f32>) -> Vec<f32> {
+        std::iter::repeat_n(0.0, (start * RATE) as usize).chain(note).collect()
+    }
+
+    /// The RMS error of `contour` against `truth`, cents.
+    fn rms(contour: &[Pitch], truth: impl Fn(f64) -> f64) -> f64 {
+        let sum: f64 = contour.iter().map(|p| cents(p.f0_hz, truth(p.t)).powi(2)).sum();
+        (sum / contour.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn strings_ringing_beside_every_partial_are_taken_out_before_the_note_is_followed() {
+        // A yin on 176.4 Hz, plucked at 1 s, under strings 7 and 5 (148.1 and 111.1 Hz, a few
+        // cents off the pitch the score gives them, twice as loud, eight partials each, plucked
+        // before it): each of the note's first five partials lies within 40 Hz of one of
+        // theirs, its sixth beats with string 7's seventh.
+        let meant = |t: f64| 176.4 * 2f64.powf(10.0 / 1200.0 * (2.0 * PI * 5.5 * (t - 1.0)).sin());
+        let note = plucked_at(1.0, synth(1.5, |t| meant(t + 1.0)));
+        let (seven, five) = (ringing(2.5, 0.2, 148.1 * 1.004, 8), ringing(2.5, 0.6, 111.1 * 0.997, 8));
+        let x: Vec<f32> = (0..note.len()).map(|i| note[i] + 2.0 * (seven[i] + five[i])).collect();
+        let others = [(0.2, f64::INFINITY, 148.1), (0.6, f64::INFINITY, 111.1)];
+        let contour = follow(&x, RATE, 1.1, 2.3, meant, &others);
+        assert!(contour.len() >= 220, "{} of 241 frames", contour.len());
+        let (rms, (worst, when)) = (rms(&contour, meant), worst(&contour, meant));
+        eprintln!("rms {rms:.2}, worst {worst:.2} cents at {when:.3} s over {} frames", contour.len());
+        assert!(rms < 1.0 && worst < 3.0, "rms {rms:.2}, worst {worst:.2} cents at {when:.3} s");
+    }
+
+    #[test]
+    fn a_note_reaching_unison_with_a_string_ringing_is_heard_through_it() {
+        // A chuo from a whole tone below into 130.8 Hz (0.25 s), plucked at 2 s, while the
+        // string at that pitch, plucked a second and a half before, rings on as loud.
+        let (from, to) = (130.8 * 2f64.powf(-200.0 / 1200.0), 130.8);
+        let meant = move |t: f64| {
+            let s = ((t - 2.0) / 0.25).clamp(0.0, 1.0);
+            from + (to - from) * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+        };
+        let note = plucked_at(2.0, synth(1.5, |t| meant(t + 2.0)));
+        let other = ringing(3.5, 0.5, 130.8 * 1.001, 8);
+        let x: Vec<f32> = (0..note.len()).map(|i| note[i] + other[i]).collect();
+        let contour = follow(&x, RATE, 2.1, 3.3, meant, &[(0.5, f64::INFINITY, 130.8)]);
+        assert!(contour.len() >= 220, "{} of 241 frames", contour.len());
+        let (rms, (worst, when)) = (rms(&contour, meant), worst(&contour, meant));
+        eprintln!("rms {rms:.2}, worst {worst:.2} cents at {when:.3} s over {} frames", contour.len());
+        assert!(rms < 1.0 && worst < 3.0, "rms {rms:.2}, worst {worst:.2} cents at {when:.3} s");
     }
 
     #[test]
