@@ -25,7 +25,8 @@ const BEFORE_S: f64 = 0.08;
 const AFTER_S: f64 = 0.12;
 /// Nothing is read this close to the pluck (its attack) or to the hand letting go, s.
 pub const CLEAR_S: f64 = contour::FOLLOW_WINDOW_S / 2.0 + 0.02;
-/// Another note is taken to ring on for this long after its pluck, s.
+/// Another note is taken to ring on for this long after its pluck (unless its string is plucked
+/// again), s.
 const RINGS_S: f64 = 4.0;
 
 /// The contour a stopped note's ornaments mean.
@@ -181,11 +182,17 @@ pub fn hear(g: &Glide, x: &[f32], rate: f64, x_t0: f64) -> Option<Arrival> {
     // `x`'s time line.
     let others: Vec<(f64, f64, f64)> =
         g.others.iter().map(|&(a, b, f)| (a + g.pluck - x_t0, b + g.pluck - x_t0, f)).collect();
-    let heard: Vec<Pitch> =
-        contour::follow(x, rate, from - x_t0, to - x_t0, |t| g.meant.hz(since_pluck(t + x_t0)), &others)
-            .into_iter()
-            .map(|p| Pitch { t: p.t + x_t0, ..p })
-            .collect();
+    let heard: Vec<Pitch> = contour::follow(
+        x,
+        rate,
+        g.pluck - x_t0,
+        (from - x_t0, to - x_t0),
+        |t| g.meant.hz(since_pluck(t + x_t0)),
+        &others,
+    )
+    .into_iter()
+    .map(|p| Pitch { t: p.t + x_t0, ..p })
+    .collect();
     let starts = g.pluck + s.at;
     let reached = g.pluck + s.reached();
     let mut before: Vec<f64> = heard.iter().filter(|p| p.t < starts).map(|p| p.f0_hz).collect();
@@ -218,23 +225,34 @@ pub fn arrival(frames: &[(f64, f64)], close: impl Fn(f64) -> bool) -> Option<f64
 
 /// What else may ring while `e` sounds until `end`: (from, until, Hz) of the other strings'
 /// notes, each at its pitch until its first slide, at each slide's note from where it starts,
-/// and open from where the left hand lets go.
+/// and open from where the left hand lets go, until its string is plucked again.
 pub fn ringing(schedule: &Schedule, e: &ScheduledEvent, end: f64) -> Vec<(f64, f64, f64)> {
     let mut out = Vec::new();
     for o in schedule.events.iter().filter(|o| o.t_k < end && o.t_k > e.t_k - RINGS_S) {
         for (string, _, f) in o.notes().filter(|(s, ..)| *s != e.string) {
+            let replaced = schedule
+                .events
+                .iter()
+                .filter(|p| p.t_k > o.t_k && p.notes().any(|(s, ..)| s == string))
+                .map(|p| p.t_k)
+                .fold(f64::INFINITY, f64::min);
+            let mut ring = |from: f64, until: f64, hz: f64| {
+                if from < until.min(replaced) {
+                    out.push((from, until.min(replaced), hz));
+                }
+            };
             let Some(meant) = Meant::of(o).filter(|_| o.string == string) else {
-                out.push((o.t_k, f64::INFINITY, f));
+                ring(o.t_k, f64::INFINITY, f);
                 continue;
             };
             let off = o.t_k + meant.held;
             let mut from = (o.t_k, f);
             for (k, s) in o.ornaments.slides.iter().enumerate() {
-                out.push((from.0, o.t_k + s.reached(), from.1));
+                ring(from.0, o.t_k + s.reached(), from.1);
                 from = (o.t_k + s.at, meant.target(k));
             }
-            out.push((from.0, off, from.1));
-            out.push((off, f64::INFINITY, f * meant.at));
+            ring(from.0, off, from.1);
+            ring(off, f64::INFINITY, f * meant.at);
         }
     }
     out

@@ -169,11 +169,12 @@ pub fn score(schedule: &Schedule, x: &[f32], rate: f64, t0: f64) -> Vec<VoiceSco
                 .map(|o| o.t_k)
                 .collect();
             let attacked = |t: f64| plucks.iter().any(|p| (t - p).abs() < ATTACK_S);
-            let heard: Vec<Pitch> = contour::follow(x, rate, from - t0, to - t0, |t| intended(t + t0), &others)
-                .into_iter()
-                .map(|p| Pitch { t: p.t + t0, ..p })
-                .filter(|p| !attacked(p.t))
-                .collect();
+            let heard: Vec<Pitch> =
+                contour::follow(x, rate, e.t_k - t0, (from - t0, to - t0), |t| intended(t + t0), &others)
+                    .into_iter()
+                    .map(|p| Pitch { t: p.t + t0, ..p })
+                    .filter(|p| !attacked(p.t))
+                    .collect();
             Some(judge(e, u, held, (from, to), &intended, &heard))
         })
         .collect()
