@@ -4,7 +4,6 @@
 
 use std::path::Path;
 
-use audio::voice::Shortfall;
 use guqin_core::protocol::{ArmEventKind, CompileRequest, Schedule, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::load_score;
@@ -104,10 +103,9 @@ fn every_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_once_sett
             "seed {seed}: slides heard {:?} ms from the score",
             slid.map(|o| o.onset_error_ms.map(|ms| ms.round())).collect::<Vec<_>>()
         );
-        // The left hand's voice as heard: every ornamented note scored; every slide heard
-        // reaches its note on time, every vibrato at the score's rate and the intended width
-        // (audio::voice's bounds). The contour's error is printed: it is not yet under its
-        // bound for every note (the README has the figures).
+        // The left hand's voice as heard: every ornamented note scored and heard over most of
+        // it; its contour within its bound, every slide heard reaches its note on time, every
+        // vibrato at the score's rate and the intended width (audio::voice's bounds).
         assert_eq!(m.voice.len(), 9, "seed {seed}");
         for v in &m.voice {
             eprintln!(
@@ -118,9 +116,9 @@ fn every_note_of_the_left_hands_phrase_is_heard_correct_its_approaches_once_sett
                 v.contour_rms_cents.map(|c| (c * 10.0).round() / 10.0),
                 v.heard_share * 100.0
             );
-            let short: Vec<_> =
-                v.shortfalls().into_iter().filter(|s| !matches!(s, Shortfall::Contour { .. })).collect();
+            let short = v.shortfalls();
             assert!(short.is_empty(), "seed {seed} event {}: {short:?}", v.index);
+            assert!(v.contour_rms_cents.is_some() && v.heard_share >= 0.5, "seed {seed} event {}: {v:?}", v.index);
         }
         assert!(m.voice.iter().flat_map(|v| &v.slides).filter(|s| s.reached == Some(true)).count() >= 3, "seed {seed}");
     }
