@@ -227,19 +227,21 @@ fn the_left_hands_phrase_plays_live_every_note_correct() {
     let slid: Vec<f64> = t.per_event.iter().filter(|o| o.slide.is_some()).filter_map(|o| o.onset_error_ms).collect();
     eprintln!("slides heard {slid:?} ms from the score");
     assert!(slid.len() == 4 && slid.iter().all(|ms| ms.abs() <= 30.0), "{slid:?}");
-    // Heard live: every ornamented note scored and every slide heard on time. The contour's
-    // error and the vibrato's width vary live from run to run (a yin measured 18.7 cents wide
-    // against the intended 27.6 in one run, 27.6 in another): printed, held to their bounds in
-    // simulated time.
+    // Heard live: every ornamented note scored, its contour within its bound and every slide
+    // heard on time. The vibrato's width varies live from run to run (a yin measured 18.7 cents
+    // wide against the intended 27.6 in one run, 27.6 in another): printed, held to its bound
+    // in simulated time.
     assert_eq!(t.voice.len(), 9);
     for v in &t.voice {
         let short = v.shortfalls();
         eprintln!("event {} {:?}: contour rms {:?} c; {short:?}", v.index, v.techniques, v.contour_rms_cents);
-        let slides: Vec<_> = short
+        let missed: Vec<_> = short
             .iter()
-            .filter(|s| matches!(s, Shortfall::SlideMissed { .. } | Shortfall::SlideOffTime { .. }))
+            .filter(|s| {
+                matches!(s, Shortfall::Contour { .. } | Shortfall::SlideMissed { .. } | Shortfall::SlideOffTime { .. })
+            })
             .collect();
-        assert!(slides.is_empty(), "event {}: {slides:?}", v.index);
+        assert!(missed.is_empty(), "event {}: {missed:?}", v.index);
     }
     assert!(dir.join("report.html").exists());
     std::fs::remove_dir_all(&dir).ok();
