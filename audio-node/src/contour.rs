@@ -262,7 +262,6 @@ impl Cleaned {
         close: &[f64],
         edges: &[f64],
     ) -> Option<(f64, Vec<(f64, f64)>)> {
-        use std::f64::consts::PI;
         let block = (TAKE_OUT_BLOCK_S * rate).round().max(1.0) as usize;
         let len = self.x.len() as i64;
         let n0 = ((during.0 * rate).ceil() as i64 - self.first).clamp(0, len) as usize;
@@ -272,12 +271,7 @@ impl Cleaned {
         if blocks < 2 * TAKE_OUT_HOP_BLOCKS + 1 {
             return None;
         }
-        let window: Vec<f64> = (0..=2 * half)
-            .map(|n| {
-                let a = 2.0 * PI * n as f64 / (2 * half) as f64;
-                0.35875 - 0.48829 * a.cos() + 0.14128 * (2.0 * a).cos() - 0.01168 * (3.0 * a).cos()
-            })
-            .collect();
+        let window = blackman_harris(half);
         // The partial's phase `i` samples from n0, and its advance per sample, as rotators
         // (a rotator is exact enough over a block).
         let phase = |hz: f64, i: usize| {
@@ -540,12 +534,7 @@ fn demodulated(clean: &Cleaned, rate: f64, from_s: f64, to_s: f64, intended: &dy
         }
         cycles = (cycles + intended(n as f64 / rate) / rate).fract();
     }
-    let window: Vec<f64> = (0..=2 * half)
-        .map(|n| {
-            let a = 2.0 * std::f64::consts::PI * n as f64 / (2 * half) as f64;
-            0.35875 - 0.48829 * a.cos() + 0.14128 * (2.0 * a).cos() - 0.01168 * (3.0 * a).cos()
-        })
-        .collect();
+    let window = blackman_harris(half as usize);
     let norm: f64 = window.iter().sum();
     // Partial k (from 1) of the window centred on index c, demodulated.
     let baseband = |c: i64, k: usize| -> (f64, f64) {
@@ -593,6 +582,16 @@ fn demodulated(clean: &Cleaned, rate: f64, from_s: f64, to_s: f64, intended: &dy
         out.push(Pitch { t, f0_hz: f + sum / weights, aperiodicity: 1.0 - share.min(1.0) });
     }
     out
+}
+
+/// The 4-term Blackman-Harris window of `2 half + 1` samples (side lobes under -92 dB).
+fn blackman_harris(half: usize) -> Vec<f64> {
+    (0..=2 * half)
+        .map(|n| {
+            let a = 2.0 * PI * n as f64 / (2 * half) as f64;
+            0.35875 - 0.48829 * a.cos() + 0.14128 * (2.0 * a).cos() - 0.01168 * (3.0 * a).cos()
+        })
+        .collect()
 }
 
 /// The swing of a contour about its mean, in cents of `reference`: the sine (and a constant)
@@ -744,6 +743,15 @@ mod tests {
         std::iter::repeat_n(0.0, (start * RATE) as usize).chain(note).collect()
     }
 
+    /// `contour` heard over at least 220 of its 241 frames, within 1 cent RMS of `truth` and 5
+    /// cents at worst.
+    fn within_a_cent_rms(contour: &[Pitch], truth: impl Fn(f64) -> f64 + Copy) {
+        assert!(contour.len() >= 220, "{} of 241 frames", contour.len());
+        let (rms, (worst, when)) = (rms(contour, truth), worst(contour, truth));
+        eprintln!("rms {rms:.2}, worst {worst:.2} cents at {when:.3} s over {} frames", contour.len());
+        assert!(rms < 1.0 && worst < 5.0, "rms {rms:.2}, worst {worst:.2} cents at {when:.3} s");
+    }
+
     /// The RMS error of `contour` against `truth`, cents.
     fn rms(contour: &[Pitch], truth: impl Fn(f64) -> f64) -> f64 {
         let sum: f64 = contour.iter().map(|p| cents(p.f0_hz, truth(p.t)).powi(2)).sum();
@@ -762,10 +770,7 @@ mod tests {
         let x: Vec<f32> = (0..note.len()).map(|i| note[i] + 2.0 * (seven[i] + five[i])).collect();
         let others = [(0.2, f64::INFINITY, 148.1), (0.6, f64::INFINITY, 111.1)];
         let contour = follow(&x, RATE, 1.0, (1.1, 2.3), meant, &others);
-        assert!(contour.len() >= 220, "{} of 241 frames", contour.len());
-        let (rms, (worst, when)) = (rms(&contour, meant), worst(&contour, meant));
-        eprintln!("rms {rms:.2}, worst {worst:.2} cents at {when:.3} s over {} frames", contour.len());
-        assert!(rms < 1.0 && worst < 5.0, "rms {rms:.2}, worst {worst:.2} cents at {when:.3} s");
+        within_a_cent_rms(&contour, meant);
     }
 
     #[test]
@@ -781,10 +786,7 @@ mod tests {
         let other = ringing(3.5, 0.5, 130.8 * 1.001, 8);
         let x: Vec<f32> = (0..note.len()).map(|i| note[i] + other[i]).collect();
         let contour = follow(&x, RATE, 2.0, (2.1, 3.3), meant, &[(0.5, f64::INFINITY, 130.8)]);
-        assert!(contour.len() >= 220, "{} of 241 frames", contour.len());
-        let (rms, (worst, when)) = (rms(&contour, meant), worst(&contour, meant));
-        eprintln!("rms {rms:.2}, worst {worst:.2} cents at {when:.3} s over {} frames", contour.len());
-        assert!(rms < 1.0 && worst < 5.0, "rms {rms:.2}, worst {worst:.2} cents at {when:.3} s");
+        within_a_cent_rms(&contour, meant);
     }
 
     #[test]
