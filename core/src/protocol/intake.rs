@@ -2,8 +2,8 @@
 //! refused with its reason here, never found wanting in a 1 kHz loop.
 
 use super::keys::Side;
-use super::messages::{ArmTrajectory, Phase, PhaseSpan, Schedule, ScheduledEvent};
-use super::streaming::Streamed;
+use super::node::Node;
+use super::messages::{ArmTrajectory, Phase, PhaseSpan, Schedule, ScheduleAck, ScheduledEvent, Streamed};
 use crate::robot::JointVector;
 
 /// Servo rates a trajectory may have, Hz: a slower one holds a sample for over a second, a faster
@@ -56,6 +56,14 @@ pub enum TrajectoryProblem {
     PhaseOutside { position: usize, event: usize, phase: &'static str, from: f64, to: f64 },
     #[error("phase {position} ({phase}) is of event {event}, which the schedule does not have")]
     PhaseEvent { position: usize, event: usize, phase: &'static str },
+}
+
+impl ScheduleAck {
+    /// `node`'s answer to `schedule`: taken if it is valid, refused with the reason otherwise.
+    pub fn of(node: Node, schedule: &Schedule) -> Self {
+        let refused = schedule.validate().err().map(|e| e.to_string());
+        ScheduleAck { node, schedule_id: schedule.id, window: None, refused }
+    }
 }
 
 impl Schedule {

@@ -6,7 +6,6 @@ use std::marker::PhantomData;
 use thiserror::Error;
 
 use super::messages::*;
-use super::streaming::ScheduleWindow;
 use crate::geometry::GuqinGeometry;
 
 pub use super::node::Node;

@@ -5,7 +5,6 @@ use serde::{Deserialize, Serialize};
 
 use super::codec::{BinaryMessage, DecodeError, Message, decode_binary, encode_binary};
 use super::node::Node;
-use super::streaming::ScheduleWindow;
 use crate::clock::{Span, Stamp};
 use crate::geometry::GuqinGeometry;
 use crate::instrument::{Articulation, StringId, Tuning};
@@ -340,7 +339,7 @@ pub struct Schedule {
     pub clearance: Option<Clearance>,
     /// On a head put ahead of a performance: what the windows after it bring (`streaming`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub streamed: Option<super::Streamed>,
+    pub streamed: Option<Streamed>,
 }
 
 /// The closest approach of two bodies over a plan (arm links, hand parts, guqin body, table).
@@ -354,6 +353,57 @@ pub struct Clearance {
 
 impl Schedule {
     pub fn trajectory(&self, side: Side) -> &ArmTrajectory {
+        match side {
+            Side::Left => &self.left,
+            Side::Right => &self.right,
+        }
+    }
+}
+
+/// How much of a schedule its head does not hold: what the windows after it bring.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Streamed {
+    /// Windows after the head, numbered 1, 2, ...
+    pub windows: u32,
+    /// The whole schedule's events.
+    pub events: usize,
+    /// The whole trajectory's samples, right arm and left arm.
+    pub right_samples: usize,
+    pub left_samples: usize,
+}
+
+impl Streamed {
+    pub fn samples(&self, side: Side) -> usize {
+        match side {
+            Side::Right => self.right_samples,
+            Side::Left => self.left_samples,
+        }
+    }
+}
+
+/// One arm's share of a window: samples from `first` (an index into the whole trajectory) on,
+/// and the phases of the window's events.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryPart {
+    pub first: usize,
+    #[serde(deserialize_with = "non_finite::samples")]
+    pub q: Vec<JointVector>,
+    pub phases: Vec<PhaseSpan>,
+}
+
+/// Window `index` of schedule `schedule_id`, put for run `run_id` ahead of its clock.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScheduleWindow {
+    pub schedule_id: u64,
+    pub run_id: String,
+    pub index: u32,
+    pub events: Vec<ScheduledEvent>,
+    pub right: TrajectoryPart,
+    pub left: TrajectoryPart,
+}
+
+impl ScheduleWindow {
+    pub fn part(&self, side: Side) -> &TrajectoryPart {
         match side {
             Side::Left => &self.left,
             Side::Right => &self.right,
@@ -375,14 +425,8 @@ pub struct ScheduleAck {
 }
 
 impl ScheduleAck {
-    /// `node`'s answer to `schedule`: taken if it is valid, refused with the reason otherwise.
-    pub fn of(node: Node, schedule: &Schedule) -> Self {
-        let refused = schedule.validate().err().map(|e| e.to_string());
-        ScheduleAck { node, schedule_id: schedule.id, window: None, refused }
-    }
-
     /// `node`'s answer to window `window`: taken, or refused with the reason.
-    pub fn of_window(node: Node, window: &super::ScheduleWindow, taken: Result<(), super::InvalidWindow>) -> Self {
+    pub fn of_window(node: Node, window: &ScheduleWindow, taken: Result<(), impl std::fmt::Display>) -> Self {
         let refused = taken.err().map(|e| e.to_string());
         ScheduleAck { node, schedule_id: window.schedule_id, window: Some(window.index), refused }
     }

@@ -13,4 +13,4 @@ pub use codec::{BinaryMessage, DecodeError, Message, SCHEMA_VERSION, decode, enc
 pub use intake::InvalidSchedule;
 pub use keys::{Keys, Node, Service, Side, Topic, TruthTopic};
 pub use messages::*;
-pub use streaming::{InvalidWindow, ScheduleWindow, Streamed, Streaming, TrajectoryPart};
+pub use streaming::{InvalidWindow, Streaming};

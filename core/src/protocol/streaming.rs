@@ -3,11 +3,9 @@
 //! piece; and the schedule as a node holds it while they arrive, the part already played
 //! forgotten.
 
-use serde::{Deserialize, Serialize};
-
 use super::intake::{self, InvalidSchedule};
 use super::keys::Side;
-use super::messages::{ArmTrajectory, Phase, PhaseSpan, Schedule, ScheduledEvent};
+use super::messages::{ArmTrajectory, Phase, Schedule, ScheduleWindow, ScheduledEvent, Streamed, TrajectoryPart};
 use crate::robot::JointVector;
 
 /// Command time one window holds, s: both arms' samples at 1 kHz are about 60 KB of JSON.
@@ -28,56 +26,7 @@ pub const REPUT_S: f64 = 0.25;
 /// the event under way and the approach of a held contact are looked up behind it.
 pub const KEEP_BEHIND_S: f64 = 10.0;
 
-/// How much of a schedule its head does not hold: what the windows after it bring.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Streamed {
-    /// Windows after the head, numbered 1, 2, ...
-    pub windows: u32,
-    /// The whole schedule's events.
-    pub events: usize,
-    /// The whole trajectory's samples, right arm and left arm.
-    pub right_samples: usize,
-    pub left_samples: usize,
-}
-
-impl Streamed {
-    pub fn samples(&self, side: Side) -> usize {
-        match side {
-            Side::Right => self.right_samples,
-            Side::Left => self.left_samples,
-        }
-    }
-}
-
-/// One arm's share of a window: samples from `first` (an index into the whole trajectory) on,
-/// and the phases of the window's events.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrajectoryPart {
-    pub first: usize,
-    #[serde(deserialize_with = "super::messages::non_finite::samples")]
-    pub q: Vec<JointVector>,
-    pub phases: Vec<PhaseSpan>,
-}
-
-/// Window `index` of schedule `schedule_id`, put for run `run_id` ahead of its clock.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ScheduleWindow {
-    pub schedule_id: u64,
-    pub run_id: String,
-    pub index: u32,
-    pub events: Vec<ScheduledEvent>,
-    pub right: TrajectoryPart,
-    pub left: TrajectoryPart,
-}
-
 impl ScheduleWindow {
-    pub fn part(&self, side: Side) -> &TrajectoryPart {
-        match side {
-            Side::Left => &self.left,
-            Side::Right => &self.right,
-        }
-    }
-
     /// When the window is put: `LOOKAHEAD_S` before its first sample is commanded, s after T0.
     pub fn put_at(&self, head: &Schedule) -> f64 {
         self.starts_at(head) - LOOKAHEAD_S
