@@ -4,4 +4,4 @@
 set -e
 cd "$(dirname "$0")/.."
 cargo build --workspace --bins
-cargo test -p system-tests --test stack -- --ignored --nocapture a_stalled_foxglove_viewer_against_none 2>&1 | grep -E "viewer|test result"
+cargo test -p system-tests --test system -- --ignored --nocapture stack::a_stalled_foxglove_viewer_against_none 2>&1 | grep -E "viewer|test result"

@@ -23,7 +23,7 @@ fn main() -> anyhow::Result<()> {
     let NodeStart { bus, rig, stop } = transport::start(Node::ArmRight, &cli.node)?;
     let clock = ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock();
     let link = Arc::new(BusLink { bus: bus.clone(), side: Side::Right, clock: clock.clone() });
-    let mut role = Plucker::new(link, rig.gating.eps_arm);
+    let mut role = Plucker::new(link, rig.gating.eps_arm, &rig.waits);
     let mut backend = SimBackend::new(bus.clone(), Side::Right, |_| {})?;
     let model = rig.arm_model(Side::Right)?;
     let mut exec = Executor { side: Side::Right, bus, clock, model, backend: &mut backend, stop };

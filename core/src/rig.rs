@@ -229,6 +229,78 @@ pub struct GatingConfig {
     pub contact_threshold: f64,
 }
 
+/// How long a run waits on each answer it needs, s (the rig file's `[waits]`, each with its
+/// reason there). Long enough for a loaded host: an answer that comes late but within its wait
+/// is reported as slow, with how long it took (`Waited`), not as missing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaitsConfig {
+    /// Every node's liveliness token, from its launch (or from joining a running stack).
+    pub nodes_up_s: f64,
+    /// One camera frame, asked of the camera source by the vision node.
+    pub frame_s: f64,
+    /// The instrument's geometry from the vision node, once every node is up.
+    pub geometry_s: f64,
+    /// The planner's schedule.
+    pub plan_s: f64,
+    /// Every node's acknowledgement of a schedule (of its head, when it is streamed).
+    pub schedule_ack_s: f64,
+    /// A window's acknowledgement by every node after its put; less than the windows'
+    /// lookahead (`protocol::streaming::LOOKAHEAD_S`, checked where windows are put), or the
+    /// arms would run out first.
+    pub window_ack_s: f64,
+    /// The tactile gate's answer past its stroke's command time; the pluck is decided then.
+    pub gate_reply_s: f64,
+    /// While a host stall is caught up, the stroke's wait for its gate's answer (counted in the
+    /// arm's waking time; less than an arm's silence before it is cut off).
+    pub gate_catch_up_s: f64,
+}
+
+impl WaitsConfig {
+    fn check(&self) -> Result<(), String> {
+        let all = [
+            ("nodes_up_s", self.nodes_up_s),
+            ("frame_s", self.frame_s),
+            ("geometry_s", self.geometry_s),
+            ("plan_s", self.plan_s),
+            ("schedule_ack_s", self.schedule_ack_s),
+            ("window_ack_s", self.window_ack_s),
+            ("gate_reply_s", self.gate_reply_s),
+            ("gate_catch_up_s", self.gate_catch_up_s),
+        ];
+        if let Some((name, v)) = all.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(format!("waits: {name} {v} is not a positive number of seconds"));
+        }
+        Ok(())
+    }
+}
+
+/// How long one wait took against what the rig allows it: slow past half of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Waited {
+    /// The rig's name for the wait, `waits.NAME`.
+    pub name: &'static str,
+    pub limit_s: f64,
+    pub took_s: f64,
+}
+
+impl Waited {
+    pub fn new(name: &'static str, limit_s: f64, took: std::time::Duration) -> Self {
+        Waited { name, limit_s, took_s: took.as_secs_f64() }
+    }
+
+    /// Said when the answer came late: how long it took against its wait.
+    pub fn slow(&self) -> Option<String> {
+        (self.took_s > self.limit_s / 2.0).then(|| self.to_string())
+    }
+}
+
+impl std::fmt::Display for Waited {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:.1} s of the {} s the rig allows (waits.{})", self.took_s, self.limit_s, self.name)
+    }
+}
+
 /// A whole rig.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -244,6 +316,7 @@ pub struct Rig {
     pub contact: ContactPrimitive,
     pub timing: TimingConfig,
     pub gating: GatingConfig,
+    pub waits: WaitsConfig,
     /// What calibration measured on this rig (`guqin perform --primitives FILE`); none in a
     /// rig file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -284,6 +357,7 @@ impl Rig {
             );
             return Err(RigError::Parse { path: path.to_owned(), message });
         }
+        rig.waits.check().map_err(|message| RigError::Parse { path: path.to_owned(), message })?;
         Ok(rig)
     }
 

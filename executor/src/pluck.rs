@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, Span, Stamp};
 use guqin_core::protocol::{ArmEventKind, ArmTrajectory, GateRequest, Phase, Schedule};
+use guqin_core::rig::WaitsConfig;
 use guqin_core::robot::{JointVector, min_jerk};
 
 use crate::link::{Link, lock};
@@ -14,16 +15,8 @@ use crate::{Measured, Proprioception, Role};
 
 /// The gate is asked this long before the stroke is due.
 pub const GATE_LEAD_S: f64 = 0.06;
-/// A reply is waited for this much past the stroke's command time: the pluck is decided at the
-/// stroke (`Plucker::command`), not by the transport's timeout, which on a host that stalls can
-/// fire before a reply already sent is read.
-pub const GATE_REPLY_GRACE_S: f64 = 0.25;
 /// Commands or measurements this far behind the clock are being caught up after a stall.
 const CATCHING_UP: Span = Span::from_millis(10);
-/// While a stall is caught up, the stroke waits this long at most for its gate's answer (the
-/// twin catches up 150 ms in 15 ms; the orchestrator cuts off an arm silent for 200 ms),
-/// counted in this process's waking time: a further stall of the host holds up the answer too.
-pub const GATE_AWAIT_S: f64 = 0.1;
 /// Of a gap in the waiting (this host froze), at most this much counts.
 const AWAIT_STEP: Span = Span::from_millis(5);
 
@@ -96,11 +89,22 @@ pub struct Plucker {
     known: usize,
     gates: Arc<Gates>,
     settled: Proprioception,
+    /// The gate's answer is waited for this much past the stroke's command time, s (the rig's
+    /// `waits.gate_reply_s`): the pluck is decided at the stroke (`Plucker::command`), not by
+    /// the transport's timeout, which on a host that stalls can fire before a reply already
+    /// sent is read.
+    reply_s: f64,
+    /// While a stall is caught up, the stroke waits this long at most for its gate's answer, s
+    /// (`waits.gate_catch_up_s`: the twin catches up 150 ms in 15 ms; the orchestrator cuts off
+    /// an arm silent for 200 ms), counted in this process's waking time: a further stall of the
+    /// host holds up the answer too.
+    catch_up_s: f64,
 }
 
 impl Plucker {
-    /// A plucker whose strokes start only within `eps_arm` (rad) of their command.
-    pub fn new(link: Arc<dyn Link>, eps_arm: f64) -> Self {
+    /// A plucker whose strokes start only within `eps_arm` (rad) of their command and whose
+    /// gates are waited for as `waits` says.
+    pub fn new(link: Arc<dyn Link>, eps_arm: f64, waits: &WaitsConfig) -> Self {
         Plucker {
             link,
             epoch: Epoch::default(),
@@ -108,6 +112,8 @@ impl Plucker {
             known: 0,
             gates: Arc::default(),
             settled: Proprioception::new(eps_arm),
+            reply_s: waits.gate_reply_s,
+            catch_up_s: waits.gate_catch_up_s,
         }
     }
 
@@ -120,7 +126,7 @@ impl Plucker {
     fn ask(&self, event: usize, t_k: f64, deadline: f64) {
         let (link, gates) = (self.link.clone(), self.gates.clone());
         let request = GateRequest { event, t_k_ns: self.epoch.at(t_k) };
-        let timeout = (self.epoch.at(deadline + GATE_REPLY_GRACE_S) - link.now()).max(Span::from_millis(1)).to_std();
+        let timeout = (self.epoch.at(deadline + self.reply_s) - link.now()).max(Span::from_millis(1)).to_std();
         gates.set(event, Gate::Asked);
         let asker = link.clone();
         asker.ask_gate(
@@ -218,8 +224,11 @@ impl Role for Plucker {
             // While a stall is caught up, the left hand's readings up to t_K are held up as this
             // arm's own are: its answer is waited for (the arm holds the pre-pluck pose meanwhile).
             let reason = if self.catching_up(t, measured) {
-                self.gates.await_decision(span.event, Span::from_secs(GATE_AWAIT_S), &MonotonicClock);
-                format!("no reply from the gate after waiting {GATE_AWAIT_S} s at the stroke")
+                self.gates.await_decision(span.event, Span::from_secs(self.catch_up_s), &MonotonicClock);
+                format!(
+                    "no reply from the gate after waiting {} s at the stroke (waits.gate_catch_up_s)",
+                    self.catch_up_s
+                )
             } else {
                 "no reply from the gate by the stroke".to_owned()
             };
@@ -244,6 +253,7 @@ mod tests {
     use guqin_core::clock::Span;
     use guqin_core::instrument::Articulation;
     use guqin_core::protocol::{GateReply, PhaseSpan};
+    use guqin_core::rig::Rig;
 
     #[test]
     fn a_gate_is_decided_once_and_its_answer_awaited() {
@@ -353,7 +363,7 @@ mod tests {
     #[test]
     fn an_open_gate_plucks_as_planned() {
         let link = Recorded::new(Ok(reply()), Duration::ZERO);
-        let mut plucker = Plucker::new(link.clone(), 0.05);
+        let mut plucker = Plucker::new(link.clone(), 0.05, &Rig::default_rig().unwrap().waits);
         let stroke = play(&mut plucker, &link, &harmonic(), Duration::from_millis(50));
         assert!(stroke.contains(&1.0), "{stroke:?}");
         assert_eq!(plucker.gates().get(1), Some(Gate::Open));
@@ -363,7 +373,7 @@ mod tests {
     #[test]
     fn a_late_answer_finds_the_gate_closed_and_the_stroke_skipped() {
         let link = Recorded::new(Ok(reply()), Duration::from_millis(300));
-        let mut plucker = Plucker::new(link.clone(), 0.05);
+        let mut plucker = Plucker::new(link.clone(), 0.05, &Rig::default_rig().unwrap().waits);
         let stroke = play(&mut plucker, &link, &harmonic(), Duration::ZERO);
         assert!(stroke.iter().all(|q| *q == 0.0), "the stroke passes above the string: {stroke:?}");
         std::thread::sleep(Duration::from_millis(400));
@@ -377,7 +387,7 @@ mod tests {
     #[test]
     fn a_refused_gate_closes_with_its_reason() {
         let link = Recorded::new(Err("no validated contact before the pluck onset".into()), Duration::ZERO);
-        let mut plucker = Plucker::new(link.clone(), 0.05);
+        let mut plucker = Plucker::new(link.clone(), 0.05, &Rig::default_rig().unwrap().waits);
         let stroke = play(&mut plucker, &link, &harmonic(), Duration::from_millis(50));
         assert!(stroke.iter().all(|q| *q == 0.0), "{stroke:?}");
         let kinds = link.kinds();

@@ -1,4 +1,5 @@
-//! The offline subcommands: check, plan, eval, monitor.
+//! The offline commands (plan, eval, monitor, deploy): what runs without a session. Uses no
+//! other layer of the orchestrator; the drivers plan and score with it.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

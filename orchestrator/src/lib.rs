@@ -1,19 +1,16 @@
-//! The operator's side: the local stack launcher, the performance run and the offline
-//! commands (the run's files, report and figures are the `run` library's). `main.rs` maps the
-//! command line onto these.
+//! The operator's side, in layers that depend downwards only (the command line, `src/cli/`, is
+//! the binary's and sits above them all):
+//!
+//! - `drivers`: what plays in a session (perform, calibrate, recalibrate, the experiments,
+//!   the repertoire, replay, simulated time); uses `session`, `view` and `commands`.
+//! - `commands`: the offline commands (plan, eval, monitor, deploy); no session.
+//! - `session`: the stack, the bus, the schedule's windows, the recording and the trials on the
+//!   performance clock; uses `view` to feed the live view.
+//! - `view`: the live view (the Foxglove server and its scene); uses none of the others.
+//!
+//! The run's files, report and figures are the `run` library's.
 
-pub mod calibrate;
 pub mod commands;
-pub mod experiment;
-pub mod feed;
-pub mod perform;
-pub mod recalibrate;
-pub mod record;
-pub mod repertoire;
-pub mod replay;
-pub mod scene;
+pub mod drivers;
 pub mod session;
-pub mod simulated;
-mod spool;
-pub mod stack;
-pub mod viewer;
+pub mod view;

@@ -147,7 +147,7 @@ impl Simulation {
         let touch = Touch::new(links[0].clone(), self.rig.gating);
         let eps = self.rig.gating.eps_arm;
         let mut toucher = Toucher::new(links[0].clone(), eps);
-        let mut plucker = Plucker::new(links[1].clone(), eps);
+        let mut plucker = Plucker::new(links[1].clone(), eps, &self.rig.waits);
         let mut held = Streaming::new(head.clone());
         let mut windows = windows.into_iter().peekable();
         toucher.start(held.schedule(), epoch);

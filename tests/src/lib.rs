@@ -10,6 +10,25 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+/// Whether this run is `make soak` (`GUQIN_SOAK=1`): the tests with a full scale run at it.
+pub fn soak() -> bool {
+    std::env::var_os("GUQIN_SOAK").is_some_and(|v| v == "1")
+}
+
+/// `quick` in `make test`, `full` in `make soak`: the smallest scale that shows a behaviour, and
+/// the scale that measures it.
+pub fn at_scale<T>(quick: T, full: T) -> T {
+    if soak() { full } else { quick }
+}
+
+/// One live stack at a time among the threads of one test process (`cargo test`). Under nextest
+/// (`make test`) each test is a process of its own, and the test groups of
+/// `.config/nextest.toml` say which may run beside which.
+pub fn one_stack() -> std::sync::MutexGuard<'static, ()> {
+    static STACK: Mutex<()> = Mutex::new(());
+    STACK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The directory with the workspace binaries (`target/<profile>`), beside the test's own.
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().unwrap();

@@ -26,7 +26,7 @@ fn main() -> anyhow::Result<()> {
     let NodeStart { bus, rig, stop } = transport::start(Node::Vision, &cli.node)?;
     let source: Box<dyn FrameSource> = match &cli.frames {
         Some(dir) => Box::new(FileSource::new(dir)),
-        None => Box::new(BusSource::new(bus.clone(), Duration::from_secs(2))),
+        None => Box::new(BusSource::new(bus.clone(), Duration::from_secs_f64(rig.waits.frame_s))),
     };
     Ok(vision::node::serve(bus, &rig, source, stop)?)
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use guqin_core::clock::Stamp;
 use guqin_core::protocol::{BinaryMessage, FrameRequest, RgbdFrame, encode};
-use guqin_core::rig::CameraConfig;
+use guqin_core::rig::{CameraConfig, Waited};
 use thiserror::Error;
 use transport::Bus;
 
@@ -88,8 +88,12 @@ impl FrameSource for BusSource {
     fn frame(&mut self) -> Result<RgbdFrame, SourceError> {
         let key = self.bus.keys().vision_frame();
         let fail = |message: String| SourceError::Bus { key: key.to_string(), message };
+        let asked = std::time::Instant::now();
         let bytes =
             self.bus.query_bytes(&key, encode(&FrameRequest {}), self.timeout).map_err(|e| fail(e.to_string()))?;
+        if let Some(slow) = Waited::new("frame_s", self.timeout.as_secs_f64(), asked.elapsed()).slow() {
+            tracing::warn!("slow: a camera frame came in {slow}");
+        }
         RgbdFrame::from_bytes(&bytes).map_err(|e| fail(e.to_string()))
     }
 

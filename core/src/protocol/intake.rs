@@ -2,8 +2,8 @@
 //! refused with its reason here, never found wanting in a 1 kHz loop.
 
 use super::keys::Side;
-use super::node::Node;
 use super::messages::{ArmTrajectory, Phase, PhaseSpan, Schedule, ScheduleAck, ScheduledEvent, Streamed};
+use super::node::Node;
 use crate::robot::JointVector;
 
 /// Servo rates a trajectory may have, Hz: a slower one holds a sample for over a second, a faster

@@ -155,13 +155,29 @@ impl Keys {
     }
 }
 
+/// A key method called with each value of its one argument's kind (or with none).
+macro_rules! every {
+    ($keys:ident, $name:ident,) => {
+        vec![String::from($keys.$name())]
+    };
+    ($keys:ident, $name:ident, Node) => {
+        Node::ALL.map(|n| String::from($keys.$name(n))).to_vec()
+    };
+    ($keys:ident, $name:ident, Side) => {
+        [Side::Left, Side::Right].map(|s| String::from($keys.$name(s))).to_vec()
+    };
+    ($keys:ident, $name:ident, usize) => {
+        vec![String::from($keys.$name(1))]
+    };
+}
+
 /// Each typed key of the rig, defined once: the method that builds it, with its message (or its
 /// request and reply), and the rows it gives `Keys::table` (`guqin keys`), with each row's
 /// arguments.
 macro_rules! keys {
     ($(
         $(#[doc = $doc:literal])*
-        $name:ident($($arg:ident: $ty:ty),*) -> $kind:ident<$($m:ty),+> = $path:expr;
+        $name:ident($($arg:ident: $ty:ident),*) -> $kind:ident<$($m:ty),+> = $path:expr;
         table [$($row:literal $(($($rarg:expr),*))?),*];
     )*) => {
         impl Keys {
@@ -171,6 +187,15 @@ macro_rules! keys {
                     $kind::new(self.key(&$path))
                 }
             )*
+
+            /// Every key-expression a method here builds, each with an argument of every
+            /// kind it takes (each node, each side, event 1): what the design page must name.
+            pub fn every(&self) -> Vec<String> {
+                let mut keys = vec![self.all(), self.sim_truth_all(), self.alive_all()];
+                keys.extend(Node::ALL.map(|n| self.alive(n)));
+                $(keys.extend(every!(self, $name, $($ty)*));)*
+                keys
+            }
 
             /// Every key-expression with a name, for tools outside Rust: the rows the keys'
             /// definitions give, between the rig's whole space and the liveliness tokens.

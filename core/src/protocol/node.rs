@@ -24,6 +24,9 @@ pub enum Node {
 }
 
 impl Node {
+    /// Every process of the system.
+    pub const ALL: [Node; 7] =
+        [Node::Orchestrator, Node::Planner, Node::Vision, Node::Audio, Node::ArmLeft, Node::ArmRight, Node::Sim];
     /// The nodes `guqin perform` launches on a local stack, in start order.
     pub const STACK: [Node; 6] = [Node::Sim, Node::Vision, Node::Audio, Node::Planner, Node::ArmLeft, Node::ArmRight];
 
@@ -46,9 +49,7 @@ impl Node {
         }
     }
     pub fn from_name(s: &str) -> Option<Node> {
-        [Node::Orchestrator, Node::Planner, Node::Vision, Node::Audio, Node::ArmLeft, Node::ArmRight, Node::Sim]
-            .into_iter()
-            .find(|n| n.name() == s)
+        Node::ALL.into_iter().find(|n| n.name() == s)
     }
     pub fn arm(side: Side) -> Node {
         match side {

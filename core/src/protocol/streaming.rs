@@ -16,11 +16,9 @@ pub const EVENT_LEAD_S: f64 = 1.0;
 /// A window is put this long before its first sample is commanded, s: the arms hold two seconds
 /// of schedule ahead of the clock while the links hold.
 pub const LOOKAHEAD_S: f64 = 2.0;
-/// A window not acknowledged by every node this long after it was put is lost, s: the
-/// performance stops (it would run out a second later).
-pub const ACK_TIMEOUT_S: f64 = 1.0;
-/// A window not yet acknowledged by every node is put again this often until then, s: a put
-/// the link lost (or an acknowledgement it lost) costs a quarter of a second, not the run.
+/// A window not yet acknowledged by every node is put again this often until then (the rig's
+/// `waits.window_ack_s`), s: a put the link lost (or an acknowledgement it lost) costs a
+/// quarter of a second, not the run.
 pub const REPUT_S: f64 = 0.25;
 /// What a node holding a streamed schedule keeps behind the command time, s: the lift-off of
 /// the event under way and the approach of a held contact are looked up behind it.

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use guqin_core::primitives::{PrimitiveLibrary, Store};
-use orchestrator::calibrate::{Scope, calibrate, every_string_score};
+use orchestrator::drivers::calibrate::{Scope, calibrate, every_string_score};
 use run::calibration::Budget;
 use sim::world::WorldConfig;
 
@@ -60,7 +60,7 @@ impl Args {
         let budget = Budget { threshold: self.threshold, trials: self.budget };
         let library = if self.simulate {
             let world = WorldConfig { seed: opts.seed, ..WorldConfig::default() };
-            orchestrator::simulated::calibrate(&opts, &world, start.as_ref(), budget, scope)?
+            orchestrator::drivers::simulated::calibrate(&opts, &world, start.as_ref(), budget, scope)?
         } else {
             calibrate(&opts, start.as_ref(), budget, scope, shared::cancel_on_interrupt()?)?
         };

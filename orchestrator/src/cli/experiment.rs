@@ -6,9 +6,9 @@ use std::time::Duration;
 
 use clap::Subcommand;
 use guqin_core::primitives::Store;
-use orchestrator::calibrate::Scope;
-use orchestrator::experiment;
-use orchestrator::repertoire::{ImportRules, Live, RepertoireFolder, RepertoireOptions};
+use orchestrator::drivers::calibrate::Scope;
+use orchestrator::drivers::experiment;
+use orchestrator::drivers::repertoire::{ImportRules, Live, RepertoireFolder, RepertoireOptions};
 use orchestrator::session::PerformOptions;
 use repertoire::{Key, Options, TuningLine, TuningTable};
 use run::ExperimentFolder;
@@ -121,9 +121,9 @@ pub struct RepertoireArgs {
     /// instead of in simulated time.
     #[arg(long)]
     live: bool,
-    /// With --live: how long each node may take to come up, s.
-    #[arg(long, default_value_t = 20)]
-    node_timeout: u64,
+    /// With --live: how long each node may take to come up, s (default: the rig's waits.nodes_up_s).
+    #[arg(long)]
+    node_timeout: Option<u64>,
     /// With --live: where the node binaries are (default: beside guqin).
     #[arg(long)]
     bin_dir: Option<PathBuf>,
@@ -151,18 +151,16 @@ impl RepertoireArgs {
             // The twin's registration error leaves every harmonic gated out uncalibrated.
             None => {
                 eprintln!("no calibration of the twin of seed {}: calibrating every string first", self.seed);
-                let score = orchestrator::calibrate::every_string_score()?;
-                let opts = PerformOptions::on_twin(
-                    score,
-                    rig.clone(),
-                    1,
-                    self.seed,
-                    out.join("calibration"),
+                let score = orchestrator::drivers::calibrate::every_string_score()?;
+                let opts =
+                    PerformOptions::on_twin(score, rig.clone(), 1, self.seed, out.join("calibration"), None, None);
+                let library = orchestrator::drivers::simulated::calibrate(
+                    &opts,
+                    &world,
                     None,
-                    Duration::ZERO,
-                );
-                let library =
-                    orchestrator::simulated::calibrate(&opts, &world, None, Budget::default(), Scope::Everything)?;
+                    Budget::default(),
+                    Scope::Everything,
+                )?;
                 let stored = Store::default_location().store(&library, Some(self.seed))?;
                 eprintln!("stored as the current calibration of the twin of seed {}: {}", self.seed, stored.display());
                 rig.primitives = Some(library);
@@ -181,12 +179,12 @@ impl RepertoireArgs {
             live: self
                 .live
                 .then(|| -> anyhow::Result<Live> {
-                    let node_timeout = Duration::from_secs(self.node_timeout);
+                    let node_timeout = self.node_timeout.map(Duration::from_secs);
                     Ok(Live { bin_dir: self.bin_dir.clone(), node_timeout, cancel: shared::cancel_on_interrupt()? })
                 })
                 .transpose()?,
         };
-        let report = orchestrator::repertoire::repertoire(&opts)?;
+        let report = orchestrator::drivers::repertoire::repertoire(&opts)?;
         let folder = RepertoireFolder(out);
         println!("{}", report.headline());
         println!(

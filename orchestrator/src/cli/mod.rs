@@ -11,6 +11,8 @@ mod keys;
 mod monitor;
 mod perform;
 mod plan;
+#[cfg(test)]
+mod reference;
 mod replay;
 mod report;
 mod router;

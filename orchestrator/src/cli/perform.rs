@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use orchestrator::perform::perform;
+use orchestrator::drivers::perform::perform;
 use orchestrator::session::{Listen, PerformOptions};
 use run::calibration::Budget;
 
@@ -24,9 +24,9 @@ pub struct Args {
     /// Where the node binaries are (default: beside guqin).
     #[arg(long)]
     bin_dir: Option<PathBuf>,
-    /// How long each node may take to come up, s.
-    #[arg(long, default_value_t = 20)]
-    node_timeout: u64,
+    /// How long each node may take to come up, s (default: the rig's waits.nodes_up_s).
+    #[arg(long)]
+    node_timeout: Option<u64>,
     /// How the audio node hears the twin: its audio/pcm stream, or the default audio
     /// output and input (the twin on the speaker, the audio node on the microphone).
     #[arg(long, value_enum, default_value = "twin")]
@@ -48,7 +48,7 @@ pub struct Args {
     schedule: Option<PathBuf>,
     /// Serve the performance live to the Foxglove app (a Foxglove WebSocket server) at
     /// ADDR:PORT; open foxglove/guqin-layout.json in the app.
-    #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::viewer::DEFAULT_ADDR, value_name = "ADDR:PORT")]
+    #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::view::server::DEFAULT_ADDR, value_name = "ADDR:PORT")]
     foxglove: Option<std::net::SocketAddr>,
 }
 
@@ -68,7 +68,7 @@ impl Args {
             credentials: self.credentials,
             port: self.port,
             bin_dir: self.bin_dir,
-            node_timeout: Duration::from_secs(self.node_timeout),
+            node_timeout: self.node_timeout.map(Duration::from_secs),
             listen: self.listen,
             recalibrate: self.recalibrate.then(Budget::default),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use orchestrator::replay::{ReplayOptions, replay};
+use orchestrator::drivers::replay::{ReplayOptions, replay};
 use transport::BusArgs;
 
 #[derive(clap::Args)]
@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Serve the replay to the Foxglove app (a Foxglove WebSocket server) at ADDR:PORT.
-    #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::viewer::DEFAULT_ADDR, value_name = "ADDR:PORT")]
+    #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::view::server::DEFAULT_ADDR, value_name = "ADDR:PORT")]
     foxglove: Option<std::net::SocketAddr>,
 }
 

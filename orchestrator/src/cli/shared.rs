@@ -111,9 +111,9 @@ pub struct TwinRun {
     /// Join nodes already running at this Zenoh endpoint instead of launching them.
     #[arg(long)]
     pub connect: Option<String>,
-    /// How long each node may take to come up, s.
-    #[arg(long, default_value_t = 20)]
-    pub node_timeout: u64,
+    /// How long each node may take to come up, s (default: the rig's waits.nodes_up_s).
+    #[arg(long)]
+    pub node_timeout: Option<u64>,
     /// Where the node binaries are (default: beside guqin).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -136,7 +136,7 @@ impl TwinRun {
             self.seed,
             out,
             self.connect,
-            Duration::from_secs(self.node_timeout),
+            self.node_timeout.map(Duration::from_secs),
         );
         PerformOptions { bin_dir: self.bin_dir, ..opts }
     }
@@ -185,7 +185,7 @@ impl Play {
 /// and what went wrong; returns the report's path.
 pub fn conclude(
     play: &Play,
-    performance: &orchestrator::perform::Performance,
+    performance: &orchestrator::drivers::perform::Performance,
     rig: &Rig,
     mode: &str,
     calibration: &Calibration,

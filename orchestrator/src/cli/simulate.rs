@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use orchestrator::simulated::{SimulateOptions, simulate};
+use orchestrator::drivers::simulated::{SimulateOptions, simulate};
 use sim::world::WorldConfig;
 
 use super::shared;

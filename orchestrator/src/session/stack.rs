@@ -120,15 +120,16 @@ impl Drop for Stack {
 }
 
 /// Waits until every node in `nodes` has its liveliness token up. A child that exits first, or
-/// a node still missing at the deadline, is named in the error.
+/// a node still missing at the deadline, is named in the error. Returns how long it took.
 pub fn wait_alive(
     watch: &AliveWatch,
     nodes: &[Node],
     timeout: Duration,
     mut stack: Option<&mut Stack>,
     cancelled: &dyn Fn() -> bool,
-) -> anyhow::Result<()> {
-    let deadline = Instant::now() + timeout;
+) -> anyhow::Result<Duration> {
+    let started = Instant::now();
+    let deadline = started + timeout;
     let mut up: Vec<Node> = Vec::new();
     while nodes.iter().any(|n| !up.contains(n)) {
         if cancelled() {
@@ -139,7 +140,11 @@ pub fn wait_alive(
         }
         if Instant::now() > deadline {
             let missing: Vec<&str> = nodes.iter().filter(|n| !up.contains(n)).map(|n| n.name()).collect();
-            bail!("not up after {}s: {}", timeout.as_secs(), missing.join(", "));
+            bail!(
+                "not up after {} s (waits.nodes_up_s in the rig file, or --node-timeout): {}",
+                timeout.as_secs_f64(),
+                missing.join(", ")
+            );
         }
         match watch.recv_timeout(Duration::from_millis(100)) {
             Some(AliveEvent::Up(n)) if !up.contains(&n) => up.push(n),
@@ -147,5 +152,5 @@ pub fn wait_alive(
             _ => {}
         }
     }
-    Ok(())
+    Ok(started.elapsed())
 }

@@ -13,7 +13,7 @@ use std::sync::atomic::AtomicBool;
 use audio::eval::Outcome;
 use run::experiments::{HoldResult, Mode, ModeResult, Table1, Transfer, average, outcome_grid, table1_markdown};
 
-use crate::perform::perform;
+use crate::drivers::perform::perform;
 use crate::session::PerformOptions;
 use run::calibration::Budget;
 use run::{ExperimentFolder, report};
@@ -41,11 +41,11 @@ pub fn table1(
             eprintln!("experiment table1: calibrating the {} phrase", mode.name);
             let calibration = PerformOptions { out: out.join("calibration"), trials: 1, ..opts.clone() };
             std::fs::create_dir_all(&calibration.out)?;
-            let library = crate::calibrate::calibrate(
+            let library = crate::drivers::calibrate::calibrate(
                 &calibration,
                 opts.rig.primitives.as_ref(),
                 budget,
-                crate::calibrate::Scope::Score,
+                crate::drivers::calibrate::Scope::Score,
                 cancel.clone(),
             )?;
             opts.rig.primitives = Some(library);
@@ -61,7 +61,7 @@ pub fn table1(
         // The reference template: the twin's ideal performance, its strings as the twin's.
         let reference = folder.reference_wav();
         crate::commands::render_reference(
-            &crate::stack::bin_dir(base.bin_dir.as_deref())?,
+            &crate::session::stack::bin_dir(base.bin_dir.as_deref())?,
             &mode.score,
             base.seed,
             &reference,

@@ -1,6 +1,12 @@
 //! A session on the stack: bring it up (or join it), locate the instrument, plan and hand out
 //! schedules, and play trials on the performance clock, scoring what the audio node heard. The
-//! drivers (perform, calibrate, recalibrate, the experiments) play their trials in one.
+//! drivers (perform, calibrate, recalibrate, the experiments) play their trials in one. The
+//! session layer: uses `view` (to feed the live view) and nothing of `drivers` or `commands`.
+
+pub mod feed;
+pub mod record;
+pub(crate) mod spool;
+pub mod stack;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
@@ -12,18 +18,18 @@ use audio::eval::TrialMetrics;
 use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, Span, Stamp};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
 use guqin_core::protocol::*;
-use guqin_core::rig::Rig;
+use guqin_core::rig::{Rig, Waited, WaitsConfig};
 use guqin_core::score::Score;
 use transport::{AliveEvent, Bus, BusArgs, BusError};
 
-use crate::feed::Feed;
-use crate::record::{Level, Recorder};
-use crate::spool::{PcmBuffer, TactileTrace};
-use crate::stack::{self, Stack};
-use crate::viewer::Viewer;
+use crate::view::server::Viewer;
+use feed::Feed;
+use record::{Level, Recorder};
 use run::RunFolder;
 use run::records::{Abort, TrialEvents, VisionRecord};
 use run::scoring::Captured;
+use spool::{PcmBuffer, TactileTrace};
+use stack::Stack;
 
 #[derive(Clone)]
 pub struct PerformOptions {
@@ -40,7 +46,8 @@ pub struct PerformOptions {
     /// Loopback port of the local stack's hub (default: a free one).
     pub port: Option<u16>,
     pub bin_dir: Option<PathBuf>,
-    pub node_timeout: Duration,
+    /// How long the nodes may take to come up, when not the rig's `waits.nodes_up_s`.
+    pub node_timeout: Option<Duration>,
     pub listen: Listen,
     /// Between trials, recalibrate what the last trial queued (`guqin perform --recalibrate`).
     pub recalibrate: Option<run::calibration::Budget>,
@@ -68,7 +75,7 @@ impl PerformOptions {
         seed: u64,
         out: PathBuf,
         connect: Option<String>,
-        node_timeout: Duration,
+        node_timeout: Option<Duration>,
     ) -> Self {
         PerformOptions {
             score,
@@ -213,17 +220,29 @@ impl Listeners {
 }
 
 /// The instrument geometry from vision. The vision node answers once it has looked at a frame:
-/// the geometry, or why it has none.
-fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
+/// the geometry, or why it has none; until then a query goes unanswered and is asked again.
+fn locate(bus: &Bus, waits: &WaitsConfig, cancelled: &dyn Fn() -> bool) -> anyhow::Result<GuqinGeometry> {
+    let started = Instant::now();
+    let limit = Duration::from_secs_f64(waits.geometry_s);
     loop {
-        match bus.query::<FrameRequest, GuqinGeometry>(
-            &bus.keys().vision_geometry_service(),
-            &FrameRequest {},
-            Duration::from_secs(1),
-        ) {
-            Ok(g) => return Ok(g),
+        if cancelled() {
+            bail!("interrupted while waiting for the instrument's geometry");
+        }
+        let ask = limit.saturating_sub(started.elapsed()).min(Duration::from_secs(1));
+        match bus.query::<FrameRequest, GuqinGeometry>(&bus.keys().vision_geometry_service(), &FrameRequest {}, ask) {
+            Ok(g) => {
+                if let Some(slow) = Waited::new("geometry_s", waits.geometry_s, started.elapsed()).slow() {
+                    eprintln!("slow: vision-node located the instrument in {slow}");
+                }
+                return Ok(g);
+            }
             Err(BusError::Refused { message, .. }) => bail!("vision-node: {message}"),
-            Err(e) if Instant::now() > deadline => bail!("vision-node: no instrument geometry: {e}"),
+            Err(e) if started.elapsed() >= limit => bail!(
+                "vision-node: no instrument geometry within {} s (waits.geometry_s in the rig file): it is up \
+                 but has not located the instrument in a frame yet (the last query: {e})",
+                waits.geometry_s
+            ),
+            Err(BusError::Timeout { .. }) => {}
             Err(_) => std::thread::sleep(Duration::from_millis(200)),
         }
     }
@@ -232,11 +251,21 @@ fn locate(bus: &Bus, deadline: Instant) -> anyhow::Result<GuqinGeometry> {
 /// The planner's schedule for `score` on `rig` and the instrument `geometry`.
 fn plan(bus: &Bus, score: &Score, rig: &Rig, geometry: &GuqinGeometry) -> anyhow::Result<Schedule> {
     let req = CompileRequest { score: score.clone(), rig: rig.clone(), geometry: geometry.clone() };
-    match bus.query::<_, Schedule>(&bus.keys().plan_compile(), &req, Duration::from_secs(30)) {
-        Ok(s) => Ok(s),
+    let started = Instant::now();
+    let limit = rig.waits.plan_s;
+    match bus.query::<_, Schedule>(&bus.keys().plan_compile(), &req, Duration::from_secs_f64(limit)) {
+        Ok(s) => {
+            if let Some(slow) = Waited::new("plan_s", limit, started.elapsed()).slow() {
+                eprintln!("slow: planner-node answered in {slow}");
+            }
+            Ok(s)
+        }
         Err(BusError::Refused { message, .. }) => {
             let f: PlanFailure = decode(message.as_bytes()).unwrap_or(PlanFailure { event: None, message });
             bail!(PlanRefused(f))
+        }
+        Err(e @ BusError::Timeout { .. }) => {
+            Err(e).context(format!("planner-node: no schedule within {limit} s (waits.plan_s in the rig file)"))
         }
         Err(e) => Err(e).context("planner-node"),
     }
@@ -328,9 +357,11 @@ fn distribute(
     bus: &Bus,
     schedule: &Schedule,
     acks: &transport::Inbox<ScheduleAck>,
+    limit_s: f64,
     cancelled: &dyn Fn() -> bool,
 ) -> anyhow::Result<()> {
-    let deadline = Instant::now() + Duration::from_secs(15);
+    let started = Instant::now();
+    let deadline = started + Duration::from_secs_f64(limit_s);
     let mut have: Vec<ScheduleAck> = Vec::new();
     while ACKERS.iter().any(|n| have.iter().all(|a| a.node != *n)) {
         if cancelled() {
@@ -339,7 +370,11 @@ fn distribute(
         if Instant::now() > deadline {
             let missing: Vec<&str> =
                 ACKERS.iter().filter(|n| have.iter().all(|a| a.node != **n)).map(|n| n.name()).collect();
-            bail!("no acknowledgement of schedule {} from {}", schedule.id, missing.join(", "));
+            bail!(
+                "no acknowledgement of schedule {} from {} within {limit_s} s (waits.schedule_ack_s in the rig file)",
+                schedule.id,
+                missing.join(", ")
+            );
         }
         bus.put_reliable(&bus.keys().schedule(), schedule)?;
         let until = Instant::now() + Duration::from_millis(300);
@@ -536,12 +571,24 @@ impl Session {
             }
             None => None,
         };
-        stack::wait_alive(&watch, &Node::STACK, opts.node_timeout, stack.as_mut(), &cancelled)?;
+        let waits = opts.rig.waits;
+        if waits.window_ack_s >= streaming::LOOKAHEAD_S {
+            bail!(
+                "waits.window_ack_s {} s in the rig file must be shorter than the windows' lookahead, {} s",
+                waits.window_ack_s,
+                streaming::LOOKAHEAD_S
+            );
+        }
+        let nodes_up = opts.node_timeout.unwrap_or(Duration::from_secs_f64(waits.nodes_up_s));
+        let up = stack::wait_alive(&watch, &Node::STACK, nodes_up, stack.as_mut(), &cancelled)?;
         eprintln!("all nodes up");
+        if let Some(slow) = Waited::new("nodes_up_s", nodes_up.as_secs_f64(), up).slow() {
+            eprintln!("slow: the nodes came up in {slow}");
+        }
         recorder.log(Level::Info, "all nodes up");
         // Subscribed before vision is asked, so that the twin's truth (once a second) is waiting.
         let truth = bus.subscribe::<GuqinGeometry>(&bus.keys().sim_truth_geometry())?;
-        let geometry = locate(&bus, Instant::now() + opts.node_timeout)?;
+        let geometry = locate(&bus, &waits, &cancelled)?;
         recorder.scene(&geometry);
         let vision = vision_outputs(&bus, &truth, &geometry, &opts.out)?;
         let acks = bus.subscribe::<ScheduleAck>(&bus.keys().ack_all())?;
@@ -584,7 +631,7 @@ impl Session {
         *self.current.lock().expect("schedule") = Some(head.clone());
         self.windows = windows;
         let cancel = self.cancel.clone();
-        distribute(&self.bus, &head, &self.acks, &|| cancel.load(Ordering::Relaxed))?;
+        distribute(&self.bus, &head, &self.acks, self.rig.waits.schedule_ack_s, &|| cancel.load(Ordering::Relaxed))?;
         let largest = self.windows.iter().map(|w| encode(w).len()).max().unwrap_or(0);
         eprintln!(
             "schedule {} acknowledged by {} (head {:.0} KB; {} windows of {} s to stream, the largest {:.0} KB)",
@@ -656,7 +703,7 @@ impl Session {
         let head = self.current.lock().expect("schedule").clone().filter(|h| h.id == schedule.id);
         let head = head.unwrap_or_else(|| schedule.clone());
         let windows = if head.streamed.is_some() { &self.windows[..] } else { &[] };
-        let mut feed = Feed::new(&head, windows, run_id, &ACKERS);
+        let mut feed = Feed::new(&head, windows, run_id, &ACKERS, self.rig.waits.window_ack_s);
         let mut put =
             |w: &ScheduleWindow| bus.put_reliable(&bus.keys().schedule_window(), w).map_err(|e| e.to_string());
         let mut arm_events: Vec<ArmEvent> = Vec::new();

@@ -3,7 +3,7 @@
 //! performance as a lost clock does. Pure: the session gives it the time, the bus put and the
 //! acknowledgements that came.
 
-use guqin_core::protocol::streaming::{ACK_TIMEOUT_S, LOOKAHEAD_S, REPUT_S};
+use guqin_core::protocol::streaming::{LOOKAHEAD_S, REPUT_S};
 use guqin_core::protocol::{Node, Schedule, ScheduleAck, ScheduleWindow};
 
 /// A window put and not yet taken by every node.
@@ -28,17 +28,26 @@ pub struct Feed<'a> {
     awaiting: Vec<Awaiting>,
     /// The nodes that take every window.
     takers: &'a [Node],
+    /// A window not taken by every node this long after its first put is lost, s (the rig's
+    /// `waits.window_ack_s`, shorter than `LOOKAHEAD_S`).
+    ack_s: f64,
 }
 
 impl<'a> Feed<'a> {
-    pub fn new(head: &'a Schedule, windows: &'a [ScheduleWindow], run_id: &str, takers: &'a [Node]) -> Self {
-        Feed { head, windows, run_id: run_id.to_owned(), next: 0, awaiting: Vec::new(), takers }
+    pub fn new(
+        head: &'a Schedule,
+        windows: &'a [ScheduleWindow],
+        run_id: &str,
+        takers: &'a [Node],
+        ack_s: f64,
+    ) -> Self {
+        Feed { head, windows, run_id: run_id.to_owned(), next: 0, awaiting: Vec::new(), takers, ack_s }
     }
 
     /// At `t` (s after T0): puts each window due by then (`LOOKAHEAD_S` ahead of its first
     /// command), counts the acknowledgements that came, puts again every `REPUT_S` what is not
     /// yet taken, and says why the performance must stop if a window was refused or is lost (not
-    /// taken by every node `ACK_TIMEOUT_S` after it was first put; a put that fails is retried
+    /// taken by every node `ack_s` after it was first put; a put that fails is retried
     /// until then).
     pub fn pump(
         &mut self,
@@ -64,13 +73,14 @@ impl<'a> Feed<'a> {
             }
         }
         self.awaiting.retain(|w| !w.waiting.is_empty());
-        if let Some(late) = self.awaiting.iter().find(|w| t - w.first > ACK_TIMEOUT_S) {
+        if let Some(late) = self.awaiting.iter().find(|w| t - w.first > self.ack_s) {
             let who: Vec<&str> = late.waiting.iter().map(|n| n.name()).collect();
             return Err(format!(
-                "window {} of schedule {} lost: not acknowledged by {} {ACK_TIMEOUT_S} s after it was put",
+                "window {} of schedule {} lost: not acknowledged by {} {} s after it was put (waits.window_ack_s)",
                 self.windows[late.at].index,
                 self.head.id,
-                who.join(", ")
+                who.join(", "),
+                self.ack_s
             ));
         }
         for i in 0..self.awaiting.len() {
@@ -84,7 +94,7 @@ impl<'a> Feed<'a> {
             }
         }
         match self.windows.get(self.next) {
-            Some(w) if w.starts_at(self.head) - t < LOOKAHEAD_S - ACK_TIMEOUT_S => {
+            Some(w) if w.starts_at(self.head) - t < LOOKAHEAD_S - self.ack_s => {
                 Err(format!("window {} of schedule {} could not be put in time", w.index, self.head.id))
             }
             _ => Ok(()),
@@ -109,6 +119,8 @@ mod tests {
     use guqin_core::protocol::streaming::WINDOW_S;
 
     const TAKERS: [Node; 2] = [Node::ArmLeft, Node::Audio];
+    /// The shipped rig's `waits.window_ack_s`.
+    const ACK_S: f64 = 1.0;
 
     fn split() -> (Schedule, Vec<ScheduleWindow>) {
         let events = (1..=8).map(|i| fixtures::event(i, 5, Articulation::Open, i as f64 * 0.5)).collect();
@@ -116,7 +128,7 @@ mod tests {
     }
 
     fn ack(node: Node, w: &ScheduleWindow) -> ScheduleAck {
-        ScheduleAck::of_window(node, w, Ok(()))
+        ScheduleAck::of_window(node, w, Ok::<(), String>(()))
     }
 
     /// A put that keeps what it is given.
@@ -130,7 +142,7 @@ mod tests {
     #[test]
     fn windows_go_out_a_lookahead_ahead_of_the_clock_for_the_run() {
         let (head, windows) = split();
-        let mut feed = Feed::new(&head, &windows, "1-2", &TAKERS);
+        let mut feed = Feed::new(&head, &windows, "1-2", &TAKERS, ACK_S);
         let mut sent = Vec::new();
         feed.pump(-2.5, &mut keep(&mut sent), []).unwrap();
         let ahead = |w: &ScheduleWindow| w.starts_at(&head) - -2.5;
@@ -142,21 +154,21 @@ mod tests {
     #[test]
     fn a_window_every_node_took_is_done_and_one_a_node_did_not_take_is_lost() {
         let (head, windows) = split();
-        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
+        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS, ACK_S);
         let mut sent = Vec::new();
         feed.pump(-2.5, &mut keep(&mut sent), []).unwrap();
         let acks: Vec<ScheduleAck> = sent.iter().flat_map(|w| [ack(Node::ArmLeft, w), ack(Node::Audio, w)]).collect();
         feed.pump(-2.0, &mut keep(&mut sent), acks).unwrap();
         assert_eq!(sent.len(), 4);
         let only_arm = sent[2..].iter().map(|w| ack(Node::ArmLeft, w)).collect::<Vec<_>>();
-        let lost = feed.pump(-2.0 + ACK_TIMEOUT_S + 0.01, &mut |_| Ok(()), only_arm).unwrap_err();
+        let lost = feed.pump(-2.0 + ACK_S + 0.01, &mut |_| Ok(()), only_arm).unwrap_err();
         assert!(lost.starts_with("window 3 of schedule 1 lost: not acknowledged by audio"), "{lost}");
     }
 
     #[test]
     fn a_window_not_yet_taken_is_put_again_until_taken_and_only_then() {
         let (head, windows) = split();
-        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
+        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS, ACK_S);
         let mut sent = Vec::new();
         feed.pump(-2.5, &mut keep(&mut sent), []).unwrap();
         assert_eq!(sent.len(), 2);
@@ -171,14 +183,14 @@ mod tests {
         assert_eq!(again.iter().find(|w| w.index == 2).unwrap(), &sent[1], "the same window, for the same run");
         // Taken after its re-put: it is not lost, and goes no more.
         let mut later = Vec::new();
-        feed.pump(-2.5 + ACK_TIMEOUT_S + 0.01, &mut keep(&mut later), [ack(Node::Audio, &sent[1])]).unwrap();
+        feed.pump(-2.5 + ACK_S + 0.01, &mut keep(&mut later), [ack(Node::Audio, &sent[1])]).unwrap();
         assert!(later.iter().all(|w| w.index != 2), "{:?}", later.iter().map(|w| w.index).collect::<Vec<_>>());
     }
 
     #[test]
     fn a_refused_window_stops_with_the_reason_and_a_put_that_keeps_failing_is_said() {
         let (head, windows) = split();
-        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS);
+        let mut feed = Feed::new(&head, &windows, "1-1", &TAKERS, ACK_S);
         feed.pump(-2.5, &mut |_| Ok(()), []).unwrap();
         let refused = ScheduleAck::of_window(
             Node::ArmLeft,
@@ -187,7 +199,7 @@ mod tests {
         );
         let said = feed.pump(-2.4, &mut |_| Ok(()), [refused]).unwrap_err();
         assert!(said.contains("refused window 1") && said.contains("came where window 2 was due"), "{said}");
-        let mut failing = Feed::new(&head, &windows, "1-1", &TAKERS);
+        let mut failing = Feed::new(&head, &windows, "1-1", &TAKERS, ACK_S);
         assert!(failing.pump(-2.5, &mut |_| Err("no route".into()), []).is_ok(), "retried while there is time");
         let late = failing.pump(-1.0, &mut |_| Err("no route".into()), []).unwrap_err();
         assert!(late.contains("could not be put in time"), "{late}");

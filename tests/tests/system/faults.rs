@@ -6,7 +6,6 @@
 //! CLOCK_MONOTONIC, which every process here reads. (A link taken down is in `hosts.rs`.)
 
 use std::path::Path;
-use std::sync::Mutex;
 use std::time::Duration;
 
 use audio::eval::TrialMetrics;
@@ -19,8 +18,6 @@ use system_tests::{
 };
 use transport::{Bus, BusArgs};
 
-/// One stack at a time: the twin runs in real time and these machines have two cores.
-static STACK: Mutex<()> = Mutex::new(());
 /// From a fault to the safe reaction, at most.
 const REACTION: Span = Span::from_millis(300);
 /// How far into the phrase the fault comes, after the arm starts performing (the lead-in is
@@ -44,7 +41,7 @@ fn log_time(m: &Value) -> Stamp {
 
 #[test]
 fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let (port, out) = (free_port(), tempdir("kill-right"));
     let score = scores().join("cang-hai-xiao-h7.toml");
     let guqin = spawn(
@@ -177,7 +174,7 @@ fn all_correct(out: &Path) -> TrialMetrics {
 
 #[test]
 fn a_node_restarted_between_two_runs_rejoins_and_the_next_run_plays() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let (port, out) = (free_port(), tempdir("restart"));
     let mut nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");
@@ -203,7 +200,7 @@ fn a_node_restarted_between_two_runs_rejoins_and_the_next_run_plays() {
 
 #[test]
 fn a_schedule_unfit_to_play_is_refused_by_both_arms_and_the_run_stops_naming_it() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let (port, out) = (free_port(), tempdir("refused"));
     let mut nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");
@@ -291,7 +288,7 @@ fn malformed(n: usize) -> Vec<u8> {
 
 #[test]
 fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let (port, out) = (free_port(), tempdir("storm"));
     let _nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");
@@ -365,7 +362,7 @@ fn a_storm_of_malformed_payloads_on_every_key_leaves_the_phrase_playing() {
 
 #[test]
 fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let (port, out) = (free_port(), tempdir("kill-orchestrator"));
     let _nodes = standalone_stack(port, &out);
     let hub = format!("tcp/127.0.0.1:{port}");

@@ -5,7 +5,7 @@ use guqin_core::primitives::PrimitiveLibrary;
 use run::recalibration::Queue;
 use run::records::Recalibration;
 
-use crate::calibrate::Calibrator;
+use crate::drivers::calibrate::Calibrator;
 use crate::session::{PerformOptions, Session};
 use run::calibration::Budget;
 

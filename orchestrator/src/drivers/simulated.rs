@@ -17,8 +17,8 @@ use run::calibration::Budget;
 use sim::world::WorldConfig;
 use simulate::{Sighted, Simulation};
 
-use crate::calibrate::{Scope, calibrate_on};
-use crate::perform::Performance;
+use crate::drivers::calibrate::{Scope, calibrate_on};
+use crate::drivers::perform::Performance;
 use crate::session::{PerformOptions, PlanRefused, Stage, TrialOutcome, keep_trial, say_accuracy, write_vision};
 
 pub struct SimulateOptions {

@@ -17,8 +17,8 @@ use run::RunFolder;
 use run::repertoire::{Asks, Phrase, Played, Repertoire, Stage};
 use sim::world::WorldConfig;
 
+use crate::drivers::simulated::{SimulateOptions, simulate};
 use crate::session::{PerformOptions, PlanRefused};
-use crate::simulated::{SimulateOptions, simulate};
 
 /// How the collection comes in: the tuning line for every file, else a piece's row of the
 /// table, else zheng diao; the key and the rest of the import options.
@@ -50,7 +50,7 @@ pub struct RepertoireOptions {
 /// come up, and the operator's interrupt.
 pub struct Live {
     pub bin_dir: Option<PathBuf>,
-    pub node_timeout: Duration,
+    pub node_timeout: Option<Duration>,
     pub cancel: Arc<AtomicBool>,
 }
 
@@ -174,7 +174,7 @@ fn play(opts: &RepertoireOptions, folder: &RepertoireFolder, n: usize, file: &Pa
                 auto_kappa: true,
                 ..PerformOptions::on_twin(score, rig.clone(), 1, opts.world.seed, out, None, live.node_timeout)
             };
-            crate::perform::perform(&perform, live.cancel.clone())
+            crate::drivers::perform::perform(&perform, live.cancel.clone())
                 .and_then(|p| Ok((p, run_folder.schedule().context("the schedule played")?)))
         }
     }

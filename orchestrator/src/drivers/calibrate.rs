@@ -95,7 +95,7 @@ impl<'s> Calibrator<'s> {
         budget: Budget,
         tag: &str,
     ) -> anyhow::Result<Self> {
-        let bins = crate::stack::bin_dir(opts.bin_dir.as_deref())?;
+        let bins = crate::session::stack::bin_dir(opts.bin_dir.as_deref())?;
         let dir = opts.out.join("calibration");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let c = &opts.rig.contact;

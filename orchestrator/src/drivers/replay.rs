@@ -16,9 +16,9 @@ use guqin_core::clock::{Epoch, Stamp};
 use guqin_core::protocol::{BinaryMessage, PcmFrame, PerformStart, Schedule, decode};
 use transport::{Bus, BusArgs};
 
-use crate::record::{AUDIO_TOPIC, BINARY_ENCODING, RAW_ENCODING, pcm_of};
-use crate::spool::PcmBuffer;
-use crate::viewer::Viewer;
+use crate::session::record::{AUDIO_TOPIC, BINARY_ENCODING, RAW_ENCODING, pcm_of};
+use crate::session::spool::PcmBuffer;
+use crate::view::server::Viewer;
 use run::scoring::trial_window;
 
 pub struct ReplayOptions {

@@ -5,7 +5,6 @@
 //! otherwise.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use guqin_core::clock::{Clock, MonotonicClock};
@@ -13,9 +12,6 @@ use guqin_core::protocol::{ArmEvent, ArmEventKind, Side};
 use serde_json::Value;
 use system_tests::hosts::{Hosts, unavailable};
 use system_tests::{Guard, metrics, read_mcap, scores, tempdir, wait_for_text};
-
-/// One deployment at a time: the twin runs in real time and these machines have two cores.
-static DEPLOYMENT: Mutex<()> = Mutex::new(());
 
 const HOSTS: [&str; 4] = ["operator", "sensing", "left", "right"];
 
@@ -103,7 +99,7 @@ impl Deployment {
 
 #[test]
 fn the_open_phrase_plays_across_four_hosts_as_on_loopback() {
-    let _one = DEPLOYMENT.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let Some(d) = Deployment::start("hosts") else { return };
     let out = d.dir.join("run");
     let o = d.perform(&scores().join("cang-hai-xiao-open.toml"), 2, &out).output(Duration::from_secs(180));
@@ -124,7 +120,7 @@ fn the_open_phrase_plays_across_four_hosts_as_on_loopback() {
 
 #[test]
 fn a_host_whose_link_goes_down_mid_phrase_is_cut_off_and_both_arms_stop() {
-    let _one = DEPLOYMENT.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let Some(d) = Deployment::start("link-down") else { return };
     let out = d.dir.join("run");
     let guqin = d.perform(&scores().join("cang-hai-xiao-h7.toml"), 1, &out);

@@ -86,7 +86,8 @@ pub fn perform(opts: &PerformOptions, cancel: Arc<AtomicBool>) -> anyhow::Result
             seed: Some(opts.seed),
             ..Default::default()
         });
-        let (recalibrated, done) = crate::recalibrate::recalibrate(&mut session, opts, budget, start, trial, queue)?;
+        let (recalibrated, done) =
+            crate::drivers::recalibrate::recalibrate(&mut session, opts, budget, start, trial, queue)?;
         std::fs::write(folder.primitives(), recalibrated.to_toml())?;
         let rig = Rig { primitives: Some(recalibrated.clone()), ..rig.clone() };
         schedule = session.prepare(&score, &rig)?;

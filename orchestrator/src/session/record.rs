@@ -43,8 +43,8 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use serde_json::json;
 use transport::Bus;
 
-use crate::scene::{self, quaternion, time};
-use crate::viewer::Viewer;
+use crate::view::scene::{self, quaternion, time};
+use crate::view::server::Viewer;
 
 /// Chunks are closed and written out at least this often.
 const FLUSH_EVERY: Duration = Duration::from_millis(100);

@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::Mutex;
 use std::time::Duration;
 
 use audio::eval::{Outcome, TrialMetrics};
@@ -18,16 +17,16 @@ use system_tests::{
     spawn, tempdir, trial_events,
 };
 
-/// One stack at a time: the twin runs in real time and these machines have two cores.
-static STACK: Mutex<()> = Mutex::new(());
-
 /// Runs guqin with `args`, killing it after `limit`.
 fn guqin(args: &[&str], limit: Duration) -> (Output, Duration) {
     run("guqin", args, limit)
 }
 
-/// Trials per benchmark phrase in the stack tests.
-const TRIALS: usize = 5;
+/// Trials per benchmark phrase in the stack tests: one shows that the stack plays it, five
+/// (`make soak`) measure it as Table I does.
+fn trials() -> usize {
+    system_tests::at_scale(1, 5)
+}
 
 /// A host that freezes whole now and then: every process of the stack stopped for `.1` every
 /// `.0`.
@@ -36,7 +35,7 @@ type HostStalls = (Duration, Duration);
 /// The phrase in `file`, `trials` trials, with the node binaries of `bins` (default: the
 /// build's), the host stalling as `stalls` says.
 fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: usize, stalls: Option<HostStalls>) {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let out = tempdir(file);
     let score = scores().join(file);
     let trials_arg = trials.to_string();
@@ -130,14 +129,14 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
 #[test]
 fn open_phrase_over_zenoh() {
     let bins = registered_twin_bins("open-bins");
-    perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins), TRIALS, None);
+    perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins), trials(), None);
     std::fs::remove_dir_all(&bins).ok();
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
     let bins = registered_twin_bins("h7-bins");
-    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins), TRIALS, None);
+    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins), trials(), None);
     std::fs::remove_dir_all(&bins).ok();
 }
 
@@ -146,7 +145,7 @@ fn harmonic_phrase_over_zenoh() {
 /// pitch (against what the twin's string sounded), at its pluck.
 #[test]
 fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let bins = registered_twin_bins("stopped-bins");
     let out = tempdir("stopped-run");
     let score = scores().join("examples/stopped-run.toml");
@@ -178,10 +177,12 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
 
 /// The test piece (`system_tests::piece`, 101 events) live over Zenoh, its schedule streamed in
 /// windows, at the kappa `--auto-kappa` finds: the counts its simulated run on the same seed
-/// gives, at least 99% of the notes correct and no extra.
+/// gives, at least 99% of the notes correct and no extra. Four minutes live: `make soak` (the
+/// same piece in simulated time is in `make test`, `simulate.rs`).
 #[test]
+#[ignore = "soak: a whole piece live"]
 fn the_test_piece_live_gives_the_counts_of_its_simulated_run() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("piece-live");
     let score = dir.join("piece.toml");
     std::fs::write(&score, system_tests::piece::test_piece()).unwrap();
@@ -213,7 +214,7 @@ fn the_test_piece_live_gives_the_counts_of_its_simulated_run() {
 /// slide or sway taken for a pluck.
 #[test]
 fn the_left_hands_phrase_plays_live_every_note_correct() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("left-hand-live");
     let bins = registered_twin_bins("left-hand-bins");
     let score = scores().join("left-hand.toml");
@@ -257,7 +258,7 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
     use foxglove::Decode;
     use foxglove::schemas::FrameTransforms;
     use system_tests::foxglove::Viewer;
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let out = tempdir("foxglove-live");
     let score = scores().join("cang-hai-xiao-h7.toml");
     let bins = registered_twin_bins("foxglove-bins");
@@ -368,7 +369,7 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
 #[ignore]
 fn a_stalled_foxglove_viewer_against_none_gate_latency() {
     use system_tests::foxglove::Viewer;
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let bins = registered_twin_bins("foxglove-bench-bins");
     let score = scores().join("cang-hai-xiao-h7.toml");
     for round in 0..4 {
@@ -405,7 +406,8 @@ fn a_stalled_foxglove_viewer_against_none_gate_latency() {
 
 /// A shared host freezes whole at times (this one for up to 180 ms every two minutes); the
 /// twin, the settle gate and the tactile gate take it as the world did not stall with it, so the
-/// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial.
+/// phrase still plays 25/25. Here it stalls 150 ms every 1.5 s, a dozen times a trial (one
+/// trial; two in `make soak`).
 #[test]
 fn harmonic_phrase_through_host_stalls() {
     let bins = registered_twin_bins("stalled-bins");
@@ -413,14 +415,14 @@ fn harmonic_phrase_through_host_stalls() {
         "cang-hai-xiao-h7.toml",
         true,
         Some(&bins),
-        2,
+        system_tests::at_scale(1, 2),
         Some((Duration::from_millis(1500), Duration::from_millis(150))),
     );
     std::fs::remove_dir_all(&bins).ok();
 }
 
 fn perform_with_bins(bins: &Path) -> (Output, Duration) {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let out = bins.join("run");
     let score = scores().join("cang-hai-xiao-open.toml");
     guqin(
@@ -454,7 +456,7 @@ fn a_node_crashing_at_start_is_named() {
 
 #[test]
 fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_perform_plays_with_the_library() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("calibrate");
     let score = dir.join("two.toml");
     std::fs::write(&score, "title = \"two plucks\"\n[defaults]\nfinger = \"index\"\n[[event]]\nstring = 3\nioi = 1.0\n[[event]]\nstring = 5\nioi = 1.0\nmode = \"harmonic\"\nhui = 7\n").unwrap();
@@ -525,7 +527,7 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
 
 #[test]
 fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_stores_one_perform_then_uses() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("current-calibration");
     let state = dir.join("state");
     let score = dir.join("three.toml");
@@ -557,7 +559,8 @@ fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_s
     assert!(stdout.contains(&format!("`guqin calibrate {}`", score.display())), "the fix: {stdout}");
 
     let out = dir.join("cal");
-    let args = ["calibrate", score.to_str().unwrap(), "--budget", "4", "--out", out.to_str().unwrap()];
+    // Calibrated in simulated time on the same twin (the live calibration has its own test).
+    let args = ["calibrate", score.to_str().unwrap(), "--simulate", "--budget", "4", "--out", out.to_str().unwrap()];
     let o = guqin_here(&args, Duration::from_secs(400));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -580,7 +583,7 @@ fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_s
 
 #[test]
 fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("recalibrate");
     let score = dir.join("four.toml");
     let events: String = [5, 3, 6, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 1.0\n")).collect();
@@ -629,7 +632,7 @@ fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
 
 #[test]
 fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_ms() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("hold-sweep");
     let score = dir.join("h5.toml");
     let events: String = [7, 6, 5, 4, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
@@ -670,7 +673,7 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
 
 #[test]
 fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let out = tempdir("transfer");
     let score = scores().join("cang-hai-xiao-open.toml");
     let (o, _) = guqin(
@@ -703,7 +706,7 @@ fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order(
 
 #[test]
 fn table1_scores_both_modes_against_the_reference_template() {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let out = tempdir("table1");
     // The scoring against the template on a registered twin; calibrated runs are measured by
     // bench/table1-seeds.sh (the default registration error gates out harmonics until the left
@@ -794,7 +797,7 @@ fn check_accepts_every_shipped_score_and_refuses_a_bad_one() {
 #[test]
 fn eval_scores_a_rendered_reference_and_refuses_a_corrupt_recording() {
     // The render takes both cores for seconds: not while a stack plays in real time.
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = system_tests::one_stack();
     let dir = tempdir("eval");
     let score = scores().join("cang-hai-xiao-h7.toml");
     let reference = dir.join("ref.wav");
