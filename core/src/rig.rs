@@ -417,6 +417,24 @@ mod tests {
         rig.right.hand = "linker-l20".into();
         assert_eq!(Rig::parse(&rig.to_toml().unwrap(), "written").unwrap(), rig);
     }
+
+    #[test]
+    fn a_wait_that_is_not_a_positive_time_is_refused_by_name() {
+        let text = DEFAULT_RIG_TOML.replace("geometry_s = 60.0", "geometry_s = 0.0");
+        let e = Rig::parse(&text, "r.toml").unwrap_err().to_string();
+        assert!(e.contains("waits: geometry_s 0 is not a positive number of seconds"), "{e}");
+        let text = DEFAULT_RIG_TOML.replace("[waits]\n", "[waits]\nnever_s = 1.0\n");
+        assert!(Rig::parse(&text, "r.toml").is_err(), "an unknown wait");
+    }
+
+    #[test]
+    fn an_answer_past_half_its_wait_is_slow_and_says_how_long_it_took() {
+        let quick = Waited::new("geometry_s", 60.0, std::time::Duration::from_secs(29));
+        assert_eq!(quick.slow(), None);
+        let slow = Waited::new("geometry_s", 60.0, std::time::Duration::from_millis(34_200));
+        assert_eq!(slow.slow().as_deref(), Some("34.2 s of the 60 s the rig allows (waits.geometry_s)"));
+    }
+
     use crate::geometry::GuqinGeometry;
     use crate::instrument::StringId;
 
