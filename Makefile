@@ -36,8 +36,8 @@ soak: build nextest
 	@status=0; GUQIN_SOAK=1 cargo nextest run --workspace --profile soak --run-ignored all \
 	  -E 'not test(=stack::a_stalled_foxglove_viewer_against_none_gate_latency)' || status=$$?; \
 	  python3 scripts/slowest.py "$(call JUNIT,soak)"; [ $$status -eq 0 ] || exit $$status
-	cargo run -p fuzz --bin guqin-fuzz -- all --seconds 60
-	bench/whole-piece.sh
+	"$(BIN)/guqin-fuzz" all --seconds 60
+	GUQIN_SOAK=1 bench/whole-piece.sh
 
 # The formatting rule (rustfmt.toml), clippy's lints and one direction of dependencies between
 # the modules of every crate at every depth, as CI checks them.

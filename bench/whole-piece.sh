@@ -48,13 +48,22 @@ for line in open(f"{work}/rss.txt"):
 def at(samples, t):
     return min(samples, key=lambda s: abs(s[0] - t))[1] / 1024
 print(f"{'node':<14} {'start MB':>9} {'middle MB':>10} {'end MB':>8} {'middle->end':>12}")
+growth = {}
 for name, samples in sorted(rss.items()):
     a, m, e = (at(samples, t) for t in (start, (start + end) / 2, end))
-    print(f"{name:<14} {a:>9.1f} {m:>10.1f} {e:>8.1f} {100 * (e - m) / m:>+11.1f}%")
+    growth[name] = 100 * (e - m) / m
+    print(f"{name:<14} {a:>9.1f} {m:>10.1f} {e:>8.1f} {growth[name]:>+11.1f}%")
 mcap = os.path.getsize(f"{work}/run/session.mcap") / 1e6
 wav = sum(os.path.getsize(f"{work}/run/{f}") for f in os.listdir(f"{work}/run") if f.endswith(".wav")) / 1e6
 minutes = (end - start) / 60
 print(f"recording: session.mcap {mcap:.1f} MB ({mcap / minutes:.1f} MB/min), WAV {wav:.1f} MB ({wav / minutes:.1f} MB/min)")
 m = json.load(open(f"{work}/run/metrics.json"))["trials"][0]
 print(f"trial: {m['correct']}/{m['events']} correct, missed {m['unmatched']}, wrong {m['wrong']}, extra {m['extra']}")
+# Under `make soak` (GUQIN_SOAK=1) the run must hold: 99% of the events correct, every node's
+# memory flat over the second half (at most 5% growth).
+if os.environ.get("GUQIN_SOAK") == "1":
+    grown = {n: g for n, g in growth.items() if g > 5.0}
+    if 100 * m["correct"] < 99 * m["events"] or grown:
+        sys.exit(f"whole piece: {m['correct']}/{m['events']} correct (at least 99% needed); grew more than 5%: {grown}")
+    print("whole piece: held (at least 99% correct, every node's memory flat)")
 PY
