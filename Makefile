@@ -44,4 +44,5 @@ soak: build nextest
 lint: deps
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
+	python3 scripts/module-cycles.py --self-test
 	python3 scripts/module-cycles.py

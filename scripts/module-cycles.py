@@ -11,12 +11,39 @@ check is between the children of their nearest common module. A module may use i
 its descendants freely. Code after a module's `#[cfg(test)] mod tests` is left out, the tests of
 a module being free to use what they test it with.
 
-Prints every edge with --verbose; `--root DIR` checks another tree (the script's own test)."""
+Prints every edge with --verbose; `--root DIR` checks another tree; `--self-test` checks the
+check on two small crates it writes: a circle through `super::` and a re-export (as the one that
+was in core's protocol module) must be found, the same modules without it must pass."""
 import pathlib
 import re
 import sys
 
 args = sys.argv[1:]
+if "--self-test" in args:
+    import subprocess
+    import tempfile
+
+    def check(files):
+        with tempfile.TemporaryDirectory() as d:
+            for path, text in {"Cargo.toml": "[package]\nname = \"t\"\n", **files}.items():
+                (pathlib.Path(d) / path).parent.mkdir(parents=True, exist_ok=True)
+                (pathlib.Path(d) / path).write_text(text)
+            run = subprocess.run([sys.executable, __file__, "--root", d], capture_output=True, text=True)
+            return run.returncode, run.stderr
+
+    crate = {
+        "src/lib.rs": "pub mod protocol;\n",
+        "src/protocol/mod.rs": "pub mod intake;\npub mod streaming;\npub use streaming::Streamed;\n",
+        "src/protocol/intake.rs": "use super::Streamed;\npub fn check(_: Streamed) {}\n",
+        "src/protocol/streaming.rs": "use super::intake;\npub struct Streamed;\npub fn f() { intake::check(Streamed) }\n",
+    }
+    code, err = check(crate)
+    assert code == 1 and "protocol::intake -> protocol::streaming -> protocol::intake" in err, (code, err)
+    crate["src/protocol/streaming.rs"] = "pub struct Streamed;\n"
+    code, err = check(crate)
+    assert code == 0, (code, err)
+    print("module-cycles: the self-test finds a circle through super:: and a re-export, and passes without it")
+    sys.exit(0)
 verbose = "--verbose" in args
 root = pathlib.Path(args[args.index("--root") + 1]) if "--root" in args else pathlib.Path(__file__).resolve().parent.parent
 
