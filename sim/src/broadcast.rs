@@ -4,7 +4,8 @@
 
 use guqin_core::clock::{Epoch, Span, Stamp};
 use guqin_core::geometry::GuqinGeometry;
-use guqin_core::protocol::{ArmCommand, ArmMeasurement, PcmFrame, PcmHeader, Side, TruthExcitation};
+use guqin_core::protocol::{ArmCommand, ArmMeasurement, HandCommand, PcmFrame, PcmHeader, Side, TruthExcitation};
+use guqin_core::robot::JointVector;
 
 use crate::strings::SAMPLE_RATE;
 use crate::world::{STEP_SAMPLES, World, arrival};
@@ -18,6 +19,15 @@ const RIGHT_EVERY: u64 = 2;
 const GEOMETRY_EVERY: u64 = 1000;
 /// One step on the performance clock (exact, so stamps do not drift over a long run).
 const STEP: Span = Span::from_millis(1);
+
+/// What reaches the twin's arms: a setpoint on the bus, joints from a controller's own protocol
+/// (stamped when they came), or the fingers of a hand apart from its arm.
+#[derive(Debug, Clone)]
+pub enum Arrival {
+    Arm(ArmCommand),
+    Joints { side: Side, t_ns: Stamp, q: JointVector },
+    Hand(HandCommand),
+}
 
 /// The messages one step produced.
 #[derive(Debug, Default)]
@@ -51,11 +61,16 @@ impl Broadcast {
 
     /// Advances `world` one step: the commands received so far (with the instant each arrived)
     /// enter its servos first, at their arrival in twin time (`world::arrival`).
-    pub fn step(&mut self, world: &mut World, commands: impl IntoIterator<Item = (Stamp, ArmCommand)>) -> Outbox {
+    pub fn step(&mut self, world: &mut World, commands: impl IntoIterator<Item = (Stamp, Arrival)>) -> Outbox {
         let twin_s = |at: Stamp| self.epoch.since(at);
         let now_s = world.time();
         for (received, c) in commands {
-            world.command(c.side, arrival(twin_s(c.t_ns), twin_s(received), now_s), c.q, c.extended());
+            let at = |stamp: Stamp| arrival(twin_s(stamp), twin_s(received), now_s);
+            match c {
+                Arrival::Arm(c) => world.command(c.side, at(c.t_ns), c.q, c.extended()),
+                Arrival::Joints { side, t_ns, q } => world.command_joints(side, at(t_ns), q),
+                Arrival::Hand(h) => world.command_hand(h.side, at(h.t_ns), h.extended()),
+            }
         }
         let t_ns = self.due();
         let out = world.step();
@@ -144,7 +159,7 @@ mod tests {
         let mut target = q0;
         target[0] += 0.05;
         let cmd = ArmCommand { side: Side::Right, seq: 0, t_ns: Stamp(0), q: target, finger: None, with: None };
-        b.step(&mut w, [(Stamp(0), cmd)]);
+        b.step(&mut w, [(Stamp(0), Arrival::Arm(cmd))]);
         for _ in 0..200 {
             b.step(&mut w, []);
         }

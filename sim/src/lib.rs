@@ -4,6 +4,7 @@
 
 pub mod broadcast;
 pub mod camera;
+pub mod controllers;
 pub mod node;
 pub mod render;
 pub mod reverb;

@@ -7,11 +7,15 @@ use std::time::Duration;
 
 use guqin_core::clock::{Clock, Epoch, Span, Stamp};
 use guqin_core::instrument::StringId;
-use guqin_core::protocol::{ArmCommand, Side, TruthExcitation};
+use guqin_core::protocol::{ArmCommand, HandCommand, Side, TruthExcitation};
+use guqin_core::robot::JointVector;
 use guqin_core::rig::{Rig, RigError};
 use transport::{Bus, BusError, ClockClient};
 
-use crate::broadcast::Broadcast;
+use crate::broadcast::{Arrival, Broadcast};
+use crate::controllers::TwinArm;
+use crate::controllers::elfin::ElfinController;
+use crate::controllers::ur::{Generation, UrController};
 use crate::servo::ServoParams;
 use crate::world::{World, WorldConfig};
 
@@ -58,6 +62,21 @@ pub struct TwinArgs {
     /// The camera does not see this string (as if a hand or a cloth covered it); repeatable.
     #[arg(long, value_name = "STRING", value_parser = clap::value_parser!(u8).range(1..=7))]
     pub hide_string: Vec<u8>,
+    /// Serve the left arm as a UR controller on this address (RTDE on 30004, or the port given
+    /// as ADDR:PORT; the dashboard on 29999 and the primary interface on 30001 of the same
+    /// address): its executor then drives it with `--robot ur://ADDR`.
+    #[arg(long, value_name = "ADDR")]
+    pub serve_ur: Option<String>,
+    /// Which UR controller the twin plays.
+    #[arg(long, value_enum, default_value_t = Generation::Cb3)]
+    pub controller: Generation,
+    /// Serve the right arm as an Elfin controller on this address (port 10003, or ADDR:PORT).
+    #[arg(long, value_name = "ADDR")]
+    pub serve_elfin: Option<String>,
+    /// The twin's UR controller stops sending RTDE data this many seconds after its program
+    /// starts (a controller whose stream stopped).
+    #[arg(long, value_name = "SECONDS", requires = "serve_ur")]
+    pub ur_stream_stops_after: Option<f64>,
     /// Play the instrument's sound on the default audio output instead of publishing it on
     /// audio/pcm (the audio node then listens through a real input: `--source mic`).
     #[arg(long)]
@@ -90,6 +109,40 @@ pub enum TwinError {
     Speaker(anyhow::Error),
     #[error("the camera thread panicked")]
     Camera,
+    #[error("{0}")]
+    Controller(String),
+}
+
+/// `ADDR` or `ADDR:PORT`.
+fn address(spec: &str, port: u16) -> Result<std::net::SocketAddr, TwinError> {
+    let bad = || TwinError::Controller(format!("{spec:?} is not an address (ADDR or ADDR:PORT)"));
+    match spec.parse::<std::net::SocketAddr>() {
+        Ok(a) => Ok(a),
+        Err(_) => Ok(std::net::SocketAddr::new(spec.parse().map_err(|_| bad())?, port)),
+    }
+}
+
+/// One of the twin's arms as its controller on the network has it: the true joints, and
+/// setpoints into the world at the step they arrive in.
+struct BusArm {
+    world: Arc<Mutex<World>>,
+    inbox: Arc<Mutex<Vec<(Stamp, Arrival)>>>,
+    clock: guqin_core::clock::PerformanceClock,
+    side: Side,
+}
+
+impl TwinArm for BusArm {
+    fn truth(&self) -> (JointVector, JointVector) {
+        self.world.lock().unwrap_or_else(|e| e.into_inner()).truth(self.side)
+    }
+    fn command(&self, q: JointVector) {
+        let now = self.clock.now();
+        let joints = Arrival::Joints { side: self.side, t_ns: now, q };
+        self.inbox.lock().unwrap_or_else(|e| e.into_inner()).push((now, joints));
+    }
+    fn halt(&self) {
+        self.world.lock().unwrap_or_else(|e| e.into_inner()).halt(self.side)
+    }
 }
 
 /// Runs the twin until `stop`, on the performance clock as soon as it answers.
@@ -104,16 +157,53 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
 
     // Commands arrive on Zenoh threads; they enter the physics at the next step with their
     // arrival time.
-    let inbox: Arc<Mutex<Vec<(Stamp, ArmCommand)>>> = Arc::default();
-    let _cmd_subs = [Side::Left, Side::Right]
-        .map(|side| {
-            let (inbox, clock) = (inbox.clone(), clock.clone());
-            bus.on::<ArmCommand, _>(&keys.sim_arm_cmd(side), move |c, _| {
-                inbox.lock().unwrap_or_else(|e| e.into_inner()).push((clock.now(), c));
-            })
-        })
-        .into_iter()
-        .collect::<Result<Vec<_>, _>>()?;
+    let inbox: Arc<Mutex<Vec<(Stamp, Arrival)>>> = Arc::default();
+    let mut subs = Vec::new();
+    for side in [Side::Left, Side::Right] {
+        let (arms, hands, clock) = (inbox.clone(), inbox.clone(), clock.clone());
+        let clock2 = clock.clone();
+        subs.push(bus.on::<ArmCommand, _>(&keys.sim_arm_cmd(side), move |c, _| {
+            arms.lock().unwrap_or_else(|e| e.into_inner()).push((clock.now(), Arrival::Arm(c)));
+        })?);
+        subs.push(bus.on::<HandCommand, _>(&keys.sim_hand_cmd(side), move |h, _| {
+            hands.lock().unwrap_or_else(|e| e.into_inner()).push((clock2.now(), Arrival::Hand(h)));
+        })?);
+    }
+    let arm = |side| -> Arc<dyn TwinArm> {
+        Arc::new(BusArm { world: world.clone(), inbox: inbox.clone(), clock: clock.clone(), side })
+    };
+    let ur = match &args.serve_ur {
+        Some(spec) => {
+            let at = address(spec, ur_driver::rtde::PORT)?;
+            let limits = rig.arm_model(Side::Left)?.limits;
+            let c = UrController::serve(at.ip(), at.port(), args.controller, arm(Side::Left), limits, stop.clone())
+                .map_err(|e| TwinError::Controller(e.to_string()))?;
+            println!("twin UR controller: rtde {} ({:?})", c.rtde, args.controller);
+            Some(Arc::new(c))
+        }
+        None => None,
+    };
+    if let (Some(c), Some(after)) = (&ur, args.ur_stream_stops_after) {
+        let (c, stop) = (c.clone(), stop.clone());
+        std::thread::spawn(move || {
+            while !c.playing() && !stop.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            std::thread::sleep(Duration::from_secs_f64(after));
+            c.halt_stream();
+        });
+    }
+    let elfin = match &args.serve_elfin {
+        Some(spec) => {
+            let at = address(spec, elfin_driver::protocol::PORT)?;
+            let model = rig.arm_model(Side::Right)?;
+            let c = ElfinController::serve(at.ip(), at.port(), arm(Side::Right), model, stop.clone())
+                .map_err(|e| TwinError::Controller(e.to_string()))?;
+            println!("twin Elfin controller: {}", c.addr);
+            Some(c)
+        }
+        None => None,
+    };
 
     let camera = {
         let (bus, world, stop, clock) = (bus.clone(), world.clone(), stop.clone(), clock.clone());
@@ -161,6 +251,12 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
         }
     }
     camera.join().map_err(|_| TwinError::Camera)??;
+    if let Some(c) = ur.and_then(|c| Arc::try_unwrap(c).ok()) {
+        c.join();
+    }
+    if let Some(c) = elfin {
+        c.join();
+    }
     tracing::info!("twin stopped");
     Ok(())
 }

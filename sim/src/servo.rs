@@ -30,7 +30,8 @@ pub struct Servo {
     q: JointVector,
     target: JointVector,
     fingers: Extended,
-    pending: VecDeque<(f64, JointVector, Extended)>,
+    /// Setpoints on their way: joints, fingers, or both.
+    pending: VecDeque<(f64, Option<JointVector>, Option<Extended>)>,
     noise: SeededRng,
     /// Commands that asked for a position outside the limits (clamped).
     pub clamped: u64,
@@ -52,21 +53,45 @@ impl Servo {
 
     /// A setpoint that reached the controller's network interface at time `t` (s).
     pub fn command(&mut self, t: f64, q: JointVector, fingers: Extended) {
-        self.pending.push_back((t + self.params.latency_s, q, fingers));
+        self.pending.push_back((t + self.params.latency_s, Some(q), Some(fingers)));
+    }
+
+    /// Joints alone, from a controller's own protocol.
+    pub fn joints(&mut self, t: f64, q: JointVector) {
+        self.pending.push_back((t + self.params.latency_s, Some(q), None));
+    }
+
+    /// The hand's fingers alone.
+    pub fn hand(&mut self, t: f64, fingers: Extended) {
+        self.pending.push_back((t + self.params.latency_s, None, Some(fingers)));
+    }
+
+    /// Stops where the arm is (a protective stop, stopj): what was on its way is dropped.
+    pub fn halt(&mut self) {
+        self.pending.retain(|(_, q, _)| q.is_none());
+        self.target = self.q;
+    }
+
+    /// The position the servo is driving to.
+    pub fn target(&self) -> JointVector {
+        self.target
     }
 
     /// Advances the controller to time `t` by `dt`.
     pub fn step(&mut self, t: f64, dt: f64) {
         while self.pending.front().is_some_and(|(at, _, _)| *at <= t) {
             let (_, q, fingers) = self.pending.pop_front().expect("checked");
-            for (i, l) in self.limits.iter().enumerate() {
+            for (i, l) in self.limits.iter().enumerate().filter(|_| q.is_some()) {
+                let q = q.expect("filtered");
                 let c = q[i].clamp(l.lower, l.upper);
                 if c != q[i] {
                     self.clamped += 1;
                 }
                 self.target[i] = c;
             }
-            self.fingers = fingers;
+            if let Some(f) = fingers {
+                self.fingers = f;
+            }
         }
         let a = 1.0 - (-dt / self.params.tau_s).exp();
         for i in 0..ARM_DOF {

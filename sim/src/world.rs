@@ -246,6 +246,28 @@ impl World {
         self.arm_mut(side).servo.command(t, q, fingers);
     }
 
+    /// Joints alone from a controller's own protocol, arrived at twin time `t`.
+    pub fn command_joints(&mut self, side: Side, t: f64, q: JointVector) {
+        self.arm_mut(side).servo.joints(t, q);
+    }
+
+    /// The hand's fingers alone, arrived at twin time `t`.
+    pub fn command_hand(&mut self, side: Side, t: f64, fingers: Extended) {
+        self.arm_mut(side).servo.hand(t, fingers);
+    }
+
+    /// Stops one arm where it is (its controller's protective stop or stopj).
+    pub fn halt(&mut self, side: Side) {
+        self.arm_mut(side).servo.halt();
+    }
+
+    /// One arm's true joints and the position its servo drives to: what a controller knows
+    /// exactly, unlike the noisy `measure`.
+    pub fn truth(&self, side: Side) -> (JointVector, JointVector) {
+        let servo = &self.arms[usize::from(side == Side::Right)].servo;
+        (servo.q(), servo.target())
+    }
+
     /// Encoder reading and extended finger of one arm (a chord's first, thumb first).
     pub fn measure(&mut self, side: Side) -> (JointVector, Option<Finger>) {
         let servo = &mut self.arm_mut(side).servo;

@@ -26,7 +26,7 @@ use guqin_core::protocol::{
 use guqin_core::rig::{Rig, RigError};
 use guqin_core::robot::{ARM_DOF, JointLimit};
 use run::scoring::{Captured, lead_s, trial_window};
-use sim::broadcast::Broadcast;
+use sim::broadcast::{Arrival, Broadcast};
 use sim::camera::Imaging;
 use sim::world::{World, WorldConfig};
 
@@ -228,7 +228,7 @@ struct Stepped {
 impl Simulation {
     /// One step of the twin with `commands` (each with the instant it arrived), its sound heard.
     fn step(&mut self, commands: Vec<(Stamp, ArmCommand)>) -> Stepped {
-        let out = self.broadcast.step(&mut self.world, commands);
+        let out = self.broadcast.step(&mut self.world, commands.into_iter().map(|(t, c)| (t, Arrival::Arm(c))));
         self.clock.advance(STEP);
         let heard = match &out.pcm {
             Some(frame) => {

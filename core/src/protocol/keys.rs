@@ -143,7 +143,12 @@ impl Keys {
             Node::Audio => vec![self.audio_event().into(), self.audio_pcm().into(), self.ack(node).into()],
             Node::ArmLeft | Node::ArmRight => {
                 let side = if node == Node::ArmLeft { Side::Left } else { Side::Right };
-                vec![self.key(&format!("arm/{side}/**")), self.ack(node).into(), self.sim_arm_cmd(side).into()]
+                vec![
+                    self.key(&format!("arm/{side}/**")),
+                    self.ack(node).into(),
+                    self.sim_arm_cmd(side).into(),
+                    self.sim_hand_cmd(side).into(),
+                ]
             }
             Node::Sim => vec![self.audio_pcm().into(), self.key("sim/arm/*/meas"), self.sim_truth_all()],
         }
@@ -279,6 +284,9 @@ keys! {
     /// Joint setpoints to the twin's controller: ArmCommand.
     sim_arm_cmd(side: Side) -> Topic<ArmCommand> = format!("sim/arm/{side}/cmd");
     table ["sim/arm/left/cmd" (Side::Left), "sim/arm/right/cmd" (Side::Right)];
+    /// The fingers to the twin's hand, when the arm is on its own protocol: HandCommand.
+    sim_hand_cmd(side: Side) -> Topic<HandCommand> = format!("sim/hand/{side}/cmd");
+    table ["sim/hand/left/cmd" (Side::Left), "sim/hand/right/cmd" (Side::Right)];
     /// Measured joints from the twin's controller: ArmMeasurement.
     sim_arm_meas(side: Side) -> Topic<ArmMeasurement> = format!("sim/arm/{side}/meas");
     table ["sim/arm/left/meas" (Side::Left), "sim/arm/right/meas" (Side::Right)];

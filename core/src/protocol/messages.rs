@@ -43,6 +43,7 @@ message! {
     FrameRequest => "frame_request",
     GuqinGeometry => "guqin_geometry",
     ArmCommand => "arm_command",
+    HandCommand => "hand_command",
     ArmMeasurement => "arm_measurement",
     TruthExcitation => "truth_excitation",
     PcmHeader => "pcm_frame",
@@ -575,6 +576,29 @@ pub enum AcousticKind {
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct FrameRequest {}
+
+/// The fingers a hand extends from the instant `t_ns` on, for a hand apart from its arm's
+/// controller (an arm on its own protocol, the twin's hand on the bus).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HandCommand {
+    pub side: Side,
+    pub seq: u64,
+    pub t_ns: Stamp,
+    pub finger: Option<Finger>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with: Option<Finger>,
+}
+
+impl HandCommand {
+    pub fn new(side: Side, seq: u64, t_ns: Stamp, fingers: Extended) -> HandCommand {
+        let mut out = fingers.iter();
+        HandCommand { side, seq, t_ns, finger: out.next(), with: out.next() }
+    }
+
+    pub fn extended(&self) -> Extended {
+        Extended::of(self.finger.into_iter().chain(self.with))
+    }
+}
 
 /// Joint setpoint for a controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
