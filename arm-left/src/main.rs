@@ -8,7 +8,8 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use executor::touch::{Touch, Toucher};
-use executor::{BusLink, Executor, SimBackend};
+use executor::robot::{Driver, RobotArgs, RobotBackend, TwinHand};
+use executor::{Backend, BusLink, Executor, SimBackend};
 use guqin_core::protocol::{Node, Ping, Side};
 use transport::{ClockClient, NodeArgs, NodeStart};
 
@@ -17,23 +18,37 @@ use transport::{ClockClient, NodeArgs, NodeStart};
 struct Cli {
     #[command(flatten)]
     node: NodeArgs,
+    #[command(flatten)]
+    robot: RobotArgs,
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    if cli.robot.serve_read_only()? {
+        return Ok(());
+    }
     let NodeStart { bus, rig, stop } = transport::start(Node::ArmLeft, &cli.node)?;
     let clock = ClockClient::spawn(bus.clone(), Duration::from_millis(250)).clock();
     let link = Arc::new(BusLink { bus: bus.clone(), side: Side::Left, clock: clock.clone() });
     let touch = Touch::new(link.clone(), rig.gating);
-    let mut backend = {
+    // The hand's tactile sensor, read with the twin's measurements, goes out as the tactile stream.
+    let tactile = {
         let (bus, touch) = (bus.clone(), touch.clone());
-        SimBackend::new(bus.clone(), Side::Left, move |m| {
+        move |m: &guqin_core::protocol::ArmMeasurement| {
             if let Some(sample) = touch.on_measurement(m)
                 && let Err(e) = bus.put(&bus.keys().tactile(), &sample)
             {
                 tracing::warn!(error = %e, "tactile sample not sent");
             }
-        })?
+        }
+    };
+    let mut backend: Box<dyn Backend> = match cli.robot.url(rig.left.controller.as_deref())? {
+        Some(url) => {
+            let driver = Driver::connect(url, false).with_context(|| format!("the left arm at {url}"))?;
+            let hand = TwinHand::new(bus.clone(), Side::Left, tactile)?;
+            Box::new(RobotBackend { driver, hand, clock: clock.clone() })
+        }
+        None => Box::new(SimBackend::new(bus.clone(), Side::Left, tactile)?),
     };
     let gates = {
         let (bus, stop) = (bus.clone(), stop.clone());
@@ -43,6 +58,6 @@ fn main() -> anyhow::Result<()> {
     let _ping = bus.answer::<Ping, Ping, _>(&bus.keys().gate_ping(), |p| p)?;
     let mut role = Toucher::new(link, rig.gating.eps_arm);
     let model = rig.arm_model(Side::Left)?;
-    Executor { side: Side::Left, bus, clock, model, backend: &mut backend, stop }.run(&mut role)?;
+    Executor { side: Side::Left, bus, clock, model, backend: backend.as_mut(), stop }.run(&mut role)?;
     gates.join().ok().context("the gate thread panicked")?
 }

@@ -70,6 +70,9 @@ pub struct ArmConfig {
     pub link_radius: f64,
     /// Servo rate of the controller, Hz.
     pub rate_hz: f64,
+    /// The arm's real controller (`ur://HOST`, `elfin://HOST`); none: the twin's arm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<String>,
 }
 
 /// A finger of a hand model.

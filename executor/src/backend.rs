@@ -1,5 +1,5 @@
-//! The hardware an executor drives. `SimBackend` talks to the twin's controller over the bus; a
-//! real driver implements the same trait.
+//! The hardware an executor drives. `SimBackend` talks to the twin's controller over the bus;
+//! `robot::RobotBackend` drives a real arm's controller on its own protocol.
 
 use std::sync::{Arc, Mutex};
 
@@ -14,6 +14,11 @@ pub trait Backend {
     fn send(&mut self, t: Stamp, q: &JointVector, fingers: Extended) -> anyhow::Result<()>;
     /// The latest joint measurement.
     fn measured(&self) -> Option<Measured>;
+    /// What stopped the arm (a lost connection, a controller fault, a protective stop), once
+    /// something has: the arm then takes no more commands.
+    fn fault(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Measured joints and the performance-clock instant they were measured at.

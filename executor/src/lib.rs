@@ -4,6 +4,7 @@
 //! for the left), so that an arm binary only wires them to its bus.
 
 pub mod backend;
+pub mod robot;
 pub mod link;
 pub mod pluck;
 pub mod touch;
@@ -444,6 +445,8 @@ impl Executor<'_> {
         while let Some(due) = playing.next() {
             let stop = if self.stop.load(Ordering::Relaxed) {
                 Some("executor stopped".to_owned())
+            } else if let Some(f) = self.backend.fault() {
+                Some(format!("{}: {f}", self.node()))
             } else if let Some(a) = aborts.drain().into_iter().next() {
                 Some(format!("abort: {}", a.reason))
             } else {
@@ -536,6 +539,10 @@ impl Executor<'_> {
             self.event(event, ArmEventKind::Retracted { after_ms: 0.0 });
             return Ok(());
         };
+        if self.backend.fault().is_some() {
+            // Its controller has stopped it and takes no more commands.
+            return Ok(());
+        }
         // Off the strings first (reported as soon as it is), then home.
         let lift = lift_off(traj, t + traj.latency_s);
         if let Some(target) = lift {

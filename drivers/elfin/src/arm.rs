@@ -123,7 +123,7 @@ impl Link {
 
 #[derive(Default)]
 struct Shared {
-    state: Mutex<Option<ElfinState>>,
+    state: Mutex<Option<(ElfinState, Instant)>>,
     target: Mutex<Option<[f64; 6]>>,
     fault: Mutex<Option<String>>,
     stop: AtomicBool,
@@ -183,7 +183,7 @@ impl ElfinArm {
 
     fn spawn(mut link: Link, cfg: &ElfinConfig, first: ElfinState, servo: bool) -> ElfinArm {
         let shared = Arc::new(Shared::default());
-        *lock(&shared.state) = Some(first);
+        *lock(&shared.state) = Some((first, Instant::now()));
         let period = Duration::from_secs_f64(cfg.servo_time_s);
         let addr = link.addr;
         let worker = {
@@ -205,14 +205,15 @@ impl ElfinArm {
                             params.extend(q.iter().map(|x| number(x.to_degrees())));
                             link.call("PushServoJ", &params)?;
                         }
-                        let mut s = lock(&shared.state).unwrap_or(first);
+                        let mut s = lock(&shared.state).map_or(first, |(s, _)| s);
                         if k % STATE_EVERY == 0 {
                             s = link.state()?;
                         } else {
                             s.q = link.joints()?;
                         }
-                        *lock(&shared.state) = Some(s);
-                        if s.error || s.emergency_stop {
+                        *lock(&shared.state) = Some((s, Instant::now()));
+                        // Read-only, a fault is shown, not acted on.
+                        if servo && (s.error || s.emergency_stop) {
                             let c = s.error_code;
                             let what = if s.emergency_stop { "emergency stop".to_owned() } else { format!("error {c} ({})", code::meaning(c)) };
                             return Err(ElfinError::Fail { command: format!("the motion ({what})"), code: c });
@@ -247,7 +248,8 @@ impl ElfinArm {
         *lock(&self.shared.target) = Some(q);
     }
 
-    pub fn state(&self) -> Option<ElfinState> {
+    /// The newest state read, and when.
+    pub fn state(&self) -> Option<(ElfinState, Instant)> {
         *lock(&self.shared.state)
     }
 

@@ -46,7 +46,7 @@ const SILENCE_MIN: Duration = Duration::from_millis(40);
 
 #[derive(Default)]
 struct Shared {
-    state: Mutex<Option<RobotState>>,
+    state: Mutex<Option<(RobotState, Instant)>>,
     target: Mutex<Option<[f64; 6]>>,
     fault: Mutex<Option<String>>,
     stop: AtomicBool,
@@ -131,7 +131,7 @@ impl UrArm {
                         }
                     };
                     last = Instant::now();
-                    *lock(&shared.state) = Some(state);
+                    *lock(&shared.state) = Some((state, last));
                     let Some(w) = writer.as_mut() else { continue };
                     playing |= state.runtime_state == RUNTIME_PLAYING;
                     let why = if state.safety_mode != SAFETY_MODE_NORMAL {
@@ -161,8 +161,8 @@ impl UrArm {
         *lock(&self.shared.target) = Some(q);
     }
 
-    /// The newest state the controller sent.
-    pub fn state(&self) -> Option<RobotState> {
+    /// The newest state the controller sent, and when it came.
+    pub fn state(&self) -> Option<(RobotState, Instant)> {
         *lock(&self.shared.state)
     }
 

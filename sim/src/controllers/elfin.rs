@@ -406,7 +406,7 @@ mod tests {
         }
         let moved = arm.truth().0[0] - home[0];
         assert!(moved > 0.06, "joint 1 moved {moved} rad");
-        let read = elfin.state().unwrap().q;
+        let read = elfin.state().unwrap().0.q;
         assert!((read[1] - home[1]).abs() < 1e-5, "ReadActPos gives the joints first, in degrees");
         drop(elfin);
         stop.store(true, Ordering::Relaxed);

@@ -183,7 +183,7 @@ struct Recipe {
 /// What one RTDE client gets: the handshake, then data at its rate.
 fn rtde_session(stream: TcpStream, shared: Arc<Shared>) {
     let peer = stream.peer_addr().ok();
-    if stream.set_write_timeout(Some(WRITE_TIMEOUT)).is_err() {
+    if stream.set_write_timeout(Some(WRITE_TIMEOUT)).and_then(|()| stream.set_nodelay(true)).is_err() {
         return;
     }
     let Ok(mut reading) = stream.try_clone() else { return };
