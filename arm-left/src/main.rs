@@ -44,7 +44,8 @@ fn main() -> anyhow::Result<()> {
     };
     let mut backend: Box<dyn Backend> = match cli.robot.url(rig.left.controller.as_deref())? {
         Some(url) => {
-            let driver = Driver::connect(url, false).with_context(|| format!("the left arm at {url}"))?;
+            let up = Duration::from_secs_f64(rig.waits.nodes_up_s);
+            let driver = Driver::connect_within(url, up).with_context(|| format!("the left arm at {url}"))?;
             let hand = TwinHand::new(bus.clone(), Side::Left, tactile)?;
             Box::new(RobotBackend { driver, hand, clock: clock.clone() })
         }

@@ -33,7 +33,8 @@ fn main() -> anyhow::Result<()> {
     let mut role = Plucker::new(link, rig.gating.eps_arm, &rig.waits);
     let mut backend: Box<dyn Backend> = match cli.robot.url(rig.right.controller.as_deref())? {
         Some(url) => {
-            let driver = Driver::connect(url, false).with_context(|| format!("the right arm at {url}"))?;
+            let up = Duration::from_secs_f64(rig.waits.nodes_up_s);
+            let driver = Driver::connect_within(url, up).with_context(|| format!("the right arm at {url}"))?;
             let hand = TwinHand::new(bus.clone(), Side::Right, |_| {})?;
             Box::new(RobotBackend { driver, hand, clock: clock.clone() })
         }

@@ -118,6 +118,18 @@ impl Driver {
         })
     }
 
+    /// `connect`, trying again while nothing answers at `url` (a controller still booting, a
+    /// twin still starting), for up to `limit`.
+    pub fn connect_within(url: RobotUrl, limit: Duration) -> anyhow::Result<Driver> {
+        let until = Instant::now() + limit;
+        loop {
+            match Driver::connect(url, false) {
+                Err(e) if Instant::now() < until && unreachable(&e) => std::thread::sleep(Duration::from_millis(200)),
+                other => return other,
+            }
+        }
+    }
+
     fn set_target(&self, q: JointVector) {
         match self {
             Driver::Ur(a) => a.set_target(q),
@@ -173,6 +185,11 @@ impl Driver {
             Driver::Elfin(a) => a.period,
         }
     }
+}
+
+fn unreachable(e: &anyhow::Error) -> bool {
+    matches!(e.downcast_ref(), Some(ur_driver::UrError::Connect { .. }))
+        || matches!(e.downcast_ref(), Some(elfin_driver::ElfinError::Connect { .. }))
 }
 
 /// Connects to `url` read-only and prints what the arm says at its rate until `stop`; the arm is

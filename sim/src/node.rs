@@ -150,9 +150,6 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
     let world = Arc::new(Mutex::new(World::new(rig, &args.config())?));
     let keys = bus.keys().clone();
     let sync = ClockClient::spawn(bus.clone(), Duration::from_millis(250));
-    if !sync.wait_synced(Duration::from_secs(10)) {
-        tracing::warn!("no performance clock yet; running on the local clock until it answers");
-    }
     let clock = sync.clock();
 
     // Commands arrive on Zenoh threads; they enter the physics at the next step with their
@@ -205,6 +202,11 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
         None => None,
     };
 
+    // The controllers serve at once (their executors connect as they start); the world waits
+    // for the performance clock.
+    if !sync.wait_synced(Duration::from_secs(10)) {
+        tracing::warn!("no performance clock yet; running on the local clock until it answers");
+    }
     let camera = {
         let (bus, world, stop, clock) = (bus.clone(), world.clone(), stop.clone(), clock.clone());
         let (cam, model) = (rig.camera, rig.guqin.model.clone());

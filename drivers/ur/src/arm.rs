@@ -32,13 +32,18 @@ impl UrConfig {
         UrConfig {
             host,
             rtde_port,
-            read_timeout_ms: crate::reverse::READ_TIMEOUT_MS,
+            read_timeout_ms: READ_TIMEOUT_MS,
             lookahead_s: 0.03,
             gain: 2000.0,
             connect_timeout: Duration::from_secs(3),
         }
     }
 }
+
+/// The program's read timeout this driver asks for, ms: URCL's 20 ms leaves a PC no room for a
+/// scheduling hiccup (a loaded two-core host misses it, and the arm stops mid-phrase); within
+/// 100 ms the arm holds its last setpoint, and past it stops.
+pub const READ_TIMEOUT_MS: i32 = 100;
 
 /// Silence on RTDE longer than this many controller steps (and at least `SILENCE_MIN`) is a fault.
 const SILENT_STEPS: f64 = 5.0;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use orchestrator::drivers::perform::perform;
-use orchestrator::session::{Listen, PerformOptions};
+use orchestrator::session::{Arms, Listen, PerformOptions};
 use run::calibration::Budget;
 
 use super::shared;
@@ -31,6 +31,11 @@ pub struct Args {
     /// output and input (the twin on the speaker, the audio node on the microphone).
     #[arg(long, value_enum, default_value = "twin")]
     listen: Listen,
+    /// How the executors reach the twin's arms: setpoints on the bus, or their real drivers
+    /// against the twin speaking each controller's protocol (UR RTDE and external control,
+    /// Han's Elfin protocol) on a loopback address it picks and prints.
+    #[arg(long, value_enum, default_value = "bus")]
+    arms: Arms,
     /// Join a deployment with this Zenoh configuration (e.g. config/operator.json5).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -70,6 +75,7 @@ impl Args {
             bin_dir: self.bin_dir,
             node_timeout: self.node_timeout.map(Duration::from_secs),
             listen: self.listen,
+            arms: self.arms,
             recalibrate: self.recalibrate.then(Budget::default),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
             auto_kappa: play.auto_kappa,

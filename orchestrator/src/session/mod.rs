@@ -49,6 +49,8 @@ pub struct PerformOptions {
     /// How long the nodes may take to come up, when not the rig's `waits.nodes_up_s`.
     pub node_timeout: Option<Duration>,
     pub listen: Listen,
+    /// How the local stack's executors reach the twin's arms.
+    pub arms: Arms,
     /// Between trials, recalibrate what the last trial queued (`guqin perform --recalibrate`).
     pub recalibrate: Option<run::calibration::Budget>,
     /// A schedule compiled already (`guqin plan --out`), played as it is instead of planning.
@@ -90,6 +92,7 @@ impl PerformOptions {
             bin_dir: None,
             node_timeout,
             listen: Listen::Twin,
+            arms: Arms::Bus,
             recalibrate: None,
             schedule: None,
             auto_kappa: false,
@@ -106,6 +109,17 @@ pub enum Listen {
     /// As on a rig: the twin plays on the default audio output, the audio node listens on the
     /// default input and publishes what it hears on audio/pcm.
     Mic,
+}
+
+/// How the local stack's executors reach the twin's arms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Arms {
+    /// Setpoints on the bus to the twin's controllers.
+    Bus,
+    /// The real drivers: the twin serves its left arm as a UR and its right arm as an Elfin on
+    /// a loopback address of this run's own, and each executor drives its arm over the
+    /// controller's protocol.
+    Protocol,
 }
 
 /// Acknowledgements needed before a start.
@@ -554,10 +568,23 @@ impl Session {
                 let rig_file = opts.out.join("rig.toml");
                 std::fs::write(&rig_file, opts.rig.to_toml()?)?;
                 let rig_file = rig_file.to_string_lossy().into_owned();
+                let controllers = match opts.arms {
+                    Arms::Bus => None,
+                    Arms::Protocol => {
+                        let at = stack::free_loopback()?;
+                        eprintln!("the twin's arms as controllers: ur://{at} (UR CB3), elfin://{at} (Elfin)");
+                        Some(at)
+                    }
+                };
                 let extra = |n: Node| {
-                    let mut args: Vec<String> = match n {
-                        Node::Sim => vec!["--seed".to_owned(), seed.clone()],
-                        Node::Audio if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
+                    let mut args: Vec<String> = match (n, controllers) {
+                        (Node::Sim, Some(at)) => ["--seed", &seed, "--serve-ur", &at.to_string(), "--serve-elfin", &at.to_string()]
+                            .map(String::from)
+                            .to_vec(),
+                        (Node::ArmLeft, Some(at)) => vec!["--robot".to_owned(), format!("ur://{at}")],
+                        (Node::ArmRight, Some(at)) => vec!["--robot".to_owned(), format!("elfin://{at}")],
+                        (Node::Sim, None) => vec!["--seed".to_owned(), seed.clone()],
+                        (Node::Audio, _) if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
                         _ => vec![],
                     };
                     args.extend(["--rig-file".to_owned(), rig_file.clone()]);
@@ -735,10 +762,25 @@ impl Session {
                 })
             });
             let fed = feed.pump(epoch.since(now), &mut put, self.acks.drain());
+            // An arm that stops on its own (its controller faulted, its connection lost) stops
+            // the run; its controller has stopped it, so it is not waited on to retract.
+            let mut stopped = None;
+            for e in listeners.arm_events.drain() {
+                finished[usize::from(e.side == Side::Right)] |= matches!(e.kind, ArmEventKind::Finished);
+                if let ArmEventKind::SafetyStop { reason } = &e.kind
+                    && stopped.is_none()
+                {
+                    stopped = Some((reason.clone(), Some(Node::arm(e.side))));
+                }
+                arm_events.push(e);
+            }
             let reason = if self.cancel.load(Ordering::Relaxed) {
                 Some(("operator interrupt".to_owned(), None))
             } else {
-                gone.map(|n| (format!("{n} went away mid-phrase"), Some(n))).or(silent).or(fed.err().map(|r| (r, None)))
+                gone.map(|n| (format!("{n} went away mid-phrase"), Some(n)))
+                    .or(stopped)
+                    .or(silent)
+                    .or(fed.err().map(|r| (r, None)))
             };
             if let Some((reason, gone)) = reason {
                 let abort = PerformAbort { run_id: run_id.to_owned(), reason: reason.clone() };
@@ -750,10 +792,6 @@ impl Session {
                 arm_events.extend(settle(listeners, gone));
                 aborted = Some((reason, gone));
                 break;
-            }
-            for e in listeners.arm_events.drain() {
-                finished[usize::from(e.side == Side::Right)] |= matches!(e.kind, ArmEventKind::Finished);
-                arm_events.push(e);
             }
             truth.extend(listeners.truth.drain());
             tactile.extend(listeners.tactile.drain());

@@ -20,6 +20,21 @@ pub fn free_ports(n: usize) -> anyhow::Result<Vec<u16>> {
     listeners.iter().map(|l| Ok(l.local_addr()?.port())).collect()
 }
 
+/// A loopback address (127.x.y.z) on which the controllers' fixed ports (RTDE 30004, the
+/// dashboard 29999, the primary interface 30001, Han's 10003) are all free.
+pub fn free_loopback() -> anyhow::Result<std::net::Ipv4Addr> {
+    let pid = std::process::id();
+    for k in 0..200u32 {
+        let n = pid.wrapping_mul(2_654_435_761).wrapping_add(k.wrapping_mul(40_503));
+        let at = std::net::Ipv4Addr::new(127, 2 + (n % 250) as u8, (n >> 8) as u8, 1 + (n >> 16) as u8 % 250);
+        let free = [30004, 29999, 30001, 10003].iter().all(|p| std::net::TcpListener::bind((at, *p)).is_ok());
+        if free {
+            return Ok(at);
+        }
+    }
+    bail!("no loopback address with the controllers' ports free")
+}
+
 pub fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
