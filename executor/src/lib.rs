@@ -284,6 +284,8 @@ pub fn outside_limits(limits: &[JointLimit; ARM_DOF], q: &JointVector) -> Option
 /// What a performance listens to besides the clock.
 struct Inboxes<'a> {
     aborts: &'a transport::Inbox<PerformAbort>,
+    /// The other arm's events: its safety stop stops this arm too.
+    peer: &'a transport::Inbox<ArmEvent>,
     windows: &'a transport::Inbox<ScheduleWindow>,
     alive: &'a transport::AliveWatch,
 }
@@ -315,6 +317,7 @@ impl Executor<'_> {
         let schedules = self.bus.subscribe::<Schedule>(&keys.schedule())?;
         let starts = self.bus.subscribe::<PerformStart>(&keys.perform_start())?;
         let aborts = self.bus.subscribe::<PerformAbort>(&keys.perform_abort())?;
+        let peer = self.bus.subscribe::<ArmEvent>(&keys.arm_event(self.side.other()))?;
         let windows = self.bus.subscribe::<ScheduleWindow>(&keys.schedule_window())?;
         let alive = self.bus.watch_alive()?;
         let last_tick = Arc::new(AtomicI64::new(0));
@@ -340,7 +343,7 @@ impl Executor<'_> {
                     Some(s) if s.id == start.schedule_id => {
                         let s = s.clone();
                         aborts.drain();
-                        let inboxes = Inboxes { aborts: &aborts, windows: &windows, alive: &alive };
+                        let inboxes = Inboxes { aborts: &aborts, peer: &peer, windows: &windows, alive: &alive };
                         self.perform(&s, &start, role, &inboxes, &last_tick)?;
                     }
                     _ => tracing::warn!(schedule = start.schedule_id, "start for a schedule this arm does not hold"),
@@ -424,11 +427,13 @@ impl Executor<'_> {
         inboxes: &Inboxes,
         last_tick: &AtomicI64,
     ) -> anyhow::Result<()> {
-        let Inboxes { aborts, windows, alive } = inboxes;
-        // Nodes that came and went, and aborts, before this start concern earlier runs (a peer
-        // restarted between runs has come back, or the start would not have come).
+        let Inboxes { aborts, peer: peer_events, windows, alive } = inboxes;
+        // Nodes that came and went, aborts and the other arm's stops before this start concern
+        // earlier runs (a peer restarted between runs has come back, or the start would not
+        // have come).
         while alive.recv_timeout(Duration::ZERO).is_some() {}
         aborts.drain();
+        peer_events.drain();
         let side = self.side;
         let mut held = Streaming::new(schedule.clone());
         let epoch = Epoch(start.epoch_ns);
@@ -449,6 +454,11 @@ impl Executor<'_> {
                 Some(format!("{}: {f}", self.node()))
             } else if let Some(a) = aborts.drain().into_iter().next() {
                 Some(format!("abort: {}", a.reason))
+            } else if let Some(why) = peer_events.drain().into_iter().find_map(|e| match e.kind {
+                ArmEventKind::SafetyStop { reason } => Some(reason),
+                _ => None,
+            }) {
+                Some(format!("{peer} stopped: {why}"))
             } else {
                 // The peer arm or the orchestrator vanishing stops this arm too.
                 std::iter::from_fn(|| alive.recv_timeout(Duration::ZERO)).find_map(|e| match e {

@@ -74,8 +74,9 @@ pub struct TwinArgs {
     #[arg(long, value_name = "ADDR")]
     pub serve_elfin: Option<String>,
     /// The twin's UR controller stops sending RTDE data this many seconds after its program
-    /// starts (a controller whose stream stopped).
-    #[arg(long, value_name = "SECONDS", requires = "serve_ur")]
+    /// starts (a controller whose stream stopped; a run started by `guqin perform` takes it
+    /// from the environment).
+    #[arg(long, value_name = "SECONDS", env = "GUQIN_TWIN_UR_STREAM_STOPS_AFTER")]
     pub ur_stream_stops_after: Option<f64>,
     /// Play the instrument's sound on the default audio output instead of publishing it on
     /// audio/pcm (the audio node then listens through a real input: `--source mic`).

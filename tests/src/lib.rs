@@ -256,6 +256,27 @@ pub fn pid_of(binary: &str, marker: &str) -> Option<i32> {
     })
 }
 
+/// A Python with ur_rtde (PyPI `ur-rtde`, Universal Robots' RTDE client library by SDU
+/// Robotics), in a venv under ~/.cache made on first use.
+pub fn python_with_ur_rtde() -> PathBuf {
+    static READY: Mutex<Option<PathBuf>> = Mutex::new(None);
+    python_venv(&READY, "guqin-ur-rtde-venv", &["ur-rtde==1.6.5"], "import rtde_receive")
+}
+
+/// A loopback address of this test's own (127.x.y.z) on which the robot controllers' fixed
+/// ports (RTDE 30004, dashboard 29999, primary 30001, Han's 10003) are free.
+pub fn controller_address() -> std::net::Ipv4Addr {
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    loop {
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let pid = std::process::id();
+        let at = std::net::Ipv4Addr::new(127, 3 + (pid % 200) as u8, (pid / 200 % 250) as u8, 2 + (n % 250) as u8);
+        if [30004, 29999, 30001, 10003].iter().all(|p| std::net::TcpListener::bind((at, *p)).is_ok()) {
+            return at;
+        }
+    }
+}
+
 /// Waits until `path` holds `text` (a log line, say), up to `limit`.
 pub fn wait_for_text(path: &Path, text: &str, limit: Duration) -> bool {
     let end = Instant::now() + limit;

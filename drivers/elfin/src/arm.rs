@@ -178,6 +178,7 @@ impl ElfinArm {
         }
         let first = link.state()?;
         link.call("StartServo", &["0".into(), number(cfg.servo_time_s), number(cfg.lookahead_s)])?;
+        tracing::info!(addr = %link.addr, servo_time_s = cfg.servo_time_s, "the Elfin is up, streaming PushServoJ");
         Ok(ElfinArm::spawn(link, cfg, first, true))
     }
 

@@ -4,6 +4,7 @@
 //! `.config/nextest.toml`'s to say.
 
 mod access;
+mod arms;
 mod clock_sync;
 mod docs;
 mod faulted_recordings;
