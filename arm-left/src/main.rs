@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use executor::touch::{Touch, Toucher};
 use executor::robot::{Driver, RobotArgs, RobotBackend, TwinHand};
+use executor::touch::{Touch, Toucher};
 use executor::{Backend, BusLink, Executor, SimBackend};
 use guqin_core::protocol::{Node, Ping, Side};
 use transport::{ClockClient, NodeArgs, NodeStart};

@@ -66,6 +66,10 @@ pub struct ArmConfig {
     pub home: JointVector,
     /// Per-joint acceleration limit, rad/s^2 (URDF carries position and velocity limits).
     pub accel_limit: f64,
+    /// Per-joint velocity limits, rad/s, in place of the URDF's (the arm's own, with their
+    /// source in the rig file).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_limit: Option<JointVector>,
     /// Radius of the capsule around each link for collision checks, metres.
     pub link_radius: f64,
     /// Servo rate of the controller, Hz.
@@ -402,11 +406,17 @@ impl Rig {
         let arm = self.arm(side);
         let xml = shipped_urdf(&arm.robot)
             .ok_or_else(|| RigError::UnknownRobot { rig: self.name.clone(), robot: arm.robot.clone() })?;
-        ArmModel::from_urdf(xml, &arm.base_link, &arm.tip_link).map_err(|source| RigError::Robot {
+        let mut model = ArmModel::from_urdf(xml, &arm.base_link, &arm.tip_link).map_err(|source| RigError::Robot {
             rig: self.name.clone(),
             side,
             source,
-        })
+        })?;
+        if let Some(v) = arm.velocity_limit {
+            for (limit, v) in model.limits.iter_mut().zip(v) {
+                limit.velocity = v;
+            }
+        }
+        Ok(model)
     }
 }
 

@@ -4,9 +4,9 @@
 //! for the left), so that an arm binary only wires them to its bus.
 
 pub mod backend;
-pub mod robot;
 pub mod link;
 pub mod pluck;
+pub mod robot;
 pub mod touch;
 
 use std::sync::Arc;

@@ -27,10 +27,29 @@ pub enum Target {
     /// `Schedule::validate` and the executor's stepping: schedules as they arrive at an arm
     /// (the corpus holds scores, planned into the seeds).
     Schedule,
+    /// What the UR driver reads: RTDE packages from a controller (every reply type, the data
+    /// package's fields by its recipe) and dashboard answers.
+    Ur,
+    /// What a UR controller (the twin's) reads: RTDE requests, programs sent to it, and the
+    /// reverse interface's messages.
+    UrController,
+    /// What the Elfin driver reads: Han's replies, split from the byte stream.
+    Elfin,
+    /// What an Elfin controller (the twin's) reads: Han's requests, split from the byte stream.
+    ElfinController,
 }
 
 impl Target {
-    pub const ALL: [Target; 4] = [Target::Score, Target::Message, Target::Wav, Target::Schedule];
+    pub const ALL: [Target; 8] = [
+        Target::Score,
+        Target::Message,
+        Target::Wav,
+        Target::Schedule,
+        Target::Ur,
+        Target::UrController,
+        Target::Elfin,
+        Target::ElfinController,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -38,6 +57,10 @@ impl Target {
             Target::Message => "message",
             Target::Wav => "wav",
             Target::Schedule => "schedule",
+            Target::Ur => "ur",
+            Target::UrController => "ur-controller",
+            Target::Elfin => "elfin",
+            Target::ElfinController => "elfin-controller",
         }
     }
 
@@ -55,6 +78,27 @@ impl Target {
             Target::Schedule => {
                 let _ = decode::<Schedule>(input).map(|s| schedule::intake(&s, Default::default(), 0.5));
             }
+            Target::Ur => ur_packages(input, |kind, payload| {
+                if let Ok(ur_driver::rtde::Reply::Data { fields, .. }) = ur_driver::rtde::Reply::decode(kind, payload) {
+                    let types = recipe_types();
+                    let _ = ur_driver::rtde::decode_fields(&types, &fields);
+                }
+            }),
+            Target::UrController => {
+                ur_packages(input, |kind, payload| {
+                    let _ = ur_driver::rtde::Request::decode(kind, payload);
+                });
+                let _ = ur_driver::script::Program::recognise(&String::from_utf8_lossy(input));
+                for chunk in input.chunks_exact(ur_driver::reverse::MESSAGE_LEN) {
+                    let _ = ur_driver::reverse::Message::decode(chunk.try_into().expect("exact chunk"));
+                }
+            }
+            Target::Elfin => elfin_messages(input, |m| {
+                let _ = elfin_driver::protocol::Reply::parse(m);
+            }),
+            Target::ElfinController => elfin_messages(input, |m| {
+                let _ = elfin_driver::protocol::Request::parse(m);
+            }),
         }
     }
 
@@ -64,6 +108,32 @@ impl Target {
             std::fs::read_dir(root.join(self.name()))?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>()?;
         files.sort();
         files.iter().map(std::fs::read).collect()
+    }
+}
+
+/// Every framed RTDE package in `input`, read as a stream is, until one does not frame.
+fn ur_packages(input: &[u8], mut each: impl FnMut(u8, &[u8])) {
+    let mut rest = input;
+    while let Ok((kind, payload)) = ur_driver::rtde::read_package(&mut rest) {
+        each(kind, &payload);
+    }
+}
+
+/// The UR driver's output recipe, as a controller names its types.
+fn recipe_types() -> Vec<ur_driver::rtde::VarType> {
+    let v = ur_driver::rtde::Version { major: 3, minor: 15, bugfix: 0, build: 0 };
+    ur_driver::client::RECIPE.iter().filter_map(|n| ur_driver::rtde::output_type(n, v)).collect()
+}
+
+/// Every message in `input` as a TCP stream delivers it, in chunks of 7 bytes.
+fn elfin_messages(input: &[u8], mut each: impl FnMut(&str)) {
+    let mut buf = Vec::new();
+    for chunk in input.chunks(7) {
+        buf.extend_from_slice(chunk);
+        match elfin_driver::protocol::take_messages(&mut buf) {
+            Ok(messages) => messages.iter().for_each(|m| each(m)),
+            Err(_) => buf.clear(),
+        }
     }
 }
 
@@ -96,6 +166,7 @@ fn decode_all(bytes: &[u8]) {
         FrameRequest,
         GuqinGeometry,
         ArmCommand,
+        HandCommand,
         ArmMeasurement,
         TruthExcitation,
         PcmHeader,

@@ -572,9 +572,10 @@ mod tests {
     #[test]
     fn auto_kappa_slows_the_left_hands_approach_where_no_kappa_would_do() {
         // String 7 stopped near hui 4.6, string 1 open, string 1 stopped at hui 5.62: at any
-        // kappa the 80 ms approach to the last note asks the UR5's wrist 1 for more than its
-        // acceleration limit.
+        // kappa an 80 ms approach to the last note (and a 50 ms release) asks the UR5's wrist 1
+        // for more than its acceleration limit.
         let mut req = request("cang-hai-xiao-open.toml");
+        (req.rig.contact.approach_s, req.rig.contact.release_s) = (0.08, 0.05);
         let toml = "kappa = 6\n[defaults]\nfinger = \"index\"\n\
                     [[event]]\nstring = 7\nioi = 1.0\nmode = \"stopped\"\nhui = 4.568\n\
                     [[event]]\nstring = 1\nioi = 0.5\n\
@@ -583,7 +584,7 @@ mod tests {
         for kappa in [6.0, 12.0] {
             req.score.kappa = kappa;
             let err = compile(&req).unwrap_err();
-            assert!(matches!(err, PlanError::Trajectory { event: 3, side: Side::Left, .. }), "kappa {kappa}: {err}");
+            assert!(matches!(err, PlanError::Trajectory { side: Side::Left, .. }), "kappa {kappa}: {err}");
         }
         let slowed = feasible(&req).unwrap();
         let c = (&slowed.rig.contact, &req.rig.contact);
@@ -699,17 +700,19 @@ mod tests {
             kappa * 1.2
         );
         assert!(kappa < 1.0);
-        // At that kappa the left arm binds, and the plan names the joint limit behind its travel.
+        // At that kappa an arm binds (within the arms' true limits the right hand's cycle is the
+        // longer), and the plan names the joint limit behind its travel.
         req.score.kappa = kappa;
         let s = compile(&req).unwrap();
-        assert_eq!(s.events[0].binding, Bound::LeftArm);
+        let bound = s.events[0].binding;
+        assert!(matches!(bound, Bound::LeftArm | Bound::RightArm), "{bound}");
         let limit = s.events[0].binding_limit.expect("a joint limit binds");
-        eprintln!("binding: {} ({limit})", s.events[0].binding);
+        eprintln!("binding: {bound} ({limit})");
         assert!((1..=6).contains(&limit.joint));
         // Faster than that is refused naming the bound and the limit.
         req.score.kappa *= 0.95;
         let err = compile(&req).unwrap_err();
-        assert!(matches!(err, PlanError::Infeasible { event: 1, bound: Bound::LeftArm, limit: Some(_), .. }), "{err}");
+        assert!(matches!(err, PlanError::Infeasible { event: 1, bound: b, limit: Some(_), .. } if b == bound), "{err}");
         assert!(err.to_string().contains(&format!("its travel set by {limit}")), "{err}");
     }
 

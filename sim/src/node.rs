@@ -8,8 +8,8 @@ use std::time::Duration;
 use guqin_core::clock::{Clock, Epoch, Span, Stamp};
 use guqin_core::instrument::StringId;
 use guqin_core::protocol::{ArmCommand, HandCommand, Side, TruthExcitation};
-use guqin_core::robot::JointVector;
 use guqin_core::rig::{Rig, RigError};
+use guqin_core::robot::JointVector;
 use transport::{Bus, BusError, ClockClient};
 
 use crate::broadcast::{Arrival, Broadcast};

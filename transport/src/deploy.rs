@@ -186,7 +186,12 @@ mod tests {
         let left = rule("put-arm-left").unwrap();
         assert_eq!(
             left["key_exprs"],
-            json!(["guqin/default/arm/left/**", "guqin/default/ack/arm-left", "guqin/default/sim/arm/left/cmd"])
+            json!([
+                "guqin/default/arm/left/**",
+                "guqin/default/ack/arm-left",
+                "guqin/default/sim/arm/left/cmd",
+                "guqin/default/sim/hand/left/cmd"
+            ])
         );
         assert_eq!(
             rule("put-orchestrator").unwrap()["key_exprs"],

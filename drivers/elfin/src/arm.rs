@@ -58,7 +58,8 @@ struct Link {
 impl Link {
     fn open(cfg: &ElfinConfig) -> Result<Link, ElfinError> {
         let addr = SocketAddr::new(cfg.host, cfg.port);
-        let stream = TcpStream::connect_timeout(&addr, cfg.connect_timeout).map_err(|e| ElfinError::Connect { addr, source: e })?;
+        let stream = TcpStream::connect_timeout(&addr, cfg.connect_timeout)
+            .map_err(|e| ElfinError::Connect { addr, source: e })?;
         let io = |e| ElfinError::Io { addr, source: e };
         stream.set_nodelay(true).map_err(io)?;
         stream.set_read_timeout(Some(cfg.connect_timeout)).map_err(io)?;
@@ -83,7 +84,9 @@ impl Link {
         };
         match Reply::parse(&msg).map_err(|e| ElfinError::Protocol { addr, source: e })? {
             Reply::Ok { name: n, values } if n == name => Ok(values),
-            Reply::Fail { name: n, code } if n == name || n == "errorcmd" => Err(ElfinError::Fail { command: name.into(), code }),
+            Reply::Fail { name: n, code } if n == name || n == "errorcmd" => {
+                Err(ElfinError::Fail { command: name.into(), code })
+            }
             _ => Err(ElfinError::WrongReply { asked: name.into(), got: msg }),
         }
     }
@@ -159,7 +162,9 @@ impl ElfinArm {
         link.call("StartMaster", &[])?;
         // Both names are in use (HANS-EN's GrpPowerOn, newer firmware's GrpEnable).
         match link.call("GrpEnable", &["0".into()]) {
-            Err(ElfinError::Fail { code: code::INVALID_COMMAND, .. }) => link.call("GrpPowerOn", &["0".into()]).map(drop)?,
+            Err(ElfinError::Fail { code: code::INVALID_COMMAND, .. }) => {
+                link.call("GrpPowerOn", &["0".into()]).map(drop)?
+            }
             other => other.map(drop)?,
         }
         if link.state()?.error {
@@ -216,7 +221,11 @@ impl ElfinArm {
                         // Read-only, a fault is shown, not acted on.
                         if servo && (s.error || s.emergency_stop) {
                             let c = s.error_code;
-                            let what = if s.emergency_stop { "emergency stop".to_owned() } else { format!("error {c} ({})", code::meaning(c)) };
+                            let what = if s.emergency_stop {
+                                "emergency stop".to_owned()
+                            } else {
+                                format!("error {c} ({})", code::meaning(c))
+                            };
                             return Err(ElfinError::Fail { command: format!("the motion ({what})"), code: c });
                         }
                         Ok(())

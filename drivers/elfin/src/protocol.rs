@@ -115,7 +115,8 @@ impl Reply {
         match fields.get(1).map(String::as_str) {
             Some("OK") => Ok(Reply::Ok { name, values: fields[2..].to_vec() }),
             Some("Fail") => {
-                let code = fields.get(2).and_then(|c| c.parse().ok()).ok_or_else(|| ProtocolError::NoCode(msg.into()))?;
+                let code =
+                    fields.get(2).and_then(|c| c.parse().ok()).ok_or_else(|| ProtocolError::NoCode(msg.into()))?;
                 Ok(Reply::Fail { name, code })
             }
             // HRIF also meets `errorcmd,...`: the controller did not take the message at all.

@@ -128,7 +128,9 @@ impl RtdeClient {
             other => return Err(c.refused(format!("no controller version ({other:?})"))),
         };
         if c.version < OLDEST {
-            return Err(c.refused(format!("controller {} is older than {OLDEST}, the oldest this driver supports", c.version)));
+            return Err(
+                c.refused(format!("controller {} is older than {OLDEST}, the oldest this driver supports", c.version))
+            );
         }
         c.frequency = if c.version.major < 5 { CB3_HZ } else { E_SERIES_HZ };
         let names: Vec<String> = RECIPE.iter().map(|s| (*s).to_owned()).collect();
@@ -141,14 +143,16 @@ impl RtdeClient {
         if !missing.is_empty() {
             return Err(c.refused(format!("the controller does not know {}", missing.join(", "))));
         }
-        let in_use: Vec<&str> = RECIPE.iter().zip(&types).filter(|(_, t)| *t == rtde::IN_USE).map(|(n, _)| *n).collect();
+        let in_use: Vec<&str> =
+            RECIPE.iter().zip(&types).filter(|(_, t)| *t == rtde::IN_USE).map(|(n, _)| *n).collect();
         if !in_use.is_empty() {
             return Err(c.refused(format!("{} already in use by another client", in_use.join(", "))));
         }
         if types.len() != RECIPE.len() {
             return Err(c.refused(format!("{} types for {} outputs", types.len(), RECIPE.len())));
         }
-        c.types = types.iter().map(|t| VarType::parse(t)).collect::<Result<_, _>>().map_err(|e| c.refused(e.to_string()))?;
+        c.types =
+            types.iter().map(|t| VarType::parse(t)).collect::<Result<_, _>>().map_err(|e| c.refused(e.to_string()))?;
         c.recipe = recipe;
         match c.ask(Request::Start)? {
             Reply::Started { accepted: true } => Ok(c),
@@ -181,7 +185,8 @@ impl RtdeClient {
     }
 
     fn read(&mut self) -> Result<Reply, UrError> {
-        let (kind, payload) = rtde::read_package(&mut self.stream).map_err(|e| UrError::Rtde { addr: self.addr, source: e })?;
+        let (kind, payload) =
+            rtde::read_package(&mut self.stream).map_err(|e| UrError::Rtde { addr: self.addr, source: e })?;
         let reply = Reply::decode(kind, &payload).map_err(|e| UrError::Rtde { addr: self.addr, source: e })?;
         if let Reply::Text(t) = &reply {
             tracing::info!(source = %t.source, level = t.level, "controller: {}", t.message);
@@ -202,11 +207,102 @@ impl RtdeClient {
                     let e = rtde::RtdeError::WrongRecipe { got: recipe, expected: self.recipe };
                     return Err(UrError::Rtde { addr: self.addr, source: e });
                 }
-                let values =
-                    rtde::decode_fields(&self.types, &fields).map_err(|e| UrError::Rtde { addr: self.addr, source: e })?;
+                let values = rtde::decode_fields(&self.types, &fields)
+                    .map_err(|e| UrError::Rtde { addr: self.addr, source: e })?;
                 return RobotState::from_values(&values)
                     .ok_or_else(|| self.refused("the recipe's types are not the ones asked for".into()));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+    use std::net::TcpListener;
+
+    /// A controller that answers the handshake as `answer` says, once.
+    fn fake(answer: impl FnOnce(&mut TcpStream) + Send + 'static) -> SocketAddr {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = l.local_addr().unwrap();
+        std::thread::spawn(move || {
+            let (mut s, _) = l.accept().unwrap();
+            answer(&mut s);
+            std::thread::sleep(Duration::from_millis(200));
+        });
+        addr
+    }
+
+    fn reply(s: &mut TcpStream, r: Reply) {
+        let _ = rtde::read_package(s).unwrap();
+        rtde::send_reply(s, &r).unwrap();
+    }
+
+    fn version(major: u32, minor: u32) -> Reply {
+        Reply::ControllerVersion(Version { major, minor, bugfix: 0, build: 0 })
+    }
+
+    fn refusal(addr: SocketAddr) -> String {
+        match RtdeClient::connect(addr, Duration::from_secs(2)) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("connected"),
+        }
+    }
+
+    #[test]
+    fn an_old_controller_a_missing_variable_and_one_in_use_are_refused_with_the_reason() {
+        let old = fake(|s| {
+            reply(s, Reply::ProtocolVersion { accepted: true });
+            reply(s, version(3, 2));
+        });
+        assert!(refusal(old).contains("controller 3.2.0.0 is older than 3.4.0.0"));
+        let missing = fake(|s| {
+            reply(s, Reply::ProtocolVersion { accepted: true });
+            reply(s, version(3, 15));
+            let mut types = vec!["DOUBLE".to_owned(); RECIPE.len()];
+            types[6] = rtde::NOT_FOUND.into();
+            reply(s, Reply::OutputsSetup { recipe: 1, types });
+        });
+        assert!(refusal(missing).contains("does not know runtime_state"));
+        let in_use = fake(|s| {
+            reply(s, Reply::ProtocolVersion { accepted: true });
+            reply(s, version(5, 11));
+            let mut types = vec!["DOUBLE".to_owned(); RECIPE.len()];
+            types[1] = rtde::IN_USE.into();
+            reply(s, Reply::OutputsSetup { recipe: 1, types });
+        });
+        assert!(refusal(in_use).contains("actual_q already in use"));
+        let v1 = fake(|s| reply(s, Reply::ProtocolVersion { accepted: false }));
+        assert!(refusal(v1).contains("protocol version 2 not accepted"));
+    }
+
+    #[test]
+    fn garbage_a_wrong_size_and_a_silent_peer_are_errors_not_panics() {
+        let garbage = fake(|s| {
+            let _ = rtde::read_package(s);
+            s.write_all(&[0, 1, 0xff, 0xee]).unwrap();
+        });
+        assert!(refusal(garbage).contains("shorter than its 3-byte header"));
+        let wrong = fake(|s| {
+            let _ = rtde::read_package(s);
+            s.write_all(&rtde::frame(rtde::REQUEST_PROTOCOL_VERSION, &[1, 2, 3])).unwrap();
+        });
+        let e = refusal(wrong);
+        assert!(e.contains("payload of 6 bytes, expected 4"), "{e}");
+        let unknown = fake(|s| {
+            let _ = rtde::read_package(s);
+            s.write_all(&rtde::frame(b'Z', &[])).unwrap();
+        });
+        assert!(refusal(unknown).contains("unknown package type 0x5a"));
+        let silent = fake(|s| {
+            let _ = rtde::read_package(s);
+            std::thread::sleep(Duration::from_secs(3));
+        });
+        let started = std::time::Instant::now();
+        let e = refusal(silent);
+        assert!(started.elapsed() < Duration::from_secs(3), "{e}");
+        let nobody = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+        assert!(refusal(nobody).contains(&format!("cannot reach the UR controller at {nobody}")));
     }
 }

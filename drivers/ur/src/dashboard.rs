@@ -55,11 +55,7 @@ impl Dashboard {
     /// Asks `command` and expects an answer that starts with `expected`.
     fn expect(&mut self, command: &str, expected: &str) -> Result<(), UrError> {
         let a = self.ask(command)?;
-        if a.starts_with(expected) {
-            Ok(())
-        } else {
-            Err(UrError::Dashboard(format!("{command:?} answered {a:?}")))
-        }
+        if a.starts_with(expected) { Ok(()) } else { Err(UrError::Dashboard(format!("{command:?} answered {a:?}"))) }
     }
 
     pub fn power_on(&mut self) -> Result<(), UrError> {

@@ -209,14 +209,29 @@ pub enum Request {
 /// A package from the controller to the client.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reply {
-    ProtocolVersion { accepted: bool },
+    ProtocolVersion {
+        accepted: bool,
+    },
     ControllerVersion(Version),
     /// The recipe id and one type name per requested name (`NOT_FOUND`, `IN_USE` among them).
-    OutputsSetup { recipe: u8, types: Vec<String> },
-    InputsSetup { recipe: u8, types: Vec<String> },
-    Started { accepted: bool },
-    Paused { accepted: bool },
-    Data { recipe: u8, fields: Vec<u8> },
+    OutputsSetup {
+        recipe: u8,
+        types: Vec<String>,
+    },
+    InputsSetup {
+        recipe: u8,
+        types: Vec<String>,
+    },
+    Started {
+        accepted: bool,
+    },
+    Paused {
+        accepted: bool,
+    },
+    Data {
+        recipe: u8,
+        fields: Vec<u8>,
+    },
     Text(TextMessage),
 }
 
@@ -281,7 +296,11 @@ fn names(b: &[u8]) -> Result<Vec<String>, RtdeError> {
 }
 
 fn exact<const N: usize>(kind: u8, b: &[u8]) -> Result<[u8; N], RtdeError> {
-    b.try_into().map_err(|_| RtdeError::WrongSize { kind: kind as char, len: b.len() + HEADER, expected: format!("{}", N + HEADER) })
+    b.try_into().map_err(|_| RtdeError::WrongSize {
+        kind: kind as char,
+        len: b.len() + HEADER,
+        expected: format!("{}", N + HEADER),
+    })
 }
 
 fn recipe_types(kind: u8, b: &[u8]) -> Result<(u8, Vec<String>), RtdeError> {
@@ -341,7 +360,11 @@ impl Request {
             }
             SETUP_OUTPUTS => {
                 if b.len() < 8 {
-                    return Err(RtdeError::WrongSize { kind: 'O', len: b.len() + HEADER, expected: "at least 11".into() });
+                    return Err(RtdeError::WrongSize {
+                        kind: 'O',
+                        len: b.len() + HEADER,
+                        expected: "at least 11".into(),
+                    });
                 }
                 let frequency = f64::from_be_bytes(b[..8].try_into().expect("8 bytes"));
                 Request::SetupOutputs { frequency, names: names(&b[8..])? }
@@ -471,12 +494,34 @@ pub fn output_type(name: &str, version: Version) -> Option<VarType> {
         if version.major < 5 { v >= cb3 } else { v >= e }
     };
     let t = match name {
-        "timestamp" | "actual_execution_time" | "speed_scaling" | "target_speed_fraction" | "actual_momentum"
-        | "actual_main_voltage" | "actual_robot_voltage" | "actual_robot_current" | "standard_analog_input0"
-        | "standard_analog_input1" | "standard_analog_output0" | "standard_analog_output1" => Double,
-        "target_q" | "target_qd" | "target_qdd" | "target_current" | "target_moment" | "actual_q" | "actual_qd"
-        | "actual_current" | "joint_control_output" | "actual_TCP_pose" | "actual_TCP_speed" | "actual_TCP_force"
-        | "target_TCP_pose" | "target_TCP_speed" | "joint_temperatures" | "actual_joint_voltage"
+        "timestamp"
+        | "actual_execution_time"
+        | "speed_scaling"
+        | "target_speed_fraction"
+        | "actual_momentum"
+        | "actual_main_voltage"
+        | "actual_robot_voltage"
+        | "actual_robot_current"
+        | "standard_analog_input0"
+        | "standard_analog_input1"
+        | "standard_analog_output0"
+        | "standard_analog_output1" => Double,
+        "target_q"
+        | "target_qd"
+        | "target_qdd"
+        | "target_current"
+        | "target_moment"
+        | "actual_q"
+        | "actual_qd"
+        | "actual_current"
+        | "joint_control_output"
+        | "actual_TCP_pose"
+        | "actual_TCP_speed"
+        | "actual_TCP_force"
+        | "target_TCP_pose"
+        | "target_TCP_speed"
+        | "joint_temperatures"
+        | "actual_joint_voltage"
         | "actual_current_as_torque" => Vector6d,
         "actual_digital_input_bits" | "actual_digital_output_bits" => Uint64,
         "robot_mode" | "safety_mode" => Int32,
@@ -526,7 +571,10 @@ mod tests {
     fn every_package_round_trips() {
         round_trip_request(Request::ProtocolVersion(2));
         round_trip_request(Request::ControllerVersion);
-        round_trip_request(Request::SetupOutputs { frequency: 125.0, names: vec!["timestamp".into(), "actual_q".into()] });
+        round_trip_request(Request::SetupOutputs {
+            frequency: 125.0,
+            names: vec!["timestamp".into(), "actual_q".into()],
+        });
         round_trip_request(Request::SetupInputs { names: vec!["input_int_register_0".into()] });
         round_trip_request(Request::Start);
         round_trip_request(Request::Pause);
@@ -556,7 +604,12 @@ mod tests {
 
     #[test]
     fn fields_decode_in_recipe_order_and_sizes_are_checked() {
-        let values = vec![Value::Double(1.5), Value::Vector6d([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), Value::Int32(-1), Value::Uint32(2)];
+        let values = vec![
+            Value::Double(1.5),
+            Value::Vector6d([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+            Value::Int32(-1),
+            Value::Uint32(2),
+        ];
         let types: Vec<VarType> = values.iter().map(Value::var_type).collect();
         let b = encode_fields(&values);
         assert_eq!(b.len(), 8 + 48 + 4 + 4);

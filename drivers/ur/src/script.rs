@@ -61,7 +61,8 @@ mod tests {
 
     #[test]
     fn the_program_is_recognised_and_no_other() {
-        let p = Program { host: "127.0.0.1".into(), port: 45123, lookahead_s: 0.03, gain: 2000.0, first_timeout_s: 1.0 };
+        let p =
+            Program { host: "127.0.0.1".into(), port: 45123, lookahead_s: 0.03, gain: 2000.0, first_timeout_s: 1.0 };
         let text = p.text();
         assert!(text.contains("socket_open(\"127.0.0.1\", 45123"));
         assert_eq!(Program::recognise(&text), Some(p));

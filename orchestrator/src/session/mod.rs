@@ -578,9 +578,11 @@ impl Session {
                 };
                 let extra = |n: Node| {
                     let mut args: Vec<String> = match (n, controllers) {
-                        (Node::Sim, Some(at)) => ["--seed", &seed, "--serve-ur", &at.to_string(), "--serve-elfin", &at.to_string()]
-                            .map(String::from)
-                            .to_vec(),
+                        (Node::Sim, Some(at)) => {
+                            ["--seed", &seed, "--serve-ur", &at.to_string(), "--serve-elfin", &at.to_string()]
+                                .map(String::from)
+                                .to_vec()
+                        }
                         (Node::ArmLeft, Some(at)) => vec!["--robot".to_owned(), format!("ur://{at}")],
                         (Node::ArmRight, Some(at)) => vec!["--robot".to_owned(), format!("elfin://{at}")],
                         (Node::Sim, None) => vec!["--seed".to_owned(), seed.clone()],

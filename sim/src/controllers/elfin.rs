@@ -11,8 +11,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use elfin_driver::protocol::{self, FSM_DISABLED, FSM_MOVING, FSM_READY, Reply, Request, code, number};
-use guqin_core::robot::{ARM_DOF, ArmModel, JointVector};
 use guqin_core::robot::min_jerk;
+use guqin_core::robot::{ARM_DOF, ArmModel, JointVector};
 
 use super::{SpeedGuard, TwinArm, lock};
 
@@ -67,7 +67,13 @@ pub struct ElfinController {
 
 impl ElfinController {
     /// Serves on `host:port`; the arm starts powered off.
-    pub fn serve(host: IpAddr, port: u16, arm: Arc<dyn TwinArm>, model: ArmModel, stop: Arc<AtomicBool>) -> std::io::Result<ElfinController> {
+    pub fn serve(
+        host: IpAddr,
+        port: u16,
+        arm: Arc<dyn TwinArm>,
+        model: ArmModel,
+        stop: Arc<AtomicBool>,
+    ) -> std::io::Result<ElfinController> {
         let l = TcpListener::bind((host, port))
             .map_err(|e| std::io::Error::new(e.kind(), format!("Elfin controller on {host}:{port}: {e}")))?;
         l.set_nonblocking(true)?;
@@ -145,7 +151,10 @@ fn session(mut stream: TcpStream, shared: &Shared) {
             Ok(messages) => match messages.first() {
                 Some(m) => {
                     if messages.len() > 1 {
-                        tracing::warn!(dropped = messages.len() - 1, "Elfin controller: messages sent together; the rest dropped");
+                        tracing::warn!(
+                            dropped = messages.len() - 1,
+                            "Elfin controller: messages sent together; the rest dropped"
+                        );
                     }
                     match Request::parse(m) {
                         Ok(r) => handle(shared, &r),
@@ -176,7 +185,12 @@ fn flag(b: bool) -> String {
 
 /// Joints in degrees from `params[from..from + 6]`, checked against the limits.
 fn joints(shared: &Shared, params: &[String], from: usize) -> Result<JointVector, i32> {
-    let deg: Vec<f64> = params.get(from..from + ARM_DOF).ok_or(code::PARAMETER)?.iter().map(|p| p.parse().map_err(|_| code::PARAMETER)).collect::<Result<_, _>>()?;
+    let deg: Vec<f64> = params
+        .get(from..from + ARM_DOF)
+        .ok_or(code::PARAMETER)?
+        .iter()
+        .map(|p| p.parse().map_err(|_| code::PARAMETER))
+        .collect::<Result<_, _>>()?;
     let q: JointVector = std::array::from_fn(|j| deg[j].to_radians());
     let inside = shared.model.limits.iter().zip(q).all(|(l, x)| x.is_finite() && (l.lower..=l.upper).contains(&x));
     if inside { Ok(q) } else { Err(code::OVER_JOINT_LIMIT) }
@@ -244,7 +258,13 @@ fn handle(shared: &Shared, r: &Request) -> Reply {
         "GrpInterrupt" | "GrpContinue" => ok(name, vec![]),
         "ReadCurFSM" => ok(name, vec![s.fsm(moving).to_string()]),
         "ReadMoveState" => {
-            let state = if s.error_code != 0 { 1025 } else if moving || s.servo.is_some() { code::IN_MOTION } else { 0 };
+            let state = if s.error_code != 0 {
+                1025
+            } else if moving || s.servo.is_some() {
+                code::IN_MOTION
+            } else {
+                0
+            };
             ok(name, vec![state.to_string()])
         }
         "ReadRobotState" => ok(
@@ -307,7 +327,12 @@ fn handle(shared: &Shared, r: &Request) -> Reply {
                 _ if moving => fail(name, code::IN_MOTION),
                 (Some(t), Some(l)) if (SERVO_TIME_S.0..=SERVO_TIME_S.1).contains(&t) && (0.0..=1.0).contains(&l) => {
                     let guard = SpeedGuard::new(shared.model.limits, q);
-                    s.servo = Some(Servoing { period: Duration::from_secs_f64(t), lookahead_s: l, last: Instant::now(), guard });
+                    s.servo = Some(Servoing {
+                        period: Duration::from_secs_f64(t),
+                        lookahead_s: l,
+                        last: Instant::now(),
+                        guard,
+                    });
                     ok(name, vec![])
                 }
                 _ => fail(name, code::PARAMETER),
@@ -347,7 +372,8 @@ fn move_joints(shared: &Shared, from: JointVector, to: JointVector, ratio: f64) 
         .map(|j| (to[j] - from[j]).abs() * 1.875 / (0.5 * shared.model.limits[j].velocity * ratio))
         .fold(0.1, f64::max);
     shared.moving.store(true, Ordering::SeqCst);
-    let (arm, motion, moving, stop) = (shared.arm.clone(), shared.motion.clone(), shared.moving.clone(), shared.stop.clone());
+    let (arm, motion, moving, stop) =
+        (shared.arm.clone(), shared.motion.clone(), shared.moving.clone(), shared.stop.clone());
     std::thread::spawn(move || {
         let started = Instant::now();
         loop {
@@ -381,7 +407,14 @@ mod tests {
         let arm = Arc::new(Standalone { world: Arc::new(Mutex::new(world)), side: Side::Right });
         let stop = Arc::new(AtomicBool::new(false));
         let model = rig.arm_model(Side::Right).unwrap();
-        let c = ElfinController::serve(crate::controllers::tests::loopback(), protocol::PORT, arm.clone(), model, stop.clone()).unwrap();
+        let c = ElfinController::serve(
+            crate::controllers::tests::loopback(),
+            protocol::PORT,
+            arm.clone(),
+            model,
+            stop.clone(),
+        )
+        .unwrap();
         (c, arm, stop)
     }
 
@@ -439,6 +472,9 @@ mod tests {
         assert_eq!(ask("PushServoJ,0,0,0,0,0,0,0,;"), "PushServoJ,Fail,40014,;", "ended after two periods");
         assert_eq!(ask("MoveJ,0,0,0,500,0,0,0,;"), "MoveJ,Fail,30002,;", "joint 3 past its limit");
         assert_eq!(ask("Électrify,;"), "errorcmd,Fail,1012,;");
+        let long = "x".repeat(protocol::MAX_MESSAGE + 10);
+        assert_eq!(ask(&long), "errorcmd,Fail,1012,;", "no ';' in 4 KB");
+        assert_eq!(ask("ReadCurFSM,0,;"), "ReadCurFSM,OK,33,;", "still serving, ready");
         stop.store(true, Ordering::Relaxed);
         c.join();
     }

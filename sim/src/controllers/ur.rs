@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use guqin_core::robot::{ARM_DOF, JointLimit, JointVector};
 use ur_driver::client::{
-    RUNTIME_PLAYING, ROBOT_MODE_RUNNING, SAFETY_MODE_NORMAL, SAFETY_MODE_PROTECTIVE_STOP, robot_mode_name,
+    ROBOT_MODE_RUNNING, RUNTIME_PLAYING, SAFETY_MODE_NORMAL, SAFETY_MODE_PROTECTIVE_STOP, robot_mode_name,
     safety_mode_name,
 };
 use ur_driver::reverse::Message;
@@ -253,7 +253,9 @@ impl RtdeSession {
     fn answer(&mut self, req: Request, streaming: &mut bool) -> std::io::Result<()> {
         let version = self.shared.generation.version();
         match req {
-            Request::ProtocolVersion(v) => self.reply(&Reply::ProtocolVersion { accepted: v == rtde::PROTOCOL_VERSION }),
+            Request::ProtocolVersion(v) => {
+                self.reply(&Reply::ProtocolVersion { accepted: v == rtde::PROTOCOL_VERSION })
+            }
             Request::ControllerVersion => self.reply(&Reply::ControllerVersion(version)),
             Request::SetupOutputs { frequency, names } => {
                 let found: Vec<Option<VarType>> = names.iter().map(|n| rtde::output_type(n, version)).collect();
@@ -465,7 +467,11 @@ fn start_program(shared: &Arc<Shared>, p: Program) {
         let mut s = lock(&shared.status);
         s.loaded = Some(p.clone());
         if s.robot_mode != ROBOT_MODE_RUNNING || s.safety_mode != SAFETY_MODE_NORMAL {
-            tracing::warn!(mode = robot_mode_name(s.robot_mode), safety = safety_mode_name(s.safety_mode), "program not started");
+            tracing::warn!(
+                mode = robot_mode_name(s.robot_mode),
+                safety = safety_mode_name(s.safety_mode),
+                "program not started"
+            );
             return;
         }
         s.runtime_state = RUNTIME_PLAYING;
@@ -513,7 +519,10 @@ fn run_program(shared: &Shared, p: &Program, me: u64) -> String {
             Ok(Ok(m)) => m,
             Ok(Err(e)) => return format!("a message it cannot take: {e}"),
             Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
-                return format!("socket timed out waiting for command on the reverse socket ({} ms): stopj", timeout.as_millis());
+                return format!(
+                    "socket timed out waiting for command on the reverse socket ({} ms): stopj",
+                    timeout.as_millis()
+                );
             }
             Err(e) => return format!("reverse socket closed: {e}"),
         };
@@ -594,6 +603,27 @@ mod tests {
         let fault = ur.fault().expect("a protective stop");
         assert!(fault.contains("PROTECTIVE_STOP"), "{fault}");
         assert!(!c.playing());
+        drop(ur);
+        stop.store(true, Ordering::Relaxed);
+        c.join();
+    }
+
+    #[test]
+    fn garbage_closes_the_connection_and_the_next_client_is_served() {
+        let (c, _arm, stop, host) = controller(Generation::Cb3);
+        let bad = [vec![0u8, 1, b'V'], rtde::frame(b'V', &[1, 2, 3]), rtde::frame(b'Z', &[]), vec![0xff; 3000]];
+        for bytes in bad {
+            let mut s = TcpStream::connect((host, rtde::PORT)).unwrap();
+            s.write_all(&bytes).unwrap();
+            s.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+            let mut b = [0u8; 16];
+            assert!(matches!(s.read(&mut b), Ok(0) | Err(_)), "{bytes:?} answered");
+        }
+        // A client gone mid-handshake, then one that reads.
+        drop(TcpStream::connect((host, rtde::PORT)).unwrap());
+        let ur = UrArm::read_only(&UrConfig::new(host, rtde::PORT)).unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+        assert!(ur.state().is_some() && ur.fault().is_none());
         drop(ur);
         stop.store(true, Ordering::Relaxed);
         c.join();

@@ -81,7 +81,16 @@ fn perform_on_drivers(tag: &str, env: &[(&str, &Path)]) -> (std::process::Output
     let out = tempdir(tag);
     let bins = registered_twin_bins(&format!("{tag}-bins"));
     let score = scores().join("cang-hai-xiao-h7.toml");
-    let args = ["perform", score.to_str().unwrap(), "--arms", "protocol", "--bin-dir", bins.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let args = [
+        "perform",
+        score.to_str().unwrap(),
+        "--arms",
+        "protocol",
+        "--bin-dir",
+        bins.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
     let o = spawn("guqin", &args, env).output(Duration::from_secs(120));
     std::fs::remove_dir_all(&bins).ok();
     (o, out)

@@ -102,11 +102,26 @@ fn a_twin_recording_heard_through_the_default_input_scores_as_the_file_does() {
         Duration::from_secs(60),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // "OUT: 29.8 s of ideal performance": the recording runs 4 s past it.
+    let rendered = String::from_utf8_lossy(&o.stdout);
+    let length: f64 =
+        rendered.rsplit(": ").next().and_then(|r| r.split(' ').next()).and_then(|x| x.parse().ok()).unwrap();
+    let seconds = format!("{:.0}", length.ceil() + 4.0);
 
     let listen = format!("tcp/127.0.0.1:{}", free_port());
     let rig = format!("mictest{}", std::process::id());
-    let args =
-        ["--source", "mic", "--record", heard.to_str().unwrap(), "--seconds", "27", "--listen", &listen, "--rig", &rig];
+    let args = [
+        "--source",
+        "mic",
+        "--record",
+        heard.to_str().unwrap(),
+        "--seconds",
+        &seconds,
+        "--listen",
+        &listen,
+        "--rig",
+        &rig,
+    ];
     let mut node = spawn("audio-node", &args, &[("XDG_RUNTIME_DIR", &pulse.runtime)]);
     // Play once the node has opened the input.
     let mut stderr = BufReader::new(node.0.stderr.take().unwrap());
@@ -122,7 +137,7 @@ fn a_twin_recording_heard_through_the_default_input_scores_as_the_file_does() {
     eprintln!("{}", log.trim());
     let o = pulse.command("paplay").arg(&played).output().unwrap();
     assert!(o.status.success(), "paplay: {}", String::from_utf8_lossy(&o.stderr));
-    let out = node.output(Duration::from_secs(40));
+    let out = node.output(Duration::from_secs_f64(length + 20.0));
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut stderr, &mut rest).ok();
     assert!(out.status.success(), "audio-node failed:\n{log}{rest}");

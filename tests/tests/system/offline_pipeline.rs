@@ -281,7 +281,8 @@ fn pitch_alike_strings_are_heard_as_the_score_plays_them_in_the_twin() {
 fn chords_are_heard_and_scored_string_by_string() {
     // An octave (strings 1 and 6), a fifth (1 and 5), strings 6 and 4, 3 and 4, an open string
     // over a stopped one and over a harmonic.
-    let toml = "[defaults]\nfinger = \"middle\"\n\
+    // At kappa 1.2: the two-finger strokes need up to 1.075 within the Elfin's true limits.
+    let toml = "kappa = 1.2\n[defaults]\nfinger = \"middle\"\n\
                 [[event]]\nstring = 1\nioi = 2.0\nwith = { string = 6, mode = \"open\" }\n\
                 [[event]]\nstring = 1\nioi = 2.0\nwith = { string = 5, mode = \"open\" }\n\
                 [[event]]\nstring = 6\nioi = 2.0\nwith = { string = 4, mode = \"open\" }\n\

@@ -532,8 +532,9 @@ fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_s
     let state = dir.join("state");
     let score = dir.join("three.toml");
     let events: String = [7, 6, 5].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
-    let text =
-        format!("title = \"three harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}");
+    let text = format!(
+        "title = \"three harmonics\"\nkappa = 1.45\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}"
+    );
     std::fs::write(&score, text).unwrap();
     let guqin_here = |args: &[&str], limit| spawn("guqin", args, &[(STATE_DIR_VAR, &state)]).output(limit);
     let perform = |run: &str| {
@@ -638,7 +639,7 @@ fn the_hold_sweep_leaves_the_open_tone_at_1_ms_and_the_harmonic_at_100_and_150_m
     let events: String = [7, 6, 5, 4, 3].iter().map(|s| format!("[[event]]\nstring = {s}\nioi = 0.8\n")).collect();
     std::fs::write(
         &score,
-        format!("title = \"five harmonics\"\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}"),
+        format!("title = \"five harmonics\"\nkappa = 1.45\n[defaults]\nfinger = \"index\"\nmode = \"harmonic\"\nhui = 7\n{events}"),
     )
     .unwrap();
     let out = dir.join("sweep");
