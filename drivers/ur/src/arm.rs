@@ -81,7 +81,7 @@ impl UrArm {
     /// connect back; the arm then holds still until the first `set_target`.
     pub fn connect(cfg: &UrConfig) -> Result<UrArm, UrError> {
         let mut client = RtdeClient::connect(SocketAddr::new(cfg.host, cfg.rtde_port), cfg.connect_timeout)?;
-        let first = client.next()?;
+        let first = client.read_state()?;
         if let Some(reason) = first.not_ready() {
             return Err(UrError::Refused { addr: client.addr, reason });
         }
@@ -121,7 +121,7 @@ impl UrArm {
                 let mut playing = false;
                 let mut last = Instant::now();
                 while !shared.stop.load(Ordering::Relaxed) {
-                    let state = match client.next() {
+                    let state = match client.read_state() {
                         Ok(s) => s,
                         Err(UrError::Rtde { source: crate::rtde::RtdeError::Io(e), .. })
                             if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) =>

@@ -200,7 +200,7 @@ impl RtdeClient {
     }
 
     /// The next data package.
-    pub fn next(&mut self) -> Result<RobotState, UrError> {
+    pub fn read_state(&mut self) -> Result<RobotState, UrError> {
         loop {
             if let Reply::Data { recipe, fields } = self.read()? {
                 if recipe != self.recipe {

@@ -94,8 +94,7 @@ mod tests {
 
     #[test]
     fn a_message_is_eight_big_endian_words_with_joints_in_micro_radians() {
-        let m =
-            Message { read_timeout_ms: 20, q: [1.0, -0.5, 0.0, 3.141592, 0.000_001, -6.0], mode: ControlMode::Servoj };
+        let m = Message { read_timeout_ms: 20, q: [1.0, -0.5, 0.0, 2.5, 0.000_001, -6.0], mode: ControlMode::Servoj };
         let b = m.encode();
         assert_eq!(&b[..4], &20i32.to_be_bytes());
         assert_eq!(&b[4..8], &1_000_000i32.to_be_bytes());
