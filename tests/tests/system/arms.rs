@@ -14,14 +14,15 @@ use system_tests::{
 };
 
 /// A twin serving `args` (its controllers) on a rig name of its own, its log in `dir`; returned
-/// once its world runs (it waits for a performance clock first, and none comes).
-fn twin(dir: &Path, args: &[&str]) -> Guard {
+/// once its log says `ready` (its controllers serve at once; its world runs once it has waited
+/// 10 s for a performance clock, and none comes).
+fn twin(dir: &Path, args: &[&str], ready: &str) -> Guard {
     let rig = format!("arms-{}-{}", std::process::id(), free_port());
     let log = dir.join("sim-world.log");
     let mut all = vec!["--rig", &rig];
     all.extend(args);
     let g = spawn_logged("sim-world", &all, &log);
-    assert!(wait_for_text(&log, "twin running", Duration::from_secs(30)), "{}", std::fs::read_to_string(&log).unwrap());
+    assert!(wait_for_text(&log, ready, Duration::from_secs(30)), "{}", std::fs::read_to_string(&log).unwrap());
     g
 }
 
@@ -42,7 +43,8 @@ fn ur_rtde_reads_the_twin_as_a_ur_at_125_and_500_hz_and_its_joints_are_the_truth
     for (controller, hz) in [("cb3", 125.0), ("e-series", 500.0)] {
         let dir = tempdir(&format!("ur-rtde-{controller}"));
         let at = controller_address().to_string();
-        let _twin = twin(&dir, &["--serve-ur", &at, "--controller", controller]);
+        // At rest: its world need not run.
+        let _twin = twin(&dir, &["--serve-ur", &at, "--controller", controller], "twin UR controller: rtde");
         let seen = json(&Command::new(&python).arg(&script).args([&at, "5", &expected]).output().unwrap());
         eprintln!("{controller}: {seen}");
         let rate = seen["rate_hz"].as_f64().unwrap();
@@ -59,7 +61,7 @@ fn ur_rtde_reads_the_twin_as_a_ur_at_125_and_500_hz_and_its_joints_are_the_truth
 fn a_plain_socket_client_reads_the_twins_elfin_and_streams_a_motion_it_follows() {
     let dir = tempdir("elfin-client");
     let at = controller_address().to_string();
-    let _twin = twin(&dir, &["--serve-elfin", &at]);
+    let _twin = twin(&dir, &["--serve-elfin", &at], "twin running");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/elfin_client.py");
     let seen = json(&Command::new("python3").arg(script).args([&at, "10003"]).output().unwrap());
     eprintln!("{seen}");
@@ -144,7 +146,7 @@ fn a_ur_stream_that_stops_mid_phrase_stops_both_arms_and_the_abort_names_it() {
 fn read_only_shows_the_arm_at_its_rate_ends_on_ctrl_c_and_names_an_address_that_does_not_answer() {
     let dir = tempdir("read-only");
     let at = controller_address().to_string();
-    let _twin = twin(&dir, &["--serve-ur", &at]);
+    let _twin = twin(&dir, &["--serve-ur", &at], "twin UR controller: rtde");
     let url = format!("ur://{at}:30004");
     let log = dir.join("arm-left.log");
     let viewer = spawn_logged("arm-left", &["--robot", &url, "--read-only"], &log);
