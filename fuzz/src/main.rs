@@ -11,10 +11,12 @@ use clap::Parser;
 use fuzz::{Target, fuzz};
 
 #[derive(Parser)]
-#[command(about = "Fuzz the score parser, the message decoders, the WAV reader and the schedule intake")]
+#[command(
+    about = "Fuzz the score parser, the message decoders, the WAV reader, the schedule intake and both arms' protocols"
+)]
 struct Cli {
     /// A target, or all of them one after another.
-    #[arg(value_parser = ["score", "message", "wav", "schedule", "all"])]
+    #[arg(value_parser = clap::builder::PossibleValuesParser::new(Target::ALL.map(Target::name).into_iter().chain(["all"])))]
     target: String,
     /// Time budget per target, s.
     #[arg(long, default_value_t = 60)]
@@ -55,4 +57,17 @@ fn main() -> ExitCode {
         }
     }
     ExitCode::SUCCESS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_target_is_a_value_of_the_command_line_and_nothing_else_is() {
+        for name in Target::ALL.map(Target::name).into_iter().chain(["all"]) {
+            assert_eq!(Cli::try_parse_from(["guqin-fuzz", name]).map(|c| c.target).ok().as_deref(), Some(name));
+        }
+        assert!(Cli::try_parse_from(["guqin-fuzz", "no-such-target"]).is_err());
+    }
 }
