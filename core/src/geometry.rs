@@ -97,6 +97,19 @@ pub struct GeometryUncertainty {
     pub pose_deg: f64,
 }
 
+impl GeometryUncertainty {
+    /// The largest 1-sigma figures, in one line.
+    pub fn summary(&self) -> String {
+        let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        format!(
+            "1 sigma: strings <= {:.3} mm, hui <= {:.3} mm, pose {:.4} deg",
+            worst(&self.string_mm),
+            worst(&self.hui_mm),
+            self.pose_deg
+        )
+    }
+}
+
 /// Errors of a geometry estimate against the truth (metrics.json's `vision`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GeometryAccuracy {

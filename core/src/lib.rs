@@ -2,6 +2,7 @@
 //! its robots, the bus protocol and the performance clock. Pure logic, no transport.
 
 pub mod clock;
+pub mod frame_folder;
 pub mod geometry;
 pub mod instrument;
 pub mod ornament;

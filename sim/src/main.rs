@@ -25,12 +25,20 @@ struct Cli {
 enum Offline {
     /// Render an ideal performance of a score (no robots) to a WAV file: a reference template.
     Render(RenderArgs),
+    /// Write one frame of the twin's camera as a frame folder (color.png, depth.png,
+    /// camera.json, as a lab records from its own camera) with the instrument's true placement
+    /// beside it (truth.json, as geometry.json is written), for `guqin vision`.
+    Frame {
+        /// The folder to write.
+        out: std::path::PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let done = match &cli.command {
         Some(Offline::Render(args)) => render(&cli, args),
+        Some(Offline::Frame { out }) => frame(&cli, out).map(|()| ExitCode::SUCCESS),
         None => serve(&cli).map(|()| ExitCode::SUCCESS),
     };
     done.unwrap_or_else(|e| {
@@ -57,4 +65,20 @@ fn render(cli: &Cli, args: &RenderArgs) -> anyhow::Result<ExitCode> {
     let seconds = sim::render::write(&score, &rig, args, cli.twin.drift_cents)?;
     println!("{}: {seconds:.1} s of ideal performance", args.out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+fn frame(cli: &Cli, out: &std::path::Path) -> anyhow::Result<()> {
+    let rig = Rig::load_or_default(cli.node.rig_file.as_deref())?;
+    let truth = sim::world::true_geometry(&rig, &cli.twin.config());
+    let frame = sim::camera::render(
+        &rig.camera,
+        &rig.guqin.model,
+        &truth,
+        &mut cli.twin.imaging(),
+        guqin_core::clock::Stamp::default(),
+    )?;
+    guqin_core::frame_folder::write(out, &frame)?;
+    std::fs::write(out.join("truth.json"), serde_json::to_vec_pretty(&truth)?)?;
+    println!("{}: the twin's camera, seed {}", out.display(), cli.twin.seed);
+    Ok(())
 }

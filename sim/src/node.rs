@@ -98,6 +98,14 @@ impl TwinArgs {
             ..WorldConfig::default()
         }
     }
+
+    /// The camera of this twin: its lighting and noise from the seed, the strings it is told not
+    /// to see hidden.
+    pub fn imaging(&self) -> crate::camera::Imaging {
+        let mut imaging = crate::camera::Imaging::new(self.seed);
+        imaging.hidden = self.hide_string.iter().filter_map(|n| StringId::new(*n).ok()).collect();
+        imaging
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -211,8 +219,7 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
     let camera = {
         let (bus, world, stop, clock) = (bus.clone(), world.clone(), stop.clone(), clock.clone());
         let (cam, model) = (rig.camera, rig.guqin.model.clone());
-        let mut imaging = crate::camera::Imaging::new(args.seed);
-        imaging.hidden = args.hide_string.iter().filter_map(|n| StringId::new(*n).ok()).collect();
+        let mut imaging = args.imaging();
         std::thread::spawn(move || -> Result<(), BusError> {
             let served = bus.serve(&bus.keys().vision_frame())?;
             while !stop.load(Ordering::Relaxed) {

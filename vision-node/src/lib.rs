@@ -201,6 +201,7 @@ mod tests {
     use super::source::{FileSource, FrameSource, SourceError};
     use super::*;
     use guqin_core::clock::Stamp;
+    use guqin_core::frame_folder::FrameFolderError;
     use opencv::core::Vector;
 
     fn twin_frame(rig: &Rig) -> RgbdFrame {
@@ -220,7 +221,7 @@ mod tests {
         let rig = Rig::default_rig().unwrap();
         let frame = twin_frame(&rig);
         let dir = scratch("roundtrip");
-        FileSource::write(&dir, &frame).unwrap();
+        guqin_core::frame_folder::write(&dir, &frame).unwrap();
         let read = FileSource::new(&dir).frame().unwrap();
         assert_eq!((read.camera, &read.color_png, &read.depth_png), (frame.camera, &frame.color_png, &frame.depth_png));
         locate(&read, &rig).unwrap();
@@ -232,13 +233,13 @@ mod tests {
         let rig = Rig::default_rig().unwrap();
         let frame = twin_frame(&rig);
         let dir = scratch("bad");
-        FileSource::write(&dir, &frame).unwrap();
+        guqin_core::frame_folder::write(&dir, &frame).unwrap();
         std::fs::remove_file(dir.join("depth.png")).unwrap();
         assert!(
-            matches!(FileSource::new(&dir).frame(), Err(SourceError::Io { path, .. }) if path.ends_with("depth.png"))
+            matches!(FileSource::new(&dir).frame(), Err(SourceError::Folder(FrameFolderError::Io { path, .. })) if path.ends_with("depth.png"))
         );
         std::fs::write(dir.join("camera.json"), "{\"width\": 1280}").unwrap();
-        assert!(matches!(FileSource::new(&dir).frame(), Err(SourceError::Camera { .. })));
+        assert!(matches!(FileSource::new(&dir).frame(), Err(SourceError::Folder(FrameFolderError::Camera { .. }))));
         // A depth image of the wrong size against the intrinsics.
         let small = opencv::core::Mat::zeros(360, 640, opencv::core::CV_16UC1).unwrap().to_mat().unwrap();
         let mut png = Vector::<u8>::new();

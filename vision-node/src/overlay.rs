@@ -21,14 +21,7 @@ pub fn draw(color_png: &[u8], found: Result<&Located, &str>) -> Result<Vec<u8>, 
         Ok(located) => {
             let f = &located.features;
             if let Some(u) = located.geometry.uncertainty {
-                let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-                let summary = format!(
-                    "1 sigma: strings <= {:.3} mm, hui <= {:.3} mm, pose {:.4} deg",
-                    worst(&u.string_mm),
-                    worst(&u.hui_mm),
-                    u.pose_deg
-                );
-                text(&mut img, &summary, Point::new(20, 30), yellow)?;
+                text(&mut img, &u.summary(), Point::new(20, 30), yellow)?;
             }
             let outline: Vector<Point> = f.board.iter().map(|c| px(*c)).collect();
             imgproc::polylines(

@@ -1,24 +1,20 @@
 //! Where RGB-D frames come from: the twin's (or any camera node's) `vision/frame` queryable, or
-//! files a lab records from its own camera. A frame folder holds `color.png` (8-bit RGB),
-//! `depth.png` (16-bit, millimetres, 0 = no reading) and `camera.json` (the camera's pose in the
-//! rig's world frame and its pinhole intrinsics, as the rig's `[camera]` table).
+//! a frame folder a lab records from its own camera (`guqin_core::frame_folder`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use guqin_core::clock::Stamp;
+use guqin_core::frame_folder::{self, FrameFolderError};
 use guqin_core::protocol::{BinaryMessage, FrameRequest, RgbdFrame, encode};
-use guqin_core::rig::{CameraConfig, Waited};
+use guqin_core::rig::Waited;
 use thiserror::Error;
 use transport::Bus;
 
 #[derive(Debug, Error)]
 pub enum SourceError {
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
-    #[error("{path}: not a camera description: {message}")]
-    Camera { path: String, message: String },
+    #[error(transparent)]
+    Folder(#[from] FrameFolderError),
     #[error("no frame from {key}: {message}")]
     Bus { key: String, message: String },
 }
@@ -40,31 +36,11 @@ impl FileSource {
     pub fn new(dir: &Path) -> Self {
         FileSource { dir: dir.to_owned() }
     }
-
-    /// Writes `frame` as a frame folder (what a lab's capture tool produces).
-    pub fn write(dir: &Path, frame: &RgbdFrame) -> Result<(), SourceError> {
-        let io = |name: &str| {
-            let path = dir.join(name);
-            move |source| SourceError::Io { path: path.display().to_string(), source }
-        };
-        std::fs::create_dir_all(dir).map_err(io(""))?;
-        std::fs::write(dir.join("color.png"), &frame.color_png).map_err(io("color.png"))?;
-        std::fs::write(dir.join("depth.png"), &frame.depth_png).map_err(io("depth.png"))?;
-        let camera = serde_json::to_vec_pretty(&frame.camera).expect("a camera serialises");
-        std::fs::write(dir.join("camera.json"), camera).map_err(io("camera.json"))
-    }
 }
 
 impl FrameSource for FileSource {
     fn frame(&mut self) -> Result<RgbdFrame, SourceError> {
-        let read = |name: &str| {
-            let path = self.dir.join(name);
-            std::fs::read(&path).map_err(|source| SourceError::Io { path: path.display().to_string(), source })
-        };
-        let camera_path = self.dir.join("camera.json");
-        let camera: CameraConfig = serde_json::from_slice(&read("camera.json")?)
-            .map_err(|e| SourceError::Camera { path: camera_path.display().to_string(), message: e.to_string() })?;
-        Ok(RgbdFrame { t_ns: Stamp::default(), camera, color_png: read("color.png")?, depth_png: read("depth.png")? })
+        Ok(frame_folder::read(&self.dir)?)
     }
 
     fn describe(&self) -> String {

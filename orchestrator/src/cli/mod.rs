@@ -18,6 +18,7 @@ mod report;
 mod router;
 mod shared;
 mod simulate;
+mod vision;
 
 use std::process::ExitCode;
 
@@ -43,6 +44,9 @@ enum Command {
     Perform(Box<perform::Args>),
     /// Play a score on the twin in simulated time, in one process, as fast as the machine allows.
     Simulate(simulate::Args),
+    /// Locate the instrument in one recorded RGB-D frame folder, without a bus: geometry.json
+    /// and the overlay.
+    Vision(vision::Args),
     /// Table-I metrics of recordings against a reference recording (or the score's timing).
     Eval(eval::Args),
     /// Print every message under guqin/{rig}/** as readable JSON.
@@ -83,6 +87,7 @@ impl Cli {
             Command::Plan(a) => a.run(),
             Command::Perform(a) => a.run(),
             Command::Simulate(a) => a.run(),
+            Command::Vision(a) => a.run(),
             Command::Eval(a) => a.run(),
             Command::Monitor(a) => a.run(),
             Command::Deploy(a) => a.run(),

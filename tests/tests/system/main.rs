@@ -17,3 +17,4 @@ mod offline_pipeline;
 mod simulate;
 mod stack;
 mod twin_plucks;
+mod vision;
