@@ -136,10 +136,32 @@ pub struct Latency {
 impl Latency {
     /// Nearest-rank percentiles of `samples_ms`; None when there are none.
     pub fn of(samples_ms: &[f64]) -> Option<Latency> {
-        let mut v = samples_ms.to_vec();
-        v.sort_by(f64::total_cmp);
-        let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
-        (!v.is_empty()).then(|| Latency { count: v.len(), p50: rank(0.5), p99: rank(0.99), max: v[v.len() - 1] })
+        let v = sorted(samples_ms);
+        (!v.is_empty()).then(|| Latency {
+            count: v.len(),
+            p50: rank(&v, 0.5),
+            p99: rank(&v, 0.99),
+            max: v[v.len() - 1],
+        })
+    }
+}
+
+fn sorted(samples: &[f64]) -> Vec<f64> {
+    let mut v = samples.to_vec();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// The nearest-rank `p` percentile of sorted, non-empty `v`.
+fn rank(v: &[f64], p: f64) -> f64 {
+    v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+}
+
+impl TrialMetrics {
+    /// The size of the matched events' onset errors, |heard - reference|: (count, p50, p95), ms.
+    pub fn onset_error_spread(&self) -> Option<(usize, f64, f64)> {
+        let v = sorted(&self.per_event.iter().filter_map(|e| e.onset_error_ms.map(f64::abs)).collect::<Vec<_>>());
+        (!v.is_empty()).then(|| (v.len(), rank(&v, 0.5), rank(&v, 0.95)))
     }
 }
 

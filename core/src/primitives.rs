@@ -143,6 +143,22 @@ pub struct Store {
     pub dir: std::path::PathBuf,
 }
 
+/// Which twin a calibration is of: its seed and its realism profile (`ideal`, `lab`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TwinOf {
+    pub seed: u64,
+    pub profile: &'static str,
+}
+
+impl std::fmt::Display for TwinOf {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.profile {
+            "ideal" => write!(f, "the twin of seed {}", self.seed),
+            p => write!(f, "the {p} twin of seed {}", self.seed),
+        }
+    }
+}
+
 /// The variable that moves the store (tests, several users of one host).
 pub const STATE_DIR_VAR: &str = "GUQIN_STATE_DIR";
 
@@ -158,10 +174,11 @@ impl Store {
         Store { dir: state.join("calibration") }
     }
 
-    /// The file of `rig`'s current calibration; `twin_seed` on the twin of that seed.
-    pub fn path(&self, rig: &str, twin_seed: Option<u64>) -> std::path::PathBuf {
-        match twin_seed {
-            Some(seed) => self.dir.join(format!("{rig}-twin-seed-{seed}.toml")),
+    /// The file of `rig`'s current calibration; on `twin`, of that twin.
+    pub fn path(&self, rig: &str, twin: Option<TwinOf>) -> std::path::PathBuf {
+        match twin {
+            Some(TwinOf { seed, profile: "ideal" }) => self.dir.join(format!("{rig}-twin-seed-{seed}.toml")),
+            Some(TwinOf { seed, profile }) => self.dir.join(format!("{rig}-twin-{profile}-seed-{seed}.toml")),
             None => self.dir.join(format!("{rig}.toml")),
         }
     }
@@ -170,9 +187,9 @@ impl Store {
     pub fn current(
         &self,
         rig: &str,
-        twin_seed: Option<u64>,
+        twin: Option<TwinOf>,
     ) -> Result<Option<(std::path::PathBuf, PrimitiveLibrary)>, LibraryError> {
-        let path = self.path(rig, twin_seed);
+        let path = self.path(rig, twin);
         if !path.exists() {
             return Ok(None);
         }
@@ -181,16 +198,12 @@ impl Store {
 
     /// Merges `library` into the current calibration of its rig (and seed, on the twin) and
     /// writes it; the file written.
-    pub fn store(
-        &self,
-        library: &PrimitiveLibrary,
-        twin_seed: Option<u64>,
-    ) -> Result<std::path::PathBuf, LibraryError> {
-        let merged = match self.current(&library.rig, twin_seed)? {
+    pub fn store(&self, library: &PrimitiveLibrary, twin: Option<TwinOf>) -> Result<std::path::PathBuf, LibraryError> {
+        let merged = match self.current(&library.rig, twin)? {
             Some((_, current)) => current.merged(library),
             None => library.clone(),
         };
-        let path = self.path(&library.rig, twin_seed);
+        let path = self.path(&library.rig, twin);
         let shown = path.display().to_string();
         std::fs::create_dir_all(&self.dir)
             .and_then(|()| std::fs::write(&path, merged.to_toml()))
@@ -269,15 +282,17 @@ mod tests {
             pluck,
             contact: Vec::new(),
         };
-        assert!(store.current("default", Some(2)).unwrap().is_none(), "nothing yet");
-        store.store(&lib("first", vec![pluck(s3, 0.001), pluck(s4, 0.002)]), Some(2)).unwrap();
-        let path = store.store(&lib("second", vec![pluck(s3, -0.001)]), Some(2)).unwrap();
-        let (found, current) = store.current("default", Some(2)).unwrap().unwrap();
+        let twin = |seed, profile| Some(TwinOf { seed, profile });
+        assert!(store.current("default", twin(2, "ideal")).unwrap().is_none(), "nothing yet");
+        store.store(&lib("first", vec![pluck(s3, 0.001), pluck(s4, 0.002)]), twin(2, "ideal")).unwrap();
+        let path = store.store(&lib("second", vec![pluck(s3, -0.001)]), twin(2, "ideal")).unwrap();
+        let (found, current) = store.current("default", twin(2, "ideal")).unwrap().unwrap();
         assert_eq!(found, path);
         assert_eq!(current.date, "second");
         assert_eq!(current.pluck_offset(Finger::Index, s3), [0.0, 0.0, -0.001], "the newer one");
         assert_eq!(current.pluck_offset(Finger::Index, s4), [0.0, 0.0, 0.002], "kept");
-        assert!(store.current("default", Some(3)).unwrap().is_none(), "another seed's twin");
+        assert!(store.current("default", twin(3, "ideal")).unwrap().is_none(), "another seed's twin");
+        assert!(store.current("default", twin(2, "lab")).unwrap().is_none(), "the same seed on another profile");
         assert!(store.current("default", None).unwrap().is_none(), "the real rig");
         std::fs::remove_dir_all(&store.dir).ok();
     }

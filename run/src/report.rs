@@ -86,6 +86,12 @@ pub fn table(trials: &[TrialMetrics]) -> String {
         );
     }
     for t in trials {
+        if let Some((n, p50, p95)) = t.onset_error_spread() {
+            out += &format!(
+                "trial {}: onset errors |heard - reference| over {n} events: {p50:.1} ms (p50) / {p95:.1} ms (p95)\n",
+                t.trial
+            );
+        }
         if let Some(l) = &t.audio_event_latency_ms {
             out += &format!(
                 "trial {}: {} acoustic events reached the orchestrator {:.0} ms (p50) / {:.0} ms (p99) / {:.0} ms (max) after their onsets\n",

@@ -6,6 +6,7 @@ pub mod broadcast;
 pub mod camera;
 pub mod controllers;
 pub mod node;
+pub mod realism;
 pub mod render;
 pub mod reverb;
 pub mod servo;

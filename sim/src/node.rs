@@ -16,6 +16,7 @@ use crate::broadcast::{Arrival, Broadcast};
 use crate::controllers::TwinArm;
 use crate::controllers::elfin::ElfinController;
 use crate::controllers::ur::{Generation, UrController};
+use crate::realism::Realism;
 use crate::servo::ServoParams;
 use crate::world::{World, WorldConfig};
 
@@ -31,6 +32,10 @@ pub struct TwinArgs {
     /// Seed of every perturbation and noise source.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// How hard the twin is: `ideal`, or `lab` with a rig's imperfections (controller steps,
+    /// network jitter, the pluck's release spread, sensor drift, a room).
+    #[arg(long, value_enum, default_value_t = Realism::default())]
+    pub realism: Realism,
     /// Controller transport latency, ms.
     #[arg(long, default_value_t = 3.0)]
     pub latency_ms: f64,
@@ -95,6 +100,7 @@ impl TwinArgs {
             height_mm: self.height_mm,
             registration_mm: self.registration_mm,
             room: self.room_t60.map(|t| (t, self.room_wet)),
+            realism: self.realism,
             ..WorldConfig::default()
         }
     }

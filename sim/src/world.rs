@@ -10,7 +10,8 @@ use guqin_core::robot::{ArmModel, JointVector};
 use guqin_core::score::{Extended, Finger};
 use nalgebra::{Isometry3, Point3};
 
-use crate::servo::{Servo, ServoParams};
+use crate::realism::{Imperfections, Realism};
+use crate::servo::{Network, Servo, ServoParams};
 use crate::strings::{Instrument, SAMPLE_RATE, Touch};
 
 /// Samples in one physics step (1 ms).
@@ -32,6 +33,8 @@ const PLUCK_DRAG_MIN: f64 = 0.001;
 struct Catch {
     entry: f64,
     depth: f64,
+    /// How far across the string (either side) it is carried before it slips off the tip.
+    release: f64,
 }
 /// A fingertip slower than this rests on the string (touch); faster, it strokes through, m/s.
 const RESTING_SPEED: f64 = 0.1;
@@ -69,6 +72,8 @@ pub struct WorldConfig {
     /// What the strings are tuned to, before their drift (zheng diao unless a piece in
     /// another tuning is played on a twin tuned for it).
     pub tuning: Tuning,
+    /// What a rig adds (`crate::realism`).
+    pub realism: Realism,
 }
 
 impl Default for WorldConfig {
@@ -85,6 +90,7 @@ impl Default for WorldConfig {
             noise_dbfs: -60.0,
             room: None,
             tuning: Tuning::zheng_diao(),
+            realism: Realism::default(),
         }
     }
 }
@@ -167,6 +173,10 @@ pub struct World {
     noise: SeededRng,
     noise_sigma: f64,
     room: Option<crate::reverb::Reverb>,
+    lab: Imperfections,
+    /// Stroke-to-stroke spread of the pluck's release, and the tactile sensor's wandering offset.
+    pluck: SeededRng,
+    tactile_offset: f64,
     /// Touch or press on each string at the last step: (kind, fraction).
     contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
     /// Strings caught by a fingertip: (arm, finger, string).
@@ -189,7 +199,9 @@ impl World {
         let guqin_from_world = geometry.world_from_guqin.iso().inverse();
         let mut drift = SeededRng::stream(cfg.seed, "tuning drift");
         let tuning_hz = cfg.tuning.0.map(|f| f * 2f64.powf(drift.symmetric(cfg.drift_cents) / 1200.0));
+        let lab = cfg.realism.imperfections();
         let arm = |side: Side| -> Result<ArmSim, RigError> {
+            let i = usize::from(side == Side::Right);
             let model = rig.arm_model(side)?;
             let mut noise = SeededRng::stream(cfg.seed, if side == Side::Left { "servo left" } else { "servo right" });
             let spread = |n: &mut SeededRng| 1.0 + n.symmetric(cfg.servo_spread);
@@ -200,7 +212,19 @@ impl World {
             };
             let home = rig.arm(side).home;
             let mut a = ArmSim {
-                servo: Servo::new(params, model.limits, home, noise),
+                servo: Servo::new(params, model.limits, home, noise).on_rig(
+                    lab.control_period_s[i],
+                    (lab.jitter_mean_s > 0.0).then(|| Network {
+                        mean_s: lab.jitter_mean_s,
+                        late_probability: lab.late_probability,
+                        late_s: lab.late_s,
+                        rng: SeededRng::stream(
+                            cfg.seed,
+                            if side == Side::Left { "network left" } else { "network right" },
+                        ),
+                    }),
+                    lab.encoder_rad[i],
+                ),
                 model,
                 hand: rig.hand(side)?.clone(),
                 world_from_base: true_base(rig, side, cfg),
@@ -216,8 +240,14 @@ impl World {
             tuning_hz,
             instrument: Instrument::new(tuning_hz),
             noise: SeededRng::stream(cfg.seed, "microphone"),
-            noise_sigma: 10f64.powf(cfg.noise_dbfs / 20.0),
-            room: cfg.room.map(|(t60, wet)| crate::reverb::Reverb::new(t60, wet)),
+            // Noise powers add: the microphone's floor and, on a rig, the arms' own noise.
+            noise_sigma: (10f64.powf(cfg.noise_dbfs / 10.0)
+                + lab.machine_noise_dbfs.map_or(0.0, |d| 10f64.powf(d / 10.0)))
+            .sqrt(),
+            room: cfg.room.or(lab.room).map(|(t60, wet)| crate::reverb::Reverb::new(t60, wet)),
+            lab,
+            pluck: SeededRng::stream(cfg.seed, "pluck release"),
+            tactile_offset: 0.0,
             contact: [None; STRING_COUNT],
             caught: Default::default(),
             time: 0.0,
@@ -298,10 +328,16 @@ impl World {
                 if !(below && (r1.abs() < w || crosses)) {
                     return None;
                 }
-                Catch { entry: r0.clamp(-w, w), depth: -h0.min(h1) }
+                let depth = -h0.min(h1);
+                // On a rig the string's stiffness carries it past the catch before it slips off,
+                // the further the deeper the stroke, never the same twice.
+                let carry =
+                    self.lab.carry_per_depth * depth * (1.0 + self.lab.carry_spread * self.pluck.normal()).max(0.0);
+                Catch { entry: r0.clamp(-w, w), depth, release: w + carry }
             }
         };
         let depth = caught.depth.max(-h1);
+        let w = caught.release;
         if r1.abs() < w && h1 < 0.0 {
             self.caught.insert(key, Catch { depth, ..caught });
             return None;
@@ -425,7 +461,10 @@ impl World {
         }
         self.samples = buf;
         self.time = t_end;
-        let tactile_raw = TACTILE_UNITS_PER_MM * tactile_depth * 1000.0 + TACTILE_NOISE * self.noise.normal();
+        let sigma = if self.lab.tactile_noise > 0.0 { self.lab.tactile_noise } else { TACTILE_NOISE };
+        self.tactile_offset += self.lab.tactile_walk * STEP_S.sqrt() * self.pluck.normal();
+        let tactile_raw =
+            TACTILE_UNITS_PER_MM * tactile_depth * 1000.0 + self.tactile_offset + sigma * self.noise.normal();
         StepOutput { samples: &self.samples, excitations, tactile_raw }
     }
 }

@@ -7,6 +7,7 @@ use std::path::Path;
 use guqin_core::protocol::{ArmEventKind, CompileRequest, Schedule, Side};
 use guqin_core::rig::Rig;
 use guqin_core::score::load_score;
+use sim::realism::Realism;
 use sim::world::WorldConfig;
 use simulate::{SimulatedTrial, Simulation};
 
@@ -59,6 +60,32 @@ fn a_contact_the_left_hand_cannot_make_leaves_every_harmonic_pluck_skipped() {
     assert_eq!(count(&trial, Side::Right, |k| matches!(k, ArmEventKind::GateOpen { .. })), 0);
     assert!(m.gated_out_reasons.contains_key("no reply from the gate by the stroke"), "{:?}", m.gated_out_reasons);
     assert_eq!(m.correct, 0, "{m:?}");
+}
+
+/// The signed onset errors of a trial's matched events, ms.
+fn onset_errors(trial: &SimulatedTrial) -> Vec<f64> {
+    trial.metrics.per_event.iter().filter_map(|e| e.onset_error_ms).collect()
+}
+
+#[test]
+fn on_the_lab_twin_onsets_spread_from_stroke_to_stroke_as_on_a_rig_and_the_seed_still_decides_them() {
+    let ideal = WorldConfig { seed: 3, registration_mm: 0.0, ..WorldConfig::default() };
+    let lab = WorldConfig { realism: Realism::Lab, ..ideal.clone() };
+    let (_, i) = play("cang-hai-xiao-open.toml", &ideal);
+    let (_, a) = play("cang-hai-xiao-open.toml", &lab);
+    let (_, b) = play("cang-hai-xiao-open.toml", &lab);
+    assert_eq!((a.metrics.clone(), a.audio.clone()), (b.metrics, b.audio), "one seed, one performance");
+    let sd = |v: &[f64]| {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+    };
+    let (ei, ea) = (onset_errors(&i), onset_errors(&a));
+    let (_, p50, p95) = a.metrics.onset_error_spread().unwrap();
+    eprintln!("onset error sd: ideal {:.2} ms, lab {:.2} ms; lab |e| p50 {p50:.1} / p95 {p95:.1} ms", sd(&ei), sd(&ea));
+    assert_eq!((ea.len(), a.metrics.correct), (25, 25), "{:?}", a.metrics);
+    // Not one offset for every note: the release and the controller step move each onset.
+    assert!(sd(&ea) >= 1.0 && sd(&ea) > 3.0 * sd(&ei), "lab {:?}, ideal {:?}", ea, ei);
+    assert!(p95 > p50 && p50 > 0.0, "p50 {p50} p95 {p95}");
 }
 
 #[test]

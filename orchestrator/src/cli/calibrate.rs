@@ -51,7 +51,7 @@ impl Args {
         let store = Store::default_location();
         let start = match self.start {
             Some(p) => Some(PrimitiveLibrary::load(&p, &opts.rig.name)?),
-            None => store.current(&opts.rig.name, opts.twin_seed())?.map(|(p, library)| {
+            None => store.current(&opts.rig.name, opts.twin())?.map(|(p, library)| {
                 eprintln!("starting from the current calibration {}", p.display());
                 library
             }),
@@ -59,7 +59,7 @@ impl Args {
         let scope = if self.all { Scope::Everything } else { Scope::Score };
         let budget = Budget { threshold: self.threshold, trials: self.budget };
         let library = if self.simulate {
-            let world = WorldConfig { seed: opts.seed, ..WorldConfig::default() };
+            let world = WorldConfig { seed: opts.seed, realism: opts.realism, ..WorldConfig::default() };
             orchestrator::drivers::simulated::calibrate(&opts, &world, start.as_ref(), budget, scope)?
         } else {
             calibrate(&opts, start.as_ref(), budget, scope, shared::cancel_on_interrupt()?)?
@@ -80,7 +80,7 @@ impl Args {
             print!("{table2}");
         }
         println!("primitives: {}", out.join("primitives.toml").display());
-        let current = store.store(&library, opts.twin_seed())?;
+        let current = store.store(&library, opts.twin())?;
         println!("stored as the current calibration (guqin perform uses it): {}", current.display());
         Ok(())
     }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use clap::Subcommand;
-use guqin_core::primitives::Store;
+use guqin_core::primitives::{Store, TwinOf};
 use orchestrator::drivers::calibrate::Scope;
 use orchestrator::drivers::experiment;
 use orchestrator::drivers::repertoire::{ImportRules, Live, RepertoireFolder, RepertoireOptions};
@@ -15,6 +15,7 @@ use run::ExperimentFolder;
 use run::RunFolder;
 use run::calibration::Budget;
 use run::experiments::{benchmark_modes, table1_markdown};
+use sim::realism::Realism;
 use sim::world::WorldConfig;
 
 use super::Refused;
@@ -142,7 +143,9 @@ impl RepertoireArgs {
             return Err(refuse("no score TOML or MusicXML files in the inputs".into()));
         }
         let mut rig = shared::rig(self.rig_file.as_deref())?;
-        let calibration = shared::calibrate_rig(&mut rig, Some(self.seed), self.primitives.as_deref(), self.nominal)?;
+        // The repertoire plays on the ideal twin of its seed.
+        let twin = TwinOf { seed: self.seed, profile: Realism::Ideal.name() };
+        let calibration = shared::calibrate_rig(&mut rig, Some(twin), self.primitives.as_deref(), self.nominal)?;
         let out = self.out.unwrap_or_else(|| RunFolder::default_for(Path::new("repertoire")).root);
         let world = WorldConfig { seed: self.seed, registration_mm: self.registration_mm, ..WorldConfig::default() };
         let calibration = match calibration.library() {
@@ -150,7 +153,7 @@ impl RepertoireArgs {
             None if self.nominal => "the rig's nominal primitives".to_owned(),
             // The twin's registration error leaves every harmonic gated out uncalibrated.
             None => {
-                eprintln!("no calibration of the twin of seed {}: calibrating every string first", self.seed);
+                eprintln!("no calibration of {twin}: calibrating every string first");
                 let score = orchestrator::drivers::calibrate::every_string_score()?;
                 let opts =
                     PerformOptions::on_twin(score, rig.clone(), 1, self.seed, out.join("calibration"), None, None);
@@ -161,8 +164,8 @@ impl RepertoireArgs {
                     Budget::default(),
                     Scope::Everything,
                 )?;
-                let stored = Store::default_location().store(&library, Some(self.seed))?;
-                eprintln!("stored as the current calibration of the twin of seed {}: {}", self.seed, stored.display());
+                let stored = Store::default_location().store(&library, Some(twin))?;
+                eprintln!("stored as the current calibration of {twin}: {}", stored.display());
                 rig.primitives = Some(library);
                 stored.display().to_string()
             }

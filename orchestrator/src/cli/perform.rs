@@ -80,6 +80,7 @@ impl Args {
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
             auto_kappa: play.auto_kappa,
             foxglove: self.foxglove,
+            realism: play.realism,
         };
         let calibration = shared::use_calibration(&mut opts, play.primitives.as_deref(), play.nominal)?;
         let performance =

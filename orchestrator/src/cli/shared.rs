@@ -7,12 +7,13 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::Context;
-use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store};
+use guqin_core::primitives::{Calibration, PrimitiveLibrary, Store, TwinOf};
 use guqin_core::rig::Rig;
 use guqin_core::score::{Score, load_score};
 use orchestrator::commands;
 use orchestrator::session::PerformOptions;
 use run::RunFolder;
+use sim::realism::Realism;
 
 use super::Refused;
 
@@ -51,14 +52,14 @@ pub fn cancel_on_interrupt() -> anyhow::Result<Arc<AtomicBool>> {
 /// (`--primitives`), the rig's nominal primitives (`--nominal`), else the current calibration of
 /// the rig (of the twin of the run's seed, on the twin) if `guqin calibrate` stored one.
 pub fn use_calibration(opts: &mut PerformOptions, path: Option<&Path>, nominal: bool) -> anyhow::Result<Calibration> {
-    let twin_seed = opts.twin_seed();
-    calibrate_rig(&mut opts.rig, twin_seed, path, nominal)
+    let twin = opts.twin();
+    calibrate_rig(&mut opts.rig, twin, path, nominal)
 }
 
-/// `use_calibration` for `rig`, on the twin of `twin_seed` (None: a rig of hardware).
+/// `use_calibration` for `rig`, on `twin` (None: a rig of hardware).
 pub fn calibrate_rig(
     rig: &mut Rig,
-    twin_seed: Option<u64>,
+    twin: Option<TwinOf>,
     path: Option<&Path>,
     nominal: bool,
 ) -> anyhow::Result<Calibration> {
@@ -66,12 +67,12 @@ pub fn calibrate_rig(
     let (calibration, library) = match (path, nominal) {
         (Some(p), _) => (Calibration::Given(p.to_owned()), Some(PrimitiveLibrary::load(p, &rig.name)?)),
         (None, true) => (Calibration::Nominal, None),
-        (None, false) => match store.current(&rig.name, twin_seed)? {
+        (None, false) => match store.current(&rig.name, twin)? {
             Some((p, library)) => (Calibration::Current(p), Some(library)),
             None => (Calibration::Nominal, None),
         },
     };
-    let whose = twin_seed.map_or(format!("rig {}", rig.name), |s| format!("rig {} on the twin of seed {s}", rig.name));
+    let whose = twin.map_or(format!("rig {}", rig.name), |t| format!("rig {} on {t}", rig.name));
     match (&calibration, &library) {
         (Calibration::Given(p) | Calibration::Current(p), Some(l)) => eprintln!(
             "primitives: {} (calibrated {} on rig {}{}: {} plucks, {} contacts; {})",
@@ -103,6 +104,9 @@ pub struct TwinRun {
     /// Seed of the twin's perturbations and noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// How hard the twin is (`ideal`, or `lab` with a rig's imperfections).
+    #[arg(long, value_enum, default_value_t = Realism::default())]
+    pub realism: Realism,
     /// Output folder (default runs/<command>-<time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -138,7 +142,7 @@ impl TwinRun {
             self.connect,
             self.node_timeout.map(Duration::from_secs),
         );
-        PerformOptions { bin_dir: self.bin_dir, ..opts }
+        PerformOptions { bin_dir: self.bin_dir, realism: self.realism, ..opts }
     }
 }
 
@@ -158,6 +162,9 @@ pub struct Play {
     /// Seed of the twin's perturbations and noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// How hard the twin is (`ideal`, or `lab` with a rig's imperfections).
+    #[arg(long, value_enum, default_value_t = Realism::default())]
+    pub realism: Realism,
     /// Run folder (default runs/<score>-<time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -175,6 +182,11 @@ pub struct Play {
 }
 
 impl Play {
+    /// The twin this run plays on.
+    pub fn twin(&self) -> TwinOf {
+        TwinOf { seed: self.seed, profile: self.realism.name() }
+    }
+
     /// The run folder: `--out`, else runs/<score>-<time>.
     pub fn folder(&self) -> RunFolder {
         RunFolder::new(self.out.clone().unwrap_or_else(|| RunFolder::default_for(&self.score).root))

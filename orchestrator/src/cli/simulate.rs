@@ -28,12 +28,17 @@ impl Args {
         // --auto-kappa searches on the instrument vision finds on the twin, in `simulate`.
         let (score, mut rig) = shared::score_and_rig(&play.score, play.rig_file.as_deref(), false)?;
         let folder = play.folder();
-        let calibration = shared::calibrate_rig(&mut rig, Some(play.seed), play.primitives.as_deref(), play.nominal)?;
+        let calibration = shared::calibrate_rig(&mut rig, Some(play.twin()), play.primitives.as_deref(), play.nominal)?;
         let opts = SimulateOptions {
             score,
             rig,
             trials: play.trials,
-            world: WorldConfig { seed: play.seed, registration_mm: self.registration_mm, ..WorldConfig::default() },
+            world: WorldConfig {
+                seed: play.seed,
+                registration_mm: self.registration_mm,
+                realism: play.realism,
+                ..WorldConfig::default()
+            },
             out: folder.root.clone(),
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
             auto_kappa: play.auto_kappa,

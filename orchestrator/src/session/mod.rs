@@ -17,6 +17,7 @@ use anyhow::{Context, bail};
 use audio::eval::TrialMetrics;
 use guqin_core::clock::{Clock, Epoch, MonotonicClock, Silence, Span, Stamp};
 use guqin_core::geometry::{GeometryAccuracy, GuqinGeometry};
+use guqin_core::primitives::TwinOf;
 use guqin_core::protocol::*;
 use guqin_core::rig::{Rig, Waited, WaitsConfig};
 use guqin_core::score::Score;
@@ -28,6 +29,7 @@ use record::{Level, Recorder};
 use run::RunFolder;
 use run::records::{Abort, TrialEvents, VisionRecord};
 use run::scoring::Captured;
+use sim::realism::Realism;
 use spool::{PcmBuffer, TactileTrace};
 use stack::Stack;
 
@@ -60,13 +62,16 @@ pub struct PerformOptions {
     pub auto_kappa: bool,
     /// Serve the performance live to the Foxglove app here (`--foxglove`).
     pub foxglove: Option<std::net::SocketAddr>,
+    /// How hard the twin this run launches is.
+    pub realism: Realism,
 }
 
 impl PerformOptions {
-    /// The twin's seed when this run launches its own stack (the twin); None when it joins
-    /// nodes (a rig, whose calibration is the rig's).
-    pub fn twin_seed(&self) -> Option<u64> {
-        (self.connect.is_none() && self.zenoh_config.is_none()).then_some(self.seed)
+    /// The twin when this run launches its own stack; None when it joins nodes (a rig, whose
+    /// calibration is the rig's).
+    pub fn twin(&self) -> Option<TwinOf> {
+        (self.connect.is_none() && self.zenoh_config.is_none())
+            .then_some(TwinOf { seed: self.seed, profile: self.realism.name() })
     }
 
     /// On the twin, the local stack (or the nodes at `connect`), listening to its stream.
@@ -97,6 +102,7 @@ impl PerformOptions {
             schedule: None,
             auto_kappa: false,
             foxglove: None,
+            realism: Realism::default(),
         }
     }
 }
@@ -563,6 +569,7 @@ impl Session {
             Some(hub) => {
                 let bins = stack::bin_dir(opts.bin_dir.as_deref())?;
                 let seed = opts.seed.to_string();
+                let realism = opts.realism.name().to_owned();
                 let mic = opts.listen == Listen::Mic;
                 // Every node plays on the rig this run plays on (the twin's arms hold its hands).
                 let rig_file = opts.out.join("rig.toml");
@@ -579,13 +586,14 @@ impl Session {
                 let extra = |n: Node| {
                     let mut args: Vec<String> = match (n, controllers) {
                         (Node::Sim, Some(at)) => {
-                            ["--seed", &seed, "--serve-ur", &at.to_string(), "--serve-elfin", &at.to_string()]
+                            let at = at.to_string();
+                            ["--seed", &seed, "--realism", &realism, "--serve-ur", &at, "--serve-elfin", &at]
                                 .map(String::from)
                                 .to_vec()
                         }
                         (Node::ArmLeft, Some(at)) => vec!["--robot".to_owned(), format!("ur://{at}")],
                         (Node::ArmRight, Some(at)) => vec!["--robot".to_owned(), format!("elfin://{at}")],
-                        (Node::Sim, None) => vec!["--seed".to_owned(), seed.clone()],
+                        (Node::Sim, None) => ["--seed", &seed, "--realism", &realism].map(String::from).to_vec(),
                         (Node::Audio, _) if mic => ["--source", "mic", "--publish"].map(String::from).to_vec(),
                         _ => vec![],
                     };

@@ -1,0 +1,99 @@
+//! How hard the twin is. `ideal`: the twin as it always was (placement, registration, tuning
+//! and servo errors drawn from the seed, every step continuous). `lab`: what a rig adds on top,
+//! each imperfection drawn from the seed, its size and where the size comes from said beside it
+//! (and in the twin chapter of the book).
+
+/// The twin's realism profile.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Realism {
+    /// Today's twin: no controller step, no jitter, a pluck released where the string leaves
+    /// the fingertip's catch, an ideal tactile sensor and encoder.
+    #[default]
+    Ideal,
+    /// The imperfections of a rig, as `Imperfections::lab` sizes them.
+    Lab,
+}
+
+impl Realism {
+    pub fn name(self) -> &'static str {
+        match self {
+            Realism::Ideal => "ideal",
+            Realism::Lab => "lab",
+        }
+    }
+
+    pub fn imperfections(self) -> Imperfections {
+        match self {
+            Realism::Ideal => Imperfections::default(),
+            Realism::Lab => Imperfections::lab(),
+        }
+    }
+}
+
+/// The sizes of the `lab` imperfections (all zero: `ideal`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Imperfections {
+    /// Each arm's controller takes a new setpoint only at its control step (left, right), s.
+    pub control_period_s: [f64; 2],
+    /// Network between executor and controller: an extra delay per packet, exponential with
+    /// this mean, s; and now and then (this probability) a packet late by up to `late_s`. The
+    /// link is TCP: a late packet holds back the ones behind it.
+    pub jitter_mean_s: f64,
+    pub late_probability: f64,
+    pub late_s: f64,
+    /// Encoder resolution of each arm's joints (left, right), rad.
+    pub encoder_rad: [f64; 2],
+    /// The pluck: the string's stiffness carries it past the fingertip's catch before it slips
+    /// off, by this much per millimetre of depth (mm/mm), with this relative spread from
+    /// stroke to stroke (1 sigma).
+    pub carry_per_depth: f64,
+    pub carry_spread: f64,
+    /// Tactile sensor: an offset that wanders (a random walk of this sigma per sqrt(s), raw
+    /// units) and its white noise (raw units, 1 sigma; 0: the ideal twin's).
+    pub tactile_walk: f64,
+    pub tactile_noise: f64,
+    /// A room around the instrument and microphone: (T60 s, wet share), when the run sets none.
+    pub room: Option<(f64, f64)>,
+    /// The arms' own noise at the microphone (servo whine, fans), dBFS RMS, added to the floor.
+    pub machine_noise_dbfs: Option<f64>,
+}
+
+impl Imperfections {
+    pub fn lab() -> Self {
+        Imperfections {
+            // UR CB3: 125 Hz (UR's RTDE guide; servoj's t = 0.008). Elfin: the servo time of
+            // Han's own TCP ROS driver, 10 ms (Han's protocol recommends > 15 ms; we stream at 10).
+            control_period_s: [0.008, 0.010],
+            // A switched LAN with a non-real-time Linux host: 0.2 ms mean extra per packet and
+            // one packet in 500 late by up to 8 ms (a CB3 step); URCL's set-up guide asks for a
+            // real-time kernel because of such misses. The figures are of the order this
+            // project measured on its own hosts (gate round trips 0.3 ms p50, stalls of tens of
+            // ms under load), not a datasheet's.
+            jitter_mean_s: 0.0002,
+            late_probability: 0.002,
+            late_s: 0.008,
+            // Elfin: 131072 counts per motor turn, reduction 101 (Han's elfin_drivers.yaml):
+            // 4.7e-7 rad. UR: no public figure; the same order is assumed.
+            encoder_rad: [5e-7, 2.0 * std::f64::consts::PI / (131072.0 * 101.0)],
+            // Measured harp plucks stick and then slip, with a release that varies from pluck
+            // to pluck (Chadefaux, Le Carrou, Fabre, Daudet, "Experimentally based description
+            // of harp plucking", JASA 131(1), 2012). Sizes here: a 1 mm deep stroke carries the
+            // string 0.5 mm further, 30 % spread: a few ms of release spread at this rig's
+            // stroke speeds. An assumption to be replaced by a measurement on the rig.
+            carry_per_depth: 0.5,
+            carry_spread: 0.3,
+            // A force-sensing resistor drifts "< 5 % per log10(time)" under a constant load
+            // (Interlink FSR 400 datasheet); unloaded, between touches, less. Here 0.05 units
+            // per sqrt(s) (0.3 units over a 30 s phrase, against a contact threshold of 5), and
+            // twice the ideal twin's 0.4 units of noise. An assumption of the right order.
+            tactile_walk: 0.05,
+            tactile_noise: 0.8,
+            // A small lab room: T60 0.4 s (small rooms 0.3-0.6 s), a fifth of the sound
+            // reverberant at a microphone 0.3-0.5 m away.
+            room: Some((0.4, 0.2)),
+            // The arms' fans and drives, -55 dBFS at the microphone: 5 dB over the ideal twin's
+            // floor. An assumption.
+            machine_noise_dbfs: Some(-55.0),
+        }
+    }
+}
