@@ -4,6 +4,7 @@
 //! for the left), so that an arm binary only wires them to its bus.
 
 pub mod backend;
+pub mod delay;
 pub mod link;
 pub mod pluck;
 pub mod robot;
@@ -208,6 +209,7 @@ pub struct Playing<'a> {
     stepping: Stepping,
     limits: &'a [JointLimit; ARM_DOF],
     progress: Progress,
+    delay: delay::Delay,
 }
 
 /// What one tick commands: `q` due at `due`, with the hand's `fingers`; a command outside the
@@ -223,7 +225,9 @@ pub struct Tick {
 impl<'a> Playing<'a> {
     /// Plays `traj` (validated) from T0 at `epoch`, its first tick no earlier than `now`.
     pub fn new(traj: &ArmTrajectory, epoch: Epoch, now: Stamp, limits: &'a [JointLimit; ARM_DOF]) -> Self {
-        Playing { stepping: Stepping::new(traj, epoch, now), limits, progress: Progress::IDLE }
+        let stepping = Stepping::new(traj, epoch, now);
+        let delay = delay::Delay::new(stepping.period().secs());
+        Playing { stepping, limits, progress: Progress::IDLE, delay }
     }
 
     /// When the next tick is due; None once `traj` holds no more.
@@ -250,6 +254,11 @@ impl<'a> Playing<'a> {
         self.progress
     }
 
+    /// The arm's command-to-motion delay so far, s, and the measurements it rests on.
+    pub fn delay(&self) -> Option<(f64, usize)> {
+        self.delay.estimate()
+    }
+
     /// The next tick of `traj`, as the role commands it from the arm's latest measurement;
     /// `report` is told of a new phase and of a command outside the joint limits. None once
     /// `traj` holds no more.
@@ -261,7 +270,11 @@ impl<'a> Playing<'a> {
         report: &mut dyn FnMut(Option<usize>, ArmEventKind),
     ) -> Option<Tick> {
         let step = self.stepping.step(traj)?;
+        if let Some(m) = &measured {
+            self.delay.measured(self.stepping.epoch.since(m.t), &m.q);
+        }
         let q = role.command(step.t, step.planned, traj, measured);
+        self.delay.commanded(step.t, q);
         if step.progress != self.progress {
             report(step.progress.event, ArmEventKind::Phase { phase: step.progress.phase });
             self.progress = step.progress;
@@ -512,6 +525,14 @@ impl Executor<'_> {
                 held.forget_before(playing.t() - KEEP_BEHIND_S);
             }
             k += 1;
+        }
+        let assumed_ms = held.schedule().trajectory(side).latency_s * 1e3;
+        match playing.delay() {
+            Some((d, n)) => tracing::info!(
+                "command-to-motion delay {:.1} ms over {n} measurements (the schedule assumed {assumed_ms:.1} ms)",
+                d * 1e3
+            ),
+            None => tracing::info!("command-to-motion delay: the arm did not move enough to tell"),
         }
         self.event(playing.progress().event, ArmEventKind::Finished);
         Ok(())
