@@ -514,6 +514,38 @@ mod tests {
         (audio, w.tuning_hz(), w.geometry().clone())
     }
 
+    /// Where across the string (mm) a tip sweeping across it at `depth_mm` lets it go, over
+    /// `strokes` strokes of one world.
+    fn releases(realism: Realism, depth_mm: f64, strokes: usize) -> Vec<f64> {
+        let rig = Rig::default_rig().unwrap();
+        let mut w = World::new(&rig, &WorldConfig { realism, ..WorldConfig::default() }).unwrap();
+        let s = StringId::new(4).unwrap();
+        let h = -depth_mm / 1e3;
+        (0..strokes)
+            .filter_map(|_| {
+                (0..80).find_map(|k| {
+                    let r = |k: i32| -0.004 + f64::from(k) * 1e-4;
+                    w.catch_and_release(0, Finger::Index, s, (r(k), h), (r(k + 1), h))
+                        .map(|(a, _)| (r(k) + a * 1e-4) * 1e3)
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn on_a_rig_the_string_is_carried_past_the_catch_the_further_the_deeper_never_the_same_twice() {
+        let ideal = releases(Realism::Ideal, 2.0, 20);
+        assert!(ideal.iter().all(|r| (r - 1.0).abs() < 1e-6), "released at the catch's edge: {ideal:?}");
+        let (shallow, deep) = (releases(Realism::Lab, 1.5, 40), releases(Realism::Lab, 3.0, 40));
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let spread =
+            |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max) - v.iter().copied().fold(f64::MAX, f64::min);
+        assert_eq!((shallow.len(), deep.len()), (40, 40), "every stroke plucks");
+        // 1 mm of catch and 0.5 mm per mm of depth, 30 % spread.
+        assert!((mean(&shallow) - 1.75).abs() < 0.15 && (mean(&deep) - 2.5).abs() < 0.2, "{shallow:?} {deep:?}");
+        assert!(spread(&deep) > 0.5, "{deep:?}");
+    }
+
     #[test]
     fn same_seed_same_world_bit_for_bit_other_seed_other_perturbations() {
         let (a, ta, ga) = run(7);
