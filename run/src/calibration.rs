@@ -12,10 +12,13 @@ use serde::Serialize;
 const W_S: f64 = 1.0;
 const CENTS_PER_UNIT: f64 = 50.0;
 const DB_PER_UNIT: f64 = 10.0;
+/// An onset this much later (or earlier) than the reference's, s, costs 1 (capped at 1): a pluck
+/// the string drags on sounds late, and within a phrase a late note is a wrong note in time.
+const LATE_PER_UNIT_S: f64 = 0.1;
 /// Each further detection (two strings sounding, E) costs this.
 const W_EXTRA: f64 = 1.0;
-/// The loss of a pluck nobody heard.
-const SILENT: f64 = W_S + 2.0;
+/// The loss of a pluck nobody heard: every term in full.
+const SILENT: f64 = W_S + 3.0;
 /// One offset step, metres.
 pub const STEP_M: f64 = 0.001;
 /// A search's neighbours in (dy, dz) steps, in the order tried: deeper, shallower, then across.
@@ -25,22 +28,33 @@ const NEIGHBOURS: [[i32; 2]; 4] = [[0, -1], [0, 1], [1, 0], [-1, 0]];
 /// that noise wanders off sideways (the onset moves 5 ms per mm across) or deeper.
 const MIN_GAIN: f64 = 0.03;
 
-/// What a pluck should sound like: the reference template's pitch and loudness.
+/// What a pluck should sound like: the reference template's pitch and loudness, and how long
+/// after the ideal pluck's instant the listener places its onset (the listener's own lateness,
+/// which a trial pluck's is measured beyond).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Tone {
     pub f0_hz: f64,
     pub loudness_dbfs: f64,
+    pub heard_after_s: f64,
 }
 
-/// The acoustic loss of one trial pluck of `string` (paper eq. 12): what was heard against the
-/// reference tone. Nothing heard costs every term in full.
-pub fn loss(string: StringId, reference: Tone, heard: &[AcousticEvent]) -> f64 {
+/// How late the first of `heard` sounded for a pluck due at `onset_s` (the same clock), beyond
+/// the listener's own lateness on the reference, s.
+pub fn lateness(reference: Tone, onset_s: f64, heard: &[AcousticEvent]) -> Option<f64> {
+    heard.first().map(|h| h.t_on_ns.0 as f64 * 1e-9 - onset_s - reference.heard_after_s)
+}
+
+/// The acoustic loss of one trial pluck of `string` due at `onset_s` (paper eq. 12, and its
+/// timing): what was heard against the reference tone. Nothing heard costs every term in full.
+pub fn loss(string: StringId, reference: Tone, onset_s: f64, heard: &[AcousticEvent]) -> f64 {
     let Some(first) = heard.first() else { return SILENT };
     let cents = 1200.0 * (first.f0_hz / reference.f0_hz).log2();
     let label = if first.string == Some(string) { 0.0 } else { W_S };
+    let late = lateness(reference, onset_s, heard).unwrap_or(0.0);
     label
         + (cents.abs() / CENTS_PER_UNIT).min(1.0)
         + ((first.loudness_dbfs - reference.loudness_dbfs).abs() / DB_PER_UNIT).min(1.0)
+        + (late.abs() / LATE_PER_UNIT_S).min(1.0)
         + W_EXTRA * (heard.len() - 1) as f64
 }
 
@@ -168,15 +182,24 @@ mod tests {
     }
 
     #[test]
-    fn the_loss_weighs_string_pitch_loudness_and_extra_detections() {
+    fn the_loss_weighs_string_pitch_loudness_timing_and_extra_detections() {
         let s = StringId::new(3).unwrap();
-        let r = Tone { f0_hz: 200.0, loudness_dbfs: -20.0 };
-        assert_eq!(loss(s, r, &[heard(3, 200.0, -20.0)]), 0.0);
+        // The listener hears the reference 11 ms after its instant; the trial pluck is due at 1 s.
+        let r = Tone { f0_hz: 200.0, loudness_dbfs: -20.0, heard_after_s: 0.011 };
+        let at = |ms: i64, mut h: AcousticEvent| {
+            h.t_on_ns = Stamp::default() + guqin_core::clock::Span::from_millis(1011 + ms);
+            h
+        };
+        assert!(loss(s, r, 1.0, &[at(0, heard(3, 200.0, -20.0))]).abs() < 1e-9);
         let cents_25 = 200.0 * 2f64.powf(25.0 / 1200.0);
-        assert!((loss(s, r, &[heard(3, cents_25, -25.0)]) - 1.0).abs() < 1e-9, "half a unit each");
-        assert_eq!(loss(s, r, &[heard(4, 200.0, -20.0)]), 1.0);
-        assert_eq!(loss(s, r, &[heard(3, 200.0, -20.0), heard(4, 230.0, -30.0)]), 1.0);
-        assert_eq!(loss(s, r, &[]), 3.0);
+        assert!((loss(s, r, 1.0, &[at(0, heard(3, cents_25, -25.0))]) - 1.0).abs() < 1e-9, "half a unit each");
+        assert!((loss(s, r, 1.0, &[at(0, heard(4, 200.0, -20.0))]) - 1.0).abs() < 1e-9);
+        assert!((loss(s, r, 1.0, &[at(0, heard(3, 200.0, -20.0)), heard(4, 230.0, -30.0)]) - 1.0).abs() < 1e-9);
+        // 50 ms late costs half a unit, a pluck dragged 200 ms one unit at most.
+        assert!((loss(s, r, 1.0, &[at(50, heard(3, 200.0, -20.0))]) - 0.5).abs() < 1e-9);
+        assert!((lateness(r, 1.0, &[at(50, heard(3, 200.0, -20.0))]).unwrap() - 0.05).abs() < 1e-9);
+        assert!((loss(s, r, 1.0, &[at(200, heard(3, 200.0, -20.0))]) - 1.0).abs() < 1e-9);
+        assert_eq!(loss(s, r, 1.0, &[]), 4.0);
     }
 
     #[test]

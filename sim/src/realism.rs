@@ -30,8 +30,8 @@ impl Realism {
     }
 }
 
-/// The sizes of the `lab` imperfections (all zero: `ideal`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// The sizes of the `lab` imperfections (`ideal`: none).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Imperfections {
     /// Each arm's controller takes a new setpoint only at its control step (left, right), s.
     pub control_period_s: [f64; 2],
@@ -56,6 +56,27 @@ pub struct Imperfections {
     pub room: Option<(f64, f64)>,
     /// The arms' own noise at the microphone (servo whine, fans), dBFS RMS, added to the floor.
     pub machine_noise_dbfs: Option<f64>,
+    /// Each arm base's registration error bound (`WorldConfig::registration_mm`) times this.
+    pub registration_scale: f64,
+}
+
+impl Default for Imperfections {
+    fn default() -> Self {
+        Imperfections {
+            control_period_s: [0.0; 2],
+            jitter_mean_s: 0.0,
+            late_probability: 0.0,
+            late_s: 0.0,
+            encoder_rad: [0.0; 2],
+            carry_per_depth: 0.0,
+            carry_spread: 0.0,
+            tactile_walk: 0.0,
+            tactile_noise: 0.0,
+            room: None,
+            machine_noise_dbfs: None,
+            registration_scale: 1.0,
+        }
+    }
 }
 
 impl Imperfections {
@@ -94,6 +115,9 @@ impl Imperfections {
             // The arms' fans and drives, -55 dBFS at the microphone: 5 dB over the ideal twin's
             // floor. An assumption.
             machine_noise_dbfs: Some(-55.0),
+            // Eye-to-hand: the ideal twin's +-2 mm per axis doubled, +-4 mm, what a camera
+            // calibrated to the arms by a handful of poses leaves. An assumption.
+            registration_scale: 2.0,
         }
     }
 }

@@ -17,7 +17,8 @@ const TOUCH_FORCE: f64 = 12.5;
 /// Amplitude of an ideal pluck (full scale 1).
 const PLUCK_AMP: f64 = 0.2;
 /// Silence before the first onset and after the last event, s.
-const MARGIN_S: f64 = 0.5;
+/// Silence before the first onset of a rendering, s.
+pub const MARGIN_S: f64 = 0.5;
 
 /// What happens to one string at one moment.
 enum Action {

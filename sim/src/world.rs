@@ -121,7 +121,7 @@ pub fn true_geometry(rig: &Rig, cfg: &WorldConfig) -> GuqinGeometry {
 pub fn true_base(rig: &Rig, side: Side, cfg: &WorldConfig) -> Isometry3<f64> {
     let mut rng =
         SeededRng::stream(cfg.seed, if side == Side::Left { "registration left" } else { "registration right" });
-    let mm = cfg.registration_mm / 1e3;
+    let mm = cfg.registration_mm * cfg.realism.imperfections().registration_scale / 1e3;
     nalgebra::Translation3::new(rng.symmetric(mm), rng.symmetric(mm), rng.symmetric(mm)) * rig.arm(side).base.iso()
 }
 

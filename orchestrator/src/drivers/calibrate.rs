@@ -52,7 +52,8 @@ fn reference_tone(bins: &Path, score_file: &Path, score: &Score, seed: u64, dir:
     let samples = audio::source::load_wav(&wav)?;
     let found = Analyzer::analyse(Listening::of_score(score), &samples);
     let d = found.first().with_context(|| format!("{}: the reference rendering sounds nothing", wav.display()))?;
-    Ok(Tone { f0_hz: d.f0, loudness_dbfs: d.loudness_dbfs })
+    let heard_after_s = d.onset_sample as f64 / f64::from(audio::analysis::SAMPLE_RATE) - sim::render::MARGIN_S;
+    Ok(Tone { f0_hz: d.f0, loudness_dbfs: d.loudness_dbfs, heard_after_s })
 }
 
 /// The resting-touch band of the tactile reading, raw units.
@@ -165,7 +166,8 @@ impl<'s> Calibrator<'s> {
                 &format!("{} string {} {finger_name} trial {trial}", self.tag, string.number()),
                 &name,
             )?;
-            let l = loss(string, reference, &out.heard);
+            let onset_s = schedule.events.first().map_or(0.0, |e| e.t_k);
+            let l = loss(string, reference, onset_s, &out.heard);
             let accepted = search.report(at, l);
             eprintln!(
                 "{} string {} {finger_name}: trial {trial}/{budget} offset dy {:+.0} dz {:+.0} mm: L_A {l:.3}{}",
