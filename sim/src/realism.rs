@@ -83,7 +83,8 @@ impl Imperfections {
     pub fn lab() -> Self {
         Imperfections {
             // UR CB3: 125 Hz (UR's RTDE guide; servoj's t = 0.008). Elfin: the servo time of
-            // Han's own TCP ROS driver, 10 ms (Han's protocol recommends > 15 ms; we stream at 10).
+            // Han's own TCP ROS driver, 10 ms (Han's protocol recommends > 15 ms; this project's
+            // driver streams at 20).
             control_period_s: [0.008, 0.010],
             // A switched LAN with a non-real-time Linux host: 0.2 ms mean extra per packet and
             // one packet in 500 late by up to 8 ms (a CB3 step); URCL's set-up guide asks for a

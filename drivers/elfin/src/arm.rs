@@ -14,7 +14,10 @@ use crate::protocol::{self, FSM_READY, Reply, Request, code, number};
 pub struct ElfinConfig {
     pub host: IpAddr,
     pub port: u16,
-    /// StartServo's servo time: one PushServoJ per period, s (Han's TCP ROS driver: 0.01).
+    /// StartServo's servo time: one PushServoJ per period, s. Han's protocol recommends more
+    /// than 0.015 (HANS-EN 3.72); at 0.02 a missed push leaves 40 ms before the controller's
+    /// two-missed-periods rule ends servo mode. At 0.01 (Han's TCP ROS driver's) a two-core host
+    /// under load missed two periods mid-phrase.
     pub servo_time_s: f64,
     /// StartServo's lookahead, s (HANS-EN: 0.05-0.2 recommended).
     pub lookahead_s: f64,
@@ -28,7 +31,7 @@ impl ElfinConfig {
         ElfinConfig {
             host,
             port,
-            servo_time_s: 0.01,
+            servo_time_s: 0.02,
             lookahead_s: 0.05,
             connect_timeout: Duration::from_secs(3),
             ready_timeout: Duration::from_secs(10),
