@@ -20,6 +20,9 @@ const POLL: Duration = Duration::from_millis(10);
 /// StartServo's servo time must lie within this, s (Han's TCP ROS driver's bounds).
 const SERVO_TIME_S: (f64, f64) = (0.001, 0.2);
 
+/// How often the controller looks for a missed period.
+const WATCH_EVERY: Duration = Duration::from_micros(500);
+
 struct Servoing {
     period: Duration,
     lookahead_s: f64,
@@ -89,8 +92,17 @@ impl ElfinController {
         let watchdog = {
             let shared = shared.clone();
             std::thread::spawn(move || {
+                let mut ran = Instant::now();
                 while !shared.stop.load(Ordering::Relaxed) {
+                    // The controller the twin stands in for does not stall with this host: time
+                    // the watchdog itself did not run (the whole host froze) is not the sender's.
+                    let now = Instant::now();
+                    let frozen = now.duration_since(ran).saturating_sub(WATCH_EVERY * 4);
+                    ran = now;
                     let mut s = lock(&shared.status);
+                    if let Some(sv) = s.servo.as_mut() {
+                        sv.last += frozen;
+                    }
                     if let Some(sv) = &s.servo
                         && sv.last.elapsed() > sv.period * 2
                     {
@@ -100,7 +112,7 @@ impl ElfinController {
                         shared.arm.halt();
                     }
                     drop(s);
-                    std::thread::sleep(Duration::from_micros(500));
+                    std::thread::sleep(WATCH_EVERY);
                 }
             })
         };
