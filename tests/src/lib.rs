@@ -212,6 +212,19 @@ pub fn python_with_mcap() -> PathBuf {
     )
 }
 
+/// A Python with a ROS 2 machine's view of Zenoh without ROS 2 (PyPI): `eclipse-zenoh` at the
+/// project's Zenoh version, `rosbags` (ROS 2 type hashes and CDR) and `xxhash` (rmw_zenoh's
+/// GIDs), in a venv under ~/.cache made on first use.
+pub fn python_with_rosbags() -> PathBuf {
+    static READY: Mutex<Option<PathBuf>> = Mutex::new(None);
+    python_venv(
+        &READY,
+        "guqin-ros2-venv",
+        &["eclipse-zenoh==1.10.2", "rosbags==0.11.9", "xxhash==4.1.0"],
+        "import zenoh, zenoh.ext, rosbags.typesys, xxhash",
+    )
+}
+
 /// The venv `~/.cache/NAME` with `packages` installed from PyPI on first use (while `check`, a
 /// Python statement, fails in it), once a test process; its Python.
 fn python_venv(ready: &Mutex<Option<PathBuf>>, name: &str, packages: &[&str], check: &str) -> PathBuf {

@@ -55,6 +55,12 @@ pub struct Args {
     /// ADDR:PORT; open foxglove/guqin-layout.json in the app.
     #[arg(long, num_args = 0..=1, default_missing_value = orchestrator::view::server::DEFAULT_ADDR, value_name = "ADDR:PORT")]
     foxglove: Option<std::net::SocketAddr>,
+    /// Publish the performance on ROS 2 topics in rmw_zenoh's format (joint states, TF, the
+    /// robot, the log, the events) through the ROS 2 router at --ros2-router.
+    #[arg(long)]
+    ros2: bool,
+    #[command(flatten)]
+    ros2_settings: ros2_bridge::Settings,
 }
 
 impl Args {
@@ -80,6 +86,7 @@ impl Args {
             schedule: self.schedule.as_deref().map(shared::load_schedule).transpose()?,
             auto_kappa: play.auto_kappa,
             foxglove: self.foxglove,
+            ros2: self.ros2.then_some(self.ros2_settings),
             realism: play.realism,
         };
         let calibration = shared::use_calibration(&mut opts, play.primitives.as_deref(), play.nominal)?;

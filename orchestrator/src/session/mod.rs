@@ -62,6 +62,8 @@ pub struct PerformOptions {
     pub auto_kappa: bool,
     /// Serve the performance live to the Foxglove app here (`--foxglove`).
     pub foxglove: Option<std::net::SocketAddr>,
+    /// Publish the performance on ROS 2 topics through this router (`--ros2`).
+    pub ros2: Option<ros2_bridge::Settings>,
     /// How hard the twin this run launches is.
     pub realism: Realism,
 }
@@ -102,6 +104,7 @@ impl PerformOptions {
             schedule: None,
             auto_kappa: false,
             foxglove: None,
+            ros2: None,
             realism: Realism::default(),
         }
     }
@@ -561,7 +564,23 @@ impl Session {
                 v.port()
             );
         }
-        let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig, viewer)?;
+        // Joined before the stack starts, so that an unreachable router stops the run at once.
+        let ros2 = match &opts.ros2 {
+            Some(settings) => {
+                let bridge = ros2_bridge::Bridge::open(settings).context("--ros2")?;
+                eprintln!(
+                    "ros2: node {} in namespace {} on ROS_DOMAIN_ID {} ({:?}) through {}",
+                    ros2_bridge::NODE,
+                    settings.namespace,
+                    settings.domain,
+                    settings.distro,
+                    settings.router.join(", ")
+                );
+                Some(bridge)
+            }
+            None => None,
+        };
+        let recorder = Recorder::start(&bus, &opts.out.join("session.mcap"), &opts.rig, viewer, ros2)?;
         let current: Arc<Mutex<Option<Schedule>>> = Arc::default();
         let services = Services::start(&bus, current.clone())?;
         let watch = bus.watch_alive()?;

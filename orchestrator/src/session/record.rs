@@ -10,7 +10,8 @@
 //! 3D panel looks for a robot) and `/markers` (foxglove.SceneUpdate: the events on the strings,
 //! commanded and heard as they come, then by their outcome once a trial is scored); the
 //! commanded and heard events also go on `/log`. The scene and the robot are sent again every
-//! `SCENE_EVERY` and `ROBOT_EVERY`, for a viewer that connects late.
+//! `SCENE_EVERY` and `ROBOT_EVERY`, for a viewer that connects late. With `--ros2` the same data
+//! goes to the ROS 2 topics too (`view::ros2`), from this thread.
 //!
 //! The audio is kept once: the `audio/pcm` frames go to `/audio` only, which carries all a replay
 //! needs to put them back (`pcm_of`). The SDK's own MCAP writer is not used because a replay needs
@@ -43,6 +44,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use serde_json::json;
 use transport::Bus;
 
+use crate::view::ros2::{self, Feed, Frame};
 use crate::view::scene::{self, quaternion, time};
 use crate::view::server::Viewer;
 
@@ -114,8 +116,15 @@ pub struct Recorder {
 
 impl Recorder {
     /// Records into `path`; each channel recorded is also served to `viewer`'s clients (the
-    /// binary and undecodable ones excepted).
-    pub fn start(bus: &Bus, path: &Path, rig: &Rig, viewer: Option<Viewer>) -> anyhow::Result<Recorder> {
+    /// binary and undecodable ones excepted), and the arms, the instrument, the log and the
+    /// events are published on ROS 2 topics through `ros2`.
+    pub fn start(
+        bus: &Bus,
+        path: &Path,
+        rig: &Rig,
+        viewer: Option<Viewer>,
+        ros2: Option<ros2_bridge::Bridge>,
+    ) -> anyhow::Result<Recorder> {
         let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -129,7 +138,9 @@ impl Recorder {
         })?;
         let arms = [(Side::Right, rig.arm_model(Side::Right)?), (Side::Left, rig.arm_model(Side::Left)?)];
         let bases = [rig.arm(Side::Right).base.iso(), rig.arm(Side::Left).base.iso()];
-        let robot = json!({ "data": scene::urdf(rig)? }).to_string();
+        let urdf = scene::urdf(rig)?;
+        let ros2 = ros2.map(|b| Feed::start(b, urdf.clone(), ros2::bases(rig))).transpose()?;
+        let robot = json!({ "data": urdf }).to_string();
         let writer = Writer {
             mcap: writer,
             channels: BTreeMap::new(),
@@ -144,6 +155,7 @@ impl Recorder {
             scene_sent: None,
             robot_sent: None,
             viewer,
+            ros2,
         };
         let thread = std::thread::spawn(move || writer.run(rx));
         Ok(Recorder { entries: tx, thread: Some(thread), _sub: sub })
@@ -213,6 +225,7 @@ struct Writer {
     scene_sent: Option<Instant>,
     robot_sent: Option<Instant>,
     viewer: Option<Viewer>,
+    ros2: Option<Feed>,
 }
 
 impl Writer {
@@ -274,9 +287,16 @@ impl Writer {
                 if kind == "arm_state"
                     && let Ok(state) = decode::<ArmState>(&payload)
                 {
-                    let tf = self.transforms(&state, at);
+                    let (base, links) = self.frames(&state);
+                    let tf = FrameTransforms {
+                        transforms: std::iter::once(&base).chain(&links).map(|f| transform(f, at)).collect(),
+                    };
                     self.typed(TF_TOPIC, &tf, at)?;
                     let joints = self.joints(&state, at);
+                    if let Some(feed) = &mut self.ros2 {
+                        let names = joints.joints.iter().map(|j| j.name.clone()).collect();
+                        feed.arm(names, &state.q_meas, &links, at);
+                    }
                     self.typed(JOINTS_TOPIC, &joints, at)?;
                     n += 2;
                 }
@@ -288,6 +308,14 @@ impl Writer {
                 Ok(n + 1)
             }
             Entry::Log { level, message, at } => {
+                if let Some(feed) = &mut self.ros2 {
+                    let level = match level {
+                        Level::Info => ros2_bridge::LogLevel::Info,
+                        Level::Warning => ros2_bridge::LogLevel::Warn,
+                        Level::Error => ros2_bridge::LogLevel::Error,
+                    };
+                    feed.log(level, &message, at);
+                }
                 let log = Log {
                     timestamp: Some(time(at)),
                     level: level as i32,
@@ -299,6 +327,9 @@ impl Writer {
                 Ok(1)
             }
             Entry::Scene { geometry, at } => {
+                if let Some(feed) = &mut self.ros2 {
+                    feed.located(&geometry.world_from_guqin.iso(), at);
+                }
                 self.geometry = Some(*geometry);
                 (self.scene_sent, self.robot_sent) = (None, None);
                 self.again(at)
@@ -312,6 +343,9 @@ impl Writer {
                 Ok(1)
             }
             Entry::Outcomes { outcomes, at } => {
+                if let Some(feed) = &mut self.ros2 {
+                    feed.scored(&outcomes, at);
+                }
                 let (Some(g), Some(s)) = (&self.geometry, &self.schedule) else { return Ok(0) };
                 let update = scene::outcomes(g, &self.rig, &s.events, &outcomes, at);
                 self.typed(MARKERS_TOPIC, &update, at)?;
@@ -346,6 +380,7 @@ impl Writer {
     /// The markers (and `/log` lines) of a commanded pluck or a heard note; the number of
     /// messages written.
     fn markers(&mut self, kind: &str, payload: &[u8], at: Stamp) -> anyhow::Result<u64> {
+        self.ros2_event(kind, payload, at);
         let Some(g) = &self.geometry else { return Ok(0) };
         let (update, line) = if kind == ArmEvent::TYPE
             && let Ok(e) = decode::<ArmEvent>(payload)
@@ -375,6 +410,23 @@ impl Writer {
         self.typed(MARKERS_TOPIC, &update, at)?;
         self.write(Entry::Log { level: Level::Info, message: line, at })?;
         Ok(2)
+    }
+
+    /// A commanded pluck or a heard note on the ROS 2 `/events` topic.
+    fn ros2_event(&mut self, kind: &str, payload: &[u8], at: Stamp) {
+        let Some(feed) = &mut self.ros2 else { return };
+        if kind == ArmEvent::TYPE
+            && let Ok(e) = decode::<ArmEvent>(payload)
+            && e.side == Side::Right
+            && e.kind == (ArmEventKind::Phase { phase: Phase::Pluck })
+            && let Some(event) = e.event.and_then(|i| self.schedule.as_ref()?.events.iter().find(|s| s.index == i))
+        {
+            feed.commanded(event, at);
+        } else if kind == AcousticEvent::TYPE
+            && let Ok(a) = decode::<AcousticEvent>(payload)
+        {
+            feed.heard(&a, at);
+        }
     }
 
     /// One of Foxglove's well-known messages, in the SDK's encoding under its schema.
@@ -437,30 +489,32 @@ impl Writer {
         JointStates { timestamp: Some(time(at)), joints }
     }
 
-    /// Every link frame of one arm at its measured joints: world -> base -> joints.
-    fn transforms(&self, state: &ArmState, at: Stamp) -> FrameTransforms {
+    /// One arm at its measured joints: its base in the world, and each link frame in the one
+    /// before it, from the base.
+    fn frames(&self, state: &ArmState) -> (Frame, Vec<Frame>) {
         let i = usize::from(state.side == Side::Left);
         let (side, model) = &self.arms[i];
         let base_frame = scene::base_frame(*side);
-        let mut transforms = vec![transform("world", &base_frame, &self.bases[i], at)];
+        let base = Frame { parent: "world".into(), child: base_frame.clone(), pose: self.bases[i] };
+        let mut links = Vec::new();
         let mut parent = base_frame;
         let mut previous = Isometry3::identity();
         for (name, frame) in model.link_frames(&state.q_meas) {
             let child = scene::link_frame(*side, name);
-            transforms.push(transform(&parent, &child, &(previous.inverse() * frame), at));
+            links.push(Frame { parent: parent.clone(), child: child.clone(), pose: previous.inverse() * frame });
             previous = frame;
             parent = child;
         }
-        FrameTransforms { transforms }
+        (base, links)
     }
 }
 
-fn transform(parent: &str, child: &str, iso: &Isometry3<f64>, at: Stamp) -> FrameTransform {
-    let (t, q): (_, &UnitQuaternion<f64>) = (iso.translation.vector, &iso.rotation);
+fn transform(f: &Frame, at: Stamp) -> FrameTransform {
+    let (t, q): (_, &UnitQuaternion<f64>) = (f.pose.translation.vector, &f.pose.rotation);
     FrameTransform {
         timestamp: Some(time(at)),
-        parent_frame_id: parent.into(),
-        child_frame_id: child.into(),
+        parent_frame_id: f.parent.clone(),
+        child_frame_id: f.child.clone(),
         translation: Some(Vector3 { x: t.x, y: t.y, z: t.z }),
         rotation: Some(quaternion(q)),
     }

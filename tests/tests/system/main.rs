@@ -14,6 +14,7 @@ mod import;
 mod import_corpus;
 mod microphone;
 mod offline_pipeline;
+mod ros2;
 mod simulate;
 mod stack;
 mod twin_plucks;
