@@ -50,6 +50,31 @@ pub struct GuqinModel {
     pub board_x: [f64; 2],
     pub board_width: f64,
     pub board_thickness: f64,
+    /// How far the board's top falls from its centre line to its edges (the qin's arched top,
+    /// a parabola across), metres; 0 for a flat board.
+    #[serde(default)]
+    pub board_crown: f64,
+    /// The board's width at its tail (the longyin end, `board_x[1]`) when it tapers from
+    /// `board_width` at its head; none for a board of one width.
+    #[serde(default)]
+    pub board_width_tail: Option<f64>,
+}
+
+impl GuqinModel {
+    /// The board's width at `x` along it (guqin frame), metres.
+    pub fn board_width_at(&self, x: f64) -> f64 {
+        let tail = self.board_width_tail.unwrap_or(self.board_width);
+        let t = ((x - self.board_x[0]) / (self.board_x[1] - self.board_x[0])).clamp(0.0, 1.0);
+        self.board_width + t * (tail - self.board_width)
+    }
+    /// Height of the board's top at (x, y) (guqin frame, z = 0 on its centre line), metres.
+    pub fn board_top(&self, x: f64, y: f64) -> f64 {
+        -self.board_crown * (2.0 * y / self.board_width_at(x)).powi(2)
+    }
+    /// Whether (x, y) is over the board.
+    pub fn on_board(&self, x: f64, y: f64) -> bool {
+        x >= self.board_x[0] && x <= self.board_x[1] && y.abs() <= self.board_width_at(x) / 2.0
+    }
 }
 
 /// One string's centerline: gamma(u) = yueshan + u (longyin - yueshan), u in [0, 1].
@@ -143,7 +168,8 @@ impl GuqinGeometry {
         let hui = std::array::from_fn(|i| {
             let u = hui_fraction(i as u8 + 1).expect("13 hui");
             let spacing = model.spacing_yueshan + u * (model.spacing_longyin - model.spacing_yueshan);
-            Point3::new(u * len, 3.0 * spacing + model.hui_inset, 0.0)
+            let y = 3.0 * spacing + model.hui_inset;
+            Point3::new(u * len, y, model.board_top(u * len, y))
         });
         GuqinGeometry { world_from_guqin, strings, hui, board_normal: Vector3::z(), uncertainty: None }
     }

@@ -40,7 +40,7 @@ fn main() {
     println!("whole twin step (servos, fingertips, contacts, audio): {physics:.0}x real time");
 
     let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-    let mut imaging = Imaging::new(1);
+    let mut imaging = Imaging::new(1, sim::realism::Realism::Ideal);
     let frames = 5;
     let t = Instant::now();
     for _ in 0..frames {

@@ -4,6 +4,7 @@
 
 pub mod broadcast;
 pub mod camera;
+pub mod compression;
 pub mod controllers;
 pub mod node;
 pub mod realism;

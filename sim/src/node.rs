@@ -108,7 +108,7 @@ impl TwinArgs {
     /// The camera of this twin: its lighting and noise from the seed, the strings it is told not
     /// to see hidden.
     pub fn imaging(&self) -> crate::camera::Imaging {
-        let mut imaging = crate::camera::Imaging::new(self.seed);
+        let mut imaging = crate::camera::Imaging::new(self.seed, self.realism);
         imaging.hidden = self.hide_string.iter().filter_map(|n| StringId::new(*n).ok()).collect();
         imaging
     }

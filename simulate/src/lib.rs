@@ -72,6 +72,7 @@ pub struct SimulatedTrial {
 pub struct Simulation {
     rig: Rig,
     seed: u64,
+    realism: sim::realism::Realism,
     /// Each arm's joint limits (left, right), which its executor guards.
     limits: [[JointLimit; ARM_DOF]; 2],
     world: World,
@@ -89,6 +90,7 @@ impl Simulation {
         Ok(Simulation {
             rig: rig.clone(),
             seed: cfg.seed,
+            realism: cfg.realism,
             limits: [rig.arm_model(Side::Left)?.limits, rig.arm_model(Side::Right)?.limits],
             world: World::new(rig, cfg)?,
             broadcast: Broadcast::new(Epoch(origin), true),
@@ -110,7 +112,7 @@ impl Simulation {
 
     /// Vision on one frame of the twin's camera, as the vision node looks at it.
     pub fn locate(&mut self) -> Result<Sighted, SimulateError> {
-        let mut imaging = Imaging::new(self.seed);
+        let mut imaging = Imaging::new(self.seed, self.realism);
         let frame = sim::camera::render(
             &self.rig.camera,
             &self.rig.guqin.model,

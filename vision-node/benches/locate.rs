@@ -14,7 +14,7 @@ fn frames(rig: &Rig) -> Vec<RgbdFrame> {
                 &rig.camera,
                 &rig.guqin.model,
                 world.geometry(),
-                &mut sim::camera::Imaging::new(seed),
+                &mut sim::camera::Imaging::new(seed, sim::realism::Realism::Ideal),
                 guqin_core::clock::Stamp::default(),
             )
             .unwrap()

@@ -1,22 +1,22 @@
-//! The thirteen hui in the image: small white discs (the blue channel's white top-hat, which
-//! the strings' warm color barely reaches), beside the strings on the player's side, each
-//! located by its intensity-weighted centroid.
+//! The thirteen hui in the image: each looked for as a small bright disc (the gray image's
+//! white top-hat, at full resolution where a compressed stream halves the color's) a few
+//! pixels around where the fitted model puts it, and located by its intensity-weighted centroid; one hidden or lost in
+//! a highlight is left out, not replaced by something else bright.
 
-use guqin_core::instrument::{HUI_COUNT, STRING_COUNT};
-use opencv::core::Mat;
-use opencv::imgproc;
-use opencv::prelude::*;
+use guqin_core::instrument::HUI_COUNT;
+use nalgebra::Isometry3;
 
-use crate::VisionError;
-use crate::raster::{Raster, masked, quantile, robust_level};
-use crate::strings::ImageLine;
+use crate::model::{Evidence, View};
 
-/// A hui's blob covers between these many pixels (a 7 mm disc at 0.9 m is about 17).
-const AREA_PX: [i32; 2] = [4, 400];
-/// Its bounding box is at most this elongated.
-const MAX_ELONGATION: f64 = 2.5;
-/// Hui lie at least this far beyond the outermost string, pixels.
-const BEYOND_STRINGS_PX: f64 = 3.0;
+/// A hui is looked for this many pixels around its predicted centre.
+const SEARCH_PX: i64 = 4;
+/// Its centroid takes the pixels this close to it (a hui is up to 3 px in radius, string 7
+/// is 12 px away), found again this many times from the brightest pixel.
+const BLOB_PX: i64 = 5;
+const CENTRINGS: usize = 3;
+/// A background that changes across the window by more than this share of the hui's peak
+/// (the halo of a highlight) would pull the centroid: such a hui is left out.
+const MAX_TILT: f64 = 0.6;
 
 /// A hui's centre in the image, continuous coordinates, and its blob's area.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,71 +26,83 @@ pub struct HuiBlob {
     pub area_px: i32,
 }
 
-/// The hui, ordered along the strings' major axis: the blobs beyond the outermost string on
-/// the side that has more of them (the player's side); and that side, +1 beyond the last of
-/// `strings` (in minor order), -1 beyond the first.
-pub fn find(
-    whiteness: &Raster<f32>,
-    interior: &Raster<bool>,
-    strings: &[ImageLine; STRING_COUNT],
-) -> Result<([HuiBlob; HUI_COUNT], f64), VisionError> {
-    let mut values = masked(whiteness, interior);
-    let (level, sigma) = robust_level(&mut values).ok_or(VisionError::HuiCount { found: 0 })?;
-    let bright = quantile(&mut values, 0.999).unwrap_or(level);
-    let threshold = (level + 8.0 * sigma).max(0.5 * bright);
-    let binary = Raster {
-        width: whiteness.width,
-        height: whiteness.height,
-        data: whiteness.data.iter().zip(&interior.data).map(|(x, m)| *m && *x > threshold).collect(),
-    };
-    let (mut labels, mut stats, mut centroids) = (Mat::default(), Mat::default(), Mat::default());
-    let n = imgproc::connected_components_with_stats(
-        &binary.to_mat()?,
-        &mut labels,
-        &mut stats,
-        &mut centroids,
-        8,
-        opencv::core::CV_32S,
-    )?;
-    let labels = labels.data_typed::<i32>()?.to_vec();
-    let mut blobs: Vec<HuiBlob> = Vec::new();
-    for k in 1..n {
-        let stat = |c: i32| stats.at_2d::<i32>(k, c).copied();
-        let (w, h, area) =
-            (stat(imgproc::CC_STAT_WIDTH)?, stat(imgproc::CC_STAT_HEIGHT)?, stat(imgproc::CC_STAT_AREA)?);
-        if area < AREA_PX[0] || area > AREA_PX[1] || f64::from(w.max(h)) > MAX_ELONGATION * f64::from(w.min(h)) {
-            continue;
-        }
-        let (x0, y0) = (stat(imgproc::CC_STAT_LEFT)?, stat(imgproc::CC_STAT_TOP)?);
-        let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
-        for y in y0..y0 + h {
-            for x in x0..x0 + w {
-                let i = y as usize * whiteness.width + x as usize;
-                if labels[i] == k {
-                    let wgt = f64::from(whiteness.data[i] - threshold);
-                    (sw, su, sv) = (sw + wgt, su + wgt * (f64::from(x) + 0.5), sv + wgt * (f64::from(y) + 0.5));
+/// Where the model puts hui `k` (0-based) with the guqin frame at `pose`.
+pub fn predicted(view: &View, pose: &Isometry3<f64>, k: usize) -> Option<(f64, f64)> {
+    view.project(&(pose * view.hui(k)))
+}
+
+/// The hui found near where `pose` puts them (hui 1 first): the brightest usable pixel of the
+/// spot image within `SEARCH_PX`, if it stands above `threshold`, and the centroid around it.
+pub fn find(view: &View, ev: &Evidence, pose: &Isometry3<f64>, threshold: f32) -> [Option<HuiBlob>; HUI_COUNT] {
+    std::array::from_fn(|k| {
+        let (pu, pv) = predicted(view, pose, k)?;
+        let (cu, cv) = (pu.floor() as i64, pv.floor() as i64);
+        let value = |u: i64, v: i64| match (ev.spot.get(u, v), ev.usable.get(u, v)) {
+            (Some(s), Some(true)) => Some(s),
+            _ => None,
+        };
+        let mut best: Option<(i64, i64, f32)> = None;
+        for v in cv - SEARCH_PX..=cv + SEARCH_PX {
+            for u in cu - SEARCH_PX..=cu + SEARCH_PX {
+                if let Some(s) = value(u, v)
+                    && best.is_none_or(|b| s > b.2)
+                {
+                    best = Some((u, v, s));
                 }
             }
         }
-        blobs.push(HuiBlob { u: su / sw, v: sv / sw, area_px: area });
-    }
-    // Which side of the strings each blob is on, beyond the outermost string there.
-    let (first, last) = (&strings[0], &strings[STRING_COUNT - 1]);
-    let side = |b: &HuiBlob| {
-        if last.minor_offset(b.u, b.v) > BEYOND_STRINGS_PX {
-            1.0
-        } else if first.minor_offset(b.u, b.v) < -BEYOND_STRINGS_PX {
-            -1.0
-        } else {
-            0.0
+        let (bu, bv, peak) = best.filter(|b| b.2 > threshold)?;
+        // The centroid of what stands above half the peak over the window's own background (a
+        // plane through its border, so that a highlight's slope beside the hui does not pull it),
+        // in a window centred on it in turn.
+        let (mut cu, mut cv) = (bu as f64 + 0.5, bv as f64 + 0.5);
+        let (mut sw, mut area) = (0.0, 0);
+        for _ in 0..CENTRINGS {
+            let (ou, ov) = (cu.floor() as i64, cv.floor() as i64);
+            // Every pixel of the window usable (a hui half covered or beside a highlight would
+            // have its centroid pulled), its background nearly flat.
+            let window: Vec<(i64, i64, f64)> = (ov - BLOB_PX..=ov + BLOB_PX)
+                .flat_map(|v| (ou - BLOB_PX..=ou + BLOB_PX).map(move |u| (u, v)))
+                .filter_map(|(u, v)| value(u, v).map(|s| (u - ou, v - ov, f64::from(s))))
+                .collect();
+            let border: Vec<&(i64, i64, f64)> =
+                window.iter().filter(|(du, dv, _)| du.abs() == BLOB_PX || dv.abs() == BLOB_PX).collect();
+            let background = plane(&border)?;
+            let tilt = (background(BLOB_PX, 0) - background(-BLOB_PX, 0)).abs()
+                + (background(0, BLOB_PX) - background(0, -BLOB_PX)).abs();
+            if tilt > MAX_TILT * f64::from(peak) {
+                return None;
+            }
+            let lifted: Vec<(i64, i64, f64)> =
+                window.iter().map(|&(du, dv, s)| (du, dv, s - background(du, dv))).collect();
+            let top = lifted.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
+            let (mut w_sum, mut su, mut sv, mut n) = (0.0, 0.0, 0.0, 0);
+            for &(du, dv, s) in &lifted {
+                let w = s - 0.5 * top;
+                if w > 0.0 {
+                    let (u, v) = ((ou + du) as f64 + 0.5, (ov + dv) as f64 + 0.5);
+                    (w_sum, su, sv, n) = (w_sum + w, su + w * u, sv + w * v, n + 1);
+                }
+            }
+            if w_sum <= 0.0 || top < 0.5 * f64::from(peak) {
+                return None;
+            }
+            (cu, cv, sw, area) = (su / w_sum, sv / w_sum, w_sum, n);
         }
-    };
-    let beyond = |s: f64| blobs.iter().filter(|b| side(b) == s).count();
-    let sense = if beyond(1.0) >= beyond(-1.0) { 1.0 } else { -1.0 };
-    let mut hui: Vec<HuiBlob> = blobs.iter().filter(|b| side(b) == sense).copied().collect();
-    if hui.len() != HUI_COUNT {
-        return Err(VisionError::HuiCount { found: hui.len() });
+        let (su, sv) = (cu * sw, cv * sw);
+        Some(HuiBlob { u: su / sw, v: sv / sw, area_px: area })
+    })
+}
+
+/// The least-squares plane s = a + b du + c dv through `points`, if they span one.
+fn plane(points: &[&(i64, i64, f64)]) -> Option<impl Fn(i64, i64) -> f64> {
+    let mut m = nalgebra::Matrix3::zeros();
+    let mut rhs = nalgebra::Vector3::zeros();
+    for (du, dv, s) in points {
+        let j = nalgebra::Vector3::new(1.0, *du as f64, *dv as f64);
+        m += j * j.transpose();
+        rhs += j * *s;
     }
-    hui.sort_by(|a, b| first.major_of(a.u, a.v).total_cmp(&first.major_of(b.u, b.v)));
-    Ok((hui.try_into().expect("thirteen"), sense))
+    let p = m.try_inverse()? * rhs;
+    Some(move |du: i64, dv: i64| p.x + p.y * du as f64 + p.z * dv as f64)
 }

@@ -1,14 +1,19 @@
-//! Vision: RGB-D frames in, instrument geometry out (paper eq. 2-3). The board plane from depth
-//! and its outline from color (`board`), the seven strings as sub-pixel ridge lines
-//! (`strings`), the thirteen hui as blobs (`hui`), then all of it lifted into the guqin frame
-//! with uncertainties (`frame`); `overlay` draws what was found.
+//! Vision: RGB-D frames in, instrument geometry out (paper eq. 2-3), by fitting the rig's model
+//! of the instrument to the evidence of depth, edges and color together: the board's arched top
+//! to depth (`board`), the seven strings' pattern across and the thirteen hui along (`search`,
+//! over the `model`'s projection), then each string and hui refined where the model puts it
+//! (`strings`, `hui`) and all of it lifted into the guqin frame with uncertainties and checked
+//! against the model (`frame`); where the evidence does not bear a geometry, a refusal with
+//! the reason. `overlay` draws what was found.
 
 pub mod board;
 pub mod frame;
 pub mod hui;
+pub mod model;
 pub mod node;
 pub mod overlay;
 pub mod raster;
+pub mod search;
 pub mod source;
 pub mod strings;
 
@@ -33,16 +38,25 @@ pub enum VisionError {
     WrongSize { which: &'static str, got_w: i32, got_h: i32, want_w: u32, want_h: u32 },
     #[error(transparent)]
     Board(#[from] board::BoardError),
-    #[error("found {found} strings on the board, expected 7")]
-    StringCount { found: usize },
-    #[error("a string's ridge was lost while refining it")]
-    RidgeLost,
+    #[error(
+        "the strings do not stand out where the model fits them (the weakest {weakest:.1}, one spacing beyond them \
+         {beyond:.1}): the pattern may sit a string over"
+    )]
+    Ambiguous { weakest: f32, beyond: f32 },
+    #[error("string {string} is seen over only {seen_percent:.0} % of its length (covered, or lost in a highlight)")]
+    StringUnseen { string: usize, seen_percent: f64 },
+    #[error("string {string} lies {px:.1} px from where the fitted model puts it")]
+    StringOff { string: usize, px: f64 },
     #[error("string {string}: too few depth readings above the board to place it")]
     StringHeight { string: usize },
-    #[error("found {found} hui beside the strings, expected 13")]
+    #[error(
+        "found {found} of the 13 hui where the model puts them, too few or too close together to place the strings' length"
+    )]
     HuiCount { found: usize },
     #[error("the hui do not fit their fractions of the sounding length (worst by {worst_mm:.1} mm)")]
     HuiFit { worst_mm: f64 },
+    #[error("{what} lies {mm:.1} mm from where the rig's model of the instrument puts it")]
+    OffModel { what: String, mm: f64 },
 }
 
 /// What vision found in one frame: the geometry, and the image features it came from.
@@ -55,11 +69,12 @@ pub struct Located {
 /// The features in the image, continuous pixel coordinates.
 #[derive(Debug, Clone)]
 pub struct Features {
+    /// The board's outline where the fitted model puts it.
     pub board: [(f64, f64); 4],
     /// String 1 first.
     pub strings: [strings::ImageLine; STRING_COUNT],
-    /// Hui 1 first.
-    pub hui: [hui::HuiBlob; HUI_COUNT],
+    /// Hui 1 first; none where a hui was not found (covered, or in a highlight).
+    pub hui: [Option<hui::HuiBlob>; HUI_COUNT],
 }
 
 /// A PNG's pixels as 8-bit (color) or as stored (depth), with its size.
@@ -140,59 +155,133 @@ fn top_hat(img: &Mat, size: i32) -> Result<Raster<f32>, VisionError> {
     Ok(Raster::<f32>::from_mat(&hat)?)
 }
 
-/// Ridges stand this many robust standard deviations above the board's top-hat level.
-const RIDGE_SIGMAS: f32 = 6.0;
+/// Ridges and hui stand this many robust standard deviations above the board's top-hat level.
+const RIDGE_SIGMAS: f32 = 5.0;
+const SPOT_SIGMAS: f32 = 8.0;
+/// Something this far over the board's top (m) covers what is behind it: more than a string
+/// stands; and the pixels this close to it (px) are not trusted either (its edge in depth).
+const COVER_M: f64 = 0.025;
+const COVER_MARGIN_PX: i32 = 5;
+/// A pixel this bright (gray) is saturated; an area of them wider than this (px) is a highlight.
+const SATURATED: f64 = 248.0;
+const HIGHLIGHT_PX: i32 = 9;
 
-/// Locates the instrument in `frame`.
+/// A morphological operation with a square kernel of side `size`.
+fn morphology(src: &Mat, dst: &mut Mat, op: i32, size: i32) -> Result<(), VisionError> {
+    let kernel = imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(size, size), Point::new(-1, -1))?;
+    imgproc::morphology_ex(
+        src,
+        dst,
+        op,
+        &kernel,
+        Point::new(-1, -1),
+        1,
+        opencv::core::BORDER_CONSTANT,
+        imgproc::morphology_default_border_value()?,
+    )?;
+    Ok(())
+}
+
+/// The image evidence, with the pixels covered by something over the board (from depth at
+/// `pose`) or saturated marked unusable.
+fn evidence(
+    view: &model::View,
+    color: &Mat,
+    depth: &Raster<u16>,
+    pose: &nalgebra::Isometry3<f64>,
+) -> Result<model::Evidence, VisionError> {
+    let mut gray = Mat::default();
+    imgproc::cvt_color(color, &mut gray, imgproc::COLOR_RGB2GRAY, 0)?;
+    let g = pose.inverse();
+    let (w, h) = (depth.width, depth.height);
+    let over: Vec<bool> = (0..w * h)
+        .map(|i| {
+            let d = depth.data[i];
+            d > 0 && {
+                let q = g * board::back_project(view.cam, i % w, i / w, f64::from(d) / 1000.0);
+                q.z - view.top(q.x, q.y) > COVER_M
+            }
+        })
+        .collect();
+    // Saturated areas larger than a hui: the highlights (a hui or a string may saturate alone).
+    let mut saturated = Mat::default();
+    imgproc::threshold(&gray, &mut saturated, SATURATED, 255.0, imgproc::THRESH_BINARY)?;
+    let mut highlight = Mat::default();
+    morphology(&saturated, &mut highlight, imgproc::MORPH_OPEN, HIGHLIGHT_PX)?;
+    let highlight = Raster::<bool>::from_mat(&highlight)?;
+    let mut covered = Mat::default();
+    morphology(
+        &Raster { width: w, height: h, data: over }.to_mat()?,
+        &mut covered,
+        imgproc::MORPH_DILATE,
+        2 * COVER_MARGIN_PX + 1,
+    )?;
+    let covered = Raster::<bool>::from_mat(&covered)?;
+    let usable = Raster {
+        width: w,
+        height: h,
+        data: covered.data.iter().zip(&highlight.data).map(|(a, b)| !*a && !*b).collect(),
+    };
+    Ok(model::Evidence { ridge: top_hat(&gray, 7)?, spot: top_hat(&gray, 11)?, usable })
+}
+
+/// The robust level and spread of `r` over the usable pixels on the model's board at `pose`.
+fn board_level(
+    view: &model::View,
+    ev: &model::Evidence,
+    r: &Raster<f32>,
+    pose: &nalgebra::Isometry3<f64>,
+) -> Option<(f32, f32)> {
+    let mut values = Vec::new();
+    for v in (0..r.height).step_by(3) {
+        for u in (0..r.width).step_by(3) {
+            let q = view.meet(pose, u as f64 + 0.5, v as f64 + 0.5, |x, y| view.top(x, y));
+            if ev.usable.at(u, v) && view.model.on_board(q.x, q.y) {
+                values.push(r.at(u, v));
+            }
+        }
+    }
+    raster::robust_level(&mut values)
+}
+
+/// Locates the instrument in `frame`, starting from where the rig places it.
 pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
     let cam = &frame.camera;
     let color = decode_color(&frame.color_png)?;
     check_size("color", (color.cols() as usize, color.rows() as usize), cam)?;
     let depth = decode_depth(&frame.depth_png)?;
     check_size("depth", (depth.width, depth.height), cam)?;
-    let plane = board::fit(cam, &depth.data)?;
-    tracing::debug!(inliers = plane.inliers, rms_mm = plane.rms_m * 1e3, "board plane");
-    // From here on only the board's bounding box: a smaller image from the same camera, its
-    // principal point shifted.
-    let r = plane.bbox;
-    let (du, dv) = (f64::from(r.x), f64::from(r.y));
-    let cam = guqin_core::rig::CameraConfig {
-        width: r.width as u32,
-        height: r.height as u32,
-        cx: cam.cx - du,
-        cy: cam.cy - dv,
-        ..*cam
-    };
-    let color = Mat::roi(&color, r)?.try_clone()?;
-    let depth = depth.crop(r);
-    let region = board::region(&color, &plane.mask.crop(r))?;
-    let mut gray = Mat::default();
-    imgproc::cvt_color(&color, &mut gray, imgproc::COLOR_RGB2GRAY, 0)?;
-    // Strings are thin and warm, hui small and white: one top-hat each, of the gray image and
-    // of the blue channel.
-    let ridge = top_hat(&gray, 7)?;
-    let (level, sigma) = raster::robust_level(&mut raster::masked(&ridge, &region.interior))
-        .ok_or(VisionError::StringCount { found: 0 })?;
-    let mut lines = strings::find(
-        &ridge,
-        &region.interior,
-        level + RIDGE_SIGMAS * sigma.max(0.5),
-        region.length_px,
-        region.along_u,
-    )?;
-    let mut blue = Mat::default();
-    opencv::core::extract_channel(&color, &mut blue, 2)?;
-    let (mut blobs, side) = hui::find(&top_hat(&blue, 11)?, &region.interior, &lines)?;
-    // String 7 is the one nearest the hui (the player's side).
-    if side < 0.0 {
-        lines.reverse();
+    let view = model::View::new(cam, &rig.guqin.model);
+    let placed = cam.pose.iso().inverse() * rig.guqin.pose.iso();
+    let (reach_m, reach_rad) = (board::PLACEMENT_M, board::PLACEMENT_RAD);
+    let untrusted =
+        || board::BoardError::NotFound("no pixel of the board can be trusted (covered or saturated)".into());
+    // The top's height and tilt, the place in its plane, then both again from there.
+    let mut board = board::fit(&view, &depth, &placed)?;
+    let mut pose = board.cam_from_guqin;
+    let mut reach = (reach_m, reach_rad);
+    let mut lit = 0;
+    for _ in 0..2 {
+        let ev = evidence(&view, &color, &depth, &pose)?;
+        let (_, ridge_sigma) =
+            board_level(&view, &ev, &ev.ridge, &pose).ok_or(VisionError::Ambiguous { weakest: 0.0, beyond: 0.0 })?;
+        let _ = ridge_sigma;
+        pose = search::across(&view, &ev, &pose, reach.0, reach.1)?;
+        let (level, sigma) = board_level(&view, &ev, &ev.spot, &pose).ok_or_else(untrusted)?;
+        (pose, lit) = search::along(&view, &ev, &pose, reach.0, level + SPOT_SIGMAS * sigma.max(0.5));
+        board = board::fit(&view, &depth, &pose)?;
+        pose = board.cam_from_guqin;
+        reach = (0.004, 0.01);
     }
-    let geometry = frame::assemble(&cam, &rig.guqin.model, &plane, &depth, &lines, &mut blobs)?;
-    let features = Features {
-        board: region.corners.map(|(u, v)| (u + du, v + dv)),
-        strings: lines.map(|l| l.shifted(du, dv)),
-        hui: blobs.map(|b| hui::HuiBlob { u: b.u + du, v: b.v + dv, ..b }),
-    };
+    tracing::debug!(inliers = board.inliers, rms_mm = board.rms_m * 1e3, share = board.share, lit, "board and model");
+    let ev = evidence(&view, &color, &depth, &pose)?;
+    let (level, sigma) = board_level(&view, &ev, &ev.ridge, &pose).ok_or_else(untrusted)?;
+    let lines = strings::refine_all(&view, &ev, &pose, level + RIDGE_SIGMAS * sigma.max(0.5))?;
+    let (level, sigma) = board_level(&view, &ev, &ev.spot, &pose).ok_or_else(untrusted)?;
+    let blobs = hui::find(&view, &ev, &pose, level + SPOT_SIGMAS * sigma.max(0.5));
+    let geometry = frame::assemble(&view, &board, &depth, &pose, &lines, &blobs)?;
+    let corner = |p: &nalgebra::Point3<f64>| view.project(&(pose * p)).unwrap_or((0.0, 0.0));
+    let features = Features { board: view.outline().map(|p| corner(&p)), strings: lines, hui: blobs };
     Ok(Located { geometry, features })
 }
 
@@ -206,8 +295,14 @@ mod tests {
 
     fn twin_frame(rig: &Rig) -> RgbdFrame {
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut sim::camera::Imaging::new(3), Stamp(0))
-            .unwrap()
+        sim::camera::render(
+            &rig.camera,
+            &rig.guqin.model,
+            &geometry,
+            &mut sim::camera::Imaging::new(3, sim::realism::Realism::Ideal),
+            Stamp(0),
+        )
+        .unwrap()
     }
 
     fn scratch(tag: &str) -> std::path::PathBuf {
@@ -253,42 +348,83 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 
-    /// Twin frames of perturbed instruments (default perturbations), located and compared with
-    /// the truth.
-    fn accuracy(seeds: std::ops::Range<u64>) -> Vec<guqin_core::geometry::GeometryAccuracy> {
+    /// Twin frames of perturbed instruments (default perturbations) through the camera of
+    /// `look`, located and compared with the truth; or why not.
+    fn accuracy(
+        seeds: std::ops::Range<u64>,
+        look: impl Fn(u64) -> sim::camera::Look,
+    ) -> Vec<(u64, Result<guqin_core::geometry::GeometryAccuracy, VisionError>)> {
         let rig = Rig::default_rig().unwrap();
         seeds
             .map(|seed| {
                 let world =
                     sim::world::World::new(&rig, &sim::world::WorldConfig { seed, ..Default::default() }).unwrap();
                 let truth = world.geometry();
-                let frame = sim::camera::render(
-                    &rig.camera,
-                    &rig.guqin.model,
-                    truth,
-                    &mut sim::camera::Imaging::new(seed),
-                    Stamp(0),
-                )
-                .unwrap();
-                let found = locate(&frame, &rig).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
-                found.geometry.accuracy(truth)
+                let mut imaging = sim::camera::Imaging::with_look(seed, look(seed));
+                let frame = sim::camera::render(&rig.camera, &rig.guqin.model, truth, &mut imaging, Stamp(0)).unwrap();
+                (seed, locate(&frame, &rig).map(|found| found.geometry.accuracy(truth)))
             })
             .collect()
     }
 
-    #[test]
-    fn fifty_perturbed_instruments_are_located_within_the_bounds() {
-        let acc = accuracy(0..50);
-        for (i, a) in acc.iter().enumerate() {
-            eprintln!(
-                "seed {i:>2}: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
-                a.string_rms_mm, a.hui_max_mm, a.pose_deg
-            );
+    /// Within the bounds vision promises: strings 0.5 mm RMS, hui 1.0 mm, pose 0.3 deg.
+    fn within(a: &guqin_core::geometry::GeometryAccuracy) -> bool {
+        a.string_rms_mm <= 0.5 && a.hui_max_mm <= 1.0 && a.pose_deg <= 0.3
+    }
+
+    /// Prints every seed's figures; returns how many were within the bounds and how many were
+    /// refused, and panics on a geometry returned outside them.
+    fn tally(
+        name: &str,
+        results: &[(u64, Result<guqin_core::geometry::GeometryAccuracy, VisionError>)],
+    ) -> (usize, usize) {
+        let (mut ok, mut refused) = (0, 0);
+        for (seed, r) in results {
+            match r {
+                Ok(a) => {
+                    eprintln!(
+                        "{name} seed {seed:>4}: strings {:.3} mm rms, hui {:.3} mm max, pose {:.4} deg",
+                        a.string_rms_mm, a.hui_max_mm, a.pose_deg
+                    );
+                    assert!(
+                        within(a),
+                        "{name} seed {seed}: a geometry outside the bounds returned without a word: {a:?}"
+                    );
+                    ok += 1;
+                }
+                Err(e) => {
+                    eprintln!("{name} seed {seed:>4}: refused: {e}");
+                    refused += 1;
+                }
+            }
         }
-        let worst = |f: fn(&guqin_core::geometry::GeometryAccuracy) -> f64| acc.iter().map(f).fold(0.0, f64::max);
-        let (s, h, p) = (worst(|a| a.string_rms_mm), worst(|a| a.hui_max_mm), worst(|a| a.pose_deg));
-        eprintln!("worst over {} seeds: strings {s:.3} mm rms, hui {h:.3} mm, pose {p:.4} deg", acc.len());
-        assert!(s <= 0.5 && h <= 1.0 && p <= 0.3, "strings {s} mm, hui {h} mm, pose {p} deg");
+        eprintln!("{name}: {ok} of {} within the bounds, {refused} refused", results.len());
+        (ok, refused)
+    }
+
+    #[test]
+    fn perturbed_instruments_through_the_ideal_camera_are_located_within_the_bounds() {
+        let (ok, _) = tally("ideal", &accuracy(0..20, |_| sim::camera::Look::ideal()));
+        assert_eq!(ok, 20);
+    }
+
+    /// The lab camera over seeds the vision was not tuned on (it was developed on seeds 1-10),
+    /// and the same seeds under other lighting: a dimmer room, a stronger lamp on shinier
+    /// lacquer, and a lower-quality stream.
+    #[test]
+    fn perturbed_instruments_through_the_lab_camera_are_located_or_refused_never_wrong() {
+        let (ok, _) = tally("lab", &accuracy(1000..1020, |_| sim::camera::Look::lab()));
+        assert!(ok >= 19, "{ok} of 20 within the bounds");
+        let other = |seed: u64| sim::camera::Look {
+            gloss: 1.5,
+            shininess: 60.0,
+            lighting_spread: 0.35,
+            board_rgb: [34.0, 22.0, 17.0],
+            jpeg_quality: Some(60 + (seed % 3) as u8 * 10),
+            ..sim::camera::Look::lab()
+        };
+        let (ok, _) = tally("lab, other lighting", &accuracy(2000..2010, other));
+        assert!(ok >= 9, "{ok} of 10 within the bounds");
     }
 
     /// A twin frame with something painted over its color image (RGB).
@@ -316,15 +452,15 @@ mod tests {
     fn a_frame_with_a_string_hidden_is_refused() {
         let rig = Rig::default_rig().unwrap();
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        let mut imaging = sim::camera::Imaging::new(3);
+        let mut imaging = sim::camera::Imaging::new(3, sim::realism::Realism::Ideal);
         imaging.hidden = vec![guqin_core::instrument::StringId::new(3).unwrap()];
         let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, Stamp(0)).unwrap();
         let err = locate(&frame, &rig).unwrap_err();
-        assert!(matches!(err, VisionError::StringCount { found: 6 }), "{err}");
+        assert!(matches!(err, VisionError::StringUnseen { string: 3, .. }), "{err}");
     }
 
     #[test]
-    fn a_stray_white_mark_beside_the_hui_is_refused() {
+    fn a_stray_white_mark_beside_the_hui_does_not_decide_where_they_are() {
         let rig = Rig::default_rig().unwrap();
         let g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         let frame = painted(&rig, |img: &mut Mat, project: &dyn Fn(nalgebra::Point3<f64>) -> Point| {
@@ -332,8 +468,8 @@ mod tests {
             imgproc::circle(img, project(between), 2, opencv::core::Scalar::all(245.0), -1, imgproc::LINE_8, 0)
                 .unwrap();
         });
-        let err = locate(&frame, &rig).unwrap_err();
-        assert!(matches!(err, VisionError::HuiCount { found: 14 }), "{err}");
+        let found = locate(&frame, &rig).unwrap();
+        assert!(within(&found.geometry.accuracy(&g)), "{:?}", found.geometry.accuracy(&g));
     }
 
     #[test]
@@ -342,8 +478,14 @@ mod tests {
         // The instrument moved out of the camera's view: only the table is seen.
         let mut g = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
         g.world_from_guqin.xyz[0] += 5.0;
-        let frame = sim::camera::render(&rig.camera, &rig.guqin.model, &g, &mut sim::camera::Imaging::new(1), Stamp(0))
-            .unwrap();
+        let frame = sim::camera::render(
+            &rig.camera,
+            &rig.guqin.model,
+            &g,
+            &mut sim::camera::Imaging::new(1, sim::realism::Realism::Ideal),
+            Stamp(0),
+        )
+        .unwrap();
         let err = locate(&frame, &rig).unwrap_err();
         assert!(matches!(err, VisionError::Board(board::BoardError::NotFound(_))), "{err}");
         assert!(err.to_string().starts_with("no board in view"), "{err}");

@@ -147,7 +147,7 @@ mod tests {
 
     fn frame(rig: &Rig, hidden: &[u8], t_ns: i64) -> RgbdFrame {
         let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
-        let mut imaging = sim::camera::Imaging::new(3);
+        let mut imaging = sim::camera::Imaging::new(3, sim::realism::Realism::Ideal);
         imaging.hidden = hidden.iter().map(|n| StringId::new(*n).unwrap()).collect();
         sim::camera::render(&rig.camera, &rig.guqin.model, &geometry, &mut imaging, Stamp(t_ns)).unwrap()
     }
@@ -163,7 +163,7 @@ mod tests {
         let mut sight = Sight::default();
         assert!(sight.take(Seen::of(&frame(&rig, &[3], 5), &rig)).is_err());
         let why = sight.answer().expect("answered").expect_err("no geometry");
-        assert!(why.starts_with("the instrument was not found: found 6 strings"), "{why}");
+        assert!(why.starts_with("the instrument was not found: string 3 is seen over only"), "{why}");
         assert_eq!(sight.overlay.as_ref().map(|o| o.t_ns), Some(Stamp(5)), "the overlay shows the frame looked at");
         assert!(sight.take(Seen::of(&frame(&rig, &[], 9), &rig)).is_ok());
         assert!(matches!(sight.answer(), Some(Ok(_))), "found now");

@@ -42,7 +42,7 @@ pub fn draw(color_png: &[u8], found: Result<&Located, &str>) -> Result<Vec<u8>, 
             }
             // Hui numbers beyond the hui, away from the strings.
             let seven = &f.strings[f.strings.len() - 1];
-            for (k, h) in f.hui.iter().enumerate() {
+            for (k, h) in f.hui.iter().enumerate().filter_map(|(k, h)| h.map(|h| (k, h))) {
                 imgproc::circle(&mut img, px((h.u, h.v)), 5, red, 1, imgproc::LINE_AA, 0)?;
                 let away = 16.0 * seven.minor_offset(h.u, h.v).signum();
                 let at = if seven.along_u { (h.u - 6.0, h.v + away + 4.0) } else { (h.u + away - 6.0, h.v + 4.0) };

@@ -1,24 +1,24 @@
-//! The seven strings in the image: bright ridges on the board (a white top-hat of the gray
-//! image), line candidates from HoughLinesP clustered into strings, each string refined to
-//! sub-pixel by a line fit through the ridge's centroid in every cut across it.
+//! The seven strings in the image: each refined from where the fitted model puts it, by the
+//! ridge's centroid in every cut across it where the evidence can be trusted, and a line fit
+//! through those; a string seen over too little of its length is refused, not guessed.
 
 use guqin_core::instrument::STRING_COUNT;
-use opencv::core::{Vec4i, Vector};
-use opencv::imgproc;
+use nalgebra::Isometry3;
 
 use crate::VisionError;
-use crate::raster::{LineFit, Raster, fit_line};
+use crate::model::{Evidence, View};
+use crate::raster::{LineFit, fit_line};
 
-/// Cuts across a string look this many pixels either side of its predicted centre: less than
-/// half the narrowest string spacing (6.7 px at the longyin on the default rig).
-const CUT_HALF_WIDTH: i64 = 3;
-/// A Hough segment whose ends lie this close to a string's line is on that string, pixels: less
-/// than half the narrowest string spacing.
-const SAME_LINE_PX: f64 = 3.0;
-/// A string's segments cover at least this share of the board's length.
-const MIN_STRING_SHARE: f64 = 0.3;
+/// A string counts as seen where its cuts cover at least this share of its length in the image,
+/// spread over at least `MIN_EXTENT` of it.
+const MIN_SEEN: f64 = 0.25;
+const MIN_EXTENT: f64 = 0.5;
+/// The refined line is at most this far (pixels, at its middle) from where the model put it.
+const MAX_SHIFT_PX: f64 = 1.5;
 /// Ridge refinements (cuts along the line, then a line fit).
-const REFINEMENTS: usize = 3;
+const REFINEMENTS: usize = 2;
+/// A cut reaches this share of the local string spacing either side of the line.
+const CUT_SHARE: f64 = 0.45;
 
 /// A string's centerline in the image, continuous coordinates: minor = a + b major, where the
 /// major axis is u for strings closer to horizontal than vertical.
@@ -55,184 +55,93 @@ impl ImageLine {
     }
 }
 
-/// The seven strings, ordered by their position across the board (minor axis, increasing).
-/// `along_u`: the board (and so every string) is closer to horizontal than vertical in the image.
-pub fn find(
-    ridge: &Raster<f32>,
-    interior: &Raster<bool>,
+/// The image line of model string `i` (0-based) with the guqin frame at `pose`, over its
+/// sounding length.
+pub fn predicted(view: &View, pose: &Isometry3<f64>, i: i32) -> Option<ImageLine> {
+    let (a, b) = (view.project(&(pose * view.string_at(i, 0.0)))?, view.project(&(pose * view.string_at(i, 1.0)))?);
+    let along_u = (b.0 - a.0).abs() >= (b.1 - a.1).abs();
+    let (ma, na, mb, nb) = if along_u { (a.0, a.1, b.0, b.1) } else { (a.1, a.0, b.1, b.0) };
+    let slope = (nb - na) / (mb - ma);
+    let fit =
+        LineFit { a: na - slope * ma, b: slope, n: 2, rms: 0.0, mean_se: 0.0, slope_se: 0.0, x_mean: (ma + mb) / 2.0 };
+    Some(ImageLine { along_u, fit, major: [ma.min(mb), ma.max(mb)] })
+}
+
+/// The seven strings (string 1 first), each refined from where `pose` puts it; `threshold` is
+/// the ridge height a cut's peak must reach.
+pub fn refine_all(
+    view: &View,
+    evidence: &Evidence,
+    pose: &Isometry3<f64>,
     threshold: f32,
-    board_length_px: f64,
-    along_u: bool,
 ) -> Result<[ImageLine; STRING_COUNT], VisionError> {
-    let segments = hough(ridge, interior, threshold, board_length_px, along_u)?;
-    let min_length = MIN_STRING_SHARE * board_length_px;
-    let strings: Vec<Cluster> = cluster(&segments, along_u).into_iter().filter(|c| c.length >= min_length).collect();
-    if strings.len() != STRING_COUNT {
-        return Err(VisionError::StringCount { found: strings.len() });
-    }
     let mut lines = Vec::with_capacity(STRING_COUNT);
-    for c in strings {
-        let major = c.points.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |[lo, hi], p| [lo.min(p.0), hi.max(p.0)]);
-        let mut line = ImageLine { along_u, fit: c.fit, major };
+    for i in 0..STRING_COUNT as i32 {
+        let model =
+            predicted(view, pose, i).ok_or(VisionError::StringUnseen { string: i as usize + 1, seen_percent: 0.0 })?;
+        // Half the local spacing: the distance to the neighbour string at the middle.
+        let neighbour = predicted(view, pose, if i == 0 { 1 } else { i - 1 }).expect("projects as string i does");
+        let mid = (model.major[0] + model.major[1]) / 2.0;
+        let half = (CUT_SHARE * (neighbour.fit.at(mid) - model.fit.at(mid)).abs()).floor().max(2.0) as i64;
+        let mut line = model;
+        let mut seen = 0.0;
         for _ in 0..REFINEMENTS {
-            line = refine(ridge, interior, threshold, &line)?;
+            let (refined, share) = refine(evidence, threshold, &line, half, &model);
+            seen = share;
+            line = refined.ok_or(VisionError::StringUnseen { string: i as usize + 1, seen_percent: seen * 100.0 })?;
+        }
+        let length = model.major[1] - model.major[0];
+        let extent = (line.major[1] - line.major[0]) / length;
+        if seen < MIN_SEEN || extent < MIN_EXTENT {
+            return Err(VisionError::StringUnseen { string: i as usize + 1, seen_percent: seen * 100.0 });
+        }
+        let shift = (line.fit.at(mid) - model.fit.at(mid)).abs();
+        if shift > MAX_SHIFT_PX {
+            return Err(VisionError::StringOff { string: i as usize + 1, px: shift });
         }
         lines.push(line);
     }
-    let centre = |l: &ImageLine| l.fit.at((l.major[0] + l.major[1]) / 2.0);
-    lines.sort_by(|a, b| centre(a).total_cmp(&centre(b)));
     Ok(lines.try_into().expect("seven lines"))
 }
 
-/// A Hough segment, continuous image coordinates.
-#[derive(Debug, Clone, Copy)]
-struct Segment {
-    a: (f64, f64),
-    b: (f64, f64),
-}
-
-impl Segment {
-    fn length(&self) -> f64 {
-        (self.b.0 - self.a.0).hypot(self.b.1 - self.a.1)
-    }
-    /// (major, minor) points along it every pixel, so that long segments weigh more.
-    fn samples(&self, along_u: bool) -> impl Iterator<Item = (f64, f64)> + '_ {
-        let n = self.length().ceil().max(1.0) as usize;
-        (0..=n).map(move |k| {
-            let t = k as f64 / n as f64;
-            let (u, v) = (self.a.0 + t * (self.b.0 - self.a.0), self.a.1 + t * (self.b.1 - self.a.1));
-            if along_u { (u, v) } else { (v, u) }
-        })
-    }
-}
-
-/// HoughLinesP on the ridge's crest: pixels above `threshold` that are no lower than their two
-/// neighbours across the strings (a third of the ridge's pixels, so a third of the votes).
-fn hough(
-    ridge: &Raster<f32>,
-    interior: &Raster<bool>,
-    threshold: f32,
-    board_length_px: f64,
-    along_u: bool,
-) -> Result<Vec<Segment>, VisionError> {
-    let (w, h) = (ridge.width, ridge.height);
-    let step = if along_u { w } else { 1 };
-    let crest = (0..w * h)
-        .map(|i| {
-            let r = ridge.data[i];
-            let (u, v) = (i % w, i / w);
-            let inner = if along_u { v > 0 && v + 1 < h } else { u > 0 && u + 1 < w };
-            interior.data[i] && r > threshold && inner && r >= ridge.data[i - step] && r >= ridge.data[i + step]
-        })
-        .collect();
-    let binary = Raster { width: w, height: h, data: crest };
-    let mut found = Vector::<Vec4i>::new();
-    let min_length = (0.1 * board_length_px).max(20.0);
-    imgproc::hough_lines_p(&binary.to_mat()?, &mut found, 1.0, std::f64::consts::PI / 360.0, 40, min_length, 8.0)?;
-    Ok(found
-        .iter()
-        .map(|s| Segment {
-            a: (f64::from(s[0]) + 0.5, f64::from(s[1]) + 0.5),
-            b: (f64::from(s[2]) + 0.5, f64::from(s[3]) + 0.5),
-        })
-        .collect())
-}
-
-/// Segments on one line, and the line fitted through them.
-struct Cluster {
-    points: Vec<(f64, f64)>,
-    fit: LineFit,
-    length: f64,
-}
-
-/// Segments grouped into lines, longest first: a segment joins the first line whose fit passes
-/// within `SAME_LINE_PX` of both its ends (the fit sharpens as segments join), or starts one.
-fn cluster(segments: &[Segment], along_u: bool) -> Vec<Cluster> {
-    let mut order: Vec<&Segment> = segments.iter().collect();
-    order.sort_by(|a, b| b.length().total_cmp(&a.length()));
-    let mut clusters: Vec<Cluster> = Vec::new();
-    for s in order {
-        let ends = [s.a, s.b].map(|(u, v)| if along_u { (u, v) } else { (v, u) });
-        let near = |c: &Cluster| ends.iter().all(|(m, n)| (n - c.fit.at(*m)).abs() < SAME_LINE_PX);
-        let samples: Vec<(f64, f64)> = s.samples(along_u).collect();
-        match clusters.iter_mut().find(|c| near(c)) {
-            Some(c) => {
-                c.points.extend(samples);
-                c.length += s.length();
-                if let Some(f) = fit_line(&c.points, 0) {
-                    c.fit = f;
-                }
-            }
-            None => {
-                if let Some(fit) = fit_line(&samples, 0) {
-                    clusters.push(Cluster { points: samples, fit, length: s.length() });
-                }
-            }
-        }
-    }
-    // A line started by a short, skewed segment may sit beside its string's: merge lines that
-    // stay within `SAME_LINE_PX` of each other over the extent of both.
-    'merging: loop {
-        for i in 0..clusters.len() {
-            for j in i + 1..clusters.len() {
-                let (a, b) = (&clusters[i], &clusters[j]);
-                let (lo, hi) = a
-                    .points
-                    .iter()
-                    .chain(&b.points)
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
-                if [lo, hi].iter().all(|m| (a.fit.at(*m) - b.fit.at(*m)).abs() < SAME_LINE_PX) {
-                    let b = clusters.swap_remove(j);
-                    let a = &mut clusters[i];
-                    a.points.extend(b.points);
-                    a.length += b.length;
-                    if let Some(f) = fit_line(&a.points, 0) {
-                        a.fit = f;
-                    }
-                    continue 'merging;
-                }
-            }
-        }
-        break clusters;
-    }
-}
-
-/// One pass: the ridge's centroid in every cut across the predicted line (a column for strings
-/// along u, a row otherwise) where the ridge stands above `threshold`, then a line fit.
-fn refine(
-    ridge: &Raster<f32>,
-    interior: &Raster<bool>,
-    threshold: f32,
-    line: &ImageLine,
-) -> Result<ImageLine, VisionError> {
-    let extent = if line.along_u { ridge.width } else { ridge.height };
+/// One pass: the ridge's centroid in every cut across `line` (a column for strings along u, a
+/// row otherwise), `half` pixels either side, within `model`'s sounding extent, where every
+/// pixel of the cut is usable and its peak stands above `threshold` inside the cut; then a line
+/// fit (none with too few cuts for one). Also the share of the extent that had such a cut.
+fn refine(ev: &Evidence, threshold: f32, line: &ImageLine, half: i64, model: &ImageLine) -> (Option<ImageLine>, f64) {
+    let ridge = &ev.ridge;
     let at = |m: i64, n: i64| {
-        if line.along_u { (ridge.get(m, n), interior.get(m, n)) } else { (ridge.get(n, m), interior.get(n, m)) }
+        let (u, v) = if line.along_u { (m, n) } else { (n, m) };
+        match (ridge.get(u, v), ev.usable.get(u, v)) {
+            (Some(r), Some(true)) => Some(r),
+            _ => None,
+        }
     };
+    let (lo, hi) = (model.major[0].ceil() as i64, model.major[1].floor() as i64);
     let mut centroids = Vec::new();
-    for m in 0..extent as i64 {
-        let predicted = line.fit.at(m as f64 + 0.5);
-        let centre = predicted.floor() as i64;
-        let cut: Option<Vec<(f64, f32)>> = (centre - CUT_HALF_WIDTH..=centre + CUT_HALF_WIDTH)
-            .map(|n| match at(m, n) {
-                (Some(r), Some(true)) => Some((n as f64 + 0.5, r)),
-                _ => None,
-            })
-            .collect();
+    for m in lo..hi {
+        let centre = line.fit.at(m as f64 + 0.5).floor() as i64;
+        let cut: Option<Vec<(f64, f32)>> =
+            (centre - half..=centre + half).map(|n| at(m, n).map(|r| (n as f64 + 0.5, r))).collect();
         let Some(cut) = cut else { continue };
-        let peak = cut.iter().map(|c| c.1).fold(f32::NEG_INFINITY, f32::max);
-        if peak <= threshold {
+        let (k, peak) =
+            cut.iter().enumerate().fold((0, f32::NEG_INFINITY), |b, (k, c)| if c.1 > b.1 { (k, c.1) } else { b });
+        let base = cut.iter().map(|c| c.1).fold(f32::INFINITY, f32::min);
+        // A peak at the cut's end belongs to something beside the string.
+        if peak - base <= threshold || k == 0 || k == cut.len() - 1 {
             continue;
         }
-        let base = cut.iter().map(|c| c.1).fold(f32::INFINITY, f32::min);
         let (sw, swn) = cut.iter().fold((0.0, 0.0), |(sw, swn), (n, r)| {
-            let w = f64::from(r - base);
+            let w = f64::from((r - base - 0.5 * (peak - base)).max(0.0));
             (sw + w, swn + w * n)
         });
-        centroids.push((m as f64 + 0.5, swn / sw));
+        if sw > 0.0 {
+            centroids.push((m as f64 + 0.5, swn / sw));
+        }
     }
-    let fit = fit_line(&centroids, 3).ok_or(VisionError::RidgeLost)?;
+    let seen = centroids.len() as f64 / (hi - lo).max(1) as f64;
+    let Some(fit) = fit_line(&centroids, 3) else { return (None, seen) };
     let kept: Vec<f64> = centroids.iter().filter(|p| (p.1 - fit.at(p.0)).abs() <= 3.0 * fit.rms).map(|p| p.0).collect();
     let major = kept.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |[lo, hi], m| [lo.min(*m), hi.max(*m)]);
-    Ok(ImageLine { along_u: line.along_u, fit, major })
+    (Some(ImageLine { along_u: line.along_u, fit, major }), seen)
 }

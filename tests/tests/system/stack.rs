@@ -760,10 +760,7 @@ fn an_instrument_vision_cannot_make_out_stops_the_performance_with_the_reason() 
     let (o, took) = perform_with_bins(&bins);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert!(
-        stderr.contains("vision-node: the instrument was not found: found 6 strings on the board, expected 7"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("vision-node: the instrument was not found: string 3 is seen over only"), "{stderr}");
     assert!(!bins.join("run").join("schedule.json").exists(), "nothing planned");
     assert!(took < Duration::from_secs(30), "{took:?}");
     std::fs::remove_dir_all(&bins).ok();
