@@ -27,6 +27,12 @@ const NEIGHBOURS: [[i32; 2]; 4] = [[0, -1], [0, 1], [1, 0], [-1, 0]];
 /// pluck measures up to 0.25 dB apart from one trial to the next, and a search that follows
 /// that noise wanders off sideways (the onset moves 5 ms per mm across) or deeper.
 const MIN_GAIN: f64 = 0.03;
+/// A pluck heard this much later than the reference's (beyond the listener's own lateness) was
+/// dragged, s: more than a stroke's spread of release (a few ms) and than the onset's move per
+/// millimetre across (5 ms).
+const DRAGGED_S: f64 = 0.02;
+/// How many steps across a dragged pluck's search looks, either way.
+const DRAG_REACH: i32 = 3;
 
 /// What a pluck should sound like: the reference template's pitch and loudness, and how long
 /// after the ideal pluck's instant the listener places its onset (the listener's own lateness,
@@ -61,8 +67,10 @@ pub fn loss(string: StringId, reference: Tone, onset_s: f64, heard: &[AcousticEv
 /// The coordinate search over (dy, dz) in whole steps: from the current best, the neighbours in
 /// turn, depth first (deeper, then shallower: depth decides whether and how loud a string
 /// sounds), then across, but across only while the best does not sound the right string alone
-/// (L_A of 1 or more); a neighbour that lowers the loss becomes the best and the search goes on
-/// from it. Silence is a plateau no step lowers, so from a silent best a silent
+/// (L_A of 1 or more) or sounds it late (more than `DRAGGED_S`: the string is carried to the
+/// stroke's end and let go only when the finger lifts, which no depth cures but a stroke that
+/// ends further past the string does); a neighbour that lowers the loss becomes the best and the
+/// search goes on from it. Silence is a plateau no step lowers, so from a silent best a silent
 /// step deeper is kept too: a finger that passes over its string has to go down until it
 /// catches it.
 #[derive(Debug, Clone)]
@@ -70,6 +78,8 @@ pub struct Search {
     start: [i32; 2],
     tried: Vec<([i32; 2], f64)>,
     best: Option<([i32; 2], f64)>,
+    /// Whether the best was heard dragged.
+    dragged: bool,
     threshold: f64,
     budget: usize,
 }
@@ -77,7 +87,7 @@ pub struct Search {
 impl Search {
     /// A search from `start` (in steps).
     pub fn new(start: [i32; 2], threshold: f64, budget: usize) -> Self {
-        Search { start, tried: Vec::new(), best: None, threshold, budget }
+        Search { start, tried: Vec::new(), best: None, dragged: false, threshold, budget }
     }
 
     /// The next offset to try, in steps, or None when done.
@@ -89,19 +99,28 @@ impl Search {
         if l <= self.threshold {
             return None;
         }
-        // Across only while the right string does not sound alone: loudness is depth's to set,
-        // and a step across moves the onset by 5 ms per mm.
-        let steps = if l >= W_S { &NEIGHBOURS[..] } else { &NEIGHBOURS[..2] };
+        // Across only while the right string does not sound alone, or sounds dragged: loudness
+        // is depth's to set, and a step across moves the onset by 5 ms per mm.
+        // Dragged, the loss does not change until the stroke ends clear of the string's carry:
+        // up to `DRAG_REACH` steps either way, the way the stroke goes first.
+        let far = (2..=DRAG_REACH).map(|k| [k, 0]).chain((2..=DRAG_REACH).map(|k| [-k, 0]));
+        let steps: Vec<[i32; 2]> = match (l >= W_S, self.dragged) {
+            (_, true) => NEIGHBOURS.into_iter().chain(far).collect(),
+            (true, false) => NEIGHBOURS.to_vec(),
+            (false, false) => NEIGHBOURS[..2].to_vec(),
+        };
         steps.iter().map(|d| [at[0] + d[0], at[1] + d[1]]).find(|c| self.tried.iter().all(|(t, _)| t != c))
     }
 
-    /// The loss of a trial at `at`; kept as the best only if it is lower by more than MIN_GAIN.
-    pub fn report(&mut self, at: [i32; 2], loss: f64) -> bool {
+    /// The loss of a trial at `at` and how late it was heard (`lateness`, none when unheard);
+    /// kept as the best only if it is lower by more than MIN_GAIN.
+    pub fn report(&mut self, at: [i32; 2], loss: f64, late_s: Option<f64>) -> bool {
         self.tried.push((at, loss));
         let better =
             self.best.is_none_or(|(b_at, b)| loss < b - MIN_GAIN || (loss == SILENT && b == SILENT && at[1] < b_at[1]));
         if better {
             self.best = Some((at, loss));
+            self.dragged = late_s.is_some_and(|l| l > DRAGGED_S);
         }
         better
     }
@@ -140,7 +159,7 @@ impl Default for Budget {
     /// L_A 0.1: the right string and pitch, within 1 dB of the reference's loudness (a 1 mm
     /// step in depth moves a pluck by 1-2 dB).
     fn default() -> Self {
-        Budget { threshold: 0.1, trials: 8 }
+        Budget { threshold: 0.1, trials: 12 }
     }
 }
 
@@ -208,20 +227,20 @@ mod tests {
         let bowl = |a: [i32; 2]| if a[0] == 2 { 0.0 } else { 1.0 + 0.2 * f64::from((a[0] - 2).abs()) } + f64::from((a[1] + 1).pow(2)) * 0.1;
         let mut s = Search::new([0, 0], 0.05, 30);
         while let Some(at) = s.next() {
-            s.report(at, bowl(at));
+            s.report(at, bowl(at), Some(0.0));
         }
         assert_eq!(s.best(), Some(([2, -1], 0.0)));
         // Within budget, and it stops as soon as the threshold is met.
         assert!(s.trials() <= 12, "{}", s.trials());
         let mut short = Search::new([5, 5], 0.0, 3);
         while let Some(at) = short.next() {
-            short.report(at, bowl(at));
+            short.report(at, bowl(at), Some(0.0));
         }
         assert_eq!(short.trials(), 3);
         // A step that lowers the loss by no more than a trial's noise is not taken.
         let mut flat = Search::new([0, 0], 0.0, 30);
         while let Some(at) = flat.next() {
-            flat.report(at, 0.3 - 0.02 * f64::from(at[1].abs() + at[0].abs()));
+            flat.report(at, 0.3 - 0.02 * f64::from(at[1].abs() + at[0].abs()), Some(0.0));
         }
         assert_eq!(flat.best(), Some(([0, 0], 0.3)));
         assert_eq!(flat.trials(), 3, "the start, deeper and shallower");
@@ -229,7 +248,25 @@ mod tests {
         let mut right = Search::new([0, 0], 0.0, 30);
         while let Some(at) = right.next() {
             assert_eq!(at[0], 0, "a step across for loudness");
-            right.report(at, 0.5 - 0.1 * f64::from(at[0]) + 0.05 * f64::from(at[1].abs()));
+            right.report(at, 0.5 - 0.1 * f64::from(at[0]) + 0.05 * f64::from(at[1].abs()), Some(0.0));
+        }
+    }
+
+    #[test]
+    fn a_dragged_pluck_of_the_right_string_is_moved_across_until_it_is_let_go_in_time() {
+        // The right string everywhere; heard 90 ms late below dy = +2 steps, on time from there.
+        let late = |a: [i32; 2]| if a[0] < 2 { 0.09 } else { 0.0 };
+        let trial = |a: [i32; 2]| 0.1 + (late(a) / LATE_PER_UNIT_S).min(1.0) + 0.02 * f64::from(a[1].abs());
+        let mut s = Search::new([0, 0], 0.15, 20);
+        while let Some(at) = s.next() {
+            s.report(at, trial(at), Some(late(at)));
+        }
+        assert_eq!(s.best().map(|b| b.0), Some([2, 0]));
+        // On time, the same search stays on its line.
+        let mut on_time = Search::new([0, 0], 0.0, 20);
+        while let Some(at) = on_time.next() {
+            assert_eq!(at[0], 0, "a step across for an on-time pluck");
+            on_time.report(at, 0.3 + 0.05 * f64::from(at[1].abs()) - 0.1 * f64::from(at[0]), Some(0.0));
         }
     }
 
@@ -241,7 +278,7 @@ mod tests {
         let mut path = Vec::new();
         while let Some(at) = s.next() {
             path.push(at);
-            s.report(at, heard(at));
+            s.report(at, heard(at), None);
         }
         assert_eq!(path, [[0, 4], [0, 3], [0, 2], [0, 1], [0, 0]]);
         assert_eq!(s.best(), Some(([0, 0], 0.0)));

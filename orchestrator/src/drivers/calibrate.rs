@@ -27,7 +27,7 @@ use guqin_core::primitives::{ContactCalibration, PluckCalibration, PrimitiveLibr
 use guqin_core::score::{Finger, Score, parse_score};
 
 use crate::session::{PerformOptions, PlanRefused, Session, Stage};
-use run::calibration::{Budget, STEP_M, Search, Tone, loss, resting};
+use run::calibration::{Budget, STEP_M, Search, Tone, lateness, loss, resting};
 use run::records::{ContactRow, TrialPluck, table2_markdown};
 
 /// A one-event score: `string` plucked by `finger`, open or (`harmonic`) at hui 7, in the
@@ -168,7 +168,7 @@ impl<'s> Calibrator<'s> {
             )?;
             let onset_s = schedule.events.first().map_or(0.0, |e| e.t_k);
             let l = loss(string, reference, onset_s, &out.heard);
-            let accepted = search.report(at, l);
+            let accepted = search.report(at, l, lateness(reference, onset_s, &out.heard));
             eprintln!(
                 "{} string {} {finger_name}: trial {trial}/{budget} offset dy {:+.0} dz {:+.0} mm: L_A {l:.3}{}",
                 self.tag,
