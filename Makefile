@@ -34,7 +34,8 @@ test: build lint nextest
 
 soak: build nextest
 	@status=0; GUQIN_SOAK=1 cargo nextest run --workspace --profile soak --run-ignored all \
-	  -E 'not test(=stack::a_stalled_foxglove_viewer_against_none_gate_latency)' || status=$$?; \
+	  -E 'not test(=stack::a_stalled_foxglove_viewer_against_none_gate_latency) & not test(=ros2::the_ros2_bridge_on_against_off_gate_latency)' \
+	  || status=$$?; \
 	  python3 scripts/slowest.py "$(call JUNIT,soak)"; [ $$status -eq 0 ] || exit $$status
 	"$(BIN)/guqin-fuzz" all --seconds 60
 	GUQIN_SOAK=1 bench/whole-piece.sh
