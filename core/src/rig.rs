@@ -202,6 +202,11 @@ pub struct ContactPrimitive {
     pub press: [f64; 3],
     /// Contact established this long before t_K, s.
     pub contact_lead_s: f64,
+    /// A stopped note's press established this long before t_K, s (`contact_lead_s` when
+    /// absent): no gate waits for it, and a press made early on a string still ringing sounds
+    /// as a note of its own.
+    #[serde(default)]
+    pub press_lead_s: Option<f64>,
     /// Harmonic contact window after the pluck: d_min <= t_T_off - t_K <= d_max (eq. 10).
     pub hold_min_s: f64,
     pub hold_max_s: f64,
@@ -210,6 +215,13 @@ pub struct ContactPrimitive {
     /// Time to approach and to release, s.
     pub approach_s: f64,
     pub release_s: f64,
+}
+
+impl ContactPrimitive {
+    /// How long before t_K the contact of a stopped (`stopped`) or harmonic event is made, s.
+    pub fn lead_s(&self, stopped: bool) -> f64 {
+        if stopped { self.press_lead_s.unwrap_or(self.contact_lead_s) } else { self.contact_lead_s }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -197,7 +197,7 @@ pub fn scheduled_events(score: &Score, rig: &Rig, strokes: &[Stroke], o: &Onsets
             let t_k = o.t_k[i];
             let contact = e
                 .left_note()
-                .map(|_| ContactWindow { on_s: t_k - rig.contact.contact_lead_s, off_s: t_k + o.contact_hold[i] });
+                .map(|_| ContactWindow { on_s: t_k - rig.contact.lead_s(e.stopped()), off_s: t_k + o.contact_hold[i] });
             let with = e.with.zip(strokes[i].with).map(|(c, finger)| ScheduledChordNote {
                 string: c.string,
                 articulation: c.articulation,

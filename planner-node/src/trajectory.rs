@@ -222,7 +222,7 @@ pub fn left_arm(
     for ep in &poses.events {
         let (e, t_k) = (&score.events[ep.i], o.t_k[ep.i]);
         let first = if e.stopped() { Phase::Press } else { Phase::Touch };
-        let on = t_k - c.contact_lead_s;
+        let on = t_k - c.lead_s(e.stopped());
         let held = o.contact_hold[ep.i];
         let off = t_k + held;
         let (a0, rel) = (on - c.approach_s, off + c.release_s);
