@@ -263,9 +263,6 @@ pub fn locate(frame: &RgbdFrame, rig: &Rig) -> Result<Located, VisionError> {
     let mut lit = 0;
     for _ in 0..2 {
         let ev = evidence(&view, &color, &depth, &pose)?;
-        let (_, ridge_sigma) =
-            board_level(&view, &ev, &ev.ridge, &pose).ok_or(VisionError::Ambiguous { weakest: 0.0, beyond: 0.0 })?;
-        let _ = ridge_sigma;
         pose = search::across(&view, &ev, &pose, reach.0, reach.1)?;
         let (level, sigma) = board_level(&view, &ev, &ev.spot, &pose).ok_or_else(untrusted)?;
         (pose, lit) = search::along(&view, &ev, &pose, reach.0, level + SPOT_SIGMAS * sigma.max(0.5));
