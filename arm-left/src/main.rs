@@ -52,12 +52,12 @@ fn main() -> anyhow::Result<()> {
         None => Box::new(SimBackend::new(bus.clone(), Side::Left, tactile)?),
     };
     let gates = {
-        let (bus, stop) = (bus.clone(), stop.clone());
+        let (bus, stop, touch) = (bus.clone(), stop.clone(), touch.clone());
         std::thread::spawn(move || touch.serve_gates(&bus, &stop))
     };
     // The yardstick of the gate: a query answered at once, between the same two processes.
     let _ping = bus.answer::<Ping, Ping, _>(&bus.keys().gate_ping(), |p| p)?;
-    let mut role = Toucher::new(link, rig.gating.eps_arm);
+    let mut role = Toucher::new(touch, rig.gating.eps_arm);
     let model = rig.arm_model(Side::Left)?;
     Executor { side: Side::Left, bus, clock, model, backend: backend.as_mut(), stop }.run(&mut role)?;
     gates.join().ok().context("the gate thread panicked")?

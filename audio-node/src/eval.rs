@@ -110,6 +110,10 @@ pub struct TrialMetrics {
     pub gate_latency_ms: Option<Latency>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub query_rtt_ms: Option<Latency>,
+    /// Each arm's command-to-motion delay (left, right), ms, as its executor measured it from
+    /// its commands and the joints measured back; none where the arm moved too little to tell.
+    #[serde(default, skip_serializing_if = "unmeasured")]
+    pub delay_ms: [Option<f64>; 2],
     pub per_event: Vec<EventOutcome>,
     /// When the extra detections (those matched to no event) were heard, seconds on the
     /// reference's time line (after the first-onset alignment).
@@ -122,6 +126,10 @@ pub struct TrialMetrics {
     /// The left hand's ornamented notes as heard, where the trial's sound was kept with it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub voice: Vec<crate::voice::VoiceScore>,
+}
+
+fn unmeasured(delay_ms: &[Option<f64>; 2]) -> bool {
+    delay_ms.iter().all(Option::is_none)
 }
 
 /// A latency distribution, ms.
@@ -367,6 +375,7 @@ pub fn evaluate(trial: usize, refs: &[Reference], heard: &[Heard]) -> TrialMetri
         audio_event_latency_ms: None,
         gate_latency_ms: None,
         query_rtt_ms: None,
+        delay_ms: [None; 2],
         per_event,
         extra_at_s,
         level_mae_db: None,

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::instrument::StringId;
+use crate::protocol::Side;
 use crate::score::Finger;
 
 #[derive(Debug, Error)]
@@ -34,6 +35,34 @@ pub struct PrimitiveLibrary {
     pub pluck: Vec<PluckCalibration>,
     #[serde(default)]
     pub contact: Vec<ContactCalibration>,
+    /// Each arm's command-to-motion delay as the calibration's trials measured it: what the
+    /// schedule compensates in place of the rig file's `timing.actuator_latency_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay: Option<MeasuredDelay>,
+}
+
+/// Each arm's command-to-motion delay, s: the median over a calibration's trials of what its
+/// executor measured (none where the arm moved too little to tell).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredDelay {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right_s: Option<f64>,
+}
+
+impl MeasuredDelay {
+    /// The median of each arm's measurements (left, right), s; None when neither arm has one.
+    pub fn median_of(measured: &[[Option<f64>; 2]]) -> Option<MeasuredDelay> {
+        let side = |k: usize| {
+            let mut v: Vec<f64> = measured.iter().filter_map(|m| m[k]).collect();
+            v.sort_by(f64::total_cmp);
+            (!v.is_empty()).then(|| v[v.len() / 2])
+        };
+        let d = MeasuredDelay { left_s: side(0), right_s: side(1) };
+        (d.left_s.is_some() || d.right_s.is_some()).then_some(d)
+    }
 }
 
 /// The right hand's pluck of one string with one finger.
@@ -57,9 +86,17 @@ pub struct ContactCalibration {
     pub string: StringId,
     /// Added to the touch and press depth along the string frame's n, metres.
     pub height: f64,
+    /// Added to the touch and press across the string, along the string frame's r, metres: where
+    /// the tactile sensor found the string when the fingertip missed it beside its line.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub across: f64,
     /// The shortest hold after the pluck that leaves the harmonic, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hold_s: Option<f64>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl PrimitiveLibrary {
@@ -82,6 +119,11 @@ impl PrimitiveLibrary {
     /// The pluck offset for (finger, string), zero where nothing was calibrated.
     pub fn pluck_offset(&self, finger: Finger, string: StringId) -> [f64; 3] {
         self.pluck.iter().find(|p| p.finger == finger && p.string == string).map_or([0.0; 3], |p| p.offset)
+    }
+
+    /// The arm's measured command-to-motion delay, s, where the library has one.
+    pub fn delay_s(&self, side: Side) -> Option<f64> {
+        self.delay.and_then(|d| if side == Side::Left { d.left_s } else { d.right_s })
     }
 
     pub fn contact(&self, finger: Finger, string: StringId) -> Option<&ContactCalibration> {
@@ -109,7 +151,8 @@ impl PrimitiveLibrary {
         for c in &newer.contact {
             self.set_contact(c.clone());
         }
-        PrimitiveLibrary { rig: newer.rig.clone(), date: newer.date.clone(), seed: newer.seed, ..self }
+        let delay = newer.delay.or(self.delay);
+        PrimitiveLibrary { rig: newer.rig.clone(), date: newer.date.clone(), seed: newer.seed, delay, ..self }
     }
 }
 
@@ -234,9 +277,13 @@ mod tests {
                 finger: Finger::Index,
                 string: s3,
                 height: -0.0005,
+                across: 0.002,
                 hold_s: Some(0.08),
             }],
+            delay: MeasuredDelay::median_of(&[[Some(0.029), Some(0.028)], [Some(0.030), None], [Some(0.031), None]]),
         };
+        assert_eq!(lib.delay_s(Side::Left), Some(0.030));
+        assert_eq!(lib.delay_s(Side::Right), Some(0.028));
         let dir = std::env::temp_dir().join(format!("guqin-lib-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("primitives.toml");
@@ -254,7 +301,13 @@ mod tests {
             loss: 0.1,
             trials: 2,
         });
-        again.set_contact(ContactCalibration { finger: Finger::Index, string: s3, height: 0.0, hold_s: None });
+        again.set_contact(ContactCalibration {
+            finger: Finger::Index,
+            string: s3,
+            height: 0.0,
+            across: 0.0,
+            hold_s: None,
+        });
         assert_eq!((again.pluck.len(), again.contact.len()), (2, 1));
         assert_eq!(again.pluck_offset(Finger::Index, s3), [0.0; 3], "replaced");
         assert_eq!(again.contact(Finger::Index, s3).map(|c| c.height), Some(0.0));
@@ -281,6 +334,7 @@ mod tests {
             seed: Some(2),
             pluck,
             contact: Vec::new(),
+            delay: (date == "first").then_some(MeasuredDelay { left_s: Some(0.03), right_s: None }),
         };
         let twin = |seed, profile| Some(TwinOf { seed, profile });
         assert!(store.current("default", twin(2, "ideal")).unwrap().is_none(), "nothing yet");
@@ -291,6 +345,7 @@ mod tests {
         assert_eq!(current.date, "second");
         assert_eq!(current.pluck_offset(Finger::Index, s3), [0.0, 0.0, -0.001], "the newer one");
         assert_eq!(current.pluck_offset(Finger::Index, s4), [0.0, 0.0, 0.002], "kept");
+        assert_eq!(current.delay_s(Side::Left), Some(0.03), "the delay measured before, kept");
         assert!(store.current("default", twin(3, "ideal")).unwrap().is_none(), "another seed's twin");
         assert!(store.current("default", twin(2, "lab")).unwrap().is_none(), "the same seed on another profile");
         assert!(store.current("default", None).unwrap().is_none(), "the real rig");

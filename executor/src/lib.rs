@@ -259,6 +259,16 @@ impl<'a> Playing<'a> {
         self.delay.estimate()
     }
 
+    /// What the arm reports when its schedule is done: the delay it measured (when it moved
+    /// enough to tell), then `Finished`.
+    pub fn finish(&self) -> Vec<ArmEventKind> {
+        let delay = self.delay().map(|(d, n)| ArmEventKind::Delay {
+            delay_ns: Span::from_secs(d),
+            measurements: u32::try_from(n).unwrap_or(u32::MAX),
+        });
+        delay.into_iter().chain([ArmEventKind::Finished]).collect()
+    }
+
     /// The next tick of `traj`, as the role commands it from the arm's latest measurement;
     /// `report` is told of a new phase and of a command outside the joint limits. None once
     /// `traj` holds no more.
@@ -534,7 +544,9 @@ impl Executor<'_> {
             ),
             None => tracing::info!("command-to-motion delay: the arm did not move enough to tell"),
         }
-        self.event(playing.progress().event, ArmEventKind::Finished);
+        for kind in playing.finish() {
+            self.event(playing.progress().event, kind);
+        }
         Ok(())
     }
 

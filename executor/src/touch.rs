@@ -22,26 +22,56 @@ pub const FORCE_WINDOW: Span = Span::from_millis(5);
 /// A gate with no tactile reading up to t_K is closed this long after t_K.
 pub const STREAM_GRACE: Span = Span::from_millis(250);
 
-/// What the tactile stream says about contact now.
+/// How fast the sensor's baseline follows the readings while the fingertip is off the string,
+/// s: slow against an approach (a reading climbing to the threshold in 10-20 ms moves it by a
+/// few hundredths), fast against a force-sensing resistor's drift (minutes).
+pub const BASELINE_TAU_S: f64 = 0.5;
+
+/// What the tactile stream says about contact now. Readings are tared: the force is the reading
+/// less the sensor's baseline, which follows the readings while the hand is away from the
+/// strings (a resistive sensor's offset drifts; unloaded it reads its offset, not zero). Only
+/// then: a light touch below the contact threshold would otherwise be tared off, and the next
+/// touch read lighter.
 #[derive(Debug, Default)]
 pub struct Tactile {
     /// Onset of the current contact.
     since: Option<Stamp>,
+    /// The forces of the last `FORCE_WINDOW`.
     recent: VecDeque<(Stamp, f64)>,
+    /// The reading with nothing touching; none before the first reading away from the strings
+    /// (until then the force is the reading).
+    baseline: Option<f64>,
 }
 
 /// The gate's answer to a request, once there is one.
 pub type Answer = Result<GateReply, &'static str>;
 
 impl Tactile {
-    /// Takes the reading `raw` of instant `at`; Some(true) when contact begins, Some(false)
-    /// when it ends.
-    pub fn update(&mut self, at: Stamp, raw: f64, threshold: f64) -> Option<bool> {
-        self.recent.push_back((at, raw));
+    /// The force the reading `raw` stands for, against the baseline so far.
+    pub fn tared(&self, raw: f64) -> f64 {
+        raw - self.baseline.unwrap_or(0.0)
+    }
+
+    /// Takes the reading `raw` of instant `at`, taken with the hand away from the strings
+    /// (`away`) or not; Some(true) when contact begins, Some(false) when it ends.
+    pub fn update(&mut self, at: Stamp, raw: f64, threshold: f64, away: bool) -> Option<bool> {
+        let previous = self.latest();
+        if away && self.baseline.is_none() {
+            self.baseline = Some(raw);
+        }
+        let force = self.tared(raw);
+        self.recent.push_back((at, force));
         while self.recent.front().is_some_and(|(t, _)| *t < at - FORCE_WINDOW) {
             self.recent.pop_front();
         }
-        let contact = raw > threshold;
+        let contact = force > threshold;
+        if away
+            && !contact
+            && let (Some(b), Some(previous)) = (self.baseline, previous)
+        {
+            let share = ((at - previous).secs() / BASELINE_TAU_S).clamp(0.0, 1.0);
+            self.baseline = Some(b + (raw - b) * share);
+        }
         match (contact, self.since) {
             (true, None) => {
                 self.since = Some(at);
@@ -91,11 +121,19 @@ pub struct Touch {
     pub link: Arc<dyn Link>,
     pub gating: GatingConfig,
     pub tactile: Mutex<Tactile>,
+    /// Whether the hand is away from the strings now (as its motion says: `Toucher`), so that
+    /// the sensor's baseline may follow its readings.
+    away: AtomicBool,
 }
 
 impl Touch {
     pub fn new(link: Arc<dyn Link>, gating: GatingConfig) -> Arc<Self> {
-        Arc::new(Touch { link, gating, tactile: Mutex::default() })
+        Arc::new(Touch { link, gating, tactile: Mutex::default(), away: AtomicBool::new(true) })
+    }
+
+    /// The hand is away from the strings (`away`) or on its way to or on one.
+    pub fn hand_away(&self, away: bool) {
+        self.away.store(away, Ordering::Relaxed);
     }
 
     /// Takes a measurement's tactile reading, if any: the sample to publish, and a contact
@@ -104,12 +142,16 @@ impl Touch {
     pub fn on_measurement(&self, m: &ArmMeasurement) -> Option<TactileSample> {
         let raw = m.tactile_raw?;
         let threshold = self.gating.contact_threshold;
-        let change = lock(&self.tactile).update(m.t_ns, raw, threshold);
+        let (change, force) = {
+            let mut tactile = lock(&self.tactile);
+            let change = tactile.update(m.t_ns, raw, threshold, self.away.load(Ordering::Relaxed));
+            (change, tactile.recent.back().map_or(raw, |(_, f)| *f))
+        };
         if let Some(on) = change {
-            let kind = if on { ArmEventKind::Contact { force: raw } } else { ArmEventKind::ContactEnd };
+            let kind = if on { ArmEventKind::Contact { force } } else { ArmEventKind::ContactEnd };
             self.link.report(m.t_ns, None, kind);
         }
-        Some(TactileSample { t_ns: m.t_ns, raw, contact: raw > threshold })
+        Some(TactileSample { t_ns: m.t_ns, raw, force, contact: force > threshold })
     }
 
     /// The gate's answer to `req` now, or None while the stream cannot tell yet.
@@ -157,15 +199,16 @@ impl Touch {
 /// The left hand's motion: it goes down to the string only from a settled approach pose; an
 /// unsettled arm holds the approach pose through the event (no contact, so no open gate).
 pub struct Toucher {
-    link: Arc<dyn Link>,
+    touch: Arc<Touch>,
     settled: Proprioception,
     /// Events whose contact is skipped.
     skipped: Vec<usize>,
 }
 
 impl Toucher {
-    pub fn new(link: Arc<dyn Link>, eps_arm: f64) -> Self {
-        Toucher { link, settled: Proprioception::new(eps_arm), skipped: Vec::new() }
+    /// The motion of the hand whose tactile side is `touch`.
+    pub fn new(touch: Arc<Touch>, eps_arm: f64) -> Self {
+        Toucher { touch, settled: Proprioception::new(eps_arm), skipped: Vec::new() }
     }
 }
 
@@ -183,6 +226,10 @@ impl Role for Toucher {
         measured: Option<Measured>,
     ) -> JointVector {
         let arm_t = t + traj.latency_s;
+        // Away from the strings where the arm is now (its command of `latency_s` ago) and where
+        // this command sends it.
+        let away = |t: f64| traj.phase_at(t).is_none_or(|s| matches!(s.phase, Phase::Idle | Phase::Approach));
+        self.touch.hand_away(away(t) && away(arm_t));
         let Some(span) = traj.phase_at(arm_t) else { return planned };
         if span.phase == Phase::Approach
             && !self.settled.decided(span.event)
@@ -190,7 +237,7 @@ impl Role for Toucher {
         {
             self.skipped.push(span.event);
             let kind = ArmEventKind::Unsettled { deviation_rad: unsettled.deviation_rad() };
-            self.link.report(self.link.now(), Some(span.event), kind);
+            self.touch.link.report(self.touch.link.now(), Some(span.event), kind);
         }
         if !self.skipped.contains(&span.event) {
             return planned;
@@ -216,7 +263,7 @@ mod tests {
     fn stream(until_ms: i64, raw: impl Fn(i64) -> f64) -> Tactile {
         let mut t = Tactile::default();
         for ms in 0..=until_ms {
-            t.update(ms_(ms), raw(ms), gating().contact_threshold);
+            t.update(ms_(ms), raw(ms), gating().contact_threshold, true);
         }
         t
     }
@@ -241,6 +288,23 @@ mod tests {
         assert_eq!(ask(&pressed(0.15), ms_(60)), Some(Err("no validated contact before the pluck onset")), "too light");
         let late = stream(60, |ms| if ms >= 55 { 0.5 } else { 0.0 });
         assert!(ask(&late, ms_(60)).unwrap().is_err(), "contact after t_K does not open the gate");
+    }
+
+    #[test]
+    fn a_sensor_offset_is_tared_off_and_a_slow_drift_followed_while_nothing_touches() {
+        // Unloaded the sensor reads 0.3 (past the contact threshold itself); the press adds 0.5
+        // at 20 ms.
+        let pressed = stream(60, |ms| 0.3 + if ms >= 20 { 0.5 } else { 0.0 });
+        let reply = ask(&pressed, ms_(60)).unwrap().unwrap();
+        assert_eq!(reply.contact_ns, ms_(20));
+        assert!((reply.force - 0.5).abs() < 1e-3, "{reply:?}");
+        // Drifting 0.1 a second and never touched: after 3 s the baseline is behind by the rate
+        // times its time constant, not by the drift's 0.3, and there was never a contact.
+        let drift = |ms: i64| 0.3 + 1e-4 * ms as f64;
+        let untouched = stream(3000, drift);
+        let behind = untouched.tared(drift(3000));
+        assert!(behind > 0.0 && behind < 1.1 * 0.1 * BASELINE_TAU_S, "{behind}");
+        assert_eq!(untouched.since, None);
     }
 
     #[test]
@@ -280,7 +344,7 @@ mod tests {
         s.left.phases = vec![span(Phase::Approach, 0.0, 0.1), span(Phase::Touch, 0.1, 0.2)];
         s.left.q = (0..=400).map(|k| std::array::from_fn(|j| if j == 0 { k as f64 / 400.0 } else { 0.0 })).collect();
         let link = Recorded::new(Err(String::new()), Duration::ZERO);
-        let mut toucher = Toucher::new(link.clone(), 0.05);
+        let mut toucher = Toucher::new(Touch::new(link.clone(), gating()), 0.05);
         toucher.start(&s, Epoch::default());
         let traj = &s.left;
         let approach = traj.command_for(0.0).unwrap();

@@ -342,6 +342,7 @@ mod tests {
             seed: None,
             pluck: vec![PluckCalibration { finger: first.finger, string: first.string, offset, loss: 0.0, trials: 1 }],
             contact: vec![],
+            delay: None,
         });
         let calibrated = compile(&req).unwrap();
         // The stroke's end is a waypoint the arm rests at, reached exactly.
@@ -377,6 +378,7 @@ mod tests {
                 finger: guqin_core::score::Finger::Index,
                 string,
                 height: 0.0,
+                across: 0.0,
                 hold_s: Some(calibrated),
             }];
             req.rig.primitives = Some(PrimitiveLibrary {
@@ -385,6 +387,7 @@ mod tests {
                 seed: None,
                 pluck: vec![],
                 contact,
+                delay: None,
             });
             let s = compile(&req).unwrap();
             assert!((hold(&s, 0) - commanded).abs() < 1e-9, "calibrated {calibrated} s: commanded {} s", hold(&s, 0));
@@ -608,6 +611,36 @@ mod tests {
         let along = line.longyin - line.yueshan;
         let u = (tip - line.yueshan).dot(&along) / along.norm_squared();
         (u, tip.z - line.at(u).z)
+    }
+
+    #[test]
+    fn a_calibrated_touch_across_and_measured_delays_move_the_touch_and_the_commands() {
+        use guqin_core::primitives::{ContactCalibration, MeasuredDelay, PrimitiveLibrary};
+        let mut req = request("cang-hai-xiao-h7.toml");
+        let nominal = compile(&req).unwrap();
+        let first = &nominal.events[0];
+        let finger = req.rig.hand(Side::Left).unwrap().working_finger.unwrap_or(Finger::Index);
+        let contact =
+            vec![ContactCalibration { finger, string: first.string, height: 0.0, across: 0.002, hold_s: None }];
+        let delay = Some(MeasuredDelay { left_s: Some(0.030), right_s: None });
+        req.rig.primitives = Some(PrimitiveLibrary {
+            rig: req.rig.name.clone(),
+            date: "2026-12-24T00:00:00Z".into(),
+            seed: None,
+            pluck: vec![],
+            contact,
+            delay,
+        });
+        let calibrated = compile(&req).unwrap();
+        assert_eq!(calibrated.left.latency_s, 0.030, "the left arm's measured delay");
+        assert_eq!(calibrated.right.latency_s, req.rig.timing.actuator_latency_s, "the rig file's where none was");
+        // At t_K the touch rests 2 mm further across its string, at the same height.
+        let tip = |s: &Schedule| {
+            let q = s.left.sample(first.t_k - s.left.latency_s).unwrap();
+            trajectory::fingertip(&req.rig, &req.geometry, Side::Left, &q, finger, finger.into()).unwrap()
+        };
+        let moved = req.geometry.frame(first.string).matrix().transpose() * (tip(&calibrated) - tip(&nominal));
+        assert!((moved.y - 0.002).abs() < 1e-4 && moved.z.abs() < 1e-4, "moved {moved:?} in the string's frame");
     }
 
     #[test]

@@ -463,7 +463,8 @@ struct LeftContact {
     frame: StringFrame,
     hand: Rotation3<f64>,
     string: guqin_core::instrument::StringId,
-    /// The contact's offset from the string's line in its frame (the calibrated height in).
+    /// The contact's offset from the string's line in its frame (the calibrated height and offset
+    /// across in).
     depth: [f64; 3],
 }
 
@@ -477,10 +478,14 @@ impl LeftContact {
     ) -> LeftContact {
         let c = &rig.contact;
         let depth = if matches!(articulation, Articulation::Stopped { .. }) { c.press } else { c.touch };
-        // The calibrated contact height for this finger on this string.
-        let dz = rig.primitives.as_ref().and_then(|l| l.contact(finger, string)).map_or(0.0, |c| c.height);
+        // The calibrated contact height and offset across for this finger on this string.
+        let (dy, dz) = rig
+            .primitives
+            .as_ref()
+            .and_then(|l| l.contact(finger, string))
+            .map_or((0.0, 0.0), |c| (c.across, c.height));
         let frame = g.frame(string);
-        LeftContact { hand: along(&frame), frame, string, depth: [depth[0], depth[1], depth[2] + dz] }
+        LeftContact { hand: along(&frame), frame, string, depth: [depth[0], depth[1] + dy, depth[2] + dz] }
     }
 
     /// The fingertip in contact at sounding fraction `u`, guqin frame.

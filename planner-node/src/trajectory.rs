@@ -33,7 +33,8 @@ fn sample(
     earlier: Option<(&[JointVector], &Chunks)>,
 ) -> Result<(ArmTrajectory, Chunks), PlanError> {
     let rate = rig.arm(side).rate_hz;
-    let latency = rig.timing.actuator_latency_s;
+    // The delay calibration measured on this arm where there is one, else the rig file's.
+    let latency = rig.primitives.as_ref().and_then(|l| l.delay_s(side)).unwrap_or(rig.timing.actuator_latency_s);
     let (t0, t1) = (wps[0].t, wps[wps.len() - 1].t);
     let n = ((t1 - t0) * rate).ceil() as usize + 1;
     let index = |t: f64| (((t - t0) * rate).round().max(0.0) as usize).min(n - 1);

@@ -133,6 +133,77 @@ impl Search {
     }
 }
 
+/// The coarse steps across the string for a touch the tactile sensor did not feel, mm from
+/// where it was tried, nearest first: 2 mm apart, less than the width over which the fingertip
+/// meets a string, so none is stepped over; 6 mm at most, under half the strings' spacing at the hui
+/// (10-14 mm), so the string found is the one nearest to where the touch was aimed.
+const ACROSS_COARSE_MM: [i32; 6] = [2, -2, 4, -4, 6, -6];
+/// The most 1 mm steps from the first contact to either of its edges.
+const ACROSS_EDGE_MM: i32 = 10;
+
+/// The left hand's search across its string. Beside the string's line the fingertip meets
+/// nothing at any height (an arm's registration error of a few millimetres puts it there), so a
+/// touch that felt nothing steps across, nearest first, until it feels the string; from the
+/// first touch that felt it, the search finds where the contact begins and ends in 1 mm steps
+/// and settles in the middle. In mm from where the touch was first tried (0).
+#[derive(Debug, Clone)]
+pub struct Across {
+    tried: Vec<(i32, bool)>,
+}
+
+impl Across {
+    /// A search from a first touch that felt the string (`felt`) or not.
+    pub fn new(felt: bool) -> Self {
+        Across { tried: vec![(0, felt)] }
+    }
+
+    fn felt(&self, at: i32) -> Option<bool> {
+        self.tried.iter().find(|(a, _)| *a == at).map(|(_, f)| *f)
+    }
+
+    /// The contact's edges: the furthest felt offsets either way from the first one felt, each
+    /// with the offset beyond it still to try (None once that one felt nothing or is too far).
+    fn edges(&self, hit: i32) -> [(i32, Option<i32>); 2] {
+        [1, -1].map(|dir| {
+            let mut edge = hit;
+            while self.felt(edge + dir) == Some(true) {
+                edge += dir;
+            }
+            let beyond = edge + dir;
+            let open = self.felt(beyond).is_none() && (beyond - hit).abs() <= ACROSS_EDGE_MM;
+            (edge, open.then_some(beyond))
+        })
+    }
+
+    fn hit(&self) -> Option<i32> {
+        self.tried.iter().find(|(_, f)| *f).map(|(a, _)| *a)
+    }
+
+    /// The next offset to try, mm, or None when done.
+    pub fn next(&self) -> Option<i32> {
+        match self.hit() {
+            None => ACROSS_COARSE_MM.into_iter().find(|a| self.felt(*a).is_none()),
+            Some(hit) => self.edges(hit).into_iter().find_map(|(_, beyond)| beyond),
+        }
+    }
+
+    /// Whether the touch at `at` mm felt the string.
+    pub fn report(&mut self, at: i32, felt: bool) {
+        self.tried.push((at, felt));
+    }
+
+    /// The middle of the contact found, mm; None if no step felt the string.
+    pub fn found(&self) -> Option<f64> {
+        let [(hi, _), (lo, _)] = self.edges(self.hit()?);
+        Some(f64::from(hi + lo) / 2.0)
+    }
+
+    /// The touches tried, the first one included.
+    pub fn trials(&self) -> usize {
+        self.tried.len()
+    }
+}
+
 /// Median and standard deviation of the readings inside the contact window (its middle half,
 /// past the landing and before the release).
 pub fn resting(trace: &[(f64, f64)], on: f64, off: f64) -> Option<(f64, f64)> {
@@ -187,6 +258,28 @@ fn rfc3339(secs: i64) -> String {
 mod tests {
     use super::*;
     use guqin_core::clock::Stamp;
+
+    /// Runs an across search against a string felt from `lo` to `hi` mm: (middle, trials).
+    fn across_against(lo: i32, hi: i32) -> (Option<f64>, usize) {
+        let mut search = Across::new((lo..=hi).contains(&0));
+        while let Some(at) = search.next() {
+            search.report(at, (lo..=hi).contains(&at));
+        }
+        (search.found(), search.trials())
+    }
+
+    #[test]
+    fn a_touch_beside_its_string_steps_across_and_settles_in_the_middle_of_the_contact() {
+        // A fingertip 5 mm beside the string's line, meeting it over +-4 mm: felt from 1 to 9.
+        assert_eq!(across_against(1, 9), (Some(5.0), 11));
+        assert_eq!(across_against(-9, -1).0, Some(-5.0));
+        // Felt only at a coarse step's far side: the edges are found in 1 mm steps either way.
+        assert_eq!(across_against(4, 11).0, Some(7.5));
+        // Felt where aimed, near the contact's edge: centred all the same.
+        assert_eq!(across_against(-3, 5), (Some(1.0), 11));
+        // Nothing within reach: no offset is made up.
+        assert_eq!(across_against(20, 28), (None, 7));
+    }
 
     fn heard(string: u8, f0: f64, db: f64) -> AcousticEvent {
         AcousticEvent {

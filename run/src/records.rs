@@ -177,7 +177,7 @@ impl TrialEvents {
                     depth_m: e.depth_m,
                 })
                 .collect(),
-            tactile: tactile.iter().map(|x| (s(x.t_ns), x.raw)).collect(),
+            tactile: tactile.iter().map(|x| (s(x.t_ns), x.force)).collect(),
             wav_start_s: wav_start.map(s),
         }
     }
@@ -215,6 +215,10 @@ pub struct ContactRow {
     pub finger: Finger,
     pub string: StringId,
     pub height_mm: f64,
+    /// The offset across the string the touch was moved by (0 where it felt the string where
+    /// aimed).
+    #[serde(default)]
+    pub across_mm: f64,
     /// Median and standard deviation of the tactile reading through the hold at that height.
     pub tactile_median: f64,
     pub tactile_sd: f64,
@@ -227,15 +231,16 @@ pub struct ContactRow {
 /// Table II as markdown.
 pub fn table2_markdown(rows: &[ContactRow]) -> String {
     let mut out = String::from(
-        "| finger | string | contact height (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|\n",
+        "| finger | string | contact height (mm) | across (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let opt = |v: Option<f64>| v.map_or_else(|| "none".to_owned(), |x| format!("{x:.0}"));
         out += &format!(
-            "| {:?} | {} | {:+.1} | {:.1} ± {:.1} | {} | {} | {} |\n",
+            "| {:?} | {} | {:+.1} | {:+.1} | {:.1} ± {:.1} | {} | {} | {} |\n",
             r.finger,
             r.string.number(),
             r.height_mm,
+            r.across_mm,
             r.tactile_median,
             r.tactile_sd,
             opt(r.hold_ms),
@@ -341,11 +346,11 @@ mod tests {
             event: Some(1),
             kind: ArmEventKind::Phase { phase: Phase::Pluck },
         };
-        let tactile = TactileSample { t_ns: epoch.at(0.001), raw: 12.0, contact: true };
+        let tactile = TactileSample { t_ns: epoch.at(0.001), raw: 12.0, force: 11.0, contact: true };
         let e = TrialEvents::of(epoch, &[(heard, epoch.at(0.4))], &[arm], &[], &[tactile], Some(epoch.at(-1.0)));
         assert_eq!(
             (e.heard[0].t, e.heard[0].received, e.tactile[0], e.wav_start_s),
-            (0.25, 0.4, (0.001, 12.0), Some(-1.0))
+            (0.25, 0.4, (0.001, 11.0), Some(-1.0))
         );
         round_trip(&e);
         round_trip(&Abort { trial: 2, reason: "arm-right went away".into(), node: Some("arm-right".into()), t: 3.5 });
@@ -369,6 +374,7 @@ mod tests {
             finger: Finger::Index,
             string: s2,
             height_mm: -1.5,
+            across_mm: 0.0,
             tactile_median: 12.0,
             tactile_sd: 0.5,
             hold_ms: Some(100.0),
@@ -376,7 +382,7 @@ mod tests {
             trials: 4,
         };
         round_trip(&row);
-        assert!(table2_markdown(&[row]).contains("| Index | 2 | -1.5 | 12.0 ± 0.5 | 100 | - | 4 |"));
+        assert!(table2_markdown(&[row]).contains("| Index | 2 | -1.5 | +0.0 | 12.0 ± 0.5 | 100 | - | 4 |"));
     }
 
     #[test]

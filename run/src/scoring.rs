@@ -5,7 +5,7 @@
 
 use audio::eval::{Heard, Latency, TrialMetrics, evaluate_schedule};
 use guqin_core::clock::{Epoch, Span, Stamp};
-use guqin_core::protocol::{AcousticEvent, AcousticKind, ArmEvent, ArmEventKind, Schedule};
+use guqin_core::protocol::{AcousticEvent, AcousticKind, ArmEvent, ArmEventKind, Schedule, Side};
 use guqin_core::rig::TimingConfig;
 use guqin_core::wav::SAMPLE_RATE;
 
@@ -81,6 +81,11 @@ pub fn score(trial: usize, schedule: &Schedule, captured: &Captured, sound: (Sta
         ArmEventKind::QueryRtt { rtt_ns } => Some(*rtt_ns),
         _ => None,
     });
+    for e in arm_events {
+        if let ArmEventKind::Delay { delay_ns, .. } = e.kind {
+            m.delay_ms[usize::from(e.side == Side::Right)] = Some(delay_ns.millis());
+        }
+    }
     let samples: Vec<f32> = sound.1.iter().map(|v| f32::from(*v) / 32768.0).collect();
     m.voice = audio::voice::score(schedule, &samples, f64::from(SAMPLE_RATE), captured.epoch.since(sound.0));
     m
@@ -139,6 +144,7 @@ mod tests {
                 arm(ArmEventKind::GateOpen { latency_ns: Span(300_000) }),
                 arm(ArmEventKind::GatedOut { reason: "no reply from the gate by the stroke".into() }),
                 arm(ArmEventKind::QueryRtt { rtt_ns: Span(400_000) }),
+                arm(ArmEventKind::Delay { delay_ns: Span(28_500_000), measurements: 900 }),
             ],
         };
         let m = score(1, &schedule(&[5, 6, 7]), &captured, (EPOCH.0, &[]));
@@ -149,5 +155,6 @@ mod tests {
         assert_eq!(m.gate_latency_ms.as_ref().map(|l| l.p50), Some(0.3));
         assert_eq!(m.query_rtt_ms.as_ref().map(|l| l.p50), Some(0.4));
         assert_eq!(m.safety_violations, 0);
+        assert_eq!(m.delay_ms, [None, Some(28.5)], "the right arm measured its delay, the left did not");
     }
 }

@@ -150,7 +150,7 @@ impl Simulation {
             .map(|side| Arc::new(TwinLink { side, clock: self.clock.clone(), exchange: exchange.clone() }));
         let touch = Touch::new(links[0].clone(), self.rig.gating);
         let eps = self.rig.gating.eps_arm;
-        let mut toucher = Toucher::new(links[0].clone(), eps);
+        let mut toucher = Toucher::new(touch.clone(), eps);
         let mut plucker = Plucker::new(links[1].clone(), eps, &self.rig.waits);
         let mut held = Streaming::new(head.clone());
         let mut windows = windows.into_iter().peekable();
@@ -191,7 +191,9 @@ impl Simulation {
                 }
                 if playing[k].due(traj).is_none() && held.complete() && !finished[k] {
                     finished[k] = true;
-                    link.report(now, playing[k].progress().event, ArmEventKind::Finished);
+                    for kind in playing[k].finish() {
+                        link.report(now, playing[k].progress().event, kind);
+                    }
                 }
             }
             if (now - Stamp::default()).0 % Span::from_secs(1.0).0 == 0 {

@@ -504,6 +504,10 @@ pub enum ArmEventKind {
     LimitViolation { joint: usize, value: f64 },
     /// The last event of the schedule is done.
     Finished,
+    /// The arm's command-to-motion delay over the schedule, as the executor measured it from
+    /// its commands and the joints measured back (`executor::delay`), and the measurements it
+    /// rests on; sent with `Finished` when the arm moved enough to tell.
+    Delay { delay_ns: Span, measurements: u32 },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -520,6 +524,9 @@ pub struct TactileSample {
     pub t_ns: Stamp,
     /// Raw sensor units.
     pub raw: f64,
+    /// The reading less the sensor's baseline (tared while the fingertip was off the string),
+    /// raw units: what the gate judges.
+    pub force: f64,
     pub contact: bool,
 }
 

@@ -23,11 +23,11 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 use audio::analysis::{Analyzer, Listening};
 use guqin_core::instrument::StringId;
-use guqin_core::primitives::{ContactCalibration, PluckCalibration, PrimitiveLibrary};
+use guqin_core::primitives::{ContactCalibration, MeasuredDelay, PluckCalibration, PrimitiveLibrary};
 use guqin_core::score::{Finger, Score, parse_score};
 
 use crate::session::{PerformOptions, PlanRefused, Session, Stage};
-use run::calibration::{Budget, STEP_M, Search, Tone, lateness, loss, resting};
+use run::calibration::{Across, Budget, STEP_M, Search, Tone, lateness, loss, resting};
 use run::records::{ContactRow, TrialPluck, table2_markdown};
 
 /// A one-event score: `string` plucked by `finger`, open or (`harmonic`) at hui 7, in the
@@ -69,6 +69,15 @@ const HOLDS_S: [f64; 11] = [0.02, 0.04, 0.06, 0.08, 0.10, 0.125, 0.15, 0.17, 0.2
 /// the open fundamental (dB), and whether the audio node named the string.
 type Touched = (Option<(f64, f64)>, f64, bool);
 
+/// The last string's contact height and offset across, m, and the index of its hold among the
+/// candidates.
+#[derive(Debug, Clone, Copy)]
+struct Last {
+    height: f64,
+    across: f64,
+    hold: usize,
+}
+
 /// Trial plucks and touches in one session: where their files go (`OUT/calibration/TAG-*`) and
 /// what they did.
 pub struct Calibrator<'s> {
@@ -82,11 +91,12 @@ pub struct Calibrator<'s> {
     pub log: Vec<TrialPluck>,
     /// The left hand's rows (Table II).
     pub table2: Vec<ContactRow>,
+    /// Each trial's command-to-motion delays as the executors measured them (left, right), s.
+    pub delays: Vec<[Option<f64>; 2]>,
     /// The candidate holds inside the rig's contact window, shortest first.
     holds: Vec<f64>,
-    /// The last string's contact height and the index of its hold among `holds`: where the
-    /// next string's search starts.
-    last: Option<(f64, usize)>,
+    /// The last string's contact: where the next string's search starts.
+    last: Option<Last>,
 }
 
 impl<'s> Calibrator<'s> {
@@ -116,6 +126,7 @@ impl<'s> Calibrator<'s> {
             budget,
             log: Vec::new(),
             table2: Vec::new(),
+            delays: Vec::new(),
             holds,
             last: None,
         })
@@ -166,6 +177,7 @@ impl<'s> Calibrator<'s> {
                 &format!("{} string {} {finger_name} trial {trial}", self.tag, string.number()),
                 &name,
             )?;
+            self.delays.push(out.metrics.delay_ms.map(|d| d.map(|ms| ms * 1e-3)));
             let onset_s = schedule.events.first().map_or(0.0, |e| e.t_k);
             let l = loss(string, reference, onset_s, &out.heard);
             let accepted = search.report(at, l, lateness(reference, onset_s, &out.heard));
@@ -199,19 +211,25 @@ impl<'s> Calibrator<'s> {
             trials: search.trials(),
         })
     }
-    /// The left hand's contact on `string` for a harmonic: the height from the one `library`
-    /// holds (else the last string's, else zero: the visual estimate) towards the resting band, then the shortest hold that
-    /// leaves the harmonic; adds the row to Table II.
+    /// The left hand's contact on `string` for a harmonic: the height (and offset across) from
+    /// the one `library` holds (else the last string's, else zero: the visual estimate); across
+    /// the string if that touch felt nothing; towards the resting band; then the shortest hold
+    /// that leaves the harmonic; adds the row to Table II.
     pub fn contact(&mut self, library: &PrimitiveLibrary, string: StringId) -> anyhow::Result<ContactCalibration> {
         let finger = self.opts.rig.hand(guqin_core::protocol::Side::Left)?.working_finger.unwrap_or(Finger::Index);
         let (_, score) = self.score(&format!("{}-harmonic", string.number()), Finger::Index, string, true)?;
-        let from = library.contact(finger, string).map_or(self.last.map_or(0.0, |(h, _)| h), |c| c.height);
+        let known = library.contact(finger, string).map(|c| (c.height, c.across));
+        let (from, mut across) = known.or(self.last.map(|l| (l.height, l.across))).unwrap_or((0.0, 0.0));
+        // The first string a hand calibrates is centred across even where it is felt: the
+        // strings after it start from its offset, a registration error shared by all.
+        let centre = known.is_none() && self.last.is_none();
         let (tag, opts) = (self.tag.clone(), self.opts);
+        let felt_from = opts.rig.gating.contact_threshold;
         let mut trials = 0;
-        let session = &mut *self.session;
-        let mut play = |height: f64, hold: Option<f64>| -> anyhow::Result<Touched> {
+        let (session, delays) = (&mut *self.session, &mut self.delays);
+        let mut play = |height: f64, across: f64, hold: Option<f64>| -> anyhow::Result<Touched> {
             let mut rig = opts.rig.clone();
-            let contact = ContactCalibration { finger, string, height, hold_s: hold };
+            let contact = ContactCalibration { finger, string, height, across, hold_s: hold };
             rig.primitives = Some(PrimitiveLibrary { contact: vec![contact], ..library.clone() });
             let schedule = session.prepare(&score, &rig)?;
             trials += 1;
@@ -222,34 +240,58 @@ impl<'s> Calibrator<'s> {
                 &format!("{tag} string {} left hand trial {trials}", string.number()),
                 &name,
             )?;
+            delays.push(out.metrics.delay_ms.map(|d| d.map(|ms| ms * 1e-3)));
             let window = schedule.events[0].contact.context("a harmonic without a contact window")?;
             let octave =
                 audio::spectrum::octave_over_fundamental(&schedule, &score.tuning, &out.audio, out.audio_start_s)[0];
             let named = out.heard.len() == 1 && out.heard[0].string == Some(string);
             Ok((resting(&out.tactile, window.on_s, window.off_s), octave, named))
         };
+        let report = |height: f64, across: f64, (median, sd): (f64, f64)| {
+            eprintln!(
+                "{tag} string {} left hand: height {:+.1} mm, across {:+.1} mm: tactile {median:.1} +- {sd:.1}",
+                string.number(),
+                height * 1e3,
+                across * 1e3
+            );
+        };
+        // Across: a touch that feels nothing at the height that suits the last string is beside
+        // this one, not above it (heights differ by a millimetre or two, a registration error
+        // across by up to several).
+        let first = play(from, across, None)?.0.unwrap_or((0.0, 0.0));
+        report(from, across, first);
+        let beside = first.0 < felt_from;
+        if beside || centre {
+            let mut search = Across::new(!beside);
+            while let Some(mm) = search.next() {
+                let at = across + f64::from(mm) * 1e-3;
+                let reading = play(from, at, None)?.0.unwrap_or((0.0, 0.0));
+                report(from, at, reading);
+                search.report(mm, reading.0 >= felt_from);
+            }
+            across += search.found().unwrap_or(0.0) * 1e-3;
+        }
         // Height: step towards the middle of the resting band until the reading crosses it (or
         // the steps run out), then the height that read nearest the middle: a touch at the
         // band's edge damps the open fundamental too slowly for the harmonic to be heard as one
         // at its onset.
         let height_at = |steps: i32| from + f64::from(steps) * HEIGHT_STEP_M;
         let middle = (RESTING[0] + RESTING[1]) / 2.0;
-        let mut tried: Vec<(i32, (f64, f64))> = Vec::new();
-        let mut steps = 0;
+        let towards = |median: f64| if median < middle { -1 } else { 1 };
+        // The first touch is the height search's first step unless the touch moved across since.
+        let moved = beside || centre;
+        let mut tried: Vec<(i32, (f64, f64))> = if moved { Vec::new() } else { vec![(0, first)] };
+        let mut steps = if moved { 0 } else { towards(first.0) };
         while tried.iter().all(|(k, _)| *k != steps) && steps.abs() <= HEIGHT_STEPS {
-            let (r, _, _) = play(height_at(steps), None)?;
-            let (median, sd) = r.unwrap_or((0.0, 0.0));
-            eprintln!(
-                "{tag} string {} left hand: height {:+.1} mm: tactile {median:.1} +- {sd:.1}",
-                string.number(),
-                height_at(steps) * 1e3
-            );
+            let reading = play(height_at(steps), across, None)?.0.unwrap_or((0.0, 0.0));
+            report(height_at(steps), across, reading);
+            let median = reading.0;
             let crossed = tried.last().is_some_and(|(_, (m, _))| (m - middle).signum() != (median - middle).signum());
-            tried.push((steps, (median, sd)));
+            tried.push((steps, reading));
             if crossed {
                 break;
             }
-            steps += if median < middle { -1 } else { 1 };
+            steps += towards(median);
         }
         let (steps, reading) =
             *tried.iter().min_by(|a, b| (a.1.0 - middle).abs().total_cmp(&(b.1.0 - middle).abs())).expect("one trial");
@@ -257,11 +299,11 @@ impl<'s> Calibrator<'s> {
         // Hold: the shortest candidate that leaves the harmonic, searched from just below the
         // last string's (the same hand, most likely the same neighbourhood).
         let holds = &self.holds;
-        let first = self.last.map_or(0, |(_, k)| k.saturating_sub(1));
+        let first = self.last.map_or(0, |l| l.hold.saturating_sub(1));
         let mut outcome: Vec<Option<f64>> = vec![None; holds.len()];
         let mut k = first;
         loop {
-            let (_, octave, named) = play(height, Some(holds[k]))?;
+            let (_, octave, named) = play(height, across, Some(holds[k]))?;
             let heard = if named { "heard as its string" } else { "not heard as its string" };
             eprintln!(
                 "{tag} string {} left hand: hold {:.0} ms: octave {octave:+.1} dB over the fundamental, {heard}",
@@ -282,18 +324,19 @@ impl<'s> Calibrator<'s> {
         }
         let shortest = outcome.iter().position(Option::is_some);
         let found = shortest.map(|k| (holds[k], outcome[k].expect("left")));
-        self.last = Some((height, shortest.unwrap_or(holds.len() - 1)));
+        self.last = Some(Last { height, across, hold: shortest.unwrap_or(holds.len() - 1) });
         self.table2.push(ContactRow {
             finger,
             string,
             height_mm: height * 1e3,
+            across_mm: across * 1e3,
             tactile_median: reading.0,
             tactile_sd: reading.1,
             hold_ms: found.map(|f| f.0 * 1e3),
             octave_db: found.map(|f| f.1),
             trials,
         });
-        Ok(ContactCalibration { finger, string, height, hold_s: found.map(|f| f.0) })
+        Ok(ContactCalibration { finger, string, height, across, hold_s: found.map(|f| f.0) })
     }
 }
 
@@ -391,6 +434,17 @@ pub fn calibrate_on(
     for string in touched {
         let c = cal.contact(&library, string)?;
         library.set_contact(c);
+    }
+    if let Some(measured) = MeasuredDelay::median_of(&cal.delays) {
+        let ms = |d: Option<f64>| d.map_or("not measured".to_owned(), |d| format!("{:.1} ms", d * 1e3));
+        eprintln!(
+            "command-to-motion delay over {} trials: left {}, right {} (the rig file assumes {:.1} ms); the schedule compensates the measured delay",
+            cal.delays.len(),
+            ms(measured.left_s),
+            ms(measured.right_s),
+            opts.rig.timing.actuator_latency_s * 1e3
+        );
+        library.delay = Some(measured);
     }
     let (log, table2) = (std::mem::take(&mut cal.log), std::mem::take(&mut cal.table2));
     if !table2.is_empty() {

@@ -474,7 +474,7 @@ pub(crate) fn keep_trial(
         .heard_in_run()
         .map(|(a, _)| AcousticEvent { t_on_ns: Stamp::default() + (a.t_on_ns - epoch.0), ..a.clone() })
         .collect();
-    let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.raw)).collect();
+    let tactile = tactile.iter().map(|x| (epoch.since(x.t_ns), x.force)).collect();
     Ok(TrialOutcome { metrics, heard, tactile, audio, audio_start_s: epoch.since(wav_start) })
 }
 

@@ -75,7 +75,7 @@ pub(crate) struct TactileTrace {
     samples: u64,
 }
 
-const TACTILE_BYTES: usize = 17;
+const TACTILE_BYTES: usize = 25;
 
 impl TactileTrace {
     pub(crate) fn new() -> std::io::Result<TactileTrace> {
@@ -95,6 +95,7 @@ impl TactileTrace {
         for s in samples {
             bytes.extend(s.t_ns.0.to_le_bytes());
             bytes.extend(s.raw.to_le_bytes());
+            bytes.extend(s.force.to_le_bytes());
             bytes.push(u8::from(s.contact));
             n += 1;
         }
@@ -114,7 +115,8 @@ impl TactileTrace {
             .map(|b| TactileSample {
                 t_ns: Stamp(i64::from_le_bytes(word(&b[..8]))),
                 raw: f64::from_le_bytes(word(&b[8..16])),
-                contact: b[16] != 0,
+                force: f64::from_le_bytes(word(&b[16..24])),
+                contact: b[24] != 0,
             })
             .collect())
     }
@@ -145,7 +147,7 @@ mod tests {
     #[test]
     fn a_tactile_trace_reads_back_as_it_came_and_starts_empty_after_a_clear() {
         let mut trace = TactileTrace::new().unwrap();
-        let sample = |t: i64, raw: f64, contact: bool| TactileSample { t_ns: Stamp(t), raw, contact };
+        let sample = |t: i64, raw: f64, contact: bool| TactileSample { t_ns: Stamp(t), raw, force: raw - 1.0, contact };
         trace.extend([sample(1, 0.5, false), sample(2, -1.25, true)]);
         trace.extend([sample(3, 1e9, true)]);
         assert_eq!(trace.read().unwrap(), [sample(1, 0.5, false), sample(2, -1.25, true), sample(3, 1e9, true)]);

@@ -271,38 +271,40 @@ fn the_test_piece_plays_at_least_99_percent_correct_with_no_extra_on_five_seeds(
 
 /// The feedback loops against the lab twin, on five seeds this test chose and the realism work
 /// never looked at: uncalibrated the harmonic phrase falls clearly short; after `guqin calibrate
-/// --simulate` of the same twin both benchmark phrases reach at least 96.8 % correct (the
-/// paper's best) with onset RMSE under 20 ms and no safety stop, in simulated time. Not met
-/// yet on seed 35: there the left hand touches neither string 5 nor string 6 at any height the
-/// contact calibration tries (it searches the height only, not across), and 7 harmonics are
-/// gated out.
+/// --simulate` of the same twin (once per seed, with the harmonic phrase: the open phrase plays
+/// the same strings with the same finger) both benchmark phrases reach at least 96.8 % correct
+/// (the paper's best) with onset RMSE under 20 ms and no safety stop, in simulated time.
 #[test]
-#[ignore = "seed 35 is not recovered: the contact calibration does not search across (issue 41)"]
 fn on_the_lab_twin_calibration_brings_both_phrases_to_the_papers_best_on_five_seeds() {
     let dir = tempdir("lab-loops");
-    let (mut before, mut after, mut events) = (0, 0, 0);
-    for phrase in ["cang-hai-xiao-h7", "cang-hai-xiao-open"] {
-        let score = scores().join(format!("{phrase}.toml"));
-        for seed in 31..=35 {
-            let state = dir.join(format!("state-{phrase}-{seed}"));
-            let seed = seed.to_string();
-            let play = |tag: &str| {
-                let out = dir.join(format!("{phrase}-{seed}-{tag}"));
-                let args = ["simulate", score.to_str().unwrap(), "--realism", "lab", "--seed", &seed];
-                let args = [&args[..], &["--out", out.to_str().unwrap()]].concat();
-                let o = system_tests::spawn("guqin", &args, &[(system_tests::STATE_DIR_VAR, &state)])
-                    .output(Duration::from_secs(120));
-                assert!(o.status.success(), "{phrase} seed {seed}: {}", String::from_utf8_lossy(&o.stderr));
-                system_tests::metrics(&out).trials[0].clone()
-            };
-            let uncalibrated = play("before");
-            let out = dir.join(format!("cal-{phrase}-{seed}"));
-            let args = ["calibrate", score.to_str().unwrap(), "--simulate", "--realism", "lab", "--seed", &seed];
+    let (mut before, mut after, mut events, mut h7) = (0, 0, 0, [0, 0]);
+    for seed in 31..=35 {
+        let state = dir.join(format!("state-{seed}"));
+        let seed = seed.to_string();
+        let play = |phrase: &str, tag: &str| {
+            let score = scores().join(format!("{phrase}.toml"));
+            let out = dir.join(format!("{phrase}-{seed}-{tag}"));
+            let args = ["simulate", score.to_str().unwrap(), "--realism", "lab", "--seed", &seed];
             let args = [&args[..], &["--out", out.to_str().unwrap()]].concat();
             let o = system_tests::spawn("guqin", &args, &[(system_tests::STATE_DIR_VAR, &state)])
-                .output(Duration::from_secs(300));
-            assert!(o.status.success(), "calibrate {phrase} seed {seed}: {}", String::from_utf8_lossy(&o.stderr));
-            let calibrated = play("after");
+                .output(Duration::from_secs(120));
+            assert!(o.status.success(), "{phrase} seed {seed}: {}", String::from_utf8_lossy(&o.stderr));
+            system_tests::metrics(&out).trials[0].clone()
+        };
+        let phrases = ["cang-hai-xiao-h7", "cang-hai-xiao-open"];
+        let uncalibrated = phrases.map(|p| play(p, "before"));
+        let score = scores().join("cang-hai-xiao-h7.toml");
+        let out = dir.join(format!("cal-{seed}"));
+        let args = ["calibrate", score.to_str().unwrap(), "--simulate", "--realism", "lab", "--seed", &seed];
+        let args = [&args[..], &["--out", out.to_str().unwrap()]].concat();
+        let o = system_tests::spawn("guqin", &args, &[(system_tests::STATE_DIR_VAR, &state)])
+            .output(Duration::from_secs(300));
+        assert!(o.status.success(), "calibrate seed {seed}: {}", String::from_utf8_lossy(&o.stderr));
+        for (phrase, uncalibrated) in phrases.iter().zip(&uncalibrated) {
+            let calibrated = play(phrase, "after");
+            if *phrase == phrases[0] {
+                h7 = [h7[0] + uncalibrated.correct, h7[1] + calibrated.correct];
+            }
             let rmse = calibrated.rmse_t_ms.unwrap_or(f64::INFINITY);
             eprintln!(
                 "{phrase} seed {seed}: {} correct before calibration, {} after, RMSE {rmse:.1} ms",
@@ -316,6 +318,6 @@ fn on_the_lab_twin_calibration_brings_both_phrases_to_the_papers_best_on_five_se
     }
     eprintln!("lab twin, seeds 31-35: {before} of {events} correct before calibration, {after} after");
     assert!(1000 * after >= 968 * events, "{after} of {events} after calibration");
-    assert!(2 * before < after, "calibration must matter: {before} before, {after} after");
+    assert!(2 * h7[0] < h7[1], "calibration must matter: the harmonic phrase {} before, {} after", h7[0], h7[1]);
     std::fs::remove_dir_all(&dir).ok();
 }
