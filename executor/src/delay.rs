@@ -49,11 +49,15 @@ impl Delay {
         if t <= self.last_measured || t - MAX_LAG_MS as f64 * 1e-3 < first {
             return;
         }
+        // The command `k` ms before, between the ticks as the arm's servo takes it (a nearest
+        // tick would leave every lag within a tick's period equally good: at 200 Hz the
+        // estimate could only say 5 ms, 10 ms, ...).
+        let last = self.commands.len() - 1;
         for (k, sse) in self.sse.iter_mut().enumerate() {
-            let at = t - k as f64 * 1e-3;
-            let i = (((at - first) / self.period_s).round().max(0.0) as usize).min(self.commands.len() - 1);
-            let c = &self.commands[i].1;
-            *sse += q.iter().zip(c).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+            let x = ((t - k as f64 * 1e-3 - first) / self.period_s).max(0.0);
+            let i = (x.floor() as usize).min(last);
+            let (a, b, w) = (&self.commands[i].1, &self.commands[(i + 1).min(last)].1, x - x.floor());
+            *sse += (0..q.len()).map(|j| (q[j] - (a[j] + (b[j] - a[j]) * w)).powi(2)).sum::<f64>();
         }
         self.taken += 1;
         self.last_measured = t;
@@ -99,6 +103,23 @@ mod tests {
         let (lag, n) = d.estimate().unwrap();
         assert!((lag - 0.0274).abs() < 0.0005, "{lag}");
         assert_eq!(n, 3000 - 80, "each measurement once, from when the commands reach back far enough");
+
+        // Commands at 200 Hz (the Elfin's stream) and 125 Hz (a CB3's), measurements every 2 ms:
+        // found to well within a tick.
+        for period_ms in [5, 8] {
+            let mut ticks = Delay::new(period_ms as f64 * 1e-3);
+            for k in 0..3000 {
+                let t = k as f64 * 0.001;
+                if k % period_ms == 0 {
+                    ticks.commanded(t, motion(t));
+                }
+                if k % 2 == 0 {
+                    ticks.measured(t, &motion(t - 0.0274).map(|q| q + 1e-4 * noise.normal()));
+                }
+            }
+            let (lag, _) = ticks.estimate().unwrap();
+            assert!((lag - 0.0274).abs() < 0.001, "{period_ms} ms ticks: {lag}");
+        }
 
         let mut still = Delay::new(0.001);
         for k in 0..3000 {

@@ -58,6 +58,15 @@ pub struct Imperfections {
     pub machine_noise_dbfs: Option<f64>,
     /// Each arm base's registration error bound (`WorldConfig::registration_mm`) times this.
     pub registration_scale: f64,
+    /// Each string's tuning moves through the session at a rate drawn within +- this, cents
+    /// per minute.
+    pub session_drift_cents_per_min: f64,
+    /// The share of a plucked string's partials (amplitude) that sets a coinciding partial of
+    /// every free string ringing (sympathetic resonance through the bridge).
+    pub sympathy: f64,
+    /// The fingertip's pad: each contact of the left hand and each stroke of the right takes up
+    /// a different share of its depth, off by this (1 sigma), m.
+    pub pad_sigma_m: f64,
 }
 
 impl Default for Imperfections {
@@ -75,6 +84,9 @@ impl Default for Imperfections {
             room: None,
             machine_noise_dbfs: None,
             registration_scale: 1.0,
+            session_drift_cents_per_min: 0.0,
+            sympathy: 0.0,
+            pad_sigma_m: 0.0,
         }
     }
 }
@@ -119,6 +131,16 @@ impl Imperfections {
             // Eye-to-hand: the ideal twin's +-2 mm per axis doubled, +-4 mm, what a camera
             // calibrated to the arms by a handful of poses leaves. An assumption.
             registration_scale: 2.0,
+            // Silk strings stretch and follow the room's humidity: a player retunes between
+            // pieces. 0.3 cents a minute, 3 cents over ten: an assumption of the order.
+            session_drift_cents_per_min: 0.3,
+            // Undamped strings answer a plucked one's coinciding partials some 40 dB down (the
+            // order of the sympathetic modes measured on the harp: Le Carrou, Gautier, Badeau,
+            // "Sympathetic string modes in the concert harp", Acta Acustica 95, 2009).
+            sympathy: 0.01,
+            // A silicone fingertip pad compresses a little differently each time: 0.1 mm, an
+            // assumption (0.5 tactile units of force, 0.6 dB of a pluck).
+            pad_sigma_m: 0.0001,
         }
     }
 }

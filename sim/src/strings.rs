@@ -1,6 +1,7 @@
 //! Seven vibrating strings by modal synthesis at 48 kHz: partials up to ~8 kHz with slight
 //! inharmonicity and frequency-dependent decay, excited by plucks, damped by touches, shortened
-//! by presses. Each string holds one vibration: a new pluck replaces what it was sounding.
+//! by presses, and (on a rig) set ringing by each other through the bridge. Each string holds
+//! one vibration: a new pluck replaces what it was sounding.
 
 use std::f64::consts::PI;
 
@@ -19,6 +20,9 @@ const TOUCH_DAMPING_PER_UNIT: f64 = 5.0;
 const PRESS_ABSORPTION: f64 = 0.05;
 /// Modes quieter than this are dropped.
 const SILENT: f64 = 1e-7;
+/// How close (Hz) a free string's partial must lie to a plucked string's to ring with it: the
+/// half-power width of a low partial's resonance (its decay rate over pi, 0.2-0.6 Hz) or so.
+const SYMPATHY_WIDTH_HZ: f64 = 0.5;
 /// Extra decay while a pressed fingertip slides along the string (1/s): the friction of the
 /// press. A slide of 0.15 s costs 2 dB; one of two seconds leaves the string all but silent.
 const SLIDE_DAMPING: f64 = 1.5;
@@ -77,6 +81,23 @@ impl VibratingString {
         let node = self.touch.map(|t| t.fraction / self.stop).filter(|x| *x < 1.0);
         node.and_then(|x| (1..=16).find(|k| (f64::from(*k) * PI * x).sin().abs() < 0.1))
             .map_or(self.sounding_f0(), |k| self.partial_hz(k))
+    }
+
+    /// Tuned to `f0` (the open string), ringing on: a string whose tension drifts.
+    pub fn retune(&mut self, f0: f64) {
+        if f0 != self.f0 {
+            self.f0 = f0;
+            self.dirty = true;
+        }
+    }
+
+    /// Adds `amp` to partial `k`, in the phase a pluck starts it in.
+    fn excite(&mut self, k: u32, amp: f64) {
+        match self.modes.iter_mut().find(|m| m.k == k) {
+            Some(m) => m.re += amp,
+            None => self.modes.push(Mode { k, re: amp, im: 0.0, wr: 1.0, wi: 0.0 }),
+        }
+        self.dirty = true;
     }
 
     fn partial_hz(&self, k: u32) -> f64 {
@@ -269,6 +290,29 @@ impl Instrument {
         }
     }
 
+    /// Sympathetic resonance: passes `share` of string `from`'s partials (amplitude) to every
+    /// other string free to ring (open and untouched), at each of its own partials that lies
+    /// within a resonance's width of one of them. An octave apart, string 6 sounds with string 1.
+    pub fn sympathise(&mut self, from: usize, share: f64) {
+        let source = &self.strings[from];
+        let partials: Vec<(f64, f64)> =
+            source.modes.iter().map(|m| (source.partial_hz(m.k), m.re.hypot(m.im) * share)).collect();
+        for (i, s) in self.strings.iter_mut().enumerate() {
+            if i == from || s.touch.is_some() || s.stop < 1.0 {
+                continue;
+            }
+            let mut k = 1;
+            while s.partial_hz(k) < MAX_PARTIAL_HZ {
+                let f = s.partial_hz(k);
+                let a: f64 = partials.iter().map(|(g, a)| a / (1.0 + ((f - g) / SYMPATHY_WIDTH_HZ).powi(2))).sum();
+                if a > SILENT {
+                    s.excite(k, a);
+                }
+                k += 1;
+            }
+        }
+    }
+
     /// Renders the strings through the body into `out` (overwritten), full scale 1.
     pub fn render(&mut self, out: &mut [f64]) {
         out.iter_mut().for_each(|o| *o = 0.0);
@@ -317,6 +361,48 @@ mod tests {
         let a1 = s.partial_amplitude(1);
         let a2 = s.partial_amplitude(2);
         assert!(a2 > 10.0 * a1, "octave {a2} vs fundamental {a1}");
+    }
+
+    #[test]
+    fn a_touch_off_the_node_damps_the_harmonic_too_the_more_the_further_off() {
+        let octave_over_fundamental = |fraction: f64| {
+            let mut s = VibratingString::new(98.0);
+            s.pluck(0.08, 0.3);
+            s.set_touch(Some(Touch { fraction, force: 12.0 }));
+            render(&mut s, 0.1);
+            (s.partial_amplitude(2), s.partial_amplitude(2) / s.partial_amplitude(1))
+        };
+        // 3 and 6 mm off the node of a 1.1 m string: the octave weaker, over the fundamental too.
+        let on = octave_over_fundamental(0.5);
+        let [off, further] = [0.003, 0.006].map(|mm| octave_over_fundamental(0.5 + mm / 1.1));
+        assert!(off.0 < on.0 && off.1 < on.1, "on the node {on:?}, off it {off:?}");
+        assert!(further.0 < off.0 && further.1 < off.1, "3 mm off {off:?}, 6 mm {further:?}");
+    }
+
+    #[test]
+    fn a_plucked_string_sets_its_octave_ringing_and_not_a_touched_one() {
+        let mut inst = Instrument::new([65.41, 73.42, 87.31, 98.0, 110.0, 130.81, 146.83]);
+        inst.strings[0].pluck(0.08, 0.3);
+        inst.sympathise(0, 0.01);
+        // String 6 (c, 130.81 Hz) an octave over string 1 (C, 65.41 Hz): its fundamental on
+        // string 1's second partial; string 2 (D) coincides with nothing low.
+        let (octave, second) = (inst.strings[5].partial_amplitude(1), inst.strings[1].partial_amplitude(1));
+        assert!(octave > 1e-4 && octave < 0.01 * inst.strings[0].partial_amplitude(2) * 1.01, "{octave}");
+        assert!(second < octave / 100.0, "{second} against {octave}");
+        let mut touched = Instrument::new([65.41, 73.42, 87.31, 98.0, 110.0, 130.81, 146.83]);
+        touched.strings[5].set_touch(Some(Touch { fraction: 0.5, force: 12.0 }));
+        touched.strings[0].pluck(0.08, 0.3);
+        touched.sympathise(0, 0.01);
+        assert_eq!(touched.strings[5].partial_amplitude(1), 0.0);
+    }
+
+    #[test]
+    fn a_string_retuned_while_it_rings_sounds_its_new_pitch() {
+        let mut s = VibratingString::new(98.0);
+        s.pluck(0.08, 0.3);
+        render(&mut s, 0.05);
+        s.retune(98.0 * 2f64.powf(3.0 / 1200.0));
+        assert!((s.sounding_f0() - 98.17).abs() < 0.01 && s.partial_amplitude(1) > 0.0);
     }
 
     #[test]

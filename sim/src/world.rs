@@ -177,6 +177,13 @@ pub struct World {
     /// Stroke-to-stroke spread of the pluck's release, and the tactile sensor's wandering offset.
     pluck: SeededRng,
     tactile_offset: f64,
+    /// Each string's tuning drift through the session, cents per second.
+    drift_per_s: [f64; STRING_COUNT],
+    /// The fingertip pad's draws, and what it adds to the depth of the left hand's contact now
+    /// or next (drawn again as each contact ends), m.
+    pad: SeededRng,
+    left_pad_m: f64,
+    left_in_contact: bool,
     /// Touch or press on each string at the last step: (kind, fraction).
     contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
     /// Strings caught by a fingertip: (arm, finger, string).
@@ -248,6 +255,13 @@ impl World {
             lab,
             pluck: SeededRng::stream(cfg.seed, "pluck release"),
             tactile_offset: 0.0,
+            drift_per_s: {
+                let mut rate = SeededRng::stream(cfg.seed, "session drift");
+                std::array::from_fn(|_| rate.symmetric(lab.session_drift_cents_per_min) / 60.0)
+            },
+            pad: SeededRng::stream(cfg.seed, "fingertip pad"),
+            left_pad_m: 0.0,
+            left_in_contact: false,
             contact: [None; STRING_COUNT],
             caught: Default::default(),
             time: 0.0,
@@ -374,6 +388,8 @@ impl World {
                     }
                     // Across the string and down: a fingertip sliding along it stays on it.
                     let speed = (r1 - r0).hypot(h1 - h0) / STEP_S;
+                    // The left hand's pad takes up a share of the depth, another each contact.
+                    let h1 = if is_left && h1 < 0.0 { (h1 - self.left_pad_m).min(1e-9) } else { h1 };
                     if r1.abs() < CONTACT_HALF_WIDTH && h1 < 0.0 && speed < RESTING_SPEED {
                         let slot = &mut resting[s.index()];
                         if slot.is_none_or(|(_, d)| -h1 > d) {
@@ -440,8 +456,9 @@ impl World {
                 self.instrument.render(&mut buf[start..at]);
                 start = at;
             }
+            let sounded = (depth + self.lab.pad_sigma_m * self.pad.normal()).max(0.0);
             let vs = &mut self.instrument.strings[s.index()];
-            vs.pluck(u, (AMP_PER_MM * depth * 1000.0).min(AMP_MAX));
+            vs.pluck(u, (AMP_PER_MM * sounded * 1000.0).min(AMP_MAX));
             excitations.push(Excitation {
                 t: self.time + alpha * STEP_S,
                 string: s,
@@ -449,9 +466,22 @@ impl World {
                 f0_hz: vs.sounding_pitch(),
                 depth_m: depth,
             });
+            if self.lab.sympathy > 0.0 {
+                self.instrument.sympathise(s.index(), self.lab.sympathy);
+            }
         }
         if start < STEP_SAMPLES {
             self.instrument.render(&mut buf[start..]);
+        }
+        if self.left_in_contact && tactile_depth == 0.0 {
+            self.left_pad_m = self.lab.pad_sigma_m * self.pad.normal();
+        }
+        self.left_in_contact = tactile_depth > 0.0;
+        // Each string's tension drifts: retuned every 100 ms of the session.
+        if self.lab.session_drift_cents_per_min != 0.0 && (t_end * 10.0).floor() > (self.time * 10.0).floor() {
+            for (i, vs) in self.instrument.strings.iter_mut().enumerate() {
+                vs.retune(self.tuning_hz[i] * 2f64.powf(self.drift_per_s[i] * t_end / 1200.0));
+            }
         }
         if let Some(room) = &mut self.room {
             room.process(&mut buf);

@@ -175,6 +175,46 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// The feedback loops live against the lab twin, on the five seeds the simulated-time test
+/// chose (`simulate::on_the_lab_twin_calibration_brings_both_phrases_to_the_papers_best_on_five_seeds`):
+/// after `guqin calibrate --simulate` of each seed's twin, both benchmark phrases played live
+/// over Zenoh (`guqin perform --realism lab`) reach at least 96.8 % correct with onset RMSE
+/// under 20 ms and no safety stop. Ten live phrases, about ten minutes: `make soak`.
+#[test]
+#[ignore = "soak: ten live phrases on the lab twin"]
+fn live_on_the_lab_twin_after_calibration_both_phrases_reach_the_papers_best_on_five_seeds() {
+    let _one = system_tests::one_stack();
+    let dir = tempdir("lab-live");
+    let (mut correct, mut events) = (0, 0);
+    for seed in 31..=35 {
+        let state = dir.join(format!("state-{seed}"));
+        let seed = seed.to_string();
+        let env = [(system_tests::STATE_DIR_VAR, state.as_path())];
+        let h7 = scores().join("cang-hai-xiao-h7.toml");
+        let out = dir.join(format!("cal-{seed}"));
+        let args = ["calibrate", h7.to_str().unwrap(), "--simulate", "--realism", "lab", "--seed", &seed];
+        let o = spawn("guqin", &[&args[..], &["--out", out.to_str().unwrap()]].concat(), &env)
+            .output(Duration::from_secs(300));
+        assert!(o.status.success(), "calibrate seed {seed}: {}", String::from_utf8_lossy(&o.stderr));
+        for phrase in ["cang-hai-xiao-h7", "cang-hai-xiao-open"] {
+            let score = scores().join(format!("{phrase}.toml"));
+            let out = dir.join(format!("{phrase}-{seed}"));
+            let args = ["perform", score.to_str().unwrap(), "--realism", "lab", "--seed", &seed];
+            let o = spawn("guqin", &[&args[..], &["--out", out.to_str().unwrap()]].concat(), &env)
+                .output(Duration::from_secs(120));
+            assert!(o.status.success(), "{phrase} seed {seed}: {}", String::from_utf8_lossy(&o.stderr));
+            let t = metrics(&out).trials[0].clone();
+            let rmse = t.rmse_t_ms.unwrap_or(f64::INFINITY);
+            eprintln!("{phrase} seed {seed} live: {} of {} correct, RMSE {rmse:.1} ms", t.correct, t.events);
+            assert!(rmse < 20.0 && t.safety_violations == 0, "{phrase} seed {seed}: {t:?}");
+            (correct, events) = (correct + t.correct, events + t.events);
+        }
+    }
+    eprintln!("lab twin live, seeds 31-35: {correct} of {events} correct after calibration");
+    assert!(1000 * correct >= 968 * events, "{correct} of {events}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// The test piece (`system_tests::piece`, 101 events) live over Zenoh, its schedule streamed in
 /// windows, at the kappa `--auto-kappa` finds: the counts its simulated run on the same seed
 /// gives, at least 99% of the notes correct and no extra. Four minutes live: `make soak` (the
