@@ -231,7 +231,7 @@ pub struct ContactRow {
 /// Table II as markdown.
 pub fn table2_markdown(rows: &[ContactRow]) -> String {
     let mut out = String::from(
-        "| finger | string | contact height (mm) | across (mm) | tactile (raw) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|---|\n",
+        "| finger | string | contact height (mm) | across (mm) | tactile (tared) | shortest harmonic hold (ms) | octave over fundamental (dB) | trials |\n|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let opt = |v: Option<f64>| v.map_or_else(|| "none".to_owned(), |x| format!("{x:.0}"));

@@ -224,7 +224,9 @@ impl<'s> Calibrator<'s> {
         // strings after it start from its offset, a registration error shared by all.
         let centre = known.is_none() && self.last.is_none();
         let (tag, opts) = (self.tag.clone(), self.opts);
-        let felt_from = opts.rig.gating.contact_threshold;
+        // Felt: over half the gate's contact threshold, three sigma over a rig sensor's noise
+        // (0.8 units); a light touch under the threshold is still on the string.
+        let felt_from = opts.rig.gating.contact_threshold / 2.0;
         let mut trials = 0;
         let (session, delays) = (&mut *self.session, &mut self.delays);
         let mut play = |height: f64, across: f64, hold: Option<f64>| -> anyhow::Result<Touched> {
