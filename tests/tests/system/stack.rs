@@ -516,7 +516,8 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
         "--out",
         out.to_str().unwrap(),
     ];
-    // About 95 s live: the left hand's first string is centred across, a dozen touches.
+    // Live, and the left hand's first string is centred across (a dozen touches more): the
+    // calibration took 121 s on a two-core machine, the whole test 66 s before the centring.
     let (o, took) = guqin(&args, Duration::from_secs(300));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
