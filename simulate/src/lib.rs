@@ -63,8 +63,6 @@ pub struct SimulatedTrial {
     /// The recording of the trial's window and the instant of its first sample.
     pub audio: Vec<i16>,
     pub wav_start: Stamp,
-    /// Each arm's command-to-motion delay as its executor measured it (left, right), s.
-    pub delay_s: [Option<f64>; 2],
 }
 
 /// The twin and the rig's nodes in one process, on one simulated performance clock (its origin
@@ -220,8 +218,7 @@ impl Simulation {
         let captured = Captured { epoch, from, end, heard, arm_events };
         let wav_start = wav_start.unwrap_or(from);
         let metrics = run::scoring::score(trial, schedule, &captured, (wav_start, &audio));
-        let delay_s = playing.each_ref().map(|p| p.delay().map(|(d, _)| d));
-        Ok(SimulatedTrial { metrics, captured, truth, tactile, audio, wav_start, delay_s })
+        Ok(SimulatedTrial { metrics, captured, truth, tactile, audio, wav_start })
     }
 }
 

@@ -263,7 +263,8 @@ impl<'s> Calibrator<'s> {
         let first = play(from, across, None)?.0.unwrap_or((0.0, 0.0));
         report(from, across, first);
         let beside = first.0 < felt_from;
-        if beside || centre {
+        let moved = beside || centre;
+        if moved {
             let mut search = Across::new(!beside);
             while let Some(mm) = search.next() {
                 let at = across + f64::from(mm) * 1e-3;
@@ -281,7 +282,6 @@ impl<'s> Calibrator<'s> {
         let middle = (RESTING[0] + RESTING[1]) / 2.0;
         let towards = |median: f64| if median < middle { -1 } else { 1 };
         // The first touch is the height search's first step unless the touch moved across since.
-        let moved = beside || centre;
         let mut tried: Vec<(i32, (f64, f64))> = if moved { Vec::new() } else { vec![(0, first)] };
         let mut steps = if moved { 0 } else { towards(first.0) };
         while tried.iter().all(|(k, _)| *k != steps) && steps.abs() <= HEIGHT_STEPS {

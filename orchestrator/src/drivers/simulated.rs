@@ -68,8 +68,6 @@ pub struct SimulatedStage {
     sim: Simulation,
     geometry: GuqinGeometry,
     out: PathBuf,
-    /// Each arm's command-to-motion delay in the last trial, as its executor measured it, s.
-    delay_s: [Option<f64>; 2],
 }
 
 impl SimulatedStage {
@@ -79,7 +77,7 @@ impl SimulatedStage {
         let mut sim = Simulation::new(rig, world)?;
         let sighted = sim.locate()?;
         write_vision(&RunFolder::new(&out), &sighted.geometry, sighted.overlay.as_ref())?;
-        Ok((SimulatedStage { sim, geometry: sighted.geometry.clone(), out, delay_s: [None; 2] }, sighted))
+        Ok((SimulatedStage { sim, geometry: sighted.geometry.clone(), out }, sighted))
     }
 
     /// Simulated time so far, s.
@@ -96,7 +94,6 @@ impl Stage for SimulatedStage {
 
     fn trial(&mut self, schedule: &Schedule, trial: usize, _label: &str, file: &str) -> anyhow::Result<TrialOutcome> {
         let t = self.sim.trial(schedule, trial)?;
-        self.delay_s = t.delay_s;
         keep_trial(&self.out, file, t.metrics, &t.captured, &t.truth, &t.tactile, t.wav_start, t.audio)
     }
 }
@@ -137,12 +134,13 @@ pub fn simulate(opts: &SimulateOptions) -> anyhow::Result<Simulated> {
                 stage.elapsed_s(),
                 started.elapsed().as_secs_f64()
             );
-            let ms = |d: Option<f64>| d.map_or("-".to_owned(), |d| format!("{:.1} ms", d * 1e3));
+            let ms = |d: Option<f64>| d.map_or("-".to_owned(), |d| format!("{d:.1} ms"));
             eprintln!(
-                "{label}: command-to-motion delay as the executors measured it: left {}, right {} (the schedule assumed {:.1} ms)",
-                ms(stage.delay_s[0]),
-                ms(stage.delay_s[1]),
-                schedule.left.latency_s * 1e3
+                "{label}: command-to-motion delay as the executors measured it: left {}, right {} (the schedule assumed {:.1} and {:.1} ms)",
+                ms(m.delay_ms[0]),
+                ms(m.delay_ms[1]),
+                schedule.left.latency_s * 1e3,
+                schedule.right.latency_s * 1e3
             );
         }
         trials.push(m);
