@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Speed of a performance in simulated time (`guqin simulate`) against real time: every shipped
 # score, then the H7 phrase repeated to a 500-event piece. The twin's arms stand where they are
-# registered (--registration-mm 0), so that no harmonic is gated out for want of calibration.
+# registered (--registration-mm 0) on the exact twin (--realism ideal), so that no harmonic is
+# gated out for want of calibration.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/guqin-target}"
@@ -19,7 +20,7 @@ PY
 printf '%-28s %8s %12s %10s %8s\n' score correct simulated_s wall_s x_real
 for score in scores/*.toml "$work/h7-x20.toml"; do
     out="$work/$(basename "$score" .toml)"
-    "$guqin" simulate "$score" --auto-kappa --registration-mm 0 --out "$out" >"$out.log" 2>&1 || { cat "$out.log"; exit 1; }
+    "$guqin" simulate "$score" --realism ideal --auto-kappa --registration-mm 0 --out "$out" >"$out.log" 2>&1 || { cat "$out.log"; exit 1; }
     python3 - "$out" "$(basename "$score")" "$out.log" <<'PY'
 import json, re, sys
 m = json.load(open(sys.argv[1] + "/metrics.json"))["trials"][0]

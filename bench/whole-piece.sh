@@ -2,7 +2,8 @@
 # A 500-event piece live: the open benchmark phrase twenty times over, played on the local
 # stack (the twin) over Zenoh with the schedule streamed in windows. Prints the schedule's head
 # and largest window, the RSS of every node at the start, middle and end of the performance,
-# the recording's growth per minute and the trial's Table-I row.
+# the recording's growth per minute and the trial's Table-I row. On the exact twin
+# (`--realism ideal`): what it measures is the stack's stamina, not a calibration.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/guqin-target}"
@@ -18,7 +19,7 @@ head, events = text.split("[[event]]", 1)
 open(sys.argv[1], "w").write(head + ("[[event]]" + events.rstrip() + "\n\n") * 20)
 PY
 # Every line the run prints, stamped with the wall time it came.
-"$bin/guqin" perform "$work/open-x20.toml" --trials 1 --out "$work/run" \
+"$bin/guqin" perform "$work/open-x20.toml" --realism ideal --trials 1 --out "$work/run" \
     2> >(while IFS= read -r line; do printf '%s %s\n' "$(date +%s.%N)" "$line"; done >"$work/perform.log") \
     >"$work/perform.out" &
 pid=$!

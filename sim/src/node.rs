@@ -83,6 +83,10 @@ pub struct TwinArgs {
     /// from the environment).
     #[arg(long, value_name = "SECONDS", env = "GUQIN_TWIN_UR_STREAM_STOPS_AFTER")]
     pub ur_stream_stops_after: Option<f64>,
+    /// The twin's UR's speed slider, 0-1, as on its teach pendant (an RTDE client may set it
+    /// too); below 1 the arm follows its commands slower and the executor refuses to play.
+    #[arg(long, value_name = "FRACTION", default_value_t = 1.0, env = "GUQIN_TWIN_UR_SPEED_SLIDER")]
+    pub ur_speed_slider: f64,
     /// Play the instrument's sound on the default audio output instead of publishing it on
     /// audio/pcm (the audio node then listens through a real input: `--source mic`).
     #[arg(long)]
@@ -190,6 +194,7 @@ pub fn serve(bus: Arc<Bus>, rig: &Rig, args: &TwinArgs, stop: Arc<AtomicBool>) -
             let limits = rig.arm_model(Side::Left)?.limits;
             let c = UrController::serve(at.ip(), at.port(), args.controller, arm(Side::Left), limits, stop.clone())
                 .map_err(|e| TwinError::Controller(e.to_string()))?;
+            c.set_speed_slider(args.ur_speed_slider);
             println!("twin UR controller: rtde {} ({:?})", c.rtde, args.controller);
             Some(Arc::new(c))
         }

@@ -3,14 +3,16 @@
 //! each imperfection drawn from the seed, its size and where the size comes from said beside it
 //! (and in the twin chapter of the book).
 
-/// The twin's realism profile.
+/// The twin's realism profile. The command line's default is `lab`, a twin that stands for a
+/// rig; the library's worlds (`WorldConfig::default`, `PerformOptions::on_twin`) are `ideal`,
+/// exact, for the tests of the logic.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum Realism {
-    /// Today's twin: no controller step, no jitter, a pluck released where the string leaves
+    /// The exact twin: no controller step, no jitter, a pluck released where the string leaves
     /// the fingertip's catch, an ideal tactile sensor and encoder.
-    #[default]
     Ideal,
     /// The imperfections of a rig, as `Imperfections::lab` sizes them.
+    #[default]
     Lab,
 }
 
@@ -67,6 +69,9 @@ pub struct Imperfections {
     /// The fingertip's pad: each contact of the left hand and each stroke of the right takes up
     /// a different share of its depth, off by this (1 sigma), m.
     pub pad_sigma_m: f64,
+    /// A pressed fingertip along a slide: its skin sticks to the string until the finger has
+    /// moved this far past (times 0.5-1.5, drawn per slip), then slips to the finger, m.
+    pub slide_slip_m: f64,
 }
 
 impl Default for Imperfections {
@@ -87,6 +92,7 @@ impl Default for Imperfections {
             session_drift_cents_per_min: 0.0,
             sympathy: 0.0,
             pad_sigma_m: 0.0,
+            slide_slip_m: 0.0008,
         }
     }
 }
@@ -141,6 +147,10 @@ impl Imperfections {
             // A silicone fingertip pad compresses a little differently each time: 0.1 mm, an
             // assumption (0.5 tactile units of force, 0.6 dB of a pluck).
             pad_sigma_m: 0.0001,
+            // Stick-slip of the pad along a slide: the stop point moves in steps of about
+            // 0.8 mm (a few cents at the hui a slide passes), not smoothly. An assumption of the
+            // order of a silicone pad's shear before it slips; to be measured on the rig.
+            slide_slip_m: 0.0008,
         }
     }
 }

@@ -90,7 +90,7 @@ impl Default for WorldConfig {
             noise_dbfs: -60.0,
             room: None,
             tuning: Tuning::zheng_diao(),
-            realism: Realism::default(),
+            realism: Realism::Ideal,
         }
     }
 }
@@ -184,12 +184,40 @@ pub struct World {
     pad: SeededRng,
     left_pad_m: f64,
     left_in_contact: bool,
+    /// Each string's pressed stop point as the pad holds it along a slide, and the draws of
+    /// its slips.
+    stick: [StickSlip; STRING_COUNT],
+    slip: SeededRng,
     /// Touch or press on each string at the last step: (kind, fraction).
     contact: [Option<(ExcitationKind, f64)>; STRING_COUNT],
     /// Strings caught by a fingertip: (arm, finger, string).
     caught: std::collections::BTreeMap<(usize, Finger, usize), Catch>,
     time: f64,
     samples: Vec<f64>,
+}
+
+/// A pressed pad's hold on its string along a slide (`Imperfections::slide_slip_m`): its skin
+/// sticks where it pressed until the finger has moved a slip's length past, then slips to the
+/// finger, so the stop point moves in steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct StickSlip {
+    held_m: Option<f64>,
+    next_slip_m: f64,
+}
+
+impl StickSlip {
+    /// The stop point, m along the string, with the finger at `at_m`; each slip's length is
+    /// `slip_m` times a draw in 0.5-1.5.
+    fn follow(&mut self, at_m: f64, slip_m: f64, rng: &mut SeededRng) -> f64 {
+        match self.held_m {
+            Some(held) if (at_m - held).abs() < self.next_slip_m => held,
+            _ => {
+                self.held_m = Some(at_m);
+                self.next_slip_m = slip_m * (0.5 + rng.uniform());
+                at_m
+            }
+        }
+    }
 }
 
 /// What one step produced.
@@ -262,6 +290,8 @@ impl World {
             pad: SeededRng::stream(cfg.seed, "fingertip pad"),
             left_pad_m: 0.0,
             left_in_contact: false,
+            stick: [StickSlip::default(); STRING_COUNT],
+            slip: SeededRng::stream(cfg.seed, "slide slip"),
             contact: [None; STRING_COUNT],
             caught: Default::default(),
             time: 0.0,
@@ -419,8 +449,14 @@ impl World {
                 Some((ExcitationKind::Press, u, depth)) => {
                     let height = line.at(u).z;
                     let lightness = 1.0 - (depth - PRESS_FRACTION * height) / ((1.0 - PRESS_FRACTION) * height);
+                    let stop = if self.lab.slide_slip_m > 0.0 {
+                        let length = line.length();
+                        self.stick[i].follow(u * length, self.lab.slide_slip_m, &mut self.slip) / length
+                    } else {
+                        u
+                    };
                     vs.set_touch(None);
-                    vs.set_stop(Some(u), lightness);
+                    vs.set_stop(Some(stop), lightness);
                 }
                 Some((_, u, depth)) => {
                     vs.set_stop(None, 0.0);
@@ -432,6 +468,9 @@ impl World {
                 }
             }
             let now = state.map(|(k, u, _)| (k, u));
+            if now.is_none_or(|c| c.0 != ExcitationKind::Press) {
+                self.stick[i] = StickSlip::default();
+            }
             if now.map(|c| c.0) != self.contact[i].map(|c| c.0) {
                 let kind = now.map_or(ExcitationKind::Release, |c| c.0);
                 excitations.push(Excitation {
@@ -525,6 +564,25 @@ mod tests {
         // setpoint of the sender's burst at its stamp, and one stamped before its time at once.
         assert_eq!(arrival(1.08, 1.151, 1.002), 1.08);
         assert_eq!(arrival(1.0, 1.151, 1.002), 1.002);
+    }
+
+    #[test]
+    fn a_pressed_pad_along_a_slide_sticks_and_slips_in_steps_and_holds_still_under_a_still_finger() {
+        let mut rng = SeededRng::stream(3, "slide slip");
+        let slip = 0.0008;
+        // A slide of 20 mm at 0.1 m/s, a 1 ms step.
+        let mut stick = StickSlip::default();
+        let stops: Vec<f64> = (0..=200).map(|k| stick.follow(0.4 + 1e-4 * k as f64, slip, &mut rng)).collect();
+        let mut steps: Vec<f64> = stops.windows(2).map(|w| w[1] - w[0]).filter(|d| *d != 0.0).collect();
+        steps.sort_by(f64::total_cmp);
+        assert!(steps.len() >= 14 && steps.len() <= 50, "{} slips over 20 mm", steps.len());
+        assert!(steps[0] >= 0.5 * slip - 1e-4 - 1e-12 && steps[steps.len() - 1] <= 1.5 * slip + 1e-4, "{steps:?}");
+        let lag = stops.iter().enumerate().map(|(k, s)| (0.4 + 1e-4 * k as f64 - s).abs()).fold(0.0, f64::max);
+        assert!(lag < 1.5 * slip, "the stop point never falls a slip behind: {lag}");
+        // A still finger, trembling by 0.05 mm: the stop point stays where it pressed.
+        let mut stick = StickSlip::default();
+        let still: Vec<f64> = (0..200).map(|k| stick.follow(0.4 + 5e-5 * (k as f64).sin(), slip, &mut rng)).collect();
+        assert!(still.iter().all(|s| *s == still[0]), "a still press does not slip");
     }
 
     fn run(seed: u64) -> (Vec<f64>, [f64; STRING_COUNT], GuqinGeometry) {

@@ -1,6 +1,7 @@
 """Reads a UR controller with ur_rtde's RTDEReceiveInterface (PyPI `ur-rtde`), none of the
 project's code: getTimestamp() and getActualQ() polled for SECONDS; prints what it saw as JSON
-(the distinct packages, their rate, and the largest difference of actual_q from EXPECTED)."""
+(the distinct packages, their rate, the largest difference of actual_q from EXPECTED, the modes
+and the speed scaling)."""
 
 import json
 import sys
@@ -26,5 +27,7 @@ print(json.dumps({
     "max_q_error_rad": worst,
     "robot_mode": r.getRobotMode(),
     "safety_mode": r.getSafetyMode(),
+    "speed_scaling": r.getSpeedScaling(),
+    "target_speed_fraction": r.getTargetSpeedFraction(),
 }))
 r.disconnect()

@@ -14,8 +14,21 @@ pub const CB3_HZ: f64 = 125.0;
 pub const E_SERIES_HZ: f64 = 500.0;
 
 /// The output recipe, in order.
-pub const RECIPE: [&str; 8] =
-    ["timestamp", "actual_q", "actual_qd", "target_q", "robot_mode", "safety_mode", "runtime_state", "speed_scaling"];
+pub const RECIPE: [&str; 9] = [
+    "timestamp",
+    "actual_q",
+    "actual_qd",
+    "target_q",
+    "robot_mode",
+    "safety_mode",
+    "runtime_state",
+    "speed_scaling",
+    "target_speed_fraction",
+];
+
+/// The least execution speed a commanded arm may run at (a share of what it is commanded): the
+/// other arm keeps the performance clock, so an arm slowed by its speed slider plays late.
+pub const FULL_SPEED: f64 = 0.999;
 
 /// `robot_mode` RUNNING and `safety_mode` NORMAL (URCL `ur/datatypes.h`).
 pub const ROBOT_MODE_RUNNING: i32 = 7;
@@ -35,7 +48,12 @@ pub struct RobotState {
     pub robot_mode: i32,
     pub safety_mode: i32,
     pub runtime_state: u32,
+    /// The speed slider on the teach pendant, 0-1.
     pub speed_scaling: f64,
+    /// The controller's own slowdown (a safety limit approached), 0-1. The arm executes at
+    /// `speed_scaling * target_speed_fraction` of the commanded speed (ur_robot_driver's
+    /// speed scaling).
+    pub target_speed_fraction: f64,
 }
 
 /// URCL's names of `robot_mode`.
@@ -88,6 +106,7 @@ impl RobotState {
             safety_mode: i32_(5)?,
             runtime_state: *runtime_state,
             speed_scaling: d(7)?,
+            target_speed_fraction: d(8)?,
         })
     }
 
@@ -97,6 +116,14 @@ impl RobotState {
             Some(format!("the robot is in mode {}, not RUNNING", robot_mode_name(self.robot_mode)))
         } else if self.safety_mode != SAFETY_MODE_NORMAL {
             Some(format!("the robot's safety mode is {}, not NORMAL", safety_mode_name(self.safety_mode)))
+        } else if self.speed_scaling * self.target_speed_fraction < FULL_SPEED {
+            Some(format!(
+                "the arm runs at {:.0} % of its commanded speed (speed slider {:.0} %, the controller's own \
+                 slowdown {:.0} %): a performance needs 100 %, set the speed slider to 100 % on the teach pendant",
+                100.0 * self.speed_scaling * self.target_speed_fraction,
+                100.0 * self.speed_scaling,
+                100.0 * self.target_speed_fraction
+            ))
         } else {
             None
         }

@@ -105,7 +105,7 @@ impl PerformOptions {
             auto_kappa: false,
             foxglove: None,
             ros2: None,
-            realism: Realism::default(),
+            realism: Realism::Ideal,
         }
     }
 }
@@ -382,6 +382,7 @@ fn distribute(
     acks: &transport::Inbox<ScheduleAck>,
     limit_s: f64,
     cancelled: &dyn Fn() -> bool,
+    exited: &mut dyn FnMut() -> Option<(Node, String)>,
 ) -> anyhow::Result<()> {
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(limit_s);
@@ -389,6 +390,10 @@ fn distribute(
     while ACKERS.iter().any(|n| have.iter().all(|a| a.node != *n)) {
         if cancelled() {
             bail!("interrupted");
+        }
+        // A node that ends on the schedule (an executor whose arm refuses to move) is named.
+        if let Some((node, why)) = exited() {
+            bail!("{node} exited before it acknowledged schedule {}: {why}", schedule.id);
         }
         if Instant::now() > deadline {
             let missing: Vec<&str> =
@@ -687,7 +692,10 @@ impl Session {
         *self.current.lock().expect("schedule") = Some(head.clone());
         self.windows = windows;
         let cancel = self.cancel.clone();
-        distribute(&self.bus, &head, &self.acks, self.rig.waits.schedule_ack_s, &|| cancel.load(Ordering::Relaxed))?;
+        let stack = &mut self.stack;
+        let mut exited = || stack.as_mut().and_then(Stack::exited);
+        let limit_s = self.rig.waits.schedule_ack_s;
+        distribute(&self.bus, &head, &self.acks, limit_s, &|| cancel.load(Ordering::Relaxed), &mut exited)?;
         let largest = self.windows.iter().map(|w| encode(w).len()).max().unwrap_or(0);
         eprintln!(
             "schedule {} acknowledged by {} (head {:.0} KB; {} windows of {} s to stream, the largest {:.0} KB)",

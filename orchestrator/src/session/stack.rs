@@ -102,7 +102,10 @@ impl Stack {
         self.members.iter_mut().find_map(|m| {
             let status = m.child.try_wait().ok().flatten()?;
             let tail = std::fs::read_to_string(&m.log).unwrap_or_default();
-            let last: Vec<&str> = tail.lines().rev().take(5).collect();
+            // The error's own lines, not the backtrace a node prints after them.
+            let error = tail.lines().take_while(|l| !l.starts_with("Stack backtrace:") && l.trim_start() != "0:");
+            let error = error.take_while(|l| !l.trim_start().starts_with("0: "));
+            let last: Vec<&str> = error.collect::<Vec<_>>().into_iter().rev().take(5).collect();
             let last: Vec<&str> = last.into_iter().rev().collect();
             Some((m.node, format!("{status}; last lines of {}:\n{}", m.log.display(), last.join("\n"))))
         })

@@ -2,7 +2,9 @@
 //! recipe asks for, at 125 Hz as a CB3 or 500 Hz as an e-Series), the dashboard on 29999, and
 //! the primary interface on 30001 that runs this project's program: it connects back to the
 //! PC's reverse interface and servos every message, and stops the arm (stopj) when none comes
-//! within the read timeout. A command past a joint's speed limit is a protective stop.
+//! within the read timeout. A command past a joint's speed limit is a protective stop. The speed
+//! slider (`speed_scaling`; set here or by an RTDE client's `speed_slider_fraction`) slows the
+//! servo: each setpoint is followed only that share of the way per step, as a UR does.
 
 use std::collections::HashSet;
 use std::io::{BufRead, BufReader, Read, Write};
@@ -79,6 +81,8 @@ struct Shared {
     stop: Arc<AtomicBool>,
     /// No more RTDE data from now on (a controller whose stream stopped).
     stream_halted: AtomicBool,
+    /// The speed slider, 0-1.
+    slider: Mutex<f64>,
 }
 
 /// The controller's servers, until `stop`.
@@ -114,6 +118,7 @@ impl UrController {
             program: AtomicU64::new(0),
             stop,
             stream_halted: AtomicBool::new(false),
+            slider: Mutex::new(1.0),
         });
         let bind = |port: u16| -> std::io::Result<TcpListener> {
             let l = TcpListener::bind((host, port))
@@ -136,6 +141,11 @@ impl UrController {
     pub fn halt_stream(&self) {
         tracing::warn!("the twin's UR controller stops its RTDE stream");
         self.shared.stream_halted.store(true, Ordering::Relaxed);
+    }
+
+    /// Sets the speed slider (a share of full speed, as on the teach pendant).
+    pub fn set_speed_slider(&self, fraction: f64) {
+        *lock(&self.shared.slider) = fraction.clamp(0.0, 1.0);
     }
 
     /// Whether this project's program runs.
@@ -175,6 +185,7 @@ fn accept_loop(l: TcpListener, shared: Arc<Shared>, session: fn(TcpStream, Arc<S
 
 /// One output setup: names, their types, the rate.
 struct Recipe {
+    id: u8,
     names: Vec<String>,
     types: Vec<VarType>,
     period: Duration,
@@ -201,7 +212,15 @@ fn rtde_session(stream: TcpStream, shared: Arc<Shared>) {
             }
         }
     });
-    let mut session = RtdeSession { stream, shared: shared.clone(), recipe: None, inputs: Vec::new(), last: None };
+    let mut session = RtdeSession {
+        stream,
+        shared: shared.clone(),
+        recipe: None,
+        inputs: Vec::new(),
+        input_recipes: Vec::new(),
+        recipes: 0,
+        last: None,
+    };
     let mut streaming = false;
     let mut due = Instant::now();
     while !shared.stop.load(Ordering::Relaxed) {
@@ -241,11 +260,21 @@ struct RtdeSession {
     recipe: Option<Recipe>,
     /// The inputs this client owns.
     inputs: Vec<String>,
+    /// Its input recipes by id, to read its data packages by.
+    input_recipes: Vec<(u8, Vec<(String, VarType)>)>,
+    /// Recipes set up so far, outputs and inputs: each takes the next id from 1, as on the
+    /// controller (ur_rtde counts on it).
+    recipes: u8,
     /// The joints at the last package, for their speeds.
     last: Option<(f64, JointVector)>,
 }
 
 impl RtdeSession {
+    fn next_recipe(&mut self) -> u8 {
+        self.recipes = self.recipes.saturating_add(1);
+        self.recipes
+    }
+
     fn reply(&mut self, r: &Reply) -> std::io::Result<()> {
         rtde::send_reply(&mut self.stream, r)
     }
@@ -263,14 +292,16 @@ impl RtdeSession {
                 let max = 1.0 / self.shared.generation.step_s();
                 let hz = if frequency > 0.0 { frequency.min(max) } else { max };
                 self.recipe = found.iter().all(Option::is_some).then(|| Recipe {
+                    id: self.next_recipe(),
                     names: names.clone(),
                     types: found.into_iter().flatten().collect(),
                     period: Duration::from_secs_f64(1.0 / hz),
                 });
-                self.reply(&Reply::OutputsSetup { recipe: 1, types })
+                self.reply(&Reply::OutputsSetup { recipe: self.recipe.as_ref().map_or(0, |r| r.id), types })
             }
             Request::SetupInputs { names } => {
-                let mut held = lock(&self.shared.inputs);
+                let shared = self.shared.clone();
+                let mut held = lock(&shared.inputs);
                 let types: Vec<String> = names
                     .iter()
                     .map(|n| match input_type(n) {
@@ -279,14 +310,21 @@ impl RtdeSession {
                         Some(t) => t.name().to_owned(),
                     })
                     .collect();
-                if types.iter().all(|t| t != rtde::NOT_FOUND && t != rtde::IN_USE) {
+                let accepted = types.iter().all(|t| t != rtde::NOT_FOUND && t != rtde::IN_USE);
+                let recipe = if accepted {
+                    let id = self.next_recipe();
+                    let fields = names.iter().filter_map(|n| Some((n.clone(), input_type(n)?))).collect();
+                    self.input_recipes.push((id, fields));
                     for n in names {
                         held.insert(n.clone());
                         self.inputs.push(n);
                     }
-                }
+                    id
+                } else {
+                    0
+                };
                 drop(held);
-                self.reply(&Reply::InputsSetup { recipe: 2, types })
+                self.reply(&Reply::InputsSetup { recipe, types })
             }
             Request::Start => {
                 *streaming = self.recipe.is_some();
@@ -296,8 +334,22 @@ impl RtdeSession {
                 *streaming = false;
                 self.reply(&Reply::Paused { accepted: true })
             }
-            // Inputs are taken and not acted on: the twin's arm is commanded by its program.
-            Request::Data { .. } => Ok(()),
+            // Of the inputs only the speed slider acts: the twin's arm is commanded by its
+            // program. A package that does not fit the recipe is dropped, as the controller does.
+            Request::Data { recipe, fields } => {
+                if let Some((_, recipe)) = self.input_recipes.iter().find(|(id, _)| *id == recipe) {
+                    let types: Vec<VarType> = recipe.iter().map(|(_, t)| *t).collect();
+                    if let Ok(values) = rtde::decode_fields(&types, &fields) {
+                        let named = |name: &str| recipe.iter().position(|(n, _)| n == name).map(|i| values[i].clone());
+                        if let (Some(Value::Uint32(1)), Some(Value::Double(f))) =
+                            (named("speed_slider_mask"), named("speed_slider_fraction"))
+                        {
+                            *lock(&self.shared.slider) = f.clamp(0.0, 1.0);
+                        }
+                    }
+                }
+                Ok(())
+            }
             Request::Text(t) => {
                 tracing::info!(source = %t.source, "RTDE client says: {}", t.message);
                 Ok(())
@@ -314,6 +366,7 @@ impl RtdeSession {
             _ => [0.0; ARM_DOF],
         };
         self.last = Some((t, q));
+        let slider = *lock(&self.shared.slider);
         let (robot_mode, safety_mode, runtime_state) = {
             let s = lock(&self.shared.status);
             (s.robot_mode, s.safety_mode, s.runtime_state)
@@ -330,7 +383,9 @@ impl RtdeSession {
                 "robot_mode" => Value::Int32(robot_mode),
                 "safety_mode" => Value::Int32(safety_mode),
                 "runtime_state" => Value::Uint32(runtime_state),
-                "speed_scaling" | "target_speed_fraction" => Value::Double(1.0),
+                "speed_scaling" => Value::Double(slider),
+                // The controller's own slowdown near a safety limit: not modelled.
+                "target_speed_fraction" => Value::Double(1.0),
                 "joint_mode" => Value::Vector6Int32([JOINT_RUNNING; 6]),
                 "actual_main_voltage" | "actual_robot_voltage" => Value::Double(48.0),
                 "joint_temperatures" => Value::Vector6d([30.0; 6]),
@@ -338,14 +393,30 @@ impl RtdeSession {
                 _ => Value::zero(*ty),
             })
             .collect();
-        self.reply(&Reply::Data { recipe: 1, fields: rtde::encode_fields(&values) })
+        let recipe = recipe.id;
+        self.reply(&Reply::Data { recipe, fields: rtde::encode_fields(&values) })
     }
 }
 
-/// The inputs a client may set up (registers and the speed slider).
+/// The inputs a client may set up (registers, the speed slider and the I/O ur_rtde's
+/// RTDEIOInterface asks for).
 fn input_type(name: &str) -> Option<VarType> {
     let index = |p: &str| name.strip_prefix(p).and_then(|n| n.parse::<u32>().ok()).filter(|n| *n < 48);
-    if index("input_int_register_").is_some() {
+    const OUTPUTS_U8: [&str; 8] = [
+        "standard_digital_output_mask",
+        "standard_digital_output",
+        "configurable_digital_output_mask",
+        "configurable_digital_output",
+        "tool_digital_output_mask",
+        "tool_digital_output",
+        "standard_analog_output_mask",
+        "standard_analog_output_type",
+    ];
+    if OUTPUTS_U8.contains(&name) {
+        Some(VarType::Uint8)
+    } else if name == "standard_analog_output_0" || name == "standard_analog_output_1" {
+        Some(VarType::Double)
+    } else if index("input_int_register_").is_some() {
         Some(VarType::Int32)
     } else if index("input_double_register_").is_some() {
         Some(VarType::Double)
@@ -507,6 +578,9 @@ fn run_program(shared: &Shared, p: &Program, me: u64) -> String {
     let _ = socket.set_nodelay(true);
     let step = shared.generation.step_s();
     let mut guard = SpeedGuard::new(shared.limits, shared.arm.truth().0);
+    // The setpoint the servo is given: the program's, followed only the slider's share of the
+    // way each step.
+    let mut servo = shared.arm.truth().0;
     let mut timeout = Duration::from_secs_f64(p.first_timeout_s.max(0.001));
     loop {
         if shared.stop.load(Ordering::Relaxed) || shared.program.load(Ordering::SeqCst) != me {
@@ -528,14 +602,21 @@ fn run_program(shared: &Shared, p: &Program, me: u64) -> String {
         };
         timeout = Duration::from_millis(m.read_timeout_ms.clamp(1, reverse::MAX_READ_TIMEOUT_MS) as u64);
         match m.mode {
-            reverse::ControlMode::Servoj => match guard.take(m.q, step, p.lookahead_s) {
-                Ok(_) => shared.arm.command(m.q),
-                Err(over) => {
-                    lock(&shared.status).safety_mode = SAFETY_MODE_PROTECTIVE_STOP;
-                    return format!("protective stop: {over}");
+            reverse::ControlMode::Servoj => {
+                let s = *lock(&shared.slider);
+                servo = std::array::from_fn(|j| servo[j] + s * (m.q[j] - servo[j]));
+                match guard.take(servo, step, p.lookahead_s) {
+                    Ok(_) => shared.arm.command(servo),
+                    Err(over) => {
+                        lock(&shared.status).safety_mode = SAFETY_MODE_PROTECTIVE_STOP;
+                        return format!("protective stop: {over}");
+                    }
                 }
-            },
-            reverse::ControlMode::Idle => guard.restart(shared.arm.truth().0),
+            }
+            reverse::ControlMode::Idle => {
+                servo = shared.arm.truth().0;
+                guard.restart(servo);
+            }
             reverse::ControlMode::Stopped => return "stopped by the PC".into(),
         }
     }
@@ -604,6 +685,89 @@ mod tests {
         assert!(fault.contains("PROTECTIVE_STOP"), "{fault}");
         assert!(!c.playing());
         drop(ur);
+        stop.store(true, Ordering::Relaxed);
+        c.join();
+    }
+
+    /// The speed slider as an RTDE client sets it: an input recipe of the mask and the fraction,
+    /// then one data package.
+    fn set_slider_over_rtde(host: IpAddr, fraction: f64) {
+        let mut s = TcpStream::connect((host, rtde::PORT)).unwrap();
+        let names = vec!["speed_slider_mask".to_owned(), "speed_slider_fraction".to_owned()];
+        rtde::send_request(&mut s, &Request::SetupInputs { names }).unwrap();
+        let (kind, payload) = rtde::read_package(&mut s).unwrap();
+        let Ok(Reply::InputsSetup { recipe, types }) = Reply::decode(kind, &payload) else { panic!("{kind}") };
+        assert_eq!(types, ["UINT32", "DOUBLE"]);
+        let fields = rtde::encode_fields(&[Value::Uint32(1), Value::Double(fraction)]);
+        rtde::send_request(&mut s, &Request::Data { recipe, fields }).unwrap();
+        let until = Instant::now() + Duration::from_secs(2);
+        let read = || UrArm::read_only(&UrConfig::new(host, rtde::PORT)).unwrap();
+        let ur = read();
+        while ur.state().is_none_or(|(st, _)| st.speed_scaling != fraction) && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(ur.state().map(|(st, _)| st.speed_scaling), Some(fraction));
+    }
+
+    #[test]
+    fn a_speed_slider_below_full_is_refused_at_the_start_and_ends_the_performance_when_lowered() {
+        let (c, arm, stop, host) = controller(Generation::Cb3);
+        c.set_speed_slider(0.5);
+        let refused = UrArm::connect(&UrConfig::new(host, rtde::PORT)).err().expect("refused at 50 %").to_string();
+        assert!(refused.contains("speed slider 50 %"), "{refused}");
+        set_slider_over_rtde(host, 1.0);
+        let ur = UrArm::connect(&UrConfig::new(host, rtde::PORT)).unwrap();
+        ur.set_target(arm.truth().0);
+        std::thread::sleep(Duration::from_millis(100));
+        assert!(ur.fault().is_none(), "{:?}", ur.fault());
+        set_slider_over_rtde(host, 0.3);
+        let until = Instant::now() + Duration::from_secs(2);
+        while ur.fault().is_none() && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let fault = ur.fault().expect("the performance ends");
+        assert!(fault.contains("runs at 30 % of its commanded speed"), "{fault}");
+        drop(ur);
+        stop.store(true, Ordering::Relaxed);
+        c.join();
+    }
+
+    #[test]
+    fn at_half_speed_the_servo_follows_each_setpoint_half_the_way_per_step() {
+        let (c, arm, stop, host) = controller(Generation::Cb3);
+        c.set_speed_slider(0.5);
+        // The PC's side of the program, as the driver plays it (the driver itself would refuse
+        // to play at half speed).
+        let pc = TcpListener::bind((host, 0)).unwrap();
+        let back = pc.local_addr().unwrap();
+        let program =
+            Program { host: host.to_string(), port: back.port(), lookahead_s: 0.03, gain: 300.0, first_timeout_s: 2.0 };
+        TcpStream::connect((host, PRIMARY_PORT)).unwrap().write_all(program.text().as_bytes()).unwrap();
+        let (mut reverse, _) = pc.accept().unwrap();
+        let home = arm.truth().0;
+        let mut q = home;
+        q[0] += 0.004; // 0.5 rad/s over one 8 ms step: within the limit
+        let servo = Message { read_timeout_ms: 200, q, mode: reverse::ControlMode::Servoj };
+        servo.write(&mut reverse).unwrap();
+        let until = Instant::now() + Duration::from_secs(2);
+        // The world steps only when told to (no bus here): until the setpoint is in.
+        let target = || {
+            lock(&arm.world).step();
+            arm.truth().1[0] - home[0]
+        };
+        while target() == 0.0 && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let first = target();
+        assert!((first - 0.002).abs() < 1e-9, "the servo's target moved {first} rad of 0.004 in one step");
+        servo.write(&mut reverse).unwrap();
+        let until = Instant::now() + Duration::from_secs(2);
+        while target() < 0.0029 && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let second = target();
+        assert!((second - 0.003).abs() < 1e-9, "{second} rad after two steps");
+        drop(reverse);
         stop.store(true, Ordering::Relaxed);
         c.join();
     }

@@ -19,7 +19,7 @@ use system_tests::{
 fn twin(dir: &Path, args: &[&str], ready: &str) -> Guard {
     let rig = format!("arms-{}-{}", std::process::id(), free_port());
     let log = dir.join("sim-world.log");
-    let mut all = vec!["--rig", &rig];
+    let mut all = vec!["--rig", &rig, "--realism", "ideal"];
     all.extend(args);
     let g = spawn_logged("sim-world", &all, &log);
     assert!(wait_for_text(&log, ready, Duration::from_secs(30)), "{}", std::fs::read_to_string(&log).unwrap());
@@ -40,11 +40,13 @@ fn ur_rtde_reads_the_twin_as_a_ur_at_125_and_500_hz_and_its_joints_are_the_truth
     let python = python_with_ur_rtde();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/ur_rtde_receive.py");
     let expected = home(guqin_core::protocol::Side::Left).iter().map(f64::to_string).collect::<Vec<_>>().join(",");
-    for (controller, hz) in [("cb3", 125.0), ("e-series", 500.0)] {
+    // The e-Series with its speed slider at 40 %.
+    for (controller, hz, slider) in [("cb3", 125.0, "1"), ("e-series", 500.0, "0.4")] {
         let dir = tempdir(&format!("ur-rtde-{controller}"));
         let at = controller_address().to_string();
         // At rest: its world need not run.
-        let _twin = twin(&dir, &["--serve-ur", &at, "--controller", controller], "twin UR controller: rtde");
+        let args = ["--serve-ur", &at, "--controller", controller, "--ur-speed-slider", slider];
+        let _twin = twin(&dir, &args, "twin UR controller: rtde");
         let seen = json(&Command::new(&python).arg(&script).args([&at, "5", &expected]).output().unwrap());
         eprintln!("{controller}: {seen}");
         let rate = seen["rate_hz"].as_f64().unwrap();
@@ -53,6 +55,13 @@ fn ur_rtde_reads_the_twin_as_a_ur_at_125_and_500_hz_and_its_joints_are_the_truth
         let err = seen["max_q_error_rad"].as_f64().unwrap();
         assert!(err <= 1e-6, "{controller}: actual_q {err} rad from the twin's truth (home at rest)");
         assert_eq!((seen["robot_mode"].as_i64(), seen["safety_mode"].as_i64()), (Some(7), Some(1)));
+        let scaling = (seen["speed_scaling"].as_f64(), seen["target_speed_fraction"].as_f64());
+        assert_eq!(scaling, (slider.parse().ok(), Some(1.0)), "{controller}: the slider and the controller's own");
+        // ur_rtde's RTDEIOInterface moves the slider, as a lab's script would.
+        let set = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/ur_rtde_speed_slider.py");
+        let slid = json(&Command::new(&python).arg(&set).args([&at, "0.25"]).output().unwrap());
+        assert_eq!(slid["taken"].as_bool(), Some(true), "{controller}: {slid}");
+        assert_eq!(slid["after"].as_f64(), Some(0.25), "{controller}: {slid}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }
@@ -86,6 +95,8 @@ fn perform_on_drivers(tag: &str, env: &[(&str, &Path)]) -> (std::process::Output
     let args = [
         "perform",
         score.to_str().unwrap(),
+        "--realism",
+        "ideal",
         "--arms",
         "protocol",
         "--bin-dir",
@@ -111,6 +122,16 @@ fn the_harmonic_phrase_plays_with_both_executors_on_their_real_drivers() {
     eprintln!("{}", String::from_utf8_lossy(&o.stdout));
     assert_eq!((t.events, t.correct, t.extra, t.gated_out, t.safety_violations), (25, 25, 0, 0, 0), "{t:?}");
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// A UR whose speed slider stands at half: its executor refuses to play, naming the slider, and
+/// the run stops before the phrase begins.
+#[test]
+fn a_ur_at_half_speed_is_refused_naming_its_speed_slider() {
+    let (o, _) = perform_on_drivers("arms-half-speed", &[("GUQIN_TWIN_UR_SPEED_SLIDER", Path::new("0.5"))]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert!(stderr.contains("speed slider 50 %"), "the refusal names the slider: {stderr}");
 }
 
 /// Seconds of the day of a log line's UTC stamp (`2026-12-24T04:31:45.452403Z ...`).

@@ -46,7 +46,16 @@ fn killing_arm_right_mid_phrase_aborts_the_run_and_the_left_arm_retracts() {
     let score = scores().join("cang-hai-xiao-h7.toml");
     let guqin = spawn(
         "guqin",
-        &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--port", &port.to_string()],
+        &[
+            "perform",
+            score.to_str().unwrap(),
+            "--realism",
+            "ideal",
+            "--out",
+            out.to_str().unwrap(),
+            "--port",
+            &port.to_string(),
+        ],
         &[],
     );
     assert!(
@@ -133,6 +142,8 @@ fn standalone_stack(port: u16, logs: &Path) -> Vec<Guard> {
         "default",
         "--listen",
         &hub,
+        "--realism",
+        "ideal",
         "--seed",
         "1",
         "--pose-mm",
@@ -162,8 +173,9 @@ fn start_node(node: &str, hub: &str, logs: &Path) -> Guard {
 /// `guqin perform` of `score` joining the stack at `hub`, to its end.
 fn perform_joined(score: &str, hub: &str, out: &Path) -> std::process::Output {
     let score = scores().join(score);
-    spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", hub, "--out", out.to_str().unwrap()], &[])
-        .output(Duration::from_secs(120))
+    let args =
+        ["perform", score.to_str().unwrap(), "--realism", "ideal", "--connect", hub, "--out", out.to_str().unwrap()];
+    spawn("guqin", &args, &[]).output(Duration::from_secs(120))
 }
 
 fn all_correct(out: &Path) -> TrialMetrics {
@@ -249,7 +261,16 @@ fn a_schedule_unfit_to_play_is_refused_by_both_arms_and_the_run_stops_naming_it(
         let file = out.join(format!("{name}.json"));
         std::fs::write(&file, encode(&faulted(n, *fault))).unwrap();
         let run = out.join(format!("run-{name}"));
-        let args = ["perform", score.to_str().unwrap(), "--connect", &hub, "--schedule", file.to_str().unwrap()];
+        let args = [
+            "perform",
+            score.to_str().unwrap(),
+            "--realism",
+            "ideal",
+            "--connect",
+            &hub,
+            "--schedule",
+            file.to_str().unwrap(),
+        ];
         let o = spawn("guqin", &[&args[..], &["--out", run.to_str().unwrap()]].concat(), &[])
             .output(Duration::from_secs(120));
         let stderr = String::from_utf8_lossy(&o.stderr);
@@ -260,7 +281,16 @@ fn a_schedule_unfit_to_play_is_refused_by_both_arms_and_the_run_stops_naming_it(
 
     // Nothing panicked, every node is still up, and the schedule as planned plays.
     let file = out.join("plan/schedule.json");
-    let args = ["perform", score.to_str().unwrap(), "--connect", &hub, "--schedule", file.to_str().unwrap()];
+    let args = [
+        "perform",
+        score.to_str().unwrap(),
+        "--realism",
+        "ideal",
+        "--connect",
+        &hub,
+        "--schedule",
+        file.to_str().unwrap(),
+    ];
     let o = spawn("guqin", &[&args[..], &["--out", out.join("good").to_str().unwrap()]].concat(), &[])
         .output(Duration::from_secs(120));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -371,8 +401,11 @@ fn both_arms_stop_and_retract_when_the_orchestrator_vanishes() {
     let events = observer.subscribe::<ArmEvent>(&observer.keys().arm_event_all()).unwrap();
     let score = scores().join("cang-hai-xiao-h7.toml");
     let run = out.join("run");
-    let guqin =
-        spawn("guqin", &["perform", score.to_str().unwrap(), "--connect", &hub, "--out", run.to_str().unwrap()], &[]);
+    let guqin = spawn(
+        "guqin",
+        &["perform", score.to_str().unwrap(), "--realism", "ideal", "--connect", &hub, "--out", run.to_str().unwrap()],
+        &[],
+    );
     // The left arm's first phase is the sign that the phrase is under way.
     let started = std::iter::from_fn(|| events.recv_timeout(Duration::from_secs(90)))
         .find(|e| e.side == Side::Left && matches!(e.kind, ArmEventKind::Phase { .. }));

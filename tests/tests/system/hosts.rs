@@ -64,7 +64,12 @@ impl Deployment {
             hosts.spawn(host, bin, &args, &log(bin))
         };
         // The arms registered exactly, as in the loopback tests of the pipeline's mechanics.
-        nodes.push(node("sensing", "sensing", "sim-world", &["--seed", "1", "--registration-mm", "0"]));
+        nodes.push(node(
+            "sensing",
+            "sensing",
+            "sim-world",
+            &["--realism", "ideal", "--seed", "1", "--registration-mm", "0"],
+        ));
         nodes.push(node("sensing", "sensing", "vision-node", &[]));
         nodes.push(node("sensing", "sensing", "audio-node", &[]));
         nodes.push(node("operator", "operator", "planner-node", &[]));
@@ -80,6 +85,8 @@ impl Deployment {
         let args = [
             "perform",
             score.to_str().unwrap(),
+            "--realism",
+            "ideal",
             "--config",
             cfg.to_str().unwrap(),
             "--credentials",

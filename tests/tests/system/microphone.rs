@@ -201,6 +201,8 @@ fn a_performance_through_speaker_and_microphone_scores_as_the_direct_stream() {
         let args = [
             "perform",
             score.to_str().unwrap(),
+            "--realism",
+            "ideal",
             "--listen",
             listen,
             "--out",

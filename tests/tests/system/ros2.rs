@@ -51,6 +51,8 @@ fn seen_from_ros2(
     let args = [
         "perform",
         score.to_str().unwrap(),
+        "--realism",
+        "ideal",
         "--trials",
         "1",
         "--out",
@@ -138,7 +140,7 @@ fn the_ros2_bridge_on_against_off_gate_latency() {
         let out = tempdir("ros2-bench");
         let hub = free_port().to_string();
         let mut args = vec!["perform", score.to_str().unwrap(), "--trials", "2", "--out", out.to_str().unwrap()];
-        args.extend(["--port", &hub, "--bin-dir", bins.to_str().unwrap()]);
+        args.extend(["--realism", "ideal", "--port", &hub, "--bin-dir", bins.to_str().unwrap()]);
         if bridged {
             args.extend(["--ros2", "--ros2-router", &router]);
         }

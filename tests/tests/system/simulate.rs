@@ -21,8 +21,16 @@ fn guqin(args: &[&str]) -> (i32, String, String) {
 fn simulate_writes_the_run_folder_perform_writes_and_says_how_fast_it_ran() {
     let out = tempdir("simulate-h7");
     let score = scores().join("cang-hai-xiao-h7.toml");
-    let (code, stdout, stderr) =
-        guqin(&["simulate", score.to_str().unwrap(), "--registration-mm", "0", "--out", out.to_str().unwrap()]);
+    let (code, stdout, stderr) = guqin(&[
+        "simulate",
+        score.to_str().unwrap(),
+        "--realism",
+        "ideal",
+        "--registration-mm",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(stdout.contains("x real time)"), "{stdout}");
     let folder = RunFolder::new(&out);
@@ -246,6 +254,8 @@ fn the_test_piece_plays_at_least_99_percent_correct_with_no_extra_on_five_seeds(
         let args = [
             "simulate",
             score.to_str().unwrap(),
+            "--realism",
+            "ideal",
             "--auto-kappa",
             "--seed",
             &seed,

@@ -32,17 +32,45 @@ fn trials() -> usize {
 /// `.0`.
 type HostStalls = (Duration, Duration);
 
-/// The phrase in `file`, `trials` trials, with the node binaries of `bins` (default: the
-/// build's), the host stalling as `stalls` says.
-fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: usize, stalls: Option<HostStalls>) {
+/// The twin a benchmark phrase plays on.
+enum Twin<'a> {
+    /// A lab's twin (`--realism lab`, the default), calibrated first as a rig would be: the
+    /// H7 phrase by listening, in simulated time.
+    Lab,
+    /// The exact twin with these node binaries (a registered `sim-world`, so that no
+    /// calibration is needed).
+    Ideal(&'a Path),
+}
+
+/// Onset RMSE bound of a benchmark phrase: the exact twin's and the goal on a lab's.
+const RMSE_IDEAL_MS: f64 = 10.0;
+const RMSE_LAB_MS: f64 = 20.0;
+
+/// The phrase in `file`, `trials` trials, on `twin`, the host stalling as `stalls` says.
+fn perform_benchmark(file: &str, harmonics: bool, twin: Twin, trials: usize, stalls: Option<HostStalls>) {
     let _one = system_tests::one_stack();
     let out = tempdir(file);
+    let state = out.join("state");
+    let env = [(STATE_DIR_VAR, state.as_path())];
     let score = scores().join(file);
     let trials_arg = trials.to_string();
     let mut args = vec!["perform", score.to_str().unwrap(), "--trials", &trials_arg, "--out", out.to_str().unwrap()];
-    args.extend(bins.iter().flat_map(|b| ["--bin-dir", b.to_str().unwrap()]));
+    let rmse_bound = match twin {
+        Twin::Lab => {
+            let h7 = scores().join("cang-hai-xiao-h7.toml");
+            let cal = out.join("calibration");
+            let args = ["calibrate", h7.to_str().unwrap(), "--simulate", "--out", cal.to_str().unwrap()];
+            let o = spawn("guqin", &args, &env).output(Duration::from_secs(120));
+            assert!(o.status.success(), "calibrate: {}", String::from_utf8_lossy(&o.stderr));
+            RMSE_LAB_MS
+        }
+        Twin::Ideal(bins) => {
+            args.extend(["--realism", "ideal", "--bin-dir", bins.to_str().unwrap()]);
+            RMSE_IDEAL_MS
+        }
+    };
     let started = std::time::Instant::now();
-    let child = spawn("guqin", &args, &[]);
+    let child = spawn("guqin", &args, &env);
     let stalled = stalls.map(|(every, stall)| Stalls::start(&[child.0.id()], every, stall));
     let o = child.output(Duration::from_secs(60 + 40 * trials as u64));
     let stalled = stalled.map(Stalls::finish);
@@ -72,7 +100,7 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
         assert_eq!((t.gated_out, t.safety_violations), (0, 0), "trial {trial}");
         // Commanded against acoustic onsets: the schedule compensates the actuator latency.
         let rmse = t.rmse_t_ms.unwrap();
-        assert!(rmse < 10.0, "trial {trial}: onset RMSE {rmse} ms");
+        assert!(rmse < rmse_bound, "trial {trial}: onset RMSE {rmse} ms");
         for (i, e) in t.per_event.iter().enumerate() {
             assert_eq!(e.index, i + 1, "events in order");
             assert_eq!(e.outcome, Outcome::Correct, "trial {trial} event {}", i + 1);
@@ -128,16 +156,12 @@ fn perform_benchmark(file: &str, harmonics: bool, bins: Option<&Path>, trials: u
 
 #[test]
 fn open_phrase_over_zenoh() {
-    let bins = registered_twin_bins("open-bins");
-    perform_benchmark("cang-hai-xiao-open.toml", false, Some(&bins), trials(), None);
-    std::fs::remove_dir_all(&bins).ok();
+    perform_benchmark("cang-hai-xiao-open.toml", false, Twin::Lab, trials(), None);
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
-    let bins = registered_twin_bins("h7-bins");
-    perform_benchmark("cang-hai-xiao-h7.toml", true, Some(&bins), trials(), None);
-    std::fs::remove_dir_all(&bins).ok();
+    perform_benchmark("cang-hai-xiao-h7.toml", true, Twin::Lab, trials(), None);
 }
 
 /// Stopped notes in a row on one string, live: the left hand lifts and presses again while the
@@ -150,7 +174,16 @@ fn consecutive_stopped_notes_on_one_string_play_live_in_the_twin() {
     let out = tempdir("stopped-run");
     let score = scores().join("examples/stopped-run.toml");
     let (o, _) = guqin(
-        &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()],
+        &[
+            "perform",
+            score.to_str().unwrap(),
+            "--realism",
+            "ideal",
+            "--out",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
         Duration::from_secs(120),
     );
     std::fs::remove_dir_all(&bins).ok();
@@ -231,12 +264,22 @@ fn the_test_piece_live_gives_the_counts_of_its_simulated_run() {
         (t.events, t.correct, t.unmatched, t.wrong, t.extra)
     };
     let simulated = dir.join("simulated");
-    let args = ["simulate", score.to_str().unwrap(), "--auto-kappa", "--registration-mm", "0", "--out"];
+    let args =
+        ["simulate", score.to_str().unwrap(), "--realism", "ideal", "--auto-kappa", "--registration-mm", "0", "--out"];
     let (o, _) = guqin(&[&args[..], &[simulated.to_str().unwrap()]].concat(), Duration::from_secs(120));
     assert!(o.status.success(), "simulate: {}", String::from_utf8_lossy(&o.stderr));
     let bins = registered_twin_bins("piece-bins");
     let live = dir.join("live");
-    let args = ["perform", score.to_str().unwrap(), "--auto-kappa", "--bin-dir", bins.to_str().unwrap(), "--out"];
+    let args = [
+        "perform",
+        score.to_str().unwrap(),
+        "--realism",
+        "ideal",
+        "--auto-kappa",
+        "--bin-dir",
+        bins.to_str().unwrap(),
+        "--out",
+    ];
     let (o, wall) = guqin(&[&args[..], &[live.to_str().unwrap()]].concat(), Duration::from_secs(600));
     std::fs::remove_dir_all(&bins).ok();
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -258,7 +301,16 @@ fn the_left_hands_phrase_plays_live_every_note_correct() {
     let dir = tempdir("left-hand-live");
     let bins = registered_twin_bins("left-hand-bins");
     let score = scores().join("left-hand.toml");
-    let args = ["perform", score.to_str().unwrap(), "--auto-kappa", "--bin-dir", bins.to_str().unwrap(), "--out"];
+    let args = [
+        "perform",
+        score.to_str().unwrap(),
+        "--realism",
+        "ideal",
+        "--auto-kappa",
+        "--bin-dir",
+        bins.to_str().unwrap(),
+        "--out",
+    ];
     let (o, _) = guqin(&[&args[..], &[dir.to_str().unwrap()]].concat(), Duration::from_secs(300));
     std::fs::remove_dir_all(&bins).ok();
     assert!(o.status.success(), "perform: {}", String::from_utf8_lossy(&o.stderr));
@@ -305,7 +357,18 @@ fn a_foxglove_viewer_watches_the_harmonic_phrase_live() {
     let port = system_tests::free_port();
     let addr = format!("127.0.0.1:{port}");
     let (out_arg, bins_arg) = (out.to_str().unwrap(), bins.to_str().unwrap());
-    let args = ["perform", score.to_str().unwrap(), "--out", out_arg, "--bin-dir", bins_arg, "--foxglove", &addr];
+    let args = [
+        "perform",
+        score.to_str().unwrap(),
+        "--realism",
+        "ideal",
+        "--out",
+        out_arg,
+        "--bin-dir",
+        bins_arg,
+        "--foxglove",
+        &addr,
+    ];
     let child = spawn("guqin", &args, &[]);
     let viewer = Viewer::connect(port, Duration::from_secs(60), false).expect("a viewer connects");
     let stalled = Viewer::connect(port, Duration::from_secs(10), true).expect("a second viewer connects");
@@ -418,7 +481,7 @@ fn a_stalled_foxglove_viewer_against_none_gate_latency() {
         let port = system_tests::free_port();
         let addr = format!("127.0.0.1:{port}");
         let mut args = vec!["perform", score.to_str().unwrap(), "--trials", "2", "--out", out.to_str().unwrap()];
-        args.extend(["--bin-dir", bins.to_str().unwrap()]);
+        args.extend(["--realism", "ideal", "--bin-dir", bins.to_str().unwrap()]);
         if viewed {
             args.extend(["--foxglove", &addr]);
         }
@@ -454,7 +517,7 @@ fn harmonic_phrase_through_host_stalls() {
     perform_benchmark(
         "cang-hai-xiao-h7.toml",
         true,
-        Some(&bins),
+        Twin::Ideal(&bins),
         system_tests::at_scale(1, 2),
         Some((Duration::from_millis(1500), Duration::from_millis(150))),
     );
@@ -466,7 +529,16 @@ fn perform_with_bins(bins: &Path) -> (Output, Duration) {
     let out = bins.join("run");
     let score = scores().join("cang-hai-xiao-open.toml");
     guqin(
-        &["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap(), "--bin-dir", bins.to_str().unwrap()],
+        &[
+            "perform",
+            score.to_str().unwrap(),
+            "--realism",
+            "ideal",
+            "--out",
+            out.to_str().unwrap(),
+            "--bin-dir",
+            bins.to_str().unwrap(),
+        ],
         Duration::from_secs(60),
     )
 }
@@ -507,6 +579,8 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
     let args = [
         "calibrate",
         score.to_str().unwrap(),
+        "--realism",
+        "ideal",
         "--start",
         start.to_str().unwrap(),
         "--budget",
@@ -550,6 +624,8 @@ fn calibration_by_listening_recovers_a_shallow_pluck_finds_the_left_hand_and_per
         &[
             "perform",
             score.to_str().unwrap(),
+            "--realism",
+            "ideal",
             "--primitives",
             lib.to_str().unwrap(),
             "--seed",
@@ -581,8 +657,8 @@ fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_s
     let guqin_here = |args: &[&str], limit| spawn("guqin", args, &[(STATE_DIR_VAR, &state)]).output(limit);
     let perform = |run: &str| {
         let out = dir.join(run);
-        let o =
-            guqin_here(&["perform", score.to_str().unwrap(), "--out", out.to_str().unwrap()], Duration::from_secs(90));
+        let args = ["perform", score.to_str().unwrap(), "--realism", "ideal", "--out", out.to_str().unwrap()];
+        let o = guqin_here(&args, Duration::from_secs(90));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let (stdout, stderr) =
             (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
@@ -603,7 +679,17 @@ fn without_a_calibration_the_summary_names_the_cause_and_the_fix_and_calibrate_s
 
     let out = dir.join("cal");
     // Calibrated in simulated time on the same twin (the live calibration has its own test).
-    let args = ["calibrate", score.to_str().unwrap(), "--simulate", "--budget", "4", "--out", out.to_str().unwrap()];
+    let args = [
+        "calibrate",
+        score.to_str().unwrap(),
+        "--realism",
+        "ideal",
+        "--simulate",
+        "--budget",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ];
     let o = guqin_here(&args, Duration::from_secs(400));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -639,6 +725,8 @@ fn a_pluck_that_missed_its_string_is_recalibrated_before_the_next_trial() {
     let args = [
         "perform",
         score.to_str().unwrap(),
+        "--realism",
+        "ideal",
         "--primitives",
         lib.to_str().unwrap(),
         "--trials",
@@ -690,6 +778,8 @@ fn the_hold_sweep_leaves_the_harmonic_with_a_hold_of_100_and_150_ms_and_not_with
         &[
             "experiment",
             "hold-sweep",
+            "--realism",
+            "ideal",
             "--score",
             score.to_str().unwrap(),
             "--out",
@@ -729,6 +819,8 @@ fn another_right_hand_by_configuration_stretches_the_phrase_and_keeps_its_order(
         &[
             "experiment",
             "transfer",
+            "--realism",
+            "ideal",
             "--right-hand",
             "l20",
             "--score",
@@ -764,6 +856,8 @@ fn table1_scores_both_modes_against_the_reference_template() {
     let args = [
         "experiment",
         "table1",
+        "--realism",
+        "ideal",
         "--trials",
         "1",
         "--seed",
