@@ -20,6 +20,12 @@ pub fn plan(score: &Score, rig: &Rig) -> Result<Schedule, planner::PlanError> {
     planner::compile(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })
 }
 
+/// What each gap needs, planned against the rig's nominal geometry, as `plan` plans.
+pub fn needs(score: &Score, rig: &Rig) -> Result<Vec<planner::timing::GapNeed>, planner::PlanError> {
+    let geometry = GuqinGeometry::nominal(&rig.guqin.model, rig.guqin.pose);
+    planner::needs(&CompileRequest { score: score.clone(), rig: rig.clone(), geometry })
+}
+
 /// `--auto-kappa`: stretches the score's timing to the smallest feasible kappa when the score
 /// is too fast for the arms (planned against the rig's nominal geometry), and slows the left
 /// hand's approach and release where its wrist needs it; a feasible score keeps its own tempo.
@@ -130,6 +136,49 @@ pub fn plan_table(s: &Schedule) -> String {
             c.bodies[0],
             c.bodies[1],
             c.t_s
+        );
+    }
+    out
+}
+
+/// How many of the most time-limited events `guqin plan` names.
+pub const MOST_LIMITED: usize = 10;
+
+/// The tempo a plan reached and its most time-limited events: kappa against the score's own,
+/// then the `MOST_LIMITED` gaps whose need takes the largest share of what the score gives them,
+/// each with the arm and what sets its need (a joint's velocity or acceleration limit along its
+/// travel, or the fixed intervals of its primitives).
+pub fn tempo_table(kappa: f64, written_kappa: f64, needs: &[planner::timing::GapNeed]) -> String {
+    let mut out = if kappa > written_kappa + 1e-9 {
+        format!("tempo: kappa {kappa:.3}, {:.2}x slower than the score's {written_kappa:.3}\n", kappa / written_kappa)
+    } else {
+        format!("tempo: kappa {kappa:.3}, the score's own\n")
+    };
+    let mut ranked: Vec<&planner::timing::GapNeed> = needs.iter().collect();
+    ranked.sort_by(|a, b| (b.need.need_s / b.given_s).total_cmp(&(a.need.need_s / a.given_s)));
+    if ranked.is_empty() {
+        return out;
+    }
+    let shown = ranked.len().min(MOST_LIMITED);
+    out += &format!("the {shown} most time-limited events (what the arms need of the gap to the next):\n");
+    out += "event  arm    need s  given s  share  limited by\n";
+    for g in ranked.into_iter().take(shown) {
+        let n = &g.need;
+        let arm = match n.bound {
+            guqin_core::protocol::Bound::LeftArm => "left",
+            _ => "right",
+        };
+        let by = match n.limit {
+            Some(l) if n.travel_s >= n.fixed_s => format!("{l} (travel {:.3} s, fixed {:.3} s)", n.travel_s, n.fixed_s),
+            _ => format!("fixed intervals {:.3} s (travel {:.3} s)", n.fixed_s, n.travel_s),
+        };
+        out += &format!(
+            "{:>5}  {:<5} {:>7.3}  {:>7.3}  {:>4.0} %  {by}\n",
+            g.event,
+            arm,
+            n.need_s,
+            g.given_s,
+            100.0 * n.need_s / g.given_s
         );
     }
     out
@@ -315,6 +364,30 @@ mod tests {
         assert!(harmonics > 0);
         assert_eq!(svg.matches("fill=\"#3a9a4a\"").count(), harmonics, "one gate interval per harmonic pluck");
         assert_eq!(svg.matches("<rect").count(), 1 + s.right.phases.len() + s.left.phases.len() + harmonics);
+    }
+
+    #[test]
+    fn the_tempo_table_ranks_the_gaps_by_their_share_and_names_what_limits_each() {
+        use guqin_core::protocol::{Bound, JointLimit, Quantity};
+        use planner::timing::{GapNeed, Need};
+        let need = |event, given_s, need_s, bound, travel_s, limit| GapNeed {
+            event,
+            given_s,
+            need: Need { need_s, bound, fixed_s: need_s - travel_s, travel_s, limit },
+        };
+        let joint4 = Some(JointLimit { joint: 4, quantity: Quantity::Velocity });
+        let needs = [
+            need(1, 1.0, 0.3, Bound::RightArm, 0.0, None),
+            need(2, 1.0, 0.9, Bound::RightArm, 0.6, joint4),
+            need(3, 0.5, 0.4, Bound::LeftArm, 0.1, None),
+        ];
+        let table = tempo_table(1.45, 1.0, &needs);
+        let rows: Vec<&str> = table.lines().skip(3).collect();
+        assert!(table.starts_with("tempo: kappa 1.450, 1.45x slower than the score's 1.000"), "{table}");
+        assert!(rows[0].starts_with("    2  right") && rows[0].contains("joint 4 velocity (travel 0.600 s"), "{table}");
+        assert!(rows[1].starts_with("    3  left") && rows[1].contains("80 %  fixed intervals 0.300 s"), "{table}");
+        assert!(rows[2].starts_with("    1  right"), "{table}");
+        assert!(tempo_table(1.0, 1.0, &[]).starts_with("tempo: kappa 1.000, the score's own"));
     }
 
     #[test]

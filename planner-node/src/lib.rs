@@ -14,6 +14,7 @@ mod workers;
 
 use guqin_core::protocol::{Bound, CompileRequest, JointLimit, Schedule, Side};
 use guqin_core::rig::RigError;
+use guqin_core::score::Score;
 use optimize::{OptimizeError, Quantity};
 use thiserror::Error;
 use transit::Transit;
@@ -160,6 +161,12 @@ pub fn timing_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
     Ok(timing::feasible_kappa(&req.score, &req.rig, &targets(req)?.travels))
 }
 
+/// What each gap between events gives and needs at the request's kappa, and what sets the need
+/// (`guqin plan`'s most time-limited events).
+pub fn needs(req: &CompileRequest) -> Result<Vec<timing::GapNeed>, PlanError> {
+    Ok(timing::needs(&req.score, &req.rig, &targets(req)?.travels))
+}
+
 /// The request slowed just enough to plan (`--auto-kappa`): the smallest kappa (at least the
 /// score's) at which the timing bound of eq. 9 holds, then, where a travel between events
 /// would still exceed a joint's velocity or acceleration limit, stretched (by the ratio to the
@@ -171,16 +178,25 @@ pub fn timing_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
 /// solution, its primitives are slowed first (the left's by half again each time, up to
 /// `MAX_CONTACT_SLOWDOWN` times; the right's by a quarter, up to `MAX_PLUCK_SLOWDOWN` times),
 /// and kappa only after. Where the arms would collide, the right hand plucks nearer the yueshan
-/// (by `PLUCK_POINT_STEP` of the string at a time, down to the rig's `u_min`).
+/// (by `PLUCK_POINT_STEP` of the string at a time, down to the rig's `u_min`). After each such
+/// change the kappa starts again from the new timing bound, and once a kappa plans the search
+/// goes down again to the lowest that does (within `KAPPA_TOLERANCE`).
 pub fn feasible(req: &CompileRequest) -> Result<CompileRequest, PlanError> {
+    let written = req.score.kappa;
     let mut req = req.clone();
     let (approach_s, release_s) = (req.rig.contact.approach_s, req.rig.contact.release_s);
     let pluck = req.rig.pluck;
     let (mut slowdown, mut pluck_slowdown) = (1.0, 1.0);
-    req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+    // Each change of the primitives or the pluck point starts the kappa again from its own
+    // timing bound: what an earlier pluck point needed says nothing of the new one's.
+    let restart = |req: &CompileRequest| -> Result<f64, PlanError> { Ok(written.max(timing_kappa(req)?)) };
+    req.score.kappa = restart(&req)?;
     for _ in 0..KAPPA_SEARCH_STEPS {
         match compile(&req) {
-            Ok(_) => return Ok(req),
+            Ok(_) => {
+                let floor = restart(&req)?;
+                return lowest_feasible(req, floor);
+            }
             Err(PlanError::OverLimit { quantity: Quantity::Velocity, value, limit, .. }) => {
                 req.score.kappa *= (value / limit) * 1.01
             }
@@ -191,27 +207,47 @@ pub fn feasible(req: &CompileRequest) -> Result<CompileRequest, PlanError> {
                 slowdown = (slowdown * 1.5).min(MAX_CONTACT_SLOWDOWN);
                 req.rig.contact.approach_s = approach_s * slowdown;
                 req.rig.contact.release_s = release_s * slowdown;
-                req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+                req.score.kappa = restart(&req)?;
             }
             Err(PlanError::Trajectory { side: Side::Right, .. }) if pluck_slowdown < MAX_PLUCK_SLOWDOWN => {
                 pluck_slowdown = (pluck_slowdown * 1.25).min(MAX_PLUCK_SLOWDOWN);
                 req.rig.pluck.descend_s = pluck.descend_s * pluck_slowdown;
                 req.rig.pluck.stroke_s = pluck.stroke_s * pluck_slowdown;
                 req.rig.pluck.retract_s = pluck.retract_s * pluck_slowdown;
-                req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+                req.score.kappa = restart(&req)?;
             }
             Err(PlanError::Trajectory { .. }) => req.score.kappa *= 1.1,
             // Nearer the yueshan the right arm's forearm and hand keep further from the left
             // hand working between hui 3 and 7.
             Err(PlanError::Collision { .. }) if req.rig.pluck.u > req.rig.pluck.u_min => {
                 req.rig.pluck.u = (req.rig.pluck.u - PLUCK_POINT_STEP).max(req.rig.pluck.u_min);
-                req.score.kappa = req.score.kappa.max(timing_kappa(&req)?);
+                req.score.kappa = restart(&req)?;
             }
             Err(e) => return Err(e),
         }
     }
     compile(&req).map(|_| req)
 }
+
+/// The search of [`feasible`] climbs by the ratio a limit was exceeded by, and can overshoot:
+/// down again, by bisection between `floor` (the request's timing bound) and the feasible
+/// kappa `req` has, to within `KAPPA_TOLERANCE`; the lowest kappa that plans.
+fn lowest_feasible(mut req: CompileRequest, floor: f64) -> Result<CompileRequest, PlanError> {
+    let (mut lo, mut hi) = (floor, req.score.kappa);
+    if compile(&CompileRequest { score: Score { kappa: lo, ..req.score.clone() }, ..req.clone() }).is_ok() {
+        hi = lo;
+    }
+    while hi - lo > KAPPA_TOLERANCE * lo {
+        let mid = 0.5 * (lo + hi);
+        let trial = CompileRequest { score: Score { kappa: mid, ..req.score.clone() }, ..req.clone() };
+        if compile(&trial).is_ok() { hi = mid } else { lo = mid }
+    }
+    req.score.kappa = hi;
+    Ok(req)
+}
+
+/// How close to the lowest feasible kappa the search down comes, a share of it.
+const KAPPA_TOLERANCE: f64 = 0.01;
 
 /// The kappa of [`feasible`] (the contact primitives it may have slowed aside).
 pub fn feasible_kappa(req: &CompileRequest) -> Result<f64, PlanError> {
@@ -228,7 +264,7 @@ pub const MAX_PLUCK_SLOWDOWN: f64 = 2.0;
 /// string (11 mm on the default instrument).
 pub const PLUCK_POINT_STEP: f64 = 0.01;
 
-const KAPPA_SEARCH_STEPS: usize = 30;
+const KAPPA_SEARCH_STEPS: usize = 60;
 
 /// A stable id for the same request (FNV-1a of its JSON).
 fn schedule_id(req: &CompileRequest) -> u64 {
@@ -502,6 +538,27 @@ mod tests {
         for (e, planned) in events.iter().zip(&s.events) {
             assert_eq!(planned.with.map(|w| w.string), e.with.map(|w| w.string), "event {}", e.index);
             assert_eq!(planned.contact.is_some(), e.left_note().is_some(), "event {}", e.index);
+        }
+    }
+
+    /// The search's kappa does not depend on the way it came: searched again from where it
+    /// ended (its pluck point and primitives), from the score's own kappa, it finds the same.
+    #[test]
+    fn the_kappa_searched_through_a_change_of_pluck_point_is_the_one_searched_after_it() {
+        for f in ["techniques.toml", "left-hand.toml", "cang-hai-xiao-h7.toml"] {
+            let req = request(f);
+            let found = feasible(&req).unwrap();
+            let again = feasible(&CompileRequest { score: req.score.clone(), ..found.clone() }).unwrap();
+            let (k, k_again) = (found.score.kappa, again.score.kappa);
+            eprintln!("{f}: kappa {k:.3} (pluck point {:.3}), searched again {k_again:.3}", found.rig.pluck.u);
+            assert!((k - k_again).abs() <= 2.0 * KAPPA_TOLERANCE * k_again, "{f}: {k} then {k_again}");
+            // And it is the lowest that plans, to the search's tolerance.
+            let below = Score { kappa: k / (1.0 + 2.0 * KAPPA_TOLERANCE), ..found.score.clone() };
+            let floor = req.score.kappa.max(timing_kappa(&found).unwrap());
+            assert!(
+                below.kappa < floor || compile(&CompileRequest { score: below, ..found.clone() }).is_err(),
+                "{f}: kappa {k} is not the lowest"
+            );
         }
     }
 

@@ -117,25 +117,82 @@ fn ornament_kappa(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> f64 
     if room <= 0.0 { f64::INFINITY } else { leave(rig, travels, i) / room }
 }
 
-/// The least time the arms need between event `i` and the next, which arm needs it, and the
-/// joint limit behind that arm's travel.
-fn arm_need(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> (f64, Bound, Option<JointLimit>) {
+/// What the arms need between event `i` and the next: the time, which arm needs it, and what
+/// makes it up (the arm's fixed intervals, its travel and the joint limit behind it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Need {
+    pub need_s: f64,
+    pub bound: Bound,
+    /// The binding arm's fixed intervals: the right hand's descend, dwell, stroke and retract;
+    /// the left hand's hold, release, approach and contact lead (or its moves along the string
+    /// and release, when those bind). No kappa shortens them.
+    pub fixed_s: f64,
+    /// Its time-optimal travel to the next event, and the joint limit that sets it.
+    pub travel_s: f64,
+    pub limit: Option<JointLimit>,
+}
+
+/// The least time the arms need between event `i` and the next, which arm needs it, and what
+/// makes that up.
+fn arm_need(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> Need {
     let (right_travel, right_limit) = travels.right[i];
     let right = right_cycle(rig, right_travel);
     let left_travel = travels.left[i];
     let left = left_cycle(rig, &score.events[i], left_travel);
     if left > right {
-        (left, Bound::LeftArm, left_travel.and_then(|t| t.1))
+        let (travel_s, limit) = left_travel.unwrap_or((0.0, None));
+        Need { need_s: left, bound: Bound::LeftArm, fixed_s: left - travel_s, travel_s, limit }
     } else {
-        (right, Bound::RightArm, right_limit)
+        Need {
+            need_s: right,
+            bound: Bound::RightArm,
+            fixed_s: right - right_travel,
+            travel_s: right_travel,
+            limit: right_limit,
+        }
     }
+}
+
+/// The need of the gap after event `i` at the score's kappa: the arms', or the left hand's moves
+/// along the string and its leaving where those take longer.
+fn gap_need(rig: &Rig, score: &Score, travels: &Travels, i: usize) -> Need {
+    let need = arm_need(rig, score, travels, i);
+    let e = &score.events[i];
+    let ornamented = score.kappa * e.ornaments.moves_until(0.0) + leave(rig, travels, i);
+    if score.kappa < ornament_kappa(rig, score, travels, i) && ornamented > need.need_s {
+        return Need { need_s: ornamented, bound: Bound::LeftArm, fixed_s: ornamented, travel_s: 0.0, limit: None };
+    }
+    need
+}
+
+/// One gap between events as planned: what the score gives it (kappa * tau_i) and what the arms
+/// need of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GapNeed {
+    /// The gap's first event (1-based).
+    pub event: usize,
+    pub given_s: f64,
+    pub need: Need,
+}
+
+/// Every gap's need at the score's kappa, in order.
+pub fn needs(score: &Score, rig: &Rig, travels: &Travels) -> Vec<GapNeed> {
+    (0..score.events.len().saturating_sub(1))
+        .map(|i| GapNeed {
+            event: score.events[i].index,
+            given_s: score.kappa * score.events[i].ioi,
+            need: gap_need(rig, score, travels, i),
+        })
+        .collect()
 }
 
 /// The smallest kappa for which every gap kappa * tau_i leaves the arms the time they need
 /// (eq. 9); 0 for a phrase of one event.
 pub fn feasible_kappa(score: &Score, rig: &Rig, travels: &Travels) -> f64 {
     (0..score.events.len().saturating_sub(1))
-        .map(|i| (arm_need(rig, score, travels, i).0 / score.events[i].ioi).max(ornament_kappa(rig, score, travels, i)))
+        .map(|i| {
+            (arm_need(rig, score, travels, i).need_s / score.events[i].ioi).max(ornament_kappa(rig, score, travels, i))
+        })
         .fold(0.0, f64::max)
 }
 
@@ -158,12 +215,8 @@ pub fn onsets(score: &Score, rig: &Rig, travels: &Travels) -> Result<Onsets, Pla
             break;
         }
         let gap = score.kappa * e.ioi;
-        let (mut need, mut bound, mut limit) = arm_need(rig, score, travels, i);
         // The left hand's moves along the string come before it leaves.
-        let ornamented = score.kappa * e.ornaments.moves_until(0.0) + leave(rig, travels, i);
-        if score.kappa < ornament_kappa(rig, score, travels, i) && ornamented > need {
-            (need, bound, limit) = (ornamented, Bound::LeftArm, None);
-        }
+        let Need { need_s: need, bound, limit, .. } = gap_need(rig, score, travels, i);
         // A gap within a microsecond of the need is feasible: --auto-kappa lands exactly on it.
         if need > gap + 1e-6 {
             return Err(PlanError::Infeasible {

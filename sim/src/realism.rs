@@ -92,7 +92,7 @@ impl Default for Imperfections {
             session_drift_cents_per_min: 0.0,
             sympathy: 0.0,
             pad_sigma_m: 0.0,
-            slide_slip_m: 0.0008,
+            slide_slip_m: 0.0,
         }
     }
 }
@@ -152,5 +152,38 @@ impl Imperfections {
             // order of a silicone pad's shear before it slips; to be measured on the rig.
             slide_slip_m: 0.0008,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ideal_twin_has_none_of_the_labs_imperfections() {
+        let (ideal, lab) = (Realism::Ideal.imperfections(), Realism::Lab.imperfections());
+        let sizes = |i: &Imperfections| {
+            [
+                i.control_period_s[0],
+                i.control_period_s[1],
+                i.jitter_mean_s,
+                i.late_probability,
+                i.late_s,
+                i.encoder_rad[0],
+                i.encoder_rad[1],
+                i.carry_per_depth,
+                i.carry_spread,
+                i.tactile_walk,
+                i.tactile_noise,
+                i.session_drift_cents_per_min,
+                i.sympathy,
+                i.pad_sigma_m,
+                i.slide_slip_m,
+            ]
+        };
+        assert!(sizes(&ideal).iter().all(|s| *s == 0.0), "{ideal:?}");
+        assert!(sizes(&lab).iter().all(|s| *s > 0.0), "every imperfection sized on lab: {lab:?}");
+        assert_eq!((ideal.room, ideal.machine_noise_dbfs, ideal.registration_scale), (None, None, 1.0));
+        assert_eq!(Realism::default(), Realism::Lab, "the command line's default stands for a rig");
     }
 }

@@ -23,6 +23,7 @@ pub struct Args {
 
 impl Args {
     pub fn run(self) -> anyhow::Result<()> {
+        let written_kappa = shared::score(&self.score)?.kappa;
         let (score, rig) = shared::score_and_rig(&self.score, self.rig_file.as_deref(), self.auto_kappa)?;
         let schedule = commands::plan(&score, &rig).map_err(|e| Refused(format!("{}: {e}", self.score.display())))?;
         if let Some(dir) = self.out {
@@ -34,6 +35,8 @@ impl Args {
             println!("{}", String::from_utf8(guqin_core::protocol::encode(&schedule))?);
         } else {
             print!("{}", commands::plan_table(&schedule));
+            let needs = commands::needs(&score, &rig).map_err(|e| Refused(format!("{}: {e}", self.score.display())))?;
+            print!("{}", commands::tempo_table(score.kappa, written_kappa, &needs));
         }
         Ok(())
     }

@@ -32,45 +32,19 @@ fn trials() -> usize {
 /// `.0`.
 type HostStalls = (Duration, Duration);
 
-/// The twin a benchmark phrase plays on.
-enum Twin<'a> {
-    /// A lab's twin (`--realism lab`, the default), calibrated first as a rig would be: the
-    /// H7 phrase by listening, in simulated time.
-    Lab,
-    /// The exact twin with these node binaries (a registered `sim-world`, so that no
-    /// calibration is needed).
-    Ideal(&'a Path),
-}
-
-/// Onset RMSE bound of a benchmark phrase: the exact twin's and the goal on a lab's.
-const RMSE_IDEAL_MS: f64 = 10.0;
-const RMSE_LAB_MS: f64 = 20.0;
-
-/// The phrase in `file`, `trials` trials, on `twin`, the host stalling as `stalls` says.
-fn perform_benchmark(file: &str, harmonics: bool, twin: Twin, trials: usize, stalls: Option<HostStalls>) {
+/// The phrase in `file`, `trials` trials, on the exact twin (`--realism ideal`) with the node
+/// binaries of `bins` (a registered `sim-world`, so that no calibration is needed), the host
+/// stalling as `stalls` says. The lab twin's benchmark phrases live are
+/// `live_on_the_lab_twin_after_calibration_both_phrases_reach_the_papers_best_on_five_seeds`.
+fn perform_benchmark(file: &str, harmonics: bool, bins: &Path, trials: usize, stalls: Option<HostStalls>) {
     let _one = system_tests::one_stack();
     let out = tempdir(file);
-    let state = out.join("state");
-    let env = [(STATE_DIR_VAR, state.as_path())];
     let score = scores().join(file);
     let trials_arg = trials.to_string();
     let mut args = vec!["perform", score.to_str().unwrap(), "--trials", &trials_arg, "--out", out.to_str().unwrap()];
-    let rmse_bound = match twin {
-        Twin::Lab => {
-            let h7 = scores().join("cang-hai-xiao-h7.toml");
-            let cal = out.join("calibration");
-            let args = ["calibrate", h7.to_str().unwrap(), "--simulate", "--out", cal.to_str().unwrap()];
-            let o = spawn("guqin", &args, &env).output(Duration::from_secs(120));
-            assert!(o.status.success(), "calibrate: {}", String::from_utf8_lossy(&o.stderr));
-            RMSE_LAB_MS
-        }
-        Twin::Ideal(bins) => {
-            args.extend(["--realism", "ideal", "--bin-dir", bins.to_str().unwrap()]);
-            RMSE_IDEAL_MS
-        }
-    };
+    args.extend(["--realism", "ideal", "--bin-dir", bins.to_str().unwrap()]);
     let started = std::time::Instant::now();
-    let child = spawn("guqin", &args, &env);
+    let child = spawn("guqin", &args, &[]);
     let stalled = stalls.map(|(every, stall)| Stalls::start(&[child.0.id()], every, stall));
     let o = child.output(Duration::from_secs(60 + 40 * trials as u64));
     let stalled = stalled.map(Stalls::finish);
@@ -100,7 +74,7 @@ fn perform_benchmark(file: &str, harmonics: bool, twin: Twin, trials: usize, sta
         assert_eq!((t.gated_out, t.safety_violations), (0, 0), "trial {trial}");
         // Commanded against acoustic onsets: the schedule compensates the actuator latency.
         let rmse = t.rmse_t_ms.unwrap();
-        assert!(rmse < rmse_bound, "trial {trial}: onset RMSE {rmse} ms");
+        assert!(rmse < 10.0, "trial {trial}: onset RMSE {rmse} ms");
         for (i, e) in t.per_event.iter().enumerate() {
             assert_eq!(e.index, i + 1, "events in order");
             assert_eq!(e.outcome, Outcome::Correct, "trial {trial} event {}", i + 1);
@@ -156,12 +130,16 @@ fn perform_benchmark(file: &str, harmonics: bool, twin: Twin, trials: usize, sta
 
 #[test]
 fn open_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-open.toml", false, Twin::Lab, trials(), None);
+    let bins = registered_twin_bins("open-bins");
+    perform_benchmark("cang-hai-xiao-open.toml", false, &bins, trials(), None);
+    std::fs::remove_dir_all(&bins).ok();
 }
 
 #[test]
 fn harmonic_phrase_over_zenoh() {
-    perform_benchmark("cang-hai-xiao-h7.toml", true, Twin::Lab, trials(), None);
+    let bins = registered_twin_bins("h7-bins");
+    perform_benchmark("cang-hai-xiao-h7.toml", true, &bins, trials(), None);
+    std::fs::remove_dir_all(&bins).ok();
 }
 
 /// Stopped notes in a row on one string, live: the left hand lifts and presses again while the
@@ -517,7 +495,7 @@ fn harmonic_phrase_through_host_stalls() {
     perform_benchmark(
         "cang-hai-xiao-h7.toml",
         true,
-        Twin::Ideal(&bins),
+        &bins,
         system_tests::at_scale(1, 2),
         Some((Duration::from_millis(1500), Duration::from_millis(150))),
     );
